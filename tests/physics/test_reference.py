@@ -77,3 +77,26 @@ def test_event_counts_show_contact_loss_every_mesh_in_case2():
     assert run.trajectory.events["back_flank"] >= 2 * (meshes - 5)
     assert run.trajectory.events["drive_flank"] >= 2 * (meshes - 5)
     assert math.isclose(run.f_mesh, 0.7 / (2 * math.pi))
+
+
+def test_actual_angle_phase_differs_by_physics_that_scales_with_b_over_r_p():
+    """With ψ the vibrating pinion's angle the excitations are modulated by the vibration
+    r_p θ_p,vib ~ b: the residual against the nominal-time form is small, not zero, and halves
+    with b (x̄ itself is unchanged: F_av and F_e are nondimensional)."""
+    c = CASES["case2"]
+    omega_p = P.omega_p_for(c.omega_bar)
+    times = np.linspace(0.3, 0.32, 801)
+    residuals = []
+    for b in (P.b, P.b / 2):
+        p = P.with_changes(b=b)
+        runs = []
+        for phase_source in ("angle", "nominal_time"):
+            model = TorsionalModel(p, Inputs(p.T_p_nominal, p.T_g_nominal, 0.0, 0.0),
+                                   omega_p0=omega_p, phase_source=phase_source)
+            traj = simulate_torsional(model, times[-1], times, rtol=1e-10)
+            runs.append(np.array([model.outputs(t, traj.y[:, i]).x
+                                  for i, t in enumerate(traj.t)]) / b)
+        peak_to_peak = np.ptp(runs[1])
+        residuals.append(np.abs(runs[0] - runs[1]).max() / peak_to_peak)
+    assert 1e-3 < residuals[0] < 1e-2  # a few tenths of a per cent of the peak-to-peak
+    assert residuals[1] / residuals[0] == pytest.approx(0.5, abs=0.1)
