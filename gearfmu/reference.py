@@ -203,17 +203,6 @@ def steady_state_nondimensional(
 
 
 # ---- torsional reference ---------------------------------------------------------------
-def torsional_tolerances(model: TorsionalModel, rtol: float) -> np.ndarray:
-    """Absolute tolerances scaled to each state's size: angle, speed, deflection, its rate.
-
-    The deflection scale is the largest of the backlash, the static error and the static
-    deflection under the drive torque, so that b → 0 does not demand absurd accuracy."""
-    p = model.params
-    x_scale = max(p.b, p.e_a, abs(model.inputs.T_p) / (p.r_p * p.k_av)) or 1e-6
-    omega_scale = max(abs(model.omega_p0), 1.0)
-    return rtol * np.array([1.0, omega_scale * 1e-3, x_scale, x_scale * p.omega_e])
-
-
 def simulate_torsional(
     model: TorsionalModel,
     t_end: float,
@@ -225,7 +214,7 @@ def simulate_torsional(
     on_progress: Callable[[float], None] | None = None,
 ) -> Trajectory:
     """Integrate the torsional model from its initial state (or y0) over [0, t_end] s."""
-    atol = torsional_tolerances(model, rtol)
+    atol = model.absolute_tolerances(rtol)
     y_init = model.initial_state() if y0 is None else y0
     return integrate_hybrid(model, (0.0, t_end), y_init, t_eval, method=method, rtol=rtol,
                             atol=atol, on_progress=on_progress)
@@ -294,7 +283,7 @@ def speed_holding_torques(
         settled = simulate_torsional(model, t0, [t0], rtol=rtol)
         system = WithQuadratures(model, model.friction_moments)
         y0 = [*settled.y_end, 0.0, 0.0, 0.0]
-        atol = np.concatenate([torsional_tolerances(model, rtol), [1e-6, 1e-8, 1e-8]])
+        atol = np.concatenate([model.absolute_tolerances(rtol), [1e-6, 1e-8, 1e-8]])
         window = integrate_hybrid(system, (t0, t1), y0, [t0, t1], rtol=rtol, atol=atol,
                                   modes0=settled.modes_end)
         _, moment_p, moment_g = window.y_end[4:] / (t1 - t0)

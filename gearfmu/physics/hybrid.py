@@ -11,6 +11,7 @@ modes there and restarts: error control then only ever sees smooth functions.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import NamedTuple, Protocol
 
 import numpy as np
@@ -81,6 +82,25 @@ def next_contact(contact: int, index: int, direction: int) -> int:
     if index == SWITCH_BACK_FLANK:
         return 0 if direction > 0 else -1
     return contact
+
+
+def next_modes(modes: Modes, index: int, direction: int,
+               sliding_on_tooth: Callable[[int], float]) -> Modes:
+    """Modes after switching function `index` crossed zero in `direction` (±1).
+
+    At a tooth handover the contact point jumps, so the friction direction is re-read from the
+    sliding velocity on the new tooth pair (`sliding_on_tooth(n)`); if that is exactly zero the
+    old direction is kept.
+    """
+    contact = next_contact(modes.contact, index, direction)
+    friction, tooth = modes.friction, modes.tooth
+    if index == SWITCH_FRICTION:
+        friction = direction
+    elif index in (SWITCH_TOOTH_NEXT, SWITCH_TOOTH_PREVIOUS):
+        tooth += 1 if index == SWITCH_TOOTH_NEXT else -1
+        v = sliding_on_tooth(tooth)
+        friction = 1 if v > 0.0 else (-1 if v < 0.0 else friction)
+    return Modes(contact, friction, tooth)
 
 
 def expected_signs(modes: Modes) -> tuple[int, int, int, int, int]:

@@ -11,13 +11,10 @@ import math
 
 from .excitations import MeshStiffness, tooth_index
 from .hybrid import (
-    SWITCH_FRICTION,
-    SWITCH_TOOTH_NEXT,
-    SWITCH_TOOTH_PREVIOUS,
     Modes,
     contact_mode,
     dead_zone,
-    next_contact,
+    next_modes,
     tooth_switching,
 )
 from .parameters import GearParameters, validate_operating_point
@@ -109,15 +106,9 @@ class NondimensionalModel:
         return [y[0] - 1.0, y[0] + 1.0, proxy, *tooth_switching(phi, modes.tooth)]
 
     def next_modes(self, tau: float, y, modes: Modes, index: int, direction: int) -> Modes:
-        contact = next_contact(modes.contact, index, direction)
-        friction, tooth = modes.friction, modes.tooth
-        if index == SWITCH_FRICTION:
-            friction = direction
-        elif index in (SWITCH_TOOTH_NEXT, SWITCH_TOOTH_PREVIOUS):
-            tooth += 1 if index == SWITCH_TOOTH_NEXT else -1
-            proxy = self._sliding_proxy(y, self.phase(tau), tooth)
-            friction = (1 if proxy > 0.0 else -1) if proxy != 0.0 else friction
-        return Modes(contact, friction, tooth)
+        phi = self.phase(tau)
+        return next_modes(modes, index, direction,
+                          lambda tooth: self._sliding_proxy(y, phi, tooth))
 
     def mesh_force(self, tau: float, y, modes: Modes) -> float:
         """Nondimensional mesh force F/(k_av b) = 2ζ_1 x̄' + k/k_av f(x̄)."""

@@ -14,14 +14,11 @@ from dataclasses import dataclass
 
 from .excitations import MeshStiffness, sign, tooth_index
 from .hybrid import (
-    SWITCH_FRICTION,
-    SWITCH_TOOTH_NEXT,
-    SWITCH_TOOTH_PREVIOUS,
     Modes,
     backlash,
     contact_mode,
     dead_zone,
-    next_contact,
+    next_modes,
     tooth_switching,
 )
 from .parameters import GearParameters, validate_operating_point
@@ -164,15 +161,18 @@ class TorsionalModel:
         return [x - self._b, x + self._b, v_s, *tooth_switching(phi, modes.tooth)]
 
     def next_modes(self, t: float, y, modes: Modes, index: int, direction: int) -> Modes:
-        contact = next_contact(modes.contact, index, direction)
-        friction, tooth = modes.friction, modes.tooth
-        if index == SWITCH_FRICTION:
-            friction = direction
-        elif index in (SWITCH_TOOTH_NEXT, SWITCH_TOOTH_PREVIOUS):
-            tooth += 1 if index == SWITCH_TOOTH_NEXT else -1
-            _, _, phi = self.deflection(t, y)
-            friction = sign(self._sliding(y, phi, tooth)[2]) or friction
-        return Modes(contact, friction, tooth)
+        phi = self.phase(t, y)[0]
+        return next_modes(modes, index, direction, lambda tooth: self._sliding(y, phi, tooth)[2])
+
+    def absolute_tolerances(self, rtol: float) -> list[float]:
+        """Absolute tolerances scaled to each state's size: angle, speed, deflection, its rate.
+
+        The deflection scale is the largest of the backlash, the static error and the static
+        deflection under the drive torque, so that b → 0 does not demand absurd accuracy."""
+        p = self.params
+        x_scale = max(p.b, p.e_a, abs(self.inputs.T_p) / (p.r_p * p.k_av)) or 1e-6
+        omega_scale = max(abs(self.omega_p0), 1.0)
+        return [rtol, rtol * omega_scale * 1e-3, rtol * x_scale, rtol * x_scale * p.omega_e]
 
     # ---- initial state and outputs --------------------------------------------------------
     def initial_state(self) -> list[float]:

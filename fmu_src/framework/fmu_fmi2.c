@@ -1,0 +1,738 @@
+/* FMI 2.0 Co-Simulation functions of the generic framework: life cycle, call-sequence state
+ * machine, logging, table-driven get/set, doStep and the unsupported optional functions.
+ * Knows nothing of the model beyond fmu_model.h and the generated model_variables.h. */
+#include <float.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmu_instance.h"
+#include "model_variables.h"
+
+static const fmuVariable fmu_variables[] = FMU_VARIABLE_TABLE;
+static const char *const fmu_log_categories[] = FMU_LOG_CATEGORY_TABLE;
+#define N_VARS ((int)(sizeof(fmu_variables) / sizeof(fmu_variables[0])))
+#define N_CATEGORIES ((int)(sizeof(fmu_log_categories) / sizeof(fmu_log_categories[0])))
+
+#define ALL_STATES                                                                          \
+    (FMU_STATE_INSTANTIATED | FMU_STATE_INIT_MODE | FMU_STATE_STEP_COMPLETE |               \
+     FMU_STATE_STEP_FAILED | FMU_STATE_TERMINATED | FMU_STATE_ERROR)
+#define GETTER_STATES                                                                       \
+    (FMU_STATE_INIT_MODE | FMU_STATE_STEP_COMPLETE | FMU_STATE_STEP_FAILED |                \
+     FMU_STATE_TERMINATED | FMU_STATE_ERROR)
+#define SETTER_STATES (FMU_STATE_INSTANTIATED | FMU_STATE_INIT_MODE | FMU_STATE_STEP_COMPLETE)
+#define STATUS_STATES                                                                       \
+    (FMU_STATE_STEP_COMPLETE | FMU_STATE_STEP_FAILED | FMU_STATE_TERMINATED | FMU_STATE_ERROR)
+
+#define LOG_ERROR(c, ...) fmu_log((c), fmi2Error, "logStatusError", __VA_ARGS__)
+#define LOG_CALL(c, ...) fmu_log((c), fmi2OK, "logCalls", __VA_ARGS__)
+
+/* ---- logging --------------------------------------------------------------------------- */
+static int category_index(const char *name) {
+    int i;
+    for (i = 0; i < N_CATEGORIES; i++)
+        if (strcmp(fmu_log_categories[i], name) == 0) return i;
+    return -1;
+}
+
+static int category_enabled(const fmuInstance *c, const char *category) {
+    int i = category_index(category), all = category_index("logAll");
+    if (!c->logging_on) return 0;
+    if (all >= 0 && c->category_on[all]) return 1;
+    return i < 0 ? 1 : c->category_on[i];
+}
+
+void fmu_log(fmuInstance *c, fmi2Status status, const char *category, const char *fmt, ...) {
+    char text[1024], escaped[2 * sizeof(text)];
+    size_t i, j = 0;
+    va_list ap;
+    if (c == NULL || c->logger == NULL) return;
+    if (status != fmi2Error && status != fmi2Fatal && status != fmi2Discard &&
+        !category_enabled(c, category))
+        return;
+    va_start(ap, fmt);
+    vsnprintf(text, sizeof(text), fmt, ap);
+    va_end(ap);
+    /* the logger's message is a printf format: pass the text with '%' escaped, no varargs */
+    for (i = 0; text[i] != '\0' && j + 2 < sizeof(escaped); i++) {
+        if (text[i] == '%') escaped[j++] = '%';
+        escaped[j++] = text[i];
+    }
+    escaped[j] = '\0';
+    c->logger(c->env, c->instance_name, status, category, escaped);
+}
+
+const char *fmu_state_name(fmuMachineState s) {
+    switch (s) {
+        case FMU_STATE_INSTANTIATED: return "instantiated";
+        case FMU_STATE_INIT_MODE: return "initializationMode";
+        case FMU_STATE_STEP_COMPLETE: return "stepComplete";
+        case FMU_STATE_STEP_FAILED: return "stepFailed";
+        case FMU_STATE_TERMINATED: return "terminated";
+        case FMU_STATE_ERROR: return "error";
+    }
+    return "unknown";
+}
+
+int fmu_allowed(fmuInstance *c, const char *function, int states) {
+    if (c == NULL || c->magic != FMU_INSTANCE_MAGIC) return 0;
+    LOG_CALL(c, "%s", function);
+    if (!(c->state & states)) {
+        LOG_ERROR(c, "%s: not allowed in state %s (FMI 2.0 call sequence)", function,
+                  fmu_state_name(c->state));
+        return 0;
+    }
+    return 1;
+}
+
+/* ---- values ------------------------------------------------------------------------------ */
+static char *copy_string(const char *s) {
+    size_t n = strlen(s) + 1;
+    char *copy = (char *)malloc(n);
+    if (copy) memcpy(copy, s, n);
+    return copy;
+}
+
+static int find_variable(const fmuInstance *c, fmi2ValueReference vr, fmuType type) {
+    int i;
+    for (i = 0; i < c->n_vars; i++)
+        if (c->vars[i].vr == vr && c->vars[i].type == type) return i;
+    return -1;
+}
+
+static const char *type_name(fmuType type) {
+    switch (type) {
+        case FMU_REAL: return "Real";
+        case FMU_INTEGER: return "Integer";
+        case FMU_BOOLEAN: return "Boolean";
+        case FMU_STRING: return "String";
+    }
+    return "?";
+}
+
+/* Start values everywhere; time, state and solver back to their initial values. */
+static int reset_values(fmuInstance *c) {
+    int i, ok = 1;
+    for (i = 0; i < c->n_vars; i++) {
+        c->v[i] = c->vars[i].start;
+        free(c->s[i]);
+        c->s[i] = NULL;
+        if (c->vars[i].type == FMU_STRING) {
+            c->s[i] = copy_string(c->vars[i].start_string ? c->vars[i].start_string : "");
+            ok = ok && c->s[i];
+        }
+    }
+    c->t0 = c->t = 0.0;
+    c->tolerance_defined = c->tolerance_set = 0;
+    c->tolerance = FMU_DEFAULT_TOLERANCE;
+    memset(c->y, 0, sizeof(double) * (size_t)fmu_model.n_states);
+    memset(c->modes, 0, sizeof(int) * (size_t)(fmu_model.n_modes > 0 ? fmu_model.n_modes : 1));
+    memset(c->work, 0, fmu_model.work_size > 0 ? fmu_model.work_size : 1);
+    c->integ.h = 0.0;
+    c->prepared = c->initialised = c->outputs_valid = 0;
+    return ok;
+}
+
+double fmu_relative_tolerance(const fmuInstance *c) {
+    const int ix = fmu_model.tolerance_index;
+    if (ix >= 0 && (c->tolerance_set || !c->tolerance_defined)) return c->v[ix];
+    return c->tolerance_defined ? c->tolerance : FMU_DEFAULT_TOLERANCE;
+}
+
+int fmu_refresh(fmuInstance *c, const char *function) {
+    if (!c->prepared) {
+        if (fmu_model.check_parameters(c->v, c->msg, sizeof(c->msg))) {
+            LOG_ERROR(c, "%s: %s", function, c->msg);
+            return 1;
+        }
+        fmu_model.prepare(c->work, c->v);
+        c->prepared = 1;
+    }
+    if (fmu_model.set_inputs(c->work, c->v, c->msg, sizeof(c->msg))) {
+        LOG_ERROR(c, "%s: %s", function, c->msg);
+        return 1;
+    }
+    c->integ.rtol = fmu_relative_tolerance(c);
+    return 0;
+}
+
+/* In initialization mode: the initial state from the current parameters and inputs. */
+static int ensure_initial_state(fmuInstance *c, const char *function) {
+    if (fmu_refresh(c, function)) return 1;
+    if (!c->initialised) {
+        fmu_model.initial_state(c->work, c->t0, c->y);
+        fmu_model.initial_modes(c->work, c->t0, c->y, c->modes);
+        c->t = c->t0;
+        c->integ.h = 0.0;
+        c->initialised = 1;
+        c->outputs_valid = 0;
+    }
+    return 0;
+}
+
+int fmu_update_outputs(fmuInstance *c, const char *function) {
+    if (c->state == FMU_STATE_INIT_MODE) {
+        if (ensure_initial_state(c, function)) return 1;
+    }
+    if (!c->outputs_valid) {
+        if (fmu_refresh(c, function)) return 1;
+        fmu_model.outputs(c->work, c->t, c->y, c->modes, c->v);
+        c->outputs_valid = 1;
+    }
+    return 0;
+}
+
+/* ---- common functions ---------------------------------------------------------------------- */
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+static void free_instance(fmuInstance *c) {
+    int i;
+    if (c == NULL) return;
+    if (c->s)
+        for (i = 0; i < c->n_vars; i++) free(c->s[i]);
+    free(c->s);
+    free(c->v);
+    free(c->y);
+    free(c->modes);
+    free(c->work);
+    free(c->category_on);
+    free(c->instance_name);
+    fmu_integrator_free(&c->integ);
+    c->magic = 0;
+    free(c);
+}
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn) {
+    fmi2CallbackLogger logger = functions ? functions->logger : NULL;
+    fmi2ComponentEnvironment env = functions ? functions->componentEnvironment : NULL;
+    const char *name = (instanceName && instanceName[0]) ? instanceName : "?";
+    fmuInstance *c;
+    int i, ok;
+    (void)fmuResourceLocation;
+    (void)visible;
+    if (instanceName == NULL || instanceName[0] == '\0') {
+        if (logger) logger(env, name, fmi2Error, "logStatusError",
+                           "fmi2Instantiate: missing instance name");
+        return NULL;
+    }
+    if (fmuType != fmi2CoSimulation) {
+        if (logger) logger(env, name, fmi2Error, "logStatusError",
+                           "fmi2Instantiate: " FMU_MODEL_IDENTIFIER
+                           " supports only Co-Simulation (fmi2CoSimulation)");
+        return NULL;
+    }
+    if (fmuGUID == NULL || strcmp(fmuGUID, FMU_GUID) != 0) {
+        if (logger) logger(env, name, fmi2Error, "logStatusError",
+                           "fmi2Instantiate: GUID does not match this binary's " FMU_GUID);
+        return NULL;
+    }
+    c = (fmuInstance *)calloc(1, sizeof(fmuInstance));
+    if (c == NULL) {
+        if (logger) logger(env, name, fmi2Error, "logStatusError", "fmi2Instantiate: out of memory");
+        return NULL;
+    }
+    c->magic = FMU_INSTANCE_MAGIC;
+    c->logger = logger;
+    c->env = env;
+    c->n_vars = N_VARS;
+    c->vars = fmu_variables;
+    c->instance_name = copy_string(instanceName);
+    c->category_on = (int *)calloc((size_t)N_CATEGORIES, sizeof(int));
+    c->v = (double *)calloc((size_t)N_VARS, sizeof(double));
+    c->s = (char **)calloc((size_t)N_VARS, sizeof(char *));
+    c->y = (double *)calloc((size_t)fmu_model.n_states, sizeof(double));
+    c->modes = (int *)calloc((size_t)(fmu_model.n_modes > 0 ? fmu_model.n_modes : 1), sizeof(int));
+    c->work = calloc(1, fmu_model.work_size > 0 ? fmu_model.work_size : 1);
+    ok = c->instance_name && c->category_on && c->v && c->s && c->y && c->modes && c->work;
+    ok = ok && fmu_integrator_init(&c->integ, fmu_model.n_states, fmu_model.n_modes,
+                                   fmu_model.n_switches) == 0;
+    ok = ok && reset_values(c);
+    if (!ok) {
+        if (logger) logger(env, name, fmi2Error, "logStatusError", "fmi2Instantiate: out of memory");
+        free_instance(c);
+        return NULL;
+    }
+    c->logging_on = loggingOn ? 1 : 0;
+    for (i = 0; i < N_CATEGORIES; i++) c->category_on[i] = c->logging_on;
+    c->state = FMU_STATE_INSTANTIATED;
+    LOG_CALL(c, "fmi2Instantiate: %s (" FMU_MODEL_IDENTIFIER ", model %s)", instanceName,
+             fmu_model.name);
+    return c;
+}
+
+void fmi2FreeInstance(fmi2Component comp) {
+    fmuInstance *c = (fmuInstance *)comp;
+    if (c == NULL || c->magic != FMU_INSTANCE_MAGIC) return;
+    LOG_CALL(c, "fmi2FreeInstance");
+    free_instance(c);
+}
+
+fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[]) {
+    fmuInstance *c = (fmuInstance *)comp;
+    size_t k;
+    int i, any = 0;
+    fmi2Status status = fmi2OK;
+    if (!fmu_allowed(c, "fmi2SetDebugLogging", ALL_STATES)) return fmi2Error;
+    if (nCategories > 0 && categories == NULL) {
+        LOG_ERROR(c, "fmi2SetDebugLogging: categories is NULL but nCategories = %lu",
+                  (unsigned long)nCategories);
+        return fmi2Error;
+    }
+    if (nCategories == 0) {
+        for (i = 0; i < N_CATEGORIES; i++) c->category_on[i] = loggingOn ? 1 : 0;
+    }
+    for (k = 0; k < nCategories; k++) {
+        i = categories[k] ? category_index(categories[k]) : -1;
+        if (i < 0) {
+            LOG_ERROR(c, "fmi2SetDebugLogging: unknown log category \"%s\"",
+                      categories[k] ? categories[k] : "(null)");
+            status = fmi2Error;
+            continue;
+        }
+        c->category_on[i] = loggingOn ? 1 : 0;
+    }
+    for (i = 0; i < N_CATEGORIES; i++) any = any || c->category_on[i];
+    c->logging_on = any;
+    return status;
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined,
+                               fmi2Real tolerance, fmi2Real startTime,
+                               fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    fmuInstance *c = (fmuInstance *)comp;
+    const int ix = fmu_model.tolerance_index;
+    if (!fmu_allowed(c, "fmi2SetupExperiment", FMU_STATE_INSTANTIATED)) return fmi2Error;
+    if (!isfinite(startTime)) {
+        LOG_ERROR(c, "fmi2SetupExperiment: startTime = %g must be finite", startTime);
+        return fmi2Error;
+    }
+    if (stopTimeDefined && !(stopTime >= startTime)) {
+        LOG_ERROR(c, "fmi2SetupExperiment: stopTime = %g must not be before startTime = %g",
+                  stopTime, startTime);
+        return fmi2Error;
+    }
+    if (toleranceDefined) {
+        double tol = tolerance;
+        if (!(isfinite(tol) && tol > 0.0)) {
+            LOG_ERROR(c, "fmi2SetupExperiment: tolerance = %g must be positive and finite", tol);
+            return fmi2Error;
+        }
+        if (ix >= 0) {
+            const fmuVariable *var = &c->vars[ix];
+            if (var->has_min && tol < var->min) tol = var->min;
+            if (var->has_max && tol > var->max) tol = var->max;
+            if (tol != tolerance)
+                fmu_log(c, fmi2Warning, "logStatusWarning", "fmi2SetupExperiment: tolerance %g "
+                        "limited to %g (range of parameter %s)", tolerance, tol, var->name);
+        }
+        c->tolerance_defined = 1;
+        c->tolerance = tol;
+    }
+    c->t0 = c->t = startTime;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component comp) {
+    fmuInstance *c = (fmuInstance *)comp;
+    if (!fmu_allowed(c, "fmi2EnterInitializationMode", FMU_STATE_INSTANTIATED)) return fmi2Error;
+    c->state = FMU_STATE_INIT_MODE;
+    c->t = c->t0;
+    c->initialised = 0;
+    c->outputs_valid = 0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
+    fmuInstance *c = (fmuInstance *)comp;
+    if (!fmu_allowed(c, "fmi2ExitInitializationMode", FMU_STATE_INIT_MODE)) return fmi2Error;
+    /* an invalid parameter set is reported and the FMU stays in initialization mode */
+    if (ensure_initial_state(c, "fmi2ExitInitializationMode")) return fmi2Error;
+    c->state = FMU_STATE_STEP_COMPLETE;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Terminate(fmi2Component comp) {
+    fmuInstance *c = (fmuInstance *)comp;
+    if (!fmu_allowed(c, "fmi2Terminate", FMU_STATE_STEP_COMPLETE | FMU_STATE_STEP_FAILED))
+        return fmi2Error;
+    c->state = FMU_STATE_TERMINATED;
+    fmu_log(c, fmi2OK, "logAll", "fmi2Terminate at t = %.17g: %ld steps, %ld rejected, %ld "
+            "right-hand sides, %ld mode switches", c->t, c->integ.n_steps, c->integ.n_rejected,
+            c->integ.n_rhs, c->integ.n_events);
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component comp) {
+    fmuInstance *c = (fmuInstance *)comp;
+    if (!fmu_allowed(c, "fmi2Reset", ALL_STATES)) return fmi2Error;
+    if (!reset_values(c)) {
+        LOG_ERROR(c, "fmi2Reset: out of memory");
+        c->state = FMU_STATE_ERROR;
+        return fmi2Error;
+    }
+    c->state = FMU_STATE_INSTANTIATED;
+    return fmi2OK;
+}
+
+/* ---- get ------------------------------------------------------------------------------------ */
+/* Checks the arguments of a get call and brings the outputs up to date. */
+static int begin_get(fmuInstance *c, const char *function, fmuType type,
+                     const fmi2ValueReference vr[], size_t nvr, const void *value) {
+    size_t k;
+    int need_outputs = 0;
+    if (!fmu_allowed(c, function, GETTER_STATES)) return 0;
+    if (nvr > 0 && (vr == NULL || value == NULL)) {
+        LOG_ERROR(c, "%s: NULL array for %lu value references", function, (unsigned long)nvr);
+        return 0;
+    }
+    for (k = 0; k < nvr; k++) {
+        int i = find_variable(c, vr[k], type);
+        if (i < 0) {
+            LOG_ERROR(c, "%s: unknown value reference %u of type %s", function, vr[k],
+                      type_name(type));
+            return 0;
+        }
+        if (c->vars[i].causality == FMU_OUTPUT || c->vars[i].causality == FMU_LOCAL ||
+            c->vars[i].causality == FMU_CALCULATEDPARAMETER)
+            need_outputs = 1;
+    }
+    if (need_outputs && fmu_update_outputs(c, function)) return 0;
+    return 1;
+}
+
+fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                       fmi2Real value[]) {
+    fmuInstance *c = (fmuInstance *)comp;
+    size_t k;
+    if (!begin_get(c, "fmi2GetReal", FMU_REAL, vr, nvr, value)) return fmi2Error;
+    for (k = 0; k < nvr; k++) value[k] = c->v[find_variable(c, vr[k], FMU_REAL)];
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Integer value[]) {
+    fmuInstance *c = (fmuInstance *)comp;
+    size_t k;
+    if (!begin_get(c, "fmi2GetInteger", FMU_INTEGER, vr, nvr, value)) return fmi2Error;
+    for (k = 0; k < nvr; k++) value[k] = (fmi2Integer)c->v[find_variable(c, vr[k], FMU_INTEGER)];
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Boolean value[]) {
+    fmuInstance *c = (fmuInstance *)comp;
+    size_t k;
+    if (!begin_get(c, "fmi2GetBoolean", FMU_BOOLEAN, vr, nvr, value)) return fmi2Error;
+    for (k = 0; k < nvr; k++)
+        value[k] = c->v[find_variable(c, vr[k], FMU_BOOLEAN)] != 0.0 ? fmi2True : fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetString(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                         fmi2String value[]) {
+    fmuInstance *c = (fmuInstance *)comp;
+    size_t k;
+    if (!begin_get(c, "fmi2GetString", FMU_STRING, vr, nvr, value)) return fmi2Error;
+    for (k = 0; k < nvr; k++) value[k] = c->s[find_variable(c, vr[k], FMU_STRING)];
+    return fmi2OK;
+}
+
+/* ---- set ------------------------------------------------------------------------------------ */
+static int settable_in_state(const fmuVariable *var, fmuMachineState state) {
+    if (var->variability == FMU_CONSTANT) return 0;
+    if (var->causality == FMU_INPUT) return 1;
+    switch (state) {
+        case FMU_STATE_INSTANTIATED:
+            return var->initial == FMU_INITIAL_EXACT || var->initial == FMU_INITIAL_APPROX;
+        case FMU_STATE_INIT_MODE:
+            return var->initial == FMU_INITIAL_EXACT && var->causality != FMU_OUTPUT;
+        case FMU_STATE_STEP_COMPLETE:
+            return var->causality == FMU_PARAMETER && var->variability == FMU_TUNABLE;
+        default:
+            return 0;
+    }
+}
+
+static const char *causality_text(const fmuVariable *var) {
+    switch (var->causality) {
+        case FMU_PARAMETER: return var->variability == FMU_TUNABLE ? "tunable parameter"
+                                                                     : "fixed parameter";
+        case FMU_CALCULATEDPARAMETER: return "calculated parameter";
+        case FMU_INPUT: return "input";
+        case FMU_OUTPUT: return "output";
+        case FMU_LOCAL: return "local variable";
+        case FMU_INDEPENDENT: return "independent variable";
+    }
+    return "variable";
+}
+
+/* Validates one numeric value for variable i; logs and returns 0 if it is rejected. */
+static int check_value(fmuInstance *c, const char *function, int i, double value) {
+    const fmuVariable *var = &c->vars[i];
+    char range[128];
+    int ok;
+    if (!isfinite(value)) {
+        LOG_ERROR(c, "%s: %s = %g rejected: the value must be finite", function, var->name,
+                  value);
+        return 0;
+    }
+    ok = !(var->has_min && (value < var->min || (var->exclusive_min && value == var->min))) &&
+         !(var->has_max && value > var->max);
+    if (!ok) {
+        if (var->has_min && var->has_max)
+            snprintf(range, sizeof(range), "%.17g %s value <= %.17g", var->min,
+                     var->exclusive_min ? "<" : "<=", var->max);
+        else if (var->has_min)
+            snprintf(range, sizeof(range), "%.17g %s value", var->min,
+                     var->exclusive_min ? "<" : "<=");
+        else
+            snprintf(range, sizeof(range), "value <= %.17g", var->max);
+        LOG_ERROR(c, "%s: %s = %.17g is out of range: allowed %s", function, var->name, value,
+                  range);
+        return 0;
+    }
+    return 1;
+}
+
+/* First pass of a set call: every value reference known, settable now, and every value
+ * valid. Nothing is changed unless all pass (a rejected call leaves the instance as it was). */
+static int begin_set(fmuInstance *c, const char *function, fmuType type,
+                     const fmi2ValueReference vr[], size_t nvr, const void *value) {
+    size_t k;
+    if (!fmu_allowed(c, function, SETTER_STATES)) return 0;
+    if (nvr > 0 && (vr == NULL || value == NULL)) {
+        LOG_ERROR(c, "%s: NULL array for %lu value references", function, (unsigned long)nvr);
+        return 0;
+    }
+    for (k = 0; k < nvr; k++) {
+        int i = find_variable(c, vr[k], type);
+        if (i < 0) {
+            LOG_ERROR(c, "%s: unknown value reference %u of type %s", function, vr[k],
+                      type_name(type));
+            return 0;
+        }
+        if (!settable_in_state(&c->vars[i], c->state)) {
+            LOG_ERROR(c, "%s: %s (%s) cannot be set in state %s", function, c->vars[i].name,
+                      causality_text(&c->vars[i]), fmu_state_name(c->state));
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* Second pass: the value is stored; dependent caches are invalidated. */
+static void store_value(fmuInstance *c, int i, double value) {
+    const fmuVariable *var = &c->vars[i];
+    c->v[i] = value;
+    c->outputs_valid = 0;
+    if (var->causality != FMU_INPUT) c->prepared = 0;
+    if (c->state != FMU_STATE_STEP_COMPLETE) c->initialised = 0;
+    if (i == fmu_model.tolerance_index) c->tolerance_set = 1;
+}
+
+fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                       const fmi2Real value[]) {
+    fmuInstance *c = (fmuInstance *)comp;
+    size_t k;
+    if (!begin_set(c, "fmi2SetReal", FMU_REAL, vr, nvr, value)) return fmi2Error;
+    for (k = 0; k < nvr; k++)
+        if (!check_value(c, "fmi2SetReal", find_variable(c, vr[k], FMU_REAL), value[k]))
+            return fmi2Error;
+    for (k = 0; k < nvr; k++) store_value(c, find_variable(c, vr[k], FMU_REAL), value[k]);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Integer value[]) {
+    fmuInstance *c = (fmuInstance *)comp;
+    size_t k;
+    if (!begin_set(c, "fmi2SetInteger", FMU_INTEGER, vr, nvr, value)) return fmi2Error;
+    for (k = 0; k < nvr; k++)
+        if (!check_value(c, "fmi2SetInteger", find_variable(c, vr[k], FMU_INTEGER),
+                         (double)value[k]))
+            return fmi2Error;
+    for (k = 0; k < nvr; k++)
+        store_value(c, find_variable(c, vr[k], FMU_INTEGER), (double)value[k]);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Boolean value[]) {
+    fmuInstance *c = (fmuInstance *)comp;
+    size_t k;
+    if (!begin_set(c, "fmi2SetBoolean", FMU_BOOLEAN, vr, nvr, value)) return fmi2Error;
+    for (k = 0; k < nvr; k++)
+        store_value(c, find_variable(c, vr[k], FMU_BOOLEAN), value[k] ? 1.0 : 0.0);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetString(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                         const fmi2String value[]) {
+    fmuInstance *c = (fmuInstance *)comp;
+    size_t k;
+    if (!begin_set(c, "fmi2SetString", FMU_STRING, vr, nvr, value)) return fmi2Error;
+    for (k = 0; k < nvr; k++) {
+        if (value[k] == NULL) {
+            LOG_ERROR(c, "fmi2SetString: NULL string for value reference %u", vr[k]);
+            return fmi2Error;
+        }
+    }
+    for (k = 0; k < nvr; k++) {
+        int i = find_variable(c, vr[k], FMU_STRING);
+        char *copy = copy_string(value[k]);
+        if (copy == NULL) {
+            LOG_ERROR(c, "fmi2SetString: out of memory");
+            return fmi2Error;
+        }
+        free(c->s[i]);
+        c->s[i] = copy;
+        store_value(c, i, 0.0);
+    }
+    return fmi2OK;
+}
+
+/* ---- unsupported optional functions --------------------------------------------------------- */
+static fmi2Status unsupported(fmi2Component comp, const char *function, const char *why) {
+    fmuInstance *c = (fmuInstance *)comp;
+    if (c == NULL || c->magic != FMU_INSTANCE_MAGIC) return fmi2Error;
+    LOG_ERROR(c, "%s is not supported by " FMU_MODEL_IDENTIFIER " (%s)", function, why);
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],
+                                        size_t nUnknown, const fmi2ValueReference vKnown_ref[],
+                                        size_t nKnown, const fmi2Real dvKnown[],
+                                        fmi2Real dvUnknown[]) {
+    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown;
+    (void)dvUnknown;
+    return unsupported(c, "fmi2GetDirectionalDerivative", "providesDirectionalDerivative=false");
+}
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                       size_t nvr, const fmi2Integer order[],
+                                       const fmi2Real value[]) {
+    (void)vr; (void)nvr; (void)order; (void)value;
+    return unsupported(c, "fmi2SetRealInputDerivatives", "canInterpolateInputs=false");
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                        size_t nvr, const fmi2Integer order[],
+                                        fmi2Real value[]) {
+    (void)vr; (void)nvr; (void)order; (void)value;
+    return unsupported(c, "fmi2GetRealOutputDerivatives", "maxOutputDerivativeOrder=0");
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c) {
+    return unsupported(c, "fmi2CancelStep", "canRunAsynchronuously=false: no step is ever "
+                       "in progress");
+}
+
+/* ---- stepping --------------------------------------------------------------------------------- */
+static void event_hook(void *env, double t, int index, int direction, const int *modes) {
+    fmuInstance *c = (fmuInstance *)env;
+    char text[160];
+    int i, used = 0;
+    text[0] = '\0';
+    for (i = 0; i < fmu_model.n_modes && used < (int)sizeof(text) - 16; i++)
+        used += snprintf(text + used, sizeof(text) - (size_t)used, "%s%d", i ? ", " : "",
+                         modes[i]);
+    fmu_log(c, fmi2OK, "logEvents", "t = %.17g: %s crossed %s; modes now (%s)", t,
+            fmu_model.switch_name ? fmu_model.switch_name(index) : "switching function",
+            direction > 0 ? "upwards" : "downwards", text);
+}
+
+fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
+                      fmi2Real communicationStepSize,
+                      fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    fmuInstance *c = (fmuInstance *)comp;
+    double t_end, tol;
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (!fmu_allowed(c, "fmi2DoStep", FMU_STATE_STEP_COMPLETE)) return fmi2Error;
+    if (!(isfinite(communicationStepSize) && communicationStepSize > 0.0)) {
+        LOG_ERROR(c, "fmi2DoStep: communicationStepSize = %g rejected: it must be positive and "
+                  "finite", communicationStepSize);
+        return fmi2Error;
+    }
+    tol = 64.0 * DBL_EPSILON * fmax(fmax(fabs(c->t), fabs(currentCommunicationPoint)),
+                                    communicationStepSize);
+    if (!isfinite(currentCommunicationPoint) ||
+        fabs(currentCommunicationPoint - c->t) > tol) {
+        LOG_ERROR(c, "fmi2DoStep: currentCommunicationPoint = %.17g rejected: the FMU is at "
+                  "t = %.17g", currentCommunicationPoint, c->t);
+        return fmi2Error;
+    }
+    t_end = currentCommunicationPoint + communicationStepSize;
+    if (!(t_end > c->t)) {
+        LOG_ERROR(c, "fmi2DoStep: communicationStepSize = %g is below the resolution of the "
+                  "time %.17g", communicationStepSize, c->t);
+        return fmi2Error;
+    }
+    if (fmu_refresh(c, "fmi2DoStep")) return fmi2Error;
+    c->outputs_valid = 0;
+    if (fmu_integrate(&c->integ, &fmu_model, c->work, &c->t, c->y, c->modes, t_end,
+                      category_enabled(c, "logEvents") ? event_hook : NULL, c, c->msg,
+                      sizeof(c->msg))) {
+        fmu_log(c, fmi2Discard, "logStatusDiscard", "fmi2DoStep from t = %.17g to %.17g "
+                "stopped at t = %.17g: %s", currentCommunicationPoint, t_end, c->t, c->msg);
+        c->state = FMU_STATE_STEP_FAILED;
+        return fmi2Discard;
+    }
+    c->t = t_end;
+    return fmi2OK;
+}
+
+/* ---- status ------------------------------------------------------------------------------------ */
+static fmi2Status status_unavailable(fmuInstance *c, const char *function, int kind) {
+    fmu_log(c, fmi2Discard, "logStatusDiscard", "%s: status kind %d is not available "
+            "(steps are synchronous)", function, kind);
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Status *value) {
+    fmuInstance *c = (fmuInstance *)comp;
+    (void)value;
+    if (!fmu_allowed(c, "fmi2GetStatus", STATUS_STATES)) return fmi2Error;
+    return status_unavailable(c, "fmi2GetStatus", (int)s);
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Real *value) {
+    fmuInstance *c = (fmuInstance *)comp;
+    if (!fmu_allowed(c, "fmi2GetRealStatus", STATUS_STATES)) return fmi2Error;
+    if (s == fmi2LastSuccessfulTime && value != NULL) {
+        *value = c->t;
+        return fmi2OK;
+    }
+    return status_unavailable(c, "fmi2GetRealStatus", (int)s);
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Integer *value) {
+    fmuInstance *c = (fmuInstance *)comp;
+    (void)value;
+    if (!fmu_allowed(c, "fmi2GetIntegerStatus", STATUS_STATES)) return fmi2Error;
+    return status_unavailable(c, "fmi2GetIntegerStatus", (int)s);
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Boolean *value) {
+    fmuInstance *c = (fmuInstance *)comp;
+    if (!fmu_allowed(c, "fmi2GetBooleanStatus", STATUS_STATES)) return fmi2Error;
+    if (s == fmi2Terminated && value != NULL) {
+        *value = fmi2False; /* the slave never asks to end the simulation */
+        return fmi2OK;
+    }
+    return status_unavailable(c, "fmi2GetBooleanStatus", (int)s);
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component comp, const fmi2StatusKind s, fmi2String *value) {
+    fmuInstance *c = (fmuInstance *)comp;
+    (void)value;
+    if (!fmu_allowed(c, "fmi2GetStringStatus", STATUS_STATES)) return fmi2Error;
+    return status_unavailable(c, "fmi2GetStringStatus", (int)s);
+}

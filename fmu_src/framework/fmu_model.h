@@ -1,0 +1,70 @@
+/* The interface between the generic FMI 2.0 Co-Simulation framework and one model.
+ *
+ * A model is a hybrid ODE system: n_states continuous states y, n_modes integer modes that
+ * are frozen between events, and n_switches switching functions g(t, y, modes) whose sign
+ * changes mark mode boundaries. Within a step the modes are frozen and rhs() is smooth; the
+ * framework locates the earliest zero of any g that left its expected sign (root finding on
+ * the integrator's dense output), cuts the step there, calls next_modes() and continues.
+ *
+ * To add a model: write fmu_src/models/<name>/model.c defining
+ *     const fmuModel fmu_model = { ... };
+ * plus its variable table (a gearfmu.fmi.variables.ModelTable); the build generates
+ * model_variables.h (value references, IX_<name> indices into the value array `v`, start
+ * values, ranges) and compiles the framework with the model.
+ *
+ * All values of all variables live in one array `v` indexed by table position (IX_<name>):
+ * Reals as is, Integers and Booleans as exactly representable doubles. The framework writes
+ * parameters and inputs into v (after checking type, causality, variability, range, finiteness)
+ * and the model writes its outputs into v.
+ *
+ * `work` is a block of work_size bytes owned by the framework (zeroed, copied with the
+ * instance, never serialised): the model keeps derived constants and the current inputs
+ * there. It must be a pure function of v, so prepare() + set_inputs() rebuild it completely.
+ */
+#ifndef FMU_MODEL_H
+#define FMU_MODEL_H
+
+#include <stddef.h>
+
+typedef struct {
+    const char *name;
+    int n_states;
+    int n_modes;
+    int n_switches;
+    size_t work_size;
+    int tolerance_index;  /* IX_ of the relative-tolerance parameter, or -1: default experiment */
+
+    /* Cross checks of the parameters beyond the per-variable ranges the framework enforces.
+     * Return 0 if valid; otherwise write a message naming the parameter and its allowed range
+     * into msg (size n) and return non-zero. */
+    int (*check_parameters)(const double *v, char *msg, size_t n);
+    /* Derived constants from the (valid) parameters into work. */
+    void (*prepare)(void *work, const double *v);
+    /* Copy the inputs from v into work (called before every step and output evaluation).
+     * Return 0, or non-zero with a message if the combination of inputs is invalid. */
+    int (*set_inputs)(void *work, const double *v, char *msg, size_t n);
+    /* Initial state at the start time t0 (uses the inputs' current values). */
+    void (*initial_state)(const void *work, double t0, double *y);
+    /* Modes consistent with a state. */
+    void (*initial_modes)(const void *work, double t, const double *y, int *modes);
+    /* dy/dt for frozen modes; must be smooth in (t, y). */
+    void (*rhs)(const void *work, double t, const double *y, const int *modes, double *dy);
+    /* The switching functions g[0..n_switches-1]. */
+    void (*switches)(const void *work, double t, const double *y, const int *modes, double *g);
+    /* Sign (+1/-1) each switching function has while the modes are consistent. */
+    void (*expected_signs)(const int *modes, int *signs);
+    /* Modes after switching function `index` crossed zero in `direction` (+1 up, -1 down). */
+    void (*next_modes)(const void *work, double t, const double *y, int *modes, int index,
+                       int direction);
+    /* Write the outputs into v. */
+    void (*outputs)(const void *work, double t, const double *y, const int *modes, double *v);
+    /* Absolute tolerances of the states for a relative tolerance rtol. */
+    void (*absolute_tolerances)(const void *work, double rtol, double *atol);
+    /* Name of a switching function (for the logEvents category). */
+    const char *(*switch_name)(int index);
+} fmuModel;
+
+/* Defined by the model (one per FMU). */
+extern const fmuModel fmu_model;
+
+#endif /* FMU_MODEL_H */

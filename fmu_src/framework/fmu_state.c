@@ -1,0 +1,397 @@
+/* FMU states (fmi2GetFMUstate / SetFMUstate / FreeFMUstate) and their serialisation.
+ *
+ * An FMU state holds everything the future of a simulation depends on: the call-sequence
+ * state, times, the continuous state, the modes, the integrator's proposed step size and the
+ * values of all variables. The model's work area is not stored: it is a pure function of the
+ * values and is rebuilt on restore.
+ *
+ * Serialised layout (version 1), all numbers in the byte order of the platform, which is
+ * identified by the byte-order mark; no pointers, so a byte string is valid in another process:
+ *   char[8]   magic "FMU2STAT"
+ *   uint32    format version (1)
+ *   uint32    byte-order mark 0x01020304
+ *   char[64]  GUID of the model, NUL padded
+ *   uint32    number of variables, states, modes
+ *   int32     machine state, tolerance_defined, tolerance_set, initialised
+ *   double    t0, t, tolerance, step size proposal
+ *   double    y[n_states]
+ *   int32     modes[n_modes]
+ *   double    v[n_variables]
+ *   per String variable: uint32 length, then the bytes (no NUL)
+ */
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmu_instance.h"
+#include "model_variables.h"
+
+#define STATE_MAGIC "FMU2STAT"
+#define STATE_VERSION 1u
+#define BYTE_ORDER_MARK 0x01020304u
+#define GUID_FIELD 64
+#define STATE_OBJECT_MAGIC 0x53544154u
+
+typedef struct {
+    unsigned magic;
+    fmuMachineState state;
+    int tolerance_defined, tolerance_set, initialised;
+    double t0, t, tolerance, h;
+    int n_vars, n_states, n_modes;
+    double *y;
+    int *modes;
+    double *v;
+    char **s;
+} fmuSavedState;
+
+#define LOG_ERROR(c, ...) fmu_log((c), fmi2Error, "logStatusError", __VA_ARGS__)
+#define STATE_STATES                                                                        \
+    (FMU_STATE_INSTANTIATED | FMU_STATE_INIT_MODE | FMU_STATE_STEP_COMPLETE |               \
+     FMU_STATE_STEP_FAILED | FMU_STATE_TERMINATED | FMU_STATE_ERROR)
+
+static void free_saved(fmuSavedState *st) {
+    int i;
+    if (st == NULL) return;
+    if (st->s)
+        for (i = 0; i < st->n_vars; i++) free(st->s[i]);
+    free(st->s);
+    free(st->y);
+    free(st->modes);
+    free(st->v);
+    st->magic = 0;
+    free(st);
+}
+
+static fmuSavedState *new_saved(int n_vars, int n_states, int n_modes) {
+    fmuSavedState *st = (fmuSavedState *)calloc(1, sizeof(fmuSavedState));
+    if (st == NULL) return NULL;
+    st->magic = STATE_OBJECT_MAGIC;
+    st->n_vars = n_vars;
+    st->n_states = n_states;
+    st->n_modes = n_modes;
+    st->y = (double *)calloc((size_t)(n_states > 0 ? n_states : 1), sizeof(double));
+    st->modes = (int *)calloc((size_t)(n_modes > 0 ? n_modes : 1), sizeof(int));
+    st->v = (double *)calloc((size_t)n_vars, sizeof(double));
+    st->s = (char **)calloc((size_t)n_vars, sizeof(char *));
+    if (!st->y || !st->modes || !st->v || !st->s) {
+        free_saved(st);
+        return NULL;
+    }
+    return st;
+}
+
+static int valid_saved(const fmuSavedState *st) {
+    return st != NULL && st->magic == STATE_OBJECT_MAGIC && st->n_vars == FMU_N_VARIABLES &&
+           st->n_states == fmu_model.n_states && st->n_modes == fmu_model.n_modes;
+}
+
+static char *copy_bytes(const char *s, size_t n) {
+    char *copy = (char *)malloc(n + 1);
+    if (copy == NULL) return NULL;
+    memcpy(copy, s, n);
+    copy[n] = '\0';
+    return copy;
+}
+
+/* Copy the strings of src[] into dst[] (replacing what is there); 0 on success. */
+static int copy_strings(const fmuVariable *vars, int n, char **dst, char *const *src) {
+    int i;
+    for (i = 0; i < n; i++) {
+        if (vars[i].type != FMU_STRING) continue;
+        {
+            const char *text = src[i] ? src[i] : "";
+            char *copy = copy_bytes(text, strlen(text));
+            if (copy == NULL) return 1;
+            free(dst[i]);
+            dst[i] = copy;
+        }
+    }
+    return 0;
+}
+
+static void capture(const fmuInstance *c, fmuSavedState *st) {
+    st->state = c->state;
+    st->tolerance_defined = c->tolerance_defined;
+    st->tolerance_set = c->tolerance_set;
+    st->initialised = c->initialised;
+    st->t0 = c->t0;
+    st->t = c->t;
+    st->tolerance = c->tolerance;
+    st->h = c->integ.h;
+    memcpy(st->y, c->y, sizeof(double) * (size_t)st->n_states);
+    memcpy(st->modes, c->modes, sizeof(int) * (size_t)st->n_modes);
+    memcpy(st->v, c->v, sizeof(double) * (size_t)st->n_vars);
+}
+
+fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
+    fmuInstance *c = (fmuInstance *)comp;
+    fmuSavedState *st;
+    if (!fmu_allowed(c, "fmi2GetFMUstate", STATE_STATES)) return fmi2Error;
+    if (FMUstate == NULL) {
+        LOG_ERROR(c, "fmi2GetFMUstate: FMUstate is NULL");
+        return fmi2Error;
+    }
+    st = (fmuSavedState *)*FMUstate;
+    if (st != NULL && !valid_saved(st)) {
+        LOG_ERROR(c, "fmi2GetFMUstate: *FMUstate is not an FMU state of " FMU_MODEL_IDENTIFIER);
+        return fmi2Error;
+    }
+    if (st == NULL) {
+        st = new_saved(c->n_vars, fmu_model.n_states, fmu_model.n_modes);
+        if (st == NULL) {
+            LOG_ERROR(c, "fmi2GetFMUstate: out of memory");
+            return fmi2Error;
+        }
+        *FMUstate = st;
+    }
+    capture(c, st);
+    if (copy_strings(c->vars, c->n_vars, st->s, c->s)) {
+        LOG_ERROR(c, "fmi2GetFMUstate: out of memory");
+        return fmi2Error;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
+    fmuInstance *c = (fmuInstance *)comp;
+    const fmuSavedState *st = (const fmuSavedState *)FMUstate;
+    if (!fmu_allowed(c, "fmi2SetFMUstate", STATE_STATES)) return fmi2Error;
+    if (!valid_saved(st)) {
+        LOG_ERROR(c, "fmi2SetFMUstate: not an FMU state of " FMU_MODEL_IDENTIFIER);
+        return fmi2Error;
+    }
+    if (copy_strings(c->vars, c->n_vars, c->s, st->s)) {
+        LOG_ERROR(c, "fmi2SetFMUstate: out of memory");
+        return fmi2Error;
+    }
+    c->state = st->state;
+    c->tolerance_defined = st->tolerance_defined;
+    c->tolerance_set = st->tolerance_set;
+    c->initialised = st->initialised;
+    c->t0 = st->t0;
+    c->t = st->t;
+    c->tolerance = st->tolerance;
+    c->integ.h = st->h;
+    memcpy(c->y, st->y, sizeof(double) * (size_t)st->n_states);
+    memcpy(c->modes, st->modes, sizeof(int) * (size_t)st->n_modes);
+    memcpy(c->v, st->v, sizeof(double) * (size_t)st->n_vars);
+    c->prepared = 0; /* the work area is rebuilt from the values */
+    c->outputs_valid = 0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
+    fmuInstance *c = (fmuInstance *)comp;
+    if (!fmu_allowed(c, "fmi2FreeFMUstate", STATE_STATES)) return fmi2Error;
+    if (FMUstate == NULL || *FMUstate == NULL) return fmi2OK;
+    if (!valid_saved((fmuSavedState *)*FMUstate)) {
+        LOG_ERROR(c, "fmi2FreeFMUstate: not an FMU state of " FMU_MODEL_IDENTIFIER);
+        return fmi2Error;
+    }
+    free_saved((fmuSavedState *)*FMUstate);
+    *FMUstate = NULL;
+    return fmi2OK;
+}
+
+/* ---- serialisation ------------------------------------------------------------------------ */
+static size_t serialized_size(const fmuInstance *c, const fmuSavedState *st) {
+    size_t size = 8 + 4 + 4 + GUID_FIELD + 3 * 4 + 4 * 4 + 4 * 8;
+    int i;
+    size += sizeof(double) * (size_t)st->n_states + 4 * (size_t)st->n_modes +
+            sizeof(double) * (size_t)st->n_vars;
+    for (i = 0; i < st->n_vars; i++)
+        if (c->vars[i].type == FMU_STRING) size += 4 + (st->s[i] ? strlen(st->s[i]) : 0);
+    return size;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate FMUstate, size_t *size) {
+    fmuInstance *c = (fmuInstance *)comp;
+    if (!fmu_allowed(c, "fmi2SerializedFMUstateSize", STATE_STATES)) return fmi2Error;
+    if (!valid_saved((const fmuSavedState *)FMUstate) || size == NULL) {
+        LOG_ERROR(c, "fmi2SerializedFMUstateSize: not an FMU state of " FMU_MODEL_IDENTIFIER
+                  " or size is NULL");
+        return fmi2Error;
+    }
+    *size = serialized_size(c, (const fmuSavedState *)FMUstate);
+    return fmi2OK;
+}
+
+static void put(fmi2Byte **p, const void *data, size_t n) {
+    memcpy(*p, data, n);
+    *p += n;
+}
+
+static void put_u32(fmi2Byte **p, uint32_t value) { put(p, &value, 4); }
+
+static void put_i32(fmi2Byte **p, int value) {
+    int32_t v = (int32_t)value;
+    put(p, &v, 4);
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate FMUstate,
+                                 fmi2Byte serializedState[], size_t size) {
+    fmuInstance *c = (fmuInstance *)comp;
+    const fmuSavedState *st = (const fmuSavedState *)FMUstate;
+    char guid[GUID_FIELD];
+    fmi2Byte *p = serializedState;
+    int i;
+    if (!fmu_allowed(c, "fmi2SerializeFMUstate", STATE_STATES)) return fmi2Error;
+    if (!valid_saved(st) || serializedState == NULL) {
+        LOG_ERROR(c, "fmi2SerializeFMUstate: not an FMU state of " FMU_MODEL_IDENTIFIER
+                  " or buffer is NULL");
+        return fmi2Error;
+    }
+    if (size < serialized_size(c, st)) {
+        LOG_ERROR(c, "fmi2SerializeFMUstate: buffer of %lu bytes too small, %lu needed",
+                  (unsigned long)size, (unsigned long)serialized_size(c, st));
+        return fmi2Error;
+    }
+    memset(guid, 0, sizeof(guid));
+    strncpy(guid, FMU_GUID, sizeof(guid) - 1);
+    put(&p, STATE_MAGIC, 8);
+    put_u32(&p, STATE_VERSION);
+    put_u32(&p, BYTE_ORDER_MARK);
+    put(&p, guid, GUID_FIELD);
+    put_u32(&p, (uint32_t)st->n_vars);
+    put_u32(&p, (uint32_t)st->n_states);
+    put_u32(&p, (uint32_t)st->n_modes);
+    put_i32(&p, (int)st->state);
+    put_i32(&p, st->tolerance_defined);
+    put_i32(&p, st->tolerance_set);
+    put_i32(&p, st->initialised);
+    put(&p, &st->t0, 8);
+    put(&p, &st->t, 8);
+    put(&p, &st->tolerance, 8);
+    put(&p, &st->h, 8);
+    put(&p, st->y, sizeof(double) * (size_t)st->n_states);
+    for (i = 0; i < st->n_modes; i++) put_i32(&p, st->modes[i]);
+    put(&p, st->v, sizeof(double) * (size_t)st->n_vars);
+    for (i = 0; i < st->n_vars; i++) {
+        if (c->vars[i].type != FMU_STRING) continue;
+        {
+            size_t n = st->s[i] ? strlen(st->s[i]) : 0;
+            put_u32(&p, (uint32_t)n);
+            if (n) put(&p, st->s[i], n);
+        }
+    }
+    return fmi2OK;
+}
+
+typedef struct {
+    const fmi2Byte *p, *end;
+    int ok;
+} reader;
+
+static void get(reader *r, void *out, size_t n) {
+    if (!r->ok || (size_t)(r->end - r->p) < n) {
+        r->ok = 0;
+        memset(out, 0, n);
+        return;
+    }
+    memcpy(out, r->p, n);
+    r->p += n;
+}
+
+static uint32_t get_u32(reader *r) {
+    uint32_t v;
+    get(r, &v, 4);
+    return v;
+}
+
+static int get_i32(reader *r) {
+    int32_t v;
+    get(r, &v, 4);
+    return (int)v;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serializedState[],
+                                   size_t size, fmi2FMUstate *FMUstate) {
+    fmuInstance *c = (fmuInstance *)comp;
+    reader r;
+    char magic[8], guid[GUID_FIELD];
+    uint32_t version, bom, n_vars, n_states, n_modes;
+    fmuSavedState *st;
+    int i, machine;
+    if (!fmu_allowed(c, "fmi2DeSerializeFMUstate", STATE_STATES)) return fmi2Error;
+    if (serializedState == NULL || FMUstate == NULL) {
+        LOG_ERROR(c, "fmi2DeSerializeFMUstate: NULL argument");
+        return fmi2Error;
+    }
+    if (*FMUstate != NULL && !valid_saved((const fmuSavedState *)*FMUstate)) {
+        LOG_ERROR(c, "fmi2DeSerializeFMUstate: *FMUstate is not an FMU state of "
+                  FMU_MODEL_IDENTIFIER);
+        return fmi2Error;
+    }
+    r.p = serializedState;
+    r.end = serializedState + size;
+    r.ok = 1;
+    get(&r, magic, 8);
+    version = get_u32(&r);
+    bom = get_u32(&r);
+    get(&r, guid, GUID_FIELD);
+    guid[GUID_FIELD - 1] = '\0';
+    for (i = 0; guid[i] != '\0'; i++)
+        if (guid[i] < 32 || guid[i] > 126) guid[i] = '?'; /* printable in messages */
+    if (!r.ok || memcmp(magic, STATE_MAGIC, 8) != 0) {
+        LOG_ERROR(c, "fmi2DeSerializeFMUstate: not a serialised FMU state (bad magic)");
+        return fmi2Error;
+    }
+    if (version != STATE_VERSION || bom != BYTE_ORDER_MARK) {
+        LOG_ERROR(c, "fmi2DeSerializeFMUstate: format version %u / byte order %#x not supported "
+                  "(expected %u / %#x)", (unsigned)version, (unsigned)bom, STATE_VERSION,
+                  BYTE_ORDER_MARK);
+        return fmi2Error;
+    }
+    if (strcmp(guid, FMU_GUID) != 0) {
+        LOG_ERROR(c, "fmi2DeSerializeFMUstate: state of a different model (GUID %s, expected "
+                  FMU_GUID ")", guid);
+        return fmi2Error;
+    }
+    n_vars = get_u32(&r);
+    n_states = get_u32(&r);
+    n_modes = get_u32(&r);
+    if (!r.ok || n_vars != (uint32_t)FMU_N_VARIABLES ||
+        n_states != (uint32_t)fmu_model.n_states || n_modes != (uint32_t)fmu_model.n_modes) {
+        LOG_ERROR(c, "fmi2DeSerializeFMUstate: sizes do not match this model");
+        return fmi2Error;
+    }
+    st = new_saved((int)n_vars, (int)n_states, (int)n_modes);
+    if (st == NULL) {
+        LOG_ERROR(c, "fmi2DeSerializeFMUstate: out of memory");
+        return fmi2Error;
+    }
+    machine = get_i32(&r);
+    st->state = (fmuMachineState)machine;
+    st->tolerance_defined = get_i32(&r);
+    st->tolerance_set = get_i32(&r);
+    st->initialised = get_i32(&r);
+    get(&r, &st->t0, 8);
+    get(&r, &st->t, 8);
+    get(&r, &st->tolerance, 8);
+    get(&r, &st->h, 8);
+    get(&r, st->y, sizeof(double) * n_states);
+    for (i = 0; i < (int)n_modes; i++) st->modes[i] = get_i32(&r);
+    get(&r, st->v, sizeof(double) * n_vars);
+    for (i = 0; i < (int)n_vars && r.ok; i++) {
+        uint32_t n;
+        if (c->vars[i].type != FMU_STRING) continue;
+        n = get_u32(&r);
+        if (!r.ok || (size_t)(r.end - r.p) < n) {
+            r.ok = 0;
+            break;
+        }
+        st->s[i] = copy_bytes((const char *)r.p, n);
+        r.p += n;
+        if (st->s[i] == NULL) r.ok = 0;
+    }
+    if (!r.ok || !(machine == FMU_STATE_INSTANTIATED || machine == FMU_STATE_INIT_MODE ||
+                   machine == FMU_STATE_STEP_COMPLETE || machine == FMU_STATE_STEP_FAILED ||
+                   machine == FMU_STATE_TERMINATED || machine == FMU_STATE_ERROR)) {
+        LOG_ERROR(c, "fmi2DeSerializeFMUstate: truncated or corrupt serialised state");
+        free_saved(st);
+        return fmi2Error;
+    }
+    if (*FMUstate != NULL) free_saved((fmuSavedState *)*FMUstate);
+    *FMUstate = st;
+    return fmi2OK;
+}

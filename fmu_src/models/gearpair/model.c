@@ -1,0 +1,344 @@
+/* Gear pair, torsional form (spec section 4a): the C mirror of
+ * gearfmu/physics/torsional.py (TorsionalModel) for the framework in fmu_src/framework.
+ *
+ * State y = (theta_p, omega_p, q, q_dot), q = r_p theta_p - r_g theta_g.
+ * Modes: [0] contact (+1 drive flank, 0 separated, -1 back flank), [1] friction direction
+ * lambda = +-1, [2] tooth index n (the contact sweeps phi in [2 pi n - pi, 2 pi n + pi)).
+ * Switching functions: x - b, x + b, v_s, phi - 2 pi n - pi, phi - 2 pi n + pi. */
+#include <math.h>
+#include <stdio.h>
+
+#include "fmu_model.h"
+#include "model_variables.h"
+
+#define N_MAX_LIMIT 200
+#define PI 3.14159265358979323846
+#define TWO_PI (2.0 * PI)
+
+enum { MODE_CONTACT, MODE_FRICTION, MODE_TOOTH, N_MODES };
+enum { SW_DRIVE_FLANK, SW_BACK_FLANK, SW_FRICTION, SW_TOOTH_NEXT, SW_TOOTH_PREVIOUS, N_SWITCHES };
+enum { S_THETA_P, S_OMEGA_P, S_Q, S_Q_DOT, N_STATES };
+
+typedef struct {
+    /* parameters and derived constants */
+    double z, r_p, r_g, I_p, I_g, b, e_a, c_m, s_max, arm0, L, k_av, omega_e;
+    double omega_p0, fault_angle, pulse_constant;
+    int n_max, nominal_time;
+    double sq[N_MAX_LIMIT];                    /* sin coefficients of k11 (odd n only) */
+    double pc[N_MAX_LIMIT], ps[N_MAX_LIMIT];   /* cos/sin coefficients of the fault pulse */
+    /* inputs, constant over a step */
+    double T_p, T_g, alpha, mu;
+} GearWork;
+
+static int sgn(double v) { return (v > 0.0) - (v < 0.0); }
+
+/* ---- parameters ------------------------------------------------------------------------- */
+static double pulse_constant_of(const double *v) {
+    double mean = v[IX_k_3] / v[IX_z_p];
+    return v[IX_pulse_mean] == 1.0 ? 2.0 * mean : mean;
+}
+
+/* The cross checks of GearParameters.validate (per-variable ranges are the framework's). */
+static int check_parameters(const double *v, char *msg, size_t n) {
+    const double a = v[IX_a], r_p = v[IX_r_p], r_g = v[IX_r_g], r_ag = v[IX_r_ag];
+    const double z_p = v[IX_z_p], z_g = v[IX_z_g], k_1 = v[IX_k_1], k_3 = v[IX_k_3];
+    double beta, s_max, arm0, extra_mean, worst;
+    if (!(a > r_p + r_g)) {
+        snprintf(msg, n, "a = %.17g m must exceed r_p + r_g = %.17g m (the line of action needs "
+                 "cos beta = (r_p + r_g)/a < 1)", a, r_p + r_g);
+        return 1;
+    }
+    if (fabs(r_p * z_g - r_g * z_p) > 1e-9 * r_p * z_g) {
+        snprintf(msg, n, "r_p/r_g = %.6g must equal z_p/z_g = %.6g (base radii of meshing gears "
+                 "are proportional to their teeth)", r_p / r_g, z_p / z_g);
+        return 1;
+    }
+    if (!(r_ag > r_g)) {
+        snprintf(msg, n, "r_ag = %.17g m must exceed r_g = %.17g m (tip radius)", r_ag, r_g);
+        return 1;
+    }
+    beta = acos((r_p + r_g) / a);
+    s_max = sqrt(r_ag * r_ag - r_g * r_g) - r_g * tan(beta);
+    arm0 = r_p * tan(beta);
+    if (!(s_max > 0.0 && s_max <= arm0)) {
+        snprintf(msg, n, "r_ag = %.17g m gives a half contact path s_max = %.4g m; allowed "
+                 "0 < s_max <= r_p tan beta = %.4g m", r_ag, s_max, arm0);
+        return 1;
+    }
+    extra_mean = pulse_constant_of(v) - k_3 / z_p;
+    worst = 1.0 - 0.59 * k_1 - 1.18 * k_3 - extra_mean;
+    if (!(worst > 0.0)) {
+        snprintf(msg, n, "k_1 = %.17g, k_3 = %.17g: the mesh stiffness could become negative; "
+                 "allowed 0.59 k_1 + 1.18 k_3 (+ the paper's extra pulse mean) < 1", k_1, k_3);
+        return 1;
+    }
+    return 0;
+}
+
+static void prepare(void *work, const double *v) {
+    GearWork *w = (GearWork *)work;
+    const double a = v[IX_a], r_p = v[IX_r_p], r_g = v[IX_r_g], r_ag = v[IX_r_ag];
+    const double m_p = v[IX_I_p] / (r_p * r_p), m_g = v[IX_I_g] / (r_g * r_g);
+    const double m_e = m_p * m_g / (m_p + m_g);
+    const double beta = acos((r_p + r_g) / a);
+    const int z_p = (int)v[IX_z_p];
+    int k;
+    w->z = (double)z_p;
+    w->r_p = r_p;
+    w->r_g = r_g;
+    w->I_p = v[IX_I_p];
+    w->I_g = v[IX_I_g];
+    w->b = v[IX_b];
+    w->e_a = v[IX_F_e] * v[IX_b];
+    w->k_av = v[IX_k_av];
+    w->omega_e = sqrt(w->k_av / m_e);
+    w->c_m = 2.0 * v[IX_zeta_1] * m_e * w->omega_e;
+    w->L = sqrt(a * a - (r_p + r_g) * (r_p + r_g));
+    w->s_max = sqrt(r_ag * r_ag - r_g * r_g) - r_g * tan(beta);
+    w->arm0 = r_p * tan(beta);
+    w->omega_p0 = v[IX_omega_p0];
+    w->fault_angle = v[IX_fault_angle];
+    w->nominal_time = v[IX_phase_source] == 1.0;
+    w->pulse_constant = pulse_constant_of(v);
+    w->n_max = (int)v[IX_n_max];
+    for (k = 1; k <= w->n_max; k++) {
+        w->sq[k - 1] = (k % 2) ? 2.0 * v[IX_k_1] / (PI * k) : 0.0;
+        w->pc[k - 1] = v[IX_k_3] * sin(TWO_PI * k / z_p) / (k * PI);
+        w->ps[k - 1] = v[IX_k_3] * (1.0 - cos(TWO_PI * k / z_p)) / (k * PI);
+    }
+}
+
+static int set_inputs(void *work, const double *v, char *msg, size_t n) {
+    GearWork *w = (GearWork *)work;
+    (void)msg;
+    (void)n; /* ranges and finiteness are checked by the framework when the inputs are set */
+    w->T_p = v[IX_T_p];
+    w->T_g = v[IX_T_g];
+    w->alpha = v[IX_alpha];
+    w->mu = v[IX_mu];
+    return 0;
+}
+
+/* ---- kinematics and excitations ------------------------------------------------------------ */
+typedef struct {
+    double phi, phi_dot, s1, c1; /* mesh phase, its rate, sin phi, cos phi */
+    double x, x_dot;
+} Kinematics;
+
+static void kinematics(const GearWork *w, double t, const double *y, Kinematics *k) {
+    if (w->nominal_time) {
+        k->phi = w->z * w->omega_p0 * t;
+        k->phi_dot = w->z * w->omega_p0;
+    } else {
+        k->phi = w->z * y[S_THETA_P];
+        k->phi_dot = w->z * y[S_OMEGA_P];
+    }
+    k->s1 = sin(k->phi);
+    k->c1 = cos(k->phi);
+    k->x = y[S_Q] - w->e_a * k->s1;
+    k->x_dot = y[S_Q_DOT] - w->e_a * k->c1 * k->phi_dot;
+}
+
+/* k(phi, psi) = k_av [1 + k11(phi) - alpha k12(psi)]; Fourier sums by the angle-addition
+ * recurrence, one sin/cos of phi (given) and of psi. */
+static double stiffness(const GearWork *w, const Kinematics *k) {
+    double sum = 0.0, cn = k->c1, sn = k->s1, tmp;
+    int j;
+    for (j = 0; j < w->n_max; j++) {
+        sum += w->sq[j] * sn;
+        tmp = cn * k->c1 - sn * k->s1;
+        sn = sn * k->c1 + cn * k->s1;
+        cn = tmp;
+    }
+    if (w->alpha != 0.0) {
+        const double psi = k->phi / w->z - w->fault_angle;
+        const double c = cos(psi), s = sin(psi);
+        double pulse = 0.0;
+        cn = c;
+        sn = s;
+        for (j = 0; j < w->n_max; j++) {
+            pulse += w->pc[j] * cn + w->ps[j] * sn;
+            tmp = cn * c - sn * s;
+            sn = sn * c + cn * s;
+            cn = tmp;
+        }
+        return w->k_av * (1.0 + sum - w->alpha * (w->pulse_constant + pulse));
+    }
+    return w->k_av * (1.0 + sum);
+}
+
+static double dead_zone(double x, double b, int contact) {
+    if (contact > 0) return x - b;
+    if (contact < 0) return x + b;
+    return 0.0;
+}
+
+static int contact_mode(double x, double x_dot, double b) {
+    if (x > b || (x == b && x_dot > 0.0)) return 1;
+    if (x < -b || (x == -b && x_dot < 0.0)) return -1;
+    return 0;
+}
+
+static double gear_speed(const GearWork *w, const double *y) {
+    return (w->r_p * y[S_OMEGA_P] - y[S_Q_DOT]) / w->r_g;
+}
+
+/* friction arm of the pinion for the contact on tooth pair `tooth` (no wrap) */
+static double arm_p(const GearWork *w, double phi, int tooth) {
+    return w->arm0 + w->s_max * (phi - TWO_PI * tooth) / PI;
+}
+
+static double sliding_velocity(const GearWork *w, const double *y, double phi, int tooth) {
+    const double l_p = arm_p(w, phi, tooth);
+    return y[S_OMEGA_P] * l_p - gear_speed(w, y) * (w->L - l_p);
+}
+
+/* ---- hybrid system -------------------------------------------------------------------------- */
+static void initial_state(const void *work, double t0, double *y) {
+    const GearWork *w = (const GearWork *)work;
+    const double k_mean = w->k_av * (1.0 - w->alpha * w->pulse_constant);
+    const double x0 = sgn(w->T_p) * w->b + w->T_p / (w->r_p * k_mean);
+    const double phi = w->nominal_time ? w->z * w->omega_p0 * t0 : 0.0; /* theta_p = 0 */
+    y[S_THETA_P] = 0.0;
+    y[S_OMEGA_P] = w->omega_p0;
+    y[S_Q] = x0 + w->e_a * sin(phi);
+    y[S_Q_DOT] = 0.0;
+}
+
+static void initial_modes(const void *work, double t, const double *y, int *modes) {
+    const GearWork *w = (const GearWork *)work;
+    Kinematics k;
+    int tooth, friction;
+    kinematics(w, t, y, &k);
+    tooth = (int)floor((k.phi + PI) / TWO_PI);
+    friction = sgn(sliding_velocity(w, y, k.phi, tooth));
+    if (friction == 0) friction = k.phi_dot >= 0.0 ? 1 : -1;
+    modes[MODE_CONTACT] = contact_mode(k.x, k.x_dot, w->b);
+    modes[MODE_FRICTION] = friction;
+    modes[MODE_TOOTH] = tooth;
+}
+
+static void rhs(const void *work, double t, const double *y, const int *modes, double *dy) {
+    const GearWork *w = (const GearWork *)work;
+    Kinematics k;
+    double force, l_p, l_g, mu_lambda, omega_p_dot, omega_g_dot;
+    kinematics(w, t, y, &k);
+    force = w->c_m * k.x_dot + stiffness(w, &k) * dead_zone(k.x, w->b, modes[MODE_CONTACT]);
+    l_p = arm_p(w, k.phi, modes[MODE_TOOTH]);
+    l_g = w->L - l_p;
+    mu_lambda = w->mu * modes[MODE_FRICTION];
+    omega_p_dot = (w->T_p - (w->r_p + mu_lambda * l_p) * force) / w->I_p;
+    omega_g_dot = ((w->r_g + mu_lambda * l_g) * force - w->T_g) / w->I_g;
+    dy[S_THETA_P] = y[S_OMEGA_P];
+    dy[S_OMEGA_P] = omega_p_dot;
+    dy[S_Q] = y[S_Q_DOT];
+    dy[S_Q_DOT] = w->r_p * omega_p_dot - w->r_g * omega_g_dot;
+}
+
+static void switches(const void *work, double t, const double *y, const int *modes, double *g) {
+    const GearWork *w = (const GearWork *)work;
+    double phi, centre, x;
+    if (w->nominal_time) {
+        phi = w->z * w->omega_p0 * t;
+    } else {
+        phi = w->z * y[S_THETA_P];
+    }
+    x = y[S_Q] - w->e_a * sin(phi);
+    centre = phi - TWO_PI * modes[MODE_TOOTH];
+    g[SW_DRIVE_FLANK] = x - w->b;
+    g[SW_BACK_FLANK] = x + w->b;
+    g[SW_FRICTION] = sliding_velocity(w, y, phi, modes[MODE_TOOTH]);
+    g[SW_TOOTH_NEXT] = centre - PI;
+    g[SW_TOOTH_PREVIOUS] = centre + PI;
+}
+
+static void expected_signs(const int *modes, int *signs) {
+    signs[SW_DRIVE_FLANK] = modes[MODE_CONTACT] > 0 ? 1 : -1;
+    signs[SW_BACK_FLANK] = modes[MODE_CONTACT] >= 0 ? 1 : -1;
+    signs[SW_FRICTION] = modes[MODE_FRICTION] >= 0 ? 1 : -1;
+    signs[SW_TOOTH_NEXT] = -1;
+    signs[SW_TOOTH_PREVIOUS] = 1;
+}
+
+static void next_modes(const void *work, double t, const double *y, int *modes, int index,
+                       int direction) {
+    const GearWork *w = (const GearWork *)work;
+    switch (index) {
+        case SW_DRIVE_FLANK:
+            modes[MODE_CONTACT] = direction > 0 ? 1 : 0;
+            break;
+        case SW_BACK_FLANK:
+            modes[MODE_CONTACT] = direction > 0 ? 0 : -1;
+            break;
+        case SW_FRICTION:
+            modes[MODE_FRICTION] = direction;
+            break;
+        case SW_TOOTH_NEXT:
+        case SW_TOOTH_PREVIOUS: {
+            Kinematics k;
+            int friction;
+            modes[MODE_TOOTH] += index == SW_TOOTH_NEXT ? 1 : -1;
+            kinematics(w, t, y, &k);
+            friction = sgn(sliding_velocity(w, y, k.phi, modes[MODE_TOOTH]));
+            if (friction != 0) modes[MODE_FRICTION] = friction;
+            break;
+        }
+        default:
+            break;
+    }
+}
+
+static void outputs(const void *work, double t, const double *y, const int *modes, double *v) {
+    const GearWork *w = (const GearWork *)work;
+    Kinematics k;
+    double stiff;
+    kinematics(w, t, y, &k);
+    stiff = stiffness(w, &k);
+    v[IX_x] = k.x;
+    v[IX_x_dot] = k.x_dot;
+    v[IX_F_mesh] = w->c_m * k.x_dot + stiff * dead_zone(k.x, w->b, modes[MODE_CONTACT]);
+    v[IX_theta_p] = y[S_THETA_P];
+    v[IX_omega_p] = y[S_OMEGA_P];
+    v[IX_theta_g] = (w->r_p * y[S_THETA_P] - y[S_Q]) / w->r_g;
+    v[IX_omega_g] = gear_speed(w, y);
+    v[IX_k_mesh] = stiff;
+    v[IX_contact] = (double)modes[MODE_CONTACT];
+}
+
+/* The reference's scaling (gearfmu.reference.torsional_tolerances): angle, speed,
+ * deflection, its rate. */
+static void absolute_tolerances(const void *work, double rtol, double *atol) {
+    const GearWork *w = (const GearWork *)work;
+    const double b = w->b > 0.0 ? w->b : 1e-6;
+    atol[S_THETA_P] = rtol;
+    atol[S_OMEGA_P] = rtol * fmax(fabs(w->omega_p0), 1.0) * 1e-3;
+    atol[S_Q] = rtol * b;
+    atol[S_Q_DOT] = rtol * b * w->omega_e;
+}
+
+static const char *switch_name(int index) {
+    static const char *const names[N_SWITCHES] = {"drive_flank", "back_flank", "friction",
+                                                  "tooth_next", "tooth_previous"};
+    return index >= 0 && index < N_SWITCHES ? names[index] : "?";
+}
+
+const fmuModel fmu_model = {
+    "gearpair",
+    N_STATES,
+    N_MODES,
+    N_SWITCHES,
+    sizeof(GearWork),
+    IX_rtol,
+    check_parameters,
+    prepare,
+    set_inputs,
+    initial_state,
+    initial_modes,
+    rhs,
+    switches,
+    expected_signs,
+    next_modes,
+    outputs,
+    absolute_tolerances,
+    switch_name,
+};

@@ -1,0 +1,133 @@
+"""THE variable table of the gear-pair FMUs (native "GearPair" and Python "GearPairPy").
+
+Single source of the value references, start values, ranges, units and descriptions used by
+modelDescription.xml, the generated C header of the native FMU and the pythonfmu slave.
+Start values, units and ranges of the gear data come from GearParameters (Table 1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+
+from ..physics.parameters import PULSE_MEANS, GearParameters, parameter_info
+from ..physics.torsional import FRICTION_ARMS, PHASE_SOURCES
+from .variables import DefaultExperiment, ModelTable, Variable
+
+_DEFAULTS = GearParameters()
+
+#: Operating speed default: case 1's nominal pinion speed (ω̄ = 0.3).
+OMEGA_P0_DEFAULT = _DEFAULTS.omega_p_for(0.3)
+RTOL_DEFAULT = 1e-8
+RTOL_RANGE = (1e-12, 1e-3)
+
+#: Value references of the gear data, pinned (the FMU's user-facing interface).
+_GEAR_VRS = {"z_p": 1, "z_g": 2, "a": 3, "b": 4, "r_p": 5, "r_g": 6, "r_ag": 7, "I_p": 8,
+             "I_g": 9, "k_av": 10, "k_1": 11, "k_3": 12, "zeta_1": 13, "F_e": 14, "n_max": 15}
+
+#: Integer codes of the enumeration-like parameters: the code is the index in these tuples.
+ENUMERATIONS: dict[str, tuple[str, ...]] = {
+    "pulse_mean": PULSE_MEANS,
+    "phase_source": PHASE_SOURCES,
+    "friction_arm": FRICTION_ARMS,
+}
+
+
+def _gear_parameter(name: str, vr: int) -> Variable:
+    info = parameter_info(name)
+    value = getattr(_DEFAULTS, name)
+    kind = "Integer" if isinstance(value, int) else "Real"
+    return Variable(
+        name=name, vr=vr, type=kind, causality="parameter", variability="fixed",
+        initial="exact", description=info.description, start=value,
+        unit=None if kind == "Integer" else info.unit,
+        minimum=info.minimum, maximum=info.maximum, exclusive_minimum=info.exclusive_minimum,
+    )
+
+
+def _enum_parameter(name: str, vr: int, description: str, default: str) -> Variable:
+    options = ENUMERATIONS[name]
+    codes = ", ".join(f"{i} {o}" for i, o in enumerate(options))
+    return Variable(name=name, vr=vr, type="Integer", causality="parameter", variability="fixed",
+                    initial="exact", description=f"{description} ({codes})",
+                    start=options.index(default), minimum=0, maximum=len(options) - 1)
+
+
+def _real(name, vr, causality, description, unit, start=None, display_unit=None,
+          minimum=None, maximum=None) -> Variable:
+    variability = {"parameter": "fixed", "input": "continuous", "output": "continuous"}[causality]
+    return Variable(name=name, vr=vr, type="Real", causality=causality, variability=variability,
+                    initial="exact" if causality == "parameter" else None,
+                    description=description, start=start, unit=unit, display_unit=display_unit,
+                    minimum=minimum, maximum=maximum)
+
+
+def _variables() -> tuple[Variable, ...]:
+    gear_fields = {f.name for f in fields(GearParameters)}
+    assert set(_GEAR_VRS) <= gear_fields
+    pulse_info = parameter_info("pulse_mean")
+    params = [_gear_parameter(n, vr) for n, vr in _GEAR_VRS.items()]
+    params += [
+        _enum_parameter("pulse_mean", 16, pulse_info.description.split(":")[0],
+                        _DEFAULTS.pulse_mean),
+        _real("omega_p0", 17, "parameter", "initial pinion speed (default: case 1 nominal)",
+              "rad/s", OMEGA_P0_DEFAULT, "rpm"),
+        _enum_parameter("phase_source", 18, "mesh phase from the actual pinion angle or from "
+                        "the nominal time omega_p0 t", "angle"),
+        _enum_parameter("friction_arm", 19, "friction arm model: contact point sweeping the "
+                        "active path once per mesh; the paper's literal form needs a bounded "
+                        "pinion vibration, which the torsional form has not", "contact_path"),
+        _real("fault_angle", 20, "parameter", "pinion angle at which the broken tooth's mesh "
+              "begins", "rad", 0.0, "deg"),
+        _real("rtol", 21, "parameter", "relative tolerance of the internal integrator", "1",
+              RTOL_DEFAULT, minimum=RTOL_RANGE[0], maximum=RTOL_RANGE[1]),
+    ]
+    inputs = [
+        _real("T_p", 100, "input", "driving torque on the pinion", "N.m", _DEFAULTS.T_p_nominal),
+        _real("T_g", 101, "input", "load torque on the gear", "N.m", _DEFAULTS.T_g_nominal),
+        _real("alpha", 102, "input", "tooth fault factor: 0 healthy, 1 broken tooth", "1", 0.0,
+              minimum=0.0, maximum=1.0),
+        _real("mu", 103, "input", "sliding friction coefficient", "1", 0.05, minimum=0.0),
+    ]
+    outputs = [
+        _real("x", 200, "output", "dynamic transmission error r_p theta_p - r_g theta_g - e",
+              "m"),
+        _real("x_dot", 201, "output", "rate of the dynamic transmission error", "m/s"),
+        _real("F_mesh", 202, "output", "mesh force along the line of action", "N"),
+        _real("theta_p", 203, "output", "pinion angle", "rad", display_unit="deg"),
+        _real("omega_p", 204, "output", "pinion speed", "rad/s", display_unit="rpm"),
+        _real("theta_g", 205, "output", "gear angle (positive in the driven sense)", "rad",
+              display_unit="deg"),
+        _real("omega_g", 206, "output", "gear speed", "rad/s", display_unit="rpm"),
+        _real("k_mesh", 207, "output", "instantaneous mesh stiffness", "N/m"),
+        Variable(name="contact", vr=208, type="Integer", causality="output",
+                 variability="discrete",
+                 description="contact: 1 drive flank, 0 separated, -1 back flank"),
+    ]
+    return tuple(params + inputs + outputs)
+
+
+LOG_CATEGORIES = (
+    ("logEvents", "mode switches located by the integrator (contact, friction, tooth)"),
+    ("logStatusWarning", "warnings"),
+    ("logStatusDiscard", "discarded calls"),
+    ("logStatusError", "errors (always reported)"),
+    ("logStatusFatal", "fatal errors"),
+    ("logCalls", "FMI function calls"),
+    ("logAll", "all of the above"),
+)
+
+DEFAULT_EXPERIMENT = DefaultExperiment(start_time=0.0, stop_time=0.5, step_size=1e-4,
+                                       tolerance=RTOL_DEFAULT)
+
+_DESCRIPTION = ("Nonlinear gear pair: backlash, sliding friction, time-varying mesh stiffness "
+                "and tooth-fault factor alpha (torsional form)")
+
+
+def gearpair_table(model_identifier: str = "GearPair") -> ModelTable:
+    """The gear-pair table under a model identifier ("GearPair" native, "GearPairPy" Python)."""
+    return ModelTable(model_name=model_identifier, model_identifier=model_identifier,
+                      description=_DESCRIPTION, variables=_variables(),
+                      log_categories=LOG_CATEGORIES, default_experiment=DEFAULT_EXPERIMENT)
+
+
+GEARPAIR_TABLE = gearpair_table("GearPair")

@@ -1,0 +1,425 @@
+"""Generic description of an FMU's variables, and its two renderings.
+
+A :class:`ModelTable` is the single declaration of an FMU's interface: names, value
+references, types, causalities, start values, ranges, units and capabilities. From it this
+module renders
+
+- ``modelDescription.xml`` for FMI 2.0 Co-Simulation (:func:`render_model_description`), and
+- a C header (:func:`render_c_header`) with the value references, start values, ranges and a
+  per-variable metadata initialiser that the C framework in ``fmu_src/framework`` consumes.
+
+Nothing here knows of gears; the tables of concrete FMUs live in their own modules.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import re
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+
+TYPES = ("Real", "Integer", "Boolean", "String")
+CAUSALITIES = ("parameter", "calculatedParameter", "input", "output", "local", "independent")
+VARIABILITIES = ("constant", "fixed", "tunable", "discrete", "continuous")
+INITIALS = ("exact", "approx", "calculated")
+
+FMI_VERSION = "2.0"
+_IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+@dataclass(frozen=True)
+class Unit:
+    """An SI unit as exponents of the base units (FMI 2.0 BaseUnit), with display units.
+
+    ``display`` maps a display-unit name to (factor, offset):
+    value_display = factor · value + offset.
+    """
+
+    name: str
+    exponents: tuple[tuple[str, int], ...] = ()  # e.g. (("m", 1), ("s", -1))
+    display: tuple[tuple[str, float, float], ...] = ()
+
+
+#: The units the tables may use. One declaration per unit.
+UNITS: dict[str, Unit] = {u.name: u for u in (
+    Unit("1"),
+    Unit("s", (("s", 1),)),
+    Unit("m", (("m", 1),)),
+    Unit("m/s", (("m", 1), ("s", -1))),
+    Unit("N", (("kg", 1), ("m", 1), ("s", -2))),
+    Unit("N/m", (("kg", 1), ("s", -2))),
+    Unit("N.m", (("kg", 1), ("m", 2), ("s", -2))),
+    Unit("kg.m2", (("kg", 1), ("m", 2))),
+    Unit("rad", (("rad", 1),), (("deg", 180.0 / math.pi, 0.0),)),
+    Unit("rad/s", (("rad", 1), ("s", -1)), (("rpm", 30.0 / math.pi, 0.0),)),
+    Unit("rad/s2", (("rad", 1), ("s", -2))),
+)}
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One FMI 2.0 scalar variable."""
+
+    name: str
+    vr: int
+    type: str  # Real | Integer | Boolean | String
+    causality: str
+    variability: str
+    description: str
+    start: float | int | bool | str | None = None
+    initial: str | None = None  # None: the FMI default for the causality/variability
+    unit: str | None = None  # key of UNITS (Real only)
+    display_unit: str | None = None
+    minimum: float | int | None = None
+    maximum: float | int | None = None
+    exclusive_minimum: bool = False  # FMI min is inclusive; the C checks enforce min < value
+
+    def __post_init__(self) -> None:
+        if not _IDENTIFIER.match(self.name):
+            raise ValueError(f"variable name {self.name!r} must be a C identifier")
+        if self.type not in TYPES:
+            raise ValueError(f"{self.name}: type {self.type!r} not one of {TYPES}")
+        if self.causality not in CAUSALITIES:
+            raise ValueError(f"{self.name}: causality {self.causality!r} not one of {CAUSALITIES}")
+        if self.variability not in VARIABILITIES:
+            raise ValueError(f"{self.name}: variability {self.variability!r} not one of "
+                             f"{VARIABILITIES}")
+        if self.initial is not None and self.initial not in INITIALS:
+            raise ValueError(f"{self.name}: initial {self.initial!r} not one of {INITIALS}")
+        if not 0 <= self.vr < 2**32:
+            raise ValueError(f"{self.name}: value reference {self.vr} must fit an unsigned int")
+        if self.unit is not None:
+            if self.type != "Real":
+                raise ValueError(f"{self.name}: only Real variables carry a unit")
+            if self.unit not in UNITS:
+                raise ValueError(f"{self.name}: unit {self.unit!r} is not declared in UNITS")
+            shown = {d[0] for d in UNITS[self.unit].display}
+            if self.display_unit is not None and self.display_unit not in shown:
+                raise ValueError(f"{self.name}: display unit {self.display_unit!r} is not one of "
+                                 f"{sorted(shown)} of {self.unit!r}")
+        if self.needs_start and self.start is None:
+            raise ValueError(f"{self.name}: a start value is required (initial "
+                             f"{self.effective_initial!r}, causality {self.causality!r})")
+        if not self.needs_start and self.effective_initial == "calculated" \
+                and self.start is not None:
+            raise ValueError(f"{self.name}: a calculated variable must not have a start value")
+        if self.type in ("Real", "Integer") and self.start is not None:
+            if not math.isfinite(self.start):
+                raise ValueError(f"{self.name}: start value {self.start!r} must be finite")
+            if not self.in_range(self.start):
+                raise ValueError(f"{self.name}: start value {self.start!r} outside its range")
+
+    @property
+    def effective_initial(self) -> str | None:
+        """The initial attribute, or the FMI 2.0 default for the causality/variability."""
+        if self.initial is not None:
+            return self.initial
+        if self.causality in ("parameter", "input") or self.variability == "constant":
+            return None if self.causality == "input" else "exact"
+        if self.causality in ("output", "local"):
+            return "calculated"
+        if self.causality == "calculatedParameter":
+            return "calculated"
+        return None
+
+    @property
+    def needs_start(self) -> bool:
+        return self.causality == "input" or self.effective_initial in ("exact", "approx")
+
+    def in_range(self, value: float) -> bool:
+        if self.minimum is not None and (
+                value < self.minimum or (self.exclusive_minimum and value == self.minimum)):
+            return False
+        return self.maximum is None or value <= self.maximum
+
+
+@dataclass(frozen=True)
+class DefaultExperiment:
+    start_time: float = 0.0
+    stop_time: float = 1.0
+    step_size: float = 1e-3
+    tolerance: float = 1e-8
+
+
+@dataclass(frozen=True)
+class Capabilities:
+    """Attributes of the <CoSimulation> element (FMI 2.0 CS capability flags)."""
+
+    can_handle_variable_communication_step_size: bool = True
+    can_interpolate_inputs: bool = False
+    max_output_derivative_order: int = 0
+    can_run_asynchronuously: bool = False
+    can_be_instantiated_only_once_per_process: bool = False
+    can_not_use_memory_management_functions: bool = True
+    can_get_and_set_fmu_state: bool = True
+    can_serialize_fmu_state: bool = True
+    provides_directional_derivative: bool = False
+    needs_execution_tool: bool = False
+
+
+@dataclass(frozen=True)
+class ModelTable:
+    """Everything an FMU declares about itself (except its source-file list, given at build)."""
+
+    model_name: str
+    model_identifier: str
+    description: str
+    variables: tuple[Variable, ...]
+    log_categories: tuple[tuple[str, str], ...]  # (name, description)
+    default_experiment: DefaultExperiment = field(default_factory=DefaultExperiment)
+    capabilities: Capabilities = field(default_factory=Capabilities)
+    version: str = "0.1.0"
+    author: str = "gearfmu"
+    generation_tool: str = "gearfmu"
+    copyright: str = ""
+    license: str = "MIT"
+
+    def __post_init__(self) -> None:
+        if not _IDENTIFIER.match(self.model_identifier):
+            raise ValueError(f"model identifier {self.model_identifier!r} must be a C identifier")
+        names = [v.name for v in self.variables]
+        refs = [(v.type, v.vr) for v in self.variables]
+        if len(set(names)) != len(names):
+            raise ValueError(f"{self.model_identifier}: duplicate variable names")
+        if len(set(refs)) != len(refs):
+            raise ValueError(f"{self.model_identifier}: duplicate value references of one type")
+        if not self.log_categories:
+            raise ValueError(f"{self.model_identifier}: at least one log category is required")
+
+    # ---- lookups ---------------------------------------------------------------------------
+    def variable(self, name: str) -> Variable:
+        for v in self.variables:
+            if v.name == name:
+                return v
+        raise KeyError(name)
+
+    def by_causality(self, causality: str) -> tuple[Variable, ...]:
+        return tuple(v for v in self.variables if v.causality == causality)
+
+    @property
+    def ordered(self) -> tuple[Variable, ...]:
+        """Variables in the order of <ModelVariables> (by value reference, then type)."""
+        return tuple(sorted(self.variables, key=lambda v: (v.vr, TYPES.index(v.type))))
+
+    def index_of(self, name: str) -> int:
+        """0-based index in :attr:`ordered` (the C table index; XML index is this + 1)."""
+        for i, v in enumerate(self.ordered):
+            if v.name == name:
+                return i
+        raise KeyError(name)
+
+    @property
+    def guid(self) -> str:
+        """Deterministic GUID: a hash of everything the table declares."""
+        digest = hashlib.sha256(repr(self).encode("utf-8")).hexdigest()
+        parts = (digest[:8], digest[8:12], digest[12:16], digest[16:20], digest[20:32])
+        return "{" + "-".join(parts) + "}"
+
+    @property
+    def units_used(self) -> tuple[Unit, ...]:
+        names = sorted({v.unit for v in self.variables if v.unit is not None})
+        return tuple(UNITS[n] for n in names)
+
+
+# ---- value formatting -------------------------------------------------------------------
+def format_value(v: Variable, value) -> str:
+    """A value as the XML attribute text (round-trip exact for Reals)."""
+    if v.type == "Real":
+        return repr(float(value))
+    if v.type == "Integer":
+        return str(int(value))
+    if v.type == "Boolean":
+        return "true" if value else "false"
+    return str(value)
+
+
+def _bool(flag: bool) -> str:
+    return "true" if flag else "false"
+
+
+# ---- modelDescription.xml -----------------------------------------------------------------
+def render_model_description(table: ModelTable, source_files: tuple[str, ...] = (),
+                             generation_date: str | None = None) -> str:
+    """modelDescription.xml (FMI 2.0 Co-Simulation) as text. ``source_files`` lists the C
+    files of sources/ to compile (fmpy's compile reads <SourceFiles>)."""
+    attrs = {
+        "fmiVersion": FMI_VERSION,
+        "modelName": table.model_name,
+        "guid": table.guid,
+        "description": table.description,
+        "author": table.author,
+        "version": table.version,
+        "generationTool": table.generation_tool,
+        "variableNamingConvention": "flat",
+        "numberOfEventIndicators": "0",
+    }
+    if table.copyright:
+        attrs["copyright"] = table.copyright
+    if table.license:
+        attrs["license"] = table.license
+    if generation_date:
+        attrs["generationDateAndTime"] = generation_date
+    root = ET.Element("fmiModelDescription", attrs)
+
+    caps = table.capabilities
+    cs = ET.SubElement(root, "CoSimulation", {
+        "modelIdentifier": table.model_identifier,
+        "needsExecutionTool": _bool(caps.needs_execution_tool),
+        "canHandleVariableCommunicationStepSize":
+            _bool(caps.can_handle_variable_communication_step_size),
+        "canInterpolateInputs": _bool(caps.can_interpolate_inputs),
+        "maxOutputDerivativeOrder": str(caps.max_output_derivative_order),
+        "canRunAsynchronuously": _bool(caps.can_run_asynchronuously),
+        "canBeInstantiatedOnlyOncePerProcess":
+            _bool(caps.can_be_instantiated_only_once_per_process),
+        "canNotUseMemoryManagementFunctions": _bool(caps.can_not_use_memory_management_functions),
+        "canGetAndSetFMUstate": _bool(caps.can_get_and_set_fmu_state),
+        "canSerializeFMUstate": _bool(caps.can_serialize_fmu_state),
+        "providesDirectionalDerivative": _bool(caps.provides_directional_derivative),
+    })
+    if source_files:
+        files = ET.SubElement(cs, "SourceFiles")
+        for name in source_files:
+            ET.SubElement(files, "File", {"name": name})
+
+    if table.units_used:
+        units = ET.SubElement(root, "UnitDefinitions")
+        for unit in table.units_used:
+            u = ET.SubElement(units, "Unit", {"name": unit.name})
+            ET.SubElement(u, "BaseUnit", {k: str(e) for k, e in unit.exponents})
+            for name, factor, offset in unit.display:
+                d = {"name": name, "factor": repr(factor)}
+                if offset:
+                    d["offset"] = repr(offset)
+                ET.SubElement(u, "DisplayUnit", d)
+
+    cats = ET.SubElement(root, "LogCategories")
+    for name, text in table.log_categories:
+        ET.SubElement(cats, "Category", {"name": name, "description": text})
+
+    de = table.default_experiment
+    ET.SubElement(root, "DefaultExperiment", {
+        "startTime": repr(de.start_time), "stopTime": repr(de.stop_time),
+        "tolerance": repr(de.tolerance), "stepSize": repr(de.step_size)})
+
+    mv = ET.SubElement(root, "ModelVariables")
+    ordered = table.ordered
+    for v in ordered:
+        sv_attrs = {"name": v.name, "valueReference": str(v.vr), "description": v.description,
+                    "causality": v.causality, "variability": v.variability}
+        if v.initial is not None:
+            sv_attrs["initial"] = v.initial
+        sv = ET.SubElement(mv, "ScalarVariable", sv_attrs)
+        t_attrs: dict[str, str] = {}
+        if v.unit is not None:
+            t_attrs["unit"] = v.unit
+        if v.display_unit is not None:
+            t_attrs["displayUnit"] = v.display_unit
+        if v.minimum is not None:
+            t_attrs["min"] = format_value(v, v.minimum)
+        if v.maximum is not None:
+            t_attrs["max"] = format_value(v, v.maximum)
+        if v.start is not None:
+            t_attrs["start"] = format_value(v, v.start)
+        ET.SubElement(sv, v.type, t_attrs)
+
+    ms = ET.SubElement(root, "ModelStructure")
+    outputs = [i + 1 for i, v in enumerate(ordered) if v.causality == "output"]
+    if outputs:
+        out_el = ET.SubElement(ms, "Outputs")
+        for index in outputs:
+            ET.SubElement(out_el, "Unknown", {"index": str(index)})
+    initial_unknowns = [i + 1 for i, v in enumerate(ordered)
+                        if (v.causality == "output" and v.effective_initial in ("approx",
+                                                                                "calculated"))
+                        or v.causality == "calculatedParameter"]
+    if initial_unknowns:
+        iu = ET.SubElement(ms, "InitialUnknowns")
+        for index in initial_unknowns:
+            ET.SubElement(iu, "Unknown", {"index": str(index)})
+
+    ET.indent(root, space="  ")
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") \
+        + "\n"
+
+
+# ---- C header ---------------------------------------------------------------------------------
+def _c_double(value: float) -> str:
+    text = repr(float(value))
+    if not math.isfinite(float(value)):
+        raise ValueError(f"cannot write {value!r} as a C double literal")
+    return text if any(c in text for c in ".eE") else text + ".0"
+
+
+def _c_string(text: str) -> str:
+    escaped = text.replace("\\", "\\\\").replace('"', '\\"').encode("ascii", "replace")
+    return '"' + escaped.decode("ascii") + '"'
+
+
+def _c_start(v: Variable) -> tuple[str, str]:
+    """(numeric start, string start) initialisers of the C table."""
+    if v.start is None:
+        return "0.0", "NULL"
+    if v.type == "String":
+        return "0.0", _c_string(str(v.start))
+    if v.type == "Boolean":
+        return ("1.0" if v.start else "0.0"), "NULL"
+    return _c_double(float(v.start)), "NULL"
+
+
+def header_guard(table: ModelTable) -> str:
+    return f"FMU_MODEL_VARIABLES_{table.model_identifier.upper()}_H"
+
+
+def render_c_header(table: ModelTable) -> str:
+    """The C header ``model_variables.h`` of one FMU (generated; never edited by hand).
+
+    For every variable NAME it defines VR_NAME (value reference), IX_NAME (index in the
+    framework's value table), START_NAME, MIN_NAME/MAX_NAME when bounded; and
+    FMU_VARIABLE_TABLE, an initialiser of ``fmuVariable[]`` (see fmu_src/framework/fmu_types.h).
+    """
+    ident = table.model_identifier
+    guard = header_guard(table)
+    lines = [
+        f"/* Generated by gearfmu.fmi.variables from the {ident} variable table. Do not edit. */",
+        f"#ifndef {guard}",
+        f"#define {guard}",
+        "",
+        '#include "fmu_types.h"',
+        "",
+        f'#define FMU_MODEL_IDENTIFIER "{ident}"',
+        f'#define FMU_MODEL_NAME {_c_string(table.model_name)}',
+        f'#define FMU_GUID "{table.guid}"',
+        f"#define FMU_N_VARIABLES {len(table.variables)}",
+        f"#define FMU_DEFAULT_TOLERANCE {_c_double(table.default_experiment.tolerance)}",
+        "",
+        "/* value references, table indices, start values and ranges */",
+    ]
+    for i, v in enumerate(table.ordered):
+        lines.append(f"#define VR_{v.name} {v.vr}u")
+        lines.append(f"#define IX_{v.name} {i}")
+        if v.start is not None and v.type != "String":
+            lines.append(f"#define START_{v.name} {_c_start(v)[0]}")
+        if v.minimum is not None:
+            lines.append(f"#define MIN_{v.name} {_c_double(float(v.minimum))}")
+        if v.maximum is not None:
+            lines.append(f"#define MAX_{v.name} {_c_double(float(v.maximum))}")
+    lines += ["", f"#define FMU_N_LOG_CATEGORIES {len(table.log_categories)}",
+              "#define FMU_LOG_CATEGORY_TABLE { \\"]
+    lines += [f"    {_c_string(name)}, \\" for name, _ in table.log_categories]
+    lines += ["}", "", "/* {vr, type, causality, variability, initial, name, start, string start,"
+              " has_min, min, exclusive_min, has_max, max} */",
+              "#define FMU_VARIABLE_TABLE { \\"]
+    for v in table.ordered:
+        start, start_s = _c_start(v)
+        init = (v.effective_initial or "none").upper()
+        lines.append(
+            f"    {{{v.vr}u, FMU_{v.type.upper()}, FMU_{v.causality.upper()}, "
+            f"FMU_{v.variability.upper()}, FMU_INITIAL_{init}, {_c_string(v.name)}, {start}, "
+            f"{start_s}, {int(v.minimum is not None)}, "
+            f"{_c_double(float(v.minimum)) if v.minimum is not None else '0.0'}, "
+            f"{int(v.exclusive_minimum)}, {int(v.maximum is not None)}, "
+            f"{_c_double(float(v.maximum)) if v.maximum is not None else '0.0'}}}, \\")
+    lines += ["}", "", f"#endif /* {guard} */", ""]
+    return "\n".join(lines)

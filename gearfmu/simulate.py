@@ -1,0 +1,519 @@
+"""Run a built gear-pair FMU with fmpy and write its results: a CSV, a units sidecar, a figure.
+
+Everything the run needs to know about the FMU (variable names, causalities, types, units,
+start values) is read from the FMU's own modelDescription.xml, as any FMI host would: this
+module knows no gear physics beyond naming the outputs it plots (x, F_mesh, omega_p) and the
+parameter z_p that sets the mesh frequency.
+
+Outputs are written atomically: every file goes to a temporary file in the target directory
+first and is moved into place with os.replace only after the whole run has succeeded, so a
+failed run never overwrites or truncates earlier results.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import tempfile
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .analysis import Spectrum, amplitude_spectrum, pick_line
+
+#: Fallback experiment when the FMU declares no DefaultExperiment: long enough (0.5 s, about
+#: 90 mesh periods of case 1) to settle, and fine enough (1e-5 s, about 560 samples per mesh
+#: period) to resolve the mesh harmonics.
+FALLBACK_STOP_TIME = 0.5  # [s]
+FALLBACK_STEP = 1e-5  # [s]
+#: Fraction of the run discarded as transient when no settle time is given.
+DEFAULT_SETTLE_FRACTION = 0.6
+#: Sidebands k·f_r marked on each side of every mesh harmonic in the figure.
+SIDEBANDS_MARKED = 3
+#: Mesh harmonics shown in the spectrum panel.
+HARMONICS_SHOWN = 4
+#: Fewest samples a steady-state record may have for a spectrum.
+MIN_RECORD_SAMPLES = 16
+
+
+class SimulationError(Exception):
+    """A user-facing failure of a run (bad input, bad FMU, FMU error): one readable line."""
+
+
+# ---- the FMU's interface, as its modelDescription declares it ---------------------------
+@dataclass(frozen=True)
+class Variable:
+    """What a host needs of one scalar variable."""
+
+    name: str
+    type: str  # Real | Integer | Boolean | String
+    causality: str
+    unit: str  # "" when the FMU declares none
+    start: float | int | None
+
+
+@dataclass(frozen=True)
+class Interface:
+    """The variables of an FMU by causality, and its default experiment."""
+
+    fmu: Path
+    model_name: str
+    parameters: dict[str, Variable]
+    inputs: dict[str, Variable]
+    outputs: dict[str, Variable]
+    default_stop_time: float | None
+    default_step: float | None
+
+    def describe(self, causality: str) -> str:
+        names = {"parameter": self.parameters, "input": self.inputs, "output": self.outputs}
+        return ", ".join(names[causality]) or "none"
+
+
+def _number(text: str | None, type_: str) -> float | int | None:
+    if text is None:
+        return None
+    return int(text) if type_ == "Integer" else float(text)
+
+
+def read_interface(fmu: str | os.PathLike) -> Interface:
+    """Read the FMU's modelDescription.xml; SimulationError if it is missing or not an FMU."""
+    from fmpy import read_model_description
+
+    path = Path(fmu)
+    if not path.is_file():
+        raise SimulationError(f"FMU not found: {path}")
+    try:
+        md = read_model_description(str(path), validate=True)
+    except Exception as exc:  # fmpy raises bare Exceptions for broken archives and XML
+        raise SimulationError(f"{path} is not a valid FMU: {_one_line(exc)}") from exc
+    if md.coSimulation is None:
+        raise SimulationError(f"{path} has no Co-Simulation interface")
+    groups: dict[str, dict[str, Variable]] = {"parameter": {}, "input": {}, "output": {}}
+    for v in md.modelVariables:
+        if v.causality not in groups:
+            continue
+        unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None) or ""
+        groups[v.causality][v.name] = Variable(v.name, v.type, v.causality, unit,
+                                               _number(v.start, v.type))
+    de = md.defaultExperiment
+    stop = float(de.stopTime) if de is not None and de.stopTime is not None else None
+    step = float(de.stepSize) if de is not None and de.stepSize is not None else None
+    return Interface(path, md.modelName, groups["parameter"], groups["input"],
+                     groups["output"], stop, step)
+
+
+# ---- user values ------------------------------------------------------------------------
+def parse_assignment(text: str) -> tuple[str, str]:
+    """Split 'NAME=VALUE'; SimulationError if there is no name or no value."""
+    name, sep, value = text.partition("=")
+    name, value = name.strip(), value.strip()
+    if not sep or not name or not value:
+        raise SimulationError(f"expected NAME=VALUE, got {text!r}")
+    return name, value
+
+
+def coerce(variable: Variable, raw: str | float | int, where: str = "") -> float | int:
+    """The value for `variable`: a finite number, an integer for Integer variables."""
+    context = f" ({where})" if where else ""
+    try:
+        value = float(raw)
+    except (TypeError, ValueError):
+        raise SimulationError(f"{variable.name} = {raw!r}{context} is not a number") from None
+    if not math.isfinite(value):
+        raise SimulationError(f"{variable.name} = {raw!r}{context} must be finite")
+    if variable.type == "Integer":
+        if not value.is_integer():
+            raise SimulationError(f"{variable.name} = {raw!r}{context} must be an integer")
+        return int(value)
+    if variable.type != "Real":
+        raise SimulationError(f"{variable.name} is a {variable.type} variable; only Real and "
+                              "Integer values can be set")
+    return value
+
+
+def _lookup(interface: Interface, name: str, causality: str) -> Variable:
+    table = interface.parameters if causality == "parameter" else interface.inputs
+    if name in table:
+        return table[name]
+    other = interface.inputs if causality == "parameter" else interface.parameters
+    hint = ""
+    if name in other:
+        kinds = ("a parameter", "an input")
+        asked, actual = kinds if causality == "parameter" else kinds[::-1]
+        hint = f" ({name} is {actual}, not {asked})"
+    raise SimulationError(f"unknown {causality} {name!r} of {interface.fmu.name}{hint}; "
+                          f"allowed: {interface.describe(causality)}")
+
+
+def start_values(interface: Interface, parameters: Mapping[str, str | float],
+                 inputs: Mapping[str, str | float]) -> dict[str, float | int]:
+    """Validated start values for parameters and constant inputs, by name."""
+    values: dict[str, float | int] = {}
+    for causality, given in (("parameter", parameters), ("input", inputs)):
+        for name, raw in given.items():
+            values[name] = coerce(_lookup(interface, name, causality), raw)
+    return values
+
+
+def read_input_csv(path: str | os.PathLike, interface: Interface) -> np.ndarray:
+    """Time-varying inputs from a CSV: a header `time,<input>,...`, then rows of numbers.
+
+    Returns fmpy's structured input array. Between rows fmpy interpolates Real inputs
+    linearly; a row repeated at the same time with new values is a step. The FMU holds each
+    input constant over a communication step at the value it had at the step's start.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise SimulationError(f"input CSV not found: {path}")
+    with path.open(newline="") as f:
+        rows = [row for row in csv.reader(f) if row and any(cell.strip() for cell in row)]
+    if not rows:
+        raise SimulationError(f"{path}: empty input CSV (expected a header time,<input>,...)")
+    header = [cell.strip() for cell in rows[0]]
+    if header[0] != "time":
+        raise SimulationError(f"{path}: the first column must be 'time', got {header[0]!r}")
+    if len(set(header)) != len(header):
+        raise SimulationError(f"{path}: repeated column names in the header")
+    variables = [_lookup(interface, name, "input") for name in header[1:]]
+    if not variables:
+        raise SimulationError(f"{path}: no input columns after 'time'")
+    if len(rows) < 2:
+        raise SimulationError(f"{path}: no data rows")
+    data = np.empty((len(rows) - 1, len(header)))
+    for i, row in enumerate(rows[1:], start=2):
+        if len(row) != len(header):
+            raise SimulationError(f"{path}, line {i}: {len(row)} values for {len(header)} columns")
+        for j, cell in enumerate(row):
+            where = f"{path.name}, line {i}"
+            if j == 0:
+                data[i - 2, 0] = coerce(Variable("time", "Real", "independent", "s", None),
+                                        cell.strip(), where)
+            else:
+                data[i - 2, j] = coerce(variables[j - 1], cell.strip(), where)
+    if np.any(np.diff(data[:, 0]) < 0):
+        raise SimulationError(f"{path}: the time column must not decrease")
+    dtype = [("time", np.float64)] + [
+        (v.name, np.int32 if v.type == "Integer" else np.float64) for v in variables]
+    table = np.empty(len(data), dtype=dtype)
+    for j, (name, _) in enumerate(dtype):
+        table[name] = data[:, j]
+    return table
+
+
+# ---- running -----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Experiment:
+    """What to run. None means the FMU's DefaultExperiment or the fallbacks above."""
+
+    stop_time: float | None = None
+    step: float | None = None  # communication step [s]
+    output_interval: float | None = None  # a whole multiple of the step [s]; default: step
+    parameters: Mapping[str, str | float] = field(default_factory=dict)
+    inputs: Mapping[str, str | float] = field(default_factory=dict)  # constant inputs
+    input_csv: str | os.PathLike | None = None
+
+
+@dataclass
+class SimulationResult:
+    """Sampled outputs of one run."""
+
+    interface: Interface
+    time: np.ndarray
+    outputs: dict[str, np.ndarray]
+    start_values: dict[str, float | int]  # what was set (parameters and constant inputs)
+    stop_time: float
+    step: float
+    output_interval: float
+
+    def value_of(self, name: str) -> float | int | None:
+        """The start value a parameter or constant input had in this run."""
+        if name in self.start_values:
+            return self.start_values[name]
+        var = self.interface.parameters.get(name) or self.interface.inputs.get(name)
+        return None if var is None else var.start
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def _positive(name: str, value: float) -> float:
+    value = float(value)
+    if not (math.isfinite(value) and value > 0.0):
+        raise SimulationError(f"{name} = {value!r} must be a positive, finite time [s]")
+    return value
+
+
+def resolve_times(interface: Interface, experiment: Experiment) -> tuple[float, float, int]:
+    """(stop time, communication step, samples per output) of a run, validated."""
+    stop = _positive("stop time", experiment.stop_time if experiment.stop_time is not None
+                     else interface.default_stop_time or FALLBACK_STOP_TIME)
+    step = _positive("step", experiment.step if experiment.step is not None
+                     else interface.default_step or FALLBACK_STEP)
+    if step > stop:
+        raise SimulationError(f"step = {step:g} s is longer than the stop time {stop:g} s")
+    interval = step if experiment.output_interval is None else _positive(
+        "output interval", experiment.output_interval)
+    every = round(interval / step)
+    if every < 1 or not math.isclose(every * step, interval, rel_tol=1e-9):
+        raise SimulationError(f"output interval = {interval:g} s must be a whole multiple of "
+                              f"the step {step:g} s")
+    return stop, step, every
+
+
+def simulate(fmu: str | os.PathLike, experiment: Experiment = Experiment()) -> SimulationResult:
+    """Run the FMU with fmpy; SimulationError (one line, with the FMU's last logged error)
+    on any failure."""
+    from fmpy import simulate_fmu
+
+    interface = read_interface(fmu)
+    stop, step, every = resolve_times(interface, experiment)
+    values = start_values(interface, experiment.parameters, experiment.inputs)
+    table = None
+    if experiment.input_csv is not None:
+        table = read_input_csv(experiment.input_csv, interface)
+        both = sorted(set(table.dtype.names[1:]) & set(experiment.inputs))
+        if both:
+            raise SimulationError(f"input {both[0]!r} given both as a constant and in the CSV")
+    messages: list[str] = []
+
+    def logger(_env, _instance, status, _category, message) -> None:
+        text = message.decode(errors="replace") if isinstance(message, bytes) else str(message)
+        if status >= 2:  # discard, error, fatal
+            messages.append(" ".join(text.split()))
+
+    outputs = list(interface.outputs)
+    try:
+        raw = simulate_fmu(str(interface.fmu), stop_time=stop, output_interval=step,
+                           start_values=values, input=table, output=outputs, logger=logger)
+    except Exception as exc:  # fmpy signals FMU failures with exceptions of its own kinds
+        detail = f": {messages[-1]}" if messages else ""
+        raise SimulationError(f"{interface.fmu.name} failed: {_one_line(exc).rstrip('.')}"
+                              f"{detail}") from exc
+    time = np.asarray(raw["time"], dtype=float)
+    # Samples on the output grid (fmpy adds communication points at input events), and the end.
+    k = time / (every * step)
+    keep = np.abs(k - np.round(k)) < 1e-6
+    keep[-1] = True
+    return SimulationResult(
+        interface=interface, time=time[keep],
+        outputs={name: np.asarray(raw[name])[keep] for name in outputs},
+        start_values=values, stop_time=stop, step=step, output_interval=every * step,
+    )
+
+
+# ---- the steady-state spectrum -------------------------------------------------------------
+@dataclass(frozen=True)
+class SteadyState:
+    """Amplitude spectrum of x over the steady-state record, with the gear frequencies."""
+
+    spectrum: Spectrum  # of x [m]: a sine of amplitude A shows a line of height A
+    t_start: float  # first sample of the record [s]
+    t_end: float  # last sample [s]
+    mean_omega_p: float  # [rad/s] over the record
+    z_p: int
+    revolutions: int  # whole pinion revolutions in the record (0: shorter than one)
+
+    @property
+    def f_rotation(self) -> float:
+        """Pinion rotation frequency ω_p/2π [Hz] (sideband spacing)."""
+        return self.mean_omega_p / (2.0 * math.pi)
+
+    @property
+    def f_mesh(self) -> float:
+        """Mesh frequency z_p ω_p/2π [Hz]."""
+        return self.z_p * self.f_rotation
+
+    def line(self, f: float) -> float | None:
+        """Amplitude of the largest bin within one bin of frequency f [m]; None above the
+        Nyquist frequency."""
+        if not 0.0 <= f <= self.spectrum.frequency[-1]:
+            return None
+        return pick_line(self.spectrum, f).amplitude
+
+
+def steady_state(result: SimulationResult, settle: float) -> SteadyState:
+    """Spectrum of x after `settle` seconds, over the last whole number of pinion revolutions
+    (at the mean speed) so that the gear lines fall on bins."""
+    t, x, omega = result.time, result.outputs["x"], result.outputs["omega_p"]
+    if not (math.isfinite(settle) and 0.0 <= settle < result.stop_time):
+        raise SimulationError(f"settle = {settle:g} s must lie in [0, stop time "
+                              f"{result.stop_time:g} s)")
+    steady = t >= settle - 1e-12 * result.stop_time
+    if steady.sum() < MIN_RECORD_SAMPLES:
+        raise SimulationError(f"settle = {settle:g} s leaves fewer than {MIN_RECORD_SAMPLES} "
+                              "samples for the spectrum")
+    mean_omega = float(np.mean(omega[steady]))
+    z_p = int(result.value_of("z_p") or 1)
+    t_first = float(t[steady][0])
+    revolution = 2.0 * math.pi / abs(mean_omega) if mean_omega else math.inf
+    revolutions = math.floor((t[-1] - t_first) / revolution + 1e-9)
+    t0 = t[-1] - revolutions * revolution if revolutions else t_first
+    # A uniform grid from t0 (fmpy may add communication points at input events); a record
+    # of whole revolutions drops its last sample, which repeats the first.
+    dt = result.output_interval
+    n = round((t[-1] - t0) / dt)
+    grid = t[-1] - dt * np.arange(n, -1, -1)
+    if revolutions:
+        grid = grid[:-1]
+    samples = np.interp(grid, t, x)
+    record = (t >= grid[0] - 1e-9 * dt) & (t <= grid[-1] + 1e-9 * dt)
+    return SteadyState(amplitude_spectrum(samples, dt, window="hann"), float(t[record][0]),
+                       float(t[record][-1]), float(np.mean(omega[record])), z_p, revolutions)
+
+
+# ---- writing -------------------------------------------------------------------------------
+def _csv_text(result: SimulationResult) -> str:
+    names = list(result.outputs)
+    columns = np.column_stack([result.time, *(result.outputs[n] for n in names)])
+    formats = ["%.17g"] + ["%.17g" if result.interface.outputs[n].type == "Real" else "%d"
+                           for n in names]
+    buffer = io.StringIO()
+    np.savetxt(buffer, columns, fmt=formats, delimiter=",", header=",".join(["time", *names]),
+               comments="")
+    return buffer.getvalue()
+
+
+def _sidecar(result: SimulationResult, spectrum: SteadyState) -> str:
+    units = {"time": "s", **{n: result.interface.outputs[n].unit for n in result.outputs}}
+    meta = {
+        "fmu": result.interface.fmu.name,
+        "model": result.interface.model_name,
+        "units": units,
+        "stop_time": result.stop_time,
+        "step": result.step,
+        "output_interval": result.output_interval,
+        "start_values": result.start_values,
+        "spectrum": {
+            "t_start": spectrum.t_start, "t_end": spectrum.t_end,
+            "revolutions": spectrum.revolutions, "mean_omega_p": spectrum.mean_omega_p,
+            "z_p": spectrum.z_p, "f_mesh": spectrum.f_mesh, "f_rotation": spectrum.f_rotation,
+            "x_at_f_mesh": spectrum.line(spectrum.f_mesh),
+        },
+    }
+    return json.dumps(meta, indent=2) + "\n"
+
+
+def _marks(spectrum: SteadyState, f_max: float) -> tuple[list[float], list[float]]:
+    harmonics = [n * spectrum.f_mesh for n in range(1, HARMONICS_SHOWN + 1)
+                 if n * spectrum.f_mesh <= f_max]
+    sidebands = [h + s * k * spectrum.f_rotation for h in harmonics
+                 for k in range(1, SIDEBANDS_MARKED + 1) for s in (-1, 1)]
+    return harmonics, [f for f in sidebands if 0.0 < f <= f_max]
+
+
+def _figure_png(result: SimulationResult, spectrum: SteadyState) -> bytes:
+    from matplotlib.figure import Figure  # no pyplot: Agg rendering, no global backend state
+
+    t = result.time
+    fig = Figure(figsize=(9, 9), layout="constrained")
+    ax_x, ax_f, ax_s = fig.subplots(3, 1)
+    ax_x.plot(t, result.outputs["x"] * 1e6, lw=0.6)
+    ax_x.axvspan(spectrum.t_start, spectrum.t_end, color="0.9", zorder=0,
+                 label="steady-state record")
+    ax_x.set(xlabel="time [s]", ylabel="x [µm]", title=f"{result.interface.model_name}: "
+             "dynamic transmission error")
+    ax_x.legend(loc="upper right", fontsize="small")
+    ax_f.plot(t, result.outputs["F_mesh"] * 1e-3, lw=0.6, color="C1")
+    ax_f.set(xlabel="time [s]", ylabel="F_mesh [kN]", title="mesh force")
+    frequency, amplitude = spectrum.spectrum.frequency, spectrum.spectrum.amplitude
+    f_max = min(frequency[-1], (HARMONICS_SHOWN + 0.5) * spectrum.f_mesh)
+    shown = frequency <= f_max
+    ax_s.semilogy(frequency[shown], amplitude[shown] * 1e6, lw=0.8, color="C2")
+    harmonics, sidebands = _marks(spectrum, f_max)
+    for i, f in enumerate(harmonics):
+        ax_s.axvline(f, color="C3", lw=0.9, ls="--",
+                     label=f"mesh z_p·ω_p/2π = {spectrum.f_mesh:.1f} Hz and harmonics"
+                     if i == 0 else None)
+    for i, f in enumerate(sidebands):
+        ax_s.axvline(f, color="C0", lw=0.6, ls=":",
+                     label=f"sidebands ± k·ω_p/2π (k ≤ {SIDEBANDS_MARKED}, "
+                     f"ω_p/2π = {spectrum.f_rotation:.2f} Hz)" if i == 0 else None)
+    ax_s.set(xlabel="frequency [Hz]", ylabel="|X| [µm]", xlim=(0.0, f_max),
+             title=f"amplitude spectrum of x, t = {spectrum.t_start:.3g}…{spectrum.t_end:.3g} s"
+             f" (Hann window, mean ω_p = {spectrum.mean_omega_p * 30 / math.pi:.0f} rpm)")
+    ax_s.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2, fontsize="small")
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=110)
+    return buffer.getvalue()
+
+
+def write_atomically(files: Mapping[Path, str | bytes]) -> None:
+    """Write every file to a temporary file beside it, then move all into place."""
+    temporaries: list[tuple[Path, Path]] = []
+    umask = os.umask(0)
+    os.umask(umask)
+    try:
+        for target, content in files.items():
+            target.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.",
+                                       suffix=".tmp")
+            temporaries.append((Path(tmp), target))
+            with os.fdopen(fd, "wb") as f:
+                f.write(content.encode() if isinstance(content, str) else content)
+            os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; results are ordinary files
+        for tmp, target in temporaries:
+            os.replace(tmp, target)
+    finally:
+        for tmp, _ in temporaries:
+            tmp.unlink(missing_ok=True)
+
+
+@dataclass(frozen=True)
+class RunOutput:
+    """What `run` wrote, and the analysis shown in its figure."""
+
+    csv: Path
+    metadata: Path
+    figure: Path
+    result: SimulationResult
+    spectrum: SteadyState
+
+
+def output_paths(fmu: str | os.PathLike, out_dir: str | os.PathLike) -> tuple[Path, Path, Path]:
+    """(CSV, JSON sidecar with units and settings, PNG figure), named after the FMU."""
+    stem = Path(fmu).stem
+    out = Path(out_dir)
+    return out / f"{stem}.csv", out / f"{stem}.json", out / f"{stem}.png"
+
+
+def run(fmu: str | os.PathLike, experiment: Experiment = Experiment(), *,
+        out_dir: str | os.PathLike = "out", settle: float | None = None) -> RunOutput:
+    """Simulate, analyse and write CSV + units sidecar + figure; nothing is written on error."""
+    result = simulate(fmu, experiment)
+    for name in ("x", "F_mesh", "omega_p"):
+        if name not in result.outputs:
+            raise SimulationError(f"{result.interface.fmu.name} has no output {name!r}")
+    if settle is None:
+        settle = DEFAULT_SETTLE_FRACTION * result.stop_time
+    spectrum = steady_state(result, settle)
+    csv_path, meta_path, png_path = output_paths(fmu, out_dir)
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise SimulationError(f"output directory {out} is a file")
+    files: dict[Path, str | bytes] = {
+        csv_path: _csv_text(result),
+        meta_path: _sidecar(result, spectrum),
+        png_path: _figure_png(result, spectrum),
+    }
+    try:
+        write_atomically(files)
+    except OSError as exc:
+        raise SimulationError(f"cannot write to {out}: {_one_line(exc)}") from exc
+    return RunOutput(csv_path, meta_path, png_path, result, spectrum)
+
+
+def assignments(items: Iterable[str]) -> dict[str, str]:
+    """NAME=VALUE strings to a dict; SimulationError on a malformed or repeated name."""
+    values: dict[str, str] = {}
+    for item in items:
+        name, value = parse_assignment(item)
+        if name in values:
+            raise SimulationError(f"{name} given twice")
+        values[name] = value
+    return values
