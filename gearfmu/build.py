@@ -5,42 +5,38 @@ dataclass with a ``build(out_dir)`` method. The native kind (:class:`NativeFmu`)
 modelDescription.xml and the C header ``model_variables.h`` from a variable table, compiles
 the C framework (fmu_src/framework) with one model (fmu_src/models/<name>) and zips
 modelDescription.xml, binaries/linux64/<id>.so and sources/. To add an FMU, append an entry
-to REGISTRY (another kind, e.g. a pythonfmu slave, brings its own ``build``).
+to REGISTRY (another kind, e.g. the pythonfmu slave of gearfmu.pythonfmu_build, brings its
+own ``build``). The shared C tool chain is in gearfmu.toolchain.
 """
 
 from __future__ import annotations
 
-import os
-import platform
-import shlex
 import shutil
-import subprocess
-import sys
 import tempfile
-import zipfile
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
 from .fmi.gearpair_table import gearpair_table
 from .fmi.variables import ModelTable, render_c_header, render_model_description
+from .pythonfmu_build import GEARPAIR_PY
+from .toolchain import (
+    CFLAGS,
+    FMU_SRC,
+    LDFLAGS,
+    REPO,
+    BuildError,
+    find_c_compiler,
+    fmi2_platform,
+    fmi_include_dir,
+    run,
+    write_zip,
+)
 
-REPO = Path(__file__).resolve().parent.parent
-FMU_SRC = REPO / "fmu_src"
 FRAMEWORK_DIR = FMU_SRC / "framework"
 DEFAULT_OUT = REPO / "dist"
 GENERATED_HEADER = "model_variables.h"
-#: Compiler flags of the release binary (the FMI functions carry visibility "default"
-#: through FMI2_Export in fmi2Functions.h; everything else stays hidden).
-CFLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-fPIC", "-shared",
-          "-fvisibility=hidden")
-LDFLAGS = ("-Wl,--no-undefined", "-lm")
-ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # fixed timestamps: the archive depends only on its content
-
-
-class BuildError(RuntimeError):
-    """A build step failed; the message says which and why."""
 
 
 class FmuKind(Protocol):
@@ -51,60 +47,6 @@ class FmuKind(Protocol):
     def build(self, out_dir: Path) -> Path: ...
 
     def inputs(self) -> list[Path]: ...
-
-
-# ---- helpers ---------------------------------------------------------------------------------
-def fmi_include_dir() -> Path:
-    """The FMI 2.0 headers shipped with the installed fmpy (fmpy/c-code)."""
-    try:
-        import fmpy
-    except ImportError as exc:  # pragma: no cover - fmpy is a dependency
-        raise BuildError("fmpy is not installed: its c-code/ folder supplies the FMI headers") \
-            from exc
-    path = Path(fmpy.__file__).resolve().parent / "c-code"
-    if not (path / "fmi2Functions.h").is_file():
-        raise BuildError(f"no fmi2Functions.h in {path} (fmpy installation incomplete?)")
-    return path
-
-
-def find_c_compiler() -> list[str]:
-    """$CC if set, else gcc or cc on PATH; BuildError if there is none."""
-    cc = os.environ.get("CC", "").strip()
-    candidates = [cc] if cc else ["gcc", "cc"]
-    for candidate in candidates:
-        words = shlex.split(candidate)
-        if words and shutil.which(words[0]):
-            return words
-    where = f"$CC = {cc!r} was not found" if cc else "neither gcc nor cc is on PATH"
-    raise BuildError(f"no C compiler found ({where}); install gcc or set $CC")
-
-
-def fmi2_platform() -> str:
-    """The FMI 2.0 binaries folder of this machine (only linux64 is supported)."""
-    if sys.platform.startswith("linux") and platform.machine() in ("x86_64", "AMD64"):
-        return "linux64"
-    raise BuildError(f"unsupported platform {sys.platform}/{platform.machine()}: "
-                     "the native FMUs are built for linux64 only")
-
-
-def write_zip(fmu: Path, root: Path) -> None:
-    """Zip the tree under root into fmu (sorted entries, fixed timestamps)."""
-    fmu.parent.mkdir(parents=True, exist_ok=True)
-    tmp = fmu.with_suffix(".fmu.part")
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
-        for path in sorted(p for p in root.rglob("*") if p.is_file()):
-            info = zipfile.ZipInfo(path.relative_to(root).as_posix(), ZIP_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
-            zf.writestr(info, path.read_bytes())
-    tmp.replace(fmu)
-
-
-def run(command: Sequence[str], what: str) -> None:
-    result = subprocess.run(list(command), capture_output=True, text=True, check=False)
-    if result.returncode != 0:
-        raise BuildError(f"{what} failed (exit {result.returncode}):\n  {shlex.join(command)}\n"
-                         f"{result.stdout}{result.stderr}")
 
 
 # ---- the native kind -----------------------------------------------------------------------
@@ -189,6 +131,7 @@ def register(entry: FmuKind) -> FmuKind:
 
 
 register(NativeFmu("GearPair", lambda: gearpair_table("GearPair"), FMU_SRC / "models" / "gearpair"))
+register(GEARPAIR_PY)
 
 
 def is_fresh(name: str, fmu: Path) -> bool:

@@ -192,6 +192,7 @@ const char *fmi2GetVersion(void) { return fmi2Version; }
 static void free_instance(fmuInstance *c) {
     int i;
     if (c == NULL) return;
+    fmu_free_all_states(c);
     if (c->s)
         for (i = 0; i < c->n_vars; i++) free(c->s[i]);
     free(c->s);

@@ -21,7 +21,7 @@ typedef enum {
 
 #define FMU_INSTANCE_MAGIC 0x464d5532u /* "FMU2" */
 
-typedef struct {
+typedef struct fmuInstance {
     unsigned magic;
     char *instance_name;
     fmi2CallbackLogger logger;
@@ -47,8 +47,12 @@ typedef struct {
     int initialised;         /* initial state computed from the current values */
     int outputs_valid;       /* outputs in v are up to date */
     fmuIntegrator integ;
+    void *saved_states;      /* FMU states handed out and not yet freed (fmu_state.c) */
     char msg[FMU_MSG_SIZE];
 } fmuInstance;
+
+/* Release every FMU state of c the host did not free (called by fmi2FreeInstance). */
+void fmu_free_all_states(fmuInstance *c);
 
 /* Logging: errors always reach the logger; other messages when logging is on and the
  * category (or logAll) is enabled. */

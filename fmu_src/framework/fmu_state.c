@@ -32,8 +32,12 @@
 #define GUID_FIELD 64
 #define STATE_OBJECT_MAGIC 0x53544154u
 
-typedef struct {
+/* Every FMU state an instance handed out is on that instance's list, so that
+ * fmi2FreeInstance can release the ones the host never freed. */
+typedef struct fmuSavedState {
     unsigned magic;
+    fmuInstance *owner;
+    struct fmuSavedState *prev, *next;
     fmuMachineState state;
     int tolerance_defined, tolerance_set, initialised;
     double t0, t, tolerance, h;
@@ -44,6 +48,15 @@ typedef struct {
     char **s;
 } fmuSavedState;
 
+static void unlink_saved(fmuSavedState *st) {
+    if (st->owner == NULL) return;
+    if (st->prev) st->prev->next = st->next;
+    else st->owner->saved_states = st->next;
+    if (st->next) st->next->prev = st->prev;
+    st->owner = NULL;
+    st->prev = st->next = NULL;
+}
+
 #define LOG_ERROR(c, ...) fmu_log((c), fmi2Error, "logStatusError", __VA_ARGS__)
 #define STATE_STATES                                                                        \
     (FMU_STATE_INSTANTIATED | FMU_STATE_INIT_MODE | FMU_STATE_STEP_COMPLETE |               \
@@ -52,6 +65,7 @@ typedef struct {
 static void free_saved(fmuSavedState *st) {
     int i;
     if (st == NULL) return;
+    unlink_saved(st);
     if (st->s)
         for (i = 0; i < st->n_vars; i++) free(st->s[i]);
     free(st->s);
@@ -62,7 +76,7 @@ static void free_saved(fmuSavedState *st) {
     free(st);
 }
 
-static fmuSavedState *new_saved(int n_vars, int n_states, int n_modes) {
+static fmuSavedState *new_saved(fmuInstance *c, int n_vars, int n_states, int n_modes) {
     fmuSavedState *st = (fmuSavedState *)calloc(1, sizeof(fmuSavedState));
     if (st == NULL) return NULL;
     st->magic = STATE_OBJECT_MAGIC;
@@ -77,7 +91,29 @@ static fmuSavedState *new_saved(int n_vars, int n_states, int n_modes) {
         free_saved(st);
         return NULL;
     }
+    st->owner = c;
+    st->next = (fmuSavedState *)c->saved_states;
+    if (st->next) st->next->prev = st;
+    c->saved_states = st;
     return st;
+}
+
+void fmu_free_all_states(fmuInstance *c) {
+    while (c->saved_states != NULL) free_saved((fmuSavedState *)c->saved_states);
+}
+
+static int finite(double x) { return x - x == 0.0; }
+
+/* Numbers a restored instance could not continue from (a corrupted byte string). */
+static int all_finite(const fmuSavedState *st) {
+    int i;
+    if (!finite(st->t0) || !finite(st->t) || !finite(st->tolerance) || !finite(st->h))
+        return 0;
+    for (i = 0; i < st->n_states; i++)
+        if (!finite(st->y[i])) return 0;
+    for (i = 0; i < st->n_vars; i++)
+        if (!finite(st->v[i])) return 0;
+    return 1;
 }
 
 static int valid_saved(const fmuSavedState *st) {
@@ -137,7 +173,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
         return fmi2Error;
     }
     if (st == NULL) {
-        st = new_saved(c->n_vars, fmu_model.n_states, fmu_model.n_modes);
+        st = new_saved(c, c->n_vars, fmu_model.n_states, fmu_model.n_modes);
         if (st == NULL) {
             LOG_ERROR(c, "fmi2GetFMUstate: out of memory");
             return fmi2Error;
@@ -355,7 +391,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
         LOG_ERROR(c, "fmi2DeSerializeFMUstate: sizes do not match this model");
         return fmi2Error;
     }
-    st = new_saved((int)n_vars, (int)n_states, (int)n_modes);
+    st = new_saved(c, (int)n_vars, (int)n_states, (int)n_modes);
     if (st == NULL) {
         LOG_ERROR(c, "fmi2DeSerializeFMUstate: out of memory");
         return fmi2Error;
@@ -388,6 +424,12 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
                    machine == FMU_STATE_STEP_COMPLETE || machine == FMU_STATE_STEP_FAILED ||
                    machine == FMU_STATE_TERMINATED || machine == FMU_STATE_ERROR)) {
         LOG_ERROR(c, "fmi2DeSerializeFMUstate: truncated or corrupt serialised state");
+        free_saved(st);
+        return fmi2Error;
+    }
+    if (!all_finite(st)) {
+        LOG_ERROR(c, "fmi2DeSerializeFMUstate: the serialised state holds a non-finite time, "
+                     "tolerance, state or value");
         free_saved(st);
         return fmi2Error;
     }

@@ -500,6 +500,10 @@ def test_serialized_state_continues_identically_in_another_process(make_slave, n
     bad[20] ^= 0xFF  # inside the GUID
     expect_error(slave, slave.fmu.deSerializeFMUstate, bytes(bad), contains="GUID")
     expect_error(slave, slave.fmu.deSerializeFMUstate, bytes(blob)[:50])
+    # a well-formed string whose numbers were overwritten (NaN state) is refused as well
+    nan = bytearray(blob)
+    nan[-8 * (len(OUTPUTS) + 1):] = b"\xff" * (8 * (len(OUTPUTS) + 1))
+    expect_error(slave, slave.fmu.deSerializeFMUstate, bytes(nan), contains="non-finite")
     slave.fmu.doStep(0.03, 1e-3)
 
 

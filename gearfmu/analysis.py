@@ -1,0 +1,282 @@
+"""Signal analysis of vibration records: amplitude spectra, spectral lines, sidebands and
+condition indicators.
+
+Pure signal processing on equally sampled records (numpy/scipy): nothing here knows of gears
+or of the model's equations. Frequencies are in the reciprocal unit of the sample spacing
+(Hz for seconds, "per nondimensional time unit" for τ).
+
+Conventions
+- Amplitudes are single-sided and corrected for the window's coherent gain: a sinusoid
+  A cos(2π f t + θ) whose frequency falls on a bin reads A at that bin, whatever the window.
+  Off a bin the reading drops by at most the window's scalloping loss (2/π for the
+  rectangular window, 0.849 for Hann, at half a bin).
+- Windows are the periodic ("DFT-even") forms of scipy.signal.get_window, so that a record
+  spanning whole periods of a line leaks it into no bin (rectangular) or only the two adjacent
+  bins, at half amplitude (Hann).
+- RMS, crest factor and kurtosis are those of the mean-removed signal; kurtosis is Pearson's
+  (fourth standardised moment, 3 for a Gaussian, 1.5 for a sinusoid).
+- The sideband-to-mesh ratio is the root-sum-square of the sideband amplitudes
+  k f_m ± j f_s, j = 1..J, divided by the amplitude of the line k f_m.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import signal as sps
+from scipy import stats
+
+WINDOWS = ("hann", "rectangular")
+
+
+@dataclass(frozen=True)
+class Spectrum:
+    """Single-sided amplitude spectrum of a record."""
+
+    frequency: np.ndarray  # bin frequencies k Δf, k = 0 .. N//2
+    amplitude: np.ndarray  # single-sided amplitude, coherent-gain corrected
+    resolution: float  # Δf = 1/record length
+    window: str
+    record_length: float  # N · sample spacing
+
+    def bin_of(self, frequency: float) -> int:
+        """Index of the bin nearest to `frequency` (ValueError outside 0 .. Nyquist)."""
+        index = round(frequency / self.resolution)
+        if not 0 <= index < self.frequency.size:
+            raise ValueError(f"frequency = {frequency!r} is outside the spectrum: allowed "
+                             f"0 ≤ frequency ≤ {self.frequency[-1]!r}")
+        return int(index)
+
+    def on_bin(self, frequency: float, tolerance: float = 1e-6) -> bool:
+        """Whether `frequency` falls on a bin (to `tolerance` of Δf)."""
+        ratio = frequency / self.resolution
+        return abs(ratio - round(ratio)) <= tolerance
+
+
+@dataclass(frozen=True)
+class Line:
+    """A spectral line picked near a target frequency."""
+
+    target: float  # the frequency looked for
+    frequency: float  # frequency of the bin picked
+    amplitude: float
+    bin: int
+
+
+def _check_record(x, sample_spacing: float) -> np.ndarray:
+    x = np.asarray(x, dtype=float)
+    if x.ndim != 1 or x.size < 2:
+        raise ValueError(f"signal must be one-dimensional with at least 2 samples, got shape "
+                         f"{x.shape}")
+    if not np.all(np.isfinite(x)):
+        raise ValueError("signal contains NaN or infinite values")
+    if not (math.isfinite(sample_spacing) and sample_spacing > 0.0):
+        raise ValueError(f"sample_spacing = {sample_spacing!r} is out of range: allowed "
+                         "0 < sample_spacing")
+    return x
+
+
+def window_values(window: str, n: int) -> np.ndarray:
+    """Periodic window of length n ('hann' or 'rectangular')."""
+    if window not in WINDOWS:
+        raise ValueError(f"window = {window!r}: allowed one of {WINDOWS}")
+    return sps.get_window("boxcar" if window == "rectangular" else window, n, fftbins=True)
+
+
+def amplitude_spectrum(signal, sample_spacing: float, window: str = "hann",
+                       remove_mean: bool = True) -> Spectrum:
+    """Single-sided amplitude spectrum, corrected for the window's coherent gain."""
+    x = _check_record(signal, sample_spacing)
+    w = window_values(window, x.size)
+    if remove_mean:
+        x = x - x.mean()
+    n = x.size
+    amplitude = np.abs(np.fft.rfft(x * w)) / w.sum()
+    # Every bin but DC (and Nyquist for even n) holds half of a real sinusoid's amplitude.
+    amplitude[1:] *= 2.0
+    if n % 2 == 0:
+        amplitude[-1] /= 2.0
+    record = n * sample_spacing
+    return Spectrum(np.fft.rfftfreq(n, sample_spacing), amplitude, 1.0 / record, window, record)
+
+
+def pick_line(spectrum: Spectrum, frequency: float, search_bins: int = 1) -> Line:
+    """The largest bin within ±search_bins of `frequency`."""
+    if search_bins < 0:
+        raise ValueError(f"search_bins = {search_bins!r} is out of range: allowed 0 ≤ search_bins")
+    centre = spectrum.bin_of(frequency)
+    lo = max(centre - search_bins, 0)
+    hi = min(centre + search_bins, spectrum.amplitude.size - 1)
+    index = lo + int(np.argmax(spectrum.amplitude[lo:hi + 1]))
+    return Line(float(frequency), float(spectrum.frequency[index]),
+                float(spectrum.amplitude[index]), index)
+
+
+def harmonic_lines(spectrum: Spectrum, fundamental: float, orders: Iterable[int],
+                   search_bins: int = 1) -> dict[int, Line]:
+    """Lines at k·fundamental for each order k (e.g. the mesh harmonics k f_m)."""
+    return {k: pick_line(spectrum, k * fundamental, search_bins) for k in orders}
+
+
+def sideband_lines(spectrum: Spectrum, carrier: float, spacing: float, harmonics: Iterable[int],
+                   orders: Iterable[int], search_bins: int = 1) -> dict[tuple[int, int], Line]:
+    """Sidebands at k·carrier + j·spacing, keyed (k, j), for j in ±orders (j ≠ 0)."""
+    orders = [j for j in orders if j != 0]
+    signed = sorted({s * j for j in orders for s in (-1, 1)})
+    return {(k, j): pick_line(spectrum, k * carrier + j * spacing, search_bins)
+            for k in harmonics for j in signed if k * carrier + j * spacing > 0.0}
+
+
+def sideband_ratio(spectrum: Spectrum, carrier: float, spacing: float, harmonic: int = 1,
+                   orders: int = 2, search_bins: int = 1) -> float:
+    """Root-sum-square of the sidebands harmonic·carrier ± j·spacing (j = 1..orders) divided
+    by the amplitude of the line harmonic·carrier."""
+    main = pick_line(spectrum, harmonic * carrier, search_bins).amplitude
+    sides = sideband_lines(spectrum, carrier, spacing, [harmonic], range(1, orders + 1),
+                           search_bins)
+    if main == 0.0:
+        raise ValueError(f"no line at {harmonic} × {carrier!r}: the ratio is undefined")
+    return float(math.sqrt(sum(line.amplitude**2 for line in sides.values())) / main)
+
+
+def noise_floor(spectrum: Spectrum, lines: Iterable[float], guard_bins: int = 2,
+                include_dc: bool = False) -> float:
+    """Median amplitude of the bins farther than guard_bins from every given line frequency
+    (and from DC unless include_dc). The median is insensitive to lines left out of `lines`."""
+    mask = np.ones(spectrum.amplitude.size, dtype=bool)
+    if not include_dc:
+        mask[: guard_bins + 1] = False
+    for f in lines:
+        centre = round(f / spectrum.resolution)
+        mask[max(centre - guard_bins, 0): max(centre + guard_bins + 1, 0)] = False
+    if not mask.any():
+        raise ValueError("every bin is within guard_bins of a line: no noise bins left")
+    return float(np.median(spectrum.amplitude[mask]))
+
+
+def line_bins(spectrum: Spectrum, threshold: float) -> np.ndarray:
+    """Indices of the bins (DC excluded) whose amplitude exceeds `threshold`."""
+    return np.flatnonzero(spectrum.amplitude[1:] > threshold) + 1
+
+
+def fundamental_of_lines(spectrum: Spectrum, threshold: float) -> float:
+    """Greatest common divisor of the frequencies of all lines above `threshold` (in whole
+    bins): the spacing of the line set, e.g. f_m for a periodic signal of period 1/f_m.
+    Meaningful when the lines fall on bins (a record of whole periods)."""
+    bins = line_bins(spectrum, threshold)
+    if bins.size == 0:
+        raise ValueError(f"no line above threshold = {threshold!r}")
+    return float(np.gcd.reduce(bins) * spectrum.resolution)
+
+
+# ---- condition indicators ----------------------------------------------------------------
+@dataclass(frozen=True)
+class Indicators:
+    """Condition indicators of a record (RMS, crest factor and kurtosis of the mean-removed
+    signal; kurtosis is Pearson's, 3 for a Gaussian)."""
+
+    mean: float
+    rms: float
+    peak_to_peak: float
+    crest_factor: float
+    kurtosis: float
+
+
+def rms(signal, remove_mean: bool = True) -> float:
+    """Root mean square (of the mean-removed signal by default)."""
+    x = np.asarray(signal, dtype=float)
+    if remove_mean:
+        x = x - x.mean()
+    return float(np.sqrt(np.mean(x * x)))
+
+
+def peak_to_peak(signal) -> float:
+    return float(np.ptp(np.asarray(signal, dtype=float)))
+
+
+def crest_factor(signal) -> float:
+    """max |x − mean| / RMS(x − mean): √2 for a sinusoid."""
+    x = np.asarray(signal, dtype=float)
+    x = x - x.mean()
+    value = rms(x, remove_mean=False)
+    if value == 0.0:
+        raise ValueError("constant signal: the crest factor is undefined")
+    return float(np.max(np.abs(x)) / value)
+
+
+def kurtosis(signal) -> float:
+    """Pearson kurtosis E[(x − mean)⁴]/σ⁴: 3 for a Gaussian, 1.5 for a sinusoid."""
+    return float(stats.kurtosis(np.asarray(signal, dtype=float), fisher=False, bias=True))
+
+
+def indicators(signal) -> Indicators:
+    x = np.asarray(signal, dtype=float)
+    return Indicators(float(x.mean()), rms(x), peak_to_peak(x), crest_factor(x), kurtosis(x))
+
+
+# ---- per-cycle peaks (shock detection) ---------------------------------------------------
+@dataclass(frozen=True)
+class CyclePeaks:
+    """Peaks of each cycle of a record arranged as (period, cycle within the period).
+
+    `peaks[r, c]` is the peak of cycle c of period r (e.g. mesh c of revolution r);
+    `largest[r]` the cycle holding the largest peak of period r.
+    """
+
+    peaks: np.ndarray  # shape (periods, cycles_per_period)
+    largest: np.ndarray  # shape (periods,)
+    peak_times: np.ndarray  # time of the largest peak of each period
+    same_cycle: bool  # the largest peak falls in the same cycle of every period
+    recurrence: float  # mean spacing of peak_times (nan with a single period)
+    repeatability: float  # max over cycles of the peak's spread across periods
+    prominence: float  # min over periods: largest peak / second-largest (for positive peaks)
+
+
+def cycle_peaks(signal, samples_per_cycle: int, cycles_per_period: int,
+                sample_spacing: float = 1.0, t0: float = 0.0) -> CyclePeaks:
+    """Peak (maximum) of each cycle of `signal`, grouped into periods of cycles_per_period
+    cycles. The record must hold whole periods. Pass e.g. x − mean or |x − mean| to choose
+    what a "peak" is."""
+    x = _check_record(signal, sample_spacing)
+    if samples_per_cycle < 1 or cycles_per_period < 1:
+        raise ValueError("samples_per_cycle and cycles_per_period must be ≥ 1")
+    per_period = samples_per_cycle * cycles_per_period
+    if x.size % per_period:
+        raise ValueError(f"the record of {x.size} samples is not a whole number of periods of "
+                         f"{per_period} samples")
+    blocks = x.reshape(-1, cycles_per_period, samples_per_cycle)
+    peaks = blocks.max(axis=2)
+    largest = peaks.argmax(axis=1)
+    flat = x.reshape(-1, per_period)
+    times = t0 + sample_spacing * (np.arange(flat.shape[0]) * per_period + flat.argmax(axis=1))
+    ordered = np.sort(peaks, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        prominence = (float(np.min(ordered[:, -1] / ordered[:, -2])) if cycles_per_period > 1
+                      else math.nan)
+    return CyclePeaks(
+        peaks=peaks, largest=largest, peak_times=times,
+        same_cycle=bool(np.all(largest == largest[0])),
+        recurrence=float(np.mean(np.diff(times))) if times.size > 1 else math.nan,
+        repeatability=float(np.max(np.ptp(peaks, axis=0))),
+        prominence=prominence,
+    )
+
+
+def cycle_fraction(mask, samples_per_cycle: int) -> float:
+    """Fraction of cycles in which a boolean condition holds at least once."""
+    m = np.asarray(mask, dtype=bool)
+    if m.size % samples_per_cycle:
+        raise ValueError("the record is not a whole number of cycles")
+    return float(np.mean(m.reshape(-1, samples_per_cycle).any(axis=1)))
+
+
+def periodicity_error(signal, samples_per_period: int) -> float:
+    """max |x(t + T) − x(t)| over the record, T = samples_per_period samples."""
+    x = np.asarray(signal, dtype=float)
+    if not 0 < samples_per_period < x.size:
+        raise ValueError(f"samples_per_period = {samples_per_period!r}: allowed 0 < value < "
+                         f"{x.size}")
+    return float(np.max(np.abs(x[samples_per_period:] - x[:-samples_per_period])))

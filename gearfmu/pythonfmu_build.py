@@ -1,0 +1,149 @@
+"""Build GearPairPy.fmu: the gear-pair FMU as a pythonfmu slave (fmu_src/python/).
+
+pythonfmu's builder packs the slave script, its own Python runtime glue and its prebuilt
+binary; its modelDescription.xml only knows names, causalities and start values. It is
+replaced by the one rendered from the gear-pair variable table (gearfmu.fmi.variables), the
+same renderer as the native GearPair.fmu uses, so that the two descriptions differ only in
+what must differ: GUID, model identifier, capability flags and generation tool.
+
+pythonfmu 0.7 cannot return fmi2Error (an exception becomes fmi2Fatal and corrupts its
+reference counts) and forwards no message unless logging is on. The FMU's library is
+therefore the status shim of fmu_src/pythonfmu_shim (compiled here): it loads pythonfmu's
+library, renamed <id>_pythonfmu.so, forwards every call, always passes on error messages and
+turns a call during which the slave logged an error into fmi2Error. Only linux64 is built
+(the shim is not built for Windows, and pythonfmu's DLL alone would accept bad values with
+fmi2OK).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from .fmi.gearpair_table import gearpair_table
+from .fmi.variables import Capabilities, ModelTable, render_model_description
+from .toolchain import (
+    CFLAGS,
+    ZIP_DATE,
+    BuildError,
+    find_c_compiler,
+    fmi2_platform,
+    fmi_include_dir,
+    run,
+)
+
+MODEL_IDENTIFIER = "GearPairPy"
+PACKAGE = Path(__file__).resolve().parent
+SLAVE_SCRIPT = PACKAGE.parent / "fmu_src" / "python" / "gearpair_slave.py"
+SHIM_SOURCE = PACKAGE.parent / "fmu_src" / "pythonfmu_shim" / "status_shim.c"
+#: The shim opens the inner library as <its own name without extension><INNER_SUFFIX>.so.
+INNER_SUFFIX = "_pythonfmu"
+
+#: What the pythonfmu slave can do (fmi2CoSimulation attributes). It needs an external Python
+#: interpreter with gearfmu installed (needsExecutionTool); several instances may share a
+#: process; FMU state is a Python dict, serialised by pythonfmu as JSON.
+PYTHON_CAPABILITIES = Capabilities(
+    can_handle_variable_communication_step_size=True,
+    can_interpolate_inputs=False,
+    max_output_derivative_order=0,
+    can_run_asynchronuously=False,
+    can_be_instantiated_only_once_per_process=False,
+    can_not_use_memory_management_functions=True,
+    can_get_and_set_fmu_state=True,
+    can_serialize_fmu_state=True,
+    provides_directional_derivative=False,
+    needs_execution_tool=True,
+)
+
+
+def python_table() -> ModelTable:
+    """The gear-pair table as the Python FMU declares it."""
+    from pythonfmu import __version__ as pythonfmu_version
+
+    return dataclasses.replace(gearpair_table(MODEL_IDENTIFIER), capabilities=PYTHON_CAPABILITIES,
+                               generation_tool=f"gearfmu with PythonFMU {pythonfmu_version}")
+
+
+def compile_shim(target: Path) -> Path:
+    """Compile the status shim into the shared library `target` ($CC or gcc/cc)."""
+    target.parent.mkdir(parents=True, exist_ok=True)
+    command = [*find_c_compiler(), *CFLAGS, f"-I{fmi_include_dir()}", str(SHIM_SOURCE),
+               "-o", str(target), "-Wl,--no-undefined", "-ldl"]
+    run(command, "compiling the pythonfmu status shim")
+    return target
+
+
+def fmu_entries(raw: Path, shim: Path, table: ModelTable) -> dict[str, bytes]:
+    """The files of GearPairPy.fmu: pythonfmu's archive `raw` with our model description,
+    pythonfmu's library renamed behind the shim, and no other platform's binaries."""
+    platform = fmi2_platform()
+    library = f"binaries/{platform}/{MODEL_IDENTIFIER}.so"
+    with zipfile.ZipFile(raw) as src:
+        names = src.namelist()
+        if library not in names:
+            raise BuildError(f"pythonfmu produced no {library}")
+        entries = {n: src.read(n) for n in names
+                   if not n.startswith("binaries/") and n != "modelDescription.xml"}
+        entries[f"binaries/{platform}/{MODEL_IDENTIFIER}{INNER_SUFFIX}.so"] = src.read(library)
+    entries[library] = shim.read_bytes()
+    entries["modelDescription.xml"] = render_model_description(table).encode()
+    return entries
+
+
+def build_gearpair_py(out_dir: Path) -> Path:
+    """Build out_dir/GearPairPy.fmu and return its path."""
+    from pythonfmu.builder import FmuBuilder
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    target = out_dir / f"{MODEL_IDENTIFIER}.fmu"
+    table = python_table()
+    with tempfile.TemporaryDirectory(prefix="gearpairpy_") as tmp:
+        raw = FmuBuilder.build_FMU(SLAVE_SCRIPT, dest=Path(tmp) / "raw.fmu")
+        shim = compile_shim(Path(tmp) / "shim" / f"{MODEL_IDENTIFIER}.so")
+        entries = fmu_entries(Path(raw), shim, table)
+        fd, partial = tempfile.mkstemp(prefix=f".{MODEL_IDENTIFIER}.", suffix=".fmu",
+                                       dir=out_dir)
+        os.close(fd)
+        try:
+            with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as dst:
+                for name in sorted(entries):
+                    info = zipfile.ZipInfo(name, ZIP_DATE)
+                    info.compress_type = zipfile.ZIP_DEFLATED
+                    info.external_attr = 0o644 << 16
+                    dst.writestr(info, entries[name])
+            os.replace(partial, target)
+        finally:
+            if os.path.exists(partial):
+                os.unlink(partial)
+    return target
+
+
+@dataclass(frozen=True)
+class PythonSlaveFmu:
+    """Registry entry of gearfmu.build for the pythonfmu slave (name, build, inputs)."""
+
+    name: str = MODEL_IDENTIFIER
+
+    def build(self, out_dir: Path) -> Path:
+        return build_gearpair_py(out_dir)
+
+    def inputs(self) -> list[Path]:
+        """Files the FMU is made of (the slave, and the package it packs the table from)."""
+        sources = [SLAVE_SCRIPT, SHIM_SOURCE, Path(__file__).resolve()]
+        for sub in ("fmi", "physics", "solvers"):
+            sources += sorted((PACKAGE / sub).glob("*.py"))
+        return sources
+
+
+GEARPAIR_PY = PythonSlaveFmu()
+
+
+if __name__ == "__main__":
+    import sys
+
+    print(build_gearpair_py(Path(sys.argv[1]) if len(sys.argv) > 1 else Path("dist")))
