@@ -18,7 +18,6 @@ fmi2OK).
 from __future__ import annotations
 
 import dataclasses
-import os
 import tempfile
 import zipfile
 from dataclasses import dataclass
@@ -28,12 +27,12 @@ from .fmi.gearpair_table import gearpair_table
 from .fmi.variables import Capabilities, ModelTable, render_model_description
 from .toolchain import (
     CFLAGS,
-    ZIP_DATE,
     BuildError,
     find_c_compiler,
     fmi2_platform,
     fmi_include_dir,
     run,
+    write_zip_entries,
 )
 
 MODEL_IDENTIFIER = "GearPairPy"
@@ -105,21 +104,10 @@ def build_gearpair_py(out_dir: Path) -> Path:
     with tempfile.TemporaryDirectory(prefix="gearpairpy_") as tmp:
         raw = FmuBuilder.build_FMU(SLAVE_SCRIPT, dest=Path(tmp) / "raw.fmu")
         shim = compile_shim(Path(tmp) / "shim" / f"{MODEL_IDENTIFIER}.so")
-        entries = fmu_entries(Path(raw), shim, table)
-        fd, partial = tempfile.mkstemp(prefix=f".{MODEL_IDENTIFIER}.", suffix=".fmu",
-                                       dir=out_dir)
-        os.close(fd)
-        try:
-            with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as dst:
-                for name in sorted(entries):
-                    info = zipfile.ZipInfo(name, ZIP_DATE)
-                    info.compress_type = zipfile.ZIP_DEFLATED
-                    info.external_attr = 0o644 << 16
-                    dst.writestr(info, entries[name])
-            os.replace(partial, target)
-        finally:
-            if os.path.exists(partial):
-                os.unlink(partial)
+        write_zip_entries(target, fmu_entries(Path(raw), shim, table))
+    print(f"built {target} ({MODEL_IDENTIFIER}: FMI 2.0 Co-Simulation, pythonfmu slave, "
+          f"{len(table.variables)} variables, binaries/{fmi2_platform()} (status shim), "
+          f"GUID {table.guid})")
     return target
 
 

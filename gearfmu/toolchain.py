@@ -64,17 +64,29 @@ def fmi2_platform() -> str:
                      "the native FMUs are built for linux64 only")
 
 
-def write_zip(fmu: Path, root: Path) -> None:
-    """Zip the tree under root into fmu (sorted entries, fixed timestamps)."""
+def write_zip_entries(fmu: Path, entries: dict[str, bytes]) -> None:
+    """Write an FMU archive from {archive name: bytes}: sorted entries, fixed timestamps (the
+    archive depends only on its content), written beside the target and renamed into place,
+    so that a failed build never leaves a truncated FMU."""
+    fmu = Path(fmu)
     fmu.parent.mkdir(parents=True, exist_ok=True)
     tmp = fmu.with_suffix(".fmu.part")
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
-        for path in sorted(p for p in root.rglob("*") if p.is_file()):
-            info = zipfile.ZipInfo(path.relative_to(root).as_posix(), ZIP_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
-            zf.writestr(info, path.read_bytes())
-    tmp.replace(fmu)
+    try:
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+            for name in sorted(entries):
+                info = zipfile.ZipInfo(name, ZIP_DATE)
+                info.compress_type = zipfile.ZIP_DEFLATED
+                info.external_attr = 0o644 << 16
+                zf.writestr(info, entries[name])
+        tmp.replace(fmu)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def write_zip(fmu: Path, root: Path) -> None:
+    """Zip the tree under root into fmu (see write_zip_entries)."""
+    files = sorted(p for p in root.rglob("*") if p.is_file())
+    write_zip_entries(fmu, {p.relative_to(root).as_posix(): p.read_bytes() for p in files})
 
 
 def run(command: Sequence[str], what: str) -> None:

@@ -58,7 +58,27 @@ def _real(name, vr, causality, description, unit, start=None, display_unit=None,
     return Variable(name=name, vr=vr, type="Real", causality=causality, variability=variability,
                     initial="exact" if causality == "parameter" else None,
                     description=description, start=start, unit=unit, display_unit=display_unit,
-                    minimum=minimum, maximum=maximum)
+                    minimum=minimum, maximum=maximum, **_DEPENDENCIES.get(name, {}))
+
+
+# ModelStructure: what each output depends on. At a communication point only the stiffness
+# (and through it the mesh force) depends on an input directly, on alpha; the rest follows
+# the state. At initialisation the outputs follow from the initial state of spec §6
+# (θ_p = 0, ω_p = omega_p0, q̇ = 0, q = x0 + e(φ0)) and the parameters in its formulas.
+_PHASE0 = ("omega_p0", "phase_source", "z_p")  # φ(t0) = z_p omega_p0 t0 in nominal time
+_X0 = ("T_p", "alpha", "b", "r_p", "k_av", "k_3", "pulse_mean", "F_e", *_PHASE0)
+_X_DOT0 = ("F_e", "b", *_PHASE0)
+_K0 = ("alpha", "k_av", "k_1", "k_3", "n_max", "pulse_mean", "fault_angle", *_PHASE0)
+_F0 = (*_X0, *_X_DOT0, *_K0, "zeta_1", "I_p", "I_g", "r_g")
+_DEPENDENCIES: dict[str, dict[str, tuple[str, ...]]] = {
+    name: {"depends_on": ("alpha",) if name in ("F_mesh", "k_mesh") else (),
+           "initial_depends_on": tuple(dict.fromkeys(initial))}
+    for name, initial in {
+        "x": _X0, "x_dot": _X_DOT0, "F_mesh": _F0, "theta_p": (), "omega_p": ("omega_p0",),
+        "theta_g": (*_X0, "r_g"), "omega_g": ("omega_p0", "r_p", "r_g"), "k_mesh": _K0,
+        "contact": (*_X0, *_X_DOT0),
+    }.items()
+}
 
 
 def _variables() -> tuple[Variable, ...]:
@@ -101,7 +121,8 @@ def _variables() -> tuple[Variable, ...]:
         _real("k_mesh", 207, "output", "instantaneous mesh stiffness", "N/m"),
         Variable(name="contact", vr=208, type="Integer", causality="output",
                  variability="discrete",
-                 description="contact: 1 drive flank, 0 separated, -1 back flank"),
+                 description="contact: 1 drive flank, 0 separated, -1 back flank",
+                 **_DEPENDENCIES["contact"]),
     ]
     return tuple(params + inputs + outputs)
 
@@ -125,7 +146,7 @@ _DESCRIPTION = ("Nonlinear gear pair: backlash, sliding friction, time-varying m
 
 def gearpair_table(model_identifier: str = "GearPair") -> ModelTable:
     """The gear-pair table under a model identifier ("GearPair" native, "GearPairPy" Python)."""
-    return ModelTable(model_name=model_identifier, model_identifier=model_identifier,
+    return ModelTable(model_name="GearPair", model_identifier=model_identifier,
                       description=_DESCRIPTION, variables=_variables(),
                       log_categories=LOG_CATEGORIES, default_experiment=DEFAULT_EXPERIMENT)
 

@@ -17,6 +17,7 @@ import hashlib
 import math
 import re
 import xml.etree.ElementTree as ET
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 TYPES = ("Real", "Integer", "Boolean", "String")
@@ -74,6 +75,12 @@ class Variable:
     minimum: float | int | None = None
     maximum: float | int | None = None
     exclusive_minimum: bool = False  # FMI min is inclusive; the C checks enforce min < value
+    #: Outputs: the inputs the value depends on directly at a communication point (direct
+    #: feedthrough); None leaves the dependencies undeclared (= depends on every input).
+    depends_on: tuple[str, ...] | None = None
+    #: Outputs: the inputs and parameters the value depends on at initialisation
+    #: (ModelStructure/InitialUnknowns); None: undeclared (= depends on every known).
+    initial_depends_on: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         if not _IDENTIFIER.match(self.name):
@@ -325,19 +332,37 @@ def render_model_description(table: ModelTable, source_files: tuple[str, ...] = 
         ET.SubElement(sv, v.type, t_attrs)
 
     ms = ET.SubElement(root, "ModelStructure")
-    outputs = [i + 1 for i, v in enumerate(ordered) if v.causality == "output"]
+    index_of = {v.name: i + 1 for i, v in enumerate(ordered)}
+
+    def unknown(parent: ET.Element, v: Variable, names: tuple[str, ...] | None,
+                allowed: Callable[[Variable], bool], what: str) -> None:
+        attrs = {"index": str(index_of[v.name])}
+        if names is not None:
+            for name in names:
+                known = by_name.get(name)
+                if known is None or not allowed(known):
+                    raise ValueError(f"{v.name}: {what} dependency {name!r} is not an allowed "
+                                     "known (an input, or for initialisation a parameter)")
+            attrs["dependencies"] = " ".join(str(i) for i in sorted(index_of[n] for n in names))
+        ET.SubElement(parent, "Unknown", attrs)
+
+    by_name = {v.name: v for v in ordered}
+    outputs = [v for v in ordered if v.causality == "output"]
     if outputs:
         out_el = ET.SubElement(ms, "Outputs")
-        for index in outputs:
-            ET.SubElement(out_el, "Unknown", {"index": str(index)})
-    initial_unknowns = [i + 1 for i, v in enumerate(ordered)
+        for v in outputs:
+            unknown(out_el, v, v.depends_on, lambda k: k.causality == "input", "output")
+    initial_unknowns = [v for v in ordered
                         if (v.causality == "output" and v.effective_initial in ("approx",
                                                                                 "calculated"))
                         or v.causality == "calculatedParameter"]
     if initial_unknowns:
         iu = ET.SubElement(ms, "InitialUnknowns")
-        for index in initial_unknowns:
-            ET.SubElement(iu, "Unknown", {"index": str(index)})
+        for v in initial_unknowns:
+            unknown(iu, v, v.initial_depends_on,
+                    lambda k: k.causality == "input" or (k.causality == "parameter"
+                                                          and k.effective_initial == "exact"),
+                    "initial")
 
     ET.indent(root, space="  ")
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") \

@@ -31,15 +31,12 @@ from fmpy.fmi2 import (
 from fmpy.validation import validate_fmu
 
 from gearfmu.fmi.gearpair_table import gearpair_table
-from gearfmu.fmi.variables import render_model_description
 from gearfmu.physics import GearParameters, Inputs, NondimensionalModel, TorsionalModel
 from gearfmu.pythonfmu_build import GEARPAIR_PY, INNER_SUFFIX, PYTHON_CAPABILITIES, compile_shim
 from gearfmu.reference import integrate_hybrid, simulate_torsional
 from gearfmu.solvers import Dopri5
 from gearfmu.toolchain import BuildError, find_c_compiler
 
-ROOT = Path(__file__).resolve().parents[2]
-NATIVE_FMU = ROOT / "dist" / "GearPair.fmu"
 P = GearParameters()
 TABLE = gearpair_table("GearPairPy")
 VR = {v.name: v.vr for v in TABLE.variables}
@@ -55,12 +52,6 @@ DT = 1e-3  # communication step [s]
 #: Allowed deviation of x from the reference [m], at RTOL (measured: a few 1e-9 b).
 X_TOLERANCE = 1e-6 * P.b
 OMEGA_TOLERANCE = 1e-5  # [rad/s]
-
-
-def native_fmu() -> Path:
-    if not NATIVE_FMU.exists():
-        pytest.skip(f"{NATIVE_FMU.relative_to(ROOT)} not built (python build_fmu.py)")
-    return NATIVE_FMU
 
 
 def torsional(case: str, **changes) -> TorsionalModel:
@@ -295,21 +286,18 @@ def test_value_references_are_the_tables(py_fmu: Path) -> None:
 
 def _description(xml: bytes) -> dict:
     root = ET.fromstring(xml)
-    must_differ = {"guid", "modelName", "generationTool", "generationDateAndTime"}
+    must_differ = {"guid", "generationTool", "generationDateAndTime"}
     body = [ET.tostring(child) for child in root if child.tag != "CoSimulation"]
     cs = root.find("CoSimulation")
     return {"root": {k: v for k, v in root.attrib.items() if k not in must_differ},
             "body": body, "cs": dict(cs.attrib), "guid": root.get("guid")}
 
 
-def test_model_description_differs_only_where_it_must(py_fmu: Path) -> None:
+def test_model_description_differs_only_where_it_must(py_fmu: Path, native_fmu: Path) -> None:
     with zipfile.ZipFile(py_fmu) as z:
         py = _description(z.read("modelDescription.xml"))
-    if NATIVE_FMU.exists():
-        with zipfile.ZipFile(NATIVE_FMU) as z:
-            native = _description(z.read("modelDescription.xml"))
-    else:  # what the native build renders from the same table
-        native = _description(render_model_description(gearpair_table("GearPair")).encode())
+    with zipfile.ZipFile(native_fmu) as z:
+        native = _description(z.read("modelDescription.xml"))
     assert py["root"] == native["root"]
     assert py["body"] == native["body"]
     assert py["guid"] != native["guid"]
@@ -329,8 +317,9 @@ def test_fmpy_matches_reference(py_fmu: Path, reference, case: str) -> None:
 
 
 @pytest.mark.parametrize("case", CASES)
-def test_native_matches_reference_and_python(py_fmu: Path, reference, case: str) -> None:
-    native = native_fmu()
+def test_native_matches_reference_and_python(py_fmu: Path, native_fmu: Path, reference,
+                                             case: str) -> None:
+    native = native_fmu
     kwargs = {"stop_time": T_END, "output_interval": DT, "start_values": start_values(case),
               "output": ["x", "omega_p"]}
     result = simulate_fmu(str(native), **kwargs)
@@ -340,7 +329,8 @@ def test_native_matches_reference_and_python(py_fmu: Path, reference, case: str)
 
 
 @pytest.mark.parametrize("case", CASES)
-def test_libcosim_matches_reference(py_fmu: Path, reference, case: str) -> None:
+def test_libcosim_matches_reference(py_fmu: Path, native_fmu: Path, reference,
+                                    case: str) -> None:
     """GearPairPy in libcosim (a C++ host), beside GearPair in the same execution if built."""
     pytest.importorskip("libcosimpy", reason="libcosimpy is not installed")
     from libcosimpy.CosimEnums import CosimVariableType
@@ -349,7 +339,7 @@ def test_libcosim_matches_reference(py_fmu: Path, reference, case: str) -> None:
     from libcosimpy.CosimSlave import CosimLocalSlave
 
     execution = CosimExecution.from_step_size(round(DT * 1e9))
-    fmus = {"py": py_fmu, **({"native": NATIVE_FMU} if NATIVE_FMU.exists() else {})}
+    fmus = {"py": py_fmu, "native": native_fmu}
     slaves = {}
     for kind, fmu in fmus.items():
         index = execution.add_local_slave(CosimLocalSlave(str(fmu), f"gear_{kind}"))
@@ -406,8 +396,8 @@ def test_two_instances_in_one_process(py_fmu: Path) -> None:
     assert not np.allclose(solo["a"], solo["b"])
 
 
-def test_python_beside_native_in_one_run(py_fmu: Path) -> None:
-    native = native_fmu()
+def test_python_beside_native_in_one_run(py_fmu: Path, native_fmu: Path) -> None:
+    native = native_fmu
     steps, dt = 200, 5e-4
     values = start_values("case1")
     solo = {}
@@ -447,8 +437,8 @@ def status_of(call, *args) -> int:
 
 @pytest.fixture(params=["GearPairPy", "GearPair"])
 def either_fmu(request, py_fmu: Path) -> Path:
-    """GearPairPy.fmu, and GearPair.fmu when it has been built: the behaviour to match."""
-    return py_fmu if request.param == "GearPairPy" else native_fmu()
+    """GearPairPy.fmu, and GearPair.fmu: the behaviour to match."""
+    return py_fmu if request.param == "GearPairPy" else request.getfixturevalue("native_fmu")
 
 
 #: Bad values, and what GearPairPy's message says besides the variable's name.
@@ -511,10 +501,10 @@ def bad_call_statuses(fmu: Path) -> list[int]:
         slave.freeInstance()
 
 
-def test_bad_calls_give_the_statuses_of_gearpair_fmu(py_fmu: Path) -> None:
+def test_bad_calls_give_the_statuses_of_gearpair_fmu(py_fmu: Path, native_fmu: Path) -> None:
     statuses = bad_call_statuses(py_fmu)
     assert statuses.count(0) == 3 and set(statuses) == {0, ERROR}
-    assert statuses == bad_call_statuses(native_fmu())
+    assert statuses == bad_call_statuses(native_fmu)
 
 
 def test_inconsistent_parameters_can_be_corrected(either_fmu: Path) -> None:
