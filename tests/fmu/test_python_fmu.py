@@ -29,6 +29,7 @@ from fmpy.fmi2 import (
     fmi2CallbackLoggerTYPE,
 )
 from fmpy.validation import validate_fmu
+from libcosim_host import run_libcosim
 
 from gearfmu.fmi.gearpair_table import gearpair_table
 from gearfmu.physics import GearParameters, Inputs, NondimensionalModel, TorsionalModel
@@ -331,41 +332,12 @@ def test_native_matches_reference_and_python(py_fmu: Path, native_fmu: Path, ref
 @pytest.mark.parametrize("case", CASES)
 def test_libcosim_matches_reference(py_fmu: Path, native_fmu: Path, reference,
                                     case: str) -> None:
-    """GearPairPy in libcosim (a C++ host), beside GearPair in the same execution if built."""
-    pytest.importorskip("libcosimpy", reason="libcosimpy is not installed")
-    from libcosimpy.CosimEnums import CosimVariableType
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimObserver import CosimObserver
-    from libcosimpy.CosimSlave import CosimLocalSlave
-
-    execution = CosimExecution.from_step_size(round(DT * 1e9))
-    fmus = {"py": py_fmu, "native": native_fmu}
-    slaves = {}
-    for kind, fmu in fmus.items():
-        index = execution.add_local_slave(CosimLocalSlave(str(fmu), f"gear_{kind}"))
-        assert index >= 0
-        slaves[kind] = index
-        variables = {v.name.decode(): v for v in execution.slave_variables(index)}
-        for name, value in start_values(case).items():
-            v = variables[name]
-            if CosimVariableType(v.type) == CosimVariableType.INTEGER:
-                assert execution.integer_initial_value(index, v.reference, int(value))
-            else:
-                assert execution.real_initial_value(index, v.reference, float(value))
-    observer = CosimObserver.create_last_value()
-    assert execution.add_observer(observer)
-    rows = {kind: {"time": [], "x": [], "omega_p": []} for kind in slaves}
-    for _ in range(round(T_END / DT)):
-        assert execution.step(), "libcosim step failed"
-        now = execution.status().current_time * 1e-9
-        for kind, index in slaves.items():
-            x, w = observer.last_real_values(index, [VR["x"], VR["omega_p"]])
-            rows[kind]["time"].append(now)
-            rows[kind]["x"].append(x)
-            rows[kind]["omega_p"].append(w)
+    """GearPairPy in libcosim (a C++ host), beside GearPair in the same execution."""
+    runs = run_libcosim({"py": py_fmu, "native": native_fmu}, start_values(case), DT,
+                        round(T_END / DT), ["x", "omega_p"])
     ref = {k: v[1:] if isinstance(v, np.ndarray) else v for k, v in reference[case].items()}
-    for kind in slaves:
-        assert_matches({k: np.array(v) for k, v in rows[kind].items()}, ref)
+    for run in runs.values():
+        assert_matches(run, ref)
 
 
 # ---- several instances ----------------------------------------------------------------------

@@ -25,6 +25,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 import pytest
 from fmpy import read_model_description, simulate_fmu
+from libcosim_host import run_libcosim
 
 STEP = 1e-4  # [s]
 STEPS = 1000  # 0.1 s: about 18 meshes of case 1
@@ -62,38 +63,8 @@ def assert_agree(host: dict[str, np.ndarray], reference: dict[str, np.ndarray],
 
 # ---- libcosim -----------------------------------------------------------------------------
 def test_libcosim_matches_fmpy(gearpair_fmu: Path, fmpy_reference) -> None:
-    pytest.importorskip("libcosimpy", reason="libcosimpy is not installed")
-    from libcosimpy.CosimEnums import CosimVariableType
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimObserver import CosimObserver
-    from libcosimpy.CosimSlave import CosimLocalSlave
-
-    step_ns = round(STEP * 1e9)
-    execution = CosimExecution.from_step_size(step_ns)
-    index = execution.add_local_slave(CosimLocalSlave(str(gearpair_fmu), "gear"))
-    assert index >= 0
-    variables = {v.name.decode(): v for v in execution.slave_variables(index)}
-    for name, value in {**PARAMETERS, **INPUTS}.items():
-        v = variables[name]
-        if CosimVariableType(v.type) == CosimVariableType.INTEGER:
-            assert execution.integer_initial_value(index, v.reference, int(value))
-        else:
-            assert execution.real_initial_value(index, v.reference, float(value))
-    observer = CosimObserver.create_last_value()
-    assert execution.add_observer(observer)
-    reals = [n for n in COMPARED if CosimVariableType(variables[n].type) == CosimVariableType.REAL]
-    integers = [n for n in COMPARED if n not in reals]
-    samples: dict[str, list[float]] = {name: [] for name in ("time", *COMPARED)}
-    for _ in range(STEPS):
-        assert execution.step(), "libcosim step failed"
-        samples["time"].append(execution.status().current_time * 1e-9)
-        values = observer.last_real_values(index, [variables[n].reference for n in reals])
-        for name, value in zip(reals, values, strict=True):
-            samples[name].append(value)
-        values = observer.last_integer_values(index, [variables[n].reference for n in integers])
-        for name, value in zip(integers, values, strict=True):
-            samples[name].append(value)
-    host = {name: np.asarray(values, dtype=float) for name, values in samples.items()}
+    host = run_libcosim({"gear": gearpair_fmu}, {**PARAMETERS, **INPUTS}, STEP, STEPS,
+                        list(COMPARED))["gear"]
     assert_agree(host, fmpy_reference, slice(1, STEPS + 1))
 
 
