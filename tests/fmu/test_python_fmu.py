@@ -341,27 +341,32 @@ def test_libcosim_matches_reference(py_fmu: Path, native_fmu: Path, reference,
 
 
 # ---- several instances ----------------------------------------------------------------------
-def test_two_instances_in_one_process(py_fmu: Path) -> None:
-    steps, dt = 100, 2e-4
-    setups = {"a": {**start_values("case2"), "alpha": 0.0},
-              "b": {**start_values("case1"), "omega_p0": 150.0}}
+def solo_and_interleaved(setups: dict[str, tuple[Path, dict]], steps: int, dt: float):
+    """Record each (FMU, start values) alone, then all of them stepped alternately in one
+    process; returns ({label: solo rows}, {label: interleaved rows})."""
     solo = {}
-    for name, values in setups.items():
-        slave = instantiate(py_fmu, f"solo_{name}", values)
-        solo[name] = record(slave, steps, dt)
+    for label, (fmu, values) in setups.items():
+        slave = instantiate(fmu, f"solo_{label}", values)
+        solo[label] = record(slave, steps, dt)
         slave.terminate()
         slave.freeInstance()
-    a = instantiate(py_fmu, "a", setups["a"])
-    b = instantiate(py_fmu, "b", setups["b"])
-    together = {"a": np.empty((steps, 2)), "b": np.empty((steps, 2))}
+    slaves = {label: instantiate(fmu, label, values) for label, (fmu, values) in setups.items()}
+    together = {label: np.empty((steps, 2)) for label in setups}
     t = 0.0  # the same time arithmetic as record()
     for i in range(steps):
-        for name, slave in (("a", a), ("b", b)):
-            together[name][i] = record(slave, 1, dt, t0=t)[0]
+        for label, slave in slaves.items():
+            together[label][i] = record(slave, 1, dt, t0=t)[0]
         t += dt
-    for slave in (a, b):
+    for slave in slaves.values():
         slave.terminate()
         slave.freeInstance()
+    return solo, together
+
+
+def test_two_instances_in_one_process(py_fmu: Path) -> None:
+    solo, together = solo_and_interleaved(
+        {"a": (py_fmu, {**start_values("case2"), "alpha": 0.0}),
+         "b": (py_fmu, {**start_values("case1"), "omega_p0": 150.0})}, steps=100, dt=2e-4)
     # Step size identical, arithmetic identical: bit for bit the solo results.
     assert np.array_equal(together["a"], solo["a"])
     assert np.array_equal(together["b"], solo["b"])
@@ -369,26 +374,9 @@ def test_two_instances_in_one_process(py_fmu: Path) -> None:
 
 
 def test_python_beside_native_in_one_run(py_fmu: Path, native_fmu: Path) -> None:
-    native = native_fmu
-    steps, dt = 200, 5e-4
     values = start_values("case1")
-    solo = {}
-    for kind, fmu in (("py", py_fmu), ("native", native)):
-        slave = instantiate(fmu, f"solo_{kind}", values)
-        solo[kind] = record(slave, steps, dt)
-        slave.terminate()
-        slave.freeInstance()
-    py = instantiate(py_fmu, "py", values)
-    nat = instantiate(native, "native", values)
-    rows = {"py": np.empty((steps, 2)), "native": np.empty((steps, 2))}
-    t = 0.0  # the same time arithmetic as record()
-    for i in range(steps):
-        for kind, slave in (("py", py), ("native", nat)):
-            rows[kind][i] = record(slave, 1, dt, t0=t)[0]
-        t += dt
-    for slave in (py, nat):
-        slave.terminate()
-        slave.freeInstance()
+    solo, rows = solo_and_interleaved({"py": (py_fmu, values), "native": (native_fmu, values)},
+                                      steps=200, dt=5e-4)
     assert np.array_equal(rows["py"], solo["py"])
     assert np.array_equal(rows["native"], solo["native"])
     assert np.max(np.abs(rows["py"][:, 0] - rows["native"][:, 0])) <= 2 * X_TOLERANCE
