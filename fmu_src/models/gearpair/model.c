@@ -308,12 +308,16 @@ static void outputs(const void *work, double t, const double *y, const int *mode
 /* The reference's scaling (gearfmu.reference.torsional_tolerances): angle, speed,
  * deflection, its rate. */
 static void absolute_tolerances(const void *work, double rtol, double *atol) {
+    /* Deflection scale: the largest of the backlash, the static error and the static
+     * deflection under the drive torque (TorsionalModel.absolute_tolerances), so that a tiny
+     * or zero backlash does not demand absurd accuracy. */
     const GearWork *w = (const GearWork *)work;
-    const double b = w->b > 0.0 ? w->b : 1e-6;
+    double scale = fmax(fmax(w->b, fabs(w->e_a)), fabs(w->T_p) / (w->r_p * w->k_av));
+    if (!(scale > 0.0)) scale = 1e-6;
     atol[S_THETA_P] = rtol;
     atol[S_OMEGA_P] = rtol * fmax(fabs(w->omega_p0), 1.0) * 1e-3;
-    atol[S_Q] = rtol * b;
-    atol[S_Q_DOT] = rtol * b * w->omega_e;
+    atol[S_Q] = rtol * scale;
+    atol[S_Q_DOT] = rtol * scale * w->omega_e;
 }
 
 static const char *switch_name(int index) {
