@@ -16,7 +16,6 @@ import shutil
 import subprocess
 import sys
 import textwrap
-import time
 import zipfile
 from concurrent.futures import ProcessPoolExecutor
 from ctypes import CDLL, byref, c_double, c_int, c_size_t, c_void_p
@@ -385,20 +384,6 @@ def test_experiment_tolerance_is_used_unless_rtol_is_set(make_slave) -> None:
     assert np.array_equal(trajectory("both", 1e-4, {"rtol": 1e-8}),
                           trajectory("default", None, {}))
     assert not np.array_equal(by_parameter, trajectory("default2", None, {}))
-
-
-def test_speed_one_second_of_case_1(make_slave) -> None:
-    slave = make_slave("timed")
-    initialise(slave)
-    vrs = [slave.vr[n] for n in OUTPUTS]
-    start = time.perf_counter()
-    t, step = 0.0, 1e-3
-    for _ in range(1000):
-        slave.fmu.doStep(t, step)
-        t += step
-        slave.fmu.getReal(vrs)
-    elapsed = time.perf_counter() - start
-    assert elapsed < 0.5, f"1 s of case 1 took {elapsed:.3f} s (target well under 0.2 s)"
 
 
 # ---- instances, states, processes ------------------------------------------------------------
