@@ -139,11 +139,19 @@ class TorsionalModel:
         friction = sign(v_s) or (1 if self.phase(t, y)[1] >= 0.0 else -1)
         return Modes(contact_mode(x, x_dot, self._b), friction, tooth)
 
+    def _stiffness(self, phi: float) -> float:
+        """Mesh stiffness k(φ, ψ) [N/m] at the current fault factor."""
+        return self.stiffness.stiffness(phi, self.fault_phase(phi), self.inputs.alpha)
+
+    def _force(self, x: float, x_dot: float, phi: float, contact: int) -> tuple[float, float]:
+        """(k, F): stiffness [N/m] and mesh force F = c_m ẋ + k f(x) [N] for a contact mode."""
+        k = self._stiffness(phi)
+        return k, self._c_m * x_dot + k * dead_zone(x, self._b, contact)
+
     def _mesh(self, t: float, y, modes: Modes) -> tuple[float, float, float]:
         """(F, l_p, l_g): mesh force [N] and friction arms [m] in the frozen modes."""
         x, x_dot, phi = self.deflection(t, y)
-        k = self.stiffness.stiffness(phi, self.fault_phase(phi), self.inputs.alpha)
-        force = self._c_m * x_dot + k * dead_zone(x, self._b, modes.contact)
+        force = self._force(x, x_dot, phi, modes.contact)[1]
         l_p, l_g, _ = self._sliding(y, phi, modes.tooth)
         return force, l_p, l_g
 
@@ -191,8 +199,7 @@ class TorsionalModel:
     def outputs(self, t: float, y, modes: Modes | None = None) -> Outputs:
         x, x_dot, phi = self.deflection(t, y)
         contact = contact_mode(x, x_dot, self._b) if modes is None else modes.contact
-        k = self.stiffness.stiffness(phi, self.fault_phase(phi), self.inputs.alpha)
-        force = self._c_m * x_dot + k * dead_zone(x, self._b, contact)
+        k, force = self._force(x, x_dot, phi, contact)
         return Outputs(
             x=x, x_dot=x_dot, F_mesh=force, theta_p=y[0], omega_p=y[1],
             theta_g=(self._r_p * y[0] - y[2]) / self._r_g, omega_g=self.gear_speed(y),
@@ -209,7 +216,7 @@ class TorsionalModel:
         """Kinetic energy plus the mesh potential ½ k f(x)² [J]; conserved without damping,
         friction, torque and static error at constant stiffness."""
         x, _, phi = self.deflection(t, y)
-        k = self.stiffness.stiffness(phi, self.fault_phase(phi), self.inputs.alpha)
+        k = self._stiffness(phi)
         f = backlash(x, self._b)
         omega_g = self.gear_speed(y)
         return 0.5 * (self._I_p * y[1] ** 2 + self._I_g * omega_g**2 + k * f * f)
