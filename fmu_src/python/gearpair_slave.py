@@ -28,7 +28,7 @@ from pythonfmu import (
 )
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
-from gearfmu.fmi.gearpair_table import ENUMERATIONS, gearpair_table
+from gearfmu.fmi.gearpair_table import ENUMERATIONS, RTOL_RANGE, gearpair_table
 from gearfmu.physics import GearParameters, Inputs, Modes, TorsionalModel
 from gearfmu.solvers import Dopri5, Dopri5State
 
@@ -64,6 +64,9 @@ class GearPairPy(Fmi2Slave):
         self._solver: Dopri5 | None = None
         self._initialized = False
         self._t0 = 0.0
+        # As in GearPair.fmu: the rtol parameter if it was set, else the experiment's tolerance.
+        self._rtol_set = False
+        self._experiment_tolerance: float | None = None
         self._broken: str | None = None  # why the instance cannot step (bad parameter set)
         for v in TABLE.ordered:  # pythonfmu numbers variables by registration: pin the table's
             self._register(v)
@@ -85,8 +88,11 @@ class GearPairPy(Fmi2Slave):
     def _setter(self, v):
         def set_value(value) -> None:  # checked by _set
             self._values[v.name] = value
+            self._rtol_set = self._rtol_set or v.name == "rtol"
             if v.causality == "input" and self._model is not None:
                 setattr(self._model.inputs, v.name, float(value))
+                # the deflection scale of the absolute tolerances follows T_p (as natively)
+                self._solver.atol = self._model.absolute_tolerances(self._solver.rtol)
                 self._solver.invalidate()
         return set_value
 
@@ -164,6 +170,22 @@ class GearPairPy(Fmi2Slave):
     # ---- FMI life cycle ---------------------------------------------------------------------
     def setup_experiment(self, start_time: float, stop_time=None, tolerance=None) -> None:
         self._t0 = float(start_time)
+        if tolerance is None:
+            return
+        if not (math.isfinite(tolerance) and tolerance > 0.0):
+            self._reject(f"fmi2SetupExperiment: tolerance = {tolerance!r} must be positive "
+                         "and finite")
+            return
+        limited = min(max(float(tolerance), RTOL_RANGE[0]), RTOL_RANGE[1])
+        if limited != tolerance:
+            self._log(f"fmi2SetupExperiment: tolerance {tolerance!r} limited to {limited!r} "
+                      "(range of parameter rtol)", Fmi2Status.warning)
+        self._experiment_tolerance = limited
+
+    def _relative_tolerance(self) -> float:
+        if self._rtol_set or self._experiment_tolerance is None:
+            return float(self._values["rtol"])
+        return self._experiment_tolerance
 
     def exit_initialization_mode(self) -> None:
         """On inconsistent parameters: fmi2Error (via the shim), still in initialisation mode,
@@ -187,7 +209,7 @@ class GearPairPy(Fmi2Slave):
             options[name] = ENUMERATIONS[name][options[name]]
         inputs = Inputs(**{k: float(values[k]) for k in _INPUTS})
         model = TorsionalModel(params, inputs, **options)
-        rtol = float(values["rtol"])
+        rtol = self._relative_tolerance()
         solver = Dopri5(model, rtol, model.absolute_tolerances(rtol))
         solver.reset(self._t0, model.initial_state())
         self._model, self._solver = model, solver
@@ -227,7 +249,8 @@ class GearPairPy(Fmi2Slave):
     def _get_fmu_state(self) -> dict:
         solver = None if self._solver is None else self._solver.snapshot()
         return {"values": dict(self._values), "initialized": self._initialized,
-                "t0": self._t0, "broken": self._broken,
+                "t0": self._t0, "broken": self._broken, "rtol_set": self._rtol_set,
+                "experiment_tolerance": self._experiment_tolerance,
                 "solver": None if solver is None else [
                     solver.t, list(solver.y), list(solver.modes),
                     None if solver.f is None else list(solver.f),
@@ -237,6 +260,8 @@ class GearPairPy(Fmi2Slave):
     def _set_fmu_state(self, state: dict) -> None:
         self._values = dict(state["values"])
         self._t0, self._broken = state["t0"], state["broken"]
+        self._rtol_set = state["rtol_set"]
+        self._experiment_tolerance = state["experiment_tolerance"]
         self._initialized = False
         self._model = self._solver = None
         if state["solver"] is not None:

@@ -809,3 +809,29 @@ def test_reset_starts_afresh(py_fmu: Path) -> None:
     finally:
         slave.terminate()
         slave.freeInstance()
+
+
+def test_experiment_tolerance_is_used_unless_rtol_is_set_in_both_fmus(either_fmu: Path) -> None:
+    """The tolerance rule of GearPair.fmu: the rtol parameter if it was set, otherwise the
+    tolerance given to fmi2SetupExperiment, otherwise rtol's default."""
+    md = read_model_description(str(either_fmu))
+    unzipped = extract(str(either_fmu))
+
+    def trajectory(name: str, tolerance: float | None, rtol: float | None) -> np.ndarray:
+        slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
+                          modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        slave.instantiate()
+        slave.setupExperiment(tolerance=tolerance, startTime=0.0)
+        slave.enterInitializationMode()
+        if rtol is not None:
+            slave.setReal([VR["rtol"]], [rtol])
+        slave.exitInitializationMode()
+        rows = record(slave, 40, 5e-4)
+        slave.terminate()
+        slave.freeInstance()
+        return rows
+
+    by_parameter = trajectory("parameter", None, 1e-4)
+    assert np.array_equal(trajectory("experiment", 1e-4, None), by_parameter)
+    assert np.array_equal(trajectory("both", 1e-4, 1e-8), trajectory("default", None, None))
+    assert not np.array_equal(by_parameter, trajectory("default2", None, None))
