@@ -125,14 +125,14 @@ typedef struct {
     double x, x_dot;
 } Kinematics;
 
+/* Mesh phase phi: from the actual pinion angle, or from the nominal time omega_p0 t. */
+static double mesh_phase(const GearWork *w, double t, const double *y) {
+    return w->nominal_time ? w->z * w->omega_p0 * t : w->z * y[S_THETA_P];
+}
+
 static void kinematics(const GearWork *w, double t, const double *y, Kinematics *k) {
-    if (w->nominal_time) {
-        k->phi = w->z * w->omega_p0 * t;
-        k->phi_dot = w->z * w->omega_p0;
-    } else {
-        k->phi = w->z * y[S_THETA_P];
-        k->phi_dot = w->z * y[S_OMEGA_P];
-    }
+    k->phi = mesh_phase(w, t, y);
+    k->phi_dot = w->nominal_time ? w->z * w->omega_p0 : w->z * y[S_OMEGA_P];
     k->s1 = sin(k->phi);
     k->c1 = cos(k->phi);
     k->x = y[S_Q] - w->e_a * k->s1;
@@ -179,6 +179,11 @@ static int contact_mode(double x, double x_dot, double b) {
     return 0;
 }
 
+/* Mesh force along the line of action F = c_m x_dot + k f(x) for a contact mode. */
+static double mesh_force(const GearWork *w, const Kinematics *k, double stiff, int contact) {
+    return w->c_m * k->x_dot + stiff * dead_zone(k->x, w->b, contact);
+}
+
 static double gear_speed(const GearWork *w, const double *y) {
     return (w->r_p * y[S_OMEGA_P] - y[S_Q_DOT]) / w->r_g;
 }
@@ -223,7 +228,7 @@ static void rhs(const void *work, double t, const double *y, const int *modes, d
     Kinematics k;
     double force, l_p, l_g, mu_lambda, omega_p_dot, omega_g_dot;
     kinematics(w, t, y, &k);
-    force = w->c_m * k.x_dot + stiffness(w, &k) * dead_zone(k.x, w->b, modes[MODE_CONTACT]);
+    force = mesh_force(w, &k, stiffness(w, &k), modes[MODE_CONTACT]);
     l_p = arm_p(w, k.phi, modes[MODE_TOOTH]);
     l_g = w->L - l_p;
     mu_lambda = w->mu * modes[MODE_FRICTION];
@@ -237,12 +242,8 @@ static void rhs(const void *work, double t, const double *y, const int *modes, d
 
 static void switches(const void *work, double t, const double *y, const int *modes, double *g) {
     const GearWork *w = (const GearWork *)work;
-    double phi, centre, x;
-    if (w->nominal_time) {
-        phi = w->z * w->omega_p0 * t;
-    } else {
-        phi = w->z * y[S_THETA_P];
-    }
+    const double phi = mesh_phase(w, t, y);
+    double centre, x;
     x = y[S_Q] - w->e_a * sin(phi);
     centre = phi - TWO_PI * modes[MODE_TOOTH];
     g[SW_DRIVE_FLANK] = x - w->b;
@@ -296,7 +297,7 @@ static void outputs(const void *work, double t, const double *y, const int *mode
     stiff = stiffness(w, &k);
     v[IX_x] = k.x;
     v[IX_x_dot] = k.x_dot;
-    v[IX_F_mesh] = w->c_m * k.x_dot + stiff * dead_zone(k.x, w->b, modes[MODE_CONTACT]);
+    v[IX_F_mesh] = mesh_force(w, &k, stiff, modes[MODE_CONTACT]);
     v[IX_theta_p] = y[S_THETA_P];
     v[IX_omega_p] = y[S_OMEGA_P];
     v[IX_theta_g] = (w->r_p * y[S_THETA_P] - y[S_Q]) / w->r_g;
@@ -305,8 +306,8 @@ static void outputs(const void *work, double t, const double *y, const int *mode
     v[IX_contact] = (double)modes[MODE_CONTACT];
 }
 
-/* The reference's scaling (gearfmu.reference.torsional_tolerances): angle, speed,
- * deflection, its rate. */
+/* Absolute tolerances of angle, speed, deflection and its rate (the scaling of
+ * TorsionalModel.absolute_tolerances). */
 static void absolute_tolerances(const void *work, double rtol, double *atol) {
     /* Deflection scale: the largest of the backlash, the static error and the static
      * deflection under the drive torque (TorsionalModel.absolute_tolerances), so that a tiny
