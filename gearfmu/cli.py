@@ -54,16 +54,15 @@ def _paper(args: argparse.Namespace) -> int:
     from . import paper  # heavy: imported only for this command
 
     out = Path(args.out)
-    report = paper.run(out, quick=args.quick)
-    checks = report["checks"]
-    for check in checks:
-        print(f"{'PASS' if check['passed'] else 'FAIL'}  {check['name']}")
-        if not check["passed"]:
-            print(f"      {_short(check['description'])}")
-            print(f"      measured {_short(check['measured'])}; "
-                  f"threshold {_short(check['threshold'])}")
-    failed = sum(not check["passed"] for check in checks)
-    print(f"{len(checks) - failed} passed, {failed} failed; figures and report.json in {out}")
+    report = paper.reproduce(out, engine=args.engine, quick=args.quick, fmu=args.fmu)
+    for check in report.checks:
+        print(f"{'PASS' if check.passed else 'FAIL'}  {check.name}")
+        if not check.passed:
+            print(f"      {_short(check.description)}")
+            print(f"      measured {_short(check.measured)}; threshold {_short(check.threshold)}")
+    failed = sum(not check.passed for check in report.checks)
+    print(f"{len(report.checks) - failed} passed, {failed} failed ({report.engine} engine, "
+          f"{report.elapsed_s:.1f} s); figures and report.json in {out}")
     return EXIT_FAILED if failed else EXIT_OK
 
 
@@ -113,6 +112,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out/paper", metavar="DIR",
                    help="output directory (default: out/paper)")
     p.add_argument("--quick", action="store_true", help="shorter records, for a smoke test")
+    p.add_argument("--engine", choices=("native", "scipy"), default="native",
+                   help="native: run the cases through GearPair.fmu (default); scipy: the "
+                   "nondimensional reference (Eq. 16, DOP853), about 10x slower")
+    p.add_argument("--fmu", metavar="FMU", help="GearPair.fmu to use with the native engine "
+                   "(default: dist/GearPair.fmu when up to date, else built on the fly)")
     p.set_defaults(handler=_paper)
 
     p = commands.add_parser("build", help="build the FMUs", description="Compile and package "

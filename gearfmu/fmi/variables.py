@@ -400,9 +400,9 @@ def header_guard(table: ModelTable) -> str:
 def render_c_header(table: ModelTable) -> str:
     """The C header ``model_variables.h`` of one FMU (generated; never edited by hand).
 
-    For every variable NAME it defines VR_NAME (value reference), IX_NAME (index in the
-    framework's value table), START_NAME, MIN_NAME/MAX_NAME when bounded; and
-    FMU_VARIABLE_TABLE, an initialiser of ``fmuVariable[]`` (see fmu_src/framework/fmu_types.h).
+    For every variable NAME it defines VR_NAME (value reference) and IX_NAME (index in the
+    framework's value table), and FMU_VARIABLE_TABLE, an initialiser of ``fmuVariable[]`` (see
+    fmu_src/framework/fmu_types.h) that carries the start values and ranges.
     """
     ident = table.model_identifier
     guard = header_guard(table)
@@ -419,17 +419,11 @@ def render_c_header(table: ModelTable) -> str:
         f"#define FMU_N_VARIABLES {len(table.variables)}",
         f"#define FMU_DEFAULT_TOLERANCE {_c_double(table.default_experiment.tolerance)}",
         "",
-        "/* value references, table indices, start values and ranges */",
+        "/* value references and table indices (start values and ranges: FMU_VARIABLE_TABLE) */",
     ]
     for i, v in enumerate(table.ordered):
         lines.append(f"#define VR_{v.name} {v.vr}u")
         lines.append(f"#define IX_{v.name} {i}")
-        if v.start is not None and v.type != "String":
-            lines.append(f"#define START_{v.name} {_c_start(v)[0]}")
-        if v.minimum is not None:
-            lines.append(f"#define MIN_{v.name} {_c_double(float(v.minimum))}")
-        if v.maximum is not None:
-            lines.append(f"#define MAX_{v.name} {_c_double(float(v.maximum))}")
     lines += ["", f"#define FMU_N_LOG_CATEGORIES {len(table.log_categories)}",
               "#define FMU_LOG_CATEGORY_TABLE { \\"]
     lines += [f"    {_c_string(name)}, \\" for name, _ in table.log_categories]

@@ -96,16 +96,6 @@ class MeshStiffness:
         return self.k_av * self.factor(phi, psi, alpha)
 
 
-def static_error(phi, e_a: float):
-    """Static transmission error e(φ) = e_a sin φ [m]."""
-    return e_a * _trig(phi)[1]
-
-
-def static_error_slope(phi, e_a: float):
-    """de/dφ = e_a cos φ [m/rad]."""
-    return e_a * _trig(phi)[0]
-
-
 def tooth_index(phi):
     """Index n of the tooth pair in contact: the contact sweeps φ ∈ [2πn − π, 2πn + π)."""
     if isinstance(phi, float | int):
@@ -124,17 +114,6 @@ def contact_position(phi, s_max: float, tooth=None):
     if tooth is None:
         tooth = tooth_index(phi)
     return s_max * (phi - TWO_PI * tooth) / math.pi
-
-
-def friction_arms(s, params: GearParameters):
-    """Friction arms (l_p, l_g) = (r_p tan β + s, L − l_p) [m]."""
-    l_p = params.pitch_arm_p + s
-    return l_p, params.line_of_action - l_p
-
-
-def sliding_velocity(omega_p, omega_g, l_p, l_g):
-    """Sliding velocity v_s = ω_p l_p − ω_g l_g [m/s]; its sign is the friction direction λ."""
-    return omega_p * l_p - omega_g * l_g
 
 
 def sign(value) -> int:

@@ -23,8 +23,6 @@ from .parameters import GearParameters, validate_operating_point
 #: "paper": the literal l_p = r_p tan β + b ȳ (documented option, ȳ drifts without bound).
 NONDIMENSIONAL_FRICTION_ARMS = ("contact_path", "paper")
 
-STATE_NAMES = ("x_bar", "x_bar_dot", "y_bar", "y_bar_dot")
-
 
 class NondimensionalModel:
     """Right-hand side and switching functions of Eq. 16 with the spec's fixes."""

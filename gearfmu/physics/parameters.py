@@ -133,11 +133,6 @@ class GearParameters:
         mean = self.k_3 / self.z_p
         return 2.0 * mean if self.pulse_mean == "paper" else mean
 
-    @property
-    def mean_stiffness_factor_per_alpha(self) -> float:
-        """d(mean of k/k_av)/dα: the mean stiffness is k_av (1 − α · this)."""
-        return self.pulse_constant
-
     # ---- nondimensional form ------------------------------------------------------------
     def omega_bar(self, omega_p: float) -> float:
         """Nondimensional mesh frequency ω̄ = z_p ω_p/ω_e for a pinion speed ω_p [rad/s]."""
@@ -146,14 +141,6 @@ class GearParameters:
     def omega_p_for(self, omega_bar: float) -> float:
         """Pinion speed [rad/s] at which the mesh frequency is ω̄ ω_e."""
         return omega_bar * self.omega_e / self.z_p
-
-    def to_nondimensional_time(self, t: float):
-        """τ = ω_e t."""
-        return self.omega_e * t
-
-    def to_dimensional_time(self, tau: float):
-        """t = τ/ω_e [s]."""
-        return tau / self.omega_e
 
     def with_changes(self, **changes) -> GearParameters:
         """A validated copy with some fields changed."""

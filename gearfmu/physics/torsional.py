@@ -29,8 +29,6 @@ PHASE_SOURCES = ("angle", "nominal_time")
 #: needs a bounded pinion vibration y, which the torsional form (absolute angle) has not.
 FRICTION_ARMS = ("contact_path",)
 
-STATE_NAMES = ("theta_p", "omega_p", "q", "q_dot")
-
 
 @dataclass
 class Inputs:

@@ -214,24 +214,24 @@ def test_output_interval_decimates_without_changing_values(gearpair_fmu: Path, s
 
 def test_paper_command_exit_code_follows_the_checks(monkeypatch, capsys, tmp_path: Path) -> None:
     import gearfmu.paper
+    from gearfmu.paper import Check, PaperReport
 
-    checks = [{"name": "mesh_lines", "description": "d", "measured": 1, "threshold": 2,
-               "passed": True},
-              {"name": "sidebands", "description": "grow with alpha", "measured": 0.1,
-               "threshold": 0.5, "passed": False}]
+    checks = [Check("mesh_lines", "d", 1, 2, True),
+              Check("sidebands", "grow with alpha", 0.1, 0.5, False)]
     calls = []
 
-    def fake_run(out_dir, *, quick=False, **_):
-        calls.append((out_dir, quick))
-        return {"checks": checks}
+    def fake_reproduce(out_dir, *, engine="native", quick=False, **_):
+        calls.append((out_dir, engine, quick))
+        return PaperReport(engine, {}, [], {}, list(checks), [], 0.0)
 
-    monkeypatch.setattr(gearfmu.paper, "run", fake_run)
+    monkeypatch.setattr(gearfmu.paper, "reproduce", fake_reproduce)
     assert main(["paper", "--quick", "--out", str(tmp_path)]) == 1
-    assert calls == [(tmp_path, True)]
+    assert calls == [(tmp_path, "native", True)]
     out = capsys.readouterr().out
     assert "PASS  mesh_lines" in out and "FAIL  sidebands" in out and "1 failed" in out
-    checks[1]["passed"] = True
-    assert main(["paper", "--out", str(tmp_path)]) == 0
+    checks[1] = Check("sidebands", "grow with alpha", 0.6, 0.5, True)
+    assert main(["paper", "--engine", "scipy", "--out", str(tmp_path)]) == 0
+    assert calls[-1] == (tmp_path, "scipy", False)
 
 
 def test_build_command_rejects_an_unknown_fmu_in_one_line(capsys, tmp_path: Path) -> None:

@@ -1,6 +1,8 @@
-"""Spec §5: the checks the paper's results must pass, on the quick run of `gearfmu.paper.run`
-(shorter transient, full-length records). The report's own verdicts are asserted, and the
-main ones are recomputed here from the saved records with plain numpy (not gearfmu.analysis).
+"""docs/paper.md: the checks the paper's results must pass, on the quick run of
+`gearfmu.paper.reproduce` (shorter transient, full-length records) with the native engine
+(GearPair.fmu). The report's own verdicts are asserted, and the main ones are recomputed here
+from the saved records with plain numpy (not gearfmu.analysis). The scipy engine (Eq. 16,
+DOP853) runs the same checks and is the cross-check of the native records.
 """
 
 import json
@@ -9,22 +11,32 @@ import math
 import numpy as np
 import pytest
 
-from gearfmu.paper import run
+from gearfmu.paper import reproduce
 from gearfmu.physics import GearParameters
 
 P = GearParameters()
 SAMPLES_PER_MESH = 64
-OMEGA_BAR = {"case1": 0.3, "case2": 0.7}  # spec §1
+OMEGA_BAR = {"case1": 0.3, "case2": 0.7}  # docs/model.md §1
 ALPHAS = {"case1": (0.0, 0.2, 1.0), "case2": (0.0, 1.0)}
+
+
+def _reproduce(tmp_path_factory, engine: str):
+    out = tmp_path_factory.mktemp(f"paper_{engine}")
+    report = reproduce(out, engine=engine, quick=True, progress=False).to_json()
+    with np.load(out / "records.npz") as data:
+        records = dict(data)
+    return out, report, records
 
 
 @pytest.fixture(scope="module")
 def paper(tmp_path_factory):
-    out = tmp_path_factory.mktemp("paper")
-    report = run(out, quick=True, progress=False)
-    with np.load(out / "records.npz") as data:
-        records = dict(data)
-    return out, report, records
+    """The native engine: dist/GearPair.fmu when up to date, else built on the fly."""
+    return _reproduce(tmp_path_factory, "native")
+
+
+@pytest.fixture(scope="module")
+def paper_scipy(tmp_path_factory):
+    return _reproduce(tmp_path_factory, "scipy")
 
 
 def _record(records, case, alpha):
@@ -55,7 +67,7 @@ def test_run_writes_every_figure_and_a_json_report(paper):
     assert json.loads((out / "report.json").read_text(encoding="utf-8")) == report
 
 
-def _spec_check_names():
+def _check_names():
     names = ["stiffness_figures", "case1.sidebands_grow_with_alpha",
              "case1/alpha=1.shock_once_per_revolution"]
     for case, alphas in ALPHAS.items():
@@ -69,10 +81,11 @@ def _spec_check_names():
     return names
 
 
-def test_every_check_of_spec_5_is_reported_and_passes(paper):
-    _, report, _ = paper
+@pytest.mark.parametrize("engine", ["paper", "paper_scipy"])
+def test_every_check_is_reported_and_passes(request, engine):
+    _, report, _ = request.getfixturevalue(engine)
     checks = {c["name"]: c for c in report["checks"]}
-    assert set(_spec_check_names()) <= set(checks)
+    assert set(_check_names()) <= set(checks)
     for check in report["checks"]:
         assert set(check) == {"name", "description", "measured", "threshold", "passed"}
         assert check["description"]
@@ -102,7 +115,7 @@ def test_healthy_spectrum_has_mesh_harmonics_only(paper, case):
     assert amp[2 * mesh_bin] > 1e-3 * mesh and amp[3 * mesh_bin] > 1e-3 * mesh
 
 
-def test_case2_frequencies_match_spec(paper):
+def test_case2_frequencies_match_the_expected_values(paper):
     _, _, records = paper
     tau, x = _record(records, "case2", 1.0)
     amp = _spectrum(x)
