@@ -16,7 +16,9 @@ Conventions
 - RMS, crest factor and kurtosis are those of the mean-removed signal; kurtosis is Pearson's
   (fourth standardised moment, 3 for a Gaussian, 1.5 for a sinusoid).
 - The sideband-to-mesh ratio is the root-sum-square of the sideband amplitudes
-  k f_m ± j f_s, j = 1..J, divided by the amplitude of the line k f_m.
+  k f_m ± j f_s, j = 1..J, divided by the amplitude of the line k f_m; the first-order ratio
+  is J = 1. The sideband-to-mesh energy sums the squared sidebands over several harmonics k
+  and divides by the squared harmonics.
 """
 
 from __future__ import annotations
@@ -140,6 +142,25 @@ def sideband_ratio(spectrum: Spectrum, carrier: float, spacing: float, harmonic:
     if main == 0.0:
         raise ValueError(f"no line at {harmonic} × {carrier!r}: the ratio is undefined")
     return float(math.sqrt(sum(line.amplitude**2 for line in sides.values())) / main)
+
+
+def sideband_energy_ratio(spectrum: Spectrum, carrier: float, spacing: float,
+                          harmonics: Iterable[int], orders: int = 3,
+                          search_bins: int = 1) -> float:
+    """Energy of the sidebands k·carrier ± j·spacing (j = 1..orders) summed over the given
+    harmonics k, divided by the energy of the lines k·carrier themselves (the sideband-to-mesh
+    energy of a gear record). A sideband shared by two harmonics is counted once."""
+    harmonics = list(harmonics)
+    if not harmonics:
+        raise ValueError("harmonics is empty: the energy ratio is undefined")
+    mains = {pick_line(spectrum, k * carrier, search_bins).bin: k for k in harmonics}
+    main_energy = sum(spectrum.amplitude[b] ** 2 for b in mains)
+    if main_energy == 0.0:
+        raise ValueError(f"no line at the harmonics of {carrier!r}: the ratio is undefined")
+    sides = sideband_lines(spectrum, carrier, spacing, harmonics, range(1, orders + 1),
+                           search_bins)
+    side_bins = {line.bin for line in sides.values()} - set(mains)
+    return float(sum(spectrum.amplitude[b] ** 2 for b in side_bins) / main_energy)
 
 
 def noise_floor(spectrum: Spectrum, lines: Iterable[float], guard_bins: int = 2,

@@ -23,7 +23,7 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-def _simulate(args: argparse.Namespace) -> int:
+def _simulate_command(args: argparse.Namespace) -> int:
     from . import simulate as sim
 
     experiment = sim.Experiment(
@@ -31,18 +31,45 @@ def _simulate(args: argparse.Namespace) -> int:
         parameters=sim.assignments(args.param), inputs=sim.assignments(args.input),
         input_csv=args.input_csv,
     )
-    out = sim.run(args.fmu, experiment, out_dir=args.out, settle=args.settle)
-    r, s = out.result, out.spectrum
+    out = sim.simulate_to_files(args.fmu, experiment, out_dir=args.out, settle=args.settle)
+    r = out.result
     print(f"wrote {out.csv} ({len(r.time)} samples of {len(r.outputs)} outputs, "
           f"t = 0…{r.stop_time:g} s, step {r.step:g} s)")
     print(f"wrote {out.metadata} (units, settings)")
     print(f"wrote {out.figure}")
-    x, line = r.outputs["x"], s.line(s.f_mesh)
-    at_mesh = "above Nyquist" if line is None else f"{line * 1e6:.4f} µm"
-    print(f"steady state {s.t_start:.4g}…{s.t_end:.4g} s ({s.revolutions} revolutions): "
-          f"mean omega_p = {s.mean_omega_p:.2f} rad/s, mesh {s.f_mesh:.2f} Hz, "
-          f"x = {x.min() * 1e6:.3f}…{x.max() * 1e6:.3f} µm, |X(f_mesh)| = {at_mesh}")
+    for line in _steady_state_summary(out):
+        print(line)
     return EXIT_OK
+
+
+def _steady_state_summary(out) -> list[str]:
+    """The analysed record in a few lines: span, speed, excitation frequency, x range and
+    indicators (all of the record, not of the start transient)."""
+    s = out.spectrum
+    line = s.line(s.f_mesh)
+    at_mesh = "above Nyquist" if line is None else f"{line * 1e6:.4f} µm"
+    source = "z_p omega_p0/2pi, nominal-time phase" if s.nominal_time_phase else "z_p |omega_p|/2pi"
+    lines = [f"steady state {s.t_start:.4g}…{s.t_end:.4g} s ({s.revolutions} revolutions): "
+             f"mean omega_p = {s.mean_omega_p:.2f} rad/s, mesh {s.f_mesh:.2f} Hz ({source}), "
+             f"x = {s.x.min() * 1e6:.3f}…{s.x.max() * 1e6:.3f} µm, |X(f_mesh)| = {at_mesh}"]
+    if s.reversed:
+        lines.append("note: the pinion turns backwards (mean omega_p < 0); the lines are at "
+                     "the frequencies of |omega_p|")
+    from .simulate import record_indicators
+
+    ind = record_indicators(out.result, s)
+
+    def number(value: float | None, fmt: str) -> str:
+        return "n/a" if value is None else format(value, fmt)
+
+    lines.append(f"indicators: RMS {ind.rms * 1e6:.4g} µm, peak-to-peak "
+                 f"{ind.peak_to_peak * 1e6:.4g} µm, crest {ind.crest_factor:.3f}, kurtosis "
+                 f"{ind.kurtosis:.3f}, sideband ratio (1st order) "
+                 f"{number(ind.first_order_sideband_ratio, '.4g')}, sideband/mesh energy "
+                 f"{number(ind.sideband_energy_ratio, '.4g')}, contact loss "
+                 f"{number(ind.contact_loss_fraction, '.3f')}, back flank "
+                 f"{number(ind.back_flank_fraction, '.3f')}")
+    return lines
 
 
 def _short(value: object, limit: int = 160) -> str:
@@ -104,7 +131,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--input-csv", metavar="FILE",
                    help="time-varying inputs: CSV with columns time,<input>,...")
     p.add_argument("--out", default="out", metavar="DIR", help="output directory (default: out)")
-    p.set_defaults(handler=_simulate)
+    p.set_defaults(handler=_simulate_command)
 
     p = commands.add_parser("paper", help="reproduce the paper's figures and checks",
                             description="Reproduce the paper's figures and run its checks; "

@@ -145,7 +145,7 @@ PAPER_CASES = (
 
 
 @dataclass
-class SteadyState:
+class NondimensionalRecord:
     """A steady-state record of x̄ over whole pinion revolutions."""
 
     tau: np.ndarray  # nondimensional sample times
@@ -183,7 +183,7 @@ def steady_state_nondimensional(
     y0=None,
     friction_arm: str = "contact_path",
     on_progress: Callable[[float], None] | None = None,
-) -> SteadyState:
+) -> NondimensionalRecord:
     """Discard `transient_meshes` mesh periods, then record `revolutions` whole revolutions
     (the last sample, one period after the first, is dropped so the record is periodic)."""
     model = NondimensionalModel(params, omega_bar, alpha, mu, friction_arm=friction_arm)
@@ -195,7 +195,7 @@ def steady_state_nondimensional(
     y_init = model.initial_state() if y0 is None else y0
     traj = integrate_hybrid(model, (0.0, tau_end), y_init, samples, method=method, rtol=rtol,
                             atol=atol, on_progress=on_progress)
-    return SteadyState(
+    return NondimensionalRecord(
         tau=traj.t[:-1], x_bar=traj.y[0, :-1], x_bar_dot=traj.y[1, :-1], y_bar=traj.y[2, :-1],
         f_mesh=omega_bar / (2.0 * math.pi), f_rot=omega_bar / (2.0 * math.pi * params.z_p),
         revolutions=revolutions, samples_per_mesh=samples_per_mesh, trajectory=traj,

@@ -19,12 +19,19 @@ import math
 import os
 import tempfile
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .analysis import Spectrum, amplitude_spectrum, pick_line
+from .analysis import (
+    Spectrum,
+    amplitude_spectrum,
+    indicators,
+    pick_line,
+    sideband_energy_ratio,
+    sideband_ratio,
+)
 
 #: Fallback experiment when the FMU declares no DefaultExperiment: long enough (0.5 s, about
 #: 90 mesh periods of case 1) to settle, and fine enough (1e-5 s, about 560 samples per mesh
@@ -39,6 +46,15 @@ SIDEBANDS_MARKED = 3
 HARMONICS_SHOWN = 4
 #: Fewest samples a steady-state record may have for a spectrum.
 MIN_RECORD_SAMPLES = 16
+#: Fewest whole revolutions in the record: with the Hann window a line leaks into the bins
+#: next to it, and the first sidebands f_m ± f_r lie `revolutions` bins from the mesh line.
+MIN_REVOLUTIONS = 2
+#: Revolutions shown in the zoom panel of the figure.
+ZOOM_REVOLUTIONS = 2
+
+
+#: FMI 2.0 types whose values are integers (an Enumeration is set with fmi2SetInteger).
+INTEGER_TYPES = ("Integer", "Enumeration")
 
 
 class SimulationError(Exception):
@@ -47,11 +63,12 @@ class SimulationError(Exception):
 
 # ---- the FMU's interface, as its modelDescription declares it ---------------------------
 @dataclass(frozen=True)
-class Variable:
-    """What a host needs of one scalar variable."""
+class DeclaredVariable:
+    """One scalar variable as the FMU's modelDescription declares it (what a host needs;
+    the table that generates it is gearfmu.fmi.variables.Variable)."""
 
     name: str
-    type: str  # Real | Integer | Boolean | String
+    type: str  # Real | Integer | Enumeration | Boolean | String
     causality: str
     unit: str  # "" when the FMU declares none
     start: float | int | None
@@ -63,9 +80,9 @@ class Interface:
 
     fmu: Path
     model_name: str
-    parameters: dict[str, Variable]
-    inputs: dict[str, Variable]
-    outputs: dict[str, Variable]
+    parameters: dict[str, DeclaredVariable]
+    inputs: dict[str, DeclaredVariable]
+    outputs: dict[str, DeclaredVariable]
     default_stop_time: float | None
     default_step: float | None
 
@@ -77,7 +94,7 @@ class Interface:
 def _number(text: str | None, type_: str) -> float | int | None:
     if text is None:
         return None
-    return int(text) if type_ == "Integer" else float(text)
+    return int(text) if type_ in INTEGER_TYPES else float(text)
 
 
 def read_interface(fmu: str | os.PathLike) -> Interface:
@@ -93,12 +110,12 @@ def read_interface(fmu: str | os.PathLike) -> Interface:
         raise SimulationError(f"{path} is not a valid FMU: {_one_line(exc)}") from exc
     if md.coSimulation is None:
         raise SimulationError(f"{path} has no Co-Simulation interface")
-    groups: dict[str, dict[str, Variable]] = {"parameter": {}, "input": {}, "output": {}}
+    groups: dict[str, dict[str, DeclaredVariable]] = {"parameter": {}, "input": {}, "output": {}}
     for v in md.modelVariables:
         if v.causality not in groups:
             continue
         unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None) or ""
-        groups[v.causality][v.name] = Variable(v.name, v.type, v.causality, unit,
+        groups[v.causality][v.name] = DeclaredVariable(v.name, v.type, v.causality, unit,
                                                _number(v.start, v.type))
     de = md.defaultExperiment
     stop = float(de.stopTime) if de is not None and de.stopTime is not None else None
@@ -117,8 +134,9 @@ def parse_assignment(text: str) -> tuple[str, str]:
     return name, value
 
 
-def coerce(variable: Variable, raw: str | float | int, where: str = "") -> float | int:
-    """The value for `variable`: a finite number, an integer for Integer variables."""
+def coerce(variable: DeclaredVariable, raw: str | float | int, where: str = "") -> float | int:
+    """The value for `variable`: a finite number, an integer for Integer and Enumeration
+    variables (an Enumeration is set by its item's integer value, as FMI 2.0 does)."""
     context = f" ({where})" if where else ""
     try:
         value = float(raw)
@@ -126,7 +144,7 @@ def coerce(variable: Variable, raw: str | float | int, where: str = "") -> float
         raise SimulationError(f"{variable.name} = {raw!r}{context} is not a number") from None
     if not math.isfinite(value):
         raise SimulationError(f"{variable.name} = {raw!r}{context} must be finite")
-    if variable.type == "Integer":
+    if variable.type in INTEGER_TYPES:
         if not value.is_integer():
             raise SimulationError(f"{variable.name} = {raw!r}{context} must be an integer")
         return int(value)
@@ -136,7 +154,7 @@ def coerce(variable: Variable, raw: str | float | int, where: str = "") -> float
     return value
 
 
-def _lookup(interface: Interface, name: str, causality: str) -> Variable:
+def _lookup(interface: Interface, name: str, causality: str) -> DeclaredVariable:
     table = interface.parameters if causality == "parameter" else interface.inputs
     if name in table:
         return table[name]
@@ -191,14 +209,14 @@ def read_input_csv(path: str | os.PathLike, interface: Interface) -> np.ndarray:
         for j, cell in enumerate(row):
             where = f"{path.name}, line {i}"
             if j == 0:
-                data[i - 2, 0] = coerce(Variable("time", "Real", "independent", "s", None),
+                data[i - 2, 0] = coerce(DeclaredVariable("time", "Real", "independent", "s", None),
                                         cell.strip(), where)
             else:
                 data[i - 2, j] = coerce(variables[j - 1], cell.strip(), where)
     if np.any(np.diff(data[:, 0]) < 0):
         raise SimulationError(f"{path}: the time column must not decrease")
     dtype = [("time", np.float64)] + [
-        (v.name, np.int32 if v.type == "Integer" else np.float64) for v in variables]
+        (v.name, np.int32 if v.type in INTEGER_TYPES else np.float64) for v in variables]
     table = np.empty(len(data), dtype=dtype)
     for j, (name, _) in enumerate(dtype):
         table[name] = data[:, j]
@@ -309,24 +327,38 @@ def simulate(fmu: str | os.PathLike, experiment: Experiment = Experiment()) -> S
 
 # ---- the steady-state spectrum -------------------------------------------------------------
 @dataclass(frozen=True)
-class SteadyState:
-    """Amplitude spectrum of x over the steady-state record, with the gear frequencies."""
+class SteadyStateSpectrum:
+    """Amplitude spectrum of x over the steady-state record, with the gear frequencies.
+
+    The frequencies are those of the excitation: with `phase_source = 1` (nominal time) the
+    mesh phase advances at z_p omega_p0 whatever the speed does, otherwise it follows the
+    pinion angle, i.e. the mean speed over the record. A pinion that turns backwards has the
+    same line frequencies as one turning forwards at |omega_p|; `reversed` says so."""
 
     spectrum: Spectrum  # of x [m]: a sine of amplitude A shows a line of height A
     t_start: float  # first sample of the record [s]
     t_end: float  # last sample [s]
-    mean_omega_p: float  # [rad/s] over the record
+    mean_omega_p: float  # [rad/s] over the record, signed
+    excitation_speed: float  # |speed| that sets the mesh phase rate [rad/s]
+    nominal_time_phase: bool  # phase_source = 1: the excitation runs at omega_p0
     z_p: int
-    revolutions: int  # whole pinion revolutions in the record (0: shorter than one)
+    revolutions: int  # whole revolutions of the excitation in the record (≥ MIN_REVOLUTIONS)
+    x: np.ndarray  # the analysed record of x on its uniform grid [m]
+    record: np.ndarray  # mask of the result's samples inside the record
+
+    @property
+    def reversed(self) -> bool:
+        """The pinion turns backwards (negative speed of the excitation)."""
+        return self.mean_omega_p < 0.0 if not self.nominal_time_phase else False
 
     @property
     def f_rotation(self) -> float:
-        """Pinion rotation frequency ω_p/2π [Hz] (sideband spacing)."""
-        return self.mean_omega_p / (2.0 * math.pi)
+        """Rotation frequency of the excitation [Hz] (sideband spacing)."""
+        return self.excitation_speed / (2.0 * math.pi)
 
     @property
     def f_mesh(self) -> float:
-        """Mesh frequency z_p ω_p/2π [Hz]."""
+        """Mesh frequency z_p × f_rotation [Hz]."""
         return self.z_p * self.f_rotation
 
     def line(self, f: float) -> float | None:
@@ -337,9 +369,21 @@ class SteadyState:
         return pick_line(self.spectrum, f).amplitude
 
 
-def steady_state(result: SimulationResult, settle: float) -> SteadyState:
-    """Spectrum of x after `settle` seconds, over the last whole number of pinion revolutions
-    (at the mean speed) so that the gear lines fall on bins."""
+def _excitation_speed(result: SimulationResult, mean_omega: float) -> tuple[float, bool]:
+    """(|speed| that advances the mesh phase [rad/s], whether it is the nominal omega_p0)."""
+    nominal = int(result.value_of("phase_source") or 0) == 1
+    if nominal:
+        omega_p0 = result.value_of("omega_p0")
+        if omega_p0 is None:
+            raise SimulationError("phase_source = 1 but the FMU has no parameter omega_p0")
+        return abs(float(omega_p0)), True
+    return abs(mean_omega), False
+
+
+def steady_state(result: SimulationResult, settle: float) -> SteadyStateSpectrum:
+    """Spectrum of x after `settle` seconds, over the last whole number of revolutions of the
+    excitation, so that the gear lines fall on bins; SimulationError (one line) if the record
+    holds fewer than MIN_REVOLUTIONS of them."""
     t, x, omega = result.time, result.outputs["x"], result.outputs["omega_p"]
     if not (math.isfinite(settle) and 0.0 <= settle < result.stop_time):
         raise SimulationError(f"settle = {settle:g} s must lie in [0, stop time "
@@ -349,22 +393,68 @@ def steady_state(result: SimulationResult, settle: float) -> SteadyState:
         raise SimulationError(f"settle = {settle:g} s leaves fewer than {MIN_RECORD_SAMPLES} "
                               "samples for the spectrum")
     mean_omega = float(np.mean(omega[steady]))
+    speed, nominal = _excitation_speed(result, mean_omega)
     z_p = int(result.value_of("z_p") or 1)
     t_first = float(t[steady][0])
-    revolution = 2.0 * math.pi / abs(mean_omega) if mean_omega else math.inf
+    revolution = 2.0 * math.pi / speed if speed else math.inf
     revolutions = math.floor((t[-1] - t_first) / revolution + 1e-9)
-    t0 = t[-1] - revolutions * revolution if revolutions else t_first
+    if revolutions < MIN_REVOLUTIONS:
+        span = t[-1] - t_first
+        what = (f"one revolution takes {revolution:.4g} s at {speed:.4g} rad/s"
+                if speed else "the pinion does not turn")
+        raise SimulationError(
+            f"the record after settle = {settle:g} s spans {span:.4g} s, fewer than "
+            f"{MIN_REVOLUTIONS} pinion revolutions ({what}); lower --settle or raise "
+            "--stop-time")
+    t0 = t[-1] - revolutions * revolution
     # A uniform grid from t0 (fmpy may add communication points at input events); a record
     # of whole revolutions drops its last sample, which repeats the first.
     dt = result.output_interval
     n = round((t[-1] - t0) / dt)
-    grid = t[-1] - dt * np.arange(n, -1, -1)
-    if revolutions:
-        grid = grid[:-1]
+    grid = (t[-1] - dt * np.arange(n, -1, -1))[:-1]
     samples = np.interp(grid, t, x)
     record = (t >= grid[0] - 1e-9 * dt) & (t <= grid[-1] + 1e-9 * dt)
-    return SteadyState(amplitude_spectrum(samples, dt, window="hann"), float(t[record][0]),
-                       float(t[record][-1]), float(np.mean(omega[record])), z_p, revolutions)
+    return SteadyStateSpectrum(
+        amplitude_spectrum(samples, dt, window="hann"), float(t[record][0]),
+        float(t[record][-1]), float(np.mean(omega[record])), speed, nominal, z_p, revolutions,
+        samples, record)
+
+
+@dataclass(frozen=True)
+class RecordIndicators:
+    """Condition indicators of x over the steady-state record (docs/api.md)."""
+
+    rms: float  # of x − mean [m]
+    peak_to_peak: float  # [m]
+    crest_factor: float  # max |x − mean| / RMS [1]
+    kurtosis: float  # Pearson, 3 for a Gaussian [1]
+    first_order_sideband_ratio: float | None  # RSS of f_m ± f_r over the line f_m [1]
+    sideband_energy_ratio: float | None  # energy of f_m-harmonic sidebands over the harmonics'
+    contact_loss_fraction: float | None  # share of samples with contact = 0 [1]
+    back_flank_fraction: float | None  # share of samples with contact = −1 [1]
+
+
+def record_indicators(result: SimulationResult, steady: SteadyStateSpectrum
+                      ) -> RecordIndicators:
+    """RMS, peak-to-peak, crest factor, kurtosis, first-order sideband ratio, sideband-to-mesh
+    energy, contact-loss and back-flank fractions of the steady-state record. Spectral ones
+    are None when the mesh line lies above the Nyquist frequency or is zero."""
+    base = indicators(steady.x)
+    spectrum, f_m, f_r = steady.spectrum, steady.f_mesh, steady.f_rotation
+    ratio = energy = None
+    if f_m + f_r <= spectrum.frequency[-1] and steady.line(f_m):
+        # Whole revolutions: every line sits on a bin, so read the bins themselves.
+        ratio = sideband_ratio(spectrum, f_m, f_r, 1, 1, search_bins=0)
+        harmonics = [k for k in range(1, HARMONICS_SHOWN + 1)
+                     if (k * f_m + SIDEBANDS_MARKED * f_r) <= spectrum.frequency[-1]]
+        energy = sideband_energy_ratio(spectrum, f_m, f_r, harmonics, SIDEBANDS_MARKED,
+                                       search_bins=0)
+    loss = back = None
+    if "contact" in result.outputs:
+        contact = np.asarray(result.outputs["contact"])[steady.record]
+        loss, back = float(np.mean(contact == 0)), float(np.mean(contact == -1))
+    return RecordIndicators(base.rms, base.peak_to_peak, base.crest_factor, base.kurtosis,
+                            ratio, energy, loss, back)
 
 
 # ---- writing -------------------------------------------------------------------------------
@@ -379,8 +469,9 @@ def _csv_text(result: SimulationResult) -> str:
     return buffer.getvalue()
 
 
-def _sidecar(result: SimulationResult, spectrum: SteadyState) -> str:
+def _sidecar(result: SimulationResult, spectrum: SteadyStateSpectrum) -> str:
     units = {"time": "s", **{n: result.interface.outputs[n].unit for n in result.outputs}}
+    x = spectrum.x
     meta = {
         "fmu": result.interface.fmu.name,
         "model": result.interface.model_name,
@@ -392,14 +483,20 @@ def _sidecar(result: SimulationResult, spectrum: SteadyState) -> str:
         "spectrum": {
             "t_start": spectrum.t_start, "t_end": spectrum.t_end,
             "revolutions": spectrum.revolutions, "mean_omega_p": spectrum.mean_omega_p,
+            "excitation_speed": spectrum.excitation_speed,
+            "excitation": "nominal time (omega_p0)" if spectrum.nominal_time_phase
+                          else "pinion angle (mean speed over the record)",
+            "reversed_rotation": spectrum.reversed,
             "z_p": spectrum.z_p, "f_mesh": spectrum.f_mesh, "f_rotation": spectrum.f_rotation,
             "x_at_f_mesh": spectrum.line(spectrum.f_mesh),
+            "x_min": float(x.min()), "x_max": float(x.max()),
         },
+        "indicators": asdict(record_indicators(result, spectrum)),
     }
     return json.dumps(meta, indent=2) + "\n"
 
 
-def _marks(spectrum: SteadyState, f_max: float) -> tuple[list[float], list[float]]:
+def _marks(spectrum: SteadyStateSpectrum, f_max: float) -> tuple[list[float], list[float]]:
     harmonics = [n * spectrum.f_mesh for n in range(1, HARMONICS_SHOWN + 1)
                  if n * spectrum.f_mesh <= f_max]
     sidebands = [h + s * k * spectrum.f_rotation for h in harmonics
@@ -407,18 +504,29 @@ def _marks(spectrum: SteadyState, f_max: float) -> tuple[list[float], list[float
     return harmonics, [f for f in sidebands if 0.0 < f <= f_max]
 
 
-def _figure_png(result: SimulationResult, spectrum: SteadyState) -> bytes:
+def _figure_png(result: SimulationResult, spectrum: SteadyStateSpectrum) -> bytes:
     from matplotlib.figure import Figure  # no pyplot: Agg rendering, no global backend state
 
     t = result.time
-    fig = Figure(figsize=(9, 9), layout="constrained")
-    ax_x, ax_f, ax_s = fig.subplots(3, 1)
-    ax_x.plot(t, result.outputs["x"] * 1e6, lw=0.6)
+    fig = Figure(figsize=(12, 9), layout="constrained")
+    grid = fig.add_gridspec(3, 3)
+    ax_x = fig.add_subplot(grid[0, :2])
+    ax_zoom = fig.add_subplot(grid[0, 2])
+    ax_f = fig.add_subplot(grid[1, :])
+    ax_s = fig.add_subplot(grid[2, :])
+    x_um = result.outputs["x"] * 1e6
+    ax_x.plot(t, x_um, lw=0.6)
     ax_x.axvspan(spectrum.t_start, spectrum.t_end, color="0.9", zorder=0,
                  label="steady-state record")
     ax_x.set(xlabel="time [s]", ylabel="x [µm]", title=f"{result.interface.model_name}: "
              "dynamic transmission error")
     ax_x.legend(loc="upper right", fontsize="small")
+    # The last ZOOM_REVOLUTIONS of the record: the mesh cycles a long trace packs into a band.
+    revolution = 1.0 / spectrum.f_rotation
+    zoom = t >= spectrum.t_end - ZOOM_REVOLUTIONS * revolution
+    ax_zoom.plot((t[zoom] - t[zoom][0]) * 1e3, x_um[zoom], lw=0.8)
+    ax_zoom.set(xlabel=f"time from {t[zoom][0]:.4g} s [ms]", ylabel="x [µm]",
+                title=f"last {ZOOM_REVOLUTIONS} revolutions")
     ax_f.plot(t, result.outputs["F_mesh"] * 1e-3, lw=0.6, color="C1")
     ax_f.set(xlabel="time [s]", ylabel="F_mesh [kN]", title="mesh force")
     frequency, amplitude = spectrum.spectrum.frequency, spectrum.spectrum.amplitude
@@ -426,17 +534,19 @@ def _figure_png(result: SimulationResult, spectrum: SteadyState) -> bytes:
     shown = frequency <= f_max
     ax_s.semilogy(frequency[shown], amplitude[shown] * 1e6, lw=0.8, color="C2")
     harmonics, sidebands = _marks(spectrum, f_max)
+    source = "z_p·omega_p0/2π" if spectrum.nominal_time_phase else "z_p·|ω_p|/2π"
     for i, f in enumerate(harmonics):
         ax_s.axvline(f, color="C3", lw=0.9, ls="--",
-                     label=f"mesh z_p·ω_p/2π = {spectrum.f_mesh:.1f} Hz and harmonics"
+                     label=f"mesh {source} = {spectrum.f_mesh:.1f} Hz and harmonics"
                      if i == 0 else None)
     for i, f in enumerate(sidebands):
         ax_s.axvline(f, color="C0", lw=0.6, ls=":",
-                     label=f"sidebands ± k·ω_p/2π (k ≤ {SIDEBANDS_MARKED}, "
-                     f"ω_p/2π = {spectrum.f_rotation:.2f} Hz)" if i == 0 else None)
+                     label=f"sidebands ± k·f_r (k ≤ {SIDEBANDS_MARKED}, "
+                     f"f_r = {spectrum.f_rotation:.2f} Hz)" if i == 0 else None)
     ax_s.set(xlabel="frequency [Hz]", ylabel="|X| [µm]", xlim=(0.0, f_max),
              title=f"amplitude spectrum of x, t = {spectrum.t_start:.3g}…{spectrum.t_end:.3g} s"
-             f" (Hann window, mean ω_p = {spectrum.mean_omega_p * 30 / math.pi:.0f} rpm)")
+             f" (Hann window, {spectrum.revolutions} revolutions, mean ω_p = "
+             f"{spectrum.mean_omega_p * 30 / math.pi:.0f} rpm)")
     ax_s.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2, fontsize="small")
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=110)
@@ -466,13 +576,13 @@ def write_atomically(files: Mapping[Path, str | bytes]) -> None:
 
 @dataclass(frozen=True)
 class RunOutput:
-    """What `run` wrote, and the analysis shown in its figure."""
+    """What `simulate_to_files` wrote, and the analysis shown in its figure."""
 
     csv: Path
     metadata: Path
     figure: Path
     result: SimulationResult
-    spectrum: SteadyState
+    spectrum: SteadyStateSpectrum
 
 
 def output_paths(fmu: str | os.PathLike, out_dir: str | os.PathLike) -> tuple[Path, Path, Path]:
@@ -482,7 +592,7 @@ def output_paths(fmu: str | os.PathLike, out_dir: str | os.PathLike) -> tuple[Pa
     return out / f"{stem}.csv", out / f"{stem}.json", out / f"{stem}.png"
 
 
-def run(fmu: str | os.PathLike, experiment: Experiment = Experiment(), *,
+def simulate_to_files(fmu: str | os.PathLike, experiment: Experiment = Experiment(), *,
         out_dir: str | os.PathLike = "out", settle: float | None = None) -> RunOutput:
     """Simulate, analyse and write CSV + units sidecar + figure; nothing is written on error."""
     result = simulate(fmu, experiment)

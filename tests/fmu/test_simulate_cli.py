@@ -183,9 +183,10 @@ def test_steady_state_spectrum_reads_mesh_line_and_sideband() -> None:
     """The figure's analysis on a synthetic record: known lines at f_m and f_m + f_r."""
     from gearfmu import simulate as sim
 
-    outputs = {n: sim.Variable(n, "Real", "output", "m", None) for n in ("x", "omega_p")}
+    outputs = {n: sim.DeclaredVariable(n, "Real", "output", "m", None) for n in ("x", "omega_p")}
     interface = sim.Interface(Path("GearPair.fmu"), "GearPair",
-                              {"z_p": sim.Variable("z_p", "Integer", "parameter", "", 6)}, {},
+                              {"z_p": sim.DeclaredVariable("z_p", "Integer", "parameter", "",
+                                                           6)}, {},
                               outputs, None, None)
     dt, omega = 1e-4, 185.0
     t = np.arange(5001) * dt

@@ -61,9 +61,12 @@ def test_run_writes_every_figure_and_a_json_report(paper):
     pngs = sorted(p.name for p in out.glob("*.png"))
     for number in range(5, 13):
         named = [n for n in pngs if n.startswith(f"fig{number:02d}_")]
-        assert len(named) == 1, (number, pngs)
-        data = (out / named[0]).read_bytes()
-        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+        # Responses (8–12) in nondimensional units and, beside them, in Hz and µm.
+        physical = [n for n in named if n.endswith("_physical.png")]
+        assert (len(named), len(physical)) == ((1, 0) if number < 8 else (2, 1)), (number, pngs)
+        for name in named:
+            data = (out / name).read_bytes()
+            assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
     assert json.loads((out / "report.json").read_text(encoding="utf-8")) == report
 
 
@@ -214,3 +217,27 @@ def test_paper_numbers_are_reported_next_to_ours(paper):
     assert rows[("case1", "f_mesh")]["ours"] == pytest.approx(0.3 / (2 * math.pi))
     assert rows[("case2", "T_rot")]["ours"] == pytest.approx(2 * math.pi * 6 / 0.7)
     assert rows[("case2", "resolution")]["ours"] == pytest.approx(0.7 / (2 * math.pi * 60))
+
+
+def test_native_records_agree_with_the_scipy_reference(paper, paper_scipy):
+    """The native engine (GearPair.fmu at nominal-time phase) against Eq. 16 (scipy): the same
+    x̄ within 1e-6 at μ = 0 (case 2: the torsional form is Eq. 16 there), and within 1e-3 with
+    friction (case 1: λ follows the actual sliding velocity, docs/model.md §4b). A line's
+    amplitude cannot move by more than twice the largest difference of the records."""
+    _, native, native_records = paper
+    _, scipy, scipy_records = paper_scipy
+    for case, alphas in ALPHAS.items():
+        bound = 1e-3 if case == "case1" else 1e-6
+        for alpha in alphas:
+            tau_n, x_n = _record(native_records, case, alpha)
+            tau_s, x_s = _record(scipy_records, case, alpha)
+            assert np.allclose(tau_n, tau_s, rtol=1e-12, atol=1e-9)
+            difference = np.abs(x_n - x_s).max()
+            assert difference < bound, (case, alpha, difference)
+            amp_n, amp_s = _spectrum(x_n), _spectrum(x_s)
+            assert np.abs(amp_n - amp_s).max() <= 2.0 * difference + 1e-12
+    # The fault verdicts agree too: the sideband ratios grow with α on both engines.
+    for report in (native, scipy):
+        verdict = {c["name"]: c["passed"] for c in report["checks"]}
+        assert verdict["case1.sidebands_grow_with_alpha"]
+    assert native["engine"] == "native" and scipy["engine"] == "scipy"
