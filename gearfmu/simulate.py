@@ -414,10 +414,12 @@ def steady_state(result: SimulationResult, settle: float) -> SteadyStateSpectrum
     grid = (t[-1] - dt * np.arange(n, -1, -1))[:-1]
     samples = np.interp(grid, t, x)
     record = (t >= grid[0] - 1e-9 * dt) & (t <= grid[-1] + 1e-9 * dt)
+    record_mean = float(np.mean(omega[record]))
+    if not nominal:  # the phase follows the angle: the record's own mean speed sets the lines
+        speed = abs(record_mean)
     return SteadyStateSpectrum(
         amplitude_spectrum(samples, dt, window="hann"), float(t[record][0]),
-        float(t[record][-1]), float(np.mean(omega[record])), speed, nominal, z_p, revolutions,
-        samples, record)
+        float(t[record][-1]), record_mean, speed, nominal, z_p, revolutions, samples, record)
 
 
 @dataclass(frozen=True)

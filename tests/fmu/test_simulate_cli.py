@@ -73,8 +73,8 @@ def test_simulate_writes_csv_units_and_figure(gearpair_fmu: Path, short_run: Pat
 
 def test_parameters_and_constant_inputs_reach_the_fmu(gearpair_fmu: Path, tmp_path: Path) -> None:
     omega, alpha = 250.0, 0.2
-    code = main(["simulate", str(gearpair_fmu), "--stop-time", "0.05", "--step", "1e-4",
-                 "--settle", "0.02", "--param", f"omega_p0={omega}", "--param",
+    code = main(["simulate", str(gearpair_fmu), "--stop-time", "0.06", "--step", "1e-4",
+                 "--settle", "0.005", "--param", f"omega_p0={omega}", "--param",
                  "phase_source=1", "--input", f"alpha={alpha}", "--out", str(tmp_path)])
     assert code == 0
     data = read_csv(tmp_path / "GearPair.csv")
@@ -96,7 +96,7 @@ def test_torque_step_from_csv_obeys_the_momentum_balance(gearpair_fmu: Path,
     csv.write_text(f"time,T_p,T_g\n0,{T_p},{T_g}\n{t_step},{T_p},{T_g}\n"
                    f"{t_step},{T_p + delta},{T_g}\n{stop},{T_p + delta},{T_g}\n")
     code = main(["simulate", str(gearpair_fmu), "--stop-time", str(stop), "--step", str(step),
-                 "--settle", "0.1", "--input", "mu=0", "--input-csv", str(csv),
+                 "--settle", "0.05", "--input", "mu=0", "--input-csv", str(csv),
                  "--out", str(tmp_path)])
     assert code == 0
     data = read_csv(tmp_path / "GearPair.csv")
@@ -124,6 +124,7 @@ BAD_ARGUMENTS = [
     pytest.param(["--step=-1e-4"], "step", id="negative-step"),
     pytest.param(["--stop-time", "abc"], "--stop-time", id="option-not-a-number"),
     pytest.param(["--settle", "0.3"], "settle", id="settle-after-stop"),
+    pytest.param(["--settle", "0.19"], "revolutions", id="record-too-short"),
     pytest.param(["--param", "b"], "NAME=VALUE", id="no-equals"),
 ]
 
@@ -265,3 +266,52 @@ def test_atomic_write_leaves_no_partial_files(tmp_path: Path, monkeypatch) -> No
         sim.write_atomically({old: "new\n", tmp_path / "GearPair.png": b"png"})
     assert old.read_text() == "old\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["GearPair.csv"]
+
+
+def test_nominal_time_phase_marks_the_excitation_and_reports_the_record(
+        gearpair_fmu: Path, tmp_path: Path, capsys) -> None:
+    """phase_source = 1: the excitation runs at z_p omega_p0/2π while the free pair slows down
+    (μ > 0); the lines, the x range and the indicators are those of the analysed record."""
+    omega = P.omega_p_for(0.3)
+    code = main(["simulate", str(gearpair_fmu), "--stop-time", "0.5", "--step", "1e-4",
+                 "--param", "phase_source=1", "--param", f"omega_p0={omega}",
+                 "--input", "alpha=1", "--input", "mu=0.05", "--out", str(tmp_path)])
+    assert code == 0
+    printed = capsys.readouterr().out
+    meta = json.loads((tmp_path / "GearPair.json").read_text())
+    spectrum, ind = meta["spectrum"], meta["indicators"]
+    assert spectrum["f_mesh"] == pytest.approx(P.z_p * omega / (2 * math.pi), rel=1e-12)
+    assert spectrum["mean_omega_p"] < 0.995 * omega  # slowed down, yet the lines did not move
+    assert f"mesh {spectrum['f_mesh']:.2f} Hz" in printed
+    data = read_csv(tmp_path / "GearPair.csv")
+    record = (data["time"] >= spectrum["t_start"]) & (data["time"] <= spectrum["t_end"])
+    x = data["x"][record]
+    assert spectrum["x_min"] == pytest.approx(x.min()) and spectrum["x_max"] == x.max()
+    assert x.min() > data["x"].min()  # the start transient reaches lower: it is excluded
+    assert f"x = {x.min() * 1e6:.3f}…{x.max() * 1e6:.3f} µm" in printed
+    # Indicators against plain numpy on the CSV's record.
+    centred = x - x.mean()
+    assert ind["rms"] == pytest.approx(np.sqrt(np.mean(centred**2)), rel=1e-9)
+    assert ind["peak_to_peak"] == pytest.approx(np.ptp(x), rel=1e-9)
+    assert ind["crest_factor"] == pytest.approx(np.abs(centred).max() / ind["rms"], rel=1e-9)
+    assert ind["kurtosis"] == pytest.approx(np.mean(centred**4) / np.mean(centred**2) ** 2,
+                                            rel=1e-9)
+    contact = data["contact"][record]
+    assert ind["contact_loss_fraction"] == pytest.approx(np.mean(contact == 0))
+    assert ind["back_flank_fraction"] == pytest.approx(np.mean(contact == -1))
+    # A broken tooth: first-order sidebands of at least a few % of the mesh line, and
+    # sideband energy well above numerical leakage (a healthy gear shows < 1e-5).
+    assert ind["first_order_sideband_ratio"] > 0.02
+    assert ind["sideband_energy_ratio"] > 1e-3
+
+
+def test_reversed_rotation_gets_positive_lines_and_a_note(gearpair_fmu: Path, tmp_path: Path,
+                                                          capsys) -> None:
+    code = main(["simulate", str(gearpair_fmu), "--stop-time", "0.3", "--step", "1e-4",
+                 "--param", "omega_p0=-185", "--out", str(tmp_path)])
+    assert code == 0
+    printed = capsys.readouterr().out
+    meta = json.loads((tmp_path / "GearPair.json").read_text())["spectrum"]
+    assert meta["reversed_rotation"] and meta["mean_omega_p"] < 0.0
+    assert meta["f_mesh"] == pytest.approx(-P.z_p * meta["mean_omega_p"] / (2 * math.pi))
+    assert "backwards" in printed and "mesh -" not in printed and "mesh −" not in printed

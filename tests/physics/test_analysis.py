@@ -187,3 +187,24 @@ def test_bad_input_is_rejected_with_the_parameter_named():
         an.pick_line(spec, 1e6)
     with pytest.raises(ValueError, match="search_bins"):
         an.pick_line(spec, 10 * DF, search_bins=-1)
+
+
+@pytest.mark.parametrize("window", an.WINDOWS)
+def test_sideband_energy_ratio_of_known_lines(window):
+    """Lines on bins: mesh harmonics A_1 = 1, A_2 = 0.5 and sidebands 0.1 (k=1, j=±1),
+    0.2 (k=2, j=+2); the energy ratio is (0.1² + 0.1² + 0.2²)/(1² + 0.5²) by hand."""
+    n, dt = 4096, 1.0 / 4096
+    t = np.arange(n) * dt
+    f_m, f_r = 256.0, 16.0
+    x = (np.cos(2 * math.pi * f_m * t) + 0.5 * np.cos(2 * math.pi * 2 * f_m * t)
+         + 0.1 * np.cos(2 * math.pi * (f_m - f_r) * t) + 0.1 * np.sin(2 * math.pi * (f_m + f_r) * t)
+         + 0.2 * np.cos(2 * math.pi * (2 * f_m + 2 * f_r) * t))
+    spec = an.amplitude_spectrum(x, dt, window=window)
+    expected = (0.1**2 + 0.1**2 + 0.2**2) / (1.0 + 0.25)
+    assert an.sideband_energy_ratio(spec, f_m, f_r, [1, 2], 3, search_bins=0) == pytest.approx(
+        expected, rel=1e-9)
+    # First order around f_m alone: the root-sum-square ratio √(0.1² + 0.1²)/1.
+    assert an.sideband_ratio(spec, f_m, f_r, 1, 1, search_bins=0) == pytest.approx(
+        math.sqrt(0.02), rel=1e-9)
+    with pytest.raises(ValueError, match="harmonics"):
+        an.sideband_energy_ratio(spec, f_m, f_r, [], 3)
