@@ -11,7 +11,7 @@ from dataclasses import fields
 
 from ..physics.parameters import PULSE_MEANS, GearParameters, parameter_info
 from ..physics.torsional import FRICTION_ARMS, PHASE_SOURCES
-from .variables import DefaultExperiment, ModelTable, Variable
+from .variables import DefaultExperiment, EnumerationType, ModelTable, Variable
 
 _DEFAULTS = GearParameters()
 
@@ -44,12 +44,30 @@ def _gear_parameter(name: str, vr: int) -> Variable:
     )
 
 
+#: FMI Enumeration type names and item descriptions of the choice parameters.
+_ENUMERATION_TYPES: dict[str, tuple[str, dict[str, str]]] = {
+    "pulse_mean": ("PulseMean", {"exact": "the pulse's true mean k_3/z_p",
+                                 "paper": "the paper's printed constant 2 k_3/z_p"}),
+    "phase_source": ("PhaseSource", {"angle": "the actual pinion angle theta_p",
+                                     "nominal_time": "the nominal time, omega_p0 t"}),
+    "friction_arm": ("FrictionArm", {"contact_path": "contact point sweeping the active "
+                                                     "path once per mesh"}),
+}
+
+
+def enumeration_type(name: str) -> EnumerationType:
+    """The FMI Enumeration type of a choice parameter: item i is code i of ENUMERATIONS."""
+    type_name, texts = _ENUMERATION_TYPES[name]
+    return EnumerationType(type_name, tuple((o, texts[o]) for o in ENUMERATIONS[name]))
+
+
 def _enum_parameter(name: str, vr: int, description: str, default: str) -> Variable:
     options = ENUMERATIONS[name]
     codes = ", ".join(f"{i} {o}" for i, o in enumerate(options))
     return Variable(name=name, vr=vr, type="Integer", causality="parameter", variability="fixed",
                     initial="exact", description=f"{description} ({codes})",
-                    start=options.index(default), minimum=0, maximum=len(options) - 1)
+                    start=options.index(default), minimum=0, maximum=len(options) - 1,
+                    enumeration=enumeration_type(name))
 
 
 def _real(name, vr, causality, description, unit, start=None, display_unit=None,
@@ -110,9 +128,11 @@ def _variables() -> tuple[Variable, ...]:
     ]
     outputs = [
         _real("x", 200, "output", "dynamic transmission error r_p theta_p - r_g theta_g - e",
-              "m"),
-        _real("x_dot", 201, "output", "rate of the dynamic transmission error", "m/s"),
-        _real("F_mesh", 202, "output", "mesh force along the line of action", "N"),
+              "m", display_unit="µm"),
+        _real("x_dot", 201, "output", "rate of the dynamic transmission error", "m/s",
+              display_unit="mm/s"),
+        _real("F_mesh", 202, "output", "mesh force along the line of action", "N",
+              display_unit="kN"),
         _real("theta_p", 203, "output", "pinion angle", "rad", display_unit="deg"),
         _real("omega_p", 204, "output", "pinion speed", "rad/s", display_unit="rpm"),
         _real("theta_g", 205, "output", "gear angle (positive in the driven sense)", "rad",
