@@ -11,7 +11,7 @@ from dataclasses import fields
 
 from ..physics.parameters import PULSE_MEANS, GearParameters, parameter_info
 from ..physics.torsional import FRICTION_ARMS, PHASE_SOURCES
-from .variables import DefaultExperiment, EnumerationType, ModelTable, Variable
+from .variables import DefaultExperiment, ModelTable, Variable
 
 _DEFAULTS = GearParameters()
 
@@ -44,30 +44,12 @@ def _gear_parameter(name: str, vr: int) -> Variable:
     )
 
 
-#: FMI Enumeration type names and item descriptions of the choice parameters.
-_ENUMERATION_TYPES: dict[str, tuple[str, dict[str, str]]] = {
-    "pulse_mean": ("PulseMean", {"exact": "the pulse's true mean k_3/z_p",
-                                 "paper": "the paper's printed constant 2 k_3/z_p"}),
-    "phase_source": ("PhaseSource", {"angle": "the actual pinion angle theta_p",
-                                     "nominal_time": "the nominal time, omega_p0 t"}),
-    "friction_arm": ("FrictionArm", {"contact_path": "contact point sweeping the active "
-                                                     "path once per mesh"}),
-}
-
-
-def enumeration_type(name: str) -> EnumerationType:
-    """The FMI Enumeration type of a choice parameter: item i is code i of ENUMERATIONS."""
-    type_name, texts = _ENUMERATION_TYPES[name]
-    return EnumerationType(type_name, tuple((o, texts[o]) for o in ENUMERATIONS[name]))
-
-
 def _enum_parameter(name: str, vr: int, description: str, default: str) -> Variable:
     options = ENUMERATIONS[name]
     codes = ", ".join(f"{i} {o}" for i, o in enumerate(options))
     return Variable(name=name, vr=vr, type="Integer", causality="parameter", variability="fixed",
                     initial="exact", description=f"{description} ({codes})",
-                    start=options.index(default), minimum=0, maximum=len(options) - 1,
-                    enumeration=enumeration_type(name))
+                    start=options.index(default), minimum=0, maximum=len(options) - 1)
 
 
 def _real(name, vr, causality, description, unit, start=None, display_unit=None,

@@ -4,11 +4,13 @@ A :class:`ModelTable` is the single declaration of an FMU's interface: names, va
 references, types, causalities, start values, ranges, units and capabilities. From it this
 module renders
 
-- ``modelDescription.xml`` for FMI 2.0 Co-Simulation (:func:`render_model_description`), with
-  unit and display-unit definitions and Enumeration types for choice parameters, and
+- ``modelDescription.xml`` for FMI 2.0 Co-Simulation (:func:`render_model_description`), and
 - a C header (:func:`render_c_header`) with the value references, table indices and a
-  per-variable metadata initialiser that the C framework in ``fmu_src/framework`` consumes
-  (an Enumeration is an Integer there).
+  per-variable metadata initialiser that the C framework in ``fmu_src/framework`` consumes.
+
+Choice parameters are Integers with a range, not FMI Enumerations: libcosim (libcosimpy
+0.0.x, one of the hosts the tests drive) leaves Enumeration variables out of its variable
+list, so its users could not set them at all.
 
 Nothing here knows of gears; the tables of concrete FMUs live in their own modules.
 """
@@ -61,25 +63,6 @@ UNITS: dict[str, Unit] = {u.name: u for u in (
 
 
 @dataclass(frozen=True)
-class EnumerationType:
-    """An FMI 2.0 SimpleType with an <Enumeration>: named integer codes of a choice.
-
-    A variable of this type is declared <Enumeration declaredType=...> in the XML and is an
-    Integer everywhere else (fmi2Get/SetInteger, the C framework's value table)."""
-
-    name: str  # the SimpleType name, e.g. "PhaseSource"
-    items: tuple[tuple[str, str], ...]  # (item name, description); the value is the index
-    description: str = ""
-
-    def __post_init__(self) -> None:
-        if not _IDENTIFIER.match(self.name):
-            raise ValueError(f"enumeration type name {self.name!r} must be an identifier")
-        names = [name for name, _ in self.items]
-        if not names or len(set(names)) != len(names):
-            raise ValueError(f"enumeration {self.name}: items must be non-empty and distinct")
-
-
-@dataclass(frozen=True)
 class Variable:
     """One FMI 2.0 scalar variable."""
 
@@ -96,8 +79,6 @@ class Variable:
     minimum: float | int | None = None
     maximum: float | int | None = None
     exclusive_minimum: bool = False  # FMI min is inclusive; the C checks enforce min < value
-    #: Integer variables only: declared as this Enumeration type in modelDescription.xml.
-    enumeration: EnumerationType | None = None
     #: Outputs: the inputs the value depends on directly at a communication point (direct
     #: feedthrough); None leaves the dependencies undeclared (= depends on every input).
     depends_on: tuple[str, ...] | None = None
@@ -128,12 +109,6 @@ class Variable:
             if self.display_unit is not None and self.display_unit not in shown:
                 raise ValueError(f"{self.name}: display unit {self.display_unit!r} is not one of "
                                  f"{sorted(shown)} of {self.unit!r}")
-        if self.enumeration is not None:
-            if self.type != "Integer":
-                raise ValueError(f"{self.name}: only Integer variables can be Enumerations")
-            if (self.minimum, self.maximum) != (0, len(self.enumeration.items) - 1):
-                raise ValueError(f"{self.name}: the range of an Enumeration is its item codes "
-                                 f"0..{len(self.enumeration.items) - 1}")
         if self.needs_start and self.start is None:
             raise ValueError(f"{self.name}: a start value is required (initial "
                              f"{self.effective_initial!r}, causality {self.causality!r})")
@@ -253,16 +228,6 @@ class ModelTable:
         return "{" + "-".join(parts) + "}"
 
     @property
-    def enumerations_used(self) -> tuple[EnumerationType, ...]:
-        """The Enumeration types of the variables, each once, in the order of first use."""
-        seen: dict[str, EnumerationType] = {}
-        for v in self.ordered:
-            if v.enumeration is not None and \
-                    seen.setdefault(v.enumeration.name, v.enumeration) != v.enumeration:
-                raise ValueError(f"two different enumeration types named {v.enumeration.name!r}")
-        return tuple(seen.values())
-
-    @property
     def units_used(self) -> tuple[Unit, ...]:
         names = sorted({v.unit for v in self.variables if v.unit is not None})
         return tuple(UNITS[n] for n in names)
@@ -340,16 +305,6 @@ def render_model_description(table: ModelTable, source_files: tuple[str, ...] = 
                     d["offset"] = repr(offset)
                 ET.SubElement(u, "DisplayUnit", d)
 
-    if table.enumerations_used:
-        types = ET.SubElement(root, "TypeDefinitions")
-        for enum in table.enumerations_used:
-            simple = ET.SubElement(types, "SimpleType", {"name": enum.name, **(
-                {"description": enum.description} if enum.description else {})})
-            items = ET.SubElement(simple, "Enumeration")
-            for value, (name, text) in enumerate(enum.items):
-                ET.SubElement(items, "Item", {"name": name, "value": str(value),
-                                              "description": text})
-
     cats = ET.SubElement(root, "LogCategories")
     for name, text in table.log_categories:
         ET.SubElement(cats, "Category", {"name": name, "description": text})
@@ -368,8 +323,6 @@ def render_model_description(table: ModelTable, source_files: tuple[str, ...] = 
             sv_attrs["initial"] = v.initial
         sv = ET.SubElement(mv, "ScalarVariable", sv_attrs)
         t_attrs: dict[str, str] = {}
-        if v.enumeration is not None:
-            t_attrs["declaredType"] = v.enumeration.name
         if v.unit is not None:
             t_attrs["unit"] = v.unit
         if v.display_unit is not None:
@@ -380,7 +333,7 @@ def render_model_description(table: ModelTable, source_files: tuple[str, ...] = 
             t_attrs["max"] = format_value(v, v.maximum)
         if v.start is not None:
             t_attrs["start"] = format_value(v, v.start)
-        ET.SubElement(sv, "Enumeration" if v.enumeration is not None else v.type, t_attrs)
+        ET.SubElement(sv, v.type, t_attrs)
 
     ms = ET.SubElement(root, "ModelStructure")
     index_of = {v.name: i + 1 for i, v in enumerate(ordered)}
