@@ -130,7 +130,7 @@ def sample_times(t_start: float, t_end: float, n: int) -> np.ndarray:
 # ---- nondimensional reference (the paper's cases) ----------------------------------------
 @dataclass(frozen=True)
 class Case:
-    """One of the paper's operating points (spec §1)."""
+    """One of the paper's operating points (docs/model.md §1)."""
 
     name: str
     mu: float
@@ -262,7 +262,7 @@ def speed_holding_torques(
     max_iterations: int = 10,
     rtol: float = 1e-10,
 ) -> HoldingTorques:
-    """Torques that hold the mean speed with friction (spec §4b), by fixed-point iteration.
+    """Torques that hold the mean speed with friction (docs/model.md §4b), by fixed-point iteration.
 
     T_p = r_p⟨F⟩ + ⟨μλ l_p F⟩ and T_g = r_g⟨F⟩ + ⟨μλ l_g F⟩, means over whole revolutions of
     the steady state of the torsional form at nominal-time phase. These two conditions are one:

@@ -46,7 +46,8 @@ _FMI = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
 
 
 class GearPairPy(Fmi2Slave):
-    """Gear pair with backlash, friction, time-varying stiffness and tooth fault (spec §4a)."""
+    """Gear pair with backlash, friction, time-varying stiffness and tooth fault
+    (docs/model.md §4a)."""
 
     author = TABLE.author
     description = TABLE.description

@@ -63,7 +63,7 @@ def _real(name, vr, causality, description, unit, start=None, display_unit=None,
 
 # ModelStructure: what each output depends on. At a communication point only the stiffness
 # (and through it the mesh force) depends on an input directly, on alpha; the rest follows
-# the state. At initialisation the outputs follow from the initial state of spec §6
+# the state. At initialisation the outputs follow from the initial state of docs/model.md §4a
 # (θ_p = 0, ω_p = omega_p0, q̇ = 0, q = x0 + e(φ0)) and the parameters in its formulas.
 _PHASE0 = ("omega_p0", "phase_source", "z_p")  # φ(t0) = z_p omega_p0 t0 in nominal time
 _X0 = ("T_p", "alpha", "b", "r_p", "k_av", "k_3", "pulse_mean", "F_e", *_PHASE0)

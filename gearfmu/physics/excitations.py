@@ -1,5 +1,5 @@
 """Excitations of the gear mesh as small pure functions of the mesh phase φ and the pinion
-rotation angle ψ (spec §2 and §3).
+rotation angle ψ (docs/model.md §2 and §3).
 
 φ = z_p ψ is the mesh phase (one period per tooth mesh), ψ the pinion angle measured from the
 start of the broken tooth's mesh. Every function accepts a float or a numpy array; scalar calls
@@ -48,7 +48,7 @@ def fault_pulse_coefficients(
     k_3: float, z_p: int, n_max: int
 ) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """Fourier coefficients (without the constant) of k12: a rectangular pulse of height k_3
-    lasting one tooth mesh, ψ ∈ [0, 2π/z_p), once per pinion revolution [spec §2, fix]."""
+    lasting one tooth mesh, ψ ∈ [0, 2π/z_p), once per pinion revolution [docs/model.md §2, fix]."""
     cos_c = tuple(k_3 * math.sin(TWO_PI * n / z_p) / (n * math.pi) for n in range(1, n_max + 1))
     sin_c = tuple(k_3 * (1.0 - math.cos(TWO_PI * n / z_p)) / (n * math.pi)
                   for n in range(1, n_max + 1))
@@ -106,7 +106,7 @@ def tooth_index(phi):
 def contact_position(phi, s_max: float, tooth=None):
     """Position s of the meshing point on the line of action, from the pitch point [m].
 
-    [choice, spec §3] s = s_max w(φ)/π with w the mesh phase wrapped to [−π, π): the contact
+    [model.md §3] s = s_max w(φ)/π with w the mesh phase wrapped to [−π, π): the contact
     sweeps the active path once per mesh and passes the pitch point at φ = 0 mod 2π. With
     `tooth` given, the phase is taken relative to that tooth pair (no wrap), which is the
     continuous extension the event-locating integrators need.

@@ -68,7 +68,7 @@ def dead_zone(x: float, b: float, contact: int) -> float:
 
 
 def backlash(x, b: float):
-    """Backlash dead zone f(x) (spec §4a), for floats or numpy arrays."""
+    """Backlash dead zone f(x) (docs/model.md §4a), for floats or numpy arrays."""
     if isinstance(x, float | int):
         return dead_zone(x, b, contact_mode(x, 0.0, b))
     x = np.asarray(x, dtype=float)

@@ -1,4 +1,4 @@
-"""Nondimensional form of the gear-pair model (spec §4b, the paper's Eq. 16).
+"""Nondimensional form of the gear-pair model (docs/model.md §4b, the paper's Eq. 16).
 
 State y = (x̄, x̄', ȳ, ȳ') in nondimensional time τ = ω_e t, x̄ = x/b, ȳ = r_p θ_p,vib/b.
 The speed is the nominal one: φ = ω̄ τ, ψ = φ/z_p. This is the reference for tests and the
@@ -19,13 +19,14 @@ from .hybrid import (
 )
 from .parameters import GearParameters, validate_operating_point
 
-#: "contact_path": the meshing point sweeps the active path once per mesh (spec §3, default);
+#: "contact_path": the meshing point sweeps the active path once per mesh (default,
+#: docs/model.md §3);
 #: "paper": the literal l_p = r_p tan β + b ȳ (documented option, ȳ drifts without bound).
 NONDIMENSIONAL_FRICTION_ARMS = ("contact_path", "paper")
 
 
 class NondimensionalModel:
-    """Right-hand side and switching functions of Eq. 16 with the spec's fixes."""
+    """Right-hand side and switching functions of Eq. 16 with the fixes of docs/model.md §4b."""
 
     n_states = 4
 
@@ -69,7 +70,8 @@ class NondimensionalModel:
         return l_p, self._L - l_p
 
     def _sliding_proxy(self, y, phi: float, tooth: int) -> float:
-        """v_s/ω_p at the nominal speeds (r_p ω_p = r_g ω_g): λ is its sign [choice, spec §3]."""
+        """v_s/ω_p at the nominal speeds (r_p ω_p = r_g ω_g): λ is its sign [choice,
+        docs/model.md §3]."""
         l_p, l_g = self.arms(y, phi, tooth)
         return l_p - self._ratio * l_g
 

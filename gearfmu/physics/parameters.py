@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields, replace
 
-#: How the constant term of the fault-pulse Fourier series is taken (spec §2):
+#: How the constant term of the fault-pulse Fourier series is taken (docs/model.md §2):
 #: "exact" is the pulse's true mean k_3/z_p; "paper" is the printed 2 k_3/z_p.
 PULSE_MEANS = ("exact", "paper")
 
@@ -32,7 +32,7 @@ def _p(default, unit, minimum, maximum, description, exclusive_minimum=False):
 
 @dataclass(frozen=True)
 class GearParameters:
-    """Gear-pair data (spec §1, Table 1). Instances are validated on construction."""
+    """Gear-pair data (the paper's Table 1, docs/model.md §1), validated on construction."""
 
     z_p: int = _p(6, "1", 1, None, "number of teeth of the pinion (driving gear)")
     z_g: int = _p(6, "1", 1, None, "number of teeth of the gear (driven); r_p/r_g = z_p/z_g")
@@ -56,7 +56,7 @@ class GearParameters:
     def __post_init__(self) -> None:
         validate(self)
 
-    # ---- derived quantities (spec §1: computed, never typed in) -------------------------
+    # ---- derived quantities (docs/model.md §1: computed, never typed in) -------------------------
     @property
     def pressure_angle(self) -> float:
         """Operating pressure angle β [rad], from cos β = (r_p + r_g)/a."""

@@ -1,4 +1,4 @@
-"""Torsional form of the gear-pair model (spec §4a): what the FMUs integrate.
+"""Torsional form of the gear-pair model (docs/model.md §4a): what the FMUs integrate.
 
 State vector y = (θ_p [rad], ω_p [rad/s], q [m], q̇ [m/s]) with q = r_p θ_p − r_g θ_g the
 relative displacement on the line of action. The gear's angle and speed are derived from it:
@@ -23,9 +23,9 @@ from .hybrid import (
 )
 from .parameters import GearParameters, validate_operating_point
 
-#: Where the excitation phases come from (spec §2).
+#: Where the excitation phases come from (docs/model.md §2).
 PHASE_SOURCES = ("angle", "nominal_time")
-#: How the friction arm is modelled (spec §3). The paper's literal form, l_p = r_p tan β + y,
+#: How the friction arm is modelled (model.md §3). The paper's literal form, l_p = r_p tan β + y,
 #: needs a bounded pinion vibration y, which the torsional form (absolute angle) has not.
 FRICTION_ARMS = ("contact_path",)
 
@@ -63,7 +63,7 @@ class Outputs:
 
 
 class TorsionalModel:
-    """Right-hand side, switching functions and outputs of spec §4a."""
+    """Right-hand side, switching functions and outputs of docs/model.md §4a."""
 
     n_states = 4
 
@@ -182,7 +182,7 @@ class TorsionalModel:
 
     # ---- initial state and outputs --------------------------------------------------------
     def initial_state(self) -> list[float]:
-        """θ_p = 0, ω_p = ω_p0, q̇ = 0 and the static deflection q = x0 (spec §6).
+        """θ_p = 0, ω_p = ω_p0, q̇ = 0 and the static deflection q = x0 (docs/model.md §4a).
 
         x0 = b + T_p/(r_p k̄) with k̄ = k_av (1 − α · pulse mean); for a negative torque the
         back flank carries it [choice]: x0 = −b + T_p/(r_p k̄); for T_p = 0, x0 = 0.

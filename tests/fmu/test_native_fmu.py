@@ -37,7 +37,7 @@ from gearfmu.reference import speed_holding_torques, steady_state_nondimensional
 P = GearParameters()
 OK, DISCARD, ERROR = 0, 2, 3
 OUTPUTS = ("x", "x_dot", "F_mesh", "theta_p", "omega_p", "theta_g", "omega_g", "k_mesh")
-#: The pinned interface (HELPERS_CONTEXT / spec §6): names and value references.
+#: The pinned interface (docs/fmu.md): names and value references.
 PINNED = {"z_p": 1, "z_g": 2, "a": 3, "b": 4, "r_p": 5, "r_g": 6, "r_ag": 7, "I_p": 8, "I_g": 9,
           "k_av": 10, "k_1": 11, "k_3": 12, "zeta_1": 13, "F_e": 14, "n_max": 15,
           "pulse_mean": 16, "omega_p0": 17, "phase_source": 18, "friction_arm": 19,
@@ -46,7 +46,7 @@ PINNED = {"z_p": 1, "z_g": 2, "a": 3, "b": 4, "r_p": 5, "r_g": 6, "r_ag": 7, "I_
           "omega_g": 206, "k_mesh": 207, "contact": 208}
 INTEGERS = {"z_p", "z_g", "n_max", "pulse_mean", "phase_source", "friction_arm", "contact"}
 
-# ---- steady-state comparison with the nondimensional reference (spec §4b) ---------------------
+# ---- steady-state comparison with the nondimensional reference (docs/model.md §4b) -----
 SETTLE = 0.2  # [s]: 15 time constants 1/(ζ_1 ω_e): the transient is below 1e-6 b
 #: name -> (ω̄, α, μ, revolutions recorded, allowed |Δx̄|, hold the speed against friction)
 STEADY_CASES = {
@@ -73,7 +73,7 @@ def _reference_jobs():
 @pytest.fixture(scope="session")
 def steady_references() -> dict[str, dict]:
     """All references at once, on both cores: the record x̄(τ) and the torques (for μ > 0 the
-    speed-holding ones of spec §4b, else the balanced nominal load)."""
+    speed-holding ones of docs/model.md §4b, else the balanced nominal load)."""
     context = multiprocessing.get_context("fork")
     with ProcessPoolExecutor(max_workers=2, mp_context=context) as pool:
         futures = {(name, kind): pool.submit(f, *args, **kwargs)
@@ -568,7 +568,7 @@ def test_calls_out_of_sequence_are_rejected(make_slave) -> None:
     fmu.enterInitializationMode()
     expect_error(slave, fmu.setupExperiment, None, 0.0, contains="not allowed")
     expect_error(slave, fmu.doStep, 0.0, 1e-3, contains="not allowed in state initializationMode")
-    # getters work in initialization mode: x is the static deflection of spec §6
+    # getters work in initialization mode: x is the static deflection of docs/model.md §4a
     fmu.setReal([slave.vr["alpha"]], [1.0])
     x0 = P.b + P.T_p_nominal / (P.r_p * P.k_av * (1.0 - P.k_3 / P.z_p))
     assert fmu.getReal([slave.vr["x"]])[0] == pytest.approx(x0, rel=1e-13)

@@ -42,7 +42,7 @@ P = GearParameters()
 TABLE = gearpair_table("GearPairPy")
 VR = {v.name: v.vr for v in TABLE.variables}
 
-#: The paper's cases at nominal-time phase (spec §1), with a fault in both.
+#: The paper's cases at nominal-time phase (docs/model.md §1), with a fault in both.
 CASES = {
     "case1": {"mu": 0.05, "omega_p0": P.omega_p_for(0.3), "alpha": 0.2},
     "case2": {"mu": 0.0, "omega_p0": P.omega_p_for(0.7), "alpha": 1.0},

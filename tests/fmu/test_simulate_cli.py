@@ -1,7 +1,7 @@
 """`gearfmu simulate` end to end: files written, values applied, errors reported in one line.
 
-Oracles: the FMU's own modelDescription (names, units), the stiffness law of spec §2 at the
-nominal-time phase, and the angular-momentum balance of the torsional form (spec §4a): with
+Oracles: the FMU's own modelDescription (names, units), the stiffness law of docs/model.md §2 at the
+nominal-time phase, and the angular-momentum balance of the torsional form (docs/model.md §4a): with
 μ = 0 the mesh force cancels from I_p ω̇_p + (r_p/r_g) I_g ω̇_g = T_p − (r_p/r_g) T_g, so a
 torque step must change that momentum by exactly ∫ΔT dt, and the mean speed by
 ΔT/(I_p + (r_p/r_g)² I_g) per second.
@@ -79,7 +79,7 @@ def test_parameters_and_constant_inputs_reach_the_fmu(gearpair_fmu: Path, tmp_pa
     assert code == 0
     data = read_csv(tmp_path / "GearPair.csv")
     assert data["omega_p"][0] == omega
-    # Nominal-time phase: φ = z_p ω_p0 t exactly, so k_mesh follows spec §2 at α = 0.2.
+    # Nominal-time phase: φ = z_p ω_p0 t exactly, so k_mesh follows docs/model.md §2 at α = 0.2.
     phi = P.z_p * omega * data["time"]
     expected = MeshStiffness(P).stiffness(phi, phi / P.z_p, alpha)
     assert np.allclose(data["k_mesh"], expected, rtol=1e-9, atol=0)

@@ -1,4 +1,5 @@
-"""Fourier series of the mesh stiffness against the functions they approximate (spec §2)."""
+"""Fourier series of the mesh stiffness against the functions they approximate
+(docs/model.md §2)."""
 
 import math
 from itertools import pairwise

@@ -1,4 +1,4 @@
-"""Table 1 and its derived quantities against the numbers printed in the spec (§1)."""
+"""Table 1 and its derived quantities against the numbers printed in docs/model.md §1."""
 
 import math
 
@@ -8,7 +8,7 @@ from gearfmu.physics import GearParameters, Inputs, TorsionalModel, validate_ope
 from gearfmu.physics.parameters import parameter_info
 
 
-def test_derived_quantities_match_the_spec():
+def test_derived_quantities_match_the_documented_values():
     p = GearParameters()
     assert math.degrees(p.pressure_angle) == pytest.approx(20.0, abs=0.01)
     assert p.line_of_action == pytest.approx(41.04e-3, abs=0.01e-3)

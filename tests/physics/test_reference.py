@@ -1,5 +1,5 @@
 """The reference solutions against each other: a second integrator, and the torsional form
-against the nondimensional one at constant nominal speed (spec §4b)."""
+against the nondimensional one at constant nominal speed (docs/model.md §4b)."""
 
 import math
 
@@ -61,7 +61,7 @@ def test_torsional_form_reproduces_case1_with_friction_under_speed_holding_torqu
     error, _ = _torsional_vs_nondimensional(case.omega_bar, 1.0, case.mu, holding.T_p,
                                                holding.T_g)
     assert error < 1e-3
-    # And under the balanced nominal torques friction slows the pair down (spec §4b).
+    # And under the balanced nominal torques friction slows the pair down (docs/model.md §4b).
     model = TorsionalModel(P, Inputs(P.T_p_nominal, P.T_g_nominal, 1.0, case.mu),
                            omega_p0=omega_p, phase_source="nominal_time")
     slow = simulate_torsional(model, 0.2, [0.0, 0.2], rtol=1e-9)

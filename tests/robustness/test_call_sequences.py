@@ -30,7 +30,7 @@ fmi2CancelStep                  step in progress (never reached: no asynchronous
 =============================== =============================================================
 
 Rejected calls. The standard lets an FMU that returned fmi2Error enter its error state; this
-project's contract (spec §6) is stricter: a rejected call (a bad value, an illegal call
+project's contract (docs/fmu.md) is stricter: a rejected call (a bad value, an illegal call
 sequence, a non-positive step) leaves the instance in the state it was in and usable. The
 model follows the project's contract, so a rejected call never changes the modelled state.
 Values the standard leaves to the FMU are accepted either way, but consistently: a bad

@@ -159,7 +159,7 @@ def test_case2_for_60_seconds(gearpair, alpha: float) -> None:
     early, late = e_vib[(t > 1.0) & (t < 10.0)], e_vib[t > 50.0]
     assert late.max() < 1.05 * early.max(), "the vibration energy grows"
     assert np.max(np.abs(x)) < 20 * P.b
-    # Case 2 loses contact and hits the back flank in every mesh cycle (spec §5).
+    # Case 2 loses contact and hits the back flank in every mesh cycle (docs/paper.md).
     contact = col(rows, "contact")
     assert {-1, 0, 1} <= set(np.unique(contact[t > 1.0]).astype(int))
 

@@ -1,4 +1,4 @@
-/* Gear pair, torsional form (spec section 4a): the C mirror of
+/* Gear pair, torsional form (docs/model.md section 4a): the C mirror of
  * gearfmu/physics/torsional.py (TorsionalModel) for the framework in fmu_src/framework.
  *
  * State y = (theta_p, omega_p, q, q_dot), q = r_p theta_p - r_g theta_g.
