@@ -62,7 +62,8 @@ def plot_stiffness(out_dir: Path, curves: dict) -> list[str]:
     }
     names = []
     for number, (title, series) in panels.items():
-        fig = Figure(figsize=(8, 4.4), layout="constrained")
+        fig = Figure(figsize=(8, 4.4))  # fixed margins: a layout engine would draw twice
+        fig.subplots_adjust(left=0.09, right=0.98, top=0.86, bottom=0.24)
         ax = fig.subplots()
         for name, values, style in series:
             ax.plot(t_ms, values, style, lw=1.0 if style == "-" else 0.9, label=name)
@@ -110,7 +111,8 @@ def plot_response(out_dir: Path, record: Record, spec: an.Spectrum, run: RunAnal
     f_m, f_r = run.f_mesh, run.f_rot
     f_max = min(8.0 * f_m if run.case == "case1" else 5.0 * f_m, spec.frequency[-1])
     shown = spec.frequency <= f_max
-    fig = Figure(figsize=(9, 9), layout="constrained")
+    fig = Figure(figsize=(9, 9))  # fixed margins: a layout engine would draw twice
+    fig.subplots_adjust(left=0.09, right=0.98, top=0.95, bottom=0.06, hspace=0.38)
     axes = fig.subplots(3, 1)
     x = record.x_bar
     axes[0].plot(record.tau * u.time, x * u.deflection, lw=0.7)
