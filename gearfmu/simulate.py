@@ -2,8 +2,9 @@
 
 Everything the run needs to know about the FMU (variable names, causalities, types, units,
 start values) is read from the FMU's own modelDescription.xml, as any FMI host would: this
-module knows no gear physics beyond naming the outputs it plots (x, F_mesh, omega_p) and the
-parameter z_p that sets the mesh frequency.
+module knows no gear physics beyond naming the outputs it analyses (x, F_mesh, omega_p,
+contact) and the parameters that set the excitation's frequencies (z_p; phase_source and
+omega_p0 for the nominal-time phase).
 
 Outputs are written atomically: every file goes to a temporary file in the target directory
 first and is moved into place with os.replace only after the whole run has succeeded, so a
