@@ -14,12 +14,15 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .physics.hybrid import N_SWITCHES, SWITCH_NAMES, HybridSystem, Modes, expected_signs
+from .physics.hybrid import FRICTION_SLIDING, SWITCH_FRICTION, Modes
 from .physics.nondimensional import NondimensionalModel
 from .physics.parameters import GearParameters
 from .physics.torsional import Inputs, TorsionalModel
+from .solvers.hybrid_system import HybridSystem
 
-METHODS = ("RK45", "DOP853")
+#: Explicit methods for the hybrid models; the implicit ones for the stiff regularised
+#: friction of RegularisedFriction.
+METHODS = ("RK45", "DOP853", "Radau", "LSODA")
 
 
 @dataclass
@@ -63,7 +66,7 @@ def integrate_hybrid(
     ts: list[np.ndarray] = []
     ys: list[np.ndarray] = []
     sample_modes: list[Modes] = []
-    counts = dict.fromkeys(SWITCH_NAMES, 0)
+    counts = dict.fromkeys(system.switch_names, 0)
     n_rhs = 0
     next_sample = 0
     while t < t_end:
@@ -76,7 +79,7 @@ def integrate_hybrid(
 
         # Right at a restart a switching function is zero up to round-off: it is given the
         # sign its modes imply, so that the restart point is not taken for a new crossing.
-        expected = expected_signs(frozen)
+        expected = system.expected_signs(frozen)
 
         def make_event(i, frozen=frozen, start=start, span=span, expected=expected):
             def event(tt, yy):
@@ -88,7 +91,7 @@ def integrate_hybrid(
             event.terminal = True
             return event
 
-        events = [make_event(i) for i in range(N_SWITCHES)]
+        events = [make_event(i) for i in range(system.n_switches)]
         sol = solve_ivp(rhs, (t, t_end), y, method=method, dense_output=True, events=events,
                         rtol=rtol, atol=atol, max_step=max_step)
         if sol.status < 0:
@@ -113,7 +116,7 @@ def integrate_hybrid(
                 raise RuntimeError(f"event at t = {t_next} did not advance the integration")
             direction = -expected[index]
             modes = system.next_modes(t_next, y_next, frozen, index, direction)
-            counts[SWITCH_NAMES[index]] += 1
+            counts[system.switch_names[index]] += 1
         t, y = t_next, np.asarray(y_next, dtype=float)
         if on_progress is not None:
             on_progress(t)
@@ -224,9 +227,13 @@ class WithQuadratures:
     """A hybrid system extended by the running integrals of some functions of (t, y, modes):
     exact means of discontinuous quantities (friction moments) without sampling error."""
 
-    def __init__(self, system: HybridSystem, integrands: Callable) -> None:
+    def __init__(self, system: HybridSystem, integrands: Callable, n_integrands: int) -> None:
         self.system, self.integrands = system, integrands
         self.n_base = system.n_states
+        self.n_states = self.n_base + n_integrands
+        self.n_modes, self.n_switches = system.n_modes, system.n_switches
+        self.switch_names = system.switch_names
+        self.expected_signs = system.expected_signs
 
     def initial_modes(self, t, y):
         return self.system.initial_modes(t, y[: self.n_base])
@@ -279,14 +286,14 @@ def speed_holding_torques(
     drift = math.nan
     for iteration in range(1, max_iterations + 1):
         model = TorsionalModel(params, Inputs(T_p, T_g, alpha, mu), omega_p0=omega_p,
-                               phase_source="nominal_time")
+                               phase_source="nominal_time", load_control="torque")
         settled = simulate_torsional(model, t0, [t0], rtol=rtol)
-        system = WithQuadratures(model, model.friction_moments)
+        system = WithQuadratures(model, model.friction_moments, 3)
         y0 = [*settled.y_end, 0.0, 0.0, 0.0]
         atol = np.concatenate([model.absolute_tolerances(rtol), [1e-6, 1e-8, 1e-8]])
         window = integrate_hybrid(system, (t0, t1), y0, [t0, t1], rtol=rtol, atol=atol,
                                   modes0=settled.modes_end)
-        _, moment_p, moment_g = window.y_end[4:] / (t1 - t0)
+        _, moment_p, moment_g = window.y_end[model.n_states:] / (t1 - t0)
         drift = (window.y_end[1] - y0[1]) / (t1 - t0)
         force = params.F_av * params.k_av * params.b - m_e * (
             moment_p / (params.r_p * m_p) + moment_g / (params.r_g * m_g))
@@ -297,3 +304,61 @@ def speed_holding_torques(
         if change < tol:
             return HoldingTorques(T_p, T_g, iteration, float(drift))
     return HoldingTorques(T_p, T_g, max_iterations, float(drift))
+
+
+# ---- regularised friction: the oracle of the sliding mode ---------------------------------
+class RegularisedFriction:
+    """The torsional model with λ = tanh(v_s/ε) instead of the sliding mode.
+
+    A smooth (stiff) approximation of Coulomb friction, independent of the Filippov mode
+    logic: as ε → 0 its solution tends to the Filippov solution, with v_s = O(ε) where
+    friction sticks. Contact and tooth switches stay events; the friction slot never fires.
+    Integrate with an implicit method (Radau, LSODA): the stick phase has the eigenvalue b/ε.
+    """
+
+    def __init__(self, model: TorsionalModel, eps: float) -> None:
+        if not eps > 0.0:
+            raise ValueError(f"eps = {eps!r} is out of range: allowed 0 < eps [m/s]")
+        self.model, self.eps = model, float(eps)
+        self.n_states, self.n_modes = model.n_states, model.n_modes
+        self.n_switches, self.switch_names = model.n_switches, model.switch_names
+
+    @staticmethod
+    def _frozen_friction(modes: Modes) -> Modes:
+        return modes._replace(friction=1)
+
+    def expected_signs(self, modes: Modes) -> tuple[int, ...]:
+        return self.model.expected_signs(self._frozen_friction(modes))
+
+    def initial_modes(self, t, y) -> Modes:
+        return self._frozen_friction(self.model.initial_modes(t, y))
+
+    def friction_lambda(self, t, y, modes: Modes) -> float:
+        field = self.model.friction_field(t, y, modes.contact, modes.tooth)
+        return math.tanh(field.v_s / self.eps)
+
+    def rhs(self, t, y, modes: Modes) -> list[float]:
+        m = self.model
+        a_p, b_p, a_g, b_g, omega_g, field = m._dynamics(t, y, modes.contact, modes.tooth)
+        lam = math.tanh(field.v_s / self.eps)
+        omega_p_dot = a_p + lam * b_p
+        omega_g_dot = a_g + lam * b_g
+        speed_error = omega_g - m.omega_g_set if m.dynamometer else 0.0
+        return [y[1], omega_p_dot, y[3], m.params.r_p * omega_p_dot - m.params.r_g * omega_g_dot,
+                speed_error]
+
+    def switching_functions(self, t, y, modes: Modes) -> list[float]:
+        g = self.model.switching_functions(t, y, modes)
+        g[SWITCH_FRICTION] = 1.0
+        return g
+
+    def next_modes(self, t, y, modes: Modes, index: int, direction: int) -> Modes:
+        if index == SWITCH_FRICTION:
+            return modes
+        return self._frozen_friction(self.model.next_modes(t, y, modes, index, direction))
+
+
+def in_sliding_mode(trajectory: Trajectory) -> np.ndarray:
+    """Per sample: whether the Filippov model was in the sliding mode."""
+    return np.array([m.friction == FRICTION_SLIDING for m in trajectory.modes])
+

@@ -35,7 +35,7 @@ from gearfmu.solvers import Dopri5, Dopri5State
 MODEL_IDENTIFIER = "GearPairPy"
 TABLE = gearpair_table(MODEL_IDENTIFIER)
 _GEAR_FIELDS = frozenset(GearParameters.__dataclass_fields__)
-_MODEL_OPTIONS = ("omega_p0", "phase_source", "friction_arm", "fault_angle")
+_MODEL_OPTIONS = ("omega_p0", "phase_source", "fault_angle", "load_control", "dyno_bandwidth")
 _INPUTS = tuple(v.name for v in TABLE.by_causality("input"))
 _OUTPUTS = tuple(v.name for v in TABLE.by_causality("output"))
 _BY_VR = {v.vr: v for v in TABLE.variables}
@@ -205,7 +205,7 @@ class GearPairPy(Fmi2Slave):
         gear["pulse_mean"] = ENUMERATIONS["pulse_mean"][values["pulse_mean"]]
         params = GearParameters(**gear)
         options = {k: values[k] for k in _MODEL_OPTIONS}
-        for name in ("phase_source", "friction_arm"):
+        for name in ("phase_source", "load_control"):
             options[name] = ENUMERATIONS[name][options[name]]
         inputs = Inputs(**{k: float(values[k]) for k in _INPUTS})
         model = TorsionalModel(params, inputs, **options)

@@ -10,7 +10,12 @@ from __future__ import annotations
 from dataclasses import fields
 
 from ..physics.parameters import PULSE_MEANS, GearParameters, parameter_info
-from ..physics.torsional import FRICTION_ARMS, PHASE_SOURCES
+from ..physics.torsional import (
+    DYNO_BANDWIDTH_DEFAULT,
+    LOAD_CONTROL_DEFAULT,
+    LOAD_CONTROLS,
+    PHASE_SOURCES,
+)
 from .variables import DefaultExperiment, ModelTable, Variable
 
 _DEFAULTS = GearParameters()
@@ -28,7 +33,7 @@ _GEAR_VRS = {"z_p": 1, "z_g": 2, "a": 3, "b": 4, "r_p": 5, "r_g": 6, "r_ag": 7, 
 ENUMERATIONS: dict[str, tuple[str, ...]] = {
     "pulse_mean": PULSE_MEANS,
     "phase_source": PHASE_SOURCES,
-    "friction_arm": FRICTION_ARMS,
+    "load_control": LOAD_CONTROLS,
 }
 
 
@@ -70,13 +75,18 @@ _X0 = ("T_p", "alpha", "b", "r_p", "k_av", "k_3", "pulse_mean", "F_e", *_PHASE0)
 _X_DOT0 = ("F_e", "b", *_PHASE0)
 _K0 = ("alpha", "k_av", "k_1", "k_3", "n_max", "pulse_mean", "fault_angle", *_PHASE0)
 _F0 = (*_X0, *_X_DOT0, *_K0, "zeta_1", "I_p", "I_g", "r_g")
+# Direct feed-through of inputs at a communication point: the stiffness (alpha), the load's
+# feed-forward T_g, and λ_eq of the sliding mode (every input enters dv_s/dt).
+_DIRECT = {"F_mesh": ("alpha",), "k_mesh": ("alpha",), "T_load": ("T_g",),
+           "lambda_friction": ("T_p", "T_g", "alpha", "mu")}
 _DEPENDENCIES: dict[str, dict[str, tuple[str, ...]]] = {
-    name: {"depends_on": ("alpha",) if name in ("F_mesh", "k_mesh") else (),
-           "initial_depends_on": tuple(dict.fromkeys(initial))}
+    name: {"depends_on": _DIRECT.get(name, ()), "initial_depends_on": tuple(dict.fromkeys(initial))}
     for name, initial in {
         "x": _X0, "x_dot": _X_DOT0, "F_mesh": _F0, "theta_p": (), "omega_p": ("omega_p0",),
         "theta_g": (*_X0, "r_g"), "omega_g": ("omega_p0", "r_p", "r_g"), "k_mesh": _K0,
         "contact": (*_X0, *_X_DOT0),
+        "lambda_friction": (*_F0, "mu", "T_p", "T_g", "load_control", "r_ag", "a"),
+        "T_load": ("T_g", "load_control"),
     }.items()
 }
 
@@ -93,13 +103,18 @@ def _variables() -> tuple[Variable, ...]:
               "rad/s", OMEGA_P0_DEFAULT, "rpm"),
         _enum_parameter("phase_source", 18, "mesh phase from the actual pinion angle or from "
                         "the nominal time omega_p0 t", "angle"),
-        _enum_parameter("friction_arm", 19, "friction arm model: contact point sweeping the "
-                        "active path once per mesh; the paper's literal form needs a bounded "
-                        "pinion vibration, which the torsional form has not", "contact_path"),
         _real("fault_angle", 20, "parameter", "pinion angle at which the broken tooth's mesh "
               "begins", "rad", 0.0, "deg"),
         _real("rtol", 21, "parameter", "relative tolerance of the internal integrator", "1",
               RTOL_DEFAULT, minimum=RTOL_RANGE[0], maximum=RTOL_RANGE[1]),
+        _enum_parameter("load_control", 23, "load on the gear: T_g as given (the paper's free "
+                        "pair), or a PI dynamometer holding omega_g at omega_p0 r_p/r_g with T_g "
+                        "as feed-forward", LOAD_CONTROL_DEFAULT),
+        Variable(name="dyno_bandwidth", vr=24, type="Real", causality="parameter",
+                 variability="fixed", initial="exact",
+                 description="closed-loop bandwidth of the dynamometer's speed control",
+                 start=DYNO_BANDWIDTH_DEFAULT, unit="Hz", minimum=0.0,
+                 exclusive_minimum=True),
     ]
     inputs = [
         _real("T_p", 100, "input", "driving torque on the pinion", "N.m", _DEFAULTS.T_p_nominal),
@@ -123,6 +138,9 @@ def _variables() -> tuple[Variable, ...]:
                  variability="discrete",
                  description="contact: 1 drive flank, 0 separated, -1 back flank",
                  **_DEPENDENCIES["contact"]),
+        _real("lambda_friction", 209, "output", "effective friction direction: +1 or -1 "
+              "sliding, in between in the sliding mode (friction holds v_s = 0)", "1"),
+        _real("T_load", 210, "output", "torque the load applies to the gear", "N.m"),
     ]
     return tuple(params + inputs + outputs)
 

@@ -55,6 +55,7 @@ UNITS: dict[str, Unit] = {u.name: u for u in (
     Unit("rad", (("rad", 1),), (("deg", 180.0 / math.pi, 0.0),)),
     Unit("rad/s", (("rad", 1), ("s", -1)), (("rpm", 30.0 / math.pi, 0.0),)),
     Unit("rad/s2", (("rad", 1), ("s", -2))),
+    Unit("Hz", (("s", -1),)),
 )}
 
 

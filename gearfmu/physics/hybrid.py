@@ -1,51 +1,116 @@
 """The mode/switching description shared by both forms of the gear-pair model.
 
 The right-hand sides are smooth except where the backlash dead zone is entered or left
-(|x| = b), where friction reverses (v_s = 0) and where the contact hands over to the next tooth
-pair (the contact point jumps back along the line of action). Integrators therefore see the
-model as a *hybrid* system: a smooth right-hand side for frozen discrete modes, plus switching
-functions whose zeros are the mode boundaries. The integrator locates each zero, updates the
-modes there and restarts: error control then only ever sees smooth functions.
+(|x| = b), where friction reverses or sticks (v_s = 0) and where the contact hands over to the
+next tooth pair (the contact point jumps back along the line of action). Integrators therefore
+see the model as a *hybrid* system (protocol of gearfmu.solvers.hybrid_system): a smooth
+right-hand side for frozen discrete modes, plus switching functions whose zeros are the mode
+boundaries. The integrator locates each zero, updates the modes there and restarts: error
+control then only ever sees smooth functions.
+
+Friction at v_s = 0 is a Filippov sliding mode (docs/model.md): where the fields on both sides
+of v_s = 0 point at it, λ takes the value λ_eq ∈ [−1, 1] that keeps v_s at zero, and the mode
+is left when λ_eq reaches ±1.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import NamedTuple, Protocol
+from typing import NamedTuple
 
 import numpy as np
+
+from .excitations import sign
 
 #: Indices of the switching functions, identical for every form of the model.
 SWITCH_DRIVE_FLANK = 0  # x − b: drive-flank contact begins (up) or ends (down)
 SWITCH_BACK_FLANK = 1  # x + b: back-flank contact ends (up) or begins (down)
-SWITCH_FRICTION = 2  # sliding velocity (or its nominal proxy): friction reverses
+# friction: the sliding velocity v_s (friction reverses or sticks), or in the sliding mode
+# 1 − |λ_eq| (the friction needed to hold v_s = 0 reaches its bound μ|F|)
+SWITCH_FRICTION = 2
 SWITCH_TOOTH_NEXT = 3  # mesh phase reaches the end of the current tooth pair's sweep
 SWITCH_TOOTH_PREVIOUS = 4  # mesh phase falls below its start (reverse rotation)
 SWITCH_NAMES = ("drive_flank", "back_flank", "friction", "tooth_next", "tooth_previous")
 N_SWITCHES = len(SWITCH_NAMES)
+
+#: Friction mode of the Filippov sliding mode on v_s = 0 (λ = λ_eq ∈ [−1, 1]).
+FRICTION_SLIDING = 0
 
 
 class Modes(NamedTuple):
     """Discrete state frozen between events."""
 
     contact: int  # +1 drive flank, 0 separated (inside the backlash), −1 back flank
-    friction: int  # λ = ±1, direction of the sliding friction (0 only if no sliding at all)
+    friction: int  # λ = ±1 sliding in that direction, 0 sliding mode on v_s = 0 (λ = λ_eq)
     tooth: int  # index n of the tooth pair in contact: φ ∈ [2πn − π, 2πn + π)
 
 
-class HybridSystem(Protocol):
-    """What an event-locating integrator needs of a model."""
+def expected_signs(modes: Modes) -> tuple[int, int, int, int, int]:
+    """Sign of each switching function while `modes` are consistent with the state."""
+    return (
+        1 if modes.contact > 0 else -1,
+        1 if modes.contact >= 0 else -1,
+        1 if modes.friction >= 0 else -1,  # sliding mode: 1 − |λ_eq| > 0
+        -1,
+        1,
+    )
 
-    n_states: int
 
-    def initial_modes(self, t: float, y) -> Modes: ...
+class GearHybridSystem:
+    """The discrete part shared by both forms: 3 modes (contact, friction, tooth) and the 5
+    switching functions above (the protocol of gearfmu.solvers.hybrid_system)."""
 
-    def rhs(self, t: float, y, modes: Modes) -> list[float]: ...
+    n_modes = len(Modes._fields)
+    n_switches = N_SWITCHES
+    switch_names = SWITCH_NAMES
 
-    def switching_functions(self, t: float, y, modes: Modes) -> list[float]: ...
+    @staticmethod
+    def expected_signs(modes: Modes) -> tuple[int, int, int, int, int]:
+        return expected_signs(modes)
 
-    def next_modes(self, t: float, y, modes: Modes, index: int, direction: int) -> Modes: ...
+
+class FrictionField(NamedTuple):
+    """The sliding velocity and its rate split by the friction direction λ:
+    dv_s/dt = a + λ b. `a` includes the surface stabilisation v_s/τ, so that in the sliding
+    mode λ_eq = −a/b gives dv_s/dt = −v_s/τ (no drift off v_s = 0)."""
+
+    v_s: float  # sliding velocity [m/s] (or a nondimensional proxy)
+    a: float  # λ-free part of dv_s/dt, plus v_s/τ [m/s²]
+    b: float  # coefficient of λ in dv_s/dt: −μF(l_p²/I_p + l_g²/I_g) [m/s²]
+
+
+def attracts(field: FrictionField) -> bool:
+    """Both sides' fields point at v_s = 0: b < 0 and |λ_eq| = |a/b| < 1 (Filippov)."""
+    return field.b < 0.0 and abs(field.a) < -field.b
+
+
+def sliding_lambda(field: FrictionField) -> float:
+    """λ in the sliding mode: λ_eq = −a/b limited to [−1, 1] (Filippov's convex hull); where
+    the surface does not attract (b ≥ 0, left at once) the direction the field pushes."""
+    if field.b < 0.0:
+        return min(1.0, max(-1.0, -field.a / field.b))
+    return float(sign(field.a))
+
+
+def friction_switching(field: FrictionField, friction: int) -> float:
+    """Friction switching function: v_s while sliding, 1 − |λ_eq| in the sliding mode
+    (negative at once if the surface no longer attracts)."""
+    if friction != FRICTION_SLIDING:
+        return field.v_s
+    if field.b < 0.0:
+        return 1.0 - abs(field.a / field.b)
+    return -1.0
+
+
+def friction_mode(field: FrictionField, sweep: int) -> int:
+    """Friction mode of a state: the sign of v_s; on v_s = 0 exactly the sliding mode if it
+    attracts, else the direction the field pushes (or the contact's sweep, if a = 0)."""
+    if field.v_s != 0.0:
+        return sign(field.v_s)
+    if attracts(field):
+        return FRICTION_SLIDING
+    return sign(field.a) or sweep
 
 
 def contact_mode(x: float, x_dot: float, b: float) -> int:
@@ -85,33 +150,26 @@ def next_contact(contact: int, index: int, direction: int) -> int:
 
 
 def next_modes(modes: Modes, index: int, direction: int,
-               sliding_on_tooth: Callable[[int], float]) -> Modes:
+               field_on_tooth: Callable[[int], FrictionField], sweep: int) -> Modes:
     """Modes after switching function `index` crossed zero in `direction` (±1).
 
-    At a tooth handover the contact point jumps, so the friction direction is re-read from the
-    sliding velocity on the new tooth pair (`sliding_on_tooth(n)`); if that is exactly zero the
-    old direction is kept.
+    Friction: a zero of v_s enters the sliding mode if it attracts, else λ = direction; leaving
+    the sliding mode (|λ_eq| reached 1) goes to λ = sgn λ_eq. At a tooth handover the contact
+    point jumps, so the friction mode is re-read on the new tooth pair (`field_on_tooth(n)`).
+    `sweep` (±1) is the direction the contact point moves, for the undecided case a = 0.
     """
     contact = next_contact(modes.contact, index, direction)
     friction, tooth = modes.friction, modes.tooth
     if index == SWITCH_FRICTION:
-        friction = direction
+        field = field_on_tooth(tooth)
+        if friction == FRICTION_SLIDING:
+            friction = sign(field.a) or sweep  # sgn λ_eq = sgn a for b < 0
+        else:
+            friction = FRICTION_SLIDING if attracts(field) else direction
     elif index in (SWITCH_TOOTH_NEXT, SWITCH_TOOTH_PREVIOUS):
         tooth += 1 if index == SWITCH_TOOTH_NEXT else -1
-        v = sliding_on_tooth(tooth)
-        friction = 1 if v > 0.0 else (-1 if v < 0.0 else friction)
+        friction = friction_mode(field_on_tooth(tooth), sweep)
     return Modes(contact, friction, tooth)
-
-
-def expected_signs(modes: Modes) -> tuple[int, int, int, int, int]:
-    """Sign of each switching function while `modes` are consistent with the state."""
-    return (
-        1 if modes.contact > 0 else -1,
-        1 if modes.contact >= 0 else -1,
-        1 if modes.friction >= 0 else -1,
-        -1,
-        1,
-    )
 
 
 def tooth_switching(phi: float, tooth: int) -> tuple[float, float]:

@@ -9,11 +9,14 @@ from __future__ import annotations
 
 import math
 
-from .excitations import MeshStiffness, tooth_index
+from .excitations import MeshStiffness, contact_position, tooth_index
 from .hybrid import (
+    FrictionField,
+    GearHybridSystem,
     Modes,
     contact_mode,
     dead_zone,
+    friction_mode,
     next_modes,
     tooth_switching,
 )
@@ -23,10 +26,8 @@ from .parameters import GearParameters, validate_operating_point
 #: "paper": the literal l_p = r_p tan β + b ȳ (documented option, ȳ drifts without bound).
 NONDIMENSIONAL_FRICTION_ARMS = ("contact_path", "paper")
 
-STATE_NAMES = ("x_bar", "x_bar_dot", "y_bar", "y_bar_dot")
 
-
-class NondimensionalModel:
+class NondimensionalModel(GearHybridSystem):
     """Right-hand side and switching functions of Eq. 16 with the spec's fixes."""
 
     n_states = 4
@@ -67,13 +68,18 @@ class NondimensionalModel:
         if self.paper_arm:
             l_p = self._arm0 + self.params.b * y[2]
         else:
-            l_p = self._arm0 + self._s_max * (phi - 2.0 * math.pi * tooth) / math.pi
+            l_p = self._arm0 + contact_position(phi, self._s_max, tooth)
         return l_p, self._L - l_p
 
     def _sliding_proxy(self, y, phi: float, tooth: int) -> float:
         """v_s/ω_p at the nominal speeds (r_p ω_p = r_g ω_g): λ is its sign [choice, spec §3]."""
         l_p, l_g = self.arms(y, phi, tooth)
         return l_p - self._ratio * l_g
+
+    def _friction_field(self, y, phi: float, tooth: int) -> FrictionField:
+        """The proxy and its sweep rate; b = 0: at the nominal speeds friction cannot hold the
+        sliding velocity at zero (no sliding mode), the proxy just crosses."""
+        return FrictionField(self._sliding_proxy(y, phi, tooth), self.omega_bar, 0.0)
 
     def initial_state(self) -> list[float]:
         """Static deflection x̄ = 1 + F_av/k̄ at rest relative to the nominal rotation."""
@@ -83,8 +89,7 @@ class NondimensionalModel:
     def initial_modes(self, tau: float, y) -> Modes:
         phi = self.phase(tau)
         tooth = tooth_index(phi)
-        proxy = self._sliding_proxy(y, phi, tooth)
-        friction = 1 if proxy > 0.0 or (proxy == 0.0 and self.omega_bar > 0.0) else -1
+        friction = friction_mode(self._friction_field(y, phi, tooth), 1)
         return Modes(contact_mode(y[0], y[1], 1.0), friction, tooth)
 
     def rhs(self, tau: float, y, modes: Modes) -> list[float]:
@@ -108,7 +113,7 @@ class NondimensionalModel:
     def next_modes(self, tau: float, y, modes: Modes, index: int, direction: int) -> Modes:
         phi = self.phase(tau)
         return next_modes(modes, index, direction,
-                          lambda tooth: self._sliding_proxy(y, phi, tooth))
+                          lambda tooth: self._friction_field(y, phi, tooth), 1)
 
     def mesh_force(self, tau: float, y, modes: Modes) -> float:
         """Nondimensional mesh force F/(k_av b) = 2ζ_1 x̄' + k/k_av f(x̄)."""

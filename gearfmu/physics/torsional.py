@@ -1,7 +1,8 @@
 """Torsional form of the gear-pair model (spec §4a): what the FMUs integrate.
 
-State vector y = (θ_p [rad], ω_p [rad/s], q [m], q̇ [m/s]) with q = r_p θ_p − r_g θ_g the
-relative displacement on the line of action. The gear's angle and speed are derived from it:
+State vector y = (θ_p [rad], ω_p [rad/s], q [m], q̇ [m/s], ∫e dt [rad]) with q = r_p θ_p −
+r_g θ_g the relative displacement on the line of action and e = ω_g − ω_g,set the speed error
+of the optional dynamometer load. The gear's angle and speed are derived from it:
 integrating θ_g itself would make x a difference of two large angles, invisible to error
 control. Inputs (T_p, T_g, α, μ) are held constant between calls, as in an FMI communication
 step.
@@ -12,24 +13,32 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .excitations import MeshStiffness, sign, tooth_index
+from .excitations import MeshStiffness, contact_position, sign, tooth_index
 from .hybrid import (
+    FRICTION_SLIDING,
+    FrictionField,
+    GearHybridSystem,
     Modes,
     backlash,
     contact_mode,
     dead_zone,
+    friction_mode,
+    friction_switching,
     next_modes,
+    sliding_lambda,
     tooth_switching,
 )
 from .parameters import GearParameters, validate_operating_point
 
 #: Where the excitation phases come from (spec §2).
 PHASE_SOURCES = ("angle", "nominal_time")
-#: How the friction arm is modelled (spec §3). The paper's literal form, l_p = r_p tan β + y,
-#: needs a bounded pinion vibration y, which the torsional form (absolute angle) has not.
-FRICTION_ARMS = ("contact_path",)
-
-STATE_NAMES = ("theta_p", "omega_p", "q", "q_dot")
+#: What loads the gear: "torque", T_g as given (the paper's free pair); "dynamometer", a PI
+#: speed controller holding ω_g at ω_p0 r_p/r_g with T_g as its feed-forward (docs/model.md).
+LOAD_CONTROLS = ("torque", "dynamometer")
+LOAD_CONTROL_DEFAULT = "dynamometer"
+#: Closed-loop bandwidth of the dynamometer [Hz], far below the rotation frequency (≈ 29.5 Hz
+#: at the default speed), so that the once-per-revolution fault signature is not filtered.
+DYNO_BANDWIDTH_DEFAULT = 0.5
 
 
 @dataclass
@@ -62,12 +71,17 @@ class Outputs:
     omega_g: float  # [rad/s]
     k_mesh: float  # instantaneous mesh stiffness [N/m]
     contact: int  # +1 drive flank, 0 separated, −1 back flank
+    lambda_friction: float  # effective friction direction: ±1, or λ_eq in the sliding mode
+    T_load: float  # torque the load applies to the gear [N.m]
 
 
-class TorsionalModel:
-    """Right-hand side, switching functions and outputs of spec §4a."""
+class TorsionalModel(GearHybridSystem):
+    """Right-hand side, switching functions and outputs of spec §4a.
 
-    n_states = 4
+    State y = (θ_p, ω_p, q, q̇, ∫e dt) with e = ω_g − ω_g,set the dynamometer's speed error
+    (the fifth state is dormant, zero rate, under load_control = "torque")."""
+
+    n_states = 5
 
     def __init__(
         self,
@@ -76,14 +90,17 @@ class TorsionalModel:
         *,
         omega_p0: float | None = None,
         phase_source: str = "angle",
-        friction_arm: str = "contact_path",
         fault_angle: float = 0.0,
+        load_control: str = LOAD_CONTROL_DEFAULT,
+        dyno_bandwidth: float = DYNO_BANDWIDTH_DEFAULT,
     ) -> None:
         if phase_source not in PHASE_SOURCES:
             raise ValueError(f"phase_source = {phase_source!r}: allowed one of {PHASE_SOURCES}")
-        if friction_arm not in FRICTION_ARMS:
-            raise ValueError(f"friction_arm = {friction_arm!r}: allowed one of {FRICTION_ARMS} "
-                             "(the literal paper form needs a bounded pinion vibration)")
+        if load_control not in LOAD_CONTROLS:
+            raise ValueError(f"load_control = {load_control!r}: allowed one of {LOAD_CONTROLS}")
+        if not (math.isfinite(dyno_bandwidth) and dyno_bandwidth > 0.0):
+            raise ValueError(f"dyno_bandwidth = {dyno_bandwidth!r} is out of range: allowed "
+                             "0 < dyno_bandwidth [Hz]")
         if not math.isfinite(fault_angle):
             raise ValueError(f"fault_angle = {fault_angle!r} must be a finite angle [rad]")
         inputs.validate()
@@ -101,6 +118,18 @@ class TorsionalModel:
         self._I_p, self._I_g = params.I_p, params.I_g
         self._b, self._e_a, self._c_m = params.b, params.e_a, params.c_m
         self._s_max, self._arm0, self._L = params.s_max, params.pitch_arm_p, params.line_of_action
+        # Sliding-surface stabilisation: in the sliding mode dv_s/dt = −v_s/τ, τ = 1/ω_e, the
+        # mesh's own time scale, which the integrator resolves anyway.
+        self._inv_tau = params.omega_e
+        # Dynamometer: critically damped PI on the rigid pair reflected to the gear,
+        # J = I_g + I_p (r_g/r_p)²: J s² + K_p s + K_i = J (s + ω_c)², ω_c = 2π bandwidth.
+        self.dynamometer = load_control == "dynamometer"
+        self.dyno_bandwidth = float(dyno_bandwidth)
+        inertia = params.I_g + params.I_p * (params.r_g / params.r_p) ** 2
+        omega_c = 2.0 * math.pi * self.dyno_bandwidth
+        self.K_p = 2.0 * inertia * omega_c  # [N.m.s/rad]
+        self.K_i = inertia * omega_c**2  # [N.m/rad]
+        self.omega_g_set = self.omega_p0 * params.r_p / params.r_g  # [rad/s]
 
     # ---- kinematics -------------------------------------------------------------------------
     def phase(self, t: float, y) -> tuple[float, float]:
@@ -123,21 +152,60 @@ class TorsionalModel:
     def gear_speed(self, y) -> float:
         return (self._r_p * y[1] - y[3]) / self._r_g
 
-    def _sliding(self, y, phi: float, tooth: int) -> tuple[float, float, float]:
-        """(l_p, l_g, v_s) for the contact on tooth pair `tooth`."""
-        s = self._s_max * (phi - 2.0 * math.pi * tooth) / math.pi
-        l_p = self._arm0 + s
-        l_g = self._L - l_p
-        return l_p, l_g, y[1] * l_p - self.gear_speed(y) * l_g
+    def _arms(self, phi: float, tooth: int) -> tuple[float, float]:
+        """Friction arms (l_p, l_g) [m] for the contact on tooth pair `tooth`."""
+        l_p = self._arm0 + contact_position(phi, self._s_max, tooth)
+        return l_p, self._L - l_p
 
-    # ---- hybrid-system protocol -----------------------------------------------------------
+    def sweep(self, t: float, y) -> int:
+        """Direction (±1) in which the contact point moves along the line of action."""
+        return 1 if self.phase(t, y)[1] >= 0.0 else -1
+
+    def load_torque(self, y, omega_g: float) -> float:
+        """T_load: torque the load applies to the gear [N.m]."""
+        if not self.dynamometer:
+            return self.inputs.T_g
+        return (self.inputs.T_g + self.K_p * (omega_g - self.omega_g_set)
+                + self.K_i * y[4])
+
+    # ---- the friction field and the right-hand side ------------------------------------
+    def _dynamics(self, t: float, y, contact: int, tooth: int):
+        """Everything λ enters: ω̇_p = a_p + λ b_p, ω̇_g = a_g + λ b_g and the friction field
+        (v_s, a, b) with dv_s/dt = a + λ b (a with the stabilisation v_s/τ).
+
+        v_s = ω_p l_p − ω_g l_g, l̇_p = −l̇_g = s_max φ̇/π, so
+        dv_s/dt = ω̇_p l_p − ω̇_g l_g + l̇_p (ω_p + ω_g)."""
+        u = self.inputs
+        x, x_dot, phi = self.deflection(t, y)
+        force = self._force(x, x_dot, phi, contact)[1]
+        l_p, l_g = self._arms(phi, tooth)
+        omega_p = y[1]
+        omega_g = (self._r_p * omega_p - y[3]) / self._r_g
+        a_p = (u.T_p - self._r_p * force) / self._I_p
+        b_p = -u.mu * l_p * force / self._I_p
+        a_g = (self._r_g * force - self.load_torque(y, omega_g)) / self._I_g
+        b_g = u.mu * l_g * force / self._I_g
+        v_s = omega_p * l_p - omega_g * l_g
+        l_p_dot = self._s_max * self.phase(t, y)[1] / math.pi
+        a = a_p * l_p - a_g * l_g + l_p_dot * (omega_p + omega_g) + v_s * self._inv_tau
+        field = FrictionField(v_s, a, b_p * l_p - b_g * l_g)
+        return a_p, b_p, a_g, b_g, omega_g, field
+
+    def friction_field(self, t: float, y, contact: int, tooth: int) -> FrictionField:
+        return self._dynamics(t, y, contact, tooth)[5]
+
+    def friction_lambda(self, t: float, y, modes: Modes) -> float:
+        """Effective λ: the mode's ±1, or λ_eq in the sliding mode."""
+        if modes.friction != FRICTION_SLIDING:
+            return float(modes.friction)
+        return sliding_lambda(self.friction_field(t, y, modes.contact, modes.tooth))
+
     def initial_modes(self, t: float, y) -> Modes:
         x, x_dot, phi = self.deflection(t, y)
+        contact = contact_mode(x, x_dot, self._b)
         tooth = tooth_index(phi)
-        v_s = self._sliding(y, phi, tooth)[2]
-        # At v_s = 0 exactly, the sweep of the contact point decides the next sign.
-        friction = sign(v_s) or (1 if self.phase(t, y)[1] >= 0.0 else -1)
-        return Modes(contact_mode(x, x_dot, self._b), friction, tooth)
+        field = self.friction_field(t, y, contact, tooth)
+        return Modes(contact, friction_mode(field, self.sweep(t, y)), tooth)
 
     def _stiffness(self, phi: float) -> float:
         """Mesh stiffness k(φ, ψ) [N/m] at the current fault factor."""
@@ -148,29 +216,30 @@ class TorsionalModel:
         k = self._stiffness(phi)
         return k, self._c_m * x_dot + k * dead_zone(x, self._b, contact)
 
-    def _mesh(self, t: float, y, modes: Modes) -> tuple[float, float, float]:
-        """(F, l_p, l_g): mesh force [N] and friction arms [m] in the frozen modes."""
-        x, x_dot, phi = self.deflection(t, y)
-        force = self._force(x, x_dot, phi, modes.contact)[1]
-        l_p, l_g, _ = self._sliding(y, phi, modes.tooth)
-        return force, l_p, l_g
-
     def rhs(self, t: float, y, modes: Modes) -> list[float]:
-        u = self.inputs
-        force, l_p, l_g = self._mesh(t, y, modes)
-        mu_lambda = u.mu * modes.friction
-        omega_p_dot = (u.T_p - (self._r_p + mu_lambda * l_p) * force) / self._I_p
-        omega_g_dot = ((self._r_g + mu_lambda * l_g) * force - u.T_g) / self._I_g
-        return [y[1], omega_p_dot, y[3], self._r_p * omega_p_dot - self._r_g * omega_g_dot]
+        a_p, b_p, a_g, b_g, omega_g, field = self._dynamics(t, y, modes.contact, modes.tooth)
+        lam = modes.friction if modes.friction != FRICTION_SLIDING else sliding_lambda(field)
+        omega_p_dot = a_p + lam * b_p
+        omega_g_dot = a_g + lam * b_g
+        speed_error = omega_g - self.omega_g_set if self.dynamometer else 0.0
+        return [y[1], omega_p_dot, y[3], self._r_p * omega_p_dot - self._r_g * omega_g_dot,
+                speed_error]
 
     def switching_functions(self, t: float, y, modes: Modes) -> list[float]:
         x, _, phi = self.deflection(t, y)
-        v_s = self._sliding(y, phi, modes.tooth)[2]
-        return [x - self._b, x + self._b, v_s, *tooth_switching(phi, modes.tooth)]
+        if modes.friction != FRICTION_SLIDING:  # v_s: kinematics only
+            l_p, l_g = self._arms(phi, modes.tooth)
+            g_friction = y[1] * l_p - self.gear_speed(y) * l_g
+        else:
+            field = self.friction_field(t, y, modes.contact, modes.tooth)
+            g_friction = friction_switching(field, modes.friction)
+        return [x - self._b, x + self._b, g_friction, *tooth_switching(phi, modes.tooth)]
 
     def next_modes(self, t: float, y, modes: Modes, index: int, direction: int) -> Modes:
-        phi = self.phase(t, y)[0]
-        return next_modes(modes, index, direction, lambda tooth: self._sliding(y, phi, tooth)[2])
+        contact = modes.contact
+        return next_modes(modes, index, direction,
+                          lambda tooth: self.friction_field(t, y, contact, tooth),
+                          self.sweep(t, y))
 
     def absolute_tolerances(self, rtol: float) -> list[float]:
         """Absolute tolerances scaled to each state's size: angle, speed, deflection, its rate.
@@ -180,11 +249,13 @@ class TorsionalModel:
         p = self.params
         x_scale = max(p.b, p.e_a, abs(self.inputs.T_p) / (p.r_p * p.k_av)) or 1e-6
         omega_scale = max(abs(self.omega_p0), 1.0)
-        return [rtol, rtol * omega_scale * 1e-3, rtol * x_scale, rtol * x_scale * p.omega_e]
+        # the speed-error integral [rad] is scaled like the angle
+        return [rtol, rtol * omega_scale * 1e-3, rtol * x_scale, rtol * x_scale * p.omega_e,
+                rtol]
 
     # ---- initial state and outputs --------------------------------------------------------
     def initial_state(self) -> list[float]:
-        """θ_p = 0, ω_p = ω_p0, q̇ = 0 and the static deflection q = x0 (spec §6).
+        """θ_p = 0, ω_p = ω_p0, q̇ = 0, the static deflection q = x0 (spec §6), ∫e dt = 0.
 
         x0 = b + T_p/(r_p k̄) with k̄ = k_av (1 − α · pulse mean); for a negative torque the
         back flank carries it [choice]: x0 = −b + T_p/(r_p k̄); for T_p = 0, x0 = 0.
@@ -194,22 +265,31 @@ class TorsionalModel:
         x0 = sign(u.T_p) * p.b + u.T_p / (p.r_p * k_mean)
         theta_p = 0.0
         phi = self._z * theta_p  # φ(0) = 0 in either phase source
-        return [theta_p, self.omega_p0, x0 + self._e_a * math.sin(phi), 0.0]
+        return [theta_p, self.omega_p0, x0 + self._e_a * math.sin(phi), 0.0, 0.0]
 
     def outputs(self, t: float, y, modes: Modes | None = None) -> Outputs:
         x, x_dot, phi = self.deflection(t, y)
         contact = contact_mode(x, x_dot, self._b) if modes is None else modes.contact
         k, force = self._force(x, x_dot, phi, contact)
+        omega_g = self.gear_speed(y)
+        if modes is None:
+            lam = float(friction_mode(self.friction_field(t, y, contact, tooth_index(phi)),
+                                      self.sweep(t, y)))
+        else:
+            lam = self.friction_lambda(t, y, modes)
         return Outputs(
             x=x, x_dot=x_dot, F_mesh=force, theta_p=y[0], omega_p=y[1],
-            theta_g=(self._r_p * y[0] - y[2]) / self._r_g, omega_g=self.gear_speed(y),
-            k_mesh=k, contact=contact,
+            theta_g=(self._r_p * y[0] - y[2]) / self._r_g, omega_g=omega_g,
+            k_mesh=k, contact=contact, lambda_friction=lam,
+            T_load=self.load_torque(y, omega_g),
         )
 
     def friction_moments(self, t: float, y, modes: Modes) -> tuple[float, float, float]:
         """(F, μλ l_p F, μλ l_g F): the mesh force and the friction moments [N, N.m, N.m]."""
-        force, l_p, l_g = self._mesh(t, y, modes)
-        mu_lambda = self.inputs.mu * modes.friction
+        x, x_dot, phi = self.deflection(t, y)
+        force = self._force(x, x_dot, phi, modes.contact)[1]
+        l_p, l_g = self._arms(phi, modes.tooth)
+        mu_lambda = self.inputs.mu * self.friction_lambda(t, y, modes)
         return force, mu_lambda * l_p * force, mu_lambda * l_g * force
 
     def energy(self, t: float, y, modes: Modes) -> float:

@@ -5,7 +5,7 @@ Wanner, *Solving ODEs I*, §II.5 and §II.6: 5th-order solution, embedded 4th-or
 estimate, FSAL (the last stage is the derivative at the step end), the standard 4th-order
 continuous extension (dense output), and Hairer's PI step-size controller (β = 0.04).
 
-Hybrid systems (protocol of gearfmu.physics.hybrid): within a step the discrete modes are
+Hybrid systems (protocol of gearfmu.solvers.hybrid_system): within a step the discrete modes are
 frozen and the right-hand side is smooth. After each accepted step the switching functions
 are evaluated at the step end; those whose sign differs from expected_signs(modes) have
 crossed zero inside the step. Each crossing is located on the dense output (Illinois
@@ -24,7 +24,7 @@ import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
-from ..physics.hybrid import N_SWITCHES, HybridSystem, Modes, expected_signs
+from .hybrid_system import HybridSystem, ModeTuple
 
 # ---- Butcher tableau of DOPRI5 --------------------------------------------------------------
 C2, C3, C4, C5 = 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0
@@ -63,7 +63,7 @@ class Dopri5State(NamedTuple):
 
     t: float
     y: tuple[float, ...]
-    modes: Modes
+    modes: ModeTuple
     f: tuple[float, ...] | None  # FSAL derivative at (t, y), None if it must be recomputed
     g: tuple[float, ...] | None  # switching functions at (t, y) in `modes`
     h: float  # next trial step size (0: choose one)
@@ -103,16 +103,17 @@ class Dopri5:
         self._n = n
         self.t = 0.0
         self.y: list[float] = [0.0] * n
-        self.modes: Modes = Modes(0, 1, 0)
+        self.modes: ModeTuple = ()  # set by reset() or restore()
         self._f: list[float] | None = None
         self._g: list[float] | None = None
-        self._expected = expected_signs(self.modes)
+        self._expected: tuple[int, ...] = ()
+        self._n_switches = system.n_switches
         self._h = 0.0
         self._err_old = 1e-4
         self.n_accepted = self.n_rejected = self.n_rhs = self.n_events = 0
 
     # ---- set-up and state ---------------------------------------------------------------
-    def reset(self, t0: float, y0: Sequence[float], modes: Modes | None = None) -> None:
+    def reset(self, t0: float, y0: Sequence[float], modes: ModeTuple | None = None) -> None:
         """Start (again) from (t0, y0); modes from the system if not given."""
         y = [float(v) for v in y0]
         if len(y) != self._n or not all(math.isfinite(v) for v in y):
@@ -142,7 +143,7 @@ class Dopri5:
         self.t = state.t
         self.y = list(state.y)
         self.modes = state.modes
-        self._expected = expected_signs(state.modes)
+        self._expected = self.system.expected_signs(state.modes)
         self._f = None if state.f is None else list(state.f)
         self._g = None if state.g is None else list(state.g)
         self._h = state.h
@@ -157,7 +158,7 @@ class Dopri5:
         expected sign; a genuinely inconsistent mode is caught at the next step's end and
         switched at once (the located zero is then at the step start)."""
         self._g = self.system.switching_functions(self.t, self.y, self.modes)
-        self._expected = expected_signs(self.modes)
+        self._expected = self.system.expected_signs(self.modes)
 
     # ---- initial step (Hairer's HINIT) ------------------------------------------------
     def _initial_step(self, t: float, y: list[float], f: list[float], h_limit: float) -> float:
@@ -190,6 +191,7 @@ class Dopri5:
         rtol, atol = self.rtol, self.atol
         n = self._n
         inv_n = 1.0 / n
+        n_switches = self._n_switches
         y = self.y
         modes = self.modes
         expected = self._expected
@@ -271,7 +273,7 @@ class Dopri5:
                 # --- switching functions at the step end ---
                 g_new = switching(t_new, y_new, modes)
                 crossed = -1
-                for i in range(N_SWITCHES):
+                for i in range(n_switches):
                     gi = g_new[i]
                     if (gi > 0.0 and expected[i] < 0) or (gi < 0.0 and expected[i] > 0):
                         crossed = i
@@ -288,7 +290,7 @@ class Dopri5:
                       for a, c, d, e, q, r in zip(k1, k3, k4, k5, k6, k7, strict=True)]
                 dense = (y, r2, r3, r4, r5)
                 best_theta, best_index = 2.0, -1
-                for i in range(crossed, N_SWITCHES):
+                for i in range(crossed, n_switches):
                     gi = g_new[i]
                     if not ((gi > 0.0 and expected[i] < 0) or (gi < 0.0 and expected[i] > 0)):
                         continue
@@ -324,7 +326,7 @@ class Dopri5:
         t: float,
         h: float,
         dense: tuple[list[float], ...],
-        modes: Modes,
+        modes: ModeTuple,
         index: int,
         g_start: float,
         g_end: float,

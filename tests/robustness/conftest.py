@@ -195,7 +195,7 @@ def gearpair_validity(values: dict[str, float]) -> str | None:
     from dataclasses import fields
 
     from gearfmu.physics.parameters import PULSE_MEANS, GearParameters
-    from gearfmu.physics.torsional import FRICTION_ARMS, PHASE_SOURCES, Inputs, TorsionalModel
+    from gearfmu.physics.torsional import LOAD_CONTROLS, PHASE_SOURCES, Inputs, TorsionalModel
 
     def enum(name: str, options: tuple[str, ...]) -> str:
         code = values[name]
@@ -216,7 +216,8 @@ def gearpair_validity(values: dict[str, float]) -> str | None:
                                       values["mu"]),
                        omega_p0=values["omega_p0"],
                        phase_source=enum("phase_source", PHASE_SOURCES),
-                       friction_arm=enum("friction_arm", FRICTION_ARMS),
+                       load_control=enum("load_control", LOAD_CONTROLS),
+                       dyno_bandwidth=values["dyno_bandwidth"],
                        fault_angle=values["fault_angle"])
     except (ValueError, TypeError, OverflowError) as e:
         return str(e)

@@ -1,10 +1,13 @@
 /* Gear pair, torsional form (spec section 4a): the C mirror of
  * gearfmu/physics/torsional.py (TorsionalModel) for the framework in fmu_src/framework.
  *
- * State y = (theta_p, omega_p, q, q_dot), q = r_p theta_p - r_g theta_g.
- * Modes: [0] contact (+1 drive flank, 0 separated, -1 back flank), [1] friction direction
- * lambda = +-1, [2] tooth index n (the contact sweeps phi in [2 pi n - pi, 2 pi n + pi)).
- * Switching functions: x - b, x + b, v_s, phi - 2 pi n - pi, phi - 2 pi n + pi. */
+ * State y = (theta_p, omega_p, q, q_dot, int e dt), q = r_p theta_p - r_g theta_g, e = omega_g -
+ * omega_g,set the dynamometer's speed error (zero rate under load_control = torque).
+ * Modes: [0] contact (+1 drive flank, 0 separated, -1 back flank), [1] friction: lambda = +-1,
+ * or 0 = Filippov sliding mode on v_s = 0 with lambda = lambda_eq in [-1, 1], [2] tooth index n
+ * (the contact sweeps phi in [2 pi n - pi, 2 pi n + pi)).
+ * Switching functions: x - b, x + b, v_s (in the sliding mode 1 - |lambda_eq|),
+ * phi - 2 pi n - pi, phi - 2 pi n + pi. */
 #include <math.h>
 #include <stdio.h>
 
@@ -17,13 +20,16 @@
 
 enum { MODE_CONTACT, MODE_FRICTION, MODE_TOOTH, N_MODES };
 enum { SW_DRIVE_FLANK, SW_BACK_FLANK, SW_FRICTION, SW_TOOTH_NEXT, SW_TOOTH_PREVIOUS, N_SWITCHES };
-enum { S_THETA_P, S_OMEGA_P, S_Q, S_Q_DOT, N_STATES };
+enum { S_THETA_P, S_OMEGA_P, S_Q, S_Q_DOT, S_SPEED_ERROR_INT, N_STATES };
+#define FRICTION_SLIDING 0
 
 typedef struct {
     /* parameters and derived constants */
     double z, r_p, r_g, I_p, I_g, b, e_a, c_m, s_max, arm0, L, k_av, omega_e;
     double omega_p0, fault_angle, pulse_constant;
-    int n_max, nominal_time;
+    double inv_tau;                 /* sliding-surface stabilisation 1/tau = omega_e */
+    double K_p, K_i, omega_g_set;   /* dynamometer PI gains and set speed */
+    int n_max, nominal_time, dynamometer;
     double sq[N_MAX_LIMIT];                    /* sin coefficients of k11 (odd n only) */
     double pc[N_MAX_LIMIT], ps[N_MAX_LIMIT];   /* cos/sin coefficients of the fault pulse */
     /* inputs, constant over a step */
@@ -100,6 +106,15 @@ static void prepare(void *work, const double *v) {
     w->fault_angle = v[IX_fault_angle];
     w->nominal_time = v[IX_phase_source] == 1.0;
     w->pulse_constant = pulse_constant_of(v);
+    w->inv_tau = w->omega_e;
+    {   /* critically damped PI on the rigid pair reflected to the gear (TorsionalModel) */
+        const double inertia = w->I_g + w->I_p * (r_g / r_p) * (r_g / r_p);
+        const double omega_c = TWO_PI * v[IX_dyno_bandwidth];
+        w->dynamometer = v[IX_load_control] == 1.0;
+        w->K_p = 2.0 * inertia * omega_c;
+        w->K_i = inertia * omega_c * omega_c;
+        w->omega_g_set = w->omega_p0 * r_p / r_g;
+    }
     w->n_max = (int)v[IX_n_max];
     for (k = 1; k <= w->n_max; k++) {
         w->sq[k - 1] = (k % 2) ? 2.0 * v[IX_k_1] / (PI * k) : 0.0;
@@ -188,14 +203,63 @@ static double gear_speed(const GearWork *w, const double *y) {
     return (w->r_p * y[S_OMEGA_P] - y[S_Q_DOT]) / w->r_g;
 }
 
-/* friction arm of the pinion for the contact on tooth pair `tooth` (no wrap) */
+/* Friction arm of the pinion for the contact on tooth pair `tooth` (no wrap): r_p tan beta
+ * plus the contact position s = s_max (phi - 2 pi n)/pi (excitations.contact_position). */
 static double arm_p(const GearWork *w, double phi, int tooth) {
     return w->arm0 + w->s_max * (phi - TWO_PI * tooth) / PI;
 }
 
-static double sliding_velocity(const GearWork *w, const double *y, double phi, int tooth) {
-    const double l_p = arm_p(w, phi, tooth);
-    return y[S_OMEGA_P] * l_p - gear_speed(w, y) * (w->L - l_p);
+/* T_load: torque the load applies to the gear; the dynamometer's PI on the speed error. */
+static double load_torque(const GearWork *w, const double *y, double omega_g) {
+    if (!w->dynamometer) return w->T_g;
+    return w->T_g + w->K_p * (omega_g - w->omega_g_set) + w->K_i * y[S_SPEED_ERROR_INT];
+}
+
+/* Everything lambda enters (TorsionalModel._dynamics): omega_p_dot = a_p + lambda b_p,
+ * omega_g_dot = a_g + lambda b_g, and the friction field dv_s/dt = a + lambda b with
+ * v_s = omega_p l_p - omega_g l_g, dl_p/dt = -dl_g/dt = s_max phi_dot/pi; `a` includes the
+ * stabilisation v_s/tau, so that lambda_eq = -a/b gives dv_s/dt = -v_s/tau. */
+typedef struct {
+    double force, stiff, a_p, b_p, a_g, b_g, omega_g, v_s, a, b;
+} Dynamics;
+
+static void dynamics(const GearWork *w, const Kinematics *k, const double *y, int contact,
+                     int tooth, Dynamics *d) {
+    const double l_p = arm_p(w, k->phi, tooth), l_g = w->L - l_p;
+    const double omega_p = y[S_OMEGA_P];
+    d->stiff = stiffness(w, k);
+    d->force = mesh_force(w, k, d->stiff, contact);
+    d->omega_g = gear_speed(w, y);
+    d->a_p = (w->T_p - w->r_p * d->force) / w->I_p;
+    d->b_p = -w->mu * l_p * d->force / w->I_p;
+    d->a_g = (w->r_g * d->force - load_torque(w, y, d->omega_g)) / w->I_g;
+    d->b_g = w->mu * l_g * d->force / w->I_g;
+    d->v_s = omega_p * l_p - d->omega_g * l_g;
+    d->a = d->a_p * l_p - d->a_g * l_g + w->s_max * k->phi_dot / PI * (omega_p + d->omega_g) +
+           d->v_s * w->inv_tau;
+    d->b = d->b_p * l_p - d->b_g * l_g;
+}
+
+/* Filippov: both sides' fields point at v_s = 0 (b < 0, |lambda_eq| = |a/b| < 1). */
+static int attracts(const Dynamics *d) { return d->b < 0.0 && fabs(d->a) < -d->b; }
+
+/* lambda in the sliding mode: lambda_eq limited to [-1, 1]; sgn a where b >= 0 (left at once) */
+static double sliding_lambda(const Dynamics *d) {
+    if (d->b < 0.0) return fmin(1.0, fmax(-1.0, -d->a / d->b));
+    return (double)sgn(d->a);
+}
+
+static double friction_lambda(const Dynamics *d, int friction) {
+    return friction == FRICTION_SLIDING ? sliding_lambda(d) : (double)friction;
+}
+
+/* Friction mode of a state: sgn v_s; on v_s = 0 the sliding mode if it attracts, else the
+ * direction the field pushes, or the contact's sweep if a = 0 (hybrid.friction_mode). */
+static int friction_mode(const Dynamics *d, const Kinematics *k) {
+    if (d->v_s != 0.0) return sgn(d->v_s);
+    if (attracts(d)) return FRICTION_SLIDING;
+    if (d->a != 0.0) return sgn(d->a);
+    return k->phi_dot >= 0.0 ? 1 : -1;
 }
 
 /* ---- hybrid system -------------------------------------------------------------------------- */
@@ -208,47 +272,53 @@ static void initial_state(const void *work, double t0, double *y) {
     y[S_OMEGA_P] = w->omega_p0;
     y[S_Q] = x0 + w->e_a * sin(phi);
     y[S_Q_DOT] = 0.0;
+    y[S_SPEED_ERROR_INT] = 0.0;
 }
 
 static void initial_modes(const void *work, double t, const double *y, int *modes) {
     const GearWork *w = (const GearWork *)work;
     Kinematics k;
-    int tooth, friction;
+    Dynamics d;
     kinematics(w, t, y, &k);
-    tooth = (int)floor((k.phi + PI) / TWO_PI);
-    friction = sgn(sliding_velocity(w, y, k.phi, tooth));
-    if (friction == 0) friction = k.phi_dot >= 0.0 ? 1 : -1;
     modes[MODE_CONTACT] = contact_mode(k.x, k.x_dot, w->b);
-    modes[MODE_FRICTION] = friction;
-    modes[MODE_TOOTH] = tooth;
+    modes[MODE_TOOTH] = (int)floor((k.phi + PI) / TWO_PI);
+    dynamics(w, &k, y, modes[MODE_CONTACT], modes[MODE_TOOTH], &d);
+    modes[MODE_FRICTION] = friction_mode(&d, &k);
 }
 
 static void rhs(const void *work, double t, const double *y, const int *modes, double *dy) {
     const GearWork *w = (const GearWork *)work;
     Kinematics k;
-    double force, l_p, l_g, mu_lambda, omega_p_dot, omega_g_dot;
+    Dynamics d;
+    double lambda, omega_p_dot, omega_g_dot;
     kinematics(w, t, y, &k);
-    force = mesh_force(w, &k, stiffness(w, &k), modes[MODE_CONTACT]);
-    l_p = arm_p(w, k.phi, modes[MODE_TOOTH]);
-    l_g = w->L - l_p;
-    mu_lambda = w->mu * modes[MODE_FRICTION];
-    omega_p_dot = (w->T_p - (w->r_p + mu_lambda * l_p) * force) / w->I_p;
-    omega_g_dot = ((w->r_g + mu_lambda * l_g) * force - w->T_g) / w->I_g;
+    dynamics(w, &k, y, modes[MODE_CONTACT], modes[MODE_TOOTH], &d);
+    lambda = friction_lambda(&d, modes[MODE_FRICTION]);
+    omega_p_dot = d.a_p + lambda * d.b_p;
+    omega_g_dot = d.a_g + lambda * d.b_g;
     dy[S_THETA_P] = y[S_OMEGA_P];
     dy[S_OMEGA_P] = omega_p_dot;
     dy[S_Q] = y[S_Q_DOT];
     dy[S_Q_DOT] = w->r_p * omega_p_dot - w->r_g * omega_g_dot;
+    dy[S_SPEED_ERROR_INT] = w->dynamometer ? d.omega_g - w->omega_g_set : 0.0;
 }
 
 static void switches(const void *work, double t, const double *y, const int *modes, double *g) {
     const GearWork *w = (const GearWork *)work;
-    const double phi = mesh_phase(w, t, y);
-    double centre, x;
-    x = y[S_Q] - w->e_a * sin(phi);
-    centre = phi - TWO_PI * modes[MODE_TOOTH];
-    g[SW_DRIVE_FLANK] = x - w->b;
-    g[SW_BACK_FLANK] = x + w->b;
-    g[SW_FRICTION] = sliding_velocity(w, y, phi, modes[MODE_TOOTH]);
+    Kinematics k;
+    Dynamics d;
+    double centre;
+    kinematics(w, t, y, &k);
+    centre = k.phi - TWO_PI * modes[MODE_TOOTH];
+    g[SW_DRIVE_FLANK] = k.x - w->b;
+    g[SW_BACK_FLANK] = k.x + w->b;
+    if (modes[MODE_FRICTION] != FRICTION_SLIDING) { /* v_s: kinematics only */
+        const double l_p = arm_p(w, k.phi, modes[MODE_TOOTH]);
+        g[SW_FRICTION] = y[S_OMEGA_P] * l_p - gear_speed(w, y) * (w->L - l_p);
+    } else {
+        dynamics(w, &k, y, modes[MODE_CONTACT], modes[MODE_TOOTH], &d);
+        g[SW_FRICTION] = d.b < 0.0 ? 1.0 - fabs(d.a / d.b) : -1.0;
+    }
     g[SW_TOOTH_NEXT] = centre - PI;
     g[SW_TOOTH_PREVIOUS] = centre + PI;
 }
@@ -256,14 +326,19 @@ static void switches(const void *work, double t, const double *y, const int *mod
 static void expected_signs(const int *modes, int *signs) {
     signs[SW_DRIVE_FLANK] = modes[MODE_CONTACT] > 0 ? 1 : -1;
     signs[SW_BACK_FLANK] = modes[MODE_CONTACT] >= 0 ? 1 : -1;
-    signs[SW_FRICTION] = modes[MODE_FRICTION] >= 0 ? 1 : -1;
+    signs[SW_FRICTION] = modes[MODE_FRICTION] >= 0 ? 1 : -1; /* sliding: 1 - |lambda_eq| > 0 */
     signs[SW_TOOTH_NEXT] = -1;
     signs[SW_TOOTH_PREVIOUS] = 1;
 }
 
+/* Friction: a zero of v_s enters the sliding mode if it attracts, else lambda = direction;
+ * leaving the sliding mode goes to lambda = sgn lambda_eq; at a tooth handover the mode is
+ * re-read on the new tooth pair (hybrid.next_modes). */
 static void next_modes(const void *work, double t, const double *y, int *modes, int index,
                        int direction) {
     const GearWork *w = (const GearWork *)work;
+    Kinematics k;
+    Dynamics d;
     switch (index) {
         case SW_DRIVE_FLANK:
             modes[MODE_CONTACT] = direction > 0 ? 1 : 0;
@@ -272,18 +347,20 @@ static void next_modes(const void *work, double t, const double *y, int *modes, 
             modes[MODE_CONTACT] = direction > 0 ? 0 : -1;
             break;
         case SW_FRICTION:
-            modes[MODE_FRICTION] = direction;
+            kinematics(w, t, y, &k);
+            dynamics(w, &k, y, modes[MODE_CONTACT], modes[MODE_TOOTH], &d);
+            if (modes[MODE_FRICTION] == FRICTION_SLIDING)
+                modes[MODE_FRICTION] = d.a != 0.0 ? sgn(d.a) : (k.phi_dot >= 0.0 ? 1 : -1);
+            else
+                modes[MODE_FRICTION] = attracts(&d) ? FRICTION_SLIDING : direction;
             break;
         case SW_TOOTH_NEXT:
-        case SW_TOOTH_PREVIOUS: {
-            Kinematics k;
-            int friction;
+        case SW_TOOTH_PREVIOUS:
             modes[MODE_TOOTH] += index == SW_TOOTH_NEXT ? 1 : -1;
             kinematics(w, t, y, &k);
-            friction = sgn(sliding_velocity(w, y, k.phi, modes[MODE_TOOTH]));
-            if (friction != 0) modes[MODE_FRICTION] = friction;
+            dynamics(w, &k, y, modes[MODE_CONTACT], modes[MODE_TOOTH], &d);
+            modes[MODE_FRICTION] = friction_mode(&d, &k);
             break;
-        }
         default:
             break;
     }
@@ -292,18 +369,20 @@ static void next_modes(const void *work, double t, const double *y, int *modes, 
 static void outputs(const void *work, double t, const double *y, const int *modes, double *v) {
     const GearWork *w = (const GearWork *)work;
     Kinematics k;
-    double stiff;
+    Dynamics d;
     kinematics(w, t, y, &k);
-    stiff = stiffness(w, &k);
+    dynamics(w, &k, y, modes[MODE_CONTACT], modes[MODE_TOOTH], &d);
     v[IX_x] = k.x;
     v[IX_x_dot] = k.x_dot;
-    v[IX_F_mesh] = mesh_force(w, &k, stiff, modes[MODE_CONTACT]);
+    v[IX_F_mesh] = d.force;
     v[IX_theta_p] = y[S_THETA_P];
     v[IX_omega_p] = y[S_OMEGA_P];
     v[IX_theta_g] = (w->r_p * y[S_THETA_P] - y[S_Q]) / w->r_g;
-    v[IX_omega_g] = gear_speed(w, y);
-    v[IX_k_mesh] = stiff;
+    v[IX_omega_g] = d.omega_g;
+    v[IX_k_mesh] = d.stiff;
     v[IX_contact] = (double)modes[MODE_CONTACT];
+    v[IX_lambda_friction] = friction_lambda(&d, modes[MODE_FRICTION]);
+    v[IX_T_load] = load_torque(w, y, d.omega_g);
 }
 
 /* Absolute tolerances of angle, speed, deflection and its rate (the scaling of
@@ -319,6 +398,7 @@ static void absolute_tolerances(const void *work, double rtol, double *atol) {
     atol[S_OMEGA_P] = rtol * fmax(fabs(w->omega_p0), 1.0) * 1e-3;
     atol[S_Q] = rtol * scale;
     atol[S_Q_DOT] = rtol * scale * w->omega_e;
+    atol[S_SPEED_ERROR_INT] = rtol; /* [rad], scaled like the angle */
 }
 
 static const char *switch_name(int index) {
