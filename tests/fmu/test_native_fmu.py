@@ -40,11 +40,12 @@ OUTPUTS = ("x", "x_dot", "F_mesh", "theta_p", "omega_p", "theta_g", "omega_g", "
 #: The pinned interface (HELPERS_CONTEXT / spec §6): names and value references.
 PINNED = {"z_p": 1, "z_g": 2, "a": 3, "b": 4, "r_p": 5, "r_g": 6, "r_ag": 7, "I_p": 8, "I_g": 9,
           "k_av": 10, "k_1": 11, "k_3": 12, "zeta_1": 13, "F_e": 14, "n_max": 15,
-          "pulse_mean": 16, "omega_p0": 17, "phase_source": 18, "friction_arm": 19,
-          "fault_angle": 20, "rtol": 21, "T_p": 100, "T_g": 101, "alpha": 102, "mu": 103,
+          "pulse_mean": 16, "omega_p0": 17, "phase_source": 18,
+          "fault_angle": 20, "rtol": 21, "load_control": 23, "dyno_bandwidth": 24,
+          "T_p": 100, "T_g": 101, "alpha": 102, "mu": 103,
           "x": 200, "x_dot": 201, "F_mesh": 202, "theta_p": 203, "omega_p": 204, "theta_g": 205,
-          "omega_g": 206, "k_mesh": 207, "contact": 208}
-INTEGERS = {"z_p", "z_g", "n_max", "pulse_mean", "phase_source", "friction_arm", "contact"}
+          "omega_g": 206, "k_mesh": 207, "contact": 208, "lambda_friction": 209, "T_load": 210}
+INTEGERS = {"z_p", "z_g", "n_max", "pulse_mean", "phase_source", "load_control", "contact"}
 
 # ---- steady-state comparison with the nondimensional reference (spec §4b) ---------------------
 SETTLE = 0.2  # [s]: 15 time constants 1/(ζ_1 ω_e): the transient is below 1e-6 b
@@ -228,13 +229,14 @@ PROBE_C = r"""
 #include <stdlib.h>
 #include "fmu_model.h"
 #include "model_variables.h"
-/* Reads lines "ix value" (until "end"), then lines "t y0 y1 y2 y3 contact friction tooth";
- * prints the initial state and, per line, rhs, switching functions and outputs. */
+/* Reads lines "ix value" (until "end"), then lines "t y0..y4 contact friction tooth";
+ * prints the initial state and modes and, per line, rhs, switching functions, outputs and the
+ * modes after a friction switch and after a tooth handover. */
 static const fmuVariable vars[] = FMU_VARIABLE_TABLE;
 int main(void) {
-    double v[FMU_N_VARIABLES], t, y[4], dy[4], g[5];
+    double v[FMU_N_VARIABLES], t, y[5], dy[5], g[5];
     static double work[1 << 16];
-    int i, ix, modes[3];
+    int i, ix, modes[3], after[3], signs[5];
     char msg[512], word[64];
     for (i = 0; i < FMU_N_VARIABLES; i++) v[i] = vars[i].start;
     while (scanf("%63s", word) == 1 && word[0] != 'e') {
@@ -247,16 +249,24 @@ int main(void) {
     fmu_model.set_inputs(work, v, msg, sizeof msg);
     fmu_model.initial_state(work, 0.0, y);
     fmu_model.initial_modes(work, 0.0, y, modes);
-    printf("%.17g %.17g %.17g %.17g %d %d %d\n", y[0], y[1], y[2], y[3], modes[0], modes[1],
-           modes[2]);
-    while (scanf("%lf %lf %lf %lf %lf %d %d %d", &t, &y[0], &y[1], &y[2], &y[3], &modes[0],
-                 &modes[1], &modes[2]) == 8) {
+    printf("%.17g %.17g %.17g %.17g %.17g %d %d %d\n", y[0], y[1], y[2], y[3], y[4], modes[0],
+           modes[1], modes[2]);
+    while (scanf("%lf %lf %lf %lf %lf %lf %d %d %d", &t, &y[0], &y[1], &y[2], &y[3], &y[4],
+                 &modes[0], &modes[1], &modes[2]) == 9) {
         fmu_model.rhs(work, t, y, modes, dy);
         fmu_model.switches(work, t, y, modes, g);
         fmu_model.outputs(work, t, y, modes, v);
-        printf("%.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g\n",
-               dy[0], dy[1], dy[2], dy[3], g[0], g[1], g[2], g[3], g[4], v[IX_x], v[IX_F_mesh],
-               v[IX_k_mesh]);
+        for (i = 0; i < 5; i++) printf("%.17g ", dy[i]);
+        for (i = 0; i < 5; i++) printf("%.17g ", g[i]);
+        printf("%.17g %.17g %.17g %.17g %.17g", v[IX_x], v[IX_F_mesh], v[IX_k_mesh],
+               v[IX_lambda_friction], v[IX_T_load]);
+        fmu_model.expected_signs(modes, signs);
+        for (i = 0; i < 3; i++) after[i] = modes[i];
+        fmu_model.next_modes(work, t, y, after, 2, -signs[2]);
+        printf(" %d %d %d", after[0], after[1], after[2]);
+        for (i = 0; i < 3; i++) after[i] = modes[i];
+        fmu_model.next_modes(work, t, y, after, 3, 1);
+        printf(" %d %d %d\n", after[0], after[1], after[2]);
     }
     return 0;
 }
@@ -279,11 +289,19 @@ def probe(native_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.mark.parametrize("setting", [
     {"alpha": 0.0, "mu": 0.05, "phase_source": 0},
-    {"alpha": 1.0, "mu": 0.05, "phase_source": 0, "fault_angle": 0.3},
-    {"alpha": 0.2, "mu": 0.1, "phase_source": 1, "omega_p0": 432.7, "T_p": -1500.0},
-    {"alpha": 0.7, "mu": 0.0, "phase_source": 1, "pulse_mean": 1, "n_max": 7, "b": 0.0},
+    {"alpha": 1.0, "mu": 0.05, "phase_source": 0, "fault_angle": 0.3, "load_control": 0},
+    {"alpha": 0.2, "mu": 0.1, "phase_source": 1, "omega_p0": 432.7, "T_p": -1500.0,
+     "dyno_bandwidth": 3.0},
+    {"alpha": 0.7, "mu": 0.0, "phase_source": 1, "pulse_mean": 1, "n_max": 7, "b": 0.0,
+     "load_control": 0},
+    {"alpha": 0.0, "mu": 0.3, "phase_source": 0, "omega_p0": 0.0, "slow": True},
 ])
 def test_c_right_hand_side_equals_python(probe: Path, setting: dict) -> None:
+    """rhs, switching functions, outputs and mode updates (sliding mode included) at random
+    states; "slow" draws speeds and sliding velocities near zero, where the sliding mode of
+    friction attracts."""
+    setting = dict(setting)
+    slow = setting.pop("slow", False)
     rng = np.random.default_rng(len(str(setting)))
     params = P.with_changes(**{k: v for k, v in setting.items() if k in ("n_max", "b")},
                             pulse_mean="paper" if setting.get("pulse_mean") else "exact")
@@ -291,36 +309,57 @@ def test_c_right_hand_side_equals_python(probe: Path, setting: dict) -> None:
     model = TorsionalModel(params, Inputs(T_p, 0.9 * T_p, setting["alpha"], setting["mu"]),
                            omega_p0=setting.get("omega_p0"),
                            phase_source=("angle", "nominal_time")[setting["phase_source"]],
-                           fault_angle=setting.get("fault_angle", 0.0))
+                           fault_angle=setting.get("fault_angle", 0.0),
+                           load_control=("torque", "dynamometer")[setting.get("load_control", 1)],
+                           dyno_bandwidth=setting.get("dyno_bandwidth", 0.5))
     values = {**setting, "T_p": T_p, "T_g": 0.9 * T_p}
     lines = [f"{GEARPAIR_TABLE.index_of(k)} {v!r}" for k, v in values.items()]
     states = []
+    sliding_seen = 0
     for _ in range(300):
         t = rng.uniform(0.0, 2.0)
-        y = [rng.uniform(-50.0, 50.0), rng.uniform(-500.0, 500.0), rng.uniform(-3, 3) * 1e-4,
-             rng.uniform(-0.2, 0.2)]
+        speed = rng.uniform(-0.05, 0.05) if slow else rng.uniform(-500.0, 500.0)
+        q_dot = rng.uniform(-1e-4, 1e-4) if slow else rng.uniform(-0.2, 0.2)
+        y = [rng.uniform(-50.0, 50.0), speed, rng.uniform(-3, 3) * 1e-4, q_dot,
+             rng.uniform(-2.0, 2.0)]
         phi = model.phase(t, y)[0]
-        modes = Modes(int(rng.integers(-1, 2)), int(rng.choice([-1, 1])),
+        contact = int(rng.integers(-1, 2))
+        if slow:  # near the static deflection: the mesh force nearly balances the torque
+            x0 = model.initial_state()[2]
+            y[2] = x0 + params.e_a * math.sin(phi) + rng.uniform(-3e-7, 3e-7)
+            contact = 1
+        modes = Modes(contact, int(rng.integers(-1, 2)),
                       tooth_index(phi) + int(rng.integers(-1, 2)))
+        sliding_seen += model.next_modes(t, y, modes, 2, -model.expected_signs(modes)[2]) \
+            .friction == 0
         states.append((t, y, modes))
         lines.append(" ".join(repr(float(u)) for u in (t, *y)) + " " + " ".join(map(str, modes)))
     stdin = "\n".join(lines[:len(values)]) + "\nend\n" + "\n".join(lines[len(values):]) + "\n"
     out = subprocess.run([str(probe)], input=stdin, capture_output=True, text=True, check=True)
     rows = out.stdout.strip().split("\n")
     first = rows[0].split()
-    np.testing.assert_allclose([float(u) for u in first[:4]], model.initial_state(),
+    np.testing.assert_allclose([float(u) for u in first[:5]], model.initial_state(),
                                rtol=1e-14, atol=1e-300)
     y0 = model.initial_state()
-    assert tuple(int(u) for u in first[4:]) == tuple(model.initial_modes(0.0, y0))
+    assert tuple(int(u) for u in first[5:]) == tuple(model.initial_modes(0.0, y0))
+    if slow:
+        assert sliding_seen > 20  # the sliding mode's entry is exercised
     for (t, y, modes), row in zip(states, rows[1:], strict=True):
-        c = np.array([float(u) for u in row.split()])
+        words = row.split()
+        c = np.array([float(u) for u in words[:15]])
         out_py = model.outputs(t, y, modes)
         expected = np.array([*model.rhs(t, y, modes), *model.switching_functions(t, y, modes),
-                             out_py.x, out_py.F_mesh, out_py.k_mesh])
+                             out_py.x, out_py.F_mesh, out_py.k_mesh, out_py.lambda_friction,
+                             out_py.T_load])
         # typical magnitudes: round-off relative to these is all that may differ
-        scale = np.array([1e2, 1e5, 1.0, 1e4, 1e-4, 1e-4, 10.0, 1e3, 1e3, 1e-4, 1e6, 1e9])
+        scale = np.array([1e2, 1e5, 1.0, 1e4, 1e2, 1e-4, 1e-4, 10.0, 1e3, 1e3, 1e-4, 1e6, 1e9,
+                          1.0, 1e3])
         assert np.all(np.abs(c - expected) <= 1e-12 * np.abs(expected) + 1e-13 * scale), \
             (t, y, modes, (c - expected) / scale)
+        expected_sign = model.expected_signs(modes)[2]
+        assert tuple(int(u) for u in words[15:18]) == tuple(
+            model.next_modes(t, y, modes, 2, -expected_sign))
+        assert tuple(int(u) for u in words[18:21]) == tuple(model.next_modes(t, y, modes, 3, 1))
 
 
 # ---- accuracy: the steady state of the paper's Eq. 16 ---------------------------------------
@@ -519,8 +558,10 @@ def test_bad_values_are_rejected_before_initialisation(make_slave) -> None:
     expect_error(slave, slave.fmu.setReal, [slave.vr["b"]], [-1e-4], contains="b")
     expect_error(slave, slave.fmu.setReal, [slave.vr["k_av"]], [0.0], contains="k_av")
     expect_error(slave, slave.fmu.setReal, [slave.vr["rtol"]], [1e-2], contains="rtol")
-    expect_error(slave, slave.fmu.setInteger, [slave.vr["friction_arm"]], [1],
-                 contains="friction_arm")
+    expect_error(slave, slave.fmu.setInteger, [slave.vr["load_control"]], [2],
+                 contains="load_control")
+    expect_error(slave, slave.fmu.setReal, [slave.vr["dyno_bandwidth"]], [0.0],
+                 contains="dyno_bandwidth")
     expect_error(slave, slave.fmu.setInteger, [slave.vr["n_max"]], [0], contains="n_max")
     expect_error(slave, slave.fmu.setReal, [999], [1.0], contains="unknown value reference")
     expect_error(slave, slave.fmu.setReal, [slave.vr["z_p"]], [6.0], contains="Real")

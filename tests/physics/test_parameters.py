@@ -73,8 +73,11 @@ def test_bad_model_options_are_rejected():
     inputs = Inputs(p.T_p_nominal, p.T_g_nominal)
     with pytest.raises(ValueError, match="phase_source"):
         TorsionalModel(p, inputs, phase_source="clock")
-    with pytest.raises(ValueError, match="friction_arm"):
-        TorsionalModel(p, inputs, friction_arm="paper")
+    with pytest.raises(ValueError, match="load_control"):
+        TorsionalModel(p, inputs, load_control="brake")
+    for bandwidth in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="dyno_bandwidth"):
+            TorsionalModel(p, inputs, dyno_bandwidth=bandwidth)
     with pytest.raises(ValueError, match="T_p"):
         TorsionalModel(p, Inputs(float("nan"), 0.0))
 

@@ -35,7 +35,7 @@ def test_rk45_and_dop853_agree(case, alpha):
 def _torsional_vs_nondimensional(omega_bar, alpha, mu, T_p, T_g, t_start=0.3, t_end=0.33):
     omega_p = P.omega_p_for(omega_bar)
     torsional = TorsionalModel(P, Inputs(T_p, T_g, alpha, mu), omega_p0=omega_p,
-                               phase_source="nominal_time")
+                               phase_source="nominal_time", load_control="torque")
     times = np.linspace(t_start, t_end, 1201)
     traj = simulate_torsional(torsional, t_end, times, rtol=1e-10)
     x = np.array([torsional.outputs(t, traj.y[:, i]).x for i, t in enumerate(traj.t)])
@@ -63,7 +63,7 @@ def test_torsional_form_reproduces_case1_with_friction_under_speed_holding_torqu
     assert error < 1e-3
     # And under the balanced nominal torques friction slows the pair down (spec §4b).
     model = TorsionalModel(P, Inputs(P.T_p_nominal, P.T_g_nominal, 1.0, case.mu),
-                           omega_p0=omega_p, phase_source="nominal_time")
+                           omega_p0=omega_p, phase_source="nominal_time", load_control="torque")
     slow = simulate_torsional(model, 0.2, [0.0, 0.2], rtol=1e-9)
     assert slow.y[1, -1] < 0.995 * omega_p
 
@@ -92,7 +92,8 @@ def test_actual_angle_phase_differs_by_physics_that_scales_with_b_over_r_p():
         runs = []
         for phase_source in ("angle", "nominal_time"):
             model = TorsionalModel(p, Inputs(p.T_p_nominal, p.T_g_nominal, 0.0, 0.0),
-                                   omega_p0=omega_p, phase_source=phase_source)
+                                   omega_p0=omega_p, phase_source=phase_source,
+                                   load_control="torque")
             traj = simulate_torsional(model, times[-1], times, rtol=1e-10)
             runs.append(np.array([model.outputs(t, traj.y[:, i]).x
                                   for i, t in enumerate(traj.t)]) / b)
