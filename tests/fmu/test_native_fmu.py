@@ -372,7 +372,7 @@ def test_steady_state_matches_nondimensional_reference(make_slave, steady_refere
     T_p, T_g = ref["torques"]
     slave = make_slave(name)
     initialise(slave, {"phase_source": 1, "omega_p0": ref["omega_p"], "alpha": alpha, "mu": mu,
-                       "T_p": T_p, "T_g": T_g})
+                       "T_p": T_p, "T_g": T_g, "load_control": 0})  # the paper's free pair
     t_ref = ref["tau"] / P.omega_e
     settle = np.arange(0.0, t_ref[0] - 0.5 * step, step)
     rows = run(slave, np.concatenate([settle, t_ref]), record_from=len(settle))
@@ -692,3 +692,101 @@ def test_source_fmu_recompiles_with_fmpy_to_identical_results(native_dir: Path, 
     initialise(recompiled, values)
     assert read_model_description(str(copy)).guid == GEARPAIR_TABLE.guid
     np.testing.assert_array_equal(run(recompiled, points), run(original, points))
+
+
+# ---- issue 8: an operating point that holds, and friction that sticks ------------------------
+def _step_all(slave, t_end: float, step: float) -> tuple[int, np.ndarray]:
+    """doStep to t_end; (number of fmi2OK, rows of (omega_p, theta_p, lambda_friction, T_load))
+    (a non-OK status raises)."""
+    names = ("omega_p", "theta_p", "lambda_friction", "T_load")
+    vrs = [slave.vr[n] for n in names]
+    n = round(t_end / step)
+    rows = np.empty((n + 1, len(names)))
+    rows[0] = slave.fmu.getReal(vrs)
+    for i in range(n):
+        slave.fmu.doStep(i * step, step)  # fmpy raises FMICallException unless fmi2OK
+        rows[i + 1] = slave.fmu.getReal(vrs)
+    return n, rows
+
+
+def _mean_speed_over_last_revolutions(rows: np.ndarray, revolutions: int, step: float) -> float:
+    theta = rows[:, 1]
+    start = int(np.searchsorted(theta, theta[-1] - revolutions * 2 * math.pi))
+    return (theta[-1] - theta[start]) / ((len(theta) - 1 - start) * step)
+
+
+@pytest.mark.parametrize("alpha", [0.0, 1.0])
+def test_embedded_defaults_hold_the_speed(make_slave, alpha: float) -> None:
+    """Only alpha changed: the dynamometer (default load) holds the mean pinion speed of the
+    last revolutions of a 10 s run within 0.1 % of omega_p0 (the free pair lost 44 %)."""
+    slave = make_slave(f"hold_{alpha}")
+    initialise(slave, {"alpha": alpha})
+    _, rows = _step_all(slave, 10.0, 1e-3)
+    omega_p0 = GEARPAIR_TABLE.variables[GEARPAIR_TABLE.index_of("omega_p0")].start
+    mean = _mean_speed_over_last_revolutions(rows, 10, 1e-3)
+    assert abs(mean / omega_p0 - 1.0) < 1e-3
+    # the load supplies the friction loss: less than the balanced T_g on average
+    assert rows[-1000:, 3].mean() < P.T_g_nominal
+
+
+@pytest.mark.parametrize("load_control", [1, 0])
+def test_hundred_seconds_on_the_defaults_are_all_ok(make_slave, load_control: int) -> None:
+    """100 000 steps of 1e-3 s, fmi2OK each. Under the free load (0) the pair decelerates
+    through the low-speed region where friction used to chatter (Discard at t = 21.3 s,
+    omega_p = 11.5 rad/s) and comes to rest held by friction (the sliding mode)."""
+    slave = make_slave(f"hundred_{load_control}")
+    initialise(slave, {"load_control": load_control})
+    n_ok, rows = _step_all(slave, 100.0, 1e-3)
+    assert n_ok == 100_000
+    omega, lam = rows[:, 0], rows[:, 2]
+    assert np.all(np.abs(lam) <= 1.0)
+    if load_control == 0:
+        assert omega[-1] < 1.0 and omega.max() > 180.0
+        assert np.mean(np.abs(lam) < 1.0) > 0.5  # at rest friction holds v_s = 0
+    else:
+        assert abs(omega[-10_000:].mean() / omega[0] - 1.0) < 1e-3
+
+
+def test_start_from_rest_runs_up(make_slave) -> None:
+    """From rest at the pitch point, a rigid rotation keeps v_s = 0: with T_p 2 % above T_g
+    friction first holds it there (sliding mode) until the contact's sweep term breaks it
+    away, then the pair runs up; with 5 % the surface does not attract (slip at once). With
+    0.2 % the net friction moment μλF(l_p − l_g) (up to about 33 N.m) exceeds the 4.9 N.m
+    excess once the contact has left the pitch point: the pair stops, locked by friction."""
+    inertia = P.I_p + P.I_g * (P.r_p / P.r_g) ** 2
+    for excess, sticks, runs_up in ((1.02, True, True), (1.05, False, True),
+                                    (1.002, True, False)):
+        slave = make_slave(f"from_rest_{excess}")
+        initialise(slave, {"omega_p0": 0.0, "T_p": excess * P.T_p_nominal, "load_control": 0})
+        _, rows = _step_all(slave, 2.0, 1e-3)
+        omega, lam = rows[:, 0], rows[:, 2]
+        assert bool(abs(lam[0]) < 1.0) == sticks
+        assert np.all(np.abs(lam) <= 1.0)
+        if runs_up:  # at no more than the rigid-body rate (T_p − T_g)/J
+            assert 0.0 < omega[1000] < omega[-1] < (excess - 1.0) * P.T_p_nominal / inertia * 2
+        else:  # at rest, held by friction: λ_eq strictly inside (−1, 1)
+            assert abs(omega[-1]) < 0.01 and abs(lam[-1]) < 1.0
+
+
+def test_slow_roll_at_one_radian_per_second(make_slave) -> None:
+    """At 1 rad/s a mesh lasts 1 s: friction reverses or sticks at every pitch point, and the
+    0.5 Hz dynamometer cannot hold that ripple, but the run stays fmi2OK and near 1 rad/s."""
+    slave = make_slave("slow_roll")
+    initialise(slave, {"omega_p0": 1.0})
+    n_ok, rows = _step_all(slave, 10.0, 1e-3)
+    assert n_ok == 10_000
+    mean = (rows[-1, 1] - rows[0, 1]) / 10.0
+    assert 0.5 < mean < 1.5
+    assert np.all(rows[:, 0] > 0.0)
+
+
+def test_free_load_outputs_t_g_and_dynamometer_reacts(make_slave) -> None:
+    free, dyno = make_slave("free"), make_slave("dyno")
+    initialise(free, {"load_control": 0})
+    initialise(dyno, {"dyno_bandwidth": 2.0})
+    _, rows_free = _step_all(free, 0.5, 1e-3)
+    _, rows_dyno = _step_all(dyno, 0.5, 1e-3)
+    assert np.all(rows_free[:, 3] == P.T_g_nominal)
+    # the friction loss slows the free pair; the dynamometer unloads the gear to hold it
+    assert rows_free[-1, 0] < rows_dyno[-1, 0]
+    assert rows_dyno[-200:, 3].mean() < P.T_g_nominal

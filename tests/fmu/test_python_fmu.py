@@ -190,14 +190,14 @@ def linear_mesh(T_g: float) -> TorsionalModel:
     in q (plus free flight inside the backlash)."""
     params = P.with_changes(k_1=0.0, zeta_1=0.0, F_e=0.0)
     return TorsionalModel(params, Inputs(P.T_p_nominal, T_g, 0.0, 0.0),
-                          phase_source="nominal_time")
+                          phase_source="nominal_time", load_control="torque")
 
 
 def test_dopri5_harmonic_oracle() -> None:
     """b → 0 (no dead zone): q(t) = q_s + (q0 − q_s) cos ω_e t in closed form."""
     model = TorsionalModel(P.with_changes(b=0.0, k_1=0.0, zeta_1=0.0, F_e=0.0),
                            Inputs(P.T_p_nominal, 0.5 * P.T_g_nominal, 0.0, 0.0),
-                           phase_source="nominal_time")
+                           phase_source="nominal_time", load_control="torque")
     p = model.params
     times = np.linspace(0.0, 0.02, 201)  # 12 periods
     _, y = run_solver(model, times, 1e-10)
@@ -835,3 +835,26 @@ def test_experiment_tolerance_is_used_unless_rtol_is_set_in_both_fmus(either_fmu
     assert np.array_equal(trajectory("experiment", 1e-4, None), by_parameter)
     assert np.array_equal(trajectory("both", 1e-4, 1e-8), trajectory("default", None, None))
     assert not np.array_equal(by_parameter, trajectory("default2", None, None))
+
+
+# ---- the sliding mode of friction and the dynamometer in both FMUs --------------------------
+@pytest.mark.parametrize("values", [
+    # from rest, T_p > T_g, free pair: friction first holds v_s = 0 (sliding mode), then slips
+    {"omega_p0": 0.0, "T_p": 1.002 * P.T_p_nominal, "load_control": 0},
+    # slow roll on the dynamometer (default load): the sliding mode at each pitch point
+    {"omega_p0": 1.0},
+], ids=["from_rest", "slow_roll"])
+def test_sliding_mode_and_load_agree_in_both_fmus(py_fmu: Path, native_fmu: Path,
+                                                  values: dict) -> None:
+    kwargs = {"stop_time": 0.1, "output_interval": DT, "start_values": {**values, "rtol": RTOL},
+              "output": ["x", "omega_p", "lambda_friction", "T_load"]}
+    native = simulate_fmu(str(native_fmu), **kwargs)
+    py = simulate_fmu(str(py_fmu), **kwargs)
+    lam = native["lambda_friction"]
+    assert np.any(np.abs(lam) < 1.0 - 1e-9) and np.all(np.abs(lam) <= 1.0)
+    assert np.max(np.abs(py["x"] - native["x"])) <= 2 * X_TOLERANCE
+    assert np.max(np.abs(py["omega_p"] - native["omega_p"])) <= OMEGA_TOLERANCE
+    assert np.max(np.abs(py["lambda_friction"] - lam)) <= 1e-6
+    assert np.max(np.abs(py["T_load"] - native["T_load"])) <= 1e-6 * P.T_p_nominal
+    if values.get("load_control") == 0:
+        assert np.all(native["T_load"] == P.T_g_nominal)
