@@ -29,7 +29,7 @@ def _simulate(args: argparse.Namespace) -> int:
     experiment = sim.Experiment(
         stop_time=args.stop_time, step=args.step, output_interval=args.output_interval,
         parameters=sim.assignments(args.param), inputs=sim.assignments(args.input),
-        input_csv=args.input_csv,
+        input_csv=args.input_csv, load=args.load, speed=args.speed,
     )
     out = sim.run(args.fmu, experiment, out_dir=args.out, settle=args.settle)
     r, s = out.result, out.spectrum
@@ -104,6 +104,14 @@ def _parser() -> argparse.ArgumentParser:
                    help="constant input, e.g. --input alpha=0.2 (repeatable)")
     p.add_argument("--input-csv", metavar="FILE",
                    help="time-varying inputs: CSV with columns time,<input>,...")
+    p.add_argument("--speed", type=float, metavar="RAD/S",
+                   help="pinion speed omega_p0 [rad/s]; with --hold-speed the held speed")
+    load = p.add_mutually_exclusive_group()
+    load.add_argument("--hold-speed", dest="load", action="store_const", const="hold",
+                      help="hold the speed with the dynamometer load (load_control=1, the "
+                      "default of GearPair.fmu) at --speed or omega_p0, for any alpha and mu")
+    load.add_argument("--free", dest="load", action="store_const", const="free",
+                      help="the paper's free pair: T_g as given (load_control=0)")
     p.add_argument("--out", default="out", metavar="DIR", help="output directory (default: out)")
     p.set_defaults(handler=_simulate)
 

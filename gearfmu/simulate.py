@@ -17,6 +17,7 @@ import io
 import json
 import math
 import os
+import shutil
 import tempfile
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -216,6 +217,28 @@ class Experiment:
     parameters: Mapping[str, str | float] = field(default_factory=dict)
     inputs: Mapping[str, str | float] = field(default_factory=dict)  # constant inputs
     input_csv: str | os.PathLike | None = None
+    #: Holding the speed: "hold" = load_control dynamometer (the FMU's default load) at the set
+    #: speed `speed` (or omega_p0); "free" = load_control torque (T_g as given, the paper's
+    #: free pair); None = the FMU's start values.
+    load: str | None = None
+    speed: float | None = None  # pinion speed omega_p0 [rad/s]; with "hold" the set speed
+
+
+LOADS = {"hold": 1, "free": 0}  # Experiment.load -> load_control code
+
+
+def load_parameters(experiment: Experiment) -> dict[str, str | float]:
+    """experiment.parameters with the load and speed options applied (they win)."""
+    values = dict(experiment.parameters)
+    if experiment.load is not None:
+        if experiment.load not in LOADS:
+            raise SimulationError(f"load = {experiment.load!r}: allowed one of {sorted(LOADS)}")
+        values["load_control"] = LOADS[experiment.load]
+    if experiment.speed is not None:
+        if not math.isfinite(experiment.speed):
+            raise SimulationError(f"speed = {experiment.speed!r} must be finite [rad/s]")
+        values["omega_p0"] = experiment.speed
+    return values
 
 
 @dataclass
@@ -273,7 +296,7 @@ def simulate(fmu: str | os.PathLike, experiment: Experiment = Experiment()) -> S
 
     interface = read_interface(fmu)
     stop, step, every = resolve_times(interface, experiment)
-    values = start_values(interface, experiment.parameters, experiment.inputs)
+    values = start_values(interface, load_parameters(experiment), experiment.inputs)
     table = None
     if experiment.input_csv is not None:
         table = read_input_csv(experiment.input_csv, interface)
@@ -517,3 +540,78 @@ def assignments(items: Iterable[str]) -> dict[str, str]:
             raise SimulationError(f"{name} given twice")
         values[name] = value
     return values
+
+
+# ---- speed-holding torques with the native FMU ---------------------------------------------
+@dataclass(frozen=True)
+class HoldingTorques:
+    """Torques that hold a free pair (load_control torque) at a mean speed."""
+
+    T_p: float  # driving torque [N.m], as given
+    T_g: float  # load torque [N.m]: the dynamometer's mean T_load
+    revolutions: int  # whole pinion revolutions averaged
+
+
+def holding_torques(fmu: str | os.PathLike, *, alpha: float = 0.0, mu: float = 0.05,
+                    speed: float | None = None, T_p: float | None = None,
+                    parameters: Mapping[str, float] | None = None,
+                    bandwidth: float = 5.0, settle: float = 0.5, revolutions: int = 20,
+                    step: float = 1e-4) -> HoldingTorques:
+    """T_g that holds the mean pinion speed of a free run for a given T_p (default: the FMU's).
+
+    The FMU's dynamometer holds the speed, `settle` s for its loop (at `bandwidth` Hz, 10/ω_c
+    ≈ 0.3 s) and the mesh transient to settle; over whole revolutions of the periodic steady
+    state the mean gear acceleration is zero, so the mean T_load is the load torque a free
+    pair needs at that speed (exact whatever the bandwidth). About 0.1 s wall time natively.
+    """
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(fmu))
+    by_name = {v.name: v for v in md.modelVariables}
+    values: dict[str, float] = {**(parameters or {}), "alpha": alpha, "mu": mu,
+                                "load_control": 1, "dyno_bandwidth": bandwidth}
+    if speed is not None:
+        values["omega_p0"] = speed
+    if T_p is not None:
+        values["T_p"] = T_p
+    unzipped = extract(str(fmu))
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="holding")
+    try:
+        slave.instantiate()
+        slave.setupExperiment(startTime=0.0)
+        for name, value in values.items():
+            var = by_name[name]
+            if var.type == "Integer":
+                slave.setInteger([var.valueReference], [int(value)])
+            else:
+                slave.setReal([var.valueReference], [float(value)])
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+        vr_theta, vr_load = by_name["theta_p"].valueReference, by_name["T_load"].valueReference
+        t = 0.0
+        n_settle = round(settle / step)
+        for i in range(n_settle):
+            slave.doStep(i * step, step)
+        t = n_settle * step
+        theta0 = slave.getReal([vr_theta])[0]
+        # trapezoidal mean of T_load until `revolutions` whole revolutions are done
+        load_prev = slave.getReal([vr_load])[0]
+        integral, elapsed = 0.0, 0.0
+        theta = theta0
+        while theta - theta0 < revolutions * 2.0 * math.pi:
+            slave.doStep(t, step)
+            t += step
+            theta, load = slave.getReal([vr_theta, vr_load])
+            integral += 0.5 * (load + load_prev) * step
+            elapsed += step
+            load_prev = load
+            if elapsed > 100.0 * settle + 10.0:
+                raise SimulationError("holding torques: the pinion does not turn (speed 0?)")
+        T_p_used = slave.getReal([by_name["T_p"].valueReference])[0]
+        slave.terminate()
+    finally:
+        slave.freeInstance()
+        shutil.rmtree(unzipped, ignore_errors=True)
+    return HoldingTorques(T_p=T_p_used, T_g=integral / elapsed, revolutions=revolutions)

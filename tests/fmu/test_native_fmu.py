@@ -790,3 +790,45 @@ def test_free_load_outputs_t_g_and_dynamometer_reacts(make_slave) -> None:
     # the friction loss slows the free pair; the dynamometer unloads the gear to hold it
     assert rows_free[-1, 0] < rows_dyno[-1, 0]
     assert rows_dyno[-200:, 3].mean() < P.T_g_nominal
+
+
+def test_holding_torques_of_the_native_fmu_agree_with_the_scipy_oracle(native_fmu: Path) -> None:
+    """The FMU's dynamometer mean load (gearfmu.simulate.holding_torques) against the fixed-point
+    iteration of the free pair in scipy (gearfmu.reference.speed_holding_torques), at the
+    oracle's T_p. Measured: friction loss T_p − T_g 16.44 (FMU) vs 16.36 N.m (oracle, which
+    averages only 2 revolutions after 7): within 1 % of the loss."""
+    from gearfmu.simulate import holding_torques
+
+    omega_p = P.omega_p_for(0.3)
+    oracle = speed_holding_torques(P, 0.2, 0.05, omega_p, settle_revolutions=7,
+                                   average_revolutions=2, rtol=1e-9)
+    held = holding_torques(native_fmu, alpha=0.2, mu=0.05, speed=omega_p, T_p=oracle.T_p,
+                           parameters={"phase_source": 1})
+    assert held.T_p == oracle.T_p
+    loss = oracle.T_p - oracle.T_g
+    assert abs((held.T_p - held.T_g) - loss) < 0.01 * loss
+    # and a free run under these torques keeps its speed
+    from fmpy import simulate_fmu
+
+    free = simulate_fmu(str(native_fmu), stop_time=2.0, output_interval=1e-3,
+                        start_values={"load_control": 0, "alpha": 0.2, "T_p": held.T_p,
+                                      "T_g": held.T_g, "phase_source": 1},
+                        output=["theta_p"])
+    mean = (free["theta_p"][-1] - free["theta_p"][1000]) / 1.0
+    assert abs(mean / omega_p - 1.0) < 1e-3
+
+
+def test_hold_speed_and_free_options_set_the_load(tmp_path: Path) -> None:
+    from gearfmu.cli import _parser as build_parser
+    from gearfmu.simulate import Experiment, SimulationError, load_parameters
+
+    assert load_parameters(Experiment(load="hold", speed=100.0)) == {"load_control": 1,
+                                                                      "omega_p0": 100.0}
+    assert load_parameters(Experiment(load="free", parameters={"mu": "0.1"})) == {
+        "mu": "0.1", "load_control": 0}
+    with pytest.raises(SimulationError, match="load"):
+        load_parameters(Experiment(load="brake"))
+    args = build_parser().parse_args(["simulate", "x.fmu", "--hold-speed", "--speed", "50"])
+    assert (args.load, args.speed) == ("hold", 50.0)
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["simulate", "x.fmu", "--hold-speed", "--free"])
