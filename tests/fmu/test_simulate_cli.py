@@ -96,7 +96,7 @@ def test_torque_step_from_csv_obeys_the_momentum_balance(gearpair_fmu: Path,
     csv.write_text(f"time,T_p,T_g\n0,{T_p},{T_g}\n{t_step},{T_p},{T_g}\n"
                    f"{t_step},{T_p + delta},{T_g}\n{stop},{T_p + delta},{T_g}\n")
     code = main(["simulate", str(gearpair_fmu), "--stop-time", str(stop), "--step", str(step),
-                 "--settle", "0.1", "--input", "mu=0", "--input-csv", str(csv),
+                 "--settle", "0.1", "--free", "--input", "mu=0", "--input-csv", str(csv),
                  "--out", str(tmp_path)])
     assert code == 0
     data = read_csv(tmp_path / "GearPair.csv")

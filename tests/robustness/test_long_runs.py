@@ -261,7 +261,7 @@ BAD_VALUES = [
     ("a", 0.1, ""), ("k_1", 1.5, "1"), ("I_p", 0.0, "0"), ("zeta_1", -0.1, "0"),
     ("omega_p0", math.nan, ""), ("fault_angle", math.inf, ""), ("r_p", 0.06, "r_g"),
     ("z_p", 0, "1"), ("n_max", 500, "200"), ("n_max", 0, "1"), ("phase_source", 2, "1"),
-    ("friction_arm", 1, "0"), ("pulse_mean", -1, "0"),
+    ("load_control", 2, "1"), ("dyno_bandwidth", 0.0, "0"), ("pulse_mean", -1, "0"),
 ]
 
 
