@@ -130,7 +130,8 @@ def start(fmu, values: dict) -> LoggedRun:
 
 
 # ---- 60 s of case 2 --------------------------------------------------------------------------
-CASE2 = {"omega_p0": CASE2_OMEGA, "mu": 0.0, "phase_source": 0, "alpha": 0.0}
+CASE2 = {"omega_p0": CASE2_OMEGA, "mu": 0.0, "phase_source": 0, "alpha": 0.0,
+         "load_control": 0}  # the free pair: its angular momentum is conserved
 
 
 @pytest.mark.parametrize("alpha", [0.0, 1.0])
