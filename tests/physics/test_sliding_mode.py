@@ -160,3 +160,20 @@ def test_dynamometer_gains_make_a_critically_damped_loop():
         T_N + 0.5 * model.K_p + 0.01 * model.K_i)
     free = TorsionalModel(P, Inputs(T_N, T_N, 0.0, 0.0), load_control="torque")
     assert free.rhs(0.0, [*y[:4], 7.0], free.initial_modes(0.0, y))[4] == 0.0  # dormant
+
+
+def test_scipy_reference_locates_the_sliding_mode_like_dopri5():
+    """gearfmu.reference.integrate_hybrid (scipy DOP853, terminal events per switching
+    function) on the Filippov model: the sliding-mode slot 1 − |λ_eq| is an event like any
+    other, and the run from rest agrees with the project's DOPRI5."""
+    from gearfmu.reference import simulate_torsional
+
+    model = _start_from_rest()
+    times = np.linspace(0.0, 0.3, 301)
+    rows, _ = _dopri5_run(model, times)
+    traj = simulate_torsional(model, 0.3, times, rtol=1e-10)
+    stick = in_sliding_mode(traj)[1:]
+    assert stick[:20].all() and not stick[-200:].any()
+    np.testing.assert_array_equal(stick, rows[:, 3] == FRICTION_SLIDING)
+    assert np.abs(traj.y[1, 1:] - rows[:, 0]).max() < 1e-6 * rows[:, 0].max()
+    assert traj.events["friction"] == 1  # started in the sliding mode (v_s = 0), left once
