@@ -339,13 +339,9 @@ class RegularisedFriction:
 
     def rhs(self, t, y, modes: Modes) -> list[float]:
         m = self.model
-        a_p, b_p, a_g, b_g, omega_g, field = m._dynamics(t, y, modes.contact, modes.tooth)
-        lam = math.tanh(field.v_s / self.eps)
-        omega_p_dot = a_p + lam * b_p
-        omega_g_dot = a_g + lam * b_g
-        speed_error = omega_g - m.omega_g_set if m.dynamometer else 0.0
-        return [y[1], omega_p_dot, y[3], m.params.r_p * omega_p_dot - m.params.r_g * omega_g_dot,
-                speed_error]
+        acc = m.accelerations(t, y, modes.contact, modes.tooth)
+        v_s = y[1] * acc.l_p - acc.omega_g * acc.l_g
+        return m.derivatives(y, acc, math.tanh(v_s / self.eps))
 
     def switching_functions(self, t, y, modes: Modes) -> list[float]:
         g = self.model.switching_functions(t, y, modes)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from .excitations import MeshStiffness, contact_position, sign, tooth_index
 from .hybrid import (
@@ -56,6 +57,19 @@ class Inputs:
             if not (isinstance(value, int | float) and math.isfinite(value)):
                 raise ValueError(f"{name} = {value!r} must be a finite torque [N.m]")
         validate_operating_point(self.alpha, self.mu)
+
+
+class Accelerations(NamedTuple):
+    """The parts of the accelerations λ enters, and what the friction field needs."""
+
+    a_p: float  # λ-free part of ω̇_p [rad/s²]
+    b_p: float  # coefficient of λ in ω̇_p [rad/s²]
+    a_g: float  # λ-free part of ω̇_g [rad/s²]
+    b_g: float  # coefficient of λ in ω̇_g [rad/s²]
+    omega_g: float  # gear speed [rad/s]
+    l_p: float  # friction arms [m]
+    l_g: float
+    phi_dot: float  # mesh-phase rate [rad/s]
 
 
 @dataclass(frozen=True)
@@ -169,30 +183,42 @@ class TorsionalModel(GearHybridSystem):
                 + self.K_i * y[4])
 
     # ---- the friction field and the right-hand side ------------------------------------
-    def _dynamics(self, t: float, y, contact: int, tooth: int):
-        """Everything λ enters: ω̇_p = a_p + λ b_p, ω̇_g = a_g + λ b_g and the friction field
-        (v_s, a, b) with dv_s/dt = a + λ b (a with the stabilisation v_s/τ).
+    def accelerations(self, t: float, y, contact: int, tooth: int) -> Accelerations:
+        """ω̇_p = a_p + λ b_p, ω̇_g = a_g + λ b_g for frozen contact and tooth modes."""
+        u = self.inputs
+        phi, phi_dot = self.phase(t, y)
+        x = y[2] - self._e_a * math.sin(phi)
+        x_dot = y[3] - self._e_a * math.cos(phi) * phi_dot
+        force = self._c_m * x_dot + self._stiffness(phi) * dead_zone(x, self._b, contact)
+        l_p, l_g = self._arms(phi, tooth)
+        omega_g = (self._r_p * y[1] - y[3]) / self._r_g
+        mu_force = u.mu * force
+        return Accelerations(
+            (u.T_p - self._r_p * force) / self._I_p, -mu_force * l_p / self._I_p,
+            (self._r_g * force - self.load_torque(y, omega_g)) / self._I_g,
+            mu_force * l_g / self._I_g, omega_g, l_p, l_g, phi_dot)
 
+    def _field(self, y, acc: Accelerations) -> FrictionField:
+        """(v_s, a, b) with dv_s/dt = a + λ b (a with the stabilisation v_s/τ):
         v_s = ω_p l_p − ω_g l_g, l̇_p = −l̇_g = s_max φ̇/π, so
         dv_s/dt = ω̇_p l_p − ω̇_g l_g + l̇_p (ω_p + ω_g)."""
-        u = self.inputs
-        x, x_dot, phi = self.deflection(t, y)
-        force = self._force(x, x_dot, phi, contact)[1]
-        l_p, l_g = self._arms(phi, tooth)
-        omega_p = y[1]
-        omega_g = (self._r_p * omega_p - y[3]) / self._r_g
-        a_p = (u.T_p - self._r_p * force) / self._I_p
-        b_p = -u.mu * l_p * force / self._I_p
-        a_g = (self._r_g * force - self.load_torque(y, omega_g)) / self._I_g
-        b_g = u.mu * l_g * force / self._I_g
+        omega_p, omega_g, l_p, l_g = y[1], acc.omega_g, acc.l_p, acc.l_g
         v_s = omega_p * l_p - omega_g * l_g
-        l_p_dot = self._s_max * self.phase(t, y)[1] / math.pi
-        a = a_p * l_p - a_g * l_g + l_p_dot * (omega_p + omega_g) + v_s * self._inv_tau
-        field = FrictionField(v_s, a, b_p * l_p - b_g * l_g)
-        return a_p, b_p, a_g, b_g, omega_g, field
+        l_p_dot = self._s_max * acc.phi_dot / math.pi
+        a = (acc.a_p * l_p - acc.a_g * l_g + l_p_dot * (omega_p + omega_g)
+             + v_s * self._inv_tau)
+        return FrictionField(v_s, a, acc.b_p * l_p - acc.b_g * l_g)
 
     def friction_field(self, t: float, y, contact: int, tooth: int) -> FrictionField:
-        return self._dynamics(t, y, contact, tooth)[5]
+        return self._field(y, self.accelerations(t, y, contact, tooth))
+
+    def derivatives(self, y, acc: Accelerations, lam: float) -> list[float]:
+        """dy/dt for a friction direction λ ∈ [−1, 1]."""
+        omega_p_dot = acc.a_p + lam * acc.b_p
+        omega_g_dot = acc.a_g + lam * acc.b_g
+        speed_error = acc.omega_g - self.omega_g_set if self.dynamometer else 0.0
+        return [y[1], omega_p_dot, y[3], self._r_p * omega_p_dot - self._r_g * omega_g_dot,
+                speed_error]
 
     def friction_lambda(self, t: float, y, modes: Modes) -> float:
         """Effective λ: the mode's ±1, or λ_eq in the sliding mode."""
@@ -217,13 +243,11 @@ class TorsionalModel(GearHybridSystem):
         return k, self._c_m * x_dot + k * dead_zone(x, self._b, contact)
 
     def rhs(self, t: float, y, modes: Modes) -> list[float]:
-        a_p, b_p, a_g, b_g, omega_g, field = self._dynamics(t, y, modes.contact, modes.tooth)
-        lam = modes.friction if modes.friction != FRICTION_SLIDING else sliding_lambda(field)
-        omega_p_dot = a_p + lam * b_p
-        omega_g_dot = a_g + lam * b_g
-        speed_error = omega_g - self.omega_g_set if self.dynamometer else 0.0
-        return [y[1], omega_p_dot, y[3], self._r_p * omega_p_dot - self._r_g * omega_g_dot,
-                speed_error]
+        acc = self.accelerations(t, y, modes.contact, modes.tooth)
+        lam = modes.friction
+        if lam == FRICTION_SLIDING:
+            lam = sliding_lambda(self._field(y, acc))
+        return self.derivatives(y, acc, lam)
 
     def switching_functions(self, t: float, y, modes: Modes) -> list[float]:
         x, _, phi = self.deflection(t, y)
