@@ -118,7 +118,8 @@ def _variables() -> tuple[Variable, ...]:
     ]
     inputs = [
         _real("T_p", 100, "input", "driving torque on the pinion", "N.m", _DEFAULTS.T_p_nominal),
-        _real("T_g", 101, "input", "load torque on the gear", "N.m", _DEFAULTS.T_g_nominal),
+        _real("T_g", 101, "input", "load torque on the gear (the dynamometer's feed-forward "
+              "under load_control = 1)", "N.m", _DEFAULTS.T_g_nominal),
         _real("alpha", 102, "input", "tooth fault factor: 0 healthy, 1 broken tooth", "1", 0.0,
               minimum=0.0, maximum=1.0),
         _real("mu", 103, "input", "sliding friction coefficient", "1", 0.05, minimum=0.0),

@@ -47,7 +47,7 @@ class Inputs:
     """Inputs of the torsional model, constant over a communication step."""
 
     T_p: float  # driving torque on the pinion [N.m]
-    T_g: float  # load torque on the gear [N.m]
+    T_g: float  # load torque on the gear [N.m] (the dynamometer's feed-forward)
     alpha: float = 0.0  # fault factor [1]
     mu: float = 0.0  # sliding friction coefficient [1]
 
