@@ -832,3 +832,15 @@ def test_hold_speed_and_free_options_set_the_load(tmp_path: Path) -> None:
     assert (args.load, args.speed) == ("hold", 50.0)
     with pytest.raises(SystemExit):
         build_parser().parse_args(["simulate", "x.fmu", "--hold-speed", "--free"])
+
+
+def test_sliding_mode_is_left_when_friction_is_switched_off(make_slave) -> None:
+    """μ set to 0 at a communication point while friction holds v_s = 0: the surface no
+    longer attracts (B = 0), the next step leaves the sliding mode at its start."""
+    slave = make_slave("leave_sliding")
+    initialise(slave, {"omega_p0": 0.0, "T_p": 1.002 * P.T_p_nominal, "load_control": 0})
+    _, rows = _step_all(slave, 0.01, 1e-3)
+    assert abs(rows[-1, 2]) < 1.0
+    slave.fmu.setReal([slave.vr["mu"]], [0.0])
+    slave.fmu.doStep(0.01, 1e-3)
+    assert abs(slave.fmu.getReal([slave.vr["lambda_friction"]])[0]) == 1.0
