@@ -40,11 +40,12 @@ OUTPUTS = ("x", "x_dot", "F_mesh", "theta_p", "omega_p", "theta_g", "omega_g", "
 #: The pinned interface (docs/fmu.md): names and value references.
 PINNED = {"z_p": 1, "z_g": 2, "a": 3, "b": 4, "r_p": 5, "r_g": 6, "r_ag": 7, "I_p": 8, "I_g": 9,
           "k_av": 10, "k_1": 11, "k_3": 12, "zeta_1": 13, "F_e": 14, "n_max": 15,
-          "pulse_mean": 16, "omega_p0": 17, "phase_source": 18, "friction_arm": 19,
-          "fault_angle": 20, "rtol": 21, "T_p": 100, "T_g": 101, "alpha": 102, "mu": 103,
+          "pulse_mean": 16, "omega_p0": 17, "phase_source": 18,
+          "fault_angle": 20, "rtol": 21, "load_control": 23, "dyno_bandwidth": 24,
+          "T_p": 100, "T_g": 101, "alpha": 102, "mu": 103,
           "x": 200, "x_dot": 201, "F_mesh": 202, "theta_p": 203, "omega_p": 204, "theta_g": 205,
-          "omega_g": 206, "k_mesh": 207, "contact": 208}
-INTEGERS = {"z_p", "z_g", "n_max", "pulse_mean", "phase_source", "friction_arm", "contact"}
+          "omega_g": 206, "k_mesh": 207, "contact": 208, "lambda_friction": 209, "T_load": 210}
+INTEGERS = {"z_p", "z_g", "n_max", "pulse_mean", "phase_source", "load_control", "contact"}
 
 # ---- steady-state comparison with the nondimensional reference (docs/model.md §4b) -----
 SETTLE = 0.2  # [s]: 15 time constants 1/(ζ_1 ω_e): the transient is below 1e-6 b
@@ -228,13 +229,14 @@ PROBE_C = r"""
 #include <stdlib.h>
 #include "fmu_model.h"
 #include "model_variables.h"
-/* Reads lines "ix value" (until "end"), then lines "t y0 y1 y2 y3 contact friction tooth";
- * prints the initial state and, per line, rhs, switching functions and outputs. */
+/* Reads lines "ix value" (until "end"), then lines "t y0..y4 contact friction tooth";
+ * prints the initial state and modes and, per line, rhs, switching functions, outputs and the
+ * modes after a friction switch and after a tooth handover. */
 static const fmuVariable vars[] = FMU_VARIABLE_TABLE;
 int main(void) {
-    double v[FMU_N_VARIABLES], t, y[4], dy[4], g[5];
+    double v[FMU_N_VARIABLES], t, y[5], dy[5], g[5];
     static double work[1 << 16];
-    int i, ix, modes[3];
+    int i, ix, modes[3], after[3], signs[5];
     char msg[512], word[64];
     for (i = 0; i < FMU_N_VARIABLES; i++) v[i] = vars[i].start;
     while (scanf("%63s", word) == 1 && word[0] != 'e') {
@@ -247,16 +249,24 @@ int main(void) {
     fmu_model.set_inputs(work, v, msg, sizeof msg);
     fmu_model.initial_state(work, 0.0, y);
     fmu_model.initial_modes(work, 0.0, y, modes);
-    printf("%.17g %.17g %.17g %.17g %d %d %d\n", y[0], y[1], y[2], y[3], modes[0], modes[1],
-           modes[2]);
-    while (scanf("%lf %lf %lf %lf %lf %d %d %d", &t, &y[0], &y[1], &y[2], &y[3], &modes[0],
-                 &modes[1], &modes[2]) == 8) {
+    printf("%.17g %.17g %.17g %.17g %.17g %d %d %d\n", y[0], y[1], y[2], y[3], y[4], modes[0],
+           modes[1], modes[2]);
+    while (scanf("%lf %lf %lf %lf %lf %lf %d %d %d", &t, &y[0], &y[1], &y[2], &y[3], &y[4],
+                 &modes[0], &modes[1], &modes[2]) == 9) {
         fmu_model.rhs(work, t, y, modes, dy);
         fmu_model.switches(work, t, y, modes, g);
         fmu_model.outputs(work, t, y, modes, v);
-        printf("%.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g\n",
-               dy[0], dy[1], dy[2], dy[3], g[0], g[1], g[2], g[3], g[4], v[IX_x], v[IX_F_mesh],
-               v[IX_k_mesh]);
+        for (i = 0; i < 5; i++) printf("%.17g ", dy[i]);
+        for (i = 0; i < 5; i++) printf("%.17g ", g[i]);
+        printf("%.17g %.17g %.17g %.17g %.17g", v[IX_x], v[IX_F_mesh], v[IX_k_mesh],
+               v[IX_lambda_friction], v[IX_T_load]);
+        fmu_model.expected_signs(modes, signs);
+        for (i = 0; i < 3; i++) after[i] = modes[i];
+        fmu_model.next_modes(work, t, y, after, 2, -signs[2]);
+        printf(" %d %d %d", after[0], after[1], after[2]);
+        for (i = 0; i < 3; i++) after[i] = modes[i];
+        fmu_model.next_modes(work, t, y, after, 3, 1);
+        printf(" %d %d %d\n", after[0], after[1], after[2]);
     }
     return 0;
 }
@@ -279,11 +289,19 @@ def probe(native_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.mark.parametrize("setting", [
     {"alpha": 0.0, "mu": 0.05, "phase_source": 0},
-    {"alpha": 1.0, "mu": 0.05, "phase_source": 0, "fault_angle": 0.3},
-    {"alpha": 0.2, "mu": 0.1, "phase_source": 1, "omega_p0": 432.7, "T_p": -1500.0},
-    {"alpha": 0.7, "mu": 0.0, "phase_source": 1, "pulse_mean": 1, "n_max": 7, "b": 0.0},
+    {"alpha": 1.0, "mu": 0.05, "phase_source": 0, "fault_angle": 0.3, "load_control": 0},
+    {"alpha": 0.2, "mu": 0.1, "phase_source": 1, "omega_p0": 432.7, "T_p": -1500.0,
+     "dyno_bandwidth": 3.0},
+    {"alpha": 0.7, "mu": 0.0, "phase_source": 1, "pulse_mean": 1, "n_max": 7, "b": 0.0,
+     "load_control": 0},
+    {"alpha": 0.0, "mu": 0.3, "phase_source": 0, "omega_p0": 0.0, "slow": True},
 ])
 def test_c_right_hand_side_equals_python(probe: Path, setting: dict) -> None:
+    """rhs, switching functions, outputs and mode updates (sliding mode included) at random
+    states; "slow" draws speeds and sliding velocities near zero, where the sliding mode of
+    friction attracts."""
+    setting = dict(setting)
+    slow = setting.pop("slow", False)
     rng = np.random.default_rng(len(str(setting)))
     params = P.with_changes(**{k: v for k, v in setting.items() if k in ("n_max", "b")},
                             pulse_mean="paper" if setting.get("pulse_mean") else "exact")
@@ -291,36 +309,57 @@ def test_c_right_hand_side_equals_python(probe: Path, setting: dict) -> None:
     model = TorsionalModel(params, Inputs(T_p, 0.9 * T_p, setting["alpha"], setting["mu"]),
                            omega_p0=setting.get("omega_p0"),
                            phase_source=("angle", "nominal_time")[setting["phase_source"]],
-                           fault_angle=setting.get("fault_angle", 0.0))
+                           fault_angle=setting.get("fault_angle", 0.0),
+                           load_control=("torque", "dynamometer")[setting.get("load_control", 1)],
+                           dyno_bandwidth=setting.get("dyno_bandwidth", 0.5))
     values = {**setting, "T_p": T_p, "T_g": 0.9 * T_p}
     lines = [f"{GEARPAIR_TABLE.index_of(k)} {v!r}" for k, v in values.items()]
     states = []
+    sliding_seen = 0
     for _ in range(300):
         t = rng.uniform(0.0, 2.0)
-        y = [rng.uniform(-50.0, 50.0), rng.uniform(-500.0, 500.0), rng.uniform(-3, 3) * 1e-4,
-             rng.uniform(-0.2, 0.2)]
+        speed = rng.uniform(-0.05, 0.05) if slow else rng.uniform(-500.0, 500.0)
+        q_dot = rng.uniform(-1e-4, 1e-4) if slow else rng.uniform(-0.2, 0.2)
+        y = [rng.uniform(-50.0, 50.0), speed, rng.uniform(-3, 3) * 1e-4, q_dot,
+             rng.uniform(-2.0, 2.0)]
         phi = model.phase(t, y)[0]
-        modes = Modes(int(rng.integers(-1, 2)), int(rng.choice([-1, 1])),
+        contact = int(rng.integers(-1, 2))
+        if slow:  # near the static deflection: the mesh force nearly balances the torque
+            x0 = model.initial_state()[2]
+            y[2] = x0 + params.e_a * math.sin(phi) + rng.uniform(-3e-7, 3e-7)
+            contact = 1
+        modes = Modes(contact, int(rng.integers(-1, 2)),
                       tooth_index(phi) + int(rng.integers(-1, 2)))
+        sliding_seen += model.next_modes(t, y, modes, 2, -model.expected_signs(modes)[2]) \
+            .friction == 0
         states.append((t, y, modes))
         lines.append(" ".join(repr(float(u)) for u in (t, *y)) + " " + " ".join(map(str, modes)))
     stdin = "\n".join(lines[:len(values)]) + "\nend\n" + "\n".join(lines[len(values):]) + "\n"
     out = subprocess.run([str(probe)], input=stdin, capture_output=True, text=True, check=True)
     rows = out.stdout.strip().split("\n")
     first = rows[0].split()
-    np.testing.assert_allclose([float(u) for u in first[:4]], model.initial_state(),
+    np.testing.assert_allclose([float(u) for u in first[:5]], model.initial_state(),
                                rtol=1e-14, atol=1e-300)
     y0 = model.initial_state()
-    assert tuple(int(u) for u in first[4:]) == tuple(model.initial_modes(0.0, y0))
+    assert tuple(int(u) for u in first[5:]) == tuple(model.initial_modes(0.0, y0))
+    if slow:
+        assert sliding_seen > 20  # the sliding mode's entry is exercised
     for (t, y, modes), row in zip(states, rows[1:], strict=True):
-        c = np.array([float(u) for u in row.split()])
+        words = row.split()
+        c = np.array([float(u) for u in words[:15]])
         out_py = model.outputs(t, y, modes)
         expected = np.array([*model.rhs(t, y, modes), *model.switching_functions(t, y, modes),
-                             out_py.x, out_py.F_mesh, out_py.k_mesh])
+                             out_py.x, out_py.F_mesh, out_py.k_mesh, out_py.lambda_friction,
+                             out_py.T_load])
         # typical magnitudes: round-off relative to these is all that may differ
-        scale = np.array([1e2, 1e5, 1.0, 1e4, 1e-4, 1e-4, 10.0, 1e3, 1e3, 1e-4, 1e6, 1e9])
+        scale = np.array([1e2, 1e5, 1.0, 1e4, 1e2, 1e-4, 1e-4, 10.0, 1e3, 1e3, 1e-4, 1e6, 1e9,
+                          1.0, 1e3])
         assert np.all(np.abs(c - expected) <= 1e-12 * np.abs(expected) + 1e-13 * scale), \
             (t, y, modes, (c - expected) / scale)
+        expected_sign = model.expected_signs(modes)[2]
+        assert tuple(int(u) for u in words[15:18]) == tuple(
+            model.next_modes(t, y, modes, 2, -expected_sign))
+        assert tuple(int(u) for u in words[18:21]) == tuple(model.next_modes(t, y, modes, 3, 1))
 
 
 # ---- accuracy: the steady state of the paper's Eq. 16 ---------------------------------------
@@ -333,7 +372,7 @@ def test_steady_state_matches_nondimensional_reference(make_slave, steady_refere
     T_p, T_g = ref["torques"]
     slave = make_slave(name)
     initialise(slave, {"phase_source": 1, "omega_p0": ref["omega_p"], "alpha": alpha, "mu": mu,
-                       "T_p": T_p, "T_g": T_g})
+                       "T_p": T_p, "T_g": T_g, "load_control": 0})  # the paper's free pair
     t_ref = ref["tau"] / P.omega_e
     settle = np.arange(0.0, t_ref[0] - 0.5 * step, step)
     rows = run(slave, np.concatenate([settle, t_ref]), record_from=len(settle))
@@ -519,8 +558,10 @@ def test_bad_values_are_rejected_before_initialisation(make_slave) -> None:
     expect_error(slave, slave.fmu.setReal, [slave.vr["b"]], [-1e-4], contains="b")
     expect_error(slave, slave.fmu.setReal, [slave.vr["k_av"]], [0.0], contains="k_av")
     expect_error(slave, slave.fmu.setReal, [slave.vr["rtol"]], [1e-2], contains="rtol")
-    expect_error(slave, slave.fmu.setInteger, [slave.vr["friction_arm"]], [1],
-                 contains="friction_arm")
+    expect_error(slave, slave.fmu.setInteger, [slave.vr["load_control"]], [2],
+                 contains="load_control")
+    expect_error(slave, slave.fmu.setReal, [slave.vr["dyno_bandwidth"]], [0.0],
+                 contains="dyno_bandwidth")
     expect_error(slave, slave.fmu.setInteger, [slave.vr["n_max"]], [0], contains="n_max")
     expect_error(slave, slave.fmu.setReal, [999], [1.0], contains="unknown value reference")
     expect_error(slave, slave.fmu.setReal, [slave.vr["z_p"]], [6.0], contains="Real")
@@ -651,3 +692,155 @@ def test_source_fmu_recompiles_with_fmpy_to_identical_results(native_dir: Path, 
     initialise(recompiled, values)
     assert read_model_description(str(copy)).guid == GEARPAIR_TABLE.guid
     np.testing.assert_array_equal(run(recompiled, points), run(original, points))
+
+
+# ---- issue 8: an operating point that holds, and friction that sticks ------------------------
+def _step_all(slave, t_end: float, step: float) -> tuple[int, np.ndarray]:
+    """doStep to t_end; (number of fmi2OK, rows of (omega_p, theta_p, lambda_friction, T_load))
+    (a non-OK status raises)."""
+    names = ("omega_p", "theta_p", "lambda_friction", "T_load")
+    vrs = [slave.vr[n] for n in names]
+    n = round(t_end / step)
+    rows = np.empty((n + 1, len(names)))
+    rows[0] = slave.fmu.getReal(vrs)
+    for i in range(n):
+        slave.fmu.doStep(i * step, step)  # fmpy raises FMICallException unless fmi2OK
+        rows[i + 1] = slave.fmu.getReal(vrs)
+    return n, rows
+
+
+def _mean_speed_over_last_revolutions(rows: np.ndarray, revolutions: int, step: float) -> float:
+    theta = rows[:, 1]
+    start = int(np.searchsorted(theta, theta[-1] - revolutions * 2 * math.pi))
+    return (theta[-1] - theta[start]) / ((len(theta) - 1 - start) * step)
+
+
+@pytest.mark.parametrize("alpha", [0.0, 1.0])
+def test_embedded_defaults_hold_the_speed(make_slave, alpha: float) -> None:
+    """Only alpha changed: the dynamometer (default load) holds the mean pinion speed of the
+    last revolutions of a 10 s run within 0.1 % of omega_p0 (the free pair lost 44 %)."""
+    slave = make_slave(f"hold_{alpha}")
+    initialise(slave, {"alpha": alpha})
+    _, rows = _step_all(slave, 10.0, 1e-3)
+    omega_p0 = GEARPAIR_TABLE.variables[GEARPAIR_TABLE.index_of("omega_p0")].start
+    mean = _mean_speed_over_last_revolutions(rows, 10, 1e-3)
+    assert abs(mean / omega_p0 - 1.0) < 1e-3
+    # the load supplies the friction loss: less than the balanced T_g on average
+    assert rows[-1000:, 3].mean() < P.T_g_nominal
+
+
+@pytest.mark.parametrize("load_control", [1, 0])
+def test_hundred_seconds_on_the_defaults_are_all_ok(make_slave, load_control: int) -> None:
+    """100 000 steps of 1e-3 s, fmi2OK each. Under the free load (0) the pair decelerates
+    through the low-speed region where friction used to chatter (Discard at t = 21.3 s,
+    omega_p = 11.5 rad/s) and comes to rest held by friction (the sliding mode)."""
+    slave = make_slave(f"hundred_{load_control}")
+    initialise(slave, {"load_control": load_control})
+    n_ok, rows = _step_all(slave, 100.0, 1e-3)
+    assert n_ok == 100_000
+    omega, lam = rows[:, 0], rows[:, 2]
+    assert np.all(np.abs(lam) <= 1.0)
+    if load_control == 0:
+        assert omega[-1] < 1.0 and omega.max() > 180.0
+        assert np.mean(np.abs(lam) < 1.0) > 0.5  # at rest friction holds v_s = 0
+    else:
+        assert abs(omega[-10_000:].mean() / omega[0] - 1.0) < 1e-3
+
+
+def test_start_from_rest_runs_up(make_slave) -> None:
+    """From rest at the pitch point, a rigid rotation keeps v_s = 0: with T_p 2 % above T_g
+    friction first holds it there (sliding mode) until the contact's sweep term breaks it
+    away, then the pair runs up; with 5 % the surface does not attract (slip at once). With
+    0.2 % the net friction moment μλF(l_p − l_g) (up to about 33 N.m) exceeds the 4.9 N.m
+    excess once the contact has left the pitch point: the pair stops, locked by friction."""
+    inertia = P.I_p + P.I_g * (P.r_p / P.r_g) ** 2
+    for excess, sticks, runs_up in ((1.02, True, True), (1.05, False, True),
+                                    (1.002, True, False)):
+        slave = make_slave(f"from_rest_{excess}")
+        initialise(slave, {"omega_p0": 0.0, "T_p": excess * P.T_p_nominal, "load_control": 0})
+        _, rows = _step_all(slave, 2.0, 1e-3)
+        omega, lam = rows[:, 0], rows[:, 2]
+        assert bool(abs(lam[0]) < 1.0) == sticks
+        assert np.all(np.abs(lam) <= 1.0)
+        if runs_up:  # at no more than the rigid-body rate (T_p − T_g)/J
+            assert 0.0 < omega[1000] < omega[-1] < (excess - 1.0) * P.T_p_nominal / inertia * 2
+        else:  # at rest, held by friction: λ_eq strictly inside (−1, 1)
+            assert abs(omega[-1]) < 0.01 and abs(lam[-1]) < 1.0
+
+
+def test_slow_roll_at_one_radian_per_second(make_slave) -> None:
+    """At 1 rad/s a mesh lasts 1 s: friction reverses or sticks at every pitch point, and the
+    0.5 Hz dynamometer cannot hold that ripple, but the run stays fmi2OK and near 1 rad/s."""
+    slave = make_slave("slow_roll")
+    initialise(slave, {"omega_p0": 1.0})
+    n_ok, rows = _step_all(slave, 10.0, 1e-3)
+    assert n_ok == 10_000
+    mean = (rows[-1, 1] - rows[0, 1]) / 10.0
+    assert 0.5 < mean < 1.5
+    assert np.all(rows[:, 0] > 0.0)
+
+
+def test_free_load_outputs_t_g_and_dynamometer_reacts(make_slave) -> None:
+    free, dyno = make_slave("free"), make_slave("dyno")
+    initialise(free, {"load_control": 0})
+    initialise(dyno, {"dyno_bandwidth": 2.0})
+    _, rows_free = _step_all(free, 0.5, 1e-3)
+    _, rows_dyno = _step_all(dyno, 0.5, 1e-3)
+    assert np.all(rows_free[:, 3] == P.T_g_nominal)
+    # the friction loss slows the free pair; the dynamometer unloads the gear to hold it
+    assert rows_free[-1, 0] < rows_dyno[-1, 0]
+    assert rows_dyno[-200:, 3].mean() < P.T_g_nominal
+
+
+def test_holding_torques_of_the_native_fmu_agree_with_the_scipy_oracle(native_fmu: Path) -> None:
+    """The FMU's dynamometer mean load (gearfmu.simulate.holding_torques) against the fixed-point
+    iteration of the free pair in scipy (gearfmu.reference.speed_holding_torques), at the
+    oracle's T_p. Measured: friction loss T_p − T_g 16.44 (FMU) vs 16.36 N.m (oracle, which
+    averages only 2 revolutions after 7): within 1 % of the loss."""
+    from gearfmu.simulate import holding_torques
+
+    omega_p = P.omega_p_for(0.3)
+    oracle = speed_holding_torques(P, 0.2, 0.05, omega_p, settle_revolutions=7,
+                                   average_revolutions=2, rtol=1e-9)
+    held = holding_torques(native_fmu, alpha=0.2, mu=0.05, speed=omega_p, T_p=oracle.T_p,
+                           parameters={"phase_source": 1})
+    assert held.T_p == oracle.T_p
+    loss = oracle.T_p - oracle.T_g
+    assert abs((held.T_p - held.T_g) - loss) < 0.01 * loss
+    # and a free run under these torques keeps its speed
+    from fmpy import simulate_fmu
+
+    free = simulate_fmu(str(native_fmu), stop_time=2.0, output_interval=1e-3,
+                        start_values={"load_control": 0, "alpha": 0.2, "T_p": held.T_p,
+                                      "T_g": held.T_g, "phase_source": 1},
+                        output=["theta_p"])
+    mean = (free["theta_p"][-1] - free["theta_p"][1000]) / 1.0
+    assert abs(mean / omega_p - 1.0) < 1e-3
+
+
+def test_hold_speed_and_free_options_set_the_load(tmp_path: Path) -> None:
+    from gearfmu.cli import _parser as build_parser
+    from gearfmu.simulate import Experiment, SimulationError, load_parameters
+
+    assert load_parameters(Experiment(load="hold", speed=100.0)) == {"load_control": 1,
+                                                                      "omega_p0": 100.0}
+    assert load_parameters(Experiment(load="free", parameters={"mu": "0.1"})) == {
+        "mu": "0.1", "load_control": 0}
+    with pytest.raises(SimulationError, match="load"):
+        load_parameters(Experiment(load="brake"))
+    args = build_parser().parse_args(["simulate", "x.fmu", "--hold-speed", "--speed", "50"])
+    assert (args.load, args.speed) == ("hold", 50.0)
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["simulate", "x.fmu", "--hold-speed", "--free"])
+
+
+def test_sliding_mode_is_left_when_friction_is_switched_off(make_slave) -> None:
+    """μ set to 0 at a communication point while friction holds v_s = 0: the surface no
+    longer attracts (B = 0), the next step leaves the sliding mode at its start."""
+    slave = make_slave("leave_sliding")
+    initialise(slave, {"omega_p0": 0.0, "T_p": 1.002 * P.T_p_nominal, "load_control": 0})
+    _, rows = _step_all(slave, 0.01, 1e-3)
+    assert abs(rows[-1, 2]) < 1.0
+    slave.fmu.setReal([slave.vr["mu"]], [0.0])
+    slave.fmu.doStep(0.01, 1e-3)
+    assert abs(slave.fmu.getReal([slave.vr["lambda_friction"]])[0]) == 1.0
