@@ -28,15 +28,13 @@ from pythonfmu import (
 )
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
-from gearfmu.fmi.gearpair_table import ENUMERATIONS, RTOL_RANGE, gearpair_table
-from gearfmu.physics import GearParameters, Inputs, Modes, TorsionalModel
+from gearfmu.fmi.gearpair_adapter import model_from_values
+from gearfmu.fmi.gearpair_table import RTOL_RANGE, gearpair_table
+from gearfmu.physics import Modes, TorsionalModel
 from gearfmu.solvers import Dopri5, Dopri5State
 
 MODEL_IDENTIFIER = "GearPairPy"
 TABLE = gearpair_table(MODEL_IDENTIFIER)
-_GEAR_FIELDS = frozenset(GearParameters.__dataclass_fields__)
-_MODEL_OPTIONS = ("omega_p0", "phase_source", "friction_arm", "fault_angle")
-_INPUTS = tuple(v.name for v in TABLE.by_causality("input"))
 _OUTPUTS = tuple(v.name for v in TABLE.by_causality("output"))
 _BY_VR = {v.vr: v for v in TABLE.variables}
 _FMI = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
@@ -200,15 +198,7 @@ class GearPairPy(Fmi2Slave):
         self._initialized = self._broken is None
 
     def _build(self) -> None:
-        values = self._values
-        gear = {k: values[k] for k in _GEAR_FIELDS if k in values}
-        gear["pulse_mean"] = ENUMERATIONS["pulse_mean"][values["pulse_mean"]]
-        params = GearParameters(**gear)
-        options = {k: values[k] for k in _MODEL_OPTIONS}
-        for name in ("phase_source", "friction_arm"):
-            options[name] = ENUMERATIONS[name][options[name]]
-        inputs = Inputs(**{k: float(values[k]) for k in _INPUTS})
-        model = TorsionalModel(params, inputs, **options)
+        model = model_from_values(self._values)
         rtol = self._relative_tolerance()
         solver = Dopri5(model, rtol, model.absolute_tolerances(rtol))
         solver.reset(self._t0, model.initial_state())

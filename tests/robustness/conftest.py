@@ -189,35 +189,18 @@ def output_names(fmu: NativeFmu, outputs: list[str] | None = None) -> list[str]:
 def gearpair_validity(values: dict[str, float]) -> str | None:
     """None if the gear-pair FMU must accept these parameter/input values, else the reason.
 
-    The oracle is the Python physics (GearParameters and TorsionalModel validate their inputs);
-    the FMU's C checks are written separately and must agree with it.
+    The oracle is the Python physics (GearParameters and TorsionalModel validate their inputs,
+    reached through the one FMU-values adapter); the FMU's C checks are written separately
+    and must agree with it.
     """
-    from dataclasses import fields
-
-    from gearfmu.physics.parameters import PULSE_MEANS, GearParameters
-    from gearfmu.physics.torsional import FRICTION_ARMS, PHASE_SOURCES, Inputs, TorsionalModel
-
-    def enum(name: str, options: tuple[str, ...]) -> str:
-        code = values[name]
-        if code != int(code) or not 0 <= code < len(options):
-            raise ValueError(f"{name} = {code} not in 0..{len(options) - 1}")
-        return options[int(code)]
+    from gearfmu.fmi.gearpair_adapter import model_from_values
+    from gearfmu.fmi.gearpair_table import RTOL_RANGE
 
     try:
-        gear = {f.name: values[f.name] for f in fields(GearParameters)
-                if f.name in values and f.name != "pulse_mean"}
-        for name in ("z_p", "z_g", "n_max"):
-            gear[name] = int(gear[name])
-        params = GearParameters(**gear, pulse_mean=enum("pulse_mean", PULSE_MEANS))
         rtol = values["rtol"]
-        if not (math.isfinite(rtol) and 1e-12 <= rtol <= 1e-3):
-            raise ValueError(f"rtol = {rtol} outside 1e-12..1e-3")
-        TorsionalModel(params, Inputs(values["T_p"], values["T_g"], values["alpha"],
-                                      values["mu"]),
-                       omega_p0=values["omega_p0"],
-                       phase_source=enum("phase_source", PHASE_SOURCES),
-                       friction_arm=enum("friction_arm", FRICTION_ARMS),
-                       fault_angle=values["fault_angle"])
+        if not (math.isfinite(rtol) and RTOL_RANGE[0] <= rtol <= RTOL_RANGE[1]):
+            raise ValueError(f"rtol = {rtol} outside {RTOL_RANGE[0]:g}..{RTOL_RANGE[1]:g}")
+        model_from_values(values)
     except (ValueError, TypeError, OverflowError) as e:
         return str(e)
     return None
