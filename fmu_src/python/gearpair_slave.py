@@ -201,7 +201,7 @@ class GearPairPy(Fmi2Slave):
         model = model_from_values(self._values)
         rtol = self._relative_tolerance()
         solver = Dopri5(model, rtol, model.absolute_tolerances(rtol))
-        solver.reset(self._t0, model.initial_state())
+        solver.reset(self._t0, model.initial_state(self._t0))
         self._model, self._solver = model, solver
         self._publish()
 

@@ -183,8 +183,9 @@ class TorsionalModel:
         return [rtol, rtol * omega_scale * 1e-3, rtol * x_scale, rtol * x_scale * p.omega_e]
 
     # ---- initial state and outputs --------------------------------------------------------
-    def initial_state(self) -> list[float]:
-        """θ_p = 0, ω_p = ω_p0, q̇ = 0 and the static deflection q = x0 (spec §6).
+    def initial_state(self, t0: float = 0.0) -> list[float]:
+        """θ_p = 0, ω_p = ω_p0, q̇ = 0 and the static deflection q = x0 + e(φ(t0)) (spec §6)
+        at the start time t0 [s]: φ(t0) = z θ_p = 0, or z ω_p0 t0 at nominal-time phase.
 
         x0 = b + T_p/(r_p k̄) with k̄ = k_av (1 − α · pulse mean); for a negative torque the
         back flank carries it [choice]: x0 = −b + T_p/(r_p k̄); for T_p = 0, x0 = 0.
@@ -192,9 +193,10 @@ class TorsionalModel:
         p, u = self.params, self.inputs
         k_mean = p.k_av * (1.0 - u.alpha * p.pulse_constant)
         x0 = sign(u.T_p) * p.b + u.T_p / (p.r_p * k_mean)
-        theta_p = 0.0
-        phi = self._z * theta_p  # φ(0) = 0 in either phase source
-        return [theta_p, self.omega_p0, x0 + self._e_a * math.sin(phi), 0.0]
+        y = [0.0, self.omega_p0, 0.0, 0.0]  # θ_p = 0
+        phi = self.phase(t0, y)[0]
+        y[2] = x0 + self._e_a * math.sin(phi)
+        return y
 
     def outputs(self, t: float, y, modes: Modes | None = None) -> Outputs:
         x, x_dot, phi = self.deflection(t, y)

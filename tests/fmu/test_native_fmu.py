@@ -228,16 +228,21 @@ PROBE_C = r"""
 #include <stdlib.h>
 #include "fmu_model.h"
 #include "model_variables.h"
-/* Reads lines "ix value" (until "end"), then lines "t y0 y1 y2 y3 contact friction tooth";
- * prints the initial state and, per line, rhs, switching functions and outputs. */
+/* Reads lines "ix value" or "t0 value" (until "end"), then lines "t y0 y1 y2 y3 contact
+ * friction tooth"; prints the initial state at t0 and, per line, rhs, switching functions
+ * and outputs. */
 static const fmuVariable vars[] = FMU_VARIABLE_TABLE;
 int main(void) {
-    double v[FMU_N_VARIABLES], t, y[4], dy[4], g[5];
+    double v[FMU_N_VARIABLES], t, t0 = 0.0, y[4], dy[4], g[5];
     static double work[1 << 16];
     int i, ix, modes[3];
     char msg[512], word[64];
     for (i = 0; i < FMU_N_VARIABLES; i++) v[i] = vars[i].start;
     while (scanf("%63s", word) == 1 && word[0] != 'e') {
+        if (word[0] == 't') {
+            if (scanf("%lf", &t0) != 1) return 2;
+            continue;
+        }
         ix = atoi(word);
         if (scanf("%lf", &v[ix]) != 1) return 2;
     }
@@ -245,8 +250,8 @@ int main(void) {
     if (fmu_model.check_parameters(v, msg, sizeof msg)) { printf("invalid %s\n", msg); return 4; }
     fmu_model.prepare(work, v);
     fmu_model.set_inputs(work, v, msg, sizeof msg);
-    fmu_model.initial_state(work, 0.0, y);
-    fmu_model.initial_modes(work, 0.0, y, modes);
+    fmu_model.initial_state(work, t0, y);
+    fmu_model.initial_modes(work, t0, y, modes);
     printf("%.17g %.17g %.17g %.17g %d %d %d\n", y[0], y[1], y[2], y[3], modes[0], modes[1],
            modes[2]);
     while (scanf("%lf %lf %lf %lf %lf %d %d %d", &t, &y[0], &y[1], &y[2], &y[3], &modes[0],
@@ -279,9 +284,10 @@ def probe(native_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.mark.parametrize("setting", [
     {"alpha": 0.0, "mu": 0.05, "phase_source": 0},
-    {"alpha": 1.0, "mu": 0.05, "phase_source": 0, "fault_angle": 0.3},
+    {"alpha": 1.0, "mu": 0.05, "phase_source": 0, "fault_angle": 0.3, "t0": 0.0123},
     {"alpha": 0.2, "mu": 0.1, "phase_source": 1, "omega_p0": 432.7, "T_p": -1500.0},
     {"alpha": 0.7, "mu": 0.0, "phase_source": 1, "pulse_mean": 1, "n_max": 7, "b": 0.0},
+    {"alpha": 0.3, "mu": 0.05, "phase_source": 1, "t0": 0.0123},  # start time ≠ 0
 ])
 def test_c_right_hand_side_equals_python(probe: Path, setting: dict) -> None:
     rng = np.random.default_rng(len(str(setting)))
@@ -292,8 +298,9 @@ def test_c_right_hand_side_equals_python(probe: Path, setting: dict) -> None:
                            omega_p0=setting.get("omega_p0"),
                            phase_source=("angle", "nominal_time")[setting["phase_source"]],
                            fault_angle=setting.get("fault_angle", 0.0))
-    values = {**setting, "T_p": T_p, "T_g": 0.9 * T_p}
-    lines = [f"{GEARPAIR_TABLE.index_of(k)} {v!r}" for k, v in values.items()]
+    t0 = setting.get("t0", 0.0)
+    values = {**{k: v for k, v in setting.items() if k != "t0"}, "T_p": T_p, "T_g": 0.9 * T_p}
+    lines = [f"t0 {t0!r}", *(f"{GEARPAIR_TABLE.index_of(k)} {v!r}" for k, v in values.items())]
     states = []
     for _ in range(300):
         t = rng.uniform(0.0, 2.0)
@@ -304,14 +311,14 @@ def test_c_right_hand_side_equals_python(probe: Path, setting: dict) -> None:
                       tooth_index(phi) + int(rng.integers(-1, 2)))
         states.append((t, y, modes))
         lines.append(" ".join(repr(float(u)) for u in (t, *y)) + " " + " ".join(map(str, modes)))
-    stdin = "\n".join(lines[:len(values)]) + "\nend\n" + "\n".join(lines[len(values):]) + "\n"
+    stdin = ("\n".join(lines[:len(values) + 1]) + "\nend\n" + "\n".join(lines[len(values) + 1:])
+             + "\n")
     out = subprocess.run([str(probe)], input=stdin, capture_output=True, text=True, check=True)
     rows = out.stdout.strip().split("\n")
     first = rows[0].split()
-    np.testing.assert_allclose([float(u) for u in first[:4]], model.initial_state(),
-                               rtol=1e-14, atol=1e-300)
-    y0 = model.initial_state()
-    assert tuple(int(u) for u in first[4:]) == tuple(model.initial_modes(0.0, y0))
+    y0 = model.initial_state(t0)
+    np.testing.assert_allclose([float(u) for u in first[:4]], y0, rtol=1e-14, atol=1e-300)
+    assert tuple(int(u) for u in first[4:]) == tuple(model.initial_modes(t0, y0))
     for (t, y, modes), row in zip(states, rows[1:], strict=True):
         c = np.array([float(u) for u in row.split()])
         out_py = model.outputs(t, y, modes)

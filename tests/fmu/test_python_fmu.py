@@ -329,6 +329,34 @@ def test_native_matches_reference_and_python(py_fmu: Path, native_fmu: Path, ref
     assert np.max(np.abs(py["x"] - result["x"])) <= 2 * X_TOLERANCE
 
 
+@pytest.mark.parametrize("phase_source", [0, 1])
+def test_both_fmus_match_the_reference_from_a_start_time_not_zero(
+        py_fmu: Path, native_fmu: Path, phase_source: int) -> None:
+    """startTime 0.0123 s: both FMUs start in the static deflection x0 (closed form), and follow
+    the scipy reference started at t0 (at nominal-time phase the excitation phase at t0 is
+    z omega_p0 t0, not 0)."""
+    t0, duration = 0.0123, 0.05
+    c = CASES["case1"]
+    model = torsional("case1") if phase_source else TorsionalModel(
+        P, Inputs(P.T_p_nominal, P.T_g_nominal, c["alpha"], c["mu"]), omega_p0=c["omega_p0"])
+    x0 = P.b + P.T_p_nominal / (P.r_p * P.k_av * (1.0 - c["alpha"] * P.pulse_constant))
+    kwargs = {"start_time": t0, "stop_time": t0 + duration, "output_interval": DT,
+              "start_values": {**start_values("case1"), "phase_source": phase_source},
+              "output": ["x", "omega_p"]}
+    results = {fmu.stem: simulate_fmu(str(fmu), **kwargs) for fmu in (py_fmu, native_fmu)}
+    times = results["GearPair"]["time"]
+    traj = integrate_hybrid(model, (t0, float(times[-1])), model.initial_state(t0), times,
+                            rtol=1e-11, atol=model.absolute_tolerances(1e-11))
+    x_ref = np.array([model.outputs(t, traj.y[:, i], traj.modes[i]).x
+                      for i, t in enumerate(traj.t)])
+    for name, result in results.items():
+        assert result["time"][0] == t0, name
+        assert abs(result["x"][0] - x0) <= 1e-9 * x0, (name, result["x"][0], x0)
+        x_err = np.max(np.abs(result["x"] - x_ref))
+        assert x_err <= X_TOLERANCE, f"{name}: x deviates by {x_err / P.b:.2e} b"
+    assert np.ptp(x_ref) > 0.1 * P.b  # the record vibrates: the comparison can fail
+
+
 @pytest.mark.parametrize("case", CASES)
 def test_libcosim_matches_reference(py_fmu: Path, native_fmu: Path, reference,
                                     case: str) -> None:
