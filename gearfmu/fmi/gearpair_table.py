@@ -145,8 +145,9 @@ _DESCRIPTION = ("Nonlinear gear pair: backlash, sliding friction, time-varying m
 
 
 def gearpair_table(model_identifier: str = "GearPair") -> ModelTable:
-    """The gear-pair table under a model identifier ("GearPair" native, "GearPairPy" Python)."""
-    return ModelTable(model_name="GearPair", model_identifier=model_identifier,
+    """The gear-pair table under a model identifier ("GearPair" native, "GearPairPy" Python),
+    which is also its model name (so that a tool tells the two FMUs apart)."""
+    return ModelTable(model_name=model_identifier, model_identifier=model_identifier,
                       description=_DESCRIPTION, variables=_variables(),
                       log_categories=LOG_CATEGORIES, default_experiment=DEFAULT_EXPERIMENT)
 

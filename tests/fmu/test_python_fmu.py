@@ -287,11 +287,12 @@ def test_value_references_are_the_tables(py_fmu: Path) -> None:
 
 def _description(xml: bytes) -> dict:
     root = ET.fromstring(xml)
-    must_differ = {"guid", "generationTool", "generationDateAndTime"}
+    must_differ = {"guid", "generationTool", "generationDateAndTime", "modelName"}
     body = [ET.tostring(child) for child in root if child.tag != "CoSimulation"]
     cs = root.find("CoSimulation")
     return {"root": {k: v for k, v in root.attrib.items() if k not in must_differ},
-            "body": body, "cs": dict(cs.attrib), "guid": root.get("guid")}
+            "body": body, "cs": dict(cs.attrib), "guid": root.get("guid"),
+            "modelName": root.get("modelName")}
 
 
 def test_model_description_differs_only_where_it_must(py_fmu: Path, native_fmu: Path) -> None:
@@ -302,6 +303,7 @@ def test_model_description_differs_only_where_it_must(py_fmu: Path, native_fmu: 
     assert py["root"] == native["root"]
     assert py["body"] == native["body"]
     assert py["guid"] != native["guid"]
+    assert (py["modelName"], native["modelName"]) == ("GearPairPy", "GearPair")  # told apart
     assert py["cs"]["modelIdentifier"] == "GearPairPy"
     assert native["cs"]["modelIdentifier"] == "GearPair"
     assert py["cs"]["needsExecutionTool"] == "true"
@@ -645,8 +647,9 @@ def test_build_without_compiler_says_so(tmp_path: Path, monkeypatch) -> None:
 #: A stand-in for pythonfmu's library: fmi2SetReal logs, for every value reference vr, one
 #: message of status vr % 5 (category "catA" for vr < 5, else "catB"; vr 99: 2000 characters,
 #: more than the shim's 1024-character buffer and less than fmpy's logger proxy truncates to)
-#: and returns the status value[0]; fmi2Instantiate with GUID "fail" logs a fatal message with
-#: a NULL environment and fails, and so does an instance created without loggingOn.
+#: and returns the status value[0]; fmi2Instantiate of an instance named "fail" logs a fatal
+#: message with a NULL environment and fails, and so does an instance created without
+#: loggingOn.
 FAKE_INNER = r"""
 #include <stdlib.h>
 #include <string.h>
@@ -657,7 +660,8 @@ void *fmi2Instantiate(const char *name, int type, const char *guid, const char *
                       const Callbacks *f, int visible, int loggingOn) {
     (void)type; (void)resources; (void)visible;
     cb = f;
-    if (guid != NULL && strcmp(guid, "fail") == 0) {
+    (void)guid;
+    if (strcmp(name, "fail") == 0) {
         f->logger(NULL, name, 4, "logStatusFatal", "cannot instantiate %s", name);
         return NULL;
     }
@@ -701,7 +705,7 @@ def fake_shim(tmp_path_factory) -> Path:
     source.write_text(FAKE_INNER)
     subprocess.run([*find_c_compiler(), "-std=c99", "-fPIC", "-shared", str(source), "-o",
                     str(folder / f"Fake{INNER_SUFFIX}.so")], check=True, capture_output=True)
-    return compile_shim(folder / "Fake.so")
+    return compile_shim(folder / "Fake.so", "{fake}", resource_file=None)
 
 
 class ShimHost:
@@ -720,8 +724,9 @@ class ShimHost:
         self.lib.fmi2FreeInstance.argtypes = [ctypes.c_void_p]
         self.recorder = Recorder()
 
-    def instantiate(self, logging: bool, guid: bytes = b"{fake}") -> int | None:
-        return self.lib.fmi2Instantiate(b"fake", 1, guid, b"file:///", self.recorder.callbacks,
+    def instantiate(self, logging: bool, guid: bytes = b"{fake}", name: bytes = b"fake",
+                    kind: int = 1) -> int | None:
+        return self.lib.fmi2Instantiate(name, kind, guid, b"file:///", self.recorder.callbacks,
                                         0, int(logging))
 
     def set_real(self, c, vrs: list[int], result: int) -> tuple[int, list[tuple[int, str]]]:
@@ -747,11 +752,14 @@ def test_shim_turns_logged_errors_into_fmi2error(fake_shim: Path) -> None:
         ([1, 3], 1, ERROR),  # warning + error logged, inner warning
         ([3], 2, ERROR),  # an error logged while the inner status is fmi2Discard
         ([2], 2, 2),  # a discard stays a discard
-        ([3], 4, 4),  # nothing is made better than the inner status
         ([], 0, 0),  # the flag was cleared
+        ([3], 4, 4),  # nothing is made better than the inner status
     ]:
         status, _ = host.set_real(c, vrs, inner)
         assert status == expected, (vrs, inner, status)
+    # after fmi2Fatal nothing more reaches the inner library
+    status, messages = host.set_real(c, [], 0)
+    assert status == ERROR and "fatal" in messages[-1][1]
     host.lib.fmi2FreeInstance(c)
 
 
@@ -780,8 +788,13 @@ def test_shim_forwards_messages_as_the_host_asked(fake_shim: Path) -> None:
 
 def test_shim_instantiate_failures_and_null_instances(fake_shim: Path, tmp_path: Path) -> None:
     host = ShimHost(fake_shim)
-    assert host.instantiate(logging=False, guid=b"fail") is None
-    assert host.recorder.messages == [(4, "cannot instantiate fake")]  # NULL environment
+    assert host.instantiate(logging=False, name=b"fail") is None
+    assert host.recorder.messages == [(4, "cannot instantiate fail")]  # NULL environment
+    for refused in ({"guid": b"{other}"}, {"name": b""}, {"kind": 0}):  # refused by the shim
+        del host.recorder.messages[:]
+        assert host.instantiate(logging=False, **refused) is None, refused
+        ((status, message),) = host.recorder.messages
+        assert status == ERROR and message.startswith("fmi2Instantiate: "), refused
     assert host.set_real(None, [3], 0)[0] == ERROR
     assert host.debug_logging(None, True, []) == ERROR
     host.lib.fmi2FreeInstance(None)
