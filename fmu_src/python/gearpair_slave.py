@@ -14,6 +14,7 @@ usable. Messages go through the host's printf-style logger: '%' is escaped.
 
 from __future__ import annotations
 
+import json
 import math
 from typing import ClassVar
 
@@ -31,16 +32,102 @@ from pythonfmu.enums import Fmi2Initial, Fmi2Status
 from gearfmu.fmi.gearpair_adapter import model_from_values
 from gearfmu.fmi.gearpair_table import RTOL_RANGE, gearpair_table
 from gearfmu.physics import Modes, TorsionalModel
+from gearfmu.physics.excitations import tooth_index
 from gearfmu.solvers import Dopri5, Dopri5State
 
 MODEL_IDENTIFIER = "GearPairPy"
 TABLE = gearpair_table(MODEL_IDENTIFIER)
 _OUTPUTS = tuple(v.name for v in TABLE.by_causality("output"))
 _BY_VR = {v.vr: v for v in TABLE.variables}
+_SETTABLE = {v.name: v for v in TABLE.variables if v.start is not None}
+_INVALID = "invalid"  # the key of a decoded byte string that holds no valid state
 _FMI = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
         "output": Fmi2Causality.output, "fixed": Fmi2Variability.fixed,
         "continuous": Fmi2Variability.continuous, "discrete": Fmi2Variability.discrete,
         "exact": Fmi2Initial.exact, None: None}
+
+
+def _value_problem(v, value) -> str | None:
+    """None if `value` is valid for variable `v` (type, finite, declared range), else why.
+    The one check of the setters and of a deserialised state."""
+    integer = v.type == "Integer"
+    if isinstance(value, bool) or not isinstance(value, int if integer else int | float):
+        return f"{v.name} = {value!r} is not {'an integer' if integer else 'a number'}"
+    if not math.isfinite(value):
+        return f"{v.name} = {value!r} must be finite"
+    if not v.in_range(value):
+        op = "<" if v.exclusive_minimum else "≤"
+        lo = "" if v.minimum is None else f"{v.minimum:g} {op} "
+        hi = "" if v.maximum is None else f" ≤ {v.maximum:g}"
+        return f"{v.name} = {value!r} is out of range: allowed {lo}{v.name}{hi}"
+    return None
+
+
+def _finite_list(value, length: int) -> bool:
+    return (isinstance(value, list) and len(value) == length
+            and all(isinstance(u, int | float) and not isinstance(u, bool) and math.isfinite(u)
+                    for u in value))
+
+
+def _state_problem(state) -> str | None:
+    """None if `state` (a decoded FMU state) is one _get_fmu_state could have made: the keys
+    and types of its fields, every value through the setters' checks, and a restorable
+    integration state (the physics' own checks, sizes fixed by the model, never by the
+    state). Else the reason."""
+    keys = {"values", "initialized", "t0", "broken", "rtol_set", "experiment_tolerance",
+            "solver"}
+    if not isinstance(state, dict) or set(state) != keys:
+        return f"not a state of {MODEL_IDENTIFIER} (fields {sorted(keys)} expected)"
+    values = state["values"]
+    if not isinstance(values, dict) or set(values) != set(_SETTABLE):
+        return "the values are not those of the settable variables"
+    for name, v in _SETTABLE.items():
+        if (problem := _value_problem(v, values[name])) is not None:
+            return problem
+    if not all(isinstance(state[k], bool) for k in ("initialized", "rtol_set")):
+        return "initialized and rtol_set must be booleans"
+    if not (isinstance(state["t0"], int | float) and math.isfinite(state["t0"])):
+        return f"start time {state['t0']!r} must be finite"
+    tol = state["experiment_tolerance"]
+    if tol is not None and not (isinstance(tol, int | float)
+                                and RTOL_RANGE[0] <= tol <= RTOL_RANGE[1]):
+        return f"experiment tolerance {tol!r} outside the range of rtol {RTOL_RANGE}"
+    if state["broken"] is not None and not isinstance(state["broken"], str):
+        return "broken must be a message or null"
+    solver = state["solver"]
+    if solver is None:
+        return "an initialised state needs an integration state" if state["initialized"] \
+            else None
+    if state["broken"] is not None:
+        return "a state with an integration state cannot be broken"
+    try:
+        model = model_from_values(values)
+    except ValueError as exc:
+        return f"its values cannot be initialised: {exc}"
+    if not (isinstance(solver, list) and len(solver) == 8):
+        return "the integration state must have 8 fields"
+    t, y, modes, f, g, h, err, stats = solver
+    if not (_finite_list([t, h, err], 3) and h >= 0.0 and err >= 0.0):
+        return f"time {t!r}, step size {h!r} and error norm {err!r} must be finite, h ≥ 0"
+    if not _finite_list(y, model.n_states):
+        return f"the state vector must hold {model.n_states} finite numbers"
+    if not (isinstance(modes, list) and len(modes) == len(Modes._fields)
+            and all(isinstance(m, int) and not isinstance(m, bool) for m in modes)):
+        return f"the modes must be {len(Modes._fields)} integers"
+    contact, friction, tooth = Modes(*modes)
+    if contact not in (-1, 0, 1) or friction not in (-1, 0, 1):
+        return f"contact {contact} and friction {friction} must be -1, 0 or 1"
+    if abs(tooth - tooth_index(model.phase(t, y)[0])) > 1:
+        return f"tooth {tooth} is not the tooth in mesh at the state's phase"
+    if f is not None and not _finite_list(f, model.n_states):
+        return "the stored derivative must be null or hold one finite number per state"
+    n_switches = len(model.switching_functions(t, y, Modes(*modes)))
+    if g is not None and not _finite_list(g, n_switches):
+        return f"the stored switching functions must be null or {n_switches} finite numbers"
+    if not (isinstance(stats, list) and len(stats) == 4
+            and all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in stats)):
+        return "the statistics must be 4 non-negative integers"
+    return None
 
 
 class GearPairPy(Fmi2Slave):
@@ -95,20 +182,13 @@ class GearPairPy(Fmi2Slave):
         return set_value
 
     def _check(self, v, value) -> str | None:
-        """None if `value` may be assigned to variable `v`, else the reason."""
+        """None if `value` may be assigned to variable `v` now, else the reason."""
         if v.causality == "output":
             return f"{v.name} is an output and cannot be set"
         if v.causality == "parameter" and self._initialized:
             return (f"{v.name}: a parameter (variability fixed) cannot be set after "
                     "initialisation")
-        if not math.isfinite(value):
-            return f"{v.name} = {value!r} must be finite"
-        if not v.in_range(value):
-            op = "<" if v.exclusive_minimum else "≤"
-            lo = "" if v.minimum is None else f"{v.minimum:g} {op} "
-            hi = "" if v.maximum is None else f" ≤ {v.maximum:g}"
-            return f"{v.name} = {value!r} is out of range: allowed {lo}{v.name}{hi}"
-        return None
+        return _value_problem(v, value)
 
     def _log(self, message: str, status: Fmi2Status) -> None:
         self.log(message.replace("%", "%%"), status)  # the host's logger reads a format
@@ -167,6 +247,9 @@ class GearPairPy(Fmi2Slave):
 
     # ---- FMI life cycle ---------------------------------------------------------------------
     def setup_experiment(self, start_time: float, stop_time=None, tolerance=None) -> None:
+        if not math.isfinite(start_time):
+            self._reject(f"fmi2SetupExperiment: startTime = {start_time!r} must be finite")
+            return
         self._t0 = float(start_time)
         if tolerance is None:
             return
@@ -220,7 +303,8 @@ class GearPairPy(Fmi2Slave):
         if not (math.isfinite(step_size) and step_size > 0.0):
             self._reject(f"communication step size = {step_size!r}: allowed > 0")
             return False
-        if abs(current_time - solver.t) > 1e-9 * max(1.0, abs(solver.t)):
+        if not math.isfinite(current_time) or \
+                abs(current_time - solver.t) > 1e-9 * max(1.0, abs(solver.t)):
             self._reject(f"current communication point {current_time!r} differs from the "
                          f"FMU's time {solver.t!r}")
             return False
@@ -236,6 +320,10 @@ class GearPairPy(Fmi2Slave):
         return True
 
     # ---- FMU state (canGetAndSetFMUstate, canSerializeFMUstate) ---------------------------
+    # The shim wraps the bytes in a header with a CRC. Bytes that pass it are decoded here
+    # (pythonfmu calls this on the class: no instance, no logger) into a state, or into a
+    # marker of why they are none; the shim then tries the state on the instance and back, so
+    # that _set_fmu_state's refusal makes fmi2DeSerializeFMUstate return fmi2Error.
     def _get_fmu_state(self) -> dict:
         solver = None if self._solver is None else self._solver.snapshot()
         return {"values": dict(self._values), "initialized": self._initialized,
@@ -247,18 +335,44 @@ class GearPairPy(Fmi2Slave):
                     None if solver.g is None else list(solver.g), solver.h, solver.h_old_err,
                     list(solver.stats)]}
 
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes) -> dict:
+        try:
+            state = json.loads(bytes(data).decode("utf-8"))
+            problem = _state_problem(state)
+        except Exception as exc:  # not JSON, too deep, ...: nothing may reach pythonfmu
+            problem = f"not a serialised state ({type(exc).__name__})"
+        return state if problem is None else {_INVALID: problem}
+
     def _set_fmu_state(self, state: dict) -> None:
+        try:
+            problem = state[_INVALID] if _INVALID in state else _state_problem(state)
+        except Exception:  # not even a dict
+            problem = "not an FMU state"
+        if problem is not None:
+            self._reject(f"FMU state refused: {problem}")
+            return
+        before = self._get_fmu_state()
+        try:
+            self._restore(state)
+        except Exception as exc:  # a state that validated but does not restore
+            self._restore(before)
+            self._reject(f"FMU state refused: it cannot be restored: {exc}")
+
+    def _restore(self, state: dict) -> None:
         self._values = dict(state["values"])
-        self._t0, self._broken = state["t0"], state["broken"]
+        self._t0, self._broken = float(state["t0"]), state["broken"]
         self._rtol_set = state["rtol_set"]
         self._experiment_tolerance = state["experiment_tolerance"]
         self._initialized = False
         self._model = self._solver = None
         if state["solver"] is not None:
             self._build()
-            t, y, modes, f, g, h, err, stats = state["solver"]
+            t, y, modes, _f, g, h, err, stats = state["solver"]
+            # the stored derivative is recomputed (the same number; never trusted)
             self._solver.restore(Dopri5State(
-                t, tuple(y), Modes(*modes), None if f is None else tuple(f),
-                None if g is None else tuple(g), h, err, tuple(stats)))
+                float(t), tuple(map(float, y)), Modes(*modes), None,
+                None if g is None else tuple(map(float, g)), float(h), float(err),
+                tuple(stats)))
             self._publish()
         self._initialized = state["initialized"]

@@ -814,6 +814,36 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
     return status;
 }
 
+/* Whether the inner library restores a deserialised state: a library that decodes without
+ * validating (pythonfmu decodes in a static method, with no logger) validates when the state
+ * is set. The state is tried on the instance, which then goes back to the state it had. */
+static int inner_accepts(Shim *s, fmi2FMUstate candidate) {
+    fmi2FMUstate current = NULL;
+    fmi2Status trial, back;
+    int refused;
+    s->error_logged = 0;
+    if (inner.GetFMUstate(s->inner, &current) > fmi2Warning || s->error_logged) {
+        shim_log(s, fmi2Error, "fmi2DeSerializeFMUstate: cannot keep the instance's state "
+                 "while the new one is checked");
+        return 0;
+    }
+    trial = inner.SetFMUstate(s->inner, candidate);
+    refused = trial > fmi2Warning || s->error_logged;
+    s->error_logged = 0;
+    back = inner.SetFMUstate(s->inner, current);
+    inner.FreeFMUstate(s->inner, &current);
+    if (back > fmi2Warning || s->error_logged) {
+        shim_log(s, fmi2Error, "fmi2DeSerializeFMUstate: the instance's state could not be "
+                 "restored after the check");
+        return 0;
+    }
+    if (trial == fmi2Fatal) s->machine = FATAL;
+    if (refused)
+        shim_log(s, fmi2Error, "fmi2DeSerializeFMUstate: the bytes hold no state this FMU "
+                 "can restore");
+    return !refused;
+}
+
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size,
                                    fmi2FMUstate *FMUstate) {
     Shim *s = begin(c, "fmi2DeSerializeFMUstate", ALL_STATES);
@@ -863,6 +893,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
     status = checked(s, "fmi2DeSerializeFMUstate",
                      inner.DeSerializeFMUstate(s->inner, bytes + HEADER_SIZE, (size_t)payload,
                                                &inner_state));
+    if (status <= fmi2Warning && !inner_accepts(s, inner_state)) status = fmi2Error;
     if (status > fmi2Warning) {
         if (inner_state != NULL && s->machine != FATAL) inner.FreeFMUstate(s->inner, &inner_state);
         return status;

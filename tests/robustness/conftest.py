@@ -126,6 +126,17 @@ def gearpair() -> NativeFmu:
     return unzip_fmu(str(current_fmu(path)))
 
 
+@pytest.fixture(scope="session")
+def gearpair_py(tmp_path_factory: pytest.TempPathFactory) -> NativeFmu:
+    """GearPairPy.fmu (the pythonfmu slave; dist/ if fresh, else built afresh), unzipped."""
+    import gearfmu.build as build
+
+    path = DIST / "GearPairPy.fmu"
+    if not build.is_fresh(path.stem, path):
+        path = build.build([path.stem], tmp_path_factory.mktemp("gearpair_py"))[0]
+    return unzip_fmu(str(path))
+
+
 # ---- the C host -----------------------------------------------------------------------------
 def fmi_headers() -> Path:
     import fmpy
