@@ -420,5 +420,22 @@ def test_crafted_python_states_are_refused_and_the_instance_stays_usable(gearpai
     assert statuses["still usable: doStep"] == OK
 
 
+#: Examples of the random call sequences on the Python FMU (fewer than on the native FMU:
+#: each call crosses into Python).
+PY_EXAMPLES = int(os.environ.get("ROBUSTNESS_PY_EXAMPLES", "300"))
+
+
+def test_random_call_sequences_on_the_python_fmu(gearpair_py, helpers) -> None:
+    """The native FMU's state machine (test_call_sequences) plays random FMI call sequences
+    on GearPairPy.fmu with the same validity oracle: the same call-sequence rules, value
+    checks and state handling."""
+    from test_call_sequences import STATS, STEP_COUNT, run_machine
+
+    sequences, calls = STATS.sequences, STATS.calls  # the statistics are the session's
+    run_machine(gearpair_py, helpers.gearpair_validity, PY_EXAMPLES, STEP_COUNT)
+    assert STATS.sequences - sequences >= PY_EXAMPLES
+    assert STATS.calls - calls > 5 * PY_EXAMPLES
+
+
 if __name__ == "__main__" and len(sys.argv) == 4 and sys.argv[1] == "--case":
     child_main(sys.argv[2], sys.argv[3])
