@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import os
 import shutil
 import subprocess
 import sys
@@ -268,6 +269,16 @@ def test_dopri5_rejects_bad_settings() -> None:
 
 
 # ---- the FMU: description ---------------------------------------------------------------------
+def test_the_slave_needs_numpy_but_not_scipy(tmp_path: Path) -> None:
+    """What docs/python_fmu.md promises the host: the slave imports no scipy."""
+    code = ("import sys; import gearpair_slave; "
+            "print('scipy' in sys.modules, 'numpy' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=tmp_path,
+                         env={**os.environ, "PYTHONPATH": str(GEARPAIR_PY.inputs()[0].parent)})
+    assert out.stdout.split() == ["False", "True"]
+
+
 def test_validate_fmu(py_fmu: Path) -> None:
     assert validate_fmu(str(py_fmu)) == []
 
