@@ -118,9 +118,22 @@ static int inner_path(char *path, size_t size) {
     return 1;
 }
 
+/* CRC-32 of the serialised states: the table of the reflected polynomial 0xEDB88320 (IEEE
+ * 802.3, as zlib's), filled when the library is loaded (before any thread can use it). */
+static uint32_t crc_table[256];
+
+static void fill_crc_table(void) {
+    uint32_t i, j, r;
+    for (i = 0; i < 256; i++) {
+        for (r = i, j = 0; j < 8; j++) r = (r & 1u) ? (r >> 1) ^ 0xEDB88320u : r >> 1;
+        crc_table[i] = r;
+    }
+}
+
 __attribute__((constructor)) static void load_inner(void) {
     char path[PATH_SIZE];
     void *symbol;
+    fill_crc_table();
     if (!inner_path(path, sizeof(path))) return;
     inner_handle = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (inner_handle == NULL) {
@@ -738,18 +751,8 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
 #define HEADER_SIZE (8 + 4 + 4 + 8 + 8 + 4)
 
 static uint32_t crc32_update(uint32_t crc, const unsigned char *data, size_t n) {
-    static uint32_t table[256];
-    static int ready;
     size_t k;
-    if (!ready) { /* the table of the reflected polynomial 0xEDB88320 (IEEE 802.3) */
-        uint32_t i, j, r;
-        for (i = 0; i < 256; i++) {
-            for (r = i, j = 0; j < 8; j++) r = (r & 1u) ? (r >> 1) ^ 0xEDB88320u : r >> 1;
-            table[i] = r;
-        }
-        ready = 1;
-    }
-    for (k = 0; k < n; k++) crc = table[(crc ^ data[k]) & 0xffu] ^ (crc >> 8);
+    for (k = 0; k < n; k++) crc = crc_table[(crc ^ data[k]) & 0xffu] ^ (crc >> 8);
     return crc;
 }
 

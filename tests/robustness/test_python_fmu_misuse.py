@@ -420,6 +420,48 @@ def test_crafted_python_states_are_refused_and_the_instance_stays_usable(gearpai
     assert statuses["still usable: doStep"] == OK
 
 
+@pytest.fixture(scope="module")
+def sanitized_py(gearpair_py, tmp_path_factory) -> tuple[Path, dict[str, str]]:
+    """A copy of the unzipped GearPairPy.fmu whose shim is built with AddressSanitizer and
+    UBSan, and the environment that preloads their runtimes into the (unsanitized) Python."""
+    import shutil
+
+    from gearfmu.pythonfmu_build import RESOURCE_FILE, SHIM_SOURCE
+    from gearfmu.toolchain import fmi_include_dir
+
+    gcc = shutil.which("gcc")
+    runtimes = [subprocess.run([gcc, f"-print-file-name={name}"], capture_output=True,
+                               text=True, check=True).stdout.strip() if gcc else name
+                for name in ("libasan.so", "libubsan.so")]
+    if gcc is None or not all(Path(r).is_file() for r in runtimes):
+        pytest.skip("gcc with the AddressSanitizer and UBSan runtimes is needed")
+    folder = tmp_path_factory.mktemp("sanitized") / "GearPairPy"
+    shutil.copytree(gearpair_py.directory, folder)
+    library = next((folder / "binaries").glob("*/GearPairPy.so"))
+    subprocess.run([gcc, "-std=c99", "-O1", "-g", "-Wall", "-Wextra", "-Werror", "-fPIC",
+                    "-shared", "-fsanitize=address,undefined", "-fno-omit-frame-pointer",
+                    f'-DSHIM_GUID="{gearpair_py.md.guid}"',
+                    f'-DSHIM_RESOURCE_FILE="{RESOURCE_FILE}"', f"-I{fmi_include_dir()}",
+                    str(SHIM_SOURCE), "-o", str(library), "-ldl", "-lm"], check=True)
+    env = {"LD_PRELOAD": " ".join(runtimes), "ASAN_OPTIONS": "detect_leaks=0",
+           "UBSAN_OPTIONS": "print_stacktrace=1"}
+    return folder, env
+
+
+@pytest.mark.parametrize("case", [*CASES, "crafted", "bit_flips"])
+def test_the_shim_is_clean_under_sanitizers(sanitized_py, case: str) -> None:
+    """Every misuse case through a shim built with -fsanitize=address,undefined: no report
+    (Python itself is not instrumented; only the shim's own memory and arithmetic are)."""
+    folder, env = sanitized_py
+    proc = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--case",
+                           str(folder), case], capture_output=True, text=True, timeout=900,
+                          check=False, env={**os.environ, **env})
+    reports = [line for line in proc.stderr.splitlines()
+               if "AddressSanitizer" in line or "runtime error" in line]
+    assert proc.returncode == 0 and not reports, proc.stderr[-3000:]
+    assert json.loads(proc.stdout.strip().splitlines()[-1])  # the case ran to its end
+
+
 #: Examples of the random call sequences on the Python FMU (fewer than on the native FMU:
 #: each call crosses into Python).
 PY_EXAMPLES = int(os.environ.get("ROBUSTNESS_PY_EXAMPLES", "300"))
