@@ -114,9 +114,10 @@ def _state_problem(state) -> str | None:
     if not (isinstance(modes, list) and len(modes) == len(Modes._fields)
             and all(isinstance(m, int) and not isinstance(m, bool) for m in modes)):
         return f"the modes must be {len(Modes._fields)} integers"
-    contact, friction, tooth = Modes(*modes)
-    if contact not in (-1, 0, 1) or friction not in (-1, 0, 1):
-        return f"contact {contact} and friction {friction} must be -1, 0 or 1"
+    named = Modes(*modes)._asdict()
+    tooth = named.pop("tooth")
+    if any(abs(m) > 1 for m in named.values()):  # contact, friction, ...: signs
+        return f"the modes {named} must be -1, 0 or 1"
     if abs(tooth - tooth_index(model.phase(t, y)[0])) > 1:
         return f"tooth {tooth} is not the tooth in mesh at the state's phase"
     if f is not None and not _finite_list(f, model.n_states):

@@ -222,6 +222,12 @@ VALIDITY_ORACLES = {"GearPair": gearpair_validity}
 
 
 @pytest.fixture(scope="session")
+def gearpair_oracle():
+    """The gear-pair validity oracle, for the tests of GearPairPy.fmu (same as GearPair's)."""
+    return gearpair_validity
+
+
+@pytest.fixture(scope="session")
 def helpers():
     """This module's helper functions, for the test modules (a conftest is not imported)."""
     return sys.modules[__name__]

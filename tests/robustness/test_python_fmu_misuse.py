@@ -467,14 +467,14 @@ def test_the_shim_is_clean_under_sanitizers(sanitized_py, case: str) -> None:
 PY_EXAMPLES = int(os.environ.get("ROBUSTNESS_PY_EXAMPLES", "300"))
 
 
-def test_random_call_sequences_on_the_python_fmu(gearpair_py, helpers) -> None:
+def test_random_call_sequences_on_the_python_fmu(gearpair_py, gearpair_oracle) -> None:
     """The native FMU's state machine (test_call_sequences) plays random FMI call sequences
     on GearPairPy.fmu with the same validity oracle: the same call-sequence rules, value
     checks and state handling."""
     from test_call_sequences import STATS, STEP_COUNT, run_machine
 
     sequences, calls = STATS.sequences, STATS.calls  # the statistics are the session's
-    run_machine(gearpair_py, helpers.gearpair_validity, PY_EXAMPLES, STEP_COUNT)
+    run_machine(gearpair_py, gearpair_oracle, PY_EXAMPLES, STEP_COUNT)
     assert STATS.sequences - sequences >= PY_EXAMPLES
     assert STATS.calls - calls > 5 * PY_EXAMPLES
 
