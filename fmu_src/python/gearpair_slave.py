@@ -1,15 +1,19 @@
 """pythonfmu slave "GearPairPy": the gear-pair FMU with a Python integrator.
 
 A thin adapter. The variables (names, value references, types, causalities, start values,
-ranges) come from gearfmu.fmi.gearpair_table, the physics from gearfmu.physics.TorsionalModel,
-the integration from gearfmu.solvers.Dopri5. Nothing here computes anything about gears.
+ranges) come from gearfmu.fmi.gearpair_table, the physics objects from the FMU values through
+gearfmu.fmi.gearpair_adapter (gearfmu.physics.TorsionalModel), the integration from
+gearfmu.solvers.Dopri5. Nothing here computes anything about gears.
 
 pythonfmu (0.7) turns every Python exception raised into an FMI call into fmi2Fatal and its
 wrapper then drops references it does not own (after a few such calls the host crashes), so
 no exception may leave this class. A rejected call is logged with status fmi2Error and
 changes nothing; the FMU's status shim (fmu_src/pythonfmu_shim, the library in front of
 pythonfmu's) makes such a call return fmi2Error, as GearPair.fmu does, and the instance stays
-usable. Messages go through the host's printf-style logger: '%' is escaped.
+usable. The shim also guards what pythonfmu's wrapper does not (instantiation arguments,
+call sequence, NULL pointers, non-finite times, CRC of the state bytes); what only the model
+can judge — every value set or restored — is checked here. Messages go through the host's
+printf-style logger: '%' is escaped.
 """
 
 from __future__ import annotations
