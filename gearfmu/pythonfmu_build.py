@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import tempfile
 import zipfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -71,11 +72,14 @@ def python_table() -> ModelTable:
 RESOURCE_FILE = "slavemodule.txt"
 
 
-def compile_shim(target: Path, guid: str, resource_file: str | None = RESOURCE_FILE) -> Path:
+def compile_shim(target: Path, guid: str, log_categories: Sequence[str],
+                 resource_file: str | None = RESOURCE_FILE) -> Path:
     """Compile the status shim into the shared library `target` ($CC or gcc/cc), for an FMU
-    with this GUID whose inner library needs `resource_file` in its resources folder."""
+    with this GUID and these log categories whose inner library needs `resource_file` in its
+    resources folder."""
     target.parent.mkdir(parents=True, exist_ok=True)
-    defines = [f'-DSHIM_GUID="{guid}"']
+    defines = [f'-DSHIM_GUID="{guid}"',
+               "-DSHIM_LOG_CATEGORIES=" + ",".join(f'"{name}"' for name in log_categories)]
     if resource_file is not None:
         defines.append(f'-DSHIM_RESOURCE_FILE="{resource_file}"')
     command = [*find_c_compiler(), *CFLAGS, *defines, f"-I{fmi_include_dir()}",
@@ -111,7 +115,8 @@ def build_gearpair_py(out_dir: Path) -> Path:
     table = python_table()
     with tempfile.TemporaryDirectory(prefix="gearpairpy_") as tmp:
         raw = FmuBuilder.build_FMU(SLAVE_SCRIPT, dest=Path(tmp) / "raw.fmu")
-        shim = compile_shim(Path(tmp) / "shim" / f"{MODEL_IDENTIFIER}.so", table.guid)
+        shim = compile_shim(Path(tmp) / "shim" / f"{MODEL_IDENTIFIER}.so", table.guid,
+                            [name for name, _ in table.log_categories])
         write_zip_entries(target, fmu_entries(Path(raw), shim, table))
     print(f"built {target} ({MODEL_IDENTIFIER}: FMI 2.0 Co-Simulation, pythonfmu slave, "
           f"{len(table.variables)} variables, binaries/{fmi2_platform()} (status shim), "

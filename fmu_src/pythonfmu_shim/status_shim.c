@@ -31,7 +31,8 @@
  *  - answers fmi2Get*Status itself, as the native framework does.
  * The inner instance is created with loggingOn = fmi2True and with the shim's own callbacks,
  * so every message of the model reaches the shim; the shim passes it on to the host's logger
- * if the host asked for it (loggingOn, fmi2SetDebugLogging and its categories), and always if
+ * if the host asked for it (loggingOn, fmi2SetDebugLogging and its categories: SHIM_LOG_CATEGORIES,
+ * the FMU's, given at build time), and always if
  * its status is fmi2Discard, fmi2Error or fmi2Fatal. If the model logged an fmi2Error (or
  * fmi2Fatal) during a call whose status is better than fmi2Error, the call returns fmi2Error
  * instead. After an fmi2Fatal of the inner library only fmi2FreeInstance is forwarded.
@@ -55,6 +56,12 @@
 #ifndef SHIM_GUID
 #error "SHIM_GUID (the GUID of the FMU's modelDescription.xml) must be defined at build time"
 #endif
+#ifndef SHIM_LOG_CATEGORIES
+#error "SHIM_LOG_CATEGORIES (the FMU's log categories, string literals) must be defined"
+#endif
+
+static const char *const log_categories[] = {SHIM_LOG_CATEGORIES};
+#define N_CATEGORIES (sizeof(log_categories) / sizeof(log_categories[0]))
 
 #define SHIM_MAGIC 0x5348494du  /* "SHIM" */
 #define STATE_MAGIC 0x53535441u /* "SSTA" */
@@ -194,8 +201,7 @@ typedef struct {
     fmi2CallbackFunctions given; /* the callbacks the inner instance uses (must outlive it) */
     char *name;
     int logging_on;      /* the host's choice */
-    size_t n_categories; /* 0: all categories */
-    char **categories;
+    int category_on[N_CATEGORIES];
     int error_logged;    /* the model logged fmi2Error/fmi2Fatal during the current call */
     int machine;         /* one of the call-sequence states */
     double time;         /* the FMU's time: start time, then the end of the last step */
@@ -220,15 +226,20 @@ static Shim *shim_of(fmi2Component c) {
     return (s != NULL && s->magic == SHIM_MAGIC && s->inner != NULL) ? s : NULL;
 }
 
+static int category_index(fmi2String name) {
+    size_t i;
+    for (i = 0; name != NULL && i < N_CATEGORIES; i++)
+        if (strcmp(log_categories[i], name) == 0) return (int)i;
+    return -1;
+}
+
+/* As in the native framework: logging on, and the category (or logAll) selected; a message
+ * of a category the FMU does not declare follows loggingOn alone. */
 static int category_selected(const Shim *s, fmi2String category) {
-    size_t k;
+    int i = category_index(category), all = category_index("logAll");
     if (!s->logging_on) return 0;
-    if (s->n_categories == 0) return 1;
-    for (k = 0; k < s->n_categories; k++)
-        if (strcmp(s->categories[k], "logAll") == 0 ||
-            (category != NULL && strcmp(s->categories[k], category) == 0))
-            return 1;
-    return 0;
+    if (all >= 0 && s->category_on[all]) return 1;
+    return i < 0 ? 1 : s->category_on[i];
 }
 
 static void forward(const Shim *s, fmi2String name, fmi2Status status, fmi2String category,
@@ -318,13 +329,6 @@ static char *copy_string(const char *text) {
     return copy;
 }
 
-static void free_categories(Shim *s) {
-    size_t k;
-    for (k = 0; k < s->n_categories; k++) free(s->categories[k]);
-    free(s->categories);
-    s->categories = NULL;
-    s->n_categories = 0;
-}
 
 static ShimState *new_state(Shim *s, fmi2FMUstate inner_state) {
     ShimState *st = (ShimState *)calloc(1, sizeof(ShimState));
@@ -442,6 +446,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     const char *name = (instanceName && instanceName[0]) ? instanceName : "?";
     char resources[PATH_SIZE], text[3 * PATH_SIZE];
     int fallback = 0;
+    size_t k;
     if (instanceName == NULL || instanceName[0] == '\0') {
         host_error(functions, name, fmi2Error, "fmi2Instantiate: missing instance name");
         return NULL;
@@ -481,6 +486,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     s->magic = SHIM_MAGIC;
     if (functions != NULL) s->host = *functions;
     s->logging_on = loggingOn == fmi2True;
+    for (k = 0; k < N_CATEGORIES; k++) s->category_on[k] = s->logging_on;
     s->given.logger = shim_logger;
     s->given.allocateMemory = s->host.allocateMemory ? s->host.allocateMemory : calloc;
     s->given.freeMemory = s->host.freeMemory ? s->host.freeMemory : free;
@@ -516,42 +522,40 @@ void fmi2FreeInstance(fmi2Component c) {
     while (s->states != NULL) free_state(s->states);
     inner.FreeInstance(s->inner);
     s->magic = 0;
-    free_categories(s);
     free(s->name);
     free(s);
 }
 
-/* Handled here: the inner instance keeps logging everything; the host's choice filters. */
+/* Handled here, as in the native framework (the inner instance keeps logging everything; the
+ * host's choice filters): no categories: all on or off; else each one named on or off, an
+ * unknown one refused (fmi2Error) while the others are applied. */
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[]) {
     Shim *s = begin(c, "fmi2SetDebugLogging", ALL_STATES);
+    fmi2Status status = fmi2OK;
     size_t k;
-    char **copy;
+    int i, any = 0;
     if (s == NULL) return fmi2Error;
     if (nCategories > 0 && categories == NULL) {
         shim_log(s, fmi2Error, "fmi2SetDebugLogging: categories is NULL but nCategories = %lu",
                  (unsigned long)nCategories);
         return fmi2Error;
     }
-    copy = nCategories > 0 ? (char **)calloc(nCategories, sizeof(char *)) : NULL;
-    if (nCategories > 0 && copy == NULL) {
-        shim_log(s, fmi2Error, "fmi2SetDebugLogging: out of memory");
-        return fmi2Error;
-    }
+    if (nCategories == 0)
+        for (k = 0; k < N_CATEGORIES; k++) s->category_on[k] = loggingOn ? 1 : 0;
     for (k = 0; k < nCategories; k++) {
-        copy[k] = copy_string(categories[k] ? categories[k] : "");
-        if (copy[k] == NULL) {
-            while (k > 0) free(copy[--k]);
-            free(copy);
-            shim_log(s, fmi2Error, "fmi2SetDebugLogging: out of memory");
-            return fmi2Error;
+        i = category_index(categories[k]);
+        if (i < 0) {
+            shim_log(s, fmi2Error, "fmi2SetDebugLogging: unknown log category \"%s\"",
+                     categories[k] ? categories[k] : "(null)");
+            status = fmi2Error;
+            continue;
         }
+        s->category_on[i] = loggingOn ? 1 : 0;
     }
-    free_categories(s);
-    s->categories = copy;
-    s->n_categories = nCategories;
-    s->logging_on = loggingOn == fmi2True;
-    return fmi2OK;
+    for (k = 0; k < N_CATEGORIES; k++) any = any || s->category_on[k];
+    s->logging_on = any;
+    return status;
 }
 
 /* ---- life cycle ------------------------------------------------------------------------------ */

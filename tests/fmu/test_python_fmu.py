@@ -716,7 +716,8 @@ def fake_shim(tmp_path_factory) -> Path:
     source.write_text(FAKE_INNER)
     subprocess.run([*find_c_compiler(), "-std=c99", "-fPIC", "-shared", str(source), "-o",
                     str(folder / f"Fake{INNER_SUFFIX}.so")], check=True, capture_output=True)
-    return compile_shim(folder / "Fake.so", "{fake}", resource_file=None)
+    return compile_shim(folder / "Fake.so", "{fake}", ["catA", "catB", "logAll"],
+                        resource_file=None)
 
 
 class ShimHost:
@@ -786,10 +787,13 @@ def test_shim_forwards_messages_as_the_host_asked(fake_shim: Path) -> None:
     assert received() == always  # logging off: discard, error and fatal only
     assert host.debug_logging(c, True, []) == 0
     assert received() == [(v % 5, f"message {v} of 6%") for v in every]
-    assert host.debug_logging(c, True, [b"catB"]) == 0
-    assert received() == [*always, (0, "message 5 of 6%")]
-    assert host.debug_logging(c, True, [b"logAll"]) == 0
+    assert host.debug_logging(c, True, [b"catB"]) == 0  # on already: nothing changes
     assert len(received()) == 6
+    assert host.debug_logging(c, False, []) == 0  # as the native framework: all off, then
+    assert host.debug_logging(c, True, [b"catB"]) == 0  # only the category named
+    assert received() == [*always, (0, "message 5 of 6%")]
+    assert host.debug_logging(c, True, [b"nonsense", b"logAll"]) == ERROR  # unknown: refused,
+    assert len(received()) == 6  # the known one applied
     assert host.debug_logging(c, False, []) == 0
     assert received() == always
     assert host.debug_logging(c, True, []) == 0

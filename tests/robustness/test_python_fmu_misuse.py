@@ -136,6 +136,17 @@ def child_main(fmu_dir: str, case: str) -> None:  # pragma: no cover - runs in t
             c = instantiate(label, **kwargs)
             if c:
                 fmu.fmi2FreeInstance(c)
+    elif case == "debug_logging":
+        c = instantiate("instance")
+        names = (c_char_p * 2)(b"logEvents", b"logAll")
+        call("categories known", fmu.fmi2SetDebugLogging, c, 1, 2, names)
+        call("an unknown category", fmu.fmi2SetDebugLogging, c, 1, 1,
+             (c_char_p * 1)(b"nonsense"))
+        call("a NULL category", fmu.fmi2SetDebugLogging, c, 1, 1, (c_char_p * 1)())
+        call("categories NULL, nCategories 1", fmu.fmi2SetDebugLogging, c, 1, 1, None)
+        call("all off", fmu.fmi2SetDebugLogging, c, 0, 0, None)
+        running("still usable", c)
+        fmu.fmi2FreeInstance(c)
     elif case == "null_component":
         for name, args in [
             ("SetupExperiment", (0, 0.0, 0.0, 0, 0.0)), ("EnterInitializationMode", ()),
@@ -361,8 +372,8 @@ def craft(state: dict, label: str) -> bytes:
 # ---------------------------------------------------------------------------------------------
 # The parent (pytest)
 # ---------------------------------------------------------------------------------------------
-CASES = ("instantiate", "null_component", "null_arrays", "call_sequence", "bad_times",
-         "state_pointers", "state_bytes")
+CASES = ("instantiate", "debug_logging", "null_component", "null_arrays", "call_sequence",
+         "bad_times", "state_pointers", "state_bytes")
 
 
 def run_case(fmu_dir: Path, case: str) -> list[list]:
@@ -435,12 +446,16 @@ def sanitized_py(gearpair_py, tmp_path_factory) -> tuple[Path, dict[str, str]]:
                 for name in ("libasan.so", "libubsan.so")]
     if gcc is None or not all(Path(r).is_file() for r in runtimes):
         pytest.skip("gcc with the AddressSanitizer and UBSan runtimes is needed")
+    from gearfmu.fmi.gearpair_table import LOG_CATEGORIES
+
+    categories = [name for name, _ in LOG_CATEGORIES]
     folder = tmp_path_factory.mktemp("sanitized") / "GearPairPy"
     shutil.copytree(gearpair_py.directory, folder)
     library = next((folder / "binaries").glob("*/GearPairPy.so"))
     subprocess.run([gcc, "-std=c99", "-O1", "-g", "-Wall", "-Wextra", "-Werror", "-fPIC",
                     "-shared", "-fsanitize=address,undefined", "-fno-omit-frame-pointer",
                     f'-DSHIM_GUID="{gearpair_py.md.guid}"',
+                    "-DSHIM_LOG_CATEGORIES=" + ",".join(f'"{name}"' for name in categories),
                     f'-DSHIM_RESOURCE_FILE="{RESOURCE_FILE}"', f"-I{fmi_include_dir()}",
                     str(SHIM_SOURCE), "-o", str(library), "-ldl", "-lm"], check=True)
     env = {"LD_PRELOAD": " ".join(runtimes), "ASAN_OPTIONS": "detect_leaks=0",
