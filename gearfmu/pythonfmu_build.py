@@ -9,7 +9,8 @@ what must differ: GUID, model identifier, capability flags and generation tool.
 pythonfmu 0.7 cannot return fmi2Error (an exception becomes fmi2Fatal and corrupts its
 reference counts) and forwards no message unless logging is on. The FMU's library is
 therefore the status shim of fmu_src/pythonfmu_shim (compiled here): it loads pythonfmu's
-library, renamed <id>_pythonfmu.so, forwards every call, always passes on error messages and
+library, renamed <id>_pythonfmu.so, forwards every call that passes its misuse checks
+(GUID, call sequence, NULL pointers, CRC of state bytes), always passes on error messages and
 turns a call during which the slave logged an error into fmi2Error. Only linux64 is built
 (the shim is not built for Windows, and pythonfmu's DLL alone would accept bad values with
 fmi2OK).
