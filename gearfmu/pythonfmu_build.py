@@ -9,7 +9,8 @@ what must differ: GUID, model identifier, capability flags and generation tool.
 pythonfmu 0.7 cannot return fmi2Error (an exception becomes fmi2Fatal and corrupts its
 reference counts) and forwards no message unless logging is on. The FMU's library is
 therefore the status shim of fmu_src/pythonfmu_shim (compiled here): it loads pythonfmu's
-library, renamed <id>_pythonfmu.so, forwards every call, always passes on error messages and
+library, renamed <id>_pythonfmu.so, forwards every call that passes its misuse checks
+(GUID, call sequence, NULL pointers, CRC of state bytes), always passes on error messages and
 turns a call during which the slave logged an error into fmi2Error. Only linux64 is built
 (the shim is not built for Windows, and pythonfmu's DLL alone would accept bad values with
 fmi2OK).
@@ -20,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import tempfile
 import zipfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -67,11 +69,22 @@ def python_table() -> ModelTable:
                                generation_tool=f"gearfmu with PythonFMU {pythonfmu_version}")
 
 
-def compile_shim(target: Path) -> Path:
-    """Compile the status shim into the shared library `target` ($CC or gcc/cc)."""
+#: The file pythonfmu's library reads from the resources folder (the shim checks for it).
+RESOURCE_FILE = "slavemodule.txt"
+
+
+def compile_shim(target: Path, guid: str, log_categories: Sequence[str],
+                 resource_file: str | None = RESOURCE_FILE) -> Path:
+    """Compile the status shim into the shared library `target` ($CC or gcc/cc), for an FMU
+    with this GUID and these log categories whose inner library needs `resource_file` in its
+    resources folder."""
     target.parent.mkdir(parents=True, exist_ok=True)
-    command = [*find_c_compiler(), *CFLAGS, f"-I{fmi_include_dir()}", str(SHIM_SOURCE),
-               "-o", str(target), "-Wl,--no-undefined", "-ldl"]
+    defines = [f'-DSHIM_GUID="{guid}"',
+               "-DSHIM_LOG_CATEGORIES=" + ",".join(f'"{name}"' for name in log_categories)]
+    if resource_file is not None:
+        defines.append(f'-DSHIM_RESOURCE_FILE="{resource_file}"')
+    command = [*find_c_compiler(), *CFLAGS, *defines, f"-I{fmi_include_dir()}",
+               str(SHIM_SOURCE), "-o", str(target), "-Wl,--no-undefined", "-ldl", "-lm"]
     run(command, "compiling the pythonfmu status shim")
     return target
 
@@ -103,7 +116,8 @@ def build_gearpair_py(out_dir: Path) -> Path:
     table = python_table()
     with tempfile.TemporaryDirectory(prefix="gearpairpy_") as tmp:
         raw = FmuBuilder.build_FMU(SLAVE_SCRIPT, dest=Path(tmp) / "raw.fmu")
-        shim = compile_shim(Path(tmp) / "shim" / f"{MODEL_IDENTIFIER}.so")
+        shim = compile_shim(Path(tmp) / "shim" / f"{MODEL_IDENTIFIER}.so", table.guid,
+                            [name for name, _ in table.log_categories])
         write_zip_entries(target, fmu_entries(Path(raw), shim, table))
     print(f"built {target} ({MODEL_IDENTIFIER}: FMI 2.0 Co-Simulation, pythonfmu slave, "
           f"{len(table.variables)} variables, binaries/{fmi2_platform()} (status shim), "

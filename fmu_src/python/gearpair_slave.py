@@ -1,19 +1,24 @@
 """pythonfmu slave "GearPairPy": the gear-pair FMU with a Python integrator.
 
 A thin adapter. The variables (names, value references, types, causalities, start values,
-ranges) come from gearfmu.fmi.gearpair_table, the physics from gearfmu.physics.TorsionalModel,
-the integration from gearfmu.solvers.Dopri5. Nothing here computes anything about gears.
+ranges) come from gearfmu.fmi.gearpair_table, the physics objects from the FMU values through
+gearfmu.fmi.gearpair_adapter (gearfmu.physics.TorsionalModel), the integration from
+gearfmu.solvers.Dopri5. Nothing here computes anything about gears.
 
 pythonfmu (0.7) turns every Python exception raised into an FMI call into fmi2Fatal and its
 wrapper then drops references it does not own (after a few such calls the host crashes), so
 no exception may leave this class. A rejected call is logged with status fmi2Error and
 changes nothing; the FMU's status shim (fmu_src/pythonfmu_shim, the library in front of
 pythonfmu's) makes such a call return fmi2Error, as GearPair.fmu does, and the instance stays
-usable. Messages go through the host's printf-style logger: '%' is escaped.
+usable. The shim also guards what pythonfmu's wrapper does not (instantiation arguments,
+call sequence, NULL pointers, non-finite times, CRC of the state bytes); what only the model
+can judge — every value set or restored — is checked here. Messages go through the host's
+printf-style logger: '%' is escaped.
 """
 
 from __future__ import annotations
 
+import json
 import math
 from typing import ClassVar
 
@@ -28,21 +33,106 @@ from pythonfmu import (
 )
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
-from gearfmu.fmi.gearpair_table import ENUMERATIONS, RTOL_RANGE, gearpair_table
-from gearfmu.physics import GearParameters, Inputs, Modes, TorsionalModel
+from gearfmu.fmi.gearpair_adapter import model_from_values
+from gearfmu.fmi.gearpair_table import RTOL_RANGE, gearpair_table
+from gearfmu.physics import Modes, TorsionalModel
+from gearfmu.physics.excitations import tooth_index
 from gearfmu.solvers import Dopri5, Dopri5State
 
 MODEL_IDENTIFIER = "GearPairPy"
 TABLE = gearpair_table(MODEL_IDENTIFIER)
-_GEAR_FIELDS = frozenset(GearParameters.__dataclass_fields__)
-_MODEL_OPTIONS = ("omega_p0", "phase_source", "fault_angle", "load_control", "dyno_bandwidth")
-_INPUTS = tuple(v.name for v in TABLE.by_causality("input"))
 _OUTPUTS = tuple(v.name for v in TABLE.by_causality("output"))
 _BY_VR = {v.vr: v for v in TABLE.variables}
+_SETTABLE = {v.name: v for v in TABLE.variables if v.start is not None}
+_INVALID = "invalid"  # the key of a decoded byte string that holds no valid state
 _FMI = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
         "output": Fmi2Causality.output, "fixed": Fmi2Variability.fixed,
         "continuous": Fmi2Variability.continuous, "discrete": Fmi2Variability.discrete,
         "exact": Fmi2Initial.exact, None: None}
+
+
+def _value_problem(v, value) -> str | None:
+    """None if `value` is valid for variable `v` (type, finite, declared range), else why.
+    The one check of the setters and of a deserialised state."""
+    integer = v.type == "Integer"
+    if isinstance(value, bool) or not isinstance(value, int if integer else int | float):
+        return f"{v.name} = {value!r} is not {'an integer' if integer else 'a number'}"
+    if not math.isfinite(value):
+        return f"{v.name} = {value!r} must be finite"
+    if not v.in_range(value):
+        op = "<" if v.exclusive_minimum else "≤"
+        lo = "" if v.minimum is None else f"{v.minimum:g} {op} "
+        hi = "" if v.maximum is None else f" ≤ {v.maximum:g}"
+        return f"{v.name} = {value!r} is out of range: allowed {lo}{v.name}{hi}"
+    return None
+
+
+def _finite_list(value, length: int) -> bool:
+    return (isinstance(value, list) and len(value) == length
+            and all(isinstance(u, int | float) and not isinstance(u, bool) and math.isfinite(u)
+                    for u in value))
+
+
+def _state_problem(state) -> str | None:
+    """None if `state` (a decoded FMU state) is one _get_fmu_state could have made: the keys
+    and types of its fields, every value through the setters' checks, and a restorable
+    integration state (the physics' own checks, sizes fixed by the model, never by the
+    state). Else the reason."""
+    keys = {"values", "initialized", "t0", "broken", "rtol_set", "experiment_tolerance",
+            "solver"}
+    if not isinstance(state, dict) or set(state) != keys:
+        return f"not a state of {MODEL_IDENTIFIER} (fields {sorted(keys)} expected)"
+    values = state["values"]
+    if not isinstance(values, dict) or set(values) != set(_SETTABLE):
+        return "the values are not those of the settable variables"
+    for name, v in _SETTABLE.items():
+        if (problem := _value_problem(v, values[name])) is not None:
+            return problem
+    if not all(isinstance(state[k], bool) for k in ("initialized", "rtol_set")):
+        return "initialized and rtol_set must be booleans"
+    if not (isinstance(state["t0"], int | float) and math.isfinite(state["t0"])):
+        return f"start time {state['t0']!r} must be finite"
+    tol = state["experiment_tolerance"]
+    if tol is not None and not (isinstance(tol, int | float)
+                                and RTOL_RANGE[0] <= tol <= RTOL_RANGE[1]):
+        return f"experiment tolerance {tol!r} outside the range of rtol {RTOL_RANGE}"
+    if state["broken"] is not None and not isinstance(state["broken"], str):
+        return "broken must be a message or null"
+    solver = state["solver"]
+    if solver is None:
+        return "an initialised state needs an integration state" if state["initialized"] \
+            else None
+    if state["broken"] is not None:
+        return "a state with an integration state cannot be broken"
+    try:
+        model = model_from_values(values)
+    except ValueError as exc:
+        return f"its values cannot be initialised: {exc}"
+    if not (isinstance(solver, list) and len(solver) == 8):
+        return "the integration state must have 8 fields"
+    t, y, modes, f, g, h, err, stats = solver
+    if not (_finite_list([t, h, err], 3) and h >= 0.0 and err >= 0.0):
+        return f"time {t!r}, step size {h!r} and error norm {err!r} must be finite, h ≥ 0"
+    if not _finite_list(y, model.n_states):
+        return f"the state vector must hold {model.n_states} finite numbers"
+    if not (isinstance(modes, list) and len(modes) == len(Modes._fields)
+            and all(isinstance(m, int) and not isinstance(m, bool) for m in modes)):
+        return f"the modes must be {len(Modes._fields)} integers"
+    named = Modes(*modes)._asdict()
+    tooth = named.pop("tooth")
+    if any(abs(m) > 1 for m in named.values()):  # contact, friction, ...: signs
+        return f"the modes {named} must be -1, 0 or 1"
+    if abs(tooth - tooth_index(model.phase(t, y)[0])) > 1:
+        return f"tooth {tooth} is not the tooth in mesh at the state's phase"
+    if f is not None and not _finite_list(f, model.n_states):
+        return "the stored derivative must be null or hold one finite number per state"
+    n_switches = len(model.switching_functions(t, y, Modes(*modes)))
+    if g is not None and not _finite_list(g, n_switches):
+        return f"the stored switching functions must be null or {n_switches} finite numbers"
+    if not (isinstance(stats, list) and len(stats) == 4
+            and all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in stats)):
+        return "the statistics must be 4 non-negative integers"
+    return None
 
 
 class GearPairPy(Fmi2Slave):
@@ -98,20 +188,13 @@ class GearPairPy(Fmi2Slave):
         return set_value
 
     def _check(self, v, value) -> str | None:
-        """None if `value` may be assigned to variable `v`, else the reason."""
+        """None if `value` may be assigned to variable `v` now, else the reason."""
         if v.causality == "output":
             return f"{v.name} is an output and cannot be set"
         if v.causality == "parameter" and self._initialized:
             return (f"{v.name}: a parameter (variability fixed) cannot be set after "
                     "initialisation")
-        if not math.isfinite(value):
-            return f"{v.name} = {value!r} must be finite"
-        if not v.in_range(value):
-            op = "<" if v.exclusive_minimum else "≤"
-            lo = "" if v.minimum is None else f"{v.minimum:g} {op} "
-            hi = "" if v.maximum is None else f" ≤ {v.maximum:g}"
-            return f"{v.name} = {value!r} is out of range: allowed {lo}{v.name}{hi}"
-        return None
+        return _value_problem(v, value)
 
     def _log(self, message: str, status: Fmi2Status) -> None:
         self.log(message.replace("%", "%%"), status)  # the host's logger reads a format
@@ -170,6 +253,9 @@ class GearPairPy(Fmi2Slave):
 
     # ---- FMI life cycle ---------------------------------------------------------------------
     def setup_experiment(self, start_time: float, stop_time=None, tolerance=None) -> None:
+        if not math.isfinite(start_time):
+            self._reject(f"fmi2SetupExperiment: startTime = {start_time!r} must be finite")
+            return
         self._t0 = float(start_time)
         if tolerance is None:
             return
@@ -201,18 +287,10 @@ class GearPairPy(Fmi2Slave):
         self._initialized = self._broken is None
 
     def _build(self) -> None:
-        values = self._values
-        gear = {k: values[k] for k in _GEAR_FIELDS if k in values}
-        gear["pulse_mean"] = ENUMERATIONS["pulse_mean"][values["pulse_mean"]]
-        params = GearParameters(**gear)
-        options = {k: values[k] for k in _MODEL_OPTIONS}
-        for name in ("phase_source", "load_control"):
-            options[name] = ENUMERATIONS[name][options[name]]
-        inputs = Inputs(**{k: float(values[k]) for k in _INPUTS})
-        model = TorsionalModel(params, inputs, **options)
+        model = model_from_values(self._values)
         rtol = self._relative_tolerance()
         solver = Dopri5(model, rtol, model.absolute_tolerances(rtol))
-        solver.reset(self._t0, model.initial_state())
+        solver.reset(self._t0, model.initial_state(self._t0))
         self._model, self._solver = model, solver
         self._publish()
 
@@ -231,7 +309,8 @@ class GearPairPy(Fmi2Slave):
         if not (math.isfinite(step_size) and step_size > 0.0):
             self._reject(f"communication step size = {step_size!r}: allowed > 0")
             return False
-        if abs(current_time - solver.t) > 1e-9 * max(1.0, abs(solver.t)):
+        if not math.isfinite(current_time) or \
+                abs(current_time - solver.t) > 1e-9 * max(1.0, abs(solver.t)):
             self._reject(f"current communication point {current_time!r} differs from the "
                          f"FMU's time {solver.t!r}")
             return False
@@ -247,6 +326,10 @@ class GearPairPy(Fmi2Slave):
         return True
 
     # ---- FMU state (canGetAndSetFMUstate, canSerializeFMUstate) ---------------------------
+    # The shim wraps the bytes in a header with a CRC. Bytes that pass it are decoded here
+    # (pythonfmu calls this on the class: no instance, no logger) into a state, or into a
+    # marker of why they are none; the shim then tries the state on the instance and back, so
+    # that _set_fmu_state's refusal makes fmi2DeSerializeFMUstate return fmi2Error.
     def _get_fmu_state(self) -> dict:
         solver = None if self._solver is None else self._solver.snapshot()
         return {"values": dict(self._values), "initialized": self._initialized,
@@ -258,18 +341,44 @@ class GearPairPy(Fmi2Slave):
                     None if solver.g is None else list(solver.g), solver.h, solver.h_old_err,
                     list(solver.stats)]}
 
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes) -> dict:
+        try:
+            state = json.loads(bytes(data).decode("utf-8"))
+            problem = _state_problem(state)
+        except Exception as exc:  # not JSON, too deep, ...: nothing may reach pythonfmu
+            problem = f"not a serialised state ({type(exc).__name__})"
+        return state if problem is None else {_INVALID: problem}
+
     def _set_fmu_state(self, state: dict) -> None:
+        try:
+            problem = state[_INVALID] if _INVALID in state else _state_problem(state)
+        except Exception:  # not even a dict
+            problem = "not an FMU state"
+        if problem is not None:
+            self._reject(f"FMU state refused: {problem}")
+            return
+        before = self._get_fmu_state()
+        try:
+            self._restore(state)
+        except Exception as exc:  # a state that validated but does not restore
+            self._restore(before)
+            self._reject(f"FMU state refused: it cannot be restored: {exc}")
+
+    def _restore(self, state: dict) -> None:
         self._values = dict(state["values"])
-        self._t0, self._broken = state["t0"], state["broken"]
+        self._t0, self._broken = float(state["t0"]), state["broken"]
         self._rtol_set = state["rtol_set"]
         self._experiment_tolerance = state["experiment_tolerance"]
         self._initialized = False
         self._model = self._solver = None
         if state["solver"] is not None:
             self._build()
-            t, y, modes, f, g, h, err, stats = state["solver"]
+            t, y, modes, _f, g, h, err, stats = state["solver"]
+            # the stored derivative is recomputed (the same number; never trusted)
             self._solver.restore(Dopri5State(
-                t, tuple(y), Modes(*modes), None if f is None else tuple(f),
-                None if g is None else tuple(g), h, err, tuple(stats)))
+                float(t), tuple(map(float, y)), Modes(*modes), None,
+                None if g is None else tuple(map(float, g)), float(h), float(err),
+                tuple(stats)))
             self._publish()
         self._initialized = state["initialized"]

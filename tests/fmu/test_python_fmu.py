@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import os
 import shutil
 import subprocess
 import sys
@@ -268,6 +269,16 @@ def test_dopri5_rejects_bad_settings() -> None:
 
 
 # ---- the FMU: description ---------------------------------------------------------------------
+def test_the_slave_needs_numpy_but_not_scipy(tmp_path: Path) -> None:
+    """What docs/python_fmu.md promises the host: the slave imports no scipy."""
+    code = ("import sys; import gearpair_slave; "
+            "print('scipy' in sys.modules, 'numpy' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=tmp_path,
+                         env={**os.environ, "PYTHONPATH": str(GEARPAIR_PY.inputs()[0].parent)})
+    assert out.stdout.split() == ["False", "True"]
+
+
 def test_validate_fmu(py_fmu: Path) -> None:
     assert validate_fmu(str(py_fmu)) == []
 
@@ -287,11 +298,12 @@ def test_value_references_are_the_tables(py_fmu: Path) -> None:
 
 def _description(xml: bytes) -> dict:
     root = ET.fromstring(xml)
-    must_differ = {"guid", "generationTool", "generationDateAndTime"}
+    must_differ = {"guid", "generationTool", "generationDateAndTime", "modelName"}
     body = [ET.tostring(child) for child in root if child.tag != "CoSimulation"]
     cs = root.find("CoSimulation")
     return {"root": {k: v for k, v in root.attrib.items() if k not in must_differ},
-            "body": body, "cs": dict(cs.attrib), "guid": root.get("guid")}
+            "body": body, "cs": dict(cs.attrib), "guid": root.get("guid"),
+            "modelName": root.get("modelName")}
 
 
 def test_model_description_differs_only_where_it_must(py_fmu: Path, native_fmu: Path) -> None:
@@ -302,6 +314,7 @@ def test_model_description_differs_only_where_it_must(py_fmu: Path, native_fmu: 
     assert py["root"] == native["root"]
     assert py["body"] == native["body"]
     assert py["guid"] != native["guid"]
+    assert (py["modelName"], native["modelName"]) == ("GearPairPy", "GearPair")  # told apart
     assert py["cs"]["modelIdentifier"] == "GearPairPy"
     assert native["cs"]["modelIdentifier"] == "GearPair"
     assert py["cs"]["needsExecutionTool"] == "true"
@@ -327,6 +340,34 @@ def test_native_matches_reference_and_python(py_fmu: Path, native_fmu: Path, ref
     assert_matches(result, reference[case])
     py = simulate_fmu(str(py_fmu), **kwargs)
     assert np.max(np.abs(py["x"] - result["x"])) <= 2 * X_TOLERANCE
+
+
+@pytest.mark.parametrize("phase_source", [0, 1])
+def test_both_fmus_match_the_reference_from_a_start_time_not_zero(
+        py_fmu: Path, native_fmu: Path, phase_source: int) -> None:
+    """startTime 0.0123 s: both FMUs start in the static deflection x0 (closed form), and follow
+    the scipy reference started at t0 (at nominal-time phase the excitation phase at t0 is
+    z omega_p0 t0, not 0)."""
+    t0, duration = 0.0123, 0.05
+    c = CASES["case1"]
+    model = torsional("case1") if phase_source else TorsionalModel(
+        P, Inputs(P.T_p_nominal, P.T_g_nominal, c["alpha"], c["mu"]), omega_p0=c["omega_p0"])
+    x0 = P.b + P.T_p_nominal / (P.r_p * P.k_av * (1.0 - c["alpha"] * P.pulse_constant))
+    kwargs = {"start_time": t0, "stop_time": t0 + duration, "output_interval": DT,
+              "start_values": {**start_values("case1"), "phase_source": phase_source},
+              "output": ["x", "omega_p"]}
+    results = {fmu.stem: simulate_fmu(str(fmu), **kwargs) for fmu in (py_fmu, native_fmu)}
+    times = results["GearPair"]["time"]
+    traj = integrate_hybrid(model, (t0, float(times[-1])), model.initial_state(t0), times,
+                            rtol=1e-11, atol=model.absolute_tolerances(1e-11))
+    x_ref = np.array([model.outputs(t, traj.y[:, i], traj.modes[i]).x
+                      for i, t in enumerate(traj.t)])
+    for name, result in results.items():
+        assert result["time"][0] == t0, name
+        assert abs(result["x"][0] - x0) <= 1e-9 * x0, (name, result["x"][0], x0)
+        x_err = np.max(np.abs(result["x"] - x_ref))
+        assert x_err <= X_TOLERANCE, f"{name}: x deviates by {x_err / P.b:.2e} b"
+    assert np.ptp(x_ref) > 0.1 * P.b  # the record vibrates: the comparison can fail
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -617,8 +658,9 @@ def test_build_without_compiler_says_so(tmp_path: Path, monkeypatch) -> None:
 #: A stand-in for pythonfmu's library: fmi2SetReal logs, for every value reference vr, one
 #: message of status vr % 5 (category "catA" for vr < 5, else "catB"; vr 99: 2000 characters,
 #: more than the shim's 1024-character buffer and less than fmpy's logger proxy truncates to)
-#: and returns the status value[0]; fmi2Instantiate with GUID "fail" logs a fatal message with
-#: a NULL environment and fails, and so does an instance created without loggingOn.
+#: and returns the status value[0]; fmi2Instantiate of an instance named "fail" logs a fatal
+#: message with a NULL environment and fails, and so does an instance created without
+#: loggingOn.
 FAKE_INNER = r"""
 #include <stdlib.h>
 #include <string.h>
@@ -629,7 +671,8 @@ void *fmi2Instantiate(const char *name, int type, const char *guid, const char *
                       const Callbacks *f, int visible, int loggingOn) {
     (void)type; (void)resources; (void)visible;
     cb = f;
-    if (guid != NULL && strcmp(guid, "fail") == 0) {
+    (void)guid;
+    if (strcmp(name, "fail") == 0) {
         f->logger(NULL, name, 4, "logStatusFatal", "cannot instantiate %s", name);
         return NULL;
     }
@@ -673,7 +716,8 @@ def fake_shim(tmp_path_factory) -> Path:
     source.write_text(FAKE_INNER)
     subprocess.run([*find_c_compiler(), "-std=c99", "-fPIC", "-shared", str(source), "-o",
                     str(folder / f"Fake{INNER_SUFFIX}.so")], check=True, capture_output=True)
-    return compile_shim(folder / "Fake.so")
+    return compile_shim(folder / "Fake.so", "{fake}", ["catA", "catB", "logAll"],
+                        resource_file=None)
 
 
 class ShimHost:
@@ -692,8 +736,9 @@ class ShimHost:
         self.lib.fmi2FreeInstance.argtypes = [ctypes.c_void_p]
         self.recorder = Recorder()
 
-    def instantiate(self, logging: bool, guid: bytes = b"{fake}") -> int | None:
-        return self.lib.fmi2Instantiate(b"fake", 1, guid, b"file:///", self.recorder.callbacks,
+    def instantiate(self, logging: bool, guid: bytes = b"{fake}", name: bytes = b"fake",
+                    kind: int = 1) -> int | None:
+        return self.lib.fmi2Instantiate(name, kind, guid, b"file:///", self.recorder.callbacks,
                                         0, int(logging))
 
     def set_real(self, c, vrs: list[int], result: int) -> tuple[int, list[tuple[int, str]]]:
@@ -719,11 +764,14 @@ def test_shim_turns_logged_errors_into_fmi2error(fake_shim: Path) -> None:
         ([1, 3], 1, ERROR),  # warning + error logged, inner warning
         ([3], 2, ERROR),  # an error logged while the inner status is fmi2Discard
         ([2], 2, 2),  # a discard stays a discard
-        ([3], 4, 4),  # nothing is made better than the inner status
         ([], 0, 0),  # the flag was cleared
+        ([3], 4, 4),  # nothing is made better than the inner status
     ]:
         status, _ = host.set_real(c, vrs, inner)
         assert status == expected, (vrs, inner, status)
+    # after fmi2Fatal nothing more reaches the inner library
+    status, messages = host.set_real(c, [], 0)
+    assert status == ERROR and "fatal" in messages[-1][1]
     host.lib.fmi2FreeInstance(c)
 
 
@@ -739,10 +787,13 @@ def test_shim_forwards_messages_as_the_host_asked(fake_shim: Path) -> None:
     assert received() == always  # logging off: discard, error and fatal only
     assert host.debug_logging(c, True, []) == 0
     assert received() == [(v % 5, f"message {v} of 6%") for v in every]
-    assert host.debug_logging(c, True, [b"catB"]) == 0
-    assert received() == [*always, (0, "message 5 of 6%")]
-    assert host.debug_logging(c, True, [b"logAll"]) == 0
+    assert host.debug_logging(c, True, [b"catB"]) == 0  # on already: nothing changes
     assert len(received()) == 6
+    assert host.debug_logging(c, False, []) == 0  # as the native framework: all off, then
+    assert host.debug_logging(c, True, [b"catB"]) == 0  # only the category named
+    assert received() == [*always, (0, "message 5 of 6%")]
+    assert host.debug_logging(c, True, [b"nonsense", b"logAll"]) == ERROR  # unknown: refused,
+    assert len(received()) == 6  # the known one applied
     assert host.debug_logging(c, False, []) == 0
     assert received() == always
     assert host.debug_logging(c, True, []) == 0
@@ -752,8 +803,13 @@ def test_shim_forwards_messages_as_the_host_asked(fake_shim: Path) -> None:
 
 def test_shim_instantiate_failures_and_null_instances(fake_shim: Path, tmp_path: Path) -> None:
     host = ShimHost(fake_shim)
-    assert host.instantiate(logging=False, guid=b"fail") is None
-    assert host.recorder.messages == [(4, "cannot instantiate fake")]  # NULL environment
+    assert host.instantiate(logging=False, name=b"fail") is None
+    assert host.recorder.messages == [(4, "cannot instantiate fail")]  # NULL environment
+    for refused in ({"guid": b"{other}"}, {"name": b""}, {"kind": 0}):  # refused by the shim
+        del host.recorder.messages[:]
+        assert host.instantiate(logging=False, **refused) is None, refused
+        ((status, message),) = host.recorder.messages
+        assert status == ERROR and message.startswith("fmi2Instantiate: "), refused
     assert host.set_real(None, [3], 0)[0] == ERROR
     assert host.debug_logging(None, True, []) == ERROR
     host.lib.fmi2FreeInstance(None)
