@@ -156,12 +156,12 @@ class TorsionalModel(GearHybridSystem):
         """ψ: pinion angle from the start of the broken tooth's mesh [rad]."""
         return phi / self._z - self.fault_angle
 
-    def deflection(self, t: float, y) -> tuple[float, float, float]:
-        """(x, ẋ, φ): dynamic transmission error, its rate, and the mesh phase."""
+    def deflection(self, t: float, y) -> tuple[float, float, float, float]:
+        """(x, ẋ, φ, φ̇): dynamic transmission error, its rate, the mesh phase and its rate."""
         phi, phi_dot = self.phase(t, y)
         x = y[2] - self._e_a * math.sin(phi)
         x_dot = y[3] - self._e_a * math.cos(phi) * phi_dot
-        return x, x_dot, phi
+        return x, x_dot, phi, phi_dot
 
     def gear_speed(self, y) -> float:
         return (self._r_p * y[1] - y[3]) / self._r_g
@@ -186,10 +186,8 @@ class TorsionalModel(GearHybridSystem):
     def accelerations(self, t: float, y, contact: int, tooth: int) -> Accelerations:
         """ω̇_p = a_p + λ b_p, ω̇_g = a_g + λ b_g for frozen contact and tooth modes."""
         u = self.inputs
-        phi, phi_dot = self.phase(t, y)
-        x = y[2] - self._e_a * math.sin(phi)
-        x_dot = y[3] - self._e_a * math.cos(phi) * phi_dot
-        force = self._c_m * x_dot + self._stiffness(phi) * dead_zone(x, self._b, contact)
+        x, x_dot, phi, phi_dot = self.deflection(t, y)
+        force = self._force(x, x_dot, phi, contact)[1]
         l_p, l_g = self._arms(phi, tooth)
         omega_g = (self._r_p * y[1] - y[3]) / self._r_g
         mu_force = u.mu * force
@@ -227,7 +225,7 @@ class TorsionalModel(GearHybridSystem):
         return sliding_lambda(self.friction_field(t, y, modes.contact, modes.tooth))
 
     def initial_modes(self, t: float, y) -> Modes:
-        x, x_dot, phi = self.deflection(t, y)
+        x, x_dot, phi, _ = self.deflection(t, y)
         contact = contact_mode(x, x_dot, self._b)
         tooth = tooth_index(phi)
         field = self.friction_field(t, y, contact, tooth)
@@ -250,7 +248,7 @@ class TorsionalModel(GearHybridSystem):
         return self.derivatives(y, acc, lam)
 
     def switching_functions(self, t: float, y, modes: Modes) -> list[float]:
-        x, _, phi = self.deflection(t, y)
+        x, _, phi, _ = self.deflection(t, y)
         if modes.friction != FRICTION_SLIDING:  # v_s: kinematics only
             l_p, l_g = self._arms(phi, modes.tooth)
             g_friction = y[1] * l_p - self.gear_speed(y) * l_g
@@ -292,7 +290,7 @@ class TorsionalModel(GearHybridSystem):
         return [theta_p, self.omega_p0, x0 + self._e_a * math.sin(phi), 0.0, 0.0]
 
     def outputs(self, t: float, y, modes: Modes | None = None) -> Outputs:
-        x, x_dot, phi = self.deflection(t, y)
+        x, x_dot, phi, _ = self.deflection(t, y)
         contact = contact_mode(x, x_dot, self._b) if modes is None else modes.contact
         k, force = self._force(x, x_dot, phi, contact)
         omega_g = self.gear_speed(y)
@@ -310,7 +308,7 @@ class TorsionalModel(GearHybridSystem):
 
     def friction_moments(self, t: float, y, modes: Modes) -> tuple[float, float, float]:
         """(F, μλ l_p F, μλ l_g F): the mesh force and the friction moments [N, N.m, N.m]."""
-        x, x_dot, phi = self.deflection(t, y)
+        x, x_dot, phi, _ = self.deflection(t, y)
         force = self._force(x, x_dot, phi, modes.contact)[1]
         l_p, l_g = self._arms(phi, modes.tooth)
         mu_lambda = self.inputs.mu * self.friction_lambda(t, y, modes)
@@ -319,7 +317,7 @@ class TorsionalModel(GearHybridSystem):
     def energy(self, t: float, y, modes: Modes) -> float:
         """Kinetic energy plus the mesh potential ½ k f(x)² [J]; conserved without damping,
         friction, torque and static error at constant stiffness."""
-        x, _, phi = self.deflection(t, y)
+        x, _, phi, _ = self.deflection(t, y)
         k = self._stiffness(phi)
         f = backlash(x, self._b)
         omega_g = self.gear_speed(y)
