@@ -844,3 +844,23 @@ def test_sliding_mode_is_left_when_friction_is_switched_off(make_slave) -> None:
     slave.fmu.setReal([slave.vr["mu"]], [0.0])
     slave.fmu.doStep(0.01, 1e-3)
     assert abs(slave.fmu.getReal([slave.vr["lambda_friction"]])[0]) == 1.0
+
+
+def test_simulate_command_holds_or_frees_the_speed(native_fmu: Path, tmp_path: Path) -> None:
+    """`gearfmu simulate --hold-speed --speed W` runs the dynamometer at W; `--free` the
+    paper's free pair, which friction slows down."""
+    import csv
+
+    from gearfmu.cli import main
+
+    finals = {}
+    for option in ("--hold-speed", "--free"):
+        out = tmp_path / option.strip("-")
+        code = main(["simulate", str(native_fmu), option, "--speed", "150", "--stop-time", "1",
+                     "--step", "1e-3", "--out", str(out)])
+        assert code == 0
+        with (out / "GearPair.csv").open() as f:
+            rows = list(csv.DictReader(f))
+        assert float(rows[0]["omega_p"]) == 150.0
+        finals[option] = float(rows[-1]["omega_p"])
+    assert finals["--free"] < 149.0 < finals["--hold-speed"] < 151.0

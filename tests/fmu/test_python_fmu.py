@@ -842,7 +842,7 @@ def test_experiment_tolerance_is_used_unless_rtol_is_set_in_both_fmus(either_fmu
     # from rest, T_p > T_g, free pair: friction first holds v_s = 0 (sliding mode), then slips
     {"omega_p0": 0.0, "T_p": 1.002 * P.T_p_nominal, "load_control": 0},
     # slow roll on the dynamometer (default load): the sliding mode at each pitch point
-    {"omega_p0": 1.0},
+    {"omega_p0": 1.0, "dyno_bandwidth": 2.0},
 ], ids=["from_rest", "slow_roll"])
 def test_sliding_mode_and_load_agree_in_both_fmus(py_fmu: Path, native_fmu: Path,
                                                   values: dict) -> None:
