@@ -864,3 +864,20 @@ def test_simulate_command_holds_or_frees_the_speed(native_fmu: Path, tmp_path: P
         assert float(rows[0]["omega_p"]) == 150.0
         finals[option] = float(rows[-1]["omega_p"])
     assert finals["--free"] < 149.0 < finals["--hold-speed"] < 151.0
+
+
+@pytest.mark.parametrize(("alpha", "mu", "speed"), [(0.0, 0.05, None), (1.0, 0.05, None),
+                                                    (0.0, 0.2, 100.0), (0.0, 0.05, 40.0)])
+def test_holding_torque_equals_the_rigid_body_friction_loss(native_fmu: Path, alpha: float,
+                                                            mu: float, speed) -> None:
+    """Independent oracle: with rigid kinematics λ = sgn s and the net friction moment on the
+    pair is μF|l_p − (r_p/r_g) l_g| = μF|s|(1 + r_p/r_g); its mean over the sweep, |s| = s_max/2
+    and F = T_p/r_p, referred to the gear, is μ T_p s_max (r_p + r_g)/(2 r_p²). While the teeth
+    stay in contact (no contact loss at these speeds) the FMU's holding load matches it:
+    measured within 0.2 % at μ = 0.05 and 1 % at μ = 0.2 (the vibration modulates F)."""
+    from gearfmu.simulate import holding_torques
+
+    held = holding_torques(native_fmu, alpha=alpha, mu=mu, speed=speed)
+    loss = held.T_p * P.r_g / P.r_p - held.T_g
+    rigid = mu * held.T_p * P.s_max * (P.r_p + P.r_g) / (2 * P.r_p**2)
+    assert loss == pytest.approx(rigid, rel=0.003 if mu <= 0.05 else 0.015)
