@@ -858,3 +858,20 @@ def test_sliding_mode_and_load_agree_in_both_fmus(py_fmu: Path, native_fmu: Path
     assert np.max(np.abs(py["T_load"] - native["T_load"])) <= 1e-6 * P.T_p_nominal
     if values.get("load_control") == 0:
         assert np.all(native["T_load"] == P.T_g_nominal)
+
+
+@pytest.mark.parametrize(("values", "t_end"), [
+    ({"omega_p0": 1.0}, 10.0),  # slow roll at 1 rad/s on the dynamometer, 10 s
+    ({"omega_p0": 0.0, "T_p": 1.02 * P.T_p_nominal, "load_control": 0}, 2.0),  # run-up
+], ids=["slow_roll_10s", "run_up_from_rest"])
+def test_low_speed_runs_without_discard_in_both_fmus(py_fmu: Path, native_fmu: Path,
+                                                     values: dict, t_end: float) -> None:
+    """The runs of issue 8 in GearPairPy too (a few seconds of wall time): every step fmi2OK
+    (fmpy raises otherwise), the same speed as GearPair.fmu at the end."""
+    kwargs = {"stop_time": t_end, "output_interval": DT, "step_size": DT,
+              "start_values": values, "output": ["omega_p", "lambda_friction"]}
+    native = simulate_fmu(str(native_fmu), **kwargs)
+    py = simulate_fmu(str(py_fmu), **kwargs)
+    assert len(py) == len(native) == round(t_end / DT) + 1
+    assert np.any(np.abs(native["lambda_friction"]) < 1.0)  # the sliding mode was used
+    assert abs(py["omega_p"][-1] - native["omega_p"][-1]) <= OMEGA_TOLERANCE
