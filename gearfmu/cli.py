@@ -71,7 +71,7 @@ def _build(args: argparse.Namespace) -> int:
     from . import build  # needs the C toolchain: imported only for this command
 
     try:
-        build.build(args.only or None, args.out or build.DEFAULT_OUT)  # prints what it built
+        build.build(args.only, args.out)  # prints what it built, and each platform it skipped
     except build.BuildError as exc:  # compiler output included: several lines on purpose
         print(f"gearfmu build: error: {exc}", file=sys.stderr)
         return EXIT_FAILED
@@ -115,12 +115,15 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="shorter records, for a smoke test")
     p.set_defaults(handler=_paper)
 
-    p = commands.add_parser("build", help="build the FMUs", description="Compile and package "
-                            "the FMUs.")
+    p = commands.add_parser("build", help="build the FMUs", description="Generate, compile "
+                            "and package the FMUs: every native FMU with binaries for linux64 "
+                            "and win64 (a platform whose compiler is missing is skipped, with a "
+                            "line saying so) and its sources; the generated C headers are also "
+                            "written to DIR/generated/<model>/.")
     p.add_argument("--only", action="append", metavar="NAME",
                    help="build only this FMU (model identifier, repeatable; default: all)")
-    p.add_argument("--out", metavar="DIR", help="output directory (default: the repository's "
-                   "dist/)")
+    p.add_argument("--out", default="dist", metavar="DIR",
+                   help="output directory (default: dist)")
     p.set_defaults(handler=_build)
     return parser
 

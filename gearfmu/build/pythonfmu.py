@@ -23,22 +23,23 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from .fmi.gearpair_table import gearpair_table
-from .fmi.variables import Capabilities, ModelTable, render_model_description
+from ..fmi.gearpair_table import gearpair_table
+from ..fmi.variables import Capabilities, ModelTable, render_model_description
+from .archive import write_zip_entries
 from .toolchain import (
-    CFLAGS,
+    HOST,
     BuildError,
     find_c_compiler,
-    fmi2_platform,
     fmi_include_dir,
+    fmu_sources,
+    prefix_maps,
     run,
-    write_zip_entries,
 )
 
 MODEL_IDENTIFIER = "GearPairPy"
-PACKAGE = Path(__file__).resolve().parent
-SLAVE_SCRIPT = PACKAGE.parent / "fmu_src" / "python" / "gearpair_slave.py"
-SHIM_SOURCE = PACKAGE.parent / "fmu_src" / "pythonfmu_shim" / "status_shim.c"
+PACKAGE = Path(__file__).resolve().parent.parent
+SLAVE_SCRIPT = fmu_sources() / "python" / "gearpair_slave.py"
+SHIM_SOURCE = fmu_sources() / "pythonfmu_shim" / "status_shim.c"
 #: The shim opens the inner library as <its own name without extension><INNER_SUFFIX>.so.
 INNER_SUFFIX = "_pythonfmu"
 
@@ -70,16 +71,19 @@ def python_table() -> ModelTable:
 def compile_shim(target: Path) -> Path:
     """Compile the status shim into the shared library `target` ($CC or gcc/cc)."""
     target.parent.mkdir(parents=True, exist_ok=True)
-    command = [*find_c_compiler(), *CFLAGS, f"-I{fmi_include_dir()}", str(SHIM_SOURCE),
-               "-o", str(target), "-Wl,--no-undefined", "-ldl"]
-    run(command, "compiling the pythonfmu status shim")
+    fmi = fmi_include_dir()
+    command = [*find_c_compiler(), *HOST.cflags, *prefix_maps(SHIM_SOURCE.parent, fmi),
+               f"-I{fmi}", SHIM_SOURCE.name, "-o", str(target.resolve()), "-Wl,--no-undefined",
+               "-ldl"]
+    # run beside the source, on its bare name: the binary does not record where it was built
+    run(command, "compiling the pythonfmu status shim", cwd=SHIM_SOURCE.parent)
     return target
 
 
 def fmu_entries(raw: Path, shim: Path, table: ModelTable) -> dict[str, bytes]:
     """The files of GearPairPy.fmu: pythonfmu's archive `raw` with our model description,
     pythonfmu's library renamed behind the shim, and no other platform's binaries."""
-    platform = fmi2_platform()
+    platform = HOST.name
     library = f"binaries/{platform}/{MODEL_IDENTIFIER}.so"
     with zipfile.ZipFile(raw) as src:
         names = src.namelist()
@@ -106,7 +110,7 @@ def build_gearpair_py(out_dir: Path) -> Path:
         shim = compile_shim(Path(tmp) / "shim" / f"{MODEL_IDENTIFIER}.so")
         write_zip_entries(target, fmu_entries(Path(raw), shim, table))
     print(f"built {target} ({MODEL_IDENTIFIER}: FMI 2.0 Co-Simulation, pythonfmu slave, "
-          f"{len(table.variables)} variables, binaries/{fmi2_platform()} (status shim), "
+          f"{len(table.variables)} variables, binaries/{HOST.name} (status shim), "
           f"GUID {table.guid})")
     return target
 
@@ -122,7 +126,7 @@ class PythonSlaveFmu:
 
     def inputs(self) -> list[Path]:
         """Files the FMU is made of (the slave, and the package it packs the table from)."""
-        sources = [SLAVE_SCRIPT, SHIM_SOURCE, Path(__file__).resolve()]
+        sources = [SLAVE_SCRIPT, SHIM_SOURCE, *sorted((PACKAGE / "build").glob("*.py"))]
         for sub in ("fmi", "physics", "solvers"):
             sources += sorted((PACKAGE / sub).glob("*.py"))
         return sources
@@ -130,8 +134,3 @@ class PythonSlaveFmu:
 
 GEARPAIR_PY = PythonSlaveFmu()
 
-
-if __name__ == "__main__":
-    import sys
-
-    print(build_gearpair_py(Path(sys.argv[1]) if len(sys.argv) > 1 else Path("dist")))
