@@ -64,7 +64,7 @@ class Platform:
         override = os.environ.get(self.compiler_env, "").strip()
         where = (f"${self.compiler_env} = {override!r} was not found" if override else
                  f"none of {', '.join(self.compilers)} is on PATH")
-        raise BuildError(f"no C compiler found for {self.name} ({where}); install "
+        raise BuildError(f"no C compiler found ({where}) for {self.name}; install "
                          f"{self.package_hint} or set ${self.compiler_env}")
 
     def library(self, model_identifier: str) -> str:

@@ -1,5 +1,6 @@
-"""Shared fixtures of the native-FMU tests: the built FMU (reused from dist/ when it is newer
-than all its sources, else built into a temporary folder), its extracted tree, and a factory of
+"""Shared fixtures of the native-FMU tests: the built FMU (dist/GearPair.fmu, built by
+gearfmu.build.ensure_built if missing or older than its sources, once per session for every test
+folder), its extracted tree, and a factory of
 low-level fmpy slaves that records every log message and frees every instance at teardown."""
 
 from __future__ import annotations
@@ -20,19 +21,16 @@ from fmpy.fmi2 import (
     fmi2CallbackLoggerTYPE,
 )
 
-from gearfmu import build as fmu_build
+from gearfmu.build import ensure_built
 
 NATIVE = "GearPair"
+DIST = Path(__file__).resolve().parents[2] / "dist"
 
 
 @pytest.fixture(scope="session")
-def native_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """dist/GearPair.fmu if fresh, else a fresh build in a temporary folder."""
-    dist = fmu_build.DEFAULT_OUT / f"{NATIVE}.fmu"
-    if fmu_build.is_fresh(NATIVE, dist):
-        return dist
-    out = tmp_path_factory.mktemp("fmu_build")
-    (path,) = fmu_build.build([NATIVE], out)
+def native_fmu() -> Path:
+    """dist/GearPair.fmu, up to date with its sources."""
+    (path,) = ensure_built([NATIVE], DIST)
     return path
 
 

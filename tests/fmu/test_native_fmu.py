@@ -34,6 +34,8 @@ from gearfmu.physics import GearParameters, Inputs, Modes, TorsionalModel
 from gearfmu.physics.excitations import tooth_index
 from gearfmu.reference import speed_holding_torques, steady_state_nondimensional
 
+REPO = Path(__file__).resolve().parents[2]
+
 P = GearParameters()
 OK, DISCARD, ERROR = 0, 2, 3
 OUTPUTS = ("x", "x_dot", "F_mesh", "theta_p", "omega_p", "theta_g", "omega_g", "k_mesh")
@@ -213,7 +215,7 @@ def test_library_needs_only_libc_and_libm_and_exports_only_fmi2(native_dir: Path
 
 def test_build_without_compiler_fails_clearly(tmp_path: Path) -> None:
     env = {"PATH": "/usr/bin:/bin", "CC": "/nonexistent/cc", "HOME": str(tmp_path)}
-    result = subprocess.run([sys.executable, str(fmu_build.REPO / "build_fmu.py"), "--out",
+    result = subprocess.run([sys.executable, str(REPO / "build_fmu.py"), "--out",
                              str(tmp_path)], capture_output=True, text=True, env=env,
                             check=False, timeout=120)
     assert result.returncode != 0

@@ -31,12 +31,12 @@ from fmpy.fmi2 import (
 from fmpy.validation import validate_fmu
 from libcosim_host import run_libcosim
 
+from gearfmu.build.pythonfmu import GEARPAIR_PY, INNER_SUFFIX, PYTHON_CAPABILITIES, compile_shim
+from gearfmu.build.toolchain import BuildError, find_c_compiler
 from gearfmu.fmi.gearpair_table import gearpair_table
 from gearfmu.physics import GearParameters, Inputs, NondimensionalModel, TorsionalModel
-from gearfmu.pythonfmu_build import GEARPAIR_PY, INNER_SUFFIX, PYTHON_CAPABILITIES, compile_shim
 from gearfmu.reference import integrate_hybrid, simulate_torsional
 from gearfmu.solvers import Dopri5
-from gearfmu.toolchain import BuildError, find_c_compiler
 
 P = GearParameters()
 TABLE = gearpair_table("GearPairPy")

@@ -29,17 +29,11 @@ HOST_SOURCE = Path(__file__).with_name("c_host") / "fmu_host.c"
 
 
 # ---- the native FMUs ------------------------------------------------------------------------
-def _registry_identifiers() -> list[str] | None:
-    """Model identifiers of the native FMUs registered in gearfmu.build (None: no registry)."""
-    try:
-        import gearfmu.build as build
-    except ImportError:
-        return None
-    registry = getattr(build, "REGISTRY", None)
-    native = getattr(build, "NativeFmu", None)
-    if registry is None or native is None:
-        return None
-    return sorted(name for name, entry in registry.items() if isinstance(entry, native))
+def _registry_identifiers() -> list[str]:
+    """Model identifiers of the native FMUs registered in gearfmu.build."""
+    from gearfmu.build import native_names
+
+    return native_names()
 
 
 def _generation_tool(fmu: Path) -> str:
@@ -50,25 +44,19 @@ def _generation_tool(fmu: Path) -> str:
 
 def native_fmu_paths() -> list[Path]:
     """Every native FMU: the registry's (dist/<name>.fmu), and any other native dist/*.fmu."""
-    ids = _registry_identifiers() or []
+    ids = _registry_identifiers()
     scanned = [p for p in DIST.glob("*.fmu") if "pythonfmu" not in _generation_tool(p)]
     return sorted({DIST / f"{i}.fmu" for i in ids} | set(scanned))
 
 
-@functools.cache
 def current_fmu(path: Path) -> Path:
-    """The FMU to test for dist/<name>.fmu: built if missing; if its sources are newer than
-    it (a stale build), a fresh one is built into a temporary folder and tested instead."""
-    ids = _registry_identifiers() or []
-    if path.stem not in ids:
+    """The FMU to test for dist/<name>.fmu: built (once per session, by gearfmu.build's
+    ensure_built, shared with every test folder) if it is missing or older than its sources."""
+    if path.stem not in _registry_identifiers():
         return path
-    import gearfmu.build as build
+    from gearfmu.build import ensure_built
 
-    if not path.exists():
-        return build.build([path.stem], path.parent)[0]
-    if build.is_fresh(path.stem, path):
-        return path
-    return build.build([path.stem], Path(tempfile.mkdtemp(prefix="robust_build_")))[0]
+    return ensure_built([path.stem], path.parent)[0]
 
 
 @dataclass
@@ -121,7 +109,7 @@ def validity_oracle(native_fmu: NativeFmu):
 def gearpair() -> NativeFmu:
     """dist/GearPair.fmu, unzipped."""
     path = DIST / "GearPair.fmu"
-    if "GearPair" not in (_registry_identifiers() or []) and not path.exists():
+    if "GearPair" not in _registry_identifiers() and not path.exists():
         pytest.skip("dist/GearPair.fmu is not built and gearfmu.build cannot build it")
     return unzip_fmu(str(current_fmu(path)))
 
