@@ -1,7 +1,8 @@
 /*
  * fmu_host.c: a minimal FMI 2.0 Co-Simulation host with no Python in the process.
  *
- * It loads <dir>/binaries/linux64/<modelIdentifier>.so from an unzipped FMU, reads the GUID
+ * It loads <dir>/binaries/linux64/<modelIdentifier>.so (binaries/win64/<id>.dll when compiled
+ * for Windows, e.g. with MinGW-w64, and run there or under Wine) from an unzipped FMU, reads the GUID
  * and the model identifier from <dir>/modelDescription.xml (a tiny attribute scan, not an XML
  * parser), sets start values given on the command line, initialises, runs a fixed-step loop of
  * fmi2DoStep with the same communication points as fmpy's simulate_fmu
@@ -24,7 +25,6 @@
  * messages go to stderr as they arrive).
  */
 #define _XOPEN_SOURCE 700
-#include <dlfcn.h>
 #include <errno.h>
 #include <limits.h>
 #include <math.h>
@@ -36,6 +36,62 @@
 #include "fmi2Functions.h"
 
 #define MAX_VARS 256
+
+/* ---- platform layer: loading the FMU's library, paths ------------------------------------- */
+#ifdef _WIN32
+#include <windows.h>
+#define FMI2_PLATFORM "win64"
+#define LIBRARY_SUFFIX ".dll"
+typedef HMODULE Library;
+static Library library_open(const char *path) { return LoadLibraryA(path); }
+static void *library_symbol(Library lib, const char *name) {
+    /* GetProcAddress returns a FARPROC; the caller converts it to the FMI function type. */
+    FARPROC f = GetProcAddress(lib, name);
+    void *p;
+    memcpy(&p, &f, sizeof p);
+    return p;
+}
+static void library_close(Library lib) { FreeLibrary(lib); }
+static const char *library_error(void) {
+    static char text[64];
+    snprintf(text, sizeof text, "LoadLibrary error %lu", (unsigned long)GetLastError());
+    return text;
+}
+static int absolute_path(const char *path, char *out, size_t size) {
+    DWORD n = GetFullPathNameA(path, (DWORD)size, out, NULL);
+    return n > 0 && n < size && GetFileAttributesA(out) != INVALID_FILE_ATTRIBUTES;
+}
+static char *tokenize(char *text, const char *sep, char **save) {
+    return strtok_s(text, sep, save);
+}
+static char *duplicate(const char *text) { return _strdup(text); }
+/* file:///C:/dir/resources: forward slashes, three slashes before the drive letter */
+static void resource_uri(const char *dir, char *out, size_t size) {
+    snprintf(out, size, "file:///%s/resources", dir);
+    for (char *p = out; *p; p++)
+        if (*p == '\\') *p = '/';
+}
+#else
+#include <dlfcn.h>
+#define FMI2_PLATFORM "linux64"
+#define LIBRARY_SUFFIX ".so"
+typedef void *Library;
+static Library library_open(const char *path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
+/* Converting dlsym's data pointer to a function pointer is how dlsym is used (POSIX). */
+static void *library_symbol(Library lib, const char *name) { return dlsym(lib, name); }
+static void library_close(Library lib) { dlclose(lib); }
+static const char *library_error(void) { return dlerror(); }
+static int absolute_path(const char *path, char *out, size_t size) {
+    return size >= PATH_MAX && realpath(path, out) != NULL;
+}
+static char *tokenize(char *text, const char *sep, char **save) {
+    return strtok_r(text, sep, save);
+}
+static char *duplicate(const char *text) { return strdup(text); }
+static void resource_uri(const char *dir, char *out, size_t size) {
+    snprintf(out, size, "file://%s/resources", dir);
+}
+#endif
 
 typedef struct {
     fmi2InstantiateTYPE *instantiate;
@@ -159,11 +215,11 @@ static int parse_assignment(const char *arg, VarList *list, int integer) {
 
 /* "VR,VR,..." into a list of value references. */
 static int parse_vr_list(const char *arg, VarList *list) {
-    char *copy = strdup(arg);
+    char *copy = duplicate(arg);
     if (!copy) return 0;
     int ok = 1;
     char *save = NULL;
-    for (char *tok = strtok_r(copy, ",", &save); tok; tok = strtok_r(NULL, ",", &save)) {
+    for (char *tok = tokenize(copy, ",", &save); tok; tok = tokenize(NULL, ",", &save)) {
         long vr;
         if (list->n >= MAX_VARS || !parse_long(tok, &vr) || vr < 0) { ok = 0; break; }
         list->vr[list->n++] = (fmi2ValueReference)vr;
@@ -172,8 +228,8 @@ static int parse_vr_list(const char *arg, VarList *list) {
     return ok;
 }
 
-static void *symbol(void *lib, const char *name) {
-    void *f = dlsym(lib, name);
+static void *symbol(Library lib, const char *name) {
+    void *f = library_symbol(lib, name);
     if (!f) fprintf(stderr, "fmu_host: missing function %s\n", name);
     return f;
 }
@@ -199,7 +255,7 @@ static int usage(void) {
 int main(int argc, char **argv) {
     if (argc < 2) return usage();
     char dir[4096];
-    if (!realpath(argv[1], dir)) {
+    if (!absolute_path(argv[1], dir, sizeof dir)) {
         fprintf(stderr, "fmu_host: no directory %s\n", argv[1]);
         return 1;
     }
@@ -244,12 +300,14 @@ int main(int argc, char **argv) {
     free(xml);
     if (!found) { fprintf(stderr, "fmu_host: no guid/CoSimulation modelIdentifier\n"); return 1; }
 
-    snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", dir, model_id);
-    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
-    if (!lib) { fprintf(stderr, "fmu_host: dlopen failed: %s\n", dlerror()); return 1; }
+    snprintf(path, sizeof path, "%s/binaries/" FMI2_PLATFORM "/%s" LIBRARY_SUFFIX, dir, model_id);
+    Library lib = library_open(path);
+    if (!lib) {
+        fprintf(stderr, "fmu_host: cannot load %s: %s\n", path, library_error());
+        return 1;
+    }
 
     Api api;
-    /* Converting a data pointer to a function pointer is how dlsym is used (POSIX). */
 #define LOAD(field, name) *(void **)(&api.field) = symbol(lib, name)
     LOAD(instantiate, "fmi2Instantiate");
     LOAD(freeInstance, "fmi2FreeInstance");
@@ -276,20 +334,20 @@ int main(int argc, char **argv) {
         !api.reset || (states && (!api.getFMUstate || !api.setFMUstate || !api.freeFMUstate ||
                                   !api.serializedFMUstateSize || !api.serializeFMUstate ||
                                   !api.deSerializeFMUstate))) {
-        dlclose(lib);
+        library_close(lib);
         return 1;
     }
 
     int rc = 0;
     FILE *csv = NULL;
     char uri[8192];
-    snprintf(uri, sizeof uri, "file://%s/resources", dir);
+    resource_uri(dir, uri, sizeof uri);
     const fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
     fmi2Component c = api.instantiate("fmu_host", fmi2CoSimulation, guid, uri, &callbacks,
                                       fmi2False, logging ? fmi2True : fmi2False);
     if (!c) {
         fprintf(stderr, "fmu_host: fmi2Instantiate returned NULL\n");
-        dlclose(lib);
+        library_close(lib);
         return 2;
     }
 
@@ -357,6 +415,6 @@ int main(int argc, char **argv) {
 cleanup:
     if (csv && csv != stdout) fclose(csv);
     api.freeInstance(c);
-    dlclose(lib);
+    library_close(lib);
     return rc;
 }
