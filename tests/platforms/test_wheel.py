@@ -1,0 +1,70 @@
+"""The package is self-contained: `pip wheel .`, installed in a fresh virtual environment, builds
+every FMU from an empty folder outside the checkout, and they validate.
+
+To stay cheap the fresh environment installs only the wheel (--no-deps) and sees the current
+environment's dependencies (fmpy, pythonfmu, numpy...) through a .pth line; the checkout itself
+is not on its path (the editable install's finder is not loaded there), which the test checks.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import sysconfig
+import venv
+import zipfile
+from pathlib import Path
+
+from setuptools import find_packages
+
+from gearfmu.build import REGISTRY
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def run(command: list[str], cwd: Path, env: dict[str, str]) -> str:
+    proc = subprocess.run(command, cwd=cwd, env=env, capture_output=True, text=True,
+                          timeout=900, check=False)
+    assert proc.returncode == 0, f"{command}:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
+    return proc.stdout
+
+
+def test_wheel_in_a_fresh_venv_builds_every_fmu_and_they_validate(tmp_path: Path) -> None:
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("PYTHONPATH", "VIRTUAL_ENV", "PYTHONHOME")}
+    wheels = tmp_path / "wheels"
+    run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels), str(REPO)],
+        tmp_path, env)
+    (wheel,) = wheels.glob("gearfmu-*.whl")
+    with zipfile.ZipFile(wheel) as zf:
+        names = set(zf.namelist())
+    # every package of the checkout and every FMU source is in the wheel
+    for package in find_packages(str(REPO), include=["gearfmu", "gearfmu.*"]):
+        assert f"{package.replace('.', '/')}/__init__.py" in names, package
+    for source in (REPO / "fmu_src").rglob("*"):
+        if source.is_file() and source.suffix in (".c", ".h", ".py"):
+            relative = source.relative_to(REPO / "fmu_src").as_posix()
+            assert f"gearfmu/fmu_src/{relative}" in names, relative
+
+    fresh = tmp_path / "venv"
+    venv.create(fresh, with_pip=False)
+    python = fresh / "bin" / "python"
+    purelib = "import sysconfig; print(sysconfig.get_paths()['purelib'])"
+    site = Path(run([str(python), "-c", purelib], tmp_path, env).strip())
+    (site / "current_env_dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    run([sys.executable, "-m", "pip", "--python", str(python), "install", "--no-deps", "-q",
+         str(wheel)], tmp_path, env)
+
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    where = run([str(python), "-c", "import gearfmu, gearfmu.build as b; "
+                 "print(gearfmu.__file__); print(b.fmu_sources())"], empty, env).split()
+    assert all(Path(p).is_relative_to(fresh) for p in where), where
+    out = empty / "fmus"
+    printed = run([str(fresh / "bin" / "gearfmu"), "build", "--out", str(out)], empty, env)
+    assert sorted(p.stem for p in out.glob("*.fmu")) == sorted(REGISTRY), printed
+    problems = run([str(python), "-c", "import sys; from fmpy.validation import validate_fmu; "
+                    "print(sum(len(validate_fmu(f)) for f in sys.argv[1:]))",
+                    *map(str, sorted(out.glob("*.fmu")))], empty, env)
+    assert problems.strip() == "0"
