@@ -1,4 +1,4 @@
-"""FMI side of gearfmu: variable tables, their renderings, and the FMU build."""
+"""FMI side of gearfmu: variable tables and their renderings (the build is gearfmu.build)."""
 
 from .variables import Capabilities, DefaultExperiment, ModelTable, Variable
 
