@@ -10,6 +10,7 @@ compiles them into binaries/<platform>/ for every platform of
 from __future__ import annotations
 
 import shutil
+import sys
 import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Callable
@@ -137,7 +138,8 @@ class NativeFmu:
                     try:
                         platform.require_compiler()
                     except BuildError as missing:
-                        print(f"skipped {platform.name} binary of {self.name}: {missing}")
+                        print(f"skipped {platform.name} binary of {self.name}: {missing}",
+                              file=sys.stderr)
                     continue
                 self.compile(root, platform)
                 built.append(platform.name)

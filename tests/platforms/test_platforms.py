@@ -306,3 +306,20 @@ def test_win64_under_wine_gives_the_statuses_of_linux64(hosts: Hosts, native: di
             np.testing.assert_allclose(b, a, rtol=1e-9, atol=1e-9 * np.max(np.abs(a)),
                                        err_msg=case)
     assert 0 in seen and 2 in seen  # both outcomes occur: the cases are not all alike
+
+
+def test_a_missing_cross_compiler_skips_its_platform_with_one_line(tmp_path: Path) -> None:
+    env = {**os.environ, "CC_WIN64": str(tmp_path / "no-such-mingw-gcc")}
+    proc = subprocess.run([sys.executable, str(REPO / "build_fmu.py"), "--only", "GearPair",
+                           "--out", str(tmp_path)], capture_output=True, text=True, env=env,
+                          timeout=300, check=False)
+    assert proc.returncode == 0, proc.stderr
+    skipped = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(skipped) == 1 and skipped[0].startswith("skipped win64 binary of GearPair: "), \
+        proc.stderr
+    assert "gcc-mingw-w64-x86-64" in skipped[0]
+    fmu = tmp_path / "GearPair.fmu"
+    with zipfile.ZipFile(fmu) as zf:
+        binaries = {n for n in zf.namelist() if n.startswith("binaries/")}
+    assert binaries == {"binaries/linux64/GearPair.so"}
+    assert validate_fmu(str(fmu)) == []
