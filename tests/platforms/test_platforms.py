@@ -42,6 +42,7 @@ from gearfmu.physics.parameters import GearParameters
 REPO = Path(__file__).resolve().parents[2]
 DIST = REPO / "dist"
 HOST_SOURCE = REPO / "tests" / "robustness" / "c_host" / "fmu_host.c"
+SEQUENCE_SOURCE = Path(__file__).with_name("sequence_host.c")
 NATIVE = native_names()
 #: DLLs every Windows installation has: what the win64 binaries may import.
 SYSTEM_DLLS = {"kernel32.dll", "msvcrt.dll"}
@@ -193,22 +194,28 @@ needs_wine = pytest.mark.skipif(WINE is None, reason="Wine is not installed (.ci
 
 
 class Hosts:
-    """fmu_host compiled for Linux and for Windows, and a Wine prefix to run the latter."""
+    """The C hosts (fmu_host.c, sequence_host.c) compiled for Linux and for Windows, and a Wine
+    prefix to run the Windows ones."""
 
     def __init__(self, root: Path) -> None:
-        fmi = fmi_include_dir()
-        flags = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", f"-I{fmi}", str(HOST_SOURCE)]
-        self.linux = root / "fmu_host"
-        subprocess.run(["gcc", *flags, "-o", str(self.linux), "-ldl", "-lm"], check=True,
-                       capture_output=True, text=True)
-        self.windows = root / "fmu_host.exe"
-        subprocess.run([*WIN64.require_compiler(), *flags, "-static-libgcc", "-o",
-                        str(self.windows), "-lm"], check=True, capture_output=True, text=True)
+        flags = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", f"-I{fmi_include_dir()}"]
+        self.executables: dict[tuple[str, bool], Path] = {}
+        for source in (HOST_SOURCE, SEQUENCE_SOURCE):
+            linux, windows = root / source.stem, root / f"{source.stem}.exe"
+            subprocess.run(["gcc", *flags, str(source), "-o", str(linux), "-ldl", "-lm"],
+                           check=True, capture_output=True, text=True)
+            subprocess.run([*WIN64.require_compiler(), *flags, "-static-libgcc", str(source),
+                            "-o", str(windows), "-lm"], check=True, capture_output=True,
+                           text=True)
+            self.executables[source.stem, False] = linux
+            self.executables[source.stem, True] = windows
         self.env = {**os.environ, "WINEDEBUG": "-all", "WINEPREFIX": str(root / "wineprefix"),
                     "WINEDLLOVERRIDES": "mscoree,mshtml="}
 
-    def run(self, windows: bool, args: list[str], cwd: Path) -> subprocess.CompletedProcess:
-        command = [*WINE, str(self.windows)] if windows else [str(self.linux)]
+    def run(self, windows: bool, args: list[str], cwd: Path,
+            host: str = "fmu_host") -> subprocess.CompletedProcess:
+        exe = str(self.executables[host, windows])
+        command = [*WINE, exe] if windows else [exe]
         return subprocess.run([*command, *args], capture_output=True, text=True, cwd=cwd,
                               env=self.env, timeout=600)
 
@@ -323,3 +330,31 @@ def test_a_missing_cross_compiler_skips_its_platform_with_one_line(tmp_path: Pat
         binaries = {n for n in zf.namelist() if n.startswith("binaries/")}
     assert binaries == {"binaries/linux64/GearPair.so"}
     assert validate_fmu(str(fmu)) == []
+
+
+@needs_wine
+@needs_mingw
+@pytest.mark.parametrize("name", NATIVE)
+def test_win64_under_wine_answers_calls_out_of_sequence_like_linux64(
+        hosts: Hosts, native: dict[str, Path], name: str) -> None:
+    """sequence_host.c: calls before initialisation, after termination and reset, bad steps,
+    parameters after initialisation, garbage state bytes, a state round trip, unsupported
+    functions; the status of every call, and the levels of the log messages, must agree."""
+    root = native[name]
+    md = read_model_description(str(root))
+    real = [v for v in md.modelVariables if v.type == "Real"]
+    parameter = next(v for v in real if v.causality == "parameter" and v.variability == "fixed")
+    inputs = next(v for v in real if v.causality == "input")
+    output = next(v for v in real if v.causality == "output")
+    answers = {}
+    for windows in (False, True):
+        platform = WIN64 if windows else next(p for p in PLATFORMS if p.suffix == ".so")
+        args = [platform.library(name), md.guid, str(parameter.valueReference),
+                str(inputs.valueReference), str(output.valueReference)]
+        proc = hosts.run(windows, args, root, host="sequence_host")
+        assert proc.returncode == 0, proc.stderr
+        answers[windows] = (proc.stdout.replace("\r", ""), proc.stderr.replace("\r", ""))
+    assert answers[True] == answers[False]
+    printed = answers[False][0]
+    assert "foreign-guid: NULL" in printed and "step-before-initialisation: 3" in printed, \
+        printed  # the cases do reach the FMU's checks

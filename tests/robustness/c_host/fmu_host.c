@@ -37,61 +37,7 @@
 
 #define MAX_VARS 256
 
-/* ---- platform layer: loading the FMU's library, paths ------------------------------------- */
-#ifdef _WIN32
-#include <windows.h>
-#define FMI2_PLATFORM "win64"
-#define LIBRARY_SUFFIX ".dll"
-typedef HMODULE Library;
-static Library library_open(const char *path) { return LoadLibraryA(path); }
-static void *library_symbol(Library lib, const char *name) {
-    /* GetProcAddress returns a FARPROC; the caller converts it to the FMI function type. */
-    FARPROC f = GetProcAddress(lib, name);
-    void *p;
-    memcpy(&p, &f, sizeof p);
-    return p;
-}
-static void library_close(Library lib) { FreeLibrary(lib); }
-static const char *library_error(void) {
-    static char text[64];
-    snprintf(text, sizeof text, "LoadLibrary error %lu", (unsigned long)GetLastError());
-    return text;
-}
-static int absolute_path(const char *path, char *out, size_t size) {
-    DWORD n = GetFullPathNameA(path, (DWORD)size, out, NULL);
-    return n > 0 && n < size && GetFileAttributesA(out) != INVALID_FILE_ATTRIBUTES;
-}
-static char *tokenize(char *text, const char *sep, char **save) {
-    return strtok_s(text, sep, save);
-}
-static char *duplicate(const char *text) { return _strdup(text); }
-/* file:///C:/dir/resources: forward slashes, three slashes before the drive letter */
-static void resource_uri(const char *dir, char *out, size_t size) {
-    snprintf(out, size, "file:///%s/resources", dir);
-    for (char *p = out; *p; p++)
-        if (*p == '\\') *p = '/';
-}
-#else
-#include <dlfcn.h>
-#define FMI2_PLATFORM "linux64"
-#define LIBRARY_SUFFIX ".so"
-typedef void *Library;
-static Library library_open(const char *path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
-/* Converting dlsym's data pointer to a function pointer is how dlsym is used (POSIX). */
-static void *library_symbol(Library lib, const char *name) { return dlsym(lib, name); }
-static void library_close(Library lib) { dlclose(lib); }
-static const char *library_error(void) { return dlerror(); }
-static int absolute_path(const char *path, char *out, size_t size) {
-    return size >= PATH_MAX && realpath(path, out) != NULL;
-}
-static char *tokenize(char *text, const char *sep, char **save) {
-    return strtok_r(text, sep, save);
-}
-static char *duplicate(const char *text) { return strdup(text); }
-static void resource_uri(const char *dir, char *out, size_t size) {
-    snprintf(out, size, "file://%s/resources", dir);
-}
-#endif
+#include "fmu_platform.h" /* loading the FMU's library, paths: POSIX or Windows */
 
 typedef struct {
     fmi2InstantiateTYPE *instantiate;
