@@ -70,6 +70,11 @@ def _paper(args: argparse.Namespace) -> int:
 def _build(args: argparse.Namespace) -> int:
     from . import build  # needs the C toolchain: imported only for this command
 
+    unknown = [name for name in args.only or () if name not in build.REGISTRY]
+    if unknown:
+        print(f"gearfmu build: error: unknown FMU {', '.join(unknown)} (registered: "
+              f"{', '.join(build.REGISTRY)})", file=sys.stderr)
+        return EXIT_USAGE
     try:
         build.build(args.only, args.out)  # prints what it built, and each platform it skipped
     except build.BuildError as exc:  # compiler output included: several lines on purpose
