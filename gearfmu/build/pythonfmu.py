@@ -68,13 +68,21 @@ def python_table() -> ModelTable:
                                generation_tool=f"gearfmu with PythonFMU {pythonfmu_version}")
 
 
-def compile_shim(target: Path) -> Path:
-    """Compile the status shim into the shared library `target` ($CC or gcc/cc)."""
+#: The file pythonfmu's library reads from the resources folder (the shim checks for it).
+RESOURCE_FILE = "slavemodule.txt"
+
+
+def compile_shim(target: Path, guid: str, resource_file: str | None = RESOURCE_FILE) -> Path:
+    """Compile the status shim into the shared library `target` ($CC or gcc/cc), for an FMU
+    with this GUID whose inner library needs `resource_file` in its resources folder."""
     target.parent.mkdir(parents=True, exist_ok=True)
+    defines = [f'-DSHIM_GUID="{guid}"']
+    if resource_file is not None:
+        defines.append(f'-DSHIM_RESOURCE_FILE="{resource_file}"')
     fmi = fmi_include_dir()
     command = [*find_c_compiler(), *HOST.cflags, *prefix_maps(SHIM_SOURCE.parent, fmi),
-               f"-I{fmi}", SHIM_SOURCE.name, "-o", str(target.resolve()), "-Wl,--no-undefined",
-               "-ldl"]
+               *defines, f"-I{fmi}", SHIM_SOURCE.name, "-o", str(target.resolve()),
+               "-Wl,--no-undefined", "-ldl", "-lm"]
     # run beside the source, on its bare name: the binary does not record where it was built
     run(command, "compiling the pythonfmu status shim", cwd=SHIM_SOURCE.parent)
     return target
@@ -107,7 +115,7 @@ def build_gearpair_py(out_dir: Path) -> Path:
     table = python_table()
     with tempfile.TemporaryDirectory(prefix="gearpairpy_") as tmp:
         raw = FmuBuilder.build_FMU(SLAVE_SCRIPT, dest=Path(tmp) / "raw.fmu")
-        shim = compile_shim(Path(tmp) / "shim" / f"{MODEL_IDENTIFIER}.so")
+        shim = compile_shim(Path(tmp) / "shim" / f"{MODEL_IDENTIFIER}.so", table.guid)
         write_zip_entries(target, fmu_entries(Path(raw), shim, table))
     print(f"built {target} ({MODEL_IDENTIFIER}: FMI 2.0 Co-Simulation, pythonfmu slave, "
           f"{len(table.variables)} variables, binaries/{HOST.name} (status shim), "

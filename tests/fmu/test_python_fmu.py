@@ -673,7 +673,7 @@ def fake_shim(tmp_path_factory) -> Path:
     source.write_text(FAKE_INNER)
     subprocess.run([*find_c_compiler(), "-std=c99", "-fPIC", "-shared", str(source), "-o",
                     str(folder / f"Fake{INNER_SUFFIX}.so")], check=True, capture_output=True)
-    return compile_shim(folder / "Fake.so")
+    return compile_shim(folder / "Fake.so", "{fake}", resource_file=None)
 
 
 class ShimHost:
