@@ -353,7 +353,8 @@ def test_win64_under_wine_answers_calls_out_of_sequence_like_linux64(
                 str(inputs.valueReference), str(output.valueReference)]
         proc = hosts.run(windows, args, root, host="sequence_host")
         assert proc.returncode == 0, proc.stderr
-        answers[windows] = (proc.stdout.replace("\r", ""), proc.stderr.replace("\r", ""))
+        logged = re.findall(r"^\[\d\] \w*", proc.stderr, re.MULTILINE)  # not Wine's notes
+        answers[windows] = (proc.stdout.replace("\r", ""), logged)
     assert answers[True] == answers[False]
     printed = answers[False][0]
     assert "foreign-guid: NULL" in printed and "step-before-initialisation: 3" in printed, \

@@ -1,5 +1,6 @@
 """The package is self-contained: `pip wheel .`, installed in a fresh virtual environment, builds
-every FMU from an empty folder outside the checkout, and they validate.
+every FMU from an empty folder outside the checkout (`gearfmu build --out DIR`), they validate,
+and they are byte-identical to the FMUs built from the checkout.
 
 To stay cheap the fresh environment installs only the wheel (--no-deps) and sees the current
 environment's dependencies (fmpy, pythonfmu, numpy...) through a .pth line; the checkout itself
@@ -18,7 +19,7 @@ from pathlib import Path
 
 from setuptools import find_packages
 
-from gearfmu.build import REGISTRY
+from gearfmu.build import REGISTRY, build
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -68,3 +69,8 @@ def test_wheel_in_a_fresh_venv_builds_every_fmu_and_they_validate(tmp_path: Path
                     "print(sum(len(validate_fmu(f)) for f in sys.argv[1:]))",
                     *map(str, sorted(out.glob("*.fmu")))], empty, env)
     assert problems.strip() == "0"
+    # built from other copies of the sources in other folders, the FMUs are the same bytes
+    checkout = tmp_path / "from_checkout"
+    build(None, checkout)
+    for fmu in out.glob("*.fmu"):
+        assert fmu.read_bytes() == (checkout / fmu.name).read_bytes(), fmu.name
