@@ -235,7 +235,7 @@ def test_paper_command_exit_code_follows_the_checks(monkeypatch, capsys, tmp_pat
 
 
 def test_build_command_rejects_an_unknown_fmu_in_one_line(capsys, tmp_path: Path) -> None:
-    assert main(["build", "--only", "NoSuchModel", "--out", str(tmp_path)]) == 1
+    assert main(["build", "--only", "NoSuchModel", "--out", str(tmp_path)]) == 2  # usage error
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "NoSuchModel" in err
     assert not list(tmp_path.iterdir())

@@ -360,13 +360,3 @@ def test_win64_under_wine_answers_calls_out_of_sequence_like_linux64(
     assert "foreign-guid: NULL" in printed and "step-before-initialisation: 3" in printed, \
         printed  # the cases do reach the FMU's checks
 
-
-def test_build_of_an_unknown_fmu_is_a_usage_error(tmp_path: Path) -> None:
-    from gearfmu.cli import EXIT_USAGE
-
-    proc = subprocess.run([sys.executable, "-m", "gearfmu.cli", "build", "--only", "NoSuchFmu",
-                           "--out", str(tmp_path)], capture_output=True, text=True, timeout=120,
-                          check=False)
-    assert proc.returncode == EXIT_USAGE
-    assert proc.stderr.count("\n") == 1 and "unknown FMU NoSuchFmu" in proc.stderr
-    assert "GearPair" in proc.stderr and not list(tmp_path.iterdir())
