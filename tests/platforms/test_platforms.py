@@ -144,7 +144,7 @@ def test_build_description_lists_the_sources_and_the_generated_header_is_kept(
     kept = (DIST / GENERATED_DIR / name / GENERATED_HEADER).read_text()
     assert kept == (root / "sources" / GENERATED_HEADER).read_text()
     used = set(re.findall(r"\bIX_\w+", "".join(
-        p.read_text() for p in (fmu_sources() / "models").rglob("*.c"))))
+        p.read_text() for p in (fmu_sources() / "models" / REGISTRY[name].model).glob("*.c"))))
     assert used and used <= set(re.findall(r"#define (IX_\w+)", kept)), used
 
 
