@@ -1,28 +1,13 @@
 #!/usr/bin/env python3
-"""Build the FMUs of gearfmu into dist/ (see gearfmu/build.py)."""
+"""Build the FMUs into this checkout's dist/: `gearfmu build` (see `gearfmu build --help`)."""
 
-from __future__ import annotations
-
-import argparse
 import sys
+from pathlib import Path
 
-from gearfmu.build import DEFAULT_OUT, REGISTRY, BuildError, build
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--only", action="append", metavar="NAME", choices=sorted(REGISTRY),
-                        help="build only this FMU (repeatable); default: all registered")
-    parser.add_argument("--out", default=str(DEFAULT_OUT), metavar="DIR",
-                        help="output folder (default: dist/)")
-    args = parser.parse_args(argv)
-    try:
-        build(args.only, args.out)
-    except BuildError as exc:
-        print(f"build_fmu.py: error: {exc}", file=sys.stderr)
-        return 1
-    return 0
-
+from gearfmu.cli import main
 
 if __name__ == "__main__":
-    sys.exit(main())
+    args = sys.argv[1:]
+    if not any(a == "--out" or a.startswith("--out=") for a in args):
+        args += ["--out", str(Path(__file__).resolve().parent / "dist")]
+    sys.exit(main(["build", *args]))

@@ -266,12 +266,9 @@ def native_fmu(fmu: str | os.PathLike | None, build_dir: Path) -> Path:
         if not path.is_file():
             raise FileNotFoundError(f"FMU not found: {path}")
         return path
-    default_out = getattr(fmu_build, "DEFAULT_OUT", None)
-    is_fresh: Callable[[str, Path], bool] | None = getattr(fmu_build, "is_fresh", None)
-    if default_out is not None and is_fresh is not None:
-        dist = Path(default_out) / "GearPair.fmu"
-        if is_fresh("GearPair", dist):
-            return dist
+    dist = fmu_build.DEFAULT_OUT / "GearPair.fmu"
+    if fmu_build.is_fresh("GearPair", dist):
+        return dist
     (path,) = fmu_build.build(["GearPair"], build_dir)
     return Path(path)
 

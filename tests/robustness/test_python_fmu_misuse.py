@@ -437,8 +437,8 @@ def sanitized_py(gearpair_py, tmp_path_factory) -> tuple[Path, dict[str, str]]:
     UBSan, and the environment that preloads their runtimes into the (unsanitized) Python."""
     import shutil
 
-    from gearfmu.pythonfmu_build import RESOURCE_FILE, SHIM_SOURCE
-    from gearfmu.toolchain import fmi_include_dir
+    from gearfmu.build.pythonfmu import RESOURCE_FILE, SHIM_SOURCE
+    from gearfmu.build.toolchain import fmi_include_dir
 
     gcc = shutil.which("gcc")
     runtimes = [subprocess.run([gcc, f"-print-file-name={name}"], capture_output=True,
