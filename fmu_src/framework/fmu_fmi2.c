@@ -8,84 +8,12 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "fmu_instance.h"
-#include "model_variables.h"
+#include "fmu_calls.h"
 
 static const fmuVariable fmu_variables[] = FMU_VARIABLE_TABLE;
-static const char *const fmu_log_categories[] = FMU_LOG_CATEGORY_TABLE;
 #define N_VARS ((int)(sizeof(fmu_variables) / sizeof(fmu_variables[0])))
-#define N_CATEGORIES ((int)(sizeof(fmu_log_categories) / sizeof(fmu_log_categories[0])))
 
-#define ALL_STATES                                                                          \
-    (FMU_STATE_INSTANTIATED | FMU_STATE_INIT_MODE | FMU_STATE_STEP_COMPLETE |               \
-     FMU_STATE_STEP_FAILED | FMU_STATE_TERMINATED | FMU_STATE_ERROR)
-#define GETTER_STATES                                                                       \
-    (FMU_STATE_INIT_MODE | FMU_STATE_STEP_COMPLETE | FMU_STATE_STEP_FAILED |                \
-     FMU_STATE_TERMINATED | FMU_STATE_ERROR)
-#define SETTER_STATES (FMU_STATE_INSTANTIATED | FMU_STATE_INIT_MODE | FMU_STATE_STEP_COMPLETE)
-#define STATUS_STATES                                                                       \
-    (FMU_STATE_STEP_COMPLETE | FMU_STATE_STEP_FAILED | FMU_STATE_TERMINATED | FMU_STATE_ERROR)
-
-#define LOG_ERROR(c, ...) fmu_log((c), fmi2Error, "logStatusError", __VA_ARGS__)
-#define LOG_CALL(c, ...) fmu_log((c), fmi2OK, "logCalls", __VA_ARGS__)
-
-/* ---- logging --------------------------------------------------------------------------- */
-static int category_index(const char *name) {
-    int i;
-    for (i = 0; i < N_CATEGORIES; i++)
-        if (strcmp(fmu_log_categories[i], name) == 0) return i;
-    return -1;
-}
-
-static int category_enabled(const fmuInstance *c, const char *category) {
-    int i = category_index(category), all = category_index("logAll");
-    if (!c->logging_on) return 0;
-    if (all >= 0 && c->category_on[all]) return 1;
-    return i < 0 ? 1 : c->category_on[i];
-}
-
-void fmu_log(fmuInstance *c, fmi2Status status, const char *category, const char *fmt, ...) {
-    char text[1024], escaped[2 * sizeof(text)];
-    size_t i, j = 0;
-    va_list ap;
-    if (c == NULL || c->logger == NULL) return;
-    if (status != fmi2Error && status != fmi2Fatal && status != fmi2Discard &&
-        !category_enabled(c, category))
-        return;
-    va_start(ap, fmt);
-    vsnprintf(text, sizeof(text), fmt, ap);
-    va_end(ap);
-    /* the logger's message is a printf format: pass the text with '%' escaped, no varargs */
-    for (i = 0; text[i] != '\0' && j + 2 < sizeof(escaped); i++) {
-        if (text[i] == '%') escaped[j++] = '%';
-        escaped[j++] = text[i];
-    }
-    escaped[j] = '\0';
-    c->logger(c->env, c->instance_name, status, category, escaped);
-}
-
-const char *fmu_state_name(fmuMachineState s) {
-    switch (s) {
-        case FMU_STATE_INSTANTIATED: return "instantiated";
-        case FMU_STATE_INIT_MODE: return "initializationMode";
-        case FMU_STATE_STEP_COMPLETE: return "stepComplete";
-        case FMU_STATE_STEP_FAILED: return "stepFailed";
-        case FMU_STATE_TERMINATED: return "terminated";
-        case FMU_STATE_ERROR: return "error";
-    }
-    return "unknown";
-}
-
-int fmu_allowed(fmuInstance *c, const char *function, int states) {
-    if (c == NULL || c->magic != FMU_INSTANCE_MAGIC) return 0;
-    LOG_CALL(c, "%s", function);
-    if (!(c->state & states)) {
-        LOG_ERROR(c, "%s: not allowed in state %s (FMI 2.0 call sequence)", function,
-                  fmu_state_name(c->state));
-        return 0;
-    }
-    return 1;
-}
+#define LOG_CALL(c, ...) fmu_log((c), fmi2OK, FMU_LOG_logCalls, __VA_ARGS__)
 
 /* ---- values ------------------------------------------------------------------------------ */
 static char *copy_string(const char *s) {
@@ -135,13 +63,13 @@ static int reset_values(fmuInstance *c) {
     return ok;
 }
 
-double fmu_relative_tolerance(const fmuInstance *c) {
+static double relative_tolerance(const fmuInstance *c) {
     const int ix = fmu_model.tolerance_index;
     if (ix >= 0 && (c->tolerance_set || !c->tolerance_defined)) return c->v[ix];
     return c->tolerance_defined ? c->tolerance : FMU_DEFAULT_TOLERANCE;
 }
 
-int fmu_refresh(fmuInstance *c, const char *function) {
+static int refresh(fmuInstance *c, const char *function) {
     if (!c->prepared) {
         if (fmu_model.check_parameters(c->v, c->msg, sizeof(c->msg))) {
             LOG_ERROR(c, "%s: %s", function, c->msg);
@@ -154,13 +82,13 @@ int fmu_refresh(fmuInstance *c, const char *function) {
         LOG_ERROR(c, "%s: %s", function, c->msg);
         return 1;
     }
-    c->integ.rtol = fmu_relative_tolerance(c);
+    c->integ.rtol = relative_tolerance(c);
     return 0;
 }
 
 /* In initialization mode: the initial state from the current parameters and inputs. */
 static int ensure_initial_state(fmuInstance *c, const char *function) {
-    if (fmu_refresh(c, function)) return 1;
+    if (refresh(c, function)) return 1;
     if (!c->initialised) {
         fmu_model.initial_state(c->work, c->t0, c->y);
         fmu_model.initial_modes(c->work, c->t0, c->y, c->modes);
@@ -172,12 +100,12 @@ static int ensure_initial_state(fmuInstance *c, const char *function) {
     return 0;
 }
 
-int fmu_update_outputs(fmuInstance *c, const char *function) {
+static int update_outputs(fmuInstance *c, const char *function) {
     if (c->state == FMU_STATE_INIT_MODE) {
         if (ensure_initial_state(c, function)) return 1;
     }
     if (!c->outputs_valid) {
-        if (fmu_refresh(c, function)) return 1;
+        if (refresh(c, function)) return 1;
         fmu_model.outputs(c->work, c->t, c->y, c->modes, c->v);
         c->outputs_valid = 1;
     }
@@ -207,6 +135,13 @@ static void free_instance(fmuInstance *c) {
     free(c);
 }
 
+/* An error of fmi2Instantiate, before there is an instance to log through. */
+static void instantiate_error(fmi2CallbackLogger logger, fmi2ComponentEnvironment env,
+                              const char *name, const char *text) {
+    if (logger) logger(env, name, fmi2Error, fmu_log_category_names[FMU_LOG_logStatusError],
+                       "%s", text);
+}
+
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation,
                               const fmi2CallbackFunctions *functions, fmi2Boolean visible,
@@ -219,24 +154,22 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     (void)fmuResourceLocation;
     (void)visible;
     if (instanceName == NULL || instanceName[0] == '\0') {
-        if (logger) logger(env, name, fmi2Error, "logStatusError",
-                           "fmi2Instantiate: missing instance name");
+        instantiate_error(logger, env, name, "fmi2Instantiate: missing instance name");
         return NULL;
     }
     if (fmuType != fmi2CoSimulation) {
-        if (logger) logger(env, name, fmi2Error, "logStatusError",
-                           "fmi2Instantiate: " FMU_MODEL_IDENTIFIER
-                           " supports only Co-Simulation (fmi2CoSimulation)");
+        instantiate_error(logger, env, name, "fmi2Instantiate: " FMU_MODEL_IDENTIFIER
+                          " supports only Co-Simulation (fmi2CoSimulation)");
         return NULL;
     }
     if (fmuGUID == NULL || strcmp(fmuGUID, FMU_GUID) != 0) {
-        if (logger) logger(env, name, fmi2Error, "logStatusError",
-                           "fmi2Instantiate: GUID does not match this binary's " FMU_GUID);
+        instantiate_error(logger, env, name,
+                          "fmi2Instantiate: GUID does not match this binary's " FMU_GUID);
         return NULL;
     }
     c = (fmuInstance *)calloc(1, sizeof(fmuInstance));
     if (c == NULL) {
-        if (logger) logger(env, name, fmi2Error, "logStatusError", "fmi2Instantiate: out of memory");
+        instantiate_error(logger, env, name, "fmi2Instantiate: out of memory");
         return NULL;
     }
     c->magic = FMU_INSTANCE_MAGIC;
@@ -245,7 +178,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     c->n_vars = N_VARS;
     c->vars = fmu_variables;
     c->instance_name = copy_string(instanceName);
-    c->category_on = (int *)calloc((size_t)N_CATEGORIES, sizeof(int));
+    c->category_on = (int *)calloc((size_t)FMU_N_LOG_CATEGORIES, sizeof(int));
     c->v = (double *)calloc((size_t)N_VARS, sizeof(double));
     c->s = (char **)calloc((size_t)N_VARS, sizeof(char *));
     c->y = (double *)calloc((size_t)fmu_model.n_states, sizeof(double));
@@ -256,12 +189,12 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                                    fmu_model.n_switches) == 0;
     ok = ok && reset_values(c);
     if (!ok) {
-        if (logger) logger(env, name, fmi2Error, "logStatusError", "fmi2Instantiate: out of memory");
+        instantiate_error(logger, env, name, "fmi2Instantiate: out of memory");
         free_instance(c);
         return NULL;
     }
     c->logging_on = loggingOn ? 1 : 0;
-    for (i = 0; i < N_CATEGORIES; i++) c->category_on[i] = c->logging_on;
+    for (i = 0; i < FMU_N_LOG_CATEGORIES; i++) c->category_on[i] = c->logging_on;
     c->state = FMU_STATE_INSTANTIATED;
     LOG_CALL(c, "fmi2Instantiate: %s (" FMU_MODEL_IDENTIFIER ", model %s)", instanceName,
              fmu_model.name);
@@ -281,17 +214,17 @@ fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn, size_t
     size_t k;
     int i, any = 0;
     fmi2Status status = fmi2OK;
-    if (!fmu_allowed(c, "fmi2SetDebugLogging", ALL_STATES)) return fmi2Error;
+    if (!fmu_allowed(c, "fmi2SetDebugLogging", FMU_ALL_STATES)) return fmi2Error;
     if (nCategories > 0 && categories == NULL) {
         LOG_ERROR(c, "fmi2SetDebugLogging: categories is NULL but nCategories = %lu",
                   (unsigned long)nCategories);
         return fmi2Error;
     }
     if (nCategories == 0) {
-        for (i = 0; i < N_CATEGORIES; i++) c->category_on[i] = loggingOn ? 1 : 0;
+        for (i = 0; i < FMU_N_LOG_CATEGORIES; i++) c->category_on[i] = loggingOn ? 1 : 0;
     }
     for (k = 0; k < nCategories; k++) {
-        i = categories[k] ? category_index(categories[k]) : -1;
+        i = categories[k] ? fmu_category_index(categories[k]) : -1;
         if (i < 0) {
             LOG_ERROR(c, "fmi2SetDebugLogging: unknown log category \"%s\"",
                       categories[k] ? categories[k] : "(null)");
@@ -300,7 +233,7 @@ fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn, size_t
         }
         c->category_on[i] = loggingOn ? 1 : 0;
     }
-    for (i = 0; i < N_CATEGORIES; i++) any = any || c->category_on[i];
+    for (i = 0; i < FMU_N_LOG_CATEGORIES; i++) any = any || c->category_on[i];
     c->logging_on = any;
     return status;
 }
@@ -331,7 +264,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined,
             if (var->has_min && tol < var->min) tol = var->min;
             if (var->has_max && tol > var->max) tol = var->max;
             if (tol != tolerance)
-                fmu_log(c, fmi2Warning, "logStatusWarning", "fmi2SetupExperiment: tolerance %g "
+                fmu_log(c, fmi2Warning, FMU_LOG_logStatusWarning, "fmi2SetupExperiment: tolerance %g "
                         "limited to %g (range of parameter %s)", tolerance, tol, var->name);
         }
         c->tolerance_defined = 1;
@@ -365,7 +298,7 @@ fmi2Status fmi2Terminate(fmi2Component comp) {
     if (!fmu_allowed(c, "fmi2Terminate", FMU_STATE_STEP_COMPLETE | FMU_STATE_STEP_FAILED))
         return fmi2Error;
     c->state = FMU_STATE_TERMINATED;
-    fmu_log(c, fmi2OK, "logAll", "fmi2Terminate at t = %.17g: %ld steps, %ld rejected, %ld "
+    fmu_log(c, fmi2OK, FMU_LOG_logAll, "fmi2Terminate at t = %.17g: %ld steps, %ld rejected, %ld "
             "right-hand sides, %ld mode switches", c->t, c->integ.n_steps, c->integ.n_rejected,
             c->integ.n_rhs, c->integ.n_events);
     return fmi2OK;
@@ -373,7 +306,7 @@ fmi2Status fmi2Terminate(fmi2Component comp) {
 
 fmi2Status fmi2Reset(fmi2Component comp) {
     fmuInstance *c = (fmuInstance *)comp;
-    if (!fmu_allowed(c, "fmi2Reset", ALL_STATES)) return fmi2Error;
+    if (!fmu_allowed(c, "fmi2Reset", FMU_ALL_STATES)) return fmi2Error;
     if (!reset_values(c)) {
         LOG_ERROR(c, "fmi2Reset: out of memory");
         c->state = FMU_STATE_ERROR;
@@ -389,7 +322,7 @@ static int begin_get(fmuInstance *c, const char *function, fmuType type,
                      const fmi2ValueReference vr[], size_t nvr, const void *value) {
     size_t k;
     int need_outputs = 0;
-    if (!fmu_allowed(c, function, GETTER_STATES)) return 0;
+    if (!fmu_allowed(c, function, FMU_GETTER_STATES)) return 0;
     if (nvr > 0 && (vr == NULL || value == NULL)) {
         LOG_ERROR(c, "%s: NULL array for %lu value references", function, (unsigned long)nvr);
         return 0;
@@ -405,7 +338,7 @@ static int begin_get(fmuInstance *c, const char *function, fmuType type,
             c->vars[i].causality == FMU_CALCULATEDPARAMETER)
             need_outputs = 1;
     }
-    if (need_outputs && fmu_update_outputs(c, function)) return 0;
+    if (need_outputs && update_outputs(c, function)) return 0;
     return 1;
 }
 
@@ -475,40 +408,12 @@ static const char *causality_text(const fmuVariable *var) {
     return "variable";
 }
 
-/* Validates one numeric value for variable i; logs and returns 0 if it is rejected. */
-static int check_value(fmuInstance *c, const char *function, int i, double value) {
-    const fmuVariable *var = &c->vars[i];
-    char range[128];
-    int ok;
-    if (!isfinite(value)) {
-        LOG_ERROR(c, "%s: %s = %g rejected: the value must be finite", function, var->name,
-                  value);
-        return 0;
-    }
-    ok = !(var->has_min && (value < var->min || (var->exclusive_min && value == var->min))) &&
-         !(var->has_max && value > var->max);
-    if (!ok) {
-        if (var->has_min && var->has_max)
-            snprintf(range, sizeof(range), "%.17g %s value <= %.17g", var->min,
-                     var->exclusive_min ? "<" : "<=", var->max);
-        else if (var->has_min)
-            snprintf(range, sizeof(range), "%.17g %s value", var->min,
-                     var->exclusive_min ? "<" : "<=");
-        else
-            snprintf(range, sizeof(range), "value <= %.17g", var->max);
-        LOG_ERROR(c, "%s: %s = %.17g is out of range: allowed %s", function, var->name, value,
-                  range);
-        return 0;
-    }
-    return 1;
-}
-
 /* First pass of a set call: every value reference known, settable now, and every value
  * valid. Nothing is changed unless all pass (a rejected call leaves the instance as it was). */
 static int begin_set(fmuInstance *c, const char *function, fmuType type,
                      const fmi2ValueReference vr[], size_t nvr, const void *value) {
     size_t k;
-    if (!fmu_allowed(c, function, SETTER_STATES)) return 0;
+    if (!fmu_allowed(c, function, FMU_SETTER_STATES)) return 0;
     if (nvr > 0 && (vr == NULL || value == NULL)) {
         LOG_ERROR(c, "%s: NULL array for %lu value references", function, (unsigned long)nvr);
         return 0;
@@ -545,7 +450,7 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
     size_t k;
     if (!begin_set(c, "fmi2SetReal", FMU_REAL, vr, nvr, value)) return fmi2Error;
     for (k = 0; k < nvr; k++)
-        if (!check_value(c, "fmi2SetReal", find_variable(c, vr[k], FMU_REAL), value[k]))
+        if (!fmu_check_value(c, "fmi2SetReal", find_variable(c, vr[k], FMU_REAL), value[k]))
             return fmi2Error;
     for (k = 0; k < nvr; k++) store_value(c, find_variable(c, vr[k], FMU_REAL), value[k]);
     return fmi2OK;
@@ -557,7 +462,7 @@ fmi2Status fmi2SetInteger(fmi2Component comp, const fmi2ValueReference vr[], siz
     size_t k;
     if (!begin_set(c, "fmi2SetInteger", FMU_INTEGER, vr, nvr, value)) return fmi2Error;
     for (k = 0; k < nvr; k++)
-        if (!check_value(c, "fmi2SetInteger", find_variable(c, vr[k], FMU_INTEGER),
+        if (!fmu_check_value(c, "fmi2SetInteger", find_variable(c, vr[k], FMU_INTEGER),
                          (double)value[k]))
             return fmi2Error;
     for (k = 0; k < nvr; k++)
@@ -645,7 +550,7 @@ static void event_hook(void *env, double t, int index, int direction, const int 
     for (i = 0; i < fmu_model.n_modes && used < (int)sizeof(text) - 16; i++)
         used += snprintf(text + used, sizeof(text) - (size_t)used, "%s%d", i ? ", " : "",
                          modes[i]);
-    fmu_log(c, fmi2OK, "logEvents", "t = %.17g: %s crossed %s; modes now (%s)", t,
+    fmu_log(c, fmi2OK, FMU_LOG_logEvents, "t = %.17g: %s crossed %s; modes now (%s)", t,
             fmu_model.switch_name ? fmu_model.switch_name(index) : "switching function",
             direction > 0 ? "upwards" : "downwards", text);
 }
@@ -676,12 +581,12 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
                   "time %.17g", communicationStepSize, c->t);
         return fmi2Error;
     }
-    if (fmu_refresh(c, "fmi2DoStep")) return fmi2Error;
+    if (refresh(c, "fmi2DoStep")) return fmi2Error;
     c->outputs_valid = 0;
     if (fmu_integrate(&c->integ, &fmu_model, c->work, &c->t, c->y, c->modes, t_end,
-                      category_enabled(c, "logEvents") ? event_hook : NULL, c, c->msg,
+                      fmu_category_enabled(c, FMU_LOG_logEvents) ? event_hook : NULL, c, c->msg,
                       sizeof(c->msg))) {
-        fmu_log(c, fmi2Discard, "logStatusDiscard", "fmi2DoStep from t = %.17g to %.17g "
+        fmu_log(c, fmi2Discard, FMU_LOG_logStatusDiscard, "fmi2DoStep from t = %.17g to %.17g "
                 "stopped at t = %.17g: %s", currentCommunicationPoint, t_end, c->t, c->msg);
         c->state = FMU_STATE_STEP_FAILED;
         return fmi2Discard;
@@ -692,7 +597,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
 
 /* ---- status ------------------------------------------------------------------------------------ */
 static fmi2Status status_unavailable(fmuInstance *c, const char *function, int kind) {
-    fmu_log(c, fmi2Discard, "logStatusDiscard", "%s: status kind %d is not available "
+    fmu_log(c, fmi2Discard, FMU_LOG_logStatusDiscard, "%s: status kind %d is not available "
             "(steps are synchronous)", function, kind);
     return fmi2Discard;
 }
@@ -700,13 +605,13 @@ static fmi2Status status_unavailable(fmuInstance *c, const char *function, int k
 fmi2Status fmi2GetStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Status *value) {
     fmuInstance *c = (fmuInstance *)comp;
     (void)value;
-    if (!fmu_allowed(c, "fmi2GetStatus", STATUS_STATES)) return fmi2Error;
+    if (!fmu_allowed(c, "fmi2GetStatus", FMU_STATUS_STATES)) return fmi2Error;
     return status_unavailable(c, "fmi2GetStatus", (int)s);
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Real *value) {
     fmuInstance *c = (fmuInstance *)comp;
-    if (!fmu_allowed(c, "fmi2GetRealStatus", STATUS_STATES)) return fmi2Error;
+    if (!fmu_allowed(c, "fmi2GetRealStatus", FMU_STATUS_STATES)) return fmi2Error;
     if (s == fmi2LastSuccessfulTime && value != NULL) {
         *value = c->t;
         return fmi2OK;
@@ -717,13 +622,13 @@ fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Rea
 fmi2Status fmi2GetIntegerStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Integer *value) {
     fmuInstance *c = (fmuInstance *)comp;
     (void)value;
-    if (!fmu_allowed(c, "fmi2GetIntegerStatus", STATUS_STATES)) return fmi2Error;
+    if (!fmu_allowed(c, "fmi2GetIntegerStatus", FMU_STATUS_STATES)) return fmi2Error;
     return status_unavailable(c, "fmi2GetIntegerStatus", (int)s);
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Boolean *value) {
     fmuInstance *c = (fmuInstance *)comp;
-    if (!fmu_allowed(c, "fmi2GetBooleanStatus", STATUS_STATES)) return fmi2Error;
+    if (!fmu_allowed(c, "fmi2GetBooleanStatus", FMU_STATUS_STATES)) return fmi2Error;
     if (s == fmi2Terminated && value != NULL) {
         *value = fmi2False; /* the slave never asks to end the simulation */
         return fmi2OK;
@@ -734,6 +639,6 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind s, fmi2
 fmi2Status fmi2GetStringStatus(fmi2Component comp, const fmi2StatusKind s, fmi2String *value) {
     fmuInstance *c = (fmuInstance *)comp;
     (void)value;
-    if (!fmu_allowed(c, "fmi2GetStringStatus", STATUS_STATES)) return fmi2Error;
+    if (!fmu_allowed(c, "fmi2GetStringStatus", FMU_STATUS_STATES)) return fmi2Error;
     return status_unavailable(c, "fmi2GetStringStatus", (int)s);
 }

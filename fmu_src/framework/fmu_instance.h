@@ -51,31 +51,8 @@ typedef struct fmuInstance {
     char msg[FMU_MSG_SIZE];
 } fmuInstance;
 
-/* Release every FMU state of c the host did not free (called by fmi2FreeInstance). */
+/* Release every FMU state of c the host did not free (fmu_state.c; called by
+ * fmi2FreeInstance). */
 void fmu_free_all_states(fmuInstance *c);
-
-/* Logging: errors always reach the logger; other messages when logging is on and the
- * category (or logAll) is enabled. */
-void fmu_log(fmuInstance *c, fmi2Status status, const char *category, const char *fmt, ...)
-#if defined(__GNUC__)
-    __attribute__((format(printf, 4, 5)))
-#endif
-    ;
-
-/* Checks that c is an instance and that the call is allowed in its current state (a bit
- * set of fmuMachineState); logs and returns 0 if not. */
-int fmu_allowed(fmuInstance *c, const char *function, int states);
-
-/* The effective relative tolerance of the integrator. */
-double fmu_relative_tolerance(const fmuInstance *c);
-
-/* Name of a machine state, for messages. */
-const char *fmu_state_name(fmuMachineState s);
-
-/* Rebuild the model work area from the values (parameters, inputs); 0 on success. */
-int fmu_refresh(fmuInstance *c, const char *function);
-
-/* Compute the outputs of the current state if needed; 0 on success. */
-int fmu_update_outputs(fmuInstance *c, const char *function);
 
 #endif /* FMU_INSTANCE_H */

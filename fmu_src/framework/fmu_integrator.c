@@ -354,6 +354,7 @@ int fmu_integrate(fmuIntegrator *in, const fmuModel *m, const void *work, double
                 }
             }
         }
+        if (m->check_bounds && m->check_bounds(work, *t, y, msg, n_msg)) return 1;
     }
     return 0;
 }

@@ -17,6 +17,10 @@
  * parameters and inputs into v (after checking type, causality, variability, range, finiteness)
  * and the model writes its outputs into v.
  *
+ * Every value and mode that enters an instance passes the same checks, whether it comes
+ * from a set call or from a restored FMU state: the per-variable range (framework), then
+ * check_parameters, set_inputs and, for a restored state, check_modes.
+ *
  * `work` is a block of work_size bytes owned by the framework (zeroed, copied with the
  * instance, never serialised): the model keeps derived constants and the current inputs
  * there. It must be a pure function of v, so prepare() + set_inputs() rebuild it completely.
@@ -62,6 +66,14 @@ typedef struct {
     void (*absolute_tolerances)(const void *work, double rtol, double *atol);
     /* Name of a switching function (for the logEvents category). */
     const char *(*switch_name)(int index);
+    /* Whether modes are valid for the state (t, y) of a restored FMU state (values, inputs
+     * and work already checked and prepared): 0 if so, else a message into msg. */
+    int (*check_modes)(const void *work, double t, const double *y, const int *modes,
+                       char *msg, size_t n);
+    /* Whether an accepted state lies in the physically meaningful range (e.g. a speed
+     * bound), checked after every accepted step: 0 if so, else a message naming the
+     * variable, its value and the bound (the step ends in fmi2Discard). May be NULL. */
+    int (*check_bounds)(const void *work, double t, const double *y, char *msg, size_t n);
 } fmuModel;
 
 /* Defined by the model (one per FMU). */

@@ -5,10 +5,16 @@
  * values of all variables. The model's work area is not stored: it is a pure function of the
  * values and is rebuilt on restore.
  *
- * Serialised layout (version 1), all numbers in the byte order of the platform, which is
+ * A state is trusted neither when it is de-serialised nor when it is restored: both pass it
+ * through check_contents(), the same checks as the set calls (fmu_check_value for every
+ * parameter and input, the model's check_parameters and set_inputs) plus the validity of the
+ * machine state, flags, times and modes (the model's check_modes). Array sizes come from the
+ * model, never from the bytes. A refused state leaves the instance as it was.
+ *
+ * Serialised layout (version 2), all numbers in the byte order of the platform, which is
  * identified by the byte-order mark; no pointers, so a byte string is valid in another process:
  *   char[8]   magic "FMU2STAT"
- *   uint32    format version (1)
+ *   uint32    format version (2)
  *   uint32    byte-order mark 0x01020304
  *   char[64]  GUID of the model, NUL padded
  *   uint32    number of variables, states, modes
@@ -18,16 +24,19 @@
  *   int32     modes[n_modes]
  *   double    v[n_variables]
  *   per String variable: uint32 length, then the bytes (no NUL)
+ *   uint32    CRC-32 (IEEE 802.3, as zlib.crc32) of all bytes before it
  */
+#include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 
-#include "fmu_instance.h"
-#include "model_variables.h"
+#include "fmu_calls.h"
 
 #define STATE_MAGIC "FMU2STAT"
-#define STATE_VERSION 1u
+#define STATE_VERSION 2u
+#define HEADER_SIZE (8 + 4 + 4 + GUID_FIELD)
+#define CRC_SIZE 4
 #define BYTE_ORDER_MARK 0x01020304u
 #define GUID_FIELD 64
 #define STATE_OBJECT_MAGIC 0x53544154u
@@ -57,10 +66,6 @@ static void unlink_saved(fmuSavedState *st) {
     st->prev = st->next = NULL;
 }
 
-#define LOG_ERROR(c, ...) fmu_log((c), fmi2Error, "logStatusError", __VA_ARGS__)
-#define STATE_STATES                                                                        \
-    (FMU_STATE_INSTANTIATED | FMU_STATE_INIT_MODE | FMU_STATE_STEP_COMPLETE |               \
-     FMU_STATE_STEP_FAILED | FMU_STATE_TERMINATED | FMU_STATE_ERROR)
 
 static void free_saved(fmuSavedState *st) {
     int i;
@@ -102,18 +107,76 @@ void fmu_free_all_states(fmuInstance *c) {
     while (c->saved_states != NULL) free_saved((fmuSavedState *)c->saved_states);
 }
 
-static int finite(double x) { return x - x == 0.0; }
+static int is_flag(int x) { return x == 0 || x == 1; }
 
-/* Numbers a restored instance could not continue from (a corrupted byte string). */
-static int all_finite(const fmuSavedState *st) {
-    int i;
-    if (!finite(st->t0) || !finite(st->t) || !finite(st->tolerance) || !finite(st->h))
+/* The checks every value and mode of a state passes before it may enter an instance (see
+ * the top of this file). Logs with `function` and returns 0 if the state is refused. */
+static int check_contents(fmuInstance *c, const fmuSavedState *st, const char *function) {
+    const int ix_tol = fmu_model.tolerance_index;
+    int i, ok = 1;
+    void *work;
+    if (!fmu_is_machine_state((int)st->state) || !is_flag(st->tolerance_defined) ||
+        !is_flag(st->tolerance_set) || !is_flag(st->initialised)) {
+        LOG_ERROR(c, "%s: invalid machine state %d or flags (%d, %d, %d)", function,
+                  (int)st->state, st->tolerance_defined, st->tolerance_set, st->initialised);
         return 0;
-    for (i = 0; i < st->n_states; i++)
-        if (!finite(st->y[i])) return 0;
-    for (i = 0; i < st->n_vars; i++)
-        if (!finite(st->v[i])) return 0;
-    return 1;
+    }
+    if (!isfinite(st->t0) || !isfinite(st->t) || !(st->t >= st->t0) ||
+        !(st->tolerance > 0.0 && isfinite(st->tolerance)) || !(st->h >= 0.0 && isfinite(st->h))) {
+        LOG_ERROR(c, "%s: invalid times or solver settings (t0 = %g, t = %g, tolerance = %g, "
+                  "step size = %g): finite, t >= t0, tolerance > 0, step size >= 0 required",
+                  function, st->t0, st->t, st->tolerance, st->h);
+        return 0;
+    }
+    if (st->tolerance_defined && ix_tol >= 0) { /* fmi2SetupExperiment limits it to the range */
+        const fmuVariable *var = &c->vars[ix_tol];
+        if ((var->has_min && st->tolerance < var->min) ||
+            (var->has_max && st->tolerance > var->max)) {
+            LOG_ERROR(c, "%s: tolerance = %g outside the range of %s", function, st->tolerance,
+                      var->name);
+            return 0;
+        }
+    }
+    if ((st->state & (FMU_STATE_STEP_COMPLETE | FMU_STATE_STEP_FAILED | FMU_STATE_TERMINATED)) &&
+        !st->initialised) {
+        LOG_ERROR(c, "%s: a state after initialisation must hold an initial state", function);
+        return 0;
+    }
+    for (i = 0; i < st->n_states; i++) {
+        if (!isfinite(st->y[i])) {
+            LOG_ERROR(c, "%s: continuous state %d = %g must be finite", function, i, st->y[i]);
+            return 0;
+        }
+    }
+    for (i = 0; i < st->n_vars; i++) {
+        const fmuCausality causality = c->vars[i].causality;
+        if (causality == FMU_PARAMETER || causality == FMU_INPUT) {
+            if (!fmu_check_value(c, function, i, st->v[i])) return 0;
+        } else if (!isfinite(st->v[i])) { /* outputs are recomputed; finite all the same */
+            LOG_ERROR(c, "%s: %s = %g must be finite", function, c->vars[i].name, st->v[i]);
+            return 0;
+        }
+    }
+    /* Before initialisation the cross checks wait for fmi2ExitInitializationMode (as for set
+     * calls); an initialised state must pass them, and its modes must fit its state. */
+    if (!st->initialised) return 1;
+    if (fmu_model.check_parameters(st->v, c->msg, sizeof(c->msg))) {
+        LOG_ERROR(c, "%s: %s", function, c->msg);
+        return 0;
+    }
+    work = calloc(1, fmu_model.work_size > 0 ? fmu_model.work_size : 1);
+    if (work == NULL) {
+        LOG_ERROR(c, "%s: out of memory", function);
+        return 0;
+    }
+    fmu_model.prepare(work, st->v);
+    if (fmu_model.set_inputs(work, st->v, c->msg, sizeof(c->msg)) ||
+        fmu_model.check_modes(work, st->t, st->y, st->modes, c->msg, sizeof(c->msg))) {
+        LOG_ERROR(c, "%s: %s", function, c->msg);
+        ok = 0;
+    }
+    free(work);
+    return ok;
 }
 
 static int valid_saved(const fmuSavedState *st) {
@@ -129,19 +192,29 @@ static char *copy_bytes(const char *s, size_t n) {
     return copy;
 }
 
-/* Copy the strings of src[] into dst[] (replacing what is there); 0 on success. */
+/* Copy the strings of src[] into dst[] (replacing what is there), all or nothing; 0 on
+ * success. */
 static int copy_strings(const fmuVariable *vars, int n, char **dst, char *const *src) {
+    char **fresh = (char **)calloc((size_t)(n > 0 ? n : 1), sizeof(char *));
     int i;
+    if (fresh == NULL) return 1;
     for (i = 0; i < n; i++) {
+        const char *text;
         if (vars[i].type != FMU_STRING) continue;
-        {
-            const char *text = src[i] ? src[i] : "";
-            char *copy = copy_bytes(text, strlen(text));
-            if (copy == NULL) return 1;
-            free(dst[i]);
-            dst[i] = copy;
+        text = src[i] ? src[i] : "";
+        fresh[i] = copy_bytes(text, strlen(text));
+        if (fresh[i] == NULL) {
+            while (i-- > 0) free(fresh[i]);
+            free(fresh);
+            return 1;
         }
     }
+    for (i = 0; i < n; i++) {
+        if (vars[i].type != FMU_STRING) continue;
+        free(dst[i]);
+        dst[i] = fresh[i];
+    }
+    free(fresh);
     return 0;
 }
 
@@ -162,7 +235,7 @@ static void capture(const fmuInstance *c, fmuSavedState *st) {
 fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     fmuInstance *c = (fmuInstance *)comp;
     fmuSavedState *st;
-    if (!fmu_allowed(c, "fmi2GetFMUstate", STATE_STATES)) return fmi2Error;
+    if (!fmu_allowed(c, "fmi2GetFMUstate", FMU_ALL_STATES)) return fmi2Error;
     if (FMUstate == NULL) {
         LOG_ERROR(c, "fmi2GetFMUstate: FMUstate is NULL");
         return fmi2Error;
@@ -191,11 +264,12 @@ fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
 fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
     fmuInstance *c = (fmuInstance *)comp;
     const fmuSavedState *st = (const fmuSavedState *)FMUstate;
-    if (!fmu_allowed(c, "fmi2SetFMUstate", STATE_STATES)) return fmi2Error;
+    if (!fmu_allowed(c, "fmi2SetFMUstate", FMU_ALL_STATES)) return fmi2Error;
     if (!valid_saved(st)) {
         LOG_ERROR(c, "fmi2SetFMUstate: not an FMU state of " FMU_MODEL_IDENTIFIER);
         return fmi2Error;
     }
+    if (!check_contents(c, st, "fmi2SetFMUstate")) return fmi2Error;
     if (copy_strings(c->vars, c->n_vars, c->s, st->s)) {
         LOG_ERROR(c, "fmi2SetFMUstate: out of memory");
         return fmi2Error;
@@ -218,7 +292,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
 
 fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     fmuInstance *c = (fmuInstance *)comp;
-    if (!fmu_allowed(c, "fmi2FreeFMUstate", STATE_STATES)) return fmi2Error;
+    if (!fmu_allowed(c, "fmi2FreeFMUstate", FMU_ALL_STATES)) return fmi2Error;
     if (FMUstate == NULL || *FMUstate == NULL) return fmi2OK;
     if (!valid_saved((fmuSavedState *)*FMUstate)) {
         LOG_ERROR(c, "fmi2FreeFMUstate: not an FMU state of " FMU_MODEL_IDENTIFIER);
@@ -230,8 +304,22 @@ fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
 }
 
 /* ---- serialisation ------------------------------------------------------------------------ */
+/* CRC-32 of IEEE 802.3 (reflected polynomial 0xEDB88320, initial value and final xor
+ * 0xFFFFFFFF), bit by bit: a state is a few hundred bytes. It detects every burst error of up
+ * to 32 bits, so every single-bit flip of a byte string is refused. */
+static uint32_t crc32_of(const fmi2Byte *data, size_t n) {
+    uint32_t crc = 0xFFFFFFFFu;
+    size_t i;
+    int bit;
+    for (i = 0; i < n; i++) {
+        crc ^= (uint32_t)(unsigned char)data[i];
+        for (bit = 0; bit < 8; bit++) crc = (crc >> 1) ^ (0xEDB88320u & (0u - (crc & 1u)));
+    }
+    return crc ^ 0xFFFFFFFFu;
+}
+
 static size_t serialized_size(const fmuInstance *c, const fmuSavedState *st) {
-    size_t size = 8 + 4 + 4 + GUID_FIELD + 3 * 4 + 4 * 4 + 4 * 8;
+    size_t size = HEADER_SIZE + 3 * 4 + 4 * 4 + 4 * 8 + CRC_SIZE;
     int i;
     size += sizeof(double) * (size_t)st->n_states + 4 * (size_t)st->n_modes +
             sizeof(double) * (size_t)st->n_vars;
@@ -242,7 +330,7 @@ static size_t serialized_size(const fmuInstance *c, const fmuSavedState *st) {
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate FMUstate, size_t *size) {
     fmuInstance *c = (fmuInstance *)comp;
-    if (!fmu_allowed(c, "fmi2SerializedFMUstateSize", STATE_STATES)) return fmi2Error;
+    if (!fmu_allowed(c, "fmi2SerializedFMUstateSize", FMU_ALL_STATES)) return fmi2Error;
     if (!valid_saved((const fmuSavedState *)FMUstate) || size == NULL) {
         LOG_ERROR(c, "fmi2SerializedFMUstateSize: not an FMU state of " FMU_MODEL_IDENTIFIER
                   " or size is NULL");
@@ -271,7 +359,7 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate FMUstate,
     char guid[GUID_FIELD];
     fmi2Byte *p = serializedState;
     int i;
-    if (!fmu_allowed(c, "fmi2SerializeFMUstate", STATE_STATES)) return fmi2Error;
+    if (!fmu_allowed(c, "fmi2SerializeFMUstate", FMU_ALL_STATES)) return fmi2Error;
     if (!valid_saved(st) || serializedState == NULL) {
         LOG_ERROR(c, "fmi2SerializeFMUstate: not an FMU state of " FMU_MODEL_IDENTIFIER
                   " or buffer is NULL");
@@ -310,6 +398,7 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate FMUstate,
             if (n) put(&p, st->s[i], n);
         }
     }
+    put_u32(&p, crc32_of(serializedState, (size_t)(p - serializedState)));
     return fmi2OK;
 }
 
@@ -340,15 +429,42 @@ static int get_i32(reader *r) {
     return (int)v;
 }
 
+/* The fields after the header into st (sized by the model); 0 if the bytes do not end
+ * exactly where they should. */
+static int read_payload(const fmuInstance *c, reader *r, fmuSavedState *st) {
+    int i;
+    st->state = (fmuMachineState)get_i32(r);
+    st->tolerance_defined = get_i32(r);
+    st->tolerance_set = get_i32(r);
+    st->initialised = get_i32(r);
+    get(r, &st->t0, 8);
+    get(r, &st->t, 8);
+    get(r, &st->tolerance, 8);
+    get(r, &st->h, 8);
+    get(r, st->y, sizeof(double) * (size_t)st->n_states);
+    for (i = 0; i < st->n_modes; i++) st->modes[i] = get_i32(r);
+    get(r, st->v, sizeof(double) * (size_t)st->n_vars);
+    for (i = 0; i < st->n_vars && r->ok; i++) {
+        uint32_t n;
+        if (c->vars[i].type != FMU_STRING) continue;
+        n = get_u32(r);
+        if (!r->ok || (size_t)(r->end - r->p) < n) return 0; /* never allocate beyond the bytes */
+        st->s[i] = copy_bytes((const char *)r->p, n);
+        r->p += n;
+        if (st->s[i] == NULL) return 0;
+    }
+    return r->ok && r->p == r->end;
+}
+
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serializedState[],
                                    size_t size, fmi2FMUstate *FMUstate) {
     fmuInstance *c = (fmuInstance *)comp;
     reader r;
     char magic[8], guid[GUID_FIELD];
-    uint32_t version, bom, n_vars, n_states, n_modes;
+    uint32_t version, bom, n_vars, n_states, n_modes, stored_crc, crc;
     fmuSavedState *st;
-    int i, machine;
-    if (!fmu_allowed(c, "fmi2DeSerializeFMUstate", STATE_STATES)) return fmi2Error;
+    int i;
+    if (!fmu_allowed(c, "fmi2DeSerializeFMUstate", FMU_ALL_STATES)) return fmi2Error;
     if (serializedState == NULL || FMUstate == NULL) {
         LOG_ERROR(c, "fmi2DeSerializeFMUstate: NULL argument");
         return fmi2Error;
@@ -358,17 +474,19 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
                   FMU_MODEL_IDENTIFIER);
         return fmi2Error;
     }
+    if (size < HEADER_SIZE + CRC_SIZE) {
+        LOG_ERROR(c, "fmi2DeSerializeFMUstate: %lu bytes are too few for a serialised state",
+                  (unsigned long)size);
+        return fmi2Error;
+    }
     r.p = serializedState;
-    r.end = serializedState + size;
+    r.end = serializedState + size - CRC_SIZE;
     r.ok = 1;
     get(&r, magic, 8);
     version = get_u32(&r);
     bom = get_u32(&r);
     get(&r, guid, GUID_FIELD);
-    guid[GUID_FIELD - 1] = '\0';
-    for (i = 0; guid[i] != '\0'; i++)
-        if (guid[i] < 32 || guid[i] > 126) guid[i] = '?'; /* printable in messages */
-    if (!r.ok || memcmp(magic, STATE_MAGIC, 8) != 0) {
+    if (memcmp(magic, STATE_MAGIC, 8) != 0) {
         LOG_ERROR(c, "fmi2DeSerializeFMUstate: not a serialised FMU state (bad magic)");
         return fmi2Error;
     }
@@ -378,6 +496,16 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
                   BYTE_ORDER_MARK);
         return fmi2Error;
     }
+    memcpy(&stored_crc, serializedState + size - CRC_SIZE, CRC_SIZE);
+    crc = crc32_of(serializedState, size - CRC_SIZE);
+    if (crc != stored_crc) {
+        LOG_ERROR(c, "fmi2DeSerializeFMUstate: checksum mismatch (CRC-32 %#010x, stored "
+                  "%#010x): the bytes were altered", (unsigned)crc, (unsigned)stored_crc);
+        return fmi2Error;
+    }
+    guid[GUID_FIELD - 1] = '\0';
+    for (i = 0; guid[i] != '\0'; i++)
+        if (guid[i] < 32 || guid[i] > 126) guid[i] = '?'; /* printable in messages */
     if (strcmp(guid, FMU_GUID) != 0) {
         LOG_ERROR(c, "fmi2DeSerializeFMUstate: state of a different model (GUID %s, expected "
                   FMU_GUID ")", guid);
@@ -388,48 +516,23 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
     n_modes = get_u32(&r);
     if (!r.ok || n_vars != (uint32_t)FMU_N_VARIABLES ||
         n_states != (uint32_t)fmu_model.n_states || n_modes != (uint32_t)fmu_model.n_modes) {
-        LOG_ERROR(c, "fmi2DeSerializeFMUstate: sizes do not match this model");
+        LOG_ERROR(c, "fmi2DeSerializeFMUstate: sizes (%u variables, %u states, %u modes) do not "
+                  "match this model's (%d, %d, %d)", (unsigned)n_vars, (unsigned)n_states,
+                  (unsigned)n_modes, FMU_N_VARIABLES, fmu_model.n_states, fmu_model.n_modes);
         return fmi2Error;
     }
-    st = new_saved(c, (int)n_vars, (int)n_states, (int)n_modes);
+    /* sized by the model, not by the bytes */
+    st = new_saved(c, FMU_N_VARIABLES, fmu_model.n_states, fmu_model.n_modes);
     if (st == NULL) {
         LOG_ERROR(c, "fmi2DeSerializeFMUstate: out of memory");
         return fmi2Error;
     }
-    machine = get_i32(&r);
-    st->state = (fmuMachineState)machine;
-    st->tolerance_defined = get_i32(&r);
-    st->tolerance_set = get_i32(&r);
-    st->initialised = get_i32(&r);
-    get(&r, &st->t0, 8);
-    get(&r, &st->t, 8);
-    get(&r, &st->tolerance, 8);
-    get(&r, &st->h, 8);
-    get(&r, st->y, sizeof(double) * n_states);
-    for (i = 0; i < (int)n_modes; i++) st->modes[i] = get_i32(&r);
-    get(&r, st->v, sizeof(double) * n_vars);
-    for (i = 0; i < (int)n_vars && r.ok; i++) {
-        uint32_t n;
-        if (c->vars[i].type != FMU_STRING) continue;
-        n = get_u32(&r);
-        if (!r.ok || (size_t)(r.end - r.p) < n) {
-            r.ok = 0;
-            break;
-        }
-        st->s[i] = copy_bytes((const char *)r.p, n);
-        r.p += n;
-        if (st->s[i] == NULL) r.ok = 0;
-    }
-    if (!r.ok || !(machine == FMU_STATE_INSTANTIATED || machine == FMU_STATE_INIT_MODE ||
-                   machine == FMU_STATE_STEP_COMPLETE || machine == FMU_STATE_STEP_FAILED ||
-                   machine == FMU_STATE_TERMINATED || machine == FMU_STATE_ERROR)) {
-        LOG_ERROR(c, "fmi2DeSerializeFMUstate: truncated or corrupt serialised state");
+    if (!read_payload(c, &r, st)) {
+        LOG_ERROR(c, "fmi2DeSerializeFMUstate: truncated or over-long serialised state");
         free_saved(st);
         return fmi2Error;
     }
-    if (!all_finite(st)) {
-        LOG_ERROR(c, "fmi2DeSerializeFMUstate: the serialised state holds a non-finite time, "
-                     "tolerance, state or value");
+    if (!check_contents(c, st, "fmi2DeSerializeFMUstate")) {
         free_saved(st);
         return fmi2Error;
     }

@@ -25,8 +25,7 @@ typedef struct {
     double start;             /* numeric start value (Integer/Boolean stored as double) */
     const char *start_string; /* start value of a String variable, else NULL */
     int has_min;
-    double min;
-    int exclusive_min;        /* value must be > min (FMI's min is inclusive) */
+    double min;               /* min and max are inclusive, as in FMI */
     int has_max;
     double max;
 } fmuVariable;

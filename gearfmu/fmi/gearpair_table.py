@@ -9,7 +9,14 @@ from __future__ import annotations
 
 from dataclasses import fields
 
-from ..physics.parameters import PULSE_MEANS, GearParameters, parameter_info
+from ..physics.parameters import (
+    DIP_PER_K1,
+    DIP_PER_K3,
+    N_MAX_LIMIT,
+    PULSE_MEANS,
+    GearParameters,
+    parameter_info,
+)
 from ..physics.torsional import FRICTION_ARMS, PHASE_SOURCES
 from .variables import DefaultExperiment, ModelTable, Variable
 
@@ -17,6 +24,13 @@ _DEFAULTS = GearParameters()
 
 #: Operating speed default: case 1's nominal pinion speed (ω̄ = 0.3).
 OMEGA_P0_DEFAULT = _DEFAULTS.omega_p_for(0.3)
+#: Largest |omega_p0| and omega_max [rad/s] (~1e7 rpm): far beyond any gear, and small
+#: enough that the mesh phase z_p omega t stays a finite double for any run.
+OMEGA_LIMIT = 1e6
+#: Speed bound default [rad/s]: 11.6 x the paper's faster case (case 2, 432.7 rad/s); a
+#: pitch-line speed r_p omega_max = 282 m/s, beyond the ~200 m/s of the fastest turbine gears.
+#: A run beyond it has left the model's physical range (a diverged coupled simulation).
+OMEGA_MAX_DEFAULT = 5000.0
 RTOL_DEFAULT = 1e-8
 RTOL_RANGE = (1e-12, 1e-3)
 
@@ -40,7 +54,7 @@ def _gear_parameter(name: str, vr: int) -> Variable:
         name=name, vr=vr, type=kind, causality="parameter", variability="fixed",
         initial="exact", description=info.description, start=value,
         unit=None if kind == "Integer" else info.unit,
-        minimum=info.minimum, maximum=info.maximum, exclusive_minimum=info.exclusive_minimum,
+        minimum=info.minimum, maximum=info.maximum,
     )
 
 
@@ -89,8 +103,9 @@ def _variables() -> tuple[Variable, ...]:
     params += [
         _enum_parameter("pulse_mean", 16, pulse_info.description.split(":")[0],
                         _DEFAULTS.pulse_mean),
-        _real("omega_p0", 17, "parameter", "initial pinion speed (default: case 1 nominal)",
-              "rad/s", OMEGA_P0_DEFAULT, "rpm"),
+        _real("omega_p0", 17, "parameter", "initial pinion speed (default: case 1 nominal); "
+              "|omega_p0| <= omega_max", "rad/s", OMEGA_P0_DEFAULT, "rpm",
+              minimum=-OMEGA_LIMIT, maximum=OMEGA_LIMIT),
         _enum_parameter("phase_source", 18, "mesh phase from the actual pinion angle or from "
                         "the nominal time omega_p0 t", "angle"),
         _enum_parameter("friction_arm", 19, "friction arm model: contact point sweeping the "
@@ -100,6 +115,9 @@ def _variables() -> tuple[Variable, ...]:
               "begins", "rad", 0.0, "deg"),
         _real("rtol", 21, "parameter", "relative tolerance of the internal integrator", "1",
               RTOL_DEFAULT, minimum=RTOL_RANGE[0], maximum=RTOL_RANGE[1]),
+        _real("omega_max", 22, "parameter", "speed bound: a step in which |omega_p| or "
+              "|omega_g| exceeds it is discarded", "rad/s", OMEGA_MAX_DEFAULT, "rpm",
+              minimum=1e-3, maximum=OMEGA_LIMIT),
     ]
     inputs = [
         _real("T_p", 100, "input", "driving torque on the pinion", "N.m", _DEFAULTS.T_p_nominal),
@@ -144,11 +162,20 @@ _DESCRIPTION = ("Nonlinear gear pair: backlash, sliding friction, time-varying m
                 "and tooth-fault factor alpha (torsional form)")
 
 
+#: Constants the C model shares with the Python physics (the generated header defines them).
+CONSTANTS = (
+    ("N_MAX_LIMIT", N_MAX_LIMIT, "highest Fourier order of the stiffness series"),
+    ("DIP_PER_K1", DIP_PER_K1, "worst stiffness dip per unit k_1 (Gibbs)"),
+    ("DIP_PER_K3", DIP_PER_K3, "worst stiffness dip per unit k_3 (Gibbs)"),
+)
+
+
 def gearpair_table(model_identifier: str = "GearPair") -> ModelTable:
     """The gear-pair table under a model identifier ("GearPair" native, "GearPairPy" Python)."""
     return ModelTable(model_name="GearPair", model_identifier=model_identifier,
                       description=_DESCRIPTION, variables=_variables(),
-                      log_categories=LOG_CATEGORIES, default_experiment=DEFAULT_EXPERIMENT)
+                      log_categories=LOG_CATEGORIES, constants=CONSTANTS,
+                      default_experiment=DEFAULT_EXPERIMENT)
 
 
 GEARPAIR_TABLE = gearpair_table("GearPair")

@@ -26,6 +26,12 @@ VARIABILITIES = ("constant", "fixed", "tunable", "discrete", "continuous")
 INITIALS = ("exact", "approx", "calculated")
 
 FMI_VERSION = "2.0"
+
+#: The log categories the C framework writes under (FMI 2.0's recommended names). Every
+#: table declares them; the generated header gives each category an index macro
+#: FMU_LOG_<name>, so that the C code names no category by a string of its own.
+FRAMEWORK_LOG_CATEGORIES = ("logEvents", "logStatusWarning", "logStatusDiscard",
+                            "logStatusError", "logCalls", "logAll")
 _IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
@@ -73,8 +79,7 @@ class Variable:
     unit: str | None = None  # key of UNITS (Real only)
     display_unit: str | None = None
     minimum: float | int | None = None
-    maximum: float | int | None = None
-    exclusive_minimum: bool = False  # FMI min is inclusive; the C checks enforce min < value
+    maximum: float | int | None = None  # min and max are inclusive (FMI 2.0)
     #: Outputs: the inputs the value depends on directly at a communication point (direct
     #: feedthrough); None leaves the dependencies undeclared (= depends on every input).
     depends_on: tuple[str, ...] | None = None
@@ -135,8 +140,7 @@ class Variable:
         return self.causality == "input" or self.effective_initial in ("exact", "approx")
 
     def in_range(self, value: float) -> bool:
-        if self.minimum is not None and (
-                value < self.minimum or (self.exclusive_minimum and value == self.minimum)):
+        if self.minimum is not None and value < self.minimum:
             return False
         return self.maximum is None or value <= self.maximum
 
@@ -174,6 +178,9 @@ class ModelTable:
     description: str
     variables: tuple[Variable, ...]
     log_categories: tuple[tuple[str, str], ...]  # (name, description)
+    #: Named numeric constants the C model shares with the Python physics, emitted into the
+    #: generated header as ``#define NAME value``: (name, value, meaning).
+    constants: tuple[tuple[str, float | int, str], ...] = ()
     default_experiment: DefaultExperiment = field(default_factory=DefaultExperiment)
     capabilities: Capabilities = field(default_factory=Capabilities)
     version: str = "0.1.0"
@@ -193,6 +200,15 @@ class ModelTable:
             raise ValueError(f"{self.model_identifier}: duplicate value references of one type")
         if not self.log_categories:
             raise ValueError(f"{self.model_identifier}: at least one log category is required")
+        missing = set(FRAMEWORK_LOG_CATEGORIES) - {name for name, _ in self.log_categories}
+        if missing:
+            raise ValueError(f"{self.model_identifier}: the C framework logs under "
+                             f"{sorted(missing)}, which the table does not declare")
+        for name, value, _ in self.constants:
+            if not _IDENTIFIER.match(name) or isinstance(value, bool) \
+                    or not math.isfinite(value):
+                raise ValueError(f"constant {name!r} = {value!r}: a C identifier and a finite "
+                                 "number are required")
 
     # ---- lookups ---------------------------------------------------------------------------
     def variable(self, name: str) -> Variable:
@@ -400,9 +416,10 @@ def header_guard(table: ModelTable) -> str:
 def render_c_header(table: ModelTable) -> str:
     """The C header ``model_variables.h`` of one FMU (generated; never edited by hand).
 
-    For every variable NAME it defines VR_NAME (value reference), IX_NAME (index in the
-    framework's value table), START_NAME, MIN_NAME/MAX_NAME when bounded; and
-    FMU_VARIABLE_TABLE, an initialiser of ``fmuVariable[]`` (see fmu_src/framework/fmu_types.h).
+    For every variable NAME it defines VR_NAME (value reference) and IX_NAME (index in the
+    framework's value table); FMU_VARIABLE_TABLE, an initialiser of ``fmuVariable[]`` (see
+    fmu_src/framework/fmu_types.h); FMU_LOG_<category> (index of each log category) with
+    FMU_LOG_CATEGORY_TABLE (their names); and the table's shared constants.
     """
     ident = table.model_identifier
     guard = header_guard(table)
@@ -419,22 +436,23 @@ def render_c_header(table: ModelTable) -> str:
         f"#define FMU_N_VARIABLES {len(table.variables)}",
         f"#define FMU_DEFAULT_TOLERANCE {_c_double(table.default_experiment.tolerance)}",
         "",
-        "/* value references, table indices, start values and ranges */",
+        "/* value references and table indices */",
     ]
     for i, v in enumerate(table.ordered):
         lines.append(f"#define VR_{v.name} {v.vr}u")
         lines.append(f"#define IX_{v.name} {i}")
-        if v.start is not None and v.type != "String":
-            lines.append(f"#define START_{v.name} {_c_start(v)[0]}")
-        if v.minimum is not None:
-            lines.append(f"#define MIN_{v.name} {_c_double(float(v.minimum))}")
-        if v.maximum is not None:
-            lines.append(f"#define MAX_{v.name} {_c_double(float(v.maximum))}")
-    lines += ["", f"#define FMU_N_LOG_CATEGORIES {len(table.log_categories)}",
+    if table.constants:
+        lines += ["", "/* constants shared with the Python model */"]
+        for name, value, meaning in table.constants:
+            literal = str(value) if isinstance(value, int) else _c_double(value)
+            lines.append(f"#define {name} {literal} /* {meaning.replace('*/', '* /')} */")
+    lines += ["", "/* log categories: index macros and names */"]
+    lines += [f"#define FMU_LOG_{name} {i}" for i, (name, _) in enumerate(table.log_categories)]
+    lines += [f"#define FMU_N_LOG_CATEGORIES {len(table.log_categories)}",
               "#define FMU_LOG_CATEGORY_TABLE { \\"]
     lines += [f"    {_c_string(name)}, \\" for name, _ in table.log_categories]
     lines += ["}", "", "/* {vr, type, causality, variability, initial, name, start, string start,"
-              " has_min, min, exclusive_min, has_max, max} */",
+              " has_min, min, has_max, max} */",
               "#define FMU_VARIABLE_TABLE { \\"]
     for v in table.ordered:
         start, start_s = _c_start(v)
@@ -444,7 +462,7 @@ def render_c_header(table: ModelTable) -> str:
             f"FMU_{v.variability.upper()}, FMU_INITIAL_{init}, {_c_string(v.name)}, {start}, "
             f"{start_s}, {int(v.minimum is not None)}, "
             f"{_c_double(float(v.minimum)) if v.minimum is not None else '0.0'}, "
-            f"{int(v.exclusive_minimum)}, {int(v.maximum is not None)}, "
+            f"{int(v.maximum is not None)}, "
             f"{_c_double(float(v.maximum)) if v.maximum is not None else '0.0'}}}, \\")
     lines += ["}", "", f"#endif /* {guard} */", ""]
     return "\n".join(lines)

@@ -13,6 +13,24 @@ from dataclasses import dataclass, field, fields, replace
 #: "exact" is the pulse's true mean k_3/z_p; "paper" is the printed 2 k_3/z_p.
 PULSE_MEANS = ("exact", "paper")
 
+#: Highest Fourier order of the stiffness series; the C model's coefficient arrays have this
+#: size (emitted into its generated header).
+N_MAX_LIMIT = 200
+
+#: Worst dips of the truncated stiffness series below 1, per unit k_1 and k_3: the square
+#: wave and the fault pulse overshoot by Gibbs' ~9 % of their jumps (0.5 k_1 + 0.09 k_1;
+#: k_3 + 0.18 k_3). The mesh stiffness stays positive while
+#: 1 - DIP_PER_K1 k_1 - DIP_PER_K3 k_3 (- the paper's extra pulse mean) > 0.
+DIP_PER_K1 = 0.59
+DIP_PER_K3 = 1.18
+
+#: Smallest accepted length, inertia and stiffness. The model divides by these (pressure
+#: angle, equivalent masses, mesh frequency), so 0 is refused; the bounds are far below any
+#: real gear (1 µm, 1e-12 kg m², 1 N/m) and are inclusive, as FMI's min attribute is.
+MIN_LENGTH = 1e-6
+MIN_INERTIA = 1e-12
+MIN_STIFFNESS = 1.0
+
 
 @dataclass(frozen=True)
 class ParameterInfo:
@@ -22,11 +40,10 @@ class ParameterInfo:
     minimum: float | None
     maximum: float | None
     description: str
-    exclusive_minimum: bool = False
 
 
-def _p(default, unit, minimum, maximum, description, exclusive_minimum=False):
-    info = ParameterInfo(unit, minimum, maximum, description, exclusive_minimum)
+def _p(default, unit, minimum, maximum, description):
+    info = ParameterInfo(unit, minimum, maximum, description)
     return field(default=default, metadata={"info": info})
 
 
@@ -36,20 +53,20 @@ class GearParameters:
 
     z_p: int = _p(6, "1", 1, None, "number of teeth of the pinion (driving gear)")
     z_g: int = _p(6, "1", 1, None, "number of teeth of the gear (driven); r_p/r_g = z_p/z_g")
-    a: float = _p(0.120, "m", 0.0, None, "centre distance", True)
+    a: float = _p(0.120, "m", MIN_LENGTH, None, "centre distance")
     b: float = _p(1.0e-4, "m", 0.0, None, "half backlash (0: no dead zone)")
-    r_p: float = _p(0.056382, "m", 0.0, None, "base radius of the pinion", True)
-    r_g: float = _p(0.056382, "m", 0.0, None, "base radius of the gear", True)
-    r_ag: float = _p(0.063, "m", 0.0, None, "tip (addendum) radius of the gear", True)
-    I_p: float = _p(1.0, "kg.m2", 0.0, None, "moment of inertia of the pinion", True)
-    I_g: float = _p(1.0, "kg.m2", 0.0, None, "moment of inertia of the gear", True)
-    k_av: float = _p(2.164e9, "N/m", 0.0, None, "mean mesh stiffness", True)
+    r_p: float = _p(0.056382, "m", MIN_LENGTH, None, "base radius of the pinion")
+    r_g: float = _p(0.056382, "m", MIN_LENGTH, None, "base radius of the gear")
+    r_ag: float = _p(0.063, "m", MIN_LENGTH, None, "tip (addendum) radius of the gear")
+    I_p: float = _p(1.0, "kg.m2", MIN_INERTIA, None, "moment of inertia of the pinion")
+    I_g: float = _p(1.0, "kg.m2", MIN_INERTIA, None, "moment of inertia of the gear")
+    k_av: float = _p(2.164e9, "N/m", MIN_STIFFNESS, None, "mean mesh stiffness")
     k_1: float = _p(0.2, "1", 0.0, 1.0, "relative peak-to-peak mesh stiffness variation k_a/k_av")
     k_3: float = _p(0.1, "1", 0.0, 1.0, "relative stiffness loss of the broken-tooth mesh k_b/k_av")
     zeta_1: float = _p(0.02, "1", 0.0, None, "mesh damping ratio")
     F_av: float = _p(0.2, "1", 0.0, None, "nondimensional mean load T_p/(r_p k_av b)")
     F_e: float = _p(0.5, "1", 0.0, None, "nondimensional static error amplitude e_a/b")
-    n_max: int = _p(10, "1", 1, 200, "highest Fourier order kept in the stiffness series")
+    n_max: int = _p(10, "1", 1, N_MAX_LIMIT, "highest Fourier order kept in the stiffness series")
     pulse_mean: str = field(default="exact", metadata={"info": ParameterInfo(
         "", None, None, "constant term of the fault pulse: 'exact' k_3/z_p or 'paper' 2k_3/z_p")})
 
@@ -169,17 +186,17 @@ def parameter_info(name: str) -> ParameterInfo:
 
 
 def _range_text(info: ParameterInfo) -> str:
-    relation = "<" if info.exclusive_minimum else "≤"
-    lo = "" if info.minimum is None else f"{info.minimum:g} {relation} "
+    lo = "" if info.minimum is None else f"{info.minimum:g} ≤ "
     hi = "" if info.maximum is None else f" ≤ {info.maximum:g}"
     return f"{lo}value{hi}"
 
 
-def _check_range(name: str, value) -> None:
+def check_range(name: str, value) -> None:
+    """Raise ValueError unless value lies in the declared (inclusive) range of parameter name."""
     info = parameter_info(name)
     ok = isinstance(value, (int, float)) and math.isfinite(value)
     if ok and info.minimum is not None:
-        ok = value > info.minimum if info.exclusive_minimum else value >= info.minimum
+        ok = value >= info.minimum
     if ok and info.maximum is not None:
         ok = value <= info.maximum
     if not ok:
@@ -197,7 +214,7 @@ def validate(p: GearParameters) -> None:
             continue
         if f.type in ("int", int) and not (isinstance(value, int) and not isinstance(value, bool)):
             raise ValueError(f"{f.name} = {value!r} must be an integer")
-        _check_range(f.name, value)
+        check_range(f.name, value)
     if not p.a > p.r_p + p.r_g:
         raise ValueError(f"a = {p.a!r} m must exceed r_p + r_g = {p.r_p + p.r_g!r} m "
                          "(the line of action needs cos β = (r_p + r_g)/a < 1)")
@@ -210,10 +227,9 @@ def validate(p: GearParameters) -> None:
     if not 0.0 < s_max <= p.pitch_arm_p:
         raise ValueError(f"r_ag = {p.r_ag!r} m gives a half contact path s_max = {s_max:.4g} m; "
                          f"allowed 0 < s_max ≤ r_p tan β = {p.pitch_arm_p:.4g} m")
-    # The square-wave series overshoots by Gibbs' ~9 % of its jump at each jump; the fault
-    # pulse removes up to k_3 (times its own overshoot). The stiffness must stay positive.
+    # The stiffness must stay positive (DIP_PER_K1, DIP_PER_K3: Gibbs' overshoot).
     extra_mean = p.pulse_constant - p.k_3 / p.z_p  # non-zero only for the paper's constant
-    worst = 1.0 - 0.59 * p.k_1 - 1.18 * p.k_3 - extra_mean
+    worst = 1.0 - DIP_PER_K1 * p.k_1 - DIP_PER_K3 * p.k_3 - extra_mean
     if worst <= 0.0:
         raise ValueError(f"k_1 = {p.k_1!r}, k_3 = {p.k_3!r}: the mesh stiffness could become "
                          "negative; allowed 0.59 k_1 + 1.18 k_3 (+ the paper's extra pulse "

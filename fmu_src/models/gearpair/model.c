@@ -3,7 +3,9 @@
  *
  * State y = (theta_p, omega_p, q, q_dot), q = r_p theta_p - r_g theta_g.
  * Modes: [0] contact (+1 drive flank, 0 separated, -1 back flank), [1] friction direction
- * lambda = +-1, [2] tooth index n (the contact sweeps phi in [2 pi n - pi, 2 pi n + pi)).
+ * lambda = +-1, [2] tooth index n (the contact sweeps phi in [2 pi n - pi, 2 pi n + pi)),
+ * kept modulo 2^30 (see tooth_phase: n itself is recovered from phi, so no start time or
+ * speed overflows an int).
  * Switching functions: x - b, x + b, v_s, phi - 2 pi n - pi, phi - 2 pi n + pi. */
 #include <math.h>
 #include <stdio.h>
@@ -11,7 +13,7 @@
 #include "fmu_model.h"
 #include "model_variables.h"
 
-#define N_MAX_LIMIT 200
+/* N_MAX_LIMIT, DIP_PER_K1 and DIP_PER_K3 come from the generated header (Python physics). */
 #define PI 3.14159265358979323846
 #define TWO_PI (2.0 * PI)
 
@@ -22,7 +24,7 @@ enum { S_THETA_P, S_OMEGA_P, S_Q, S_Q_DOT, N_STATES };
 typedef struct {
     /* parameters and derived constants */
     double z, r_p, r_g, I_p, I_g, b, e_a, c_m, s_max, arm0, L, k_av, omega_e;
-    double omega_p0, fault_angle, pulse_constant;
+    double omega_p0, omega_max, fault_angle, pulse_constant;
     int n_max, nominal_time;
     double sq[N_MAX_LIMIT];                    /* sin coefficients of k11 (odd n only) */
     double pc[N_MAX_LIMIT], ps[N_MAX_LIMIT];   /* cos/sin coefficients of the fault pulse */
@@ -43,6 +45,17 @@ static int check_parameters(const double *v, char *msg, size_t n) {
     const double a = v[IX_a], r_p = v[IX_r_p], r_g = v[IX_r_g], r_ag = v[IX_r_ag];
     const double z_p = v[IX_z_p], z_g = v[IX_z_g], k_1 = v[IX_k_1], k_3 = v[IX_k_3];
     double beta, s_max, arm0, extra_mean, worst;
+    /* the framework checked each range; these guard the array sizes and divisions anyway */
+    if (!(v[IX_n_max] >= 1.0 && v[IX_n_max] <= N_MAX_LIMIT && z_p >= 1.0 && z_g >= 1.0)) {
+        snprintf(msg, n, "n_max = %g must lie in 1..%d and z_p, z_g >= 1", v[IX_n_max],
+                 N_MAX_LIMIT);
+        return 1;
+    }
+    if (!(fabs(v[IX_omega_p0]) <= v[IX_omega_max])) {
+        snprintf(msg, n, "omega_p0 = %.17g rad/s must not exceed the speed bound omega_max = "
+                 "%.17g rad/s in magnitude", v[IX_omega_p0], v[IX_omega_max]);
+        return 1;
+    }
     if (!(a > r_p + r_g)) {
         snprintf(msg, n, "a = %.17g m must exceed r_p + r_g = %.17g m (the line of action needs "
                  "cos beta = (r_p + r_g)/a < 1)", a, r_p + r_g);
@@ -66,10 +79,11 @@ static int check_parameters(const double *v, char *msg, size_t n) {
         return 1;
     }
     extra_mean = pulse_constant_of(v) - k_3 / z_p;
-    worst = 1.0 - 0.59 * k_1 - 1.18 * k_3 - extra_mean;
+    worst = 1.0 - DIP_PER_K1 * k_1 - DIP_PER_K3 * k_3 - extra_mean;
     if (!(worst > 0.0)) {
         snprintf(msg, n, "k_1 = %.17g, k_3 = %.17g: the mesh stiffness could become negative; "
-                 "allowed 0.59 k_1 + 1.18 k_3 (+ the paper's extra pulse mean) < 1", k_1, k_3);
+                 "allowed %g k_1 + %g k_3 (+ the paper's extra pulse mean) < 1", k_1, k_3,
+                 DIP_PER_K1, DIP_PER_K3);
         return 1;
     }
     return 0;
@@ -97,6 +111,7 @@ static void prepare(void *work, const double *v) {
     w->s_max = sqrt(r_ag * r_ag - r_g * r_g) - r_g * tan(beta);
     w->arm0 = r_p * tan(beta);
     w->omega_p0 = v[IX_omega_p0];
+    w->omega_max = v[IX_omega_max];
     w->fault_angle = v[IX_fault_angle];
     w->nominal_time = v[IX_phase_source] == 1.0;
     w->pulse_constant = pulse_constant_of(v);
@@ -117,6 +132,42 @@ static int set_inputs(void *work, const double *v, char *msg, size_t n) {
     w->alpha = v[IX_alpha];
     w->mu = v[IX_mu];
     return 0;
+}
+
+/* ---- tooth index ----------------------------------------------------------------------------
+ * The tooth index n is an integer of any size: z_p omega_p0 t / 2 pi is 3e10 at a Unix-epoch
+ * start time (1.7e9 s) at the case-1 speed. The mode holds n modulo TOOTH_WRAP, centred, which
+ * is n itself for |n| < 2^29; n is recovered from the mode and the mesh phase phi, which fixes
+ * n to within a few teeth (the contact on tooth n sweeps phi in [2 pi n - pi, 2 pi n + pi)). */
+#define TOOTH_WRAP 1073741824.0 /* 2^30 */
+#define TWO_PI_LOW 2.4492935982947064e-16 /* 2 pi - TWO_PI: the part of 2 pi a double drops */
+
+/* n modulo TOOTH_WRAP in [-2^29, 2^29) (fmod is exact) */
+static double centred_wrap(double n) {
+    double r = fmod(n, TOOTH_WRAP);
+    if (r >= 0.5 * TOOTH_WRAP) r -= TOOTH_WRAP;
+    else if (r < -0.5 * TOOTH_WRAP) r += TOOTH_WRAP;
+    return r;
+}
+
+/* the mode of tooth index n (a double-valued integer) */
+static int tooth_mode(double n) { return isfinite(n) ? (int)centred_wrap(n) : 0; }
+
+/* the tooth whose contact sweeps phase phi */
+static double nearest_tooth(double phi) { return floor((phi + PI) / TWO_PI); }
+
+/* the tooth index n of a tooth mode at phase phi */
+static double tooth_of(double phi, int mode) {
+    const double near = nearest_tooth(phi);
+    return near + centred_wrap((double)mode - centred_wrap(near));
+}
+
+/* phi - 2 pi n, accurate for any n: 2 pi n is subtracted in two parts, n TWO_PI exactly (fma)
+ * and n TWO_PI_LOW. What remains is the rounding of phi itself, half an ulp: 1.2e-4 rad at
+ * phi = 1.9e12 rad (a Unix-epoch start time, phase_source = nominal time), see docs/fmu.md. */
+static double tooth_phase(double phi, int mode) {
+    const double n = tooth_of(phi, mode);
+    return fma(-n, TWO_PI, phi) - n * TWO_PI_LOW;
 }
 
 /* ---- kinematics and excitations ------------------------------------------------------------ */
@@ -188,9 +239,9 @@ static double gear_speed(const GearWork *w, const double *y) {
     return (w->r_p * y[S_OMEGA_P] - y[S_Q_DOT]) / w->r_g;
 }
 
-/* friction arm of the pinion for the contact on tooth pair `tooth` (no wrap) */
+/* friction arm of the pinion for the contact on tooth pair `tooth` (a tooth mode) */
 static double arm_p(const GearWork *w, double phi, int tooth) {
-    return w->arm0 + w->s_max * (phi - TWO_PI * tooth) / PI;
+    return w->arm0 + w->s_max * tooth_phase(phi, tooth) / PI;
 }
 
 static double sliding_velocity(const GearWork *w, const double *y, double phi, int tooth) {
@@ -215,7 +266,7 @@ static void initial_modes(const void *work, double t, const double *y, int *mode
     Kinematics k;
     int tooth, friction;
     kinematics(w, t, y, &k);
-    tooth = (int)floor((k.phi + PI) / TWO_PI);
+    tooth = tooth_mode(nearest_tooth(k.phi));
     friction = sgn(sliding_velocity(w, y, k.phi, tooth));
     if (friction == 0) friction = k.phi_dot >= 0.0 ? 1 : -1;
     modes[MODE_CONTACT] = contact_mode(k.x, k.x_dot, w->b);
@@ -245,7 +296,7 @@ static void switches(const void *work, double t, const double *y, const int *mod
     const double phi = mesh_phase(w, t, y);
     double centre, x;
     x = y[S_Q] - w->e_a * sin(phi);
-    centre = phi - TWO_PI * modes[MODE_TOOTH];
+    centre = tooth_phase(phi, modes[MODE_TOOTH]);
     g[SW_DRIVE_FLANK] = x - w->b;
     g[SW_BACK_FLANK] = x + w->b;
     g[SW_FRICTION] = sliding_velocity(w, y, phi, modes[MODE_TOOTH]);
@@ -278,7 +329,8 @@ static void next_modes(const void *work, double t, const double *y, int *modes, 
         case SW_TOOTH_PREVIOUS: {
             Kinematics k;
             int friction;
-            modes[MODE_TOOTH] += index == SW_TOOTH_NEXT ? 1 : -1;
+            modes[MODE_TOOTH] =
+                tooth_mode((double)modes[MODE_TOOTH] + (index == SW_TOOTH_NEXT ? 1.0 : -1.0));
             kinematics(w, t, y, &k);
             friction = sgn(sliding_velocity(w, y, k.phi, modes[MODE_TOOTH]));
             if (friction != 0) modes[MODE_FRICTION] = friction;
@@ -327,6 +379,50 @@ static const char *switch_name(int index) {
     return index >= 0 && index < N_SWITCHES ? names[index] : "?";
 }
 
+/* Modes of a restored state: contact and friction in {-1, 0, 1}, the tooth mode canonical and
+ * within one tooth of the tooth of the state's mesh phase. */
+static int check_modes(const void *work, double t, const double *y, const int *modes,
+                       char *msg, size_t n) {
+    const GearWork *w = (const GearWork *)work;
+    const double phi = mesh_phase(w, t, y);
+    double offset;
+    if (modes[MODE_CONTACT] < -1 || modes[MODE_CONTACT] > 1 || modes[MODE_FRICTION] < -1 ||
+        modes[MODE_FRICTION] > 1) {
+        snprintf(msg, n, "contact mode %d and friction mode %d must lie in {-1, 0, 1}",
+                 modes[MODE_CONTACT], modes[MODE_FRICTION]);
+        return 1;
+    }
+    if (!isfinite(phi) || modes[MODE_TOOTH] != tooth_mode((double)modes[MODE_TOOTH])) {
+        snprintf(msg, n, "tooth mode %d or mesh phase %g invalid", modes[MODE_TOOTH], phi);
+        return 1;
+    }
+    offset = centred_wrap((double)modes[MODE_TOOTH] - centred_wrap(nearest_tooth(phi)));
+    if (fabs(offset) > 1.0) {
+        snprintf(msg, n, "tooth mode %d is %.0f teeth away from the mesh phase phi = %.17g rad "
+                 "(allowed: within one tooth)", modes[MODE_TOOTH], offset, phi);
+        return 1;
+    }
+    return 0;
+}
+
+/* The speed bound: a state beyond it has left the model's physical range. */
+static int check_bounds(const void *work, double t, const double *y, char *msg, size_t n) {
+    const GearWork *w = (const GearWork *)work;
+    const double omega_g = gear_speed(w, y);
+    (void)t;
+    if (!(fabs(y[S_OMEGA_P]) <= w->omega_max)) {
+        snprintf(msg, n, "omega_p = %.6g rad/s exceeds the speed bound omega_max = %.6g rad/s",
+                 y[S_OMEGA_P], w->omega_max);
+        return 1;
+    }
+    if (!(fabs(omega_g) <= w->omega_max)) {
+        snprintf(msg, n, "omega_g = %.6g rad/s exceeds the speed bound omega_max = %.6g rad/s",
+                 omega_g, w->omega_max);
+        return 1;
+    }
+    return 0;
+}
+
 const fmuModel fmu_model = {
     "gearpair",
     N_STATES,
@@ -346,4 +442,6 @@ const fmuModel fmu_model = {
     outputs,
     absolute_tolerances,
     switch_name,
+    check_modes,
+    check_bounds,
 };

@@ -1,0 +1,56 @@
+/* What every FMI function of the framework shares: logging, the call-sequence check and the
+ * validation of one value (internal header). fmu_fmi2.c and fmu_state.c both build on it; it
+ * depends on neither. */
+#ifndef FMU_CALLS_H
+#define FMU_CALLS_H
+
+#include "fmu_instance.h"
+#include "model_variables.h"
+
+/* Sets of machine states in which a call is allowed (FMI 2.0 CS, section 4.2.4). */
+#define FMU_ALL_STATES                                                                      \
+    (FMU_STATE_INSTANTIATED | FMU_STATE_INIT_MODE | FMU_STATE_STEP_COMPLETE |               \
+     FMU_STATE_STEP_FAILED | FMU_STATE_TERMINATED | FMU_STATE_ERROR)
+#define FMU_GETTER_STATES                                                                   \
+    (FMU_STATE_INIT_MODE | FMU_STATE_STEP_COMPLETE | FMU_STATE_STEP_FAILED |                \
+     FMU_STATE_TERMINATED | FMU_STATE_ERROR)
+#define FMU_SETTER_STATES                                                                   \
+    (FMU_STATE_INSTANTIATED | FMU_STATE_INIT_MODE | FMU_STATE_STEP_COMPLETE)
+#define FMU_STATUS_STATES                                                                   \
+    (FMU_STATE_STEP_COMPLETE | FMU_STATE_STEP_FAILED | FMU_STATE_TERMINATED | FMU_STATE_ERROR)
+
+/* Log categories by index (FMU_LOG_<name>, generated from the variable table). */
+extern const char *const fmu_log_category_names[FMU_N_LOG_CATEGORIES];
+
+/* Logging: errors and discards always reach the logger; other messages when logging is on
+ * and the category (or logAll) is enabled. */
+void fmu_log(fmuInstance *c, fmi2Status status, int category, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 4, 5)))
+#endif
+    ;
+#define LOG_ERROR(c, ...) fmu_log((c), fmi2Error, FMU_LOG_logStatusError, __VA_ARGS__)
+
+/* Whether messages of a category reach the logger. */
+int fmu_category_enabled(const fmuInstance *c, int category);
+
+/* Index of a log category by name, or -1. */
+int fmu_category_index(const char *name);
+
+/* Checks that c is an instance and that the call is allowed in its current state (a bit
+ * set of fmuMachineState); logs and returns 0 if not. */
+int fmu_allowed(fmuInstance *c, const char *function, int states);
+
+/* Name of a machine state, for messages. */
+const char *fmu_state_name(fmuMachineState s);
+
+/* Whether s is one of the machine states. */
+int fmu_is_machine_state(int s);
+
+/* Validates one numeric value of variable i (finite, in its declared range, integral for
+ * Integers, 0 or 1 for Booleans): the single check of every value that enters an instance,
+ * by a set call or by a restored state. Logs (prefixed with function) and returns 0 if the
+ * value is refused. */
+int fmu_check_value(fmuInstance *c, const char *function, int i, double value);
+
+#endif /* FMU_CALLS_H */
