@@ -41,7 +41,8 @@ OUTPUTS = ("x", "x_dot", "F_mesh", "theta_p", "omega_p", "theta_g", "omega_g", "
 PINNED = {"z_p": 1, "z_g": 2, "a": 3, "b": 4, "r_p": 5, "r_g": 6, "r_ag": 7, "I_p": 8, "I_g": 9,
           "k_av": 10, "k_1": 11, "k_3": 12, "zeta_1": 13, "F_e": 14, "n_max": 15,
           "pulse_mean": 16, "omega_p0": 17, "phase_source": 18, "friction_arm": 19,
-          "fault_angle": 20, "rtol": 21, "T_p": 100, "T_g": 101, "alpha": 102, "mu": 103,
+          "fault_angle": 20, "rtol": 21, "omega_max": 22, "T_p": 100, "T_g": 101, "alpha": 102,
+          "mu": 103,
           "x": 200, "x_dot": 201, "F_mesh": 202, "theta_p": 203, "omega_p": 204, "theta_g": 205,
           "omega_g": 206, "k_mesh": 207, "contact": 208}
 INTEGERS = {"z_p", "z_g", "n_max", "pulse_mean", "phase_source", "friction_arm", "contact"}
@@ -482,13 +483,13 @@ def test_serialized_state_continues_identically_in_another_process(make_slave, n
     assert np.array_equal(here, there)
     # a corrupted or foreign byte string is refused with a message; the instance lives on
     bad = bytearray(blob)
-    bad[20] ^= 0xFF  # inside the GUID
-    expect_error(slave, slave.fmu.deSerializeFMUstate, bytes(bad), contains="GUID")
+    bad[20] ^= 0xFF  # inside the GUID: the checksum catches it (tests/robustness: crafted)
+    expect_error(slave, slave.fmu.deSerializeFMUstate, bytes(bad), contains="checksum")
     expect_error(slave, slave.fmu.deSerializeFMUstate, bytes(blob)[:50])
-    # a well-formed string whose numbers were overwritten (NaN state) is refused as well
+    # numbers overwritten (NaN values) are refused as well
     nan = bytearray(blob)
-    nan[-8 * (len(OUTPUTS) + 1):] = b"\xff" * (8 * (len(OUTPUTS) + 1))
-    expect_error(slave, slave.fmu.deSerializeFMUstate, bytes(nan), contains="non-finite")
+    nan[-8 * (len(OUTPUTS) + 1):-4] = b"\xff" * (8 * (len(OUTPUTS) + 1) - 4)
+    expect_error(slave, slave.fmu.deSerializeFMUstate, bytes(nan), contains="checksum")
     slave.fmu.doStep(0.03, 1e-3)
 
 
