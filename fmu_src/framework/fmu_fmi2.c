@@ -76,6 +76,7 @@ static int refresh(fmuInstance *c, const char *function) {
             return 1;
         }
         fmu_model.prepare(c->work, c->v);
+        if (fmu_model.set_start_time) fmu_model.set_start_time(c->work, c->t0);
         c->prepared = 1;
     }
     if (fmu_model.set_inputs(c->work, c->v, c->msg, sizeof(c->msg))) {
@@ -91,7 +92,7 @@ static int ensure_initial_state(fmuInstance *c, const char *function) {
     if (refresh(c, function)) return 1;
     if (!c->initialised) {
         fmu_model.initial_state(c->work, c->t0, c->y);
-        fmu_model.initial_modes(c->work, c->t0, c->y, c->modes);
+        fmu_model.initial_modes(c->work, 0.0, c->y, c->modes);
         c->t = c->t0;
         c->integ.h = 0.0;
         c->initialised = 1;
@@ -106,7 +107,7 @@ static int update_outputs(fmuInstance *c, const char *function) {
     }
     if (!c->outputs_valid) {
         if (refresh(c, function)) return 1;
-        fmu_model.outputs(c->work, c->t, c->y, c->modes, c->v);
+        fmu_model.outputs(c->work, c->t - c->t0, c->y, c->modes, c->v);
         c->outputs_valid = 1;
     }
     return 0;
@@ -271,6 +272,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined,
         c->tolerance = tol;
     }
     c->t0 = c->t = startTime;
+    c->prepared = 0; /* the work area holds the start time */
     return fmi2OK;
 }
 
@@ -550,7 +552,8 @@ static void event_hook(void *env, double t, int index, int direction, const int 
     for (i = 0; i < fmu_model.n_modes && used < (int)sizeof(text) - 16; i++)
         used += snprintf(text + used, sizeof(text) - (size_t)used, "%s%d", i ? ", " : "",
                          modes[i]);
-    fmu_log(c, fmi2OK, FMU_LOG_logEvents, "t = %.17g: %s crossed %s; modes now (%s)", t,
+    fmu_log(c, fmi2OK, FMU_LOG_logEvents, "t = %.17g: %s crossed %s; modes now (%s)",
+            c->t0 + t,
             fmu_model.switch_name ? fmu_model.switch_name(index) : "switching function",
             direction > 0 ? "upwards" : "downwards", text);
 }
@@ -559,7 +562,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     fmuInstance *c = (fmuInstance *)comp;
-    double t_end, tol;
+    double t_end, tol, local;
     (void)noSetFMUStatePriorToCurrentPoint;
     if (!fmu_allowed(c, "fmi2DoStep", FMU_STATE_STEP_COMPLETE)) return fmi2Error;
     if (!(isfinite(communicationStepSize) && communicationStepSize > 0.0)) {
@@ -583,9 +586,12 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
     }
     if (refresh(c, "fmi2DoStep")) return fmi2Error;
     c->outputs_valid = 0;
-    if (fmu_integrate(&c->integ, &fmu_model, c->work, &c->t, c->y, c->modes, t_end,
+    c->integ.t_origin = c->t0;
+    local = c->t - c->t0; /* the model's time (fmu_model.h) */
+    if (fmu_integrate(&c->integ, &fmu_model, c->work, &local, c->y, c->modes, t_end - c->t0,
                       fmu_category_enabled(c, FMU_LOG_logEvents) ? event_hook : NULL, c, c->msg,
                       sizeof(c->msg))) {
+        c->t = c->t0 + local;
         fmu_log(c, fmi2Discard, FMU_LOG_logStatusDiscard, "fmi2DoStep from t = %.17g to %.17g "
                 "stopped at t = %.17g: %s", currentCommunicationPoint, t_end, c->t, c->msg);
         c->state = FMU_STATE_STEP_FAILED;

@@ -56,7 +56,12 @@
 #define FAC_MAX 5.0
 #define MAX_ZERO_ADVANCE_EVENTS 1000
 #define MAX_ROOT_ITERATIONS 200
-#define MAX_STEPS_PER_CALL 20000000L /* a too-stiff setting ends in a message, not a hang */
+/* The cost of one call is bounded: a too-stiff setting, a diverging run or a host asking for a
+ * very long step ends in a message, not a hang. 1e7 evaluations of the right-hand side or of
+ * the switching functions take ~0.9 s with the gear model's defaults on a 2020s core (about
+ * 90 ns each; n_max = 200 makes each ~20 times dearer); a default run needs ~1e5 per
+ * simulated second, so steps of up to ~100 s of simulated time pass. */
+#define MAX_EVALUATIONS_PER_CALL 10000000L
 
 static double *alloc_doubles(int n) { return (double *)calloc((size_t)(n > 0 ? n : 1), sizeof(double)); }
 
@@ -208,6 +213,7 @@ static double g_at(fmuIntegrator *in, const fmuModel *m, const void *work, doubl
                    double t_new, const double *y, const int *modes, int index, double theta) {
     dense_eval(in, y, theta, in->y_event);
     m->switches(work, theta >= 1.0 ? t_new : t + theta * h, in->y_event, modes, in->g_event);
+    in->n_switch_evaluations++;
     return in->g_event[index];
 }
 
@@ -253,13 +259,14 @@ int fmu_integrate(fmuIntegrator *in, const fmuModel *m, const void *work, double
                   char *msg, size_t n_msg) {
     const int n = in->n, ns = in->n_switches;
     int zero_advance = 0, rejected_before = 0, i;
-    long attempts = 0;
+    const long evaluations0 = in->n_rhs + in->n_switch_evaluations;
     if (!(t_end > *t)) return 0;
     m->absolute_tolerances(work, in->rtol, in->atol);
     m->rhs(work, *t, y, modes, in->k[0]);
     in->n_rhs++;
     if (!all_finite(in->k[0], n) || !all_finite(y, n)) {
-        snprintf(msg, n_msg, "non-finite state or derivative at t = %.17g", *t);
+        snprintf(msg, n_msg, "non-finite state or derivative at t = %.17g",
+                 in->t_origin + *t);
         return 1;
     }
     m->expected_signs(modes, in->signs);
@@ -268,9 +275,10 @@ int fmu_integrate(fmuIntegrator *in, const fmuModel *m, const void *work, double
     }
     while (*t < t_end) {
         const double t0 = *t, remaining = t_end - t0;
-        if (++attempts > MAX_STEPS_PER_CALL) {
-            snprintf(msg, n_msg, "more than %ld steps between t = %.17g and %.17g (the step "
-                     "size has fallen to %.3g)", MAX_STEPS_PER_CALL, *t, t_end, in->h);
+        if (in->n_rhs + in->n_switch_evaluations - evaluations0 > MAX_EVALUATIONS_PER_CALL) {
+            snprintf(msg, n_msg, "more than %ld model evaluations in one step, stopped at t = "
+                     "%.17g before %.17g (step size %.3g): make shorter communication steps",
+                     MAX_EVALUATIONS_PER_CALL, in->t_origin + *t, in->t_origin + t_end, in->h);
             return 1;
         }
         double h = in->h, t_new, err, fac, h_proposed;
@@ -284,7 +292,8 @@ int fmu_integrate(fmuIntegrator *in, const fmuModel *m, const void *work, double
             }
         }
         if (!(h > 16.0 * DBL_EPSILON * fabs(t0)) || !(h > 0.0)) {
-            snprintf(msg, n_msg, "step size %.3g too small at t = %.17g (rtol = %g)", h, t0,
+            snprintf(msg, n_msg, "step size %.3g too small at t = %.17g (rtol = %g)", h,
+                     in->t_origin + t0,
                      in->rtol);
             return 1;
         }
@@ -306,7 +315,10 @@ int fmu_integrate(fmuIntegrator *in, const fmuModel *m, const void *work, double
         /* a step cut short at a communication point says little about the step size */
         in->h = last ? fmax(in->h, h_proposed) : h_proposed;
 
-        if (ns > 0) m->switches(work, t_new, in->y_new, modes, in->g);
+        if (ns > 0) {
+            m->switches(work, t_new, in->y_new, modes, in->g);
+            in->n_switch_evaluations++;
+        }
         {
             double theta_hit = 2.0;
             for (i = 0; i < ns; i++) {
@@ -335,7 +347,7 @@ int fmu_integrate(fmuIntegrator *in, const fmuModel *m, const void *work, double
                     if (++zero_advance > MAX_ZERO_ADVANCE_EVENTS) {
                         snprintf(msg, n_msg, "%d mode switches without advancing at t = %.17g"
                                  " (chattering of switching function %d)",
-                                 MAX_ZERO_ADVANCE_EVENTS, t0, hit);
+                                 MAX_ZERO_ADVANCE_EVENTS, in->t_origin + t0, hit);
                         return 1;
                     }
                 } else {
@@ -349,7 +361,7 @@ int fmu_integrate(fmuIntegrator *in, const fmuModel *m, const void *work, double
                 in->n_rhs++;
                 if (!all_finite(in->k[0], n)) {
                     snprintf(msg, n_msg, "non-finite derivative after a mode switch at t = %.17g",
-                             *t);
+                             in->t_origin + *t);
                     return 1;
                 }
             }

@@ -21,9 +21,14 @@
  * from a set call or from a restored FMU state: the per-variable range (framework), then
  * check_parameters, set_inputs and, for a restored state, check_modes.
  *
+ * Time: the model functions receive the local time t - t0, the time since the start time t0
+ * of the experiment (the framework integrates in it, so that a large t0, e.g. a Unix-epoch
+ * time stamp, costs no time resolution within a run); set_start_time gives the model t0.
+ *
  * `work` is a block of work_size bytes owned by the framework (zeroed, copied with the
  * instance, never serialised): the model keeps derived constants and the current inputs
- * there. It must be a pure function of v, so prepare() + set_inputs() rebuild it completely.
+ * there. It must be a pure function of v and t0, so prepare() + set_start_time() +
+ * set_inputs() rebuild it completely.
  */
 #ifndef FMU_MODEL_H
 #define FMU_MODEL_H
@@ -44,10 +49,13 @@ typedef struct {
     int (*check_parameters)(const double *v, char *msg, size_t n);
     /* Derived constants from the (valid) parameters into work. */
     void (*prepare)(void *work, const double *v);
+    /* The start time t0 into work (after prepare); may be NULL for a model that does not
+     * depend on absolute time. */
+    void (*set_start_time)(void *work, double t0);
     /* Copy the inputs from v into work (called before every step and output evaluation).
      * Return 0, or non-zero with a message if the combination of inputs is invalid. */
     int (*set_inputs)(void *work, const double *v, char *msg, size_t n);
-    /* Initial state at the start time t0 (uses the inputs' current values). */
+    /* Initial state at the start time t0, local time 0 (uses the inputs' current values). */
     void (*initial_state)(const void *work, double t0, double *y);
     /* Modes consistent with a state. */
     void (*initial_modes)(const void *work, double t, const double *y, int *modes);

@@ -170,8 +170,10 @@ static int check_contents(fmuInstance *c, const fmuSavedState *st, const char *f
         return 0;
     }
     fmu_model.prepare(work, st->v);
+    if (fmu_model.set_start_time) fmu_model.set_start_time(work, st->t0);
     if (fmu_model.set_inputs(work, st->v, c->msg, sizeof(c->msg)) ||
-        fmu_model.check_modes(work, st->t, st->y, st->modes, c->msg, sizeof(c->msg))) {
+        fmu_model.check_modes(work, st->t - st->t0, st->y, st->modes, c->msg,
+                              sizeof(c->msg))) {
         LOG_ERROR(c, "%s: %s", function, c->msg);
         ok = 0;
     }

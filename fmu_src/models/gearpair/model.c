@@ -16,6 +16,7 @@
 /* N_MAX_LIMIT, DIP_PER_K1 and DIP_PER_K3 come from the generated header (Python physics). */
 #define PI 3.14159265358979323846
 #define TWO_PI (2.0 * PI)
+#define TWO_PI_LOW 2.4492935982947064e-16 /* 2 pi - TWO_PI: the part of 2 pi a double drops */
 
 enum { MODE_CONTACT, MODE_FRICTION, MODE_TOOTH, N_MODES };
 enum { SW_DRIVE_FLANK, SW_BACK_FLANK, SW_FRICTION, SW_TOOTH_NEXT, SW_TOOTH_PREVIOUS, N_SWITCHES };
@@ -25,6 +26,7 @@ typedef struct {
     /* parameters and derived constants */
     double z, r_p, r_g, I_p, I_g, b, e_a, c_m, s_max, arm0, L, k_av, omega_e;
     double omega_p0, omega_max, fault_angle, pulse_constant;
+    double theta_nominal0; /* omega_p0 t0 modulo 2 pi: the nominal pinion angle at the start */
     int n_max, nominal_time;
     double sq[N_MAX_LIMIT];                    /* sin coefficients of k11 (odd n only) */
     double pc[N_MAX_LIMIT], ps[N_MAX_LIMIT];   /* cos/sin coefficients of the fault pulse */
@@ -123,6 +125,19 @@ static void prepare(void *work, const double *v) {
     }
 }
 
+/* omega_p0 t0 reduced modulo 2 pi without the rounding of the product: at a Unix-epoch t0
+ * (1.7e9 s) omega_p0 t0 is 3e11 rad, whose double has an ulp of 6e-5 rad. The product is split
+ * into its double p and the exact error e (fma), p is reduced exactly by fmod against the
+ * double TWO_PI, and the k TWO_PI_LOW that double drops from 2 pi is subtracted. The phase of
+ * a run at t0 then equals that of a run at 0 with the same omega_p0 t0 mod 2 pi to ~1e-15 rad;
+ * within a run the framework's local time keeps the full resolution. */
+static void set_start_time(void *work, double t0) {
+    GearWork *w = (GearWork *)work;
+    const double p = w->omega_p0 * t0, e = fma(w->omega_p0, t0, -p);
+    const double r = fmod(p, TWO_PI), k = nearbyint((p - r) / TWO_PI);
+    w->theta_nominal0 = isfinite(p) ? r - k * TWO_PI_LOW + e : 0.0;
+}
+
 static int set_inputs(void *work, const double *v, char *msg, size_t n) {
     GearWork *w = (GearWork *)work;
     (void)msg;
@@ -140,7 +155,6 @@ static int set_inputs(void *work, const double *v, char *msg, size_t n) {
  * is n itself for |n| < 2^29; n is recovered from the mode and the mesh phase phi, which fixes
  * n to within a few teeth (the contact on tooth n sweeps phi in [2 pi n - pi, 2 pi n + pi)). */
 #define TOOTH_WRAP 1073741824.0 /* 2^30 */
-#define TWO_PI_LOW 2.4492935982947064e-16 /* 2 pi - TWO_PI: the part of 2 pi a double drops */
 
 /* n modulo TOOTH_WRAP in [-2^29, 2^29) (fmod is exact) */
 static double centred_wrap(double n) {
@@ -176,9 +190,10 @@ typedef struct {
     double x, x_dot;
 } Kinematics;
 
-/* Mesh phase phi: from the actual pinion angle, or from the nominal time omega_p0 t. */
+/* Mesh phase phi: from the actual pinion angle, or from the nominal time omega_p0 (t0 + t)
+ * (t is the local time since the start time t0, see fmu_model.h). */
 static double mesh_phase(const GearWork *w, double t, const double *y) {
-    return w->nominal_time ? w->z * w->omega_p0 * t : w->z * y[S_THETA_P];
+    return w->nominal_time ? w->z * (w->theta_nominal0 + w->omega_p0 * t) : w->z * y[S_THETA_P];
 }
 
 static void kinematics(const GearWork *w, double t, const double *y, Kinematics *k) {
@@ -254,7 +269,8 @@ static void initial_state(const void *work, double t0, double *y) {
     const GearWork *w = (const GearWork *)work;
     const double k_mean = w->k_av * (1.0 - w->alpha * w->pulse_constant);
     const double x0 = sgn(w->T_p) * w->b + w->T_p / (w->r_p * k_mean);
-    const double phi = w->nominal_time ? w->z * w->omega_p0 * t0 : 0.0; /* theta_p = 0 */
+    const double phi = w->nominal_time ? w->z * w->theta_nominal0 : 0.0; /* theta_p = 0 */
+    (void)t0; /* the start phase is in work (set_start_time); local time 0 */
     y[S_THETA_P] = 0.0;
     y[S_OMEGA_P] = w->omega_p0;
     y[S_Q] = x0 + w->e_a * sin(phi);
@@ -432,6 +448,7 @@ const fmuModel fmu_model = {
     IX_rtol,
     check_parameters,
     prepare,
+    set_start_time,
     set_inputs,
     initial_state,
     initial_modes,
