@@ -57,11 +57,12 @@
 #define MAX_ZERO_ADVANCE_EVENTS 1000
 #define MAX_ROOT_ITERATIONS 200
 /* The cost of one call is bounded: a too-stiff setting, a diverging run or a host asking for a
- * very long step ends in a message, not a hang. 1e7 evaluations of the right-hand side or of
- * the switching functions take ~0.9 s with the gear model's defaults on a 2020s core (about
- * 90 ns each; n_max = 200 makes each ~20 times dearer); a default run needs ~1e5 per
- * simulated second, so steps of up to ~100 s of simulated time pass. */
-#define MAX_EVALUATIONS_PER_CALL 10000000L
+ * very long step ends in a message, not a hang. The budget counts evaluations of the
+ * right-hand side and of the switching functions, weighted by the model's evaluation_weight
+ * (units of ~170 ns): 5e6 units take ~0.85 s (the gear model's default evaluation is ~170 ns on
+ * this project's test machine); a default gear run needs ~1e5 per simulated second, so one
+ * doStep may cover up to ~40 s of simulated time. */
+#define MAX_EVALUATIONS_PER_CALL 5000000L
 
 static double *alloc_doubles(int n) { return (double *)calloc((size_t)(n > 0 ? n : 1), sizeof(double)); }
 
@@ -260,6 +261,8 @@ int fmu_integrate(fmuIntegrator *in, const fmuModel *m, const void *work, double
     const int n = in->n, ns = in->n_switches;
     int zero_advance = 0, rejected_before = 0, i;
     const long evaluations0 = in->n_rhs + in->n_switch_evaluations;
+    const long weight = m->evaluation_weight ? m->evaluation_weight(work) : 1;
+    const long budget = MAX_EVALUATIONS_PER_CALL / (weight > 1 ? weight : 1);
     if (!(t_end > *t)) return 0;
     m->absolute_tolerances(work, in->rtol, in->atol);
     m->rhs(work, *t, y, modes, in->k[0]);
@@ -275,10 +278,10 @@ int fmu_integrate(fmuIntegrator *in, const fmuModel *m, const void *work, double
     }
     while (*t < t_end) {
         const double t0 = *t, remaining = t_end - t0;
-        if (in->n_rhs + in->n_switch_evaluations - evaluations0 > MAX_EVALUATIONS_PER_CALL) {
+        if (in->n_rhs + in->n_switch_evaluations - evaluations0 > budget) {
             snprintf(msg, n_msg, "more than %ld model evaluations in one step, stopped at t = "
                      "%.17g before %.17g (step size %.3g): make shorter communication steps",
-                     MAX_EVALUATIONS_PER_CALL, in->t_origin + *t, in->t_origin + t_end, in->h);
+                     budget, in->t_origin + *t, in->t_origin + t_end, in->h);
             return 1;
         }
         double h = in->h, t_new, err, fac, h_proposed;

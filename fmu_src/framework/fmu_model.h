@@ -82,6 +82,9 @@ typedef struct {
      * bound), checked after every accepted step: 0 if so, else a message naming the
      * variable, its value and the bound (the step ends in fmi2Discard). May be NULL. */
     int (*check_bounds)(const void *work, double t, const double *y, char *msg, size_t n);
+    /* Cost of one evaluation of rhs or switches relative to ~170 ns (>= 1): the framework
+     * bounds the evaluations of one doStep by a budget of this weight. May be NULL (1). */
+    long (*evaluation_weight)(const void *work);
 } fmuModel;
 
 /* Defined by the model (one per FMU). */
