@@ -136,11 +136,12 @@ static void free_instance(fmuInstance *c) {
     free(c);
 }
 
-/* An error of fmi2Instantiate, before there is an instance to log through. */
+/* An error of fmi2Instantiate, before there is an instance to log through. The texts hold
+ * no '%', so they are passed as the message format with no arguments, as fmu_log does. */
 static void instantiate_error(fmi2CallbackLogger logger, fmi2ComponentEnvironment env,
                               const char *name, const char *text) {
     if (logger) logger(env, name, fmi2Error, fmu_log_category_names[FMU_LOG_logStatusError],
-                       "%s", text);
+                       text);
 }
 
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,

@@ -135,7 +135,8 @@ static void set_start_time(void *work, double t0) {
     GearWork *w = (GearWork *)work;
     const double p = w->omega_p0 * t0, e = fma(w->omega_p0, t0, -p);
     const double r = fmod(p, TWO_PI), k = nearbyint((p - r) / TWO_PI);
-    w->theta_nominal0 = isfinite(p) ? r - k * TWO_PI_LOW + e : 0.0;
+    /* the outer fmod matters only where omega_p0 t0 has no angle resolution left (> 2^53) */
+    w->theta_nominal0 = isfinite(p) ? fmod(r + fmod(e - k * TWO_PI_LOW, TWO_PI), TWO_PI) : 0.0;
 }
 
 static int set_inputs(void *work, const double *v, char *msg, size_t n) {
@@ -193,7 +194,9 @@ typedef struct {
 /* Mesh phase phi: from the actual pinion angle, or from the nominal time omega_p0 (t0 + t)
  * (t is the local time since the start time t0, see fmu_model.h). */
 static double mesh_phase(const GearWork *w, double t, const double *y) {
-    return w->nominal_time ? w->z * (w->theta_nominal0 + w->omega_p0 * t) : w->z * y[S_THETA_P];
+    /* (z omega_p0) t first: the rounding of TorsionalModel.phase for t0 = 0 */
+    return w->nominal_time ? w->z * w->omega_p0 * t + w->z * w->theta_nominal0
+                           : w->z * y[S_THETA_P];
 }
 
 static void kinematics(const GearWork *w, double t, const double *y, Kinematics *k) {
