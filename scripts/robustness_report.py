@@ -1,13 +1,15 @@
 """Robustness report of every native FMU: writes docs/robustness.md.
 
 Runs, for each native FMU (the same discovery as tests/robustness: gearfmu.build's registry
-and any other native dist/*.fmu),
+and any other native dist/*.fmu), with the libraries of tests/robustness (imported, not
+loaded by path):
 
-- the hypothesis state machine of tests/robustness/test_call_sequences.py with many more
-  random sequences than the test suite (``--sequences``, default 2000, not derandomised);
-- valgrind memcheck of the C host and of an fmpy run (tests/robustness/test_memory.py);
-- the rejection cases of tests/robustness/test_long_runs.py (bad values, with the FMU's
-  logged messages);
+- the hypothesis state machine of call_sequences.py with many more random sequences than the
+  test suite (``--sequences``, default 2000, not derandomised);
+- valgrind memcheck of the C host and of an fmpy run (memcheck.py);
+- every single-bit flip of a serialised state and the crafted bad states, on the FMU's
+  sources built with AddressSanitizer/UBSan (sanitized_states.py);
+- the rejection cases of fmu_runs.py (bad values, with the FMU's logged messages);
 
 and writes the numbers into docs/robustness.md (a generated file: rerun this script rather
 than editing it).
@@ -18,7 +20,6 @@ than editing it).
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import platform
 import shutil
 import sys
@@ -28,20 +29,16 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-TESTS = ROOT / "tests" / "robustness"
+sys.path[:0] = [str(ROOT), str(ROOT / "tests" / "robustness")]  # the robustness libraries
+
+import call_sequences as seq  # noqa: E402
+import fmu_runs as runs  # noqa: E402
+import memcheck as mem  # noqa: E402
+import robustness_support as conf  # noqa: E402
+import sanitized_states as states  # noqa: E402
 
 
-def load(name: str, path: Path):
-    """Import a module of tests/robustness by path (they are not a package)."""
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-def sequences_section(conf, seq, fmu, n: int, steps: int) -> dict:
-    seq.STATS.__init__()  # fresh counters for this FMU
+def sequences_section(fmu, n: int, steps: int) -> dict:
     started = time.perf_counter()
     failure = ""
     try:
@@ -49,14 +46,14 @@ def sequences_section(conf, seq, fmu, n: int, steps: int) -> dict:
                         derandomize=False)
     except Exception as e:  # a found failure: reported, not raised
         failure = f"{type(e).__name__}: {e}"
-    stats = seq.STATS
+    stats = seq.STATS  # the counters of this run (run_machine resets them)
     return {"sequences": stats.sequences, "calls": stats.calls, "by_call": dict(stats.by_call),
             "rejected": dict(stats.rejected), "failure": failure,
             "crashes": int("WorkerDiedError" in failure or "died" in failure),
             "seconds": time.perf_counter() - started}
 
 
-def memory_section(conf, mem, fmu, work: Path) -> dict:
+def memory_section(fmu, work: Path) -> dict:
     if mem.VALGRIND is None:
         return {"skipped": "valgrind is not installed"}
     host = conf.compile_host(work, ("-O0",))
@@ -75,13 +72,29 @@ def memory_section(conf, mem, fmu, work: Path) -> dict:
 UNFREED = "fmpy: an FMU state left to fmi2FreeInstance"
 
 
-def rejection_section(runs, fmu) -> list:
+def states_section(fmu, work: Path) -> dict:
+    """Bit flips and crafted states of GearPair on the sanitized build."""
+    if fmu.model_identifier != "GearPair":
+        return {}
+    built = states.build_sanitized(fmu, work)
+    valid = states.dump_state(built, work / "valid.bin")
+    counts = states.flip_counts(built, work / "valid.bin")
+    files = []
+    for k, (_, changes) in enumerate(states.BAD_STATES):
+        files.append(work / f"bad{k}.bin")
+        files[-1].write_bytes(states.crafted(valid, **changes))
+    crafted = [(name, r) for (name, _), r in zip(states.BAD_STATES,
+                                                  states.load_states(built, files), strict=True)]
+    return {"bytes": len(valid), "flips": counts, "crafted": crafted}
+
+
+def rejection_section(fmu) -> list:
     if fmu.model_identifier != "GearPair":
         return []
     return [runs.rejection_of(fmu, name, value) for name, value, _ in runs.BAD_VALUES]
 
 
-def render(results: dict, args, elapsed: float, seq) -> str:
+def render(results: dict, args, elapsed: float) -> str:
     lines = [
         "# Robustness of the native FMUs",
         "",
@@ -104,6 +117,12 @@ def render(results: dict, args, elapsed: float, seq) -> str:
         "step and fmi2Reset, and runs with a refused start value) and of an fmpy run "
         "(legal and illegal calls); only errors with a stack frame in the FMU's library "
         "count (the interpreter's own reports are not the FMU's);",
+        "- **state integrity**: the FMU's `sources/` built with `-fsanitize=address,undefined "
+        "-fno-sanitize-recover=all` and driven by `tests/robustness/c_host/state_driver.c`: "
+        "every single-bit flip of a serialised state (one process, all flips), and crafted "
+        "states with a valid CRC-32 (recomputed with Python's zlib) holding each value the "
+        "setters refuse, invalid modes, times and sizes; each is de-serialised, and if "
+        "accepted restored and stepped;",
         "- **rejections**: bad values set before initialisation; the call that refused each "
         "and the FMU's logged message.",
         "",
@@ -158,6 +177,22 @@ def render(results: dict, args, elapsed: float, seq) -> str:
                     lines.append(f"|  | | `{text[:200]}` | | |")
         else:
             lines.append(f"Skipped: {m['skipped']}.")
+        if r["states"]:
+            st, flips = r["states"], r["states"]["flips"]
+            lines += ["", "### State integrity (sanitized build)", "",
+                      f"Every single-bit flip of a {st['bytes']}-byte serialised state: "
+                      f"{flips['bits']} flips, {flips['refused']} refused with fmi2Error "
+                      f"({flips['refused_by_checksum']} by the CRC-32, the other "
+                      f"{flips['refused'] - flips['refused_by_checksum']} in magic, version "
+                      f"and byte-order mark, which are read first), {flips['accepted']} "
+                      "accepted; sanitizer reports: 0 (a report aborts the driver, which "
+                      "would fail this run).", "",
+                      "| crafted state (valid checksum) | fmi2DeSerializeFMUstate | logged "
+                      "message |", "|---|---|---|"]
+            for name, x in st["crafted"]:
+                status = {"0": "OK", "3": "**Error**"}.get(x["deserialize"], x["deserialize"])
+                message = x["message"].strip('"').replace("|", "\\|")
+                lines.append(f"| {name} | {status} | {message} |")
         if r["rejections"]:
             lines += ["", "### Rejected bad values (set before initialisation)", "",
                       "| variable | value | refused by | logged message |", "|---|---|---|---|"]
@@ -176,33 +211,29 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "robustness.md")
     args = parser.parse_args(argv)
 
-    sys.path.insert(0, str(ROOT))
-    conf = load("robustness_conftest", TESTS / "conftest.py")
-    seq = load("robustness_call_sequences", TESTS / "test_call_sequences.py")
-    mem = load("robustness_memory", TESTS / "test_memory.py")
-    runs = load("robustness_long_runs", TESTS / "test_long_runs.py")
-
     started = time.perf_counter()
     results = {}
     for path in conf.native_fmu_paths():
         fmu = conf.unzip_fmu(str(conf.current_fmu(path)))
         print(f"{fmu.name}: {args.sequences} call sequences ...", flush=True)
-        sequences = sequences_section(conf, seq, fmu, args.sequences, args.steps)
+        sequences = sequences_section(fmu, args.sequences, args.steps)
         print(f"  {sequences['sequences']} sequences, {sequences['calls']} calls, "
               f"{'FAILURE' if sequences['failure'] else 'ok'}", flush=True)
         print(f"{fmu.name}: valgrind ...", flush=True)
         work = Path(tempfile.mkdtemp(prefix="robustness_report_"))
         try:
-            memory = memory_section(conf, mem, fmu, work)
+            memory = memory_section(fmu, work)
+            print(f"{fmu.name}: state integrity (sanitizers) ...", flush=True)
+            state_results = states_section(fmu, work)
         finally:
             shutil.rmtree(work, ignore_errors=True)
         print(f"{fmu.name}: rejection cases ...", flush=True)
-        results[fmu.name] = {"sequences": sequences, "memory": memory,
-                             "rejections": rejection_section(runs, fmu)}
+        results[fmu.name] = {"sequences": sequences, "memory": memory, "states": state_results,
+                             "rejections": rejection_section(fmu)}
     if not results:
         print("no native FMU found (build them first: python build_fmu.py)", file=sys.stderr)
         return 1
-    text = render(results, args, time.perf_counter() - started, seq)
+    text = render(results, args, time.perf_counter() - started)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(text, encoding="utf-8")
     print(f"wrote {args.out}")

@@ -59,10 +59,10 @@
 /* The cost of one call is bounded: a too-stiff setting, a diverging run or a host asking for a
  * very long step ends in a message, not a hang. The budget counts evaluations of the
  * right-hand side and of the switching functions, weighted by the model's evaluation_weight
- * (units of ~170 ns): 5e6 units take ~0.85 s (the gear model's default evaluation is ~170 ns on
+ * (units of ~170 ns): 4e6 units take ~0.7 s (the gear model's default evaluation is ~170 ns on
  * this project's test machine); a default gear run needs ~1e5 per simulated second, so one
- * doStep may cover up to ~40 s of simulated time. */
-#define MAX_EVALUATIONS_PER_CALL 5000000L
+ * doStep may cover up to ~30 s of simulated time. */
+#define MAX_EVALUATIONS_PER_CALL 4000000L
 
 static double *alloc_doubles(int n) { return (double *)calloc((size_t)(n > 0 ? n : 1), sizeof(double)); }
 
