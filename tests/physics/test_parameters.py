@@ -32,13 +32,13 @@ def test_derived_quantities_match_the_spec():
 @pytest.mark.parametrize(
     ("changes", "name", "range_text"),
     [
-        ({"k_av": -1.0}, "k_av", "0 < value"),
-        ({"k_av": 0.0}, "k_av", "0 < value"),
+        ({"k_av": -1.0}, "k_av", "1 ≤ value"),
+        ({"k_av": 0.0}, "k_av", "1 ≤ value"),
         ({"b": -1e-5}, "b", "0 ≤ value"),
         ({"n_max": 0}, "n_max", "1 ≤ value ≤ 200"),
         ({"zeta_1": -0.1}, "zeta_1", "0 ≤ value"),
         ({"k_1": 1.5}, "k_1", "value ≤ 1"),
-        ({"I_p": float("nan")}, "I_p", "0 < value"),
+        ({"I_p": float("nan")}, "I_p", "1e-12 ≤ value"),
         ({"r_ag": 0.05}, "r_ag", "r_g"),
         ({"a": 0.1}, "a", "r_p + r_g"),
         ({"z_g": 7}, "z_p/z_g", "proportional"),

@@ -207,3 +207,24 @@ def test_no_declared_minimum_is_refused() -> None:
     for v in GEARPAIR_TABLE.variables:
         if v.minimum is not None:
             assert v.in_range(v.minimum), v.name
+
+
+def test_shared_names_and_constants_are_declared_once() -> None:
+    """The C sources name no log category by a string and repeat no constant of the Python
+    physics (both come from the generated header), and fmu_state.c calls nothing defined in
+    fmu_fmi2.c (the shared pieces live in fmu_calls.c: no circle)."""
+    import re
+    from pathlib import Path
+
+    src = Path(__file__).resolve().parents[2] / "fmu_src"
+    c_files = [*sorted((src / "framework").glob("*.[ch]")), src / "models/gearpair/model.c"]
+    for path in c_files:
+        code = re.sub(r"/\*.*?\*/", "", path.read_text(), flags=re.S)
+        assert not re.search(r'"log[A-Z]', code), f"{path.name} names a log category"
+        assert path.name != "model.c" or not re.search(r"\b(0\.59|1\.18|200)\b", code), \
+            f"{path.name} repeats a constant of gearfmu/physics/parameters.py"
+    fmi2 = (src / "framework" / "fmu_fmi2.c").read_text()
+    for shared in ("fmu_log", "fmu_allowed", "fmu_check_value", "fmu_state_name"):
+        assert not re.search(rf"^\w[\w \*]*\b{shared}\(", fmi2, flags=re.M), \
+            f"{shared} is defined in fmu_fmi2.c, which fmu_state.c would then call"
+    assert '#include "fmu_calls.h"' in (src / "framework" / "fmu_state.c").read_text()
