@@ -5,6 +5,7 @@
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 const char *const fmu_log_category_names[FMU_N_LOG_CATEGORIES] = FMU_LOG_CATEGORY_TABLE;
@@ -74,9 +75,16 @@ int fmu_allowed(fmuInstance *c, const char *function, int states) {
     return 1;
 }
 
+/* x as the shortest of %.15g / %.17g that reads back as x (1e-12, not 9.9999999999999998e-13) */
+static const char *number(char *buf, size_t n, double x) {
+    snprintf(buf, n, "%.15g", x);
+    if (strtod(buf, NULL) != x) snprintf(buf, n, "%.17g", x);
+    return buf;
+}
+
 int fmu_check_value(fmuInstance *c, const char *function, int i, double value) {
     const fmuVariable *var = &c->vars[i];
-    char range[128];
+    char range[128], lo[32], hi[32], v[32];
     if (!isfinite(value)) {
         LOG_ERROR(c, "%s: %s = %g rejected: the value must be finite", function, var->name,
                   value);
@@ -84,8 +92,8 @@ int fmu_check_value(fmuInstance *c, const char *function, int i, double value) {
     }
     if (var->type == FMU_INTEGER &&
         !(value == floor(value) && value >= (double)INT_MIN && value <= (double)INT_MAX)) {
-        LOG_ERROR(c, "%s: %s = %.17g rejected: an Integer must be a whole number in the range "
-                  "of fmi2Integer", function, var->name, value);
+        LOG_ERROR(c, "%s: %s = %s rejected: an Integer must be a whole number in the range "
+                  "of fmi2Integer", function, var->name, number(v, sizeof(v), value));
         return 0;
     }
     if (var->type == FMU_BOOLEAN && !(value == 0.0 || value == 1.0)) {
@@ -93,14 +101,16 @@ int fmu_check_value(fmuInstance *c, const char *function, int i, double value) {
         return 0;
     }
     if ((var->has_min && value < var->min) || (var->has_max && value > var->max)) {
+        number(lo, sizeof(lo), var->min);
+        number(hi, sizeof(hi), var->max);
         if (var->has_min && var->has_max)
-            snprintf(range, sizeof(range), "%.17g <= value <= %.17g", var->min, var->max);
+            snprintf(range, sizeof(range), "%s <= value <= %s", lo, hi);
         else if (var->has_min)
-            snprintf(range, sizeof(range), "%.17g <= value", var->min);
+            snprintf(range, sizeof(range), "%s <= value", lo);
         else
-            snprintf(range, sizeof(range), "value <= %.17g", var->max);
-        LOG_ERROR(c, "%s: %s = %.17g is out of range: allowed %s", function, var->name, value,
-                  range);
+            snprintf(range, sizeof(range), "value <= %s", hi);
+        LOG_ERROR(c, "%s: %s = %s is out of range: allowed %s", function, var->name,
+                  number(v, sizeof(v), value), range);
         return 0;
     }
     return 1;

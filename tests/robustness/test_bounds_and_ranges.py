@@ -28,6 +28,20 @@ EPOCH = 1.7e9  # [s] a Unix-epoch time stamp (2023), as some hosts use for start
 STEP = 2.0**-10  # [s] exact: every t0 + n STEP is a double, for t0 = EPOCH and for small t0
 
 
+def instantiated(fmu, messages: list[str], name: str) -> FMU2Slave:
+    """An instance whose log messages go to `messages` (own callbacks: fmpy's shared default
+    callbacks are not relied on; the FMU's messages carry no printf arguments)."""
+    slave = FMU2Slave(guid=fmu.md.guid, unzipDirectory=str(fmu.directory),
+                      modelIdentifier=fmu.model_identifier, instanceName=name)
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(
+        lambda _env, _name, _status, _category, message: messages.append(message.decode()))
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    slave.instantiate(callbacks=callbacks)  # fmpy keeps callbacks alive with the slave
+    return slave
+
+
 class Slave:
     """An initialised instance that keeps the FMU's log messages."""
 
@@ -35,15 +49,7 @@ class Slave:
                  integers: dict | None = None) -> None:
         self.messages: list[str] = []
         self.vr = {v.name: v.valueReference for v in fmu.md.modelVariables}
-        self.fmu = FMU2Slave(guid=fmu.md.guid, unzipDirectory=str(fmu.directory),
-                             modelIdentifier=fmu.model_identifier, instanceName="bounds")
-        callbacks = fmi2CallbackFunctions()  # the FMU's messages carry no printf arguments
-        callbacks.logger = fmi2CallbackLoggerTYPE(
-            lambda _env, _name, _status, _category, message: self.messages.append(
-                message.decode()))
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self.fmu.instantiate(callbacks=callbacks)
+        self.fmu = instantiated(fmu, self.messages, "bounds")
         self.fmu.setupExperiment(startTime=t0)
         self.fmu.enterInitializationMode()
         for name, value in (reals or {}).items():
@@ -167,9 +173,8 @@ def test_declared_bounds_are_accepted_and_beyond_refused(gearpair, var, side, bo
     md_var = next(v for v in gearpair.md.modelVariables if v.name == var.name)
     declared = getattr(md_var, side)
     assert declared is not None and float(declared) == float(bound), "XML differs from table"
-    slave = FMU2Slave(guid=gearpair.md.guid, unzipDirectory=str(gearpair.directory),
-                      modelIdentifier=gearpair.model_identifier, instanceName="ranges")
-    slave.instantiate(loggingOn=False)
+    messages: list[str] = []
+    slave = instantiated(gearpair, messages, "ranges")
     vr = [md_var.valueReference]
     if var.type == "Real":
         outside = math.nextafter(float(bound), -math.inf if side == "min" else math.inf)
@@ -181,6 +186,7 @@ def test_declared_bounds_are_accepted_and_beyond_refused(gearpair, var, side, bo
     with pytest.raises(FMICallException) as info:
         setter(vr, [outside])
     assert info.value.status == ERROR
+    assert any(var.name in m and "out of range" in m for m in messages), messages
     slave.freeInstance()
 
 

@@ -49,6 +49,9 @@ def test_the_valid_state_is_accepted_and_steps(sanitized, valid_state, tmp_path)
 
 
 def test_every_crafted_bad_state_is_refused(sanitized, valid_state, tmp_path) -> None:
+    """Each value a setter refuses, each invalid mode, time, flag and size, with a valid
+    checksum: fmi2Error with a message from the value checks; the instance then steps from
+    where it was (nothing was restored in part)."""
     files = []
     for k, (_, changes) in enumerate(BAD_STATES):
         files.append(tmp_path / f"bad{k}.bin")
@@ -57,6 +60,7 @@ def test_every_crafted_bad_state_is_refused(sanitized, valid_state, tmp_path) ->
     assert len(results) == len(BAD_STATES)
     for (name, _), line in zip(BAD_STATES, results, strict=True):
         assert line["deserialize"] == str(ERROR), f"{name}: {line}"
+        assert line["after"] == str(OK), f"{name}: the refusal changed the instance: {line}"
         message = line["message"].strip('"')
         assert message.startswith("fmi2DeSerializeFMUstate: "), f"{name}: no message: {line}"
         assert "checksum" not in message, f"{name} failed the checksum, not the value check"

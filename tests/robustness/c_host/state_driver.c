@@ -9,8 +9,10 @@
  *   state_driver LIB GUID flip IN        every single-bit flip of the bytes of IN, one after
  *                                        the other in this process: de-serialise; if accepted,
  *                                        restore it and make a 1e-4 s step
- *   state_driver LIB GUID load IN...     each file: de-serialise; if accepted, restore it and
- *                                        make a 1e-4 s step
+ *   state_driver LIB GUID load IN...     each file, on a fresh instance at t = 0: de-serialise;
+ *                                        if accepted, restore it and make a 1e-4 s step; if
+ *                                        refused, make the 1e-4 s step from t = 0 (the
+ *                                        instance must be as it was) and give its status
  *
  * Output: one line per file (load) or one summary line (flip) of "key=value" words; the last
  * error message logged by the FMU is given as message="...". Exit 0 unless the driver itself
@@ -99,13 +101,13 @@ static fmi2Component initialised(const Api *api, const char *guid) {
 }
 
 typedef struct {
-    int deserialize, set, step;  /* statuses; -1: not called */
+    int deserialize, set, step, after;  /* statuses; -1: not called */
 } Outcome;
 
 /* De-serialise bytes into a new state; if accepted, restore it and step once from its time. */
 static Outcome try_state(const Api *api, fmi2Component c, const fmi2Byte *bytes,
                          size_t size) {
-    Outcome o = {-1, -1, -1};
+    Outcome o = {-1, -1, -1, -1};
     fmi2FMUstate state = NULL;
     last_error[0] = '\0';
     o.deserialize = api->deSerializeFMUstate(c, bytes, size, &state);
@@ -200,8 +202,9 @@ static int load(const Api *api, const char *guid, int n, char **files) {
         Outcome o;
         if (!bytes || !c) return 1;
         o = try_state(api, c, (const fmi2Byte *)bytes, size);
-        printf("file=%s deserialize=%d set=%d step=%d message=\"%s\"\n", files[i],
-               o.deserialize, o.set, o.step, last_error);
+        if (o.deserialize != fmi2OK) o.after = api->doStep(c, 0.0, STEP, fmi2True);
+        printf("file=%s deserialize=%d set=%d step=%d after=%d message=\"%s\"\n", files[i],
+               o.deserialize, o.set, o.step, o.after, last_error);
         fflush(stdout);
         api->freeInstance(c);
         free(bytes);
