@@ -245,6 +245,7 @@ int main(void) {
     if (fmu_model.work_size > sizeof(work)) return 3;
     if (fmu_model.check_parameters(v, msg, sizeof msg)) { printf("invalid %s\n", msg); return 4; }
     fmu_model.prepare(work, v);
+    fmu_model.set_start_time(work, 0.0); /* t0 = 0: the model's local time is t */
     fmu_model.set_inputs(work, v, msg, sizeof msg);
     fmu_model.initial_state(work, 0.0, y);
     fmu_model.initial_modes(work, 0.0, y, modes);

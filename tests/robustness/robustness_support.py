@@ -171,6 +171,10 @@ def gearpair_validity(values: dict[str, float]) -> str | None:
         rtol = values["rtol"]
         if not (math.isfinite(rtol) and 1e-12 <= rtol <= 1e-3):
             raise ValueError(f"rtol = {rtol} outside 1e-12..1e-3")
+        # the speed bound is the FMU's (no part of the physics): the start speed within it
+        omega_max = values.get("omega_max", math.inf)
+        if not (1e-3 <= omega_max <= 1e6 and abs(values["omega_p0"]) <= omega_max):
+            raise ValueError(f"omega_p0 = {values['omega_p0']} outside ±omega_max = {omega_max}")
         TorsionalModel(params, Inputs(values["T_p"], values["T_g"], values["alpha"],
                                       values["mu"]),
                        omega_p0=values["omega_p0"],
