@@ -40,6 +40,9 @@ LOAD_CONTROL_DEFAULT = "dynamometer"
 #: Closed-loop bandwidth of the dynamometer [Hz], far below the rotation frequency (≈ 29.5 Hz
 #: at the default speed), so that the once-per-revolution fault signature is not filtered.
 DYNO_BANDWIDTH_DEFAULT = 0.5
+#: Allowed bandwidths [Hz], bounds included: a loop slower than 1 mHz holds nothing in a run,
+#: one faster than 100 Hz reaches the mesh dynamics it is meant to leave alone.
+DYNO_BANDWIDTH_MIN, DYNO_BANDWIDTH_MAX = 1e-3, 100.0
 
 
 @dataclass
@@ -112,9 +115,11 @@ class TorsionalModel(GearHybridSystem):
             raise ValueError(f"phase_source = {phase_source!r}: allowed one of {PHASE_SOURCES}")
         if load_control not in LOAD_CONTROLS:
             raise ValueError(f"load_control = {load_control!r}: allowed one of {LOAD_CONTROLS}")
-        if not (math.isfinite(dyno_bandwidth) and dyno_bandwidth > 0.0):
+        if not (math.isfinite(dyno_bandwidth)
+                and DYNO_BANDWIDTH_MIN <= dyno_bandwidth <= DYNO_BANDWIDTH_MAX):
             raise ValueError(f"dyno_bandwidth = {dyno_bandwidth!r} is out of range: allowed "
-                             "0 < dyno_bandwidth [Hz]")
+                             f"{DYNO_BANDWIDTH_MIN:g} ≤ dyno_bandwidth ≤ {DYNO_BANDWIDTH_MAX:g} "
+                             "[Hz]")
         if not math.isfinite(fault_angle):
             raise ValueError(f"fault_angle = {fault_angle!r} must be a finite angle [rad]")
         inputs.validate()
