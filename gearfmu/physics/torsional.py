@@ -110,6 +110,7 @@ class TorsionalModel(GearHybridSystem):
         fault_angle: float = 0.0,
         load_control: str = LOAD_CONTROL_DEFAULT,
         dyno_bandwidth: float = DYNO_BANDWIDTH_DEFAULT,
+        omega_max: float = math.inf,
     ) -> None:
         if phase_source not in PHASE_SOURCES:
             raise ValueError(f"phase_source = {phase_source!r}: allowed one of {PHASE_SOURCES}")
@@ -128,6 +129,13 @@ class TorsionalModel(GearHybridSystem):
         self.omega_p0 = params.omega_p_for(0.3) if omega_p0 is None else float(omega_p0)
         if not math.isfinite(self.omega_p0):
             raise ValueError(f"omega_p0 = {omega_p0!r} must be a finite speed [rad/s]")
+        if not omega_max > 0.0:
+            raise ValueError(f"omega_max = {omega_max!r} must be a positive speed [rad/s]")
+        if abs(self.omega_p0) > omega_max:
+            raise ValueError(f"omega_p0 = {self.omega_p0!r} rad/s exceeds the speed bound "
+                             f"omega_max = {omega_max!r} rad/s")
+        #: The speed bound [rad/s]: a state beyond it has left the model's physical range.
+        self.omega_max = float(omega_max)
         self.nominal_time = phase_source == "nominal_time"
         self.fault_angle = fault_angle
         self.stiffness = MeshStiffness(params)
@@ -280,6 +288,15 @@ class TorsionalModel(GearHybridSystem):
         return [rtol, rtol * omega_scale * 1e-3, rtol * x_scale, rtol * x_scale * p.omega_e,
                 rtol]
 
+    def check_bounds(self, t: float, y) -> str | None:
+        """None while |ω_p| and |ω_g| stay within omega_max, else why the state has left the
+        model's physical range (the integrator discards the step: model.c's check_bounds)."""
+        for name, value in (("omega_p", y[1]), ("omega_g", self.gear_speed(y))):
+            if not abs(value) <= self.omega_max:
+                return (f"{name} = {value:.6g} rad/s exceeds the speed bound "
+                        f"omega_max = {self.omega_max:.6g} rad/s")
+        return None
+
     # ---- initial state and outputs --------------------------------------------------------
     def initial_state(self, t0: float = 0.0) -> list[float]:
         """θ_p = 0, ω_p = ω_p0, q̇ = 0, ∫e dt = 0 and the static deflection q = x0 + e(φ(t0))
@@ -288,14 +305,26 @@ class TorsionalModel(GearHybridSystem):
 
         x0 = b + T_p/(r_p k̄) with k̄ = k_av (1 − α · pulse mean); for a negative torque the
         back flank carries it [choice]: x0 = −b + T_p/(r_p k̄); for T_p = 0, x0 = 0.
+        Under the dynamometer the integral starts where the loop holds the rigid pair
+        (holding_load_torque), so that a run starts at its operating point.
         """
         p, u = self.params, self.inputs
         k_mean = p.k_av * (1.0 - u.alpha * p.pulse_constant)
         x0 = sign(u.T_p) * p.b + u.T_p / (p.r_p * k_mean)
-        y = [0.0, self.omega_p0, 0.0, 0.0, 0.0]  # θ_p = 0, ∫e dt = 0
+        y = [0.0, self.omega_p0, 0.0, 0.0, 0.0]  # θ_p = 0
         phi = self.phase(t0, y)[0]
         y[2] = x0 + self._e_a * math.sin(phi)
+        if self.dynamometer:
+            y[4] = (self.holding_load_torque() - u.T_g) / self.K_i
         return y
+
+    def holding_load_torque(self) -> float:
+        """The load torque [N.m] that holds a rigid pair at ω_p0 under the drive torque T_p
+        (docs/model.md §8): the contact sweeps s ∈ [−s_max, s_max) uniformly with
+        λ = sgn(ω_p0) sgn(s), so ⟨λ l_p⟩ = −⟨λ l_g⟩ = sgn(ω_p0) s_max/2 and
+        T_p = F (r_p + h), T_load = F (r_g − h), h = sgn(ω_p0) μ s_max/2."""
+        half = sign(self.omega_p0) * self.inputs.mu * self._s_max / 2.0
+        return self.inputs.T_p * (self._r_g - half) / (self._r_p + half)
 
     def outputs(self, t: float, y, modes: Modes | None = None) -> Outputs:
         x, x_dot, phi, _ = self.deflection(t, y)

@@ -188,6 +188,7 @@ class Dopri5:
         system = self.system
         rhs = system.rhs
         switching = system.switching_functions
+        check_bounds = getattr(system, "check_bounds", None)  # BoundedHybridSystem
         rtol, atol = self.rtol, self.atol
         n = self._n
         inv_n = 1.0 / n
@@ -270,6 +271,8 @@ class Dopri5:
                 err_old = err
                 if landing:
                     h_next = max(h_next, h_natural)
+                if check_bounds is not None and (problem := check_bounds(t_new, y_new)):
+                    raise SolverError(f"at t = {t_new!r}: {problem}")
                 # --- switching functions at the step end ---
                 g_new = switching(t_new, y_new, modes)
                 crossed = -1

@@ -43,3 +43,12 @@ class HybridSystem(Protocol):
                    direction: int) -> ModeTuple:
         """Modes after switching function `index` crossed zero in `direction` (±1)."""
         ...
+
+
+class BoundedHybridSystem(HybridSystem, Protocol):
+    """A hybrid system with a physical range (fmu_model.h's check_bounds): the integrators
+    stop with SolverError when an accepted step leaves it."""
+
+    def check_bounds(self, t: float, y: Sequence[float]) -> str | None:
+        """None inside the range, else a message naming the variable, its value and the bound."""
+        ...

@@ -364,8 +364,12 @@ def test_c_right_hand_side_equals_python(probe: Path, setting: dict) -> None:
         # typical magnitudes: round-off relative to these is all that may differ
         scale = np.array([1e2, 1e5, 1.0, 1e4, 1e2, 1e-4, 1e-4, 10.0, 1e3, 1e3, 1e-4, 1e6, 1e9,
                           1.0, 1e3])
-        assert np.all(np.abs(c - expected) <= 1e-12 * np.abs(expected) + 1e-13 * scale), \
-            (t, y, modes, (c - expected) / scale)
+        rel = np.full(len(c), 1e-12)
+        if modes.friction == 0:  # 1 − |A/B|: A sums kinematic and force terms that cancel
+            rel[7] = 1e-10
+        bad = np.abs(c - expected) > rel * np.abs(expected) + 1e-13 * scale
+        assert not bad.any(), \
+            (t, y, modes, np.flatnonzero(bad), c[bad], expected[bad])
         expected_sign = model.expected_signs(modes)[2]
         assert tuple(int(u) for u in words[15:18]) == tuple(
             model.next_modes(t, y, modes, 2, -expected_sign))
@@ -737,6 +741,23 @@ def test_embedded_defaults_hold_the_speed(make_slave, alpha: float) -> None:
     assert abs(mean / omega_p0 - 1.0) < 1e-3
     # the load supplies the friction loss: less than the balanced T_g on average
     assert rows[-1000:, 3].mean() < P.T_g_nominal
+
+
+@pytest.mark.parametrize("alpha", [0.0, 1.0])
+def test_default_experiment_starts_at_its_operating_point(make_slave, alpha: float) -> None:
+    """The dynamometer's integral starts at the rigid-pair holding torque (model.md §8): over
+    the default 0.5 s the mean speed of every revolution stays within 2e-4 of omega_p0 (with
+    the integral at 0 the loop wound up and the speed sagged by ~0.5 %)."""
+    slave = make_slave(f"start_{alpha}")
+    initialise(slave, {"alpha": alpha})
+    _, rows = _step_all(slave, 0.5, 1e-4)
+    omega_p0 = GEARPAIR_TABLE.variables[GEARPAIR_TABLE.index_of("omega_p0")].start
+    theta = rows[:, 1]
+    per_rev = 2 * math.pi / omega_p0 / 1e-4  # samples per revolution
+    for k in range(int(theta[-1] / (2 * math.pi))):
+        i, j = int(k * per_rev), int((k + 1) * per_rev)
+        mean = (theta[j] - theta[i]) / ((j - i) * 1e-4)
+        assert abs(mean / omega_p0 - 1.0) < 2e-4, (k, mean)
 
 
 @pytest.mark.parametrize("load_control", [1, 0])

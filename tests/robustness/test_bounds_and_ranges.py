@@ -4,6 +4,7 @@ of GearPair.fmu (driven through fmpy's low-level FMU2Slave)."""
 from __future__ import annotations
 
 import math
+from ctypes import byref
 from fractions import Fraction
 
 import numpy as np
@@ -18,6 +19,7 @@ from fmpy.fmi2 import (
     fmi2CallbackLoggerTYPE,
     free,
 )
+from fmpy.logging import addLoggerProxy
 
 from gearfmu.fmi.gearpair_table import GEARPAIR_TABLE, OMEGA_MAX_DEFAULT
 
@@ -30,7 +32,7 @@ STEP = 2.0**-10  # [s] exact: every t0 + n STEP is a double, for t0 = EPOCH and 
 
 def instantiated(fmu, messages: list[str], name: str) -> FMU2Slave:
     """An instance whose log messages go to `messages` (own callbacks: fmpy's shared default
-    callbacks are not relied on; the FMU's messages carry no printf arguments)."""
+    callbacks are not relied on; fmpy's logger proxy formats the printf arguments)."""
     slave = FMU2Slave(guid=fmu.md.guid, unzipDirectory=str(fmu.directory),
                       modelIdentifier=fmu.model_identifier, instanceName=name)
     callbacks = fmi2CallbackFunctions()
@@ -38,6 +40,7 @@ def instantiated(fmu, messages: list[str], name: str) -> FMU2Slave:
         lambda _env, _name, _status, _category, message: messages.append(message.decode()))
     callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
     callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    addLoggerProxy(byref(callbacks))  # formats printf arguments (GearPairPy's shim sends "%s")
     slave.instantiate(callbacks=callbacks)  # fmpy keeps callbacks alive with the slave
     return slave
 
@@ -124,11 +127,12 @@ def test_extreme_start_times_and_speeds_step_or_discard_cleanly(gearpair, t0, om
     slave.fmu.freeInstance()
 
 
-def test_speed_bound_discards_with_a_message_and_a_state_restores(gearpair) -> None:
+@pytest.mark.parametrize("fmu_fixture", ["gearpair", "gearpair_py"])
+def test_speed_bound_discards_with_a_message_and_a_state_restores(request, fmu_fixture) -> None:
     """T_p = 1e12 N m: the speed leaves the bound within nanoseconds; the step is discarded
     with the variable, its value and the bound named; the state taken before restores the
-    instance, and normal steps continue."""
-    slave = Slave(gearpair)
+    instance, and normal steps continue. Both FMUs (C check_bounds, Python check_bounds)."""
+    slave = Slave(request.getfixturevalue(fmu_fixture))
     before = slave.fmu.getFMUstate()
     t_p = slave.fmu.getReal([slave.vr["T_p"]])[0]
     slave.fmu.setReal([slave.vr["T_p"]], [1e12])

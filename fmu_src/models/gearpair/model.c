@@ -341,7 +341,14 @@ static void initial_state(const void *work, double t0, double *y) {
     y[S_OMEGA_P] = w->omega_p0;
     y[S_Q] = x0 + w->e_a * sin(phi);
     y[S_Q_DOT] = 0.0;
+    /* under the dynamometer the integral starts at the load that holds the rigid pair
+     * (TorsionalModel.holding_load_torque, docs/model.md section 8) */
     y[S_SPEED_ERROR_INT] = 0.0;
+    if (w->dynamometer) {
+        const double half = sgn(w->omega_p0) * w->mu * w->s_max / 2.0;
+        const double holding = w->T_p * (w->r_g - half) / (w->r_p + half);
+        y[S_SPEED_ERROR_INT] = (holding - w->T_g) / w->K_i;
+    }
 }
 
 static void initial_modes(const void *work, double t, const double *y, int *modes) {
