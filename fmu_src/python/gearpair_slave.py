@@ -60,8 +60,7 @@ def _value_problem(v, value) -> str | None:
     if not math.isfinite(value):
         return f"{v.name} = {value!r} must be finite"
     if not v.in_range(value):
-        op = "<" if v.exclusive_minimum else "≤"
-        lo = "" if v.minimum is None else f"{v.minimum:g} {op} "
+        lo = "" if v.minimum is None else f"{v.minimum:g} ≤ "
         hi = "" if v.maximum is None else f" ≤ {v.maximum:g}"
         return f"{v.name} = {value!r} is out of range: allowed {lo}{v.name}{hi}"
     return None

@@ -275,7 +275,7 @@ def test_nominal_time_phase_marks_the_excitation_and_reports_the_record(
     omega = P.omega_p_for(0.3)
     code = main(["simulate", str(gearpair_fmu), "--stop-time", "0.5", "--step", "1e-4",
                  "--param", "phase_source=1", "--param", f"omega_p0={omega}",
-                 "--input", "alpha=1", "--input", "mu=0.05", "--out", str(tmp_path)])
+                 "--input", "alpha=1", "--input", "mu=0.05", "--free", "--out", str(tmp_path)])
     assert code == 0
     printed = capsys.readouterr().out
     meta = json.loads((tmp_path / "GearPair.json").read_text())

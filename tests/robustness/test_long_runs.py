@@ -149,7 +149,8 @@ def test_communication_step_does_not_change_the_result(gearpair, stop: float, st
     x = finals[:, OUTPUTS.index("x")]
     omega = finals[:, OUTPUTS.index("omega_p")]
     assert np.ptp(x) < 1e-5 * P.b + 1e-6 * abs(x).max(), f"x at t = {stop}: {x}"
-    assert np.ptp(omega) < 1e-9 * abs(omega).max(), f"omega_p at t = {stop}: {omega}"
+    # the integrator's own accuracy (rtol 1e-8 per step) sets how far step sequences may differ
+    assert np.ptp(omega) < 1e-8 * abs(omega).max(), f"omega_p at t = {stop}: {omega}"
     assert len(set(finals[:, -1])) == 1  # the same contact state
 
 

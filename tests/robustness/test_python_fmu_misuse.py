@@ -486,12 +486,12 @@ def test_random_call_sequences_on_the_python_fmu(gearpair_py, gearpair_oracle) -
     """The native FMU's state machine (test_call_sequences) plays random FMI call sequences
     on GearPairPy.fmu with the same validity oracle: the same call-sequence rules, value
     checks and state handling."""
-    from test_call_sequences import STATS, STEP_COUNT, run_machine
+    from call_sequences import run_machine
+    from test_call_sequences import STEP_COUNT
 
-    sequences, calls = STATS.sequences, STATS.calls  # the statistics are the session's
-    run_machine(gearpair_py, gearpair_oracle, PY_EXAMPLES, STEP_COUNT)
-    assert STATS.sequences - sequences >= PY_EXAMPLES
-    assert STATS.calls - calls > 5 * PY_EXAMPLES
+    stats = run_machine(gearpair_py, gearpair_oracle, PY_EXAMPLES, STEP_COUNT)  # this run's
+    assert stats.sequences >= PY_EXAMPLES
+    assert stats.calls > 5 * PY_EXAMPLES
 
 
 if __name__ == "__main__" and len(sys.argv) == 4 and sys.argv[1] == "--case":
