@@ -184,6 +184,7 @@ class GearPairPy(Fmi2Slave):
                 # the deflection scale of the absolute tolerances follows T_p (as natively)
                 self._solver.atol = self._model.absolute_tolerances(self._solver.rtol)
                 self._solver.invalidate()
+                self._publish()  # direct feedthrough (alpha → F_mesh, k_mesh; T_g → T_load)
         return set_value
 
     def _check(self, v, value) -> str | None:
