@@ -104,6 +104,29 @@ def _build(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from . import sweep  # pandas, pyarrow, dask: imported only for this command
+
+    if args.config == "report":  # gearfmu sweep report DIR
+        if args.folder is None:
+            raise ValueError("gearfmu sweep report needs the results folder: "
+                             "gearfmu sweep report DIR")
+        figure = sweep.draw_summary(args.folder)
+        print(sweep.indicator_table(args.folder))
+        print(f"wrote {figure}" if figure else f"no finished point in {args.folder} yet")
+        return EXIT_OK
+    if args.folder is not None:
+        raise ValueError(f"unexpected argument {args.folder!r} (the output folder is --out)")
+    config = sweep.load_config(args.config)  # every config error before anything runs
+    summary = sweep.run_sweep(config, args.out, workers=args.workers,
+                              scheduler=args.scheduler, resume=args.resume)
+    print(f"{summary.computed} points computed ({summary.failed} failed), {summary.skipped} "
+          f"already done, of {summary.total}; {summary.elapsed_s:.1f} s on {summary.executor}")
+    print(f"results in {summary.out} (load with gearfmu.sweep.load_results)"
+          + (f"; summary figure {summary.figure}" if summary.figure else ""))
+    return EXIT_FAILED if summary.failed else EXIT_OK
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="gearfmu", description="Nonlinear gear-pair vibration FMUs.")
     parser.add_argument("--traceback", action="store_true",
@@ -161,6 +184,25 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="output directory (default: the repository's "
                    "dist/)")
     p.set_defaults(handler=_build)
+
+    p = commands.add_parser("sweep", help="run a parameter sweep, or redraw its summary",
+                            description="gearfmu sweep CONFIG: run the points of a TOML sweep "
+                            "config (docs/sweep.md) on GearPair.fmu, one row per point in "
+                            "DIR/points (Parquet); exit code 1 if a point failed. "
+                            "gearfmu sweep report DIR: redraw DIR/summary.png and print the "
+                            "indicator table.")
+    p.add_argument("config", metavar="CONFIG", help="sweep config (TOML), or 'report'")
+    p.add_argument("folder", nargs="?", metavar="DIR", help="results folder (with 'report')")
+    p.add_argument("--out", default="out/sweep", metavar="DIR",
+                   help="results folder (default: out/sweep)")
+    runner = p.add_mutually_exclusive_group()
+    runner.add_argument("--workers", type=int, metavar="N",
+                        help="local worker processes (default: the number of CPUs)")
+    runner.add_argument("--scheduler", metavar="ADDRESS",
+                        help="run on this Dask cluster, e.g. tcp://127.0.0.1:8786")
+    p.add_argument("--resume", action="store_true",
+                   help="complete the sweep in --out: compute only the missing points")
+    p.set_defaults(handler=_sweep)
     return parser
 
 

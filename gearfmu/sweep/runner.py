@@ -1,0 +1,291 @@
+"""One sweep point on the native FMU: run to steady state at the held operating point, analyse,
+return a result row (and optionally the raw signals).
+
+This is what a worker executes, in a pool process or on a Dask worker. Each worker thread
+keeps one extracted FMU and one FMU instance and reuses it (fmi2Reset between points), so a
+point costs its simulation and analysis only, and a worker's memory does not grow with the
+number of points. Any failure of a point (the FMU refuses a value, the record is too short)
+becomes a row with status "failed" and the error, never an exception.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import math
+import os
+import shutil
+import socket
+import tempfile
+import threading
+import time
+import uuid
+from dataclasses import asdict, dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..simulate import (
+    SimulationResult,
+    read_interface,
+    record_indicators,
+    steady_state,
+)
+from .config import RunSettings
+
+#: Outputs sampled at every communication step (contact is the one Integer output).
+REAL_OUTPUTS = ("x", "F_mesh", "omega_p", "theta_p")
+INTEGER_OUTPUTS = ("contact",)
+#: Half a revolution more than settle + record: steady_state takes the last whole
+#: revolutions before the end, so the record keeps its length if the mean speed sits a little
+#: below omega_p0.
+END_MARGIN_REVOLUTIONS = 0.5
+#: Indicator columns of a row (gearfmu.simulate.RecordIndicators) and the record's description.
+INDICATORS = ("rms", "peak_to_peak", "crest_factor", "kurtosis", "first_order_sideband_ratio",
+              "sideband_energy_ratio", "contact_loss_fraction", "back_flank_fraction")
+RECORD_COLUMNS = ("mean_omega_p", "f_mesh", "f_rotation", "revolutions", "t_start", "t_end")
+#: Columns that describe how and where a point ran, not what it computed: they differ between
+#: runs of the same point.
+RUN_COLUMNS = ("run_id", "worker", "finished_at", "wall_time_s", "simulation_time_s",
+               "worker_rss_mb")
+
+
+class PointError(Exception):
+    """A point the FMU or the analysis refused (becomes a failed row)."""
+
+
+@dataclass
+class PointOutcome:
+    """What a worker sends back: the row, and the signals when asked for."""
+
+    row: dict[str, Any]
+    signals: dict[str, np.ndarray] | None = None
+    signal_attributes: dict[str, float] = field(default_factory=dict)
+
+
+# ---- the FMU instance each worker thread reuses --------------------------------------------
+class _Instance:
+    """An extracted FMU and one instantiated FMU2Slave with a collecting logger."""
+
+    def __init__(self, fmu_path: Path) -> None:
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import (
+            FMU2Slave,
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
+
+        self.interface = read_interface(fmu_path)
+        md = read_model_description(str(fmu_path))
+        self.variables = {v.name: v for v in md.modelVariables}
+        self.unzipped = extract(str(fmu_path))
+        self.messages: list[str] = []
+
+        def logger(_env, _instance, status, _category, message) -> None:
+            if status >= 2:  # discard, error, fatal: the reason a point failed
+                self.messages.append(" ".join(message.decode(errors="replace").split()))
+
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(lambda n, s: None)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(lambda p: None)
+        callbacks.componentEnvironment = ctypes.c_void_p(None)
+        self._callbacks = callbacks  # the FMU keeps pointers into it
+        self.slave = FMU2Slave(guid=md.guid, unzipDirectory=self.unzipped,
+                               modelIdentifier=md.coSimulation.modelIdentifier,
+                               instanceName="sweep")
+        self.slave.instantiate(callbacks=callbacks)
+        self.fresh = True
+
+    def close(self) -> None:
+        try:
+            self.slave.freeInstance()
+        finally:
+            shutil.rmtree(self.unzipped, ignore_errors=True)
+
+    def vr(self, name: str) -> int:
+        return self.variables[name].valueReference
+
+
+_local = threading.local()
+_files_lock = threading.Lock()
+
+
+def _fmu_file(fmu: str | bytes) -> Path:
+    """A path for the FMU: the path itself, or the bytes (a Dask worker without the file)
+    written once per process into a temporary folder named after their hash."""
+    if isinstance(fmu, str):
+        return Path(fmu)
+    digest = hashlib.sha256(fmu).hexdigest()[:16]
+    path = Path(tempfile.gettempdir()) / f"gearfmu_sweep_{os.getpid()}_{digest}.fmu"
+    with _files_lock:
+        if not path.is_file():
+            tmp = path.with_suffix(".tmp")
+            tmp.write_bytes(fmu)
+            os.replace(tmp, path)
+    return path
+
+
+def _instance(fmu: str | bytes) -> _Instance:
+    key = fmu if isinstance(fmu, str) else hashlib.sha256(fmu).hexdigest()
+    cached = getattr(_local, "instance", None)
+    if cached is not None and _local.key == key:
+        return cached
+    if cached is not None:
+        cached.close()
+    _local.instance, _local.key = _Instance(_fmu_file(fmu)), key
+    return _local.instance
+
+
+def _discard_instance() -> None:
+    """After a failed point the instance may be in an error state: start anew next time."""
+    cached = getattr(_local, "instance", None)
+    if cached is not None:
+        _local.instance = None
+        cached.close()
+
+
+# ---- simulation ---------------------------------------------------------------------------
+def _fail(inst: _Instance, what: str) -> PointError:
+    detail = f": {inst.messages[-1]}" if inst.messages else ""
+    return PointError(f"{what}{detail}")
+
+
+def simulate_point(inst: _Instance, values: dict[str, float | int], run: RunSettings
+                   ) -> SimulationResult:
+    """Set the values, initialise, and step to the end, sampling the outputs every step."""
+    from fmpy.fmi2 import fmi2Integer, fmi2Real, fmi2True, fmi2ValueReference
+
+    slave = inst.slave
+    inst.messages.clear()
+    if not inst.fresh:
+        slave.reset()
+    inst.fresh = False
+    omega = float(values.get("omega_p0", inst.interface.parameters["omega_p0"].start))
+    revolution = 2.0 * math.pi / omega
+    stop = (run.settle_revolutions + run.record_revolutions + END_MARGIN_REVOLUTIONS) * revolution
+    n = math.ceil(stop / run.step)
+    try:
+        slave.setupExperiment(startTime=0.0)
+        for name, value in values.items():
+            var = inst.variables[name]
+            if var.type in ("Integer", "Enumeration"):
+                slave.setInteger([var.valueReference], [int(value)])
+            else:
+                slave.setReal([var.valueReference], [float(value)])
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+    except Exception as exc:  # fmpy raises FMICallException on fmi2Error
+        raise _fail(inst, f"the FMU refused the start values ({exc})") from None
+    real_vr = (fmi2ValueReference * len(REAL_OUTPUTS))(*map(inst.vr, REAL_OUTPUTS))
+    int_vr = (fmi2ValueReference * len(INTEGER_OUTPUTS))(*map(inst.vr, INTEGER_OUTPUTS))
+    reals = np.empty((n, len(REAL_OUTPUTS)))
+    ints = np.empty((n, len(INTEGER_OUTPUTS)), dtype=np.int32)
+    # Straight ctypes calls writing into the arrays: the per-step cost of fmpy's wrappers
+    # (a new ctypes array per call) would exceed the FMU's own step.
+    real_ptr, int_ptr = reals.ctypes.data, ints.ctypes.data
+    real_row, int_row = reals.strides[0], ints.strides[0]
+    as_real, as_int = ctypes.POINTER(fmi2Real), ctypes.POINTER(fmi2Integer)
+    component, do_step = slave.component, slave.fmi2DoStep
+    get_real, get_integer = slave.fmi2GetReal, slave.fmi2GetInteger
+    n_real, n_int, h = len(REAL_OUTPUTS), len(INTEGER_OUTPUTS), run.step
+    for i in range(n):
+        if do_step(component, i * h, h, fmi2True) > 1:  # worse than fmi2Warning
+            raise _fail(inst, f"the FMU failed at t = {i * h:.6g} s")
+        get_real(component, real_vr, n_real, ctypes.cast(real_ptr + i * real_row, as_real))
+        get_integer(component, int_vr, n_int, ctypes.cast(int_ptr + i * int_row, as_int))
+    outputs = {name: reals[:, j] for j, name in enumerate(REAL_OUTPUTS)}
+    outputs.update({name: ints[:, j] for j, name in enumerate(INTEGER_OUTPUTS)})
+    return SimulationResult(interface=inst.interface, time=h * np.arange(1, n + 1),
+                            outputs=outputs, start_values=dict(values), stop_time=n * h,
+                            step=h, output_interval=h)
+
+
+def synchronous_x(result: SimulationResult, record: np.ndarray, samples_per_mesh: int
+                  ) -> np.ndarray | None:
+    """x resampled on a uniform grid of the pinion angle over the record's whole revolutions,
+    shape (revolutions, z_p·samples_per_mesh), rows starting at the fault angle (mod 2π):
+    its mean over axis 0 is the time-synchronous average. None if the angle does not rise."""
+    theta = result.outputs["theta_p"][record]
+    x = result.outputs["x"][record]
+    if theta.size < 2 or np.any(np.diff(theta) <= 0.0):
+        return None
+    z_p = int(result.value_of("z_p") or 1)
+    origin = float(result.value_of("fault_angle") or 0.0)
+    turn = 2.0 * math.pi
+    first = origin + turn * math.ceil((theta[0] - origin) / turn)
+    revolutions = math.floor((theta[-1] - first) / turn)
+    if revolutions < 1:
+        return None
+    per_revolution = z_p * samples_per_mesh
+    grid = first + turn * np.arange(revolutions * per_revolution) / per_revolution
+    return np.interp(grid, theta, x).reshape(revolutions, per_revolution)
+
+
+def _rss_mb() -> float:
+    import psutil  # a dependency of dask.distributed
+
+    return psutil.Process().memory_info().rss / 2**20
+
+
+def _row(point_id: str, values: dict[str, float | int]) -> dict[str, Any]:
+    row: dict[str, Any] = {"point_id": point_id, "status": "ok", "error": None, **values}
+    row.update(dict.fromkeys((*INDICATORS, *RECORD_COLUMNS, *RUN_COLUMNS)))
+    return row
+
+
+def error_text(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+
+
+def failure(point_id: str, values: dict[str, float | int], exc: BaseException) -> PointOutcome:
+    """The row of a point that failed outside run_point (e.g. its worker died)."""
+    row = _row(point_id, values)
+    row.update(status="failed", error=error_text(exc),
+               finished_at=datetime.now(timezone.utc).isoformat(timespec="milliseconds"))
+    return PointOutcome(row)
+
+
+def run_point(fmu: str | bytes, point_id: str, values: dict[str, float | int],
+              run: RunSettings) -> PointOutcome:
+    """Simulate and analyse one point; a failure is returned as a row, never raised."""
+    started = time.perf_counter()
+    row = _row(point_id, values)
+    signals = None
+    attributes: dict[str, float] = {}
+    simulation_time = math.nan
+    try:
+        inst = _instance(fmu)
+        try:
+            sim_start = time.perf_counter()
+            result = simulate_point(inst, values, run)
+            simulation_time = time.perf_counter() - sim_start
+        except PointError:
+            _discard_instance()
+            raise
+        settle = run.settle_revolutions * 2.0 * math.pi / float(
+            values.get("omega_p0", inst.interface.parameters["omega_p0"].start))
+        steady = steady_state(result, settle)
+        row.update(asdict(record_indicators(result, steady)))
+        row.update(mean_omega_p=steady.mean_omega_p, f_mesh=steady.f_mesh,
+                   f_rotation=steady.f_rotation, revolutions=steady.revolutions,
+                   t_start=steady.t_start, t_end=steady.t_end)
+        if run.save_signals:
+            signals = {"x": steady.x, "F_mesh": result.outputs["F_mesh"][steady.record]}
+            sync = synchronous_x(result, steady.record, run.sync_samples_per_mesh)
+            if sync is not None:
+                signals["x_sync"] = sync
+            attributes = {"t_start": steady.t_start, "dt": result.output_interval,
+                          "samples_per_mesh": run.sync_samples_per_mesh}
+    except Exception as exc:  # recorded with the point: one failing point never stops a sweep
+        row.update(status="failed", error=error_text(exc))
+        signals = None
+    row.update(run_id=uuid.uuid4().hex, worker=f"{socket.gethostname()}:{os.getpid()}",
+               finished_at=datetime.now(timezone.utc).isoformat(timespec="milliseconds"),
+               wall_time_s=time.perf_counter() - started, simulation_time_s=simulation_time,
+               worker_rss_mb=_rss_mb())
+    return PointOutcome(row, signals, attributes)
