@@ -89,10 +89,11 @@ def _dask(fmu: Path, points: list[Point], run: RunSettings, client) -> Iterator[
         client.cancel(list(futures))
 
 
-def _progress(total: int, initial: int, enabled: bool):
+def _progress(total: int, initial: int, enabled: bool, description: str):
     from tqdm import tqdm
 
     return tqdm(total=total, initial=initial, unit="point", disable=not enabled,
+                desc=description, postfix="0 failed",
                 file=sys.stderr, dynamic_ncols=True, smoothing=0.1,
                 bar_format="{desc}{n_fmt}/{total_fmt} points [{elapsed}<{remaining}, "
                            "{rate_fmt}{postfix}]")
@@ -132,9 +133,7 @@ def run_sweep(config: SweepConfig | str | os.PathLike, out: str | os.PathLike, *
         outcomes = _local(config.fmu.path, pending, config.run, n)
     started = time.perf_counter()
     computed = failed = 0
-    bar = _progress(len(config.points), skipped, progress)
-    bar.set_description_str(f"sweep ({executor}) ")
-    bar.set_postfix_str("0 failed", refresh=False)
+    bar = _progress(len(config.points), skipped, progress, f"sweep on {executor}: ")
     try:
         for outcome in outcomes if pending else ():
             write_outcome(out, manifest, outcome)

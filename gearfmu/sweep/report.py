@@ -9,7 +9,7 @@ from pathlib import Path
 
 from .config import SPEED
 from .runner import INDICATORS
-from .store import SUMMARY, read_manifest, load_results, _atomic_write
+from .store import SUMMARY, atomic_write, load_results, read_manifest
 
 ALPHA = "alpha"
 #: Axis label and display scale of each indicator.
@@ -85,7 +85,7 @@ def draw_summary(out: str | os.PathLike) -> Path | None:
         fig.legend(handles, labels, loc="outside lower center", ncol=min(len(labels), 4),
                    fontsize="small")
     target = out / SUMMARY
-    _atomic_write(target, lambda p: fig.savefig(p, format="png", dpi=110))
+    atomic_write(target, lambda p: fig.savefig(p, format="png", dpi=110))
     return target
 
 

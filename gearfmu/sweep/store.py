@@ -39,7 +39,7 @@ class SweepStoreError(ValueError):
     """A results folder that cannot be used as asked (one readable line)."""
 
 
-def _atomic_write(target: Path, write) -> None:
+def atomic_write(target: Path, write) -> None:
     """write(path) to a hidden temporary beside target, then os.replace it into place."""
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
@@ -108,7 +108,7 @@ def open_store(out: Path, config: SweepConfig, resume: bool) -> dict[str, Any]:
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise SweepStoreError(f"--out {out} exists and is not an empty folder")
     out.mkdir(parents=True, exist_ok=True)
-    _atomic_write(out / MANIFEST, lambda p: Path(p).write_text(
+    atomic_write(out / MANIFEST, lambda p: Path(p).write_text(
         json.dumps(manifest, indent=2) + "\n", encoding="utf-8"))
     return manifest
 
@@ -141,7 +141,7 @@ def write_outcome(out: Path, manifest: dict[str, Any], outcome: PointOutcome) ->
     table_schema = schema(manifest)
     row = {name: [outcome.row.get(name)] for name in table_schema.names}
     table = pa.Table.from_pydict(row, schema=table_schema)
-    _atomic_write(Path(out) / POINTS / f"{point}.parquet",
+    atomic_write(Path(out) / POINTS / f"{point}.parquet",
                   lambda p: pq.write_table(table, p, compression="zstd"))
 
 

@@ -1,0 +1,152 @@
+"""The same small sweep on the local process pool, on a Dask LocalCluster and on a Dask
+cluster of separate processes (`dask scheduler` + two `dask worker` on 127.0.0.1) gives
+identical rows; the point runner's own stepping loop gives the indicators fmpy's
+simulate_fmu loop (gearfmu.simulate) gives for the same run."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from sweep_cases import CASE1_SPEED, FAST_RUN
+
+from gearfmu.simulate import Experiment, record_indicators, simulate, steady_state
+from gearfmu.sweep import load_config, load_results, run_sweep
+from gearfmu.sweep.runner import END_MARGIN_REVOLUTIONS, INDICATORS, RUN_COLUMNS
+
+BODY = f"""
+[fixed]
+mu = 0.05
+dyno_bandwidth = 5.0
+[grid]
+alpha = [0.0, 1.0]
+speed = [{CASE1_SPEED}, 231.8]
+"""
+WAIT = 60.0  # [s] bound on every wait for a cluster
+
+
+def comparable(frame: pd.DataFrame) -> pd.DataFrame:
+    """The rows without the columns that say where and when a point ran."""
+    return frame.drop(columns=list(RUN_COLUMNS)).sort_values("point_id").reset_index(drop=True)
+
+
+@pytest.fixture(scope="module")
+def config_path(native_fmu: Path, tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("executors") / "sweep.toml"
+    path.write_text(f'fmu = "{native_fmu.as_posix()}"\n{FAST_RUN}\n{BODY}', encoding="utf-8")
+    return path
+
+
+@pytest.fixture(scope="module")
+def local_rows(config_path: Path, tmp_path_factory) -> pd.DataFrame:
+    out = tmp_path_factory.mktemp("local") / "results"
+    summary = run_sweep(config_path, out, workers=2, progress=False)
+    assert (summary.computed, summary.failed, summary.skipped) == (4, 0, 0)
+    assert summary.figure is not None and summary.figure.is_file()
+    return load_results(out)
+
+
+def test_local_pool_rows_are_complete(local_rows: pd.DataFrame) -> None:
+    assert len(local_rows) == 4
+    assert (local_rows["status"] == "ok").all()
+    assert local_rows[list(INDICATORS)].notna().all().all()
+    assert local_rows["run_id"].nunique() == 4
+    # The dynamometer holds each point at its omega_p0.
+    assert (local_rows["mean_omega_p"] / local_rows["omega_p0"] - 1.0).abs().max() < 1e-3
+
+
+def test_runner_matches_fmpy_simulate_fmu(local_rows: pd.DataFrame, config_path: Path) -> None:
+    """Oracle: gearfmu.simulate (fmpy's simulate_fmu loop), same FMU, step and span."""
+    config = load_config(config_path)
+    point = next(p for p in config.points if p.values["alpha"] == 1.0
+                 and p.values["omega_p0"] == CASE1_SPEED)
+    run = config.run
+    revolution = 2.0 * math.pi / CASE1_SPEED
+    steps = math.ceil((run.settle_revolutions + run.record_revolutions
+                       + END_MARGIN_REVOLUTIONS) * revolution / run.step)
+    inputs = {k: v for k, v in point.values.items() if k in ("alpha", "mu")}
+    parameters = {k: v for k, v in point.values.items() if k not in inputs}
+    result = simulate(config.fmu.path, Experiment(stop_time=steps * run.step, step=run.step,
+                                                  parameters=parameters, inputs=inputs))
+    expected = record_indicators(result, steady_state(result, run.settle_revolutions
+                                                      * revolution))
+    row = local_rows.set_index("point_id").loc[point.point_id]
+    for name in INDICATORS:
+        assert row[name] == pytest.approx(getattr(expected, name), rel=1e-9, abs=1e-15), name
+
+
+def test_local_cluster_gives_identical_rows(local_rows: pd.DataFrame, config_path: Path,
+                                            tmp_path: Path) -> None:
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster:
+        summary = run_sweep(config_path, tmp_path / "results",
+                            scheduler=cluster.scheduler_address, progress=False)
+    assert summary.executor.startswith("dask ")
+    rows = load_results(tmp_path / "results")
+    pd.testing.assert_frame_equal(comparable(rows), comparable(local_rows))
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def stop(process: subprocess.Popen) -> None:
+    """End a process this test started: SIGTERM, then SIGKILL after a bounded wait."""
+    if process.poll() is None:
+        process.send_signal(signal.SIGTERM)
+        try:
+            process.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait(timeout=15)
+
+
+@pytest.fixture
+def process_cluster(tmp_path: Path) -> Iterator[str]:
+    """`dask scheduler` and two single-threaded `dask worker` processes on the loopback."""
+    from distributed import Client
+
+    port = free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
+    logs = [(tmp_path / f"{name}.log").open("w") for name in ("scheduler", "w1", "w2")]
+    started = [subprocess.Popen([sys.executable, "-m", "dask", "scheduler", "--host",
+                                 "127.0.0.1", "--port", str(port), "--no-dashboard"],
+                                stdout=logs[0], stderr=subprocess.STDOUT, env=env)]
+    try:
+        for log in logs[1:]:
+            started.append(subprocess.Popen(
+                [sys.executable, "-m", "dask", "worker", address, "--host", "127.0.0.1",
+                 "--nthreads", "1", "--no-nanny", "--no-dashboard", "--death-timeout",
+                 str(WAIT)], stdout=log, stderr=subprocess.STDOUT, env=env))
+        with Client(address, timeout=WAIT) as client:
+            client.wait_for_workers(2, timeout=WAIT)
+            assert len(client.scheduler_info()["workers"]) == 2
+        yield address
+    finally:
+        for process in reversed(started):
+            stop(process)
+        for log in logs:
+            log.close()
+
+
+def test_process_cluster_gives_identical_rows(local_rows: pd.DataFrame, config_path: Path,
+                                              process_cluster: str, tmp_path: Path) -> None:
+    summary = run_sweep(config_path, tmp_path / "results", scheduler=process_cluster,
+                        progress=False)
+    assert summary.executor == f"dask {process_cluster}"
+    rows = load_results(tmp_path / "results")
+    assert rows["worker"].nunique() == 2 or len(rows) < 2  # both workers took points
+    pd.testing.assert_frame_equal(comparable(rows), comparable(local_rows))
