@@ -1,0 +1,133 @@
+"""An interrupted sweep (Ctrl-C, then a SIGKILL of the whole process group) keeps every
+finished point, and --resume computes only the missing ones: counted by the stored rows'
+run ids, which a recomputation would replace. A point the FMU refuses is recorded with its
+error and does not stop the sweep."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from gearfmu.sweep import SweepStoreError, load_config, load_results, run_sweep
+from gearfmu.sweep.runner import run_point
+
+POINTS = 16
+#: Heavier points (≈ 0.1 s each) so that an interruption falls inside the sweep.
+SLOW_RUN = """
+[run]
+settle_revolutions = 40
+record_revolutions = 4
+"""
+BODY = "[fixed]\nmu = 0.05\ndyno_bandwidth = 5.0\n[grid]\nalpha = {start = 0.0, stop = 1.0, " \
+       f"num = {POINTS // 2}}}\nspeed = [185.46164503120315, 231.8]\n"
+WAIT = 120.0  # [s] bound on every wait
+
+
+def parts(out: Path) -> list[Path]:
+    return sorted((out / "points").glob("*.parquet")) if (out / "points").is_dir() else []
+
+
+def start_sweep(config: Path, out: Path, *extra: str) -> subprocess.Popen:
+    """`gearfmu sweep` with one worker, in a session of its own (so that the test can signal
+    its whole process group: the main process and its pool worker)."""
+    return subprocess.Popen([sys.executable, "-m", "gearfmu.cli", "sweep", str(config),
+                             "--out", str(out), "--workers", "1", *extra],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+
+
+def wait_for_parts(out: Path, at_least: int, process: subprocess.Popen) -> None:
+    deadline = time.monotonic() + WAIT
+    while len(parts(out)) < at_least:
+        assert process.poll() is None, process.communicate()
+        assert time.monotonic() < deadline, "the sweep wrote no rows in time"
+        time.sleep(0.01)
+
+
+def run_ids(out: Path) -> dict[str, str]:
+    rows = load_results(out)
+    return dict(zip(rows["point_id"], rows["run_id"], strict=True))
+
+
+def test_interrupt_kill_and_resume_compute_each_point_once(write_config, tmp_path: Path
+                                                           ) -> None:
+    config = write_config(BODY, run=SLOW_RUN)
+    out = tmp_path / "results"
+
+    # 1. Ctrl-C: a clean stop with a message, exit code 130.
+    process = start_sweep(config, out)
+    wait_for_parts(out, 2, process)
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=WAIT)
+    assert process.returncode == 130, stderr
+    assert "sweep interrupted" in stderr and "--resume continues" in stderr
+    first = run_ids(out)
+    assert 2 <= len(first) < POINTS
+
+    # 2. Resumed, then SIGKILL of the whole process group while points are running.
+    process = start_sweep(config, out, "--resume")
+    wait_for_parts(out, len(first) + 2, process)
+    os.killpg(process.pid, signal.SIGKILL)
+    process.communicate(timeout=WAIT)
+    second = run_ids(out)  # readable: a killed write leaves only hidden temporaries
+    assert len(first) + 2 <= len(second) < POINTS
+    assert all(second[p] == r for p, r in first.items())  # nothing finished was redone
+
+    # 3. Resumed to the end: only the missing points are computed.
+    summary = run_sweep(config, out, resume=True, workers=2, progress=False, figure=False)
+    assert (summary.skipped, summary.computed, summary.failed) == (
+        len(second), POINTS - len(second), 0)
+    final = run_ids(out)
+    assert len(final) == POINTS and len(set(final.values())) == POINTS
+    assert all(final[p] == r for p, r in second.items())
+    assert len(parts(out)) == POINTS
+
+
+def test_resume_refuses_another_config_and_a_new_sweep_refuses_an_old_folder(
+        write_config, tmp_path: Path) -> None:
+    out = tmp_path / "results"
+    config = write_config("[grid]\nalpha = [0.0]\n", name="a.toml")
+    run_sweep(config, out, workers=1, progress=False, figure=False)
+    with pytest.raises(SweepStoreError, match="already holds a sweep"):
+        run_sweep(config, out, workers=1, progress=False)
+    other = write_config("[grid]\nalpha = [0.5]\n", name="b.toml")
+    with pytest.raises(SweepStoreError, match="config differs"):
+        run_sweep(other, out, resume=True, workers=1, progress=False)
+    summary = run_sweep(config, out, resume=True, workers=1, progress=False, figure=False)
+    assert (summary.skipped, summary.computed) == (1, 0)
+
+
+def test_a_point_the_fmu_refuses_is_recorded_and_the_sweep_goes_on(write_config,
+                                                                   tmp_path: Path) -> None:
+    # r_ag = 0.05 m lies inside the modelDescription's range (> 0) but below r_g: the FMU
+    # refuses it at initialisation. The refused points run first, on the same worker.
+    config = write_config("[fixed]\nmu = 0.05\n[grid]\nr_ag = [0.05, 0.063]\n"
+                          "alpha = [0.0, 1.0]\n")
+    out = tmp_path / "results"
+    done = subprocess.run([sys.executable, "-m", "gearfmu.cli", "sweep", str(config), "--out",
+                           str(out), "--workers", "1"], capture_output=True, text=True,
+                          timeout=WAIT)
+    assert done.returncode == 1, done.stderr  # completed, with failures
+    assert "4 points computed (2 failed)" in done.stdout
+    rows = load_results(out).set_index("point_id")
+    failed = rows[rows["status"] == "failed"]
+    assert sorted(failed["r_ag"]) == [0.05, 0.05]
+    assert failed["error"].str.contains("r_ag = 0.05").all()
+    assert failed["error"].str.contains("must exceed r_g").all()
+    assert failed["rms"].isna().all()
+    ok = rows[rows["status"] == "ok"]
+    assert len(ok) == 2 and ok["error"].isna().all()
+    # The worker that saw the refusals computes the good points as a fresh process does.
+    parsed = load_config(config)
+    for point in parsed.points:
+        if point.values["r_ag"] == 0.063:
+            fresh = run_point(str(parsed.fmu.path), point.point_id, point.values, parsed.run)
+            assert fresh.row["rms"] == ok.loc[point.point_id, "rms"]
+            assert (fresh.row["first_order_sideband_ratio"]
+                    == ok.loc[point.point_id, "first_order_sideband_ratio"])
