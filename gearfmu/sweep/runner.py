@@ -100,6 +100,15 @@ class _Instance:
                                instanceName="sweep")
         self.slave.instantiate(callbacks=callbacks)
         self.fresh = True
+        # The stepping loop calls the FMU's C functions straight, with prototypes taking raw
+        # addresses: fmpy's wrappers (status check, logging, a ctypes array per call) would
+        # cost more than the FMU's own step.
+        def address(name: str) -> int:
+            return ctypes.cast(getattr(self.slave.dll, name), ctypes.c_void_p).value
+
+        self.do_step = _DO_STEP(address("fmi2DoStep"))
+        self.get_real = _GET(address("fmi2GetReal"))
+        self.get_integer = _GET(address("fmi2GetInteger"))
 
     def close(self) -> None:
         try:
@@ -110,6 +119,14 @@ class _Instance:
     def vr(self, name: str) -> int:
         return self.variables[name].valueReference
 
+
+#: fmi2Status fmi2DoStep(fmi2Component, fmi2Real t, fmi2Real h, fmi2Boolean) and
+#: fmi2Status fmi2GetReal/fmi2GetInteger(fmi2Component, const vr[], size_t, value[]).
+_DO_STEP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
+                            ctypes.c_int)
+_GET = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t,
+                        ctypes.c_void_p)
+FMI2_WARNING = 1
 
 _local = threading.local()
 _files_lock = threading.Lock()
@@ -155,10 +172,11 @@ def _fail(inst: _Instance, what: str) -> PointError:
     return PointError(f"{what}{detail}")
 
 
-def simulate_point(inst: _Instance, values: dict[str, float | int], run: RunSettings
-                   ) -> SimulationResult:
-    """Set the values, initialise, and step to the end, sampling the outputs every step."""
-    from fmpy.fmi2 import fmi2Integer, fmi2Real, fmi2True, fmi2ValueReference
+def simulate_point(inst: _Instance, values: dict[str, float | int], run: RunSettings,
+                   settle: float) -> SimulationResult:
+    """Set the values, initialise, and step to the end; the outputs are sampled every step
+    from just before `settle` [s] on (the transient before it is not analysed)."""
+    from fmpy.fmi2 import fmi2ValueReference
 
     slave = inst.slave
     inst.messages.clear()
@@ -169,6 +187,7 @@ def simulate_point(inst: _Instance, values: dict[str, float | int], run: RunSett
     revolution = 2.0 * math.pi / omega
     stop = (run.settle_revolutions + run.record_revolutions + END_MARGIN_REVOLUTIONS) * revolution
     n = math.ceil(stop / run.step)
+    first = max(math.floor(settle / run.step) - 1, 0)  # first step whose end is sampled
     try:
         slave.setupExperiment(startTime=0.0)
         for name, value in values.items():
@@ -183,24 +202,27 @@ def simulate_point(inst: _Instance, values: dict[str, float | int], run: RunSett
         raise _fail(inst, f"the FMU refused the start values ({exc})") from None
     real_vr = (fmi2ValueReference * len(REAL_OUTPUTS))(*map(inst.vr, REAL_OUTPUTS))
     int_vr = (fmi2ValueReference * len(INTEGER_OUTPUTS))(*map(inst.vr, INTEGER_OUTPUTS))
-    reals = np.empty((n, len(REAL_OUTPUTS)))
-    ints = np.empty((n, len(INTEGER_OUTPUTS)), dtype=np.int32)
-    # Straight ctypes calls writing into the arrays: the per-step cost of fmpy's wrappers
-    # (a new ctypes array per call) would exceed the FMU's own step.
+    reals = np.empty((n - first, len(REAL_OUTPUTS)))
+    ints = np.empty((n - first, len(INTEGER_OUTPUTS)), dtype=np.int32)
     real_ptr, int_ptr = reals.ctypes.data, ints.ctypes.data
     real_row, int_row = reals.strides[0], ints.strides[0]
-    as_real, as_int = ctypes.POINTER(fmi2Real), ctypes.POINTER(fmi2Integer)
-    component, do_step = slave.component, slave.fmi2DoStep
-    get_real, get_integer = slave.fmi2GetReal, slave.fmi2GetInteger
+    real_vrs, int_vrs = ctypes.addressof(real_vr), ctypes.addressof(int_vr)
+    component = slave.component
+    do_step, get_real, get_integer = inst.do_step, inst.get_real, inst.get_integer
     n_real, n_int, h = len(REAL_OUTPUTS), len(INTEGER_OUTPUTS), run.step
-    for i in range(n):
-        if do_step(component, i * h, h, fmi2True) > 1:  # worse than fmi2Warning
+    for i in range(first):
+        if do_step(component, i * h, h, 1) > FMI2_WARNING:
             raise _fail(inst, f"the FMU failed at t = {i * h:.6g} s")
-        get_real(component, real_vr, n_real, ctypes.cast(real_ptr + i * real_row, as_real))
-        get_integer(component, int_vr, n_int, ctypes.cast(int_ptr + i * int_row, as_int))
+    for k, i in enumerate(range(first, n)):
+        if do_step(component, i * h, h, 1) > FMI2_WARNING:
+            raise _fail(inst, f"the FMU failed at t = {i * h:.6g} s")
+        if (get_real(component, real_vrs, n_real, real_ptr + k * real_row) > FMI2_WARNING
+                or get_integer(component, int_vrs, n_int, int_ptr + k * int_row)
+                > FMI2_WARNING):
+            raise _fail(inst, f"the FMU's outputs are not available at t = {(i + 1) * h:.6g} s")
     outputs = {name: reals[:, j] for j, name in enumerate(REAL_OUTPUTS)}
     outputs.update({name: ints[:, j] for j, name in enumerate(INTEGER_OUTPUTS)})
-    return SimulationResult(interface=inst.interface, time=h * np.arange(1, n + 1),
+    return SimulationResult(interface=inst.interface, time=h * np.arange(first + 1, n + 1),
                             outputs=outputs, start_values=dict(values), stop_time=n * h,
                             step=h, output_interval=h)
 
@@ -260,15 +282,15 @@ def run_point(fmu: str | bytes, point_id: str, values: dict[str, float | int],
     simulation_time = math.nan
     try:
         inst = _instance(fmu)
+        settle = run.settle_revolutions * 2.0 * math.pi / float(
+            values.get("omega_p0", inst.interface.parameters["omega_p0"].start))
         try:
             sim_start = time.perf_counter()
-            result = simulate_point(inst, values, run)
+            result = simulate_point(inst, values, run, settle)
             simulation_time = time.perf_counter() - sim_start
         except PointError:
             _discard_instance()
             raise
-        settle = run.settle_revolutions * 2.0 * math.pi / float(
-            values.get("omega_p0", inst.interface.parameters["omega_p0"].start))
         steady = steady_state(result, settle)
         row.update(asdict(record_indicators(result, steady)))
         row.update(mean_omega_p=steady.mean_omega_p, f_mesh=steady.f_mesh,
