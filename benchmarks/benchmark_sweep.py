@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import argparse
 import math
-import statistics
+import os
 import tempfile
 import time
 from datetime import datetime
@@ -67,8 +67,10 @@ def throughput(config: Path, folder: Path) -> list[dict]:
             rate = steady_rate(rows)
             simulation = float(rows["simulation_time_s"].mean())
             in_worker = float(rows["wall_time_s"].mean())
+            at_case1 = rows[rows["omega_p0"] == CASE1_SPEED]["simulation_time_s"]
             results.append({
                 "executor": executor, "workers": workers, "points": len(rows),
+                "simulation_case1_s": float(at_case1.mean()),
                 "end_to_end": len(rows) / wall, "steady": rate, "simulation_s": simulation,
                 "in_worker_s": in_worker,
                 "overhead": workers / rate / simulation - 1.0,
@@ -125,6 +127,8 @@ def main() -> None:
     parser.add_argument("--memory-points", type=int, default=1000)
     parser.add_argument("--fmu", type=Path, help="default: dist/GearPair.fmu (built if stale)")
     args = parser.parse_args()
+    print(f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at the start (the "
+          "machine may be shared: the figures are only as good as it is idle)")
     with tempfile.TemporaryDirectory(prefix="benchmark_sweep_") as tmp:
         folder = Path(tmp)
         if args.fmu is None:
@@ -152,15 +156,17 @@ def main() -> None:
         steps = math.ceil((parsed.run.settle_revolutions + parsed.run.record_revolutions
                            + 0.5) * 2 * math.pi / omega / parsed.run.step)
         bare = bare_step_loop(args.fmu, steps)
-        simulation = statistics.median(r["simulation_s"] for r in rows)
+        simulation = rows[0]["simulation_case1_s"]
         print(f"\nbare doStep loop of a case 1 point ({steps} steps, no output read): "
-              f"{bare * 1e3:.1f} ms; the sweep's FMU simulation (outputs read every step, "
-              f"median over the executors, all speeds): {simulation * 1e3:.1f} ms")
+              f"{bare * 1e3:.1f} ms; the sweep's FMU simulation of the case 1 points (local "
+              f"pool, 1 worker; outputs read every step of the record): "
+              f"{simulation * 1e3:.1f} ms")
         marks = memory(args.fmu, folder, args.memory_points)
         print(f"\nworker RSS over {marks[-1][0]} points (one local worker):")
         print("| after point | RSS [MiB] |\n|---|---|")
         for n, rss in marks:
             print(f"| {n} | {rss:.1f} |")
+        print(f"load average {os.getloadavg()[0]:.2f} at the end")
         if 100 in dict(marks):
             print(f"growth from point 100 to {marks[-1][0]}: "
                   f"{marks[-1][1] - dict(marks)[100]:+.1f} MiB")

@@ -11,6 +11,7 @@ becomes a row with status "failed" and the error, never an exception.
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import math
 import os
@@ -248,10 +249,15 @@ def synchronous_x(result: SimulationResult, record: np.ndarray, samples_per_mesh
     return np.interp(grid, theta, x).reshape(revolutions, per_revolution)
 
 
-def _rss_mb() -> float:
+@functools.cache
+def _this_process():
     import psutil  # a dependency of dask.distributed
 
-    return psutil.Process().memory_info().rss / 2**20
+    return psutil.Process(), f"{socket.gethostname()}:{os.getpid()}"
+
+
+def _rss_mb() -> float:
+    return _this_process()[0].memory_info().rss / 2**20
 
 
 def _row(point_id: str, values: dict[str, float | int]) -> dict[str, Any]:
@@ -306,7 +312,7 @@ def run_point(fmu: str | bytes, point_id: str, values: dict[str, float | int],
     except Exception as exc:  # recorded with the point: one failing point never stops a sweep
         row.update(status="failed", error=error_text(exc))
         signals = None
-    row.update(run_id=uuid.uuid4().hex, worker=f"{socket.gethostname()}:{os.getpid()}",
+    row.update(run_id=uuid.uuid4().hex, worker=_this_process()[1],
                finished_at=datetime.now(timezone.utc).isoformat(timespec="milliseconds"),
                wall_time_s=time.perf_counter() - started, simulation_time_s=simulation_time,
                worker_rss_mb=_rss_mb())

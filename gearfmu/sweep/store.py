@@ -141,8 +141,9 @@ def write_outcome(out: Path, manifest: dict[str, Any], outcome: PointOutcome) ->
     table_schema = schema(manifest)
     row = {name: [outcome.row.get(name)] for name in table_schema.names}
     table = pa.Table.from_pydict(row, schema=table_schema)
+    # Uncompressed: a one-row file gains nothing from a codec, which would double the write.
     atomic_write(Path(out) / POINTS / f"{point}.parquet",
-                  lambda p: pq.write_table(table, p, compression="zstd"))
+                 lambda p: pq.write_table(table, p, compression="none"))
 
 
 def write_signals(out: Path, point: str, signals: dict[str, np.ndarray],
