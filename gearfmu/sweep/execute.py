@@ -13,7 +13,7 @@ import signal
 import sys
 import time
 from collections.abc import Iterator
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import CancelledError, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
@@ -81,7 +81,11 @@ def _dask(fmu: Path, points: list[Point], run: RunSettings, client) -> Iterator[
             point = futures[future]
             try:
                 outcome = future.result()
-            except Exception as exc:  # KilledWorker, a lost scheduler: recorded, not fatal
+            except (CancelledError, OSError) as exc:  # the scheduler or a connection is
+                # lost (FutureCancelledError, CommClosedError): no point is to blame
+                raise SweepError(f"the Dask run was cancelled ({' '.join(str(exc).split())}); "
+                                 "the finished points are kept, rerun with --resume") from exc
+            except Exception as exc:  # e.g. KilledWorker (the point crashed its workers)
                 outcome = failure(point.point_id, point.values, exc)
             future.release()
             yield outcome

@@ -6,12 +6,6 @@ simulate_fmu loop (gearfmu.simulate) gives for the same run."""
 from __future__ import annotations
 
 import math
-import os
-import signal
-import socket
-import subprocess
-import sys
-from collections.abc import Iterator
 from pathlib import Path
 
 import pandas as pd
@@ -30,7 +24,6 @@ dyno_bandwidth = 5.0
 alpha = [0.0, 1.0]
 speed = [{CASE1_SPEED}, 231.8]
 """
-WAIT = 60.0  # [s] bound on every wait for a cluster
 
 
 def comparable(frame: pd.DataFrame) -> pd.DataFrame:
@@ -96,57 +89,11 @@ def test_local_cluster_gives_identical_rows(local_rows: pd.DataFrame, config_pat
     pd.testing.assert_frame_equal(comparable(rows), comparable(local_rows))
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def stop(process: subprocess.Popen) -> None:
-    """End a process this test started: SIGTERM, then SIGKILL after a bounded wait."""
-    if process.poll() is None:
-        process.send_signal(signal.SIGTERM)
-        try:
-            process.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait(timeout=15)
-
-
-@pytest.fixture
-def process_cluster(tmp_path: Path) -> Iterator[str]:
-    """`dask scheduler` and two single-threaded `dask worker` processes on the loopback."""
-    from distributed import Client
-
-    port = free_port()
-    address = f"tcp://127.0.0.1:{port}"
-    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
-    logs = [(tmp_path / f"{name}.log").open("w") for name in ("scheduler", "w1", "w2")]
-    started = [subprocess.Popen([sys.executable, "-m", "dask", "scheduler", "--host",
-                                 "127.0.0.1", "--port", str(port), "--no-dashboard"],
-                                stdout=logs[0], stderr=subprocess.STDOUT, env=env)]
-    try:
-        for log in logs[1:]:
-            started.append(subprocess.Popen(
-                [sys.executable, "-m", "dask", "worker", address, "--host", "127.0.0.1",
-                 "--nthreads", "1", "--no-nanny", "--no-dashboard", "--death-timeout",
-                 str(WAIT)], stdout=log, stderr=subprocess.STDOUT, env=env))
-        with Client(address, timeout=WAIT) as client:
-            client.wait_for_workers(2, timeout=WAIT)
-            assert len(client.scheduler_info()["workers"]) == 2
-        yield address
-    finally:
-        for process in reversed(started):
-            stop(process)
-        for log in logs:
-            log.close()
-
-
 def test_process_cluster_gives_identical_rows(local_rows: pd.DataFrame, config_path: Path,
-                                              process_cluster: str, tmp_path: Path) -> None:
-    summary = run_sweep(config_path, tmp_path / "results", scheduler=process_cluster,
+                                              process_cluster, tmp_path: Path) -> None:
+    summary = run_sweep(config_path, tmp_path / "results", scheduler=process_cluster.address,
                         progress=False)
-    assert summary.executor == f"dask {process_cluster}"
+    assert summary.executor == f"dask {process_cluster.address}"
     rows = load_results(tmp_path / "results")
     assert rows["worker"].nunique() == 2 or len(rows) < 2  # both workers took points
     pd.testing.assert_frame_equal(comparable(rows), comparable(local_rows))

@@ -1,7 +1,7 @@
-"""An interrupted sweep (Ctrl-C, then a SIGKILL of the whole process group) keeps every
-finished point, and --resume computes only the missing ones: counted by the stored rows'
-run ids, which a recomputation would replace. A point the FMU refuses is recorded with its
-error and does not stop the sweep."""
+"""An interrupted sweep (Ctrl-C, a SIGKILL of the whole process group, a killed Dask worker
+or scheduler) keeps every finished point, and --resume computes only the missing ones:
+counted by the stored rows' run ids, which a recomputation would replace. A point the FMU
+refuses is recorded with its error and does not stop the sweep."""
 
 from __future__ import annotations
 
@@ -9,12 +9,13 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 import pytest
 
-from gearfmu.sweep import SweepStoreError, load_config, load_results, run_sweep
+from gearfmu.sweep import SweepError, SweepStoreError, load_config, load_results, run_sweep
 from gearfmu.sweep.runner import run_point
 
 POINTS = 16
@@ -131,3 +132,47 @@ def test_a_point_the_fmu_refuses_is_recorded_and_the_sweep_goes_on(write_config,
             assert fresh.row["rms"] == ok.loc[point.point_id, "rms"]
             assert (fresh.row["first_order_sideband_ratio"]
                     == ok.loc[point.point_id, "first_order_sideband_ratio"])
+
+
+def kill_when(out: Path, at_least: int, victim: subprocess.Popen) -> threading.Thread:
+    """SIGKILL `victim` (a process this test started) once `at_least` rows are on disk."""
+
+    def watch() -> None:
+        deadline = time.monotonic() + WAIT
+        while len(parts(out)) < at_least and time.monotonic() < deadline:
+            time.sleep(0.01)
+        victim.kill()
+
+    thread = threading.Thread(target=watch, daemon=True)
+    thread.start()
+    return thread
+
+
+def test_killed_dask_worker_and_scheduler_lose_nothing_finished(write_config, process_cluster,
+                                                                tmp_path: Path) -> None:
+    config = write_config(BODY, run=SLOW_RUN)
+    out = tmp_path / "results"
+    # A killed worker: Dask moves its point to the other worker, the sweep completes.
+    watcher = kill_when(out, 2, process_cluster.workers[0])
+    summary = run_sweep(config, out, scheduler=process_cluster.address, progress=False,
+                        figure=False)
+    watcher.join(timeout=WAIT)
+    assert process_cluster.workers[0].poll() is not None  # it was killed during the sweep
+    assert (summary.computed, summary.failed) == (POINTS, 0)
+    rows = load_results(out)
+    assert (rows["status"] == "ok").all() and rows["run_id"].nunique() == POINTS
+
+    # A killed scheduler: the sweep stops with an error, the finished rows stay.
+    out = tmp_path / "results2"
+    watcher = kill_when(out, 2, process_cluster.scheduler)
+    with pytest.raises(SweepError, match=r"the Dask run was cancelled .*--resume"):
+        run_sweep(config, out, scheduler=process_cluster.address, progress=False,
+                  figure=False)
+    watcher.join(timeout=WAIT)
+    before = run_ids(out)
+    assert 2 <= len(before) < POINTS
+    assert all(s == "ok" for s in load_results(out)["status"])  # nothing recorded as failed
+    summary = run_sweep(config, out, resume=True, workers=2, progress=False, figure=False)
+    assert (summary.skipped, summary.computed) == (len(before), POINTS - len(before))
+    after = run_ids(out)
+    assert len(after) == POINTS and all(after[p] == r for p, r in before.items())
