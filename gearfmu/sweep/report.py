@@ -90,18 +90,20 @@ def draw_summary(out: str | os.PathLike) -> Path | None:
 
 
 def indicator_table(out: str | os.PathLike, indicators: tuple[str, ...] = INDICATORS) -> str:
-    """A Markdown table of the successful rows: the varied parameters, then the indicators."""
+    """A Markdown table of the successful rows: the varied parameters, then the indicators
+    (RMS and peak-to-peak in µm)."""
     manifest = read_manifest(out)
     frame = load_results(out)
     ok = frame[frame["status"] == "ok"]
     keys = [n for n in (SPEED, ALPHA) if n in manifest["varied"]]
     keys += [n for n in manifest["varied"] if n not in keys]
     ok = ok.sort_values(keys) if keys else ok
-    header = [*keys, *indicators]
+    scales = {k: LABELS[k][1] for k in indicators}
+    header = [*keys, *(f"{k} [µm]" if scales[k] == 1e6 else k for k in indicators)]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for _, row in ok.iterrows():
         cells = [f"{row[k]:.5g}" for k in keys]
-        cells += ["n/a" if row[k] is None or row[k] != row[k] else f"{row[k]:.4g}"
+        cells += ["n/a" if row[k] is None or row[k] != row[k] else f"{row[k] * scales[k]:.4g}"
                   for k in indicators]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
