@@ -118,8 +118,12 @@ def _sweep(args: argparse.Namespace) -> int:
     if args.folder is not None:
         raise ValueError(f"unexpected argument {args.folder!r} (the output folder is --out)")
     config = sweep.load_config(args.config)  # every config error before anything runs
-    summary = sweep.run_sweep(config, args.out, workers=args.workers,
-                              scheduler=args.scheduler, resume=args.resume)
+    try:
+        summary = sweep.run_sweep(config, args.out, workers=args.workers,
+                                  scheduler=args.scheduler, resume=args.resume)
+    except sweep.SweepError as exc:  # stopped (a dead worker, a lost scheduler): rows kept
+        print(f"gearfmu sweep: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return EXIT_FAILED
     print(f"{summary.computed} points computed ({summary.failed} failed), {summary.skipped} "
           f"already done, of {summary.total}; {summary.elapsed_s:.1f} s on {summary.executor}")
     print(f"results in {summary.out} (load with gearfmu.sweep.load_results)"
