@@ -287,9 +287,24 @@ def _lhs(fmu: FmuDescription, table: Mapping[str, Any]
 
 
 # ---- the configuration ---------------------------------------------------------------------
+#: What the point runner needs of the FMU (GearPair.fmu's interface).
+REQUIRED_OUTPUTS = ("x", "F_mesh", "omega_p", "theta_p", "contact")
+REQUIRED_PARAMETERS = ("omega_p0", "z_p", *HELD_BY_SWEEP)
+
+
+def check_interface(fmu: FmuDescription) -> None:
+    missing = [n for n in REQUIRED_OUTPUTS if fmu.others.get(n) != "output"]
+    missing += [n for n in REQUIRED_PARAMETERS if n not in fmu.variables]
+    if missing:
+        raise SweepConfigError(f"{fmu.path.name} lacks {', '.join(missing)}: a sweep needs "
+                               f"the outputs {', '.join(REQUIRED_OUTPUTS)} and the parameters "
+                               f"{', '.join(REQUIRED_PARAMETERS)} (GearPair.fmu's interface)")
+
+
 def parse_config(document: Mapping[str, Any], fmu: FmuDescription, text: str = ""
                  ) -> SweepConfig:
     """Validate a parsed TOML document against the FMU and expand its design."""
+    check_interface(fmu)
     _allow_only(document, TOP_LEVEL_KEYS, "the config's top level")
     run_table = _table(document, "run")
     _allow_only(run_table, ("settle_revolutions", "record_revolutions", "step"), "[run]")

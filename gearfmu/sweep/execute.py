@@ -15,13 +15,13 @@ import time
 from collections.abc import Iterator
 from concurrent.futures import CancelledError, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 from .config import Point, RunSettings, SweepConfig, load_config
 from .runner import PointOutcome, failure, run_point
-from .store import finished_points, open_store, write_outcome
+from .store import finished_points, open_store, write_outcome, writer_lock
 
 
 class SweepError(RuntimeError):
@@ -119,16 +119,32 @@ def run_sweep(config: SweepConfig | str | os.PathLike, out: str | os.PathLike, *
     if workers is not None and workers < 1:
         raise ValueError(f"workers = {workers!r} must be ≥ 1")
     out = Path(out)
-    manifest = open_store(out, config, resume)
-    done = finished_points(out, manifest)
-    pending = [p for p in config.points if p.point_id not in done]
-    skipped = len(config.points) - len(pending)
     client = owned_client = None
-    if scheduler is not None:
+    if scheduler is not None:  # connect first: an unreachable cluster leaves no folder behind
         from distributed import Client
 
         client = scheduler if isinstance(scheduler, Client) else Client(scheduler, timeout=30)
         owned_client = None if client is scheduler else client
+    try:
+        manifest = open_store(out, config, resume)
+        with writer_lock(out):
+            summary = _run(config, out, manifest, client, workers, progress)
+    finally:
+        if owned_client is not None:
+            owned_client.close()
+    if figure:
+        from .report import draw_summary
+
+        summary = replace(summary, figure=draw_summary(out))
+    return summary
+
+
+def _run(config: SweepConfig, out: Path, manifest: dict[str, Any], client, workers: int | None,
+         progress: bool) -> SweepSummary:
+    done = finished_points(out, manifest)
+    pending = [p for p in config.points if p.point_id not in done]
+    skipped = len(config.points) - len(pending)
+    if client is not None:
         executor = f"dask {client.scheduler.address}"
         outcomes = _dask(config.fmu.path, pending, config.run, client)
     else:
@@ -153,13 +169,5 @@ def run_sweep(config: SweepConfig | str | os.PathLike, out: str | os.PathLike, *
     finally:
         bar.close()
         outcomes.close()
-        if owned_client is not None:
-            owned_client.close()
-    elapsed = time.perf_counter() - started
-    drawn = None
-    if figure:
-        from .report import draw_summary
-
-        drawn = draw_summary(out)
-    return SweepSummary(out, len(config.points), skipped, computed, failed, elapsed,
-                        executor, drawn)
+    return SweepSummary(out, len(config.points), skipped, computed, failed,
+                        time.perf_counter() - started, executor, None)

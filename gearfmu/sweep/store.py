@@ -18,6 +18,8 @@ import hashlib
 import json
 import os
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from datetime import datetime, timezone
 from importlib import metadata
 from pathlib import Path
@@ -111,6 +113,27 @@ def open_store(out: Path, config: SweepConfig, resume: bool) -> dict[str, Any]:
     atomic_write(out / MANIFEST, lambda p: Path(p).write_text(
         json.dumps(manifest, indent=2) + "\n", encoding="utf-8"))
     return manifest
+
+
+@contextmanager
+def writer_lock(out: Path) -> Iterator[None]:
+    """Hold DIR/.lock exclusively while a sweep writes the folder: a second sweep (another
+    --resume of the same folder) is refused instead of computing the same points twice."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - Windows: no advisory locks, no check
+        yield
+        return
+    with (Path(out) / ".lock").open("a") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise SweepStoreError(f"another sweep is writing {out} (it holds {out}/.lock)"
+                                  ) from None
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
 
 
 def schema(manifest: dict[str, Any]):

@@ -17,6 +17,7 @@ import pytest
 
 from gearfmu.sweep import SweepError, SweepStoreError, load_config, load_results, run_sweep
 from gearfmu.sweep.runner import run_point
+from gearfmu.sweep.store import writer_lock
 
 POINTS = 16
 #: Heavier points (≈ 0.1 s each) so that an interruption falls inside the sweep.
@@ -90,7 +91,7 @@ def test_interrupt_kill_and_resume_compute_each_point_once(write_config, tmp_pat
     assert len(parts(out)) == POINTS
 
 
-def test_resume_refuses_another_config_and_a_new_sweep_refuses_an_old_folder(
+def test_resume_refuses_another_config_a_concurrent_writer_and_an_old_folder(
         write_config, tmp_path: Path) -> None:
     out = tmp_path / "results"
     config = write_config("[grid]\nalpha = [0.0]\n", name="a.toml")
@@ -100,6 +101,8 @@ def test_resume_refuses_another_config_and_a_new_sweep_refuses_an_old_folder(
     other = write_config("[grid]\nalpha = [0.5]\n", name="b.toml")
     with pytest.raises(SweepStoreError, match="config differs"):
         run_sweep(other, out, resume=True, workers=1, progress=False)
+    with writer_lock(out), pytest.raises(SweepStoreError, match="another sweep is writing"):
+        run_sweep(config, out, resume=True, workers=1, progress=False)
     summary = run_sweep(config, out, resume=True, workers=1, progress=False, figure=False)
     assert (summary.skipped, summary.computed) == (1, 0)
 
