@@ -10,6 +10,7 @@ becomes a row with status "failed" and the error, never an exception.
 
 from __future__ import annotations
 
+import atexit
 import ctypes
 import functools
 import hashlib
@@ -131,6 +132,19 @@ FMI2_WARNING = 1
 
 _local = threading.local()
 _files_lock = threading.Lock()
+#: Every live instance and FMU copy of this process, removed at exit (extracted FMUs live in
+#: the temporary folder).
+_instances: set[_Instance] = set()
+_copies: set[Path] = set()
+
+
+@atexit.register
+def _clean_up() -> None:
+    for inst in list(_instances):
+        _instances.discard(inst)
+        inst.close()
+    for path in list(_copies):
+        path.unlink(missing_ok=True)
 
 
 def _fmu_file(fmu: str | bytes) -> Path:
@@ -145,6 +159,7 @@ def _fmu_file(fmu: str | bytes) -> Path:
             tmp = path.with_suffix(".tmp")
             tmp.write_bytes(fmu)
             os.replace(tmp, path)
+            _copies.add(path)
     return path
 
 
@@ -154,8 +169,9 @@ def _instance(fmu: str | bytes) -> _Instance:
     if cached is not None and _local.key == key:
         return cached
     if cached is not None:
-        cached.close()
+        _discard_instance()
     _local.instance, _local.key = _Instance(_fmu_file(fmu)), key
+    _instances.add(_local.instance)
     return _local.instance
 
 
@@ -164,6 +180,7 @@ def _discard_instance() -> None:
     cached = getattr(_local, "instance", None)
     if cached is not None:
         _local.instance = None
+        _instances.discard(cached)
         cached.close()
 
 

@@ -1,3 +1,4 @@
+# ruff: noqa: F811 - the fixtures imported from sweep_cases are the tests' parameters
 """The indicators separate fault levels: over alpha at case 1 conditions (μ = 0.05, the
 FMU's defaults) the sideband ratios grow monotonically with alpha at each of three speeds.
 The stored mesh-synchronous x shows what a tooth fault is: with a healthy gear every mesh of
@@ -11,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from sweep_cases import CASE1_SPEED
+from sweep_cases import CASE1_SPEED, FAST_RUN, native_fmu  # noqa: F401 (fixtures)
 
 from gearfmu.sweep import load_results, load_signals, run_sweep
 
@@ -22,8 +23,6 @@ SAMPLES_PER_MESH = 24
 
 @pytest.fixture(scope="module")
 def sweep(native_fmu: Path, tmp_path_factory) -> tuple[Path, pd.DataFrame]:
-    from sweep_cases import FAST_RUN
-
     folder = tmp_path_factory.mktemp("fault_levels")
     config = folder / "case1.toml"
     config.write_text(

@@ -1,3 +1,4 @@
+# ruff: noqa: F811 - the fixtures imported from sweep_cases are the tests' parameters
 """An interrupted sweep (Ctrl-C, a SIGKILL of the whole process group, a killed Dask worker
 or scheduler) keeps every finished point, and --resume computes only the missing ones:
 counted by the stored rows' run ids, which a recomputation would replace. A point the FMU
@@ -14,6 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
+from sweep_cases import native_fmu, process_cluster, write_config  # noqa: F401 (fixtures)
 
 from gearfmu.sweep import SweepError, SweepStoreError, load_config, load_results, run_sweep
 from gearfmu.sweep.runner import run_point
