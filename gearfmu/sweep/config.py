@@ -408,7 +408,13 @@ def resolve_fmu(document: Mapping[str, Any], base: Path, build_dir: Path | None 
 
         from ..paper.engines import native_fmu
 
-        return native_fmu(None, build_dir or Path(tempfile.mkdtemp(prefix="gearfmu_sweep_")))
+        if build_dir is not None:
+            return native_fmu(None, build_dir)
+        scratch = Path(tempfile.mkdtemp(prefix="gearfmu_sweep_build_"))
+        path = native_fmu(None, scratch)
+        if not any(scratch.iterdir()):  # dist/GearPair.fmu was up to date: nothing built
+            scratch.rmdir()
+        return path
     path = Path(given).expanduser()
     path = path if path.is_absolute() else base / path
     if not path.is_file():
