@@ -181,3 +181,28 @@ def test_killed_dask_worker_and_scheduler_lose_nothing_finished(write_config, pr
     assert (summary.skipped, summary.computed) == (len(before), POINTS - len(before))
     after = run_ids(out)
     assert len(after) == POINTS and all(after[p] == r for p, r in before.items())
+
+
+def test_a_killed_pool_worker_stops_the_sweep_and_resume_completes(write_config,
+                                                                   tmp_path: Path) -> None:
+    config = write_config(BODY, run=SLOW_RUN)
+    out = tmp_path / "results"
+
+    def kill_the_worker() -> None:  # the pool process this test's sweep started (its pid is
+        deadline = time.monotonic() + WAIT  # in the rows)
+        while not parts(out) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        pid = int(load_results(out)["worker"].iloc[0].rsplit(":", 1)[1])
+        os.kill(pid, signal.SIGKILL)
+
+    watcher = threading.Thread(target=kill_the_worker, daemon=True)
+    watcher.start()
+    with pytest.raises(SweepError, match="a worker process died"):
+        run_sweep(config, out, workers=1, progress=False, figure=False)
+    watcher.join(timeout=WAIT)
+    before = run_ids(out)
+    assert 1 <= len(before) < POINTS
+    summary = run_sweep(config, out, resume=True, workers=2, progress=False, figure=False)
+    assert (summary.skipped, summary.computed, summary.failed) == (
+        len(before), POINTS - len(before), 0)
+    assert all(run_ids(out)[p] == r for p, r in before.items())
