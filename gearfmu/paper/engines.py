@@ -266,7 +266,7 @@ def native_fmu(fmu: str | os.PathLike | None, build_dir: Path) -> Path:
         if not path.is_file():
             raise FileNotFoundError(f"FMU not found: {path}")
         return path
-    dist = fmu_build.DEFAULT_OUT / "GearPair.fmu"
+    dist = (fmu_build.DEFAULT_OUT / "GearPair.fmu").resolve()  # callers may change folder
     if fmu_build.is_fresh("GearPair", dist):
         return dist
     (path,) = fmu_build.build(["GearPair"], build_dir)
