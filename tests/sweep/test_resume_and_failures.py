@@ -157,13 +157,27 @@ def test_killed_dask_worker_and_scheduler_lose_nothing_finished(write_config, pr
                                                                 tmp_path: Path) -> None:
     config = write_config(BODY, run=SLOW_RUN)
     out = tmp_path / "results"
-    # A killed worker: Dask moves its point to the other worker, the sweep completes.
+    # A killed worker: Dask usually moves its point to the other worker and the sweep
+    # completes; when the scheduler drops the point instead ("already forgotten", seen under
+    # load), the sweep stops with SweepError. Either way nothing finished is lost and
+    # --resume computes exactly the rest.
     watcher = kill_when(out, 2, process_cluster.workers[0])
-    summary = run_sweep(config, out, scheduler=process_cluster.address, progress=False,
-                        figure=False)
+    try:
+        summary = run_sweep(config, out, scheduler=process_cluster.address, progress=False,
+                            figure=False)
+        stopped = False
+    except SweepError:
+        stopped = True
     watcher.join(timeout=WAIT)
     assert process_cluster.workers[0].poll() is not None  # it was killed during the sweep
-    assert (summary.computed, summary.failed) == (POINTS, 0)
+    if stopped:
+        before = run_ids(out)
+        assert 2 <= len(before) < POINTS
+        summary = run_sweep(config, out, resume=True, workers=2, progress=False, figure=False)
+        assert (summary.skipped, summary.computed) == (len(before), POINTS - len(before))
+        assert all(run_ids(out)[p] == r for p, r in before.items())
+    else:
+        assert (summary.computed, summary.failed) == (POINTS, 0)
     rows = load_results(out)
     assert (rows["status"] == "ok").all() and rows["run_id"].nunique() == POINTS
 
