@@ -23,6 +23,7 @@ import tempfile
 from collections.abc import Iterable, Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -34,6 +35,9 @@ from .analysis import (
     sideband_energy_ratio,
     sideband_ratio,
 )
+
+if TYPE_CHECKING:
+    from fmpy.model_description import ModelDescription
 
 #: Fallback experiment when the FMU declares no DefaultExperiment: long enough (0.5 s, about
 #: 90 mesh periods of case 1) to settle, and fine enough (1e-5 s, about 560 samples per mesh
@@ -99,8 +103,9 @@ def _number(text: str | None, type_: str) -> float | int | None:
     return int(text) if type_ in INTEGER_TYPES else float(text)
 
 
-def read_interface(fmu: str | os.PathLike) -> Interface:
-    """Read the FMU's modelDescription.xml; SimulationError if it is missing or not an FMU."""
+def read_co_simulation_description(fmu: str | os.PathLike) -> ModelDescription:
+    """The FMU's modelDescription.xml, validated; SimulationError (one line) if the file is
+    missing, not an FMU or has no Co-Simulation interface."""
     from fmpy import read_model_description
 
     path = Path(fmu)
@@ -112,6 +117,13 @@ def read_interface(fmu: str | os.PathLike) -> Interface:
         raise SimulationError(f"{path} is not a valid FMU: {_one_line(exc)}") from exc
     if md.coSimulation is None:
         raise SimulationError(f"{path} has no Co-Simulation interface")
+    return md
+
+
+def read_interface(fmu: str | os.PathLike) -> Interface:
+    """Read the FMU's modelDescription.xml; SimulationError if it is missing or not an FMU."""
+    path = Path(fmu)
+    md = read_co_simulation_description(path)
     groups: dict[str, dict[str, DeclaredVariable]] = {"parameter": {}, "input": {}, "output": {}}
     for v in md.modelVariables:
         if v.causality not in groups:

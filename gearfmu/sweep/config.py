@@ -77,18 +77,13 @@ class FmuDescription:
 
 def describe_fmu(path: str | Path) -> FmuDescription:
     """Read the FMU's modelDescription.xml (SweepConfigError if missing or not an FMU)."""
-    from fmpy import read_model_description
+    from ..simulate import SimulationError, read_co_simulation_description
 
     path = Path(path)
-    if not path.is_file():
-        raise SweepConfigError(f"FMU not found: {path}")
     try:
-        md = read_model_description(str(path), validate=True)
-    except Exception as exc:  # fmpy raises bare Exceptions for broken archives and XML
-        raise SweepConfigError(f"{path} is not a valid FMU: {' '.join(str(exc).split())}"
-                               ) from exc
-    if md.coSimulation is None:
-        raise SweepConfigError(f"{path} has no Co-Simulation interface")
+        md = read_co_simulation_description(path)
+    except SimulationError as exc:
+        raise SweepConfigError(str(exc)) from exc
 
     def number(text: Any, integer: bool) -> float | int | None:
         if text is None:

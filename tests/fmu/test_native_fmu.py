@@ -26,7 +26,6 @@ import pytest
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2DoStepStatus, fmi2LastSuccessfulTime, fmi2Terminated
-from fmpy.validation import validate_fmu
 
 from gearfmu import build as fmu_build
 from gearfmu.fmi.gearpair_table import GEARPAIR_TABLE
@@ -145,23 +144,8 @@ def grid(t_end: float, step: float) -> np.ndarray:
 
 
 # ---- structure -----------------------------------------------------------------------------------
-def test_fmpy_validation_reports_no_problem(native_fmu: Path) -> None:
-    assert validate_fmu(str(native_fmu)) == []
-
-
-def test_fmutool_check_passes(native_fmu: Path) -> None:
-    fmutool = shutil.which("fmutool") or str(Path(sys.executable).with_name("fmutool"))
-    if not Path(fmutool).exists():
-        pytest.skip("fmutool (fmu-manipulation-toolbox) is not installed")
-    result = subprocess.run([fmutool, "-input", str(native_fmu), "-check"], capture_output=True,
-                            text=True, timeout=120, check=False)
-    text = result.stdout + result.stderr
-    assert result.returncode == 0, text
-    assert "compliant with FMI-2.0" in text, text
-    assert "No semantic error" in text, text
-    assert not re.search(r"^(ERROR|WARNING)", text, re.MULTILINE), text
-
-
+# fmpy's validation and fmutool's check of this FMU (and of every other one the build registers):
+# test_fmpy_validate_and_fmutool_check_find_no_problem in tests/platforms/test_platforms.py.
 def test_archive_layout(native_fmu: Path, native_md) -> None:
     with zipfile.ZipFile(native_fmu) as zf:
         names = set(zf.namelist())

@@ -16,29 +16,9 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
-#include "../robustness/c_host/fmu_platform.h"
+#include "../robustness/c_host/fmi2_api.h"
 
-static struct {
-    fmi2InstantiateTYPE *instantiate;
-    fmi2FreeInstanceTYPE *freeInstance;
-    fmi2SetupExperimentTYPE *setupExperiment;
-    fmi2EnterInitializationModeTYPE *enterInitializationMode;
-    fmi2ExitInitializationModeTYPE *exitInitializationMode;
-    fmi2TerminateTYPE *terminate;
-    fmi2ResetTYPE *reset;
-    fmi2SetRealTYPE *setReal;
-    fmi2GetRealTYPE *getReal;
-    fmi2DoStepTYPE *doStep;
-    fmi2CancelStepTYPE *cancelStep;
-    fmi2GetRealStatusTYPE *getRealStatus;
-    fmi2SetDebugLoggingTYPE *setDebugLogging;
-    fmi2GetFMUstateTYPE *getFMUstate;
-    fmi2SetFMUstateTYPE *setFMUstate;
-    fmi2FreeFMUstateTYPE *freeFMUstate;
-    fmi2SerializedFMUstateSizeTYPE *serializedFMUstateSize;
-    fmi2SerializeFMUstateTYPE *serializeFMUstate;
-    fmi2DeSerializeFMUstateTYPE *deSerializeFMUstate;
-} api;
+static Api api;
 
 static const char *guid;
 static fmi2ValueReference vr_parameter, vr_input, vr_output;
@@ -84,35 +64,12 @@ int main(int argc, char **argv) {
     vr_parameter = (fmi2ValueReference)strtoul(argv[3], NULL, 10);
     vr_input = (fmi2ValueReference)strtoul(argv[4], NULL, 10);
     vr_output = (fmi2ValueReference)strtoul(argv[5], NULL, 10);
-#define LOAD(field, name)                                                            \
-    do {                                                                             \
-        void *f_ = library_symbol(lib, name);                                        \
-        if (!f_) {                                                                   \
-            fprintf(stderr, "sequence_host: missing function %s\n", name);           \
-            return 1;                                                                \
-        }                                                                            \
-        memcpy(&api.field, &f_, sizeof f_);                                          \
-    } while (0)
-    LOAD(instantiate, "fmi2Instantiate");
-    LOAD(freeInstance, "fmi2FreeInstance");
-    LOAD(setupExperiment, "fmi2SetupExperiment");
-    LOAD(enterInitializationMode, "fmi2EnterInitializationMode");
-    LOAD(exitInitializationMode, "fmi2ExitInitializationMode");
-    LOAD(terminate, "fmi2Terminate");
-    LOAD(reset, "fmi2Reset");
-    LOAD(setReal, "fmi2SetReal");
-    LOAD(getReal, "fmi2GetReal");
-    LOAD(doStep, "fmi2DoStep");
-    LOAD(cancelStep, "fmi2CancelStep");
-    LOAD(getRealStatus, "fmi2GetRealStatus");
-    LOAD(setDebugLogging, "fmi2SetDebugLogging");
-    LOAD(getFMUstate, "fmi2GetFMUstate");
-    LOAD(setFMUstate, "fmi2SetFMUstate");
-    LOAD(freeFMUstate, "fmi2FreeFMUstate");
-    LOAD(serializedFMUstateSize, "fmi2SerializedFMUstateSize");
-    LOAD(serializeFMUstate, "fmi2SerializeFMUstate");
-    LOAD(deSerializeFMUstate, "fmi2DeSerializeFMUstate");
-#undef LOAD
+    char missing[1024];
+    if (!load_api(lib, &api, missing, sizeof missing)) {
+        fprintf(stderr, "sequence_host: missing functions: %s\n", missing);
+        library_close(lib);
+        return 1;
+    }
 
     fmi2Component c;
     fmi2Real value = 0.0, half = 0.5;

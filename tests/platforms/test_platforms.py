@@ -97,7 +97,8 @@ def test_fmpy_validate_and_fmutool_check_find_no_problem(name: str) -> None:
     result = subprocess.run([fmutool, "-input", str(fmu), "-check"], capture_output=True,
                             text=True, timeout=120, check=False)
     text = result.stdout + result.stderr
-    assert result.returncode == 0 and "No semantic error" in text, text
+    assert result.returncode == 0, text
+    assert "compliant with FMI-2.0" in text and "No semantic error" in text, text
     assert not re.search(r"^(ERROR|WARNING)", text, re.MULTILINE), text
 
 

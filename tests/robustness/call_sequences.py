@@ -63,7 +63,6 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-import os
 import select
 import subprocess
 import sys
@@ -81,35 +80,12 @@ STATUS_NAMES = {OK: "OK", WARNING: "Warning", DISCARD: "Discard", ERROR: "Error"
 def worker_main(fmu_dir: str) -> None:  # pragma: no cover - runs in the child process
     from ctypes import byref, c_double, c_int, c_size_t, c_uint, c_void_p, create_string_buffer
 
-    from fmpy import calloc, free, read_model_description
     from fmpy.fmi1 import FMICallException
-    from fmpy.fmi2 import (
-        FMU2Slave,
-        fmi2CallbackAllocateMemoryTYPE,
-        fmi2CallbackFreeMemoryTYPE,
-        fmi2CallbackFunctions,
-        fmi2CallbackLoggerTYPE,
-    )
-    from fmpy.logging import addLoggerProxy
+    from fmpy_child import raw_slave
 
-    protocol = os.fdopen(os.dup(1), "w", buffering=1)
-    os.dup2(2, 1)  # anything the FMU prints goes to stderr, not into the protocol
-    md = read_model_description(os.path.join(fmu_dir, "modelDescription.xml"))
-    ident = md.coSimulation.modelIdentifier
-    slave = FMU2Slave(guid=md.guid, unzipDirectory=fmu_dir, modelIdentifier=ident,
-                      instanceName="robust")
     logs: list[list] = []
-
-    def logger(_env, _name, status, category, message):
-        logs.append([int(status), (category or b"").decode("utf-8", "replace"),
-                     (message or b"").decode("utf-8", "replace")])
-
-    callbacks = fmi2CallbackFunctions()
-    callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    addLoggerProxy(byref(callbacks))
-    resources = Path(fmu_dir, "resources").as_uri().encode()
+    protocol, md, slave, callbacks, resources = raw_slave(
+        fmu_dir, "robust", lambda *entry: logs.append(list(entry)))
     states: dict[int, c_void_p] = {}
     types = {"Real": c_double, "Integer": c_int}
 

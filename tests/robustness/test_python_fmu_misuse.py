@@ -48,35 +48,17 @@ def child_main(fmu_dir: str, case: str) -> None:  # pragma: no cover - runs in t
         create_string_buffer,
     )
 
-    from fmpy import calloc, free, read_model_description
     from fmpy.fmi1 import FMICallException
-    from fmpy.fmi2 import (
-        FMU2Slave,
-        fmi2CallbackAllocateMemoryTYPE,
-        fmi2CallbackFreeMemoryTYPE,
-        fmi2CallbackFunctions,
-        fmi2CallbackLoggerTYPE,
-    )
-    from fmpy.logging import addLoggerProxy
+    from fmpy_child import raw_slave
 
-    protocol = os.fdopen(os.dup(1), "w", buffering=1)
-    os.dup2(2, 1)  # what the FMU prints goes to stderr
-    md = read_model_description(os.path.join(fmu_dir, "modelDescription.xml"))
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=fmu_dir,
-                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="misuse")
     errors: list[str] = []
 
-    def logger(_env, _name, status, _category, message):
+    def log(status: int, _category: str, message: str) -> None:
         if status >= ERROR:
-            errors.append((message or b"").decode("utf-8", "replace"))
+            errors.append(message)
 
-    callbacks = fmi2CallbackFunctions()
-    callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    addLoggerProxy(byref(callbacks))
-    resources = Path(fmu_dir, "resources").as_uri().encode()
+    protocol, md, fmu, callbacks, resources = raw_slave(fmu_dir, "misuse", log)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
     results: list[list] = []
 
     def record(label: str, status) -> int:

@@ -37,28 +37,7 @@
 
 #define MAX_VARS 256
 
-#include "fmu_platform.h" /* loading the FMU's library, paths: POSIX or Windows */
-
-typedef struct {
-    fmi2InstantiateTYPE *instantiate;
-    fmi2FreeInstanceTYPE *freeInstance;
-    fmi2SetupExperimentTYPE *setupExperiment;
-    fmi2EnterInitializationModeTYPE *enterInitializationMode;
-    fmi2ExitInitializationModeTYPE *exitInitializationMode;
-    fmi2TerminateTYPE *terminate;
-    fmi2SetRealTYPE *setReal;
-    fmi2SetIntegerTYPE *setInteger;
-    fmi2GetRealTYPE *getReal;
-    fmi2GetIntegerTYPE *getInteger;
-    fmi2DoStepTYPE *doStep;
-    fmi2ResetTYPE *reset;
-    fmi2GetFMUstateTYPE *getFMUstate;
-    fmi2SetFMUstateTYPE *setFMUstate;
-    fmi2FreeFMUstateTYPE *freeFMUstate;
-    fmi2SerializedFMUstateSizeTYPE *serializedFMUstateSize;
-    fmi2SerializeFMUstateTYPE *serializeFMUstate;
-    fmi2DeSerializeFMUstateTYPE *deSerializeFMUstate;
-} Api;
+#include "fmi2_api.h" /* the FMI function table; the library and paths: POSIX or Windows */
 
 typedef struct {
     size_t n;
@@ -174,12 +153,6 @@ static int parse_vr_list(const char *arg, VarList *list) {
     return ok;
 }
 
-static void *symbol(Library lib, const char *name) {
-    void *f = library_symbol(lib, name);
-    if (!f) fprintf(stderr, "fmu_host: missing function %s\n", name);
-    return f;
-}
-
 #define CHECK(call, name)                                                              \
     do {                                                                               \
         fmi2Status s_ = (call);                                                        \
@@ -254,32 +227,9 @@ int main(int argc, char **argv) {
     }
 
     Api api;
-#define LOAD(field, name) *(void **)(&api.field) = symbol(lib, name)
-    LOAD(instantiate, "fmi2Instantiate");
-    LOAD(freeInstance, "fmi2FreeInstance");
-    LOAD(setupExperiment, "fmi2SetupExperiment");
-    LOAD(enterInitializationMode, "fmi2EnterInitializationMode");
-    LOAD(exitInitializationMode, "fmi2ExitInitializationMode");
-    LOAD(terminate, "fmi2Terminate");
-    LOAD(setReal, "fmi2SetReal");
-    LOAD(setInteger, "fmi2SetInteger");
-    LOAD(getReal, "fmi2GetReal");
-    LOAD(getInteger, "fmi2GetInteger");
-    LOAD(doStep, "fmi2DoStep");
-    LOAD(reset, "fmi2Reset");
-    LOAD(getFMUstate, "fmi2GetFMUstate");
-    LOAD(setFMUstate, "fmi2SetFMUstate");
-    LOAD(freeFMUstate, "fmi2FreeFMUstate");
-    LOAD(serializedFMUstateSize, "fmi2SerializedFMUstateSize");
-    LOAD(serializeFMUstate, "fmi2SerializeFMUstate");
-    LOAD(deSerializeFMUstate, "fmi2DeSerializeFMUstate");
-#undef LOAD
-    if (!api.instantiate || !api.freeInstance || !api.setupExperiment ||
-        !api.enterInitializationMode || !api.exitInitializationMode || !api.terminate ||
-        !api.setReal || !api.setInteger || !api.getReal || !api.getInteger || !api.doStep ||
-        !api.reset || (states && (!api.getFMUstate || !api.setFMUstate || !api.freeFMUstate ||
-                                  !api.serializedFMUstateSize || !api.serializeFMUstate ||
-                                  !api.deSerializeFMUstate))) {
+    char missing[1024];
+    if (!load_api(lib, &api, missing, sizeof missing)) {
+        fprintf(stderr, "fmu_host: missing functions in %s: %s\n", path, missing);
         library_close(lib);
         return 1;
     }

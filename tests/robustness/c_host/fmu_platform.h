@@ -1,6 +1,7 @@
 /*
- * fmu_platform.h: the platform layer of the C test hosts (fmu_host.c, and the call-sequence
- * host of tests/platforms): loading the FMU's library and its functions, paths. dlopen/dlsym
+ * fmu_platform.h: the platform layer of the C test hosts (fmu_host.c, state_driver.c and the
+ * call-sequence host of tests/platforms; their FMI function table is fmi2_api.h): loading the
+ * FMU's library and its functions, paths. dlopen/dlsym
  * on POSIX; LoadLibrary/GetProcAddress under _WIN32 (MinGW-w64, run on Windows or under Wine).
  * Define _XOPEN_SOURCE 700 before the first include (POSIX: realpath, strdup, strtok_r).
  */

@@ -19,30 +19,14 @@
  * failed (a sanitizer report aborts the process with a non-zero status).
  */
 #define _XOPEN_SOURCE 700
-#include <dlfcn.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "fmi2_api.h"
 
 #define STEP 1e-4
-
-typedef struct {
-    fmi2InstantiateTYPE *instantiate;
-    fmi2FreeInstanceTYPE *freeInstance;
-    fmi2SetupExperimentTYPE *setupExperiment;
-    fmi2EnterInitializationModeTYPE *enterInitializationMode;
-    fmi2ExitInitializationModeTYPE *exitInitializationMode;
-    fmi2DoStepTYPE *doStep;
-    fmi2GetRealStatusTYPE *getRealStatus;
-    fmi2GetFMUstateTYPE *getFMUstate;
-    fmi2SetFMUstateTYPE *setFMUstate;
-    fmi2FreeFMUstateTYPE *freeFMUstate;
-    fmi2SerializedFMUstateSizeTYPE *serializedFMUstateSize;
-    fmi2SerializeFMUstateTYPE *serializeFMUstate;
-    fmi2DeSerializeFMUstateTYPE *deSerializeFMUstate;
-} Api;
 
 static char last_error[1024];
 
@@ -57,32 +41,6 @@ static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status
         for (char *p = last_error; *p; p++)
             if (*p == '"' || *p == '\n') *p = '\'';
     }
-}
-
-static void *symbol(void *lib, const char *name) {
-    void *f = dlsym(lib, name);
-    if (!f) fprintf(stderr, "state_driver: missing function %s\n", name);
-    return f;
-}
-
-static int load_api(void *lib, Api *api) {
-#define LOAD(field, name) ok = ((api->field = (void *)symbol(lib, name)) != NULL) && ok
-    int ok = 1;
-    LOAD(instantiate, "fmi2Instantiate");
-    LOAD(freeInstance, "fmi2FreeInstance");
-    LOAD(setupExperiment, "fmi2SetupExperiment");
-    LOAD(enterInitializationMode, "fmi2EnterInitializationMode");
-    LOAD(exitInitializationMode, "fmi2ExitInitializationMode");
-    LOAD(doStep, "fmi2DoStep");
-    LOAD(getRealStatus, "fmi2GetRealStatus");
-    LOAD(getFMUstate, "fmi2GetFMUstate");
-    LOAD(setFMUstate, "fmi2SetFMUstate");
-    LOAD(freeFMUstate, "fmi2FreeFMUstate");
-    LOAD(serializedFMUstateSize, "fmi2SerializedFMUstateSize");
-    LOAD(serializeFMUstate, "fmi2SerializeFMUstate");
-    LOAD(deSerializeFMUstate, "fmi2DeSerializeFMUstate");
-#undef LOAD
-    return ok;
 }
 
 static const fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
@@ -213,23 +171,28 @@ static int load(const Api *api, const char *guid, int n, char **files) {
 }
 
 int main(int argc, char **argv) {
-    void *lib;
+    Library lib;
     Api api;
+    char missing[1024];
     int rc;
     if (argc < 5) {
         fprintf(stderr, "usage: state_driver LIB GUID dump OUT | flip IN | load IN...\n");
         return 1;
     }
-    lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
+    lib = library_open(argv[1]);
     if (!lib) {
-        fprintf(stderr, "state_driver: %s\n", dlerror());
+        fprintf(stderr, "state_driver: %s\n", library_error());
         return 1;
     }
-    if (!load_api(lib, &api)) return 1;
+    if (!load_api(lib, &api, missing, sizeof missing)) {
+        fprintf(stderr, "state_driver: missing functions: %s\n", missing);
+        library_close(lib);
+        return 1;
+    }
     if (!strcmp(argv[3], "dump")) rc = dump(&api, argv[2], argv[4]);
     else if (!strcmp(argv[3], "flip")) rc = flip(&api, argv[2], argv[4]);
     else if (!strcmp(argv[3], "load")) rc = load(&api, argv[2], argc - 4, argv + 4);
     else rc = 1;
-    dlclose(lib);
+    library_close(lib);
     return rc;
 }
