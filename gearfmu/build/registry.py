@@ -12,6 +12,9 @@ from pathlib import Path
 from typing import Protocol
 
 from ..fmi.gearpair_table import gearpair_table
+from ..fmi.load_table import load_table
+from ..fmi.motor_table import motor_table
+from ..fmi.shaft_table import shaft_table
 from .native import NativeFmu
 from .pythonfmu import GEARPAIR_PY
 from .toolchain import BuildError
@@ -42,6 +45,10 @@ def register(entry: FmuKind) -> FmuKind:
 
 register(NativeFmu("GearPair", lambda: gearpair_table("GearPair"), model="gearpair"))
 register(GEARPAIR_PY)
+# drivetrain components (docs/drivetrain.md)
+register(NativeFmu("Motor", motor_table, model="motor"))
+register(NativeFmu("Shaft", shaft_table, model="shaft"))
+register(NativeFmu("Load", load_table, model="load"))
 
 
 def native_names() -> list[str]:

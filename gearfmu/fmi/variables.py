@@ -66,6 +66,19 @@ UNITS: dict[str, Unit] = {u.name: u for u in (
     Unit("rad/s", (("rad", 1), ("s", -1)), (("rpm", 30.0 / math.pi, 0.0),)),
     Unit("rad/s2", (("rad", 1), ("s", -2))),
     Unit("Hz", (("s", -1),)),
+    # drivetrain components (Motor, Shaft, Load)
+    Unit("J", (("kg", 1), ("m", 2), ("s", -2)), (("kJ", 1e-3, 0.0),)),
+    Unit("W", (("kg", 1), ("m", 2), ("s", -3)), (("kW", 1e-3, 0.0),)),
+    Unit("V", (("kg", 1), ("m", 2), ("s", -3), ("A", -1))),
+    Unit("A", (("A", 1),)),
+    Unit("Ohm", (("kg", 1), ("m", 2), ("s", -3), ("A", -2))),
+    Unit("H", (("kg", 1), ("m", 2), ("s", -2), ("A", -2)), (("mH", 1e3, 0.0),)),
+    Unit("N.m/A", (("kg", 1), ("m", 2), ("s", -2), ("A", -1))),
+    Unit("N.m/rad", (("kg", 1), ("m", 2), ("s", -2), ("rad", -1))),
+    Unit("N.m.s/rad", (("kg", 1), ("m", 2), ("s", -1), ("rad", -1))),
+    Unit("N.m.s2/rad2", (("kg", 1), ("m", 2), ("rad", -2))),
+    Unit("V.s/rad", (("kg", 1), ("m", 2), ("s", -2), ("A", -1), ("rad", -1))),
+    Unit("V/rad", (("kg", 1), ("m", 2), ("s", -3), ("A", -1), ("rad", -1))),
 )}
 
 

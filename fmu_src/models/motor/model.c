@@ -1,0 +1,218 @@
+/* Motor: DC motor with a PI speed controller, back-calculation anti-windup and a voltage
+ * limit, the C mirror of gearfmu/drivetrain/components.py (motor_*), docs/drivetrain.md.
+ *
+ * State y = (theta, omega, i, z, E_el, E_R, E_visc, W_shaft):
+ *   u_cmd = K_p (omega_set - omega) + K_i z,  u = min(U_max, max(-U_max, u_cmd))
+ *   L di/dt = u - R i - k_t omega
+ *   J domega/dt = k_t i - c_v omega - T_shaft     (T_shaft: torque the driven shaft transmits)
+ *   dz/dt = (omega_set - omega) + (u - u_cmd)/(K_i T_t)   (back-calculation anti-windup)
+ *   dE_el/dt = u i, dE_R/dt = R i^2, dE_visc/dt = c_v omega^2, dW_shaft/dt = T_shaft omega.
+ * The limit makes the right-hand side continuous with a kink, which the step-size control
+ * resolves; no modes, no switching functions. */
+#include <math.h>
+#include <stdio.h>
+
+#include "fmu_model.h"
+#include "model_variables.h"
+
+enum { S_THETA, S_OMEGA, S_I, S_Z, S_E_EL, S_E_R, S_E_VISC, S_W_SHAFT, N_STATES };
+
+typedef struct {
+    double R, L, k_t, J, c_v, K_p, K_i, U_max, T_t, omega_max;
+    double theta_start, omega_start, i_start, z_start;
+    double omega_set, T_shaft; /* inputs, constant over a step */
+} MotorWork;
+
+static int check_parameters(const double *v, char *msg, size_t n) {
+    static const int positive[] = {IX_R, IX_L, IX_k_t, IX_J, IX_K_i, IX_U_max, IX_T_t};
+    static const char *const names[] = {"R", "L", "k_t", "J", "K_i", "U_max", "T_t"};
+    size_t j;
+    for (j = 0; j < sizeof(positive) / sizeof(positive[0]); j++) {
+        if (!(v[positive[j]] > 0.0)) {
+            snprintf(msg, n, "%s = %.17g must be positive", names[j], v[positive[j]]);
+            return 1;
+        }
+    }
+    if (!(fabs(v[IX_omega_start]) <= v[IX_omega_max])) {
+        snprintf(msg, n, "omega_start = %.17g rad/s must not exceed the speed bound omega_max = "
+                 "%.17g rad/s in magnitude", v[IX_omega_start], v[IX_omega_max]);
+        return 1;
+    }
+    return 0;
+}
+
+static void prepare(void *work, const double *v) {
+    MotorWork *w = (MotorWork *)work;
+    w->R = v[IX_R];
+    w->L = v[IX_L];
+    w->k_t = v[IX_k_t];
+    w->J = v[IX_J];
+    w->c_v = v[IX_c_v];
+    w->K_p = v[IX_K_p];
+    w->K_i = v[IX_K_i];
+    w->U_max = v[IX_U_max];
+    w->T_t = v[IX_T_t];
+    w->omega_max = v[IX_omega_max];
+    w->theta_start = v[IX_theta_start];
+    w->omega_start = v[IX_omega_start];
+    w->i_start = v[IX_i_start];
+    w->z_start = v[IX_integrator_start];
+}
+
+static int set_inputs(void *work, const double *v, char *msg, size_t n) {
+    MotorWork *w = (MotorWork *)work;
+    (void)msg;
+    (void)n;
+    w->omega_set = v[IX_omega_set];
+    w->T_shaft = v[IX_T_shaft];
+    return 0;
+}
+
+static void initial_state(const void *work, double t0, double *y) {
+    const MotorWork *w = (const MotorWork *)work;
+    (void)t0;
+    y[S_THETA] = w->theta_start;
+    y[S_OMEGA] = w->omega_start;
+    y[S_I] = w->i_start;
+    y[S_Z] = w->z_start;
+    y[S_E_EL] = y[S_E_R] = y[S_E_VISC] = y[S_W_SHAFT] = 0.0;
+}
+
+static void initial_modes(const void *work, double t, const double *y, int *modes) {
+    (void)work;
+    (void)t;
+    (void)y;
+    (void)modes;
+}
+
+/* the PI command and the limited voltage */
+static double voltage(const MotorWork *w, const double *y, double *u_cmd) {
+    *u_cmd = w->K_p * (w->omega_set - y[S_OMEGA]) + w->K_i * y[S_Z];
+    return fmin(w->U_max, fmax(-w->U_max, *u_cmd));
+}
+
+static void rhs(const void *work, double t, const double *y, const int *modes, double *dy) {
+    const MotorWork *w = (const MotorWork *)work;
+    const double omega = y[S_OMEGA], i = y[S_I];
+    double u_cmd;
+    const double u = voltage(w, y, &u_cmd);
+    (void)t;
+    (void)modes;
+    dy[S_THETA] = omega;
+    dy[S_OMEGA] = (w->k_t * i - w->c_v * omega - w->T_shaft) / w->J;
+    dy[S_I] = (u - w->R * i - w->k_t * omega) / w->L;
+    dy[S_Z] = (w->omega_set - omega) + (u - u_cmd) / (w->K_i * w->T_t);
+    dy[S_E_EL] = u * i;
+    dy[S_E_R] = w->R * i * i;
+    dy[S_E_VISC] = w->c_v * omega * omega;
+    dy[S_W_SHAFT] = w->T_shaft * omega;
+}
+
+static void switches(const void *work, double t, const double *y, const int *modes, double *g) {
+    (void)work;
+    (void)t;
+    (void)y;
+    (void)modes;
+    (void)g;
+}
+
+static void expected_signs(const int *modes, int *signs) {
+    (void)modes;
+    (void)signs;
+}
+
+static void next_modes(const void *work, double t, const double *y, int *modes, int index,
+                       int direction) {
+    (void)work;
+    (void)t;
+    (void)y;
+    (void)modes;
+    (void)index;
+    (void)direction;
+}
+
+static void outputs(const void *work, double t, const double *y, const int *modes, double *v) {
+    const MotorWork *w = (const MotorWork *)work;
+    const double omega = y[S_OMEGA], i = y[S_I];
+    double u_cmd;
+    const double u = voltage(w, y, &u_cmd);
+    (void)t;
+    (void)modes;
+    v[IX_theta] = y[S_THETA];
+    v[IX_omega] = omega;
+    v[IX_i] = i;
+    v[IX_u] = u;
+    v[IX_T_airgap] = w->k_t * i;
+    v[IX_P_el] = u * i;
+    v[IX_E_el] = y[S_E_EL];
+    v[IX_E_R] = y[S_E_R];
+    v[IX_E_visc] = y[S_E_VISC];
+    v[IX_W_shaft] = y[S_W_SHAFT];
+    v[IX_E_stored] = 0.5 * (w->J * omega * omega + w->L * i * i);
+}
+
+/* Scales: speed 1e-3 of the operating speed, current at the voltage limit over 1e3 R,
+ * energies: one rad of work at the stall torque k_t U_max/R. */
+static void absolute_tolerances(const void *work, double rtol, double *atol) {
+    const MotorWork *w = (const MotorWork *)work;
+    const double omega_scale = fmax(fabs(w->omega_start), 1.0);
+    const double i_scale = w->U_max / w->R;
+    const double energy = fmax(w->k_t * i_scale, 1.0);
+    atol[S_THETA] = rtol;
+    atol[S_OMEGA] = rtol * omega_scale * 1e-3;
+    atol[S_I] = rtol * i_scale * 1e-3;
+    atol[S_Z] = rtol;
+    atol[S_E_EL] = atol[S_E_R] = atol[S_E_VISC] = atol[S_W_SHAFT] = rtol * energy;
+}
+
+static const char *switch_name(int index) {
+    (void)index;
+    return "?";
+}
+
+static int check_modes(const void *work, double t, const double *y, const int *modes,
+                       char *msg, size_t n) {
+    (void)work;
+    (void)t;
+    (void)y;
+    (void)modes;
+    (void)msg;
+    (void)n;
+    return 0;
+}
+
+static int check_bounds(const void *work, double t, const double *y, char *msg, size_t n) {
+    const MotorWork *w = (const MotorWork *)work;
+    (void)t;
+    if (!(fabs(y[S_OMEGA]) <= w->omega_max)) {
+        snprintf(msg, n, "omega = %.6g rad/s exceeds the speed bound omega_max = %.6g rad/s",
+                 y[S_OMEGA], w->omega_max);
+        return 1;
+    }
+    return 0;
+}
+
+const fmuModel fmu_model = {
+    "motor",
+    N_STATES,
+    0,
+    0,
+    sizeof(MotorWork),
+    IX_rtol,
+    check_parameters,
+    prepare,
+    NULL,
+    set_inputs,
+    initial_state,
+    initial_modes,
+    rhs,
+    switches,
+    expected_signs,
+    next_modes,
+    outputs,
+    absolute_tolerances,
+    switch_name,
+    check_modes,
+    check_bounds,
+    NULL,
+};

@@ -1,0 +1,150 @@
+/* Shaft: a torsional spring-damper between end a (driving side) and end b (driven side),
+ * the C mirror of gearfmu/drivetrain/components.py (shaft_*), docs/drivetrain.md.
+ *
+ * T = k (theta_a - theta_b - theta_offset) + c (omega_a - omega_b): the torque the shaft
+ * transmits (it acts on the part at end a as -T and on the part at end b as +T).
+ * State y = (E_d), the energy dissipated by the damper, dE_d/dt = c (omega_a - omega_b)^2.
+ * No modes, no switching functions. */
+#include <math.h>
+#include <stdio.h>
+
+#include "fmu_model.h"
+#include "model_variables.h"
+
+enum { S_E_D, N_STATES };
+
+typedef struct {
+    double k, c, theta_offset;
+    double theta_a, omega_a, theta_b, omega_b; /* inputs, constant over a step */
+} ShaftWork;
+
+static int check_parameters(const double *v, char *msg, size_t n) {
+    if (!(v[IX_k] > 0.0)) {
+        snprintf(msg, n, "k = %.17g N.m/rad must be positive", v[IX_k]);
+        return 1;
+    }
+    return 0;
+}
+
+static void prepare(void *work, const double *v) {
+    ShaftWork *w = (ShaftWork *)work;
+    w->k = v[IX_k];
+    w->c = v[IX_c];
+    w->theta_offset = v[IX_theta_offset];
+}
+
+static int set_inputs(void *work, const double *v, char *msg, size_t n) {
+    ShaftWork *w = (ShaftWork *)work;
+    (void)msg;
+    (void)n;
+    w->theta_a = v[IX_theta_a];
+    w->omega_a = v[IX_omega_a];
+    w->theta_b = v[IX_theta_b];
+    w->omega_b = v[IX_omega_b];
+    return 0;
+}
+
+static void initial_state(const void *work, double t0, double *y) {
+    (void)work;
+    (void)t0;
+    y[S_E_D] = 0.0;
+}
+
+static void initial_modes(const void *work, double t, const double *y, int *modes) {
+    (void)work;
+    (void)t;
+    (void)y;
+    (void)modes;
+}
+
+static void rhs(const void *work, double t, const double *y, const int *modes, double *dy) {
+    const ShaftWork *w = (const ShaftWork *)work;
+    const double rate = w->omega_a - w->omega_b;
+    (void)t;
+    (void)y;
+    (void)modes;
+    dy[S_E_D] = w->c * rate * rate;
+}
+
+static void switches(const void *work, double t, const double *y, const int *modes, double *g) {
+    (void)work;
+    (void)t;
+    (void)y;
+    (void)modes;
+    (void)g;
+}
+
+static void expected_signs(const int *modes, int *signs) {
+    (void)modes;
+    (void)signs;
+}
+
+static void next_modes(const void *work, double t, const double *y, int *modes, int index,
+                       int direction) {
+    (void)work;
+    (void)t;
+    (void)y;
+    (void)modes;
+    (void)index;
+    (void)direction;
+}
+
+static void outputs(const void *work, double t, const double *y, const int *modes, double *v) {
+    const ShaftWork *w = (const ShaftWork *)work;
+    const double twist = w->theta_a - w->theta_b - w->theta_offset;
+    const double torque = w->k * twist + w->c * (w->omega_a - w->omega_b);
+    (void)t;
+    (void)modes;
+    v[IX_T] = torque;
+    v[IX_E_d] = y[S_E_D];
+    v[IX_E_spring] = 0.5 * w->k * twist * twist;
+    v[IX_P_a] = torque * w->omega_a;
+    v[IX_P_b] = torque * w->omega_b;
+}
+
+/* The dissipated energy scaled by the spring energy of a one-milliradian twist. */
+static void absolute_tolerances(const void *work, double rtol, double *atol) {
+    const ShaftWork *w = (const ShaftWork *)work;
+    atol[S_E_D] = rtol * fmax(0.5 * w->k * 1e-6, 1e-6);
+}
+
+static const char *switch_name(int index) {
+    (void)index;
+    return "?";
+}
+
+static int check_modes(const void *work, double t, const double *y, const int *modes,
+                       char *msg, size_t n) {
+    (void)work;
+    (void)t;
+    (void)y;
+    (void)modes;
+    (void)msg;
+    (void)n;
+    return 0;
+}
+
+const fmuModel fmu_model = {
+    "shaft",
+    N_STATES,
+    0,
+    0,
+    sizeof(ShaftWork),
+    IX_rtol,
+    check_parameters,
+    prepare,
+    NULL,
+    set_inputs,
+    initial_state,
+    initial_modes,
+    rhs,
+    switches,
+    expected_signs,
+    next_modes,
+    outputs,
+    absolute_tolerances,
+    switch_name,
+    check_modes,
+    NULL,
+    NULL,
+};

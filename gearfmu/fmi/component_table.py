@@ -1,0 +1,70 @@
+"""What the drivetrain components' variable tables (motor, shaft, load) share: the variable
+constructors, log categories and default experiment."""
+
+from __future__ import annotations
+
+from ..drivetrain.components import OMEGA_MAX_DEFAULT, RTOL_DEFAULT
+from .variables import DefaultExperiment, ModelTable, Variable
+
+RTOL_RANGE = (1e-12, 1e-3)
+#: Largest |omega| bound [rad/s] (the gear's OMEGA_LIMIT).
+OMEGA_LIMIT = 1e6
+
+LOG_CATEGORIES = (
+    ("logEvents", "mode switches located by the integrator"),
+    ("logStatusWarning", "warnings"),
+    ("logStatusDiscard", "discarded calls"),
+    ("logStatusError", "errors (always reported)"),
+    ("logStatusFatal", "fatal errors"),
+    ("logCalls", "FMI function calls"),
+    ("logAll", "all of the above"),
+)
+
+DEFAULT_EXPERIMENT = DefaultExperiment(start_time=0.0, stop_time=0.5, step_size=1e-4,
+                                       tolerance=RTOL_DEFAULT)
+
+
+def parameter(name: str, vr: int, description: str, unit: str | None, start: float,
+              minimum: float | None = None, maximum: float | None = None,
+              display_unit: str | None = None) -> Variable:
+    return Variable(name=name, vr=vr, type="Real", causality="parameter", variability="fixed",
+                    initial="exact", description=description, start=float(start), unit=unit,
+                    display_unit=display_unit, minimum=minimum, maximum=maximum)
+
+
+def integer_parameter(name: str, vr: int, description: str, start: int, options: tuple[str, ...]
+                      ) -> Variable:
+    codes = ", ".join(f"{i} {o}" for i, o in enumerate(options))
+    return Variable(name=name, vr=vr, type="Integer", causality="parameter", variability="fixed",
+                    initial="exact", description=f"{description} ({codes})", start=start,
+                    minimum=0, maximum=len(options) - 1)
+
+
+def real_input(name: str, vr: int, description: str, unit: str, start: float) -> Variable:
+    return Variable(name=name, vr=vr, type="Real", causality="input", variability="continuous",
+                    description=description, start=float(start), unit=unit)
+
+
+def output(name: str, vr: int, description: str, unit: str, depends_on: tuple[str, ...] = (),
+           display_unit: str | None = None) -> Variable:
+    """An output; depends_on: the inputs it feeds through directly (the rest is state)."""
+    return Variable(name=name, vr=vr, type="Real", causality="output", variability="continuous",
+                    description=description, unit=unit, display_unit=display_unit,
+                    depends_on=depends_on)
+
+
+def common_parameters(first_vr: int, speed_bound: bool = True) -> list[Variable]:
+    """rtol (and omega_max) at value references first_vr, first_vr + 1."""
+    params = [parameter("rtol", first_vr, "relative tolerance of the internal integrator", "1",
+                        RTOL_DEFAULT, *RTOL_RANGE)]
+    if speed_bound:
+        params.append(parameter("omega_max", first_vr + 1, "speed bound: a step in which |omega| "
+                                "exceeds it is discarded", "rad/s", OMEGA_MAX_DEFAULT, 1e-3,
+                                OMEGA_LIMIT, "rpm"))
+    return params
+
+
+def component_table(identifier: str, description: str, variables: list[Variable]) -> ModelTable:
+    return ModelTable(model_name=identifier, model_identifier=identifier,
+                      description=description, variables=tuple(variables),
+                      log_categories=LOG_CATEGORIES, default_experiment=DEFAULT_EXPERIMENT)
