@@ -107,6 +107,32 @@ _DEPENDENCIES: dict[str, dict[str, tuple[str, ...]]] = {
 }
 
 
+#: The outputs of the energy balance (docs/model.md §9): name, value reference, description,
+#: unit, the inputs it feeds through directly.
+_ENERGY_OUTPUTS = (
+    ("E_damping", 211, "energy dissipated by the mesh damping (integral of c_m x_dot^2)", "J",
+     ()),
+    ("E_friction", 212, "energy dissipated by the sliding friction (integral of mu lambda "
+     "F v_s)", "J", ()),
+    ("W_excitation", 213, "work done by the parametric excitation (integral of P_excitation)",
+     "J", ()),
+    ("P_in", 214, "mechanical power in, T_p omega_p", "W", ("T_p",)),
+    ("P_out", 215, "mechanical power out, T_load omega_g", "W", ("T_g",)),
+    ("W_in", 216, "work done by the drive torque (integral of P_in)", "J", ()),
+    ("W_out", 217, "work done against the load (integral of P_out)", "J", ()),
+    ("E_stored", 218, "kinetic energy plus mesh potential k f(x)^2/2", "J", ("alpha",)),
+    ("P_excitation", 219, "power of the parametric excitation (dk/dt) f^2/2 - F de/dt", "W",
+     ("alpha",)),
+)
+
+
+def _energy_outputs() -> list[Variable]:
+    return [Variable(name=name, vr=vr, type="Real", causality="output",
+                     variability="continuous", description=description, unit=unit,
+                     depends_on=direct)
+            for name, vr, description, unit, direct in _ENERGY_OUTPUTS]
+
+
 def _variables() -> tuple[Variable, ...]:
     gear_fields = {f.name for f in fields(GearParameters)}
     assert set(_GEAR_VRS) <= gear_fields
@@ -164,6 +190,7 @@ def _variables() -> tuple[Variable, ...]:
         _real("lambda_friction", 209, "output", "effective friction direction: +1 or -1 "
               "sliding, in between in the sliding mode (friction holds v_s = 0)", "1"),
         _real("T_load", 210, "output", "torque the load applies to the gear", "N.m"),
+        *_energy_outputs(),
     ]
     return tuple(params + inputs + outputs)
 

@@ -38,6 +38,17 @@ def fourier_sum(theta, cos_coeffs, sin_coeffs):
     return total
 
 
+def fourier_slope(theta, cos_coeffs, sin_coeffs):
+    """d/dθ of fourier_sum: Σ n (b_n cos nθ − a_n sin nθ), by the same recurrence."""
+    c1, s1 = _trig(theta)
+    cn, sn = c1, s1
+    total = 0.0 * c1
+    for n, (a_n, b_n) in enumerate(zip(cos_coeffs, sin_coeffs, strict=True), start=1):
+        total = total + n * (b_n * cn - a_n * sn)
+        cn, sn = cn * c1 - sn * s1, sn * c1 + cn * s1
+    return total
+
+
 def square_wave_coefficients(k_1: float, n_max: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """Fourier coefficients of k11: (2 k_1/π) Σ_{n odd ≤ n_max} sin(nφ)/n (peak-to-peak k_1)."""
     sin_c = tuple(2.0 * k_1 / (math.pi * n) if n % 2 else 0.0 for n in range(1, n_max + 1))
@@ -75,6 +86,7 @@ class MeshStiffness:
         self._sq = square_wave_coefficients(params.k_1, params.n_max)
         self._pulse = fault_pulse_coefficients(params.k_3, params.z_p, params.n_max)
         self._pulse_constant = params.pulse_constant
+        self._z_p = params.z_p
 
     def healthy_factor(self, phi):
         """1 + k11(φ)."""
@@ -94,6 +106,13 @@ class MeshStiffness:
     def stiffness(self, phi, psi, alpha: float):
         """Mesh stiffness k(φ, ψ) [N/m]."""
         return self.k_av * self.factor(phi, psi, alpha)
+
+    def slope(self, phi, psi, alpha: float):
+        """dk/dφ [N/m/rad] along the mesh phase, with ψ = φ/z_p − const (dψ/dφ = 1/z_p)."""
+        value = fourier_slope(phi, *self._sq)
+        if alpha != 0.0:
+            value = value - alpha * fourier_slope(psi, *self._pulse) / self._z_p
+        return self.k_av * value
 
 
 def tooth_index(phi):

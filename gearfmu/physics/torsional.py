@@ -1,11 +1,12 @@
 """Torsional form of the gear-pair model (docs/model.md §4a): what the FMUs integrate.
 
-State vector y = (θ_p [rad], ω_p [rad/s], q [m], q̇ [m/s], ∫e dt [rad]) with q = r_p θ_p −
-r_g θ_g the relative displacement on the line of action and e = ω_g − ω_g,set the speed error
-of the optional dynamometer load. The gear's angle and speed are derived from it:
-integrating θ_g itself would make x a difference of two large angles, invisible to error
-control. Inputs (T_p, T_g, α, μ) are held constant between calls, as in an FMI communication
-step.
+State vector y = (θ_p [rad], ω_p [rad/s], q [m], q̇ [m/s], ∫e dt [rad], E_damping, E_friction,
+W_excitation, W_in, W_out [J]) with q = r_p θ_p − r_g θ_g the relative displacement on the line
+of action and e = ω_g − ω_g,set the speed error of the optional dynamometer load; the last five
+are the energy integrals of the balance of docs/model.md §9 (they feed nothing back). The
+gear's angle and speed are derived from it: integrating θ_g itself would make x a difference
+of two large angles, invisible to error control. Inputs (T_p, T_g, α, μ) are held constant
+between calls, as in an FMI communication step.
 """
 
 from __future__ import annotations
@@ -73,6 +74,12 @@ class Accelerations(NamedTuple):
     l_p: float  # friction arms [m]
     l_g: float
     phi_dot: float  # mesh-phase rate [rad/s]
+    force: float  # mesh force F [N]
+    x_dot: float  # rate of the transmission error [m/s]
+    f: float  # dead-zone deflection f(x) of the contact mode [m]
+    k_dot: float  # dk/dt along the mesh phase [N/m/s]
+    e_dot: float  # rate of the static error de/dt [m/s]
+    T_load: float  # torque the load applies to the gear [N.m]
 
 
 @dataclass(frozen=True)
@@ -90,6 +97,16 @@ class Outputs:
     contact: int  # +1 drive flank, 0 separated, −1 back flank
     lambda_friction: float  # effective friction direction: ±1, or λ_eq in the sliding mode
     T_load: float  # torque the load applies to the gear [N.m]
+    # the energy balance (docs/model.md §9) [J, W]
+    E_damping: float = 0.0  # dissipated by the mesh damping
+    E_friction: float = 0.0  # dissipated by the sliding friction
+    W_excitation: float = 0.0  # work of the parametric excitation
+    P_in: float = 0.0  # T_p ω_p
+    P_out: float = 0.0  # T_load ω_g
+    W_in: float = 0.0  # ∫ P_in dt
+    W_out: float = 0.0  # ∫ P_out dt
+    E_stored: float = 0.0  # kinetic energy + mesh potential ½ k f(x)²
+    P_excitation: float = 0.0  # ½ (dk/dt) f² − F de/dt
 
 
 class TorsionalModel(GearHybridSystem):
@@ -98,7 +115,7 @@ class TorsionalModel(GearHybridSystem):
     State y = (θ_p, ω_p, q, q̇, ∫e dt) with e = ω_g − ω_g,set the dynamometer's speed error
     (the fifth state is dormant, zero rate, under load_control = "torque")."""
 
-    n_states = 5
+    n_states = 10
 
     def __init__(
         self,
@@ -204,10 +221,14 @@ class TorsionalModel(GearHybridSystem):
         l_p, l_g = self._arms(phi, tooth)
         omega_g = (self._r_p * y[1] - y[3]) / self._r_g
         mu_force = u.mu * force
+        T_load = self.load_torque(y, omega_g)
+        k_dot = self.stiffness.slope(phi, self.fault_phase(phi), u.alpha) * phi_dot
         return Accelerations(
             (u.T_p - self._r_p * force) / self._I_p, -mu_force * l_p / self._I_p,
-            (self._r_g * force - self.load_torque(y, omega_g)) / self._I_g,
-            mu_force * l_g / self._I_g, omega_g, l_p, l_g, phi_dot)
+            (self._r_g * force - T_load) / self._I_g,
+            mu_force * l_g / self._I_g, omega_g, l_p, l_g, phi_dot,
+            force, x_dot, dead_zone(x, self._b, contact), k_dot,
+            self._e_a * math.cos(phi) * phi_dot, T_load)
 
     def _field(self, y, acc: Accelerations) -> FrictionField:
         """(v_s, a, b) with dv_s/dt = a + λ b (a with the stabilisation v_s/τ):
@@ -228,8 +249,17 @@ class TorsionalModel(GearHybridSystem):
         omega_p_dot = acc.a_p + lam * acc.b_p
         omega_g_dot = acc.a_g + lam * acc.b_g
         speed_error = acc.omega_g - self.omega_g_set if self.dynamometer else 0.0
+        v_s = y[1] * acc.l_p - acc.omega_g * acc.l_g
         return [y[1], omega_p_dot, y[3], self._r_p * omega_p_dot - self._r_g * omega_g_dot,
-                speed_error]
+                speed_error, self._c_m * acc.x_dot * acc.x_dot,
+                self.inputs.mu * lam * acc.force * v_s, self.excitation_power(acc),
+                self.inputs.T_p * y[1], acc.T_load * acc.omega_g]
+
+    @staticmethod
+    def excitation_power(acc: Accelerations) -> float:
+        """P_exc = ½ (dk/dt) f² − F de/dt [W] (docs/model.md §9): k and e vary with the mesh
+        phase, but no torque reacts on the pinion, so the excitation does work."""
+        return 0.5 * acc.k_dot * acc.f * acc.f - acc.force * acc.e_dot
 
     def friction_lambda(self, t: float, y, modes: Modes) -> float:
         """Effective λ: the mode's ±1, or λ_eq in the sliding mode."""
@@ -284,9 +314,11 @@ class TorsionalModel(GearHybridSystem):
         p = self.params
         x_scale = max(p.b, p.e_a, abs(self.inputs.T_p) / (p.r_p * p.k_av)) or 1e-6
         omega_scale = max(abs(self.omega_p0), 1.0)
-        # the speed-error integral [rad] is scaled like the angle
+        # the speed-error integral [rad] is scaled like the angle; the energies [J] by the work
+        # of the drive torque over one rad (at least 1 J)
+        energy = rtol * max(abs(self.inputs.T_p), 1.0)
         return [rtol, rtol * omega_scale * 1e-3, rtol * x_scale, rtol * x_scale * p.omega_e,
-                rtol]
+                rtol, *(energy,) * 5]
 
     def check_bounds(self, t: float, y) -> str | None:
         """None while |ω_p| and |ω_g| stay within omega_max, else why the state has left the
@@ -311,7 +343,7 @@ class TorsionalModel(GearHybridSystem):
         p, u = self.params, self.inputs
         k_mean = p.k_av * (1.0 - u.alpha * p.pulse_constant)
         x0 = sign(u.T_p) * p.b + u.T_p / (p.r_p * k_mean)
-        y = [0.0, self.omega_p0, 0.0, 0.0, 0.0]  # θ_p = 0
+        y = [0.0, self.omega_p0, 0.0, 0.0, 0.0] + [0.0] * 5  # θ_p = 0, no energy yet
         phi = self.phase(t0, y)[0]
         y[2] = x0 + self._e_a * math.sin(phi)
         if self.dynamometer:
@@ -334,13 +366,22 @@ class TorsionalModel(GearHybridSystem):
         if modes is None:
             lam = float(friction_mode(self.friction_field(t, y, contact, tooth_index(phi)),
                                       self.sweep(t, y)))
+            tooth = tooth_index(phi)
         else:
             lam = self.friction_lambda(t, y, modes)
+            tooth = modes.tooth
+        acc = self.accelerations(t, y, contact, tooth)
+        T_load = acc.T_load
+        f = acc.f
         return Outputs(
             x=x, x_dot=x_dot, F_mesh=force, theta_p=y[0], omega_p=y[1],
             theta_g=(self._r_p * y[0] - y[2]) / self._r_g, omega_g=omega_g,
             k_mesh=k, contact=contact, lambda_friction=lam,
-            T_load=self.load_torque(y, omega_g),
+            T_load=T_load,
+            E_damping=y[5], E_friction=y[6], W_excitation=y[7],
+            P_in=self.inputs.T_p * y[1], P_out=T_load * omega_g, W_in=y[8], W_out=y[9],
+            E_stored=0.5 * (self._I_p * y[1] ** 2 + self._I_g * omega_g**2 + k * f * f),
+            P_excitation=self.excitation_power(acc),
         )
 
     def friction_moments(self, t: float, y, modes: Modes) -> tuple[float, float, float]:

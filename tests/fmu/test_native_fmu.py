@@ -231,12 +231,12 @@ PROBE_C = r"""
 #include <stdlib.h>
 #include "fmu_model.h"
 #include "model_variables.h"
-/* Reads lines "ix value" or "t0 value" (until "end"), then lines "t y0..y4 contact friction
+/* Reads lines "ix value" or "t0 value" (until "end"), then lines "t y0..y9 contact friction
  * tooth"; prints the initial state and modes at t0 and, per line, rhs, switching functions,
  * outputs and the modes after a friction switch and after a tooth handover. */
 static const fmuVariable vars[] = FMU_VARIABLE_TABLE;
 int main(void) {
-    double v[FMU_N_VARIABLES], t, t0 = 0.0, y[5], dy[5], g[5];
+    double v[FMU_N_VARIABLES], t, t0 = 0.0, y[10], dy[10], g[5];
     static double work[1 << 16];
     int i, ix, modes[3], after[3], signs[5];
     char msg[512], word[64];
@@ -256,18 +256,24 @@ int main(void) {
     fmu_model.set_inputs(work, v, msg, sizeof msg);
     fmu_model.initial_state(work, 0.0, y);
     fmu_model.initial_modes(work, 0.0, y, modes);
-    printf("%.17g %.17g %.17g %.17g %.17g %d %d %d\n", y[0], y[1], y[2], y[3], y[4], modes[0],
-           modes[1], modes[2]);
-    while (scanf("%lf %lf %lf %lf %lf %lf %d %d %d", &t, &y[0], &y[1], &y[2], &y[3], &y[4],
-                 &modes[0], &modes[1], &modes[2]) == 9) {
+    if (fmu_model.n_states != 10) return 5;
+    for (i = 0; i < 10; i++) printf("%.17g ", y[i]);
+    printf("%d %d %d\n", modes[0], modes[1], modes[2]);
+    while (scanf("%lf", &t) == 1) {
+        for (i = 0; i < 10; i++)
+            if (scanf("%lf", &y[i]) != 1) return 6;
+        if (scanf("%d %d %d", &modes[0], &modes[1], &modes[2]) != 3) return 6;
         t -= t0; /* rows carry the absolute time */
         fmu_model.rhs(work, t, y, modes, dy);
         fmu_model.switches(work, t, y, modes, g);
         fmu_model.outputs(work, t, y, modes, v);
-        for (i = 0; i < 5; i++) printf("%.17g ", dy[i]);
+        for (i = 0; i < 10; i++) printf("%.17g ", dy[i]);
         for (i = 0; i < 5; i++) printf("%.17g ", g[i]);
         printf("%.17g %.17g %.17g %.17g %.17g", v[IX_x], v[IX_F_mesh], v[IX_k_mesh],
                v[IX_lambda_friction], v[IX_T_load]);
+        printf(" %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g", v[IX_E_damping],
+               v[IX_E_friction], v[IX_W_excitation], v[IX_P_in], v[IX_P_out], v[IX_W_in],
+               v[IX_W_out], v[IX_E_stored], v[IX_P_excitation]);
         fmu_model.expected_signs(modes, signs);
         for (i = 0; i < 3; i++) after[i] = modes[i];
         fmu_model.next_modes(work, t, y, after, 2, -signs[2]);
@@ -331,7 +337,7 @@ def test_c_right_hand_side_equals_python(probe: Path, setting: dict) -> None:
         speed = rng.uniform(-0.05, 0.05) if slow else rng.uniform(-500.0, 500.0)
         q_dot = rng.uniform(-1e-4, 1e-4) if slow else rng.uniform(-0.2, 0.2)
         y = [rng.uniform(-50.0, 50.0), speed, rng.uniform(-3, 3) * 1e-4, q_dot,
-             rng.uniform(-2.0, 2.0)]
+             rng.uniform(-2.0, 2.0), *rng.uniform(-1e3, 1e3, 5)]
         phi = model.phase(t, y)[0]
         contact = int(rng.integers(-1, 2))
         if slow:  # near the static deflection: the mesh force nearly balances the torque
@@ -350,30 +356,34 @@ def test_c_right_hand_side_equals_python(probe: Path, setting: dict) -> None:
     rows = out.stdout.strip().split("\n")
     first = rows[0].split()
     y0 = model.initial_state(t0)
-    np.testing.assert_allclose([float(u) for u in first[:5]], y0, rtol=1e-14, atol=1e-300)
-    assert tuple(int(u) for u in first[5:]) == tuple(model.initial_modes(t0, y0))
+    np.testing.assert_allclose([float(u) for u in first[:10]], y0, rtol=1e-14, atol=1e-300)
+    assert tuple(int(u) for u in first[10:]) == tuple(model.initial_modes(t0, y0))
     if slow:
         assert sliding_seen > 20  # the sliding mode's entry is exercised
     for (t, y, modes), row in zip(states, rows[1:], strict=True):
         words = row.split()
-        c = np.array([float(u) for u in words[:15]])
+        c = np.array([float(u) for u in words[:29]])
         out_py = model.outputs(t, y, modes)
         expected = np.array([*model.rhs(t, y, modes), *model.switching_functions(t, y, modes),
                              out_py.x, out_py.F_mesh, out_py.k_mesh, out_py.lambda_friction,
-                             out_py.T_load])
-        # typical magnitudes: round-off relative to these is all that may differ
-        scale = np.array([1e2, 1e5, 1.0, 1e4, 1e2, 1e-4, 1e-4, 10.0, 1e3, 1e3, 1e-4, 1e6, 1e9,
-                          1.0, 1e3])
+                             out_py.T_load, out_py.E_damping, out_py.E_friction,
+                             out_py.W_excitation, out_py.P_in, out_py.P_out, out_py.W_in,
+                             out_py.W_out, out_py.E_stored, out_py.P_excitation])
+        # typical magnitudes: round-off relative to these is all that may differ (the energy
+        # rates and powers: 1e6 W; the excitation power sums terms of 1e8 W that cancel)
+        scale = np.array([1e2, 1e5, 1.0, 1e4, 1e2, 1e6, 1e6, 1e8, 1e6, 1e6,
+                          1e-4, 1e-4, 10.0, 1e3, 1e3, 1e-4, 1e6, 1e9, 1.0, 1e3,
+                          1e3, 1e3, 1e3, 1e6, 1e6, 1e3, 1e3, 1e3, 1e8])
         rel = np.full(len(c), 1e-12)
         if modes.friction == 0:  # 1 − |A/B|: A sums kinematic and force terms that cancel
-            rel[7] = 1e-10
+            rel[12] = 1e-10
         bad = np.abs(c - expected) > rel * np.abs(expected) + 1e-13 * scale
         assert not bad.any(), \
             (t, y, modes, np.flatnonzero(bad), c[bad], expected[bad])
         expected_sign = model.expected_signs(modes)[2]
-        assert tuple(int(u) for u in words[15:18]) == tuple(
+        assert tuple(int(u) for u in words[29:32]) == tuple(
             model.next_modes(t, y, modes, 2, -expected_sign))
-        assert tuple(int(u) for u in words[18:21]) == tuple(model.next_modes(t, y, modes, 3, 1))
+        assert tuple(int(u) for u in words[32:35]) == tuple(model.next_modes(t, y, modes, 3, 1))
 
 
 # ---- accuracy: the steady state of the paper's Eq. 16 ---------------------------------------

@@ -157,5 +157,39 @@ def gearpair_validity(values: dict[str, float]) -> str | None:
     return None
 
 
+def _component_validity(parameters_class, speed_bound: bool):
+    """The oracle of a drivetrain component: its parameter dataclass's validate() (Python,
+    gearfmu/drivetrain/components.py), the tolerance range and the start speed bound."""
+    from dataclasses import fields
+
+    def validity(values: dict[str, float]) -> str | None:
+        try:
+            rtol = values["rtol"]
+            if not (math.isfinite(rtol) and 1e-12 <= rtol <= 1e-3):
+                raise ValueError(f"rtol = {rtol} outside 1e-12..1e-3")
+            if speed_bound:
+                omega_max = values["omega_max"]
+                if not (1e-3 <= omega_max <= 1e6 and abs(values["omega_start"]) <= omega_max):
+                    raise ValueError(f"omega_start = {values['omega_start']} outside "
+                                     f"±omega_max = {omega_max}")
+            kwargs = {f.name: values[f.name] for f in fields(parameters_class)}
+            if "law" in kwargs:
+                kwargs["law"] = int(kwargs["law"])
+            parameters_class(**kwargs).validate()
+        except (ValueError, TypeError, OverflowError, KeyError) as e:
+            return str(e)
+        return None
+
+    return validity
+
+
+def _component_oracles() -> dict:
+    from gearfmu.drivetrain.components import LoadParameters, MotorParameters, ShaftParameters
+
+    return {"Motor": _component_validity(MotorParameters, True),
+            "Shaft": _component_validity(ShaftParameters, False),
+            "Load": _component_validity(LoadParameters, True)}
+
+
 #: Per model identifier: a function of the variable values returning None (valid) or a reason.
-VALIDITY_ORACLES = {"GearPair": gearpair_validity}
+VALIDITY_ORACLES = {"GearPair": gearpair_validity, **_component_oracles()}

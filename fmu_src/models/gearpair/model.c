@@ -1,8 +1,10 @@
 /* Gear pair, torsional form (docs/model.md section 4a): the C mirror of
  * gearfmu/physics/torsional.py (TorsionalModel) for the framework in fmu_src/framework.
  *
- * State y = (theta_p, omega_p, q, q_dot, int e dt), q = r_p theta_p - r_g theta_g, e = omega_g -
- * omega_g,set the dynamometer's speed error (zero rate under load_control = torque).
+ * State y = (theta_p, omega_p, q, q_dot, int e dt, E_damping, E_friction, W_excitation, W_in,
+ * W_out), q = r_p theta_p - r_g theta_g, e = omega_g - omega_g,set the dynamometer's speed error
+ * (zero rate under load_control = torque); the last five are the energy integrals of the
+ * balance of docs/model.md section 9 (they feed nothing back).
  * Modes: [0] contact (+1 drive flank, 0 separated, -1 back flank), [1] friction: lambda = +-1,
  * or 0 = Filippov sliding mode on v_s = 0 with lambda = lambda_eq in [-1, 1], [2] tooth index n
  * (the contact sweeps phi in [2 pi n - pi, 2 pi n + pi)), kept modulo 2^30 (see tooth_phase:
@@ -22,7 +24,10 @@
 
 enum { MODE_CONTACT, MODE_FRICTION, MODE_TOOTH, N_MODES };
 enum { SW_DRIVE_FLANK, SW_BACK_FLANK, SW_FRICTION, SW_TOOTH_NEXT, SW_TOOTH_PREVIOUS, N_SWITCHES };
-enum { S_THETA_P, S_OMEGA_P, S_Q, S_Q_DOT, S_SPEED_ERROR_INT, N_STATES };
+enum {
+    S_THETA_P, S_OMEGA_P, S_Q, S_Q_DOT, S_SPEED_ERROR_INT,
+    S_E_DAMPING, S_E_FRICTION, S_W_EXCITATION, S_W_IN, S_W_OUT, N_STATES
+};
 #define FRICTION_SLIDING 0
 
 typedef struct {
@@ -223,12 +228,14 @@ static void kinematics(const GearWork *w, double t, const double *y, Kinematics 
 }
 
 /* k(phi, psi) = k_av [1 + k11(phi) - alpha k12(psi)]; Fourier sums by the angle-addition
- * recurrence, one sin/cos of phi (given) and of psi. */
-static double stiffness(const GearWork *w, const Kinematics *k) {
-    double sum = 0.0, cn = k->c1, sn = k->s1, tmp;
+ * recurrence, one sin/cos of phi (given) and of psi. If slope is not NULL, it receives
+ * dk/dphi (psi = phi/z - fault_angle), which the excitation power needs. */
+static double stiffness(const GearWork *w, const Kinematics *k, double *slope) {
+    double sum = 0.0, dsum = 0.0, cn = k->c1, sn = k->s1, tmp;
     int j;
     for (j = 0; j < w->n_max; j++) {
         sum += w->sq[j] * sn;
+        dsum += w->sq[j] * (double)(j + 1) * cn;
         tmp = cn * k->c1 - sn * k->s1;
         sn = sn * k->c1 + cn * k->s1;
         cn = tmp;
@@ -236,17 +243,20 @@ static double stiffness(const GearWork *w, const Kinematics *k) {
     if (w->alpha != 0.0) {
         const double psi = k->phi / w->z - w->fault_angle;
         const double c = cos(psi), s = sin(psi);
-        double pulse = 0.0;
+        double pulse = 0.0, dpulse = 0.0;
         cn = c;
         sn = s;
         for (j = 0; j < w->n_max; j++) {
             pulse += w->pc[j] * cn + w->ps[j] * sn;
+            dpulse += (double)(j + 1) * (w->ps[j] * cn - w->pc[j] * sn);
             tmp = cn * c - sn * s;
             sn = sn * c + cn * s;
             cn = tmp;
         }
+        if (slope) *slope = w->k_av * (dsum - w->alpha * dpulse / w->z);
         return w->k_av * (1.0 + sum - w->alpha * (w->pulse_constant + pulse));
     }
+    if (slope) *slope = w->k_av * dsum;
     return w->k_av * (1.0 + sum);
 }
 
@@ -288,19 +298,20 @@ static double load_torque(const GearWork *w, const double *y, double omega_g) {
  * v_s = omega_p l_p - omega_g l_g, dl_p/dt = -dl_g/dt = s_max phi_dot/pi; `a` includes the
  * stabilisation v_s/tau, so that lambda_eq = -a/b gives dv_s/dt = -v_s/tau. */
 typedef struct {
-    double force, stiff, a_p, b_p, a_g, b_g, omega_g, v_s, a, b;
+    double force, stiff, stiff_slope, a_p, b_p, a_g, b_g, omega_g, v_s, a, b, T_load;
 } Dynamics;
 
 static void dynamics(const GearWork *w, const Kinematics *k, const double *y, int contact,
                      int tooth, Dynamics *d) {
     const double l_p = arm_p(w, k->phi, tooth), l_g = w->L - l_p;
     const double omega_p = y[S_OMEGA_P];
-    d->stiff = stiffness(w, k);
+    d->stiff = stiffness(w, k, &d->stiff_slope);
     d->force = mesh_force(w, k, d->stiff, contact);
     d->omega_g = gear_speed(w, y);
+    d->T_load = load_torque(w, y, d->omega_g);
     d->a_p = (w->T_p - w->r_p * d->force) / w->I_p;
     d->b_p = -w->mu * l_p * d->force / w->I_p;
-    d->a_g = (w->r_g * d->force - load_torque(w, y, d->omega_g)) / w->I_g;
+    d->a_g = (w->r_g * d->force - d->T_load) / w->I_g;
     d->b_g = w->mu * l_g * d->force / w->I_g;
     d->v_s = omega_p * l_p - d->omega_g * l_g;
     d->a = d->a_p * l_p - d->a_g * l_g + w->s_max * k->phi_dot / PI * (omega_p + d->omega_g) +
@@ -344,6 +355,7 @@ static void initial_state(const void *work, double t0, double *y) {
     /* under the dynamometer the integral starts at the load that holds the rigid pair
      * (TorsionalModel.holding_load_torque, docs/model.md section 8) */
     y[S_SPEED_ERROR_INT] = 0.0;
+    y[S_E_DAMPING] = y[S_E_FRICTION] = y[S_W_EXCITATION] = y[S_W_IN] = y[S_W_OUT] = 0.0;
     if (w->dynamometer) {
         const double half = sgn(w->omega_p0) * w->mu * w->s_max / 2.0;
         const double holding = w->T_p * (w->r_g - half) / (w->r_p + half);
@@ -362,6 +374,24 @@ static void initial_modes(const void *work, double t, const double *y, int *mode
     modes[MODE_FRICTION] = friction_mode(&d, &k);
 }
 
+/* The energy balance (docs/model.md section 9): d/dt (kinetic + mesh potential k f(x)^2/2)
+ * = T_p omega_p - T_load omega_g - c_m x_dot^2 - mu lambda F v_s + P_exc with the excitation
+ * power P_exc = (dk/dt) f^2/2 - F de/dt (k and e vary with the mesh phase; no torque reacts). */
+static double excitation_power(const GearWork *w, const Kinematics *k, const Dynamics *d,
+                               int contact) {
+    const double f = dead_zone(k->x, w->b, contact);
+    return 0.5 * d->stiff_slope * k->phi_dot * f * f - d->force * w->e_a * k->c1 * k->phi_dot;
+}
+
+static void energy_rates(const GearWork *w, const Kinematics *k, const Dynamics *d,
+                         const double *y, int contact, double lambda, double *dy) {
+    dy[S_E_DAMPING] = w->c_m * k->x_dot * k->x_dot;
+    dy[S_E_FRICTION] = w->mu * lambda * d->force * d->v_s;
+    dy[S_W_EXCITATION] = excitation_power(w, k, d, contact);
+    dy[S_W_IN] = w->T_p * y[S_OMEGA_P];
+    dy[S_W_OUT] = d->T_load * d->omega_g;
+}
+
 static void rhs(const void *work, double t, const double *y, const int *modes, double *dy) {
     const GearWork *w = (const GearWork *)work;
     Kinematics k;
@@ -377,6 +407,7 @@ static void rhs(const void *work, double t, const double *y, const int *modes, d
     dy[S_Q] = y[S_Q_DOT];
     dy[S_Q_DOT] = w->r_p * omega_p_dot - w->r_g * omega_g_dot;
     dy[S_SPEED_ERROR_INT] = w->dynamometer ? d.omega_g - w->omega_g_set : 0.0;
+    energy_rates(w, &k, &d, y, modes[MODE_CONTACT], lambda, dy);
 }
 
 static void switches(const void *work, double t, const double *y, const int *modes, double *g) {
@@ -459,7 +490,20 @@ static void outputs(const void *work, double t, const double *y, const int *mode
     v[IX_k_mesh] = d.stiff;
     v[IX_contact] = (double)modes[MODE_CONTACT];
     v[IX_lambda_friction] = friction_lambda(&d, modes[MODE_FRICTION]);
-    v[IX_T_load] = load_torque(w, y, d.omega_g);
+    v[IX_T_load] = d.T_load;
+    {
+        const double f = dead_zone(k.x, w->b, modes[MODE_CONTACT]);
+        v[IX_E_damping] = y[S_E_DAMPING];
+        v[IX_E_friction] = y[S_E_FRICTION];
+        v[IX_W_excitation] = y[S_W_EXCITATION];
+        v[IX_P_in] = w->T_p * y[S_OMEGA_P];
+        v[IX_P_out] = d.T_load * d.omega_g;
+        v[IX_W_in] = y[S_W_IN];
+        v[IX_W_out] = y[S_W_OUT];
+        v[IX_E_stored] = 0.5 * (w->I_p * y[S_OMEGA_P] * y[S_OMEGA_P] +
+                                w->I_g * d.omega_g * d.omega_g + d.stiff * f * f);
+        v[IX_P_excitation] = excitation_power(w, &k, &d, modes[MODE_CONTACT]);
+    }
 }
 
 /* Absolute tolerances of angle, speed, deflection and its rate (the scaling of
@@ -476,6 +520,11 @@ static void absolute_tolerances(const void *work, double rtol, double *atol) {
     atol[S_Q] = rtol * scale;
     atol[S_Q_DOT] = rtol * scale * w->omega_e;
     atol[S_SPEED_ERROR_INT] = rtol; /* [rad], scaled like the angle */
+    {   /* energies [J]: the work of the drive torque over one rad (at least 1 J) */
+        const double energy = fmax(fabs(w->T_p), 1.0);
+        int i;
+        for (i = S_E_DAMPING; i <= S_W_OUT; i++) atol[i] = rtol * energy;
+    }
 }
 
 static const char *switch_name(int index) {
