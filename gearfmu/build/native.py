@@ -89,7 +89,8 @@ class NativeFmu:
         """Every file the FMU is built from (for freshness checks)."""
         package = Path(__file__).resolve().parent.parent
         py = [*sorted((package / "build").glob("*.py")), *sorted((package / "fmi").glob("*.py")),
-              *sorted((package / "physics").glob("*.py"))]
+              *sorted((package / "physics").glob("*.py")),
+              package / "drivetrain" / "components.py"]  # the component tables' defaults
         return [*self.source_files(), *py]
 
     def stage(self, root: Path) -> ModelTable:

@@ -54,7 +54,7 @@ class MotorParameters:
     K_p: float = 10.0  # proportional gain of the speed controller [V.s/rad]
     K_i: float = 100.0  # integral gain [V/rad]
     U_max: float = 800.0  # voltage limit |u| <= U_max [V]
-    T_t: float = 0.05  # tracking time constant of the back-calculation anti-windup [s]
+    T_t: float = 0.01  # tracking time constant of the back-calculation anti-windup [s]
 
     def validate(self) -> None:
         _finite(self)

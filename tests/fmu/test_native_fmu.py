@@ -46,7 +46,9 @@ PINNED = {"z_p": 1, "z_g": 2, "a": 3, "b": 4, "r_p": 5, "r_g": 6, "r_ag": 7, "I_
           "fault_angle": 20, "rtol": 21, "omega_max": 22, "load_control": 23,
           "dyno_bandwidth": 24, "T_p": 100, "T_g": 101, "alpha": 102, "mu": 103,
           "x": 200, "x_dot": 201, "F_mesh": 202, "theta_p": 203, "omega_p": 204, "theta_g": 205,
-          "omega_g": 206, "k_mesh": 207, "contact": 208, "lambda_friction": 209, "T_load": 210}
+          "omega_g": 206, "k_mesh": 207, "contact": 208, "lambda_friction": 209, "T_load": 210,
+          "E_damping": 211, "E_friction": 212, "W_excitation": 213, "P_in": 214, "P_out": 215,
+          "W_in": 216, "W_out": 217, "E_stored": 218, "P_excitation": 219}
 INTEGERS = {"z_p", "z_g", "n_max", "pulse_mean", "phase_source", "load_control", "contact"}
 
 # ---- steady-state comparison with the nondimensional reference (docs/model.md §4b) -----
