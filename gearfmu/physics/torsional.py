@@ -314,9 +314,10 @@ class TorsionalModel(GearHybridSystem):
         p = self.params
         x_scale = max(p.b, p.e_a, abs(self.inputs.T_p) / (p.r_p * p.k_av)) or 1e-6
         omega_scale = max(abs(self.omega_p0), 1.0)
-        # the speed-error integral [rad] is scaled like the angle; the energies [J] by the work
-        # of the drive torque over one rad (at least 1 J)
-        energy = rtol * max(abs(self.inputs.T_p), 1.0)
+        # the speed-error integral [rad] is scaled like the angle; the energies [J] by the mesh
+        # energy scale k_av x_scale², the energy error an error of atol in x makes (so that
+        # the integrals are as accurate as x)
+        energy = rtol * p.k_av * x_scale**2
         return [rtol, rtol * omega_scale * 1e-3, rtol * x_scale, rtol * x_scale * p.omega_e,
                 rtol, *(energy,) * 5]
 

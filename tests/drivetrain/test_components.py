@@ -130,8 +130,8 @@ def test_load_laws_match_scipy_and_balance_energy(fmus, law: int) -> None:
 
 
 def test_invalid_parameters_are_refused(fmus) -> None:
-    with pytest.raises(Exception, match="must be positive|outside|Error|error"):
+    with pytest.raises(Exception, match=r"status 3 \(error\)"):
         _run(fmus["Motor"], 0.01, 1e-3, {"L": 0.0}, ["omega"])
-    with pytest.raises(ValueError, match="L = 0.0 must be a finite positive"):
+    with pytest.raises(ValueError, match=r"L = 0\.0 must be a finite positive"):
         MotorParameters(L=0.0).validate()
     assert motor_voltage(MotorParameters(), [0, 0, 0, 100.0], 0.0)[0] == 800.0

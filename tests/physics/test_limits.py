@@ -30,7 +30,7 @@ def test_torsional_linear_limit_matches_the_closed_form_response(omega_bar):
     amp_sin, amp_cos = linear_response(omega_bar, p.zeta_1, e_a * omega_bar**2)
     x0 = x_mean + amp_cos
     x_dot0 = amp_sin * big_omega
-    y0 = [0.0, omega_p, x0, x_dot0 + e_a * big_omega, 0.0]  # q = x + e, q̇ = ẋ + ė at t = 0
+    y0 = [0.0, omega_p, x0, x_dot0 + e_a * big_omega, 0.0, *[0.0] * 5]  # q = x + e, q̇ = ẋ + ė
     period = 2 * math.pi / big_omega
     times = np.linspace(0.0, 20 * period, 801)
     traj = simulate_torsional(model, times[-1], times, rtol=1e-11, y0=y0)
@@ -63,7 +63,7 @@ def test_free_vibration_conserves_energy_across_the_dead_zone(phase_source):
     p = GearParameters(zeta_1=0.0, k_1=0.0, F_e=0.0)
     model = TorsionalModel(p, Inputs(0.0, 0.0, 0.0, 0.0), omega_p0=150.0,
                            phase_source=phase_source, load_control="torque")
-    y0 = [0.0, 150.0, 3 * p.b, 0.0, 0.0]
+    y0 = [0.0, 150.0, 3 * p.b, 0.0, 0.0, *[0.0] * 5]  # no energy integrated yet
     times = np.linspace(0.0, 0.05, 2001)
     traj = simulate_torsional(model, times[-1], times, rtol=1e-11, y0=y0)
     energy = np.array([model.energy(t, traj.y[:, i], traj.modes[i]) for i, t in enumerate(traj.t)])

@@ -520,8 +520,9 @@ static void absolute_tolerances(const void *work, double rtol, double *atol) {
     atol[S_Q] = rtol * scale;
     atol[S_Q_DOT] = rtol * scale * w->omega_e;
     atol[S_SPEED_ERROR_INT] = rtol; /* [rad], scaled like the angle */
-    {   /* energies [J]: the work of the drive torque over one rad (at least 1 J) */
-        const double energy = fmax(fabs(w->T_p), 1.0);
+    {   /* energies [J]: the mesh energy scale k_av scale^2, the energy error that an error
+         * of atol in the deflection makes (so that the integrals are as accurate as x) */
+        const double energy = w->k_av * scale * scale;
         int i;
         for (i = S_E_DAMPING; i <= S_W_OUT; i++) atol[i] = rtol * energy;
     }
