@@ -112,8 +112,9 @@ class Outputs:
 class TorsionalModel(GearHybridSystem):
     """Right-hand side, switching functions and outputs of docs/model.md §4a.
 
-    State y = (θ_p, ω_p, q, q̇, ∫e dt) with e = ω_g − ω_g,set the dynamometer's speed error
-    (the fifth state is dormant, zero rate, under load_control = "torque")."""
+    State y = (θ_p, ω_p, q, q̇, ∫e dt, E_damping, E_friction, W_excitation, W_in, W_out) with
+    e = ω_g − ω_g,set the dynamometer's speed error (the fifth state is dormant, zero rate,
+    under load_control = "torque") and the energy integrals of docs/model.md §9."""
 
     n_states = 10
 
