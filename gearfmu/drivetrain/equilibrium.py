@@ -20,7 +20,7 @@ import numpy as np
 
 from ..physics.excitations import sign
 from .components import load_holding_integrator, motor_holding_state
-from .reference import GEAR, LOAD, MOTOR, N_STATES, SHAFT_IN, SHAFT_OUT, Drivetrain, _value
+from .reference import GEAR, LOAD, MOTOR, N_STATES, SHAFT_IN, SHAFT_OUT, Drivetrain, value_at
 
 
 @dataclass(frozen=True)
@@ -41,9 +41,9 @@ def static_equilibrium(rig: Drivetrain) -> Equilibrium:
     from .reference import DrivetrainSystem
 
     p = rig.gear
-    omega_p = _value(rig.omega_set, 0.0)
+    omega_p = value_at(rig.omega_set, 0.0)
     omega_g = omega_p * rig.ratio
-    T_set = _value(rig.T_set, 0.0)
+    T_set = value_at(rig.T_set, 0.0)
     law = rig.load.law
     T_out = rig.load.c_q * omega_g * abs(omega_g) if law == 1 else T_set
     h = sign(omega_p) * rig.mu * p.s_max / 2.0

@@ -41,7 +41,7 @@ MOTOR, SHAFT_IN, GEAR, SHAFT_OUT, LOAD = (slice(0, 8), 8, slice(9, 19), 19, slic
 N_STATES = 25
 
 
-def _value(point: SetPoint, t: float) -> float:
+def value_at(point: SetPoint, t: float) -> float:
     return point(t) if callable(point) else float(point)
 
 
@@ -72,8 +72,8 @@ class Drivetrain:
 
     def load_speed_set(self, t: float) -> float:
         if self.load_omega_set is None:
-            return _value(self.omega_set, t) * self.ratio
-        return _value(self.load_omega_set, t)
+            return value_at(self.omega_set, t) * self.ratio
+        return value_at(self.load_omega_set, t)
 
 
 class DrivetrainSystem:
@@ -82,8 +82,8 @@ class DrivetrainSystem:
 
     def __init__(self, rig: Drivetrain, omega_p0: float | None = None) -> None:
         self.rig = rig
-        omega0 = _value(rig.omega_set, 0.0) if omega_p0 is None else omega_p0
-        T_g0 = _value(rig.T_set, 0.0)
+        omega0 = value_at(rig.omega_set, 0.0) if omega_p0 is None else omega_p0
+        T_g0 = value_at(rig.T_set, 0.0)
         self.gear = TorsionalModel(rig.gear, Inputs(T_g0 / self.rig.ratio, T_g0, rig.alpha,
                                                     rig.mu), omega_p0=omega0,
                                    load_control="torque")
@@ -123,11 +123,11 @@ class DrivetrainSystem:
         T_in, T_out = self._couple(y)
         _, omega_p, _, omega_g = self.gear_angles(y)
         m, ld = y[MOTOR], y[LOAD]
-        return [*motor_rhs(rig.motor, m, _value(rig.omega_set, t), T_in),
+        return [*motor_rhs(rig.motor, m, value_at(rig.omega_set, t), T_in),
                 *shaft_rhs(rig.shaft_in, m[1], omega_p),
                 *self.gear.rhs(t, y[GEAR], modes),
                 *shaft_rhs(rig.shaft_out, omega_g, ld[1]),
-                *load_rhs(rig.load, ld, T_out, _value(rig.T_set, t), rig.load_speed_set(t))]
+                *load_rhs(rig.load, ld, T_out, value_at(rig.T_set, t), rig.load_speed_set(t))]
 
     def switching_functions(self, t: float, y, modes: Modes) -> list[float]:
         self._couple(y)
@@ -144,7 +144,7 @@ class DrivetrainSystem:
         """Scales as in the C models: speeds 1e-3 of the operating speed, currents 1e-3 of the
         stall current, energies one rad of work at the drive torque."""
         rig = self.rig
-        omega = max(abs(_value(rig.omega_set, 0.0)), 1.0)
+        omega = max(abs(value_at(rig.omega_set, 0.0)), 1.0)
         energy = max(abs(self.gear.inputs.T_p), 1.0)
         motor = [rtol, rtol * omega * 1e-3, rtol * rig.motor.U_max / rig.motor.R * 1e-3, rtol,
                  *(rtol * energy,) * 4]
@@ -161,13 +161,13 @@ class DrivetrainSystem:
         m, ld = y[MOTOR], y[LOAD]
         out: dict[str, float] = {}
         parts = (
-            ("motor", motor_outputs(rig.motor, m, _value(rig.omega_set, t))),
+            ("motor", motor_outputs(rig.motor, m, value_at(rig.omega_set, t))),
             ("shaft_in", shaft_outputs(rig.shaft_in, [y[SHAFT_IN]], m[0], m[1], theta_p,
                                        omega_p)),
             ("gear", vars(self.gear.outputs(t, y[GEAR], modes))),
             ("shaft_out", shaft_outputs(rig.shaft_out, [y[SHAFT_OUT]], theta_g, omega_g,
                                         ld[0], ld[1])),
-            ("load", load_outputs(rig.load, ld, _value(rig.T_set, t), rig.load_speed_set(t))),
+            ("load", load_outputs(rig.load, ld, value_at(rig.T_set, t), rig.load_speed_set(t))),
         )
         for prefix, values in parts:
             out.update({f"{prefix}_{k}": float(v) for k, v in values.items()})
