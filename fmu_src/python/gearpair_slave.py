@@ -372,6 +372,7 @@ class GearPairPy(Fmi2Slave):
         self._experiment_tolerance = state["experiment_tolerance"]
         self._initialized = False
         self._model = self._solver = None
+        self._outputs = dict.fromkeys(_OUTPUTS, 0.0)  # as before initialisation
         if state["solver"] is not None:
             self._build()
             t, y, modes, _f, g, h, err, stats = state["solver"]
