@@ -54,6 +54,8 @@ const char *fmu_state_name(fmuMachineState s) {
         case FMU_STATE_STEP_FAILED: return "stepFailed";
         case FMU_STATE_TERMINATED: return "terminated";
         case FMU_STATE_ERROR: return "error";
+        case FMU_STATE_EVENT_MODE: return "eventMode";
+        case FMU_STATE_CONTINUOUS_TIME_MODE: return "continuousTimeMode";
     }
     return "unknown";
 }
@@ -61,15 +63,16 @@ const char *fmu_state_name(fmuMachineState s) {
 int fmu_is_machine_state(int s) {
     return s == FMU_STATE_INSTANTIATED || s == FMU_STATE_INIT_MODE ||
            s == FMU_STATE_STEP_COMPLETE || s == FMU_STATE_STEP_FAILED ||
-           s == FMU_STATE_TERMINATED || s == FMU_STATE_ERROR;
+           s == FMU_STATE_TERMINATED || s == FMU_STATE_ERROR || s == FMU_STATE_EVENT_MODE ||
+           s == FMU_STATE_CONTINUOUS_TIME_MODE;
 }
 
 int fmu_allowed(fmuInstance *c, const char *function, int states) {
     if (c == NULL || c->magic != FMU_INSTANCE_MAGIC) return 0;
     fmu_log(c, fmi2OK, FMU_LOG_logCalls, "%s", function);
     if (!(c->state & states)) {
-        LOG_ERROR(c, "%s: not allowed in state %s (FMI 2.0 call sequence)", function,
-                  fmu_state_name(c->state));
+        LOG_ERROR(c, "%s: not allowed in state %s (FMI 2.0 %s call sequence)", function,
+                  fmu_state_name(c->state), c->model_exchange ? "Model Exchange" : "Co-Simulation");
         return 0;
     }
     return 1;

@@ -7,15 +7,16 @@
 #include "fmu_instance.h"
 #include "model_variables.h"
 
-/* Sets of machine states in which a call is allowed (FMI 2.0 CS, section 4.2.4). */
+/* Sets of machine states in which a call is allowed (FMI 2.0 CS section 4.2.4, ME 3.2.3). */
 #define FMU_ALL_STATES                                                                      \
     (FMU_STATE_INSTANTIATED | FMU_STATE_INIT_MODE | FMU_STATE_STEP_COMPLETE |               \
-     FMU_STATE_STEP_FAILED | FMU_STATE_TERMINATED | FMU_STATE_ERROR)
+     FMU_STATE_STEP_FAILED | FMU_STATE_TERMINATED | FMU_STATE_ERROR | FMU_ME_ONLY_STATES)
 #define FMU_GETTER_STATES                                                                   \
     (FMU_STATE_INIT_MODE | FMU_STATE_STEP_COMPLETE | FMU_STATE_STEP_FAILED |                \
-     FMU_STATE_TERMINATED | FMU_STATE_ERROR)
+     FMU_STATE_TERMINATED | FMU_STATE_ERROR | FMU_ME_ONLY_STATES)
 #define FMU_SETTER_STATES                                                                   \
-    (FMU_STATE_INSTANTIATED | FMU_STATE_INIT_MODE | FMU_STATE_STEP_COMPLETE)
+    (FMU_STATE_INSTANTIATED | FMU_STATE_INIT_MODE | FMU_STATE_STEP_COMPLETE |               \
+     FMU_ME_ONLY_STATES)
 #define FMU_STATUS_STATES                                                                   \
     (FMU_STATE_STEP_COMPLETE | FMU_STATE_STEP_FAILED | FMU_STATE_TERMINATED | FMU_STATE_ERROR)
 

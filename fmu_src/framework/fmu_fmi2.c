@@ -69,7 +69,7 @@ static double relative_tolerance(const fmuInstance *c) {
     return c->tolerance_defined ? c->tolerance : FMU_DEFAULT_TOLERANCE;
 }
 
-static int refresh(fmuInstance *c, const char *function) {
+int fmu_refresh(fmuInstance *c, const char *function) {
     if (!c->prepared) {
         if (fmu_model.check_parameters(c->v, c->msg, sizeof(c->msg))) {
             LOG_ERROR(c, "%s: %s", function, c->msg);
@@ -88,8 +88,8 @@ static int refresh(fmuInstance *c, const char *function) {
 }
 
 /* In initialization mode: the initial state from the current parameters and inputs. */
-static int ensure_initial_state(fmuInstance *c, const char *function) {
-    if (refresh(c, function)) return 1;
+int fmu_ensure_initial_state(fmuInstance *c, const char *function) {
+    if (fmu_refresh(c, function)) return 1;
     if (!c->initialised) {
         fmu_model.initial_state(c->work, c->t0, c->y);
         fmu_model.initial_modes(c->work, 0.0, c->y, c->modes);
@@ -101,13 +101,14 @@ static int ensure_initial_state(fmuInstance *c, const char *function) {
     return 0;
 }
 
-static int update_outputs(fmuInstance *c, const char *function) {
+int fmu_update_outputs(fmuInstance *c, const char *function) {
     if (c->state == FMU_STATE_INIT_MODE) {
-        if (ensure_initial_state(c, function)) return 1;
+        if (fmu_ensure_initial_state(c, function)) return 1;
     }
     if (!c->outputs_valid) {
-        if (refresh(c, function)) return 1;
+        if (fmu_refresh(c, function)) return 1;
         fmu_model.outputs(c->work, c->t - c->t0, c->y, c->modes, c->v);
+        fmu_state_outputs(c);
         c->outputs_valid = 1;
     }
     return 0;
@@ -127,6 +128,7 @@ static void free_instance(fmuInstance *c) {
     free(c->s);
     free(c->v);
     free(c->y);
+    free(c->dy);
     free(c->modes);
     free(c->work);
     free(c->category_on);
@@ -159,9 +161,17 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         instantiate_error(logger, env, name, "fmi2Instantiate: missing instance name");
         return NULL;
     }
-    if (fmuType != fmi2CoSimulation) {
-        instantiate_error(logger, env, name, "fmi2Instantiate: " FMU_MODEL_IDENTIFIER
-                          " supports only Co-Simulation (fmi2CoSimulation)");
+    if (fmuType != fmi2CoSimulation && !(fmuType == fmi2ModelExchange && FMU_N_STATES > 0)) {
+        instantiate_error(logger, env, name, FMU_N_STATES > 0
+                          ? "fmi2Instantiate: fmuType must be fmi2ModelExchange or fmi2CoSimulation"
+                          : "fmi2Instantiate: " FMU_MODEL_IDENTIFIER " supports only "
+                            "Co-Simulation (fmi2CoSimulation)");
+        return NULL;
+    }
+    if (FMU_N_STATES > 0 && (FMU_N_STATES != fmu_model.n_states ||
+                             FMU_N_EVENT_INDICATORS != fmu_model.n_switches)) {
+        instantiate_error(logger, env, name, "fmi2Instantiate: the variable table's states or "
+                          "event indicators do not match the model (build error)");
         return NULL;
     }
     if (fmuGUID == NULL || strcmp(fmuGUID, FMU_GUID) != 0) {
@@ -175,6 +185,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     c->magic = FMU_INSTANCE_MAGIC;
+    c->model_exchange = fmuType == fmi2ModelExchange;
     c->logger = logger;
     c->env = env;
     c->n_vars = N_VARS;
@@ -186,7 +197,10 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     c->y = (double *)calloc((size_t)fmu_model.n_states, sizeof(double));
     c->modes = (int *)calloc((size_t)(fmu_model.n_modes > 0 ? fmu_model.n_modes : 1), sizeof(int));
     c->work = calloc(1, fmu_model.work_size > 0 ? fmu_model.work_size : 1);
-    ok = c->instance_name && c->category_on && c->v && c->s && c->y && c->modes && c->work;
+    c->dy = (double *)calloc((size_t)(fmu_model.n_states > 0 ? fmu_model.n_states : 1),
+                             sizeof(double));
+    ok = c->instance_name && c->category_on && c->v && c->s && c->y && c->modes && c->work &&
+         c->dy;
     ok = ok && fmu_integrator_init(&c->integ, fmu_model.n_states, fmu_model.n_modes,
                                    fmu_model.n_switches) == 0;
     ok = ok && reset_values(c);
@@ -291,14 +305,15 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
     fmuInstance *c = (fmuInstance *)comp;
     if (!fmu_allowed(c, "fmi2ExitInitializationMode", FMU_STATE_INIT_MODE)) return fmi2Error;
     /* an invalid parameter set is reported and the FMU stays in initialization mode */
-    if (ensure_initial_state(c, "fmi2ExitInitializationMode")) return fmi2Error;
-    c->state = FMU_STATE_STEP_COMPLETE;
+    if (fmu_ensure_initial_state(c, "fmi2ExitInitializationMode")) return fmi2Error;
+    c->state = c->model_exchange ? FMU_STATE_EVENT_MODE : FMU_STATE_STEP_COMPLETE;
     return fmi2OK;
 }
 
 fmi2Status fmi2Terminate(fmi2Component comp) {
     fmuInstance *c = (fmuInstance *)comp;
-    if (!fmu_allowed(c, "fmi2Terminate", FMU_STATE_STEP_COMPLETE | FMU_STATE_STEP_FAILED))
+    if (!fmu_allowed(c, "fmi2Terminate", FMU_STATE_STEP_COMPLETE | FMU_STATE_STEP_FAILED |
+                                         FMU_STATE_EVENT_MODE | FMU_STATE_CONTINUOUS_TIME_MODE))
         return fmi2Error;
     c->state = FMU_STATE_TERMINATED;
     fmu_log(c, fmi2OK, FMU_LOG_logAll, "fmi2Terminate at t = %.17g: %ld steps, %ld rejected, %ld "
@@ -341,7 +356,7 @@ static int begin_get(fmuInstance *c, const char *function, fmuType type,
             c->vars[i].causality == FMU_CALCULATEDPARAMETER)
             need_outputs = 1;
     }
-    if (need_outputs && update_outputs(c, function)) return 0;
+    if (need_outputs && fmu_update_outputs(c, function)) return 0;
     return 1;
 }
 
@@ -392,6 +407,7 @@ static int settable_in_state(const fmuVariable *var, fmuMachineState state) {
         case FMU_STATE_INIT_MODE:
             return var->initial == FMU_INITIAL_EXACT && var->causality != FMU_OUTPUT;
         case FMU_STATE_STEP_COMPLETE:
+        case FMU_STATE_EVENT_MODE:
             return var->causality == FMU_PARAMETER && var->variability == FMU_TUNABLE;
         default:
             return 0;
@@ -443,7 +459,7 @@ static void store_value(fmuInstance *c, int i, double value) {
     c->v[i] = value;
     c->outputs_valid = 0;
     if (var->causality != FMU_INPUT) c->prepared = 0;
-    if (c->state != FMU_STATE_STEP_COMPLETE) c->initialised = 0;
+    if (c->state & (FMU_STATE_INSTANTIATED | FMU_STATE_INIT_MODE)) c->initialised = 0;
     if (i == fmu_model.tolerance_index) c->tolerance_set = 1;
 }
 
@@ -545,7 +561,7 @@ fmi2Status fmi2CancelStep(fmi2Component c) {
 }
 
 /* ---- stepping --------------------------------------------------------------------------------- */
-static void event_hook(void *env, double t, int index, int direction, const int *modes) {
+void fmu_event_hook(void *env, double t, int index, int direction, const int *modes) {
     fmuInstance *c = (fmuInstance *)env;
     char text[160];
     int i, used = 0;
@@ -585,12 +601,12 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
                   "time %.17g", communicationStepSize, c->t);
         return fmi2Error;
     }
-    if (refresh(c, "fmi2DoStep")) return fmi2Error;
+    if (fmu_refresh(c, "fmi2DoStep")) return fmi2Error;
     c->outputs_valid = 0;
     c->integ.t_origin = c->t0;
     local = c->t - c->t0; /* the model's time (fmu_model.h) */
     if (fmu_integrate(&c->integ, &fmu_model, c->work, &local, c->y, c->modes, t_end - c->t0,
-                      fmu_category_enabled(c, FMU_LOG_logEvents) ? event_hook : NULL, c, c->msg,
+                      fmu_category_enabled(c, FMU_LOG_logEvents) ? fmu_event_hook : NULL, c, c->msg,
                       sizeof(c->msg))) {
         c->t = c->t0 + local;
         fmu_log(c, fmi2Discard, FMU_LOG_logStatusDiscard, "fmi2DoStep from t = %.17g to %.17g "

@@ -7,15 +7,22 @@
 #include "fmu_model.h"
 #include "fmu_types.h"
 
-/* States of the FMI 2.0 Co-Simulation call sequence (standard, section 4.2.4). */
+/* States of the FMI 2.0 call sequences (Co-Simulation section 4.2.4, Model Exchange 3.2.3). */
 typedef enum {
     FMU_STATE_INSTANTIATED = 1 << 0,
     FMU_STATE_INIT_MODE = 1 << 1,
     FMU_STATE_STEP_COMPLETE = 1 << 2,
     FMU_STATE_STEP_FAILED = 1 << 3,
     FMU_STATE_TERMINATED = 1 << 4,
-    FMU_STATE_ERROR = 1 << 5
+    FMU_STATE_ERROR = 1 << 5,
+    /* Model Exchange (FMI 2.0, section 3.2.3): after initialization the instance alternates
+     * between these two instead of stepComplete/stepFailed */
+    FMU_STATE_EVENT_MODE = 1 << 6,
+    FMU_STATE_CONTINUOUS_TIME_MODE = 1 << 7
 } fmuMachineState;
+
+#define FMU_ME_ONLY_STATES (FMU_STATE_EVENT_MODE | FMU_STATE_CONTINUOUS_TIME_MODE)
+#define FMU_CS_ONLY_STATES (FMU_STATE_STEP_COMPLETE | FMU_STATE_STEP_FAILED)
 
 #define FMU_MSG_SIZE 512
 
@@ -30,6 +37,7 @@ typedef struct fmuInstance {
     int *category_on;        /* [n_categories] */
 
     fmuMachineState state;
+    int model_exchange;      /* instantiated as fmi2ModelExchange (else Co-Simulation) */
     int n_vars;
     const fmuVariable *vars; /* the generated table */
     double *v;               /* [n_vars] values */
@@ -41,6 +49,7 @@ typedef struct fmuInstance {
     int tolerance_set;       /* the model's tolerance parameter was set by fmi2SetReal */
     double t;                /* current time */
     double *y;               /* [n_states] */
+    double *dy;              /* [n_states] scratch for derivatives */
     int *modes;              /* [n_modes] */
     void *work;              /* [work_size] model work area */
     int prepared;            /* work is up to date with v's parameters */
@@ -50,6 +59,31 @@ typedef struct fmuInstance {
     void *saved_states;      /* FMU states handed out and not yet freed (fmu_state.c) */
     char msg[FMU_MSG_SIZE];
 } fmuInstance;
+
+/* Shared by the FMI 2.0 CS and ME functions (fmu_fmi2.c): parameters prepared and inputs
+ * copied into work; the initial state (initialization mode); outputs in v up to date. Each
+ * logs with `function` and returns non-zero on failure. */
+int fmu_refresh(fmuInstance *c, const char *function);
+int fmu_ensure_initial_state(fmuInstance *c, const char *function);
+int fmu_update_outputs(fmuInstance *c, const char *function);
+/* The continuous states and their derivatives into their variables in v (Model Exchange
+ * tables; fmu_me2.c); nothing for a table without states. */
+void fmu_state_outputs(fmuInstance *c);
+/* Model Exchange building blocks (fmu_me2.c), shared by the FMI 2.0 and 3.0 interfaces.
+ * Event indicators signs * g (positive while the modes are consistent) into z. */
+void fmu_me_indicators(fmuInstance *c, double *z);
+/* The event iteration: mode updates until the modes are consistent with (t, y); returns the
+ * number of switches, or -1 (logged) on failure. */
+int fmu_me_update_modes(fmuInstance *c, const char *function);
+/* After an accepted host step: the model's bounds (non-zero, logged, if violated) and whether
+ * an indicator has left its sign. */
+int fmu_me_completed_step(fmuInstance *c, const char *function, int *enter_event_mode);
+/* Derivatives into dx (non-zero, logged, if one is not finite). */
+int fmu_me_derivatives(fmuInstance *c, const char *function, double *dx);
+/* Nominal values of the states (absolute tolerance per unit relative tolerance). */
+void fmu_me_nominals(fmuInstance *c, double *x_nominal);
+/* Logs a mode switch under logEvents (an fmuEventHook; env is the instance). */
+void fmu_event_hook(void *env, double t, int index, int direction, const int *modes);
 
 /* Release every FMU state of c the host did not free (fmu_state.c; called by
  * fmi2FreeInstance). */

@@ -137,7 +137,15 @@ static int check_contents(fmuInstance *c, const fmuSavedState *st, const char *f
             return 0;
         }
     }
-    if ((st->state & (FMU_STATE_STEP_COMPLETE | FMU_STATE_STEP_FAILED | FMU_STATE_TERMINATED)) &&
+    if (((st->state & FMU_ME_ONLY_STATES) && !c->model_exchange) ||
+        ((st->state & FMU_CS_ONLY_STATES) && c->model_exchange)) {
+        LOG_ERROR(c, "%s: machine state %s belongs to the other interface type (Model Exchange "
+                  "/ Co-Simulation) than this instance's", function,
+                  fmu_state_name((fmuMachineState)st->state));
+        return 0;
+    }
+    if ((st->state & (FMU_STATE_STEP_COMPLETE | FMU_STATE_STEP_FAILED | FMU_STATE_TERMINATED |
+                      FMU_ME_ONLY_STATES)) &&
         !st->initialised) {
         LOG_ERROR(c, "%s: a state after initialisation must hold an initial state", function);
         return 0;

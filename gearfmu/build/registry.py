@@ -11,7 +11,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Protocol
 
-from ..fmi.gearpair_table import gearpair_table
+from ..fmi.gearpair_table import GEARPAIR_TABLE
 from .native import NativeFmu
 from .pythonfmu import GEARPAIR_PY
 from .toolchain import BuildError
@@ -40,7 +40,7 @@ def register(entry: FmuKind) -> FmuKind:
     return entry
 
 
-register(NativeFmu("GearPair", lambda: gearpair_table("GearPair"), model="gearpair"))
+register(NativeFmu("GearPair", lambda: GEARPAIR_TABLE, model="gearpair"))
 register(GEARPAIR_PY)
 
 

@@ -7,7 +7,7 @@ Start values, units and ranges of the gear data come from GearParameters (Table 
 
 from __future__ import annotations
 
-from dataclasses import fields
+from dataclasses import fields, replace
 
 from ..physics.parameters import (
     DIP_PER_K1,
@@ -25,7 +25,7 @@ from ..physics.torsional import (
     LOAD_CONTROLS,
     PHASE_SOURCES,
 )
-from .variables import DefaultExperiment, ModelTable, Variable
+from .variables import ContinuousState, DefaultExperiment, ModelTable, Variable
 
 _DEFAULTS = GearParameters()
 
@@ -202,4 +202,14 @@ def gearpair_table(model_identifier: str = "GearPair") -> ModelTable:
                       default_experiment=DEFAULT_EXPERIMENT)
 
 
-GEARPAIR_TABLE = gearpair_table("GearPair")
+#: The C model's state vector y (fmu_src/models/gearpair/model.c) for Model Exchange, and its
+#: five switching functions (contact drive/back flank, friction, tooth next/previous).
+GEARPAIR_STATES = (
+    ContinuousState("theta_p", 900, 901, "rad", "pinion angle", output="theta_p"),
+    ContinuousState("omega_p", 902, 903, "rad/s", "pinion speed", output="omega_p"),
+    ContinuousState("q", 904, 905, "m", "relative displacement r_p theta_p - r_g theta_g"),
+    ContinuousState("q_dot", 906, 907, "m/s", "rate of q"),
+    ContinuousState("speed_error_int", 908, 909, "rad", "dynamometer integral of omega_g - "
+                    "omega_g,set"),
+)
+GEARPAIR_TABLE = replace(gearpair_table("GearPair"), states=GEARPAIR_STATES, n_event_indicators=5)

@@ -4,7 +4,8 @@ A :class:`ModelTable` is the single declaration of an FMU's interface: names, va
 references, types, causalities, start values, ranges, units and capabilities. From it this
 module renders
 
-- ``modelDescription.xml`` for FMI 2.0 Co-Simulation (:func:`render_model_description`), and
+- ``modelDescription.xml`` for FMI 2.0 Co-Simulation, and Model Exchange in the same FMU when
+  the table declares its continuous states (:func:`render_model_description`), and
 - a C header (:func:`render_c_header`) with the value references, table indices and a
   per-variable metadata initialiser that the C framework in ``fmu_src/framework`` consumes.
 
@@ -65,6 +66,7 @@ UNITS: dict[str, Unit] = {u.name: u for u in (
     Unit("rad", (("rad", 1),), (("deg", 180.0 / math.pi, 0.0),)),
     Unit("rad/s", (("rad", 1), ("s", -1)), (("rpm", 30.0 / math.pi, 0.0),)),
     Unit("rad/s2", (("rad", 1), ("s", -2))),
+    Unit("m/s2", (("m", 1), ("s", -2))),
     Unit("Hz", (("s", -1),)),
 )}
 
@@ -151,6 +153,49 @@ class Variable:
 
 
 @dataclass(frozen=True)
+class ContinuousState:
+    """One entry of the C model's state vector y (in its order), for Model Exchange.
+
+    The state is the table's output ``output`` if that output equals y[k], else a new local
+    variable ``name`` (value reference ``vr``); its derivative is always a new local variable
+    ``der_<name>`` (value reference ``derivative_vr``). The generated variables are not in
+    :attr:`ModelTable.variables` (the tables' own declarations) but in
+    :attr:`ModelTable.fmu_variables`.
+    """
+
+    name: str
+    vr: int
+    derivative_vr: int
+    unit: str | None
+    description: str
+    output: str | None = None
+
+    def variables(self) -> tuple[Variable, ...]:
+        """The generated (local, continuous) Real variables: the state unless it is an output,
+        then its derivative."""
+        rate = _rate_unit(self.unit)
+        der = Variable(name=f"der_{self.name}", vr=self.derivative_vr, type="Real",
+                       causality="local", variability="continuous",
+                       description=f"time derivative of {self.name}", unit=rate)
+        if self.output is not None:
+            return (der,)
+        state = Variable(name=self.name, vr=self.vr, type="Real", causality="local",
+                         variability="continuous", description=self.description,
+                         unit=self.unit)
+        return (state, der)
+
+
+def _rate_unit(unit: str | None) -> str | None:
+    """The declared unit of the time derivative of a quantity in `unit`, or None."""
+    if unit is None:
+        return None
+    rate = {"1": "Hz", "m/s": "m/s2", "rad/s": "rad/s2"}.get(unit, unit + "/s")
+    if rate not in UNITS:
+        raise ValueError(f"no unit for the rate of {unit!r}: declare {rate!r} in UNITS")
+    return rate
+
+
+@dataclass(frozen=True)
 class DefaultExperiment:
     start_time: float = 0.0
     stop_time: float = 1.0
@@ -188,6 +233,10 @@ class ModelTable:
     constants: tuple[tuple[str, float | int, str], ...] = ()
     default_experiment: DefaultExperiment = field(default_factory=DefaultExperiment)
     capabilities: Capabilities = field(default_factory=Capabilities)
+    #: Model Exchange: the continuous states in the order of the C model's y (empty: the FMU
+    #: offers Co-Simulation only) and the number of its switching functions (event indicators).
+    states: tuple[ContinuousState, ...] = ()
+    n_event_indicators: int = 0
     version: str = "0.1.0"
     author: str = "gearfmu"
     generation_tool: str = "gearfmu"
@@ -197,8 +246,8 @@ class ModelTable:
     def __post_init__(self) -> None:
         if not _IDENTIFIER.match(self.model_identifier):
             raise ValueError(f"model identifier {self.model_identifier!r} must be a C identifier")
-        names = [v.name for v in self.variables]
-        refs = [(v.type, v.vr) for v in self.variables]
+        names = [v.name for v in self.fmu_variables]
+        refs = [(v.type, v.vr) for v in self.fmu_variables]
         if len(set(names)) != len(names):
             raise ValueError(f"{self.model_identifier}: duplicate variable names")
         if len(set(refs)) != len(refs):
@@ -209,6 +258,14 @@ class ModelTable:
         if missing:
             raise ValueError(f"{self.model_identifier}: the C framework logs under "
                              f"{sorted(missing)}, which the table does not declare")
+        for st in self.states:
+            if st.output is not None:
+                out = next((v for v in self.variables if v.name == st.output), None)
+                if out is None or out.type != "Real" or out.variability != "continuous":
+                    raise ValueError(f"state {st.name}: {st.output!r} is not a continuous Real "
+                                     "variable of the table")
+        if self.n_event_indicators < 0 or (self.n_event_indicators and not self.states):
+            raise ValueError(f"{self.model_identifier}: event indicators need declared states")
         for name, value, _ in self.constants:
             if not _IDENTIFIER.match(name) or isinstance(value, bool) \
                     or not math.isfinite(value):
@@ -216,19 +273,32 @@ class ModelTable:
                                  "number are required")
 
     # ---- lookups ---------------------------------------------------------------------------
+    @property
+    def fmu_variables(self) -> tuple[Variable, ...]:
+        """The table's variables and those generated for its continuous states."""
+        return self.variables + tuple(v for st in self.states for v in st.variables())
+
+    @property
+    def model_exchange(self) -> bool:
+        return bool(self.states)
+
+    def state_variable(self, state: ContinuousState) -> str:
+        """Name of the variable holding a continuous state."""
+        return state.output if state.output is not None else state.name
+
     def variable(self, name: str) -> Variable:
-        for v in self.variables:
+        for v in self.fmu_variables:
             if v.name == name:
                 return v
         raise KeyError(name)
 
     def by_causality(self, causality: str) -> tuple[Variable, ...]:
-        return tuple(v for v in self.variables if v.causality == causality)
+        return tuple(v for v in self.fmu_variables if v.causality == causality)
 
     @property
     def ordered(self) -> tuple[Variable, ...]:
         """Variables in the order of <ModelVariables> (by value reference, then type)."""
-        return tuple(sorted(self.variables, key=lambda v: (v.vr, TYPES.index(v.type))))
+        return tuple(sorted(self.fmu_variables, key=lambda v: (v.vr, TYPES.index(v.type))))
 
     def index_of(self, name: str) -> int:
         """0-based index in :attr:`ordered` (the C table index; XML index is this + 1)."""
@@ -246,7 +316,7 @@ class ModelTable:
 
     @property
     def units_used(self) -> tuple[Unit, ...]:
-        names = sorted({v.unit for v in self.variables if v.unit is not None})
+        names = sorted({v.unit for v in self.fmu_variables if v.unit is not None})
         return tuple(UNITS[n] for n in names)
 
 
@@ -280,7 +350,7 @@ def render_model_description(table: ModelTable, source_files: tuple[str, ...] = 
         "version": table.version,
         "generationTool": table.generation_tool,
         "variableNamingConvention": "flat",
-        "numberOfEventIndicators": "0",
+        "numberOfEventIndicators": str(table.n_event_indicators),
     }
     if table.copyright:
         attrs["copyright"] = table.copyright
@@ -291,25 +361,38 @@ def render_model_description(table: ModelTable, source_files: tuple[str, ...] = 
     root = ET.Element("fmiModelDescription", attrs)
 
     caps = table.capabilities
-    cs = ET.SubElement(root, "CoSimulation", {
+    common = {
         "modelIdentifier": table.model_identifier,
         "needsExecutionTool": _bool(caps.needs_execution_tool),
-        "canHandleVariableCommunicationStepSize":
-            _bool(caps.can_handle_variable_communication_step_size),
-        "canInterpolateInputs": _bool(caps.can_interpolate_inputs),
-        "maxOutputDerivativeOrder": str(caps.max_output_derivative_order),
-        "canRunAsynchronuously": _bool(caps.can_run_asynchronuously),
+    }
+    shared = {
         "canBeInstantiatedOnlyOncePerProcess":
             _bool(caps.can_be_instantiated_only_once_per_process),
         "canNotUseMemoryManagementFunctions": _bool(caps.can_not_use_memory_management_functions),
         "canGetAndSetFMUstate": _bool(caps.can_get_and_set_fmu_state),
         "canSerializeFMUstate": _bool(caps.can_serialize_fmu_state),
         "providesDirectionalDerivative": _bool(caps.provides_directional_derivative),
-    })
+    }
+    kinds = []
+    if table.model_exchange:  # the schema puts <ModelExchange> before <CoSimulation>
+        kinds.append(ET.SubElement(root, "ModelExchange", {
+            **common,
+            # fmi2CompletedIntegratorStep checks the model's bounds (check_bounds)
+            "completedIntegratorStepNotNeeded": "false",
+            **shared}))
+    kinds.append(ET.SubElement(root, "CoSimulation", {
+        **common,
+        "canHandleVariableCommunicationStepSize":
+            _bool(caps.can_handle_variable_communication_step_size),
+        "canInterpolateInputs": _bool(caps.can_interpolate_inputs),
+        "maxOutputDerivativeOrder": str(caps.max_output_derivative_order),
+        "canRunAsynchronuously": _bool(caps.can_run_asynchronuously),
+        **shared}))
     if source_files:
-        files = ET.SubElement(cs, "SourceFiles")
-        for name in source_files:
-            ET.SubElement(files, "File", {"name": name})
+        for kind in kinds:
+            files = ET.SubElement(kind, "SourceFiles")
+            for name in source_files:
+                ET.SubElement(files, "File", {"name": name})
 
     if table.units_used:
         units = ET.SubElement(root, "UnitDefinitions")
@@ -333,6 +416,9 @@ def render_model_description(table: ModelTable, source_files: tuple[str, ...] = 
 
     mv = ET.SubElement(root, "ModelVariables")
     ordered = table.ordered
+    index_of = {v.name: i + 1 for i, v in enumerate(ordered)}
+    #: derivative variable -> index of its state variable
+    derivative_of = {f"der_{st.name}": index_of[table.state_variable(st)] for st in table.states}
     for v in ordered:
         sv_attrs = {"name": v.name, "valueReference": str(v.vr), "description": v.description,
                     "causality": v.causality, "variability": v.variability}
@@ -350,13 +436,15 @@ def render_model_description(table: ModelTable, source_files: tuple[str, ...] = 
             t_attrs["max"] = format_value(v, v.maximum)
         if v.start is not None:
             t_attrs["start"] = format_value(v, v.start)
+        if v.name in derivative_of:
+            t_attrs["derivative"] = str(derivative_of[v.name])
         ET.SubElement(sv, v.type, t_attrs)
 
     ms = ET.SubElement(root, "ModelStructure")
-    index_of = {v.name: i + 1 for i, v in enumerate(ordered)}
 
     def unknown(parent: ET.Element, v: Variable, names: tuple[str, ...] | None,
-                allowed: Callable[[Variable], bool], what: str) -> None:
+                allowed: Callable[[Variable], bool], what: str,
+                extra: tuple[str, ...] = ()) -> None:
         attrs = {"index": str(index_of[v.name])}
         if names is not None:
             for name in names:
@@ -364,19 +452,28 @@ def render_model_description(table: ModelTable, source_files: tuple[str, ...] = 
                 if known is None or not allowed(known):
                     raise ValueError(f"{v.name}: {what} dependency {name!r} is not an allowed "
                                      "known (an input, or for initialisation a parameter)")
-            attrs["dependencies"] = " ".join(str(i) for i in sorted(index_of[n] for n in names))
+            attrs["dependencies"] = " ".join(
+                str(i) for i in sorted({index_of[n] for n in (*names, *extra)}))
         ET.SubElement(parent, "Unknown", attrs)
 
     by_name = {v.name: v for v in ordered}
+    state_names = tuple(table.state_variable(st) for st in table.states)
     outputs = [v for v in ordered if v.causality == "output"]
     if outputs:
         out_el = ET.SubElement(ms, "Outputs")
         for v in outputs:
-            unknown(out_el, v, v.depends_on, lambda k: k.causality == "input", "output")
+            # an output depends on the inputs declared and (Model Exchange) on the states
+            unknown(out_el, v, v.depends_on, lambda k: k.causality == "input", "output",
+                    state_names)
+    if table.states:  # in the order of the state vector, which this list defines
+        der_el = ET.SubElement(ms, "Derivatives")
+        for st in table.states:
+            unknown(der_el, by_name[f"der_{st.name}"], None, lambda k: False, "derivative")
+    states = {table.state_variable(st) for st in table.states}
     initial_unknowns = [v for v in ordered
-                        if (v.causality == "output" and v.effective_initial in ("approx",
-                                                                                "calculated"))
-                        or v.causality == "calculatedParameter"]
+                        if ((v.causality == "output" or v.name in states)
+                            and v.effective_initial in ("approx", "calculated"))
+                        or v.causality == "calculatedParameter" or v.name in derivative_of]
     if initial_unknowns:
         iu = ET.SubElement(ms, "InitialUnknowns")
         for v in initial_unknowns:
@@ -438,7 +535,7 @@ def render_c_header(table: ModelTable) -> str:
         f'#define FMU_MODEL_IDENTIFIER "{ident}"',
         f'#define FMU_MODEL_NAME {_c_string(table.model_name)}',
         f'#define FMU_GUID "{table.guid}"',
-        f"#define FMU_N_VARIABLES {len(table.variables)}",
+        f"#define FMU_N_VARIABLES {len(table.fmu_variables)}",
         f"#define FMU_DEFAULT_TOLERANCE {_c_double(table.default_experiment.tolerance)}",
         "",
         "/* value references and table indices */",
@@ -451,6 +548,14 @@ def render_c_header(table: ModelTable) -> str:
         for name, value, meaning in table.constants:
             literal = str(value) if isinstance(value, int) else _c_double(value)
             lines.append(f"#define {name} {literal} /* {meaning.replace('*/', '* /')} */")
+    states = [table.state_variable(st) for st in table.states]
+    lines += ["", "/* Model Exchange: continuous states (in the order of the model's y) and their",
+              " * derivatives as table indices; the number of event indicators */",
+              f"#define FMU_N_STATES {len(states)}",
+              f"#define FMU_N_EVENT_INDICATORS {table.n_event_indicators}",
+              "#define FMU_STATE_IX_TABLE {" + (", ".join(f"IX_{n}" for n in states) or "-1") + "}",
+              "#define FMU_DERIVATIVE_IX_TABLE {"
+              + (", ".join(f"IX_der_{st.name}" for st in table.states) or "-1") + "}"]
     lines += ["", "/* log categories: index macros and names */"]
     lines += [f"#define FMU_LOG_{name} {i}" for i, (name, _) in enumerate(table.log_categories)]
     lines += [f"#define FMU_N_LOG_CATEGORIES {len(table.log_categories)}",

@@ -47,6 +47,9 @@ PINNED = {"z_p": 1, "z_g": 2, "a": 3, "b": 4, "r_p": 5, "r_g": 6, "r_ag": 7, "I_
           "dyno_bandwidth": 24, "T_p": 100, "T_g": 101, "alpha": 102, "mu": 103,
           "x": 200, "x_dot": 201, "F_mesh": 202, "theta_p": 203, "omega_p": 204, "theta_g": 205,
           "omega_g": 206, "k_mesh": 207, "contact": 208, "lambda_friction": 209, "T_load": 210}
+#: The Model Exchange state variables (locals; theta_p and omega_p are states as outputs).
+PINNED_STATES = {"der_theta_p": 901, "der_omega_p": 903, "q": 904, "der_q": 905, "q_dot": 906,
+                 "der_q_dot": 907, "speed_error_int": 908, "der_speed_error_int": 909}
 INTEGERS = {"z_p", "z_g", "n_max", "pulse_mean", "phase_source", "load_control", "contact"}
 
 # ---- steady-state comparison with the nondimensional reference (docs/model.md §4b) -----
@@ -178,8 +181,8 @@ def test_value_references_agree_everywhere(native_dir: Path, native_md) -> None:
     md_refs = {v.name: v.valueReference for v in native_md.modelVariables}
     header = (native_dir / "sources" / "model_variables.h").read_text()
     header_refs = {m[1]: int(m[2]) for m in re.finditer(r"#define VR_(\w+) (\d+)u", header)}
-    table_refs = {v.name: v.vr for v in GEARPAIR_TABLE.variables}
-    assert md_refs == header_refs == table_refs == PINNED
+    table_refs = {v.name: v.vr for v in GEARPAIR_TABLE.fmu_variables}
+    assert md_refs == header_refs == table_refs == PINNED | PINNED_STATES
     assert re.search(r'#define FMU_GUID "(.*)"', header)[1] == native_md.guid
 
 
