@@ -71,8 +71,8 @@ int fmu_allowed(fmuInstance *c, const char *function, int states) {
     if (c == NULL || c->magic != FMU_INSTANCE_MAGIC) return 0;
     fmu_log(c, fmi2OK, FMU_LOG_logCalls, "%s", function);
     if (!(c->state & states)) {
-        LOG_ERROR(c, "%s: not allowed in state %s (FMI 2.0 %s call sequence)", function,
-                  fmu_state_name(c->state), c->model_exchange ? "Model Exchange" : "Co-Simulation");
+        LOG_ERROR(c, "%s: not allowed in state %s (FMI %s %s call sequence)", function,
+                  fmu_state_name(c->state), c->fmi3 ? "3.0" : "2.0", c->model_exchange ? "Model Exchange" : "Co-Simulation");
         return 0;
     }
     return 1;

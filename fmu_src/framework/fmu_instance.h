@@ -38,6 +38,7 @@ typedef struct fmuInstance {
 
     fmuMachineState state;
     int model_exchange;      /* instantiated as fmi2ModelExchange (else Co-Simulation) */
+    int fmi3;                /* instantiated through the FMI 3.0 interface (fmu_fmi3.c) */
     int n_vars;
     const fmuVariable *vars; /* the generated table */
     double *v;               /* [n_vars] values */

@@ -40,7 +40,7 @@ class Platform:
     """One target of the native FMUs."""
 
     name: str  # FMI 2.0 binaries/ folder: linux64, win64
-    fmi3_name: str  # FMI 3.0 binaries/ folder (x86_64-linux, x86_64-windows), for later
+    fmi3_name: str  # FMI 3.0 binaries/ folder (x86_64-linux, x86_64-windows)
     compilers: tuple[str, ...]  # candidates searched on PATH
     compiler_env: str  # environment variable that overrides the compiler
     suffix: str  # shared library suffix: .so, .dll
@@ -67,9 +67,11 @@ class Platform:
         raise BuildError(f"no C compiler found ({where}) for {self.name}; install "
                          f"{self.package_hint} or set ${self.compiler_env}")
 
-    def library(self, model_identifier: str) -> str:
-        """Archive name of the binary of model_identifier on this platform."""
-        return f"binaries/{self.name}/{model_identifier}{self.suffix}"
+    def library(self, model_identifier: str, fmi3: bool = False) -> str:
+        """Archive name of the binary of model_identifier on this platform (FMI 2.0 or 3.0
+        folder)."""
+        folder = self.fmi3_name if fmi3 else self.name
+        return f"binaries/{folder}/{model_identifier}{self.suffix}"
 
 
 LINUX64 = Platform(
@@ -103,15 +105,16 @@ def fmu_sources() -> Path:
 
 
 def fmi_include_dir() -> Path:
-    """The FMI 2.0 headers shipped with the installed fmpy (fmpy/c-code)."""
+    """The FMI 2.0 and 3.0 headers shipped with the installed fmpy (fmpy/c-code)."""
     try:
         import fmpy
     except ImportError as exc:  # pragma: no cover - fmpy is a dependency
         raise BuildError("fmpy is not installed: its c-code/ folder supplies the FMI headers") \
             from exc
     path = Path(fmpy.__file__).resolve().parent / "c-code"
-    if not (path / "fmi2Functions.h").is_file():
-        raise BuildError(f"no fmi2Functions.h in {path} (fmpy installation incomplete?)")
+    for header in ("fmi2Functions.h", "fmi3Functions.h"):
+        if not (path / header).is_file():
+            raise BuildError(f"no {header} in {path} (fmpy installation incomplete?)")
     return path
 
 

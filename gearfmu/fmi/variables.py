@@ -31,6 +31,10 @@ VARIABILITIES = ("constant", "fixed", "tunable", "discrete", "continuous")
 INITIALS = ("exact", "approx", "calculated")
 
 FMI_VERSION = "2.0"
+#: FMI 3.0 declares the independent variable and the event indicators as variables; the
+#: framework answers for them under these value references, above every table's (< 2^31).
+FMI3_TIME_VR = 2**31
+FMI3_INDICATOR_VR0 = 2**31 + 1
 
 #: The log categories the C framework writes under (FMI 2.0's recommended names). Every
 #: table declares them; the generated header gives each category an index macro
@@ -106,8 +110,9 @@ class Variable:
                              f"{VARIABILITIES}")
         if self.initial is not None and self.initial not in INITIALS:
             raise ValueError(f"{self.name}: initial {self.initial!r} not one of {INITIALS}")
-        if not 0 <= self.vr < 2**32:
-            raise ValueError(f"{self.name}: value reference {self.vr} must fit an unsigned int")
+        if not 0 <= self.vr < FMI3_TIME_VR:
+            raise ValueError(f"{self.name}: value reference {self.vr} must lie below 2^31 (the "
+                             "framework reserves the ones above for FMI 3.0)")
         if self.unit is not None:
             if self.type != "Real":
                 raise ValueError(f"{self.name}: only Real variables carry a unit")
@@ -487,6 +492,134 @@ def render_model_description(table: ModelTable, source_files: tuple[str, ...] = 
         + "\n"
 
 
+# ---- modelDescription.xml, FMI 3.0 --------------------------------------------------------------
+_FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
+
+
+def render_model_description_fmi3(table: ModelTable,
+                                  generation_date: str | None = None) -> str:
+    """modelDescription.xml of the FMI 3.0 variant (Co-Simulation, and Model Exchange when the
+    table declares its states) from the same table: Float64/Int32/Boolean/String variables, the
+    independent variable ``time``, one local Float64 per event indicator, and the ModelStructure
+    by value reference. Co-Simulation has no event mode and no early return (fmu_fmi3.c says
+    why)."""
+    attrs = {"fmiVersion": "3.0", "modelName": table.model_name,
+             "instantiationToken": table.guid, "description": table.description,
+             "author": table.author, "version": table.version,
+             "generationTool": table.generation_tool, "variableNamingConvention": "flat"}
+    if table.copyright:
+        attrs["copyright"] = table.copyright
+    if table.license:
+        attrs["license"] = table.license
+    if generation_date:
+        attrs["generationDateAndTime"] = generation_date
+    root = ET.Element("fmiModelDescription", attrs)
+    caps = table.capabilities
+    shared = {
+        "modelIdentifier": table.model_identifier,
+        "needsExecutionTool": _bool(caps.needs_execution_tool),
+        "canBeInstantiatedOnlyOncePerProcess":
+            _bool(caps.can_be_instantiated_only_once_per_process),
+        "canGetAndSetFMUState": _bool(caps.can_get_and_set_fmu_state),
+        "canSerializeFMUState": _bool(caps.can_serialize_fmu_state),
+        "providesDirectionalDerivatives": _bool(caps.provides_directional_derivative),
+        "providesAdjointDerivatives": "false",
+    }
+    if table.model_exchange:
+        ET.SubElement(root, "ModelExchange", {**shared, "needsCompletedIntegratorStep": "true"})
+    ET.SubElement(root, "CoSimulation", {
+        **shared,
+        "canHandleVariableCommunicationStepSize":
+            _bool(caps.can_handle_variable_communication_step_size),
+        "maxOutputDerivativeOrder": str(caps.max_output_derivative_order),
+        "hasEventMode": "false",
+        "canReturnEarlyAfterIntermediateUpdate": "false",
+        "providesIntermediateUpdate": "false",
+    })
+    units = ("s", *(u.name for u in table.units_used if u.name != "s"))
+    ud = ET.SubElement(root, "UnitDefinitions")
+    for unit in sorted((UNITS[n] for n in units), key=lambda u: u.name):
+        u = ET.SubElement(ud, "Unit", {"name": unit.name})
+        ET.SubElement(u, "BaseUnit", {k: str(e) for k, e in unit.exponents})
+        for name, factor, offset in unit.display:
+            d = {"name": name, "factor": repr(factor)}
+            if offset:
+                d["offset"] = repr(offset)
+            ET.SubElement(u, "DisplayUnit", d)
+    cats = ET.SubElement(root, "LogCategories")
+    for name, text in table.log_categories:
+        ET.SubElement(cats, "Category", {"name": name, "description": text})
+    de = table.default_experiment
+    ET.SubElement(root, "DefaultExperiment", {
+        "startTime": repr(de.start_time), "stopTime": repr(de.stop_time),
+        "tolerance": repr(de.tolerance), "stepSize": repr(de.step_size)})
+
+    mv = ET.SubElement(root, "ModelVariables")
+    ET.SubElement(mv, "Float64", {"name": "time", "valueReference": str(FMI3_TIME_VR),
+                                  "description": "simulation time", "causality": "independent",
+                                  "variability": "continuous", "unit": "s"})
+    ordered = table.ordered
+    by_name = {v.name: v for v in ordered}
+    derivative_of = {f"der_{st.name}": by_name[table.state_variable(st)].vr
+                     for st in table.states}
+    for v in ordered:
+        a = {"name": v.name, "valueReference": str(v.vr), "description": v.description,
+             "causality": v.causality, "variability": v.variability}
+        if v.initial is not None:
+            a["initial"] = v.initial
+        if v.unit is not None:
+            a["unit"] = v.unit
+        if v.display_unit is not None:
+            a["displayUnit"] = v.display_unit
+        if v.minimum is not None:
+            a["min"] = format_value(v, v.minimum)
+        if v.maximum is not None:
+            a["max"] = format_value(v, v.maximum)
+        if v.start is not None and v.type != "String":
+            a["start"] = format_value(v, v.start)
+        if v.name in derivative_of:
+            a["derivative"] = str(derivative_of[v.name])
+        el = ET.SubElement(mv, _FMI3_TYPES[v.type], a)
+        if v.start is not None and v.type == "String":
+            ET.SubElement(el, "Start", {"value": str(v.start)})
+    indicators = [FMI3_INDICATOR_VR0 + i for i in range(table.n_event_indicators)]
+    for i, vr in enumerate(indicators):
+        ET.SubElement(mv, "Float64", {
+            "name": f"event_indicator_{i}", "valueReference": str(vr),
+            "description": f"event indicator {i}: switching function {i} times its expected "
+                           "sign (positive while the modes are consistent)",
+            "causality": "local", "variability": "continuous"})
+
+    ms = ET.SubElement(root, "ModelStructure")
+    state_vrs = [by_name[table.state_variable(st)].vr for st in table.states]
+
+    def unknown(kind: str, v: Variable, names: tuple[str, ...] | None,
+                extra: list[int] = ()) -> None:  # type: ignore[assignment]
+        a = {"valueReference": str(v.vr)}
+        if names is not None:
+            a["dependencies"] = " ".join(
+                str(r) for r in sorted({by_name[n].vr for n in names} | set(extra)))
+        ET.SubElement(ms, kind, a)
+
+    for v in ordered:
+        if v.causality == "output":
+            unknown("Output", v, v.depends_on, state_vrs)
+    for st in table.states:
+        unknown("ContinuousStateDerivative", by_name[f"der_{st.name}"], None)
+    states = set(derivative_of) | {table.state_variable(st) for st in table.states}
+    for v in ordered:
+        if ((v.causality == "output" or v.name in states)
+                and v.effective_initial in ("approx", "calculated")) \
+                or v.causality == "calculatedParameter":
+            unknown("InitialUnknown", v, v.initial_depends_on if v.causality == "output"
+                    else None)
+    for vr in indicators:
+        ET.SubElement(ms, "EventIndicator", {"valueReference": str(vr)})
+    ET.indent(root, space="  ")
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") \
+        + "\n"
+
+
 # ---- C header ---------------------------------------------------------------------------------
 def _c_double(value: float) -> str:
     text = repr(float(value))
@@ -553,6 +686,8 @@ def render_c_header(table: ModelTable) -> str:
               " * derivatives as table indices; the number of event indicators */",
               f"#define FMU_N_STATES {len(states)}",
               f"#define FMU_N_EVENT_INDICATORS {table.n_event_indicators}",
+              f"#define FMU_FMI3_TIME_VR {FMI3_TIME_VR}u",
+              f"#define FMU_FMI3_INDICATOR_VR0 {FMI3_INDICATOR_VR0}u",
               "#define FMU_STATE_IX_TABLE {" + (", ".join(f"IX_{n}" for n in states) or "-1") + "}",
               "#define FMU_DERIVATIVE_IX_TABLE {"
               + (", ".join(f"IX_der_{st.name}" for st in table.states) or "-1") + "}"]
