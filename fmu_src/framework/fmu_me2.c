@@ -37,13 +37,12 @@ void fmu_state_outputs(fmuInstance *c) {
 
 /* Whether c is a Model Exchange instance in one of `states`; logs if not. */
 static int me_allowed(fmuInstance *c, const char *function, int states) {
-    if (!fmu_allowed(c, function, states)) return 0;
-    if (!c->model_exchange) {
+    if (c != NULL && c->magic == FMU_INSTANCE_MAGIC && !c->model_exchange) {
         LOG_ERROR(c, "%s is a Model Exchange function; this instance was instantiated for "
                   "Co-Simulation", function);
         return 0;
     }
-    return 1;
+    return fmu_allowed(c, function, states);
 }
 
 /* The checks of a call passing an array of n values for the n_expected states or indicators;
@@ -121,7 +120,7 @@ int fmu_me_update_modes(fmuInstance *c, const char *function) {
 
 fmi2Status fmi2EnterEventMode(fmi2Component comp) {
     fmuInstance *c = (fmuInstance *)comp;
-    if (!me_allowed(c, "fmi2EnterEventMode", FMU_ME_ONLY_STATES)) return fmi2Error;
+    if (!me_allowed(c, "fmi2EnterEventMode", FMU_STATE_CONTINUOUS_TIME_MODE)) return fmi2Error;
     c->state = FMU_STATE_EVENT_MODE;
     return fmi2OK;
 }
