@@ -25,6 +25,7 @@ from ..fmi.variables import (
 )
 from .archive import write_zip
 from .toolchain import (
+    FMI3_PLATFORMS,
     HOST,
     PLATFORMS,
     BuildError,
@@ -158,7 +159,7 @@ class NativeFmu:
         with tempfile.TemporaryDirectory(prefix=f"build_{self.name}_") as tmp:
             root = Path(tmp)
             table = self.stage(root, fmi3)
-            for platform in PLATFORMS:
+            for platform in FMI3_PLATFORMS if fmi3 else PLATFORMS:
                 if platform is not HOST and platform.find_compiler() is None:
                     # never silent: one line per missing platform (the host one is an error)
                     try:

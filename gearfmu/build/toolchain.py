@@ -1,9 +1,10 @@
 """The C tool chain shared by every FMU kind: platforms, compilers, flags, FMI headers, sources.
 
-A :class:`Platform` is a small record (FMI 2.0 folder name, compiler, flags, library suffix);
-:data:`PLATFORMS` lists the ones every native FMU is built for. Adding one (aarch64 Linux, FMI 3
-folder names) is adding a record. A platform whose compiler is not on PATH is skipped by the
-builder with one line saying so.
+A :class:`Platform` is a small record (FMI 2.0 and FMI 3.0 folder names, compiler, flags,
+library suffix); :data:`PLATFORMS` lists the ones of the FMI 2.0 variant of every native FMU,
+:data:`FMI3_PLATFORMS` those of the FMI 3.0 variant (also aarch64 Linux, which only FMI 3.0
+names). Adding a platform is adding a record. A platform whose compiler is not on PATH is
+skipped by the builder with one line saying so.
 
 The C sources (the top-level ``fmu_src/`` of the checkout) are installed as the package data
 ``gearfmu.fmu_src`` and found through importlib.resources, so an installed wheel builds without
@@ -88,8 +89,16 @@ WIN64 = Platform(
     ldflags=("-static-libgcc", "-s", "-Wl,--no-undefined", "-Wl,--no-insert-timestamp",
              "-Wl,--disable-auto-image-base", "-lm"),
     package_hint="gcc-mingw-w64-x86-64")
-#: Every platform a native FMU is built for, in archive order.
+#: 64-bit ARM Linux, cross-compiled with Debian's gcc-aarch64-linux-gnu (tested under
+#: qemu-user). FMI 2.0 names no folder for it, so only the FMI 3.0 variant carries it.
+AARCH64_LINUX = Platform(
+    name="aarch64-linux", fmi3_name="aarch64-linux", compilers=("aarch64-linux-gnu-gcc",),
+    compiler_env="CC_AARCH64", suffix=".so",
+    cflags=(*COMMON_CFLAGS, "-fPIC", "-fvisibility=hidden"),
+    ldflags=("-Wl,--no-undefined", "-lm"), package_hint="gcc-aarch64-linux-gnu")
+#: Every platform a native FMU is built for, in archive order: FMI 2.0 and FMI 3.0 variants.
 PLATFORMS: tuple[Platform, ...] = (LINUX64, WIN64)
+FMI3_PLATFORMS: tuple[Platform, ...] = (LINUX64, WIN64, AARCH64_LINUX)
 #: The platform of the machine that builds (and runs the tests): the FMI headers, the
 #: pythonfmu shim and the host-side tests use it.
 HOST = LINUX64
