@@ -163,3 +163,30 @@ def test_me_call_sequence_and_indicators(fmi3_dir: Path) -> None:
         fmu.terminate()
     finally:
         fmu.freeInstance()
+
+
+# ---- the renderers for a table without Model Exchange (e.g. a CS-only component) ---------
+def test_table_without_states_renders_co_simulation_only() -> None:
+    import xml.etree.ElementTree as ET
+    from dataclasses import replace
+
+    from gearfmu.fmi.gearpair_table import GEARPAIR_TABLE
+    from gearfmu.fmi.variables import (
+        ContinuousState,
+        render_c_header,
+        render_model_description,
+        render_model_description_fmi3,
+    )
+
+    cs_only = replace(GEARPAIR_TABLE, states=(), n_event_indicators=0)
+    two = ET.fromstring(render_model_description(cs_only))
+    three = ET.fromstring(render_model_description_fmi3(cs_only))
+    assert two.find("ModelExchange") is None and two.get("numberOfEventIndicators") == "0"
+    assert three.find("ModelExchange") is None and three.find("CoSimulation") is not None
+    assert three.find("ModelStructure/EventIndicator") is None
+    assert not any(v.get("name", "").startswith("der_") for v in three.find("ModelVariables"))
+    assert "#define FMU_N_STATES 0" in render_c_header(cs_only)
+    with pytest.raises(ValueError, match="not a continuous Real"):
+        replace(cs_only, states=(ContinuousState("c", 950, 951, None, "?", output="contact"),))
+    with pytest.raises(ValueError, match="event indicators need declared states"):
+        replace(cs_only, n_event_indicators=2)

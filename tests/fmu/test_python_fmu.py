@@ -16,6 +16,7 @@ import textwrap
 import xml.etree.ElementTree as ET
 import zipfile
 from ctypes import byref
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +35,8 @@ from libcosim_host import run_libcosim
 
 from gearfmu.build.pythonfmu import GEARPAIR_PY, INNER_SUFFIX, PYTHON_CAPABILITIES, compile_shim
 from gearfmu.build.toolchain import BuildError, find_c_compiler
-from gearfmu.fmi.gearpair_table import gearpair_table
+from gearfmu.fmi.gearpair_table import GEARPAIR_TABLE, gearpair_table
+from gearfmu.fmi.variables import render_model_description
 from gearfmu.physics import GearParameters, Inputs, NondimensionalModel, TorsionalModel
 from gearfmu.reference import integrate_hybrid, simulate_torsional
 from gearfmu.solvers import Dopri5
@@ -310,7 +312,12 @@ def test_model_description_differs_only_where_it_must(py_fmu: Path, native_fmu: 
     with zipfile.ZipFile(py_fmu) as z:
         py = _description(z.read("modelDescription.xml"))
     with zipfile.ZipFile(native_fmu) as z:
-        native = _description(z.read("modelDescription.xml"))
+        built = _description(z.read("modelDescription.xml"))
+    # the native FMU adds Model Exchange (its states, derivatives and event indicators,
+    # docs/fmu.md); without them its table renders what the Python FMU must match
+    cs_only = replace(GEARPAIR_TABLE, states=(), n_event_indicators=0)
+    native = _description(render_model_description(cs_only).encode())
+    assert built["cs"] == native["cs"] and built["modelName"] == native["modelName"]
     assert py["root"] == native["root"]
     assert py["body"] == native["body"]
     assert py["guid"] != native["guid"]
