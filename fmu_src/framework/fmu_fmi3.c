@@ -55,7 +55,7 @@ static fmi3Instance instantiate(fmi3String instanceName, fmi2Type type,
     fmuInstance *c;
     if (b == NULL) {
         if (logMessage)
-            logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+            logMessage(instanceEnvironment, fmi3Error, fmu_log_category_names[FMU_LOG_logStatusError],
                        "fmi3Instantiate: out of memory");
         return NULL;
     }
@@ -95,7 +95,7 @@ fmi3Instance fmi3InstantiateCoSimulation(
     (void)intermediateUpdate;
     if (eventModeUsed || nRequiredIntermediateVariables > 0) {
         if (logMessage)
-            logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+            logMessage(instanceEnvironment, fmi3Error, fmu_log_category_names[FMU_LOG_logStatusError],
                        eventModeUsed ? "fmi3InstantiateCoSimulation: eventModeUsed = true "
                                        "rejected: " FMU_MODEL_IDENTIFIER " has hasEventMode = false"
                                      : "fmi3InstantiateCoSimulation: no intermediate variables "
@@ -114,7 +114,7 @@ fmi3Instance fmi3InstantiateScheduledExecution(
     (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible;
     (void)loggingOn; (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
     if (logMessage)
-        logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+        logMessage(instanceEnvironment, fmi3Error, fmu_log_category_names[FMU_LOG_logStatusError],
                    "fmi3InstantiateScheduledExecution: " FMU_MODEL_IDENTIFIER " offers Model "
                    "Exchange and Co-Simulation only");
     return NULL;

@@ -161,7 +161,11 @@ class NativeFmu:
             table = self.stage(root, fmi3)
             for platform in FMI3_PLATFORMS if fmi3 else PLATFORMS:
                 if platform is not HOST and platform.find_compiler() is None:
-                    # never silent: one line per missing platform (the host one is an error)
+                    # never silent: one line per missing platform (the host one is an error),
+                    # said once per FMU (by the FMI 2.0 variant, or the FMI 3.0 one for a
+                    # platform only it has)
+                    if fmi3 and platform in PLATFORMS:
+                        continue
                     try:
                         platform.require_compiler()
                     except BuildError as missing:

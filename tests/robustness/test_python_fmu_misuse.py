@@ -130,7 +130,8 @@ def child_main(fmu_dir: str, case: str) -> None:  # pragma: no cover - runs in t
                 fmu.fmi2FreeInstance(c)
         for label, kwargs in [
             ("wrong GUID", {"guid": b"{00000000-0000-0000-0000-000000000000}"}),
-            ("NULL GUID", {"guid": None}), ("ModelExchange", {"kind": 0}),
+            # (fmi2ModelExchange is no misuse of the native FMU, which offers it: not compared)
+            ("NULL GUID", {"guid": None}),
             ("NULL instance name", {"name": None}), ("empty instance name", {"name": b""}),
         ]:
             c = instantiate(label, **kwargs)
