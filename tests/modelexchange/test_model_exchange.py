@@ -19,6 +19,7 @@ import fmpy
 import numpy as np
 import pytest
 from fmpy import calloc, free, read_model_description
+from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Model,
     FMU2Slave,
@@ -215,3 +216,39 @@ def test_scipy_host_reproduces_cs(fmu_dir: Path, cs_runs: dict, case: str) -> No
     me, me_events = run_scipy_host(fmu_dir, case)
     assert _x_error(cs, me) < 1e-6
     assert _event_errors(cs_events, me_events) < 1e-9  # [s]; a mesh period is ~1.3e-3 s
+
+
+def test_fmu_state_in_continuous_time_mode(fmu_dir: Path) -> None:
+    """An ME state restores time, states and modes; a serialised ME state is refused by a CS
+    instance (the machine states of the two interfaces differ)."""
+    md = read_model_description(str(fmu_dir))
+    nx = md.numberOfContinuousStates
+    x = (c_double * nx)()
+    me = FMU2Model(guid=md.guid, unzipDirectory=str(fmu_dir), modelIdentifier="GearPair",
+                   instanceName="me_state")
+    cs = FMU2Slave(guid=md.guid, unzipDirectory=str(fmu_dir), modelIdentifier="GearPair",
+                   instanceName="cs_state")
+    me.instantiate()
+    cs.instantiate()
+    try:
+        me.setupExperiment(startTime=0.0)
+        me.enterInitializationMode()
+        me.exitInitializationMode()
+        me.newDiscreteStates()
+        me.enterContinuousTimeMode()
+        me.getContinuousStates(x, nx)
+        saved, original = me.getFMUstate(), list(x)
+        me.setTime(1e-3)
+        x[2] = 0.0  # separated, far from the saved state
+        me.setContinuousStates(x, nx)
+        me.setFMUstate(saved)
+        me.getContinuousStates(x, nx)
+        assert list(x) == original
+        me.completedIntegratorStep()  # still in continuous-time mode
+        data = me.serializeFMUstate(saved)
+        with pytest.raises(FMICallException):
+            cs.deSerializeFMUstate(data)
+        me.freeFMUstate(saved)
+    finally:
+        me.freeInstance()
+        cs.freeInstance()
