@@ -72,12 +72,16 @@ void fmu_me_indicators(fmuInstance *c, double *z) {
     for (i = 0; i < fmu_model.n_switches; i++) z[i] *= c->integ.signs[i];
 }
 
-/* Whether indicator i, exactly zero at the current point, turns negative along the flow: a
- * host does not report a sign change from an exact zero (CVODE deactivates such a root), so
- * e.g. a friction indicator v_s = 0 at the initial state would otherwise switch one host step
- * late. The Co-Simulation integrator switches there at once (it gives a zero at the start of a
- * step its expected sign, and the first step then locates the crossing right after it). */
-static int leaves_sign(fmuInstance *c, int i) {
+/* Whether indicator i (<= 0 at the current point) is still, or turns, negative a moment
+ * later along the flow: only then has its switching function crossed. A host reports an event
+ * just past a root; the indicator that crossed is then negative and moving away, but a
+ * neighbour just switched into (e.g. the previous-tooth indicator after a tooth handover) can
+ * be negative by round-off while the flow carries it back within nanoseconds: switching it
+ * would undo the handover (the Co-Simulation integrator likewise gives a wrong sign at the
+ * start of a step its expected sign and only counts the end of the step). An exact zero that
+ * turns negative counts as crossed: CVODE does not report a root that starts at 0 (the
+ * initial v_s = 0 of the gear), so it would otherwise switch one host step late. */
+static int crossed(fmuInstance *c, int i) {
     const int n = fmu_model.n_states;
     const double tl = c->t - c->t0, dt = 1e-9 * (1.0 + fabs(tl));
     double *y = c->integ.y_stage, *dy = c->integ.k[1], *z = c->integ.g_event;
@@ -105,7 +109,7 @@ int fmu_me_update_modes(fmuInstance *c, const char *function) {
         int hit = -1;
         fmu_me_indicators(c, z);
         for (i = 0; i < ns && hit < 0; i++)
-            if (!switched[i] && (z[i] < 0.0 || (z[i] == 0.0 && leaves_sign(c, i)))) hit = i;
+            if (!switched[i] && z[i] <= 0.0 && crossed(c, i)) hit = i;
         if (hit < 0) break;
         fmu_model.next_modes(c->work, c->t - c->t0, c->y, c->modes, hit, -c->integ.signs[hit]);
         switched[hit] = 1;

@@ -40,7 +40,12 @@ STOP = 0.05  # [s]: ~ 37 meshes of case 1, 86 of case 2
 INTERVAL = 1e-4  # [s]
 #: case -> (omega_bar, alpha, mu): the paper's cases 1 and 2 with the broken tooth; case 1 with
 #: friction (its sliding mode and reversals), case 2 frictionless with contact loss.
-CASES = {"case1": (0.3, 1.0, 0.05), "case2": (0.7, 1.0, 0.0)}
+CASES = {"case1": (0.3, 1.0, 0.05), "case2": (0.7, 1.0, 0.0),
+         # case 2 with friction: contact loss, tooth handovers and friction reversals together
+         # (a regression case: the previous-tooth indicator, negative by round-off right after
+         # a handover, must not undo it); the record agrees to 1.7e-6 b at rtol 1e-10
+         "case2_friction": (0.7, 1.0, 0.05)}
+X_TOLERANCE = {"case1": 1e-6, "case2": 1e-6, "case2_friction": 5e-6}  # [b]
 EVENT = re.compile(r"t = (\S+): (\w+) crossed (upwards|downwards)")
 
 
@@ -122,7 +127,7 @@ def test_cvode_reproduces_cs(fmu_dir: Path, cs_runs: dict, case: str) -> None:
     assert len(cs_events) > 10
     if CASES[case][0] > 0.5:  # case 2 loses contact: both flanks' switches are among them
         assert {"drive_flank", "back_flank"} <= {e[1] for e in cs_events}
-    assert _x_error(cs, me) < 1e-6
+    assert _x_error(cs, me) < X_TOLERANCE[case]
     assert _event_errors(cs_events, me_events) < 1e-9  # [s]; a mesh period is ~1.3e-3 s
 
 
@@ -214,7 +219,7 @@ def _callbacks(log: EventLog) -> fmi2CallbackFunctions:
 def test_scipy_host_reproduces_cs(fmu_dir: Path, cs_runs: dict, case: str) -> None:
     cs, cs_events = cs_runs[case]
     me, me_events = run_scipy_host(fmu_dir, case)
-    assert _x_error(cs, me) < 1e-6
+    assert _x_error(cs, me) < X_TOLERANCE[case]
     assert _event_errors(cs_events, me_events) < 1e-9  # [s]; a mesh period is ~1.3e-3 s
 
 
