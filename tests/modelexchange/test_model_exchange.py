@@ -257,3 +257,21 @@ def test_fmu_state_in_continuous_time_mode(fmu_dir: Path) -> None:
     finally:
         me.freeInstance()
         cs.freeInstance()
+
+
+def test_sliding_mode_reproduces_cs(fmu_dir: Path) -> None:
+    """The Filippov sliding mode in ME: T_p slightly above T_g from rest (docs/model.md), where
+    friction holds v_s = 0 (|lambda| < 1) for most of the record before the pair breaks away;
+    CVode sees the frozen sliding field between events and reproduces CS."""
+    values = {"omega_p0": 0.0, "alpha": 0.0, "mu": 0.05, "rtol": RTOL, "load_control": 0,
+              "T_p": 1.002 * P.T_p_nominal, "T_g": P.T_p_nominal}
+    kw = {"start_values": values, "stop_time": STOP, "output_interval": INTERVAL,
+          "output": ["x", "lambda_friction"], "record_events": False,
+          "relative_tolerance": RTOL}
+    cs = fmpy.simulate_fmu(str(fmu_dir), fmi_type="CoSimulation", **kw)
+    me = fmpy.simulate_fmu(str(fmu_dir), fmi_type="ModelExchange", **kw)
+    sliding = np.abs(cs["lambda_friction"]) < 0.999
+    assert 0.3 < sliding.mean() < 0.95  # it slides, then breaks away
+    assert np.array_equal(sliding, np.abs(me["lambda_friction"]) < 0.999)
+    assert _x_error(cs, me) < 1e-6
+    assert np.max(np.abs(cs["lambda_friction"] - me["lambda_friction"])) < 1e-6
