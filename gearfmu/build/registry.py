@@ -11,7 +11,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Protocol
 
-from ..fmi.gearpair_table import gearpair_table
+from ..fmi.gearpair_table import GEARPAIR_TABLE
 from ..fmi.load_table import load_table
 from ..fmi.motor_table import motor_table
 from ..fmi.shaft_table import shaft_table
@@ -43,7 +43,7 @@ def register(entry: FmuKind) -> FmuKind:
     return entry
 
 
-register(NativeFmu("GearPair", lambda: gearpair_table("GearPair"), model="gearpair"))
+register(NativeFmu("GearPair", lambda: GEARPAIR_TABLE, model="gearpair"))
 register(GEARPAIR_PY)
 # drivetrain components (docs/drivetrain.md)
 register(NativeFmu("Motor", motor_table, model="motor"))

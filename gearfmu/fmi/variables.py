@@ -4,7 +4,8 @@ A :class:`ModelTable` is the single declaration of an FMU's interface: names, va
 references, types, causalities, start values, ranges, units and capabilities. From it this
 module renders
 
-- ``modelDescription.xml`` for FMI 2.0 Co-Simulation (:func:`render_model_description`), and
+- ``modelDescription.xml`` for FMI 2.0 Co-Simulation, and Model Exchange in the same FMU when
+  the table declares its continuous states (:func:`render_model_description`), and
 - a C header (:func:`render_c_header`) with the value references, table indices and a
   per-variable metadata initialiser that the C framework in ``fmu_src/framework`` consumes.
 
@@ -30,6 +31,10 @@ VARIABILITIES = ("constant", "fixed", "tunable", "discrete", "continuous")
 INITIALS = ("exact", "approx", "calculated")
 
 FMI_VERSION = "2.0"
+#: FMI 3.0 declares the independent variable and the event indicators as variables; the
+#: framework answers for them under these value references, above every table's (< 2^31).
+FMI3_TIME_VR = 2**31
+FMI3_INDICATOR_VR0 = 2**31 + 1
 
 #: The log categories the C framework writes under (FMI 2.0's recommended names). Every
 #: table declares them; the generated header gives each category an index macro
@@ -65,6 +70,7 @@ UNITS: dict[str, Unit] = {u.name: u for u in (
     Unit("rad", (("rad", 1),), (("deg", 180.0 / math.pi, 0.0),)),
     Unit("rad/s", (("rad", 1), ("s", -1)), (("rpm", 30.0 / math.pi, 0.0),)),
     Unit("rad/s2", (("rad", 1), ("s", -2))),
+    Unit("m/s2", (("m", 1), ("s", -2))),
     Unit("Hz", (("s", -1),)),
     # drivetrain components (Motor, Shaft, Load)
     Unit("J", (("kg", 1), ("m", 2), ("s", -2)), (("kJ", 1e-3, 0.0),)),
@@ -117,8 +123,9 @@ class Variable:
                              f"{VARIABILITIES}")
         if self.initial is not None and self.initial not in INITIALS:
             raise ValueError(f"{self.name}: initial {self.initial!r} not one of {INITIALS}")
-        if not 0 <= self.vr < 2**32:
-            raise ValueError(f"{self.name}: value reference {self.vr} must fit an unsigned int")
+        if not 0 <= self.vr < FMI3_TIME_VR:
+            raise ValueError(f"{self.name}: value reference {self.vr} must lie below 2^31 (the "
+                             "framework reserves the ones above for FMI 3.0)")
         if self.unit is not None:
             if self.type != "Real":
                 raise ValueError(f"{self.name}: only Real variables carry a unit")
@@ -164,6 +171,49 @@ class Variable:
 
 
 @dataclass(frozen=True)
+class ContinuousState:
+    """One entry of the C model's state vector y (in its order), for Model Exchange.
+
+    The state is the table's output ``output`` if that output equals y[k], else a new local
+    variable ``name`` (value reference ``vr``); its derivative is always a new local variable
+    ``der_<name>`` (value reference ``derivative_vr``). The generated variables are not in
+    :attr:`ModelTable.variables` (the tables' own declarations) but in
+    :attr:`ModelTable.fmu_variables`.
+    """
+
+    name: str
+    vr: int
+    derivative_vr: int
+    unit: str | None
+    description: str
+    output: str | None = None
+
+    def variables(self) -> tuple[Variable, ...]:
+        """The generated (local, continuous) Real variables: the state unless it is an output,
+        then its derivative."""
+        rate = _rate_unit(self.unit)
+        der = Variable(name=f"der_{self.name}", vr=self.derivative_vr, type="Real",
+                       causality="local", variability="continuous",
+                       description=f"time derivative of {self.name}", unit=rate)
+        if self.output is not None:
+            return (der,)
+        state = Variable(name=self.name, vr=self.vr, type="Real", causality="local",
+                         variability="continuous", description=self.description,
+                         unit=self.unit)
+        return (state, der)
+
+
+def _rate_unit(unit: str | None) -> str | None:
+    """The declared unit of the time derivative of a quantity in `unit`, or None."""
+    if unit is None:
+        return None
+    rate = {"1": "Hz", "m/s": "m/s2", "rad/s": "rad/s2"}.get(unit, unit + "/s")
+    if rate not in UNITS:
+        raise ValueError(f"no unit for the rate of {unit!r}: declare {rate!r} in UNITS")
+    return rate
+
+
+@dataclass(frozen=True)
 class DefaultExperiment:
     start_time: float = 0.0
     stop_time: float = 1.0
@@ -201,6 +251,10 @@ class ModelTable:
     constants: tuple[tuple[str, float | int, str], ...] = ()
     default_experiment: DefaultExperiment = field(default_factory=DefaultExperiment)
     capabilities: Capabilities = field(default_factory=Capabilities)
+    #: Model Exchange: the continuous states in the order of the C model's y (empty: the FMU
+    #: offers Co-Simulation only) and the number of its switching functions (event indicators).
+    states: tuple[ContinuousState, ...] = ()
+    n_event_indicators: int = 0
     version: str = "0.1.0"
     author: str = "gearfmu"
     generation_tool: str = "gearfmu"
@@ -210,8 +264,8 @@ class ModelTable:
     def __post_init__(self) -> None:
         if not _IDENTIFIER.match(self.model_identifier):
             raise ValueError(f"model identifier {self.model_identifier!r} must be a C identifier")
-        names = [v.name for v in self.variables]
-        refs = [(v.type, v.vr) for v in self.variables]
+        names = [v.name for v in self.fmu_variables]
+        refs = [(v.type, v.vr) for v in self.fmu_variables]
         if len(set(names)) != len(names):
             raise ValueError(f"{self.model_identifier}: duplicate variable names")
         if len(set(refs)) != len(refs):
@@ -222,6 +276,14 @@ class ModelTable:
         if missing:
             raise ValueError(f"{self.model_identifier}: the C framework logs under "
                              f"{sorted(missing)}, which the table does not declare")
+        for st in self.states:
+            if st.output is not None:
+                out = next((v for v in self.variables if v.name == st.output), None)
+                if out is None or out.type != "Real" or out.variability != "continuous":
+                    raise ValueError(f"state {st.name}: {st.output!r} is not a continuous Real "
+                                     "variable of the table")
+        if self.n_event_indicators < 0 or (self.n_event_indicators and not self.states):
+            raise ValueError(f"{self.model_identifier}: event indicators need declared states")
         for name, value, _ in self.constants:
             if not _IDENTIFIER.match(name) or isinstance(value, bool) \
                     or not math.isfinite(value):
@@ -229,19 +291,32 @@ class ModelTable:
                                  "number are required")
 
     # ---- lookups ---------------------------------------------------------------------------
+    @property
+    def fmu_variables(self) -> tuple[Variable, ...]:
+        """The table's variables and those generated for its continuous states."""
+        return self.variables + tuple(v for st in self.states for v in st.variables())
+
+    @property
+    def model_exchange(self) -> bool:
+        return bool(self.states)
+
+    def state_variable(self, state: ContinuousState) -> str:
+        """Name of the variable holding a continuous state."""
+        return state.output if state.output is not None else state.name
+
     def variable(self, name: str) -> Variable:
-        for v in self.variables:
+        for v in self.fmu_variables:
             if v.name == name:
                 return v
         raise KeyError(name)
 
     def by_causality(self, causality: str) -> tuple[Variable, ...]:
-        return tuple(v for v in self.variables if v.causality == causality)
+        return tuple(v for v in self.fmu_variables if v.causality == causality)
 
     @property
     def ordered(self) -> tuple[Variable, ...]:
         """Variables in the order of <ModelVariables> (by value reference, then type)."""
-        return tuple(sorted(self.variables, key=lambda v: (v.vr, TYPES.index(v.type))))
+        return tuple(sorted(self.fmu_variables, key=lambda v: (v.vr, TYPES.index(v.type))))
 
     def index_of(self, name: str) -> int:
         """0-based index in :attr:`ordered` (the C table index; XML index is this + 1)."""
@@ -259,7 +334,7 @@ class ModelTable:
 
     @property
     def units_used(self) -> tuple[Unit, ...]:
-        names = sorted({v.unit for v in self.variables if v.unit is not None})
+        names = sorted({v.unit for v in self.fmu_variables if v.unit is not None})
         return tuple(UNITS[n] for n in names)
 
 
@@ -293,7 +368,7 @@ def render_model_description(table: ModelTable, source_files: tuple[str, ...] = 
         "version": table.version,
         "generationTool": table.generation_tool,
         "variableNamingConvention": "flat",
-        "numberOfEventIndicators": "0",
+        "numberOfEventIndicators": str(table.n_event_indicators),
     }
     if table.copyright:
         attrs["copyright"] = table.copyright
@@ -304,25 +379,38 @@ def render_model_description(table: ModelTable, source_files: tuple[str, ...] = 
     root = ET.Element("fmiModelDescription", attrs)
 
     caps = table.capabilities
-    cs = ET.SubElement(root, "CoSimulation", {
+    common = {
         "modelIdentifier": table.model_identifier,
         "needsExecutionTool": _bool(caps.needs_execution_tool),
-        "canHandleVariableCommunicationStepSize":
-            _bool(caps.can_handle_variable_communication_step_size),
-        "canInterpolateInputs": _bool(caps.can_interpolate_inputs),
-        "maxOutputDerivativeOrder": str(caps.max_output_derivative_order),
-        "canRunAsynchronuously": _bool(caps.can_run_asynchronuously),
+    }
+    shared = {
         "canBeInstantiatedOnlyOncePerProcess":
             _bool(caps.can_be_instantiated_only_once_per_process),
         "canNotUseMemoryManagementFunctions": _bool(caps.can_not_use_memory_management_functions),
         "canGetAndSetFMUstate": _bool(caps.can_get_and_set_fmu_state),
         "canSerializeFMUstate": _bool(caps.can_serialize_fmu_state),
         "providesDirectionalDerivative": _bool(caps.provides_directional_derivative),
-    })
+    }
+    kinds = []
+    if table.model_exchange:  # the schema puts <ModelExchange> before <CoSimulation>
+        kinds.append(ET.SubElement(root, "ModelExchange", {
+            **common,
+            # fmi2CompletedIntegratorStep checks the model's bounds (check_bounds)
+            "completedIntegratorStepNotNeeded": "false",
+            **shared}))
+    kinds.append(ET.SubElement(root, "CoSimulation", {
+        **common,
+        "canHandleVariableCommunicationStepSize":
+            _bool(caps.can_handle_variable_communication_step_size),
+        "canInterpolateInputs": _bool(caps.can_interpolate_inputs),
+        "maxOutputDerivativeOrder": str(caps.max_output_derivative_order),
+        "canRunAsynchronuously": _bool(caps.can_run_asynchronuously),
+        **shared}))
     if source_files:
-        files = ET.SubElement(cs, "SourceFiles")
-        for name in source_files:
-            ET.SubElement(files, "File", {"name": name})
+        for kind in kinds:
+            files = ET.SubElement(kind, "SourceFiles")
+            for name in source_files:
+                ET.SubElement(files, "File", {"name": name})
 
     if table.units_used:
         units = ET.SubElement(root, "UnitDefinitions")
@@ -346,6 +434,9 @@ def render_model_description(table: ModelTable, source_files: tuple[str, ...] = 
 
     mv = ET.SubElement(root, "ModelVariables")
     ordered = table.ordered
+    index_of = {v.name: i + 1 for i, v in enumerate(ordered)}
+    #: derivative variable -> index of its state variable
+    derivative_of = {f"der_{st.name}": index_of[table.state_variable(st)] for st in table.states}
     for v in ordered:
         sv_attrs = {"name": v.name, "valueReference": str(v.vr), "description": v.description,
                     "causality": v.causality, "variability": v.variability}
@@ -363,13 +454,15 @@ def render_model_description(table: ModelTable, source_files: tuple[str, ...] = 
             t_attrs["max"] = format_value(v, v.maximum)
         if v.start is not None:
             t_attrs["start"] = format_value(v, v.start)
+        if v.name in derivative_of:
+            t_attrs["derivative"] = str(derivative_of[v.name])
         ET.SubElement(sv, v.type, t_attrs)
 
     ms = ET.SubElement(root, "ModelStructure")
-    index_of = {v.name: i + 1 for i, v in enumerate(ordered)}
 
     def unknown(parent: ET.Element, v: Variable, names: tuple[str, ...] | None,
-                allowed: Callable[[Variable], bool], what: str) -> None:
+                allowed: Callable[[Variable], bool], what: str,
+                extra: tuple[str, ...] = ()) -> None:
         attrs = {"index": str(index_of[v.name])}
         if names is not None:
             for name in names:
@@ -377,19 +470,28 @@ def render_model_description(table: ModelTable, source_files: tuple[str, ...] = 
                 if known is None or not allowed(known):
                     raise ValueError(f"{v.name}: {what} dependency {name!r} is not an allowed "
                                      "known (an input, or for initialisation a parameter)")
-            attrs["dependencies"] = " ".join(str(i) for i in sorted(index_of[n] for n in names))
+            attrs["dependencies"] = " ".join(
+                str(i) for i in sorted({index_of[n] for n in (*names, *extra)}))
         ET.SubElement(parent, "Unknown", attrs)
 
     by_name = {v.name: v for v in ordered}
+    state_names = tuple(table.state_variable(st) for st in table.states)
     outputs = [v for v in ordered if v.causality == "output"]
     if outputs:
         out_el = ET.SubElement(ms, "Outputs")
         for v in outputs:
-            unknown(out_el, v, v.depends_on, lambda k: k.causality == "input", "output")
+            # an output depends on the inputs declared and (Model Exchange) on the states
+            unknown(out_el, v, v.depends_on, lambda k: k.causality == "input", "output",
+                    state_names)
+    if table.states:  # in the order of the state vector, which this list defines
+        der_el = ET.SubElement(ms, "Derivatives")
+        for st in table.states:
+            unknown(der_el, by_name[f"der_{st.name}"], None, lambda k: False, "derivative")
+    states = {table.state_variable(st) for st in table.states}
     initial_unknowns = [v for v in ordered
-                        if (v.causality == "output" and v.effective_initial in ("approx",
-                                                                                "calculated"))
-                        or v.causality == "calculatedParameter"]
+                        if ((v.causality == "output" or v.name in states)
+                            and v.effective_initial in ("approx", "calculated"))
+                        or v.causality == "calculatedParameter" or v.name in derivative_of]
     if initial_unknowns:
         iu = ET.SubElement(ms, "InitialUnknowns")
         for v in initial_unknowns:
@@ -398,6 +500,134 @@ def render_model_description(table: ModelTable, source_files: tuple[str, ...] = 
                                                           and k.effective_initial == "exact"),
                     "initial")
 
+    ET.indent(root, space="  ")
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") \
+        + "\n"
+
+
+# ---- modelDescription.xml, FMI 3.0 --------------------------------------------------------------
+_FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
+
+
+def render_model_description_fmi3(table: ModelTable,
+                                  generation_date: str | None = None) -> str:
+    """modelDescription.xml of the FMI 3.0 variant (Co-Simulation, and Model Exchange when the
+    table declares its states) from the same table: Float64/Int32/Boolean/String variables, the
+    independent variable ``time``, one local Float64 per event indicator, and the ModelStructure
+    by value reference. Co-Simulation has no event mode and no early return (fmu_fmi3.c says
+    why)."""
+    attrs = {"fmiVersion": "3.0", "modelName": table.model_name,
+             "instantiationToken": table.guid, "description": table.description,
+             "author": table.author, "version": table.version,
+             "generationTool": table.generation_tool, "variableNamingConvention": "flat"}
+    if table.copyright:
+        attrs["copyright"] = table.copyright
+    if table.license:
+        attrs["license"] = table.license
+    if generation_date:
+        attrs["generationDateAndTime"] = generation_date
+    root = ET.Element("fmiModelDescription", attrs)
+    caps = table.capabilities
+    shared = {
+        "modelIdentifier": table.model_identifier,
+        "needsExecutionTool": _bool(caps.needs_execution_tool),
+        "canBeInstantiatedOnlyOncePerProcess":
+            _bool(caps.can_be_instantiated_only_once_per_process),
+        "canGetAndSetFMUState": _bool(caps.can_get_and_set_fmu_state),
+        "canSerializeFMUState": _bool(caps.can_serialize_fmu_state),
+        "providesDirectionalDerivatives": _bool(caps.provides_directional_derivative),
+        "providesAdjointDerivatives": "false",
+    }
+    if table.model_exchange:
+        ET.SubElement(root, "ModelExchange", {**shared, "needsCompletedIntegratorStep": "true"})
+    ET.SubElement(root, "CoSimulation", {
+        **shared,
+        "canHandleVariableCommunicationStepSize":
+            _bool(caps.can_handle_variable_communication_step_size),
+        "maxOutputDerivativeOrder": str(caps.max_output_derivative_order),
+        "hasEventMode": "false",
+        "canReturnEarlyAfterIntermediateUpdate": "false",
+        "providesIntermediateUpdate": "false",
+    })
+    units = ("s", *(u.name for u in table.units_used if u.name != "s"))
+    ud = ET.SubElement(root, "UnitDefinitions")
+    for unit in sorted((UNITS[n] for n in units), key=lambda u: u.name):
+        u = ET.SubElement(ud, "Unit", {"name": unit.name})
+        ET.SubElement(u, "BaseUnit", {k: str(e) for k, e in unit.exponents})
+        for name, factor, offset in unit.display:
+            d = {"name": name, "factor": repr(factor)}
+            if offset:
+                d["offset"] = repr(offset)
+            ET.SubElement(u, "DisplayUnit", d)
+    cats = ET.SubElement(root, "LogCategories")
+    for name, text in table.log_categories:
+        ET.SubElement(cats, "Category", {"name": name, "description": text})
+    de = table.default_experiment
+    ET.SubElement(root, "DefaultExperiment", {
+        "startTime": repr(de.start_time), "stopTime": repr(de.stop_time),
+        "tolerance": repr(de.tolerance), "stepSize": repr(de.step_size)})
+
+    mv = ET.SubElement(root, "ModelVariables")
+    ET.SubElement(mv, "Float64", {"name": "time", "valueReference": str(FMI3_TIME_VR),
+                                  "description": "simulation time", "causality": "independent",
+                                  "variability": "continuous", "unit": "s"})
+    ordered = table.ordered
+    by_name = {v.name: v for v in ordered}
+    derivative_of = {f"der_{st.name}": by_name[table.state_variable(st)].vr
+                     for st in table.states}
+    for v in ordered:
+        a = {"name": v.name, "valueReference": str(v.vr), "description": v.description,
+             "causality": v.causality, "variability": v.variability}
+        if v.initial is not None:
+            a["initial"] = v.initial
+        if v.unit is not None:
+            a["unit"] = v.unit
+        if v.display_unit is not None:
+            a["displayUnit"] = v.display_unit
+        if v.minimum is not None:
+            a["min"] = format_value(v, v.minimum)
+        if v.maximum is not None:
+            a["max"] = format_value(v, v.maximum)
+        if v.start is not None and v.type != "String":
+            a["start"] = format_value(v, v.start)
+        if v.name in derivative_of:
+            a["derivative"] = str(derivative_of[v.name])
+        el = ET.SubElement(mv, _FMI3_TYPES[v.type], a)
+        if v.start is not None and v.type == "String":
+            ET.SubElement(el, "Start", {"value": str(v.start)})
+    indicators = [FMI3_INDICATOR_VR0 + i for i in range(table.n_event_indicators)]
+    for i, vr in enumerate(indicators):
+        ET.SubElement(mv, "Float64", {
+            "name": f"event_indicator_{i}", "valueReference": str(vr),
+            "description": f"event indicator {i}: switching function {i} times its expected "
+                           "sign (positive while the modes are consistent)",
+            "causality": "local", "variability": "continuous"})
+
+    ms = ET.SubElement(root, "ModelStructure")
+    state_vrs = [by_name[table.state_variable(st)].vr for st in table.states]
+
+    def unknown(kind: str, v: Variable, names: tuple[str, ...] | None,
+                extra: list[int] = ()) -> None:  # type: ignore[assignment]
+        a = {"valueReference": str(v.vr)}
+        if names is not None:
+            a["dependencies"] = " ".join(
+                str(r) for r in sorted({by_name[n].vr for n in names} | set(extra)))
+        ET.SubElement(ms, kind, a)
+
+    for v in ordered:
+        if v.causality == "output":
+            unknown("Output", v, v.depends_on, state_vrs)
+    for st in table.states:
+        unknown("ContinuousStateDerivative", by_name[f"der_{st.name}"], None)
+    states = set(derivative_of) | {table.state_variable(st) for st in table.states}
+    for v in ordered:
+        if ((v.causality == "output" or v.name in states)
+                and v.effective_initial in ("approx", "calculated")) \
+                or v.causality == "calculatedParameter":
+            unknown("InitialUnknown", v, v.initial_depends_on if v.causality == "output"
+                    else None)
+    for vr in indicators:
+        ET.SubElement(ms, "EventIndicator", {"valueReference": str(vr)})
     ET.indent(root, space="  ")
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") \
         + "\n"
@@ -451,7 +681,7 @@ def render_c_header(table: ModelTable) -> str:
         f'#define FMU_MODEL_IDENTIFIER "{ident}"',
         f'#define FMU_MODEL_NAME {_c_string(table.model_name)}',
         f'#define FMU_GUID "{table.guid}"',
-        f"#define FMU_N_VARIABLES {len(table.variables)}",
+        f"#define FMU_N_VARIABLES {len(table.fmu_variables)}",
         f"#define FMU_DEFAULT_TOLERANCE {_c_double(table.default_experiment.tolerance)}",
         "",
         "/* value references and table indices */",
@@ -464,6 +694,16 @@ def render_c_header(table: ModelTable) -> str:
         for name, value, meaning in table.constants:
             literal = str(value) if isinstance(value, int) else _c_double(value)
             lines.append(f"#define {name} {literal} /* {meaning.replace('*/', '* /')} */")
+    states = [table.state_variable(st) for st in table.states]
+    lines += ["", "/* Model Exchange: continuous states (in the order of the model's y) and their",
+              " * derivatives as table indices; the number of event indicators */",
+              f"#define FMU_N_STATES {len(states)}",
+              f"#define FMU_N_EVENT_INDICATORS {table.n_event_indicators}",
+              f"#define FMU_FMI3_TIME_VR {FMI3_TIME_VR}u",
+              f"#define FMU_FMI3_INDICATOR_VR0 {FMI3_INDICATOR_VR0}u",
+              "#define FMU_STATE_IX_TABLE {" + (", ".join(f"IX_{n}" for n in states) or "-1") + "}",
+              "#define FMU_DERIVATIVE_IX_TABLE {"
+              + (", ".join(f"IX_der_{st.name}" for st in table.states) or "-1") + "}"]
     lines += ["", "/* log categories: index macros and names */"]
     lines += [f"#define FMU_LOG_{name} {i}" for i, (name, _) in enumerate(table.log_categories)]
     lines += [f"#define FMU_N_LOG_CATEGORIES {len(table.log_categories)}",
