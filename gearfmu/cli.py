@@ -109,6 +109,25 @@ def _build(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _system(args: argparse.Namespace) -> int:
+    from .drivetrain import runner, ssp
+
+    if args.action == "pack":
+        print(f"wrote {ssp.pack(args.system, args.out)}")
+        return EXIT_OK
+    try:
+        result = runner.run(args.system, args.out, step=args.step, stop=args.stop,
+                            scheme=args.scheme, plot=tuple(args.plot or ()),
+                            progress=not args.quiet, initialise=not args.no_operating_point)
+    except runner.DivergenceError as exc:
+        print(f"gearfmu system run: diverged: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    print(f"wrote {result.csv} ({len(result.time) - 1} steps, {result.wall_time:.2f} s wall, "
+          f"{result.dostep_time / result.wall_time:.0%} of it in the FMUs' doStep)")
+    print(f"wrote {result.summary}" + (f" and {result.figure}" if result.figure else ""))
+    return EXIT_OK
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="gearfmu", description="Nonlinear gear-pair vibration FMUs.")
     parser.add_argument("--traceback", action="store_true",
@@ -169,6 +188,31 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="dist", metavar="DIR",
                    help="output directory (default: dist)")
     p.set_defaults(handler=_build)
+
+    from .drivetrain.master import SCHEMES  # light: no FMU is loaded
+
+    p = commands.add_parser("system", help="run or pack an SSP system of FMUs",
+                            description="Co-simulate an SSP system (docs/cosimulation.md).")
+    actions = p.add_subparsers(dest="action", required=True, parser_class=_Parser)
+    r = actions.add_parser("run", help="co-simulate FILE (.ssp, .ssd or a folder holding "
+                           "SystemStructure.ssd); writes CSV, JSON summary and a plot to --out")
+    r.add_argument("system", metavar="FILE")
+    r.add_argument("--step", type=float, metavar="S", help="communication step [s] (default: "
+                   "the SSD's org.gearfmu.run annotation, else 1e-4)")
+    r.add_argument("--stop", type=float, metavar="S", help="stop time [s] (default: the SSD's "
+                   "DefaultExperiment, else 0.5)")
+    r.add_argument("--scheme", choices=SCHEMES, help="coupling scheme (default: the SSD's, "
+                   "else implicit)")
+    r.add_argument("--plot", action="append", metavar="COMPONENT.VARIABLE",
+                   help="signal to plot (repeatable; default: the SSD's list)")
+    r.add_argument("--no-operating-point", action="store_true",
+                   help="start from the FMUs' start values instead of the static equilibrium")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--out", default="out/system", metavar="DIR")
+    k = actions.add_parser("pack", help="pack a system folder and its FMUs into one .ssp")
+    k.add_argument("system", metavar="FOLDER")
+    k.add_argument("--out", required=True, metavar="FILE.ssp")
+    p.set_defaults(handler=_system)
     return parser
 
 

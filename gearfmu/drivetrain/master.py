@@ -1,0 +1,317 @@
+"""Co-simulation master for FMI 2.0 CS systems (fmpy's FMU2Slave), see docs/cosimulation.md.
+
+Schemes:
+
+* ``jacobi`` — plain lockstep: every input held over the step at its source's value at the
+  start of the step, all FMUs stepped from the same point (first order, explicit).
+* ``gauss-seidel`` — lockstep in dependency order: an FMU's inputs take the values its
+  sources reached at the end of the step when these were stepped before it.
+* ``implicit`` (default) — iterated coupling with rollback: each step is repeated from the
+  saved FMU states (fmi2GetFMUstate/fmi2SetFMUstate) until the interface converges. An input
+  driven by a *state* output (an angle, a speed) is held at the mean of its source at the two
+  ends of the step; an input driven by a *feed-through* output (a massless shaft's torque,
+  computed from the inputs it was given) takes that output as it is, being already the mean
+  over the step. For inertias coupled through springs this is the average-acceleration
+  (trapezoidal, Newmark β = 1/4) rule: unconditionally stable, no numerical damping,
+  second order. The interface equation g = G(g) for the end-of-step state outputs is solved by
+  Newton's method with a finite-difference Jacobian (one extra pass per unknown, obtained by
+  rollback), kept over many steps and refreshed only when convergence slows.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2FMUstate,
+)
+
+from .ssp import Port, System
+
+SCHEMES = ("implicit", "jacobi", "gauss-seidel")
+DEFAULT_SCHEME = "implicit"
+#: Interface convergence: |g - G(g)| ≤ RTOL |g - g_n| + ATOL_REL (1 + |g|), the second term
+#: the round-off floor of an angle that has grown over the run.
+RTOL = 1e-9
+ATOL_REL = 1e-13
+MAX_ITERATIONS = 12
+#: An interface value beyond this magnitude (in its SI unit) is taken as divergence.
+RUNAWAY = 1e9
+_STATUS = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
+
+
+class DivergenceError(RuntimeError):
+    """The coupled run failed; the message names FMU, variable, time and the likely cause."""
+
+
+@dataclass
+class _Instance:
+    name: str
+    fmu: FMU2Slave
+    vrs: dict[str, int]
+    types: dict[str, str]
+    units: dict[str, str | None]
+    outputs: list[str]
+    feedthrough: set[str]  # outputs that depend directly on an input
+    log: list[str] = field(default_factory=list)
+    state: fmi2FMUstate = field(default_factory=fmi2FMUstate)
+    step_time: float = 0.0  # wall time spent in doStep [s]
+
+
+def _logger(sink: list[str]) -> fmi2CallbackLoggerTYPE:
+    def log(_env, instance, status, category, message, *args) -> None:
+        text = message.decode(errors="replace") if message else ""
+        sink.append(f"[{category.decode(errors='replace') if category else ''}] {text}")
+        del sink[:-20]  # the last messages explain a failure; keep memory bounded
+
+    return fmi2CallbackLoggerTYPE(log)
+
+
+class Master:
+    """Instantiates, initialises and steps the components of a System."""
+
+    def __init__(self, system: System, step: float, scheme: str = DEFAULT_SCHEME,
+                 start_values: dict[str, dict[str, float]] | None = None) -> None:
+        if scheme not in SCHEMES:
+            raise ValueError(f"unknown scheme {scheme!r}: one of {', '.join(SCHEMES)}")
+        if not step > 0:
+            raise ValueError(f"communication step must be > 0 s, got {step!r}")
+        self.system, self.step_size, self.scheme = system, float(step), scheme
+        self.time = system.settings.start_time
+        self.iterations = 0  # interface passes done (for statistics)
+        self.jacobians = 0
+        self._callbacks: list = []
+        self.instances: dict[str, _Instance] = {}
+        extra = start_values or {}
+        unzip: dict = {}
+        for name, component in system.components.items():
+            md = read_model_description(str(component.fmu), validate=False)
+            if component.fmu not in unzip:
+                unzip[component.fmu] = extract(str(component.fmu))
+            feed = set()
+            for out in md.outputs:
+                deps = out.dependencies
+                if deps is None or any(d.causality == "input" for d in deps):
+                    feed.add(out.variable.name)
+            log: list[str] = []
+            callbacks = fmi2CallbackFunctions()
+            callbacks.logger = _logger(log)
+            libc = ctypes.CDLL(None)
+            callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(libc.calloc)
+            callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(libc.free)
+            self._callbacks.append(callbacks)
+            fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip[component.fmu],
+                            modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+            fmu.instantiate(callbacks=callbacks)
+            self.instances[name] = _Instance(
+                name, fmu, {v.name: v.valueReference for v in md.modelVariables},
+                {v.name: v.type for v in md.modelVariables},
+                {v.name: v.unit for v in md.modelVariables},
+                [v.name for v in md.modelVariables if v.causality == "output"], feed, log)
+            values = {**component.start_values, **extra.get(name, {})}
+            try:
+                self._set(name, values)
+            except FMICallException as exc:
+                raise self._error(name, next(iter(values), "?"), "rejected a start value", exc
+                                  ) from exc
+        self._order = self._dependency_order()
+        self._links = [(c.source, c.target) for c in system.connections]
+        self._unknowns = [p for p in dict.fromkeys(s for s, _ in self._links)
+                          if p.variable not in self.instances[p.component].feedthrough]
+        self._index = {p: i for i, p in enumerate(self._unknowns)}
+        self._initialise()
+
+    # ---- plumbing ------------------------------------------------------------------------
+    def _set(self, name: str, values: dict[str, float]) -> None:
+        inst = self.instances[name]
+        reals = [(inst.vrs[k], float(v)) for k, v in values.items() if inst.types[k] == "Real"]
+        ints = [(inst.vrs[k], int(v)) for k, v in values.items() if inst.types[k] != "Real"]
+        if reals:
+            inst.fmu.setReal([r for r, _ in reals], [v for _, v in reals])
+        if ints:
+            inst.fmu.setInteger([r for r, _ in ints], [v for _, v in ints])
+
+    def get(self, port: Port) -> float:
+        inst = self.instances[port.component]
+        vr = [inst.vrs[port.variable]]
+        if inst.types[port.variable] == "Real":
+            return inst.fmu.getReal(vr)[0]
+        return float(inst.fmu.getInteger(vr)[0])
+
+    def values(self, ports: list[Port]) -> np.ndarray:
+        return np.array([self.get(p) for p in ports])
+
+    def _dependency_order(self) -> list[str]:
+        """Components sorted so that a feed-through source comes before what it drives."""
+        before: dict[str, set[str]] = {n: set() for n in self.instances}
+        for c in self.system.connections:
+            if c.source.variable in self.instances[c.source.component].feedthrough:
+                before[c.target.component].add(c.source.component)
+        order: list[str] = []
+        pending = dict(before)
+        while pending:
+            ready = [n for n, deps in pending.items() if deps <= set(order)]
+            if not ready:
+                names = ", ".join(sorted(pending))
+                raise ValueError(f"{self.system.path}: algebraic loop through the feed-through "
+                                 f"outputs of {names}")
+            order += ready
+            for n in ready:
+                del pending[n]
+        return order
+
+    def _error(self, name: str, variable: str, what: str, exc: Exception | None = None
+               ) -> DivergenceError:
+        inst = self.instances[name]
+        detail = f" (FMU log: {inst.log[-1]})" if inst.log else ""
+        cause = (f"likely cause: the communication step {self.step_size:g} s is too large for "
+                 f"the coupling with scheme {self.scheme!r} (try a smaller --step or "
+                 "--scheme implicit)")
+        return DivergenceError(f"FMU {name!r} ({inst.fmu.modelIdentifier}), variable "
+                               f"{variable!r}, t = {self.time:.6g} s: {what}{detail}; {cause}")
+
+    def _initialise(self) -> None:
+        for name, inst in self.instances.items():
+            inst.fmu.setupExperiment(startTime=self.time)
+            try:
+                inst.fmu.enterInitializationMode()
+            except FMICallException as exc:
+                raise self._error(name, "-", "initialisation failed", exc) from exc
+        for _ in range(2):  # outputs of feed-through components settle in two sweeps
+            for name in self._order:
+                self._apply_inputs(name, lambda p: self.get(p))
+        for name, inst in self.instances.items():
+            try:
+                inst.fmu.exitInitializationMode()
+            except FMICallException as exc:
+                raise self._error(name, "-", "initialisation failed", exc) from exc
+        self._previous = self.values(self._unknowns)
+        self._older = self._previous.copy()
+        self._jacobian: np.ndarray | None = None
+
+    def _apply_inputs(self, name: str, value_of: Callable[[Port], float]) -> None:
+        values = {t.variable: value_of(s) for s, t in self._links if t.component == name}
+        if values:
+            self._set(name, values)
+
+    def _do_step(self, name: str) -> None:
+        inst = self.instances[name]
+        began = time.perf_counter()
+        try:
+            inst.fmu.doStep(currentCommunicationPoint=self.time,
+                            communicationStepSize=self.step_size)
+        except FMICallException as exc:
+            inputs = [t for s, t in self._links if t.component == name]
+            culprit = max(inputs, key=lambda p: abs(self.get(p)), default=None)
+            raise self._error(name, culprit.variable if culprit else "-",
+                              f"doStep returned {_STATUS[exc.status]}",
+                              exc) from exc
+        finally:
+            inst.step_time += time.perf_counter() - began
+
+    # ---- schemes -------------------------------------------------------------------------
+    def do_step(self) -> None:
+        """Advance every component by one communication step."""
+        if self.scheme == "jacobi":
+            held = {s: self.get(s) for s, _ in self._links}
+            for name in self.instances:
+                self._apply_inputs(name, held.__getitem__)
+                self._do_step(name)
+        elif self.scheme == "gauss-seidel":
+            for name in self._order:
+                self._apply_inputs(name, self.get)
+                self._do_step(name)
+        else:
+            self._implicit_step()
+        self.time += self.step_size
+        self._check_runaway()
+
+    def _pass(self, guess: np.ndarray, rollback: bool) -> np.ndarray:
+        """One sweep over the step from the saved states with the end-of-step state outputs
+        `guess`; returns the state outputs it produces."""
+        self.iterations += 1
+        start = self._previous
+        mean = {p: 0.5 * (start[i] + guess[i]) for p, i in self._index.items()}
+        for name in self._order:
+            inst = self.instances[name]
+            if rollback:
+                inst.fmu.fmi2SetFMUstate(inst.fmu.component, inst.state)
+            self._apply_inputs(name, lambda p: mean[p] if p in mean else self.get(p))
+            self._do_step(name)
+        return self.values(self._unknowns)
+
+    def _implicit_step(self) -> None:
+        for inst in self.instances.values():
+            inst.fmu.fmi2GetFMUstate(inst.fmu.component, ctypes.byref(inst.state))
+        n = len(self._unknowns)
+        if n == 0:
+            self._pass(np.empty(0), rollback=False)
+            return
+        guess = 2.0 * self._previous - self._older  # linear extrapolation
+        rollback = False
+        for iteration in range(MAX_ITERATIONS):
+            produced = self._pass(guess, rollback)
+            rollback = True
+            residual = produced - guess
+            tolerance = RTOL * np.abs(produced - self._previous) + ATOL_REL * (
+                1.0 + np.abs(produced))
+            if not np.all(np.isfinite(residual)):
+                break
+            if np.all(np.abs(residual) <= tolerance):
+                self._older, self._previous = self._previous, produced
+                return
+            if self._jacobian is None or iteration >= 3:
+                self._jacobian = self._finite_difference_jacobian(guess, produced)
+            try:
+                guess = guess - np.linalg.solve(self._jacobian, residual)
+            except np.linalg.LinAlgError:
+                break
+        worst = int(np.nanargmax(np.abs(residual) / np.maximum(tolerance, 1e-300)))
+        raise self._error(self._unknowns[worst].component, self._unknowns[worst].variable,
+                          f"interface iteration did not converge in {MAX_ITERATIONS} passes "
+                          f"(residual {residual[worst]:.3g})")
+
+    def _finite_difference_jacobian(self, guess: np.ndarray, produced: np.ndarray
+                                    ) -> np.ndarray:
+        """d(G(g) - g)/dg, one rolled-back pass per unknown."""
+        self.jacobians += 1
+        n = len(guess)
+        jac = -np.eye(n)
+        scale = np.abs(guess - self._previous) + 1e-6 * np.abs(guess) + 1e-9
+        for j in range(n):
+            delta = 1e-4 * scale[j]
+            probe = guess.copy()
+            probe[j] += delta
+            jac[:, j] += (self._pass(probe, rollback=True) - produced) / delta
+        return jac
+
+    def _check_runaway(self) -> None:
+        for source, _ in self._links:
+            value = self.get(source)
+            if not np.isfinite(value) or abs(value) > RUNAWAY:
+                raise self._error(source.component, source.variable,
+                                  f"output diverged to {value:.3g}")
+
+    def doStep_time(self) -> float:
+        return sum(inst.step_time for inst in self.instances.values())
+
+    def close(self) -> None:
+        for inst in self.instances.values():
+            try:
+                if inst.state.value:
+                    inst.fmu.fmi2FreeFMUstate(inst.fmu.component, ctypes.byref(inst.state))
+                inst.fmu.terminate()
+            except FMICallException:
+                pass  # a failed instance may refuse terminate; it is freed below anyway
+            inst.fmu.freeInstance()

@@ -1,0 +1,155 @@
+"""`gearfmu system run`: read an SSP system, initialise it at its operating point, run the
+master with a progress bar, write CSV results as they come, a JSON summary and a plot."""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .master import DEFAULT_SCHEME, DivergenceError, Master
+from .ssp import Port, System, SystemError_, read_system
+
+DEFAULT_STEP = 1e-4  # [s]
+DEFAULT_STOP = 0.5  # [s]
+#: Results are flushed to disk at least every this many rows (and on any failure).
+FLUSH_ROWS = 500
+
+
+@dataclass
+class RunResult:
+    csv: Path
+    summary: Path
+    figure: Path | None
+    time: np.ndarray
+    signals: dict[str, np.ndarray]
+    wall_time: float
+    dostep_time: float
+    iterations: int
+    error: str | None = None
+
+
+def recorded_ports(system: System, master: Master) -> list[Port]:
+    """Every output of every component (columns `component.variable`)."""
+    ports = []
+    for name in system.components:
+        inst = master.instances[name]
+        ports += [Port(name, v) for v in inst.vrs if v in inst.outputs]
+    return ports
+
+
+def operating_point(system: System) -> dict[str, dict[str, float]]:
+    """Start values that put the system in static equilibrium at its set speed and load
+    (pre-twisted shafts, gear at its static deflection), from the drivetrain's equilibrium
+    function; none when that function is not available for this system."""
+    try:
+        from . import equilibrium  # the components' own statics (gearfmu.drivetrain)
+    except ImportError:
+        return {}
+    solve = getattr(equilibrium, "system_start_values", None)
+    return solve(system) if solve is not None else {}
+
+
+def run(path: Path | str, out: Path | str, step: float | None = None,
+        stop: float | None = None, scheme: str | None = None,
+        plot: tuple[str, ...] | None = None, progress: bool = True,
+        initialise: bool = True) -> RunResult:
+    """Run a system file; raises SystemError_ (bad file, nothing run) or DivergenceError
+    (after writing what was computed)."""
+    system = read_system(path)
+    settings = system.settings
+    step = step or settings.step or DEFAULT_STEP
+    stop = stop if stop is not None else (settings.stop_time or DEFAULT_STOP)
+    scheme = scheme or settings.scheme or DEFAULT_SCHEME
+    chosen = tuple(plot) if plot else settings.plot
+    for signal in chosen:
+        component, _, variable = signal.partition(".")
+        if component not in system.components or not variable:
+            raise SystemError_(f"{system.path}: plot signal {signal!r}: not component.variable")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    master = Master(system, step, scheme, operating_point(system) if initialise else None)
+    ports = recorded_ports(system, master)
+    names = [str(p) for p in ports]
+    for signal in chosen:
+        if signal not in names:
+            master.close()
+            raise SystemError_(f"{system.path}: plot signal {signal!r} is not an output")
+    steps = round((stop - settings.start_time) / step)
+    csv_path = out / f"{system.name}.csv"
+    rows: list[list[float]] = []
+    error: str | None = None
+    began = time.perf_counter()
+    with csv_path.open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["time", *names])
+        rows.append([master.time, *master.values(ports)])
+        flushed = 0
+        bar = _progress(steps, progress, system.name)
+        try:
+            for _ in range(steps):
+                master.do_step()
+                rows.append([master.time, *master.values(ports)])
+                if len(rows) - flushed >= FLUSH_ROWS:
+                    writer.writerows(rows[flushed:])
+                    flushed = len(rows)
+                    f.flush()
+                bar.update()
+        except DivergenceError as exc:
+            error = str(exc)
+        finally:  # whatever happened, the rows computed so far reach the disk
+            bar.close()
+            writer.writerows(rows[flushed:])
+            f.flush()
+    wall = time.perf_counter() - began
+    data = np.array(rows)
+    signals = {n: data[:, j + 1] for j, n in enumerate(names)}
+    summary = {
+        "system": system.name, "file": str(system.path), "scheme": scheme, "step_s": step,
+        "stop_s": float(data[-1, 0]), "steps": len(rows) - 1, "wall_time_s": wall,
+        "dostep_time_s": master.doStep_time(), "interface_passes": master.iterations,
+        "jacobians": master.jacobians, "error": error,
+        "units": {str(p): master.instances[p.component].units.get(p.variable) for p in ports},
+    }
+    dostep = master.doStep_time()
+    iterations = master.iterations
+    master.close()
+    summary_path = out / f"{system.name}.json"
+    summary_path.write_text(json.dumps(summary, indent=2))
+    figure = _plot(out / f"{system.name}.png", data[:, 0], signals, chosen, summary["units"]) \
+        if chosen else None
+    result = RunResult(csv_path, summary_path, figure, data[:, 0], signals, wall, dostep,
+                       iterations, error)
+    if error is not None:
+        raise DivergenceError(f"{error} (results up to t = {data[-1, 0]:.6g} s in {csv_path})")
+    return result
+
+
+def _progress(total: int, enabled: bool, name: str):
+    from tqdm import tqdm
+
+    return tqdm(total=total, disable=not enabled, desc=name, unit="step", mininterval=0.5)
+
+
+def _plot(path: Path, t: np.ndarray, signals: dict[str, np.ndarray], chosen: tuple[str, ...],
+          units: dict[str, str | None]) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(chosen), 1, sharex=True, figsize=(8, 1.8 + 1.6 * len(chosen)),
+                             squeeze=False)
+    for ax, name in zip(axes[:, 0], chosen, strict=True):
+        ax.plot(t, signals[name], lw=0.6)
+        ax.set_ylabel(f"{name} [{units.get(name) or '1'}]", fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

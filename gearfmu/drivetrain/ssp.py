@@ -1,0 +1,318 @@
+"""Reading and validating SSP 1.0 systems (SystemStructure.ssd) for the co-simulation master.
+
+A system is given as a packed `.ssp` archive, an unpacked folder holding
+`SystemStructure.ssd`, or the `.ssd` file itself; a component's `source` is relative to the
+SSD (inside an archive: relative to its root, e.g. `resources/Motor.fmu`). Everything that can
+be checked without simulating is checked here, so that a bad file fails with one
+:class:`SystemError_` naming the file and the element before any FMU is instantiated:
+missing FMU, unknown component or connector, a connection from a non-output or to a
+non-input, two connections driving one input (causality clash), unit mismatch (SSD connector
+units and the FMUs' declared units, on both ends), an unknown parameter.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import xml.etree.ElementTree as ET
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from fmpy import read_model_description
+
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+}
+#: Annotation type carrying gearfmu's run settings (ignored by other engines).
+RUN_ANNOTATION = "org.gearfmu.run"
+SSD_NAME = "SystemStructure.ssd"
+
+
+class SystemError_(ValueError):  # noqa: N818 - "SystemError" is a builtin
+    """A system file that cannot be run: the message names the file and the element."""
+
+
+@dataclass(frozen=True)
+class Port:
+    component: str
+    variable: str
+
+    def __str__(self) -> str:
+        return f"{self.component}.{self.variable}"
+
+
+@dataclass(frozen=True)
+class Connection:
+    source: Port
+    target: Port
+
+
+@dataclass
+class Component:
+    name: str
+    fmu: Path
+    #: Start values from the SSD's parameter bindings (parameters, or unconnected inputs).
+    start_values: dict[str, float | int] = field(default_factory=dict)
+
+
+@dataclass
+class RunSettings:
+    """Defaults of `gearfmu system run` stored in the SSD (DefaultExperiment + annotation)."""
+
+    start_time: float = 0.0
+    stop_time: float | None = None
+    step: float | None = None
+    scheme: str | None = None
+    plot: tuple[str, ...] = ()
+
+
+@dataclass
+class System:
+    name: str
+    path: Path  # the file the user gave
+    components: dict[str, Component]
+    connections: list[Connection]
+    settings: RunSettings
+    #: Keeps an archive's extraction folder alive as long as the system.
+    _workdir: tempfile.TemporaryDirectory | None = field(default=None, repr=False)
+
+
+def _fail(path: Path, element: str, message: str) -> SystemError_:
+    return SystemError_(f"{path}: {element}: {message}")
+
+
+def _locate(path: Path) -> tuple[Path, tempfile.TemporaryDirectory | None]:
+    """The SSD file of `path` (archive, folder or SSD), extracting an archive."""
+    if not path.exists():
+        raise SystemError_(f"{path}: no such file or folder")
+    if path.is_dir():
+        return path / SSD_NAME, None
+    if zipfile.is_zipfile(path):
+        workdir = tempfile.TemporaryDirectory(prefix="gearfmu_ssp_")
+        try:
+            with zipfile.ZipFile(path) as archive:
+                archive.extractall(workdir.name)
+        except (zipfile.BadZipFile, OSError) as exc:
+            workdir.cleanup()
+            raise SystemError_(f"{path}: unreadable SSP archive ({exc})") from exc
+        return Path(workdir.name) / SSD_NAME, workdir
+    return path, None
+
+
+def _value(element: ET.Element) -> float | int:
+    for kind, cast in (("Real", float), ("Integer", int), ("Boolean", None)):
+        typed = element.find(f"ssv:{kind}", NS)
+        if typed is not None:
+            text = typed.get("value", "")
+            if cast is None:
+                return int(text.strip().lower() in ("true", "1"))
+            return cast(text)
+    raise ValueError("no ssv:Real, ssv:Integer or ssv:Boolean value")
+
+
+def read_system(path: Path | str) -> System:
+    """Parse and validate a system; raises SystemError_ (one line) on any defect."""
+    path = Path(path)
+    ssd, workdir = _locate(path)
+    if not ssd.is_file():
+        raise SystemError_(f"{path}: no {SSD_NAME}")
+    try:
+        root = ET.parse(ssd).getroot()
+    except ET.ParseError as exc:
+        raise _fail(path, SSD_NAME, f"not well-formed XML ({exc})") from exc
+    system = root.find("ssd:System", NS)
+    if system is None:
+        raise _fail(path, SSD_NAME, "no ssd:System element")
+
+    components: dict[str, Component] = {}
+    connector_units: dict[Port, str | None] = {}
+    variables: dict[str, dict] = {}
+    for element in system.findall("ssd:Elements/ssd:Component", NS):
+        name = element.get("name", "")
+        where = f"Component {name!r}"
+        if not name or name in components:
+            raise _fail(path, where, "missing or duplicate component name")
+        source = element.get("source")
+        if not source:
+            raise _fail(path, where, "no source attribute")
+        fmu = (ssd.parent / source).resolve()
+        if not fmu.is_file():
+            shown = fmu if workdir is None else source
+            raise _fail(path, where, f"FMU {shown} not found (build it with `gearfmu build`)")
+        try:
+            md = read_model_description(str(fmu), validate=False)
+        except Exception as exc:  # fmpy raises many kinds for a broken archive
+            raise _fail(path, where, f"unreadable FMU {fmu.name}: {exc}") from exc
+        if md.coSimulation is None:
+            raise _fail(path, where, f"{fmu.name} is not a Co-Simulation FMU")
+        variables[name] = {v.name: v for v in md.modelVariables}
+        component = Component(name, fmu)
+        for connector in element.findall("ssd:Connectors/ssd:Connector", NS):
+            cname = connector.get("name", "")
+            var = variables[name].get(cname)
+            cwhere = f"{where}, Connector {cname!r}"
+            if var is None:
+                raise _fail(path, cwhere, f"{fmu.name} has no variable {cname!r}")
+            real = connector.find("ssc:Real", NS)
+            unit = real.get("unit") if real is not None else None
+            if unit is not None and var.unit is not None and unit != var.unit:
+                raise _fail(path, cwhere, f"unit {unit!r} but {fmu.name} declares {var.unit!r}")
+            connector_units[Port(name, cname)] = unit or var.unit
+        for parameter in element.findall(
+                "ssd:ParameterBindings/ssd:ParameterBinding/ssd:ParameterValues/"
+                "ssv:ParameterSet/ssv:Parameters/ssv:Parameter", NS):
+            pname = parameter.get("name", "")
+            pwhere = f"{where}, Parameter {pname!r}"
+            var = variables[name].get(pname)
+            if var is None:
+                raise _fail(path, pwhere, f"unknown parameter: {fmu.name} has no variable "
+                            f"{pname!r}")
+            if var.causality not in ("parameter", "input"):
+                raise _fail(path, pwhere, f"is an {var.causality} of {fmu.name}, not a "
+                            "parameter or input")
+            try:
+                component.start_values[pname] = _value(parameter)
+            except ValueError as exc:
+                raise _fail(path, pwhere, str(exc)) from exc
+        components[name] = component
+
+    connections: list[Connection] = []
+    driven: dict[Port, Port] = {}
+    for element in system.findall("ssd:Connections/ssd:Connection", NS):
+        source = Port(element.get("startElement", ""), element.get("startConnector", ""))
+        target = Port(element.get("endElement", ""), element.get("endConnector", ""))
+        where = f"Connection {source} -> {target}"
+        for port, role, causality in ((source, "start", "output"), (target, "end", "input")):
+            if port.component not in components:
+                raise _fail(path, where, f"unknown {role} element {port.component!r}")
+            var = variables[port.component].get(port.variable)
+            if var is None:
+                raise _fail(path, where, f"{components[port.component].fmu.name} has no "
+                            f"variable {port.variable!r}")
+            if var.causality != causality:
+                raise _fail(path, where, f"{role} {port} is an {var.causality}, must be an "
+                            f"{causality}")
+        if target in driven:
+            raise _fail(path, where, f"causality clash: input {target} is already driven by "
+                        f"{driven[target]}")
+        units = [connector_units.get(p, variables[p.component][p.variable].unit)
+                 for p in (source, target)]
+        if units[0] != units[1]:
+            raise _fail(path, where, f"unit mismatch: {units[0]!r} -> {units[1]!r}")
+        if variables[source.component][source.variable].type != \
+                variables[target.component][target.variable].type:
+            raise _fail(path, where, "type mismatch")
+        driven[target] = source
+        connections.append(Connection(source, target))
+    for name, component in components.items():
+        for pname in component.start_values:
+            if Port(name, pname) in driven:
+                raise _fail(path, f"Component {name!r}, Parameter {pname!r}",
+                            f"input is also driven by {driven[Port(name, pname)]}")
+
+    settings = RunSettings()
+    experiment = root.find("ssd:DefaultExperiment", NS)
+    if experiment is not None:
+        settings.start_time = float(experiment.get("startTime", 0.0))
+        if experiment.get("stopTime") is not None:
+            settings.stop_time = float(experiment.get("stopTime"))
+    for annotation in root.iter(f"{{{NS['ssc']}}}Annotation"):
+        if annotation.get("type") == RUN_ANNOTATION:
+            run = next(iter(annotation), None)
+            if run is not None:
+                if run.get("step"):
+                    settings.step = float(run.get("step"))
+                settings.scheme = run.get("scheme") or None
+                settings.plot = tuple(run.get("plot", "").split())
+    return System(root.get("name", ssd.parent.name), path, components, connections, settings,
+                  workdir)
+
+
+def pack(folder: Path | str, out: Path | str) -> Path:
+    """Pack an unpacked system folder into a self-contained .ssp: the FMUs go to resources/
+    and the SSD's sources are rewritten to point there (what libcosim and ecos expect)."""
+    folder, out = Path(folder), Path(out)
+    system = read_system(folder)  # validates first: nothing is written for a bad system
+    tree = ET.parse(folder / SSD_NAME)
+    for prefix, uri in NS.items():
+        ET.register_namespace(prefix, uri)
+    for element in tree.getroot().iter(f"{{{NS['ssd']}}}Component"):
+        element.set("source", f"resources/{system.components[element.get('name')].fmu.name}")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    partial = out.with_suffix(out.suffix + ".part")
+    with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
+        archive.writestr(SSD_NAME, ET.tostring(tree.getroot(), encoding="unicode",
+                                               xml_declaration=True))
+        for fmu in sorted({c.fmu for c in system.components.values()}):
+            archive.write(fmu, f"resources/{fmu.name}")
+    partial.replace(out)
+    return out
+
+
+def _ssv(value: float | int) -> str:
+    kind = "Integer" if isinstance(value, int | bool) else "Real"
+    return f'<ssv:{kind} value="{int(value) if kind == "Integer" else repr(float(value))}"/>'
+
+
+def write_ssd(path: Path | str, name: str, components: dict[str, str],
+              connections: list[tuple[str, str]], parameters: dict[str, dict[str, float]],
+              units: dict[str, str] | None = None, stop_time: float | None = None,
+              step: float | None = None, scheme: str | None = None,
+              plot: tuple[str, ...] = ()) -> Path:
+    """Write a SystemStructure.ssd: `components` name → FMU source (relative to the SSD),
+    `connections` ("comp.output", "comp.input"), `parameters` per component, `units` the
+    connector unit per "comp.variable" (SSD connectors are written for connected ports)."""
+    path = Path(path)
+    units = units or {}
+    ports: dict[str, list[tuple[str, str]]] = {c: [] for c in components}
+    for start, end in connections:
+        for port, kind in ((start, "output"), (end, "input")):
+            comp, _, var = port.partition(".")
+            if (var, kind) not in ports.setdefault(comp, []):
+                ports[comp].append((var, kind))
+    lines = ['<?xml version="1.0" encoding="UTF-8"?>',
+             f'<ssd:SystemStructureDescription xmlns:ssd="{NS["ssd"]}" xmlns:ssc="{NS["ssc"]}"',
+             f'    xmlns:ssv="{NS["ssv"]}" name="{name}" version="1.0">',
+             f'  <ssd:System name="{name}">', "    <ssd:Elements>"]
+    for comp, source in components.items():
+        lines += [f'      <ssd:Component name="{comp}" type="application/x-fmu-sharedlibrary" '
+                  f'source="{source}">', "        <ssd:Connectors>"]
+        for var, kind in ports.get(comp, []):
+            unit = units.get(f"{comp}.{var}")
+            real = f'<ssc:Real unit="{unit}"/>' if unit else "<ssc:Real/>"
+            lines.append(f'          <ssd:Connector name="{var}" kind="{kind}">{real}'
+                         "</ssd:Connector>")
+        lines.append("        </ssd:Connectors>")
+        values = parameters.get(comp, {})
+        if values:
+            lines += ["        <ssd:ParameterBindings>", "          <ssd:ParameterBinding>",
+                      "            <ssd:ParameterValues>",
+                      f'              <ssv:ParameterSet version="1.0" name="{comp}">',
+                      "                <ssv:Parameters>"]
+            lines += [f'                  <ssv:Parameter name="{k}">{_ssv(v)}</ssv:Parameter>'
+                      for k, v in values.items()]
+            lines += ["                </ssv:Parameters>", "              </ssv:ParameterSet>",
+                      "            </ssd:ParameterValues>", "          </ssd:ParameterBinding>",
+                      "        </ssd:ParameterBindings>"]
+        lines.append("      </ssd:Component>")
+    lines += ["    </ssd:Elements>", "    <ssd:Connections>"]
+    for start, end in connections:
+        (sc, _, sv), (ec, _, ev) = start.partition("."), end.partition(".")
+        lines.append(f'      <ssd:Connection startElement="{sc}" startConnector="{sv}" '
+                     f'endElement="{ec}" endConnector="{ev}"/>')
+    lines += ["    </ssd:Connections>", "  </ssd:System>"]
+    if stop_time is not None:
+        lines.append(f'  <ssd:DefaultExperiment startTime="0" stopTime="{stop_time!r}">')
+    else:
+        lines.append('  <ssd:DefaultExperiment startTime="0">')
+    run = " ".join(f'{k}="{v}"' for k, v in (("step", step), ("scheme", scheme),
+                                              ("plot", " ".join(plot))) if v)
+    lines += ["    <ssd:Annotations>", f'      <ssc:Annotation type="{RUN_ANNOTATION}">',
+              f"        <gearfmu:Run xmlns:gearfmu=\"https://gearfmu/run\" {run}/>",
+              "      </ssc:Annotation>", "    </ssd:Annotations>", "  </ssd:DefaultExperiment>",
+              "</ssd:SystemStructureDescription>", ""]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(lines))
+    return path
