@@ -1,9 +1,4 @@
-"""Coupled drivetrains: SSP systems (:mod:`.ssp`), the co-simulation master (:mod:`.master`)
-and the `gearfmu system` runner (:mod:`.runner`)."""
-
-from .master import SCHEMES, DivergenceError, Master
-from .runner import RunResult, run
-from .ssp import System, SystemError_, pack, read_system
-
-__all__ = ["SCHEMES", "DivergenceError", "Master", "RunResult", "System", "SystemError_",
-           "pack", "read_system", "run"]
+"""Drivetrain of components around the gear pair (docs/drivetrain.md): the component
+equations (components), the monolithic reference (reference) and the static equilibrium
+(equilibrium); SSP systems (ssp), the co-simulation master (master) and the
+`gearfmu system` runner (runner), docs/cosimulation.md."""
