@@ -118,7 +118,7 @@ def _system(args: argparse.Namespace) -> int:
     try:
         result = runner.run(args.system, args.out, step=args.step, stop=args.stop,
                             scheme=args.scheme, plot=tuple(args.plot or ()),
-                            progress=not args.quiet, initialise=not args.no_operating_point)
+                            progress=not args.quiet)
     except runner.DivergenceError as exc:
         print(f"gearfmu system run: diverged: {exc}", file=sys.stderr)
         return EXIT_FAILED
@@ -205,8 +205,6 @@ def _parser() -> argparse.ArgumentParser:
                    "else implicit)")
     r.add_argument("--plot", action="append", metavar="COMPONENT.VARIABLE",
                    help="signal to plot (repeatable; default: the SSD's list)")
-    r.add_argument("--no-operating-point", action="store_true",
-                   help="start from the FMUs' start values instead of the static equilibrium")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--out", default="out/system", metavar="DIR")
     k = actions.add_parser("pack", help="pack a system folder and its FMUs into one .ssp")

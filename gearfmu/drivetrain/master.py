@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import ctypes
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -43,7 +42,7 @@ SCHEMES = ("implicit", "jacobi", "gauss-seidel")
 DEFAULT_SCHEME = "implicit"
 #: Interface convergence: |g - G(g)| ≤ RTOL |g - g_n| + ATOL_REL (1 + |g|), the second term
 #: the round-off floor of an angle that has grown over the run.
-RTOL = 1e-9
+RTOL = 1e-7
 ATOL_REL = 1e-13
 MAX_ITERATIONS = 12
 #: An interface value beyond this magnitude (in its SI unit) is taken as divergence.
@@ -76,6 +75,25 @@ def _logger(sink: list[str]) -> fmi2CallbackLoggerTYPE:
         del sink[:-20]  # the last messages explain a failure; keep memory bounded
 
     return fmi2CallbackLoggerTYPE(log)
+
+
+class _Buffer:
+    """Real variables of one instance read or written in one fmi2GetReal/fmi2SetReal call."""
+
+    def __init__(self, inst: _Instance, names: list[str]) -> None:
+        self.inst, self.names = inst, names
+        self._vrs = (ctypes.c_uint * len(names))(*(inst.vrs[n] for n in names))
+        self._raw = (ctypes.c_double * len(names))()
+        self.values = np.frombuffer(self._raw, dtype=np.float64)
+
+    def read(self) -> None:
+        if self.names:
+            fmu = self.inst.fmu
+            fmu.fmi2GetReal(fmu.component, self._vrs, len(self.names), self._raw)
+
+    def write(self) -> None:
+        fmu = self.inst.fmu
+        fmu.fmi2SetReal(fmu.component, self._vrs, len(self.names), self._raw)
 
 
 class Master:
@@ -127,9 +145,27 @@ class Master:
                                   ) from exc
         self._order = self._dependency_order()
         self._links = [(c.source, c.target) for c in system.connections]
+        for source, target in self._links:
+            if self.instances[source.component].types[source.variable] != "Real":
+                raise ValueError(f"{system.path}: Connection {source} -> {target}: only Real "
+                                 "connections are supported by the master")
         self._unknowns = [p for p in dict.fromkeys(s for s, _ in self._links)
                           if p.variable not in self.instances[p.component].feedthrough]
         self._index = {p: i for i, p in enumerate(self._unknowns)}
+        # Per component: the connected outputs read after each doStep (one getReal call) and
+        # the inputs it takes, each from an unknown (index) or a feed-through output.
+        self._outputs: dict[str, _Buffer] = {}
+        self._inputs: dict[str, tuple[_Buffer, list[tuple[int, int] | tuple[str, int]]]] = {}
+        for name, inst in self.instances.items():
+            outs = list(dict.fromkeys(s.variable for s, _ in self._links if s.component == name))
+            self._outputs[name] = _Buffer(inst, outs)
+        self._position = {Port(n, v): (n, j) for n, b in self._outputs.items()
+                          for j, v in enumerate(b.names)}
+        for name, inst in self.instances.items():
+            links = [(s, t) for s, t in self._links if t.component == name]
+            sources = [(0, self._index[s]) if s in self._index else self._position[s]
+                       for s, _ in links]
+            self._inputs[name] = (_Buffer(inst, [t.variable for _, t in links]), sources)
         self._initialise()
 
     # ---- plumbing ------------------------------------------------------------------------
@@ -151,6 +187,30 @@ class Master:
 
     def values(self, ports: list[Port]) -> np.ndarray:
         return np.array([self.get(p) for p in ports])
+
+    def recorded(self) -> list[Port]:
+        """Every output of every component, in the order of :meth:`sample`."""
+        if not hasattr(self, "_record"):
+            self._record = []
+            for inst in self.instances.values():
+                reals = [v for v in inst.outputs if inst.types[v] == "Real"]
+                ints = [v for v in inst.outputs if inst.types[v] != "Real"]
+                self._record.append((_Buffer(inst, reals), ints,
+                                     [inst.vrs[v] for v in ints]))
+            self._record_ports = [Port(b.inst.name, v) for b, ints, _ in self._record
+                                  for v in (*b.names, *ints)]
+        return self._record_ports
+
+    def sample(self) -> list[float]:
+        """Current values of :meth:`recorded` (one call per component and type)."""
+        self.recorded()
+        row: list[float] = []
+        for buffer, ints, vrs in self._record:
+            buffer.read()
+            row += buffer.values.tolist()
+            if ints:
+                row += buffer.inst.fmu.getInteger(vrs)
+        return row
 
     def _dependency_order(self) -> list[str]:
         """Components sorted so that a feed-through source comes before what it drives."""
@@ -190,20 +250,28 @@ class Master:
                 raise self._error(name, "-", "initialisation failed", exc) from exc
         for _ in range(2):  # outputs of feed-through components settle in two sweeps
             for name in self._order:
-                self._apply_inputs(name, lambda p: self.get(p))
+                self._apply_inputs(name, self._state_outputs())
+                self._outputs[name].read()
         for name, inst in self.instances.items():
             try:
                 inst.fmu.exitInitializationMode()
             except FMICallException as exc:
                 raise self._error(name, "-", "initialisation failed", exc) from exc
-        self._previous = self.values(self._unknowns)
+        for buffer in self._outputs.values():
+            buffer.read()
+        self._previous = self._state_outputs()
         self._older = self._previous.copy()
         self._jacobian: np.ndarray | None = None
 
-    def _apply_inputs(self, name: str, value_of: Callable[[Port], float]) -> None:
-        values = {t.variable: value_of(s) for s, t in self._links if t.component == name}
-        if values:
-            self._set(name, values)
+    def _apply_inputs(self, name: str, unknowns: np.ndarray) -> None:
+        """Set the inputs of `name`: an input driven by a state output takes `unknowns`
+        (the values chosen for it), one driven by a feed-through output its current value."""
+        buffer, sources = self._inputs[name]
+        if not sources:
+            return
+        for j, (owner, k) in enumerate(sources):
+            buffer.values[j] = unknowns[k] if owner == 0 else self._outputs[owner].values[k]
+        buffer.write()
 
     def _do_step(self, name: str) -> None:
         inst = self.instances[name]
@@ -219,18 +287,29 @@ class Master:
                               exc) from exc
         finally:
             inst.step_time += time.perf_counter() - began
+        self._outputs[name].read()
+
+    def _state_outputs(self) -> np.ndarray:
+        """Current values of the unknowns (connected state outputs)."""
+        return np.array([self._outputs[p.component].values[self._position[p][1]]
+                         for p in self._unknowns])
 
     # ---- schemes -------------------------------------------------------------------------
     def do_step(self) -> None:
         """Advance every component by one communication step."""
         if self.scheme == "jacobi":
-            held = {s: self.get(s) for s, _ in self._links}
+            held = self._state_outputs()
+            frozen = {n: b.values.copy() for n, b in self._outputs.items()}
             for name in self.instances:
-                self._apply_inputs(name, held.__getitem__)
+                buffer, sources = self._inputs[name]
+                if sources:
+                    for j, (owner, k) in enumerate(sources):
+                        buffer.values[j] = held[k] if owner == 0 else frozen[owner][k]
+                    buffer.write()
                 self._do_step(name)
         elif self.scheme == "gauss-seidel":
             for name in self._order:
-                self._apply_inputs(name, self.get)
+                self._apply_inputs(name, self._state_outputs())
                 self._do_step(name)
         else:
             self._implicit_step()
@@ -241,15 +320,14 @@ class Master:
         """One sweep over the step from the saved states with the end-of-step state outputs
         `guess`; returns the state outputs it produces."""
         self.iterations += 1
-        start = self._previous
-        mean = {p: 0.5 * (start[i] + guess[i]) for p, i in self._index.items()}
+        mean = 0.5 * (self._previous + guess)
         for name in self._order:
             inst = self.instances[name]
             if rollback:
                 inst.fmu.fmi2SetFMUstate(inst.fmu.component, inst.state)
-            self._apply_inputs(name, lambda p: mean[p] if p in mean else self.get(p))
+            self._apply_inputs(name, mean)
             self._do_step(name)
-        return self.values(self._unknowns)
+        return self._state_outputs()
 
     def _implicit_step(self) -> None:
         for inst in self.instances.values():
@@ -297,11 +375,12 @@ class Master:
         return jac
 
     def _check_runaway(self) -> None:
-        for source, _ in self._links:
-            value = self.get(source)
-            if not np.isfinite(value) or abs(value) > RUNAWAY:
-                raise self._error(source.component, source.variable,
-                                  f"output diverged to {value:.3g}")
+        for name, buffer in self._outputs.items():
+            bad = ~np.isfinite(buffer.values) | (np.abs(buffer.values) > RUNAWAY)
+            if bad.any():
+                j = int(np.argmax(bad))
+                raise self._error(name, buffer.names[j],
+                                  f"output diverged to {buffer.values[j]:.3g}")
 
     def doStep_time(self) -> float:
         return sum(inst.step_time for inst in self.instances.values())

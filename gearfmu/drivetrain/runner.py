@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from .master import DEFAULT_SCHEME, DivergenceError, Master
-from .ssp import Port, System, SystemError_, read_system
+from .ssp import SystemError_, read_system
 
 DEFAULT_STEP = 1e-4  # [s]
 DEFAULT_STOP = 0.5  # [s]
@@ -33,31 +33,9 @@ class RunResult:
     error: str | None = None
 
 
-def recorded_ports(system: System, master: Master) -> list[Port]:
-    """Every output of every component (columns `component.variable`)."""
-    ports = []
-    for name in system.components:
-        inst = master.instances[name]
-        ports += [Port(name, v) for v in inst.vrs if v in inst.outputs]
-    return ports
-
-
-def operating_point(system: System) -> dict[str, dict[str, float]]:
-    """Start values that put the system in static equilibrium at its set speed and load
-    (pre-twisted shafts, gear at its static deflection), from the drivetrain's equilibrium
-    function; none when that function is not available for this system."""
-    try:
-        from . import equilibrium  # the components' own statics (gearfmu.drivetrain)
-    except ImportError:
-        return {}
-    solve = getattr(equilibrium, "system_start_values", None)
-    return solve(system) if solve is not None else {}
-
-
 def run(path: Path | str, out: Path | str, step: float | None = None,
         stop: float | None = None, scheme: str | None = None,
-        plot: tuple[str, ...] | None = None, progress: bool = True,
-        initialise: bool = True) -> RunResult:
+        plot: tuple[str, ...] | None = None, progress: bool = True) -> RunResult:
     """Run a system file; raises SystemError_ (bad file, nothing run) or DivergenceError
     (after writing what was computed)."""
     system = read_system(path)
@@ -72,8 +50,8 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
             raise SystemError_(f"{system.path}: plot signal {signal!r}: not component.variable")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    master = Master(system, step, scheme, operating_point(system) if initialise else None)
-    ports = recorded_ports(system, master)
+    master = Master(system, step, scheme)
+    ports = master.recorded()
     names = [str(p) for p in ports]
     for signal in chosen:
         if signal not in names:
@@ -87,13 +65,13 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
     with csv_path.open("w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(["time", *names])
-        rows.append([master.time, *master.values(ports)])
+        rows.append([master.time, *master.sample()])
         flushed = 0
         bar = _progress(steps, progress, system.name)
         try:
             for _ in range(steps):
                 master.do_step()
-                rows.append([master.time, *master.values(ports)])
+                rows.append([master.time, *master.sample()])
                 if len(rows) - flushed >= FLUSH_ROWS:
                     writer.writerows(rows[flushed:])
                     flushed = len(rows)
