@@ -45,6 +45,10 @@ DEFAULT_SCHEME = "implicit"
 RTOL = 1e-7
 ATOL_REL = 1e-13
 MAX_ITERATIONS = 12
+#: Weight of the derivative correction of a held angle, θ̄ = (θ_n + θ_n+1)/2 +
+#: HERMITE h (ω_n − ω_n+1): 1/6 cancels the second-order frequency error of a spring mode
+#: coupled through held torques (1/12 would be the mean of the cubic Hermite interpolant).
+HERMITE = 1.0 / 6.0
 #: An interface value beyond this magnitude (in its SI unit) is taken as divergence.
 RUNAWAY = 1e9
 _STATUS = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
@@ -152,6 +156,10 @@ class Master:
         self._unknowns = [p for p in dict.fromkeys(s for s, _ in self._links)
                           if p.variable not in self.instances[p.component].feedthrough]
         self._index = {p: i for i, p in enumerate(self._unknowns)}
+        self._pairs = self._derivative_pairs()
+        self._feedthrough_components = [
+            n for n in self._order
+            if any(s.component == n and s not in self._index for s, _ in self._links)]
         # Per component: the connected outputs read after each doStep (one getReal call) and
         # the inputs it takes, each from an unknown (index) or a feed-through output.
         self._outputs: dict[str, _Buffer] = {}
@@ -211,6 +219,22 @@ class Master:
             if ints:
                 row += buffer.inst.fmu.getInteger(vrs)
         return row
+
+    def _derivative_pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        """(i, j): unknown j is the time derivative of unknown i — same component, unit of
+        i per second, both driving the same component (an angle and its speed)."""
+        pairs = []
+        for p, i in self._index.items():
+            unit = self.instances[p.component].units.get(p.variable)
+            targets = {t.component for s, t in self._links if s == p}
+            for q, j in self._index.items():
+                q_unit = self.instances[q.component].units.get(q.variable)
+                if (q.component == p.component and unit and q_unit == f"{unit}/s"
+                        and targets & {t.component for s, t in self._links if s == q}):
+                    pairs.append((i, j))
+                    break
+        return (np.array([i for i, _ in pairs], dtype=int),
+                np.array([j for _, j in pairs], dtype=int))
 
     def _dependency_order(self) -> list[str]:
         """Components sorted so that a feed-through source comes before what it drives."""
@@ -321,6 +345,8 @@ class Master:
         `guess`; returns the state outputs it produces."""
         self.iterations += 1
         mean = 0.5 * (self._previous + guess)
+        i, j = self._pairs  # an angle held with its speed's correction (docs/cosimulation.md)
+        mean[i] += HERMITE * self.step_size * (self._previous[j] - guess[j])
         for name in self._order:
             inst = self.instances[name]
             if rollback:
@@ -348,6 +374,11 @@ class Master:
                 break
             if np.all(np.abs(residual) <= tolerance):
                 self._older, self._previous = self._previous, produced
+                # A feed-through output was the mean over the step; report it at the end
+                # of the step (its inputs are set again before the next step's doStep).
+                for name in self._feedthrough_components:
+                    self._apply_inputs(name, produced)
+                    self._outputs[name].read()
                 return
             if self._jacobian is None or iteration >= 3:
                 self._jacobian = self._finite_difference_jacobian(guess, produced)
