@@ -110,7 +110,8 @@ class Master:
         if not step > 0:
             raise ValueError(f"communication step must be > 0 s, got {step!r}")
         self.system, self.step_size, self.scheme = system, float(step), scheme
-        self.time = system.settings.start_time
+        self.start_time = self.time = system.settings.start_time
+        self.steps = 0
         self.iterations = 0  # interface passes done (for statistics)
         self.jacobians = 0
         self._callbacks: list = []
@@ -337,7 +338,8 @@ class Master:
                 self._do_step(name)
         else:
             self._implicit_step()
-        self.time += self.step_size
+        self.steps += 1
+        self.time = self.start_time + self.steps * self.step_size  # no accumulated round-off
         self._check_runaway()
 
     def _pass(self, guess: np.ndarray, rollback: bool) -> np.ndarray:
