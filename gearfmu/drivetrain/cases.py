@@ -98,11 +98,17 @@ def write_rig(folder: Path, name: str, rig: Rig, stop_time: float = 0.5,
                      scheme="implicit", plot=PLOT)
 
 
+#: Shaft stiffness of the case-1 rig [N m/rad]: soft couplings (shaft mode 22 Hz, well below
+#: the 177 Hz mesh) isolate the gear from motor and load at the mesh frequency, so that its
+#: vibration is the standalone FMU's.
+CASE1_SHAFT_K = 1e4
+
 #: The case folders of system_examples/ (name → rig).
 CASES: dict[str, Rig] = {
-    "case1_dyno_alpha0": Rig(alpha=0.0),
-    "case1_dyno_alpha0.2": Rig(alpha=0.2),
-    "case1_dyno_alpha1": Rig(alpha=1.0),
+    "case1_dyno_alpha0": Rig(alpha=0.0, shaft_k=CASE1_SHAFT_K),
+    "case1_dyno_alpha0.2": Rig(alpha=0.2, shaft_k=CASE1_SHAFT_K),
+    "case1_dyno_alpha1": Rig(alpha=1.0, shaft_k=CASE1_SHAFT_K),
+    "stiff_rig": Rig(alpha=0.0),  # 2e7 N m/rad, ζ = 0.02: the accuracy test of the master
 }
 
 

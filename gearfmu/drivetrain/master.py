@@ -284,6 +284,11 @@ class Master:
                 raise self._error(name, "-", "initialisation failed", exc) from exc
         for buffer in self._outputs.values():
             buffer.read()
+        # An FMU may settle its initial outputs only on leaving initialisation (the gear's
+        # angle follows its static deflection under T_p): feed-through components see them.
+        for name in self._feedthrough_components:
+            self._apply_inputs(name, self._state_outputs())
+            self._outputs[name].read()
         self._previous = self._state_outputs()
         self._older = self._previous.copy()
         self._jacobian: np.ndarray | None = None

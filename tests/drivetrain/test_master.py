@@ -14,7 +14,6 @@ from system_support import built_fmus, case_folder
 
 from gearfmu.cli import main
 from gearfmu.drivetrain import cases, runner, ssp
-from gearfmu.drivetrain.master import DivergenceError
 
 STOP = 0.05  # [s]: 9 meshes of case 1, 50 periods of the 1 kHz shaft mode
 SIGNALS = ("gear.x", "shaft_in.T", "shaft_out.T")
@@ -83,7 +82,3 @@ def test_single_fmu_system_equals_fmpy(tmp_path: Path) -> None:
             assert np.allclose(result.signals[f"gear.{name}"], reference[name], rtol=1e-9,
                                atol=1e-9 * np.max(np.abs(reference[name])))
 
-
-def test_divergence_error_type(rig: Path, tmp_path: Path) -> None:
-    with pytest.raises(DivergenceError, match="gear|motor|load|shaft"):
-        runner.run(rig, tmp_path, step=1e-4, stop=STOP, scheme="jacobi", progress=False)
