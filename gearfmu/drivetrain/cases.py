@@ -1,26 +1,22 @@
 """The SSP systems of system_examples/: the motor → shaft → gear pair → shaft → load rig and
 its test cases, written as SystemStructure.ssd files by `gearfmu system examples`.
 
-Each case starts at its operating point (static equilibrium at the set speed and load): the
-shafts pre-twisted by the torque they transmit, the gear at its static mesh deflection (the
-gear FMU computes that itself from T_p at initialisation), the motor's current and PI
-integrator holding the speed, the dynamometer's integrator at zero. The values are written
-into the SSD's parameter sets, so that every engine (gearfmu, libcosim, ecos) starts there.
+Each case starts at its operating point, gearfmu.drivetrain.equilibrium's static
+equilibrium at the set speed and load (shafts pre-twisted by the torque they transmit, the
+gear at its static mesh deflection, the motor's current and PI integrator holding the speed).
+The values are written into the SSD's parameter sets, so that every engine (gearfmu,
+libcosim, ecos) starts there, and the monolithic reference of the same Drivetrain
+(gearfmu.drivetrain.reference) starts from the same state.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import fields
 from pathlib import Path
 
-from ..physics.parameters import GearParameters
-from .components import (
-    LoadParameters,
-    MotorParameters,
-    ShaftParameters,
-    load_holding_integrator,
-    motor_holding_state,
-)
+from .components import LoadParameters, ShaftParameters
+from .equilibrium import static_equilibrium
+from .reference import Drivetrain
 from .ssp import write_ssd
 
 #: FMUs are build outputs: a case folder references them in the checkout's dist/.
@@ -45,57 +41,37 @@ RIG_UNITS = {"motor.theta": "rad", "motor.omega": "rad/s", "gear.theta_p": "rad"
 PLOT = ("gear.x", "shaft_in.T", "shaft_out.T", "motor.i", "gear.omega_p")
 
 
-@dataclass
-class Rig:
-    """Operating point and component data of the rig (SI units)."""
-
-    alpha: float = 0.0
-    mu: float = 0.05
-    omega_bar: float = 0.3  # case 1 speed, ω̄ = z_p ω_p/ω_e
-    load_factor: float = 1.0  # pinion torque / the gear's nominal T_p (F_av)
-    shaft_k: float = ShaftParameters.k
-    shaft_zeta: float = 0.02  # shaft-mode damping ratio between 1 kg m² inertias
-    load_law: int = 2  # dynamometer
-    motor: MotorParameters = field(default_factory=MotorParameters)
-    load: LoadParameters = field(default_factory=LoadParameters)
-
-    def operating_point(self) -> dict[str, dict[str, float | int]]:
-        """Start values per component: static equilibrium at the set speed and load, with
-        the rigid-pair friction loss (docs/model.md §8) between pinion and gear torque."""
-        gear = GearParameters()
-        omega = gear.omega_p_for(self.omega_bar)
-        torque_in = self.load_factor * gear.T_p_nominal
-        h = self.mu * gear.s_max / 2.0  # mean friction arm of the sweeping contact
-        torque_out = torque_in * (gear.r_g - h) / (gear.r_p + h)
-        omega_g = omega * gear.r_p / gear.r_g
-        k = self.shaft_k
-        c = 2.0 * self.shaft_zeta * (k * 0.5) ** 0.5  # J_e = 1·1/(1+1) kg m²
-        # Gear angle at t = 0: θ_g = (r_p θ_p − q0)/r_g with θ_p = 0, q0 = b + T_p/(r_p k̄).
-        kbar = gear.k_av * (1.0 - self.alpha * gear.k_3 / gear.z_p)
-        theta_g = -(gear.b + torque_in / (gear.r_p * kbar)) / gear.r_g
-        motor = motor_holding_state(self.motor, omega, torque_in, theta=torque_in / k)
-        load_ff = torque_out
-        return {
-            "motor": {"omega_set": omega, "theta_start": motor[0], "omega_start": motor[1],
-                      "i_start": motor[2], "integrator_start": motor[3]},
-            "shaft_in": {"k": k, "c": c},
-            "gear": {"omega_p0": omega, "load_control": 0, "alpha": self.alpha, "mu": self.mu},
-            "shaft_out": {"k": k, "c": c},
-            "load": {"law": self.load_law, "omega_set": omega_g, "T_set": load_ff,
-                     "theta_start": theta_g - torque_out / k, "omega_start": omega_g,
-                     "integrator_start": load_holding_integrator(self.load, torque_out,
-                                                                 load_ff)},
-        }
+def rig(alpha: float = 0.0, shaft_k: float = ShaftParameters.k, shaft_zeta: float = 0.02,
+        **kwargs) -> Drivetrain:
+    """The rig with both shafts of stiffness shaft_k [N m/rad] and shaft-mode damping ratio
+    shaft_zeta between the 1 kg m² inertias on either side (J_e = 0.5 kg m²)."""
+    shaft = ShaftParameters(k=shaft_k, c=2.0 * shaft_zeta * (shaft_k * 0.5) ** 0.5)
+    return Drivetrain(shaft_in=shaft, shaft_out=shaft, alpha=alpha, load=LoadParameters(law=2),
+                      **kwargs)
 
 
-def write_rig(folder: Path, name: str, rig: Rig, stop_time: float = 0.5,
+def start_values(drivetrain: Drivetrain, connected: set[str]) -> dict[str, dict[str, float]]:
+    """The SSD's parameter values: the static equilibrium's start values
+    (gearfmu.drivetrain.equilibrium) without the connected inputs, plus the shaft data."""
+    values = {name: {k: v for k, v in point.items() if f"{name}.{k}" not in connected}
+              for name, point in static_equilibrium(drivetrain).start_values.items()}
+    for name in ("shaft_in", "shaft_out"):
+        shaft = getattr(drivetrain, name)
+        values[name].update(k=shaft.k, c=shaft.c, theta_offset=shaft.theta_offset)
+    motor, load = drivetrain.motor, drivetrain.load
+    values["motor"].update({f.name: getattr(motor, f.name) for f in fields(motor)})
+    values["load"].update({f.name: getattr(load, f.name) for f in fields(load)})
+    return values
+
+
+def write_rig(folder: Path, name: str, drivetrain: Drivetrain, stop_time: float = 0.5,
               step: float = 1e-4) -> Path:
     components = {"motor": f"{DIST}/Motor.fmu", "shaft_in": f"{DIST}/Shaft.fmu",
                   "gear": f"{DIST}/GearPair.fmu", "shaft_out": f"{DIST}/Shaft.fmu",
                   "load": f"{DIST}/Load.fmu"}
     return write_ssd(folder / "SystemStructure.ssd", name, components, RIG_CONNECTIONS,
-                     rig.operating_point(), RIG_UNITS, stop_time=stop_time, step=step,
-                     scheme="implicit", plot=PLOT)
+                     start_values(drivetrain, {end for _, end in RIG_CONNECTIONS}), RIG_UNITS,
+                     stop_time=stop_time, step=step, scheme="implicit", plot=PLOT)
 
 
 #: Shaft stiffness of the case-1 rig [N m/rad]: soft couplings (shaft mode 22 Hz, well below
@@ -104,14 +80,14 @@ def write_rig(folder: Path, name: str, rig: Rig, stop_time: float = 0.5,
 CASE1_SHAFT_K = 1e4
 
 #: The case folders of system_examples/ (name → rig).
-CASES: dict[str, Rig] = {
-    "case1_dyno_alpha0": Rig(alpha=0.0, shaft_k=CASE1_SHAFT_K),
-    "case1_dyno_alpha0.2": Rig(alpha=0.2, shaft_k=CASE1_SHAFT_K),
-    "case1_dyno_alpha1": Rig(alpha=1.0, shaft_k=CASE1_SHAFT_K),
-    "stiff_rig": Rig(alpha=0.0),  # 2e7 N m/rad, ζ = 0.02: the accuracy test of the master
+CASES: dict[str, Drivetrain] = {
+    "case1_dyno_alpha0": rig(alpha=0.0, shaft_k=CASE1_SHAFT_K),
+    "case1_dyno_alpha0.2": rig(alpha=0.2, shaft_k=CASE1_SHAFT_K),
+    "case1_dyno_alpha1": rig(alpha=1.0, shaft_k=CASE1_SHAFT_K),
+    "stiff_rig": rig(alpha=0.0),  # 2e7 N m/rad, ζ = 0.02: the accuracy test of the master
 }
 
 
 def write_examples(root: Path | str) -> list[Path]:
     root = Path(root)
-    return [write_rig(root / name, name, rig) for name, rig in CASES.items()]
+    return [write_rig(root / name, name, drivetrain) for name, drivetrain in CASES.items()]

@@ -20,7 +20,7 @@ def built_fmus() -> dict[str, Path]:
     return dict(zip(FMUS, ensure_built(FMUS, DIST), strict=True))
 
 
-def case_folder(tmp: Path, name: str, rig: cases.Rig, **kwargs) -> Path:
+def case_folder(tmp: Path, name: str, rig: cases.Drivetrain, **kwargs) -> Path:
     """A case folder under tmp/system_examples/ whose ../../dist holds the built FMUs."""
     built_fmus()
     dist = tmp / "dist"

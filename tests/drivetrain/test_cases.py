@@ -12,6 +12,7 @@ from fmpy import simulate_fmu
 from system_support import built_fmus, case_folder, line, whole_revolutions
 
 from gearfmu.drivetrain import cases, runner
+from gearfmu.drivetrain.reference import energy_balance
 from gearfmu.physics.parameters import GearParameters
 
 GEAR = GearParameters()
@@ -75,15 +76,11 @@ def test_case1_motor_current_carries_the_fault_only_with_a_fault(case1) -> None:
     assert current[0.0] < 0.05 * current[1.0], current
 
 
-def energy_residual(s: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """(electrical in + excitation work) − (losses + load work + Δ stored), and the
-    throughput (energy in), from each component's own energy outputs."""
-    energy_in = s["motor.E_el"] + s["gear.W_excitation"]
-    losses = (s["motor.E_R"] + s["motor.E_visc"] + s["shaft_in.E_d"] + s["shaft_out.E_d"]
-              + s["gear.E_damping"] + s["gear.E_friction"] + s["load.E_load"])
-    stored = (s["motor.E_stored"] + s["shaft_in.E_spring"] + s["shaft_out.E_spring"]
-              + s["gear.E_stored"] + s["load.E_stored"])
-    return energy_in - losses - (stored - stored[0]), energy_in
+def energy_residual(signals: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The balance of the components' own energy outputs (the reference's audit, fed with
+    the co-simulation's signals): residual and throughput (energy in) [J]."""
+    balance = energy_balance({k.replace(".", "_", 1): v for k, v in signals.items()})
+    return balance.residual, balance.supplied
 
 
 @pytest.mark.parametrize("alpha", ALPHAS)

@@ -21,7 +21,7 @@ SIGNALS = ("gear.x", "shaft_in.T", "shaft_out.T")
 
 @pytest.fixture(scope="module")
 def rig(tmp_path_factory) -> Path:
-    return case_folder(tmp_path_factory.mktemp("rig"), "rig", cases.Rig())
+    return case_folder(tmp_path_factory.mktemp("rig"), "rig", cases.CASES["stiff_rig"])
 
 
 @pytest.fixture(scope="module")

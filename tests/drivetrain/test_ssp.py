@@ -15,7 +15,7 @@ from gearfmu.drivetrain import cases, ssp
 
 @pytest.fixture
 def rig(tmp_path: Path) -> Path:
-    return case_folder(tmp_path, "rig", cases.Rig())
+    return case_folder(tmp_path, "rig", cases.CASES["stiff_rig"])
 
 
 def _edit(folder: Path, old: str, new: str) -> Path:
