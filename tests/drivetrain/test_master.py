@@ -13,7 +13,7 @@ from fmpy import simulate_fmu
 from system_support import built_fmus, case_folder
 
 from gearfmu.cli import main
-from gearfmu.drivetrain import cases, runner, ssp
+from gearfmu.drivetrain import cases, reference, runner, ssp
 
 STOP = 0.05  # [s]: 9 meshes of case 1, 50 periods of the 1 kHz shaft mode
 SIGNALS = ("gear.x", "shaft_in.T", "shaft_out.T")
@@ -24,17 +24,50 @@ def rig(tmp_path_factory) -> Path:
     return case_folder(tmp_path_factory.mktemp("rig"), "rig", cases.CASES["stiff_rig"])
 
 
+#: Case 6 runs the rig without friction: its Coulomb reversals are jumps of the transmitted
+#: torque inside a step, which cut any sampled coupling to first order (measured: 0.96 with
+#: μ = 0.05), and the FMUs and the reference then differ by 1e-3 of the torque ripple at any
+#: step (docs/cosimulation.md).
+SMOOTH_RIG = cases.rig(mu=0.0)
+ORDER_STEPS = (5e-5, 2.5e-5)
+
+
 @pytest.fixture(scope="module")
-def implicit_runs(rig: Path, tmp_path_factory) -> dict[float, runner.RunResult]:
-    out = tmp_path_factory.mktemp("runs")
-    return {h: runner.run(rig, out / f"h{h:g}", step=h, stop=STOP, progress=False)
-            for h in (1e-4, 5e-5, 2.5e-5, 1.25e-5)}
+def smooth_runs(tmp_path_factory) -> dict[float, runner.RunResult]:
+    tmp = tmp_path_factory.mktemp("smooth")
+    folder = case_folder(tmp, "smooth", SMOOTH_RIG)
+    return {h: runner.run(folder, tmp / f"h{h:g}", step=h, stop=STOP, progress=False)
+            for h in ORDER_STEPS}
 
 
-def _error(run: runner.RunResult, fine: runner.RunResult, name: str) -> float:
-    k = round((len(fine.time) - 1) / (len(run.time) - 1))
-    reference = fine.signals[name][::k]
-    return float(np.max(np.abs(run.signals[name] - reference)) / np.ptp(reference))
+def _errors(run: runner.RunResult, stop: float,
+            drivetrain: cases.Drivetrain = cases.CASES["stiff_rig"]) -> dict[str, float]:
+    """Max error against the monolithic reference relative to the reference's peak-to-peak:
+    x as it is, the shaft torques' fluctuating parts (mean removed)."""
+    ref = reference.simulate(drivetrain, stop, run.time).signals
+    errors = {}
+    for name in SIGNALS:
+        y, y_ref = run.signals[name], ref[name.replace(".", "_", 1)]
+        if name != "gear.x":
+            y, y_ref = y - y.mean(), y_ref - y_ref.mean()
+        errors[name] = float(np.max(np.abs(y - y_ref)) / np.ptp(y_ref))
+    return errors
+
+
+def test_stiff_rig_within_one_percent_of_the_reference_over_half_a_second(rig: Path,
+                                                                          tmp_path: Path
+                                                                          ) -> None:
+    run = runner.run(rig, tmp_path, step=1e-4, stop=0.5, progress=False)
+    errors = _errors(run, 0.5)
+    assert all(e < 0.01 for e in errors.values()), errors  # measured 0.07 %, 0.19 %, 0.19 %
+    assert np.ptp(run.signals["shaft_in.T"]) > 1000.0  # the shafts do ring: not trivial
+
+
+def test_case6_halving_the_step_converges_at_the_designed_second_order(smooth_runs) -> None:
+    coarse, fine = (_errors(smooth_runs[h], STOP, SMOOTH_RIG) for h in ORDER_STEPS)
+    for name in SIGNALS:
+        order = np.log2(coarse[name] / fine[name])
+        assert 1.7 <= order <= 2.3, (name, order, coarse[name], fine[name])
 
 
 def test_lockstep_divergence_is_reported_with_results_so_far(rig: Path, tmp_path: Path,
@@ -52,20 +85,6 @@ def test_lockstep_divergence_is_reported_with_results_so_far(rig: Path, tmp_path
         rows = list(csv.reader(f))
     assert rows[0][0] == "time" and abs(float(rows[-1][0]) - t_fail) < 1e-9
     assert len(rows) - 1 == round(t_fail / 1e-4) + 1  # every step up to the failure
-
-
-def test_implicit_is_stable_and_converges_at_second_order(implicit_runs) -> None:
-    fine = implicit_runs[1.25e-5]
-    errors = {h: {n: _error(r, fine, n) for n in SIGNALS}
-              for h, r in implicit_runs.items() if h != 1.25e-5}
-    for name in SIGNALS:
-        assert errors[1e-4][name] < 0.01, (name, errors)  # the issue's 1 % at 1e-4 s
-        # Against a 1/8-step run the error of step h is C h^p (1 - 8^-p); p from 1e-4 → 5e-5
-        e1, e2 = errors[1e-4][name], errors[5e-5][name]
-        order = np.log2(e1 / e2 * (1 - 4.0**-2) / (1 - 8.0**-2))
-        assert 1.7 <= order <= 2.9, (name, order)
-    for r in implicit_runs.values():
-        assert np.ptp(r.signals["shaft_in.T"]) > 100.0  # the shafts do ring: not trivial
 
 
 def test_single_fmu_system_equals_fmpy(tmp_path: Path) -> None:
