@@ -40,9 +40,11 @@ from .ssp import Port, System
 
 SCHEMES = ("implicit", "jacobi", "gauss-seidel")
 DEFAULT_SCHEME = "implicit"
-#: Interface convergence: |g - G(g)| ≤ RTOL |g - g_n| + ATOL_REL (1 + |g|), the second term
-#: the round-off floor of an angle that has grown over the run.
-RTOL = 1e-7
+#: Interface convergence: |g - G(g)| ≤ RTOL |g - g_n| + ATOL_REL (1 + |g|): a thousandth of
+#: what the step changes (far below the coupling's own O(h²) error: 1e-7 instead changes the
+#: stiff rig's error vs the reference by < 1e-7 and costs 3.1 instead of 2.1 passes per step),
+#: the second term the round-off floor of an angle that has grown over the run.
+RTOL = 1e-3
 ATOL_REL = 1e-13
 MAX_ITERATIONS = 12
 #: Weight of the derivative correction of a held angle, θ̄ = (θ_n + θ_n+1)/2 +
@@ -291,7 +293,7 @@ class Master:
             self._outputs[name].read()
         self._previous = self._state_outputs()
         self._older = self._previous.copy()
-        self._jacobian: np.ndarray | None = None
+        self._inverse: np.ndarray | None = None  # of the interface Jacobian, kept
 
     def _apply_inputs(self, name: str, unknowns: np.ndarray) -> None:
         """Set the inputs of `name`: an input driven by a state output takes `unknowns`
@@ -321,8 +323,14 @@ class Master:
 
     def _state_outputs(self) -> np.ndarray:
         """Current values of the unknowns (connected state outputs)."""
-        return np.array([self._outputs[p.component].values[self._position[p][1]]
-                         for p in self._unknowns])
+        if not hasattr(self, "_gather"):
+            offsets, total = {}, 0
+            for n, b in self._outputs.items():
+                offsets[n], total = total, total + len(b.names)
+            self._gather = np.array([offsets[p.component] + self._position[p][1]
+                                     for p in self._unknowns], dtype=int)
+            self._all_values = [b.values for b in self._outputs.values()]
+        return np.concatenate(self._all_values)[self._gather]
 
     # ---- schemes -------------------------------------------------------------------------
     def do_step(self) -> None:
@@ -387,12 +395,13 @@ class Master:
                     self._apply_inputs(name, produced)
                     self._outputs[name].read()
                 return
-            if self._jacobian is None or iteration >= 3:
-                self._jacobian = self._finite_difference_jacobian(guess, produced)
-            try:
-                guess = guess - np.linalg.solve(self._jacobian, residual)
-            except np.linalg.LinAlgError:
-                break
+            if self._inverse is None or iteration >= 2:
+                try:
+                    self._inverse = np.linalg.inv(
+                        self._finite_difference_jacobian(guess, produced))
+                except np.linalg.LinAlgError:
+                    break
+            guess = guess - self._inverse @ residual
         worst = int(np.nanargmax(np.abs(residual) / np.maximum(tolerance, 1e-300)))
         raise self._error(self._unknowns[worst].component, self._unknowns[worst].variable,
                           f"interface iteration did not converge in {MAX_ITERATIONS} passes "

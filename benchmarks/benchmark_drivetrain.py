@@ -1,0 +1,173 @@
+"""Drivetrain co-simulation benchmark (docs/cosimulation.md, "Engines compared").
+
+    python benchmarks/benchmark_drivetrain.py            # 1 s of the case-1 rig, side by side
+    python benchmarks/benchmark_drivetrain.py --stable   # largest stable step per scheme
+
+The side-by-side run: gearfmu's master (implicit scheme, 1e-4 s), libcosim's fixed-step
+algorithm (at its largest stable step among a few) and the monolithic scipy reference: wall
+time and error of x and of the shaft torques' fluctuating parts against the reference; and the
+master's own overhead beyond the FMUs' doStep time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from gearfmu.build import ensure_built  # noqa: E402
+from gearfmu.drivetrain import cases, reference, runner, ssp  # noqa: E402
+from gearfmu.drivetrain.master import DivergenceError  # noqa: E402
+
+SIGNALS = ("gear.x", "shaft_in.T", "shaft_out.T")
+STEPS = (2e-3, 1e-3, 5e-4, 2e-4, 1e-4, 5e-5, 2e-5, 1e-5, 5e-6, 2e-6, 1e-6)
+SYSTEMS = {"case1 (1e4 N m/rad)": cases.CASES["case1_dyno_alpha1"],
+           "2e5 N m/rad": cases.rig(shaft_k=2e5),
+           "2e6 N m/rad (chaotic)": cases.rig(shaft_k=2e6),
+           "stiff_rig (2e7 N m/rad)": cases.CASES["stiff_rig"]}
+
+
+def _folder(tmp: Path, name: str, drivetrain) -> Path:
+    dist = tmp / "dist"
+    if not dist.exists():
+        shutil.copytree(ROOT / "dist", dist, ignore=shutil.ignore_patterns("generated"))
+    folder = tmp / "system_examples" / name
+    cases.write_rig(folder, name, drivetrain)
+    return folder
+
+
+def _sane(signals: dict[str, np.ndarray]) -> bool:
+    """A run that stayed physical: finite, torques below 5x, speeds within 50 % of nominal."""
+    t_max = 5 * 2440.2
+    w = signals["gear.omega_p"]
+    return bool(all(np.all(np.isfinite(v)) for v in signals.values())
+                and np.max(np.abs(signals["shaft_in.T"])) < t_max
+                and np.max(np.abs(signals["shaft_out.T"])) < t_max
+                and np.all(np.abs(w / 185.46 - 1) < 0.5))
+
+
+def run_libcosim(folder: Path, step: float, stop: float, tmp: Path) -> dict[str, np.ndarray]:
+    """The packed SSP in libcosim's fixed-step algorithm; the SIGNALS after every step."""
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.ERROR)
+    packed = ssp.pack(folder, tmp / f"{folder.name}.ssp")
+    execution = CosimExecution.from_ssp_file(str(packed), step_size=round(step * 1e9))
+    index = {s.name.decode(): s.index for s in execution.slave_infos()}
+    refs = {}
+    for name in (*SIGNALS, "gear.omega_p"):
+        comp, var = name.split(".")
+        refs[name] = (index[comp], next(v.reference for v in execution.slave_variables(
+            index[comp]) if v.name.decode() == var))
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    rows: dict[str, list[float]] = {n: [] for n in refs}
+    times = []
+    for _ in range(round(stop / step)):
+        if not execution.step():
+            break
+        times.append(execution.status().current_time * 1e-9)
+        for name, (i, vr) in refs.items():
+            rows[name].append(observer.last_real_values(i, [vr])[0])
+        if not np.isfinite(rows["shaft_in.T"][-1]) or abs(rows["shaft_in.T"][-1]) > 1e7:
+            break
+    out = {n: np.array(v) for n, v in rows.items()}
+    out["time"] = np.array(times)
+    return out
+
+
+def largest_stable(tmp: Path, stop: float) -> None:
+    print(f"largest stable communication step over {stop} s (candidates {STEPS[0]:g} … "
+          f"{STEPS[-1]:g} s)")
+    for label, drivetrain in SYSTEMS.items():
+        folder = _folder(tmp, label.split()[0].replace("(", ""), drivetrain)
+        found = {}
+        for scheme in ("jacobi", "gauss-seidel", "implicit", "libcosim"):
+            found[scheme] = None
+            for step in STEPS:
+                if scheme == "libcosim":
+                    s = run_libcosim(folder, step, stop, tmp)
+                    ok = len(s["time"]) == round(stop / step) and _sane(s)
+                else:
+                    try:
+                        r = runner.run(folder, tmp / "out", step=step, stop=stop, scheme=scheme,
+                                       progress=False)
+                        ok = _sane(r.signals)
+                    except DivergenceError:
+                        ok = False
+                if ok:
+                    found[scheme] = step
+                    break
+        print(f"  {label:26s} " + "  ".join(f"{k} {v:g} s" if v else f"{k} < {STEPS[-1]:g} s"
+                                            for k, v in found.items()))
+
+
+def _error(t, signals, ref) -> list[float]:
+    errors = []
+    for name in SIGNALS:
+        y_ref = np.interp(t, ref.t, ref.signals[name.replace(".", "_", 1)])
+        y = signals[name]
+        if name != "gear.x":
+            y, y_ref = y - y.mean(), y_ref - y_ref.mean()
+        errors.append(float(np.max(np.abs(y - y_ref)) / np.ptp(y_ref)))
+    return errors
+
+
+def side_by_side(tmp: Path, stop: float) -> None:
+    name = "case1_dyno_alpha1"
+    drivetrain = cases.CASES[name]
+    folder = _folder(tmp, name, drivetrain)
+    began = time.perf_counter()
+    ref = reference.simulate(drivetrain, stop, np.linspace(0, stop, round(stop / 1e-5) + 1))
+    t_ref = time.perf_counter() - began
+    began = time.perf_counter()
+    r = runner.run(folder, tmp / "master", step=1e-4, stop=stop, progress=False)
+    t_master = time.perf_counter() - began
+    e_master = _error(r.time, r.signals, ref)
+    print(f"1 s of {name}: error = max |y − y_ref| / ptp(y_ref) for x, T_in~, T_out~")
+    print(f"  {'engine':34s} {'wall [s]':>9s}  errors")
+    print(f"  {'monolithic reference (DOP853)':34s} {t_ref:9.2f}  —")
+    print(f"  {'gearfmu master, implicit, 1e-4 s':34s} {t_master:9.2f}  "
+          + "  ".join(f"{e:.2e}" for e in e_master))
+    loop = r.wall_time
+    print(f"  master overhead beyond doStep: {(loop - r.dostep_time) / r.dostep_time:.0%} of "
+          f"the doStep time ({r.dostep_time:.2f} s doStep in a {loop:.2f} s loop, "
+          f"{r.iterations / (len(r.time) - 1):.2f} passes per step; recording every output "
+          "every step included)")
+    for step in (1e-4, 5e-5, 2e-5, 1e-5):
+        began = time.perf_counter()
+        s = run_libcosim(folder, step, stop, tmp)
+        wall = time.perf_counter() - began
+        if len(s["time"]) == round(stop / step) and _sane(s):
+            print(f"  {f'libcosim fixed-step, {step:g} s':34s} {wall:9.2f}  "
+                  + "  ".join(f"{e:.2e}" for e in _error(s["time"], s, ref)))
+            break
+        print(f"  {f'libcosim fixed-step, {step:g} s':34s} {wall:9.2f}  diverged")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--stable", action="store_true", help="largest stable step per scheme")
+    parser.add_argument("--stop", type=float, help="simulated time [s] (1, or 0.05 with "
+                        "--stable)")
+    args = parser.parse_args()
+    ensure_built(["GearPair", "Motor", "Shaft", "Load"], ROOT / "dist")
+    with tempfile.TemporaryDirectory() as tmp:
+        if args.stable:
+            largest_stable(Path(tmp), args.stop or 0.05)
+        else:
+            side_by_side(Path(tmp), args.stop or 1.0)
+
+
+if __name__ == "__main__":
+    main()
