@@ -115,6 +115,19 @@ def _system(args: argparse.Namespace) -> int:
     if args.action == "pack":
         print(f"wrote {ssp.pack(args.system, args.out)}")
         return EXIT_OK
+    if args.action in ("examples", "reference"):
+        from .drivetrain import cases
+
+        if args.action == "examples":
+            for ssd in cases.write_examples(args.out):
+                print(f"wrote {ssd.parent}")
+            return EXIT_OK
+        if args.case not in cases.CASES:
+            print(f"gearfmu system reference: error: unknown case {args.case!r} (one of "
+                  f"{', '.join(cases.CASES)})", file=sys.stderr)
+            return EXIT_USAGE
+        print(f"wrote {cases.plot_reference(args.case, args.out, args.stop)}")
+        return EXIT_OK
     try:
         result = runner.run(args.system, args.out, step=args.step, stop=args.stop,
                             scheme=args.scheme, plot=tuple(args.plot or ()),
@@ -210,6 +223,12 @@ def _parser() -> argparse.ArgumentParser:
     k = actions.add_parser("pack", help="pack a system folder and its FMUs into one .ssp")
     k.add_argument("system", metavar="FOLDER")
     k.add_argument("--out", required=True, metavar="FILE.ssp")
+    e = actions.add_parser("examples", help="write the case folders of system_examples/")
+    e.add_argument("--out", default="system_examples", metavar="DIR")
+    f = actions.add_parser("reference", help="plot a case's monolithic reference result")
+    f.add_argument("case", metavar="CASE", help="a case folder name, e.g. case1_dyno_alpha1")
+    f.add_argument("--stop", type=float, default=0.5, metavar="S")
+    f.add_argument("--out", default="out/system", metavar="DIR")
     p.set_defaults(handler=_system)
     return parser
 
