@@ -126,11 +126,11 @@ def plot_reference(name: str, out: Path | str, stop_time: float = 0.5) -> Path:
     import numpy as np
 
     from .reference import simulate
-    from .runner import plot
+    from .runner import plot_signals
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     result = simulate(CASES[name], stop_time, np.linspace(0.0, stop_time,
                                                           round(stop_time / 1e-4) + 1))
     signals = {s: result.signals[s.replace(".", "_", 1)] for s in PLOT}
-    return plot(out / f"{name}_reference.png", result.t, signals, PLOT, {})
+    return plot_signals(out / f"{name}_reference.png", result.t, signals, PLOT, {})

@@ -98,8 +98,8 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
     master.close()
     summary_path = out / f"{system.name}.json"
     summary_path.write_text(json.dumps(summary, indent=2))
-    figure = plot(out / f"{system.name}.png", data[:, 0], signals, chosen, summary["units"]) \
-        if chosen else None
+    figure = (plot_signals(out / f"{system.name}.png", data[:, 0], signals, chosen,
+                           summary["units"]) if chosen else None)
     result = RunResult(csv_path, summary_path, figure, data[:, 0], signals, wall, dostep,
                        iterations, error)
     if error is not None:
@@ -113,7 +113,7 @@ def _progress(total: int, enabled: bool, name: str):
     return tqdm(total=total, disable=not enabled, desc=name, unit="step", mininterval=0.5)
 
 
-def plot(path: Path, t: np.ndarray, signals: dict[str, np.ndarray], chosen: tuple[str, ...],
+def plot_signals(path: Path, t: np.ndarray, signals: dict[str, np.ndarray], chosen: tuple[str, ...],
           units: dict[str, str | None]) -> Path:
     import matplotlib
 

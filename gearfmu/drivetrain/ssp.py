@@ -28,6 +28,8 @@ NS = {
 #: Annotation type carrying gearfmu's run settings (ignored by other engines).
 RUN_ANNOTATION = "org.gearfmu.run"
 SSD_NAME = "SystemStructure.ssd"
+#: Name of the inline parameter sets write_ssd writes (ecos applies a set chosen by name).
+PARAMETER_SET = "operating_point"
 
 
 class SystemError_(ValueError):  # noqa: N818 - "SystemError" is a builtin
@@ -289,7 +291,7 @@ def write_ssd(path: Path | str, name: str, components: dict[str, str],
         if values:
             lines += ["        <ssd:ParameterBindings>", "          <ssd:ParameterBinding>",
                       "            <ssd:ParameterValues>",
-                      f'              <ssv:ParameterSet version="1.0" name="{comp}">',
+                      f'              <ssv:ParameterSet version="1.0" name="{PARAMETER_SET}">',
                       "                <ssv:Parameters>"]
             lines += [f'                  <ssv:Parameter name="{k}">{_ssv(v)}</ssv:Parameter>'
                       for k, v in values.items()]
