@@ -45,8 +45,9 @@ def _folder(tmp: Path, name: str, drivetrain) -> Path:
 
 
 def _sane(signals: dict[str, np.ndarray]) -> bool:
-    """A run that stayed physical: finite, torques below 5x, speeds within 50 % of nominal."""
-    t_max = 5 * 2440.2
+    """A run that stayed physical: finite, torques below 20x nominal (the chaotic rig's impacts
+    reach 5x), speeds within 50 % of nominal."""
+    t_max = 20 * 2440.2
     w = signals["gear.omega_p"]
     return bool(all(np.all(np.isfinite(v)) for v in signals.values())
                 and np.max(np.abs(signals["shaft_in.T"])) < t_max

@@ -102,9 +102,10 @@ def ecos_command(tmp_path_factory) -> Path:
 def test_ecos_runs_the_same_ssp_as_gearfmu_lockstep(system, gearfmu_runs, ecos_command,
                                                     tmp_path: Path) -> None:
     packed = shutil.copy(system[1], tmp_path / "rig.ssp")
-    run = subprocess.run([str(ecos_command), "simulate", "--path", str(packed), "--stepSize",
-                          repr(STEP), "--stopTime", repr(STOP), "--parameterSet",
-                          ssp.PARAMETER_SET, "--noParallel", "--logLevel", "warn"], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    command = [str(ecos_command), "simulate", "--path", str(packed), "--stepSize", repr(STEP),
+               "--stopTime", repr(STOP), "--parameterSet", ssp.PARAMETER_SET, "--noParallel",
+               "--logLevel", "warn"]
+    run = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stdout + run.stderr
     with (tmp_path / "rig.csv").open(newline="") as f:
         rows = [r for r in csv.reader(f, skipinitialspace=True) if r]
