@@ -42,12 +42,12 @@ PLOT = ("gear.x", "shaft_in.T", "shaft_out.T", "motor.i", "gear.omega_p")
 
 
 def rig(alpha: float = 0.0, shaft_k: float = ShaftParameters.k, shaft_zeta: float = 0.02,
-        **kwargs) -> Drivetrain:
+        load_law: int = 2, **kwargs) -> Drivetrain:
     """The rig with both shafts of stiffness shaft_k [N m/rad] and shaft-mode damping ratio
     shaft_zeta between the 1 kg m² inertias on either side (J_e = 0.5 kg m²)."""
     shaft = ShaftParameters(k=shaft_k, c=2.0 * shaft_zeta * (shaft_k * 0.5) ** 0.5)
-    return Drivetrain(shaft_in=shaft, shaft_out=shaft, alpha=alpha, load=LoadParameters(law=2),
-                      **kwargs)
+    return Drivetrain(shaft_in=shaft, shaft_out=shaft, alpha=alpha,
+                      load=LoadParameters(law=load_law), **kwargs)
 
 
 def start_values(drivetrain: Drivetrain, connected: set[str]) -> dict[str, dict[str, float]]:
@@ -64,14 +64,15 @@ def start_values(drivetrain: Drivetrain, connected: set[str]) -> dict[str, dict[
     return values
 
 
-def write_rig(folder: Path, name: str, drivetrain: Drivetrain, stop_time: float = 0.5,
+def write_rig(folder: Path, name: str, drivetrain: Drivetrain, stop_time: float | None = None,
               step: float = 1e-4) -> Path:
     components = {"motor": f"{DIST}/Motor.fmu", "shaft_in": f"{DIST}/Shaft.fmu",
                   "gear": f"{DIST}/GearPair.fmu", "shaft_out": f"{DIST}/Shaft.fmu",
                   "load": f"{DIST}/Load.fmu"}
     return write_ssd(folder / "SystemStructure.ssd", name, components, RIG_CONNECTIONS,
                      start_values(drivetrain, {end for _, end in RIG_CONNECTIONS}), RIG_UNITS,
-                     stop_time=stop_time, step=step, scheme="implicit", plot=PLOT)
+                     stop_time=stop_time or STOP_TIMES.get(name, 0.5), step=step,
+                     scheme="implicit", plot=PLOT, changes=CHANGES.get(name, ()))
 
 
 #: Shaft stiffness of the case-1 rig [N m/rad]: soft couplings (shaft mode 22 Hz, well below
@@ -85,7 +86,15 @@ CASES: dict[str, Drivetrain] = {
     "case1_dyno_alpha0.2": rig(alpha=0.2, shaft_k=CASE1_SHAFT_K),
     "case1_dyno_alpha1": rig(alpha=1.0, shaft_k=CASE1_SHAFT_K),
     "stiff_rig": rig(alpha=0.0),  # 2e7 N m/rad, ζ = 0.02: the accuracy test of the master
+    "case3_load_step": rig(shaft_k=CASE1_SHAFT_K, load_law=0),  # constant-torque load
 }
+#: Case 3: the load torque steps by +50 % at LOAD_STEP_TIME, the motor's PI holds the speed.
+LOAD_STEP_TIME = 0.3  # [s]
+CHANGES: dict[str, tuple[tuple[float, str, float], ...]] = {
+    "case3_load_step": ((LOAD_STEP_TIME, "load.T_set",
+                         1.5 * CASES["case3_load_step"].T_set),),  # type: ignore[operator]
+}
+STOP_TIMES = {"case3_load_step": 1.5}
 
 
 DESCRIPTIONS = {
@@ -95,6 +104,9 @@ DESCRIPTIONS = {
                            "mesh line of x.",
     "case1_dyno_alpha1": "Case 1 with a broken tooth (α = 1): strong f_r sidebands in x, and "
                          "an f_r line in the motor current.",
+    "case3_load_step": "Case 3: constant-torque load stepping by +50 % at 0.3 s; the motor's "
+                       "PI speed control makes the speed dip and return; in the new steady "
+                       "state the shaft torques obey the gear ratio and the friction loss.",
     "stiff_rig": "The stiff rig: both shafts 2e7 N m/rad with a shaft-mode damping ratio of "
                  "0.02 (mode ≈ 1 kHz). Plain lockstep diverges at 1e-4 s; the implicit "
                  "scheme stays within 1 % of the monolithic reference.",

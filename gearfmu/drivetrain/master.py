@@ -189,6 +189,10 @@ class Master:
         if ints:
             inst.fmu.setInteger([r for r, _ in ints], [v for _, v in ints])
 
+    def set_input(self, port: Port, value: float) -> None:
+        """Change an unconnected input between steps (a set-point change)."""
+        self._set(port.component, {port.variable: value})
+
     def get(self, port: Port) -> float:
         inst = self.instances[port.component]
         vr = [inst.vrs[port.variable]]

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from .master import DEFAULT_SCHEME, DivergenceError, Master
-from .ssp import SystemError_, read_system
+from .ssp import Port, SystemError_, read_system
 
 DEFAULT_STEP = 1e-4  # [s]
 DEFAULT_STOP = 0.5  # [s]
@@ -69,7 +69,12 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
         flushed = 0
         bar = _progress(steps, progress, system.name)
         try:
+            changes = sorted(settings.changes)
             for _ in range(steps):
+                while changes and changes[0][0] <= master.time + 0.5 * step:
+                    _, port, value = changes.pop(0)
+                    component, _, variable = port.partition(".")
+                    master.set_input(Port(component, variable), value)
                 master.do_step()
                 rows.append([master.time, *master.sample()])
                 if len(rows) - flushed >= FLUSH_ROWS:

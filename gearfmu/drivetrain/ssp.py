@@ -18,6 +18,7 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 from fmpy import read_model_description
 
 NS = {
@@ -68,6 +69,9 @@ class RunSettings:
     step: float | None = None
     scheme: str | None = None
     plot: tuple[str, ...] = ()
+    #: Set-point changes (time [s], "component.input", value) applied by gearfmu's runner
+    #: at the first communication point at or after the time (other engines ignore them).
+    changes: tuple[tuple[float, str, float], ...] = ()
 
 
 @dataclass
@@ -228,6 +232,16 @@ def read_system(path: Path | str) -> System:
                     settings.step = float(run.get("step"))
                 settings.scheme = run.get("scheme") or None
                 settings.plot = tuple(run.get("plot", "").split())
+                settings.changes = tuple(
+                    (float(c.get("at", "nan")), c.get("port", ""), float(c.get("value", "nan")))
+                    for c in run if c.tag.endswith("Change"))
+    for at, port, value in settings.changes:
+        component, _, variable = port.partition(".")
+        var = variables.get(component, {}).get(variable)
+        if var is None or var.causality != "input" or Port(component, variable) in driven:
+            raise _fail(path, f"Change of {port!r}", "not an unconnected input of a component")
+        if not (np.isfinite(at) and np.isfinite(value)):
+            raise _fail(path, f"Change of {port!r}", "needs finite 'at' and 'value'")
     return System(root.get("name", ssd.parent.name), path, components, connections, settings,
                   workdir)
 
@@ -262,7 +276,8 @@ def write_ssd(path: Path | str, name: str, components: dict[str, str],
               connections: list[tuple[str, str]], parameters: dict[str, dict[str, float]],
               units: dict[str, str] | None = None, stop_time: float | None = None,
               step: float | None = None, scheme: str | None = None,
-              plot: tuple[str, ...] = ()) -> Path:
+              plot: tuple[str, ...] = (),
+              changes: tuple[tuple[float, str, float], ...] = ()) -> Path:
     """Write a SystemStructure.ssd: `components` name → FMU source (relative to the SSD),
     `connections` ("comp.output", "comp.input"), `parameters` per component, `units` the
     connector unit per "comp.variable" (SSD connectors are written for connected ports)."""
@@ -311,8 +326,11 @@ def write_ssd(path: Path | str, name: str, components: dict[str, str],
         lines.append('  <ssd:DefaultExperiment startTime="0">')
     run = " ".join(f'{k}="{v}"' for k, v in (("step", step), ("scheme", scheme),
                                               ("plot", " ".join(plot))) if v)
+    change = "".join(f'\n          <gearfmu:Change at="{at!r}" port="{port}" value="{value!r}"/>'
+                     for at, port, value in changes)
+    close = f">{change}\n        </gearfmu:Run>" if changes else "/>"
     lines += ["    <ssd:Annotations>", f'      <ssc:Annotation type="{RUN_ANNOTATION}">',
-              f"        <gearfmu:Run xmlns:gearfmu=\"https://gearfmu/run\" {run}/>",
+              f"        <gearfmu:Run xmlns:gearfmu=\"https://gearfmu/run\" {run}{close}",
               "      </ssc:Annotation>", "    </ssd:Annotations>", "  </ssd:DefaultExperiment>",
               "</ssd:SystemStructureDescription>", ""]
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -98,3 +98,25 @@ def test_case5_energy_balance_shrinks_with_the_step(tmp_path: Path) -> None:
         residual, throughput = energy_residual(r.signals)
         worst[step] = np.max(np.abs(residual)) / throughput[-1]
     assert worst[1e-4] < 0.01 and worst[5e-5] < 0.7 * worst[1e-4], worst
+
+
+def test_case3_load_step_speed_dips_returns_and_torques_obey_ratio_and_friction(
+        tmp_path: Path) -> None:
+    name = "case3_load_step"
+    drivetrain = cases.CASES[name]
+    r = runner.run(case_folder(tmp_path, name, drivetrain), tmp_path / "out", progress=False)
+    t, s = r.time, r.signals
+    omega = s["motor.omega"] / OMEGA - 1
+    after = t > cases.LOAD_STEP_TIME
+    assert np.max(np.abs(omega[~after])) < 1e-4  # at the operating point before the step
+    assert omega[after].min() < -0.005  # the dip (measured −2.2 %)
+    w = whole_revolutions(t, OMEGA, 1.0)  # the new steady state, 0.7 s after the step
+    assert abs(np.mean(omega[w])) < 1e-4  # back at the set point (PI: no offset)
+    load = 1.5 * drivetrain.T_set
+    t_in, t_out = np.mean(s["shaft_in.T"][w]), np.mean(s["shaft_out.T"][w])
+    assert abs(t_out / load - 1) < 1e-3  # the constant-torque load, transmitted
+    # Gear ratio 1 with the rigid pair's friction loss (docs/model.md §8): an independent
+    # estimate, exact for the contact sweep at the nominal speed.
+    h = drivetrain.mu * GEAR.s_max / 2
+    expected = t_out * (GEAR.r_p + h) / (GEAR.r_g - h)
+    assert abs(t_in - expected) < 0.1 * (expected - t_out), (t_in, expected, t_out)
