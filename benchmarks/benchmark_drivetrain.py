@@ -45,14 +45,19 @@ def _folder(tmp: Path, name: str, drivetrain) -> Path:
 
 
 def _sane(signals: dict[str, np.ndarray]) -> bool:
-    """A run that stayed physical: finite, torques below 20x nominal (the chaotic rig's impacts
-    reach 5x), speeds within 50 % of nominal."""
+    """A run that stayed physical and bounded: finite, torques below 20x nominal (the chaotic
+    rig's impacts reach 5x), speeds within 50 % of nominal, and a shaft-torque ripple in the
+    last quarter of the run no larger than twice that of the second quarter (not growing)."""
     t_max = 20 * 2440.2
     w = signals["gear.omega_p"]
-    return bool(all(np.all(np.isfinite(v)) for v in signals.values())
-                and np.max(np.abs(signals["shaft_in.T"])) < t_max
-                and np.max(np.abs(signals["shaft_out.T"])) < t_max
-                and np.all(np.abs(w / 185.46 - 1) < 0.5))
+    if not (all(np.all(np.isfinite(v)) for v in signals.values())
+            and np.max(np.abs(signals["shaft_in.T"])) < t_max
+            and np.max(np.abs(signals["shaft_out.T"])) < t_max
+            and np.all(np.abs(w / 185.46 - 1) < 0.5)):
+        return False
+    torque = signals["shaft_in.T"]
+    n = len(torque) // 4
+    return bool(np.ptp(torque[3 * n:]) <= 2.0 * np.ptp(torque[n:2 * n]) + 1e-9)
 
 
 def run_libcosim(folder: Path, step: float, stop: float, tmp: Path) -> dict[str, np.ndarray]:
@@ -159,13 +164,13 @@ def side_by_side(tmp: Path, stop: float) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--stable", action="store_true", help="largest stable step per scheme")
-    parser.add_argument("--stop", type=float, help="simulated time [s] (1, or 0.05 with "
+    parser.add_argument("--stop", type=float, help="simulated time [s] (1, or 0.2 with "
                         "--stable)")
     args = parser.parse_args()
     ensure_built(["GearPair", "Motor", "Shaft", "Load"], ROOT / "dist")
     with tempfile.TemporaryDirectory() as tmp:
         if args.stable:
-            largest_stable(Path(tmp), args.stop or 0.05)
+            largest_stable(Path(tmp), args.stop or 0.2)
         else:
             side_by_side(Path(tmp), args.stop or 1.0)
 
