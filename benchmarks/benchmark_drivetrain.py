@@ -25,7 +25,7 @@ sys.path.insert(0, str(ROOT))
 
 from gearfmu.build import ensure_built  # noqa: E402
 from gearfmu.drivetrain import cases, reference, runner, ssp  # noqa: E402
-from gearfmu.drivetrain.master import DivergenceError  # noqa: E402
+from gearfmu.drivetrain.master import DivergenceError, Master  # noqa: E402
 
 SIGNALS = ("gear.x", "shaft_in.T", "shaft_out.T")
 STEPS = (2e-3, 1e-3, 5e-4, 2e-4, 1e-4, 5e-5, 2e-5, 1e-5, 5e-6, 2e-6, 1e-6)
@@ -147,9 +147,18 @@ def side_by_side(tmp: Path, stop: float) -> None:
           + "  ".join(f"{e:.2e}" for e in e_master))
     loop = r.wall_time
     print(f"  master overhead beyond doStep: {(loop - r.dostep_time) / r.dostep_time:.0%} of "
-          f"the doStep time ({r.dostep_time:.2f} s doStep in a {loop:.2f} s loop, "
-          f"{r.iterations / (len(r.time) - 1):.2f} passes per step; recording every output "
-          "every step included)")
+          f"the doStep time with recording ({r.dostep_time:.2f} s doStep in a {loop:.2f} s "
+          f"loop, {r.iterations / (len(r.time) - 1):.2f} passes per step, 50 outputs to CSV "
+          "every step)")
+    master = Master(ssp.read_system(folder), 1e-4)
+    began = time.perf_counter()
+    for _ in range(round(stop / 1e-4)):
+        master.do_step()
+    loop = time.perf_counter() - began
+    dostep = master.doStep_time()
+    master.close()
+    print(f"  master overhead beyond doStep: {(loop - dostep) / dostep:.0%} of the doStep time "
+          f"without recording ({dostep:.2f} s doStep in a {loop:.2f} s loop)")
     for step in (1e-4, 5e-5, 2e-5, 1e-5):
         began = time.perf_counter()
         s = run_libcosim(folder, step, stop, tmp)

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import ctypes
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -71,6 +72,17 @@ class _Instance:
     feedthrough: set[str]  # outputs that depend directly on an input
     log: list[str] = field(default_factory=list)
     state: fmi2FMUstate = field(default_factory=fmi2FMUstate)
+    # The prototyped C functions without fmpy's per-call wrapper (the hot path; statuses
+    # checked here).
+    raw_do_step: Callable = field(init=False)
+    raw_get_real: Callable = field(init=False)
+    raw_set_real: Callable = field(init=False)
+    raw_set_state: Callable = field(init=False)
+
+    def __post_init__(self) -> None:
+        dll = self.fmu.dll
+        self.raw_do_step, self.raw_get_real, self.raw_set_real, self.raw_set_state = (
+            dll.fmi2DoStep, dll.fmi2GetReal, dll.fmi2SetReal, dll.fmi2SetFMUstate)
     step_time: float = 0.0  # wall time spent in doStep [s]
 
 
@@ -94,12 +106,16 @@ class _Buffer:
 
     def read(self) -> None:
         if self.names:
-            fmu = self.inst.fmu
-            fmu.fmi2GetReal(fmu.component, self._vrs, len(self.names), self._raw)
+            inst = self.inst
+            status = inst.raw_get_real(inst.fmu.component, self._vrs, len(self.names), self._raw)
+            if status > 1:
+                raise FMICallException("fmi2GetReal", status)
 
     def write(self) -> None:
-        fmu = self.inst.fmu
-        fmu.fmi2SetReal(fmu.component, self._vrs, len(self.names), self._raw)
+        inst = self.inst
+        status = inst.raw_set_real(inst.fmu.component, self._vrs, len(self.names), self._raw)
+        if status > 1:
+            raise FMICallException("fmi2SetReal", status)
 
 
 class Master:
@@ -313,8 +329,9 @@ class Master:
         inst = self.instances[name]
         began = time.perf_counter()
         try:
-            inst.fmu.doStep(currentCommunicationPoint=self.time,
-                            communicationStepSize=self.step_size)
+            status = inst.raw_do_step(inst.fmu.component, self.time, self.step_size, 1)
+            if status > 1:
+                raise FMICallException("fmi2DoStep", status)
         except FMICallException as exc:
             inputs = [t for s, t in self._links if t.component == name]
             culprit = max(inputs, key=lambda p: abs(self.get(p)), default=None)
@@ -368,8 +385,8 @@ class Master:
         mean[i] += HERMITE * self.step_size * (self._previous[j] - guess[j])
         for name in self._order:
             inst = self.instances[name]
-            if rollback:
-                inst.fmu.fmi2SetFMUstate(inst.fmu.component, inst.state)
+            if rollback and inst.raw_set_state(inst.fmu.component, inst.state) > 1:
+                raise self._error(name, "-", "fmi2SetFMUstate failed")
             self._apply_inputs(name, mean)
             self._do_step(name)
         return self._state_outputs()
