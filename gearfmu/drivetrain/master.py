@@ -11,9 +11,11 @@ Schemes:
   driven by a *state* output (an angle, a speed) is held at the mean of its source at the two
   ends of the step; an input driven by a *feed-through* output (a massless shaft's torque,
   computed from the inputs it was given) takes that output as it is, being already the mean
-  over the step. For inertias coupled through springs this is the average-acceleration
-  (trapezoidal, Newmark β = 1/4) rule: unconditionally stable, no numerical damping,
-  second order. The interface equation g = G(g) for the end-of-step state outputs is solved by
+  over the step. For inertias coupled through springs that alone is the average-acceleration
+  (Newmark β = 1/4) rule, unconditionally stable but with a frequency error (ωh)²/12; an angle
+  whose speed is connected too is held at its mean plus (h/6) times its speed's decrease,
+  which cancels that error (stable for ωh < 2.4, no numerical damping, second order). The
+  interface equation g = G(g) for the end-of-step state outputs is solved by
   Newton's method with a finite-difference Jacobian (one extra pass per unknown, obtained by
   rollback), kept over many steps and refreshed only when convergence slows.
 """
@@ -215,9 +217,6 @@ class Master:
         if inst.types[port.variable] == "Real":
             return inst.fmu.getReal(vr)[0]
         return float(inst.fmu.getInteger(vr)[0])
-
-    def values(self, ports: list[Port]) -> np.ndarray:
-        return np.array([self.get(p) for p in ports])
 
     def recorded(self) -> list[Port]:
         """Every output of every component, in the order of :meth:`sample`."""

@@ -1,5 +1,6 @@
-"""`gearfmu system run`: read an SSP system, initialise it at its operating point, run the
-master with a progress bar, write CSV results as they come, a JSON summary and a plot."""
+"""`gearfmu system run`: read and validate an SSP system (its parameter values hold the
+operating point, see gearfmu.drivetrain.cases), run the master with a progress bar, write CSV
+results as they come, a JSON summary and a plot."""
 
 from __future__ import annotations
 
