@@ -136,6 +136,38 @@ def _sweep(args: argparse.Namespace) -> int:
     return EXIT_FAILED if summary.failed else EXIT_OK
 
 
+def _system(args: argparse.Namespace) -> int:
+    from .drivetrain import runner, ssp
+
+    if args.action == "pack":
+        print(f"wrote {ssp.pack(args.system, args.out)}")
+        return EXIT_OK
+    if args.action in ("examples", "reference"):
+        from .drivetrain import cases
+
+        if args.action == "examples":
+            for ssd in cases.write_examples(args.out):
+                print(f"wrote {ssd.parent}")
+            return EXIT_OK
+        if args.case not in cases.CASES:
+            print(f"gearfmu system reference: error: unknown case {args.case!r} (one of "
+                  f"{', '.join(cases.CASES)})", file=sys.stderr)
+            return EXIT_USAGE
+        print(f"wrote {cases.plot_reference(args.case, args.out, args.stop)}")
+        return EXIT_OK
+    try:
+        result = runner.run(args.system, args.out, step=args.step, stop=args.stop,
+                            scheme=args.scheme, plot=tuple(args.plot or ()),
+                            progress=not args.quiet)
+    except runner.DivergenceError as exc:
+        print(f"gearfmu system run: diverged: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    print(f"wrote {result.csv} ({len(result.time) - 1} steps, {result.wall_time:.2f} s wall, "
+          f"{result.dostep_time / result.wall_time:.0%} of it in the FMUs' doStep)")
+    print(f"wrote {result.summary}" + (f" and {result.figure}" if result.figure else ""))
+    return EXIT_OK
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="gearfmu", description="Nonlinear gear-pair vibration FMUs.")
     parser.add_argument("--traceback", action="store_true",
@@ -215,6 +247,36 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true",
                    help="complete the sweep in --out: compute only the missing points")
     p.set_defaults(handler=_sweep)
+
+
+    from .drivetrain.master import SCHEMES  # light: no FMU is loaded
+
+    p = commands.add_parser("system", help="run or pack an SSP system of FMUs",
+                            description="Co-simulate an SSP system (docs/cosimulation.md).")
+    actions = p.add_subparsers(dest="action", required=True, parser_class=_Parser)
+    r = actions.add_parser("run", help="co-simulate FILE (.ssp, .ssd or a folder holding "
+                           "SystemStructure.ssd); writes CSV, JSON summary and a plot to --out")
+    r.add_argument("system", metavar="FILE")
+    r.add_argument("--step", type=float, metavar="S", help="communication step [s] (default: "
+                   "the SSD's org.gearfmu.run annotation, else 1e-4)")
+    r.add_argument("--stop", type=float, metavar="S", help="stop time [s] (default: the SSD's "
+                   "DefaultExperiment, else 0.5)")
+    r.add_argument("--scheme", choices=SCHEMES, help="coupling scheme (default: the SSD's, "
+                   "else implicit)")
+    r.add_argument("--plot", action="append", metavar="COMPONENT.VARIABLE",
+                   help="signal to plot (repeatable; default: the SSD's list)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--out", default="out/system", metavar="DIR")
+    k = actions.add_parser("pack", help="pack a system folder and its FMUs into one .ssp")
+    k.add_argument("system", metavar="FOLDER")
+    k.add_argument("--out", required=True, metavar="FILE.ssp")
+    e = actions.add_parser("examples", help="write the case folders of system_examples/")
+    e.add_argument("--out", default="system_examples", metavar="DIR")
+    f = actions.add_parser("reference", help="plot a case's monolithic reference result")
+    f.add_argument("case", metavar="CASE", help="a case folder name, e.g. case1_dyno_alpha1")
+    f.add_argument("--stop", type=float, default=0.5, metavar="S")
+    f.add_argument("--out", default="out/system", metavar="DIR")
+    p.set_defaults(handler=_system)
     return parser
 
 

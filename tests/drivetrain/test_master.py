@@ -1,0 +1,103 @@
+"""The co-simulation master on the stiff rig (2e7 N m/rad shafts, shaft-mode damping ratio
+0.02): plain lockstep diverges at 1e-4 s and is reported in one message with the results so
+far on disk; the implicit scheme is stable there and converges at its designed order."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import simulate_fmu
+from system_support import built_fmus, case_folder
+
+from gearfmu.cli import main
+from gearfmu.drivetrain import cases, reference, runner, ssp
+
+STOP = 0.05  # [s]: 9 meshes of case 1, 50 periods of the 1 kHz shaft mode
+SIGNALS = ("gear.x", "shaft_in.T", "shaft_out.T")
+
+
+@pytest.fixture(scope="module")
+def rig(tmp_path_factory) -> Path:
+    return case_folder(tmp_path_factory.mktemp("rig"), "rig", cases.CASES["stiff_rig"])
+
+
+#: Case 6 runs the rig without friction: its Coulomb reversals are jumps of the transmitted
+#: torque inside a step, which cut any sampled coupling to first order (measured: 0.96 with
+#: μ = 0.05), and the FMUs and the reference then differ by 1e-3 of the torque ripple at any
+#: step (docs/cosimulation.md).
+SMOOTH_RIG = cases.rig(mu=0.0)
+ORDER_STEPS = (5e-5, 2.5e-5)
+
+
+@pytest.fixture(scope="module")
+def smooth_runs(tmp_path_factory) -> dict[float, runner.RunResult]:
+    tmp = tmp_path_factory.mktemp("smooth")
+    folder = case_folder(tmp, "smooth", SMOOTH_RIG)
+    return {h: runner.run(folder, tmp / f"h{h:g}", step=h, stop=STOP, progress=False)
+            for h in ORDER_STEPS}
+
+
+def _errors(run: runner.RunResult, stop: float,
+            drivetrain: cases.Drivetrain = cases.CASES["stiff_rig"]) -> dict[str, float]:
+    """Max error against the monolithic reference relative to the reference's peak-to-peak:
+    x as it is, the shaft torques' fluctuating parts (mean removed)."""
+    ref = reference.simulate(drivetrain, stop, run.time).signals
+    errors = {}
+    for name in SIGNALS:
+        y, y_ref = run.signals[name], ref[name.replace(".", "_", 1)]
+        if name != "gear.x":
+            y, y_ref = y - y.mean(), y_ref - y_ref.mean()
+        errors[name] = float(np.max(np.abs(y - y_ref)) / np.ptp(y_ref))
+    return errors
+
+
+def test_stiff_rig_within_one_percent_of_the_reference_over_half_a_second(rig: Path,
+                                                                          tmp_path: Path
+                                                                          ) -> None:
+    run = runner.run(rig, tmp_path, step=1e-4, stop=0.5, progress=False)
+    errors = _errors(run, 0.5)
+    assert all(e < 0.01 for e in errors.values()), errors  # measured 0.07 %, 0.19 %, 0.19 %
+    assert np.ptp(run.signals["shaft_in.T"]) > 1000.0  # the shafts do ring: not trivial
+
+
+def test_case6_halving_the_step_converges_at_the_designed_second_order(smooth_runs) -> None:
+    coarse, fine = (_errors(smooth_runs[h], STOP, SMOOTH_RIG) for h in ORDER_STEPS)
+    for name in SIGNALS:
+        order = np.log2(coarse[name] / fine[name])
+        assert 1.7 <= order <= 2.3, (name, order, coarse[name], fine[name])
+
+
+def test_lockstep_divergence_is_reported_with_results_so_far(rig: Path, tmp_path: Path,
+                                                             capsys) -> None:
+    code = main(["system", "run", str(rig), "--scheme", "jacobi", "--stop", str(STOP),
+                 "--out", str(tmp_path), "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1 and len(err) == 1
+    message = err[0]
+    for part in ("FMU '", "variable '", "t = ", "too large for the coupling", "jacobi"):
+        assert part in message, message
+    t_fail = float(message.split("t = ")[1].split(" s")[0])
+    assert 0 < t_fail < STOP
+    with (tmp_path / "rig.csv").open() as f:
+        rows = list(csv.reader(f))
+    assert rows[0][0] == "time" and abs(float(rows[-1][0]) - t_fail) < 1e-9
+    assert len(rows) - 1 == round(t_fail / 1e-4) + 1  # every step up to the failure
+
+
+def test_single_fmu_system_equals_fmpy(tmp_path: Path) -> None:
+    gear = built_fmus()["GearPair"]
+    values = {"alpha": 0.2, "omega_p0": 200.0}
+    ssd = ssp.write_ssd(tmp_path / "one" / "SystemStructure.ssd", "one",
+                        {"gear": str(gear)}, [], {"gear": values}, stop_time=0.02)
+    reference = simulate_fmu(str(gear), stop_time=0.02, output_interval=1e-4,
+                             start_values=values, output=["x", "omega_p"])
+    for scheme in ("jacobi", "implicit"):
+        result = runner.run(ssd.parent, tmp_path / scheme, scheme=scheme, progress=False)
+        for name in ("x", "omega_p"):
+            # the same binary over the same points: round-off of the time arithmetic only
+            assert np.allclose(result.signals[f"gear.{name}"], reference[name], rtol=1e-9,
+                               atol=1e-9 * np.max(np.abs(reference[name])))
+
