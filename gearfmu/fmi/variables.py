@@ -207,7 +207,7 @@ def _rate_unit(unit: str | None) -> str | None:
     """The declared unit of the time derivative of a quantity in `unit`, or None."""
     if unit is None:
         return None
-    rate = {"1": "Hz", "m/s": "m/s2", "rad/s": "rad/s2"}.get(unit, unit + "/s")
+    rate = {"1": "Hz", "m/s": "m/s2", "rad/s": "rad/s2", "J": "W"}.get(unit, unit + "/s")
     if rate not in UNITS:
         raise ValueError(f"no unit for the rate of {unit!r}: declare {rate!r} in UNITS")
     return rate

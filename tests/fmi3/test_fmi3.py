@@ -53,7 +53,7 @@ def test_structure(fmi3_dir: Path) -> None:
     assert md.fmiVersion == "3.0"
     assert md.coSimulation is not None and md.modelExchange is not None
     assert not md.coSimulation.hasEventMode
-    assert md.numberOfEventIndicators == 5 and md.numberOfContinuousStates == 5
+    assert md.numberOfEventIndicators == 5 and md.numberOfContinuousStates == 10
     for folder in ("x86_64-linux", "x86_64-windows"):
         assert (fmi3_dir / "binaries" / folder).is_dir()
     assert validate_fmu(str(fmi3_dir)) == []

@@ -58,6 +58,11 @@ X_TOLERANCE = 1e-6 * P.b
 OMEGA_TOLERANCE = 1e-5  # [rad/s]
 
 
+#: Every callback structure given to fmpy's logger proxy, kept for the process: the proxy
+#: forwards to the logger registered last, which must never be freed.
+_PROXIED: list = []
+
+
 def torsional(case: str, **changes) -> TorsionalModel:
     c = {**CASES[case], **changes}
     return TorsionalModel(P, Inputs(P.T_p_nominal, P.T_g_nominal, c["alpha"], c["mu"]),
@@ -112,6 +117,7 @@ class Recorder:
         self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         addLoggerProxy(byref(self.callbacks))
+        _PROXIED.append(self.callbacks)  # fmpy's proxy keeps one global logger: never free it
 
     def _log(self, _env, _name, status, _category, message) -> None:
         self.messages.append((status, message.decode("utf-8")))
@@ -575,6 +581,7 @@ MANY_REJECTIONS = textwrap.dedent("""
     callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
     callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
     addLoggerProxy(byref(callbacks))
+    _PROXIED.append(callbacks)  # fmpy's proxy keeps one global logger: never free it
     unzipped = extract(fmu)
 
     def start(name):

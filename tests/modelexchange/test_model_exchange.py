@@ -99,7 +99,8 @@ def test_model_exchange_element(fmu_dir: Path) -> None:
     assert md.modelExchange.modelIdentifier == md.coSimulation.modelIdentifier == "GearPair"
     assert md.numberOfEventIndicators == 5
     states = [d.variable.derivative.name for d in md.derivatives]
-    assert states == ["theta_p", "omega_p", "q", "q_dot", "speed_error_int"]
+    assert states == ["theta_p", "omega_p", "q", "q_dot", "speed_error_int", "E_damping",
+                      "E_friction", "W_excitation", "W_in", "W_out"]
     assert fmpy.validation.validate_fmu(str(fmu_dir)) == []
 
 

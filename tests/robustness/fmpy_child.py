@@ -29,6 +29,11 @@ from fmpy.model_description import ModelDescription
 Log = Callable[[int, str, str], None]
 
 
+#: Every callback structure given to fmpy's logger proxy, kept for the process: the proxy
+#: forwards to the logger registered last, which must never be freed.
+_PROXIED: list = []
+
+
 class RawSlave(NamedTuple):
     protocol: TextIO  # the pipe to the parent (the child's stdout as it was)
     md: ModelDescription
@@ -55,5 +60,6 @@ def raw_slave(fmu_dir: str, instance_name: str, log: Log) -> RawSlave:
     callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
     callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
     addLoggerProxy(byref(callbacks))
+    _PROXIED.append(callbacks)  # fmpy's proxy keeps one global logger: never free it
     return RawSlave(protocol, md, slave, callbacks,
                     Path(fmu_dir, "resources").as_uri().encode())

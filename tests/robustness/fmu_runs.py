@@ -15,6 +15,11 @@ OUTPUTS = ("x", "x_dot", "F_mesh", "theta_p", "omega_p", "theta_g", "omega_g", "
 
 
 # ---- a small in-process runner over fmpy's low-level FMU2Slave -------------------------------
+#: Every callback structure given to fmpy's logger proxy, kept for the process: the proxy
+#: forwards to the logger registered last, which must never be freed.
+_PROXIED: list = []
+
+
 @dataclass
 class LoggedRun:
     """An FMU instance driven call by call, with the logger's messages kept."""
@@ -47,6 +52,7 @@ class LoggedRun:
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         addLoggerProxy(byref(self._callbacks))
+        _PROXIED.append(self._callbacks)  # fmpy's proxy keeps one global logger: never free it
         self.slave.instantiate(callbacks=self._callbacks)
         self.slave.setupExperiment(startTime=0.0)
         self.time = 0.0

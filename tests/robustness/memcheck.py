@@ -36,6 +36,11 @@ ACCESS_KINDS = ("InvalidRead", "InvalidWrite", "InvalidFree", "MismatchedFree",
                 "SyscallParam", "ClientCheck", "FishyValue")
 
 
+#: Every callback structure given to fmpy's logger proxy, kept for the process: the proxy
+#: forwards to the logger registered last, which must never be freed.
+_PROXIED: list = []
+
+
 @dataclass
 class MemcheckReport:
     """What valgrind found in frames of the FMU's library."""
@@ -178,6 +183,7 @@ def payload(fmu_dir: str) -> int:  # pragma: no cover - runs under valgrind
     callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
     callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
     addLoggerProxy(byref(callbacks))
+    _PROXIED.append(callbacks)  # fmpy's proxy keeps one global logger: never free it
     reals = [v for v in md.modelVariables if v.type == "Real"]
     inputs = [v for v in reals if v.causality == "input"]
     params = [v for v in md.modelVariables if v.causality == "parameter"]

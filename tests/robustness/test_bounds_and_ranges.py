@@ -30,6 +30,11 @@ EPOCH = 1.7e9  # [s] a Unix-epoch time stamp (2023), as some hosts use for start
 STEP = 2.0**-10  # [s] exact: every t0 + n STEP is a double, for t0 = EPOCH and for small t0
 
 
+#: Every callback structure given to fmpy's logger proxy, kept for the process: the proxy
+#: forwards to the logger registered last, which must never be freed.
+_PROXIED: list = []
+
+
 def instantiated(fmu, messages: list[str], name: str) -> FMU2Slave:
     """An instance whose log messages go to `messages` (own callbacks: fmpy's shared default
     callbacks are not relied on; fmpy's logger proxy formats the printf arguments)."""
@@ -40,7 +45,8 @@ def instantiated(fmu, messages: list[str], name: str) -> FMU2Slave:
         lambda _env, _name, _status, _category, message: messages.append(message.decode()))
     callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
     callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    addLoggerProxy(byref(callbacks))  # formats printf arguments (GearPairPy's shim sends "%s")
+    addLoggerProxy(byref(callbacks))
+    _PROXIED.append(callbacks)  # fmpy's proxy keeps one global logger: never free it
     slave.instantiate(callbacks=callbacks)  # fmpy keeps callbacks alive with the slave
     return slave
 
