@@ -581,7 +581,6 @@ MANY_REJECTIONS = textwrap.dedent("""
     callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
     callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
     addLoggerProxy(byref(callbacks))
-    _PROXIED.append(callbacks)  # fmpy's proxy keeps one global logger: never free it
     unzipped = extract(fmu)
 
     def start(name):

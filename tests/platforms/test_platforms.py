@@ -217,8 +217,15 @@ class Hosts:
             host: str = "fmu_host") -> subprocess.CompletedProcess:
         exe = str(self.executables[host, windows])
         command = [*WINE, exe] if windows else [exe]
-        return subprocess.run([*command, *args], capture_output=True, text=True, cwd=cwd,
-                              env=self.env, timeout=600)
+        for _ in range(3):
+            done = subprocess.run([*command, *args], capture_output=True, text=True, cwd=cwd,
+                                  env=self.env, timeout=600)
+            # Wine under load now and then fails to start the program at all (exit 1, not a
+            # word on either stream; seen in full-suite runs): start it again. A host that
+            # ran always prints (every case logs a status or an error line).
+            if not (windows and done.returncode != 0 and not done.stdout and not done.stderr):
+                break
+        return done
 
 
 @pytest.fixture(scope="module")
