@@ -12,6 +12,7 @@
 #include <stdio.h>
 
 #include "fmu_model.h"
+#include "fmu_smooth.h"
 #include "model_variables.h"
 
 enum { S_THETA, S_OMEGA, S_Z, S_E_LOAD, S_W_SHAFT, N_STATES };
@@ -68,13 +69,6 @@ static void initial_state(const void *work, double t0, double *y) {
     y[S_E_LOAD] = y[S_W_SHAFT] = 0.0;
 }
 
-static void initial_modes(const void *work, double t, const double *y, int *modes) {
-    (void)work;
-    (void)t;
-    (void)y;
-    (void)modes;
-}
-
 static double law_torque(const LoadWork *w, const double *y) {
     const double omega = y[S_OMEGA];
     switch (w->law) {
@@ -97,29 +91,6 @@ static void rhs(const void *work, double t, const double *y, const int *modes, d
     dy[S_Z] = w->law == LAW_DYNAMOMETER ? omega - w->omega_set : 0.0;
     dy[S_E_LOAD] = torque * omega;
     dy[S_W_SHAFT] = w->T_shaft * omega;
-}
-
-static void switches(const void *work, double t, const double *y, const int *modes, double *g) {
-    (void)work;
-    (void)t;
-    (void)y;
-    (void)modes;
-    (void)g;
-}
-
-static void expected_signs(const int *modes, int *signs) {
-    (void)modes;
-    (void)signs;
-}
-
-static void next_modes(const void *work, double t, const double *y, int *modes, int index,
-                       int direction) {
-    (void)work;
-    (void)t;
-    (void)y;
-    (void)modes;
-    (void)index;
-    (void)direction;
 }
 
 static void outputs(const void *work, double t, const double *y, const int *modes, double *v) {
@@ -147,22 +118,6 @@ static void absolute_tolerances(const void *work, double rtol, double *atol) {
     atol[S_E_LOAD] = atol[S_W_SHAFT] = rtol * energy;
 }
 
-static const char *switch_name(int index) {
-    (void)index;
-    return "?";
-}
-
-static int check_modes(const void *work, double t, const double *y, const int *modes,
-                       char *msg, size_t n) {
-    (void)work;
-    (void)t;
-    (void)y;
-    (void)modes;
-    (void)msg;
-    (void)n;
-    return 0;
-}
-
 static int check_bounds(const void *work, double t, const double *y, char *msg, size_t n) {
     const LoadWork *w = (const LoadWork *)work;
     (void)t;
@@ -186,15 +141,15 @@ const fmuModel fmu_model = {
     NULL,
     set_inputs,
     initial_state,
-    initial_modes,
+    fmu_smooth_initial_modes,
     rhs,
-    switches,
-    expected_signs,
-    next_modes,
+    fmu_smooth_switches,
+    fmu_smooth_expected_signs,
+    fmu_smooth_next_modes,
     outputs,
     absolute_tolerances,
-    switch_name,
-    check_modes,
+    fmu_smooth_switch_name,
+    fmu_smooth_check_modes,
     check_bounds,
     NULL,
 };

@@ -13,6 +13,7 @@
 #include <stdio.h>
 
 #include "fmu_model.h"
+#include "fmu_smooth.h"
 #include "model_variables.h"
 
 enum { S_THETA, S_OMEGA, S_I, S_Z, S_E_EL, S_E_R, S_E_VISC, S_W_SHAFT, N_STATES };
@@ -78,13 +79,6 @@ static void initial_state(const void *work, double t0, double *y) {
     y[S_E_EL] = y[S_E_R] = y[S_E_VISC] = y[S_W_SHAFT] = 0.0;
 }
 
-static void initial_modes(const void *work, double t, const double *y, int *modes) {
-    (void)work;
-    (void)t;
-    (void)y;
-    (void)modes;
-}
-
 /* the PI command and the limited voltage */
 static double voltage(const MotorWork *w, const double *y, double *u_cmd) {
     *u_cmd = w->K_p * (w->omega_set - y[S_OMEGA]) + w->K_i * y[S_Z];
@@ -106,29 +100,6 @@ static void rhs(const void *work, double t, const double *y, const int *modes, d
     dy[S_E_R] = w->R * i * i;
     dy[S_E_VISC] = w->c_v * omega * omega;
     dy[S_W_SHAFT] = w->T_shaft * omega;
-}
-
-static void switches(const void *work, double t, const double *y, const int *modes, double *g) {
-    (void)work;
-    (void)t;
-    (void)y;
-    (void)modes;
-    (void)g;
-}
-
-static void expected_signs(const int *modes, int *signs) {
-    (void)modes;
-    (void)signs;
-}
-
-static void next_modes(const void *work, double t, const double *y, int *modes, int index,
-                       int direction) {
-    (void)work;
-    (void)t;
-    (void)y;
-    (void)modes;
-    (void)index;
-    (void)direction;
 }
 
 static void outputs(const void *work, double t, const double *y, const int *modes, double *v) {
@@ -165,22 +136,6 @@ static void absolute_tolerances(const void *work, double rtol, double *atol) {
     atol[S_E_EL] = atol[S_E_R] = atol[S_E_VISC] = atol[S_W_SHAFT] = rtol * energy;
 }
 
-static const char *switch_name(int index) {
-    (void)index;
-    return "?";
-}
-
-static int check_modes(const void *work, double t, const double *y, const int *modes,
-                       char *msg, size_t n) {
-    (void)work;
-    (void)t;
-    (void)y;
-    (void)modes;
-    (void)msg;
-    (void)n;
-    return 0;
-}
-
 static int check_bounds(const void *work, double t, const double *y, char *msg, size_t n) {
     const MotorWork *w = (const MotorWork *)work;
     (void)t;
@@ -204,15 +159,15 @@ const fmuModel fmu_model = {
     NULL,
     set_inputs,
     initial_state,
-    initial_modes,
+    fmu_smooth_initial_modes,
     rhs,
-    switches,
-    expected_signs,
-    next_modes,
+    fmu_smooth_switches,
+    fmu_smooth_expected_signs,
+    fmu_smooth_next_modes,
     outputs,
     absolute_tolerances,
-    switch_name,
-    check_modes,
+    fmu_smooth_switch_name,
+    fmu_smooth_check_modes,
     check_bounds,
     NULL,
 };

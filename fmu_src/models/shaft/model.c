@@ -9,6 +9,7 @@
 #include <stdio.h>
 
 #include "fmu_model.h"
+#include "fmu_smooth.h"
 #include "model_variables.h"
 
 enum { S_E_D, N_STATES };
@@ -50,13 +51,6 @@ static void initial_state(const void *work, double t0, double *y) {
     y[S_E_D] = 0.0;
 }
 
-static void initial_modes(const void *work, double t, const double *y, int *modes) {
-    (void)work;
-    (void)t;
-    (void)y;
-    (void)modes;
-}
-
 static void rhs(const void *work, double t, const double *y, const int *modes, double *dy) {
     const ShaftWork *w = (const ShaftWork *)work;
     const double rate = w->omega_a - w->omega_b;
@@ -64,29 +58,6 @@ static void rhs(const void *work, double t, const double *y, const int *modes, d
     (void)y;
     (void)modes;
     dy[S_E_D] = w->c * rate * rate;
-}
-
-static void switches(const void *work, double t, const double *y, const int *modes, double *g) {
-    (void)work;
-    (void)t;
-    (void)y;
-    (void)modes;
-    (void)g;
-}
-
-static void expected_signs(const int *modes, int *signs) {
-    (void)modes;
-    (void)signs;
-}
-
-static void next_modes(const void *work, double t, const double *y, int *modes, int index,
-                       int direction) {
-    (void)work;
-    (void)t;
-    (void)y;
-    (void)modes;
-    (void)index;
-    (void)direction;
 }
 
 static void outputs(const void *work, double t, const double *y, const int *modes, double *v) {
@@ -108,22 +79,6 @@ static void absolute_tolerances(const void *work, double rtol, double *atol) {
     atol[S_E_D] = rtol * fmax(0.5 * w->k * 1e-6, 1e-6);
 }
 
-static const char *switch_name(int index) {
-    (void)index;
-    return "?";
-}
-
-static int check_modes(const void *work, double t, const double *y, const int *modes,
-                       char *msg, size_t n) {
-    (void)work;
-    (void)t;
-    (void)y;
-    (void)modes;
-    (void)msg;
-    (void)n;
-    return 0;
-}
-
 const fmuModel fmu_model = {
     "shaft",
     N_STATES,
@@ -136,15 +91,15 @@ const fmuModel fmu_model = {
     NULL,
     set_inputs,
     initial_state,
-    initial_modes,
+    fmu_smooth_initial_modes,
     rhs,
-    switches,
-    expected_signs,
-    next_modes,
+    fmu_smooth_switches,
+    fmu_smooth_expected_signs,
+    fmu_smooth_next_modes,
     outputs,
     absolute_tolerances,
-    switch_name,
-    check_modes,
+    fmu_smooth_switch_name,
+    fmu_smooth_check_modes,
     NULL,
     NULL,
 };
