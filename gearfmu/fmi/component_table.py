@@ -4,7 +4,7 @@ constructors, log categories and default experiment."""
 from __future__ import annotations
 
 from ..drivetrain.components import OMEGA_MAX_DEFAULT, RTOL_DEFAULT
-from .variables import DefaultExperiment, ModelTable, Variable
+from .variables import ContinuousState, DefaultExperiment, ModelTable, Variable
 
 RTOL_RANGE = (1e-12, 1e-3)
 #: Largest |omega| bound [rad/s] (the gear's OMEGA_LIMIT).
@@ -64,7 +64,18 @@ def common_parameters(first_vr: int, speed_bound: bool = True) -> list[Variable]
     return params
 
 
-def component_table(identifier: str, description: str, variables: list[Variable]) -> ModelTable:
+def state(name: str, k: int, unit: str, description: str, output: str | None = None
+          ) -> ContinuousState:
+    """Entry k of a component model's state vector y, for Model Exchange: the output `output`
+    if it equals y[k], else a local `name`; value references 900 + 2k (state), 901 + 2k (der)."""
+    return ContinuousState(name, 900 + 2 * k, 901 + 2 * k, unit, description, output=output)
+
+
+def component_table(identifier: str, description: str, variables: list[Variable],
+                    states: tuple[ContinuousState, ...] = ()) -> ModelTable:
+    """A component's table; with `states` (the model's state vector, in order) the FMU offers
+    Model Exchange beside Co-Simulation (the components are smooth: no event indicators)."""
     return ModelTable(model_name=identifier, model_identifier=identifier,
                       description=description, variables=tuple(variables),
-                      log_categories=LOG_CATEGORIES, default_experiment=DEFAULT_EXPERIMENT)
+                      log_categories=LOG_CATEGORIES, default_experiment=DEFAULT_EXPERIMENT,
+                      states=states, n_event_indicators=0)

@@ -12,6 +12,7 @@ from .component_table import (
     output,
     parameter,
     real_input,
+    state,
 )
 from .variables import ModelTable
 
@@ -52,8 +53,15 @@ def load_table() -> ModelTable:
                display_unit="kJ"),
         output("E_stored", 206, "kinetic energy J omega^2/2", "J", display_unit="kJ"),
     ]
+    states = (  # model.c: S_THETA, S_OMEGA, S_Z, S_E_LOAD, S_W_SHAFT
+        state("theta", 0, "rad", "load angle", "theta"),
+        state("omega", 1, "rad/s", "load speed", "omega"),
+        state("z", 2, "rad", "dynamometer integrator of the speed error"),
+        state("E_load", 3, "J", "energy delivered to the load law", "E_load"),
+        state("W_shaft", 4, "J", "work the shaft delivered", "W_shaft"),
+    )
     return component_table("Load", "Inertia with a load law: constant torque, quadratic "
-                           "(fan/pump) or PI dynamometer", variables)
+                           "(fan/pump) or PI dynamometer", variables, states)
 
 
 LOAD_TABLE = load_table()

@@ -11,6 +11,7 @@ from .component_table import (
     output,
     parameter,
     real_input,
+    state,
 )
 from .variables import ModelTable
 
@@ -55,8 +56,18 @@ def motor_table() -> ModelTable:
                display_unit="kJ"),
         output("E_stored", 210, "stored energy J omega^2/2 + L i^2/2", "J", display_unit="kJ"),
     ]
+    states = (  # model.c: S_THETA, S_OMEGA, S_I, S_Z, S_E_EL, S_E_R, S_E_VISC, S_W_SHAFT
+        state("theta", 0, "rad", "rotor angle", "theta"),
+        state("omega", 1, "rad/s", "rotor speed", "omega"),
+        state("i", 2, "A", "armature current", "i"),
+        state("z", 3, "rad", "PI integrator of the speed error (with back-calculation)"),
+        state("E_el", 4, "J", "electrical energy taken in", "E_el"),
+        state("E_R", 5, "J", "energy lost in the armature resistance", "E_R"),
+        state("E_visc", 6, "J", "energy lost to viscous friction", "E_visc"),
+        state("W_shaft", 7, "J", "work delivered to the shaft", "W_shaft"),
+    )
     return component_table("Motor", "DC motor with PI speed control, back-calculation "
-                           "anti-windup and a voltage limit", variables)
+                           "anti-windup and a voltage limit", variables, states)
 
 
 MOTOR_TABLE = motor_table()

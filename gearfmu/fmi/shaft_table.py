@@ -3,7 +3,14 @@
 from __future__ import annotations
 
 from ..drivetrain.components import ShaftParameters
-from .component_table import common_parameters, component_table, output, parameter, real_input
+from .component_table import (
+    common_parameters,
+    component_table,
+    output,
+    parameter,
+    real_input,
+    state,
+)
 from .variables import ModelTable
 
 _P = ShaftParameters()
@@ -29,7 +36,8 @@ def shaft_table() -> ModelTable:
         output("P_a", 203, "power taken in at end a, T omega_a", "W", _ALL, "kW"),
         output("P_b", 204, "power given out at end b, T omega_b", "W", _ALL, "kW"),
     ]
-    return component_table("Shaft", "Torsional spring-damper shaft", variables)
+    states = (state("E_d", 0, "J", "energy dissipated by the damper", "E_d"),)  # model.c: S_E_D
+    return component_table("Shaft", "Torsional spring-damper shaft", variables, states)
 
 
 SHAFT_TABLE = shaft_table()
