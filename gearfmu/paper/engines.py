@@ -35,6 +35,7 @@ from .settings import (
     ATOL,
     METHOD,
     MIN_RECORD,
+    NATIVE_RTOL,
     QUICK_TRANSIENT_TIME,
     RTOL,
     SAMPLES_PER_MESH,
@@ -164,7 +165,7 @@ class NativeEngine:
 
     def _parameters(self, omega_bar: float) -> tuple[dict[str, float], dict[str, int]]:
         p = self.params
-        reals: dict[str, float] = {"omega_p0": p.omega_p_for(omega_bar), "rtol": RTOL,
+        reals: dict[str, float] = {"omega_p0": p.omega_p_for(omega_bar), "rtol": NATIVE_RTOL,
                                    "fault_angle": 0.0}
         integers: dict[str, int] = {"phase_source": 1,
                                     "pulse_mean": ("exact", "paper").index(p.pulse_mean)}

@@ -31,6 +31,9 @@ SAMPLES_PER_MESH = 64
 #: Tolerances of both engines: scipy's DOP853 (rtol, atol on x̄ of order 1) and the native
 #: FMU's own DOPRI5 (its `rtol` parameter; its absolute tolerances scale with the deflection).
 METHOD, RTOL, ATOL = "DOP853", 1e-10, 1e-12
+#: The native FMU's rtol: tighter than scipy's, since its error norm averages over all ten
+#: states (the five energy integrals included), and case 2's impacts amplify what x gets.
+NATIVE_RTOL = 1e-11
 WINDOW = "rectangular"
 #: Relative to the mesh line: a line is present above PRESENT, absent (numerical noise) below.
 PRESENT = 1e-3
