@@ -241,3 +241,12 @@ def test_native_records_agree_with_the_scipy_reference(paper, paper_scipy):
         verdict = {c["name"]: c["passed"] for c in report["checks"]}
         assert verdict["case1.sidebands_grow_with_alpha"]
     assert native["engine"] == "native" and scipy["engine"] == "scipy"
+
+
+def test_full_native_run_passes_every_check(tmp_path):
+    """The README's main job: the full (not quick) run on the native FMU, ~5 s. The quick run
+    above did not see that rtol 1e-10 let case 2's impacts grow a 2e-6 initial-condition
+    difference once the gear had ten states (hence NATIVE_RTOL)."""
+    report = reproduce(tmp_path, engine="native", quick=False, progress=False).to_json()
+    failed = [c for c in report["checks"] if not c["passed"]]
+    assert report["all_passed"] and not failed, failed
