@@ -356,6 +356,30 @@ def _bool(flag: bool) -> str:
 
 
 # ---- modelDescription.xml -----------------------------------------------------------------
+def _unit_definitions(root: ET.Element, units) -> None:
+    """<UnitDefinitions>: the same elements in FMI 2.0 and 3.0."""
+    ud = ET.SubElement(root, "UnitDefinitions")
+    for unit in units:
+        u = ET.SubElement(ud, "Unit", {"name": unit.name})
+        ET.SubElement(u, "BaseUnit", {k: str(e) for k, e in unit.exponents})
+        for name, factor, offset in unit.display:
+            d = {"name": name, "factor": repr(factor)}
+            if offset:
+                d["offset"] = repr(offset)
+            ET.SubElement(u, "DisplayUnit", d)
+
+
+def _log_categories_and_experiment(root: ET.Element, table: ModelTable) -> None:
+    """<LogCategories> and <DefaultExperiment>: the same elements in FMI 2.0 and 3.0."""
+    cats = ET.SubElement(root, "LogCategories")
+    for name, text in table.log_categories:
+        ET.SubElement(cats, "Category", {"name": name, "description": text})
+    de = table.default_experiment
+    ET.SubElement(root, "DefaultExperiment", {
+        "startTime": repr(de.start_time), "stopTime": repr(de.stop_time),
+        "tolerance": repr(de.tolerance), "stepSize": repr(de.step_size)})
+
+
 def render_model_description(table: ModelTable, source_files: tuple[str, ...] = (),
                              generation_date: str | None = None) -> str:
     """modelDescription.xml (FMI 2.0 Co-Simulation) as text. ``source_files`` lists the C
@@ -414,24 +438,8 @@ def render_model_description(table: ModelTable, source_files: tuple[str, ...] = 
                 ET.SubElement(files, "File", {"name": name})
 
     if table.units_used:
-        units = ET.SubElement(root, "UnitDefinitions")
-        for unit in table.units_used:
-            u = ET.SubElement(units, "Unit", {"name": unit.name})
-            ET.SubElement(u, "BaseUnit", {k: str(e) for k, e in unit.exponents})
-            for name, factor, offset in unit.display:
-                d = {"name": name, "factor": repr(factor)}
-                if offset:
-                    d["offset"] = repr(offset)
-                ET.SubElement(u, "DisplayUnit", d)
-
-    cats = ET.SubElement(root, "LogCategories")
-    for name, text in table.log_categories:
-        ET.SubElement(cats, "Category", {"name": name, "description": text})
-
-    de = table.default_experiment
-    ET.SubElement(root, "DefaultExperiment", {
-        "startTime": repr(de.start_time), "stopTime": repr(de.stop_time),
-        "tolerance": repr(de.tolerance), "stepSize": repr(de.step_size)})
+        _unit_definitions(root, table.units_used)
+    _log_categories_and_experiment(root, table)
 
     mv = ET.SubElement(root, "ModelVariables")
     ordered = table.ordered
@@ -551,22 +559,8 @@ def render_model_description_fmi3(table: ModelTable,
         "providesIntermediateUpdate": "false",
     })
     units = ("s", *(u.name for u in table.units_used if u.name != "s"))
-    ud = ET.SubElement(root, "UnitDefinitions")
-    for unit in sorted((UNITS[n] for n in units), key=lambda u: u.name):
-        u = ET.SubElement(ud, "Unit", {"name": unit.name})
-        ET.SubElement(u, "BaseUnit", {k: str(e) for k, e in unit.exponents})
-        for name, factor, offset in unit.display:
-            d = {"name": name, "factor": repr(factor)}
-            if offset:
-                d["offset"] = repr(offset)
-            ET.SubElement(u, "DisplayUnit", d)
-    cats = ET.SubElement(root, "LogCategories")
-    for name, text in table.log_categories:
-        ET.SubElement(cats, "Category", {"name": name, "description": text})
-    de = table.default_experiment
-    ET.SubElement(root, "DefaultExperiment", {
-        "startTime": repr(de.start_time), "stopTime": repr(de.stop_time),
-        "tolerance": repr(de.tolerance), "stepSize": repr(de.step_size)})
+    _unit_definitions(root, sorted((UNITS[n] for n in units), key=lambda u: u.name))
+    _log_categories_and_experiment(root, table)
 
     mv = ET.SubElement(root, "ModelVariables")
     ET.SubElement(mv, "Float64", {"name": "time", "valueReference": str(FMI3_TIME_VR),
