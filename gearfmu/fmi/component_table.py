@@ -4,21 +4,19 @@ constructors, log categories and default experiment."""
 from __future__ import annotations
 
 from ..drivetrain.components import OMEGA_MAX_DEFAULT, RTOL_DEFAULT
-from .variables import ContinuousState, DefaultExperiment, ModelTable, Variable
+from .variables import (
+    ContinuousState,
+    DefaultExperiment,
+    ModelTable,
+    Variable,
+    framework_log_categories,
+)
 
 RTOL_RANGE = (1e-12, 1e-3)
 #: Largest |omega| bound [rad/s] (the gear's OMEGA_LIMIT).
 OMEGA_LIMIT = 1e6
 
-LOG_CATEGORIES = (
-    ("logEvents", "mode switches located by the integrator"),
-    ("logStatusWarning", "warnings"),
-    ("logStatusDiscard", "discarded calls"),
-    ("logStatusError", "errors (always reported)"),
-    ("logStatusFatal", "fatal errors"),
-    ("logCalls", "FMI function calls"),
-    ("logAll", "all of the above"),
-)
+LOG_CATEGORIES = framework_log_categories("mode switches located by the integrator")
 
 DEFAULT_EXPERIMENT = DefaultExperiment(start_time=0.0, stop_time=0.5, step_size=1e-4,
                                        tolerance=RTOL_DEFAULT)

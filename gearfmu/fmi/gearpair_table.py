@@ -25,7 +25,13 @@ from ..physics.torsional import (
     LOAD_CONTROLS,
     PHASE_SOURCES,
 )
-from .variables import ContinuousState, DefaultExperiment, ModelTable, Variable
+from .variables import (
+    ContinuousState,
+    DefaultExperiment,
+    ModelTable,
+    Variable,
+    framework_log_categories,
+)
 
 _DEFAULTS = GearParameters()
 
@@ -195,15 +201,8 @@ def _variables() -> tuple[Variable, ...]:
     return tuple(params + inputs + outputs)
 
 
-LOG_CATEGORIES = (
-    ("logEvents", "mode switches located by the integrator (contact, friction, tooth)"),
-    ("logStatusWarning", "warnings"),
-    ("logStatusDiscard", "discarded calls"),
-    ("logStatusError", "errors (always reported)"),
-    ("logStatusFatal", "fatal errors"),
-    ("logCalls", "FMI function calls"),
-    ("logAll", "all of the above"),
-)
+LOG_CATEGORIES = framework_log_categories(
+    "mode switches located by the integrator (contact, friction, tooth)")
 
 DEFAULT_EXPERIMENT = DefaultExperiment(start_time=0.0, stop_time=0.5, step_size=1e-4,
                                        tolerance=RTOL_DEFAULT)

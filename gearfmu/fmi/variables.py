@@ -214,6 +214,20 @@ def _rate_unit(unit: str | None) -> str | None:
     return rate
 
 
+def framework_log_categories(events: str) -> tuple[tuple[str, str], ...]:
+    """The log categories of the C framework (fmu_src/framework logs under these names; the
+    header gives their indices), with the model's own description of its events."""
+    return (
+        ("logEvents", events),
+        ("logStatusWarning", "warnings"),
+        ("logStatusDiscard", "discarded calls"),
+        ("logStatusError", "errors (always reported)"),
+        ("logStatusFatal", "fatal errors"),
+        ("logCalls", "FMI function calls"),
+        ("logAll", "all of the above"),
+    )
+
+
 @dataclass(frozen=True)
 class DefaultExperiment:
     start_time: float = 0.0
