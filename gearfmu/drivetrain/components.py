@@ -55,11 +55,16 @@ class MotorParameters:
     K_i: float = 100.0  # integral gain [V/rad]
     U_max: float = 800.0  # voltage limit |u| <= U_max [V]
     T_t: float = 0.01  # tracking time constant of the back-calculation anti-windup [s]
+    #: Angle-synchronous torque ripple T_r = A sin(n θ + φ) (motor_ripple): amplitude A
+    #: [N.m], order n [cycles per revolution], phase φ [rad]; A = 0: none.
+    ripple_amplitude: float = 0.0
+    ripple_order: float = 0.0
+    ripple_phase: float = 0.0
 
     def validate(self) -> None:
         _finite(self)
         _positive(self, "R", "L", "k_t", "J", "K_i", "U_max", "T_t")
-        for name in ("c_v", "K_p"):
+        for name in ("c_v", "K_p", "ripple_amplitude", "ripple_order"):
             if getattr(self, name) < 0.0:
                 raise ValueError(f"{name} = {getattr(self, name)!r} must not be negative")
 
@@ -76,25 +81,39 @@ def motor_voltage(p: MotorParameters, y, omega_set: float) -> tuple[float, float
     return min(p.U_max, max(-p.U_max, u_cmd)), u_cmd
 
 
+def motor_ripple(p: MotorParameters, theta: float) -> tuple[float, float]:
+    """(T_r, U): the ripple torque A sin(n θ + φ) [N.m] and its potential [J],
+    U = (A/n) (cos(n θ + φ) − cos φ), so that T_r = −dU/dθ and U(0) = 0. Written as
+    −A θ sin(φ + n θ/2) sinc(n θ/2): no cancellation for small n, and n = 0 (a constant
+    torque A sin φ, U = −A θ sin φ) is the limit, not a special case."""
+    A, n, phi = p.ripple_amplitude, p.ripple_order, p.ripple_phase
+    half = 0.5 * n * theta
+    sinc = math.sin(half) / half if half != 0.0 else 1.0
+    return A * math.sin(n * theta + phi), -A * theta * math.sin(phi + half) * sinc
+
+
 def motor_rhs(p: MotorParameters, y, omega_set: float, T_shaft: float) -> list[float]:
-    """L di/dt = u − R i − k_t ω, J dω/dt = k_t i − c_v ω − T_shaft; the integrator
+    """L di/dt = u − R i − k_t ω, J dω/dt = k_t i + T_r(θ) − c_v ω − T_shaft; the integrator
     dz/dt = e + (u − u_cmd)/(K_i T_t) (back-calculation: while the voltage is limited the
     integrator is pulled back so that u_cmd tracks the limit with time constant T_t)."""
     omega, i = y[1], y[2]
     u, u_cmd = motor_voltage(p, y, omega_set)
     return [omega,
-            (p.k_t * i - p.c_v * omega - T_shaft) / p.J,
+            (p.k_t * i + motor_ripple(p, y[0])[0] - p.c_v * omega - T_shaft) / p.J,
             (u - p.R * i - p.k_t * omega) / p.L,
             (omega_set - omega) + (u - u_cmd) / (p.K_i * p.T_t),
             u * i, p.R * i * i, p.c_v * omega * omega, T_shaft * omega]
 
 
 def motor_outputs(p: MotorParameters, y, omega_set: float) -> dict[str, float]:
+    """T_airgap is the whole torque of the field on the rotor, k_t i + T_r; E_stored holds
+    the ripple's potential U beside the kinetic and magnetic energy (docs/drivetrain.md)."""
     u = motor_voltage(p, y, omega_set)[0]
     omega, i = y[1], y[2]
-    return {"theta": y[0], "omega": omega, "i": i, "u": u, "T_airgap": p.k_t * i,
+    ripple, potential = motor_ripple(p, y[0])
+    return {"theta": y[0], "omega": omega, "i": i, "u": u, "T_airgap": p.k_t * i + ripple,
             "P_el": u * i, "E_el": y[4], "E_R": y[5], "E_visc": y[6], "W_shaft": y[7],
-            "E_stored": 0.5 * (p.J * omega * omega + p.L * i * i)}
+            "E_stored": 0.5 * (p.J * omega * omega + p.L * i * i) + potential}
 
 
 def motor_holding_state(p: MotorParameters, omega: float, T_shaft: float,

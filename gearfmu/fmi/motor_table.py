@@ -39,6 +39,11 @@ def motor_table() -> ModelTable:
         parameter("integrator_start", 13, "speed-controller integrator z = integral of the "
                   "speed error at the start (u = K_i z holds at zero error)", "rad", 0.0),
         *common_parameters(14),
+        parameter("ripple_amplitude", 16, "torque ripple A sin(n theta + phi): amplitude A",
+                  "N.m", _P.ripple_amplitude, 0.0),
+        parameter("ripple_order", 17, "torque ripple: order n, cycles per revolution", "1",
+                  _P.ripple_order, 0.0),
+        parameter("ripple_phase", 18, "torque ripple: phase phi", "rad", _P.ripple_phase),
         real_input("omega_set", 100, "speed set point", "rad/s", OMEGA_SET_DEFAULT),
         real_input("T_shaft", 101, "torque the driven shaft transmits (acts on the rotor as "
                    "-T_shaft)", "N.m", 0.0),
@@ -46,7 +51,7 @@ def motor_table() -> ModelTable:
         output("omega", 201, "rotor speed", "rad/s", display_unit="rpm"),
         output("i", 202, "armature current", "A"),
         output("u", 203, "armature voltage (after the limit)", "V", ("omega_set",)),
-        output("T_airgap", 204, "air-gap torque k_t i", "N.m"),
+        output("T_airgap", 204, "air-gap torque k_t i + A sin(n theta + phi)", "N.m"),
         output("P_el", 205, "electrical power taken in u i", "W", ("omega_set",),
                display_unit="kW"),
         output("E_el", 206, "electrical energy taken in", "J", display_unit="kJ"),
@@ -54,7 +59,8 @@ def motor_table() -> ModelTable:
         output("E_visc", 208, "energy lost to viscous friction", "J", display_unit="kJ"),
         output("W_shaft", 209, "work delivered to the shaft (integral of T_shaft omega)", "J",
                display_unit="kJ"),
-        output("E_stored", 210, "stored energy J omega^2/2 + L i^2/2", "J", display_unit="kJ"),
+        output("E_stored", 210, "stored energy J omega^2/2 + L i^2/2 + the ripple's potential "
+               "(A/n)(cos(n theta + phi) - cos phi)", "J", display_unit="kJ"),
     ]
     states = (  # model.c: S_THETA, S_OMEGA, S_I, S_Z, S_E_EL, S_E_R, S_E_VISC, S_W_SHAFT
         state("theta", 0, "rad", "rotor angle", "theta"),

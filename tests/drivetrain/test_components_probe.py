@@ -105,7 +105,11 @@ def test_motor_c_equals_python(tmp_path: Path) -> None:
                             k_t=rng.uniform(0.5, 5.0), J=rng.uniform(0.1, 3.0),
                             c_v=rng.uniform(0.0, 1.0), K_p=rng.uniform(0.0, 50.0),
                             K_i=rng.uniform(1.0, 500.0), U_max=rng.uniform(100.0, 1000.0),
-                            T_t=rng.uniform(1e-3, 0.1))
+                            T_t=rng.uniform(1e-3, 0.1),
+                            ripple_amplitude=rng.uniform(0.0, 500.0),
+                            # order 0 (a constant torque: the potential's limit) and two others
+                            ripple_order=(0.0, *rng.uniform(0.5, 8.0, 2))[trial],
+                            ripple_phase=rng.uniform(-np.pi, np.pi))
         omega_set, torque = rng.uniform(-300, 300), rng.uniform(-3000, 3000)
         values = {**vars(p), "omega_set": omega_set, "T_shaft": torque}
         # commands K_p e + K_i z up to ±4 U_max: both sides of the voltage limit

@@ -4,9 +4,11 @@
  * State y = (theta, omega, i, z, E_el, E_R, E_visc, W_shaft):
  *   u_cmd = K_p (omega_set - omega) + K_i z,  u = min(U_max, max(-U_max, u_cmd))
  *   L di/dt = u - R i - k_t omega
- *   J domega/dt = k_t i - c_v omega - T_shaft     (T_shaft: torque the driven shaft transmits)
+ *   J domega/dt = k_t i + T_r - c_v omega - T_shaft   (T_shaft: torque the driven shaft transmits)
  *   dz/dt = (omega_set - omega) + (u - u_cmd)/(K_i T_t)   (back-calculation anti-windup)
  *   dE_el/dt = u i, dE_R/dt = R i^2, dE_visc/dt = c_v omega^2, dW_shaft/dt = T_shaft omega.
+ * Torque ripple T_r = A sin(n theta + phi), conservative: its potential U (ripple()) is part
+ * of E_stored, and T_airgap = k_t i + T_r.
  * The limit makes the right-hand side continuous with a kink, which the step-size control
  * resolves; no modes, no switching functions. */
 #include <math.h>
@@ -20,6 +22,7 @@ enum { S_THETA, S_OMEGA, S_I, S_Z, S_E_EL, S_E_R, S_E_VISC, S_W_SHAFT, N_STATES 
 
 typedef struct {
     double R, L, k_t, J, c_v, K_p, K_i, U_max, T_t, omega_max;
+    double ripple_A, ripple_n, ripple_phi;
     double theta_start, omega_start, i_start, z_start;
     double omega_set, T_shaft; /* inputs, constant over a step */
 } MotorWork;
@@ -54,6 +57,9 @@ static void prepare(void *work, const double *v) {
     w->U_max = v[IX_U_max];
     w->T_t = v[IX_T_t];
     w->omega_max = v[IX_omega_max];
+    w->ripple_A = v[IX_ripple_amplitude];
+    w->ripple_n = v[IX_ripple_order];
+    w->ripple_phi = v[IX_ripple_phase];
     w->theta_start = v[IX_theta_start];
     w->omega_start = v[IX_omega_start];
     w->i_start = v[IX_i_start];
@@ -85,15 +91,27 @@ static double voltage(const MotorWork *w, const double *y, double *u_cmd) {
     return fmin(w->U_max, fmax(-w->U_max, *u_cmd));
 }
 
+/* The ripple torque A sin(n theta + phi) and its potential U = (A/n)(cos(n theta + phi) -
+ * cos phi) = -A theta sin(phi + n theta/2) sinc(n theta/2): T_r = -dU/dtheta, U(0) = 0, and
+ * n = 0 (a constant torque A sin phi) is the limit (components.motor_ripple). */
+static double ripple(const MotorWork *w, double theta, double *potential) {
+    const double half = 0.5 * w->ripple_n * theta;
+    const double sinc = half != 0.0 ? sin(half) / half : 1.0;
+    *potential = -w->ripple_A * theta * sin(w->ripple_phi + half) * sinc;
+    return w->ripple_A * sin(w->ripple_n * theta + w->ripple_phi);
+}
+
 static void rhs(const void *work, double t, const double *y, const int *modes, double *dy) {
     const MotorWork *w = (const MotorWork *)work;
     const double omega = y[S_OMEGA], i = y[S_I];
     double u_cmd;
     const double u = voltage(w, y, &u_cmd);
+    double potential;
+    const double torque = w->k_t * i + ripple(w, y[S_THETA], &potential);
     (void)t;
     (void)modes;
     dy[S_THETA] = omega;
-    dy[S_OMEGA] = (w->k_t * i - w->c_v * omega - w->T_shaft) / w->J;
+    dy[S_OMEGA] = (torque - w->c_v * omega - w->T_shaft) / w->J;
     dy[S_I] = (u - w->R * i - w->k_t * omega) / w->L;
     dy[S_Z] = (w->omega_set - omega) + (u - u_cmd) / (w->K_i * w->T_t);
     dy[S_E_EL] = u * i;
@@ -107,19 +125,21 @@ static void outputs(const void *work, double t, const double *y, const int *mode
     const double omega = y[S_OMEGA], i = y[S_I];
     double u_cmd;
     const double u = voltage(w, y, &u_cmd);
+    double potential;
+    const double torque = w->k_t * i + ripple(w, y[S_THETA], &potential);
     (void)t;
     (void)modes;
     v[IX_theta] = y[S_THETA];
     v[IX_omega] = omega;
     v[IX_i] = i;
     v[IX_u] = u;
-    v[IX_T_airgap] = w->k_t * i;
+    v[IX_T_airgap] = torque;
     v[IX_P_el] = u * i;
     v[IX_E_el] = y[S_E_EL];
     v[IX_E_R] = y[S_E_R];
     v[IX_E_visc] = y[S_E_VISC];
     v[IX_W_shaft] = y[S_W_SHAFT];
-    v[IX_E_stored] = 0.5 * (w->J * omega * omega + w->L * i * i);
+    v[IX_E_stored] = 0.5 * (w->J * omega * omega + w->L * i * i) + potential;
 }
 
 /* Scales: speed 1e-3 of the operating speed, current at the voltage limit over 1e3 R,
