@@ -137,7 +137,9 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _system(args: argparse.Namespace) -> int:
-    from .drivetrain import runner, ssp
+    import json
+
+    from .drivetrain import events, runner, ssp
 
     if args.action == "pack":
         print(f"wrote {ssp.pack(args.system, args.out)}")
@@ -165,6 +167,8 @@ def _system(args: argparse.Namespace) -> int:
     print(f"wrote {result.csv} ({len(result.time) - 1} steps, {result.wall_time:.2f} s wall, "
           f"{result.dostep_time / result.wall_time:.0%} of it in the FMUs' doStep)")
     print(f"wrote {result.summary}" + (f" and {result.figure}" if result.figure else ""))
+    for name, stats in json.loads(result.summary.read_text())["discrete"].items():
+        print(events.summary_line(name, stats))
     return EXIT_OK
 
 

@@ -14,7 +14,8 @@ from __future__ import annotations
 from dataclasses import fields
 from pathlib import Path
 
-from .components import LoadParameters, ShaftParameters
+from ..physics.parameters import GearParameters
+from .components import LoadParameters, MotorParameters, ShaftParameters
 from .equilibrium import static_equilibrium
 from .reference import Drivetrain
 from .ssp import write_ssd
@@ -59,7 +60,9 @@ def start_values(drivetrain: Drivetrain, connected: set[str]) -> dict[str, dict[
         shaft = getattr(drivetrain, name)
         values[name].update(k=shaft.k, c=shaft.c, theta_offset=shaft.theta_offset)
     motor, load = drivetrain.motor, drivetrain.load
-    values["motor"].update({f.name: getattr(motor, f.name) for f in fields(motor)})
+    # a motor without ripple leaves the ripple parameters at the FMU's defaults (no ripple)
+    values["motor"].update({f.name: getattr(motor, f.name) for f in fields(motor)
+                            if motor.ripple_amplitude or not f.name.startswith("ripple_")})
     values["load"].update({f.name: getattr(load, f.name) for f in fields(load)})
     return values
 
@@ -88,13 +91,25 @@ CASES: dict[str, Drivetrain] = {
     "stiff_rig": rig(alpha=0.0),  # 2e7 N m/rad, ζ = 0.02: the accuracy test of the master
     "case3_load_step": rig(shaft_k=CASE1_SHAFT_K, load_law=0),  # constant-torque load
 }
+
+#: Case 4, idle rattle (docs/cosimulation.md, "Case 4: idle rattle"): at idle speed
+#: (ω̄ = 0.1, 61.8 rad/s, 590 rpm, mesh 59 Hz) against a small constant drag, the motor's
+#: second-order torque ripple (a four-cylinder four-stroke engine's firing order, 19.7 Hz)
+#: reaches the gear through shafts whose first mode (159 Hz) lies far above it.
+CASE4_OMEGA_BAR = 0.1
+CASE4_DRAG = 150.0  # [N m] 6 % of the rated 2440 N m: without ripple the pair stays in contact
+CASE4_RIPPLE = MotorParameters(ripple_amplitude=600.0, ripple_order=2.0)  # [N m], [1/rev]
+CASE4_SHAFT_K = 1e6  # [N m/rad]
+CASES["case4_idle_rattle"] = rig(
+    shaft_k=CASE4_SHAFT_K, load_law=0, motor=CASE4_RIPPLE, T_set=CASE4_DRAG,
+    omega_set=GearParameters().omega_p_for(CASE4_OMEGA_BAR))
 #: Case 3: the load torque steps by +50 % at LOAD_STEP_TIME, the motor's PI holds the speed.
 LOAD_STEP_TIME = 0.3  # [s]
 CHANGES: dict[str, tuple[tuple[float, str, float], ...]] = {
     "case3_load_step": ((LOAD_STEP_TIME, "load.T_set",
                          1.5 * CASES["case3_load_step"].T_set),),  # type: ignore[operator]
 }
-STOP_TIMES = {"case3_load_step": 1.5}
+STOP_TIMES = {"case3_load_step": 1.5, "case4_idle_rattle": 1.0}
 
 
 DESCRIPTIONS = {
@@ -107,6 +122,12 @@ DESCRIPTIONS = {
     "case3_load_step": "Case 3: constant-torque load stepping by +50 % at 0.3 s; the motor's "
                        "PI speed control makes the speed dip and return; in the new steady "
                        "state the shaft torques obey the gear ratio and the friction loss.",
+    "case4_idle_rattle": "Case 4, idle rattle: idle speed (ω̄ = 0.1, 61.8 rad/s) against a "
+                         "150 N m constant drag, the motor with a second-order torque ripple "
+                         "of 600 N m (19.7 Hz), shafts 1e6 N m/rad (first mode 159 Hz). The "
+                         "gear leaves the drive flank, crosses the backlash and hits the back "
+                         "flank; the run's JSON summary counts the impacts per flank. The "
+                         "rattle is chaotic: compare statistics, not time histories.",
     "stiff_rig": "The stiff rig: both shafts 2e7 N m/rad with a shaft-mode damping ratio of "
                  "0.02 (mode ≈ 1 kHz). Plain lockstep diverges at 1e-4 s; the implicit "
                  "scheme stays within 1 % of the monolithic reference.",

@@ -91,6 +91,8 @@ class DrivetrainSystem:
         self.n_modes = self.gear.n_modes
         self.n_switches = self.gear.n_switches
         self.switch_names = self.gear.switch_names
+        #: Every located mode switch: (t [s], modes before, modes after).
+        self.switches: list[tuple[float, Modes, Modes]] = []
 
     # ---- coupling ---------------------------------------------------------------------
     def gear_angles(self, y) -> tuple[float, float, float, float]:
@@ -138,7 +140,9 @@ class DrivetrainSystem:
 
     def next_modes(self, t: float, y, modes: Modes, index: int, direction: int) -> Modes:
         self._couple(y)
-        return self.gear.next_modes(t, y[GEAR], modes, index, direction)
+        after = self.gear.next_modes(t, y[GEAR], modes, index, direction)
+        self.switches.append((t, modes, after))
+        return after
 
     def absolute_tolerances(self, rtol: float) -> list[float]:
         """Scales as in the C models: speeds 1e-3 of the operating speed, currents 1e-3 of the
@@ -181,6 +185,8 @@ class Result:
 
     trajectory: Trajectory
     signals: dict[str, np.ndarray]
+    #: The located mode switches (DrivetrainSystem.switches): event-resolved contact changes.
+    switches: list[tuple[float, Modes, Modes]] = field(default_factory=list)
 
     @property
     def t(self) -> np.ndarray:
@@ -203,7 +209,7 @@ def simulate(rig: Drivetrain, t_end: float, t_eval=None, *, y0=None, rtol: float
                             atol=atol)
     rows = [system.outputs(t, traj.y[:, i], traj.modes[i]) for i, t in enumerate(traj.t)]
     signals = {k: np.array([r[k] for r in rows]) for k in rows[0]} if rows else {}
-    return Result(traj, signals)
+    return Result(traj, signals, system.switches)
 
 
 @dataclass(frozen=True)

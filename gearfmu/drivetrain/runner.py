@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .events import discrete_summary
 from .master import DEFAULT_SCHEME, DivergenceError, Master
 from .ssp import Port, SystemError_, read_system
 
@@ -98,6 +99,8 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
         "dostep_time_s": master.doStep_time(), "interface_passes": master.iterations,
         "jacobians": master.jacobians, "error": error,
         "units": {str(p): master.instances[p.component].units.get(p.variable) for p in ports},
+        "discrete": discrete_summary(data[:, 0], signals, {  # docs/cosimulation.md, case 4
+            str(p): master.instances[p.component].types[p.variable] for p in ports}),
     }
     dostep = master.doStep_time()
     iterations = master.iterations
