@@ -96,9 +96,10 @@ def test_case4_sampled_impacts_equal_the_references_located_events(case4) -> Non
 
 
 def test_case4_statistics_agree_with_the_reference(case4) -> None:
-    """Tolerances from the reference's own spread: changing the ripple amplitude by ±1e-9
-    moves the back-flank fraction over 0.106–0.113, its impacts over 94–100, the drive
-    flank's over 164–171, the RMS of x by 0.5 %, that of the shaft torque by 0.1 %."""
+    """Tolerances from the reference's own spread: changing the ripple amplitude by 1e-9 or
+    2e-9 of itself moves the back-flank fraction over 0.106–0.113, its impacts over 94–100,
+    the drive flank's over 164–171, the RMS of x by 1 %, that of T_in by 0.2 %
+    (docs/cosimulation.md, "Case 4: idle rattle")."""
     run, reference = case4
     sampled = events.sampled_statistics(run.time, run.signals["gear.contact"], SETTLE)
     located = events.reference_contact_statistics(reference, SETTLE)
