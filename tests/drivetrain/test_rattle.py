@@ -15,6 +15,7 @@ import pytest
 from fmpy import simulate_fmu
 from system_support import built_fmus, case_folder
 
+from gearfmu.build.native import fmi3_path
 from gearfmu.drivetrain import cases, events, runner
 from gearfmu.drivetrain.components import MotorParameters, motor_ripple
 from gearfmu.drivetrain.reference import energy_balance, simulate
@@ -40,8 +41,10 @@ def test_ripple_potential_is_the_torques_negative_integral() -> None:
         motor_ripple(p0, 3.0)[1], rel=1e-8)
 
 
-@pytest.mark.parametrize("fmi_type", ["CoSimulation", "ModelExchange"])
-def test_ripple_on_a_free_rotor_conserves_kinetic_plus_potential_energy(fmi_type: str) -> None:
+@pytest.mark.parametrize("version, fmi_type", [("2.0", "CoSimulation"), ("2.0", "ModelExchange"),
+                                               ("3.0", "CoSimulation")])
+def test_ripple_on_a_free_rotor_conserves_kinetic_plus_potential_energy(version: str,
+                                                                        fmi_type: str) -> None:
     """k_t → 0 and no viscous loss leave the rotor alone with the ripple: J ω²/2 + U(θ) is
     constant, ω(θ)² = ω0² + (2A/(n J)) (cos(n θ0 + φ) − cos(n θ + φ)) — the speed fluctuation
     ≈ ±A/(n J ω0) of the issue, exactly."""
@@ -49,7 +52,9 @@ def test_ripple_on_a_free_rotor_conserves_kinetic_plus_potential_energy(fmi_type
     start = {"ripple_amplitude": A, "ripple_order": n, "ripple_phase": phi, "J": J,
              "omega_start": omega0, "theta_start": theta0, "omega_set": omega0, "k_t": 1e-12,
              "c_v": 0.0, "U_max": 1e-3, "T_shaft": 0.0}
-    r = simulate_fmu(str(built_fmus()["Motor"]), fmi_type=fmi_type, stop_time=2.0,
+    fmu = built_fmus()["Motor"]  # builds both FMI versions
+    fmu = fmu if version == "2.0" else fmi3_path(fmu.parent, "Motor")
+    r = simulate_fmu(str(fmu), fmi_type=fmi_type, stop_time=2.0,
                      output_interval=1e-3, start_values=start, output=["theta", "omega"],
                      relative_tolerance=1e-10)
     theta, omega = r["theta"], r["omega"]
