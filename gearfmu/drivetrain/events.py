@@ -103,6 +103,9 @@ def summary_line(name: str, statistics: dict) -> str:
 
 def discrete_summary(t: np.ndarray, signals: Mapping[str, np.ndarray],
                      types: Mapping[str, str]) -> dict[str, dict]:
-    """The JSON summary of every non-Real output of a run (runner.run): name → statistics."""
+    """The JSON summary of every non-Real output of a run (runner.run): name → statistics
+    (none before the first step is done: a run that failed at once still gets its summary)."""
+    if len(t) < 2:
+        return {}
     return {name: sampled_statistics(t, signals[name]).as_json()
             for name, kind in types.items() if kind != "Real" and name in signals}

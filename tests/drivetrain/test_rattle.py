@@ -144,3 +144,7 @@ def test_event_statistics_of_a_known_signal() -> None:
     t = np.arange(0.0, 4.0 + 1e-9, 0.25)
     held = np.select([t < 1, t < 1.5, t < 2, t < 2.25], [0, 1, 0, -1], 1)
     assert events.sampled_statistics(t, held).fractions == stats.fractions
+    # a run that stopped before its first step gets an empty summary, not an error
+    assert events.discrete_summary(t[:1], {"c": held[:1]}, {"c": "Integer"}) == {}
+    assert set(events.discrete_summary(t, {"c": held, "r": t}, {"c": "Integer", "r": "Real"})
+               ) == {"c"}
