@@ -101,20 +101,20 @@ def test_case4_sampled_impacts_equal_the_references_located_events(case4) -> Non
 
 
 def test_case4_statistics_agree_with_the_reference(case4) -> None:
-    """Tolerances from the reference's own spread: changing the ripple amplitude by 1e-9 or
-    2e-9 of itself moves the back-flank fraction over 0.106–0.113, its impacts over 94–100,
-    the drive flank's over 164–171, the RMS of x by 1 %, that of T_in by 0.2 %
-    (docs/cosimulation.md, "Case 4: idle rattle")."""
+    """One chaotic run against another: the tolerances are about 4√2 standard deviations of
+    the statistic over ensembles of runs with the ripple amplitude changed by up to 7e-6 of
+    itself (12 reference runs, 8 co-simulations; their means agree within 2 % in the impacts
+    and 0.5 % in the RMS values: docs/cosimulation.md, "Case 4: idle rattle")."""
     run, reference = case4
     sampled = events.sampled_statistics(run.time, run.signals["gear.contact"], SETTLE)
     located = events.reference_contact_statistics(reference, SETTLE)
-    for value in (-1, 0, 1):
-        assert abs(sampled.fractions[value] - located.fractions[value]) < 0.02, value
-    for flank in (-1, 1):
-        assert sampled.impacts[flank] == pytest.approx(located.impacts[flank], rel=0.15)
+    for value, tolerance in ((-1, 0.03), (0, 0.05), (1, 0.03)):  # σ 0.005, 0.010, 0.006
+        assert abs(sampled.fractions[value] - located.fractions[value]) < tolerance, value
+    for flank in (-1, 1):  # σ 5 %, 2.3 %
+        assert sampled.impacts[flank] == pytest.approx(located.impacts[flank], rel=0.2)
     w, w_ref = run.time >= SETTLE, reference.t >= SETTLE
-    for signal, rel in (("gear.x", 0.03), ("shaft_in.T", 0.01), ("shaft_out.T", 0.01),
-                        ("motor.omega", 0.01)):
+    for signal, rel in (("gear.x", 0.03), ("shaft_in.T", 0.02), ("shaft_out.T", 0.05),
+                        ("motor.omega", 0.01)):  # σ 0.6 %, 0.3 %, 1.1 %, 0.13 %
         rms = np.std(run.signals[signal][w])
         rms_ref = np.std(reference.signals[signal.replace(".", "_", 1)][w_ref])
         assert rms == pytest.approx(rms_ref, rel=rel), signal
@@ -122,7 +122,7 @@ def test_case4_statistics_agree_with_the_reference(case4) -> None:
     summary = json.loads(run.summary.read_text())["discrete"]["gear.contact"]
     whole = events.reference_contact_statistics(reference, 0.0)
     for flank in (-1, 1):
-        assert summary["impacts"][str(flank)] == pytest.approx(whole.impacts[flank], rel=0.15)
+        assert summary["impacts"][str(flank)] == pytest.approx(whole.impacts[flank], rel=0.2)
 
 
 def test_case4_energy_balance(case4) -> None:
