@@ -23,8 +23,6 @@ Schemes:
 from __future__ import annotations
 
 import ctypes
-import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -39,6 +37,7 @@ from fmpy.fmi2 import (
     fmi2FMUstate,
 )
 
+from . import kernel
 from .ssp import Port, System
 
 SCHEMES = ("implicit", "jacobi", "gauss-seidel")
@@ -73,19 +72,6 @@ class _Instance:
     outputs: list[str]
     feedthrough: set[str]  # outputs that depend directly on an input
     log: list[str] = field(default_factory=list)
-    state: fmi2FMUstate = field(default_factory=fmi2FMUstate)
-    # The prototyped C functions without fmpy's per-call wrapper (the hot path; statuses
-    # checked here).
-    raw_do_step: Callable = field(init=False)
-    raw_get_real: Callable = field(init=False)
-    raw_set_real: Callable = field(init=False)
-    raw_set_state: Callable = field(init=False)
-
-    def __post_init__(self) -> None:
-        dll = self.fmu.dll
-        self.raw_do_step, self.raw_get_real, self.raw_set_real, self.raw_set_state = (
-            dll.fmi2DoStep, dll.fmi2GetReal, dll.fmi2SetReal, dll.fmi2SetFMUstate)
-    step_time: float = 0.0  # wall time spent in doStep [s]
 
 
 def _logger(sink: list[str]) -> fmi2CallbackLoggerTYPE:
@@ -97,27 +83,28 @@ def _logger(sink: list[str]) -> fmi2CallbackLoggerTYPE:
     return fmi2CallbackLoggerTYPE(log)
 
 
-class _Buffer:
-    """Real variables of one instance read or written in one fmi2GetReal/fmi2SetReal call."""
+def _pointer(array: np.ndarray, ctype: type) -> ctypes._Pointer:
+    return array.ctypes.data_as(ctypes.POINTER(ctype))
 
-    def __init__(self, inst: _Instance, names: list[str]) -> None:
-        self.inst, self.names = inst, names
-        self._vrs = (ctypes.c_uint * len(names))(*(inst.vrs[n] for n in names))
-        self._raw = (ctypes.c_double * len(names))()
-        self.values = np.frombuffer(self._raw, dtype=np.float64)
+
+class _Buffer:
+    """Real variables of one instance read or written in one fmi2GetReal/fmi2SetReal call,
+    stored in `values` (a view into the arrays the step kernel works on)."""
+
+    def __init__(self, inst: _Instance, names: list[str], values: np.ndarray) -> None:
+        self.inst, self.names, self.values = inst, names, values
+        self.vrs = np.array([inst.vrs[n] for n in names], dtype=np.uint32)
+        self._vrs, self._raw = _pointer(self.vrs, ctypes.c_uint), _pointer(values, ctypes.c_double)
 
     def read(self) -> None:
-        if self.names:
-            inst = self.inst
-            status = inst.raw_get_real(inst.fmu.component, self._vrs, len(self.names), self._raw)
-            if status > 1:
-                raise FMICallException("fmi2GetReal", status)
+        if self.names:  # fmpy's wrapper raises FMICallException on an error status
+            self.inst.fmu.fmi2GetReal(self.inst.fmu.component, self._vrs, len(self.names),
+                                      self._raw)
 
     def write(self) -> None:
-        inst = self.inst
-        status = inst.raw_set_real(inst.fmu.component, self._vrs, len(self.names), self._raw)
-        if status > 1:
-            raise FMICallException("fmi2SetReal", status)
+        if self.names:
+            self.inst.fmu.fmi2SetReal(self.inst.fmu.component, self._vrs, len(self.names),
+                                      self._raw)
 
 
 class Master:
@@ -181,21 +168,33 @@ class Master:
         self._feedthrough_components = [
             n for n in self._order
             if any(s.component == n and s not in self._index for s, _ in self._links)]
-        # Per component: the connected outputs read after each doStep (one getReal call) and
-        # the inputs it takes, each from an unknown (index) or a feed-through output.
+        # Flat tables the step kernel works on, FMU after FMU in instance order: the
+        # connected outputs read after each doStep (one getReal call per FMU), and the
+        # inputs, each from an unknown or a (feed-through) connected output.
+        names = list(self.instances)
+        outputs = {n: list(dict.fromkeys(s.variable for s, _ in self._links if s.component == n))
+                   for n in names}
+        self._flat_outputs = [Port(n, v) for n in names for v in outputs[n]]
+        flat = {p: k for k, p in enumerate(self._flat_outputs)}
+        self._out_values = np.zeros(len(flat))
+        inputs = {n: [(s, t) for s, t in self._links if t.component == n] for n in names}
+        self._in_values = np.zeros(len(self._links))
+        self._in_source = np.array([self._index[s] if s in self._index else -1 - flat[s]
+                                    for n in names for s, _ in inputs[n]], dtype=np.int32)
         self._outputs: dict[str, _Buffer] = {}
-        self._inputs: dict[str, tuple[_Buffer, list[tuple[int, int] | tuple[str, int]]]] = {}
-        for name, inst in self.instances.items():
-            outs = list(dict.fromkeys(s.variable for s, _ in self._links if s.component == name))
-            self._outputs[name] = _Buffer(inst, outs)
-        self._position = {Port(n, v): (n, j) for n, b in self._outputs.items()
-                          for j, v in enumerate(b.names)}
-        for name, inst in self.instances.items():
-            links = [(s, t) for s, t in self._links if t.component == name]
-            sources = [(0, self._index[s]) if s in self._index else self._position[s]
-                       for s, _ in links]
-            self._inputs[name] = (_Buffer(inst, [t.variable for _, t in links]), sources)
+        self._inputs: dict[str, tuple[_Buffer, np.ndarray]] = {}
+        out_at = in_at = 0
+        for name in names:
+            inst, n_out, n_in = self.instances[name], len(outputs[name]), len(inputs[name])
+            self._outputs[name] = _Buffer(inst, outputs[name],
+                                          self._out_values[out_at:out_at + n_out])
+            self._inputs[name] = (_Buffer(inst, [t.variable for _, t in inputs[name]],
+                                          self._in_values[in_at:in_at + n_in]),
+                                  self._in_source[in_at:in_at + n_in])
+            out_at, in_at = out_at + n_out, in_at + n_in
+        self._unknown_output = np.array([flat[p] for p in self._unknowns], dtype=np.int32)
         self._initialise()
+        self._kernel_setup()
 
     # ---- plumbing ------------------------------------------------------------------------
     def _set(self, name: str, values: dict[str, float]) -> None:
@@ -219,27 +218,21 @@ class Master:
         return float(inst.fmu.getInteger(vr)[0])
 
     def recorded(self) -> list[Port]:
-        """Every output of every component, in the order of :meth:`sample`."""
-        if not hasattr(self, "_record"):
-            self._record = []
-            for inst in self.instances.values():
-                reals = [v for v in inst.outputs if inst.types[v] == "Real"]
-                ints = [v for v in inst.outputs if inst.types[v] != "Real"]
-                self._record.append((_Buffer(inst, reals), ints,
-                                     [inst.vrs[v] for v in ints]))
-            self._record_ports = [Port(b.inst.name, v) for b, ints, _ in self._record
-                                  for v in (*b.names, *ints)]
-        return self._record_ports
+        """Every output of every component, in the order of :meth:`sample` and of the rows
+        :meth:`advance` records (after the time): each component's Real outputs, then its
+        Integer ones."""
+        return [Port(name, v) for name, (reals, ints) in self._record.items()
+                for v in (*reals, *ints)]
 
     def sample(self) -> list[float]:
-        """Current values of :meth:`recorded` (one call per component and type)."""
-        self.recorded()
+        """Current values of :meth:`recorded`."""
         row: list[float] = []
-        for buffer, ints, vrs in self._record:
-            buffer.read()
-            row += buffer.values.tolist()
+        for name, (reals, ints) in self._record.items():
+            inst = self.instances[name]
+            if reals:
+                row += inst.fmu.getReal([inst.vrs[v] for v in reals])
             if ints:
-                row += buffer.inst.fmu.getInteger(vrs)
+                row += [float(v) for v in inst.fmu.getInteger([inst.vrs[v] for v in ints])]
         return row
 
     def _derivative_pairs(self) -> tuple[np.ndarray, np.ndarray]:
@@ -255,8 +248,8 @@ class Master:
                         and targets & {t.component for s, t in self._links if s == q}):
                     pairs.append((i, j))
                     break
-        return (np.array([i for i, _ in pairs], dtype=int),
-                np.array([j for _, j in pairs], dtype=int))
+        return (np.array([i for i, _ in pairs], dtype=np.int32),
+                np.array([j for _, j in pairs], dtype=np.int32))
 
     def _dependency_order(self) -> list[str]:
         """Components sorted so that a feed-through source comes before what it drives."""
@@ -310,153 +303,160 @@ class Master:
         for name in self._feedthrough_components:
             self._apply_inputs(name, self._state_outputs())
             self._outputs[name].read()
-        self._previous = self._state_outputs()
-        self._older = self._previous.copy()
-        self._inverse: np.ndarray | None = None  # of the interface Jacobian, kept
 
     def _apply_inputs(self, name: str, unknowns: np.ndarray) -> None:
-        """Set the inputs of `name`: an input driven by a state output takes `unknowns`
-        (the values chosen for it), one driven by a feed-through output its current value."""
+        """Set the inputs of `name` (initialisation; the kernel's set_inputs in the steps):
+        an input driven by a state output takes `unknowns`, one driven by a feed-through
+        output the current value of that output."""
         buffer, sources = self._inputs[name]
-        if not sources:
-            return
-        for j, (owner, k) in enumerate(sources):
-            buffer.values[j] = unknowns[k] if owner == 0 else self._outputs[owner].values[k]
+        for j, source in enumerate(sources):
+            buffer.values[j] = unknowns[source] if source >= 0 else self._out_values[-1 - source]
         buffer.write()
-
-    def _do_step(self, name: str) -> None:
-        inst = self.instances[name]
-        began = time.perf_counter()
-        try:
-            status = inst.raw_do_step(inst.fmu.component, self.time, self.step_size, 1)
-            if status > 1:
-                raise FMICallException("fmi2DoStep", status)
-        except FMICallException as exc:
-            inputs = [t for s, t in self._links if t.component == name]
-            culprit = max(inputs, key=lambda p: abs(self.get(p)), default=None)
-            raise self._error(name, culprit.variable if culprit else "-",
-                              f"doStep returned {_STATUS[exc.status]}",
-                              exc) from exc
-        finally:
-            inst.step_time += time.perf_counter() - began
-        self._outputs[name].read()
 
     def _state_outputs(self) -> np.ndarray:
         """Current values of the unknowns (connected state outputs)."""
-        if not hasattr(self, "_gather"):
-            offsets, total = {}, 0
-            for n, b in self._outputs.items():
-                offsets[n], total = total, total + len(b.names)
-            self._gather = np.array([offsets[p.component] + self._position[p][1]
-                                     for p in self._unknowns], dtype=int)
-            self._all_values = [b.values for b in self._outputs.values()]
-        return np.concatenate(self._all_values)[self._gather]
+        return self._out_values[self._unknown_output]
 
-    # ---- schemes -------------------------------------------------------------------------
+    # ---- the step kernel -----------------------------------------------------------------
+    def _kernel_setup(self) -> None:
+        """Fill the kernel's gk_system: the FMUs' function pointers and handles, the tables
+        built above, the scheme's constants and its workspace (arrays kept alive here)."""
+        self._lib = kernel.library()
+        instances = list(self.instances.values())
+        index = {name: f for f, name in enumerate(self.instances)}
+        n, n_out, n_unknowns = len(instances), len(self._out_values), len(self._unknowns)
+        self._record = {}
+        for inst in instances:
+            reals = [v for v in inst.outputs if inst.types[v] == "Real"]
+            self._record[inst.name] = (reals, [v for v in inst.outputs if v not in reals])
+        self.row_length = 1 + len(self.recorded())
+        k = self._kernel = kernel.KernelSystem()
+        keep = self._kept = []  # numpy and ctypes arrays the structure points into
+
+        def array(values, dtype, ctype) -> ctypes._Pointer:
+            a = np.ascontiguousarray(values, dtype=dtype)
+            if a.size == 0:
+                a = np.zeros(1, dtype=dtype)  # never read, but a valid address
+            keep.append(a)
+            return _pointer(a, ctype)
+
+        def ints(values) -> ctypes._Pointer:
+            return array(values, np.int32, ctypes.c_int)
+
+        def vrs(values) -> ctypes._Pointer:
+            return array(values, np.uint32, ctypes.c_uint)
+
+        def doubles(size: int) -> ctypes._Pointer:
+            return array(np.zeros(size), np.float64, ctypes.c_double)
+
+        def functions(symbol: str) -> ctypes.Array:
+            table = (ctypes.c_void_p * n)(*(ctypes.cast(getattr(inst.fmu.dll, symbol),
+                                                        ctypes.c_void_p).value
+                                            for inst in instances))
+            keep.append(table)
+            return ctypes.cast(table, ctypes.c_void_p)
+
+        def starts(groups: list[list]) -> ctypes._Pointer:
+            return ints(np.concatenate([[0], np.cumsum([len(g) for g in groups])]))
+
+        components = (ctypes.c_void_p * n)(*(inst.fmu.component for inst in instances))
+        self._states = (ctypes.c_void_p * n)()
+        keep += [components, self._states]
+        self._dostep_time = np.zeros(n)
+        k.n_fmus, k.components = n, ctypes.cast(components, ctypes.c_void_p)
+        k.do_step, k.get_real, k.set_real = (functions(s) for s in (
+            "fmi2DoStep", "fmi2GetReal", "fmi2SetReal"))
+        k.get_integer, k.get_state, k.set_state = (functions(s) for s in (
+            "fmi2GetInteger", "fmi2GetFMUstate", "fmi2SetFMUstate"))
+        k.states = ctypes.cast(self._states, ctypes.c_void_p)
+        k.dostep_time = _pointer(self._dostep_time, ctypes.c_double)
+        k.order = ints([index[name] for name in self._order])
+        k.feedthrough_fmus = ints([index[name] for name in self._feedthrough_components])
+        k.n_feedthrough_fmus = len(self._feedthrough_components)
+        buffers = [self._outputs[inst.name] for inst in instances]
+        k.out_start = starts([b.names for b in buffers])
+        k.out_vr = vrs(np.concatenate([b.vrs for b in buffers]))
+        k.out_values = _pointer(self._out_values, ctypes.c_double)
+        buffers = [self._inputs[inst.name][0] for inst in instances]
+        k.in_start = starts([b.names for b in buffers])
+        k.in_vr = vrs(np.concatenate([b.vrs for b in buffers]))
+        k.in_source = _pointer(self._in_source, ctypes.c_int)
+        k.in_values = _pointer(self._in_values, ctypes.c_double)
+        k.n_unknowns, k.unknown_output = n_unknowns, _pointer(self._unknown_output, ctypes.c_int)
+        k.n_pairs, k.pair_angle, k.pair_speed = (len(self._pairs[0]), ints(self._pairs[0]),
+                                                 ints(self._pairs[1]))
+        k.previous = array(self._state_outputs(), np.float64, ctypes.c_double)
+        k.older = array(self._state_outputs(), np.float64, ctypes.c_double)
+        records = [self._record[inst.name] for inst in instances]
+        k.rec_real_start, k.rec_int_start = (starts([r for r, _ in records]),
+                                             starts([i for _, i in records]))
+        k.rec_real_vr, k.rec_int_vr = (
+            vrs([inst.vrs[v] for inst in instances for v in self._record[inst.name][kind]])
+            for kind in (0, 1))
+        k.rec_int_buffer = ints(np.zeros(max(len(i) for _, i in records)))
+        k.row_length = self.row_length
+        k.scheme, k.max_iterations = kernel.SCHEME_CODES[self.scheme], MAX_ITERATIONS
+        k.step, k.start_time = self.step_size, self.start_time
+        k.rtol, k.atol_rel, k.hermite, k.runaway = RTOL, ATOL_REL, HERMITE, RUNAWAY
+        for name in ("guess", "produced", "residual", "tolerance", "mean", "probe", "column"):
+            setattr(k, name, doubles(n_unknowns))
+        k.frozen, k.lu = doubles(n_out), doubles(n_unknowns * n_unknowns)
+        k.pivots = ints(np.zeros(n_unknowns))
+
+    # ---- schemes (in step_kernel.c) ------------------------------------------------------
+    def advance(self, steps: int, rows: np.ndarray | None = None) -> None:
+        """Advance `steps` communication steps; with `rows` (float64, C order, at least
+        steps x row_length) write there, per step, the time and :meth:`recorded`. On a
+        failure raise DivergenceError: :attr:`steps` and the rows written count the steps
+        that completed."""
+        if rows is not None and not (rows.dtype == np.float64 and rows.flags.c_contiguous
+                                     and rows.ndim == 2 and rows.shape[0] >= steps
+                                     and rows.shape[1] == self.row_length):
+            raise ValueError(f"rows: a C-ordered float64 array of >= {steps} x "
+                             f"{self.row_length} is needed")
+        k = self._kernel
+        code = self._lib.gk_advance(ctypes.byref(k), steps,
+                                    None if rows is None else _pointer(rows, ctypes.c_double))
+        self.steps, self.iterations, self.jacobians = k.steps, k.passes, k.jacobians
+        self.time = self.start_time + self.steps * self.step_size  # no accumulated round-off
+        if code != kernel.OK:
+            raise self._failure(code)
+
     def do_step(self) -> None:
         """Advance every component by one communication step."""
-        if self.scheme == "jacobi":
-            held = self._state_outputs()
-            frozen = {n: b.values.copy() for n, b in self._outputs.items()}
-            for name in self.instances:
-                buffer, sources = self._inputs[name]
-                if sources:
-                    for j, (owner, k) in enumerate(sources):
-                        buffer.values[j] = held[k] if owner == 0 else frozen[owner][k]
-                    buffer.write()
-                self._do_step(name)
-        elif self.scheme == "gauss-seidel":
-            for name in self._order:
-                self._apply_inputs(name, self._state_outputs())
-                self._do_step(name)
-        else:
-            self._implicit_step()
-        self.steps += 1
-        self.time = self.start_time + self.steps * self.step_size  # no accumulated round-off
-        self._check_runaway()
+        self.advance(1)
 
-    def _pass(self, guess: np.ndarray, rollback: bool) -> np.ndarray:
-        """One sweep over the step from the saved states with the end-of-step state outputs
-        `guess`; returns the state outputs it produces."""
-        self.iterations += 1
-        mean = 0.5 * (self._previous + guess)
-        i, j = self._pairs  # an angle held with its speed's correction (docs/cosimulation.md)
-        mean[i] += HERMITE * self.step_size * (self._previous[j] - guess[j])
-        for name in self._order:
-            inst = self.instances[name]
-            if rollback and inst.raw_set_state(inst.fmu.component, inst.state) > 1:
-                raise self._error(name, "-", "fmi2SetFMUstate failed")
-            self._apply_inputs(name, mean)
-            self._do_step(name)
-        return self._state_outputs()
-
-    def _implicit_step(self) -> None:
-        for inst in self.instances.values():
-            inst.fmu.fmi2GetFMUstate(inst.fmu.component, ctypes.byref(inst.state))
-        n = len(self._unknowns)
-        if n == 0:
-            self._pass(np.empty(0), rollback=False)
-            return
-        guess = 2.0 * self._previous - self._older  # linear extrapolation
-        rollback = False
-        for iteration in range(MAX_ITERATIONS):
-            produced = self._pass(guess, rollback)
-            rollback = True
-            residual = produced - guess
-            tolerance = RTOL * np.abs(produced - self._previous) + ATOL_REL * (
-                1.0 + np.abs(produced))
-            if not np.all(np.isfinite(residual)):
-                break
-            if np.all(np.abs(residual) <= tolerance):
-                self._older, self._previous = self._previous, produced
-                # A feed-through output was the mean over the step; report it at the end
-                # of the step (its inputs are set again before the next step's doStep).
-                for name in self._feedthrough_components:
-                    self._apply_inputs(name, produced)
-                    self._outputs[name].read()
-                return
-            if self._inverse is None or iteration >= 2:
-                try:
-                    self._inverse = np.linalg.inv(
-                        self._finite_difference_jacobian(guess, produced))
-                except np.linalg.LinAlgError:
-                    break
-            guess = guess - self._inverse @ residual
-        worst = int(np.nanargmax(np.abs(residual) / np.maximum(tolerance, 1e-300)))
-        raise self._error(self._unknowns[worst].component, self._unknowns[worst].variable,
-                          f"interface iteration did not converge in {MAX_ITERATIONS} passes "
-                          f"(residual {residual[worst]:.3g})")
-
-    def _finite_difference_jacobian(self, guess: np.ndarray, produced: np.ndarray
-                                    ) -> np.ndarray:
-        """d(G(g) - g)/dg, one rolled-back pass per unknown."""
-        self.jacobians += 1
-        n = len(guess)
-        jac = -np.eye(n)
-        scale = np.abs(guess - self._previous) + 1e-6 * np.abs(guess) + 1e-9
-        for j in range(n):
-            delta = 1e-4 * scale[j]
-            probe = guess.copy()
-            probe[j] += delta
-            jac[:, j] += (self._pass(probe, rollback=True) - produced) / delta
-        return jac
-
-    def _check_runaway(self) -> None:
-        for name, buffer in self._outputs.items():
-            bad = ~np.isfinite(buffer.values) | (np.abs(buffer.values) > RUNAWAY)
-            if bad.any():
-                j = int(np.argmax(bad))
-                raise self._error(name, buffer.names[j],
-                                  f"output diverged to {buffer.values[j]:.3g}")
+    def _failure(self, code: int) -> DivergenceError:
+        """The one-line message of what the kernel reported."""
+        k = self._kernel
+        if code == kernel.NOT_CONVERGED:
+            unknown = self._unknowns[k.fail_index]
+            return self._error(unknown.component, unknown.variable,
+                               f"interface iteration did not converge in {MAX_ITERATIONS} "
+                               f"passes (residual {k.fail_value:.3g})")
+        if code == kernel.RUNAWAY:
+            port = self._flat_outputs[k.fail_index]
+            return self._error(port.component, port.variable,
+                               f"output diverged to {k.fail_value:.3g}")
+        name = list(self.instances)[k.fail_fmu]
+        status = _STATUS[k.fail_status] if 0 <= k.fail_status < len(_STATUS) else k.fail_status
+        if code == kernel.DO_STEP:  # name the input furthest from zero: the likely culprit
+            inputs = [t for _, t in self._links if t.component == name]
+            culprit = max(inputs, key=lambda p: abs(self.get(p)), default=None)
+            return self._error(name, culprit.variable if culprit else "-",
+                               f"doStep returned {status}")
+        return self._error(name, "-", f"{kernel.FAILED_CALL[code]} returned {status}")
 
     def doStep_time(self) -> float:
-        return sum(inst.step_time for inst in self.instances.values())
+        """Wall time spent inside the FMUs' fmi2DoStep so far [s]."""
+        return float(self._dostep_time.sum())
 
     def close(self) -> None:
-        for inst in self.instances.values():
+        for f, inst in enumerate(self.instances.values()):
             try:
-                if inst.state.value:
-                    inst.fmu.fmi2FreeFMUstate(inst.fmu.component, ctypes.byref(inst.state))
+                if getattr(self, "_states", None) and self._states[f]:
+                    state = fmi2FMUstate(self._states[f])
+                    inst.fmu.fmi2FreeFMUstate(inst.fmu.component, ctypes.byref(state))
                 inst.fmu.terminate()
             except FMICallException:
                 pass  # a failed instance may refuse terminate; it is freed below anyway

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,7 +18,8 @@ from .ssp import Port, SystemError_, read_system
 
 DEFAULT_STEP = 1e-4  # [s]
 DEFAULT_STOP = 0.5  # [s]
-#: Results are flushed to disk at least every this many rows (and on any failure).
+#: Results are flushed to disk at least every this many rows (and on any failure); also the
+#: largest number of steps the kernel runs in one call.
 FLUSH_ROWS = 500
 
 
@@ -60,41 +62,47 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
             raise SystemError_(f"{system.path}: plot signal {signal!r} is not an output")
     steps = round((stop - settings.start_time) / step)
     csv_path = out / f"{system.name}.csv"
-    rows: list[list[float]] = []
+    integer = [j + 1 for j, p in enumerate(ports)
+               if master.instances[p.component].types[p.variable] != "Real"]
+    chunks = [np.array([[master.time, *master.sample()]])]
+    buffer = np.empty((min(FLUSH_ROWS, max(steps, 1)), master.row_length))
+    changes = sorted(settings.changes)
     error: str | None = None
     began = time.perf_counter()
     with csv_path.open("w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(["time", *names])
-        rows.append([master.time, *master.sample()])
-        flushed = 0
+        _write(writer, chunks[0], integer)
         bar = _progress(steps, progress, system.name)
         try:
-            changes = sorted(settings.changes)
-            for _ in range(steps):
+            while master.steps < steps:
                 while changes and changes[0][0] <= master.time + 0.5 * step:
                     _, port, value = changes.pop(0)
                     component, _, variable = port.partition(".")
                     master.set_input(Port(component, variable), value)
-                master.do_step()
-                rows.append([master.time, *master.sample()])
-                if len(rows) - flushed >= FLUSH_ROWS:
-                    writer.writerows(rows[flushed:])
-                    flushed = len(rows)
+                # The kernel runs in chunks: up to the next scheduled input change, the next
+                # flush of the CSV, or the end.
+                chunk = min(steps - master.steps, len(buffer),
+                            _steps_to(changes[0][0], master) if changes else steps)
+                done = master.steps
+                try:
+                    master.advance(chunk, buffer)
+                finally:  # whatever happened, the rows computed so far reach the disk
+                    rows = buffer[:master.steps - done].copy()
+                    chunks.append(rows)
+                    _write(writer, rows, integer)
                     f.flush()
-                bar.update()
+                    bar.update(len(rows))
         except DivergenceError as exc:
             error = str(exc)
-        finally:  # whatever happened, the rows computed so far reach the disk
+        finally:
             bar.close()
-            writer.writerows(rows[flushed:])
-            f.flush()
     wall = time.perf_counter() - began
-    data = np.array(rows)
+    data = np.concatenate(chunks)
     signals = {n: data[:, j + 1] for j, n in enumerate(names)}
     summary = {
         "system": system.name, "file": str(system.path), "scheme": scheme, "step_s": step,
-        "stop_s": float(data[-1, 0]), "steps": len(rows) - 1, "wall_time_s": wall,
+        "stop_s": float(data[-1, 0]), "steps": len(data) - 1, "wall_time_s": wall,
         "dostep_time_s": master.doStep_time(), "interface_passes": master.iterations,
         "jacobians": master.jacobians, "error": error,
         "units": {str(p): master.instances[p.component].units.get(p.variable) for p in ports},
@@ -111,6 +119,27 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
     if error is not None:
         raise DivergenceError(f"{error} (results up to t = {data[-1, 0]:.6g} s in {csv_path})")
     return result
+
+
+def _steps_to(t_change: float, master: Master) -> int:
+    """Steps to run before a change scheduled at t_change [s] applies: it applies before the
+    first step that starts within half a step of it (the test of the step loop, repeated
+    here with the same arithmetic); at least 1."""
+    h, start = master.step_size, master.start_time
+    first = max(master.steps, math.floor((t_change - start) / h - 0.5))
+    while not t_change <= start + first * h + 0.5 * h:
+        first += 1
+    return max(1, first - master.steps)
+
+
+def _write(writer, rows: np.ndarray, integer: list[int]) -> None:
+    """CSV rows; the Integer outputs' columns written as integers."""
+    lines = rows.tolist()
+    if integer:
+        for line in lines:
+            for j in integer:
+                line[j] = int(line[j])
+    writer.writerows(lines)
 
 
 def _progress(total: int, enabled: bool, name: str):

@@ -1,0 +1,117 @@
+"""The master's compiled step kernel (step_kernel.c): built on first use with the toolchain of
+the FMUs, cached by the hash of what went into it, loaded with ctypes.
+
+The cache is ``$GEARFMU_CACHE`` or ``~/.cache/gearfmu``; a library is compiled to a temporary
+file in the cache and renamed into place, so concurrent first runs each produce a whole file
+and the last rename wins (they are identical).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import os
+import tempfile
+from pathlib import Path
+
+from ...build import toolchain
+
+HERE = Path(__file__).resolve().parent
+SOURCES = ("step_kernel.c", "step_kernel.h")
+#: FMI headers the kernel includes (from the installed fmpy, as for the FMUs).
+FMI_HEADERS = ("fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+
+# gk_scheme and gk_failure of step_kernel.h
+SCHEME_CODES = {"jacobi": 0, "gauss-seidel": 1, "implicit": 2}
+OK, DO_STEP, GET_REAL, SET_REAL, GET_STATE, SET_STATE, GET_INTEGER, NOT_CONVERGED, RUNAWAY = (
+    range(9))
+#: The FMI call of each failure code that is a failed call.
+FAILED_CALL = {DO_STEP: "fmi2DoStep", GET_REAL: "fmi2GetReal", SET_REAL: "fmi2SetReal",
+               GET_STATE: "fmi2GetFMUstate", SET_STATE: "fmi2SetFMUstate",
+               GET_INTEGER: "fmi2GetInteger"}
+
+_p = ctypes.c_void_p
+_pd = ctypes.POINTER(ctypes.c_double)
+_pi = ctypes.POINTER(ctypes.c_int)
+_pu = ctypes.POINTER(ctypes.c_uint)
+
+
+class KernelSystem(ctypes.Structure):
+    """gk_system of step_kernel.h, field by field (its size is checked against the C one)."""
+
+    _fields_ = [
+        ("n_fmus", ctypes.c_int), ("components", _p), ("do_step", _p), ("get_real", _p),
+        ("set_real", _p), ("get_integer", _p), ("get_state", _p), ("set_state", _p),
+        ("states", _p), ("dostep_time", _pd), ("order", _pi), ("feedthrough_fmus", _pi),
+        ("n_feedthrough_fmus", ctypes.c_int),
+        ("out_start", _pi), ("out_vr", _pu), ("out_values", _pd),
+        ("in_start", _pi), ("in_vr", _pu), ("in_source", _pi), ("in_values", _pd),
+        ("n_unknowns", ctypes.c_int), ("unknown_output", _pi), ("n_pairs", ctypes.c_int),
+        ("pair_angle", _pi), ("pair_speed", _pi), ("previous", _pd), ("older", _pd),
+        ("rec_real_start", _pi), ("rec_real_vr", _pu), ("rec_int_start", _pi),
+        ("rec_int_vr", _pu), ("rec_int_buffer", _pi), ("row_length", ctypes.c_int),
+        ("scheme", ctypes.c_int), ("max_iterations", ctypes.c_int), ("step", ctypes.c_double),
+        ("start_time", ctypes.c_double), ("rtol", ctypes.c_double),
+        ("atol_rel", ctypes.c_double), ("hermite", ctypes.c_double),
+        ("runaway", ctypes.c_double), ("steps", ctypes.c_longlong),
+        ("passes", ctypes.c_longlong), ("jacobians", ctypes.c_longlong),
+        ("have_jacobian", ctypes.c_int),
+        ("guess", _pd), ("produced", _pd), ("residual", _pd), ("tolerance", _pd),
+        ("mean", _pd), ("probe", _pd), ("column", _pd), ("frozen", _pd), ("lu", _pd),
+        ("pivots", _pi),
+        ("fail_code", ctypes.c_int), ("fail_fmu", ctypes.c_int), ("fail_index", ctypes.c_int),
+        ("fail_status", ctypes.c_int), ("fail_value", ctypes.c_double),
+    ]
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("GEARFMU_CACHE") or Path.home() / ".cache" / "gearfmu")
+
+
+def _command() -> tuple[list[str], list[Path]]:
+    """The compile command (output last, to be appended) and every file it reads."""
+    platform = toolchain.HOST
+    include = toolchain.fmi_include_dir()
+    inputs = [HERE / name for name in SOURCES] + [include / name for name in FMI_HEADERS]
+    command = [*platform.require_compiler(), *platform.cflags, f"-I{include}",
+               *toolchain.prefix_maps(HERE, include), str(HERE / "step_kernel.c"),
+               *platform.ldflags, "-o"]
+    return command, inputs
+
+
+def build(cache: Path | None = None) -> Path:
+    """The kernel library for this source, compiler and flags: from the cache, or compiled
+    into it (BuildError with the compiler's output if that fails)."""
+    command, inputs = _command()
+    digest = hashlib.sha256("\0".join(command).encode())
+    for path in inputs:
+        digest.update(path.read_bytes())
+    folder = cache or cache_dir()
+    target = folder / f"step_kernel-{digest.hexdigest()[:20]}{toolchain.HOST.suffix}"
+    if target.is_file():
+        return target
+    folder.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(prefix=".step_kernel-", suffix=toolchain.HOST.suffix,
+                                         dir=folder)
+    os.close(handle)
+    try:
+        toolchain.run([*command, temporary], "compiling the master's step kernel")
+        os.replace(temporary, target)
+    finally:
+        if os.path.exists(temporary):
+            os.unlink(temporary)
+    return target
+
+
+@functools.cache
+def library() -> ctypes.CDLL:
+    lib = ctypes.CDLL(str(build()))
+    lib.gk_advance.argtypes = [ctypes.POINTER(KernelSystem), ctypes.c_longlong, _pd]
+    lib.gk_advance.restype = ctypes.c_int
+    lib.gk_system_size.restype = ctypes.c_size_t
+    if lib.gk_system_size() != ctypes.sizeof(KernelSystem):
+        raise toolchain.BuildError(
+            f"step kernel: gk_system is {lib.gk_system_size()} bytes in C but "
+            f"{ctypes.sizeof(KernelSystem)} in KernelSystem: the two layouts differ")
+    return lib
