@@ -370,6 +370,8 @@ class Master:
             "fmi2GetInteger", "fmi2GetFMUstate", "fmi2SetFMUstate"))
         k.states = ctypes.cast(self._states, ctypes.c_void_p)
         k.dostep_time = _pointer(self._dostep_time, ctypes.c_double)
+        self.call_time = np.zeros(len(kernel.TIMED_CALLS))  # [s], when profiling
+        k.call_time = _pointer(self.call_time, ctypes.c_double)
         k.order = ints([index[name] for name in self._order])
         k.feedthrough_fmus = ints([index[name] for name in self._feedthrough_components])
         k.n_feedthrough_fmus = len(self._feedthrough_components)
@@ -446,6 +448,11 @@ class Master:
             return self._error(name, culprit.variable if culprit else "-",
                                f"doStep returned {status}")
         return self._error(name, "-", f"{kernel.FAILED_CALL[code]} returned {status}")
+
+    def profile(self, enabled: bool = True) -> None:
+        """Time the FMI calls other than doStep too, into :attr:`call_time` (one entry per
+        kernel.TIMED_CALLS): where the master's overhead goes (costs two clock reads a call)."""
+        self._kernel.profile = int(enabled)
 
     def doStep_time(self) -> float:
         """Wall time spent inside the FMUs' fmi2DoStep so far [s]."""

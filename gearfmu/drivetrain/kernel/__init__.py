@@ -26,6 +26,9 @@ FMI_HEADERS = ("fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 SCHEME_CODES = {"jacobi": 0, "gauss-seidel": 1, "implicit": 2}
 OK, DO_STEP, GET_REAL, SET_REAL, GET_STATE, SET_STATE, GET_INTEGER, NOT_CONVERGED, RUNAWAY = (
     range(9))
+#: The FMI calls other than doStep the kernel times when profiling (gk_call).
+TIMED_CALLS = ("fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2SetReal", "fmi2GetReal",
+               "recording (fmi2GetReal/fmi2GetInteger of every output)")
 #: The FMI call of each failure code that is a failed call.
 FAILED_CALL = {DO_STEP: "fmi2DoStep", GET_REAL: "fmi2GetReal", SET_REAL: "fmi2SetReal",
                GET_STATE: "fmi2GetFMUstate", SET_STATE: "fmi2SetFMUstate",
@@ -43,7 +46,8 @@ class KernelSystem(ctypes.Structure):
     _fields_ = [
         ("n_fmus", ctypes.c_int), ("components", _p), ("do_step", _p), ("get_real", _p),
         ("set_real", _p), ("get_integer", _p), ("get_state", _p), ("set_state", _p),
-        ("states", _p), ("dostep_time", _pd), ("order", _pi), ("feedthrough_fmus", _pi),
+        ("states", _p), ("dostep_time", _pd), ("profile", ctypes.c_int),
+        ("call_time", _pd), ("order", _pi), ("feedthrough_fmus", _pi),
         ("n_feedthrough_fmus", ctypes.c_int),
         ("out_start", _pi), ("out_vr", _pu), ("out_values", _pd),
         ("in_start", _pi), ("in_vr", _pu), ("in_source", _pi), ("in_values", _pd),

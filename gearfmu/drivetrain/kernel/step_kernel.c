@@ -16,6 +16,13 @@ static double now(void) {
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
+/* Start and end of a timed FMI call other than doStep (no clock read unless profiling). */
+static double tic(const gk_system *s) { return s->profile ? now() : 0.0; }
+
+static void toc(gk_system *s, int slot, double began) {
+    if (s->profile) s->call_time[slot] += now() - began;
+}
+
 static int fail(gk_system *s, int code, int fmu, int status) {
     s->fail_code = code;
     s->fail_fmu = fmu;
@@ -40,16 +47,20 @@ static int set_inputs(gk_system *s, int f, const double *unknowns, const double 
                           : unknowns ? unknowns[source]
                                      : outputs[s->unknown_output[source]];
     }
+    double began = tic(s);
     fmi2Status status = s->set_real[f](s->components[f], s->in_vr + first, (size_t)count,
                                        s->in_values + first);
+    toc(s, GK_T_SET_REAL, began);
     return status > fmi2Warning ? fail(s, GK_SET_REAL, f, status) : GK_OK;
 }
 
 static int read_outputs(gk_system *s, int f) {
     int first = s->out_start[f], count = s->out_start[f + 1] - first;
     if (count == 0) return GK_OK;
+    double began = tic(s);
     fmi2Status status = s->get_real[f](s->components[f], s->out_vr + first, (size_t)count,
                                        s->out_values + first);
+    toc(s, GK_T_GET_REAL, began);
     return status > fmi2Warning ? fail(s, GK_GET_REAL, f, status) : GK_OK;
 }
 
@@ -101,7 +112,9 @@ static int interface_pass(gk_system *s, const double *guess, int rollback, doubl
     for (int i = 0; i < s->n_fmus; i++) {
         int f = s->order[i];
         if (rollback) {
+            double began = tic(s);
             fmi2Status status = s->set_state[f](s->components[f], s->states[f]);
+            toc(s, GK_T_SET_STATE, began);
             if (status > fmi2Warning) return fail(s, GK_SET_STATE, f, status);
         }
         int rc = set_inputs(s, f, s->mean, s->out_values);
@@ -171,7 +184,9 @@ static int refresh_jacobian(gk_system *s, int *singular) {
 static int implicit_step(gk_system *s) {
     int n = s->n_unknowns;
     for (int f = 0; f < s->n_fmus; f++) {
+        double began = tic(s);
         fmi2Status status = s->get_state[f](s->components[f], &s->states[f]);
+        toc(s, GK_T_GET_STATE, began);
         if (status > fmi2Warning) return fail(s, GK_GET_STATE, f, status);
     }
     if (n == 0) return interface_pass(s, s->guess, 0, s->produced);
@@ -244,13 +259,18 @@ static int check_runaway(gk_system *s) {
 }
 
 static int record(gk_system *s, double *row) {
+    double began = tic(s);
+    int rc = GK_OK;
     *row++ = current_time(s);
     for (int f = 0; f < s->n_fmus; f++) {
         int first = s->rec_real_start[f], count = s->rec_real_start[f + 1] - first;
         if (count > 0) {
             fmi2Status status = s->get_real[f](s->components[f], s->rec_real_vr + first,
                                                (size_t)count, row);
-            if (status > fmi2Warning) return fail(s, GK_GET_REAL, f, status);
+            if (status > fmi2Warning) {
+                rc = fail(s, GK_GET_REAL, f, status);
+                break;
+            }
             row += count;
         }
         first = s->rec_int_start[f];
@@ -258,11 +278,15 @@ static int record(gk_system *s, double *row) {
         if (count > 0) {
             fmi2Status status = s->get_integer[f](s->components[f], s->rec_int_vr + first,
                                                   (size_t)count, s->rec_int_buffer);
-            if (status > fmi2Warning) return fail(s, GK_GET_INTEGER, f, status);
+            if (status > fmi2Warning) {
+                rc = fail(s, GK_GET_INTEGER, f, status);
+                break;
+            }
             for (int k = 0; k < count; k++) *row++ = (double)s->rec_int_buffer[k];
         }
     }
-    return GK_OK;
+    toc(s, GK_T_RECORD, began);
+    return rc;
 }
 
 GK_EXPORT int gk_advance(gk_system *s, long long steps, double *rows) {

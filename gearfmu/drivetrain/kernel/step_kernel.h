@@ -28,6 +28,10 @@ enum gk_failure {
     GK_RUNAWAY = 8         /* fail_index = connected output (flat), fail_value = its value */
 };
 
+/* Slots of call_time: the FMI calls other than doStep, timed when `profile` is set. */
+enum gk_call { GK_T_GET_STATE = 0, GK_T_SET_STATE, GK_T_SET_REAL, GK_T_GET_REAL, GK_T_RECORD,
+               GK_CALLS };
+
 typedef struct {
     /* ---- the FMUs (arrays of n_fmus) ---- */
     int n_fmus;
@@ -40,6 +44,8 @@ typedef struct {
     fmi2SetFMUstateTYPE **set_state;
     fmi2FMUstate *states;      /* saved by the implicit scheme; freed by the caller */
     double *dostep_time;       /* wall time spent in fmi2DoStep per FMU [s], accumulated */
+    int profile;               /* also time the other FMI calls, into call_time[GK_CALLS] */
+    double *call_time;
     const int *order;          /* dependency order: feed-through sources first */
     const int *feedthrough_fmus; /* in dependency order, the FMUs with feed-through outputs */
     int n_feedthrough_fmus;
