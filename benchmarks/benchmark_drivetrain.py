@@ -6,7 +6,9 @@
 The side-by-side run: gearfmu's master (implicit scheme, 1e-4 s), libcosim's fixed-step
 algorithm (at its largest stable step among a few) and the monolithic scipy reference: wall
 time and error of x and of the shaft torques' fluctuating parts against the reference; and the
-master's own overhead beyond the FMUs' doStep time.
+master's own overhead beyond the FMUs' doStep time, (loop − doStep) / doStep, of its step
+kernel without and with recording and of the whole run with the CSV, with a breakdown of where
+it goes (docs/cosimulation.md, "Overhead").
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from gearfmu.build import ensure_built  # noqa: E402
-from gearfmu.drivetrain import cases, reference, runner, ssp  # noqa: E402
+from gearfmu.drivetrain import cases, kernel, reference, runner, ssp  # noqa: E402
 from gearfmu.drivetrain.master import DivergenceError, Master  # noqa: E402
 
 SIGNALS = ("gear.x", "shaft_in.T", "shaft_out.T")
@@ -129,6 +131,30 @@ def _error(t, signals, ref) -> list[float]:
     return errors
 
 
+#: Kernel loops are short (0.1 s for 1 s of case 1) and the machine may be shared: each is
+#: timed this many times, and the run of least overhead is reported.
+REPEATS = 3
+
+
+def _overhead(folder: Path, stop: float, scheme: str, record: bool, profile: bool = False
+              ) -> tuple[float, Master]:
+    """The kernel's loop over `stop` at 1e-4 s in one call: its wall time [s] and the closed
+    master (doStep time, passes, call times), the best of REPEATS runs."""
+    best: tuple[float, Master] | None = None
+    for _ in range(REPEATS):
+        master = Master(ssp.read_system(folder), 1e-4, scheme)
+        master.profile(profile)
+        steps = round(stop / 1e-4)
+        rows = np.empty((steps, master.row_length)) if record else None
+        began = time.perf_counter()
+        master.advance(steps, rows)
+        loop = time.perf_counter() - began
+        master.close()
+        if best is None or (loop / master.doStep_time() < best[0] / best[1].doStep_time()):
+            best = loop, master
+    return best
+
+
 def side_by_side(tmp: Path, stop: float) -> None:
     name = "case1_dyno_alpha1"
     drivetrain = cases.CASES[name]
@@ -140,34 +166,48 @@ def side_by_side(tmp: Path, stop: float) -> None:
     r = runner.run(folder, tmp / "master", step=1e-4, stop=stop, progress=False)
     t_master = time.perf_counter() - began
     e_master = _error(r.time, r.signals, ref)
-    print(f"1 s of {name}: error = max |y − y_ref| / ptp(y_ref) for x, T_in~, T_out~")
-    print(f"  {'engine':34s} {'wall [s]':>9s}  errors")
-    print(f"  {'monolithic reference (DOP853)':34s} {t_ref:9.2f}  —")
-    print(f"  {'gearfmu master, implicit, 1e-4 s':34s} {t_master:9.2f}  "
+    print(f"{stop:g} s of {name}: error = max |y − y_ref| / ptp(y_ref) for x, T_in~, T_out~")
+    print(f"  {'engine':44s} {'wall [s]':>9s}  errors")
+    print(f"  {'monolithic reference (DOP853)':44s} {t_ref:9.2f}  —")
+    print(f"  {'gearfmu master, implicit, 1e-4 s (runner)':44s} {t_master:9.2f}  "
           + "  ".join(f"{e:.2e}" for e in e_master))
-    loop = r.wall_time
-    print(f"  master overhead beyond doStep: {(loop - r.dostep_time) / r.dostep_time:.0%} of "
-          f"the doStep time with recording ({r.dostep_time:.2f} s doStep in a {loop:.2f} s "
-          f"loop, {r.iterations / (len(r.time) - 1):.2f} passes per step, 50 outputs to CSV "
-          "every step)")
-    master = Master(ssp.read_system(folder), 1e-4)
-    began = time.perf_counter()
-    for _ in range(round(stop / 1e-4)):
-        master.do_step()
-    loop = time.perf_counter() - began
-    dostep = master.doStep_time()
-    master.close()
-    print(f"  master overhead beyond doStep: {(loop - dostep) / dostep:.0%} of the doStep time "
-          f"without recording ({dostep:.2f} s doStep in a {loop:.2f} s loop)")
     for step in (1e-4, 5e-5, 2e-5, 1e-5):
         began = time.perf_counter()
         s = run_libcosim(folder, step, stop, tmp)
         wall = time.perf_counter() - began
         if len(s["time"]) == round(stop / step) and _sane(s):
-            print(f"  {f'libcosim fixed-step, {step:g} s':34s} {wall:9.2f}  "
+            print(f"  {f'libcosim fixed-step, {step:g} s':44s} {wall:9.2f}  "
                   + "  ".join(f"{e:.2e}" for e in _error(s["time"], s, ref)))
             break
-        print(f"  {f'libcosim fixed-step, {step:g} s':34s} {wall:9.2f}  diverged")
+        print(f"  {f'libcosim fixed-step, {step:g} s':44s} {wall:9.2f}  diverged")
+
+    steps = round(stop / 1e-4)
+    print(f"master overhead beyond the FMUs' doStep time, (loop − doStep) / doStep, "
+          f"{steps} steps of 1e-4 s in one kernel call:")
+    timed = {}
+    for scheme, record in (("implicit", False), ("implicit", True), ("jacobi", False)):
+        loop, master = _overhead(folder, stop, scheme, record)
+        dostep = master.doStep_time()
+        timed[scheme, record] = loop, dostep
+        doSteps = (master.iterations or steps) * len(master.instances)
+        what = f"{scheme}, " + ("recording every output every step" if record else
+                                "without recording")
+        print(f"  {what:44s} {(loop - dostep) / dostep:5.0%}  ({dostep:.3f} s doStep in a "
+              f"{loop:.3f} s loop; {master.iterations / steps:.2f} passes per step, "
+              f"{dostep / doSteps * 1e6:.2f} µs per doStep)")
+    print(f"  {'implicit, CSV of every output (runner)':44s} "
+          f"{(r.wall_time - r.dostep_time) / r.dostep_time:5.0%}  ({r.dostep_time:.3f} s "
+          f"doStep in a {r.wall_time:.3f} s run)")
+    loop, master = _overhead(folder, stop, "implicit", False, profile=True)
+    dostep = master.doStep_time()
+    calls = dict(zip(kernel.TIMED_CALLS, master.call_time, strict=True))
+    own = loop - dostep - sum(calls.values())
+    total = (loop - dostep) / dostep
+    print(f"  where the implicit scheme's overhead goes (a profiled run, {total:.0%} in all: "
+          "every FMI call timed; the kernel's own = the rest, with the profiling's "
+          "clock reads), in % of doStep:")
+    print("    " + ", ".join(f"{k} {v / dostep:.0%}" for k, v in calls.items() if v)
+          + f", the kernel's own code {own / dostep:.0%}")
 
 
 def main() -> None:
