@@ -137,6 +137,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _system(args: argparse.Namespace) -> int:
+    from .build import BuildError
     from .drivetrain import runner, ssp
 
     if args.action == "pack":
@@ -161,6 +162,9 @@ def _system(args: argparse.Namespace) -> int:
                             progress=not args.quiet)
     except runner.DivergenceError as exc:
         print(f"gearfmu system run: diverged: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except BuildError as exc:  # the master's step kernel could not be compiled
+        print(f"gearfmu system run: error: {exc}", file=sys.stderr)
         return EXIT_FAILED
     print(f"wrote {result.csv} ({len(result.time) - 1} steps, {result.wall_time:.2f} s wall, "
           f"{result.dostep_time / result.wall_time:.0%} of it in the FMUs' doStep)")

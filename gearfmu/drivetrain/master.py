@@ -117,6 +117,7 @@ class Master:
         if not step > 0:
             raise ValueError(f"communication step must be > 0 s, got {step!r}")
         self.system, self.step_size, self.scheme = system, float(step), scheme
+        self._lib = kernel.library()  # compiled on first use: a missing compiler fails here
         self.start_time = self.time = system.settings.start_time
         self.steps = 0
         self.iterations = 0  # interface passes done (for statistics)
@@ -321,7 +322,6 @@ class Master:
     def _kernel_setup(self) -> None:
         """Fill the kernel's gk_system: the FMUs' function pointers and handles, the tables
         built above, the scheme's constants and its workspace (arrays kept alive here)."""
-        self._lib = kernel.library()
         instances = list(self.instances.values())
         index = {name: f for f, name in enumerate(self.instances)}
         n, n_out, n_unknowns = len(instances), len(self._out_values), len(self._unknowns)

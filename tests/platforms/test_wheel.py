@@ -47,6 +47,8 @@ def test_wheel_in_a_fresh_venv_builds_every_fmu_and_they_validate(tmp_path: Path
         if source.is_file() and source.suffix in (".c", ".h", ".py"):
             relative = source.relative_to(REPO / "fmu_src").as_posix()
             assert f"gearfmu/fmu_src/{relative}" in names, relative
+    for source in ("step_kernel.c", "step_kernel.h"):  # the master's kernel, compiled on use
+        assert f"gearfmu/drivetrain/kernel/{source}" in names, source
 
     fresh = tmp_path / "venv"
     venv.create(fresh, with_pip=False)
