@@ -412,13 +412,14 @@ class Master:
         failure raise DivergenceError: :attr:`steps` and the rows written count the steps
         that completed."""
         if rows is not None and not (rows.dtype == np.float64 and rows.flags.c_contiguous
+                                     and rows.flags.writeable
                                      and rows.ndim == 2 and rows.shape[0] >= steps
                                      and rows.shape[1] == self.row_length):
-            raise ValueError(f"rows: a C-ordered float64 array of >= {steps} x "
+            raise ValueError(f"rows: a writeable C-ordered float64 array of >= {steps} x "
                              f"{self.row_length} is needed")
         k = self._kernel
-        code = self._lib.gk_advance(ctypes.byref(k), steps,
-                                    None if rows is None else _pointer(rows, ctypes.c_double))
+        code = self._lib.gk_advance(ctypes.addressof(k), steps,
+                                    None if rows is None else rows.ctypes.data)
         self.steps, self.iterations, self.jacobians = k.steps, k.passes, k.jacobians
         self.time = self.start_time + self.steps * self.step_size  # no accumulated round-off
         if code != kernel.OK:

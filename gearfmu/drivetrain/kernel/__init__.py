@@ -111,7 +111,8 @@ def build(cache: Path | None = None) -> Path:
 @functools.cache
 def library() -> ctypes.CDLL:
     lib = ctypes.CDLL(str(build()))
-    lib.gk_advance.argtypes = [ctypes.POINTER(KernelSystem), ctypes.c_longlong, _pd]
+    # plain addresses: a pointer object per call would cost more than a short chunk of steps
+    lib.gk_advance.argtypes = [ctypes.c_void_p, ctypes.c_longlong, ctypes.c_void_p]
     lib.gk_advance.restype = ctypes.c_int
     lib.gk_system_size.restype = ctypes.c_size_t
     if lib.gk_system_size() != ctypes.sizeof(KernelSystem):
