@@ -18,6 +18,11 @@ Schemes:
   interface equation g = G(g) for the end-of-step state outputs is solved by
   Newton's method with a finite-difference Jacobian (one extra pass per unknown, obtained by
   rollback), kept over many steps and refreshed only when convergence slows.
+
+The schemes run in the compiled step kernel (kernel/step_kernel.c) over the FMUs' own FMI
+functions; this class instantiates and initialises the FMUs, builds the tables the kernel
+works on, and turns what it reports into one-line errors (docs/cosimulation.md,
+"Implementation").
 """
 
 from __future__ import annotations
@@ -418,6 +423,8 @@ class Master:
             raise ValueError(f"rows: a writeable C-ordered float64 array of >= {steps} x "
                              f"{self.row_length} is needed")
         k = self._kernel
+        if k is None:
+            raise RuntimeError("the master is closed")
         code = self._lib.gk_advance(ctypes.addressof(k), steps,
                                     None if rows is None else rows.ctypes.data)
         self.steps, self.iterations, self.jacobians = k.steps, k.passes, k.jacobians
@@ -460,6 +467,7 @@ class Master:
         return float(self._dostep_time.sum())
 
     def close(self) -> None:
+        self._kernel = None  # its components are freed below
         for f, inst in enumerate(self.instances.values()):
             try:
                 if getattr(self, "_states", None) and self._states[f]:

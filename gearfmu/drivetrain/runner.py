@@ -81,7 +81,7 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
                     component, _, variable = port.partition(".")
                     master.set_input(Port(component, variable), value)
                 # The kernel runs in chunks: up to the next scheduled input change, the next
-                # flush of the CSV, or the end.
+                # flush of the CSV, or the end (an input changed every step: chunks of 1).
                 chunk = min(steps - master.steps, len(buffer),
                             _steps_to(changes[0][0], master) if changes else steps)
                 done = master.steps

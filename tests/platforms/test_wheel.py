@@ -71,6 +71,10 @@ def test_wheel_in_a_fresh_venv_builds_every_fmu_and_they_validate(tmp_path: Path
                     "print(sum(len(validate_fmu(f)) for f in sys.argv[1:]))",
                     *map(str, sorted(out.glob("*.fmu")))], empty, env)
     assert problems.strip() == "0"
+    # the master's step kernel compiles from the installed sources, into the cache it is given
+    kernel = run([str(python), "-c", "from gearfmu.drivetrain import kernel; "
+                  "print(kernel.library()._name)"], empty, {**env, "GEARFMU_CACHE": str(empty)})
+    assert Path(kernel.strip()).parent == empty, kernel
     # built from other copies of the sources in other folders, the FMUs are the same bytes
     checkout = tmp_path / "from_checkout"
     build(None, checkout)
