@@ -204,10 +204,10 @@ def side_by_side(tmp: Path, stop: float) -> None:
     own = loop - dostep - sum(calls.values())
     total = (loop - dostep) / dostep
     print(f"  where the implicit scheme's overhead goes (a profiled run, {total:.0%} in all: "
-          "every FMI call timed; the kernel's own = the rest, with the profiling's "
-          "clock reads), in % of doStep:")
+          "every FMI call timed), in % of doStep:")
     print("    " + ", ".join(f"{k} {v / dostep:.0%}" for k, v in calls.items() if v)
-          + f", the kernel's own code {own / dostep:.0%}")
+          + f", the rest {own / dostep:.0%} (the kernel's own code and the profiling's two "
+          "clock reads per timed call)")
 
 
 def main() -> None:
