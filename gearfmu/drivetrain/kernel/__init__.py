@@ -73,22 +73,24 @@ def cache_dir() -> Path:
     return Path(os.environ.get("GEARFMU_CACHE") or Path.home() / ".cache" / "gearfmu")
 
 
-def _command() -> tuple[list[str], list[Path]]:
-    """The compile command (output last, to be appended) and every file it reads."""
+def _command() -> tuple[list[str], list[str], list[Path]]:
+    """The compile command (the output to be appended), what identifies it (compiler and
+    flags, without this machine's folders) and every file it reads."""
     platform = toolchain.HOST
     include = toolchain.fmi_include_dir()
     inputs = [HERE / name for name in SOURCES] + [include / name for name in FMI_HEADERS]
-    command = [*platform.require_compiler(), *platform.cflags, f"-I{include}",
+    compiler = platform.require_compiler()
+    command = [*compiler, *platform.cflags, f"-I{include}",
                *toolchain.prefix_maps(HERE, include), str(HERE / "step_kernel.c"),
                *platform.ldflags, "-o"]
-    return command, inputs
+    return command, [*compiler, *platform.cflags, *platform.ldflags], inputs
 
 
 def build(cache: Path | None = None) -> Path:
     """The kernel library for this source, compiler and flags: from the cache, or compiled
     into it (BuildError with the compiler's output if that fails)."""
-    command, inputs = _command()
-    digest = hashlib.sha256("\0".join(command).encode())
+    command, identity, inputs = _command()
+    digest = hashlib.sha256("\0".join(identity).encode())
     for path in inputs:
         digest.update(path.read_bytes())
     folder = cache or cache_dir()
