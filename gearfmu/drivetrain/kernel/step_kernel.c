@@ -1,5 +1,6 @@
 /* Step kernel of gearfmu's co-simulation master: the schemes of docs/cosimulation.md
- * ("Schemes") over FMI 2.0 function pointers; see step_kernel.h for the data it is given. */
+ * ("Co-simulation master") over FMI 2.0 function pointers; see step_kernel.h for the data it
+ * is given. */
 #define _POSIX_C_SOURCE 199309L /* clock_gettime */
 
 #include "step_kernel.h"

@@ -1,4 +1,5 @@
-/* Step kernel of gearfmu's co-simulation master (docs/cosimulation.md, "The step kernel").
+/* Step kernel of gearfmu's co-simulation master (docs/cosimulation.md, "Implementation:
+ * Python around a compiled step kernel").
  *
  * Runs N communication steps of a system of FMI 2.0 co-simulation FMUs with one of the
  * master's schemes. It knows nothing of the models: the Python master (master.py) fills
