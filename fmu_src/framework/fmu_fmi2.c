@@ -23,11 +23,32 @@ static char *copy_string(const char *s) {
     return copy;
 }
 
-static int find_variable(const fmuInstance *c, fmi2ValueReference vr, fmuType type) {
+/* The lookup index: slot[type * (max_vr + 1) + vr] is the variable's index in vars, or -1.
+ * Value references of a generated table are small (checked at instantiation), so a direct
+ * table is a few KiB; the set/get calls of a co-simulation master are hot. */
+#define FMU_N_TYPES 4
+#define FMU_MAX_INDEXED_VR 65535u
+
+static int index_references(fmuInstance *c) {
+    unsigned max_vr = 0;
+    size_t k, n;
     int i;
     for (i = 0; i < c->n_vars; i++)
-        if (c->vars[i].vr == vr && c->vars[i].type == type) return i;
-    return -1;
+        if (c->vars[i].vr > max_vr) max_vr = c->vars[i].vr;
+    if (max_vr > FMU_MAX_INDEXED_VR) return 0;
+    c->max_vr = max_vr;
+    n = (size_t)FMU_N_TYPES * ((size_t)max_vr + 1);
+    c->slot = (int *)malloc(n * sizeof(int));
+    if (c->slot == NULL) return 0;
+    for (k = 0; k < n; k++) c->slot[k] = -1;
+    for (i = 0; i < c->n_vars; i++)
+        c->slot[(size_t)c->vars[i].type * (max_vr + 1) + c->vars[i].vr] = i;
+    return 1;
+}
+
+static int find_variable(const fmuInstance *c, fmi2ValueReference vr, fmuType type) {
+    if (vr > c->max_vr) return -1;
+    return c->slot[(size_t)type * (c->max_vr + 1) + vr];
 }
 
 static const char *type_name(fmuType type) {
@@ -132,6 +153,7 @@ static void free_instance(fmuInstance *c) {
     free(c->modes);
     free(c->work);
     free(c->category_on);
+    free(c->slot);
     free(c->instance_name);
     fmu_integrator_free(&c->integ);
     c->magic = 0;
@@ -200,7 +222,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     c->dy = (double *)calloc((size_t)(fmu_model.n_states > 0 ? fmu_model.n_states : 1),
                              sizeof(double));
     ok = c->instance_name && c->category_on && c->v && c->s && c->y && c->modes && c->work &&
-         c->dy;
+         c->dy && index_references(c);
     ok = ok && fmu_integrator_init(&c->integ, fmu_model.n_states, fmu_model.n_modes,
                                    fmu_model.n_switches) == 0;
     ok = ok && reset_values(c);

@@ -41,6 +41,8 @@ typedef struct fmuInstance {
     int fmi3;                /* instantiated through the FMI 3.0 interface (fmu_fmi3.c) */
     int n_vars;
     const fmuVariable *vars; /* the generated table */
+    int *slot;               /* lookup index by (type, value reference) (fmu_fmi2.c) */
+    unsigned max_vr;         /* largest value reference of the table */
     double *v;               /* [n_vars] values */
     char **s;                /* [n_vars] String values (NULL for other types) */
 

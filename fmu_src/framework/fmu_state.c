@@ -5,11 +5,16 @@
  * values of all variables. The model's work area is not stored: it is a pure function of the
  * values and is rebuilt on restore.
  *
- * A state is trusted neither when it is de-serialised nor when it is restored: both pass it
- * through check_contents(), the same checks as the set calls (fmu_check_value for every
- * parameter and input, the model's check_parameters and set_inputs) plus the validity of the
- * machine state, flags, times and modes (the model's check_modes). Array sizes come from the
- * model, never from the bytes. A refused state leaves the instance as it was.
+ * Data from outside is never trusted: de-serialised bytes, and a state restored into an
+ * instance other than the one that made it, pass check_contents(), the same checks as the set
+ * calls (fmu_check_value for every parameter and input, the model's check_parameters and
+ * set_inputs) plus the validity of the machine state, flags, times and modes (the model's
+ * check_modes). Array sizes come from the model, never from the bytes. A refused state leaves
+ * the instance as it was. A state restored into its owner — captured from it by
+ * fmi2GetFMUstate, or already checked by fmi2DeSerializeFMUstate into it — holds only values
+ * that passed those checks on their way in; it lives in memory only this FMU writes, so it is
+ * restored without the (costly: a scratch work area is prepared) second check. That is the
+ * hot path of a co-simulation master that rolls back every communication step.
  *
  * Serialised layout (version 2), all numbers in the byte order of the platform, which is
  * identified by the byte-order mark; no pointers, so a byte string is valid in another process:
@@ -55,6 +60,7 @@ typedef struct fmuSavedState {
     int *modes;
     double *v;
     char **s;
+    int trusted; /* captured from its owner, or checked when de-serialised into it */
 } fmuSavedState;
 
 static void unlink_saved(fmuSavedState *st) {
@@ -205,8 +211,11 @@ static char *copy_bytes(const char *s, size_t n) {
 /* Copy the strings of src[] into dst[] (replacing what is there), all or nothing; 0 on
  * success. */
 static int copy_strings(const fmuVariable *vars, int n, char **dst, char *const *src) {
-    char **fresh = (char **)calloc((size_t)(n > 0 ? n : 1), sizeof(char *));
-    int i;
+    char **fresh;
+    int i, any = 0;
+    for (i = 0; i < n && !any; i++) any = vars[i].type == FMU_STRING;
+    if (!any) return 0; /* the usual case: nothing to allocate on every state copy */
+    fresh = (char **)calloc((size_t)n, sizeof(char *));
     if (fresh == NULL) return 1;
     for (i = 0; i < n; i++) {
         const char *text;
@@ -226,6 +235,15 @@ static int copy_strings(const fmuVariable *vars, int n, char **dst, char *const 
     }
     free(fresh);
     return 0;
+}
+
+/* Whether v holds the instance's parameter values, bit for bit. */
+static int same_parameters(const fmuInstance *c, const double *v) {
+    int i;
+    for (i = 0; i < c->n_vars; i++)
+        if (c->vars[i].causality == FMU_PARAMETER && memcmp(&c->v[i], &v[i], sizeof(double)))
+            return 0;
+    return 1;
 }
 
 static void capture(const fmuInstance *c, fmuSavedState *st) {
@@ -268,6 +286,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
         LOG_ERROR(c, "fmi2GetFMUstate: out of memory");
         return fmi2Error;
     }
+    st->trusted = st->owner == c;
     return fmi2OK;
 }
 
@@ -279,11 +298,15 @@ fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
         LOG_ERROR(c, "fmi2SetFMUstate: not an FMU state of " FMU_MODEL_IDENTIFIER);
         return fmi2Error;
     }
-    if (!check_contents(c, st, "fmi2SetFMUstate")) return fmi2Error;
+    if (!(st->trusted && st->owner == c) && !check_contents(c, st, "fmi2SetFMUstate"))
+        return fmi2Error;
     if (copy_strings(c->vars, c->n_vars, c->s, st->s)) {
         LOG_ERROR(c, "fmi2SetFMUstate: out of memory");
         return fmi2Error;
     }
+    /* The work area is a function of the parameters and the start time: kept if they are
+     * the same (a rollback), else rebuilt from the values on the next call. */
+    if (c->t0 != st->t0 || !same_parameters(c, st->v)) c->prepared = 0;
     c->state = st->state;
     c->tolerance_defined = st->tolerance_defined;
     c->tolerance_set = st->tolerance_set;
@@ -295,7 +318,6 @@ fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
     memcpy(c->y, st->y, sizeof(double) * (size_t)st->n_states);
     memcpy(c->modes, st->modes, sizeof(int) * (size_t)st->n_modes);
     memcpy(c->v, st->v, sizeof(double) * (size_t)st->n_vars);
-    c->prepared = 0; /* the work area is rebuilt from the values */
     c->outputs_valid = 0;
     return fmi2OK;
 }
@@ -546,6 +568,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
         free_saved(st);
         return fmi2Error;
     }
+    st->trusted = 1;
     if (*FMUstate != NULL) free_saved((fmuSavedState *)*FMUstate);
     *FMUstate = st;
     return fmi2OK;

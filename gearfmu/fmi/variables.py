@@ -32,9 +32,12 @@ INITIALS = ("exact", "approx", "calculated")
 
 FMI_VERSION = "2.0"
 #: FMI 3.0 declares the independent variable and the event indicators as variables; the
-#: framework answers for them under these value references, above every table's (< 2^31).
+#: framework answers for them under these value references, above every table's.
 FMI3_TIME_VR = 2**31
 FMI3_INDICATOR_VR0 = 2**31 + 1
+#: Largest value reference of a table: the C framework's lookup is a table indexed by it
+#: (fmu_fmi2.c, index_references), which must stay small.
+MAX_VALUE_REFERENCE = 65535
 
 #: The log categories the C framework writes under (FMI 2.0's recommended names). Every
 #: table declares them; the generated header gives each category an index macro
@@ -124,9 +127,10 @@ class Variable:
                              f"{VARIABILITIES}")
         if self.initial is not None and self.initial not in INITIALS:
             raise ValueError(f"{self.name}: initial {self.initial!r} not one of {INITIALS}")
-        if not 0 <= self.vr < FMI3_TIME_VR:
-            raise ValueError(f"{self.name}: value reference {self.vr} must lie below 2^31 (the "
-                             "framework reserves the ones above for FMI 3.0)")
+        if not 0 <= self.vr <= MAX_VALUE_REFERENCE:
+            raise ValueError(f"{self.name}: value reference {self.vr} must lie in 0.."
+                             f"{MAX_VALUE_REFERENCE} (the C framework looks variables up in a "
+                             "table indexed by value reference)")
         if self.unit is not None:
             if self.type != "Real":
                 raise ValueError(f"{self.name}: only Real variables carry a unit")
