@@ -97,6 +97,14 @@ class EngineRun:
         h = np.diff(self.time, prepend=self.start_time)
         return np.array([(pa - pb) * h for pa, pb in (b.powers(self.signals) for b in self.bonds)])
 
+    def ecco_error(self, ecco: Ecco) -> np.ndarray:
+        """ECCO's error estimate of every step (the controller holds it near
+        safety_factor^(1/i_gain) ≈ 0.23): the RMS over bonds of |ΔE| / (abs_tolerance +
+        rel_tolerance · max|ΔE|), ΔE the bond energy residuals."""
+        residual = np.abs(self.bond_residuals())
+        scale = ecco.abs_tolerance + ecco.rel_tolerance * residual.max(axis=0)
+        return np.sqrt(np.mean((residual / scale) ** 2, axis=0))
+
 
 def _libcosimpy():
     try:
@@ -142,6 +150,44 @@ def power_bonds(system: System) -> tuple[PowerBond, ...]:
     return tuple(bonds)
 
 
+def _ecco_execution(system: System, ecco: Ecco, libcosimpy) -> tuple[object, list, tuple]:
+    """An execution on libcosim's ECCO algorithm holding the system's components (FMU and
+    parameter values), its connections and a power bond per shaft end; with the libcosimpy
+    objects that must outlive the run."""
+    CosimAlgorithm, EccoParams, CosimExecution, _, CosimLocalSlave = libcosimpy
+    algorithm = CosimAlgorithm.create_ecco_algorithm(EccoParams(**vars(ecco)))
+    execution = CosimExecution.from_algorithm(algorithm)
+    keep: list = [algorithm, system]  # (a packed archive stays extracted while running)
+    index, refs = {}, {}
+    for component in system.components.values():
+        slave = CosimLocalSlave(str(component.fmu), component.name)
+        keep.append(slave)
+        index[component.name] = i = execution.add_local_slave(slave)
+        refs[component.name] = {v.name.decode(): v.reference for v in execution.slave_variables(i)}
+        for name, value in component.start_values.items():
+            set_value = (execution.integer_initial_value if isinstance(value, int)
+                         else execution.real_initial_value)
+            if not set_value(i, refs[component.name][name], value):
+                raise RuntimeError(f"libcosim: {component.name}.{name}: initial value {value!r}"
+                                   " refused")
+
+    def ref(port: Port) -> int:
+        return refs[port.component][port.variable]
+
+    for c in system.connections:
+        if execution.connect_real_variables(index[c.source.component], ref(c.source),
+                                            index[c.target.component], ref(c.target)) != 0:
+            raise RuntimeError(f"libcosim: connection {c.source} → {c.target} refused")
+    bonds = power_bonds(system)
+    for b in bonds:
+        # libcosimc's order: slave 1, its output, its input; slave 2, its output, its input
+        if algorithm.add_power_bond(index[b.a_speed.component], ref(b.a_speed), ref(b.a_torque),
+                                    index[b.b_torque.component], ref(b.b_torque),
+                                    ref(b.b_speed)) != 0:
+            raise RuntimeError(f"libcosim: power bond {b} refused")
+    return execution, keep, bonds
+
+
 def run_libcosim(path: Path | str, stop: float, *, step: float | None = None,
                  ecco: Ecco | None = None) -> EngineRun:
     """Run a packed `.ssp` (fixed step: `step` [s]) or any system file gearfmu reads (ECCO:
@@ -150,71 +196,40 @@ def run_libcosim(path: Path | str, stop: float, *, step: float | None = None,
     with `error` set and the values so far."""
     if (step is None) == (ecco is None):
         raise ValueError("give either step (fixed-step algorithm) or ecco")
-    CosimAlgorithm, EccoParams, CosimExecution, CosimObserver, CosimLocalSlave = _libcosimpy()
+    libcosimpy = _libcosimpy()
+    CosimExecution, CosimObserver = libcosimpy[2], libcosimpy[3]
+    from libcosimpy._internal import get_last_error_message
+
     began = time.perf_counter()
-    keep: list = []  # libcosimpy objects that must outlive the run (slaves, algorithm)
-    bonds: tuple[PowerBond, ...] = ()
     system = read_system(path)
     if ecco is None:
         execution = CosimExecution.from_ssp_file(str(path), step_size=round(step * 1e9))
+        keep: list = []
+        bonds: tuple[PowerBond, ...] = ()
         engine = f"libcosim fixed-step {step:g} s"
     else:
-        algorithm = CosimAlgorithm.create_ecco_algorithm(EccoParams(**vars(ecco)))
-        execution = CosimExecution.from_algorithm(algorithm)
-        keep.append(algorithm)
-        for component in system.components.values():
-            slave = CosimLocalSlave(str(component.fmu), component.name)
-            keep.append(slave)
-            index = execution.add_local_slave(slave)
-            refs = {v.name.decode(): v.reference for v in execution.slave_variables(index)}
-            for name, value in component.start_values.items():
-                set_value = (execution.integer_initial_value if isinstance(value, int)
-                             else execution.real_initial_value)
-                if not set_value(index, refs[name], value):
-                    raise RuntimeError(f"libcosim: {component.name}.{name}: initial value "
-                                       f"{value!r} refused")
-        keep.append(system)  # a packed archive stays extracted while the FMUs are loaded
-    index = {s.name.decode(): s.index for s in execution.slave_infos()}
-    refs: dict[str, dict[str, int]] = {}
-    recorded: dict[int, list[tuple[str, int]]] = {}
-    for name, i in index.items():
-        refs[name] = {}
-        for v in execution.slave_variables(i):
-            refs[name][v.name.decode()] = v.reference
+        execution, keep, bonds = _ecco_execution(system, ecco, libcosimpy)
+        engine = f"libcosim ECCO, abs_tolerance {ecco.abs_tolerance:g} J"
+    recorded: dict[int, list[tuple[str, int]]] = {}  # slave index: (name, reference), ...
+    for slave in execution.slave_infos():
+        for v in execution.slave_variables(slave.index):
             if v.type == REAL and v.causality in (INPUT, OUTPUT):
-                recorded.setdefault(i, []).append((f"{name}.{v.name.decode()}", v.reference))
-    if ecco is not None:
-        for c in system.connections:
-            source, target = c.source, c.target
-            if execution.connect_real_variables(index[source.component],
-                                                refs[source.component][source.variable],
-                                                index[target.component],
-                                                refs[target.component][target.variable]) != 0:
-                raise RuntimeError(f"libcosim: connection {source} → {target} refused")
-        bonds = power_bonds(system)
-        for bond in bonds:
-            # libcosimc's order: slave 1, its output, its input; slave 2, its output, its input
-            if algorithm.add_power_bond(
-                    index[bond.a_speed.component], refs[bond.a_speed.component][
-                        bond.a_speed.variable], refs[bond.a_torque.component][
-                        bond.a_torque.variable], index[bond.b_torque.component], refs[
-                        bond.b_torque.component][bond.b_torque.variable], refs[
-                        bond.b_speed.component][bond.b_speed.variable]) != 0:
-                raise RuntimeError(f"libcosim: power bond {bond} refused")
-        engine = "libcosim ECCO"
+                recorded.setdefault(slave.index, []).append(
+                    (f"{slave.name.decode()}.{v.name.decode()}", v.reference))
+    names = [n for i in recorded for n, _ in recorded[i]]
+    references = {i: [r for _, r in recorded[i]] for i in recorded}
+    watched = sorted({names.index(str(c.source)) for c in system.connections})
     observer = CosimObserver.create_last_value()
     execution.add_observer(observer)
-    names = [n for i in recorded for n, _ in recorded[i]]
-    vrs = {i: [r for _, r in recorded[i]] for i in recorded}
     rows: list[list[float]] = []
     times: list[float] = []
-    watched = sorted({names.index(str(c.source)) for c in system.connections})
     error = None
     while not times or times[-1] < stop - 1e-12:
         if not execution.step():
-            error = f"libcosim: step from t = {times[-1] if times else 0.0:g} s failed"
+            error = (f"libcosim: the step from t = {times[-1] if times else 0.0:g} s failed: "
+                     f"{get_last_error_message().strip()}")
             break
-        rows.append([x for i in recorded for x in observer.last_real_values(i, vrs[i])])
+        rows.append([x for i in recorded for x in observer.last_real_values(i, references[i])])
         times.append(execution.status().current_time * 1e-9)
         bad = [j for j in watched if not (math.isfinite(rows[-1][j])
                                           and abs(rows[-1][j]) < DIVERGED)]

@@ -2,7 +2,16 @@
 `ecos` command line (ecospy) run the packed case-1 rig unchanged. Both are lockstep Jacobi
 engines, so they must reproduce gearfmu's `--scheme jacobi` to round-off (libcosim) or to
 ecos's six printed decimals; and at 1e-4 s, where the soft rig's lockstep is stable, libcosim
-agrees with gearfmu's implicit scheme on the gear's x within 1 % of its peak-to-peak."""
+agrees with gearfmu's implicit scheme on the gear's x within 1 % of its peak-to-peak.
+
+libcosim's ECCO algorithm (gearfmu.drivetrain.engines: the same file, a power bond per shaft
+end) is lockstep Jacobi with a step chosen from the bonds' energy residual: first order in
+the step, which its controller makes proportional to sqrt(abs_tolerance). Checked: its bond
+powers are the components' own power outputs, its steps are what its PI law gives for the
+residuals computed here, it meets the issue's 1 % criterion against the monolithic
+reference on the soft and the stiff rig (where the fixed step at 1e-4 s diverges), its error
+falls as sqrt(abs_tolerance), and the components' own energy audit closes within the energy
+residual ECCO let through."""
 
 from __future__ import annotations
 
@@ -17,7 +26,7 @@ import numpy as np
 import pytest
 from system_support import case_folder
 
-from gearfmu.drivetrain import cases, runner, ssp
+from gearfmu.drivetrain import cases, engines, reference, runner, ssp
 
 STEP, STOP = 1e-4, 0.1  # [s]
 NAME = "case1_dyno_alpha1"
@@ -44,32 +53,11 @@ def gearfmu_runs(system, tmp_path_factory) -> dict[str, runner.RunResult]:
                                progress=False) for scheme in ("jacobi", "implicit")}
 
 
-def _libcosim(packed: Path) -> dict[str, np.ndarray]:
-    pytest.importorskip("libcosimpy", reason="libcosimpy is not installed")
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimObserver import CosimObserver
-
-    log_output_level(CosimLogLevel.ERROR)
-    execution = CosimExecution.from_ssp_file(str(packed), step_size=round(STEP * 1e9))
-    index = {s.name.decode(): s.index for s in execution.slave_infos()}
-    refs = {}
-    for name in COMPARED:
-        comp, var = name.split(".")
-        refs[name] = (index[comp], next(v.reference for v in execution.slave_variables(
-            index[comp]) if v.name.decode() == var))
-    observer = CosimObserver.create_last_value()
-    assert execution.add_observer(observer)
-    rows: dict[str, list[float]] = {n: [] for n in refs}
-    for _ in range(round(STOP / STEP)):
-        assert execution.step()
-        for name, (i, vr) in refs.items():
-            rows[name].append(observer.last_real_values(i, [vr])[0])
-    return {n: np.array(v) for n, v in rows.items()}
-
-
 def test_libcosim_fixed_step_is_gearfmu_lockstep(system, gearfmu_runs) -> None:
-    host = _libcosim(system[1])
+    pytest.importorskip("libcosimpy", reason="libcosimpy is not installed")
+    run = engines.run_libcosim(system[1], STOP, step=STEP)
+    assert run.error is None and run.steps == round(STOP / STEP)
+    host = run.signals
     mine = gearfmu_runs["jacobi"].signals
     for name in COMPARED:
         expected = mine[name][1:]  # libcosim samples after every step
@@ -120,3 +108,155 @@ def test_ecos_runs_the_same_ssp_as_gearfmu_lockstep(system, gearfmu_runs, ecos_c
         allowed = 1e-9 * np.max(np.abs(expected)) + ECOS_RESOLUTION
         assert np.max(np.abs(host[name] - expected)) <= allowed, name
     assert np.ptp(host["gear.F_mesh"]) > 1e3  # the mesh does vibrate
+
+
+# ---- libcosim's ECCO ----------------------------------------------------------------------
+#: ECCO's absolute energy tolerance per step [J], a decade apart for the rate (median steps
+#: 1.4e-5 and 4.4e-6 s on the soft rig; about 0.6–2 J pass a bond per step).
+ECCO_TOLERANCES = (1e-3, 1e-4)
+STIFF_STOP, STIFF_TOLERANCE = 0.02, 1e-3  # [s], [J]
+RIPPLE = ("gear.x", "shaft_in.T", "shaft_out.T")
+
+
+def _errors(t: np.ndarray, signals: dict[str, np.ndarray], expected: dict[str, np.ndarray]
+            ) -> dict[str, float]:
+    """docs/cosimulation.md's measure: max |y − y_ref| / ptp(y_ref), for the torques of their
+    fluctuating parts (mean removed)."""
+    out = {}
+    for name in RIPPLE:
+        y, y_ref = signals[name], expected[name]
+        if name != "gear.x":
+            y, y_ref = y - y.mean(), y_ref - y_ref.mean()
+        out[name] = float(np.max(np.abs(y - y_ref)) / np.ptp(y_ref))
+    return out
+
+
+def _reference_at(rig, t: np.ndarray) -> dict[str, np.ndarray]:
+    """The monolithic reference at ECCO's own (uneven) communication points."""
+    ref = reference.simulate(rig, float(t[-1]), t)
+    return {name: ref.signals[name.replace(".", "_", 1)] for name in RIPPLE}
+
+
+def _within(run: engines.EngineRun, stop: float) -> dict[str, np.ndarray]:
+    keep = run.time <= stop + 1e-12  # ECCO's last step may pass the stop time
+    return {"time": run.time[keep], **{n: v[keep] for n, v in run.signals.items()}}
+
+
+@pytest.fixture(scope="module")
+def ecco_runs(system) -> dict[float, engines.EngineRun]:
+    pytest.importorskip("libcosimpy", reason="libcosimpy is not installed")
+    return {tol: engines.run_libcosim(system[1], STOP, ecco=engines.Ecco(abs_tolerance=tol))
+            for tol in ECCO_TOLERANCES}
+
+
+@pytest.fixture(scope="module")
+def ecco_errors(ecco_runs) -> dict[float, dict[str, float]]:
+    out = {}
+    for tol, run in ecco_runs.items():
+        s = _within(run, STOP)
+        out[tol] = _errors(s["time"], s, _reference_at(cases.CASES[NAME], s["time"]))
+    return out
+
+
+def test_ecco_runs_the_packed_ssp_within_1_percent_of_the_reference_and_master(
+        ecco_runs, ecco_errors, gearfmu_runs) -> None:
+    """At 1e-4 J ECCO steps at 2.3e-6–1.2e-5 s; its error against the reference is then
+    6e-5 of x's peak-to-peak and 2.4e-3 of the torque ripple (measured), inside the issue's
+    1 % criterion by 4×. Against gearfmu's implicit master (itself 5e-5 and 1.7e-5 off) the
+    difference is at most the sum of both errors."""
+    run = ecco_runs[1e-4]
+    assert run.error is None and run.time[-1] >= STOP
+    assert len(run.bonds) == 4
+    assert run.steps > 10 * round(STOP / STEP)  # it did choose steps far below 1e-4 s
+    for name, error in ecco_errors[1e-4].items():
+        assert error < 0.01, (name, error)
+    implicit = gearfmu_runs["implicit"]
+    s = _within(run, STOP)
+    t = implicit.time[implicit.time >= s["time"][0]]
+    from scipy.interpolate import CubicSpline  # ECCO's points are uneven: a smooth resample
+
+    on_master = {n: CubicSpline(s["time"], s[n])(t) for n in RIPPLE}
+    mine = {n: implicit.signals[n][implicit.time >= s["time"][0]] for n in RIPPLE}
+    for name, error in _errors(t, on_master, mine).items():
+        assert error < 0.01, (name, error)
+
+
+def test_ecco_error_falls_as_the_square_root_of_its_tolerance(ecco_runs, ecco_errors) -> None:
+    """ECCO holds the bond energy residual per step, ΔE = T·Δω·h ∝ h², at its tolerance, so
+    h ∝ sqrt(tolerance), and lockstep's first-order error falls with it: a decade of
+    tolerance divides step and error by sqrt(10) (measured order 0.48–0.50)."""
+    coarse, fine = (ecco_errors[t] for t in ECCO_TOLERANCES)
+    steps = [float(np.median(np.diff(ecco_runs[t].time))) for t in ECCO_TOLERANCES]
+    assert abs(np.log10(steps[0] / steps[1]) - 0.5) < 0.1, steps
+    for name in RIPPLE:
+        order = np.log10(coarse[name] / fine[name])
+        assert abs(order - 0.5) < 0.1, (name, coarse[name], fine[name])
+
+
+def test_ecco_bond_powers_are_the_components_own_and_drive_its_steps(ecco_runs) -> None:
+    """The power bonds are wired to the right variables with the right sign: each side's
+    power (held input × output) is the power output the component computes itself (gear P_in,
+    P_out; shaft P_a, P_b), positive (power flows from the motor to the load through every
+    shaft end) and on average the load's power but for the gear's friction loss (0.7 %). And the residuals
+    computed from them are what ECCO controls: its PI law, fed with them, gives the steps
+    libcosim took (to the nanosecond rounding of libcosim's time)."""
+    ecco = engines.Ecco(abs_tolerance=1e-4)
+    run = ecco_runs[ecco.abs_tolerance]
+    s = run.signals
+    by_end = {str(b.b_speed): b.powers(s) for b in run.bonds}
+    own = {"shaft_in.omega_a": (None, "shaft_in.P_a"),
+           "shaft_in.omega_b": ("gear.P_in", "shaft_in.P_b"),
+           "shaft_out.omega_a": ("gear.P_out", "shaft_out.P_a"),
+           "shaft_out.omega_b": (None, "shaft_out.P_b")}
+    assert set(by_end) == set(own)
+    for end, names in own.items():
+        for power, name in zip(by_end[end], names, strict=True):
+            if name is not None:
+                assert np.max(np.abs(power - s[name])) <= 1e-12 * np.max(np.abs(s[name])), name
+            assert np.all(power > 0), end
+            assert abs(np.mean(power) / np.mean(s["load.P_L"]) - 1) < 0.02, end
+    error = run.ecco_error(ecco)
+    h = np.diff(run.time, prepend=run.start_time)
+    gain = np.clip(ecco.safety_factor * error[1:-1] ** (-ecco.p_gain - ecco.i_gain)
+                   * error[:-2] ** ecco.p_gain, ecco.min_change_rate, ecco.max_change_rate)
+    predicted = np.clip(gain * h[1:-1], ecco.min_step_size, ecco.max_step_size)
+    deviation = np.abs(predicted / h[2:] - 1)
+    assert np.percentile(deviation, 99) < 1e-3, np.percentile(deviation, [50, 99])
+    # held near the controller's fixed point safety_factor^(1/i_gain) = 0.23
+    assert 0.1 < np.median(error) < 0.5
+
+
+def test_ecco_energy_audit_closes_within_the_residual_it_let_through(ecco_runs) -> None:
+    """The components' own energy outputs (reference.energy_balance on the columns): the audit
+    residual stays below the energy ECCO's bonds let through unaccounted (Σ|ΔE| over bonds and
+    steps; measured 1.6e-2 J against 1.8 J, of 4.9e4 J taken in), and falls with the tolerance
+    like the error (sqrt(10) per decade: measured 3.06)."""
+    worst = {}
+    for tol, run in ecco_runs.items():
+        balance = reference.energy_balance(
+            {k.replace(".", "_", 1): v for k, v in run.signals.items()})
+        audit = np.abs(balance.residual - balance.residual[0])  # from the first sample
+        let_through = np.cumsum(np.abs(run.bond_residuals()).sum(axis=0))
+        assert np.all(audit <= let_through), tol
+        worst[tol] = float(audit.max() / balance.supplied[-1])
+    coarse, fine = (worst[t] for t in ECCO_TOLERANCES)
+    assert fine < 1e-6 and 2.0 < coarse / fine < 5.0, worst
+
+
+def test_ecco_is_stable_on_the_stiff_rig_within_1_percent(tmp_path_factory) -> None:
+    """2e7 N m/rad shafts: libcosim's fixed step diverges at 1e-4 s (t = 5.9 ms, as gearfmu's
+    lockstep); ECCO at 1e-3 J steps at 4e-7–1.4e-5 s (median 7e-7 s, below lockstep's
+    stability bound of 5e-6 s) and stays within the 1 % criterion (measured over 0.02 s:
+    3.2e-3 of x, 7.1e-3 of the torque ripple)."""
+    pytest.importorskip("libcosimpy", reason="libcosimpy is not installed")
+    tmp = tmp_path_factory.mktemp("stiff")
+    rig = cases.CASES["stiff_rig"]
+    packed = ssp.pack(case_folder(tmp, "stiff_rig", rig), tmp / "stiff_rig.ssp")
+    lockstep = engines.run_libcosim(packed, STIFF_STOP, step=STEP)
+    assert lockstep.error is not None and "gear" in lockstep.error
+    run = engines.run_libcosim(packed, STIFF_STOP, ecco=engines.Ecco(abs_tolerance=STIFF_TOLERANCE))
+    assert run.error is None
+    assert np.median(np.diff(run.time)) < 5e-6
+    s = _within(run, STIFF_STOP)
+    for name, error in _errors(s["time"], s, _reference_at(rig, s["time"])).items():
+        assert error < 0.01, (name, error)
