@@ -4,7 +4,8 @@
     python benchmarks/benchmark_drivetrain.py --stable   # largest stable step per scheme
 
 The side-by-side run: gearfmu's master (implicit scheme, 1e-4 s), libcosim's fixed-step
-algorithm (at its largest stable step among a few) and the monolithic scipy reference: wall
+algorithm (at its largest stable step among a few), libcosim's ECCO (adaptive step, power
+bonds at the shaft ends, 1e-4 J per step) and the monolithic scipy reference: wall
 time and error of x and of the shaft torques' fluctuating parts against the reference; and the
 master's own overhead beyond the FMUs' doStep time.
 """
@@ -24,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from gearfmu.build import ensure_built  # noqa: E402
-from gearfmu.drivetrain import cases, reference, runner, ssp  # noqa: E402
+from gearfmu.drivetrain import cases, engines, reference, runner, ssp  # noqa: E402
 from gearfmu.drivetrain.master import DivergenceError, Master  # noqa: E402
 
 SIGNALS = ("gear.x", "shaft_in.T", "shaft_out.T")
@@ -61,35 +62,28 @@ def _sane(signals: dict[str, np.ndarray]) -> bool:
 
 
 def run_libcosim(folder: Path, step: float, stop: float, tmp: Path) -> dict[str, np.ndarray]:
-    """The packed SSP in libcosim's fixed-step algorithm; the SIGNALS after every step."""
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimObserver import CosimObserver
+    """The packed SSP in libcosim's fixed-step algorithm; every signal after every step."""
+    run = engines.run_libcosim(ssp.pack(folder, tmp / f"{folder.name}.ssp"), stop, step=step,
+                               record=SIGNALS)
+    return {**run.signals, "time": run.time}
 
-    log_output_level(CosimLogLevel.ERROR)
-    packed = ssp.pack(folder, tmp / f"{folder.name}.ssp")
-    execution = CosimExecution.from_ssp_file(str(packed), step_size=round(step * 1e9))
-    index = {s.name.decode(): s.index for s in execution.slave_infos()}
-    refs = {}
-    for name in (*SIGNALS, "gear.omega_p"):
-        comp, var = name.split(".")
-        refs[name] = (index[comp], next(v.reference for v in execution.slave_variables(
-            index[comp]) if v.name.decode() == var))
-    observer = CosimObserver.create_last_value()
-    execution.add_observer(observer)
-    rows: dict[str, list[float]] = {n: [] for n in refs}
-    times = []
-    for _ in range(round(stop / step)):
-        if not execution.step():
-            break
-        times.append(execution.status().current_time * 1e-9)
-        for name, (i, vr) in refs.items():
-            rows[name].append(observer.last_real_values(i, [vr])[0])
-        if not np.isfinite(rows["shaft_in.T"][-1]) or abs(rows["shaft_in.T"][-1]) > 1e7:
-            break
-    out = {n: np.array(v) for n, v in rows.items()}
-    out["time"] = np.array(times)
-    return out
+
+def ecco_row(folder: Path, stop: float, tmp: Path, ref, tolerance: float = 1e-4) -> str:
+    """libcosim's ECCO on the packed SSP (power bonds at the shaft ends, abs_tolerance in J per
+    step): wall time, errors on the reference's grid (ECCO's uneven points resampled by a
+    cubic spline, which is exact to ~1e-9 at its ~4e-6 s steps), steps taken."""
+    from scipy.interpolate import CubicSpline
+
+    run = engines.run_libcosim(ssp.pack(folder, tmp / f"{folder.name}.ssp"), stop,
+                               ecco=engines.Ecco(abs_tolerance=tolerance), record=SIGNALS)
+    keep = (ref.t >= run.time[0]) & (ref.t <= run.time[-1])
+    resampled = {n: CubicSpline(run.time, run.signals[n])(ref.t[keep]) for n in SIGNALS}
+    h = np.diff(run.time)
+    label = f"libcosim ECCO, {tolerance:g} J"
+    return (f"  {label:34s} {run.wall_time:9.2f}  "
+            + "  ".join(f"{e:.2e}" for e in _error(ref.t[keep], resampled, ref))
+            + f"  ({run.steps} steps, {h.min():.1e}–{h.max():.1e} s, median {np.median(h):.1e} s"
+            + (f"; {run.error}" if run.error else "") + ")")
 
 
 def largest_stable(tmp: Path, stop: float) -> None:
@@ -168,6 +162,7 @@ def side_by_side(tmp: Path, stop: float) -> None:
                   + "  ".join(f"{e:.2e}" for e in _error(s["time"], s, ref)))
             break
         print(f"  {f'libcosim fixed-step, {step:g} s':34s} {wall:9.2f}  diverged")
+    print(ecco_row(folder, stop, tmp, ref))
 
 
 def main() -> None:

@@ -189,11 +189,13 @@ def _ecco_execution(system: System, ecco: Ecco, libcosimpy) -> tuple[object, lis
 
 
 def run_libcosim(path: Path | str, stop: float, *, step: float | None = None,
-                 ecco: Ecco | None = None) -> EngineRun:
+                 ecco: Ecco | None = None, record: tuple[str, ...] | None = None) -> EngineRun:
     """Run a packed `.ssp` (fixed step: `step` [s]) or any system file gearfmu reads (ECCO:
-    `ecco`) to `stop` [s]; every input and output after every step. A step libcosim refuses
-    (an FMU's fmi2Discard or error) or a connected output not finite or beyond 1e9 ends the run
-    with `error` set and the values so far."""
+    `ecco`) to `stop` [s]; after every step the `record`ed signals ("component.variable"; by
+    default every input and output, which the bond residuals and the energy audit need; the
+    connected outputs are always read). A step libcosim refuses (an FMU's fmi2Discard or error)
+    or a connected output not finite or beyond 1e9 ends the run with `error` set and the values
+    so far."""
     if (step is None) == (ecco is None):
         raise ValueError("give either step (fixed-step algorithm) or ecco")
     libcosimpy = _libcosimpy()
@@ -210,15 +212,17 @@ def run_libcosim(path: Path | str, stop: float, *, step: float | None = None,
     else:
         execution, keep, bonds = _ecco_execution(system, ecco, libcosimpy)
         engine = f"libcosim ECCO, abs_tolerance {ecco.abs_tolerance:g} J"
+    connected = {str(c.source) for c in system.connections}
     recorded: dict[int, list[tuple[str, int]]] = {}  # slave index: (name, reference), ...
     for slave in execution.slave_infos():
         for v in execution.slave_variables(slave.index):
-            if v.type == REAL and v.causality in (INPUT, OUTPUT):
-                recorded.setdefault(slave.index, []).append(
-                    (f"{slave.name.decode()}.{v.name.decode()}", v.reference))
+            name = f"{slave.name.decode()}.{v.name.decode()}"
+            if (v.type == REAL and v.causality in (INPUT, OUTPUT)
+                    and (record is None or name in record or name in connected)):
+                recorded.setdefault(slave.index, []).append((name, v.reference))
     names = [n for i in recorded for n, _ in recorded[i]]
     references = {i: [r for _, r in recorded[i]] for i in recorded}
-    watched = sorted({names.index(str(c.source)) for c in system.connections})
+    watched = sorted(names.index(name) for name in connected)
     observer = CosimObserver.create_last_value()
     execution.add_observer(observer)
     rows: list[list[float]] = []

@@ -197,9 +197,9 @@ def test_ecco_bond_powers_are_the_components_own_and_drive_its_steps(ecco_runs) 
     """The power bonds are wired to the right variables with the right sign: each side's
     power (held input × output) is the power output the component computes itself (gear P_in,
     P_out; shaft P_a, P_b), positive (power flows from the motor to the load through every
-    shaft end) and on average the load's power but for the gear's friction loss (0.7 %). And the residuals
-    computed from them are what ECCO controls: its PI law, fed with them, gives the steps
-    libcosim took (to the nanosecond rounding of libcosim's time)."""
+    shaft end) and on average the load's power but for the gear's friction loss (0.7 %). And
+    the residuals computed from them are what ECCO controls: its PI law, fed with them, gives
+    the steps libcosim took (to the nanosecond rounding of libcosim's time)."""
     ecco = engines.Ecco(abs_tolerance=1e-4)
     run = ecco_runs[ecco.abs_tolerance]
     s = run.signals
@@ -260,3 +260,16 @@ def test_ecco_is_stable_on_the_stiff_rig_within_1_percent(tmp_path_factory) -> N
     s = _within(run, STIFF_STOP)
     for name, error in _errors(s["time"], s, _reference_at(rig, s["time"])).items():
         assert error < 0.01, (name, error)
+
+
+def test_ecco_with_its_step_pinned_is_the_fixed_step_algorithm(system) -> None:
+    """libcosim's ECCO corrects no input (no energy correction, no extrapolation): with
+    min = max = 1e-4 s it is the fixed-step algorithm bit for bit, so its only lever is the
+    step, and lockstep's stability bound is its bound."""
+    pytest.importorskip("libcosimpy", reason="libcosimpy is not installed")
+    pinned = engines.Ecco(step_size=STEP, min_step_size=STEP, max_step_size=STEP)
+    ecco = engines.run_libcosim(system[1], STOP, ecco=pinned)
+    fixed = engines.run_libcosim(system[1], STOP, step=STEP)
+    assert ecco.steps == fixed.steps == round(STOP / STEP)
+    for name in COMPARED:
+        assert np.array_equal(ecco.signals[name], fixed.signals[name]), name
