@@ -106,6 +106,20 @@ class EngineRun:
         return np.sqrt(np.mean((residual / scale) ** 2, axis=0))
 
 
+def ripple_errors(signals: dict[str, np.ndarray], expected: dict[str, np.ndarray],
+                  names: tuple[str, ...] = ("gear.x", "shaft_in.T", "shaft_out.T")
+                  ) -> dict[str, float]:
+    """docs/cosimulation.md's error measure, at the same samples: max |y − y_ref| /
+    ptp(y_ref), of x as it is and of the torques' fluctuating parts (mean removed)."""
+    out = {}
+    for name in names:
+        y, y_ref = signals[name], expected[name]
+        if name.endswith(".T"):
+            y, y_ref = y - y.mean(), y_ref - y_ref.mean()
+        out[name] = float(np.max(np.abs(y - y_ref)) / np.ptp(y_ref))
+    return out
+
+
 def _libcosimpy():
     try:
         from libcosimpy.CosimAlgorithm import CosimAlgorithm, EccoParams

@@ -118,19 +118,6 @@ STIFF_STOP, STIFF_TOLERANCE = 0.02, 1e-3  # [s], [J]
 RIPPLE = ("gear.x", "shaft_in.T", "shaft_out.T")
 
 
-def _errors(t: np.ndarray, signals: dict[str, np.ndarray], expected: dict[str, np.ndarray]
-            ) -> dict[str, float]:
-    """docs/cosimulation.md's measure: max |y − y_ref| / ptp(y_ref), for the torques of their
-    fluctuating parts (mean removed)."""
-    out = {}
-    for name in RIPPLE:
-        y, y_ref = signals[name], expected[name]
-        if name != "gear.x":
-            y, y_ref = y - y.mean(), y_ref - y_ref.mean()
-        out[name] = float(np.max(np.abs(y - y_ref)) / np.ptp(y_ref))
-    return out
-
-
 def _reference_at(rig, t: np.ndarray) -> dict[str, np.ndarray]:
     """The monolithic reference at ECCO's own (uneven) communication points."""
     ref = reference.simulate(rig, float(t[-1]), t)
@@ -154,7 +141,7 @@ def ecco_errors(ecco_runs) -> dict[float, dict[str, float]]:
     out = {}
     for tol, run in ecco_runs.items():
         s = _within(run, STOP)
-        out[tol] = _errors(s["time"], s, _reference_at(cases.CASES[NAME], s["time"]))
+        out[tol] = engines.ripple_errors(s, _reference_at(cases.CASES[NAME], s["time"]))
     return out
 
 
@@ -177,7 +164,7 @@ def test_ecco_runs_the_packed_ssp_within_1_percent_of_the_reference_and_master(
 
     on_master = {n: CubicSpline(s["time"], s[n])(t) for n in RIPPLE}
     mine = {n: implicit.signals[n][implicit.time >= s["time"][0]] for n in RIPPLE}
-    for name, error in _errors(t, on_master, mine).items():
+    for name, error in engines.ripple_errors(on_master, mine).items():
         assert error < 0.01, (name, error)
 
 
@@ -258,7 +245,7 @@ def test_ecco_is_stable_on_the_stiff_rig_within_1_percent(tmp_path_factory) -> N
     assert run.error is None
     assert np.median(np.diff(run.time)) < 5e-6
     s = _within(run, STIFF_STOP)
-    for name, error in _errors(s["time"], s, _reference_at(rig, s["time"])).items():
+    for name, error in engines.ripple_errors(s, _reference_at(rig, s["time"])).items():
         assert error < 0.01, (name, error)
 
 
