@@ -75,12 +75,12 @@ class Ecco:
 
 @dataclass
 class EngineRun:
-    """A run on another engine: every input and output after every step (libcosim
-    initialises in its first step, so there is no sample at the start time)."""
+    """A run on another engine: the recorded signals after every step (libcosim initialises
+    in its first step, so there is no sample at the start time)."""
 
     engine: str
     time: np.ndarray  # [s]
-    signals: dict[str, np.ndarray]  # "component.variable": every input and output
+    signals: dict[str, np.ndarray]  # "component.variable" (inputs: the value held over the step)
     wall_time: float  # [s], building the execution included
     error: str | None = None  # why the run ended before the stop time
     bonds: tuple[PowerBond, ...] = ()
