@@ -11,12 +11,13 @@ libcosim, ecos) starts there, and the monolithic reference of the same Drivetrai
 
 from __future__ import annotations
 
-from dataclasses import fields
+from dataclasses import fields, replace
 from pathlib import Path
 
-from .components import LoadParameters, ShaftParameters
+from .components import LOAD_LAWS, LoadParameters, MotorParameters, ShaftParameters
 from .equilibrium import static_equilibrium
 from .reference import Drivetrain
+from .schedule import Event, Ramp, set_point
 from .ssp import write_ssd
 
 #: FMUs are build outputs: a case folder references them in the checkout's dist/.
@@ -72,7 +73,7 @@ def write_rig(folder: Path, name: str, drivetrain: Drivetrain, stop_time: float 
     return write_ssd(folder / "SystemStructure.ssd", name, components, RIG_CONNECTIONS,
                      start_values(drivetrain, {end for _, end in RIG_CONNECTIONS}), RIG_UNITS,
                      stop_time=stop_time or STOP_TIMES.get(name, 0.5), step=step,
-                     scheme="implicit", plot=PLOT, changes=CHANGES.get(name, ()))
+                     scheme="implicit", plot=PLOT, schedule=CHANGES.get(name, ()))
 
 
 #: Shaft stiffness of the case-1 rig [N m/rad]: soft couplings (shaft mode 22 Hz, well below
@@ -90,11 +91,44 @@ CASES: dict[str, Drivetrain] = {
 }
 #: Case 3: the load torque steps by +50 % at LOAD_STEP_TIME, the motor's PI holds the speed.
 LOAD_STEP_TIME = 0.3  # [s]
-CHANGES: dict[str, tuple[tuple[float, str, float], ...]] = {
+CHANGES: dict[str, tuple[Event | tuple[float, str, float], ...]] = {
     "case3_load_step": ((LOAD_STEP_TIME, "load.T_set",
                          1.5 * CASES["case3_load_step"].T_set),),  # type: ignore[operator]
 }
 STOP_TIMES = {"case3_load_step": 1.5}
+
+
+def speed_ramp(drivetrain: Drivetrain, start: float, stop: float, omega_from: float,
+               omega_to: float) -> tuple[Drivetrain, tuple[Event, ...]]:
+    """The rig with its motor speed set point ramped from omega_from to omega_to [rad/s]
+    over [start, stop] s, and the ramp's events for the SSD: one schedule drives both the
+    co-simulation and the monolithic reference. A dynamometer load's set point follows the
+    motor's times the gear ratio (what the reference's load_speed_set does), so that the two
+    speed controllers never fight."""
+    events: tuple[Event, ...] = (Ramp("motor.omega_set", start, stop, omega_from, omega_to),)
+    if LOAD_LAWS[drivetrain.load.law] == "dynamometer":
+        ratio = drivetrain.ratio
+        events += (Ramp("load.omega_set", start, stop, omega_from * ratio,
+                        omega_to * ratio),)
+    ramped = replace(drivetrain, omega_set=set_point(events[:1], omega_from),
+                     load_omega_set=None)
+    return ramped, events
+
+
+#: Case 2's motor: the default one rewound for 3× the speed (k_t/3, R/9, L/9, PI gains /3:
+#: the same closed speed loop, current ×3, voltage /3), so that ω̄ = 1.2 (742 rad/s at the
+#: paper's 2440 N m, 1.8 MW) stays below the voltage limit with the ramp's acceleration torque.
+RUNUP_MOTOR = MotorParameters(R=0.05 / 9, L=1e-3 / 9, k_t=1.0, K_p=10.0 / 3, K_i=100.0 / 3,
+                              U_max=1000.0)
+#: Case 2: ω̄ from RUNUP_FROM to RUNUP_TO over [RUNUP_START, RUNUP_START + RUNUP_DURATION] s.
+RUNUP_FROM, RUNUP_TO = 0.1, 1.2
+RUNUP_START, RUNUP_DURATION = 0.05, 4.0  # [s]
+CASES["case2_runup"], CHANGES["case2_runup"] = speed_ramp(
+    rig(shaft_k=CASE1_SHAFT_K, load_law=0, motor=RUNUP_MOTOR,
+        omega_set=rig().gear.omega_p_for(RUNUP_FROM)),
+    RUNUP_START, RUNUP_START + RUNUP_DURATION, rig().gear.omega_p_for(RUNUP_FROM),
+    rig().gear.omega_p_for(RUNUP_TO))
+STOP_TIMES["case2_runup"] = RUNUP_START + RUNUP_DURATION + 0.05
 
 
 DESCRIPTIONS = {
@@ -107,6 +141,11 @@ DESCRIPTIONS = {
     "case3_load_step": "Case 3: constant-torque load stepping by +50 % at 0.3 s; the motor's "
                        "PI speed control makes the speed dip and return; in the new steady "
                        "state the shaft torques obey the gear ratio and the friction loss.",
+    "case2_runup": "Case 2: run-up, the motor's speed set point ramped from ω̄ = 0.1 to 1.2 "
+                   "(61.8 → 741.8 rad/s) in 4 s against the paper's load (constant-torque "
+                   "load), soft shafts (1e4 N m/rad); the super-harmonic resonances "
+                   "(ω̄ ≈ 1/k) and the primary one appear as peaks of the RMS of x against "
+                   "the speed.",
     "stiff_rig": "The stiff rig: both shafts 2e7 N m/rad with a shaft-mode damping ratio of "
                  "0.02 (mode ≈ 1 kHz). Plain lockstep diverges at 1e-4 s; the implicit "
                  "scheme stays within 1 % of the monolithic reference.",

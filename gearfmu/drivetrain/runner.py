@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from .master import DEFAULT_SCHEME, DivergenceError, Master
+from .schedule import by_port, values_at
 from .ssp import Port, SystemError_, read_system
 
 DEFAULT_STEP = 1e-4  # [s]
@@ -70,12 +71,14 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
         flushed = 0
         bar = _progress(steps, progress, system.name)
         try:
-            changes = sorted(settings.changes)
+            schedule, held = by_port(settings.schedule), {}
             for _ in range(steps):
-                while changes and changes[0][0] <= master.time + 0.5 * step:
-                    _, port, value = changes.pop(0)
-                    component, _, variable = port.partition(".")
-                    master.set_input(Port(component, variable), value)
+                # held over the step: the schedule at its midpoint (a ramp's mean over the
+                # step; a change from the communication point nearest its time)
+                for port, value in values_at(schedule, master.time + 0.5 * step).items():
+                    if held.get(port) != value:
+                        held[port] = value
+                        master.set_input(Port(*port.split(".", 1)), value)
                 master.do_step()
                 rows.append([master.time, *master.sample()])
                 if len(rows) - flushed >= FLUSH_ROWS:

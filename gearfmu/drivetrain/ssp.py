@@ -12,14 +12,17 @@ units and the FMUs' declared units, on both ends), an unknown parameter.
 
 from __future__ import annotations
 
+import math
 import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
 from fmpy import read_model_description
+
+from .schedule import Change, Event, Ramp, as_event, by_port, problem
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -69,9 +72,9 @@ class RunSettings:
     step: float | None = None
     scheme: str | None = None
     plot: tuple[str, ...] = ()
-    #: Set-point changes (time [s], "component.input", value) applied by gearfmu's runner
-    #: at the first communication point at or after the time (other engines ignore them).
-    changes: tuple[tuple[float, str, float], ...] = ()
+    #: Set-point steps and ramps of unconnected inputs (gearfmu.drivetrain.schedule), applied
+    #: by gearfmu's runner; other engines ignore them.
+    schedule: tuple[Event, ...] = ()
 
 
 @dataclass
@@ -116,6 +119,22 @@ def _value(element: ET.Element) -> float | int:
                 return int(text.strip().lower() in ("true", "1"))
             return cast(text)
     raise ValueError("no ssv:Real, ssv:Integer or ssv:Boolean value")
+
+
+def _number(element: ET.Element, name: str) -> float:
+    """An attribute as a float; nan if missing or not a number (reported by validation)."""
+    try:
+        return float(element.get(name, "nan"))
+    except ValueError:
+        return math.nan
+
+
+def _event(element: ET.Element) -> Event:
+    port = element.get("port", "")
+    if element.tag.endswith("}Change"):
+        return Change(_number(element, "at"), port, _number(element, "value"))
+    return Ramp(port, _number(element, "start"), _number(element, "stop"),
+                _number(element, "from"), _number(element, "to"))
 
 
 def read_system(path: Path | str) -> System:
@@ -232,16 +251,18 @@ def read_system(path: Path | str) -> System:
                     settings.step = float(run.get("step"))
                 settings.scheme = run.get("scheme") or None
                 settings.plot = tuple(run.get("plot", "").split())
-                settings.changes = tuple(
-                    (float(c.get("at", "nan")), c.get("port", ""), float(c.get("value", "nan")))
-                    for c in run if c.tag.endswith("Change"))
-    for at, port, value in settings.changes:
+                settings.schedule = tuple(_event(e) for e in run
+                                          if e.tag.endswith(("}Change", "}Ramp")))
+    for port, events in by_port(settings.schedule).items():
         component, _, variable = port.partition(".")
         var = variables.get(component, {}).get(variable)
-        if var is None or var.causality != "input" or Port(component, variable) in driven:
-            raise _fail(path, f"Change of {port!r}", "not an unconnected input of a component")
-        if not (np.isfinite(at) and np.isfinite(value)):
-            raise _fail(path, f"Change of {port!r}", "needs finite 'at' and 'value'")
+        for k, event in enumerate(events):
+            where = f"{type(event).__name__} of {port!r}"
+            if var is None or var.causality != "input" or Port(component, variable) in driven:
+                raise _fail(path, where, "not an unconnected input of a component")
+            wrong = problem(event, events[k - 1] if k else None)
+            if wrong:
+                raise _fail(path, where, wrong)
     return System(root.get("name", ssd.parent.name), path, components, connections, settings,
                   workdir)
 
@@ -267,6 +288,13 @@ def pack(folder: Path | str, out: Path | str) -> Path:
     return out
 
 
+def _event_xml(event: Event) -> str:
+    if isinstance(event, Change):
+        return f'<gearfmu:Change at="{event.at!r}" port="{event.port}" value="{event.value!r}"/>'
+    return (f'<gearfmu:Ramp port="{event.port}" start="{event.start!r}" stop="{event.stop!r}" '
+            f'from="{event.start_value!r}" to="{event.stop_value!r}"/>')
+
+
 def _ssv(value: float | int) -> str:
     kind = "Integer" if isinstance(value, int | bool) else "Real"
     return f'<ssv:{kind} value="{int(value) if kind == "Integer" else repr(float(value))}"/>'
@@ -277,11 +305,13 @@ def write_ssd(path: Path | str, name: str, components: dict[str, str],
               units: dict[str, str] | None = None, stop_time: float | None = None,
               step: float | None = None, scheme: str | None = None,
               plot: tuple[str, ...] = (),
-              changes: tuple[tuple[float, str, float], ...] = ()) -> Path:
+              schedule: Iterable[Event | tuple[float, str, float]] = ()) -> Path:
     """Write a SystemStructure.ssd: `components` name → FMU source (relative to the SSD),
     `connections` ("comp.output", "comp.input"), `parameters` per component, `units` the
-    connector unit per "comp.variable" (SSD connectors are written for connected ports)."""
+    connector unit per "comp.variable" (SSD connectors are written for connected ports),
+    `schedule` the set-point events (Change, Ramp or (at, port, value) tuples)."""
     path = Path(path)
+    events = [as_event(e) for e in schedule]
     units = units or {}
     ports: dict[str, list[tuple[str, str]]] = {c: [] for c in components}
     for start, end in connections:
@@ -326,9 +356,8 @@ def write_ssd(path: Path | str, name: str, components: dict[str, str],
         lines.append('  <ssd:DefaultExperiment startTime="0">')
     run = " ".join(f'{k}="{v}"' for k, v in (("step", step), ("scheme", scheme),
                                               ("plot", " ".join(plot))) if v)
-    change = "".join(f'\n          <gearfmu:Change at="{at!r}" port="{port}" value="{value!r}"/>'
-                     for at, port, value in changes)
-    close = f">{change}\n        </gearfmu:Run>" if changes else "/>"
+    change = "".join(f"\n          {_event_xml(e)}" for e in events)
+    close = f">{change}\n        </gearfmu:Run>" if events else "/>"
     lines += ["    <ssd:Annotations>", f'      <ssc:Annotation type="{RUN_ANNOTATION}">',
               f"        <gearfmu:Run xmlns:gearfmu=\"https://gearfmu/run\" {run}{close}",
               "      </ssc:Annotation>", "    </ssd:Annotations>", "  </ssd:DefaultExperiment>",
