@@ -1,0 +1,51 @@
+"""Run-up analysis (issue 10, case 2): the vibration amplitude of the gear against its
+instantaneous speed, and the peaks of that curve.
+
+The amplitude is the RMS of x about its mean over windows of whole mesh periods (the mesh
+phase z_p θ_p advancing by 2π per period, so a window holds whole periods whatever the speed):
+for a periodic response that is exact however the samples fall (unlike the peak-to-peak,
+which samples at 14 points per mesh period at ω̄ = 1.2 would clip), and for an impacting,
+non-periodic response it is a stable statistic. Each window is given the speed ω̄ = z_p ω̄_p/ω_e
+of its mean pinion speed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from itertools import pairwise
+
+import numpy as np
+
+from ..physics.parameters import GearParameters
+
+
+@dataclass(frozen=True)
+class AmplitudeCurve:
+    omega_bar: np.ndarray  # the window's mean speed, z_p ω_p/ω_e [1]
+    rms: np.ndarray  # RMS of x about the window's mean [m]
+
+
+def amplitude_against_speed(theta_p: np.ndarray, omega_p: np.ndarray, x: np.ndarray,
+                            periods: int, gear: GearParameters | None = None
+                            ) -> AmplitudeCurve:
+    """Consecutive windows of `periods` whole mesh periods (from the pinion angle theta_p
+    [rad]), their mean ω̄ and the RMS of x [m] about each window's mean."""
+    gear = gear or GearParameters()
+    windows = np.floor(gear.z_p * (theta_p - theta_p[0]) / (2.0 * np.pi * periods))
+    edges = np.flatnonzero(np.diff(windows)) + 1
+    omega_bar, rms = [], []
+    for a, b in pairwise(edges):
+        omega_bar.append(gear.z_p * float(np.mean(omega_p[a:b])) / gear.omega_e)
+        rms.append(float(np.std(x[a:b])))
+    return AmplitudeCurve(np.array(omega_bar), np.array(rms))
+
+
+def peaks(curve: AmplitudeCurve, half_width: float, prominence: float) -> list[int]:
+    """Indices of the windows whose RMS is the largest within ± half_width of their ω̄ and
+    at least `prominence` times the smallest there (a resonance, not a ripple or a slope)."""
+    found = []
+    for k, (w, a) in enumerate(zip(curve.omega_bar, curve.rms, strict=True)):
+        near = curve.rms[np.abs(curve.omega_bar - w) <= half_width]
+        if a >= np.max(near) and a >= prominence * np.min(near):
+            found.append(k)
+    return found

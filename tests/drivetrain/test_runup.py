@@ -1,0 +1,183 @@
+"""Set-point schedules (gearfmu:Change and gearfmu:Ramp) and case 2, the run-up
+(docs/cosimulation.md, "Case 2: run-up"): the RMS of the gear's x against its instantaneous
+speed, its resonance peaks compared with steady states of the standalone GearPair.fmu at fixed
+speeds. The run-up runs once per module, at its declared 4 s ramp and at a twice slower one."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import simulate_fmu
+from system_support import built_fmus, case_folder
+
+from gearfmu.drivetrain import cases, runner, ssp
+from gearfmu.drivetrain.runup import AmplitudeCurve, amplitude_against_speed, peaks
+from gearfmu.drivetrain.schedule import Change, Ramp, set_point, value_at
+from gearfmu.physics.parameters import GearParameters
+
+GEAR = GearParameters()
+B = GEAR.b
+NAME = "case2_runup"
+PERIODS = 5  # mesh periods per RMS window
+#: The resonances the model shows in the run-up, by ω̄ band: super-harmonic k where the k-th
+#: mesh harmonic meets the mesh mode (ω̄ ≈ 1/k), and the primary one (its peak is where the
+#: high-amplitude branch ends, below ω̄ = 1: see the docs).
+BANDS = {"1/5": (0.18, 0.22), "1/4": (0.235, 0.27), "1/3": (0.31, 0.36),
+         "primary": (0.85, 1.0)}
+
+
+# ---- schedules ------------------------------------------------------------------------------
+def test_schedule_is_piecewise_linear_and_held() -> None:
+    events = (Ramp("m.w", 1.0, 3.0, 10.0, 30.0), Change(4.0, "m.w", 5.0))
+    expected = {0.5: None, 1.0: 10.0, 2.0: 20.0, 2.5: 25.0, 3.0: 30.0, 3.9: 30.0, 4.0: 5.0,
+                9.0: 5.0}
+    for t, v in expected.items():
+        assert value_at(events, t) == v, t
+    function = set_point(events, 7.0)
+    assert function(0.0) == 7.0 and function(2.0) == 20.0 and function(5.0) == 5.0
+
+
+@pytest.fixture
+def rig(tmp_path: Path) -> Path:
+    return case_folder(tmp_path, NAME, cases.CASES[NAME])
+
+
+def test_the_case_reads_back_its_ramp(rig: Path) -> None:
+    assert ssp.read_system(rig).settings.schedule == cases.CHANGES[NAME]
+
+
+RAMP = 'port="motor.omega_set" start="0.05" stop="4.05"'
+
+
+@pytest.mark.parametrize(("old", "new", "message"), [
+    (RAMP, 'port="motor.omega_set" start="0.05" stop="0.05"',
+     r"Ramp of 'motor.omega_set': stop = 0.05 s must be after start = 0.05 s"),
+    (RAMP, 'port="motor.omega_set" start="0.05" stop="soon"',
+     r"Ramp of 'motor.omega_set': needs finite 'start', 'stop', 'from' and 'to'"),
+    ('from="61.8', 'from="nan',
+     r"Ramp of 'motor.omega_set': needs finite"),
+    (RAMP, 'port="gear.T_p" start="0.05" stop="4.05"',
+     r"Ramp of 'gear.T_p': not an unconnected input of a component"),
+    (RAMP, 'port="motor.omega_sett" start="0.05" stop="4.05"',
+     r"Ramp of 'motor.omega_sett': not an unconnected input"),
+    ("</gearfmu:Run>", '<gearfmu:Change at="1.0" port="motor.omega_set" value="300"/>'
+     "</gearfmu:Run>",
+     r"Change of 'motor.omega_set': begins at 1.0 s, before the previous event of the same "
+     r"input ends \(4.05 s\)"),
+])
+def test_bad_schedule_is_one_clear_error(rig: Path, old: str, new: str, message: str) -> None:
+    ssd = rig / ssp.SSD_NAME
+    text = ssd.read_text()
+    assert old in text
+    ssd.write_text(text.replace(old, new, 1))
+    with pytest.raises(ssp.SystemError_, match=message) as info:
+        ssp.read_system(rig)
+    assert str(rig) in str(info.value) and "\n" not in str(info.value)
+
+
+def test_ramp_is_applied_as_declared(tmp_path: Path) -> None:
+    """A constant-torque load reports its input as T_L: each step holds the ramp's value at
+    the step's midpoint (its mean over the step), then the ramp's end value."""
+    drivetrain = cases.CASES["case3_load_step"]
+    T0 = float(drivetrain.T_set)  # type: ignore[arg-type]
+    ramp = Ramp("load.T_set", 0.0104, 0.0152, T0, 1.2 * T0)
+    cases.CHANGES["ramp_probe"] = (ramp,)
+    try:
+        folder = case_folder(tmp_path, "ramp_probe", drivetrain, stop_time=0.02)
+    finally:
+        del cases.CHANGES["ramp_probe"]
+    r = runner.run(folder, tmp_path / "out", progress=False)
+    step = 1e-4
+    held = [value_at((ramp,), t - 0.5 * step) for t in r.time[1:]]
+    expected = np.array([T0 if v is None else v for v in held])
+    assert np.max(np.abs(r.signals["load.T_L"][1:] - expected)) < 1e-9 * T0
+    assert r.signals["load.T_L"][-1] == pytest.approx(1.2 * T0, rel=1e-12)
+
+
+# ---- case 2 ---------------------------------------------------------------------------------
+def _curve(r: runner.RunResult) -> AmplitudeCurve:
+    s = r.signals
+    return amplitude_against_speed(s["gear.theta_p"], s["gear.omega_p"], s["gear.x"], PERIODS)
+
+
+@pytest.fixture(scope="module")
+def runups(tmp_path_factory) -> dict[float, AmplitudeCurve]:
+    """The case as declared (4 s ramp) and with a twice slower ramp (8 s)."""
+    tmp = tmp_path_factory.mktemp("runup")
+    curves = {}
+    for duration in (cases.RUNUP_DURATION, 2 * cases.RUNUP_DURATION):
+        name = f"runup_{duration:g}s"
+        drivetrain, events = cases.speed_ramp(
+            cases.CASES[NAME], cases.RUNUP_START, cases.RUNUP_START + duration,
+            GEAR.omega_p_for(cases.RUNUP_FROM), GEAR.omega_p_for(cases.RUNUP_TO))
+        cases.CHANGES[name] = events
+        try:
+            folder = case_folder(tmp, name, drivetrain,
+                                 stop_time=cases.RUNUP_START + duration + 0.05)
+        finally:
+            del cases.CHANGES[name]
+        r = runner.run(folder, tmp / "out" / name, progress=False)
+        assert GEAR.omega_bar(float(r.signals["gear.omega_p"][-1])) == pytest.approx(
+            cases.RUNUP_TO, rel=0.01)  # the motor followed the ramp to its end
+        curves[duration] = _curve(r)
+    return curves
+
+
+def _peak(curve: AmplitudeCurve, band: str) -> tuple[float, float]:
+    """(ω̄, RMS [m]) of the band's peak; it must be a peak (peaks(): the largest within
+    ±0.03 and 1.5× the smallest there)."""
+    lo, hi = BANDS[band]
+    inside = [k for k in peaks(curve, 0.03, 1.5) if lo <= curve.omega_bar[k] <= hi]
+    assert len(inside) == 1, (band, [(curve.omega_bar[k], curve.rms[k] / B) for k in inside])
+    return float(curve.omega_bar[inside[0]]), float(curve.rms[inside[0]])
+
+
+def standalone_rms(omega_bar: float, stop: float = 0.5, settle: float = 0.3,
+                   interval: float = 2e-5) -> float:
+    """The steady-state RMS of x [m] of the gear alone at ω̄, its own dynamometer (5 Hz, so
+    that it holds the speed when the mean losses change) holding the speed, from its default
+    start (static deflection), over whole mesh periods after `settle` s."""
+    result = simulate_fmu(str(built_fmus()["GearPair"]), stop_time=stop,
+                          output_interval=interval,
+                          start_values={"omega_p0": GEAR.omega_p_for(omega_bar), "mu": 0.05,
+                                        "dyno_bandwidth": 5.0},
+                          output=["x", "theta_p"])
+    t, x, theta = (np.asarray(result[k]) for k in ("time", "x", "theta_p"))
+    phase = GEAR.z_p * theta / (2 * np.pi)
+    after = t >= settle
+    first = math.ceil(phase[after][0])
+    whole = after & (phase >= first) & (phase < first + math.floor(phase[-1] - first))
+    return float(np.std(x[whole]))
+
+
+@pytest.mark.parametrize("band", ["1/5", "1/4", "1/3"])
+def test_super_harmonic_peaks_are_the_standalone_gears(runups, band: str) -> None:
+    """The peak's RMS within 10 % of the standalone's peak over a 0.0025-spaced grid of
+    fixed speeds around it (a narrow resonance: the grid, not one point, finds its top)."""
+    w, rms = _peak(runups[cases.RUNUP_DURATION], band)
+    grid = w + np.arange(-0.01, 0.0101, 0.0025)
+    standalone = [standalone_rms(g) for g in grid]
+    top = int(np.argmax(standalone))
+    assert abs(rms / standalone[top] - 1) < 0.1, (w, rms / B, grid[top], standalone[top] / B)
+    assert abs(w / grid[top] - 1) < 0.03, (w, grid[top])
+
+
+def test_primary_branch_is_the_standalone_gears(runups) -> None:
+    """The high-amplitude branch where the standalone gear lands on it from its default start
+    (ω̄ 0.66–0.72), and the low branch after the jump down (ω̄ 0.98–1.02): RMS within 10 % at
+    the same speed. Not at the peak itself: see the docs."""
+    curve = runups[cases.RUNUP_DURATION]
+    for w in (0.66, 0.69, 0.72, 0.98, 1.0, 1.02):
+        rms = float(np.interp(w, curve.omega_bar, curve.rms))
+        standalone = standalone_rms(w)
+        assert abs(rms / standalone - 1) < 0.1, (w, rms / B, standalone / B)
+
+
+def test_runup_is_quasi_static(runups) -> None:
+    """A twice slower ramp moves each peak by < 2 % in speed and < 5 % in RMS."""
+    for band in BANDS:
+        (w4, a4), (w8, a8) = (_peak(runups[d], band) for d in sorted(runups))
+        assert abs(w8 / w4 - 1) < 0.02 and abs(a8 / a4 - 1) < 0.05, (band, w4, w8, a4, a8)
