@@ -5,14 +5,13 @@ The amplitude is the RMS of x about its mean over windows of whole mesh periods 
 phase z_p θ_p advancing by 2π per period, so a window holds whole periods whatever the speed):
 for a periodic response that is exact however the samples fall (unlike the peak-to-peak,
 which samples at 14 points per mesh period at ω̄ = 1.2 would clip), and for an impacting,
-non-periodic response it is a stable statistic. Each window is given the speed ω̄ = z_p ω̄_p/ω_e
+non-periodic response it is a stable statistic. Each window is given the speed ω̄ = z_p ω_p/ω_e
 of its mean pinion speed.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from itertools import pairwise
 
 import numpy as np
 
@@ -28,14 +27,14 @@ class AmplitudeCurve:
 def amplitude_against_speed(theta_p: np.ndarray, omega_p: np.ndarray, x: np.ndarray,
                             periods: int, gear: GearParameters | None = None
                             ) -> AmplitudeCurve:
-    """Consecutive windows of `periods` whole mesh periods (from the pinion angle theta_p
-    [rad]), their mean ω̄ and the RMS of x [m] about each window's mean."""
+    """Windows of `periods` whole mesh periods (from the pinion angle theta_p [rad]), sliding
+    by one mesh period: their mean ω̄ and the RMS of x [m] about each window's mean."""
     gear = gear or GearParameters()
-    windows = np.floor(gear.z_p * (theta_p - theta_p[0]) / (2.0 * np.pi * periods))
-    edges = np.flatnonzero(np.diff(windows)) + 1
+    meshes = np.floor(gear.z_p * (theta_p - theta_p[0]) / (2.0 * np.pi))
+    edges = np.flatnonzero(np.diff(meshes)) + 1  # the first sample of each mesh period
     omega_bar, rms = [], []
-    for a, b in pairwise(edges):
-        omega_bar.append(gear.z_p * float(np.mean(omega_p[a:b])) / gear.omega_e)
+    for a, b in zip(edges[:-periods], edges[periods:], strict=True):
+        omega_bar.append(gear.omega_bar(float(np.mean(omega_p[a:b]))))
         rms.append(float(np.std(x[a:b])))
     return AmplitudeCurve(np.array(omega_bar), np.array(rms))
 

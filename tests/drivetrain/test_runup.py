@@ -21,11 +21,11 @@ from gearfmu.physics.parameters import GearParameters
 GEAR = GearParameters()
 B = GEAR.b
 NAME = "case2_runup"
-PERIODS = 5  # mesh periods per RMS window
+PERIODS = GEAR.z_p  # mesh periods per RMS window: one revolution
 #: The resonances the model shows in the run-up, by ω̄ band: super-harmonic k where the k-th
 #: mesh harmonic meets the mesh mode (ω̄ ≈ 1/k), and the primary one (its peak is where the
 #: high-amplitude branch ends, below ω̄ = 1: see the docs).
-BANDS = {"1/5": (0.18, 0.22), "1/4": (0.235, 0.27), "1/3": (0.31, 0.36),
+BANDS = {"1/5": (0.18, 0.22), "1/4": (0.235, 0.27), "1/3": (0.31, 0.36), "1/2": (0.47, 0.53),
          "primary": (0.85, 1.0)}
 
 
@@ -135,49 +135,60 @@ def _peak(curve: AmplitudeCurve, band: str) -> tuple[float, float]:
     return float(curve.omega_bar[inside[0]]), float(curve.rms[inside[0]])
 
 
-def standalone_rms(omega_bar: float, stop: float = 0.5, settle: float = 0.3,
-                   interval: float = 2e-5) -> float:
-    """The steady-state RMS of x [m] of the gear alone at ω̄, its own dynamometer (5 Hz, so
-    that it holds the speed when the mean losses change) holding the speed, from its default
-    start (static deflection), over whole mesh periods after `settle` s."""
+def standalone(omega_bar: float, stop: float = 0.6, settle: float = 0.3,
+               interval: float = 2e-5) -> tuple[float, float]:
+    """(mean ω̄, RMS of x [m]) of the gear alone in steady state, its own dynamometer at its
+    default 0.5 Hz holding the speed omega_p0 (the soft shafts of the rig leave the gear's
+    rotation as free at the mesh frequency; a 5 Hz dynamometer damps it and lowers the
+    super-harmonic peaks by 25 %), from its default start (static deflection), over whole
+    revolutions after `settle` s. The mean speed is measured: on the high-amplitude branch
+    the losses change and the slow dynamometer lets the speed drift by up to a few %."""
     result = simulate_fmu(str(built_fmus()["GearPair"]), stop_time=stop,
                           output_interval=interval,
-                          start_values={"omega_p0": GEAR.omega_p_for(omega_bar), "mu": 0.05,
-                                        "dyno_bandwidth": 5.0},
-                          output=["x", "theta_p"])
-    t, x, theta = (np.asarray(result[k]) for k in ("time", "x", "theta_p"))
-    phase = GEAR.z_p * theta / (2 * np.pi)
+                          start_values={"omega_p0": GEAR.omega_p_for(omega_bar), "mu": 0.05},
+                          output=["x", "theta_p", "omega_p"])
+    t, x, theta, omega = (np.asarray(result[k]) for k in ("time", "x", "theta_p", "omega_p"))
+    revolutions = theta / (2 * np.pi)
     after = t >= settle
-    first = math.ceil(phase[after][0])
-    whole = after & (phase >= first) & (phase < first + math.floor(phase[-1] - first))
-    return float(np.std(x[whole]))
+    first = math.ceil(revolutions[after][0])
+    whole = after & (revolutions >= first) & (
+        revolutions < first + math.floor(revolutions[-1] - first))
+    return GEAR.omega_bar(float(np.mean(omega[whole]))), float(np.std(x[whole]))
 
 
 @pytest.mark.parametrize("band", ["1/5", "1/4", "1/3"])
 def test_super_harmonic_peaks_are_the_standalone_gears(runups, band: str) -> None:
     """The peak's RMS within 10 % of the standalone's peak over a 0.0025-spaced grid of
-    fixed speeds around it (a narrow resonance: the grid, not one point, finds its top)."""
+    fixed speeds around it (a narrow resonance: the grid, not one point, finds its top), and
+    at the same speed within 3 %."""
     w, rms = _peak(runups[cases.RUNUP_DURATION], band)
-    grid = w + np.arange(-0.01, 0.0101, 0.0025)
-    standalone = [standalone_rms(g) for g in grid]
-    top = int(np.argmax(standalone))
-    assert abs(rms / standalone[top] - 1) < 0.1, (w, rms / B, grid[top], standalone[top] / B)
-    assert abs(w / grid[top] - 1) < 0.03, (w, grid[top])
+    points = [standalone(g) for g in w + np.arange(-0.01, 0.0101, 0.0025)]
+    w0, rms0 = max(points, key=lambda p: p[1])
+    assert abs(rms / rms0 - 1) < 0.1, (w, rms / B, w0, rms0 / B)
+    assert abs(w / w0 - 1) < 0.03, (w, w0)
 
 
-def test_primary_branch_is_the_standalone_gears(runups) -> None:
-    """The high-amplitude branch where the standalone gear lands on it from its default start
-    (ω̄ 0.66–0.72), and the low branch after the jump down (ω̄ 0.98–1.02): RMS within 10 % at
-    the same speed. Not at the peak itself: see the docs."""
+def test_branches_are_the_standalone_gears(runups) -> None:
+    """Where the response jumps (contact loss, back-flank impacts) the run-up follows one
+    branch and leaves it late, so compare at the same speed on the same branch: at the 1/2
+    peak's speed; on the high-amplitude branch of the primary resonance where the standalone
+    gear lands on it from its default start (ω̄ 0.66–0.84); on the low branch after the jump
+    down (ω̄ 0.98–1.0). The run-up's RMS at the standalone's mean speed within 10 %. Not at
+    the primary peak itself (the end of the high branch): see the docs."""
     curve = runups[cases.RUNUP_DURATION]
-    for w in (0.66, 0.69, 0.72, 0.98, 1.0, 1.02):
-        rms = float(np.interp(w, curve.omega_bar, curve.rms))
-        standalone = standalone_rms(w)
-        assert abs(rms / standalone - 1) < 0.1, (w, rms / B, standalone / B)
+    half = _peak(curve, "1/2")[0]
+    for target in (half, 0.66, 0.7, 0.83, 0.84, 0.98, 0.99, 1.0):
+        w0, rms0 = standalone(target)
+        rms = float(np.interp(w0, curve.omega_bar, curve.rms))
+        assert abs(rms / rms0 - 1) < 0.1, (target, w0, rms / B, rms0 / B)
 
 
 def test_runup_is_quasi_static(runups) -> None:
-    """A twice slower ramp moves each peak by < 2 % in speed and < 5 % in RMS."""
+    """A twice slower ramp moves each peak by < 1.5 % in speed and < 8 % in RMS (the 1/5
+    peak, the narrowest against the one-revolution window: 5.5 %), except the 1/2 peak's
+    RMS, which is where the run-up leaves a branch and so depends on the rate."""
     for band in BANDS:
         (w4, a4), (w8, a8) = (_peak(runups[d], band) for d in sorted(runups))
-        assert abs(w8 / w4 - 1) < 0.02 and abs(a8 / a4 - 1) < 0.05, (band, w4, w8, a4, a8)
+        assert abs(w8 / w4 - 1) < 0.015, (band, w4, w8)
+        if band != "1/2":
+            assert abs(a8 / a4 - 1) < 0.08, (band, a4, a8)
