@@ -45,8 +45,23 @@ def rig(tmp_path: Path) -> Path:
     return case_folder(tmp_path, NAME, cases.CASES[NAME])
 
 
-def test_the_case_reads_back_its_ramp(rig: Path) -> None:
-    assert ssp.read_system(rig).settings.schedule == cases.CHANGES[NAME]
+def test_the_case_reads_back_its_ramp_and_drives_the_reference_with_it(rig: Path) -> None:
+    events = ssp.read_system(rig).settings.schedule
+    assert events == cases.CHANGES[NAME]
+    reference = cases.CASES[NAME]  # its omega_set: the same events as a function of time
+    for t in (0.0, 0.05, 1.0, 2.05, 4.05, 5.0):
+        expected = value_at(events, t)
+        assert reference.omega_set(t) == (events[0].start_value if expected is None  # type: ignore[operator]
+                                          else expected)
+
+
+def test_a_dynamometer_load_follows_the_motor_ramp() -> None:
+    drivetrain = cases.rig()  # dynamometer load
+    ramped, events = cases.speed_ramp(drivetrain, 1.0, 2.0, 100.0, 300.0)
+    assert events == (Ramp("motor.omega_set", 1.0, 2.0, 100.0, 300.0),
+                      Ramp("load.omega_set", 1.0, 2.0, 100.0 * drivetrain.ratio,
+                           300.0 * drivetrain.ratio))
+    assert ramped.load_speed_set(1.5) == pytest.approx(200.0 * drivetrain.ratio, rel=1e-15)
 
 
 RAMP = 'port="motor.omega_set" start="0.05" stop="4.05"'
