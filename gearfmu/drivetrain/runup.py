@@ -12,6 +12,7 @@ of its mean pinion speed.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -48,3 +49,43 @@ def peaks(curve: AmplitudeCurve, half_width: float, prominence: float) -> list[i
         if a >= np.max(near) and a >= prominence * np.min(near):
             found.append(k)
     return found
+
+
+def curve_of_csv(path: Path | str, periods: int | None = None) -> AmplitudeCurve:
+    """The amplitude curve of a `gearfmu system run` CSV (gear.theta_p, gear.omega_p, gear.x),
+    windows of one revolution by default."""
+    import pandas as pd
+
+    gear = GearParameters()
+    data = pd.read_csv(path)
+    return amplitude_against_speed(data["gear.theta_p"].to_numpy(),
+                                   data["gear.omega_p"].to_numpy(), data["gear.x"].to_numpy(),
+                                   periods or gear.z_p, gear)
+
+
+def plot_curve(curve: AmplitudeCurve, path: Path | str) -> Path:
+    """RMS of x [µm] against ω̄, the peaks marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.semilogy(curve.omega_bar, curve.rms * 1e6, lw=0.8)
+    found = peaks(curve, 0.03, 1.5)
+    ax.plot(curve.omega_bar[found], curve.rms[found] * 1e6, "v", ms=5)
+    ax.set_xlabel("ω̄ = z_p ω_p / ω_e")
+    ax.set_ylabel("RMS of x over one revolution [µm]")
+    ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
+
+
+if __name__ == "__main__":  # python -m gearfmu.drivetrain.runup RUN.csv OUT.png
+    import sys
+
+    if len(sys.argv) != 3:
+        sys.exit("usage: python -m gearfmu.drivetrain.runup RUN.csv OUT.png")
+    print(f"wrote {plot_curve(curve_of_csv(sys.argv[1]), sys.argv[2])}")

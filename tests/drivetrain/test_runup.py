@@ -150,21 +150,28 @@ def _peak(curve: AmplitudeCurve, band: str) -> tuple[float, float]:
     return float(curve.omega_bar[inside[0]]), float(curve.rms[inside[0]])
 
 
-def standalone(omega_bar: float, stop: float = 0.6, settle: float = 0.3,
-               interval: float = 2e-5) -> tuple[float, float]:
+def standalone(omega_bar: float, squeeze: float = 1.0, stop: float = 0.6,
+               record: float = 0.3, interval: float = 2e-5) -> tuple[float, float]:
     """(mean ω̄, RMS of x [m]) of the gear alone in steady state, its own dynamometer at its
     default 0.5 Hz holding the speed omega_p0 (the soft shafts of the rig leave the gear's
     rotation as free at the mesh frequency; a 5 Hz dynamometer damps it and lowers the
-    super-harmonic peaks by 25 %), from its default start (static deflection), over whole
-    revolutions after `settle` s. The mean speed is measured: on the high-amplitude branch
-    the losses change and the slow dynamometer lets the speed drift by up to a few %."""
+    super-harmonic peaks by 25 %), over whole revolutions of the last `record` s. The start:
+    its default (static deflection), or with squeeze > 1 the static deflection under
+    `squeeze` times the load, released after 1.375 mesh periods (to reach the high-amplitude
+    branch near the primary peak). The mean speed is measured: on the high branch the losses
+    change and the slow dynamometer lets the speed drift by a few % before it settles."""
+    T0 = GEAR.T_g_nominal
+    release = 1.375 * 2 * np.pi / (omega_bar * GEAR.omega_e)
+    load = np.array([(0.0, squeeze * T0, squeeze * T0), (release, squeeze * T0, squeeze * T0),
+                     (release, T0, T0), (stop, T0, T0)],
+                    dtype=[("time", float), ("T_p", float), ("T_g", float)])
     result = simulate_fmu(str(built_fmus()["GearPair"]), stop_time=stop,
-                          output_interval=interval,
+                          output_interval=interval, input=load if squeeze != 1.0 else None,
                           start_values={"omega_p0": GEAR.omega_p_for(omega_bar), "mu": 0.05},
                           output=["x", "theta_p", "omega_p"])
     t, x, theta, omega = (np.asarray(result[k]) for k in ("time", "x", "theta_p", "omega_p"))
     revolutions = theta / (2 * np.pi)
-    after = t >= settle
+    after = t >= stop - record
     first = math.ceil(revolutions[after][0])
     whole = after & (revolutions >= first) & (
         revolutions < first + math.floor(revolutions[-1] - first))
@@ -196,6 +203,23 @@ def test_branches_are_the_standalone_gears(runups) -> None:
         w0, rms0 = standalone(target)
         rms = float(np.interp(w0, curve.omega_bar, curve.rms))
         assert abs(rms / rms0 - 1) < 0.1, (target, w0, rms / B, rms0 / B)
+
+
+def test_primary_peak_is_the_standalone_gears_high_branch(runups) -> None:
+    """Near the primary peak the standalone gear reaches the high branch only from a large
+    released squeeze: at ω̄ 0.90 and 0.92 (its dynamometer settling, the last 0.25 s of 2 s)
+    the run-up's RMS at the same speed within 10 %; and the run-up's peak, 2 % further in
+    speed, within 10 % of the highest of them (the fixed-speed branch ends before 0.93)."""
+    curve = runups[cases.RUNUP_DURATION]
+    branch = [standalone(w, squeeze=30.0, stop=2.0, record=0.25, interval=5e-5)
+              for w in (0.90, 0.92)]
+    for w0, rms0 in branch:
+        assert rms0 > 5 * B, (w0, rms0 / B)  # on the high branch
+        rms = float(np.interp(w0, curve.omega_bar, curve.rms))
+        assert abs(rms / rms0 - 1) < 0.1, (w0, rms / B, rms0 / B)
+    w, rms = _peak(curve, "primary")
+    assert abs(rms / branch[-1][1] - 1) < 0.1 and abs(w / branch[-1][0] - 1) < 0.03, (
+        w, rms / B, branch[-1][0], branch[-1][1] / B)
 
 
 def test_runup_is_quasi_static(runups) -> None:
