@@ -7,7 +7,10 @@ be checked without simulating is checked here, so that a bad file fails with one
 :class:`SystemError_` naming the file and the element before any FMU is instantiated:
 missing FMU, unknown component or connector, a connection from a non-output or to a
 non-input, two connections driving one input (causality clash), unit mismatch (SSD connector
-units and the FMUs' declared units, on both ends), an unknown parameter.
+units and the FMUs' declared units, on both ends), an unknown parameter, a set-point event
+(gearfmu:Change, gearfmu:Ramp in the run annotation; gearfmu.drivetrain.schedule) of
+something other than an unconnected input, with numbers missing or not finite, a ramp that
+does not go forward in time, or events of one input that overlap.
 """
 
 from __future__ import annotations
