@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import fields, replace
 from pathlib import Path
 
+from ..physics.parameters import GearParameters
 from .components import LOAD_LAWS, LoadParameters, MotorParameters, ShaftParameters
 from .equilibrium import static_equilibrium
 from .reference import Drivetrain
@@ -120,14 +121,16 @@ def speed_ramp(drivetrain: Drivetrain, start: float, stop: float, omega_from: fl
 #: paper's 2440 N m, 1.8 MW) stays below the voltage limit with the ramp's acceleration torque.
 RUNUP_MOTOR = MotorParameters(R=0.05 / 9, L=1e-3 / 9, k_t=1.0, K_p=10.0 / 3, K_i=100.0 / 3,
                               U_max=1000.0)
-#: Case 2: ω̄ from RUNUP_FROM to RUNUP_TO over [RUNUP_START, RUNUP_START + RUNUP_DURATION] s.
+#: Case 2: ω̄ from RUNUP_FROM to RUNUP_TO over [RUNUP_START, RUNUP_START + RUNUP_DURATION] s:
+#: 0.275 per s, 0.09 × 2ζ_1²ω_e, slow against the mesh mode's 13.5 ms (docs/cosimulation.md).
 RUNUP_FROM, RUNUP_TO = 0.1, 1.2
 RUNUP_START, RUNUP_DURATION = 0.05, 4.0  # [s]
+#: A constant-torque load at the paper's load, so that the gear's mean load F_av is the
+#: paper's at every speed; the motor alone holds the (ramped) speed.
 CASES["case2_runup"], CHANGES["case2_runup"] = speed_ramp(
-    rig(shaft_k=CASE1_SHAFT_K, load_law=0, motor=RUNUP_MOTOR,
-        omega_set=rig().gear.omega_p_for(RUNUP_FROM)),
-    RUNUP_START, RUNUP_START + RUNUP_DURATION, rig().gear.omega_p_for(RUNUP_FROM),
-    rig().gear.omega_p_for(RUNUP_TO))
+    rig(shaft_k=CASE1_SHAFT_K, load_law=0, motor=RUNUP_MOTOR), RUNUP_START,
+    RUNUP_START + RUNUP_DURATION, GearParameters().omega_p_for(RUNUP_FROM),
+    GearParameters().omega_p_for(RUNUP_TO))
 STOP_TIMES["case2_runup"] = RUNUP_START + RUNUP_DURATION + 0.05
 
 
