@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ from fmpy import simulate_fmu
 from system_support import built_fmus, case_folder
 
 from gearfmu.drivetrain import cases, runner, ssp
+from gearfmu.drivetrain.reference import EnergyBalance, energy_balance
 from gearfmu.drivetrain.runup import AmplitudeCurve, amplitude_against_speed, peaks
 from gearfmu.drivetrain.schedule import Change, Ramp, set_point, value_at
 from gearfmu.physics.parameters import GearParameters
@@ -118,11 +120,16 @@ def _curve(r: runner.RunResult) -> AmplitudeCurve:
     return amplitude_against_speed(s["gear.theta_p"], s["gear.omega_p"], s["gear.x"], PERIODS)
 
 
+class RunUp(NamedTuple):
+    curve: AmplitudeCurve
+    balance: EnergyBalance
+
+
 @pytest.fixture(scope="module")
-def runups(tmp_path_factory) -> dict[float, AmplitudeCurve]:
+def runups(tmp_path_factory) -> dict[float, RunUp]:
     """The case as declared (4 s ramp) and with a twice slower ramp (8 s)."""
     tmp = tmp_path_factory.mktemp("runup")
-    curves = {}
+    runs = {}
     for duration in (cases.RUNUP_DURATION, 2 * cases.RUNUP_DURATION):
         name = f"runup_{duration:g}s"
         drivetrain, events = cases.speed_ramp(
@@ -137,8 +144,9 @@ def runups(tmp_path_factory) -> dict[float, AmplitudeCurve]:
         r = runner.run(folder, tmp / "out" / name, progress=False)
         assert GEAR.omega_bar(float(r.signals["gear.omega_p"][-1])) == pytest.approx(
             cases.RUNUP_TO, rel=0.01)  # the motor followed the ramp to its end
-        curves[duration] = _curve(r)
-    return curves
+        runs[duration] = RunUp(_curve(r), energy_balance(
+            {k.replace(".", "_", 1): v for k, v in r.signals.items()}))
+    return runs
 
 
 def _peak(curve: AmplitudeCurve, band: str) -> tuple[float, float]:
@@ -183,7 +191,7 @@ def test_super_harmonic_peaks_are_the_standalone_gears(runups, band: str) -> Non
     """The peak's RMS within 10 % of the standalone's peak over a 0.0025-spaced grid of
     fixed speeds around it (a narrow resonance: the grid, not one point, finds its top), and
     at the same speed within 3 %."""
-    w, rms = _peak(runups[cases.RUNUP_DURATION], band)
+    w, rms = _peak(runups[cases.RUNUP_DURATION].curve, band)
     points = [standalone(g) for g in w + np.arange(-0.01, 0.0101, 0.0025)]
     w0, rms0 = max(points, key=lambda p: p[1])
     assert abs(rms / rms0 - 1) < 0.1, (w, rms / B, w0, rms0 / B)
@@ -197,7 +205,7 @@ def test_branches_are_the_standalone_gears(runups) -> None:
     gear lands on it from its default start (ω̄ 0.66–0.84); on the low branch after the jump
     down (ω̄ 0.98–1.0). The run-up's RMS at the standalone's mean speed within 10 %. Not at
     the primary peak itself (the end of the high branch): see the docs."""
-    curve = runups[cases.RUNUP_DURATION]
+    curve = runups[cases.RUNUP_DURATION].curve
     half = _peak(curve, "1/2")[0]
     for target in (half, 0.66, 0.7, 0.83, 0.84, 0.98, 0.99, 1.0):
         w0, rms0 = standalone(target)
@@ -210,7 +218,7 @@ def test_primary_peak_is_the_standalone_gears_high_branch(runups) -> None:
     released squeeze: at ω̄ 0.90 and 0.92 (its dynamometer settling, the last 0.25 s of 2 s)
     the run-up's RMS at the same speed within 10 %; and the run-up's peak, 2 % further in
     speed, within 10 % of the highest of them (the fixed-speed branch ends before 0.93)."""
-    curve = runups[cases.RUNUP_DURATION]
+    curve = runups[cases.RUNUP_DURATION].curve
     branch = [standalone(w, squeeze=30.0, stop=2.0, record=0.25, interval=5e-5)
               for w in (0.90, 0.92)]
     for w0, rms0 in branch:
@@ -227,7 +235,15 @@ def test_runup_is_quasi_static(runups) -> None:
     peak, the narrowest against the one-revolution window: 5.5 %), except the 1/2 peak's
     RMS, which is where the run-up leaves a branch and so depends on the rate."""
     for band in BANDS:
-        (w4, a4), (w8, a8) = (_peak(runups[d], band) for d in sorted(runups))
+        (w4, a4), (w8, a8) = (_peak(runups[d].curve, band) for d in sorted(runups))
         assert abs(w8 / w4 - 1) < 0.015, (band, w4, w8)
         if band != "1/2":
             assert abs(a8 / a4 - 1) < 0.08, (band, a4, a8)
+
+
+def test_runup_energy_balance(runups) -> None:
+    """Case 5 for the run-up: electrical energy in + excitation work = losses + load work +
+    Δ stored within 1 % of the throughput (measured 1.6e-6 of 5.5 MJ, impacts included)."""
+    balance = runups[cases.RUNUP_DURATION].balance
+    assert balance.supplied[-1] > 5e6
+    assert balance.relative_residual < 0.01
