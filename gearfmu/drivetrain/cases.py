@@ -67,14 +67,16 @@ def start_values(drivetrain: Drivetrain, connected: set[str]) -> dict[str, dict[
 
 
 def write_rig(folder: Path, name: str, drivetrain: Drivetrain, stop_time: float | None = None,
-              step: float = 1e-4) -> Path:
+              step: float = 1e-4, schedule: tuple[Event, ...] | None = None) -> Path:
+    """The rig's SSD in folder; its set-point events: `schedule`, or the case's CHANGES."""
     components = {"motor": f"{DIST}/Motor.fmu", "shaft_in": f"{DIST}/Shaft.fmu",
                   "gear": f"{DIST}/GearPair.fmu", "shaft_out": f"{DIST}/Shaft.fmu",
                   "load": f"{DIST}/Load.fmu"}
     return write_ssd(folder / "SystemStructure.ssd", name, components, RIG_CONNECTIONS,
                      start_values(drivetrain, {end for _, end in RIG_CONNECTIONS}), RIG_UNITS,
                      stop_time=stop_time or STOP_TIMES.get(name, 0.5), step=step,
-                     scheme="implicit", plot=PLOT, schedule=CHANGES.get(name, ()))
+                     scheme="implicit", plot=PLOT,
+                     schedule=CHANGES.get(name, ()) if schedule is None else schedule)
 
 
 #: Shaft stiffness of the case-1 rig [N m/rad]: soft couplings (shaft mode 22 Hz, well below

@@ -53,8 +53,8 @@ def test_the_case_reads_back_its_ramp_and_drives_the_reference_with_it(rig: Path
     reference = cases.CASES[NAME]  # its omega_set: the same events as a function of time
     for t in (0.0, 0.05, 1.0, 2.05, 4.05, 5.0):
         expected = value_at(events, t)
-        assert reference.omega_set(t) == (events[0].start_value if expected is None  # type: ignore[operator]
-                                          else expected)
+        start = events[0].start_value  # type: ignore[union-attr]
+        assert reference.omega_set(t) == (start if expected is None else expected)  # type: ignore[operator]
 
 
 def test_a_dynamometer_load_follows_the_motor_ramp() -> None:
@@ -101,11 +101,7 @@ def test_ramp_is_applied_as_declared(tmp_path: Path) -> None:
     drivetrain = cases.CASES["case3_load_step"]
     T0 = float(drivetrain.T_set)  # type: ignore[arg-type]
     ramp = Ramp("load.T_set", 0.0104, 0.0152, T0, 1.2 * T0)
-    cases.CHANGES["ramp_probe"] = (ramp,)
-    try:
-        folder = case_folder(tmp_path, "ramp_probe", drivetrain, stop_time=0.02)
-    finally:
-        del cases.CHANGES["ramp_probe"]
+    folder = case_folder(tmp_path, "ramp_probe", drivetrain, stop_time=0.02, schedule=(ramp,))
     r = runner.run(folder, tmp_path / "out", progress=False)
     step = 1e-4
     held = [value_at((ramp,), t - 0.5 * step) for t in r.time[1:]]
@@ -135,12 +131,8 @@ def runups(tmp_path_factory) -> dict[float, RunUp]:
         drivetrain, events = cases.speed_ramp(
             cases.CASES[NAME], cases.RUNUP_START, cases.RUNUP_START + duration,
             GEAR.omega_p_for(cases.RUNUP_FROM), GEAR.omega_p_for(cases.RUNUP_TO))
-        cases.CHANGES[name] = events
-        try:
-            folder = case_folder(tmp, name, drivetrain,
-                                 stop_time=cases.RUNUP_START + duration + 0.05)
-        finally:
-            del cases.CHANGES[name]
+        folder = case_folder(tmp, name, drivetrain, schedule=events,
+                             stop_time=cases.RUNUP_START + duration + 0.05)
         r = runner.run(folder, tmp / "out" / name, progress=False)
         assert GEAR.omega_bar(float(r.signals["gear.omega_p"][-1])) == pytest.approx(
             cases.RUNUP_TO, rel=0.01)  # the motor followed the ramp to its end
