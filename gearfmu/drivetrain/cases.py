@@ -11,13 +11,14 @@ libcosim, ecos) starts there, and the monolithic reference of the same Drivetrai
 
 from __future__ import annotations
 
-from dataclasses import fields
+from dataclasses import fields, replace
 from pathlib import Path
 
 from ..physics.parameters import GearParameters
-from .components import LoadParameters, MotorParameters, ShaftParameters
+from .components import LOAD_LAWS, LoadParameters, MotorParameters, ShaftParameters
 from .equilibrium import static_equilibrium
 from .reference import Drivetrain
+from .schedule import Event, Ramp, set_point
 from .ssp import write_ssd
 
 #: FMUs are build outputs: a case folder references them in the checkout's dist/.
@@ -68,14 +69,16 @@ def start_values(drivetrain: Drivetrain, connected: set[str]) -> dict[str, dict[
 
 
 def write_rig(folder: Path, name: str, drivetrain: Drivetrain, stop_time: float | None = None,
-              step: float = 1e-4) -> Path:
+              step: float = 1e-4, schedule: tuple[Event, ...] | None = None) -> Path:
+    """The rig's SSD in folder; its set-point events: `schedule`, or the case's CHANGES."""
     components = {"motor": f"{DIST}/Motor.fmu", "shaft_in": f"{DIST}/Shaft.fmu",
                   "gear": f"{DIST}/GearPair.fmu", "shaft_out": f"{DIST}/Shaft.fmu",
                   "load": f"{DIST}/Load.fmu"}
     return write_ssd(folder / "SystemStructure.ssd", name, components, RIG_CONNECTIONS,
                      start_values(drivetrain, {end for _, end in RIG_CONNECTIONS}), RIG_UNITS,
                      stop_time=stop_time or STOP_TIMES.get(name, 0.5), step=step,
-                     scheme="implicit", plot=PLOT, changes=CHANGES.get(name, ()))
+                     scheme="implicit", plot=PLOT,
+                     schedule=CHANGES.get(name, ()) if schedule is None else schedule)
 
 
 #: Shaft stiffness of the case-1 rig [N m/rad]: soft couplings (shaft mode 22 Hz, well below
@@ -105,11 +108,46 @@ CASES["case4_idle_rattle"] = rig(
     omega_set=GearParameters().omega_p_for(CASE4_OMEGA_BAR))
 #: Case 3: the load torque steps by +50 % at LOAD_STEP_TIME, the motor's PI holds the speed.
 LOAD_STEP_TIME = 0.3  # [s]
-CHANGES: dict[str, tuple[tuple[float, str, float], ...]] = {
+CHANGES: dict[str, tuple[Event | tuple[float, str, float], ...]] = {
     "case3_load_step": ((LOAD_STEP_TIME, "load.T_set",
                          1.5 * CASES["case3_load_step"].T_set),),  # type: ignore[operator]
 }
 STOP_TIMES = {"case3_load_step": 1.5, "case4_idle_rattle": 1.0}
+
+
+def speed_ramp(drivetrain: Drivetrain, start: float, stop: float, omega_from: float,
+               omega_to: float) -> tuple[Drivetrain, tuple[Event, ...]]:
+    """The rig with its motor speed set point ramped from omega_from to omega_to [rad/s]
+    over [start, stop] s, and the ramp's events for the SSD: one schedule drives both the
+    co-simulation and the monolithic reference. A dynamometer load's set point follows the
+    motor's times the gear ratio (what the reference's load_speed_set does), so that the two
+    speed controllers never fight."""
+    events: tuple[Event, ...] = (Ramp("motor.omega_set", start, stop, omega_from, omega_to),)
+    if LOAD_LAWS[drivetrain.load.law] == "dynamometer":
+        ratio = drivetrain.ratio
+        events += (Ramp("load.omega_set", start, stop, omega_from * ratio,
+                        omega_to * ratio),)
+    ramped = replace(drivetrain, omega_set=set_point(events[:1], omega_from),
+                     load_omega_set=None)
+    return ramped, events
+
+
+#: Case 2's motor: the default one rewound for 3× the speed (k_t/3, R/9, L/9, PI gains /3:
+#: the same closed speed loop, current ×3, voltage /3), so that ω̄ = 1.2 (742 rad/s at the
+#: paper's 2440 N m, 1.8 MW) stays below the voltage limit with the ramp's acceleration torque.
+RUNUP_MOTOR = MotorParameters(R=0.05 / 9, L=1e-3 / 9, k_t=1.0, K_p=10.0 / 3, K_i=100.0 / 3,
+                              U_max=1000.0)
+#: Case 2: ω̄ from RUNUP_FROM to RUNUP_TO over [RUNUP_START, RUNUP_START + RUNUP_DURATION] s:
+#: 0.275 per s, 0.09 × 2ζ_1²ω_e, slow against the mesh mode's 13.5 ms (docs/cosimulation.md).
+RUNUP_FROM, RUNUP_TO = 0.1, 1.2
+RUNUP_START, RUNUP_DURATION = 0.05, 4.0  # [s]
+#: A constant-torque load at the paper's load, so that the gear's mean load F_av is the
+#: paper's at every speed; the motor alone holds the (ramped) speed.
+CASES["case2_runup"], CHANGES["case2_runup"] = speed_ramp(
+    rig(shaft_k=CASE1_SHAFT_K, load_law=0, motor=RUNUP_MOTOR), RUNUP_START,
+    RUNUP_START + RUNUP_DURATION, GearParameters().omega_p_for(RUNUP_FROM),
+    GearParameters().omega_p_for(RUNUP_TO))
+STOP_TIMES["case2_runup"] = RUNUP_START + RUNUP_DURATION + 0.05
 
 
 DESCRIPTIONS = {
@@ -128,6 +166,13 @@ DESCRIPTIONS = {
                          "gear leaves the drive flank, crosses the backlash and hits the back "
                          "flank; the run's JSON summary counts the impacts per flank. The "
                          "rattle is chaotic: compare statistics, not time histories.",
+    "case2_runup": "Case 2: run-up, the motor's speed set point ramped from ω̄ = 0.1 to 1.2 "
+                   "(61.8 → 741.8 rad/s) in 4 s against the paper's load (constant-torque "
+                   "load), soft shafts (1e4 N m/rad); the super-harmonic resonances "
+                   "(ω̄ ≈ 1/k) and the primary one appear as peaks of the RMS of x against "
+                   "the speed. The load here is constant-torque, not the dynamometer; the "
+                   "motor is rewound for the speed (cases.RUNUP_MOTOR). The curve: `python -m "
+                   "gearfmu.drivetrain.runup out/case2_runup/case2_runup.csv runup.png`.",
     "stiff_rig": "The stiff rig: both shafts 2e7 N m/rad with a shaft-mode damping ratio of "
                  "0.02 (mode ≈ 1 kHz). Plain lockstep diverges at 1e-4 s; the implicit "
                  "scheme stays within 1 % of the monolithic reference.",
@@ -142,7 +187,8 @@ def write_examples(root: Path | str) -> list[Path]:
         ssd = write_rig(root / name, name, drivetrain)
         (root / name / "README.md").write_text(
             f"# {name}\n\n{DESCRIPTIONS[name]}\n\n"
-            "Motor (PI speed control) → shaft_in → GearPair → shaft_out → Load (dynamometer), "
+            "Motor (PI speed control) → shaft_in → GearPair → shaft_out → Load "
+            f"({LOAD_LAWS[drivetrain.load.law].replace('_', ' ')}), "
             "started at the static equilibrium (values in SystemStructure.ssd, generated by "
             "`gearfmu system examples` from gearfmu/drivetrain/cases.py). The FMUs are "
             "referenced in ../../dist/ (build them with `gearfmu build`).\n\n"

@@ -15,6 +15,7 @@ import numpy as np
 
 from .events import discrete_summary
 from .master import DEFAULT_SCHEME, DivergenceError, Master
+from .schedule import by_port, next_change, values_at
 from .ssp import Port, SystemError_, read_system
 
 DEFAULT_STEP = 1e-4  # [s]
@@ -67,7 +68,8 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
                if master.instances[p.component].types[p.variable] != "Real"]
     chunks = [np.array([[master.time, *master.sample()]])]
     buffer = np.empty((min(FLUSH_ROWS, max(steps, 1)), master.row_length))
-    changes = sorted(settings.changes)
+    schedule: dict = by_port(settings.schedule)
+    held: dict[str, float] = {}
     error: str | None = None
     began = time.perf_counter()
     with csv_path.open("w", newline="") as f:
@@ -77,14 +79,17 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
         bar = _progress(steps, progress, system.name)
         try:
             while master.steps < steps:
-                while changes and changes[0][0] <= master.time + 0.5 * step:
-                    _, port, value = changes.pop(0)
-                    component, _, variable = port.partition(".")
-                    master.set_input(Port(component, variable), value)
-                # The kernel runs in chunks: up to the next scheduled input change, the next
-                # flush of the CSV, or the end (an input changed every step: chunks of 1).
+                # held over the step: the schedule at its midpoint (a ramp's mean over the
+                # step; a change from the communication point nearest its time)
+                midpoint = master.time + 0.5 * step
+                for port, value in values_at(schedule, midpoint).items():
+                    if held.get(port) != value:
+                        held[port] = value
+                        master.set_input(Port(*port.split(".", 1)), value)
+                # The kernel runs in chunks: up to the next change of a scheduled input, the
+                # next flush of the CSV, or the end (during a ramp: chunks of 1 step).
                 chunk = min(steps - master.steps, len(buffer),
-                            _steps_to(changes[0][0], master) if changes else steps)
+                            _steps_to(next_change(schedule, midpoint), master))
                 done = master.steps
                 try:
                     master.advance(chunk, buffer)
@@ -126,8 +131,10 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
 
 def _steps_to(t_change: float, master: Master) -> int:
     """Steps to run before a change scheduled at t_change [s] applies: it applies before the
-    first step that starts within half a step of it (the test of the step loop, repeated
-    here with the same arithmetic); at least 1."""
+    first step whose midpoint is at or after it (the rule of the step loop, repeated here with
+    the same arithmetic); at least 1 (inf: the rest of the run)."""
+    if math.isinf(t_change):
+        return 2**62
     h, start = master.step_size, master.start_time
     first = max(master.steps, math.floor((t_change - start) / h - 0.5))
     while not t_change <= start + first * h + 0.5 * h:
