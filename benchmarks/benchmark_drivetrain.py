@@ -126,27 +126,39 @@ def _error(t, signals, ref) -> list[float]:
 
 
 #: Kernel loops are short (0.1 s for 1 s of case 1) and the machine may be shared: each is
-#: timed this many times, and the run of least overhead is reported.
-REPEATS = 3
+#: timed this many times, and the fastest run is reported.
+REPEATS = 5
 
 
-def _overhead(folder: Path, stop: float, scheme: str, record: bool, profile: bool = False
-              ) -> tuple[float, Master]:
+def _loop(folder: Path, stop: float, scheme: str, record: bool, timing: str
+          ) -> tuple[float, Master]:
     """The kernel's loop over `stop` at 1e-4 s in one call: its wall time [s] and the closed
-    master (doStep time, passes, call times), the best of REPEATS runs."""
+    master (doStep time, passes, call times), the fastest of REPEATS runs."""
     best: tuple[float, Master] | None = None
     for _ in range(REPEATS):
         master = Master(ssp.read_system(folder), 1e-4, scheme)
-        master.profile(profile)
+        master.timing(timing)
         steps = round(stop / 1e-4)
         rows = np.empty((steps, master.row_length)) if record else None
         began = time.perf_counter()
         master.advance(steps, rows)
         loop = time.perf_counter() - began
         master.close()
-        if best is None or (loop / master.doStep_time() < best[0] / best[1].doStep_time()):
+        if best is None or loop < best[0]:
             best = loop, master
     return best
+
+
+def _overhead(folder: Path, stop: float, scheme: str, record: bool
+              ) -> tuple[float, float, float, Master]:
+    """(overhead, loop, doStep, master): the loop's wall time without any clock read, and
+    the doStep time of a run timing every doStep less the clock read each timed interval
+    holds (kernel.clock_cost)."""
+    loop, _ = _loop(folder, stop, scheme, record, "none")
+    _, master = _loop(folder, stop, scheme, record, "dostep")
+    dosteps = (master.iterations or master.steps) * len(master.instances)
+    dostep = master.doStep_time() - dosteps * kernel.clock_cost()
+    return (loop - dostep) / dostep, loop, dostep, master
 
 
 def side_by_side(tmp: Path, stop: float) -> None:
@@ -178,31 +190,27 @@ def side_by_side(tmp: Path, stop: float) -> None:
 
     steps = round(stop / 1e-4)
     print(f"master overhead beyond the FMUs' doStep time, (loop − doStep) / doStep, "
-          f"{steps} steps of 1e-4 s in one kernel call:")
-    timed = {}
+          f"{steps} steps of 1e-4 s in one kernel call (loop timed without clock reads; "
+          f"doStep less one clock read of {kernel.clock_cost() * 1e9:.0f} ns per call):")
     for scheme, record in (("implicit", False), ("implicit", True), ("jacobi", False)):
-        loop, master = _overhead(folder, stop, scheme, record)
-        dostep = master.doStep_time()
-        timed[scheme, record] = loop, dostep
+        overhead, loop, dostep, master = _overhead(folder, stop, scheme, record)
         doSteps = (master.iterations or steps) * len(master.instances)
         what = f"{scheme}, " + ("recording every output every step" if record else
                                 "without recording")
-        print(f"  {what:44s} {(loop - dostep) / dostep:5.0%}  ({dostep:.3f} s doStep in a "
-              f"{loop:.3f} s loop; {master.iterations / steps:.2f} passes per step, "
+        print(f"  {what:44s} {overhead:5.0%}  ({dostep:.3f} s doStep in a {loop:.3f} s loop; "
+              f"{master.iterations / steps:.2f} passes per step, "
               f"{dostep / doSteps * 1e6:.2f} µs per doStep)")
     print(f"  {'implicit, CSV of every output (runner)':44s} "
           f"{(r.wall_time - r.dostep_time) / r.dostep_time:5.0%}  ({r.dostep_time:.3f} s "
           f"doStep in a {r.wall_time:.3f} s run)")
-    loop, master = _overhead(folder, stop, "implicit", False, profile=True)
-    dostep = master.doStep_time()
+    _, master = _loop(folder, stop, "implicit", False, "calls")
+    dosteps = master.iterations * len(master.instances)
+    dostep = master.doStep_time() - dosteps * kernel.clock_cost()
     calls = dict(zip(kernel.TIMED_CALLS, master.call_time, strict=True))
-    own = loop - dostep - sum(calls.values())
-    total = (loop - dostep) / dostep
-    print(f"  where the implicit scheme's overhead goes (a profiled run, {total:.0%} in all: "
-          "every FMI call timed), in % of doStep:")
+    print("  where the implicit scheme's overhead goes (a run timing every FMI call), in % "
+          "of doStep:")
     print("    " + ", ".join(f"{k} {v / dostep:.0%}" for k, v in calls.items() if v)
-          + f", the rest {own / dostep:.0%} (the kernel's own code and the profiling's two "
-          "clock reads per timed call)")
+          + " (each with its clock reads)")
 
 
 def main() -> None:

@@ -80,7 +80,7 @@ static int reset_values(fmuInstance *c) {
     memset(c->modes, 0, sizeof(int) * (size_t)(fmu_model.n_modes > 0 ? fmu_model.n_modes : 1));
     memset(c->work, 0, fmu_model.work_size > 0 ? fmu_model.work_size : 1);
     c->integ.h = 0.0;
-    c->prepared = c->initialised = c->outputs_valid = 0;
+    c->prepared = c->initialised = c->outputs_valid = c->inputs_applied = 0;
     return ok;
 }
 
@@ -99,10 +99,14 @@ int fmu_refresh(fmuInstance *c, const char *function) {
         fmu_model.prepare(c->work, c->v);
         if (fmu_model.set_start_time) fmu_model.set_start_time(c->work, c->t0);
         c->prepared = 1;
+        c->inputs_applied = 0;
     }
-    if (fmu_model.set_inputs(c->work, c->v, c->msg, sizeof(c->msg))) {
-        LOG_ERROR(c, "%s: %s", function, c->msg);
-        return 1;
+    if (!c->inputs_applied) {
+        if (fmu_model.set_inputs(c->work, c->v, c->msg, sizeof(c->msg))) {
+            LOG_ERROR(c, "%s: %s", function, c->msg);
+            return 1;
+        }
+        c->inputs_applied = 1;
     }
     c->integ.rtol = relative_tolerance(c);
     return 0;
@@ -480,6 +484,7 @@ static void store_value(fmuInstance *c, int i, double value) {
     const fmuVariable *var = &c->vars[i];
     c->v[i] = value;
     c->outputs_valid = 0;
+    c->inputs_applied = 0;
     if (var->causality != FMU_INPUT) c->prepared = 0;
     if (c->state & (FMU_STATE_INSTANTIATED | FMU_STATE_INIT_MODE)) c->initialised = 0;
     if (i == fmu_model.tolerance_index) c->tolerance_set = 1;

@@ -56,6 +56,7 @@ typedef struct fmuInstance {
     int *modes;              /* [n_modes] */
     void *work;              /* [work_size] model work area */
     int prepared;            /* work is up to date with v's parameters */
+    int inputs_applied;      /* ... and with its inputs (set_inputs passed since v changed) */
     int initialised;         /* initial state computed from the current values */
     int outputs_valid;       /* outputs in v are up to date */
     fmuIntegrator integ;

@@ -318,7 +318,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
     memcpy(c->y, st->y, sizeof(double) * (size_t)st->n_states);
     memcpy(c->modes, st->modes, sizeof(int) * (size_t)st->n_modes);
     memcpy(c->v, st->v, sizeof(double) * (size_t)st->n_vars);
-    c->outputs_valid = 0;
+    c->outputs_valid = c->inputs_applied = 0;
     return fmi2OK;
 }
 

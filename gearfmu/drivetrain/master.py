@@ -457,10 +457,14 @@ class Master:
                                f"doStep returned {status}")
         return self._error(name, "-", f"{kernel.FAILED_CALL[code]} returned {status}")
 
-    def profile(self, enabled: bool = True) -> None:
-        """Time the FMI calls other than doStep too, into :attr:`call_time` (one entry per
-        kernel.TIMED_CALLS): where the master's overhead goes (costs two clock reads a call)."""
-        self._kernel.profile = int(enabled)
+    def timing(self, what: str) -> None:
+        """What the kernel times (two clock reads a call): "dostep" (the default: the FMUs'
+        doStep, :meth:`doStep_time`), "calls" (also the other FMI calls, into
+        :attr:`call_time`, one entry per kernel.TIMED_CALLS: where the overhead goes) or
+        "none" (a loop's wall time without the cost of timing it)."""
+        if what not in kernel.TIMING:
+            raise ValueError(f"timing {what!r}: one of {', '.join(kernel.TIMING)}")
+        self._kernel.profile = kernel.TIMING[what]
 
     def doStep_time(self) -> float:
         """Wall time spent inside the FMUs' fmi2DoStep so far [s]."""

@@ -26,6 +26,8 @@ FMI_HEADERS = ("fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 SCHEME_CODES = {"jacobi": 0, "gauss-seidel": 1, "implicit": 2}
 OK, DO_STEP, GET_REAL, SET_REAL, GET_STATE, SET_STATE, GET_INTEGER, NOT_CONVERGED, RUNAWAY = (
     range(9))
+#: What the kernel times (gk_system.profile): nothing, doStep (the default), every FMI call.
+TIMING = {"none": -1, "dostep": 0, "calls": 1}
 #: The FMI calls other than doStep the kernel times when profiling (gk_call).
 TIMED_CALLS = ("fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2SetReal", "fmi2GetReal",
                "recording (fmi2GetReal/fmi2GetInteger of every output)")
@@ -110,6 +112,11 @@ def build(cache: Path | None = None) -> Path:
     return target
 
 
+def clock_cost(reads: int = 1_000_000) -> float:
+    """Mean cost of one of the kernel's clock reads [s]: a timed doStep holds about one."""
+    return float(library().gk_clock_cost(reads))
+
+
 @functools.cache
 def library() -> ctypes.CDLL:
     lib = ctypes.CDLL(str(build()))
@@ -117,6 +124,8 @@ def library() -> ctypes.CDLL:
     lib.gk_advance.argtypes = [ctypes.c_void_p, ctypes.c_longlong, ctypes.c_void_p]
     lib.gk_advance.restype = ctypes.c_int
     lib.gk_system_size.restype = ctypes.c_size_t
+    lib.gk_clock_cost.argtypes = [ctypes.c_longlong]
+    lib.gk_clock_cost.restype = ctypes.c_double
     if lib.gk_system_size() != ctypes.sizeof(KernelSystem):
         raise toolchain.BuildError(
             f"step kernel: gk_system is {lib.gk_system_size()} bytes in C but "

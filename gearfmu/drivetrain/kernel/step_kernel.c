@@ -18,10 +18,10 @@ static double now(void) {
 }
 
 /* Start and end of a timed FMI call other than doStep (no clock read unless profiling). */
-static double tic(const gk_system *s) { return s->profile ? now() : 0.0; }
+static double tic(const gk_system *s) { return s->profile > 0 ? now() : 0.0; }
 
 static void toc(gk_system *s, int slot, double began) {
-    if (s->profile) s->call_time[slot] += now() - began;
+    if (s->profile > 0) s->call_time[slot] += now() - began;
 }
 
 static int fail(gk_system *s, int code, int fmu, int status) {
@@ -66,9 +66,9 @@ static int read_outputs(gk_system *s, int f) {
 }
 
 static int do_step(gk_system *s, int f) {
-    double began = now();
+    double began = s->profile >= 0 ? now() : 0.0;
     fmi2Status status = s->do_step[f](s->components[f], current_time(s), s->step, fmi2True);
-    s->dostep_time[f] += now() - began;
+    if (s->profile >= 0) s->dostep_time[f] += now() - began;
     if (status > fmi2Warning) return fail(s, GK_DO_STEP, f, status);
     return read_outputs(s, f);
 }
@@ -309,3 +309,11 @@ GK_EXPORT int gk_advance(gk_system *s, long long steps, double *rows) {
 }
 
 GK_EXPORT size_t gk_system_size(void) { return sizeof(gk_system); }
+
+/* The mean cost of one clock read [s] over n back-to-back reads: a timed interval holds about
+ * one read, which a measurement of doStep time subtracts (the benchmark). */
+GK_EXPORT double gk_clock_cost(long long n) {
+    double first = now(), last = first;
+    for (long long k = 1; k < n; k++) last = now();
+    return n > 1 ? (last - first) / (double)(n - 1) : 0.0;
+}

@@ -45,7 +45,9 @@ typedef struct {
     fmi2SetFMUstateTYPE **set_state;
     fmi2FMUstate *states;      /* saved by the implicit scheme; freed by the caller */
     double *dostep_time;       /* wall time spent in fmi2DoStep per FMU [s], accumulated */
-    int profile;               /* also time the other FMI calls, into call_time[GK_CALLS] */
+    int profile;               /* clock reads: 0 doStep timed (the default), 1 also the other
+                                * FMI calls into call_time[GK_CALLS], -1 none (a loop's wall
+                                * time without the cost of timing it) */
     double *call_time;
     const int *order;          /* dependency order: feed-through sources first */
     const int *feedthrough_fmus; /* in dependency order, the FMUs with feed-through outputs */
@@ -111,5 +113,8 @@ typedef struct {
 int gk_advance(gk_system *sys, long long steps, double *rows);
 
 size_t gk_system_size(void);
+
+/* Mean cost of one clock read [s], over n reads. */
+double gk_clock_cost(long long n);
 
 #endif
