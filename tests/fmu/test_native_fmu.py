@@ -592,6 +592,38 @@ def test_bad_values_are_rejected_before_initialisation(make_slave) -> None:
     slave.fmu.doStep(0.0, 1e-3)
 
 
+def test_value_references_are_looked_up_exactly(make_slave) -> None:
+    """The framework's lookup table (indexed by type and value reference): every variable of
+    the table is found under its own type and reference, and a reference in a gap, above
+    the largest, at the top of the range or of another type is refused."""
+    slave = make_slave("lookup")
+    initialise(slave)
+    table = {v.name: v for v in GEARPAIR_TABLE.variables}
+    reals = [v.vr for v in table.values() if v.type == "Real"]
+    integers = [v.vr for v in table.values() if v.type == "Integer"]
+    got = dict(zip(reals, slave.fmu.getReal(reals), strict=True))
+    assert got[table["b"].vr] == table["b"].start
+    assert slave.fmu.getInteger([table["z_p"].vr]) == [table["z_p"].start]
+    assert len(slave.fmu.getInteger(integers)) == len(integers)
+    used = {v.vr for v in table.values()}
+    gap = next(vr for vr in range(1, max(used)) if vr not in used)
+    for vr in (gap, max(used) + 1, 65535, 65536, 2**32 - 1):
+        expect_error(slave, slave.fmu.getReal, [vr], contains="unknown value reference")
+        expect_error(slave, slave.fmu.setReal, [vr], [0.0], contains="unknown value reference")
+    expect_error(slave, slave.fmu.getReal, [table["contact"].vr], contains="unknown value")
+    expect_error(slave, slave.fmu.getInteger, [table["x"].vr], contains="unknown value")
+
+
+def test_a_table_keeps_its_value_references_small() -> None:
+    from gearfmu.fmi.variables import MAX_VALUE_REFERENCE, Variable
+
+    Variable(name="v", vr=MAX_VALUE_REFERENCE, type="Real", causality="output",
+             variability="continuous", description="the largest allowed")
+    with pytest.raises(ValueError, match="must lie in 0..65535"):
+        Variable(name="v", vr=MAX_VALUE_REFERENCE + 1, type="Real", causality="output",
+                 variability="continuous", description="one too large")
+
+
 def test_parameters_are_fixed_after_initialisation(make_slave) -> None:
     slave = make_slave("fixed")
     initialise(slave)
