@@ -619,7 +619,7 @@ def test_a_table_keeps_its_value_references_small() -> None:
 
     Variable(name="v", vr=MAX_VALUE_REFERENCE, type="Real", causality="output",
              variability="continuous", description="the largest allowed")
-    with pytest.raises(ValueError, match="must lie in 0..65535"):
+    with pytest.raises(ValueError, match=r"must lie in 0\.\.65535"):
         Variable(name="v", vr=MAX_VALUE_REFERENCE + 1, type="Real", causality="output",
                  variability="continuous", description="one too large")
 
