@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import system_support
 from system_support import case_folder
 
 from gearfmu.build import BuildError
@@ -100,3 +101,53 @@ def test_interface_failure_is_one_line_with_the_rows_so_far(rig: Path, tmp_path:
         rows = list(csv.reader(f))
     assert len(rows) == 2 and float(rows[1][0]) == 0.0  # header and the initial row
     assert os.path.getsize(tmp_path / "case1.json") > 0
+
+
+def test_runaway_output_is_reported_with_the_rows_so_far(tmp_path: Path) -> None:
+    """A connected output beyond RUNAWAY (1e9 in SI units) stops the run naming it: a shaft
+    twisted by 1e3 rad at 1e7 N m/rad between two loads of 1e12 kg m² (which hardly move, so
+    no FMU refuses the step first) carries 1e10 N m."""
+    built = {name: path for name, path in system_support.built_fmus().items()}
+    load = {"J": 1e12, "law": 0}
+    ssd = ssp.write_ssd(
+        tmp_path / "runaway" / "SystemStructure.ssd", "runaway",
+        {"load_a": str(built["Load"]), "shaft": str(built["Shaft"]),
+         "load_b": str(built["Load"])},
+        [("load_a.theta", "shaft.theta_a"), ("load_a.omega", "shaft.omega_a"),
+         ("load_b.theta", "shaft.theta_b"), ("load_b.omega", "shaft.omega_b"),
+         ("shaft.T", "load_a.T_shaft"), ("shaft.T", "load_b.T_shaft")],
+        {"load_a": load, "load_b": load, "shaft": {"k": 1e7, "theta_offset": -1e3}})
+    with pytest.raises(master.DivergenceError) as info:
+        runner.run(ssd.parent, tmp_path / "out", step=STEP, stop=0.01, progress=False)
+    message = str(info.value)
+    assert "\n" not in message, message
+    assert "FMU 'shaft'" in message and "variable 'T'" in message, message
+    assert "output diverged to 1e+10" in message and "t = 0.0001 s" in message, message
+    with (tmp_path / "out" / "runaway.csv").open() as f:
+        rows = list(csv.reader(f))
+    assert len(rows) == 3  # header, the initial row and the step that ran away
+
+
+def test_the_jacobian_is_refreshed_and_tighter_convergence_agrees(rig: Path, monkeypatch) -> None:
+    """The kept interface Jacobian is recomputed when a step needs more than two Newton
+    corrections; with a convergence tolerance a million times tighter (more passes) the
+    result is the default run's to within the default tolerance's effect."""
+    def run() -> tuple[np.ndarray, master.Master]:
+        m = master.Master(ssp.read_system(rig), STEP, "implicit")
+        try:
+            rows = np.empty((STEPS, m.row_length))
+            m.advance(STEPS, rows)
+        finally:
+            m.close()
+        return rows, m
+
+    default, m_default = run()
+    monkeypatch.setattr(master, "RTOL", master.RTOL * 1e-6)
+    tight, m_tight = run()
+    # the first step computes the Jacobian, a later step needing > 2 corrections refreshes it
+    assert m_default.jacobians > 1 and m_tight.jacobians > 1
+    assert m_tight.iterations > m_default.iterations
+    span = np.ptp(default[:, 1:], axis=0)
+    moving = span > 0
+    error = np.abs(tight[:, 1:] - default[:, 1:])[:, moving] / span[moving]
+    assert error.max() < 1e-4, error.max()
