@@ -320,6 +320,29 @@ def resolve_times(interface: Interface, experiment: Experiment) -> tuple[float, 
     return stop, step, every
 
 
+_FMPY_LOGGER: list = []  # the callbacks that keep fmpy's logger proxy pointing at live code
+
+
+def _restore_fmpy_logger() -> None:
+    """Point fmpy's native logger proxy back at fmpy's own printLogMessage.
+
+    simulate_fmu(logger=...) makes the logger it is given the target of the proxy — one global
+    in fmpy's logging library, which also serves every instance made with fmpy's default
+    callbacks — and frees that logger on return: the global would point at freed code, and
+    the next message of such an instance would crash the process (seen as rare segfaults).
+    The proxy is re-aimed through callbacks kept for the life of the process."""
+    from ctypes import byref
+
+    from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, printLogMessage
+    from fmpy.logging import addLoggerProxy
+
+    if not _FMPY_LOGGER:
+        _FMPY_LOGGER.append(fmi2CallbackLoggerTYPE(printLogMessage))
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = _FMPY_LOGGER[0]  # addLoggerProxy takes it as the target ...
+    addLoggerProxy(byref(callbacks))  # ... and puts the proxy itself into these callbacks
+
+
 def simulate(fmu: str | os.PathLike, experiment: Experiment = Experiment()) -> SimulationResult:
     """Run the FMU with fmpy; SimulationError (one line, with the FMU's last logged error)
     on any failure."""
@@ -349,6 +372,8 @@ def simulate(fmu: str | os.PathLike, experiment: Experiment = Experiment()) -> S
         detail = f": {messages[-1]}" if messages else ""
         raise SimulationError(f"{interface.fmu.name} failed: {_one_line(exc).rstrip('.')}"
                               f"{detail}") from exc
+    finally:
+        _restore_fmpy_logger()
     time = np.asarray(raw["time"], dtype=float)
     # Samples on the output grid (fmpy adds communication points at input events), and the end.
     k = time / (every * step)
