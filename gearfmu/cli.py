@@ -161,14 +161,15 @@ def _system(args: argparse.Namespace) -> int:
     try:
         result = runner.run(args.system, args.out, step=args.step, stop=args.stop,
                             scheme=args.scheme, plot=tuple(args.plot or ()),
-                            progress=not args.quiet)
+                            progress=not args.quiet, output_interval=args.output_interval)
     except runner.DivergenceError as exc:
         print(f"gearfmu system run: diverged: {exc}", file=sys.stderr)
         return EXIT_FAILED
     except BuildError as exc:  # the master's step kernel could not be compiled
         print(f"gearfmu system run: error: {exc}", file=sys.stderr)
         return EXIT_FAILED
-    print(f"wrote {result.csv} ({len(result.time) - 1} steps, {result.wall_time:.2f} s wall, "
+    print(f"wrote {result.csv} ({len(result.time)} rows of {result.steps} steps, "
+          f"{result.wall_time:.2f} s wall, "
           f"{result.dostep_time / result.wall_time:.0%} of it in the FMUs' doStep)")
     print(f"wrote {result.summary}" + (f" and {result.figure}" if result.figure else ""))
     for name, stats in json.loads(result.summary.read_text())["discrete"].items():
@@ -271,6 +272,9 @@ def _parser() -> argparse.ArgumentParser:
                    "DefaultExperiment, else 0.5)")
     r.add_argument("--scheme", choices=SCHEMES, help="coupling scheme (default: the SSD's, "
                    "else implicit)")
+    r.add_argument("--output-interval", type=float, metavar="S",
+                   help="sample spacing of the CSV and plot, a multiple of the step (default: "
+                   "the SSD's, else the step); the JSON's discrete statistics use every step")
     r.add_argument("--plot", action="append", metavar="COMPONENT.VARIABLE",
                    help="signal to plot (repeatable; default: the SSD's list)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -311,13 +311,20 @@ def resolve_times(interface: Interface, experiment: Experiment) -> tuple[float, 
                      else interface.default_step or FALLBACK_STEP)
     if step > stop:
         raise SimulationError(f"step = {step:g} s is longer than the stop time {stop:g} s")
-    interval = step if experiment.output_interval is None else _positive(
-        "output interval", experiment.output_interval)
+    return stop, step, steps_per_output(step, experiment.output_interval)
+
+
+def steps_per_output(step: float, output_interval: float | None) -> int:
+    """Communication steps per output sample: the output interval [s] (None: the step) must
+    be a positive whole multiple of the step [s], within round-off (also the rule of
+    `gearfmu system run --output-interval`); SimulationError otherwise."""
+    interval = step if output_interval is None else _positive("output interval",
+                                                              output_interval)
     every = round(interval / step)
     if every < 1 or not math.isclose(every * step, interval, rel_tol=1e-9):
         raise SimulationError(f"output interval = {interval:g} s must be a whole multiple of "
                               f"the step {step:g} s")
-    return stop, step, every
+    return every
 
 
 def simulate(fmu: str | os.PathLike, experiment: Experiment = Experiment()) -> SimulationResult:

@@ -6,11 +6,11 @@ drive flank, −1 back flank, entered from separation 0).
 Two sources give the same statistics: a co-simulation's samples at the communication points
 (sample-and-hold: the value at t_k is taken for [t_k, t_k+1), so a contact or a separation
 shorter than a step can be missed) and the monolithic reference's located mode switches
-(event-resolved, exact)."""
+(event-resolved, exact). Both are a HeldSignal, which takes its samples in chunks."""
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,31 +51,88 @@ class DiscreteStatistics:
                 "impacts_per_s": sum(impacts.values()) / self.duration if self.duration else 0.0}
 
 
-def piecewise_statistics(starts: Iterable[float], values: Iterable[int], t_end: float
+class HeldSignal:
+    """A piecewise-constant integer signal given by its samples, in chunks as they come: each
+    value holds from its sample to the next (sample-and-hold). Keeps a few numbers per value
+    whatever the length, so a run's statistics are at full resolution (every communication
+    step) however coarsely its results are stored (runner.run's output interval)."""
+
+    def __init__(self) -> None:
+        self._start: float | None = None
+        self._last: tuple[float, int] | None = None  # the latest sample: its interval is open
+        self._closed: int | None = None  # the value of the latest closed interval
+        self._time: dict[int, float] = {}  # value → time spent at it [s]
+        self._transitions: dict[tuple[int, int], int] = {}
+
+    def add(self, times: np.ndarray | Sequence[float], values: np.ndarray | Sequence[float]
+            ) -> None:
+        """Samples at increasing times [s] after those added before (values rounded)."""
+        t, v = np.asarray(times, dtype=float), np.rint(np.asarray(values)).astype(int)
+        if t.size == 0:
+            return
+        if self._last is None:
+            self._start = float(t[0])
+        else:
+            t, v = np.insert(t, 0, self._last[0]), np.insert(v, 0, self._last[1])
+        self._closed = _account(v[:-1], np.diff(t), self._closed, self._time,
+                                self._transitions)
+        self._last = (float(t[-1]), int(v[-1]))
+
+    @property
+    def span(self) -> float:
+        """From the first to the latest sample [s] (0 before two samples)."""
+        return 0.0 if self._last is None else self._last[0] - self._start
+
+    def statistics(self, t_end: float | None = None) -> DiscreteStatistics:
+        """The statistics up to t_end [s] (at or after the latest sample, whose value holds
+        until then; default: the latest sample's time, its value then holding for no time)."""
+        if self._last is None:
+            raise ValueError("a discrete signal needs at least one value before its end time")
+        t_last, v_last = self._last
+        t_end = t_last if t_end is None else float(t_end)
+        if not (t_end > self._start and t_end >= t_last):
+            raise ValueError("a discrete signal needs at least one value before its end time")
+        time, transitions = dict(self._time), dict(self._transitions)
+        if t_end > t_last:  # the latest value's interval, closed on copies (more may come)
+            _account(np.array([v_last]), np.array([t_end - t_last]), self._closed, time,
+                     transitions)
+        total = t_end - self._start
+        return DiscreteStatistics(self._start, t_end,
+                                  {v: d / total for v, d in sorted(time.items())}, transitions)
+
+
+def _account(values: np.ndarray, durations: np.ndarray, previous: int | None,
+             time: dict[int, float], transitions: dict[tuple[int, int], int]) -> int | None:
+    """Add intervals at `values` lasting `durations` [s], after one at `previous` (None: the
+    first), into time and transitions; returns the value of the last interval."""
+    if values.size == 0:
+        return previous
+    for value in np.unique(values):
+        time[int(value)] = time.get(int(value), 0.0) + float(durations[values == value].sum())
+    sequence = values if previous is None else np.insert(values, 0, previous)
+    for k in np.flatnonzero(sequence[1:] != sequence[:-1]):
+        key = (int(sequence[k]), int(sequence[k + 1]))
+        transitions[key] = transitions.get(key, 0) + 1
+    return int(values[-1])
+
+
+def piecewise_statistics(starts: Sequence[float], values: Sequence[int], t_end: float
                          ) -> DiscreteStatistics:
     """The signal that takes values[k] from starts[k] (increasing) to the next start, the last
     until t_end."""
-    starts_ = np.asarray(list(starts), dtype=float)
-    values_ = np.asarray(list(values), dtype=int)
-    if starts_.size == 0 or not t_end > starts_[0]:
-        raise ValueError("a discrete signal needs at least one value before its end time")
-    durations = np.diff(np.append(starts_, t_end))
-    total = t_end - starts_[0]
-    fractions = {int(v): float(durations[values_ == v].sum() / total) for v in np.unique(values_)}
-    changed = np.flatnonzero(values_[1:] != values_[:-1])
-    transitions: dict[tuple[int, int], int] = {}
-    for k in changed:
-        key = (int(values_[k]), int(values_[k + 1]))
-        transitions[key] = transitions.get(key, 0) + 1
-    return DiscreteStatistics(float(starts_[0]), float(t_end), fractions, transitions)
+    signal = HeldSignal()
+    signal.add(starts, values)
+    return signal.statistics(t_end)
 
 
 def sampled_statistics(t: np.ndarray, values: np.ndarray, t_from: float | None = None
                        ) -> DiscreteStatistics:
     """Statistics of samples at communication points (sample-and-hold), from t_from on."""
-    t, values = np.asarray(t, dtype=float), np.rint(np.asarray(values)).astype(int)
+    t = np.asarray(t, dtype=float)
     first = 0 if t_from is None else int(np.searchsorted(t, t_from - 1e-12 * max(1.0, t[-1])))
-    return piecewise_statistics(t[first:-1], values[first:-1], float(t[-1]))
+    signal = HeldSignal()
+    signal.add(t[first:], np.asarray(values)[first:])
+    return signal.statistics()
 
 
 def reference_contact_statistics(result: Result, t_from: float = 0.0) -> DiscreteStatistics:
@@ -101,11 +158,8 @@ def summary_line(name: str, statistics: dict) -> str:
             f"{statistics['impacts_per_s']:.1f}/s)")
 
 
-def discrete_summary(t: np.ndarray, signals: Mapping[str, np.ndarray],
-                     types: Mapping[str, str]) -> dict[str, dict]:
-    """The JSON summary of every non-Real output of a run (runner.run): name → statistics
-    (none before the first step is done: a run that failed at once still gets its summary)."""
-    if len(t) < 2:
-        return {}
-    return {name: sampled_statistics(t, signals[name]).as_json()
-            for name, kind in types.items() if kind != "Real" and name in signals}
+def discrete_summary(signals: Mapping[str, HeldSignal]) -> dict[str, dict]:
+    """The JSON summary of a run's Integer outputs (runner.run): name → statistics (none
+    before the first step is done: a run that failed at once still gets its summary)."""
+    return {name: signal.statistics().as_json() for name, signal in signals.items()
+            if signal.span > 0}

@@ -1,6 +1,7 @@
 """`gearfmu system run`: read and validate an SSP system (its parameter values hold the
 operating point, see gearfmu.drivetrain.cases), run the master with a progress bar, write CSV
-results as they come, a JSON summary and a plot."""
+results at the output interval as they come, a JSON summary (its discrete statistics from
+every step) and a plot."""
 
 from __future__ import annotations
 
@@ -13,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .events import discrete_summary
+from .events import HeldSignal, discrete_summary
 from .master import DEFAULT_SCHEME, DivergenceError, Master
 from .schedule import by_port, next_change, values_at
-from .ssp import Port, SystemError_, read_system
+from .ssp import RUN_ANNOTATION, Port, SystemError_, read_system
 
 DEFAULT_STEP = 1e-4  # [s]
 DEFAULT_STOP = 0.5  # [s]
@@ -30,22 +31,33 @@ class RunResult:
     csv: Path
     summary: Path
     figure: Path | None
-    time: np.ndarray
+    time: np.ndarray  # the output samples [s]: every output interval from the start
     signals: dict[str, np.ndarray]
     wall_time: float
     dostep_time: float
     iterations: int
+    steps: int  # communication steps done
     error: str | None = None
 
 
 def run(path: Path | str, out: Path | str, step: float | None = None,
         stop: float | None = None, scheme: str | None = None,
-        plot: tuple[str, ...] | None = None, progress: bool = True) -> RunResult:
-    """Run a system file; raises SystemError_ (bad file, nothing run) or DivergenceError
-    (after writing what was computed)."""
+        plot: tuple[str, ...] | None = None, progress: bool = True,
+        output_interval: float | None = None) -> RunResult:
+    """Run a system file; results every `output_interval` [s] (a whole multiple of the step;
+    default: the SSD's, else every step). Raises SystemError_ (bad file or setting, nothing
+    run or written) or DivergenceError (after writing what was computed)."""
+    from ..simulate import SimulationError, steps_per_output
+
     system = read_system(path)
     settings = system.settings
     step = step or settings.step or DEFAULT_STEP
+    interval = output_interval if output_interval is not None else settings.output_interval
+    try:
+        every = steps_per_output(step, interval)
+    except SimulationError as exc:
+        source = "" if output_interval is not None else f"{system.path}: {RUN_ANNOTATION}: "
+        raise SystemError_(f"{source}{exc}") from None
     stop = stop if stop is not None else (settings.stop_time or DEFAULT_STOP)
     scheme = scheme or settings.scheme or DEFAULT_SCHEME
     chosen = tuple(plot) if plot else settings.plot
@@ -66,10 +78,14 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
     csv_path = out / f"{system.name}.csv"
     integer = [j + 1 for j, p in enumerate(ports)
                if master.instances[p.component].types[p.variable] != "Real"]
-    chunks = [np.array([[master.time, *master.sample()]])]
+    # the discrete statistics take every step's rows; the stored rows, every `every`-th
+    held = {names[j - 1]: HeldSignal() for j in integer}
+    first = np.array([[master.time, *master.sample()]])
+    _hold(held, first, integer)
+    chunks = [first]
     buffer = np.empty((min(FLUSH_ROWS, max(steps, 1)), master.row_length))
     schedule: dict = by_port(settings.schedule)
-    held: dict[str, float] = {}
+    applied: dict[str, float] = {}
     error: str | None = None
     began = time.perf_counter()
     with csv_path.open("w", newline="") as f:
@@ -83,8 +99,8 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
                 # step; a change from the communication point nearest its time)
                 midpoint = master.time + 0.5 * step
                 for port, value in values_at(schedule, midpoint).items():
-                    if held.get(port) != value:
-                        held[port] = value
+                    if applied.get(port) != value:
+                        applied[port] = value
                         master.set_input(Port(*port.split(".", 1)), value)
                 # The kernel runs in chunks: up to the next change of a scheduled input, the
                 # next flush of the CSV, or the end (during a ramp: chunks of 1 step).
@@ -94,9 +110,12 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
                 try:
                     master.advance(chunk, buffer)
                 finally:  # whatever happened, the rows computed so far reach the disk
-                    rows = buffer[:master.steps - done].copy()
-                    chunks.append(rows)
-                    _write(writer, rows, integer)
+                    rows = buffer[:master.steps - done]
+                    _hold(held, rows, integer)
+                    # buffer row i is step done + 1 + i; kept: the steps on the output grid
+                    kept = rows[(-(done + 1)) % every::every].copy()
+                    chunks.append(kept)
+                    _write(writer, kept, integer)
                     f.flush()
                     bar.update(len(rows))
         except DivergenceError as exc:
@@ -108,22 +127,21 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
     signals = {n: data[:, j + 1] for j, n in enumerate(names)}
     summary = {
         "system": system.name, "file": str(system.path), "scheme": scheme, "step_s": step,
-        "stop_s": float(data[-1, 0]), "steps": len(data) - 1, "wall_time_s": wall,
+        "output_interval_s": every * step, "stop_s": master.time, "steps": master.steps,
+        "wall_time_s": wall,
         "dostep_time_s": master.doStep_time(), "interface_passes": master.iterations,
         "jacobians": master.jacobians, "error": error,
         "units": {str(p): master.instances[p.component].units.get(p.variable) for p in ports},
-        "discrete": discrete_summary(data[:, 0], signals, {  # docs/cosimulation.md, case 4
-            str(p): master.instances[p.component].types[p.variable] for p in ports}),
+        "discrete": discrete_summary(held),  # docs/cosimulation.md, case 4
     }
-    dostep = master.doStep_time()
-    iterations = master.iterations
+    dostep, iterations, steps_done = master.doStep_time(), master.iterations, master.steps
     master.close()
     summary_path = out / f"{system.name}.json"
     summary_path.write_text(json.dumps(summary, indent=2))
     figure = (plot_signals(out / f"{system.name}.png", data[:, 0], signals, chosen,
                            summary["units"]) if chosen else None)
     result = RunResult(csv_path, summary_path, figure, data[:, 0], signals, wall, dostep,
-                       iterations, error)
+                       iterations, steps_done, error)
     if error is not None:
         raise DivergenceError(f"{error} (results up to t = {data[-1, 0]:.6g} s in {csv_path})")
     return result
@@ -140,6 +158,12 @@ def _steps_to(t_change: float, master: Master) -> int:
     while not t_change <= start + first * h + 0.5 * h:
         first += 1
     return max(1, first - master.steps)
+
+
+def _hold(held: dict[str, HeldSignal], rows: np.ndarray, integer: list[int]) -> None:
+    """Every row's Integer outputs into their statistics (column 0 the time)."""
+    for name, j in zip(held, integer, strict=True):
+        held[name].add(rows[:, 0], rows[:, j])
 
 
 def _write(writer, rows: np.ndarray, integer: list[int]) -> None:

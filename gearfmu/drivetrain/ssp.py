@@ -74,6 +74,7 @@ class RunSettings:
     stop_time: float | None = None
     step: float | None = None
     scheme: str | None = None
+    output_interval: float | None = None  # [s], a whole multiple of the step
     plot: tuple[str, ...] = ()
     #: Set-point steps and ramps of unconnected inputs (gearfmu.drivetrain.schedule), applied
     #: by gearfmu's runner; other engines ignore them.
@@ -253,6 +254,12 @@ def read_system(path: Path | str) -> System:
                 if run.get("step"):
                     settings.step = float(run.get("step"))
                 settings.scheme = run.get("scheme") or None
+                if run.get("outputInterval"):
+                    try:
+                        settings.output_interval = float(run.get("outputInterval"))
+                    except ValueError:
+                        raise _fail(path, RUN_ANNOTATION, f"outputInterval "
+                                    f"{run.get('outputInterval')!r} is not a number") from None
                 settings.plot = tuple(run.get("plot", "").split())
                 settings.schedule = tuple(_event(e) for e in run
                                           if e.tag.endswith(("}Change", "}Ramp")))
@@ -307,7 +314,7 @@ def write_ssd(path: Path | str, name: str, components: dict[str, str],
               connections: list[tuple[str, str]], parameters: dict[str, dict[str, float]],
               units: dict[str, str] | None = None, stop_time: float | None = None,
               step: float | None = None, scheme: str | None = None,
-              plot: tuple[str, ...] = (),
+              plot: tuple[str, ...] = (), output_interval: float | None = None,
               schedule: Iterable[Event | tuple[float, str, float]] = ()) -> Path:
     """Write a SystemStructure.ssd: `components` name → FMU source (relative to the SSD),
     `connections` ("comp.output", "comp.input"), `parameters` per component, `units` the
@@ -358,6 +365,7 @@ def write_ssd(path: Path | str, name: str, components: dict[str, str],
     else:
         lines.append('  <ssd:DefaultExperiment startTime="0">')
     run = " ".join(f'{k}="{v}"' for k, v in (("step", step), ("scheme", scheme),
+                                              ("outputInterval", output_interval),
                                               ("plot", " ".join(plot))) if v)
     change = "".join(f"\n          {_event_xml(e)}" for e in events)
     close = f">{change}\n        </gearfmu:Run>" if events else "/>"

@@ -144,7 +144,14 @@ def test_event_statistics_of_a_known_signal() -> None:
     t = np.arange(0.0, 4.0 + 1e-9, 0.25)
     held = np.select([t < 1, t < 1.5, t < 2, t < 2.25], [0, 1, 0, -1], 1)
     assert events.sampled_statistics(t, held).fractions == stats.fractions
+    # samples given in chunks (as runner.run does) hold across the chunks' boundaries
+    chunked = events.HeldSignal()
+    for part in np.array_split(np.arange(len(t)), [1, 4, 5, 9]):
+        chunked.add(t[part], held[part])
+    assert chunked.statistics() == events.sampled_statistics(t, held)
+    assert chunked.statistics(5.0).fractions == {-1: 0.05, 0: 0.3, 1: 0.65}  # 1 held to 5
     # a run that stopped before its first step gets an empty summary, not an error
-    assert events.discrete_summary(t[:1], {"c": held[:1]}, {"c": "Integer"}) == {}
-    assert set(events.discrete_summary(t, {"c": held, "r": t}, {"c": "Integer", "r": "Real"})
-               ) == {"c"}
+    first = events.HeldSignal()
+    first.add(t[:1], held[:1])
+    assert events.discrete_summary({"c": first}) == {}
+    assert set(events.discrete_summary({"c": first, "d": chunked})) == {"d"}
