@@ -133,6 +133,6 @@ def test_divergence_keeps_the_rows_on_the_grid(tmp_path: Path, capsys) -> None:
         assert code == 1 and len(capsys.readouterr().err.strip().splitlines()) == 1
         lines[k] = _lines(tmp_path / f"every{k}" / "rig.csv")
     steps = len(lines[1]) - 2  # the steps done before the failure (header, t0)
-    assert steps > 10  # measured 58
+    assert steps > 10  # measured 59
     assert lines[3] == lines[1][:1] + lines[1][1::3]
     assert len(lines[3]) - 1 == steps // 3 + 1
