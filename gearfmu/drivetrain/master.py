@@ -30,6 +30,7 @@ from __future__ import annotations
 import ctypes
 from dataclasses import dataclass, field
 
+import fmpy
 import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
@@ -143,9 +144,9 @@ class Master:
             log: list[str] = []
             callbacks = fmi2CallbackFunctions()
             callbacks.logger = _logger(log)
-            libc = ctypes.CDLL(None)
-            callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(libc.calloc)
-            callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(libc.free)
+            # the C runtime's calloc/free as fmpy loads them on every platform
+            callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
+            callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
             self._callbacks.append(callbacks)
             fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip[component.fmu],
                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)

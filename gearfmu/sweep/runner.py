@@ -72,6 +72,7 @@ class _Instance:
     """An extracted FMU and one instantiated FMU2Slave with a collecting logger."""
 
     def __init__(self, fmu_path: Path) -> None:
+        import fmpy
         from fmpy import extract, read_model_description
         from fmpy.fmi2 import (
             FMU2Slave,
@@ -93,8 +94,10 @@ class _Instance:
 
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(lambda n, s: None)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(lambda p: None)
+        # A memory manager that works: an FMU may allocate through the callbacks (the C
+        # runtime's calloc/free, as fmpy loads them on every platform).
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
         callbacks.componentEnvironment = ctypes.c_void_p(None)
         self._callbacks = callbacks  # the FMU keeps pointers into it
         self.slave = FMU2Slave(guid=md.guid, unzipDirectory=self.unzipped,

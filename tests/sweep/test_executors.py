@@ -98,3 +98,21 @@ def test_process_cluster_gives_identical_rows(local_rows: pd.DataFrame, config_p
     rows = load_results(tmp_path / "results")
     assert rows["worker"].nunique() == 2 or len(rows) < 2  # both workers took points
     pd.testing.assert_frame_equal(comparable(rows), comparable(local_rows))
+
+
+def test_the_point_runner_gives_the_fmu_a_working_memory_manager(native_fmu: Path) -> None:
+    """An FMU may allocate through fmi2CallbackFunctions: the worker's callbacks hand out
+    zeroed memory and take it back (they returned NULL before)."""
+    import ctypes
+
+    from gearfmu.sweep.runner import _Instance
+
+    instance = _Instance(native_fmu)
+    try:
+        callbacks = instance._callbacks
+        block = callbacks.allocateMemory(16, ctypes.sizeof(ctypes.c_double))
+        assert block, "allocateMemory returned NULL"
+        assert list((ctypes.c_double * 16).from_address(block)) == [0.0] * 16
+        callbacks.freeMemory(block)
+    finally:
+        instance.close()
