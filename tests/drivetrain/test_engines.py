@@ -16,9 +16,7 @@ residual ECCO let through."""
 from __future__ import annotations
 
 import csv
-import importlib.util
 import shutil
-import stat
 import subprocess
 from pathlib import Path
 
@@ -69,23 +67,6 @@ def test_libcosim_fixed_step_is_gearfmu_lockstep(system, gearfmu_runs) -> None:
 def _agrees_with_implicit(host, implicit: runner.RunResult, rows: slice) -> None:
     x = implicit.signals["gear.x"][rows]
     assert np.max(np.abs(host["gear.x"] - x)) < 0.01 * np.ptp(x)
-
-
-@pytest.fixture(scope="module")
-def ecos_command(tmp_path_factory) -> Path:
-    spec = importlib.util.find_spec("ecospy")
-    if spec is None or spec.origin is None:
-        pytest.skip("ecospy is not installed (pip install ecospy)")
-    bundled = Path(spec.origin).parent / "binaries" / "ecos"
-    if not bundled.is_file():
-        pytest.skip(f"ecospy ships no Linux ecos binary at {bundled}")
-    copy = tmp_path_factory.mktemp("ecos_bin") / "ecos"
-    shutil.copyfile(bundled, copy)
-    copy.chmod(copy.stat().st_mode | stat.S_IXUSR)
-    probe = subprocess.run([str(copy), "--version"], capture_output=True, text=True, timeout=60)
-    if "libtbb" in probe.stderr:
-        pytest.skip("ecos needs Debian's libtbb12: apt-get install -y libtbb12")
-    return copy
 
 
 def test_ecos_runs_the_same_ssp_as_gearfmu_lockstep(system, gearfmu_runs, ecos_command,
