@@ -433,10 +433,6 @@ class Master:
         if code != kernel.OK:
             raise self._failure(code)
 
-    def do_step(self) -> None:
-        """Advance every component by one communication step."""
-        self.advance(1)
-
     def _failure(self, code: int) -> DivergenceError:
         """The one-line message of what the kernel reported."""
         k = self._kernel

@@ -123,18 +123,17 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
         finally:
             bar.close()
     wall = time.perf_counter() - began
+    dostep, iterations, steps_done = master.doStep_time(), master.iterations, master.steps
     data = np.concatenate(chunks)
     signals = {n: data[:, j + 1] for j, n in enumerate(names)}
     summary = {
         "system": system.name, "file": str(system.path), "scheme": scheme, "step_s": step,
-        "output_interval_s": every * step, "stop_s": master.time, "steps": master.steps,
-        "wall_time_s": wall,
-        "dostep_time_s": master.doStep_time(), "interface_passes": master.iterations,
+        "output_interval_s": every * step, "stop_s": master.time, "steps": steps_done,
+        "wall_time_s": wall, "dostep_time_s": dostep, "interface_passes": iterations,
         "jacobians": master.jacobians, "error": error,
         "units": {str(p): master.instances[p.component].units.get(p.variable) for p in ports},
         "discrete": discrete_summary(held),  # docs/cosimulation.md, case 4
     }
-    dostep, iterations, steps_done = master.doStep_time(), master.iterations, master.steps
     master.close()
     summary_path = out / f"{system.name}.json"
     summary_path.write_text(json.dumps(summary, indent=2))
