@@ -156,9 +156,14 @@ def _overhead(folder: Path, stop: float, scheme: str, record: bool
     holds (kernel.clock_cost)."""
     loop, _ = _loop(folder, stop, scheme, record, "none")
     _, master = _loop(folder, stop, scheme, record, "dostep")
-    dosteps = (master.iterations or master.steps) * len(master.instances)
-    dostep = master.doStep_time() - dosteps * kernel.clock_cost()
+    dostep = _dostep_time(master)
     return (loop - dostep) / dostep, loop, dostep, master
+
+
+def _dostep_time(master: Master) -> float:
+    """The doSteps' time [s] less the one clock read each timed interval holds."""
+    dosteps = (master.iterations or master.steps) * len(master.instances)
+    return master.doStep_time() - dosteps * kernel.clock_cost()
 
 
 def side_by_side(tmp: Path, stop: float) -> None:
@@ -204,8 +209,7 @@ def side_by_side(tmp: Path, stop: float) -> None:
           f"{(r.wall_time - r.dostep_time) / r.dostep_time:5.0%}  ({r.dostep_time:.3f} s "
           f"doStep in a {r.wall_time:.3f} s run)")
     _, master = _loop(folder, stop, "implicit", False, "calls")
-    dosteps = master.iterations * len(master.instances)
-    dostep = master.doStep_time() - dosteps * kernel.clock_cost()
+    dostep = _dostep_time(master)
     calls = dict(zip(kernel.TIMED_CALLS, master.call_time, strict=True))
     print("  where the implicit scheme's overhead goes (a run timing every FMI call), in % "
           "of doStep:")
