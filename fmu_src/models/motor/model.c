@@ -101,13 +101,18 @@ static double ripple(const MotorWork *w, double theta, double *potential) {
     return w->ripple_A * sin(w->ripple_n * theta + w->ripple_phi);
 }
 
+/* T_airgap = k_t i + the ripple; the ripple's potential into *potential. */
+static double airgap_torque(const MotorWork *w, const double *y, double *potential) {
+    return w->k_t * y[S_I] + ripple(w, y[S_THETA], potential);
+}
+
 static void rhs(const void *work, double t, const double *y, const int *modes, double *dy) {
     const MotorWork *w = (const MotorWork *)work;
     const double omega = y[S_OMEGA], i = y[S_I];
     double u_cmd;
     const double u = voltage(w, y, &u_cmd);
     double potential;
-    const double torque = w->k_t * i + ripple(w, y[S_THETA], &potential);
+    const double torque = airgap_torque(w, y, &potential);
     (void)t;
     (void)modes;
     dy[S_THETA] = omega;
@@ -126,7 +131,7 @@ static void outputs(const void *work, double t, const double *y, const int *mode
     double u_cmd;
     const double u = voltage(w, y, &u_cmd);
     double potential;
-    const double torque = w->k_t * i + ripple(w, y[S_THETA], &potential);
+    const double torque = airgap_torque(w, y, &potential);
     (void)t;
     (void)modes;
     v[IX_theta] = y[S_THETA];
