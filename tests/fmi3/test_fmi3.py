@@ -54,8 +54,10 @@ def test_structure(fmi3_dir: Path) -> None:
     assert md.coSimulation is not None and md.modelExchange is not None
     assert not md.coSimulation.hasEventMode
     assert md.numberOfEventIndicators == 5 and md.numberOfContinuousStates == 10
-    for folder in ("x86_64-linux", "x86_64-windows"):
-        assert (fmi3_dir / "binaries" / folder).is_dir()
+    assert (fmi3_dir / "binaries" / "x86_64-linux").is_dir()
+    # The win64 binary exists only where the build found MinGW-w64 (an optional compiler).
+    if shutil.which("x86_64-w64-mingw32-gcc"):
+        assert (fmi3_dir / "binaries" / "x86_64-windows").is_dir()
     assert validate_fmu(str(fmi3_dir)) == []
 
 

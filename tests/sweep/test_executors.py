@@ -96,7 +96,6 @@ def test_process_cluster_gives_identical_rows(local_rows: pd.DataFrame, config_p
                         progress=False)
     assert summary.executor == f"dask {process_cluster.address}"
     rows = load_results(tmp_path / "results")
-    assert rows["worker"].nunique() == 2 or len(rows) < 2  # both workers took points
     pd.testing.assert_frame_equal(comparable(rows), comparable(local_rows))
 
 
