@@ -258,7 +258,7 @@ def _parser() -> argparse.ArgumentParser:
     p.set_defaults(handler=_sweep)
 
 
-    from .drivetrain.master import SCHEMES  # light: no FMU is loaded
+    from .drivetrain.schemes import SCHEMES  # light: names only
 
     p = commands.add_parser("system", help="run or pack an SSP system of FMUs",
                             description="Co-simulate an SSP system (docs/cosimulation.md).")
@@ -294,7 +294,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `gearfmu` console script; returns the exit code."""
-    from .simulate import SimulationError
+    from .errors import SimulationError
 
     parser = _parser()
     try:

@@ -35,6 +35,7 @@ from .analysis import (
     sideband_energy_ratio,
     sideband_ratio,
 )
+from .errors import SimulationError  # raised here; callers also import it from this module
 
 if TYPE_CHECKING:
     from fmpy.model_description import ModelDescription
@@ -61,10 +62,6 @@ ZOOM_REVOLUTIONS = 2
 
 #: FMI 2.0 types whose values are integers (an Enumeration is set with fmi2SetInteger).
 INTEGER_TYPES = ("Integer", "Enumeration")
-
-
-class SimulationError(Exception):
-    """A user-facing failure of a run (bad input, bad FMU, FMU error): one readable line."""
 
 
 # ---- the FMU's interface, as its modelDescription declares it ---------------------------

@@ -44,10 +44,9 @@ from fmpy.fmi2 import (
 )
 
 from . import kernel
+from .schemes import DEFAULT_SCHEME, SCHEMES
 from .ssp import Port, System
 
-SCHEMES = ("implicit", "jacobi", "gauss-seidel")
-DEFAULT_SCHEME = "implicit"
 #: Interface convergence: |g - G(g)| ≤ RTOL |g - g_n| + ATOL_REL (1 + |g|): a thousandth of
 #: what the step changes (far below the coupling's own O(h²) error: 1e-7 instead changes the
 #: stiff rig's error vs the reference by < 1e-7 and costs 3.1 instead of 2.1 passes per step),
