@@ -222,7 +222,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="shorter records, for a smoke test")
     p.add_argument("--engine", choices=("native", "scipy"), default="native",
                    help="native: run the cases through GearPair.fmu (default); scipy: the "
-                   "nondimensional reference (Eq. 16, DOP853), about 20x slower (README, Performance)")
+                   "nondimensional reference (Eq. 16, DOP853), about 20x slower (README, "
+                   "Performance)")
     p.add_argument("--fmu", metavar="FMU", help="GearPair.fmu to use with the native engine "
                    "(default: dist/GearPair.fmu when up to date, else built on the fly)")
     p.set_defaults(handler=_paper)

@@ -19,7 +19,7 @@ DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")),
         *sorted(ROOT.glob("fmu_src/**/README.md"))]
 TOP = ("gearfmu", "fmu_src", "tests", "benchmarks", "scripts", "system_examples", "sweeps",
        "docs")
-PATH = re.compile(r"(?<![\w/.-])((?:%s)/[\w./-]*\w)" % "|".join(TOP))
+PATH = re.compile(r"(?<![\w/.-])((?:" + "|".join(TOP) + r")/[\w./-]*\w)")
 NAME = re.compile(r"(?<![\w./])(gearfmu(?:\.[A-Za-z_]\w*)+)")
 SHELL_BLOCK = re.compile(r"```(?:sh|bash|console)\n(.*?)```", re.S)
 

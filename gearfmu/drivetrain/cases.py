@@ -14,8 +14,8 @@ from __future__ import annotations
 from dataclasses import fields, replace
 from pathlib import Path
 
+from ..physics.components import LOAD_LAWS, LoadParameters, MotorParameters, ShaftParameters
 from ..physics.parameters import GearParameters
-from .components import LOAD_LAWS, LoadParameters, MotorParameters, ShaftParameters
 from .equilibrium import static_equilibrium
 from .reference import Drivetrain
 from .schedule import Event, Ramp, set_point

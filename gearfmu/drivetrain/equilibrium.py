@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..physics.components import load_holding_integrator, motor_holding_state
 from ..physics.excitations import sign
-from .components import load_holding_integrator, motor_holding_state
 from .reference import GEAR, LOAD, MOTOR, N_STATES, SHAFT_IN, SHAFT_OUT, Drivetrain, value_at
 
 

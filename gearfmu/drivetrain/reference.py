@@ -3,7 +3,7 @@
 solve_ivp, the gear's hybrid modes located as terminal events (gearfmu.reference's
 integrate_hybrid). The gear is gearfmu.physics's TorsionalModel (load_control = torque), its
 inputs T_p and T_g being the two shaft torques at every evaluation; the other components are
-the equations of gearfmu.drivetrain.components, which the C FMUs mirror.
+the equations of gearfmu.physics.components, which the C FMUs mirror.
 
 State (25): motor (MOTOR_STATES, 8), shaft_in E_d, gear (TorsionalModel, 10), shaft_out E_d,
 load (LOAD_STATES, 5).
@@ -17,11 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..physics.hybrid import Modes
-from ..physics.parameters import GearParameters
-from ..physics.torsional import Inputs, TorsionalModel
-from ..reference import Trajectory, integrate_hybrid
-from .components import (
+from ..physics.components import (
     LoadParameters,
     MotorParameters,
     ShaftParameters,
@@ -33,6 +29,10 @@ from .components import (
     shaft_rhs,
     shaft_torque,
 )
+from ..physics.hybrid import Modes
+from ..physics.parameters import GearParameters
+from ..physics.torsional import Inputs, TorsionalModel
+from ..reference import Trajectory, integrate_hybrid
 
 #: A set point: a constant or a function of time [s].
 SetPoint = float | Callable[[float], float]

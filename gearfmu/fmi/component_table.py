@@ -3,7 +3,7 @@ constructors, log categories and default experiment."""
 
 from __future__ import annotations
 
-from ..drivetrain.components import OMEGA_MAX_DEFAULT, RTOL_DEFAULT
+from ..physics.components import OMEGA_MAX_DEFAULT, RTOL_DEFAULT
 from .variables import (
     ContinuousState,
     DefaultExperiment,

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..drivetrain.components import LOAD_LAWS, LoadParameters
+from ..physics.components import LOAD_LAWS, LoadParameters
 from ..physics.parameters import GearParameters
 from .component_table import (
     OMEGA_LIMIT,

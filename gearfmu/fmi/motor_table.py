@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..drivetrain.components import MotorParameters
+from ..physics.components import MotorParameters
 from ..physics.parameters import GearParameters
 from .component_table import (
     OMEGA_LIMIT,

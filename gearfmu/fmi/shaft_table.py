@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..drivetrain.components import ShaftParameters
+from ..physics.components import ShaftParameters
 from .component_table import (
     common_parameters,
     component_table,

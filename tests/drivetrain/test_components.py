@@ -1,5 +1,5 @@
 """The component FMUs (Motor, Shaft, Load): valid FMUs, step responses against the scipy
-solution of the Python equations (gearfmu.drivetrain.components: the C models' twin) and
+solution of the Python equations (gearfmu.physics.components: the C models' twin) and
 analytic limits, and each component's energy balance."""
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
 from gearfmu.build import ensure_built
-from gearfmu.drivetrain.components import (
+from gearfmu.physics.components import (
     LoadParameters,
     MotorParameters,
     load_rhs,

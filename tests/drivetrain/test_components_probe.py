@@ -1,4 +1,4 @@
-"""The C component models equal their Python equations (gearfmu.drivetrain.components) at
+"""The C component models equal their Python equations (gearfmu.physics.components) at
 random states and inputs, to round-off: a probe compiled from each FMU's own sources calls
 the model's rhs and outputs directly (as tests/fmu/test_native_fmu.py does for the gear)."""
 
@@ -14,7 +14,10 @@ import pytest
 
 from gearfmu.build import ensure_built
 from gearfmu.build import toolchain as fmu_build
-from gearfmu.drivetrain.components import (
+from gearfmu.fmi.load_table import LOAD_TABLE
+from gearfmu.fmi.motor_table import MOTOR_TABLE
+from gearfmu.fmi.shaft_table import SHAFT_TABLE
+from gearfmu.physics.components import (
     LoadParameters,
     MotorParameters,
     ShaftParameters,
@@ -25,9 +28,6 @@ from gearfmu.drivetrain.components import (
     shaft_outputs,
     shaft_rhs,
 )
-from gearfmu.fmi.load_table import LOAD_TABLE
-from gearfmu.fmi.motor_table import MOTOR_TABLE
-from gearfmu.fmi.shaft_table import SHAFT_TABLE
 
 DIST = Path(__file__).resolve().parents[2] / "dist"
 

@@ -17,8 +17,8 @@ from system_support import built_fmus, case_folder
 
 from gearfmu.build.native import fmi3_path
 from gearfmu.drivetrain import cases, events, runner
-from gearfmu.drivetrain.components import MotorParameters, motor_ripple
 from gearfmu.drivetrain.reference import energy_balance, simulate
+from gearfmu.physics.components import MotorParameters, motor_ripple
 
 NAME = "case4_idle_rattle"
 STOP, SETTLE = 1.0, 0.1  # [s]; the start transient of the ripple has died out by SETTLE

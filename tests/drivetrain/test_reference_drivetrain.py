@@ -12,9 +12,9 @@ import pytest
 from fmpy import simulate_fmu
 
 from gearfmu.build import ensure_built
-from gearfmu.drivetrain.components import LoadParameters, ShaftParameters
 from gearfmu.drivetrain.equilibrium import static_equilibrium
 from gearfmu.drivetrain.reference import GEAR, Drivetrain, energy_balance, simulate
+from gearfmu.physics.components import LoadParameters, ShaftParameters
 from gearfmu.physics.parameters import GearParameters
 
 DIST = Path(__file__).resolve().parents[2] / "dist"

@@ -159,7 +159,7 @@ def gearpair_validity(values: dict[str, float]) -> str | None:
 
 def _component_validity(parameters_class, speed_bound: bool):
     """The oracle of a drivetrain component: its parameter dataclass's validate() (Python,
-    gearfmu/drivetrain/components.py), the tolerance range and the start speed bound."""
+    gearfmu/physics/components.py), the tolerance range and the start speed bound."""
     from dataclasses import fields
 
     def validity(values: dict[str, float]) -> str | None:
@@ -184,7 +184,7 @@ def _component_validity(parameters_class, speed_bound: bool):
 
 
 def _component_oracles() -> dict:
-    from gearfmu.drivetrain.components import LoadParameters, MotorParameters, ShaftParameters
+    from gearfmu.physics.components import LoadParameters, MotorParameters, ShaftParameters
 
     return {"Motor": _component_validity(MotorParameters, True),
             "Shaft": _component_validity(ShaftParameters, False),

@@ -1,5 +1,5 @@
 /* Load: an inertia with a selectable load law, the C mirror of
- * gearfmu/drivetrain/components.py (load_*), docs/drivetrain.md.
+ * gearfmu/physics/components.py (load_*), docs/drivetrain.md.
  *
  * State y = (theta, omega, z, E_load, W_shaft):
  *   J domega/dt = T_shaft - T_L   (T_shaft: torque the shaft transmits to the load)

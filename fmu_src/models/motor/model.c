@@ -1,5 +1,5 @@
 /* Motor: DC motor with a PI speed controller, back-calculation anti-windup and a voltage
- * limit, the C mirror of gearfmu/drivetrain/components.py (motor_*), docs/drivetrain.md.
+ * limit, the C mirror of gearfmu/physics/components.py (motor_*), docs/drivetrain.md.
  *
  * State y = (theta, omega, i, z, E_el, E_R, E_visc, W_shaft):
  *   u_cmd = K_p (omega_set - omega) + K_i z,  u = min(U_max, max(-U_max, u_cmd))

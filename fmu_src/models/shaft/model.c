@@ -1,5 +1,5 @@
 /* Shaft: a torsional spring-damper between end a (driving side) and end b (driven side),
- * the C mirror of gearfmu/drivetrain/components.py (shaft_*), docs/drivetrain.md.
+ * the C mirror of gearfmu/physics/components.py (shaft_*), docs/drivetrain.md.
  *
  * T = k (theta_a - theta_b - theta_offset) + c (omega_a - omega_b): the torque the shaft
  * transmits (it acts on the part at end a as -T and on the part at end b as +T).
