@@ -132,9 +132,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="benchmark_sweep_") as tmp:
         folder = Path(tmp)
         if args.fmu is None:
-            from gearfmu.paper.engines import native_fmu
+            from gearfmu.build import gearpair_fmu
 
-            args.fmu = native_fmu(None, folder)
+            args.fmu = gearpair_fmu(None, folder)
         config = folder / "sweep.toml"
         config.write_text(config_text(args.fmu, args.points, ""), encoding="utf-8")
         parsed = load_config(config)

@@ -23,9 +23,9 @@ def worked_example() -> str:
 
 @pytest.fixture(scope="module")
 def gearpair_fmu(tmp_path_factory) -> Path:
-    from gearfmu.paper.engines import native_fmu
+    from gearfmu import build
 
-    return native_fmu(None, tmp_path_factory.mktemp("api_fmu"))
+    return build.gearpair_fmu(None, tmp_path_factory.mktemp("api_fmu"))
 
 
 def test_alpha_sweep_of_the_api_doc_runs_and_shows_growing_sidebands(

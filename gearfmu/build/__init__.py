@@ -10,9 +10,17 @@ The command is `gearfmu build [--only NAME] [--out DIR]` (``build_fmu.py`` in a 
 """
 
 from .native import GENERATED_DIR, GENERATED_HEADER, NativeFmu
-from .registry import DEFAULT_OUT, REGISTRY, build, ensure_built, is_fresh, native_names
+from .registry import (
+    DEFAULT_OUT,
+    REGISTRY,
+    build,
+    ensure_built,
+    gearpair_fmu,
+    is_fresh,
+    native_names,
+)
 from .toolchain import PLATFORMS, BuildError, Platform, fmi_include_dir, fmu_sources
 
 __all__ = ["DEFAULT_OUT", "GENERATED_DIR", "GENERATED_HEADER", "PLATFORMS", "REGISTRY",
            "BuildError", "NativeFmu", "Platform", "build", "ensure_built", "fmi_include_dir",
-           "fmu_sources", "is_fresh", "native_names"]
+           "fmu_sources", "gearpair_fmu", "is_fresh", "native_names"]

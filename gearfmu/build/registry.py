@@ -7,6 +7,7 @@ and the ``inputs()`` it is made of. To add an FMU, register another entry (a
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Protocol
@@ -94,3 +95,18 @@ def ensure_built(names: Iterable[str] | None, out_dir: Path | str) -> list[Path]
             _ensured[key] = fmu if is_fresh(name, fmu) else REGISTRY[name].build(out)
         paths.append(_ensured[key])
     return paths
+
+
+def gearpair_fmu(fmu: str | os.PathLike | None, build_dir: Path) -> Path:
+    """The GearPair.fmu to use: `fmu` if given, the repository's dist/GearPair.fmu when it is
+    newer than its sources, else a fresh build into build_dir."""
+    if fmu is not None:
+        path = Path(fmu)
+        if not path.is_file():
+            raise FileNotFoundError(f"FMU not found: {path}")
+        return path
+    dist = (DEFAULT_OUT / "GearPair.fmu").resolve()  # callers may change folder
+    if is_fresh("GearPair", dist):
+        return dist
+    (path,) = build(["GearPair"], build_dir)
+    return Path(path)

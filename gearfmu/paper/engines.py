@@ -257,23 +257,6 @@ class NativeEngine:
                       mean_omega_p=float(omega.mean()))
 
 
-def native_fmu(fmu: str | os.PathLike | None, build_dir: Path) -> Path:
-    """The GearPair.fmu to use: `fmu` if given, the repository's dist/GearPair.fmu when it is
-    newer than its sources, else a fresh build into build_dir."""
-    from .. import build as fmu_build
-
-    if fmu is not None:
-        path = Path(fmu)
-        if not path.is_file():
-            raise FileNotFoundError(f"FMU not found: {path}")
-        return path
-    dist = (fmu_build.DEFAULT_OUT / "GearPair.fmu").resolve()  # callers may change folder
-    if fmu_build.is_fresh("GearPair", dist):
-        return dist
-    (path,) = fmu_build.build(["GearPair"], build_dir)
-    return Path(path)
-
-
 @contextmanager
 def native_engine(fmu: str | os.PathLike | None, params: GearParameters
                   ) -> Iterator[NativeEngine]:
@@ -281,7 +264,9 @@ def native_engine(fmu: str | os.PathLike | None, params: GearParameters
     from fmpy import extract
 
     with tempfile.TemporaryDirectory(prefix="gearfmu_paper_") as tmp:
-        path = native_fmu(fmu, Path(tmp) / "build")
+        from ..build import gearpair_fmu
+
+        path = gearpair_fmu(fmu, Path(tmp) / "build")
         unzip = Path(tmp) / "fmu"
         extract(str(path), str(unzip))
         yield NativeEngine(unzip, params)

@@ -401,12 +401,12 @@ def resolve_fmu(document: Mapping[str, Any], base: Path, build_dir: Path | None 
     if given is None:
         import tempfile
 
-        from ..paper.engines import native_fmu
+        from ..build import gearpair_fmu
 
         if build_dir is not None:
-            return native_fmu(None, build_dir)
+            return gearpair_fmu(None, build_dir)
         scratch = Path(tempfile.mkdtemp(prefix="gearfmu_sweep_build_"))
-        path = native_fmu(None, scratch)
+        path = gearpair_fmu(None, scratch)
         if not any(scratch.iterdir()):  # dist/GearPair.fmu was up to date: nothing built
             scratch.rmdir()
         return path

@@ -30,9 +30,9 @@ WAIT = 60.0  # [s] bound on every wait for a cluster
 
 @pytest.fixture(scope="session")
 def native_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    from gearfmu.paper.engines import native_fmu
+    from gearfmu.build import gearpair_fmu
 
-    return native_fmu(None, tmp_path_factory.mktemp("sweep_fmu"))
+    return gearpair_fmu(None, tmp_path_factory.mktemp("sweep_fmu"))
 
 
 @pytest.fixture
