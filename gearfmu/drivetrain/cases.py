@@ -17,7 +17,7 @@ from pathlib import Path
 from ..physics.components import LOAD_LAWS, LoadParameters, MotorParameters, ShaftParameters
 from ..physics.parameters import GearParameters
 from .equilibrium import static_equilibrium
-from .reference import Drivetrain
+from .rig import Drivetrain
 from .schedule import Event, Ramp, set_point
 from .ssp import write_ssd
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..physics.components import load_holding_integrator, motor_holding_state
 from ..physics.excitations import sign
-from .reference import GEAR, LOAD, MOTOR, N_STATES, SHAFT_IN, SHAFT_OUT, Drivetrain, value_at
+from .rig import GEAR, LOAD, MOTOR, N_STATES, SHAFT_IN, SHAFT_OUT, Drivetrain, gear_model, value_at
 
 
 @dataclass(frozen=True)
@@ -38,8 +38,6 @@ class Equilibrium:
 
 def static_equilibrium(rig: Drivetrain) -> Equilibrium:
     """The static equilibrium of the rig at t = 0 (its set points' values at 0)."""
-    from .reference import DrivetrainSystem
-
     p = rig.gear
     omega_p = value_at(rig.omega_set, 0.0)
     omega_g = omega_p * rig.ratio
@@ -51,9 +49,9 @@ def static_equilibrium(rig: Drivetrain) -> Equilibrium:
     if not (math.isfinite(T_in) and p.r_g - h > 0.0):
         raise ValueError(f"no static equilibrium: mu = {rig.mu} makes the friction arm "
                          f"exceed r_g")
-    system = DrivetrainSystem(rig, omega_p0=omega_p)
-    system.gear.inputs.T_p, system.gear.inputs.T_g = T_in, T_out
-    gear = system.gear.initial_state()
+    gear_pair = gear_model(rig, omega_p)
+    gear_pair.inputs.T_p, gear_pair.inputs.T_g = T_in, T_out
+    gear = gear_pair.initial_state()
     theta_g = (p.r_p * gear[0] - gear[2]) / p.r_g
     theta_m = gear[0] + rig.shaft_in.theta_offset + T_in / rig.shaft_in.k
     theta_load = theta_g - rig.shaft_out.theta_offset - T_out / rig.shaft_out.k

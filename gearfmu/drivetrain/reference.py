@@ -12,15 +12,11 @@ load (LOAD_STATES, 5).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..physics.components import (
-    LoadParameters,
-    MotorParameters,
-    ShaftParameters,
     load_outputs,
     load_rhs,
     motor_outputs,
@@ -30,51 +26,13 @@ from ..physics.components import (
     shaft_torque,
 )
 from ..physics.hybrid import Modes
-from ..physics.parameters import GearParameters
-from ..physics.torsional import Inputs, TorsionalModel
 from ..reference import Trajectory, integrate_hybrid
+from .equilibrium import static_equilibrium
+from .rig import GEAR, LOAD, MOTOR, N_STATES, SHAFT_IN, SHAFT_OUT, Drivetrain, gear_model, value_at
 
-#: A set point: a constant or a function of time [s].
-SetPoint = float | Callable[[float], float]
-
-MOTOR, SHAFT_IN, GEAR, SHAFT_OUT, LOAD = (slice(0, 8), 8, slice(9, 19), 19, slice(20, 25))
-N_STATES = 25
-
-
-def value_at(point: SetPoint, t: float) -> float:
-    return point(t) if callable(point) else float(point)
-
-
-@dataclass
-class Drivetrain:
-    """Parameters and set points of the rig. omega_set is the motor's speed set point
-    [rad/s]; the load's speed set point (dynamometer) defaults to omega_set r_p/r_g."""
-
-    gear: GearParameters = field(default_factory=GearParameters)
-    motor: MotorParameters = field(default_factory=MotorParameters)
-    shaft_in: ShaftParameters = field(default_factory=ShaftParameters)
-    shaft_out: ShaftParameters = field(default_factory=ShaftParameters)
-    load: LoadParameters = field(default_factory=LoadParameters)
-    alpha: float = 0.0
-    mu: float = 0.05
-    omega_set: SetPoint = field(default_factory=lambda: GearParameters().omega_p_for(0.3))
-    T_set: SetPoint = field(default_factory=lambda: GearParameters().T_g_nominal)
-    load_omega_set: SetPoint | None = None
-
-    def __post_init__(self) -> None:
-        for part in (self.motor, self.shaft_in, self.shaft_out, self.load):
-            part.validate()
-
-    @property
-    def ratio(self) -> float:
-        """ω_g/ω_p = r_p/r_g."""
-        return self.gear.r_p / self.gear.r_g
-
-    def load_speed_set(self, t: float) -> float:
-        if self.load_omega_set is None:
-            return value_at(self.omega_set, t) * self.ratio
-        return value_at(self.load_omega_set, t)
-
+__all__ = ["GEAR", "LOAD", "MOTOR", "N_STATES", "SHAFT_IN", "SHAFT_OUT", "Drivetrain",
+           "DrivetrainSystem", "EnergyBalance", "Result", "energy_balance", "simulate",
+           "value_at"]
 
 class DrivetrainSystem:
     """The hybrid system of the whole rig (the protocol of gearfmu.solvers.hybrid_system):
@@ -83,10 +41,7 @@ class DrivetrainSystem:
     def __init__(self, rig: Drivetrain, omega_p0: float | None = None) -> None:
         self.rig = rig
         omega0 = value_at(rig.omega_set, 0.0) if omega_p0 is None else omega_p0
-        T_g0 = value_at(rig.T_set, 0.0)
-        self.gear = TorsionalModel(rig.gear, Inputs(T_g0 / self.rig.ratio, T_g0, rig.alpha,
-                                                    rig.mu), omega_p0=omega0,
-                                   load_control="torque")
+        self.gear = gear_model(rig, omega0)
         self.n_states = N_STATES
         self.n_modes = self.gear.n_modes
         self.n_switches = self.gear.n_switches
@@ -197,8 +152,6 @@ def simulate(rig: Drivetrain, t_end: float, t_eval=None, *, y0=None, rtol: float
              method: str = "DOP853") -> Result:
     """Integrate the rig over [0, t_end] s from y0 (default: the static equilibrium,
     gearfmu.drivetrain.equilibrium) and sample every output at t_eval."""
-    from .equilibrium import static_equilibrium
-
     if y0 is None:
         y0 = static_equilibrium(rig).y0
     system = DrivetrainSystem(rig, omega_p0=float(y0[GEAR][1]))
