@@ -109,8 +109,7 @@ class NativeFmu:
         """Every file the FMU is built from (for freshness checks)."""
         package = Path(__file__).resolve().parent.parent
         py = [*sorted((package / "build").glob("*.py")), *sorted((package / "fmi").glob("*.py")),
-              *sorted((package / "physics").glob("*.py")),
-              package / "drivetrain" / "components.py"]  # the component tables' defaults
+              *sorted((package / "physics").glob("*.py"))]  # the tables' defaults
         return [*self.source_files(), *py]
 
     def stage(self, root: Path, fmi3: bool = False) -> ModelTable:
