@@ -218,9 +218,9 @@ class Instance:
         return dict(zip(names, self.get(names), strict=True))
 
     # ---- life cycle ------------------------------------------------------------------------
-    def initialise(self, start_time: float = 0.0, stop_time: float | None = None,
-                   tolerance: float | None = None) -> None:
-        """Set up the experiment and run initialisation mode (enter and exit)."""
+    def enter_initialisation(self, start_time: float = 0.0, stop_time: float | None = None,
+                             tolerance: float | None = None) -> None:
+        """Set up the experiment and enter initialisation mode."""
         if self.interface.fmi_version.startswith("2"):
             self._call("fmi2SetupExperiment", lambda: self.fmu.setupExperiment(
                 tolerance=tolerance, startTime=start_time, stopTime=stop_time))
@@ -228,7 +228,15 @@ class Instance:
         else:
             self._call("fmi3EnterInitializationMode", lambda: self.fmu.enterInitializationMode(
                 tolerance=tolerance, startTime=start_time, stopTime=stop_time))
+
+    def exit_initialisation(self) -> None:
         self._call("exit initialisation mode", self.fmu.exitInitializationMode)
+
+    def initialise(self, start_time: float = 0.0, stop_time: float | None = None,
+                   tolerance: float | None = None) -> None:
+        """Set up the experiment and run initialisation mode (enter and exit)."""
+        self.enter_initialisation(start_time, stop_time, tolerance)
+        self.exit_initialisation()
 
     def do_step(self, t: float, h: float) -> None:
         self._call(f"doStep at t = {t:.9g} s", lambda: self.fmu.doStep(t, h))

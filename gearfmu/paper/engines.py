@@ -25,6 +25,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -41,6 +42,9 @@ from .settings import (
     SAMPLES_PER_MESH,
     TRANSIENT_MESHES,
 )
+
+if TYPE_CHECKING:
+    from ..host import Fmu
 
 ENGINES = ("native", "scipy")
 
@@ -146,7 +150,7 @@ def _scipy_worker(job: Job) -> tuple[Job, Record]:
 
 # ---- native: GearPair.fmu ------------------------------------------------------------------
 class NativeEngine:
-    """Runs jobs on an extracted GearPair.fmu through fmpy's low-level FMI 2.0 interface.
+    """Runs jobs on GearPair.fmu, opened once through the host layer (gearfmu.host).
 
     Every parameter the paper fixes is set explicitly (the FMU's defaults may differ): the
     gear data of GearParameters, the nominal speed, `phase_source = 1` (nominal time),
@@ -154,64 +158,50 @@ class NativeEngine:
     x equation is exactly Eq. 16's; a controller acting on the speed would add its torque to
     the x forcing)."""
 
-    def __init__(self, unzip_dir: Path, params: GearParameters) -> None:
-        from fmpy import read_model_description
-
-        self.dir = unzip_dir
-        self.md = read_model_description(str(unzip_dir))
-        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.types = {v.name: v.type for v in self.md.modelVariables}
+    def __init__(self, fmu: Fmu, params: GearParameters) -> None:
+        self.fmu = fmu
+        self.variables = fmu.interface.by_name
         self.params = params
 
-    def _parameters(self, omega_bar: float) -> tuple[dict[str, float], dict[str, int]]:
+    def _parameters(self, omega_bar: float) -> dict[str, float | int]:
         p = self.params
-        reals: dict[str, float] = {"omega_p0": p.omega_p_for(omega_bar), "rtol": NATIVE_RTOL,
-                                   "fault_angle": 0.0}
-        integers: dict[str, int] = {"phase_source": 1,
-                                    "pulse_mean": ("exact", "paper").index(p.pulse_mean)}
-        if "load_control" in self.vr:
-            integers["load_control"] = 0
+        values: dict[str, float | int] = {
+            "omega_p0": p.omega_p_for(omega_bar), "rtol": NATIVE_RTOL, "fault_angle": 0.0,
+            "phase_source": 1, "pulse_mean": ("exact", "paper").index(p.pulse_mean)}
+        if "load_control" in self.variables:
+            values["load_control"] = 0
         for name in ("z_p", "z_g", "a", "b", "r_p", "r_g", "r_ag", "I_p", "I_g", "k_av", "k_1",
                      "k_3", "zeta_1", "F_e", "n_max"):
-            if name in self.vr:
-                value = getattr(p, name)
-                (integers if isinstance(value, int) else reals)[name] = value
-        return reals, integers
+            if name in self.variables:
+                values[name] = getattr(p, name)
+        return values
 
     def _run(self, job: Job, torques: tuple[float, float], start_torque: float,
              samples: int) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]:
         """(x [m], ω_p [rad/s]) at `samples` record points, and (x, ẋ) at t = 0."""
-        from fmpy.fmi2 import FMU2Slave
-
-        p, vr = self.params, self.vr
-        slave = FMU2Slave(guid=self.md.guid, unzipDirectory=str(self.dir),
-                          modelIdentifier=self.md.coSimulation.modelIdentifier,
-                          instanceName="paper")
-        slave.instantiate()
+        p = self.params
+        inst = self.fmu.instantiate("CoSimulation", "paper")
         try:
-            slave.setupExperiment(startTime=0.0)
-            slave.enterInitializationMode()
-            reals, integers = self._parameters(job.omega_bar)
-            reals.update(T_p=start_torque, T_g=torques[1], alpha=job.alpha, mu=job.mu)
-            real_names = [n for n in reals if self.types.get(n) == "Real"]
-            int_names = [n for n in integers if n in vr]
-            slave.setReal([vr[n] for n in real_names], [reals[n] for n in real_names])
-            slave.setInteger([vr[n] for n in int_names], [integers[n] for n in int_names])
-            slave.exitInitializationMode()
-            x0, x_dot0 = slave.getReal([vr["x"], vr["x_dot"]])
-            slave.setReal([vr["T_p"]], [torques[0]])
+            inst.enter_initialisation(0.0)
+            values = self._parameters(job.omega_bar)
+            values.update(T_p=start_torque, T_g=torques[1], alpha=job.alpha, mu=job.mu)
+            inst.set(values)
+            inst.exit_initialisation()
+            x0, x_dot0 = inst.get(["x", "x_dot"])
+            inst.set({"T_p": torques[0]})
             period = 2.0 * math.pi / (p.z_p * p.omega_p_for(job.omega_bar))  # [s]
             t0 = job.transient_meshes * period
-            slave.doStep(0.0, t0)  # the FMU steps the transient internally
+            inst.do_step(0.0, t0)  # the FMU steps the transient internally
             dt = period / SAMPLES_PER_MESH
             out = np.empty((samples, 2))
-            refs = [vr["x"], vr["omega_p"]]
+            slave = inst.fmu  # the record loop on fmpy's list calls (no per-call checks)
+            refs = [self.variables["x"].value_reference, self.variables["omega_p"].value_reference]
             for i in range(samples):
                 out[i] = slave.getReal(refs)
                 slave.doStep(t0 + i * dt, dt)
-            slave.terminate()
+            inst.terminate()
         finally:
-            slave.freeInstance()
+            inst.free()
         return out[:, 0], out[:, 1], (x0, x_dot0)
 
     def _speed_holding_correction(self, job: Job, omega_p: np.ndarray) -> tuple[float, float]:
@@ -260,16 +250,13 @@ class NativeEngine:
 @contextmanager
 def native_engine(fmu: str | os.PathLike | None, params: GearParameters
                   ) -> Iterator[NativeEngine]:
-    """A NativeEngine over an extracted copy of the FMU (removed afterwards)."""
-    from fmpy import extract
+    """A NativeEngine over the FMU, opened once (its extraction removed afterwards)."""
+    from ..build import gearpair_fmu
+    from ..host import open_fmu
 
-    with tempfile.TemporaryDirectory(prefix="gearfmu_paper_") as tmp:
-        from ..build import gearpair_fmu
-
-        path = gearpair_fmu(fmu, Path(tmp) / "build")
-        unzip = Path(tmp) / "fmu"
-        extract(str(path), str(unzip))
-        yield NativeEngine(unzip, params)
+    with (tempfile.TemporaryDirectory(prefix="gearfmu_paper_") as tmp,
+          open_fmu(gearpair_fmu(fmu, Path(tmp) / "build")) as opened):
+        yield NativeEngine(opened, params)
 
 
 def run_jobs(engine: str, params: GearParameters, quick: bool, progress: bool,
