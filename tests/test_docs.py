@@ -29,6 +29,10 @@ def _ids(items: list[Path]) -> list[str]:
 
 
 def _resolves(dotted: str) -> bool:
+    from gearfmu.host.instance import LOG
+
+    if dotted == LOG.name:  # the FMU messages' Python logger, a name, not a module
+        return True
     parts = dotted.split(".")
     for i in range(len(parts), 0, -1):
         try:
