@@ -23,6 +23,17 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+def _positive_int(text: str) -> int:
+    """argparse type of a count: a whole number ≥ 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} must be at least 1")
+    return value
+
+
 def _simulate_command(args: argparse.Namespace) -> int:
     from . import simulate as sim
 
@@ -161,7 +172,8 @@ def _system(args: argparse.Namespace) -> int:
     try:
         result = runner.run(args.system, args.out, step=args.step, stop=args.stop,
                             scheme=args.scheme, plot=tuple(args.plot or ()),
-                            progress=not args.quiet, output_interval=args.output_interval)
+                            progress=not args.quiet, output_interval=args.output_interval,
+                            max_steps=args.max_steps)
     except runner.DivergenceError as exc:
         print(f"gearfmu system run: diverged: {exc}", file=sys.stderr)
         return EXIT_FAILED
@@ -259,6 +271,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
     from .drivetrain.master import SCHEMES  # light: no FMU is loaded
+    from .drivetrain.ssp import DEFAULT_MAX_STEPS
 
     p = commands.add_parser("system", help="run or pack an SSP system of FMUs",
                             description="Co-simulate an SSP system (docs/cosimulation.md).")
@@ -277,6 +290,9 @@ def _parser() -> argparse.ArgumentParser:
                    "the SSD's, else the step); the JSON's discrete statistics use every step")
     r.add_argument("--plot", action="append", metavar="COMPONENT.VARIABLE",
                    help="signal to plot (repeatable; default: the SSD's list)")
+    r.add_argument("--max-steps", type=_positive_int, default=DEFAULT_MAX_STEPS, metavar="N",
+                   help="refuse a run of more communication steps than this (default: "
+                   f"{DEFAULT_MAX_STEPS})")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--out", default="out/system", metavar="DIR")
     k = actions.add_parser("pack", help="pack a system folder and its FMUs into one .ssp")

@@ -18,6 +18,7 @@ import io
 import json
 import math
 import os
+import re
 import shutil
 import tempfile
 from collections.abc import Iterable, Mapping
@@ -61,6 +62,8 @@ ZOOM_REVOLUTIONS = 2
 
 #: FMI 2.0 types whose values are integers (an Enumeration is set with fmi2SetInteger).
 INTEGER_TYPES = ("Integer", "Enumeration")
+#: What an fmi2Integer (a C int) holds: a larger value would be wrapped by ctypes.
+INT32 = (-(2**31), 2**31 - 1)
 
 
 class SimulationError(Exception):
@@ -78,6 +81,8 @@ class DeclaredVariable:
     causality: str
     unit: str  # "" when the FMU declares none
     start: float | int | None
+    min: float | None = None  # the declared range (of the variable or its declared type)
+    max: float | None = None
 
 
 @dataclass(frozen=True)
@@ -108,9 +113,15 @@ def read_co_simulation_description(fmu: str | os.PathLike) -> ModelDescription:
     missing, not an FMU or has no Co-Simulation interface."""
     from fmpy import read_model_description
 
+    from . import safezip
+
     path = Path(fmu)
     if not path.is_file():
         raise SimulationError(f"FMU not found: {path}")
+    try:  # the archive's directory first: a huge model description would parse for minutes
+        safezip.check_fmu(path)
+    except safezip.ArchiveError as exc:
+        raise SimulationError(f"{path} is refused: {_one_line(exc)}") from None
     try:
         md = read_model_description(str(path), validate=True)
     except Exception as exc:  # fmpy raises bare Exceptions for broken archives and XML
@@ -118,6 +129,17 @@ def read_co_simulation_description(fmu: str | os.PathLike) -> ModelDescription:
     if md.coSimulation is None:
         raise SimulationError(f"{path} has no Co-Simulation interface")
     return md
+
+
+def _declared(variable, name: str) -> float | None:
+    """The variable's declared min or max (else its declared type's), None if none."""
+    text = getattr(variable, name, None)
+    if text is None and variable.declaredType is not None:
+        text = getattr(variable.declaredType, name, None)
+    try:
+        return None if text is None else float(text)
+    except ValueError:
+        return None
 
 
 def read_interface(fmu: str | os.PathLike) -> Interface:
@@ -129,8 +151,9 @@ def read_interface(fmu: str | os.PathLike) -> Interface:
         if v.causality not in groups:
             continue
         unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None) or ""
-        groups[v.causality][v.name] = DeclaredVariable(v.name, v.type, v.causality, unit,
-                                               _number(v.start, v.type))
+        groups[v.causality][v.name] = DeclaredVariable(
+            v.name, v.type, v.causality, unit, _number(v.start, v.type),
+            _declared(v, "min"), _declared(v, "max"))
     de = md.defaultExperiment
     stop = float(de.stopTime) if de is not None and de.stopTime is not None else None
     step = float(de.stepSize) if de is not None and de.stepSize is not None else None
@@ -150,21 +173,39 @@ def parse_assignment(text: str) -> tuple[str, str]:
 
 def coerce(variable: DeclaredVariable, raw: str | float | int, where: str = "") -> float | int:
     """The value for `variable`: a finite number, an integer for Integer and Enumeration
-    variables (an Enumeration is set by its item's integer value, as FMI 2.0 does)."""
+    variables (an Enumeration is set by its item's integer value, as FMI 2.0 does) within
+    32 bits, inside the variable's declared min and max."""
     context = f" ({where})" if where else ""
-    try:
-        value = float(raw)
-    except (TypeError, ValueError):
-        raise SimulationError(f"{variable.name} = {raw!r}{context} is not a number") from None
-    if not math.isfinite(value):
-        raise SimulationError(f"{variable.name} = {raw!r}{context} must be finite")
-    if variable.type in INTEGER_TYPES:
-        if not value.is_integer():
-            raise SimulationError(f"{variable.name} = {raw!r}{context} must be an integer")
-        return int(value)
-    if variable.type != "Real":
+    if variable.type not in ("Real", *INTEGER_TYPES):
         raise SimulationError(f"{variable.name} is a {variable.type} variable; only Real and "
                               "Integer values can be set")
+    value: float | int
+    if (variable.type in INTEGER_TYPES and isinstance(raw, str)
+            and re.fullmatch(r"[+-]?[0-9]+", raw.strip())):
+        value = int(raw)  # exact: through float, 2**53 + 1 would round
+    elif variable.type in INTEGER_TYPES and isinstance(raw, int):
+        value = int(raw)
+    else:
+        try:
+            value = float(raw)
+        except (TypeError, ValueError):
+            raise SimulationError(f"{variable.name} = {raw!r}{context} is not a number"
+                                  ) from None
+        if not math.isfinite(value):
+            raise SimulationError(f"{variable.name} = {raw!r}{context} must be finite")
+    if variable.type in INTEGER_TYPES:
+        if value != int(value):
+            raise SimulationError(f"{variable.name} = {raw!r}{context} must be an integer")
+        value = int(value)
+        if not INT32[0] <= value <= INT32[1]:
+            raise SimulationError(f"{variable.name} = {raw!r}{context} is outside the 32-bit "
+                                  f"{variable.type} range [{INT32[0]}, {INT32[1]}]")
+    low, high = variable.min, variable.max
+    if (low is not None and value < low) or (high is not None and value > high):
+        bounds = (f"[{'-inf' if low is None else format(low, 'g')}, "
+                  f"{'inf' if high is None else format(high, 'g')}]")
+        raise SimulationError(f"{variable.name} = {raw!r}{context} is outside its declared "
+                              f"range {bounds}")
     return value
 
 
@@ -355,6 +396,8 @@ def simulate(fmu: str | os.PathLike, experiment: Experiment = Experiment()) -> S
     on any failure."""
     from fmpy import simulate_fmu
 
+    from . import safezip
+
     interface = read_interface(fmu)
     stop, step, every = resolve_times(interface, experiment)
     values = start_values(interface, load_parameters(experiment), experiment.inputs)
@@ -372,8 +415,14 @@ def simulate(fmu: str | os.PathLike, experiment: Experiment = Experiment()) -> S
             messages.append(" ".join(text.split()))
 
     outputs = list(interface.outputs)
+    # Extracted here, checked (gearfmu.safezip) and removed whatever happens: simulate_fmu's
+    # own extraction checks no size and is left behind when the run raises.
     try:
-        raw = simulate_fmu(str(interface.fmu), stop_time=stop, output_interval=step,
+        unzipped = safezip.extract_fmu(interface.fmu)
+    except safezip.ArchiveError as exc:
+        raise SimulationError(f"{interface.fmu} is refused: {_one_line(exc)}") from None
+    try:
+        raw = simulate_fmu(str(unzipped), stop_time=stop, output_interval=step,
                            start_values=values, input=table, output=outputs, logger=logger)
     except Exception as exc:  # fmpy signals FMU failures with exceptions of its own kinds
         detail = f": {messages[-1]}" if messages else ""
@@ -381,6 +430,7 @@ def simulate(fmu: str | os.PathLike, experiment: Experiment = Experiment()) -> S
                               f"{detail}") from exc
     finally:
         _restore_fmpy_logger()
+        shutil.rmtree(unzipped, ignore_errors=True)
     time = np.asarray(raw["time"], dtype=float)
     # Samples on the output grid (fmpy adds communication points at input events), and the end.
     k = time / (every * step)
@@ -721,9 +771,12 @@ def holding_torques(fmu: str | os.PathLike, *, alpha: float = 0.0, mu: float = 0
     state the mean gear acceleration is zero, so the mean T_load is the load torque a free
     pair needs at that speed (exact whatever the bandwidth). About 0.1 s wall time natively.
     """
-    from fmpy import extract, read_model_description
+    from fmpy import read_model_description
     from fmpy.fmi2 import FMU2Slave
 
+    from . import safezip
+
+    safezip.check_fmu(fmu)
     md = read_model_description(str(fmu))
     by_name = {v.name: v for v in md.modelVariables}
     values: dict[str, float] = {**(parameters or {}), "alpha": alpha, "mu": mu,
@@ -732,9 +785,13 @@ def holding_torques(fmu: str | os.PathLike, *, alpha: float = 0.0, mu: float = 0
         values["omega_p0"] = speed
     if T_p is not None:
         values["T_p"] = T_p
-    unzipped = extract(str(fmu))
-    slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
-                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="holding")
+    unzipped = safezip.extract_fmu(fmu)
+    try:
+        slave = FMU2Slave(guid=md.guid, unzipDirectory=str(unzipped),
+                          modelIdentifier=md.coSimulation.modelIdentifier, instanceName="holding")
+    except BaseException:
+        shutil.rmtree(unzipped, ignore_errors=True)
+        raise
     try:
         slave.instantiate()
         slave.setupExperiment(startTime=0.0)

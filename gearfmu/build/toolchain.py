@@ -22,6 +22,7 @@ import importlib.resources
 import os
 import shlex
 import shutil
+import stat
 import subprocess
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -137,6 +138,39 @@ def prefix_maps(*folders: Path) -> list[str]:
 def find_c_compiler() -> list[str]:
     """The host C compiler ($CC, else gcc or cc); BuildError if there is none."""
     return HOST.require_compiler()
+
+
+# ---- a private folder for compiled code ------------------------------------------------
+def private_folder(folder: Path, what: str) -> Path:
+    """`folder`, created with mode 0700 if missing; BuildError (one line) if it is not a
+    folder, belongs to another user or can be written by group or others: code loaded from
+    it would be whoever's wrote there (`what` names it in the message)."""
+    folder = Path(folder)
+    try:
+        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+        info = folder.stat()  # of what a symbolic link points to: that is where files go
+    except OSError as exc:
+        raise BuildError(f"{what} {folder}: cannot create it ({exc})") from exc
+    if not stat.S_ISDIR(info.st_mode):
+        raise BuildError(f"{what} {folder} is not a folder")
+    if hasattr(os, "geteuid") and info.st_uid != os.geteuid():
+        raise BuildError(f"{what} {folder} belongs to user id {info.st_uid}, not to you "
+                         f"({os.geteuid()}): refused (give gearfmu a folder of your own)")
+    if info.st_mode & 0o022:
+        raise BuildError(f"{what} {folder} can be written by group or others (mode "
+                         f"{stat.S_IMODE(info.st_mode):04o}): refused (chmod 700 it)")
+    return folder
+
+
+def private_file(path: Path) -> bool:
+    """Whether `path` is a regular file of this user that only it can write (a cached library
+    that is not is rebuilt, not loaded)."""
+    try:
+        info = path.lstat()
+    except OSError:
+        return False
+    return (stat.S_ISREG(info.st_mode) and not info.st_mode & 0o022
+            and (not hasattr(os, "geteuid") or info.st_uid == os.geteuid()))
 
 
 def run(command: Sequence[str], what: str, cwd: Path | None = None) -> None:

@@ -28,11 +28,13 @@ works on, and turns what it reports into one-line errors (docs/cosimulation.md,
 from __future__ import annotations
 
 import ctypes
+import math
+import shutil
 from dataclasses import dataclass, field
 
 import fmpy
 import numpy as np
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
@@ -43,8 +45,9 @@ from fmpy.fmi2 import (
     fmi2FMUstate,
 )
 
+from .. import safezip
 from . import kernel
-from .ssp import Port, System
+from .ssp import INT32, Port, System
 
 SCHEMES = ("implicit", "jacobi", "gauss-seidel")
 DEFAULT_SCHEME = "implicit"
@@ -124,18 +127,34 @@ class Master:
             raise ValueError(f"communication step must be > 0 s, got {step!r}")
         self.system, self.step_size, self.scheme = system, float(step), scheme
         self._lib = kernel.library()  # compiled on first use: a missing compiler fails here
+        self._kernel = None
+        self._closed = False
+        #: The FMUs' extraction folders, removed by close() (which a failure here calls).
+        self._unzipped: list = []
+        self.instances: dict[str, _Instance] = {}
+        try:
+            self._setup(system, start_values)
+        except BaseException:
+            self.close()
+            raise
+
+    def _setup(self, system: System, start_values: dict[str, dict[str, float]] | None
+               ) -> None:
         self.start_time = self.time = system.settings.start_time
         self.steps = 0
         self.iterations = 0  # interface passes done (for statistics)
         self.jacobians = 0
         self._callbacks: list = []
-        self.instances: dict[str, _Instance] = {}
         extra = start_values or {}
         unzip: dict = {}
         for name, component in system.components.items():
             md = read_model_description(str(component.fmu), validate=False)
             if component.fmu not in unzip:
-                unzip[component.fmu] = extract(str(component.fmu))
+                try:  # checked like the .ssp: no FMU fills the temporary folder
+                    unzip[component.fmu] = safezip.extract_fmu(component.fmu)
+                except safezip.ArchiveError as exc:
+                    raise ValueError(f"{system.path}: Component {name!r}: {exc}") from None
+                self._unzipped.append(unzip[component.fmu])
             feed = set()
             for out in md.outputs:
                 deps = out.dependencies
@@ -148,7 +167,7 @@ class Master:
             callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
             callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
             self._callbacks.append(callbacks)
-            fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip[component.fmu],
+            fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzip[component.fmu]),
                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
             fmu.instantiate(callbacks=callbacks)
             self.instances[name] = _Instance(
@@ -206,12 +225,34 @@ class Master:
     # ---- plumbing ------------------------------------------------------------------------
     def _set(self, name: str, values: dict[str, float]) -> None:
         inst = self.instances[name]
-        reals = [(inst.vrs[k], float(v)) for k, v in values.items() if inst.types[k] == "Real"]
-        ints = [(inst.vrs[k], int(v)) for k, v in values.items() if inst.types[k] != "Real"]
-        if reals:
-            inst.fmu.setReal([r for r, _ in reals], [v for _, v in reals])
-        if ints:
-            inst.fmu.setInteger([r for r, _ in ints], [v for _, v in ints])
+        typed: dict[str, list] = {"Real": [], "Integer": [], "Boolean": []}
+        for k, v in values.items():
+            kind = "Integer" if inst.types[k] == "Enumeration" else inst.types[k]
+            typed.setdefault(kind, []).append((inst.vrs[k], self._checked(name, k, kind, v)))
+        for kind, setter in (("Real", inst.fmu.setReal), ("Integer", inst.fmu.setInteger),
+                             ("Boolean", inst.fmu.setBoolean)):
+            if typed[kind]:
+                setter([r for r, _ in typed[kind]], [v for _, v in typed[kind]])
+
+    def _checked(self, name: str, variable: str, kind: str, value) -> float | int | bool:
+        """`value` as the FMI type `kind` takes it; ValueError rather than what ctypes would
+        make of it (a value beyond 32 bits wrapped, 1.7 cut to 1, a NaN set)."""
+        where = f"{self.system.path}: Component {name!r}, {variable} = {value!r}"
+        if kind == "Real":
+            if isinstance(value, bool) or not math.isfinite(float(value)):
+                raise ValueError(f"{where}: not a finite Real")
+            return float(value)
+        if kind == "Boolean":
+            if value not in (0, 1):  # True and False are 1 and 0
+                raise ValueError(f"{where}: not a Boolean")
+            return bool(value)
+        if kind != "Integer":
+            raise ValueError(f"{where}: {kind} variables cannot be set")
+        if isinstance(value, float) and not (math.isfinite(value) and value.is_integer()):
+            raise ValueError(f"{where}: not a whole number")
+        if int(value) != value or not INT32[0] <= int(value) <= INT32[1]:
+            raise ValueError(f"{where}: outside the 32-bit Integer range")
+        return int(value)
 
     def set_input(self, port: Port, value: float) -> None:
         """Change an unconnected input between steps (a set-point change)."""
@@ -468,13 +509,23 @@ class Master:
         return float(self._dostep_time.sum())
 
     def close(self) -> None:
+        """Free the instances and remove the FMUs' extraction folders (once; also what a
+        failed construction had made)."""
+        if self._closed:
+            return
+        self._closed = True
         self._kernel = None  # its components are freed below
-        for f, inst in enumerate(self.instances.values()):
-            try:
-                if getattr(self, "_states", None) and self._states[f]:
-                    state = fmi2FMUstate(self._states[f])
-                    inst.fmu.fmi2FreeFMUstate(inst.fmu.component, ctypes.byref(state))
-                inst.fmu.terminate()
-            except FMICallException:
-                pass  # a failed instance may refuse terminate; it is freed below anyway
-            inst.fmu.freeInstance()
+        try:
+            for f, inst in enumerate(self.instances.values()):
+                try:
+                    if getattr(self, "_states", None) and self._states[f]:
+                        state = fmi2FMUstate(self._states[f])
+                        inst.fmu.fmi2FreeFMUstate(inst.fmu.component, ctypes.byref(state))
+                    inst.fmu.terminate()
+                except FMICallException:
+                    pass  # a failed instance may refuse terminate; it is freed below anyway
+                inst.fmu.freeInstance()
+        finally:
+            for folder in self._unzipped:
+                shutil.rmtree(folder, ignore_errors=True)
+            self._unzipped.clear()

@@ -1,13 +1,20 @@
 """`gearfmu system run`: read and validate an SSP system (its parameter values hold the
 operating point, see gearfmu.drivetrain.cases), run the master with a progress bar, write CSV
 results at the output interval as they come, a JSON summary (its discrete statistics from
-every step) and a plot."""
+every step) and a plot.
+
+Output files are named by :func:`output_stem` of the SSD's name and stay inside the output
+folder; every run removes the FMU and archive extractions it made (also on error); a run of
+more than `max_steps` communication steps is refused before anything runs
+(docs/cosimulation.md, "Hostile files").
+"""
 
 from __future__ import annotations
 
 import csv
 import json
 import math
+import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,13 +24,38 @@ import numpy as np
 from .events import HeldSignal, discrete_summary
 from .master import DEFAULT_SCHEME, DivergenceError, Master
 from .schedule import by_port, next_change, values_at
-from .ssp import RUN_ANNOTATION, Port, SystemError_, read_system
+from .ssp import DEFAULT_MAX_STEPS, RUN_ANNOTATION, Port, System, SystemError_, read_system
 
 DEFAULT_STEP = 1e-4  # [s]
 DEFAULT_STOP = 0.5  # [s]
 #: Results are flushed to disk at least every this many rows (and on any failure); also the
 #: largest number of steps the kernel runs in one call.
 FLUSH_ROWS = 500
+#: Longest output file stem [bytes of UTF-8], well below the 255 of common file systems.
+MAX_STEM_BYTES = 100
+#: Windows device names: "NUL.csv" is not a file there.
+_RESERVED = {"CON", "PRN", "AUX", "NUL", *(f"{d}{i}" for d in ("COM", "LPT") for i in range(10))}
+
+
+def output_stem(name: str) -> str:
+    """The stem of a system's output files (CSV, JSON, PNG) from its SSD name: every run of
+    characters other than letters, digits, '.', '-' and '_' becomes '_' (so no '/', '\\',
+    NUL or control character), leading and trailing '.', '-', '_' are dropped (no hidden
+    file, no '..'), at most MAX_STEM_BYTES; "system" if nothing is left; a Windows device
+    name (CON, NUL, COM1, ...) gets a leading '_'."""
+    stem = re.sub(r"[^\w.-]+", "_", name).strip("._-")
+    while len(stem.encode()) > MAX_STEM_BYTES:
+        stem = stem[:-1]
+    stem = stem.strip("._-") or "system"
+    if stem.split(".")[0].upper() in _RESERVED:
+        stem = f"_{stem}"
+    return stem
+
+
+def _positive_time(what: str, value: float) -> float:
+    if not (math.isfinite(value) and value > 0):
+        raise SystemError_(f"{what} = {value!r} must be a positive, finite time [s]")
+    return float(value)
 
 
 @dataclass
@@ -43,39 +75,74 @@ class RunResult:
 def run(path: Path | str, out: Path | str, step: float | None = None,
         stop: float | None = None, scheme: str | None = None,
         plot: tuple[str, ...] | None = None, progress: bool = True,
-        output_interval: float | None = None) -> RunResult:
+        output_interval: float | None = None, max_steps: int = DEFAULT_MAX_STEPS) -> RunResult:
     """Run a system file; results every `output_interval` [s] (a whole multiple of the step;
-    default: the SSD's, else every step). Raises SystemError_ (bad file or setting, nothing
-    run or written) or DivergenceError (after writing what was computed)."""
+    default: the SSD's, else every step). Raises SystemError_ (bad file or setting, more
+    than `max_steps` steps: nothing run or written) or DivergenceError (after writing what
+    was computed). What the run extracted is removed when it returns or raises."""
+    system = read_system(path)
+    try:
+        return _run(system, Path(out), step, stop, scheme, plot, progress, output_interval,
+                    max_steps)
+    finally:
+        system.close()
+
+
+def _run(system: System, out: Path, step: float | None, stop: float | None, scheme: str | None,
+         plot: tuple[str, ...] | None, progress: bool, output_interval: float | None,
+         max_steps: int) -> RunResult:
     from ..simulate import SimulationError, steps_per_output
 
-    system = read_system(path)
     settings = system.settings
-    step = step or settings.step or DEFAULT_STEP
+    step = _positive_time("step", step) if step is not None else settings.step or DEFAULT_STEP
     interval = output_interval if output_interval is not None else settings.output_interval
     try:
         every = steps_per_output(step, interval)
     except SimulationError as exc:
         source = "" if output_interval is not None else f"{system.path}: {RUN_ANNOTATION}: "
         raise SystemError_(f"{source}{exc}") from None
-    stop = stop if stop is not None else (settings.stop_time or DEFAULT_STOP)
+    start = settings.start_time
+    if stop is None:
+        stop = settings.stop_time if settings.stop_time is not None else DEFAULT_STOP
+    elif not (math.isfinite(stop) and stop > start):
+        raise SystemError_(f"stop = {stop!r} must be a finite time after the start time "
+                           f"{start:g} s")
+    span = (stop - start) / step
+    if span > max_steps:
+        raise SystemError_(f"{system.path}: {span:.4g} communication steps ({start:g} to "
+                           f"{stop:g} s at step {step:g} s) exceed the limit of {max_steps} "
+                           "(raise it with --max-steps, or take a larger step)")
+    if round(span) < 1:
+        raise SystemError_(f"{system.path}: the run from {start:g} to {stop:g} s is shorter "
+                           f"than one step of {step:g} s")
     scheme = scheme or settings.scheme or DEFAULT_SCHEME
     chosen = tuple(plot) if plot else settings.plot
     for signal in chosen:
         component, _, variable = signal.partition(".")
         if component not in system.components or not variable:
             raise SystemError_(f"{system.path}: plot signal {signal!r}: not component.variable")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    stem = output_stem(system.name)
+    files = [out / f"{stem}{suffix}" for suffix in (".csv", ".json", ".png")]
+    if any(f.resolve().parent != out.resolve() for f in files):  # cannot happen: kept so
+        raise SystemError_(f"{system.path}: output name {stem!r} leaves {out}")
     master = Master(system, step, scheme)
+    try:
+        return _advance(system, master, files, step, scheme, chosen, progress, every,
+                        round(span))
+    finally:
+        master.close()
+
+
+def _advance(system: System, master: Master, files: list[Path], step: float, scheme: str,
+             chosen: tuple[str, ...], progress: bool, every: int, steps: int) -> RunResult:
+    settings = system.settings
     ports = master.recorded()
     names = [str(p) for p in ports]
     for signal in chosen:
         if signal not in names:
-            master.close()
             raise SystemError_(f"{system.path}: plot signal {signal!r} is not an output")
-    steps = round((stop - settings.start_time) / step)
-    csv_path = out / f"{system.name}.csv"
+    files[0].parent.mkdir(parents=True, exist_ok=True)
+    csv_path, summary_path, figure_path = files
     integer = [j + 1 for j, p in enumerate(ports)
                if master.instances[p.component].types[p.variable] != "Real"]
     # the discrete statistics take every step's rows; the stored rows, every `every`-th
@@ -92,7 +159,7 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
         writer = csv.writer(f)
         writer.writerow(["time", *names])
         _write(writer, chunks[0], integer)
-        bar = _progress(steps, progress, system.name)
+        bar = _progress(steps, progress, files[0].stem)
         try:
             while master.steps < steps:
                 # held over the step: the schedule at its midpoint (a ramp's mean over the
@@ -134,10 +201,8 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
         "units": {str(p): master.instances[p.component].units.get(p.variable) for p in ports},
         "discrete": discrete_summary(held),  # docs/cosimulation.md, case 4
     }
-    master.close()
-    summary_path = out / f"{system.name}.json"
     summary_path.write_text(json.dumps(summary, indent=2))
-    figure = (plot_signals(out / f"{system.name}.png", data[:, 0], signals, chosen,
+    figure = (plot_signals(figure_path, data[:, 0], signals, chosen,
                            summary["units"]) if chosen else None)
     result = RunResult(csv_path, summary_path, figure, data[:, 0], signals, wall, dostep,
                        iterations, steps_done, error)

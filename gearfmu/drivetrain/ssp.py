@@ -11,11 +11,19 @@ units and the FMUs' declared units, on both ends), an unknown parameter, a set-p
 (gearfmu:Change, gearfmu:Ramp in the run annotation; gearfmu.drivetrain.schedule) of
 something other than an unconnected input, with numbers missing or not finite, a ramp that
 does not go forward in time, or events of one input that overlap.
+
+Hostile files (docs/cosimulation.md, "Hostile files"): the SSD is read only up to
+MAX_SSD_BYTES and parsed in one piece; an archive's directory is checked before anything is
+extracted, and only the SSD and the referenced FMUs are; a source pointing outside an archive
+is refused; every bound value is checked against the FMU's declared type, the 32-bit Integer
+range and the declared min/max; times and steps must be finite numbers.
 """
 
 from __future__ import annotations
 
 import math
+import posixpath
+import re
 import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
@@ -25,6 +33,7 @@ from pathlib import Path
 
 from fmpy import read_model_description
 
+from .. import safezip
 from .schedule import Change, Event, Ramp, as_event, by_port, problem
 
 NS = {
@@ -35,6 +44,11 @@ NS = {
 #: Annotation type carrying gearfmu's run settings (ignored by other engines).
 RUN_ANNOTATION = "org.gearfmu.run"
 SSD_NAME = "SystemStructure.ssd"
+#: Most communication steps of a run unless `gearfmu system run --max-steps` says more: 100 s
+#: at the default step, 24 times the longest shipped case (case 2: 41 000 steps); the rows are
+#: kept in memory for the plot and the result (8 bytes per output and row at the output
+#: interval).
+DEFAULT_MAX_STEPS = 1_000_000
 #: Name of the inline parameter sets write_ssd writes (ecos applies a set chosen by name).
 PARAMETER_SET = "operating_point"
 
@@ -88,41 +102,175 @@ class System:
     components: dict[str, Component]
     connections: list[Connection]
     settings: RunSettings
-    #: Keeps an archive's extraction folder alive as long as the system.
-    _workdir: tempfile.TemporaryDirectory | None = field(default=None, repr=False)
+    #: Keeps an archive's extraction folder alive as long as the system (until close()).
+    _workdir: _Archive | None = field(default=None, repr=False)
+
+    def close(self) -> None:
+        """Remove what was extracted of an archive (the FMUs then no longer exist)."""
+        if self._workdir is not None:
+            self._workdir.close()
+            self._workdir = None
+
+    def __enter__(self) -> System:
+        return self
+
+    def __exit__(self, *_exc) -> None:
+        self.close()
 
 
 def _fail(path: Path, element: str, message: str) -> SystemError_:
     return SystemError_(f"{path}: {element}: {message}")
 
 
-def _locate(path: Path) -> tuple[Path, tempfile.TemporaryDirectory | None]:
-    """The SSD file of `path` (archive, folder or SSD), extracting an archive."""
+#: Largest SSD read (the file, or its uncompressed size inside an .ssp): parsed in one piece,
+#: 16 MiB take 0.25 s (read in pieces, expat's time grows with the square of a token's size:
+#: 1 GB of spaces took more than 600 s).
+MAX_SSD_BYTES = 16 << 20
+#: The 32-bit range of an FMI 2.0 Integer (fmi2Integer is a C int).
+INT32 = (-(2**31), 2**31 - 1)
+#: A source that names a URI scheme ("file:", "http:", a drive "C:").
+_SCHEME = re.compile(r"^[A-Za-z][A-Za-z0-9+.-]*:")
+
+
+class _Archive:
+    """A packed .ssp: its directory checked once (gearfmu.safezip), then only what is needed
+    (the SSD, each referenced FMU) extracted into a private temporary folder."""
+
+    def __init__(self, path: Path, limits: safezip.Limits = safezip.LIMITS) -> None:
+        self.path, self.limits, self.budget = path, limits, [limits.total_bytes]
+        try:
+            self.archive, self.members = safezip.open_checked(path, limits)
+        except safezip.ArchiveError as exc:
+            raise SystemError_(str(exc).replace("unreadable ZIP archive",
+                                                "unreadable SSP archive")) from None
+        self.workdir = tempfile.TemporaryDirectory(prefix="gearfmu_ssp_")
+        self.root = Path(self.workdir.name)
+
+    def extract(self, name: str) -> Path:
+        try:
+            safezip.extract(self.archive, self.members, [name], self.root, str(self.path),
+                            self.limits, self.budget)
+        except safezip.ArchiveError as exc:
+            raise SystemError_(str(exc)) from None
+        return self.root.joinpath(*name.split("/"))
+
+    def close(self) -> None:
+        self.archive.close()
+        self.workdir.cleanup()
+
+
+def _locate(path: Path) -> tuple[Path, _Archive | None]:
+    """The SSD file of `path` (archive, folder or SSD); of an archive, the SSD alone is
+    extracted (after its size is checked)."""
     if not path.exists():
         raise SystemError_(f"{path}: no such file or folder")
     if path.is_dir():
         return path / SSD_NAME, None
     if zipfile.is_zipfile(path):
-        workdir = tempfile.TemporaryDirectory(prefix="gearfmu_ssp_")
+        archive = _Archive(path)
         try:
-            with zipfile.ZipFile(path) as archive:
-                archive.extractall(workdir.name)
-        except (zipfile.BadZipFile, OSError) as exc:
-            workdir.cleanup()
-            raise SystemError_(f"{path}: unreadable SSP archive ({exc})") from exc
-        return Path(workdir.name) / SSD_NAME, workdir
+            info = archive.members.get(SSD_NAME)
+            if info is None:
+                raise SystemError_(f"{path}: no {SSD_NAME}")
+            if info.file_size > MAX_SSD_BYTES:
+                raise _fail(path, SSD_NAME, f"{info.file_size} bytes uncompressed, more than "
+                            f"the limit of {MAX_SSD_BYTES}")
+            return archive.extract(SSD_NAME), archive
+        except BaseException:
+            archive.close()
+            raise
     return path, None
 
 
-def _value(element: ET.Element) -> float | int:
-    for kind, cast in (("Real", float), ("Integer", int), ("Boolean", None)):
-        typed = element.find(f"ssv:{kind}", NS)
-        if typed is not None:
-            text = typed.get("value", "")
-            if cast is None:
-                return int(text.strip().lower() in ("true", "1"))
-            return cast(text)
-    raise ValueError("no ssv:Real, ssv:Integer or ssv:Boolean value")
+def _parse(path: Path, ssd: Path) -> ET.Element:
+    """The SSD's root element: its size checked first, then parsed in one piece (linear)."""
+    if not ssd.is_file():
+        raise SystemError_(f"{path}: no {SSD_NAME}")
+    with ssd.open("rb") as f:
+        data = f.read(MAX_SSD_BYTES + 1)
+    if len(data) > MAX_SSD_BYTES:
+        raise _fail(path, ssd.name, f"larger than the limit of {MAX_SSD_BYTES} bytes")
+    try:
+        return ET.fromstring(data)
+    except ET.ParseError as exc:
+        raise _fail(path, SSD_NAME, f"not well-formed XML ({exc})") from exc
+
+
+def _archive_member(source: str) -> str | None:
+    """The archive member a component's source names, None if it points outside the archive
+    (absolute, a URI scheme or drive, or climbing out with '..')."""
+    if _SCHEME.match(source) or source.startswith(("/", "\\")) or "\\" in source:
+        return None
+    return safezip.safe_name(posixpath.normpath(source))
+
+
+def _declared(var, name: str) -> float | None:
+    text = getattr(var, name, None)
+    if text is None and getattr(var, "declaredType", None) is not None:
+        text = getattr(var.declaredType, name, None)
+    try:
+        return None if text is None else float(text)
+    except ValueError:
+        return None
+
+
+def _value(element: ET.Element, var) -> float | int | bool:
+    """The value of a parameter binding for the FMU variable `var` (fmpy's ModelVariable):
+    a finite Real; an integral Integer within 32 bits; a Boolean true/false/1/0; each
+    within the variable's declared min and max. ValueError says what is wrong."""
+    typed = [t for t in element if t.tag.startswith(f"{{{NS['ssv']}}}")]
+    if len(typed) != 1:
+        raise ValueError("needs one ssv:Real, ssv:Integer or ssv:Boolean value")
+    kind, text = typed[0].tag.split("}")[1], typed[0].get("value")
+    if text is None:
+        raise ValueError(f"ssv:{kind} has no value attribute")
+    text = text.strip()
+    if var.type == "Boolean":
+        if kind != "Boolean" or text not in ("true", "false", "1", "0"):
+            raise ValueError(f"value {text!r} (ssv:{kind}) for a Boolean: give ssv:Boolean "
+                             "true or false")
+        return text in ("true", "1")
+    if var.type not in ("Real", "Integer", "Enumeration"):
+        raise ValueError(f"is a {var.type} variable: only Real, Integer and Boolean values "
+                         "can be set")
+    if kind not in ("Real", "Integer"):
+        raise ValueError(f"value {text!r} (ssv:{kind}) for a {var.type} variable")
+    value: float | int
+    if kind == "Integer" and re.fullmatch(r"[+-]?[0-9]+", text):
+        value = int(text)
+    else:
+        try:
+            value = float(text)
+        except ValueError:
+            raise ValueError(f"value {text!r} is not a number") from None
+        if not math.isfinite(value):
+            raise ValueError(f"value {text!r} is not finite")
+    if var.type != "Real":
+        if value != int(value):
+            raise ValueError(f"value {text!r} for an {var.type}: not a whole number")
+        value = int(value)
+        if not INT32[0] <= value <= INT32[1]:
+            raise ValueError(f"value {text} is outside the 32-bit {var.type} range "
+                             f"[{INT32[0]}, {INT32[1]}]")
+    else:
+        value = float(value)
+    low, high = _declared(var, "min"), _declared(var, "max")
+    if (low is not None and value < low) or (high is not None and value > high):
+        raise ValueError(f"value {text} is outside the declared range [{low}, {high}]")
+    return value
+
+
+def _time(path: Path, element: str, attribute: str, text: str | None) -> float | None:
+    """A finite time attribute of the SSD (None if absent); one line naming it otherwise."""
+    if text is None:
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise _fail(path, element, f"{attribute} {text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise _fail(path, element, f"{attribute} {text!r} is not finite")
+    return value
 
 
 def _number(element: ET.Element, name: str) -> float:
@@ -145,12 +293,39 @@ def read_system(path: Path | str) -> System:
     """Parse and validate a system; raises SystemError_ (one line) on any defect."""
     path = Path(path)
     ssd, workdir = _locate(path)
-    if not ssd.is_file():
-        raise SystemError_(f"{path}: no {SSD_NAME}")
     try:
-        root = ET.parse(ssd).getroot()
-    except ET.ParseError as exc:
-        raise _fail(path, SSD_NAME, f"not well-formed XML ({exc})") from exc
+        return _read(path, ssd, workdir)
+    except BaseException:
+        if workdir is not None:
+            workdir.close()
+        raise
+
+
+def _component_fmu(path: Path, ssd: Path, workdir: _Archive | None, where: str,
+                   source: str) -> Path:
+    """The FMU file a component's source names: inside an archive, a member of it (a source
+    outside it is refused); for a folder or SSD, a file relative to the SSD."""
+    if workdir is None:
+        fmu = (ssd.parent / source).resolve()
+        if not fmu.is_file():
+            raise _fail(path, where, f"FMU {fmu} not found (build it with `gearfmu build`)")
+    else:
+        member = _archive_member(source)
+        if member is None:
+            raise _fail(path, where, f"source {source!r} points outside the archive: "
+                        "refused (an .ssp must hold its FMUs)")
+        if member not in workdir.members:
+            raise _fail(path, where, f"FMU {source} not found in the archive")
+        fmu = workdir.extract(member)
+    try:
+        safezip.check_fmu(fmu)
+    except safezip.ArchiveError as exc:
+        raise _fail(path, where, f"FMU refused: {exc}") from None
+    return fmu
+
+
+def _read(path: Path, ssd: Path, workdir: _Archive | None) -> System:
+    root = _parse(path, ssd)
     system = root.find("ssd:System", NS)
     if system is None:
         raise _fail(path, SSD_NAME, "no ssd:System element")
@@ -166,10 +341,7 @@ def read_system(path: Path | str) -> System:
         source = element.get("source")
         if not source:
             raise _fail(path, where, "no source attribute")
-        fmu = (ssd.parent / source).resolve()
-        if not fmu.is_file():
-            shown = fmu if workdir is None else source
-            raise _fail(path, where, f"FMU {shown} not found (build it with `gearfmu build`)")
+        fmu = _component_fmu(path, ssd, workdir, where, source)
         try:
             md = read_model_description(str(fmu), validate=False)
         except Exception as exc:  # fmpy raises many kinds for a broken archive
@@ -202,7 +374,7 @@ def read_system(path: Path | str) -> System:
                 raise _fail(path, pwhere, f"is an {var.causality} of {fmu.name}, not a "
                             "parameter or input")
             try:
-                component.start_values[pname] = _value(parameter)
+                component.start_values[pname] = _value(parameter, var)
             except ValueError as exc:
                 raise _fail(path, pwhere, str(exc)) from exc
         components[name] = component
@@ -244,22 +416,23 @@ def read_system(path: Path | str) -> System:
     settings = RunSettings()
     experiment = root.find("ssd:DefaultExperiment", NS)
     if experiment is not None:
-        settings.start_time = float(experiment.get("startTime", 0.0))
-        if experiment.get("stopTime") is not None:
-            settings.stop_time = float(experiment.get("stopTime"))
+        where = "ssd:DefaultExperiment"
+        settings.start_time = _time(path, where, "startTime", experiment.get("startTime")) or 0.0
+        settings.stop_time = _time(path, where, "stopTime", experiment.get("stopTime"))
+        if settings.stop_time is not None and not settings.stop_time > settings.start_time:
+            raise _fail(path, where, f"stopTime {experiment.get('stopTime')!r} is not after "
+                        f"startTime {settings.start_time!r}")
     for annotation in root.iter(f"{{{NS['ssc']}}}Annotation"):
         if annotation.get("type") == RUN_ANNOTATION:
             run = next(iter(annotation), None)
             if run is not None:
-                if run.get("step"):
-                    settings.step = float(run.get("step"))
+                for attribute, key in (("step", "step"), ("outputInterval", "output_interval")):
+                    value = _time(path, RUN_ANNOTATION, attribute, run.get(attribute) or None)
+                    if value is not None and not value > 0:
+                        raise _fail(path, RUN_ANNOTATION, f"{attribute} "
+                                    f"{run.get(attribute)!r} must be positive")
+                    setattr(settings, key, value)
                 settings.scheme = run.get("scheme") or None
-                if run.get("outputInterval"):
-                    try:
-                        settings.output_interval = float(run.get("outputInterval"))
-                    except ValueError:
-                        raise _fail(path, RUN_ANNOTATION, f"outputInterval "
-                                    f"{run.get('outputInterval')!r} is not a number") from None
                 settings.plot = tuple(run.get("plot", "").split())
                 settings.schedule = tuple(_event(e) for e in run
                                           if e.tag.endswith(("}Change", "}Ramp")))
@@ -270,11 +443,13 @@ def read_system(path: Path | str) -> System:
             where = f"{type(event).__name__} of {port!r}"
             if var is None or var.causality != "input" or Port(component, variable) in driven:
                 raise _fail(path, where, "not an unconnected input of a component")
+            if var.type != "Real":  # a ramp or a Real value would be truncated
+                raise _fail(path, where, f"a {var.type} input: only Real inputs are scheduled")
             wrong = problem(event, events[k - 1] if k else None)
             if wrong:
                 raise _fail(path, where, wrong)
-    return System(root.get("name", ssd.parent.name), path, components, connections, settings,
-                  workdir)
+    name = root.get("name", path.stem if workdir is not None else ssd.parent.name)
+    return System(name, path, components, connections, settings, workdir)
 
 
 def pack(folder: Path | str, out: Path | str) -> Path:
@@ -282,7 +457,7 @@ def pack(folder: Path | str, out: Path | str) -> Path:
     and the SSD's sources are rewritten to point there (what libcosim and ecos expect)."""
     folder, out = Path(folder), Path(out)
     system = read_system(folder)  # validates first: nothing is written for a bad system
-    tree = ET.parse(folder / SSD_NAME)
+    tree = ET.ElementTree(_parse(folder, folder / SSD_NAME))
     for prefix, uri in NS.items():
         ET.register_namespace(prefix, uri)
     for element in tree.getroot().iter(f"{{{NS['ssd']}}}Component"):

@@ -32,7 +32,8 @@ def test_kernel_is_compiled_once_into_the_cache(tmp_path: Path) -> None:
     library = kernel.build(tmp_path)
     stamp = library.stat().st_mtime_ns
     assert kernel.build(tmp_path) == library and library.stat().st_mtime_ns == stamp
-    assert [p.name for p in tmp_path.iterdir()] == [library.name]  # no temporary left
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        library.name, kernel.checksum_file(library).name]  # no temporary left
 
 
 def test_concurrent_first_builds_each_get_a_whole_library(tmp_path: Path) -> None:
@@ -45,7 +46,7 @@ def test_concurrent_first_builds_each_get_a_whole_library(tmp_path: Path) -> Non
     outputs = [p.communicate(timeout=120) for p in procs]
     assert all(p.returncode == 0 for p in procs), outputs
     assert {int(out) for out, _ in outputs} == {kernel.ctypes.sizeof(kernel.KernelSystem)}
-    assert len(list(tmp_path.iterdir())) == 1
+    assert len(list(tmp_path.iterdir())) == 2  # the library and its checksum
 
 
 def test_missing_compiler_is_one_line(tmp_path: Path, monkeypatch) -> None:

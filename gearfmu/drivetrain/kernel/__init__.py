@@ -4,6 +4,13 @@ the FMUs, cached by the hash of what went into it, loaded with ctypes.
 The cache is ``$GEARFMU_CACHE`` or ``~/.cache/gearfmu``; a library is compiled to a temporary
 file in the cache and renamed into place, so concurrent first runs each produce a whole file
 and the last rename wins (they are identical).
+
+Code is loaded from the cache only if it is safe to: the folder is created 0700 and refused
+(one line) if it belongs to another user or can be written by group or others; beside each
+library its SHA-256 is written at build time (``<library>.sha256``), and a library that is
+not this user's, is writable by others, has no such file or does not match it (a flipped
+byte, a file planted under the predictable name) is rebuilt and atomically replaced, never
+loaded.
 """
 
 from __future__ import annotations
@@ -11,6 +18,7 @@ from __future__ import annotations
 import ctypes
 import functools
 import hashlib
+import hmac
 import os
 import tempfile
 from pathlib import Path
@@ -95,21 +103,51 @@ def build(cache: Path | None = None) -> Path:
     digest = hashlib.sha256("\0".join(identity).encode())
     for path in inputs:
         digest.update(path.read_bytes())
-    folder = cache or cache_dir()
+    folder = toolchain.private_folder(cache or cache_dir(), "step-kernel cache")
     target = folder / f"step_kernel-{digest.hexdigest()[:20]}{toolchain.HOST.suffix}"
-    if target.is_file():
+    if trusted(target):
         return target
-    folder.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(prefix=".step_kernel-", suffix=toolchain.HOST.suffix,
-                                         dir=folder)
-    os.close(handle)
+    temporaries = []
     try:
-        toolchain.run([*command, temporary], "compiling the master's step kernel")
-        os.replace(temporary, target)
+        for suffix in (toolchain.HOST.suffix, ".sha256"):
+            handle, name = tempfile.mkstemp(prefix=".step_kernel-", suffix=suffix, dir=folder)
+            os.close(handle)
+            temporaries.append(name)
+        library, checksum = temporaries
+        toolchain.run([*command, library], "compiling the master's step kernel")
+        os.chmod(library, 0o700)  # the linker's mode follows the umask (group-writable: 002)
+        Path(checksum).write_text(f"{_sha256(Path(library))}  {target.name}\n")
+        # the checksum first: a reader in between sees the old library against the new sum
+        # and rebuilds, or (the same build) a match
+        os.replace(checksum, checksum_file(target))
+        os.replace(library, target)
     finally:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
+        for name in temporaries:
+            if os.path.exists(name):
+                os.unlink(name)
     return target
+
+
+def checksum_file(library: Path) -> Path:
+    """Where the SHA-256 of a cached library is kept."""
+    return library.with_name(library.name + ".sha256")
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def trusted(library: Path) -> bool:
+    """Whether the cached library may be loaded: a private file of this user whose content
+    has the SHA-256 written beside it when it was built."""
+    checksum = checksum_file(library)
+    if not (toolchain.private_file(library) and toolchain.private_file(checksum)):
+        return False
+    try:
+        expected = checksum.read_text().split()[0]
+        return hmac.compare_digest(expected, _sha256(library))
+    except (OSError, IndexError, UnicodeDecodeError, TypeError):  # TypeError: not ASCII
+        return False
 
 
 def clock_cost(reads: int = 1_000_000) -> float:
@@ -119,7 +157,7 @@ def clock_cost(reads: int = 1_000_000) -> float:
 
 @functools.cache
 def library() -> ctypes.CDLL:
-    lib = ctypes.CDLL(str(build()))
+    lib = ctypes.CDLL(str(build()))  # verified (or just built) by build()
     # plain addresses: a pointer object per call would cost more than a short chunk of steps
     lib.gk_advance.argtypes = [ctypes.c_void_p, ctypes.c_longlong, ctypes.c_void_p]
     lib.gk_advance.restype = ctypes.c_int
