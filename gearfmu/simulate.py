@@ -18,7 +18,6 @@ import io
 import json
 import math
 import os
-import re
 import shutil
 import tempfile
 from collections.abc import Iterable, Mapping
@@ -180,15 +179,12 @@ def coerce(variable: DeclaredVariable, raw: str | float | int, where: str = "") 
         raise SimulationError(f"{variable.name} is a {variable.type} variable; only Real and "
                               "Integer values can be set")
     value: float | int
-    if (variable.type in INTEGER_TYPES and isinstance(raw, str)
-            and re.fullmatch(r"[+-]?[0-9]+", raw.strip())):
-        value = int(raw)  # exact: through float, 2**53 + 1 would round
-    elif variable.type in INTEGER_TYPES and isinstance(raw, int):
-        value = int(raw)
+    if variable.type in INTEGER_TYPES and isinstance(raw, int):
+        value = int(raw)  # exact (float() of 10**400 overflows)
     else:
         try:
             value = float(raw)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise SimulationError(f"{variable.name} = {raw!r}{context} is not a number"
                                   ) from None
         if not math.isfinite(value):
