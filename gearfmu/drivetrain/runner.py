@@ -33,6 +33,8 @@ DEFAULT_STOP = 0.5  # [s]
 FLUSH_ROWS = 500
 #: Longest output file stem [bytes of UTF-8], well below the 255 of common file systems.
 MAX_STEM_BYTES = 100
+#: Most signals plotted (one panel each).
+MAX_PLOTS = 32
 #: Windows device names: "NUL.csv" is not a file there.
 _RESERVED = {"CON", "PRN", "AUX", "NUL", *(f"{d}{i}" for d in ("COM", "LPT") for i in range(10))}
 
@@ -116,7 +118,10 @@ def _run(system: System, out: Path, step: float | None, stop: float | None, sche
         raise SystemError_(f"{system.path}: the run from {start:g} to {stop:g} s is shorter "
                            f"than one step of {step:g} s")
     scheme = scheme or settings.scheme or DEFAULT_SCHEME
-    chosen = tuple(plot) if plot else settings.plot
+    chosen = tuple(dict.fromkeys(plot)) if plot else settings.plot
+    if len(chosen) > MAX_PLOTS:  # a panel each: a hostile list would draw for hours
+        raise SystemError_(f"{system.path}: {len(chosen)} plot signals, more than the limit "
+                           f"of {MAX_PLOTS}")
     for signal in chosen:
         component, _, variable = signal.partition(".")
         if component not in system.components or not variable:

@@ -126,6 +126,9 @@ def _fail(path: Path, element: str, message: str) -> SystemError_:
 #: 16 MiB take 0.25 s (read in pieces, expat's time grows with the square of a token's size:
 #: 1 GB of spaces took more than 600 s).
 MAX_SSD_BYTES = 16 << 20
+#: Most components of a system: each is instantiated, and the implicit scheme's Jacobian is
+#: dense in the connected outputs (the shipped cases have 5).
+MAX_COMPONENTS = 1000
 #: The 32-bit range of an FMI 2.0 Integer (fmi2Integer is a C int).
 INT32 = (-(2**31), 2**31 - 1)
 #: A source that names a URI scheme ("file:", "http:", a drive "C:").
@@ -136,8 +139,10 @@ class _Archive:
     """A packed .ssp: its directory checked once (gearfmu.safezip), then only what is needed
     (the SSD, each referenced FMU) extracted into a private temporary folder."""
 
-    def __init__(self, path: Path, limits: safezip.Limits = safezip.LIMITS) -> None:
+    def __init__(self, path: Path, limits: safezip.Limits | None = None) -> None:
+        limits = limits or safezip.LIMITS
         self.path, self.limits, self.budget = path, limits, [limits.total_bytes]
+        self.extracted: set[str] = set()
         try:
             self.archive, self.members = safezip.open_checked(path, limits)
         except safezip.ArchiveError as exc:
@@ -147,12 +152,16 @@ class _Archive:
         self.root = Path(self.workdir.name)
 
     def extract(self, name: str) -> Path:
+        target = self.root.joinpath(*name.split("/"))
+        if name in self.extracted:  # two components of one FMU: extracted (and counted) once
+            return target
         try:
             safezip.extract(self.archive, self.members, [name], self.root, str(self.path),
                             self.limits, self.budget)
         except safezip.ArchiveError as exc:
             raise SystemError_(str(exc)) from None
-        return self.root.joinpath(*name.split("/"))
+        self.extracted.add(name)
+        return target
 
     def close(self) -> None:
         self.archive.close()
@@ -333,7 +342,12 @@ def _read(path: Path, ssd: Path, workdir: _Archive | None) -> System:
     components: dict[str, Component] = {}
     connector_units: dict[Port, str | None] = {}
     variables: dict[str, dict] = {}
-    for element in system.findall("ssd:Elements/ssd:Component", NS):
+    elements = system.findall("ssd:Elements/ssd:Component", NS)
+    if len(elements) > MAX_COMPONENTS:
+        raise _fail(path, "ssd:Elements", f"{len(elements)} components, more than the limit "
+                    f"of {MAX_COMPONENTS}")
+    descriptions: dict[Path, object] = {}  # one parse per FMU, however many components
+    for element in elements:
         name = element.get("name", "")
         where = f"Component {name!r}"
         if not name or name in components:
@@ -343,9 +357,10 @@ def _read(path: Path, ssd: Path, workdir: _Archive | None) -> System:
             raise _fail(path, where, "no source attribute")
         fmu = _component_fmu(path, ssd, workdir, where, source)
         try:
-            md = read_model_description(str(fmu), validate=False)
+            md = descriptions.get(fmu) or read_model_description(str(fmu), validate=False)
         except Exception as exc:  # fmpy raises many kinds for a broken archive
             raise _fail(path, where, f"unreadable FMU {fmu.name}: {exc}") from exc
+        descriptions[fmu] = md
         if md.coSimulation is None:
             raise _fail(path, where, f"{fmu.name} is not a Co-Simulation FMU")
         variables[name] = {v.name: v for v in md.modelVariables}
@@ -433,7 +448,7 @@ def _read(path: Path, ssd: Path, workdir: _Archive | None) -> System:
                                     f"{run.get(attribute)!r} must be positive")
                     setattr(settings, key, value)
                 settings.scheme = run.get("scheme") or None
-                settings.plot = tuple(run.get("plot", "").split())
+                settings.plot = tuple(dict.fromkeys(run.get("plot", "").split()))
                 settings.schedule = tuple(_event(e) for e in run
                                           if e.tag.endswith(("}Change", "}Ramp")))
     for port, events in by_port(settings.schedule).items():

@@ -360,3 +360,40 @@ def test_boolean_values_are_true_or_false(tmp_path: Path, value: str, accepted: 
             ssp.read_system(ssd.parent)
     else:
         assert ssp.read_system(ssd.parent).components["b"].start_values["flag"] is accepted
+
+
+def test_component_count_is_capped_and_one_fmu_read_once(tmp_path: Path, tmpdir_: Path,
+                                                         monkeypatch) -> None:
+    fmu = "resources/Load.fmu"
+    ssd = ssp.write_ssd(tmp_path / "u" / ssp.SSD_NAME, "three",
+                        {f"load{k}": fmu for k in range(3)}, [], {}, stop_time=STOP)
+    path = _archive(tmp_path / "three.ssp", {ssp.SSD_NAME: ssd.read_bytes(),
+                                             fmu: built_fmus()["Load"]})
+    size = zipfile.ZipFile(path).getinfo(fmu).file_size
+    # the budget holds the SSD and one copy of the FMU: three copies would exceed it
+    budget = safezip.Limits(total_bytes=size + ssd.stat().st_size + 10)
+    monkeypatch.setattr(safezip, "LIMITS", budget)
+    parsed: list[str] = []
+    read = ssp.read_model_description
+
+    def counting(name, **kwargs):
+        parsed.append(name)
+        return read(name, **kwargs)
+
+    monkeypatch.setattr(ssp, "read_model_description", counting)
+    with ssp.read_system(path) as system:
+        assert len(system.components) == 3 and len(parsed) == 1
+    monkeypatch.setattr(ssp, "MAX_COMPONENTS", 2)
+    with pytest.raises(ssp.SystemError_, match="3 components, more than the limit of 2"):
+        ssp.read_system(path)
+
+
+def test_plot_signals_are_capped(tmp_path: Path, monkeypatch, capsys) -> None:
+    monkeypatch.setattr(runner, "MAX_PLOTS", 2)
+    ssd = _load_system(tmp_path / "s")
+    out = tmp_path / "out"
+    plots = [a for s in ("load.theta", "load.omega", "load.theta", "load.T_L")
+             for a in ("--plot", s)]
+    code, err = _run_cli(ssd.parent, out, capsys, *plots)
+    assert code == 2 and "3 plot signals, more than the limit of 2" in err  # repeats once
+    assert not out.exists()
