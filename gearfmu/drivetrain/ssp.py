@@ -236,14 +236,14 @@ def _value(element: ET.Element, var) -> float | int | bool:
     text = text.strip()
     if var.type == "Boolean":
         if kind != "Boolean" or text not in ("true", "false", "1", "0"):
-            raise ValueError(f"value {text!r} (ssv:{kind}) for a Boolean: give ssv:Boolean "
-                             "true or false")
+            raise ValueError(f"value {text!r} (ssv:{kind}) for the Boolean variable: give "
+                             "ssv:Boolean true or false")
         return text in ("true", "1")
     if var.type not in ("Real", "Integer", "Enumeration"):
         raise ValueError(f"is a {var.type} variable: only Real, Integer and Boolean values "
                          "can be set")
     if kind not in ("Real", "Integer"):
-        raise ValueError(f"value {text!r} (ssv:{kind}) for a {var.type} variable")
+        raise ValueError(f"value {text!r} (ssv:{kind}) for the {var.type} variable")
     value: float | int
     if kind == "Integer" and re.fullmatch(r"[+-]?[0-9]+", text):
         value = int(text)
@@ -256,7 +256,7 @@ def _value(element: ET.Element, var) -> float | int | bool:
             raise ValueError(f"value {text!r} is not finite")
     if var.type != "Real":
         if value != int(value):
-            raise ValueError(f"value {text!r} for an {var.type}: not a whole number")
+            raise ValueError(f"value {text!r} for the {var.type} variable: not a whole number")
         value = int(value)
         if not INT32[0] <= value <= INT32[1]:
             raise ValueError(f"value {text} is outside the 32-bit {var.type} range "
@@ -459,7 +459,8 @@ def _read(path: Path, ssd: Path, workdir: _Archive | None) -> System:
             if var is None or var.causality != "input" or Port(component, variable) in driven:
                 raise _fail(path, where, "not an unconnected input of a component")
             if var.type != "Real":  # a ramp or a Real value would be truncated
-                raise _fail(path, where, f"a {var.type} input: only Real inputs are scheduled")
+                raise _fail(path, where, f"the input is of type {var.type}: only Real inputs "
+                            "are scheduled")
             wrong = problem(event, events[k - 1] if k else None)
             if wrong:
                 raise _fail(path, where, wrong)

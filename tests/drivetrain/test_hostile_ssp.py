@@ -281,11 +281,11 @@ BAD_VALUES = [
                  id="law-2^32"),
     pytest.param('<ssv:Parameter name="J"><ssv:Real value="2.0"/>',
                  '<ssv:Parameter name="law"><ssv:Real value="1.7"/>',
-                 r"Parameter 'law': value '1.7' for an Integer: not a whole number",
+                 r"Parameter 'law': value '1.7' for the Integer variable: not a whole number",
                  id="real-for-integer"),
     pytest.param('<ssv:Parameter name="J"><ssv:Real value="2.0"/>',
                  '<ssv:Parameter name="law"><ssv:Boolean value="yes"/>',
-                 r"Parameter 'law': value 'yes' \(ssv:Boolean\) for a Integer",
+                 r"Parameter 'law': value 'yes' \(ssv:Boolean\) for the Integer variable",
                  id="boolean-for-integer"),
     pytest.param('<ssv:Parameter name="J"><ssv:Real value="2.0"/>',
                  '<ssv:Parameter name="law"><ssv:Integer value="3"/>',
@@ -356,7 +356,7 @@ def test_boolean_values_are_true_or_false(tmp_path: Path, value: str, accepted: 
     _edit(ssd, '<ssv:Integer value="1"/>', f'<ssv:Boolean value="{value}"/>')
     if accepted is None:
         with pytest.raises(ssp.SystemError_, match=rf"Parameter 'flag': value '{value}' "
-                           r"\(ssv:Boolean\) for a Boolean"):
+                           r"\(ssv:Boolean\) for the Boolean variable"):
             ssp.read_system(ssd.parent)
     else:
         assert ssp.read_system(ssd.parent).components["b"].start_values["flag"] is accepted
