@@ -35,6 +35,7 @@ from .analysis import (
     sideband_energy_ratio,
     sideband_ratio,
 )
+from .fmi.declared import INT32, declared_range
 
 if TYPE_CHECKING:
     from fmpy.model_description import ModelDescription
@@ -61,8 +62,6 @@ ZOOM_REVOLUTIONS = 2
 
 #: FMI 2.0 types whose values are integers (an Enumeration is set with fmi2SetInteger).
 INTEGER_TYPES = ("Integer", "Enumeration")
-#: What an fmi2Integer (a C int) holds: a larger value would be wrapped by ctypes.
-INT32 = (-(2**31), 2**31 - 1)
 
 
 class SimulationError(Exception):
@@ -130,17 +129,6 @@ def read_co_simulation_description(fmu: str | os.PathLike) -> ModelDescription:
     return md
 
 
-def _declared(variable, name: str) -> float | None:
-    """The variable's declared min or max (else its declared type's), None if none."""
-    text = getattr(variable, name, None)
-    if text is None and variable.declaredType is not None:
-        text = getattr(variable.declaredType, name, None)
-    try:
-        return None if text is None else float(text)
-    except ValueError:
-        return None
-
-
 def read_interface(fmu: str | os.PathLike) -> Interface:
     """Read the FMU's modelDescription.xml; SimulationError if it is missing or not an FMU."""
     path = Path(fmu)
@@ -151,8 +139,7 @@ def read_interface(fmu: str | os.PathLike) -> Interface:
             continue
         unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None) or ""
         groups[v.causality][v.name] = DeclaredVariable(
-            v.name, v.type, v.causality, unit, _number(v.start, v.type),
-            _declared(v, "min"), _declared(v, "max"))
+            v.name, v.type, v.causality, unit, _number(v.start, v.type), *declared_range(v))
     de = md.defaultExperiment
     stop = float(de.stopTime) if de is not None and de.stopTime is not None else None
     step = float(de.stepSize) if de is not None and de.stepSize is not None else None

@@ -46,8 +46,9 @@ from fmpy.fmi2 import (
 )
 
 from .. import safezip
+from ..fmi.declared import INT32
 from . import kernel
-from .ssp import INT32, Port, System
+from .ssp import Port, System
 
 SCHEMES = ("implicit", "jacobi", "gauss-seidel")
 DEFAULT_SCHEME = "implicit"

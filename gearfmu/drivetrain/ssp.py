@@ -34,6 +34,7 @@ from pathlib import Path
 from fmpy import read_model_description
 
 from .. import safezip
+from ..fmi.declared import INT32, declared_range
 from .schedule import Change, Event, Ramp, as_event, by_port, problem
 
 NS = {
@@ -129,8 +130,6 @@ MAX_SSD_BYTES = 16 << 20
 #: Most components of a system: each is instantiated, and the implicit scheme's Jacobian is
 #: dense in the connected outputs (the shipped cases have 5).
 MAX_COMPONENTS = 1000
-#: The 32-bit range of an FMI 2.0 Integer (fmi2Integer is a C int).
-INT32 = (-(2**31), 2**31 - 1)
 #: A source that names a URI scheme ("file:", "http:", a drive "C:").
 _SCHEME = re.compile(r"^[A-Za-z][A-Za-z0-9+.-]*:")
 
@@ -213,16 +212,6 @@ def _archive_member(source: str) -> str | None:
     return safezip.safe_name(posixpath.normpath(source))
 
 
-def _declared(var, name: str) -> float | None:
-    text = getattr(var, name, None)
-    if text is None and getattr(var, "declaredType", None) is not None:
-        text = getattr(var.declaredType, name, None)
-    try:
-        return None if text is None else float(text)
-    except ValueError:
-        return None
-
-
 def _value(element: ET.Element, var) -> float | int | bool:
     """The value of a parameter binding for the FMU variable `var` (fmpy's ModelVariable):
     a finite Real; an integral Integer within 32 bits; a Boolean true/false/1/0; each
@@ -263,7 +252,7 @@ def _value(element: ET.Element, var) -> float | int | bool:
                              f"[{INT32[0]}, {INT32[1]}]")
     else:
         value = float(value)
-    low, high = _declared(var, "min"), _declared(var, "max")
+    low, high = declared_range(var)
     if (low is not None and value < low) or (high is not None and value > high):
         raise ValueError(f"value {text} is outside the declared range [{low}, {high}]")
     return value
