@@ -397,3 +397,19 @@ def test_plot_signals_are_capped(tmp_path: Path, monkeypatch, capsys) -> None:
     code, err = _run_cli(ssd.parent, out, capsys, *plots)
     assert code == 2 and "3 plot signals, more than the limit of 2" in err  # repeats once
     assert not out.exists()
+
+
+@pytest.mark.parametrize(("option", "message"), [
+    (["--step", "nan"], "step = nan must be a positive, finite time"),
+    (["--step", "0"], "step = 0.0 must be a positive, finite time"),
+    (["--stop", "inf"], "stop = inf must be a finite time after the start time 0 s"),
+    (["--stop", "-1"], "stop = -1.0 must be a finite time after the start time 0 s"),
+    (["--stop", "1e-5"], "shorter than one step of 0.0001 s"),
+])
+def test_bad_command_line_times_are_one_line(tmp_path: Path, option: list[str], message: str,
+                                             capsys) -> None:
+    ssd = _load_system(tmp_path / "s")
+    out = tmp_path / "out"
+    code, err = _run_cli(ssd.parent, out, capsys, *option)
+    assert code == 2 and len(err.splitlines()) == 1 and message in err, err
+    assert not out.exists()
