@@ -153,7 +153,9 @@ def private_folder(folder: Path, what: str) -> Path:
         raise BuildError(f"{what} {folder}: cannot create it ({exc})") from exc
     if not stat.S_ISDIR(info.st_mode):
         raise BuildError(f"{what} {folder} is not a folder")
-    if hasattr(os, "geteuid") and info.st_uid != os.geteuid():
+    if os.name != "posix":  # no owner or POSIX mode bits to check (Windows: ACLs)
+        return folder
+    if info.st_uid != os.geteuid():
         raise BuildError(f"{what} {folder} belongs to user id {info.st_uid}, not to you "
                          f"({os.geteuid()}): refused (give gearfmu a folder of your own)")
     if info.st_mode & 0o022:
@@ -169,8 +171,10 @@ def private_file(path: Path) -> bool:
         info = path.lstat()
     except OSError:
         return False
+    if os.name != "posix":
+        return stat.S_ISREG(info.st_mode)
     return (stat.S_ISREG(info.st_mode) and not info.st_mode & 0o022
-            and (not hasattr(os, "geteuid") or info.st_uid == os.geteuid()))
+            and info.st_uid == os.geteuid())
 
 
 def run(command: Sequence[str], what: str, cwd: Path | None = None) -> None:
