@@ -7,7 +7,7 @@ number of entries, each entry's uncompressed size, its compression ratio, the to
 is extracted, and every entry's name (no absolute name, drive, backslash, NUL or `..`
 component, no name twice). The copy counts the bytes again, so a directory that understates
 a size cannot get more onto the disk than it declared. Only the members asked for are
-extracted (for an FMU: modelDescription.xml, binaries/ and resources/).
+extracted (for an FMU: modelDescription.xml, resources/ and this platform's binaries/).
 """
 
 from __future__ import annotations
@@ -20,8 +20,6 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-#: What an FMU host needs of an FMU (fmpy's simulate_fmu extracts the same).
-FMU_PARTS = ("binaries/", "resources/")
 FMU_DESCRIPTION = "modelDescription.xml"
 _CHUNK = 1 << 20
 
@@ -153,12 +151,21 @@ def _check_description(path: Path | str, members: dict[str, zipfile.ZipInfo],
                            f"than the limit of {limits.description_bytes}")
 
 
+def fmu_parts() -> tuple[str, ...]:
+    """What a host on this machine needs of an FMU besides its model description: resources/
+    and the binaries of this platform, in the FMI 2.0 and 3.0 folder names (fmpy's)."""
+    import fmpy
+
+    return ("resources/", f"binaries/{fmpy.platform}/", f"binaries/{fmpy.platform_tuple}/")
+
+
 def extract_fmu(path: Path | str, limits: Limits = LIMITS,
                 wanted: Callable[[str], bool] | None = None) -> Path:
-    """Extract what a host needs of an FMU (model description, binaries, resources) into a
-    new temporary folder, after checking the archive; the caller removes the folder (also on
-    error: nothing is left behind when this raises)."""
-    wanted = wanted or (lambda n: n == FMU_DESCRIPTION or n.startswith(FMU_PARTS))
+    """Extract what a host needs of an FMU (model description, resources, this platform's
+    binaries) into a new temporary folder, after checking the archive; the caller removes the
+    folder (also on error: nothing is left behind when this raises)."""
+    parts = fmu_parts()
+    wanted = wanted or (lambda n: n == FMU_DESCRIPTION or n.startswith(parts))
     archive, members = open_checked(path, limits)
     try:
         _check_description(path, members, limits)

@@ -35,7 +35,7 @@ from .analysis import (
     sideband_energy_ratio,
     sideband_ratio,
 )
-from .fmi.declared import INT32, declared_range
+from .declared import INT32, declared_range
 
 if TYPE_CHECKING:
     from fmpy.model_description import ModelDescription

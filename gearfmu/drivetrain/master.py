@@ -46,7 +46,7 @@ from fmpy.fmi2 import (
 )
 
 from .. import safezip
-from ..fmi.declared import INT32
+from ..declared import INT32
 from . import kernel
 from .ssp import Port, System
 

@@ -34,7 +34,7 @@ from pathlib import Path
 from fmpy import read_model_description
 
 from .. import safezip
-from ..fmi.declared import INT32, declared_range
+from ..declared import INT32, declared_range
 from .schedule import Change, Event, Ramp, as_event, by_port, problem
 
 NS = {

@@ -169,6 +169,18 @@ def test_only_the_ssd_and_the_referenced_fmus_are_extracted(tmp_path: Path, tmpd
     assert not _files(tmpdir_)
 
 
+def test_an_fmu_is_extracted_for_this_host_only(tmpdir_: Path) -> None:
+    fmu = built_fmus()["Load"]
+    with zipfile.ZipFile(fmu) as z:
+        listed = set(z.namelist())
+    folder = safezip.extract_fmu(fmu)
+    got = {p.relative_to(folder).as_posix() for p in _files(folder)}
+    shutil.rmtree(folder)
+    assert got == {n for n in listed if n == "modelDescription.xml"
+                   or n.startswith(("resources/", "binaries/linux64/"))}
+    assert {n for n in listed if n.startswith(("sources/", "binaries/win64/"))}  # left out
+
+
 @pytest.mark.parametrize("entry", ["../evil.txt", "/abs/evil.txt", "resources/../../evil.txt",
                                    "C:/evil.txt", "resources\\..\\evil.txt"])
 def test_zip_slip_entries_are_refused(tmp_path: Path, tmpdir_: Path, entry: str) -> None:

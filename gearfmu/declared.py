@@ -1,6 +1,7 @@
 """What an FMU's modelDescription.xml declares about a variable's values, as a host checks
 them before it sets anything (`gearfmu simulate`, `gearfmu system run`): a value ctypes
-would wrap (an Integer beyond 32 bits) or the FMU would refuse mid-run is refused first."""
+would wrap (an Integer beyond 32 bits) or the FMU would refuse mid-run is refused first.
+Host side, so not in gearfmu/fmi (whose files are inputs of the FMU build)."""
 
 from __future__ import annotations
 
