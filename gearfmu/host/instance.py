@@ -22,13 +22,14 @@ from __future__ import annotations
 import logging
 import os
 import shutil
-import tempfile
 import weakref
+import zipfile
 from collections import deque
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from .. import safezip
 from .interface import Interface, InterfaceError, Value, Variable, read_interface
 
 LOG = logging.getLogger("gearfmu.fmu")
@@ -43,27 +44,35 @@ class FmuCallError(InterfaceError):
     """An FMI call returned an error status; the message carries the FMU's last error."""
 
 
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
 class Fmu:
     """An FMU archive (or extracted folder) opened once: its Interface and its files."""
 
-    def __init__(self, path: str | os.PathLike, *, validate: bool = True) -> None:
+    def __init__(self, path: str | os.PathLike, *, validate: bool = True,
+                 interface: Interface | None = None) -> None:
         self.path = Path(path)
-        self.interface: Interface = read_interface(self.path, validate=validate)
         self._owned: str | None = None
+        if not self.path.exists():
+            raise InterfaceError(f"FMU not found: {self.path}")
+        if not self.path.is_dir():
+            try:  # the archive's directory first: a bomb is refused before anything is read
+                safezip.check_fmu(self.path)
+            except (safezip.ArchiveError, zipfile.BadZipFile) as exc:
+                raise InterfaceError(f"{self.path} is refused: {_one_line(exc)}") from None
+        self.interface: Interface = interface or read_interface(self.path, validate=validate)
         if self.path.is_dir():
             self.directory = self.path
         else:
-            from fmpy import extract
-
-            self._owned = tempfile.mkdtemp(prefix="gearfmu_fmu_")
-            self._cleanup = weakref.finalize(self, shutil.rmtree, self._owned, True)
-            try:
-                extract(str(self.path), self._owned)
-            except Exception as exc:
-                self.close()
+            try:  # only the model description, resources/ and this platform's binaries
+                self.directory = safezip.extract_fmu(self.path)
+            except (safezip.ArchiveError, zipfile.BadZipFile, OSError) as exc:
                 raise InterfaceError(f"{self.path}: cannot extract the FMU: "
-                                     f"{' '.join(str(exc).split())}") from exc
-            self.directory = Path(self._owned)
+                                     f"{_one_line(exc)}") from exc
+            self._owned = str(self.directory)
+            self._cleanup = weakref.finalize(self, shutil.rmtree, self._owned, True)
 
     def instantiate(self, kind: str = "CoSimulation", name: str | None = None, *,
                     logging_on: bool = False) -> Instance:
@@ -82,13 +91,16 @@ class Fmu:
         self.close()
 
 
-def open_fmu(path: str | os.PathLike, *, validate: bool = True) -> Fmu:
-    """Open an FMU: read its interface and extract it (see Fmu)."""
-    return Fmu(path, validate=validate)
+def open_fmu(path: str | os.PathLike, *, validate: bool = True,
+             interface: Interface | None = None) -> Fmu:
+    """Open an FMU: check the archive (gearfmu.safezip), read its interface (unless given)
+    and extract what a host needs (see Fmu)."""
+    return Fmu(path, validate=validate, interface=interface)
 
 
 class _Log:
-    """The logger callback's sink: Python logging, the last messages, the last error."""
+    """The logger callback's sink: Python logging, the last messages, and the last message
+    of status Discard or worse (what explains a failed call)."""
 
     def __init__(self, instance: str, keep: int = 20) -> None:
         self.instance = instance
@@ -100,7 +112,7 @@ class _Log:
         cat = category.decode(errors="replace") if category else ""
         line = f"[{cat}] {text}" if cat else text
         self.messages.append(line)
-        if status >= 3:
+        if status >= 2:
             self.last_error = line
         level = _LEVELS[status] if 0 <= status < len(_LEVELS) else logging.ERROR
         LOG.log(level, "%s: %s", self.instance, line)
@@ -169,7 +181,7 @@ class Instance:
     def error(self, what: str, exc: BaseException | None = None) -> FmuCallError:
         """One line: instance, what failed, and the FMU's last logged error."""
         said = self.log.last_error or (self.log.messages[-1] if self.log.messages else "")
-        detail = f": {said}" if said else (f": {' '.join(str(exc).split())}" if exc else "")
+        detail = f": {said}" if said else (f": {_one_line(exc)}" if exc else "")
         return FmuCallError(f"FMU {self.name!r} ({self.interface.path.name}): {what}{detail}")
 
     def _call(self, what: str, call):

@@ -63,7 +63,7 @@ class Variable:
     unit: str  # "" when neither the variable nor its declared type names one
     min: float | int | None
     max: float | int | None
-    start: str | None  # as written in the XML
+    start: Value | None  # the declared start, as the value's kind (None: none declared)
     description: str = ""
 
     @property
@@ -102,7 +102,7 @@ class Variable:
         else:
             try:
                 number = float(raw)  # type: ignore[arg-type]
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 raise InterfaceError(f"{what} is not a number") from None
             if not math.isfinite(number):
                 raise InterfaceError(f"{what} must be finite")
@@ -118,12 +118,13 @@ class Variable:
         if kind == "integer":
             low, high = INTEGER_RANGES[self.type]
             if not low <= value <= high:
-                raise InterfaceError(f"{what} does not fit the FMU's {self.type} "
-                                     f"({low}..{high})")
-        if self.min is not None and value < self.min:
-            raise InterfaceError(f"{what} is below the declared min = {self.min:g}")
-        if self.max is not None and value > self.max:
-            raise InterfaceError(f"{what} is above the declared max = {self.max:g}")
+                c_type = "32-bit Integer" if self.type in ("Integer", "Enumeration") else self.type
+                raise InterfaceError(f"{what} is outside the {c_type} range [{low}, {high}]")
+        low, high = self.min, self.max
+        if (low is not None and value < low) or (high is not None and value > high):
+            bounds = (f"[{'-inf' if low is None else format(low, 'g')}, "
+                      f"{'inf' if high is None else format(high, 'g')}]")
+            raise InterfaceError(f"{what} is outside its declared range {bounds}")
         return value
 
 
@@ -220,6 +221,22 @@ class Interface:
         return caps
 
 
+def _start(text: str | None, kind: str) -> Value | None:
+    """The declared start value as its kind; None if none is declared or it does not parse."""
+    if text is None:
+        return None
+    try:
+        if kind == "real":
+            return float(text)
+        if kind == "integer":
+            return int(text)
+        if kind == "boolean":
+            return BOOLEAN_WORDS.get(str(text).strip().lower())
+    except ValueError:
+        return None
+    return text
+
+
 def _unit(v) -> str:
     declared = getattr(v, "declaredType", None)
     return v.unit or (declared.unit if declared is not None else None) or ""
@@ -241,7 +258,8 @@ def interface_of(md: ModelDescription, path: Path) -> Interface:
         low, high = _limits(v, probe.kind)
         variables.append(Variable(v.name, int(v.valueReference), v.type,
                                   v.causality or "local", v.variability or "continuous",
-                                  _unit(v), low, high, v.start, v.description or ""))
+                                  _unit(v), low, high, _start(v.start, probe.kind),
+                                  v.description or ""))
     feed = set()
     for unknown in md.outputs:
         deps = unknown.dependencies

@@ -112,10 +112,10 @@ def test_variable_checks_by_type() -> None:
         with pytest.raises(InterfaceError):
             var("Boolean").check(bad)
     assert var("UInt8").check(255) == 255
-    with pytest.raises(InterfaceError, match="UInt8"):
+    with pytest.raises(InterfaceError, match=r"outside the UInt8 range \[0, 255\]"):
         var("UInt8").check(256)
     assert var("Int64").check("9007199254740993") == 9007199254740993  # exact, not via float
-    with pytest.raises(InterfaceError, match="declared max"):
+    with pytest.raises(InterfaceError, match=r"outside its declared range \[0, 1\]"):
         var("Real", 0.0, 1.0).check(1.5)
     assert var("String").check("text") == "text"
 
@@ -186,5 +186,5 @@ def test_missing_and_broken_files_are_one_line(tmp_path: Path) -> None:
         open_fmu(tmp_path / "none.fmu")
     broken = tmp_path / "broken.fmu"
     broken.write_bytes(b"not a zip")
-    with pytest.raises(InterfaceError, match="is not a valid FMU"):
+    with pytest.raises(InterfaceError, match="refused"):
         open_fmu(broken)
