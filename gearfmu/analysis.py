@@ -1,5 +1,5 @@
 """Signal analysis of vibration records: amplitude spectra, spectral lines, sidebands and
-condition indicators.
+condition indicators, and the standard gear metrics of a time-synchronous average (TSA).
 
 Pure signal processing on equally sampled records (numpy/scipy): nothing here knows of gears
 or of the model's equations. Frequencies are in the reciprocal unit of the sample spacing
@@ -301,3 +301,191 @@ def periodicity_error(signal, samples_per_period: int) -> float:
         raise ValueError(f"samples_per_period = {samples_per_period!r}: allowed 0 < value < "
                          f"{x.size}")
     return float(np.max(np.abs(x[samples_per_period:] - x[:-samples_per_period])))
+
+
+# ---- gear metrics of the time-synchronous average ----------------------------------------
+# The TSA holds one revolution of the shaft in N equally spaced angle samples, so bin k of its
+# DFT is shaft order k, and the mesh of a gear with `teeth` teeth is order `teeth`. The
+# decomposition and the metrics follow Stewart (1977), Zakrajsek, Townsend & Decker (1993)
+# and Lebold, McClintic, Campbell, Byington & Maynard (2000); docs/condition_monitoring.md
+# gives each formula.
+@dataclass(frozen=True)
+class TsaSignals:
+    """A TSA and the signals derived from it (all mean-free, N samples per revolution)."""
+
+    tsa: np.ndarray  # the TSA less its mean
+    regular: np.ndarray  # shaft orders 1..shaft_harmonics and the mesh harmonics k·teeth
+    residual: np.ndarray  # tsa − regular
+    difference: np.ndarray  # residual less the sidebands k·teeth ± j, j = 1..sidebands
+    teeth: int
+
+
+def _check_tsa(tsa, teeth: int) -> np.ndarray:
+    x = np.asarray(tsa, dtype=float)
+    if x.ndim != 1 or not np.all(np.isfinite(x)):
+        raise ValueError("the TSA must be one revolution of finite samples (one-dimensional)")
+    if not isinstance(teeth, int | np.integer) or teeth < 1 or 2 * teeth + 2 > x.size:
+        raise ValueError(f"teeth = {teeth!r}: allowed 1 ≤ teeth with the mesh order and its "
+                         f"first sidebands below the TSA's Nyquist order {x.size // 2}")
+    return x
+
+
+def mesh_orders(n: int, teeth: int) -> list[int]:
+    """The mesh harmonics k·teeth up to the Nyquist order n//2 of an n-sample revolution."""
+    return list(range(teeth, n // 2 + 1, teeth))
+
+
+def _keep(spectrum: np.ndarray, orders: Iterable[int], n: int) -> np.ndarray:
+    """The real signal holding only the given orders of an rfft spectrum."""
+    kept = np.zeros_like(spectrum)
+    index = [k for k in set(orders) if 0 < k <= n // 2]
+    kept[index] = spectrum[index]
+    return np.fft.irfft(kept, n)
+
+
+def tsa_signals(tsa, teeth: int, shaft_harmonics: int = 1, sidebands: int = 1) -> TsaSignals:
+    """Regular, residual and difference signals of a one-revolution TSA (Lebold et al. 2000).
+    regular: the shaft orders 1..shaft_harmonics and the mesh harmonics; residual: the TSA less
+    the regular signal; difference: the residual less the sidebands k·teeth ± j
+    (j = 1..sidebands) of every mesh harmonic."""
+    x = _check_tsa(tsa, teeth)
+    n = x.size
+    x = x - x.mean()
+    spectrum = np.fft.rfft(x)
+    meshes = mesh_orders(n, teeth)
+    regular = _keep(spectrum, [*range(1, shaft_harmonics + 1), *meshes], n)
+    residual = x - regular
+    sides = [m + s * j for m in meshes for j in range(1, sidebands + 1) for s in (-1, 1)]
+    sides = [k for k in sides if k not in meshes and k > shaft_harmonics]
+    difference = residual - _keep(spectrum, sides, n)
+    return TsaSignals(x, regular, residual, difference, int(teeth))
+
+
+def order_amplitudes(tsa, orders: Iterable[int]) -> dict[int, float]:
+    """Single-sided amplitudes of the given shaft orders of a one-revolution TSA (a term
+    A cos(k θ + φ) reads A at order k)."""
+    x = np.asarray(tsa, dtype=float)
+    n = x.size
+    spectrum = np.abs(np.fft.rfft(x - x.mean())) / n
+    return {k: float(spectrum[k] * (1.0 if 2 * k == n else 2.0)) for k in orders}
+
+
+def _normalised_moment(x, order: int, reference_variance: float | None = None) -> float:
+    """E[(x − x̄)^order] / v^(order/2), v the variance of x or a reference variance; nan for
+    a constant signal (0/0)."""
+    d = np.asarray(x, dtype=float)
+    d = d - d.mean()
+    v = float(np.mean(d * d)) if reference_variance is None else float(reference_variance)
+    if v <= 0.0:
+        return math.nan
+    return float(np.mean(d**order) / v ** (order / 2))
+
+
+def fm0(tsa, teeth: int) -> float:
+    """FM0 = PP(TSA) / Σ_k A(k·teeth): peak-to-peak over the sum of the mesh harmonics'
+    amplitudes (Stewart 1977); 2 for a pure mesh tone."""
+    x = _check_tsa(tsa, teeth)
+    total = sum(order_amplitudes(x, mesh_orders(x.size, teeth)).values())
+    return float(np.ptp(x) / total) if total > 0.0 else math.nan
+
+
+def fm4(difference) -> float:
+    """FM4 = N Σ(d − d̄)⁴ / (Σ(d − d̄)²)²: the kurtosis of the difference signal (Stewart
+    1977); 3 for a Gaussian."""
+    return _normalised_moment(difference, 4)
+
+
+def m6a(difference) -> float:
+    """M6A = N² Σ(d − d̄)⁶ / (Σ(d − d̄)²)³ (Martin 1989); 15 for a Gaussian."""
+    return _normalised_moment(difference, 6)
+
+
+def m8a(difference) -> float:
+    """M8A = N³ Σ(d − d̄)⁸ / (Σ(d − d̄)²)⁴ (Martin 1989); 105 for a Gaussian."""
+    return _normalised_moment(difference, 8)
+
+
+def na4(residual, reference_variance: float | None = None) -> float:
+    """NA4 = N Σ(r − r̄)⁴ / [(1/M) Σ_j Σ_i (r_ij − r̄_j)²]² = m4 / v̄², with v̄ the mean
+    variance of the residual over an ensemble of M records (Zakrajsek et al. 1993). Without a
+    reference_variance the ensemble is the record itself (NA4 = the residual's kurtosis)."""
+    return _normalised_moment(residual, 4, reference_variance)
+
+
+def mesh_envelope(tsa, teeth: int, band: int | None = None) -> np.ndarray:
+    """Envelope |analytic signal| of the TSA band-passed to the orders teeth ± band about the
+    mesh (default band: teeth // 2, half the mesh order on each side), the signal of NB4."""
+    x = _check_tsa(tsa, teeth)
+    n = x.size
+    band = max(teeth // 2, 1) if band is None else band
+    spectrum = np.fft.fft(x - x.mean())
+    analytic = np.zeros(n, dtype=complex)
+    index = np.arange(max(teeth - band, 1), min(teeth + band, (n - 1) // 2) + 1)
+    analytic[index] = 2.0 * spectrum[index]  # positive orders only: the analytic signal
+    return np.abs(np.fft.ifft(analytic))
+
+
+def nb4(envelope, reference_variance: float | None = None) -> float:
+    """NB4 = N Σ(E − Ē)⁴ / [(1/M) Σ_j Σ_i (E_ij − Ē_j)²]² of the mesh band's envelope E
+    (Zakrajsek et al. 1993); ensemble as for na4."""
+    return _normalised_moment(envelope, 4, reference_variance)
+
+
+def energy_ratio(difference, regular) -> float:
+    """ER = RMS(d) / RMS(regular) (Swansson 1980)."""
+    r = rms(regular)
+    return rms(difference) / r if r > 0.0 else math.nan
+
+
+def sideband_level_factor(tsa, teeth: int) -> float:
+    """SLF = (A(teeth − 1) + A(teeth + 1)) / σ(TSA): the first-order sidebands of the mesh
+    fundamental over the TSA's standard deviation (Lebold et al. 2000)."""
+    x = _check_tsa(tsa, teeth)
+    a = order_amplitudes(x, (teeth - 1, teeth + 1))
+    s = rms(x)
+    return (a[teeth - 1] + a[teeth + 1]) / s if s > 0.0 else math.nan
+
+
+def sideband_index(tsa, teeth: int) -> float:
+    """SI = (A(teeth − 1) + A(teeth + 1)) / 2, in the unit of the TSA (Lebold et al. 2000)."""
+    x = _check_tsa(tsa, teeth)
+    a = order_amplitudes(x, (teeth - 1, teeth + 1))
+    return (a[teeth - 1] + a[teeth + 1]) / 2.0
+
+
+@dataclass(frozen=True)
+class GearMetrics:
+    """The standard gear metrics of one TSA. na4 and nb4 are normalised by the record itself;
+    residual_variance/_m4 and envelope_variance/_m4 let an ensemble renormalise them
+    (NA4 = residual_m4 / v̄², v̄ the ensemble's mean residual_variance)."""
+
+    fm0: float
+    fm4: float
+    m6a: float
+    m8a: float
+    na4: float
+    nb4: float
+    energy_ratio: float
+    sideband_level_factor: float
+    sideband_index: float
+    residual_variance: float
+    residual_m4: float
+    envelope_variance: float
+    envelope_m4: float
+
+
+def gear_metrics(tsa, teeth: int, shaft_harmonics: int = 1, sidebands: int = 1
+                 ) -> GearMetrics:
+    """Every metric of a one-revolution TSA of a gear with `teeth` teeth."""
+    s = tsa_signals(tsa, teeth, shaft_harmonics, sidebands)
+    r = s.residual - s.residual.mean()
+    e = mesh_envelope(s.tsa, teeth)
+    e = e - e.mean()
+    return GearMetrics(
+        fm0=fm0(s.tsa, teeth), fm4=fm4(s.difference), m6a=m6a(s.difference),
+        m8a=m8a(s.difference), na4=na4(r), nb4=nb4(e),
+        energy_ratio=energy_ratio(s.difference, s.regular),
+        sideband_level_factor=sideband_level_factor(s.tsa, teeth),
+        sideband_index=sideband_index(s.tsa, teeth),
+        residual_variance=float(np.mean(r * r)), residual_m4=float(np.mean(r**4)),
+        envelope_variance=float(np.mean(e * e)), envelope_m4=float(np.mean(e**4)))

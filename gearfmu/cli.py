@@ -55,20 +55,13 @@ def _steady_state_summary(out) -> list[str]:
     if s.reversed:
         lines.append("note: the pinion turns backwards (mean omega_p < 0); the lines are at "
                      "the frequencies of |omega_p|")
+    from dataclasses import asdict
+
+    from .indicators import printout
     from .simulate import record_indicators
 
     ind = record_indicators(out.result, s)
-
-    def number(value: float | None, fmt: str) -> str:
-        return "n/a" if value is None else format(value, fmt)
-
-    lines.append(f"indicators: RMS {ind.rms * 1e6:.4g} µm, peak-to-peak "
-                 f"{ind.peak_to_peak * 1e6:.4g} µm, crest {ind.crest_factor:.3f}, kurtosis "
-                 f"{ind.kurtosis:.3f}, sideband ratio (1st order) "
-                 f"{number(ind.first_order_sideband_ratio, '.4g')}, sideband/mesh energy "
-                 f"{number(ind.sideband_energy_ratio, '.4g')}, contact loss "
-                 f"{number(ind.contact_loss_fraction, '.3f')}, back flank "
-                 f"{number(ind.back_flank_fraction, '.3f')}")
+    lines.append(f"indicators: {printout(asdict(ind))}")
     return lines
 
 

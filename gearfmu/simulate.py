@@ -35,6 +35,7 @@ from .analysis import (
     sideband_energy_ratio,
     sideband_ratio,
 )
+from .indicators import RECORD_INDICATORS, unit_of
 
 if TYPE_CHECKING:
     from fmpy.model_description import ModelDescription
@@ -562,6 +563,8 @@ def _sidecar(result: SimulationResult, spectrum: SteadyStateSpectrum) -> str:
             "x_min": float(x.min()), "x_max": float(x.max()),
         },
         "indicators": asdict(record_indicators(result, spectrum)),
+        "indicator_units": {name: unit_of(name, units.get("x", "m"))
+                            for name in RECORD_INDICATORS},
     }
     return json.dumps(meta, indent=2) + "\n"
 

@@ -36,6 +36,10 @@ SETTABLE_TYPES = ("Real", "Integer", "Enumeration")
 INTEGER_TYPES = ("Integer", "Enumeration")
 TOP_LEVEL_KEYS = ("fmu", "run", "signals", "fixed", "grid", "lhs")
 POINT_ID_LENGTH = 16  # hex digits of the sha256 of the point's values
+#: Largest design a config may expand into (points, and values of one grid axis or Latin
+#: hypercube): checked before anything is allocated, so that a typo (num = 1000000000) is one
+#: error line, not a machine out of memory. A larger study is several sweeps.
+MAX_POINTS = 100_000
 
 
 class SweepConfigError(ValueError):
@@ -232,6 +236,9 @@ def _grid_values(var: FmuVariable, raw: Any, where: str) -> list[float | int]:
         num = raw["num"]
         if not isinstance(num, int) or isinstance(num, bool) or num < 1:
             raise SweepConfigError(f"{where}.num = {num!r} must be a whole number ≥ 1")
+        if num > MAX_POINTS:
+            raise SweepConfigError(f"{where}.num = {num!r} exceeds the largest design of "
+                                   f"{MAX_POINTS} points")
         for key in ("start", "stop"):
             if not _is_number(raw[key]):
                 raise SweepConfigError(f"{where}.{key} = {raw[key]!r} must be a number")
@@ -256,6 +263,9 @@ def _lhs(fmu: FmuDescription, table: Mapping[str, Any]
     samples = table.get("samples")
     if not isinstance(samples, int) or isinstance(samples, bool) or samples < 1:
         raise SweepConfigError(f"lhs.samples = {samples!r} must be a whole number ≥ 1")
+    if samples > MAX_POINTS:
+        raise SweepConfigError(f"lhs.samples = {samples!r} exceeds the largest design of "
+                               f"{MAX_POINTS} points")
     seed = table.get("seed", 0)
     if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
         raise SweepConfigError(f"lhs.seed = {seed!r} must be a whole number ≥ 0")
@@ -346,6 +356,15 @@ def parse_config(document: Mapping[str, Any], fmu: FmuDescription, text: str = "
         var = _variable(fmu, name, f"grid.{name}")
         claim(var, f"grid.{name}")
         axes.append((var.name, _grid_values(var, raw, f"grid.{name}")))
+    size = math.prod(len(values) for _, values in axes)
+    if lhs_table:  # the samples were checked alone; the crossed design is checked first
+        samples = lhs_table.get("samples")
+        size *= samples if isinstance(samples, int) and samples > 0 else 1
+    if size > MAX_POINTS:
+        shape = " × ".join([*(str(len(v)) for _, v in axes),
+                            *([str(lhs_table.get("samples"))] if lhs_table else [])])
+        raise SweepConfigError(f"the design has {size} points ({shape}), more than the "
+                               f"largest of {MAX_POINTS}: split the sweep")
     lhs_names: list[str] = []
     lhs_rows: list[list[float]] = [[]]
     if lhs_table:

@@ -208,3 +208,94 @@ def test_sideband_energy_ratio_of_known_lines(window):
         math.sqrt(0.02), rel=1e-9)
     with pytest.raises(ValueError, match="harmonics"):
         an.sideband_energy_ratio(spec, f_m, f_r, [], 3)
+
+
+# ---- gear metrics of the TSA (closed forms) ------------------------------------------------
+def _revolution(n):
+    return 2.0 * math.pi * np.arange(n) / n
+
+
+def test_fm0_of_a_pure_mesh_tone_is_two():
+    # PP(A cos zθ) = 2A over the single mesh harmonic's amplitude A; with a second harmonic
+    # B cos 2zθ the sum of amplitudes is A + B and PP is evaluated numerically.
+    n, z = 1024, 17
+    theta = _revolution(n)
+    assert an.fm0(3e-6 * np.cos(z * theta + 0.4), z) == pytest.approx(2.0, rel=1e-3)
+    tsa = 3.0 * np.cos(z * theta) + 1.0 * np.cos(2 * z * theta)
+    assert an.fm0(tsa, z) == pytest.approx(np.ptp(tsa) / 4.0, rel=1e-12)
+
+
+def test_gaussian_difference_has_the_gaussian_moments():
+    """A Gaussian residual stays Gaussian after the removal of a few orders: FM4 = 3,
+    M6A = 15, M8A = 105, NA4 = 3 (self-normalised), NB4: the envelope of narrow-band Gaussian
+    noise (no mesh tone in the band) is Rayleigh: kurtosis (−6π² + 24π − 16)/(4 − π)² + 3
+    ≈ 3.245."""
+    n, z = 2**17, 2000
+    rng = np.random.default_rng(7)
+    theta = _revolution(n)
+    tsa = 5.0 * np.cos(z * theta) + 2.0 * np.cos(theta) + rng.standard_normal(n)
+    m = an.gear_metrics(tsa, z)
+    assert m.fm4 == pytest.approx(3.0, abs=0.05)
+    assert m.m6a == pytest.approx(15.0, abs=1.0)
+    assert m.m8a == pytest.approx(105.0, abs=15.0)
+    assert m.na4 == pytest.approx(3.0, abs=0.05)
+    rayleigh = (-6 * math.pi**2 + 24 * math.pi - 16) / (4 - math.pi) ** 2 + 3
+    # (many independent bins in the band z ± z/2: ~3e4 here, so the estimate is within ±0.05)
+    n, z = 2**18, 30000
+    noise_only = an.gear_metrics(2.0 * np.cos(_revolution(n)) + rng.standard_normal(n), z)
+    assert noise_only.nb4 == pytest.approx(rayleigh, abs=0.05)
+
+
+def test_single_impulse_per_revolution_fm4_and_m6a():
+    """d = h (δ − 1/N): Σd² = h²(N−1)/N, Σd⁴ = h⁴(N−1)((N−1)³+1)/N⁴, so FM4 =
+    (N² − 3N + 3)/(N − 1) and M6A = ((N−1)⁵ + 1)/(N (N−1)²)."""
+    for n in (64, 1000):
+        d = np.zeros(n)
+        d[n // 3] = 2.5
+        assert an.fm4(d) == pytest.approx((n * n - 3 * n + 3) / (n - 1), rel=1e-12)
+        assert an.m6a(d) == pytest.approx(((n - 1) ** 5 + 1) / (n * (n - 1) ** 2), rel=1e-12)
+
+
+def test_tsa_decomposition_separates_regular_sidebands_and_the_rest():
+    """A TSA built of known parts: regular = shaft order 1 + mesh harmonics, residual = the
+    rest, difference = the rest less the first-order sidebands of every mesh harmonic."""
+    n, z = 384, 12
+    theta = _revolution(n)
+    regular = 0.7 * np.cos(theta + 0.1) + 2.0 * np.cos(z * theta) + 0.5 * np.sin(2 * z * theta)
+    sides = 0.3 * np.cos((z - 1) * theta) + 0.2 * np.cos((2 * z + 1) * theta + 1.0)
+    other = 0.05 * np.cos(5 * theta) + 0.04 * np.sin(30 * theta)
+    s = an.tsa_signals(4.0 + regular + sides + other, z)
+    np.testing.assert_allclose(s.regular, regular, atol=1e-12)
+    np.testing.assert_allclose(s.residual, sides + other, atol=1e-12)
+    np.testing.assert_allclose(s.difference, other, atol=1e-12)
+    # ER = RMS(d)/RMS(g); SI and SLF from the first-order sidebands of the fundamental
+    # (A(z−1) = 0.3, A(z+1) = 0): SI = 0.15, SLF = 0.3/σ(s).
+    m = an.gear_metrics(4.0 + regular + sides + other, z)
+    assert m.energy_ratio == pytest.approx(an.rms(other) / an.rms(regular), rel=1e-10)
+    assert m.sideband_index == pytest.approx(0.15, rel=1e-10)
+    assert m.sideband_level_factor == pytest.approx(
+        0.3 / np.std(regular + sides + other), rel=1e-10)
+
+
+def test_na4_with_a_reference_variance_is_m4_over_its_square():
+    rng = np.random.default_rng(3)
+    r = rng.standard_normal(500)
+    m4 = np.mean((r - r.mean()) ** 4)
+    assert an.na4(r, reference_variance=0.5) == pytest.approx(m4 / 0.25, rel=1e-12)
+    assert an.na4(np.zeros(8)) != an.na4(np.zeros(8))  # nan: 0/0
+
+
+def test_mesh_envelope_of_an_amplitude_modulated_mesh_tone():
+    """E of (1 + m cos θ) cos zθ is 1 + m cos θ (the band z ± z/2 holds the carrier and its
+    first sidebands)."""
+    n, z = 512, 16
+    theta = _revolution(n)
+    envelope = an.mesh_envelope((1.0 + 0.3 * np.cos(theta)) * np.cos(z * theta), z)
+    np.testing.assert_allclose(envelope, 1.0 + 0.3 * np.cos(theta), atol=1e-12)
+
+
+def test_bad_tsa_is_a_value_error():
+    with pytest.raises(ValueError, match="teeth"):
+        an.fm0(np.ones(16), 8)
+    with pytest.raises(ValueError, match="finite"):
+        an.gear_metrics(np.full(64, np.nan), 4)
