@@ -13,11 +13,13 @@ import json
 import math
 import sys
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from ..sensor import Mode, Sensor
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -34,7 +36,9 @@ ALIASES = {"speed": "omega_p0", "load": "T_p"}
 SPEED = "omega_p0"
 SETTABLE_TYPES = ("Real", "Integer", "Enumeration")
 INTEGER_TYPES = ("Integer", "Enumeration")
-TOP_LEVEL_KEYS = ("fmu", "run", "signals", "fixed", "grid", "lhs")
+TOP_LEVEL_KEYS = ("fmu", "run", "signals", "sensor", "indicators", "fixed", "grid", "lhs")
+#: The signals the indicators can be computed on ([indicators] signal) and their units.
+SIGNAL_UNITS = {"x": "m", "acceleration": "m/s²"}
 POINT_ID_LENGTH = 16  # hex digits of the sha256 of the point's values
 #: Largest design a config may expand into (points, and values of one grid axis or Latin
 #: hypercube): checked before anything is allocated, so that a typo (num = 1000000000) is one
@@ -118,6 +122,12 @@ class RunSettings:
     step: float = 1e-4  # communication step = sample spacing [s]
     save_signals: bool = False  # x, F_mesh and the mesh-synchronous x into signals.zarr
     sync_samples_per_mesh: int = 32  # angle samples per mesh period of the synchronous x
+    sensor: Sensor | None = None  # the housing accelerometer ([sensor]), None: none
+    signal: str = "x"  # what the indicators are computed on: x or acceleration
+
+    @property
+    def signal_unit(self) -> str:
+        return SIGNAL_UNITS[self.signal]
 
 
 @dataclass(frozen=True)
@@ -291,6 +301,53 @@ def _lhs(fmu: FmuDescription, table: Mapping[str, Any]
     return variables, qmc.scale(unit, lows, highs).tolist()
 
 
+def _sensor(table: Mapping[str, Any], step: float) -> Sensor:
+    """[sensor]: the housing accelerometer (gearfmu.sensor.Sensor)."""
+    _allow_only(table, ("sample_rate", "cutoff", "filter_order", "snr_db", "seed", "modes"),
+                "[sensor]")
+    defaults = Sensor()
+    rate = _positive(table, "sample_rate", defaults.sample_rate, "sensor")
+    cutoff = (_positive(table, "cutoff", 1.0, "sensor") if "cutoff" in table
+              else rate / 2.56)
+    if cutoff >= rate / 2:
+        raise SweepConfigError(f"sensor.cutoff = {cutoff:g} Hz must lie below half the "
+                               f"sample rate ({rate / 2:g} Hz)")
+    if cutoff > 0.5 / step:
+        raise SweepConfigError(f"sensor.cutoff = {cutoff:g} Hz lies above the simulation's "
+                               f"Nyquist frequency 1/(2 step) = {0.5 / step:g} Hz: lower "
+                               f"run.step to ≤ {0.5 / cutoff:.3g} s or the sample rate")
+    order = _positive(table, "filter_order", defaults.filter_order, "sensor", integer=True)
+    snr = table.get("snr_db")
+    if snr is not None and (not _is_number(snr) or not math.isfinite(snr)):
+        raise SweepConfigError(f"sensor.snr_db = {snr!r} must be a finite number [dB]")
+    seed = table.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise SweepConfigError(f"sensor.seed = {seed!r} must be a whole number ≥ 0")
+    modes = table.get("modes")
+    if modes is None:
+        parsed = defaults.modes
+    else:
+        if not isinstance(modes, list) or not modes:
+            raise SweepConfigError("sensor.modes must be a non-empty list of "
+                                   "{frequency, damping, gain} tables")
+        parsed = []
+        for i, mode in enumerate(modes):
+            where = f"sensor.modes[{i}]"
+            if not isinstance(mode, dict):
+                raise SweepConfigError(f"{where} must be a table {{frequency, damping, gain}}")
+            _allow_only(mode, ("frequency", "damping", "gain"), where)
+            missing = [k for k in ("frequency", "damping", "gain") if k not in mode]
+            if missing:
+                raise SweepConfigError(f"{where} needs frequency, damping and gain (missing "
+                                       f"{missing[0]})")
+            parsed.append(Mode(_positive(mode, "frequency", 1.0, where),
+                               _positive(mode, "damping", 1.0, where),
+                               _positive(mode, "gain", 1.0, where)))
+        parsed = tuple(parsed)
+    return Sensor(modes=tuple(parsed), sample_rate=rate, cutoff=cutoff, filter_order=order,
+                  snr_db=None if snr is None else float(snr), seed=seed)
+
+
 # ---- the configuration ---------------------------------------------------------------------
 #: What the point runner needs of the FMU (GearPair.fmu's interface).
 REQUIRED_OUTPUTS = ("x", "F_mesh", "omega_p", "theta_p", "contact")
@@ -330,6 +387,16 @@ def parse_config(document: Mapping[str, Any], fmu: FmuDescription, text: str = "
                                         defaults.sync_samples_per_mesh, "signals",
                                         integer=True),
     )
+    sensor = _sensor(_table(document, "sensor"), run.step) if "sensor" in document else None
+    indicator_table = _table(document, "indicators")
+    _allow_only(indicator_table, ("signal",), "[indicators]")
+    signal = indicator_table.get("signal", "x")
+    if signal not in SIGNAL_UNITS:
+        raise SweepConfigError(f"indicators.signal = {signal!r}: allowed "
+                               f"{', '.join(map(repr, SIGNAL_UNITS))}")
+    if signal == "acceleration" and sensor is None:
+        raise SweepConfigError("indicators.signal = 'acceleration' needs a [sensor] table")
+    run = replace(run, sensor=sensor, signal=signal)
     if run.record_revolutions < 2:
         raise SweepConfigError("run.record_revolutions must be ≥ 2 (the first sidebands lie "
                                "one revolution's worth of bins from the mesh line)")

@@ -2,18 +2,26 @@
 (default) or on a Dask cluster, each row written as soon as its point finishes.
 
 Only the process that calls run_sweep writes to the folder (workers send their rows back), so
-the folder needs no locking and the workers of a cluster need no access to it.
+the workers of a cluster need no access to it. Points are submitted as a stream, at most
+IN_FLIGHT_PER_WORKER per worker ahead of the results, so a large design costs no memory up
+front and Ctrl-C has little to cancel: it terminates the pool's workers (or cancels the Dask
+futures) at once and keeps the finished points. Each pool worker exits when the sweep's
+process dies (a watchdog thread, and on Linux PR_SET_PDEATHSIG), so a killed sweep leaves no
+workers behind.
 """
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import multiprocessing
 import os
 import signal
 import sys
+import threading
 import time
-from collections.abc import Iterator
-from concurrent.futures import CancelledError, ProcessPoolExecutor, as_completed
+from collections.abc import Iterable, Iterator
+from concurrent.futures import FIRST_COMPLETED, CancelledError, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -21,7 +29,14 @@ from typing import Any
 
 from .config import Point, RunSettings, SweepConfig, load_config
 from .runner import PointOutcome, failure, run_point
-from .store import finished_points, open_store, write_outcome, writer_lock
+from .store import check_store, finished_points, open_store, write_outcome, writer_lock
+
+#: Points submitted ahead of the results, per worker: enough to keep every worker busy while
+#: the main process writes a row, few enough that Ctrl-C drops little work.
+IN_FLIGHT_PER_WORKER = 2
+#: How often a pool worker checks that the sweep's process is alive [s].
+WATCHDOG_PERIOD = 0.5
+PR_SET_PDEATHSIG = 1
 
 
 class SweepError(RuntimeError):
@@ -42,43 +57,110 @@ class SweepSummary:
     figure: Path | None
 
 
-def _ignore_sigint() -> None:
-    """Pool workers leave Ctrl-C to the main process, which stops the sweep cleanly."""
+def _watch_parent(parent: int) -> None:
+    """Exit this process as soon as `parent` is no longer its parent (it died: the worker
+    was re-parented), so that a killed sweep leaves no worker behind."""
+    while os.getppid() == parent:
+        time.sleep(WATCHDOG_PERIOD)
+    os._exit(1)
+
+
+def _worker_init(parent: int) -> None:
+    """Pool workers leave Ctrl-C to the main process, which stops the sweep, and end with
+    it: PR_SET_PDEATHSIG (Linux: SIGKILL when the parent thread ends) and, everywhere, a
+    thread that polls the parent's pid."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        except (OSError, AttributeError):  # no prctl: the watchdog alone
+            pass
+    if os.getppid() != parent:  # the parent died before the signal was armed
+        os._exit(1)
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True,
+                     name="gearfmu-sweep-watchdog").start()
 
 
-def _local(fmu: Path, points: list[Point], run: RunSettings, workers: int
+def _terminate(pool: ProcessPoolExecutor) -> None:
+    """Kill the pool's worker processes now (Ctrl-C, an error): their running points are
+    dropped. ProcessPoolExecutor.terminate_workers exists from Python 3.14 on; before, the
+    processes are those of its _processes table."""
+    terminate = getattr(pool, "terminate_workers", None)
+    if terminate is not None:
+        terminate()
+        return
+    for process in list((getattr(pool, "_processes", None) or {}).values()):
+        if process.is_alive():
+            process.terminate()
+    for process in list((getattr(pool, "_processes", None) or {}).values()):
+        process.join(timeout=2.0)
+
+
+def _local(fmu: Path, points: Iterable[Point], run: RunSettings, workers: int
            ) -> Iterator[PointOutcome]:
     # spawn: a fresh interpreter per worker, whatever threads the caller runs (a notebook's)
     context = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=context,
-                               initializer=_ignore_sigint)
+                               initializer=_worker_init, initargs=(os.getpid(),))
+    queue = iter(points)
+    running: dict = {}
+    finished = False
     try:
-        futures = {pool.submit(run_point, str(fmu), p.point_id, p.values, run): p
-                   for p in points}
-        for future in as_completed(futures):
-            point = futures[future]
-            try:
-                yield future.result()
-            except BrokenProcessPool as exc:
-                raise SweepError("a worker process died; the finished points are kept, "
-                                 "rerun with --resume to complete the sweep") from exc
-            except Exception as exc:  # e.g. a result that could not be sent back
-                yield failure(point.point_id, point.values, exc)
+        while True:
+            while len(running) < IN_FLIGHT_PER_WORKER * workers:
+                point = next(queue, None)
+                if point is None:
+                    break
+                running[pool.submit(run_point, str(fmu), point.point_id, point.values,
+                                    run)] = point
+            if not running:
+                break
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in done:
+                point = running.pop(future)
+                try:
+                    outcome = future.result()
+                except BrokenProcessPool as exc:
+                    raise SweepError("a worker process died; the finished points are kept, "
+                                     "rerun with --resume to complete the sweep") from exc
+                except Exception as exc:  # e.g. a result that could not be sent back
+                    outcome = failure(point.point_id, point.values, exc)
+                yield outcome
+        finished = True
     finally:
-        pool.shutdown(wait=False, cancel_futures=True)
+        if not finished:  # Ctrl-C, an error, or the caller stopped early: no waiting
+            for future in running:
+                future.cancel()
+            _terminate(pool)
+        pool.shutdown(wait=finished, cancel_futures=True)
 
 
-def _dask(fmu: Path, points: list[Point], run: RunSettings, client) -> Iterator[PointOutcome]:
+def _dask(fmu: Path, points: Iterable[Point], run: RunSettings, client
+          ) -> Iterator[PointOutcome]:
     from distributed import as_completed as dask_completed
 
     # The FMU travels to the workers once (they need not see this file system).
     fmu_data = client.scatter(fmu.read_bytes(), broadcast=True)
-    futures = {client.submit(run_point, fmu_data, p.point_id, p.values, run, pure=False): p
-               for p in points}
+    threads = sum((client.nthreads() or {}).values()) or 1
+    queue = iter(points)
+    futures: dict = {}
+
+    def submit() -> object | None:
+        point = next(queue, None)
+        if point is None:
+            return None
+        future = client.submit(run_point, fmu_data, point.point_id, point.values, run,
+                               pure=False)
+        futures[future] = point
+        return future
+
+    first = [f for f in (submit() for _ in range(IN_FLIGHT_PER_WORKER * max(threads, 1)))
+             if f is not None]
+    completed = dask_completed(first)
     try:
-        for future in dask_completed(list(futures)):
-            point = futures[future]
+        for future in completed:
+            point = futures.pop(future)
             try:
                 outcome = future.result()
             except (CancelledError, OSError) as exc:  # the scheduler or a connection is
@@ -88,9 +170,14 @@ def _dask(fmu: Path, points: list[Point], run: RunSettings, client) -> Iterator[
             except Exception as exc:  # e.g. KilledWorker (the point crashed its workers)
                 outcome = failure(point.point_id, point.values, exc)
             future.release()
+            following = submit()
+            if following is not None:
+                completed.add(following)
             yield outcome
     finally:
-        client.cancel(list(futures))
+        if futures:  # queued and running points: cancelled on the cluster at once
+            with contextlib.suppress(Exception):  # the scheduler is gone: nothing to cancel
+                client.cancel(list(futures), force=True)
 
 
 def _progress(total: int, initial: int, enabled: bool, description: str):
@@ -126,8 +213,9 @@ def run_sweep(config: SweepConfig | str | os.PathLike, out: str | os.PathLike, *
         client = scheduler if isinstance(scheduler, Client) else Client(scheduler, timeout=30)
         owned_client = None if client is scheduler else client
     try:
-        manifest = open_store(out, config, resume)
-        with writer_lock(out):
+        check_store(out, resume)  # before the folder is created
+        with writer_lock(out):  # the lock first, then the manifest
+            manifest, config = open_store(out, config, resume)
             summary = _run(config, out, manifest, client, workers, progress)
     finally:
         if owned_client is not None:

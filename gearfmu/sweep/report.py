@@ -7,21 +7,30 @@ import math
 import os
 from pathlib import Path
 
-from .config import SPEED
-from .runner import INDICATORS
+from .. import indicators as registry
+from .config import SIGNAL_UNITS, SPEED
 from .store import SUMMARY, atomic_write, load_results, read_manifest
 
 ALPHA = "alpha"
-#: Axis label and display scale of each indicator.
-LABELS = {
-    "rms": ("RMS of x [µm]", 1e6), "peak_to_peak": ("peak-to-peak of x [µm]", 1e6),
-    "crest_factor": ("crest factor [1]", 1.0), "kurtosis": ("kurtosis [1]", 1.0),
-    "first_order_sideband_ratio": ("first-order sideband ratio [1]", 1.0),
-    "sideband_energy_ratio": ("sideband-to-mesh energy [1]", 1.0),
-    "contact_loss_fraction": ("contact-loss fraction [1]", 1.0),
-    "back_flank_fraction": ("back-flank fraction [1]", 1.0),
-}
-LOG_SCALE = ("first_order_sideband_ratio", "sideband_energy_ratio")
+#: The indicators shown: every one of the registry (gearfmu.indicators), in its order.
+INDICATORS = tuple(i.name for i in registry.REGISTRY)
+LOG_SCALE = tuple(i.name for i in registry.REGISTRY if i.log_scale)
+
+
+def axis_labels(signal: str = "x") -> dict[str, tuple[str, float]]:
+    """Axis label (with the display unit) and display scale of each indicator, for the
+    signal the indicators were computed on."""
+    unit = SIGNAL_UNITS.get(signal, "m")
+    out = {}
+    for name in INDICATORS:
+        label, shown, scale = registry.display(name, unit)
+        on = f" of {signal}" if registry.BY_NAME[name].unit != "1" else ""
+        out[name] = (f"{label}{on} [{shown}]", scale)
+    return out
+
+
+#: Axis label and display scale of each indicator (of x).
+LABELS = axis_labels("x")
 #: More curves than this become a scatter coloured by speed (e.g. a Latin hypercube).
 MAX_CURVES = 12
 
@@ -52,13 +61,14 @@ def draw_summary(out: str | os.PathLike) -> Path | None:
     names = _groups(ok, manifest["varied"])
     grouped = list(ok.groupby(names, sort=True)) if names else [((), ok)]
     scatter = len(grouped) > MAX_CURVES
-    columns = 4
+    columns = 5
     rows = math.ceil(len(INDICATORS) / columns)
+    shown = axis_labels(manifest.get("signal", "x"))
     fig = Figure(figsize=(4.2 * columns, 3.4 * rows + 0.8), layout="constrained")
     axes = fig.subplots(rows, columns, squeeze=False).ravel()
     x_name = ALPHA if ALPHA in ok.columns else names[0] if names else "point"
     for ax, indicator in zip(axes, INDICATORS, strict=False):
-        label, scale = LABELS[indicator]
+        label, scale = shown[indicator]
         if scatter:
             paths = ax.scatter(ok[x_name], ok[indicator] * scale, s=10,
                                c=ok[SPEED] if SPEED in ok.columns else None, cmap="viridis")
@@ -91,15 +101,17 @@ def draw_summary(out: str | os.PathLike) -> Path | None:
 
 def indicator_table(out: str | os.PathLike, indicators: tuple[str, ...] = INDICATORS) -> str:
     """A Markdown table of the successful rows: the varied parameters, then the indicators
-    (RMS and peak-to-peak in µm)."""
+    (RMS and peak-to-peak of x in µm)."""
     manifest = read_manifest(out)
+    unit = SIGNAL_UNITS.get(manifest.get("signal", "x"), "m")
     frame = load_results(out)
     ok = frame[frame["status"] == "ok"]
     keys = [n for n in (SPEED, ALPHA) if n in manifest["varied"]]
     keys += [n for n in manifest["varied"] if n not in keys]
     ok = ok.sort_values(keys) if keys else ok
-    scales = {k: LABELS[k][1] for k in indicators}
-    header = [*keys, *(f"{k} [µm]" if scales[k] == 1e6 else k for k in indicators)]
+    shown = {k: registry.display(k, unit) for k in indicators}
+    scales = {k: shown[k][2] for k in indicators}
+    header = [*keys, *(k if shown[k][1] == "1" else f"{k} [{shown[k][1]}]" for k in indicators)]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for _, row in ok.iterrows():
         cells = [f"{row[k]:.5g}" for k in keys]

@@ -29,6 +29,10 @@ from typing import Any
 
 import numpy as np
 
+from ..analysis import amplitude_spectrum, gear_metrics, sideband_energy_ratio, sideband_ratio
+from ..analysis import indicators as time_indicators
+from ..indicators import ENSEMBLE, MOMENTS
+from ..indicators import REGISTRY as _REGISTRY
 from ..simulate import (
     SimulationResult,
     read_interface,
@@ -37,6 +41,8 @@ from ..simulate import (
 )
 from .config import RunSettings
 
+REGISTRY_NAMES = tuple(i.name for i in _REGISTRY)
+
 #: Outputs sampled at every communication step (contact is the one Integer output).
 REAL_OUTPUTS = ("x", "F_mesh", "omega_p", "theta_p")
 INTEGER_OUTPUTS = ("contact",)
@@ -44,9 +50,10 @@ INTEGER_OUTPUTS = ("contact",)
 #: revolutions before the end, so the record keeps its length if the mean speed sits a little
 #: below omega_p0.
 END_MARGIN_REVOLUTIONS = 0.5
-#: Indicator columns of a row (gearfmu.simulate.RecordIndicators) and the record's description.
-INDICATORS = ("rms", "peak_to_peak", "crest_factor", "kurtosis", "first_order_sideband_ratio",
-              "sideband_energy_ratio", "contact_loss_fraction", "back_flank_fraction")
+#: Indicator columns of a row (gearfmu.indicators: the record indicators, the gear metrics of
+#: the TSA but NA4 and NB4, which load_results normalises over the sweep's healthy points,
+#: and the moments that normalisation needs).
+INDICATORS = tuple(n for n in REGISTRY_NAMES if n not in ENSEMBLE) + tuple(MOMENTS)
 RECORD_COLUMNS = ("mean_omega_p", "f_mesh", "f_rotation", "revolutions", "t_start", "t_end")
 #: Columns that describe how and where a point ran, not what it computed: they differ between
 #: runs of the same point.
@@ -64,7 +71,7 @@ class PointOutcome:
 
     row: dict[str, Any]
     signals: dict[str, np.ndarray] | None = None
-    signal_attributes: dict[str, float] = field(default_factory=dict)
+    signal_attributes: dict[str, Any] = field(default_factory=dict)
 
 
 # ---- the FMU instance each worker thread reuses --------------------------------------------
@@ -248,25 +255,102 @@ def simulate_point(inst: _Instance, values: dict[str, float | int], run: RunSett
                             step=h, output_interval=h)
 
 
-def synchronous_x(result: SimulationResult, record: np.ndarray, samples_per_mesh: int
-                  ) -> np.ndarray | None:
-    """x resampled on a uniform grid of the pinion angle over the record's whole revolutions,
-    shape (revolutions, z_p·samples_per_mesh), rows starting at the fault angle (mod 2π):
-    its mean over axis 0 is the time-synchronous average. None if the angle does not rise."""
-    theta = result.outputs["theta_p"][record]
-    x = result.outputs["x"][record]
+def synchronous(values: np.ndarray, theta: np.ndarray, origin: float, per_revolution: int
+                ) -> np.ndarray | None:
+    """`values` (sampled with the pinion angle `theta`) resampled on a uniform grid of the
+    angle over the record's whole revolutions, shape (revolutions, per_revolution), rows
+    starting at `origin` (mod 2π): its mean over axis 0 is the time-synchronous average.
+    None if the angle does not rise or spans no whole revolution."""
     if theta.size < 2 or np.any(np.diff(theta) <= 0.0):
         return None
-    z_p = int(result.value_of("z_p") or 1)
-    origin = float(result.value_of("fault_angle") or 0.0)
     turn = 2.0 * math.pi
     first = origin + turn * math.ceil((theta[0] - origin) / turn)
     revolutions = math.floor((theta[-1] - first) / turn)
     if revolutions < 1:
         return None
-    per_revolution = z_p * samples_per_mesh
     grid = first + turn * np.arange(revolutions * per_revolution) / per_revolution
-    return np.interp(grid, theta, x).reshape(revolutions, per_revolution)
+    return np.interp(grid, theta, values).reshape(revolutions, per_revolution)
+
+
+def synchronous_x(result: SimulationResult, record: np.ndarray, samples_per_mesh: int
+                  ) -> np.ndarray | None:
+    """x resampled on a uniform grid of the pinion angle over the record's whole revolutions,
+    shape (revolutions, z_p·samples_per_mesh), rows starting at the fault angle (mod 2π):
+    its mean over axis 0 is the time-synchronous average. None if the angle does not rise."""
+    z_p = int(result.value_of("z_p") or 1)
+    origin = float(result.value_of("fault_angle") or 0.0)
+    return synchronous(result.outputs["x"][record], result.outputs["theta_p"][record], origin,
+                       z_p * samples_per_mesh)
+
+
+def _spectral(spectrum, f_m: float, f_r: float) -> tuple[float | None, float | None]:
+    """The two sideband indicators as gearfmu.simulate.record_indicators computes them (lines
+    on bins: a record of whole revolutions)."""
+    from ..simulate import HARMONICS_SHOWN, SIDEBANDS_MARKED
+
+    top = spectrum.frequency[-1]
+    if f_m + f_r > top or not pick_line_amplitude(spectrum, f_m):
+        return None, None
+    harmonics = [k for k in range(1, HARMONICS_SHOWN + 1) if k * f_m + SIDEBANDS_MARKED * f_r
+                 <= top]
+    return (sideband_ratio(spectrum, f_m, f_r, 1, 1, search_bins=0),
+            sideband_energy_ratio(spectrum, f_m, f_r, harmonics, SIDEBANDS_MARKED,
+                                  search_bins=0))
+
+
+def pick_line_amplitude(spectrum, f: float) -> float:
+    return float(spectrum.amplitude[spectrum.bin_of(f)])
+
+
+def _metrics(tsa: np.ndarray | None, z_p: int) -> dict[str, float]:
+    if tsa is None:
+        return {}
+    metrics = asdict(gear_metrics(tsa, z_p))
+    return {k: v for k, v in metrics.items() if k in INDICATORS}
+
+
+def analyse(result: SimulationResult, steady, run: RunSettings, point_id: str
+            ) -> tuple[dict[str, Any], dict[str, np.ndarray], dict[str, Any]]:
+    """(indicator values, signals, signal attributes) of one point's steady-state record, on
+    the signal run.signal names (x, or the sensor's acceleration)."""
+    values: dict[str, Any] = asdict(record_indicators(result, steady))
+    z_p = int(result.value_of("z_p") or 1)
+    origin = float(result.value_of("fault_angle") or 0.0)
+    dt = result.output_interval
+    x_sync = synchronous_x(result, steady.record, run.sync_samples_per_mesh)
+    signals: dict[str, np.ndarray] = {"x": steady.x,
+                                      "F_mesh": result.outputs["F_mesh"][steady.record]}
+    if x_sync is not None:
+        signals["x_sync"] = x_sync
+    attributes: dict[str, Any] = {
+        "t_start": steady.t_start, "dt": dt, "samples_per_mesh": run.sync_samples_per_mesh}
+    tsa = None if x_sync is None else x_sync.mean(axis=0)
+    if run.sensor is not None:
+        sensor = run.sensor
+        times, a = sensor.measure(signals["F_mesh"], dt, key=int(point_id, 16) % 2**63)
+        theta = np.interp(steady.t_start + times, result.time[steady.record],
+                          result.outputs["theta_p"][steady.record])
+        # At least the sensor's own sample density on the angle grid: nothing is aliased.
+        per_mesh = max(run.sync_samples_per_mesh,
+                       math.ceil(sensor.sample_rate / max(steady.f_mesh, 1e-300)))
+        a_sync = synchronous(a, theta, origin, z_p * per_mesh)
+        signals["acceleration"] = a
+        if a_sync is not None:
+            signals["acceleration_sync"] = a_sync
+        attributes.update(sample_rate=sensor.sample_rate,
+                          acceleration_samples_per_mesh=per_mesh)
+        if run.signal == "acceleration":
+            base = time_indicators(a)
+            values.update(rms=base.rms, peak_to_peak=base.peak_to_peak,
+                          crest_factor=base.crest_factor, kurtosis=base.kurtosis)
+            ratio = energy = None
+            if a_sync is not None:  # the order spectrum: shaft order 1, mesh order z_p
+                spectrum = amplitude_spectrum(a_sync.ravel(), 1.0 / (z_p * per_mesh))
+                ratio, energy = _spectral(spectrum, float(z_p), 1.0)
+            values.update(first_order_sideband_ratio=ratio, sideband_energy_ratio=energy)
+            tsa = None if a_sync is None else a_sync.mean(axis=0)
+    values.update(_metrics(tsa, z_p))
+    return values, signals, attributes
 
 
 @functools.cache
@@ -304,7 +388,7 @@ def run_point(fmu: str | bytes, point_id: str, values: dict[str, float | int],
     started = time.perf_counter()
     row = _row(point_id, values)
     signals = None
-    attributes: dict[str, float] = {}
+    attributes: dict[str, Any] = {}
     simulation_time = math.nan
     try:
         inst = _instance(fmu)
@@ -318,17 +402,13 @@ def run_point(fmu: str | bytes, point_id: str, values: dict[str, float | int],
             _discard_instance()
             raise
         steady = steady_state(result, settle)
-        row.update(asdict(record_indicators(result, steady)))
+        values, all_signals, all_attributes = analyse(result, steady, run, point_id)
+        row.update({k: v for k, v in values.items() if k in row})
         row.update(mean_omega_p=steady.mean_omega_p, f_mesh=steady.f_mesh,
                    f_rotation=steady.f_rotation, revolutions=steady.revolutions,
                    t_start=steady.t_start, t_end=steady.t_end)
         if run.save_signals:
-            signals = {"x": steady.x, "F_mesh": result.outputs["F_mesh"][steady.record]}
-            sync = synchronous_x(result, steady.record, run.sync_samples_per_mesh)
-            if sync is not None:
-                signals["x_sync"] = sync
-            attributes = {"t_start": steady.t_start, "dt": result.output_interval,
-                          "samples_per_mesh": run.sync_samples_per_mesh}
+            signals, attributes = all_signals, all_attributes
     except Exception as exc:  # recorded with the point: one failing point never stops a sweep
         row.update(status="failed", error=error_text(exc))
         signals = None

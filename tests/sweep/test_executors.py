@@ -15,6 +15,7 @@ from sweep_cases import CASE1_SPEED, FAST_RUN, native_fmu, process_cluster  # no
 
 from gearfmu.simulate import Experiment, record_indicators, simulate, steady_state
 from gearfmu.sweep import load_config, load_results, run_sweep
+from gearfmu.indicators import RECORD_INDICATORS
 from gearfmu.sweep.runner import END_MARGIN_REVOLUTIONS, INDICATORS, RUN_COLUMNS
 
 BODY = f"""
@@ -73,7 +74,7 @@ def test_runner_matches_fmpy_simulate_fmu(local_rows: pd.DataFrame, config_path:
     expected = record_indicators(result, steady_state(result, run.settle_revolutions
                                                       * revolution))
     row = local_rows.set_index("point_id").loc[point.point_id]
-    for name in INDICATORS:
+    for name in RECORD_INDICATORS:
         assert row[name] == pytest.approx(getattr(expected, name), rel=1e-9, abs=1e-15), name
 
 
