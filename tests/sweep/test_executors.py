@@ -13,9 +13,9 @@ import pandas as pd
 import pytest
 from sweep_cases import CASE1_SPEED, FAST_RUN, native_fmu, process_cluster  # noqa: F401 (fixtures)
 
+from gearfmu.indicators import RECORD_INDICATORS
 from gearfmu.simulate import Experiment, record_indicators, simulate, steady_state
 from gearfmu.sweep import load_config, load_results, run_sweep
-from gearfmu.indicators import RECORD_INDICATORS
 from gearfmu.sweep.runner import END_MARGIN_REVOLUTIONS, INDICATORS, RUN_COLUMNS
 
 BODY = f"""

@@ -1,0 +1,138 @@
+# ruff: noqa: F811 - the fixtures imported from sweep_cases are the tests' parameters
+"""Sweeps that stop and grow cleanly: Ctrl-C terminates the pool's workers at once and keeps
+the finished points; a SIGKILL of the sweep's process leaves no worker behind (counted); a
+finished folder grows by a superset config, computing only the new points (counted by run
+ids), and refuses a new axis that does not hold the value its points used."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import psutil
+import pytest
+from sweep_cases import native_fmu, write_config  # noqa: F401 (fixtures)
+
+from gearfmu.sweep import SweepStoreError, load_results, run_sweep
+
+SLOW_RUN = "[run]\nsettle_revolutions = 60\nrecord_revolutions = 4\n"
+MANY = "[fixed]\nmu = 0.05\n[grid]\nalpha = {start = 0.0, stop = 1.0, num = 40}\n"
+WAIT = 120.0
+
+
+def parts(out: Path) -> int:
+    return len(list((out / "points").glob("*.parquet"))) if (out / "points").is_dir() else 0
+
+
+def start(config: Path, out: Path) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "gearfmu.cli", "sweep", str(config), "--out",
+                             str(out), "--workers", "2"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+def workers_once_running(process: subprocess.Popen, out: Path) -> list[psutil.Process]:
+    """The pool workers (the sweep's children running Python) once a row is on disk."""
+    deadline = time.monotonic() + WAIT
+    while parts(out) < 1:
+        assert process.poll() is None, process.communicate()
+        assert time.monotonic() < deadline, "no row in time"
+        time.sleep(0.02)
+    children = psutil.Process(process.pid).children(recursive=True)
+    pool = [c for c in children if "spawn_main" in " ".join(c.cmdline())]
+    assert len(pool) == 2, [c.cmdline() for c in children]
+    return pool
+
+
+def gone(processes: list[psutil.Process], timeout: float) -> list[psutil.Process]:
+    """The processes still alive after `timeout` seconds."""
+    _, alive = psutil.wait_procs(processes, timeout=timeout)
+    return alive
+
+
+def test_ctrl_c_terminates_the_workers_at_once_and_keeps_the_finished_points(
+        write_config, tmp_path: Path) -> None:
+    config, out = write_config(MANY, run=SLOW_RUN), tmp_path / "out"
+    process = start(config, out)
+    try:
+        pool = workers_once_running(process, out)
+        sent = time.monotonic()
+        process.send_signal(signal.SIGINT)
+        _, stderr = process.communicate(timeout=WAIT)
+        elapsed = time.monotonic() - sent
+        assert process.returncode == 130, stderr
+        # The mechanism: the workers were terminated, not left to finish their queue (which
+        # took 2-17 s before). The bound is generous for a loaded machine.
+        assert not gone(pool, timeout=5.0)
+        assert elapsed < 10.0, elapsed
+        kept = load_results(out)
+        assert 1 <= len(kept) < 40 and (kept["status"] == "ok").all()
+    finally:
+        for child in psutil.Process().children(recursive=True):  # only ours, if any is left
+            child.kill()
+
+
+def test_no_worker_outlives_a_killed_sweep(write_config, tmp_path: Path) -> None:
+    config, out = write_config(MANY, run=SLOW_RUN), tmp_path / "out"
+    process = start(config, out)
+    pool: list[psutil.Process] = []
+    try:
+        pool = workers_once_running(process, out)
+        os.kill(process.pid, signal.SIGKILL)  # the sweep's process alone, not its group
+        process.communicate(timeout=WAIT)
+        alive = gone(pool, timeout=10.0)
+        assert not alive, f"{len(alive)} worker(s) outlived the sweep"
+    finally:
+        for worker in pool:
+            if worker.is_running():
+                worker.kill()
+
+
+def run_ids(out: Path) -> dict[str, str]:
+    rows = load_results(out)
+    return dict(zip(rows["point_id"], rows["run_id"], strict=True))
+
+
+def test_a_finished_folder_grows_by_a_superset_config(write_config, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    first = write_config("[fixed]\nmu = 0.05\n[grid]\nalpha = [0.0, 1.0]\n", name="a.toml")
+    run_sweep(first, out, workers=1, progress=False, figure=False)
+    before = run_ids(out)
+
+    # more values on an axis: only the new one is computed
+    more = write_config("[fixed]\nmu = 0.05\n[grid]\nalpha = [0.0, 0.5, 1.0]\n", name="b.toml")
+    summary = run_sweep(more, out, resume=True, workers=1, progress=False, figure=False)
+    assert (summary.skipped, summary.computed) == (2, 1)
+    grown = run_ids(out)
+    assert len(grown) == 3 and all(grown[p] == r for p, r in before.items())
+
+    # a new axis holding the value the points used (mu = 0.05, fixed before): 3 new points
+    axis = write_config("[grid]\nalpha = [0.0, 0.5, 1.0]\nmu = [0.05, 0.1]\n", name="c.toml")
+    summary = run_sweep(axis, out, resume=True, workers=1, progress=False, figure=False)
+    assert (summary.skipped, summary.computed) == (3, 3)
+    final = run_ids(out)
+    assert len(final) == 6 and all(final[p] == r for p, r in grown.items())
+    rows = load_results(out)
+    assert sorted(rows["mu"]) == [0.05] * 3 + [0.1] * 3
+
+    # resuming the grown folder with its last config computes nothing
+    summary = run_sweep(axis, out, resume=True, workers=1, progress=False, figure=False)
+    assert (summary.skipped, summary.computed) == (6, 0)
+
+    manifest = json.loads((out / "manifest.json").read_text(encoding="utf-8"))
+    assert [len(v["config"]["grid"]["alpha"]) for v in manifest["versions"]] == [2, 3, 3]
+
+    # a new axis without the value the points used: one line naming the axis
+    wrong = write_config("[grid]\nalpha = [0.0, 0.5, 1.0]\nmu = [0.05, 0.1]\n"
+                         "dyno_bandwidth = [5.0]\n", name="d.toml")
+    with pytest.raises(SweepStoreError, match="new axis dyno_bandwidth does not hold") as info:
+        run_sweep(wrong, out, resume=True, workers=1, progress=False)
+    assert "\n" not in str(info.value)
+    # other run settings: refused
+    other = write_config("[grid]\nalpha = [0.0]\n", run="[run]\nstep = 5e-5\n", name="e.toml")
+    with pytest.raises(SweepStoreError, match=r"\[run\]"):
+        run_sweep(other, out, resume=True, workers=1, progress=False)
