@@ -74,10 +74,10 @@ REGISTRY: tuple[Indicator, ...] = (
     Indicator("na4", "NA4", "NA4", "1",
               "N Σ(r − r̄)⁴ / [(1/M) Σ_j Σ_i (r_ij − r̄_j)²]², ensemble: the sweep's healthy "
               "points (α = 0) at the same operating point", ZAKRAJSEK, "ensemble",
-              analysis.na4),
+              analysis.na4, log_scale=True),
     Indicator("nb4", "NB4", "NB4", "1",
               "NA4's formula on the envelope E of s band-passed to z ± z/2, same ensemble",
-              ZAKRAJSEK, "ensemble", analysis.nb4),
+              ZAKRAJSEK, "ensemble", analysis.nb4, log_scale=True),
     Indicator("energy_ratio", "energy ratio", "ER", "1", "RMS(d) / RMS(g)",
               "Swansson 1980; " + LEBOLD, "tsa", analysis.energy_ratio, log_scale=True),
     Indicator("sideband_level_factor", "sideband level factor", "SLF", "1",
