@@ -35,10 +35,11 @@ def start(config: Path, out: Path) -> subprocess.Popen:
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
 
 
-def workers_once_running(process: subprocess.Popen, out: Path) -> list[psutil.Process]:
-    """The pool workers (the sweep's children running Python) once a row is on disk."""
+def workers_once_running(process: subprocess.Popen, out: Path, rows: int = 1
+                         ) -> list[psutil.Process]:
+    """The pool workers (the sweep's children running Python) once `rows` rows are on disk."""
     deadline = time.monotonic() + WAIT
-    while parts(out) < 1:
+    while parts(out) < rows:
         assert process.poll() is None, process.communicate()
         assert time.monotonic() < deadline, "no row in time"
         time.sleep(0.02)
@@ -54,23 +55,31 @@ def gone(processes: list[psutil.Process], timeout: float) -> list[psutil.Process
     return alive
 
 
+#: Two quick points, then two that run for tens of seconds (60 revolutions at 2 rad/s: about
+#: 1.9 million FMU steps each): Ctrl-C falls while the slow ones run, and waiting for them
+#: (as the sweep did before) would take far longer than the bound.
+QUICK_THEN_SLOW = ("[fixed]\nmu = 0.05\n[grid]\nspeed = [185.46164503120315, 2.0]\n"
+                   "alpha = [0.0, 1.0]\n")
+
+
 def test_ctrl_c_terminates_the_workers_at_once_and_keeps_the_finished_points(
         write_config, tmp_path: Path) -> None:
-    config, out = write_config(MANY, run=SLOW_RUN), tmp_path / "out"
+    config, out = write_config(QUICK_THEN_SLOW, run=SLOW_RUN), tmp_path / "out"
     process = start(config, out)
     try:
-        pool = workers_once_running(process, out)
+        pool = workers_once_running(process, out, rows=2)
         sent = time.monotonic()
         process.send_signal(signal.SIGINT)
         _, stderr = process.communicate(timeout=WAIT)
         elapsed = time.monotonic() - sent
         assert process.returncode == 130, stderr
-        # The mechanism: the workers were terminated, not left to finish their queue (which
-        # took 2-17 s before). The bound is generous for a loaded machine.
+        # The mechanism: the workers were terminated, not left to finish their slow points.
+        # The bound is generous for a loaded machine (the points need far longer).
         assert not gone(pool, timeout=5.0)
         assert elapsed < 10.0, elapsed
         kept = load_results(out)
-        assert 1 <= len(kept) < 40 and (kept["status"] == "ok").all()
+        assert len(kept) == 2 and (kept["status"] == "ok").all()
+        assert (kept["omega_p0"] > 100).all()
     finally:
         for child in psutil.Process().children(recursive=True):  # only ours, if any is left
             child.kill()
