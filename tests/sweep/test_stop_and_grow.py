@@ -29,10 +29,10 @@ def parts(out: Path) -> int:
     return len(list((out / "points").glob("*.parquet"))) if (out / "points").is_dir() else 0
 
 
-def start(config: Path, out: Path) -> subprocess.Popen:
+def start(config: Path, out: Path, output: int = subprocess.PIPE) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "gearfmu.cli", "sweep", str(config), "--out",
-                             str(out), "--workers", "2"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+                             str(out), "--workers", "2"], stdout=output, stderr=output,
+                            text=True, start_new_session=True)
 
 
 def workers_once_running(process: subprocess.Popen, out: Path, rows: int = 1
@@ -87,12 +87,13 @@ def test_ctrl_c_terminates_the_workers_at_once_and_keeps_the_finished_points(
 
 def test_no_worker_outlives_a_killed_sweep(write_config, tmp_path: Path) -> None:
     config, out = write_config(MANY, run=SLOW_RUN), tmp_path / "out"
-    process = start(config, out)
+    # no pipes: a surviving worker would hold them open
+    process = start(config, out, output=subprocess.DEVNULL)
     pool: list[psutil.Process] = []
     try:
         pool = workers_once_running(process, out)
         os.kill(process.pid, signal.SIGKILL)  # the sweep's process alone, not its group
-        process.communicate(timeout=WAIT)
+        process.wait(timeout=WAIT)
         alive = gone(pool, timeout=10.0)
         assert not alive, f"{len(alive)} worker(s) outlived the sweep"
     finally:
