@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from .. import indicators as registry
-from .config import INTEGER_TYPES, SIGNAL_UNITS, Point, SweepConfig, parse_config
+from .config import INTEGER_TYPES, SIGNAL_UNITS, Point, SweepConfig, parse_config, point_id
 from .runner import INDICATORS, RECORD_COLUMNS, RUN_COLUMNS, PointOutcome
 
 MANIFEST = "manifest.json"
@@ -350,10 +350,8 @@ def _with_ids(config: SweepConfig, manifest: dict[str, Any]) -> SweepConfig:
         if p.point_id in known:
             continue
         reduced = {k: v for k, v in p.values.items() if not (k in implied and v == implied[k])}
-        from .config import point_id as id_of
-
-        if id_of(reduced) in known:
-            ids[p.point_id] = id_of(reduced)
+        if point_id(reduced) in known:
+            ids[p.point_id] = point_id(reduced)
     return _renamed(config, ids)
 
 

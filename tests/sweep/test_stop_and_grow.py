@@ -18,7 +18,7 @@ import psutil
 import pytest
 from sweep_cases import native_fmu, write_config  # noqa: F401 (fixtures)
 
-from gearfmu.sweep import SweepStoreError, load_results, run_sweep
+from gearfmu.sweep import SweepStoreError, load_config, load_results, run_sweep
 
 SLOW_RUN = "[run]\nsettle_revolutions = 60\nrecord_revolutions = 4\n"
 MANY = "[fixed]\nmu = 0.05\n[grid]\nalpha = {start = 0.0, stop = 1.0, num = 40}\n"
@@ -133,15 +133,26 @@ def test_a_finished_folder_grows_by_a_superset_config(write_config, tmp_path: Pa
     summary = run_sweep(axis, out, resume=True, workers=1, progress=False, figure=False)
     assert (summary.skipped, summary.computed) == (6, 0)
 
-    manifest = json.loads((out / "manifest.json").read_text(encoding="utf-8"))
-    assert [len(v["config"]["grid"]["alpha"]) for v in manifest["versions"]] == [2, 3, 3]
-
-    # a new axis without the value the points used: one line naming the axis
+    # a new axis of a variable the points did not set: it must hold the FMU's start value
+    start = load_config(axis).fmu.variables["dyno_bandwidth"].start
     wrong = write_config("[grid]\nalpha = [0.0, 0.5, 1.0]\nmu = [0.05, 0.1]\n"
                          "dyno_bandwidth = [5.0]\n", name="d.toml")
-    with pytest.raises(SweepStoreError, match="new axis dyno_bandwidth does not hold") as info:
+    with pytest.raises(SweepStoreError, match="new axis dyno_bandwidth does not hold "
+                       f"{start!r}") as info:
         run_sweep(wrong, out, resume=True, workers=1, progress=False)
     assert "\n" not in str(info.value)
+    bandwidth = write_config("[grid]\nalpha = [0.0, 0.5, 1.0]\nmu = [0.05, 0.1]\n"
+                             f"dyno_bandwidth = [{start!r}, 5.0]\n", name="f.toml")
+    summary = run_sweep(bandwidth, out, resume=True, workers=1, progress=False, figure=False)
+    assert (summary.skipped, summary.computed) == (6, 6)
+    assert all(run_ids(out)[p] == r for p, r in final.items())  # the old points kept
+    rows = load_results(out).set_index("point_id")
+    assert (rows.loc[list(final), "dyno_bandwidth"] == start).all()  # the value they used
+    summary = run_sweep(bandwidth, out, resume=True, workers=1, progress=False, figure=False)
+    assert (summary.skipped, summary.computed) == (12, 0)
+
+    manifest = json.loads((out / "manifest.json").read_text(encoding="utf-8"))
+    assert [len(v["config"]["grid"]["alpha"]) for v in manifest["versions"]] == [2, 3, 3, 3]
     # other run settings: refused
     other = write_config("[grid]\nalpha = [0.0]\n", run="[run]\nstep = 5e-5\n", name="e.toml")
     with pytest.raises(SweepStoreError, match=r"\[run\]"):
