@@ -180,6 +180,24 @@ def _dask(fmu: Path, points: Iterable[Point], run: RunSettings, client
                 client.cancel(list(futures), force=True)
 
 
+@contextlib.contextmanager
+def _whole_write() -> Iterator[None]:
+    """Hold a Ctrl-C that arrives while a point is written until the write is done, so that
+    a point's signals and row are written whole (a Zarr write interrupted inside its event
+    loop leaves a half-written group and a coroutine never awaited)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    pending: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda number, _frame: pending.append(number))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous if previous is not None else signal.SIG_DFL)
+        if pending:
+            raise KeyboardInterrupt
+
+
 def _progress(total: int, initial: int, enabled: bool, description: str):
     from tqdm import tqdm
 
@@ -244,7 +262,8 @@ def _run(config: SweepConfig, out: Path, manifest: dict[str, Any], client, worke
     bar = _progress(len(config.points), skipped, progress, f"sweep on {executor}: ")
     try:
         for outcome in outcomes if pending else ():
-            write_outcome(out, manifest, outcome)
+            with _whole_write():
+                write_outcome(out, manifest, outcome)
             computed += 1
             failed += outcome.row["status"] != "ok"
             bar.set_postfix_str(f"{failed} failed", refresh=False)

@@ -7,6 +7,7 @@ simulate_fmu loop (gearfmu.simulate) gives for the same run."""
 from __future__ import annotations
 
 import math
+import time
 from pathlib import Path
 
 import pandas as pd
@@ -15,7 +16,8 @@ from sweep_cases import CASE1_SPEED, FAST_RUN, native_fmu, process_cluster  # no
 
 from gearfmu.indicators import RECORD_INDICATORS
 from gearfmu.simulate import Experiment, record_indicators, simulate, steady_state
-from gearfmu.sweep import load_config, load_results, run_sweep
+from gearfmu.sweep import Point, load_config, load_results, run_sweep
+from gearfmu.sweep.execute import _dask
 from gearfmu.sweep.runner import END_MARGIN_REVOLUTIONS, INDICATORS, RUN_COLUMNS
 
 BODY = f"""
@@ -80,12 +82,26 @@ def test_runner_matches_fmpy_simulate_fmu(local_rows: pd.DataFrame, config_path:
 
 def test_local_cluster_gives_identical_rows(local_rows: pd.DataFrame, config_path: Path,
                                             tmp_path: Path) -> None:
-    from distributed import LocalCluster
+    from distributed import Client, LocalCluster
 
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster:
         summary = run_sweep(config_path, tmp_path / "results",
                             scheduler=cluster.scheduler_address, progress=False)
+        # Stopping early (Ctrl-C, an error) cancels the queued and running points on the
+        # cluster: none of the sweep's tasks stays on the scheduler.
+        config = load_config(config_path)
+        slow = [Point(f"slow{i}", {**config.points[0].values, "omega_p0": 5.0})
+                for i in range(6)]
+        with Client(cluster) as client:
+            outcomes = _dask(config.fmu.path, [*config.points[:1], *slow], config.run, client)
+            assert next(outcomes).row["status"] == "ok"
+            assert client.run_on_scheduler(lambda dask_scheduler: len(dask_scheduler.tasks))
+            outcomes.close()
+            deadline = time.monotonic() + 30.0
+            while client.run_on_scheduler(lambda dask_scheduler: len(dask_scheduler.tasks)):
+                assert time.monotonic() < deadline, "the sweep's tasks stayed on the cluster"
+                time.sleep(0.05)
     assert summary.executor.startswith("dask ")
     rows = load_results(tmp_path / "results")
     pd.testing.assert_frame_equal(comparable(rows), comparable(local_rows))

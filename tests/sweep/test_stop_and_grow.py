@@ -157,3 +157,4 @@ def test_a_finished_folder_grows_by_a_superset_config(write_config, tmp_path: Pa
     other = write_config("[grid]\nalpha = [0.0]\n", run="[run]\nstep = 5e-5\n", name="e.toml")
     with pytest.raises(SweepStoreError, match=r"\[run\]"):
         run_sweep(other, out, resume=True, workers=1, progress=False)
+
