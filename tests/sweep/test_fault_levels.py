@@ -48,6 +48,18 @@ def test_sideband_ratios_grow_with_alpha_at_each_speed(sweep, indicator: str) ->
         assert values[0] < 0.05 * values[1], (speed, values)
 
 
+@pytest.mark.parametrize("metric", ["fm0", "na4", "nb4", "energy_ratio",
+                                    "sideband_level_factor", "sideband_index"])
+def test_gear_metrics_grow_with_alpha_at_each_speed(sweep, metric: str) -> None:
+    """The TSA metrics that track this model's fault (a stiffness loss over one of six meshes)
+    grow with alpha at each speed; FM4, M6A and M8A, made for short impulses, do not
+    (docs/condition_monitoring.md)."""
+    _, rows = sweep
+    for speed in SPEEDS:
+        values = rows[rows["omega_p0"] == speed].sort_values("alpha")[metric].to_numpy()
+        assert np.all(np.diff(values) > 0.0), (speed, values)
+
+
 def test_synchronous_average_shows_the_broken_tooth(sweep) -> None:
     out, rows = sweep
     z_p = 6

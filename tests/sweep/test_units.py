@@ -66,8 +66,7 @@ def test_parquet_schema_carries_units_descriptions_and_sources(sweep: Path, nati
     assert "acceleration" in meta("rms")["description"]
     assert meta("sideband_index")["unit"] == "m/s²" and meta("fm4")["unit"] == "1"
     assert "Stewart" in meta("fm4")["description"]
-    for name in ("mu", "dyno_bandwidth", "omega_p0") if "omega_p0" in schema.names else (
-            "mu", "dyno_bandwidth"):
+    for name in ("alpha", "mu", "dyno_bandwidth"):
         assert meta(name)["unit"] == declared[name], name
         assert meta(name)["source"] == f"FMU variable {name}"
     assert meta("t_start")["unit"] == "s" and meta("run_id")["source"] == "run bookkeeping"
