@@ -116,9 +116,16 @@ def _sweep(args: argparse.Namespace) -> int:
     if args.folder is not None:
         raise ValueError(f"unexpected argument {args.folder!r} (the output folder is --out)")
     config = sweep.load_config(args.config)  # every config error before anything runs
+    import warnings
+
+    def one_line(message, *_args, **_kwargs) -> None:  # a repaired part: one line
+        print(f"gearfmu sweep: warning: {message}", file=sys.stderr)
+
     try:
-        summary = sweep.run_sweep(config, args.out, workers=args.workers,
-                                  scheduler=args.scheduler, resume=args.resume)
+        with warnings.catch_warnings():
+            warnings.showwarning = one_line
+            summary = sweep.run_sweep(config, args.out, workers=args.workers,
+                                      scheduler=args.scheduler, resume=args.resume)
     except sweep.SweepError as exc:  # stopped (a dead worker, a lost scheduler): rows kept
         print(f"gearfmu sweep: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return EXIT_FAILED

@@ -18,7 +18,7 @@ from .config import (
 )
 from .execute import SweepError, SweepSummary, run_sweep
 from .report import draw_summary, indicator_table
-from .store import SweepStoreError, load_results, load_signals
+from .store import SweepStoreError, SweepWarning, load_results, load_signals
 
 __all__ = [
     "Point",
@@ -28,6 +28,7 @@ __all__ = [
     "SweepError",
     "SweepStoreError",
     "SweepSummary",
+    "SweepWarning",
     "draw_summary",
     "indicator_table",
     "load_config",

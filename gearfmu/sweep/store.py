@@ -486,7 +486,7 @@ def verify_parts(out: Path, manifest: dict[str, Any]) -> None:
             ok = table.num_rows == 1 and table.column("point_id")[0].as_py() == part.stem
             reason = "" if ok else "not the one row of its point"
         except Exception as exc:  # ArrowInvalid, OSError: truncated or corrupt
-            ok, reason = False, " ".join(str(exc).split())[:100]
+            ok, reason = False, f"{type(exc).__name__}: {' '.join(str(exc).split())}"[:200]
         if not ok:
             stamp = f"{datetime.now(timezone.utc):%Y%m%dT%H%M%S%f}"
             aside = Path(out) / DAMAGED / f"{part.name}.{stamp}"
