@@ -303,7 +303,7 @@ def pick_line_amplitude(spectrum, f: float) -> float:
 
 
 def _metrics(tsa: np.ndarray | None, z_p: int) -> dict[str, float]:
-    if tsa is None:
+    if tsa is None or 2 * z_p + 2 > tsa.size:  # too few angle samples for the sidebands
         return {}
     metrics = asdict(gear_metrics(tsa, z_p))
     return {k: v for k, v in metrics.items() if k in INDICATORS}
