@@ -66,20 +66,13 @@ def _steady_state_summary(out) -> list[str]:
     if s.reversed:
         lines.append("note: the pinion turns backwards (mean omega_p < 0); the lines are at "
                      "the frequencies of |omega_p|")
+    from dataclasses import asdict
+
+    from .indicators import printout
     from .simulate import record_indicators
 
     ind = record_indicators(out.result, s)
-
-    def number(value: float | None, fmt: str) -> str:
-        return "n/a" if value is None else format(value, fmt)
-
-    lines.append(f"indicators: RMS {ind.rms * 1e6:.4g} µm, peak-to-peak "
-                 f"{ind.peak_to_peak * 1e6:.4g} µm, crest {ind.crest_factor:.3f}, kurtosis "
-                 f"{ind.kurtosis:.3f}, sideband ratio (1st order) "
-                 f"{number(ind.first_order_sideband_ratio, '.4g')}, sideband/mesh energy "
-                 f"{number(ind.sideband_energy_ratio, '.4g')}, contact loss "
-                 f"{number(ind.contact_loss_fraction, '.3f')}, back flank "
-                 f"{number(ind.back_flank_fraction, '.3f')}")
+    lines.append(f"indicators: {printout(asdict(ind))}")
     return lines
 
 
@@ -134,9 +127,16 @@ def _sweep(args: argparse.Namespace) -> int:
     if args.folder is not None:
         raise ValueError(f"unexpected argument {args.folder!r} (the output folder is --out)")
     config = sweep.load_config(args.config)  # every config error before anything runs
+    import warnings
+
+    def one_line(message, *_args, **_kwargs) -> None:  # a repaired part: one line
+        print(f"gearfmu sweep: warning: {message}", file=sys.stderr)
+
     try:
-        summary = sweep.run_sweep(config, args.out, workers=args.workers,
-                                  scheduler=args.scheduler, resume=args.resume)
+        with warnings.catch_warnings():
+            warnings.showwarning = one_line
+            summary = sweep.run_sweep(config, args.out, workers=args.workers,
+                                      scheduler=args.scheduler, resume=args.resume)
     except sweep.SweepError as exc:  # stopped (a dead worker, a lost scheduler): rows kept
         print(f"gearfmu sweep: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return EXIT_FAILED

@@ -37,6 +37,7 @@ from .analysis import (
 )
 from .declared import INT32, declared_range
 from .errors import SimulationError  # raised here; callers also import it from this module
+from .indicators import RECORD_INDICATORS, unit_of
 
 if TYPE_CHECKING:
     from fmpy.model_description import ModelDescription
@@ -592,6 +593,8 @@ def _sidecar(result: SimulationResult, spectrum: SteadyStateSpectrum) -> str:
             "x_min": float(x.min()), "x_max": float(x.max()),
         },
         "indicators": asdict(record_indicators(result, spectrum)),
+        "indicator_units": {name: unit_of(name, units.get("x", "m"))
+                            for name in RECORD_INDICATORS},
     }
     return json.dumps(meta, indent=2) + "\n"
 
