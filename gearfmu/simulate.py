@@ -18,7 +18,6 @@ import io
 import json
 import math
 import os
-import shutil
 import tempfile
 from collections.abc import Iterable, Mapping
 from dataclasses import asdict, dataclass, field
@@ -35,8 +34,9 @@ from .analysis import (
     sideband_energy_ratio,
     sideband_ratio,
 )
-from .declared import INT32, declared_range
 from .errors import SimulationError  # raised here; callers also import it from this module
+from .host import Interface, Variable, open_fmu
+from .host.interface import interface_of
 from .indicators import RECORD_INDICATORS, unit_of
 
 if TYPE_CHECKING:
@@ -62,46 +62,9 @@ MIN_REVOLUTIONS = 2
 ZOOM_REVOLUTIONS = 2
 
 
-#: FMI 2.0 types whose values are integers (an Enumeration is set with fmi2SetInteger).
-INTEGER_TYPES = ("Integer", "Enumeration")
-
-
-# ---- the FMU's interface, as its modelDescription declares it ---------------------------
-@dataclass(frozen=True)
-class DeclaredVariable:
-    """One scalar variable as the FMU's modelDescription declares it (what a host needs;
-    the table that generates it is gearfmu.fmi.variables.Variable)."""
-
-    name: str
-    type: str  # Real | Integer | Enumeration | Boolean | String
-    causality: str
-    unit: str  # "" when the FMU declares none
-    start: float | int | None
-    min: float | None = None  # the declared range (of the variable or its declared type)
-    max: float | None = None
-
-
-@dataclass(frozen=True)
-class Interface:
-    """The variables of an FMU by causality, and its default experiment."""
-
-    fmu: Path
-    model_name: str
-    parameters: dict[str, DeclaredVariable]
-    inputs: dict[str, DeclaredVariable]
-    outputs: dict[str, DeclaredVariable]
-    default_stop_time: float | None
-    default_step: float | None
-
-    def describe(self, causality: str) -> str:
-        names = {"parameter": self.parameters, "input": self.inputs, "output": self.outputs}
-        return ", ".join(names[causality]) or "none"
-
-
-def _number(text: str | None, type_: str) -> float | int | None:
-    if text is None:
-        return None
-    return int(text) if type_ in INTEGER_TYPES else float(text)
+# ---- the FMU's interface, as its modelDescription declares it (gearfmu.host) ----------------
+#: The time column of an input CSV, checked as any Real value is.
+TIME = Variable("time", 0, "Real", "independent", "continuous", "s", None, None, None)
 
 
 def read_co_simulation_description(fmu: str | os.PathLike) -> ModelDescription:
@@ -128,21 +91,10 @@ def read_co_simulation_description(fmu: str | os.PathLike) -> ModelDescription:
 
 
 def read_interface(fmu: str | os.PathLike) -> Interface:
-    """Read the FMU's modelDescription.xml; SimulationError if it is missing or not an FMU."""
+    """The FMU's Interface (gearfmu.host), read once; SimulationError if it is missing, not an
+    FMU or has no Co-Simulation interface."""
     path = Path(fmu)
-    md = read_co_simulation_description(path)
-    groups: dict[str, dict[str, DeclaredVariable]] = {"parameter": {}, "input": {}, "output": {}}
-    for v in md.modelVariables:
-        if v.causality not in groups:
-            continue
-        unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None) or ""
-        groups[v.causality][v.name] = DeclaredVariable(
-            v.name, v.type, v.causality, unit, _number(v.start, v.type), *declared_range(v))
-    de = md.defaultExperiment
-    stop = float(de.stopTime) if de is not None and de.stopTime is not None else None
-    step = float(de.stepSize) if de is not None and de.stepSize is not None else None
-    return Interface(path, md.modelName, groups["parameter"], groups["input"],
-                     groups["output"], stop, step)
+    return interface_of(read_co_simulation_description(path), path)
 
 
 # ---- user values ------------------------------------------------------------------------
@@ -155,62 +107,13 @@ def parse_assignment(text: str) -> tuple[str, str]:
     return name, value
 
 
-def coerce(variable: DeclaredVariable, raw: str | float | int, where: str = "") -> float | int:
-    """The value for `variable`: a finite number, an integer for Integer and Enumeration
-    variables (an Enumeration is set by its item's integer value, as FMI 2.0 does) within
-    32 bits, inside the variable's declared min and max."""
-    context = f" ({where})" if where else ""
-    if variable.type not in ("Real", *INTEGER_TYPES):
-        raise SimulationError(f"{variable.name} is a {variable.type} variable; only Real and "
-                              "Integer values can be set")
-    value: float | int
-    if variable.type in INTEGER_TYPES and isinstance(raw, int):
-        value = int(raw)  # exact (float() of 10**400 overflows)
-    else:
-        try:
-            value = float(raw)
-        except (TypeError, ValueError, OverflowError):
-            raise SimulationError(f"{variable.name} = {raw!r}{context} is not a number"
-                                  ) from None
-        if not math.isfinite(value):
-            raise SimulationError(f"{variable.name} = {raw!r}{context} must be finite")
-    if variable.type in INTEGER_TYPES:
-        if value != int(value):
-            raise SimulationError(f"{variable.name} = {raw!r}{context} must be an integer")
-        value = int(value)
-        if not INT32[0] <= value <= INT32[1]:
-            raise SimulationError(f"{variable.name} = {raw!r}{context} is outside the 32-bit "
-                                  f"{variable.type} range [{INT32[0]}, {INT32[1]}]")
-    low, high = variable.min, variable.max
-    if (low is not None and value < low) or (high is not None and value > high):
-        bounds = (f"[{'-inf' if low is None else format(low, 'g')}, "
-                  f"{'inf' if high is None else format(high, 'g')}]")
-        raise SimulationError(f"{variable.name} = {raw!r}{context} is outside its declared "
-                              f"range {bounds}")
-    return value
-
-
-def _lookup(interface: Interface, name: str, causality: str) -> DeclaredVariable:
-    table = interface.parameters if causality == "parameter" else interface.inputs
-    if name in table:
-        return table[name]
-    other = interface.inputs if causality == "parameter" else interface.parameters
-    hint = ""
-    if name in other:
-        kinds = ("a parameter", "an input")
-        asked, actual = kinds if causality == "parameter" else kinds[::-1]
-        hint = f" ({name} is {actual}, not {asked})"
-    raise SimulationError(f"unknown {causality} {name!r} of {interface.fmu.name}{hint}; "
-                          f"allowed: {interface.describe(causality)}")
-
-
 def start_values(interface: Interface, parameters: Mapping[str, str | float],
                  inputs: Mapping[str, str | float]) -> dict[str, float | int]:
     """Validated start values for parameters and constant inputs, by name."""
     values: dict[str, float | int] = {}
     for causality, given in (("parameter", parameters), ("input", inputs)):
         for name, raw in given.items():
-            values[name] = coerce(_lookup(interface, name, causality), raw)
+            values[name] = interface.variable(name, (causality,)).check(raw)
     return values
 
 
@@ -233,7 +136,7 @@ def read_input_csv(path: str | os.PathLike, interface: Interface) -> np.ndarray:
         raise SimulationError(f"{path}: the first column must be 'time', got {header[0]!r}")
     if len(set(header)) != len(header):
         raise SimulationError(f"{path}: repeated column names in the header")
-    variables = [_lookup(interface, name, "input") for name in header[1:]]
+    variables = [interface.variable(name, ("input",)) for name in header[1:]]
     if not variables:
         raise SimulationError(f"{path}: no input columns after 'time'")
     if len(rows) < 2:
@@ -244,15 +147,11 @@ def read_input_csv(path: str | os.PathLike, interface: Interface) -> np.ndarray:
             raise SimulationError(f"{path}, line {i}: {len(row)} values for {len(header)} columns")
         for j, cell in enumerate(row):
             where = f"{path.name}, line {i}"
-            if j == 0:
-                data[i - 2, 0] = coerce(DeclaredVariable("time", "Real", "independent", "s", None),
-                                        cell.strip(), where)
-            else:
-                data[i - 2, j] = coerce(variables[j - 1], cell.strip(), where)
+            data[i - 2, j] = (TIME if j == 0 else variables[j - 1]).check(cell.strip(), where)
     if np.any(np.diff(data[:, 0]) < 0):
         raise SimulationError(f"{path}: the time column must not decrease")
     dtype = [("time", np.float64)] + [
-        (v.name, np.int32 if v.type in INTEGER_TYPES else np.float64) for v in variables]
+        (v.name, np.int32 if v.kind == "integer" else np.float64) for v in variables]
     table = np.empty(len(data), dtype=dtype)
     for j, (name, _) in enumerate(dtype):
         table[name] = data[:, j]
@@ -349,35 +248,10 @@ def steps_per_output(step: float, output_interval: float | None) -> int:
     return every
 
 
-_FMPY_LOGGER: list = []  # the callbacks that keep fmpy's logger proxy pointing at live code
-
-
-def _restore_fmpy_logger() -> None:
-    """Point fmpy's native logger proxy back at fmpy's own printLogMessage.
-
-    simulate_fmu(logger=...) makes the logger it is given the target of the proxy — one global
-    in fmpy's logging library, which also serves every instance made with fmpy's default
-    callbacks — and frees that logger on return: the global would point at freed code, and
-    the next message of such an instance would crash the process (seen as rare segfaults).
-    The proxy is re-aimed through callbacks kept for the life of the process."""
-    from ctypes import byref
-
-    from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, printLogMessage
-    from fmpy.logging import addLoggerProxy
-
-    if not _FMPY_LOGGER:
-        _FMPY_LOGGER.append(fmi2CallbackLoggerTYPE(printLogMessage))
-    callbacks = fmi2CallbackFunctions()
-    callbacks.logger = _FMPY_LOGGER[0]  # addLoggerProxy takes it as the target ...
-    addLoggerProxy(byref(callbacks))  # ... and puts the proxy itself into these callbacks
-
-
 def simulate(fmu: str | os.PathLike, experiment: Experiment = Experiment()) -> SimulationResult:
     """Run the FMU with fmpy; SimulationError (one line, with the FMU's last logged error)
     on any failure."""
     from fmpy import simulate_fmu
-
-    from . import safezip
 
     interface = read_interface(fmu)
     stop, step, every = resolve_times(interface, experiment)
@@ -388,30 +262,24 @@ def simulate(fmu: str | os.PathLike, experiment: Experiment = Experiment()) -> S
         both = sorted(set(table.dtype.names[1:]) & set(experiment.inputs))
         if both:
             raise SimulationError(f"input {both[0]!r} given both as a constant and in the CSV")
-    messages: list[str] = []
-
-    def logger(_env, _instance, status, _category, message) -> None:
-        text = message.decode(errors="replace") if isinstance(message, bytes) else str(message)
-        if status >= 2:  # discard, error, fatal
-            messages.append(" ".join(text.split()))
-
     outputs = list(interface.outputs)
-    # Extracted here, checked (gearfmu.safezip) and removed whatever happens: simulate_fmu's
-    # own extraction checks no size and is left behind when the run raises.
-    try:
-        unzipped = safezip.extract_fmu(interface.fmu)
-    except safezip.ArchiveError as exc:
-        raise SimulationError(f"{interface.fmu} is refused: {_one_line(exc)}") from None
-    try:
-        raw = simulate_fmu(str(unzipped), stop_time=stop, output_interval=step,
-                           start_values=values, input=table, output=outputs, logger=logger)
-    except Exception as exc:  # fmpy signals FMU failures with exceptions of its own kinds
-        detail = f": {messages[-1]}" if messages else ""
-        raise SimulationError(f"{interface.fmu.name} failed: {_one_line(exc).rstrip('.')}"
-                              f"{detail}") from exc
-    finally:
-        _restore_fmpy_logger()
-        shutil.rmtree(unzipped, ignore_errors=True)
+    # Opened through the host layer: the archive checked (gearfmu.safezip), only what a host
+    # needs extracted, and removed whatever happens; the instance has gearfmu's callbacks, so
+    # the FMU's last error is at hand for the one-line message.
+    with open_fmu(interface.path, interface=interface) as opened:
+        inst = opened.instantiate("CoSimulation", interface.model_name)
+        try:
+            raw = simulate_fmu(str(opened.directory), stop_time=stop, output_interval=step,
+                               start_values=values, input=table, output=outputs,
+                               model_description=interface.model_description,
+                               fmu_instance=inst.fmu)
+        except Exception as exc:  # fmpy signals FMU failures with exceptions of its own kinds
+            said = inst.log.last_error
+            detail = f": {' '.join(said.split())}" if said else ""
+            raise SimulationError(f"{interface.path.name} failed: "
+                                  f"{_one_line(exc).rstrip('.')}{detail}") from exc
+        finally:
+            inst.free()
     time = np.asarray(raw["time"], dtype=float)
     # Samples on the output grid (fmpy adds communication points at input events), and the end.
     k = time / (every * step)
@@ -574,7 +442,7 @@ def _sidecar(result: SimulationResult, spectrum: SteadyStateSpectrum) -> str:
     units = {"time": "s", **{n: result.interface.outputs[n].unit for n in result.outputs}}
     x = spectrum.x
     meta = {
-        "fmu": result.interface.fmu.name,
+        "fmu": result.interface.path.name,
         "model": result.interface.model_name,
         "units": units,
         "stop_time": result.stop_time,
@@ -701,7 +569,7 @@ def simulate_to_files(fmu: str | os.PathLike, experiment: Experiment = Experimen
     result = simulate(fmu, experiment)
     for name in ("x", "F_mesh", "omega_p"):
         if name not in result.outputs:
-            raise SimulationError(f"{result.interface.fmu.name} has no output {name!r}")
+            raise SimulationError(f"{result.interface.path.name} has no output {name!r}")
     if settle is None:
         settle = DEFAULT_SETTLE_FRACTION * result.stop_time
     spectrum = steady_state(result, settle)
@@ -754,39 +622,18 @@ def holding_torques(fmu: str | os.PathLike, *, alpha: float = 0.0, mu: float = 0
     state the mean gear acceleration is zero, so the mean T_load is the load torque a free
     pair needs at that speed (exact whatever the bandwidth). About 0.1 s wall time natively.
     """
-    from fmpy import read_model_description
-    from fmpy.fmi2 import FMU2Slave
-
-    from . import safezip
-
-    safezip.check_fmu(fmu)
-    md = read_model_description(str(fmu))
-    by_name = {v.name: v for v in md.modelVariables}
     values: dict[str, float] = {**(parameters or {}), "alpha": alpha, "mu": mu,
                                 "load_control": 1, "dyno_bandwidth": bandwidth}
     if speed is not None:
         values["omega_p0"] = speed
     if T_p is not None:
         values["T_p"] = T_p
-    unzipped = safezip.extract_fmu(fmu)
-    try:
-        slave = FMU2Slave(guid=md.guid, unzipDirectory=str(unzipped),
-                          modelIdentifier=md.coSimulation.modelIdentifier, instanceName="holding")
-    except BaseException:
-        shutil.rmtree(unzipped, ignore_errors=True)
-        raise
-    try:
-        slave.instantiate()
-        slave.setupExperiment(startTime=0.0)
-        for name, value in values.items():
-            var = by_name[name]
-            if var.type == "Integer":
-                slave.setInteger([var.valueReference], [int(value)])
-            else:
-                slave.setReal([var.valueReference], [float(value)])
-        slave.enterInitializationMode()
-        slave.exitInitializationMode()
-        vr_theta, vr_load = by_name["theta_p"].valueReference, by_name["T_load"].valueReference
+    with open_fmu(fmu) as opened, opened.instantiate("CoSimulation", "holding") as inst:
+        inst.set(values)
+        inst.initialise(0.0)
+        face = opened.interface.by_name
+        vr_theta, vr_load = face["theta_p"].value_reference, face["T_load"].value_reference
+        slave = inst.fmu  # the stepping loop on fmpy's list calls
         t = 0.0
         n_settle = round(settle / step)
         for i in range(n_settle):
@@ -806,9 +653,6 @@ def holding_torques(fmu: str | os.PathLike, *, alpha: float = 0.0, mu: float = 0
             load_prev = load
             if elapsed > 100.0 * settle + 10.0:
                 raise SimulationError("holding torques: the pinion does not turn (speed 0?)")
-        T_p_used = slave.getReal([by_name["T_p"].valueReference])[0]
-        slave.terminate()
-    finally:
-        slave.freeInstance()
-        shutil.rmtree(unzipped, ignore_errors=True)
+        (T_p_used,) = inst.get(["T_p"])
+        inst.terminate()
     return HoldingTorques(T_p=T_p_used, T_g=integral / elapsed, revolutions=revolutions)

@@ -69,7 +69,10 @@ def _documented_commands() -> list[tuple[str, list[str]]]:
                 line = re.sub(r"\s+#.*$", "", line)
                 line = re.sub(r"\[[^\]]*\]", "", line)  # optional parts: the rest must parse
                 for segment in re.split(r"&&|\|\||;|\|(?!\w)", line):
-                    words = shlex.split(segment)
+                    try:
+                        words = shlex.split(segment)
+                    except ValueError:  # a line of a multi-line command of another program
+                        words = segment.split()[:1]
                     if words and Path(words[0]).name == "gearfmu":
                         commands.append((f"{doc.name}: {segment.strip()}", words[1:]))
     return commands

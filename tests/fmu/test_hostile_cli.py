@@ -57,13 +57,15 @@ def test_out_of_range_values_are_refused_before_the_run(gearpair_fmu: Path, tmp_
 
 
 def test_integer_values_are_parsed_exactly() -> None:
-    var = sim.DeclaredVariable("n", "Integer", "parameter", "", 1)
-    assert sim.coerce(var, "2147483647") == 2**31 - 1
-    assert sim.coerce(var, " -2147483648 ") == -(2**31)
-    assert sim.coerce(var, "6e0") == 6 and sim.coerce(var, 7) == 7
+    from gearfmu.host import Variable
+
+    var = Variable("n", 0, "Integer", "parameter", "fixed", "", None, None, 1)
+    assert var.check("2147483647") == 2**31 - 1
+    assert var.check(" -2147483648 ") == -(2**31)
+    assert var.check("6e0") == 6 and var.check(7) == 7
     for bad in ("2147483648", "4294967302", 2**32 + 6, 10**400, "1.7", "yes"):
         with pytest.raises(sim.SimulationError, match="n = "):
-            sim.coerce(var, bad)
+            var.check(bad)
 
 
 def test_a_failing_run_removes_its_extraction(gearpair_fmu: Path, tmp_path: Path,

@@ -183,12 +183,13 @@ def test_console_script_reports_errors_without_traceback(tmp_path: Path) -> None
 def test_steady_state_spectrum_reads_mesh_line_and_sideband() -> None:
     """The figure's analysis on a synthetic record: known lines at f_m and f_m + f_r."""
     from gearfmu import simulate as sim
+    from gearfmu.host import Interface, Variable
 
-    outputs = {n: sim.DeclaredVariable(n, "Real", "output", "m", None) for n in ("x", "omega_p")}
-    interface = sim.Interface(Path("GearPair.fmu"), "GearPair",
-                              {"z_p": sim.DeclaredVariable("z_p", "Integer", "parameter", "",
-                                                           6)}, {},
-                              outputs, None, None)
+    variables = (Variable("z_p", 1, "Integer", "parameter", "fixed", "", 1, None, 6),
+                 *(Variable(n, k, "Real", "output", "continuous", "m", None, None, None)
+                   for k, n in enumerate(("x", "omega_p"), start=2)))
+    interface = Interface(Path("GearPair.fmu"), "2.0", "GearPair", "", None, None, variables,
+                          frozenset(), None, None, None, None)
     dt, omega = 1e-4, 185.0
     t = np.arange(5001) * dt
     f_r = omega / (2 * math.pi)
