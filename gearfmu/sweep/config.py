@@ -19,6 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from ..host import InterfaceError, Variable
+from ..host.interface import interface_of
 from ..sensor import Mode, Sensor
 
 if sys.version_info >= (3, 11):
@@ -51,26 +53,6 @@ class SweepConfigError(ValueError):
 
 
 @dataclass(frozen=True)
-class FmuVariable:
-    """What the sweep needs of one settable FMU variable (from its modelDescription)."""
-
-    name: str
-    type: str
-    causality: str  # parameter | input
-    start: float | int | None
-    min: float | None
-    max: float | None
-
-    def check(self, value: float | int, where: str) -> None:
-        if self.min is not None and value < self.min:
-            raise SweepConfigError(f"{where}: {self.name} = {value!r} is below the FMU's "
-                                   f"minimum {self.min:g}")
-        if self.max is not None and value > self.max:
-            raise SweepConfigError(f"{where}: {self.name} = {value!r} is above the FMU's "
-                                   f"maximum {self.max:g}")
-
-
-@dataclass(frozen=True)
 class FmuDescription:
     """The FMU a sweep runs: its identity and its settable variables."""
 
@@ -79,7 +61,7 @@ class FmuDescription:
     model_name: str
     version: str | None  # modelDescription's version attribute
     generation_tool: str | None
-    variables: dict[str, FmuVariable]  # parameters and inputs a sweep may set
+    variables: dict[str, Variable]  # parameters and inputs a sweep may set (gearfmu.host)
     others: dict[str, str]  # every other variable name -> its causality (for error hints)
 
 
@@ -93,20 +75,11 @@ def describe_fmu(path: str | Path) -> FmuDescription:
     except SimulationError as exc:
         raise SweepConfigError(str(exc)) from exc
 
-    def number(text: Any, integer: bool) -> float | int | None:
-        if text is None:
-            return None
-        return int(text) if integer else float(text)
-
-    variables: dict[str, FmuVariable] = {}
+    variables: dict[str, Variable] = {}
     others: dict[str, str] = {}
-    for v in md.modelVariables:
+    for v in interface_of(md, path).variables:
         if v.causality in ("parameter", "input") and v.variability != "constant":
-            integer = v.type in INTEGER_TYPES
-            low = v.min if v.min is not None else getattr(v.declaredType, "min", None)
-            high = v.max if v.max is not None else getattr(v.declaredType, "max", None)
-            variables[v.name] = FmuVariable(v.name, v.type, v.causality, number(v.start, integer),
-                                            number(low, False), number(high, False))
+            variables[v.name] = v
         else:
             others[v.name] = v.causality
     return FmuDescription(path, md.guid, md.modelName, md.version, md.generationTool,
@@ -197,7 +170,7 @@ def _positive(table: Mapping[str, Any], key: str, default: float, where: str,
     return float(value)
 
 
-def _variable(fmu: FmuDescription, name: str, where: str) -> FmuVariable:
+def _variable(fmu: FmuDescription, name: str, where: str) -> Variable:
     canonical = ALIASES.get(name, name)
     if canonical in HELD_BY_SWEEP:
         raise SweepConfigError(f"{where}: {canonical} is set by the sweep ({canonical} = "
@@ -216,7 +189,15 @@ def _variable(fmu: FmuDescription, name: str, where: str) -> FmuVariable:
                            f"allowed: {allowed}")
 
 
-def _value(var: FmuVariable, raw: Any, where: str) -> float | int:
+def _check(var: Variable, value: float | int, where: str) -> None:
+    """The host layer's check of a value (the variable's C type, its declared range)."""
+    try:
+        var.check(value)
+    except InterfaceError as exc:
+        raise SweepConfigError(f"{where}: {exc}") from None
+
+
+def _value(var: Variable, raw: Any, where: str) -> float | int:
     """A TOML value as the FMU variable's type, in its declared range."""
     if not _is_number(raw):
         raise SweepConfigError(f"{where}: {var.name} = {raw!r} must be a number, got "
@@ -230,14 +211,14 @@ def _value(var: FmuVariable, raw: Any, where: str) -> float | int:
         value: float | int = int(raw)
     else:
         value = float(raw)
-    var.check(value, where)
+    _check(var, value, where)
     if var.name == SPEED and value <= 0.0:
         raise SweepConfigError(f"{where}: {SPEED} = {value!r} must be positive: the sweep "
                                "runs whole revolutions at omega_p0")
     return value
 
 
-def _grid_values(var: FmuVariable, raw: Any, where: str) -> list[float | int]:
+def _grid_values(var: Variable, raw: Any, where: str) -> list[float | int]:
     if isinstance(raw, dict):
         _allow_only(raw, ("start", "stop", "num"), where)
         missing = [k for k in ("start", "stop", "num") if k not in raw]
@@ -265,7 +246,7 @@ def _grid_values(var: FmuVariable, raw: Any, where: str) -> list[float | int]:
 
 
 def _lhs(fmu: FmuDescription, table: Mapping[str, Any]
-         ) -> tuple[list[FmuVariable], list[list[float]]]:
+         ) -> tuple[list[Variable], list[list[float]]]:
     """The Latin hypercube samples: (variables, rows of values)."""
     from scipy.stats import qmc
 
@@ -403,7 +384,7 @@ def parse_config(document: Mapping[str, Any], fmu: FmuDescription, text: str = "
 
     seen: dict[str, str] = {}  # FMU name -> where it was given
 
-    def claim(var: FmuVariable, where: str) -> None:
+    def claim(var: Variable, where: str) -> None:
         if var.name in seen:
             raise SweepConfigError(f"{where}: {var.name} is already given in {seen[var.name]}")
         seen[var.name] = where
@@ -472,7 +453,7 @@ def _with_feed_forward(fmu: FmuDescription, values: dict[str, float | int],
         return float(start)
 
     t_g = of("T_p") * of("r_g") / of("r_p")
-    fmu.variables["T_g"].check(t_g, "the feed-forward T_g = T_p r_g/r_p")
+    _check(fmu.variables["T_g"], t_g, "the feed-forward T_g = T_p r_g/r_p")
     return {**values, "T_g": t_g}
 
 

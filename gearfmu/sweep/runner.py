@@ -16,7 +16,6 @@ import functools
 import hashlib
 import math
 import os
-import shutil
 import socket
 import tempfile
 import threading
@@ -31,6 +30,7 @@ import numpy as np
 
 from ..analysis import amplitude_spectrum, gear_metrics, sideband_energy_ratio, sideband_ratio
 from ..analysis import indicators as time_indicators
+from ..host import open_fmu
 from ..indicators import ENSEMBLE, MOMENTS
 from ..indicators import REGISTRY as _REGISTRY
 from ..simulate import (
@@ -76,41 +76,19 @@ class PointOutcome:
 
 # ---- the FMU instance each worker thread reuses --------------------------------------------
 class _Instance:
-    """An extracted FMU and one instantiated FMU2Slave with a collecting logger."""
+    """GearPair.fmu opened once through the host layer (gearfmu.host: the archive checked,
+    gearfmu's callbacks) and one Co-Simulation instance, reused with fmi2Reset between
+    points."""
 
     def __init__(self, fmu_path: Path) -> None:
-        import fmpy
-        from fmpy import extract, read_model_description
-        from fmpy.fmi2 import (
-            FMU2Slave,
-            fmi2CallbackAllocateMemoryTYPE,
-            fmi2CallbackFreeMemoryTYPE,
-            fmi2CallbackFunctions,
-            fmi2CallbackLoggerTYPE,
-        )
-
-        self.interface = read_interface(fmu_path)
-        md = read_model_description(str(fmu_path))
-        self.variables = {v.name: v for v in md.modelVariables}
-        self.unzipped = extract(str(fmu_path))
-        self.messages: list[str] = []
-
-        def logger(_env, _instance, status, _category, message) -> None:
-            if status >= 2:  # discard, error, fatal: the reason a point failed
-                self.messages.append(" ".join(message.decode(errors="replace").split()))
-
-        callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-        # A memory manager that works: an FMU may allocate through the callbacks (the C
-        # runtime's calloc/free, as fmpy loads them on every platform).
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
-        callbacks.componentEnvironment = ctypes.c_void_p(None)
-        self._callbacks = callbacks  # the FMU keeps pointers into it
-        self.slave = FMU2Slave(guid=md.guid, unzipDirectory=self.unzipped,
-                               modelIdentifier=md.coSimulation.modelIdentifier,
-                               instanceName="sweep")
-        self.slave.instantiate(callbacks=callbacks)
+        self.opened = open_fmu(fmu_path, interface=read_interface(fmu_path))
+        self.interface = self.opened.interface
+        try:
+            self.host = self.opened.instantiate("CoSimulation", "sweep")
+        except BaseException:
+            self.opened.close()
+            raise
+        self.slave = self.host.fmu
         self.fresh = True
         # The stepping loop calls the FMU's C functions straight, with prototypes taking raw
         # addresses: fmpy's wrappers (status check, logging, a ctypes array per call) would
@@ -122,14 +100,20 @@ class _Instance:
         self.get_real = _GET(address("fmi2GetReal"))
         self.get_integer = _GET(address("fmi2GetInteger"))
 
+    @property
+    def last_error(self) -> str | None:
+        """The FMU's last message of status Discard or worse since the point began."""
+        said = self.host.log.last_error
+        return " ".join(said.split()) if said else None
+
     def close(self) -> None:
         try:
-            self.slave.freeInstance()
+            self.host.free()
         finally:
-            shutil.rmtree(self.unzipped, ignore_errors=True)
+            self.opened.close()
 
     def vr(self, name: str) -> int:
-        return self.variables[name].valueReference
+        return self.interface.by_name[name].value_reference
 
 
 #: fmi2Status fmi2DoStep(fmi2Component, fmi2Real t, fmi2Real h, fmi2Boolean) and
@@ -196,7 +180,7 @@ def _discard_instance() -> None:
 
 # ---- simulation ---------------------------------------------------------------------------
 def _fail(inst: _Instance, what: str) -> PointError:
-    detail = f": {inst.messages[-1]}" if inst.messages else ""
+    detail = f": {inst.last_error}" if inst.last_error else ""
     return PointError(f"{what}{detail}")
 
 
@@ -207,7 +191,7 @@ def simulate_point(inst: _Instance, values: dict[str, float | int], run: RunSett
     from fmpy.fmi2 import fmi2ValueReference
 
     slave = inst.slave
-    inst.messages.clear()
+    inst.host.log.last_error = None  # what explains a failure of this point
     if not inst.fresh:
         slave.reset()
     inst.fresh = False
@@ -218,12 +202,7 @@ def simulate_point(inst: _Instance, values: dict[str, float | int], run: RunSett
     first = max(math.floor(settle / run.step) - 1, 0)  # first step whose end is sampled
     try:
         slave.setupExperiment(startTime=0.0)
-        for name, value in values.items():
-            var = inst.variables[name]
-            if var.type in ("Integer", "Enumeration"):
-                slave.setInteger([var.valueReference], [int(value)])
-            else:
-                slave.setReal([var.valueReference], [float(value)])
+        inst.host.set(values)
         slave.enterInitializationMode()
         slave.exitInitializationMode()
     except Exception as exc:  # fmpy raises FMICallException on fmi2Error

@@ -20,11 +20,13 @@ GOOD_GRID = "[grid]\nalpha = [0.0, 1.0]\n"
 @pytest.mark.parametrize(("body", "message"), [
     ("[grid]\nalpah = [0.0, 1.0]\n", "unknown parameter 'alpah'"),
     ("[grid]\nalpha = []\n", "grid.alpha is empty"),
-    ("[grid]\nalpha = [0.0, 1.5]\n", "alpha = 1.5 is above the FMU's maximum 1"),
-    ("[grid]\nmu = [-0.1]\n", "mu = -0.1 is below the FMU's minimum 0"),
+    ("[grid]\nalpha = [0.0, 1.5]\n", "alpha = 1.5 is outside its declared range [0, 1]"),
+    ("[grid]\nmu = [-0.1]\n", "mu = -0.1 is outside its declared range [0, inf]"),
     ("[grid]\nalpha = [0.0, 'high']\n", "alpha = 'high' must be a number"),
     ("[grid]\nalpha = 0.5\n", "grid.alpha must be a list"),
     ("[grid]\nz_p = [6.5]\n", "must be an integer"),
+    # ctypes would wrap it to 6 while the row recorded 4294967302 (issue 21)
+    ("[grid]\nz_p = [4294967302]\n", "z_p = 4294967302 is outside the 32-bit Integer range"),
     ("[grid]\nalpha = [true]\n", "must be a number"),
     ("[grid]\nx = [0.0]\n", "x is an output of the FMU"),
     ("[grid]\nload_control = [0]\n", "load_control is set by the sweep"),
@@ -63,7 +65,7 @@ def test_cli_bad_config_exits_before_anything_runs(write_config, tmp_path: Path)
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1, done.stderr
     assert lines[0].startswith("gearfmu sweep: error:")
-    assert "alpha = 2.0 is above the FMU's maximum 1" in lines[0]
+    assert "alpha = 2.0 is outside its declared range [0, 1]" in lines[0]
     assert not out.exists()  # nothing ran, nothing was written
 
 

@@ -125,7 +125,7 @@ def test_the_point_runner_gives_the_fmu_a_working_memory_manager(native_fmu: Pat
 
     instance = _Instance(native_fmu)
     try:
-        callbacks = instance._callbacks
+        callbacks = instance.host._callbacks
         block = callbacks.allocateMemory(16, ctypes.sizeof(ctypes.c_double))
         assert block, "allocateMemory returned NULL"
         assert list((ctypes.c_double * 16).from_address(block)) == [0.0] * 16
