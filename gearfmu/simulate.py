@@ -18,7 +18,6 @@ import io
 import json
 import math
 import os
-import tempfile
 from collections.abc import Iterable, Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -38,6 +37,7 @@ from .errors import SimulationError  # raised here; callers also import it from 
 from .host import Interface, Variable, open_fmu
 from .host.interface import interface_of
 from .indicators import RECORD_INDICATORS, unit_of
+from .writers import write_atomically
 
 if TYPE_CHECKING:
     from fmpy.model_description import ModelDescription
@@ -522,27 +522,6 @@ def _figure_png(result: SimulationResult, spectrum: SteadyStateSpectrum) -> byte
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=110)
     return buffer.getvalue()
-
-
-def write_atomically(files: Mapping[Path, str | bytes]) -> None:
-    """Write every file to a temporary file beside it, then move all into place."""
-    temporaries: list[tuple[Path, Path]] = []
-    umask = os.umask(0)
-    os.umask(umask)
-    try:
-        for target, content in files.items():
-            target.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.",
-                                       suffix=".tmp")
-            temporaries.append((Path(tmp), target))
-            with os.fdopen(fd, "wb") as f:
-                f.write(content.encode() if isinstance(content, str) else content)
-            os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; results are ordinary files
-        for tmp, target in temporaries:
-            os.replace(tmp, target)
-    finally:
-        for tmp, _ in temporaries:
-            tmp.unlink(missing_ok=True)
 
 
 @dataclass(frozen=True)

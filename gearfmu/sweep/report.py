@@ -8,8 +8,9 @@ import os
 from pathlib import Path
 
 from .. import indicators as registry
+from ..writers import atomic_write
 from .config import SIGNAL_UNITS, SPEED
-from .store import SUMMARY, atomic_write, load_results, read_manifest
+from .store import SUMMARY, load_results, read_manifest
 
 ALPHA = "alpha"
 #: The indicators shown: every one of the registry (gearfmu.indicators), in its order.

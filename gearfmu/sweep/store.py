@@ -18,7 +18,6 @@ import hashlib
 import json
 import math
 import os
-import tempfile
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -30,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from .. import indicators as registry
+from ..writers import atomic_write
 from .config import INTEGER_TYPES, SIGNAL_UNITS, Point, SweepConfig, parse_config, point_id
 from .runner import INDICATORS, RECORD_COLUMNS, RUN_COLUMNS, PointOutcome
 
@@ -68,17 +68,6 @@ class SweepWarning(UserWarning):
 class SweepStoreError(ValueError):
     """A results folder that cannot be used as asked (one readable line)."""
 
-
-def atomic_write(target: Path, write) -> None:
-    """write(path) to a hidden temporary beside target, then os.replace it into place."""
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, target)
-    finally:
-        Path(tmp).unlink(missing_ok=True)
 
 
 def _sha256(path: Path) -> str:
