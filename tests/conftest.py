@@ -6,6 +6,7 @@ import importlib.util
 import shutil
 import stat
 import subprocess
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -30,3 +31,12 @@ def ecos_command(tmp_path_factory) -> Path:
         pytest.skip("ecos needs Debian's libtbb12: apt-get install -y libtbb12")
     assert probe.returncode == 0, probe.stderr
     return copy
+
+
+@pytest.fixture
+def tmpdir_(tmp_path: Path, monkeypatch) -> Path:
+    """A private TMPDIR: what a run extracts goes there and must be gone afterwards."""
+    folder = tmp_path / "TMPDIR"
+    folder.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(folder))
+    return folder

@@ -13,7 +13,6 @@ from __future__ import annotations
 import re
 import shutil
 import struct
-import tempfile
 import zipfile
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
@@ -26,15 +25,6 @@ from gearfmu.cli import main
 from gearfmu.drivetrain import master, runner, ssp
 
 STOP, STEP = 1e-3, 1e-4  # 10 steps of a lone Load: every run here is cheap
-
-
-@pytest.fixture
-def tmpdir_(tmp_path: Path, monkeypatch) -> Path:
-    """A private TMPDIR: what the run extracts goes there and must be gone afterwards."""
-    folder = tmp_path / "TMPDIR"
-    folder.mkdir()
-    monkeypatch.setattr(tempfile, "tempdir", str(folder))
-    return folder
 
 
 def _load_system(folder: Path, name: str = "load", source: str | None = None,

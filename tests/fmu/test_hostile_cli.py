@@ -10,7 +10,6 @@ ZIP directory as written, the file system."""
 from __future__ import annotations
 
 import shutil
-import tempfile
 import zipfile
 from pathlib import Path
 
@@ -21,14 +20,6 @@ from gearfmu import simulate as sim
 from gearfmu.cli import main
 
 RUN = ["--stop-time", "0.02", "--step", "1e-4", "--settle", "0"]
-
-
-@pytest.fixture
-def tmpdir_(tmp_path: Path, monkeypatch) -> Path:
-    folder = tmp_path / "TMPDIR"
-    folder.mkdir()
-    monkeypatch.setattr(tempfile, "tempdir", str(folder))
-    return folder
 
 
 def _simulate(fmu: Path, out: Path, capsys, *extra: str) -> tuple[int, str]:
