@@ -39,7 +39,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -411,8 +411,8 @@ def run_tests(copy: Path, env: dict[str, str], tests: tuple[str, ...], timeout: 
     if done.returncode == 0:
         return "passed", ""
     if done.returncode == 1:
-        first = re.search(r"^(FAILED|ERROR) (\S+)", text, re.MULTILINE)
-        return "failed", first.group(2) if first else text.strip().splitlines()[-1][:200]
+        first = re.search(r"^(?:FAILED|ERROR) (.+?)(?: - .*)?$", text, re.MULTILINE)
+        return "failed", first.group(1) if first else text.strip().splitlines()[-1][:200]
     tail = text.strip().splitlines()[-3:] if text.strip() else ["(no output)"]
     return "error", f"pytest exit code {done.returncode}: {' / '.join(tail)[:300]}"
 
@@ -564,6 +564,16 @@ def summary_section(outcomes: list[Outcome], report: str) -> str:
         f"the test that killed it: [{report}]({report}).", MUTATION_END])
 
 
+def kept_section(old_text: str, new_text: str) -> str:
+    """new_text with the mutation section of old_text appended (scripts/robustness_report.py
+    regenerates docs/robustness.md and keeps this script's section so)."""
+    pattern = re.compile(re.escape(MUTATION_BEGIN) + ".*?" + re.escape(MUTATION_END), re.S)
+    found = pattern.search(old_text)
+    if found is None or pattern.search(new_text):
+        return new_text
+    return new_text.rstrip("\n") + "\n\n" + found.group(0) + "\n"
+
+
 def write_robustness_section(path: Path, section: str) -> None:
     """Replace the marked section of docs/robustness.md, or append it."""
     text = path.read_text(encoding="utf-8") if path.is_file() else ""
@@ -583,6 +593,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "mutation.md")
     parser.add_argument("--robustness", type=Path, default=ROOT / "docs" / "robustness.md",
                         help="the file whose mutation section is updated")
+    parser.add_argument("--tests", nargs="+", metavar="TEST",
+                        help="run these tests instead of each mutant's subset (with --only: "
+                             "e.g. to see that one new test alone kills a mutant)")
     parser.add_argument("--list", action="store_true", help="list the mutants and exit")
     parser.add_argument("--check", action="store_true",
                         help="only check that every original snippet occurs once, and exit")
@@ -597,6 +610,11 @@ def main(argv: list[str] | None = None) -> int:
             print(f"unknown mutant(s): {', '.join(sorted(unknown))}", file=sys.stderr)
             return 2
         mutants = [mu for mu in MUTANTS if mu.name in args.only]
+    if args.tests:
+        if not args.only:
+            print("--tests needs --only", file=sys.stderr)
+            return 2
+        mutants = [replace(mu, tests=tuple(args.tests)) for mu in mutants]
     if args.check:
         problems = stale_snippets(ROOT, tuple(mutants))
         for problem in problems:

@@ -12,7 +12,7 @@ loaded by path):
 - the rejection cases of fmu_runs.py (bad values, with the FMU's logged messages);
 
 and writes the numbers into docs/robustness.md (a generated file: rerun this script rather
-than editing it).
+than editing it), keeping the mutation-testing section scripts/mutation.py writes there.
 
     python scripts/robustness_report.py [--sequences N] [--steps N] [--out docs/robustness.md]
 """
@@ -30,6 +30,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "tests" / "robustness")]  # the robustness libraries
+sys.path.append(str(Path(__file__).resolve().parent))  # scripts/mutation.py
 
 import call_sequences as seq  # noqa: E402
 import fmu_runs as runs  # noqa: E402
@@ -234,6 +235,10 @@ def main(argv: list[str] | None = None) -> int:
         print("no native FMU found (build them first: python build_fmu.py)", file=sys.stderr)
         return 1
     text = render(results, args, time.perf_counter() - started)
+    if args.out.is_file():  # keep the section scripts/mutation.py writes (docs/mutation.md)
+        from mutation import kept_section
+
+        text = kept_section(args.out.read_text(encoding="utf-8"), text)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(text, encoding="utf-8")
     print(f"wrote {args.out}")

@@ -68,3 +68,22 @@ def test_forced_linear_mesh_is_the_closed_form_oscillator(fmu: str, omega_bar: f
     assert abs(a - a_exact) < 1e-4 * amplitude and abs(b - b_exact) < 1e-4 * amplitude
     fit = basis @ np.array([mean, a, b])
     assert np.max(np.abs(x[keep] - fit)) < 1e-4 * amplitude  # nothing but that line
+
+
+@pytest.mark.parametrize(("T_p", "alpha", "sign"), [(2440.0, 0.0, 1), (2440.0, 0.6, 1),
+                                                     (-1500.0, 0.3, -1), (0.0, 1.0, 0)])
+def test_the_fmu_starts_in_the_static_deflection(fmu: str, T_p: float, alpha: float,
+                                                 sign: int) -> None:
+    """docs/model.md §4a: x0 = sgn(T_p) b + T_p/(r_p k̄), k̄ = k_av (1 − α k_3/z_p) the mean
+    stiffness (pulse_mean exact), the contact on the loaded flank, and q̇ = 0, so that
+    ẋ = −ė = −e_a z_p ω_p0 (φ = z_p θ_p, the phase from the angle)."""
+    p = GearParameters()
+    result = simulate_fmu(fmu, stop_time=STEP, output_interval=STEP, relative_tolerance=None,
+                          output=["x", "x_dot", "contact"],
+                          start_values={"T_p": T_p, "T_g": T_p * p.r_g / p.r_p, "alpha": alpha,
+                                        "load_control": 0, "omega_p0": 200.0})
+    k_mean = p.k_av * (1.0 - alpha * p.k_3 / p.z_p)
+    assert result["x"][0] == pytest.approx(sign * p.b + T_p / (p.r_p * k_mean), rel=1e-12,
+                                           abs=1e-18)
+    assert result["x_dot"][0] == pytest.approx(-p.F_e * p.b * p.z_p * 200.0, rel=1e-14)
+    assert result["contact"][0] == sign
