@@ -21,7 +21,8 @@ equivalent ones); an equivalent mutant carries the reason why no test can tell i
 original.
 
     nice python scripts/mutation.py [--only NAME ...] [--timeout S] [--out docs/mutation.md]
-                                    [--list] [--keep]
+                                    [--list] [--check] [--keep] > mutation.log
+    nice python scripts/mutation.py --only NAME ... --update mutation.log   # rerun some
 
 The results go to docs/mutation.md (generated: rerun the script rather than editing it) and,
 as a short section, into docs/robustness.md between the markers MUTATION_BEGIN/MUTATION_END
@@ -35,6 +36,7 @@ import os
 import platform
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -81,9 +83,7 @@ def m(name: str, module: str, what: str, path: str, original: str, mutated: str,
 
 # ---- the test subsets (small: each runs in seconds to a minute) -----------------------------
 PHYSICS = ("tests/physics/test_excitations.py", "tests/physics/test_parameters.py",
-           "tests/physics/test_limits.py", "tests/physics/test_sliding_mode.py",
-           "tests/physics/test_reference.py::test_torsional_form_reproduces_the_nondimensional_"
-           "one_without_friction")
+           "tests/physics/test_limits.py", "tests/physics/test_sliding_mode.py")
 ANALYSIS = ("tests/physics/test_analysis.py", "tests/physics/test_analysis_oracles.py")
 SSP = ("tests/drivetrain/test_ssp.py", "tests/drivetrain/test_ssp_values.py")
 #: the C gear model: its parity with the Python physics and its analytic limits on the FMU
@@ -104,7 +104,7 @@ KERNEL = ("tests/drivetrain/test_kernel.py",
           "tests/drivetrain/test_master.py::test_case6_halving_the_step_converges_at_the_"
           "designed_second_order", "tests/drivetrain/test_master.py::test_single_fmu_system_"
           "equals_fmpy", "tests/drivetrain/test_ssp_values.py::test_a_start_time_other_than_"
-          "zero_is_read_and_applied")
+          "zero_is_read_and_applied", "tests/drivetrain/test_master_feedthrough.py")
 MASTER = (*KERNEL, "tests/drivetrain/test_master.py::test_stiff_rig_within_one_percent_of_the_"
           "reference_over_half_a_second")
 STORE = ("tests/sweep/test_sweep_rows.py",
@@ -402,12 +402,18 @@ def run_tests(copy: Path, env: dict[str, str], tests: tuple[str, ...], timeout: 
     """(status, detail): passed, failed (with the first failing test), timeout or error."""
     command = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
                "-o", "addopts=", *tests]
+    # a session of its own: a timeout ends pytest and whatever it started (pool workers)
+    process = subprocess.Popen(command, cwd=copy, env=env, stdout=subprocess.PIPE,
+                               stderr=subprocess.STDOUT, text=True, start_new_session=True)
     try:
-        done = subprocess.run(command, cwd=copy, env=env, capture_output=True, text=True,
-                              timeout=timeout)
-    except subprocess.TimeoutExpired:
-        return "timeout", f"no result within {timeout:.0f} s"
-    text = done.stdout + done.stderr
+        text, _ = process.communicate(timeout=timeout)
+    except BaseException as exc:  # the timeout, or this run stopped (Ctrl-C, SIGTERM)
+        os.killpg(process.pid, signal.SIGKILL)
+        process.communicate()
+        if isinstance(exc, subprocess.TimeoutExpired):
+            return "timeout", f"no result within {timeout:.0f} s"
+        raise
+    done = subprocess.CompletedProcess(command, process.returncode, text, "")
     if done.returncode == 0:
         return "passed", ""
     if done.returncode == 1:
@@ -585,6 +591,24 @@ def write_robustness_section(path: Path, section: str) -> None:
     path.write_text(text, encoding="utf-8")
 
 
+LOG_LINE = re.compile(r"^\[\d+/\d+\] (\S+): (KILLED|SURVIVED|TIMEOUT|ERROR|STALE) "
+                      r"(?:\((\d+) s\) ?(.*)|\((.*)\))$")
+
+
+def outcomes_of_log(path: Path) -> dict[str, Outcome]:
+    """The verdicts a run printed (its log, one line per mutant), by mutant name; mutants no
+    longer in the table are dropped."""
+    known = {mu.name: mu for mu in MUTANTS}
+    found: dict[str, Outcome] = {}
+    for line in path.read_text(encoding="utf-8").splitlines():
+        hit = LOG_LINE.match(line)
+        if hit and hit.group(1) in known:
+            seconds, detail = float(hit.group(3) or 0), hit.group(4) or hit.group(5) or ""
+            found[hit.group(1)] = Outcome(known[hit.group(1)], hit.group(2).lower(), seconds,
+                                          detail)
+    return found
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--only", nargs="+", metavar="NAME", help="run only these mutants")
@@ -600,6 +624,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--check", action="store_true",
                         help="only check that every original snippet occurs once, and exit")
     parser.add_argument("--keep", action="store_true", help="keep the temporary copy")
+    parser.add_argument("--update", type=Path, metavar="LOG",
+                        help="with --only: merge the new verdicts into those of an earlier "
+                             "run's log (this script's output) and rewrite the documents")
     parser.add_argument("--no-baseline", action="store_true",
                         help="skip the runs of the subsets on the unmutated copy")
     args = parser.parse_args(argv)
@@ -625,6 +652,8 @@ def main(argv: list[str] | None = None) -> int:
         for mu in mutants:
             print(f"{mu.name:34s} {mu.module:16s} {mu.what}")
         return 0
+    # a SIGTERM (e.g. a kill of this run) unwinds like Ctrl-C: the temporary copy is removed
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     started = time.perf_counter()
     try:
         outcomes = run_mutants(mutants, args.timeout, keep=args.keep,
@@ -638,9 +667,22 @@ def main(argv: list[str] | None = None) -> int:
     for o in outcomes:
         if o.status == "survived" and not o.mutant.equivalent:
             print(f"survived: {o.mutant.name}: {o.mutant.what}")
-    if args.only:  # a partial run does not rewrite the documents
-        return 0 if killed == scored else 1
     command = "nice python scripts/mutation.py"
+    if args.update:
+        earlier = outcomes_of_log(args.update)
+        fresh = {o.mutant.name: o for o in outcomes}
+        missing = [mu.name for mu in MUTANTS if mu.name not in fresh and mu.name not in earlier]
+        if missing:
+            print(f"not in {args.update} and not run now: {', '.join(missing)}",
+                  file=sys.stderr)
+            return 2
+        outcomes = [fresh.get(mu.name) or earlier[mu.name] for mu in MUTANTS]
+        command += f" (then --only {' '.join(fresh)} --update)"
+        killed, scored = score(outcomes)
+        print(f"merged score: {killed} of {scored} killed "
+              f"({100 * killed / max(scored, 1):.1f} %)")
+    elif args.only:  # a partial run does not rewrite the documents
+        return 0 if killed == scored else 1
     args.out.write_text(render(outcomes, time.perf_counter() - started, command),
                         encoding="utf-8")
     report = os.path.relpath(args.out, args.robustness.parent)
