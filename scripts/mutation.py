@@ -83,7 +83,8 @@ def m(name: str, module: str, what: str, path: str, original: str, mutated: str,
 
 # ---- the test subsets (small: each runs in seconds to a minute) -----------------------------
 PHYSICS = ("tests/physics/test_excitations.py", "tests/physics/test_parameters.py",
-           "tests/physics/test_limits.py", "tests/physics/test_sliding_mode.py")
+           "tests/physics/test_limits.py", "tests/physics/test_sliding_mode.py",
+           "tests/physics/test_excitation_slopes.py")
 ANALYSIS = ("tests/physics/test_analysis.py", "tests/physics/test_analysis_oracles.py")
 SSP = ("tests/drivetrain/test_ssp.py", "tests/drivetrain/test_ssp_values.py")
 #: the C gear model: its parity with the Python physics and its analytic limits on the FMU
@@ -519,6 +520,13 @@ def render(outcomes: list[Outcome], elapsed: float, command: str) -> str:
         "C file or a variable table changed. *Killed*: the subset failed (or hung past the "
         "timeout); *survived*: it passed. Equivalent mutants (no test can tell them from the "
         "original; the reason is given) are not scored.", "",
+        "As a habit: a new module that carries numbers or data gets its mutants in the table "
+        "(with the tests meant to notice them); `--check` says which snippets the code no "
+        "longer holds (after a refactoring; `GEARFMU_MUTATION_CHECK=1` makes "
+        "tests/physics/test_mutation_script.py check it too); a survivor gets a test that "
+        "fails on it (`--only NAME --tests NEW_TEST` shows that test alone killing it), or "
+        "the reason it is equivalent; `--only NAME ... --update LOG` reruns some mutants and "
+        "merges them into an earlier run's log (this script's output).", "",
         f"**Score: {killed} of {scored} killed ({100 * killed / max(scored, 1):.0f} %).**", "",
         "| module | mutants | killed | survived | equivalent |", "|---|---:|---:|---:|---:|",
     ]
