@@ -137,6 +137,20 @@ MUTANTS: tuple[Mutant, ...] = (
       "gearfmu/physics/excitations.py",
       'constant = k_3 / z_p * (2.0 if pulse_mean == "paper" else 1.0)',
       'constant = k_3 / z_p * 2.0', PHYSICS),
+    m("physics-excitation-power-sign", "physics", "P_exc = ½ k̇ f² + F ė (sign of the static "
+      "error's work)", "gearfmu/physics/torsional.py",
+      "return 0.5 * acc.k_dot * acc.f * acc.f - acc.force * acc.e_dot",
+      "return 0.5 * acc.k_dot * acc.f * acc.f + acc.force * acc.e_dot", (*PHYSICS, GEAR_C[0])),
+    m("physics-dyno-integral-gain", "physics", "the gear's dynamometer K_i = J ω_c (not J ω_c²)",
+      "gearfmu/physics/torsional.py", "self.K_i = inertia * omega_c**2",
+      "self.K_i = inertia * omega_c", (*PHYSICS, GEAR_C[0])),
+    m("physics-friction-moment-sign", "physics", "the pinion's friction moment with the "
+      "wrong sign", "gearfmu/physics/torsional.py", "-mu_force * l_p / self._I_p",
+      "mu_force * l_p / self._I_p", (*PHYSICS, GEAR_C[0])),
+    m("physics-sliding-lambda-unclipped", "physics", "λ_eq of the sliding mode not limited to "
+      "[−1, 1]", "gearfmu/physics/hybrid.py",
+      "return min(1.0, max(-1.0, -field.a / field.b))", "return -field.a / field.b",
+      (*PHYSICS, GEAR_C[0])),
     # ---- analysis ---------------------------------------------------------------------------
     m("analysis-shared-sideband-twice", "analysis",
       "a sideband shared by two mesh harmonics counted twice in the energy ratio",
@@ -527,6 +541,15 @@ def render(outcomes: list[Outcome], elapsed: float, command: str) -> str:
         "fails on it (`--only NAME --tests NEW_TEST` shows that test alone killing it), or "
         "the reason it is equivalent; `--only NAME ... --update LOG` reruns some mutants and "
         "merges them into an earlier run's log (this script's output).", "",
+        "Parity is not an oracle: a bug made both in a C model and in its Python twin passes "
+        "the tests that compare the two (`tests/fmu/test_native_fmu.py::test_c_right_hand_"
+        "side_equals_python`, `tests/drivetrain/test_components_probe.py`, the co-simulation "
+        "against the monolithic reference of the same equations). The `*-both-*` mutants "
+        "plant such bugs; beside each parity test stands a closed form the FMU itself must "
+        "meet: `tests/physics/test_native_limits.py` (the forced linear mesh, the static "
+        "deflection), `tests/drivetrain/test_component_oracles.py` (the critically damped "
+        "dynamometer, the RL armature with back-emf) and the analytic limits and energy "
+        "balances of `tests/drivetrain/test_components.py`.", "",
         f"**Score: {killed} of {scored} killed ({100 * killed / max(scored, 1):.0f} %).**", "",
         "| module | mutants | killed | survived | equivalent |", "|---|---:|---:|---:|---:|",
     ]
