@@ -100,7 +100,8 @@ GEAR_FMU = ("tests/fmu/test_native_fmu.py::test_bad_values_are_rejected_before_i
             "tests/fmu/test_native_fmu.py::test_results_do_not_depend_on_the_communication_step",
             "tests/physics/test_native_limits.py")
 COMPONENTS = ("tests/drivetrain/test_components.py", "tests/drivetrain/test_components_probe.py",
-              "tests/drivetrain/test_component_oracles.py", "tests/drivetrain/test_component_docs.py")
+              "tests/drivetrain/test_component_oracles.py",
+              "tests/drivetrain/test_component_docs.py")
 KERNEL = ("tests/drivetrain/test_kernel.py",
           "tests/drivetrain/test_master.py::test_case6_halving_the_step_converges_at_the_"
           "designed_second_order", "tests/drivetrain/test_master.py::test_single_fmu_system_"
