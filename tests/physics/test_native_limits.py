@@ -29,6 +29,9 @@ from gearfmu.physics import GearParameters
 
 DIST = Path(__file__).resolve().parents[2] / "dist"
 
+#: A 2:1 pair with unequal reflected masses (the paper's pair is 1:1 with equal inertias, under
+#: which a pinion/gear mix-up in the code would not show): z_g = 12, r_g = 2 r_p, I_g = 3 I_p.
+PAIR = {"z_g": 12, "r_g": 0.112764, "r_ag": 0.125, "a": 0.18, "I_g": 3.0}
 SETTLE, STOP, STEP = 0.2, 0.25, 1e-4  # [s]: ζ ω_e = 74/s, the start transient is e^-15 gone
 F_E = 0.005  # e_a = F_E b = 5e-7 m: the resonant amplitude 12.5 µm < the static 20 µm
 
@@ -41,7 +44,7 @@ def fmu() -> str:
 
 @pytest.mark.parametrize("omega_bar", [0.5, 1.0, 1.6])
 def test_forced_linear_mesh_is_the_closed_form_oscillator(fmu: str, omega_bar: float) -> None:
-    p = GearParameters()  # Table 1: the oracle's numbers are the paper's, not the FMU's
+    p = GearParameters(**PAIR)  # the oracle's numbers are the given ones, not the FMU's
     m_e = 1.0 / (p.r_p**2 / p.I_p + p.r_g**2 / p.I_g)
     omega_e = math.sqrt(p.k_av / m_e)
     big_omega = omega_bar * omega_e  # mesh frequency [rad/s]
@@ -49,7 +52,7 @@ def test_forced_linear_mesh_is_the_closed_form_oscillator(fmu: str, omega_bar: f
     T_p = p.T_p_nominal
     result = simulate_fmu(fmu, stop_time=STOP, output_interval=STEP, output=["x"],
                           relative_tolerance=None,
-                          start_values={"k_1": 0.0, "F_e": F_E, "mu": 0.0, "alpha": 0.0,
+                          start_values={**PAIR, "k_1": 0.0, "F_e": F_E, "mu": 0.0, "alpha": 0.0,
                                         "phase_source": 1, "load_control": 0, "rtol": 1e-10,
                                         "omega_p0": big_omega / p.z_p, "T_p": T_p,
                                         "T_g": T_p * p.r_g / p.r_p})
@@ -77,11 +80,11 @@ def test_the_fmu_starts_in_the_static_deflection(fmu: str, T_p: float, alpha: fl
     """docs/model.md §4a: x0 = sgn(T_p) b + T_p/(r_p k̄), k̄ = k_av (1 − α k_3/z_p) the mean
     stiffness (pulse_mean exact), the contact on the loaded flank, and q̇ = 0, so that
     ẋ = −ė = −e_a z_p ω_p0 (φ = z_p θ_p, the phase from the angle)."""
-    p = GearParameters()
+    p = GearParameters(**PAIR)
     result = simulate_fmu(fmu, stop_time=STEP, output_interval=STEP, relative_tolerance=None,
                           output=["x", "x_dot", "contact"],
-                          start_values={"T_p": T_p, "T_g": T_p * p.r_g / p.r_p, "alpha": alpha,
-                                        "load_control": 0, "omega_p0": 200.0})
+                          start_values={**PAIR, "T_p": T_p, "T_g": T_p * p.r_g / p.r_p,
+                                        "alpha": alpha, "load_control": 0, "omega_p0": 200.0})
     k_mean = p.k_av * (1.0 - alpha * p.k_3 / p.z_p)
     assert result["x"][0] == pytest.approx(sign * p.b + T_p / (p.r_p * k_mean), rel=1e-12,
                                            abs=1e-18)
