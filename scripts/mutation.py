@@ -304,6 +304,12 @@ MUTANTS: tuple[Mutant, ...] = (
       "return w->arm0 - w->s_max * tooth_phase(phi, tooth) / PI;", GEAR_C),
     m("gear-c-dyno-gain", "gear model (C)", "dynamometer K_p = J ω_c (not 2 J ω_c)", GEAR,
       "w->K_p = 2.0 * inertia * omega_c;", "w->K_p = inertia * omega_c;", GEAR_C),
+    m("gear-c-gear-speed-radius", "gear model (C)", "ω_g = (r_p ω_p − q̇)/r_p (the pinion's "
+      "radius)", GEAR, "return (w->r_p * y[S_OMEGA_P] - y[S_Q_DOT]) / w->r_g;",
+      "return (w->r_p * y[S_OMEGA_P] - y[S_Q_DOT]) / w->r_p;", GEAR_C),
+    m("gear-c-gear-inertia", "gear model (C)", "the gear's acceleration over I_p, not I_g",
+      GEAR, "d->a_g = (w->r_g * d->force - d->T_load) / w->I_g;",
+      "d->a_g = (w->r_g * d->force - d->T_load) / w->I_p;", GEAR_C),
     # ---- component C models -----------------------------------------------------------------
     m("shaft-c-damping-double", "components (C)", "shaft damping torque 2 c Δω",
       "fmu_src/models/shaft/model.c",

@@ -79,10 +79,11 @@ def test_the_fmu_starts_in_the_static_deflection(fmu: str, T_p: float, alpha: fl
                                                  sign: int) -> None:
     """docs/model.md §4a: x0 = sgn(T_p) b + T_p/(r_p k̄), k̄ = k_av (1 − α k_3/z_p) the mean
     stiffness (pulse_mean exact), the contact on the loaded flank, and q̇ = 0, so that
-    ẋ = −ė = −e_a z_p ω_p0 (φ = z_p θ_p, the phase from the angle)."""
+    ẋ = −ė = −e_a z_p ω_p0 (φ = z_p θ_p, the phase from the angle), and the gear turns
+    with the pinion at the ratio r_p/r_g."""
     p = GearParameters(**PAIR)
     result = simulate_fmu(fmu, stop_time=STEP, output_interval=STEP, relative_tolerance=None,
-                          output=["x", "x_dot", "contact"],
+                          output=["x", "x_dot", "contact", "omega_g", "theta_g"],
                           start_values={**PAIR, "T_p": T_p, "T_g": T_p * p.r_g / p.r_p,
                                         "alpha": alpha, "load_control": 0, "omega_p0": 200.0})
     k_mean = p.k_av * (1.0 - alpha * p.k_3 / p.z_p)
@@ -90,3 +91,7 @@ def test_the_fmu_starts_in_the_static_deflection(fmu: str, T_p: float, alpha: fl
                                            abs=1e-18)
     assert result["x_dot"][0] == pytest.approx(-p.F_e * p.b * p.z_p * 200.0, rel=1e-14)
     assert result["contact"][0] == sign
+    # rigid kinematics at the start (q̇ = 0): ω_g = ω_p0 r_p/r_g, θ_g = (r_p θ_p − q)/r_g
+    assert result["omega_g"][0] == pytest.approx(200.0 * p.r_p / p.r_g, rel=1e-14)
+    q0 = result["x"][0]  # e(0) = 0: q = x at φ = 0
+    assert result["theta_g"][0] == pytest.approx(-q0 / p.r_g, rel=1e-12, abs=1e-300)
