@@ -106,7 +106,8 @@ KERNEL = ("tests/drivetrain/test_kernel.py",
           "tests/drivetrain/test_master.py::test_case6_halving_the_step_converges_at_the_"
           "designed_second_order", "tests/drivetrain/test_master.py::test_single_fmu_system_"
           "equals_fmpy", "tests/drivetrain/test_ssp_values.py::test_a_start_time_other_than_"
-          "zero_is_read_and_applied", "tests/drivetrain/test_master_feedthrough.py")
+          "zero_is_read_and_applied", "tests/drivetrain/test_master_feedthrough.py",
+          "tests/drivetrain/test_kernel_jacobi.py")
 MASTER = (*KERNEL, "tests/drivetrain/test_master.py::test_stiff_rig_within_one_percent_of_the_"
           "reference_over_half_a_second")
 STORE = ("tests/sweep/test_sweep_rows.py",
