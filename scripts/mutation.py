@@ -553,7 +553,8 @@ def render(outcomes: list[Outcome], elapsed: float, command: str,
         "tests/physics/test_mutation_script.py check it too); a survivor gets a test that "
         "fails on it (`--only NAME --tests NEW_TEST` shows that test alone killing it), or "
         "the reason it is equivalent; `--only NAME ... --update LOG` reruns some mutants and "
-        "merges them into an earlier run's log (this script's output).", "",
+        "merges them into an earlier run's log (this script's output), `--merge LOG ...` "
+        "writes these documents from several runs' logs.", "",
         "Parity is not an oracle: a bug made both in a C model and in its Python twin passes "
         "the tests that compare the two (`tests/fmu/test_native_fmu.py::test_c_right_hand_"
         "side_equals_python`, `tests/drivetrain/test_components_probe.py`, the co-simulation "
@@ -737,8 +738,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.merge:
         return write_documents(args, *merged(args.merge), elapsed=0.0,
-                               command="nice python scripts/mutation.py, then --only the "
-                                       "survivors and the new mutants; --merge LOG ...")
+                               command="nice python scripts/mutation.py > LOG` (a full run), "
+                                       "`--only` the survivors and the new mutants, and "
+                                       "`--merge LOG ...")
     # a SIGTERM (e.g. a kill of this run) unwinds like Ctrl-C: the temporary copy is removed
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     started = time.perf_counter()
