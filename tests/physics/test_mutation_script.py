@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import importlib.util
 import os
+import shutil
 import sys
 from pathlib import Path
 
@@ -30,6 +31,8 @@ SLOW = pytest.mark.skipif(os.environ.get("GEARFMU_MUTATION_CHECK") != "1",
 
 @pytest.fixture(scope="module")
 def mutation():
+    if shutil.which("git") is None or not (ROOT / ".git").exists():
+        pytest.skip("the mutation script copies a git checkout (Debian package git)")
     spec = importlib.util.spec_from_file_location("gearfmu_mutation_script", SCRIPT)
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module  # dataclasses look their module up by name
