@@ -1,11 +1,13 @@
-"""Co-simulation master for FMI 2.0 CS systems (fmpy's FMU2Slave), see docs/cosimulation.md.
+"""Co-simulation master for FMI 2.0 and 3.0 Co-Simulation systems, see docs/cosimulation.md.
 
 Schemes:
 
 * ``jacobi`` — plain lockstep: every input held over the step at its source's value at the
   start of the step, all FMUs stepped from the same point (first order, explicit).
 * ``gauss-seidel`` — lockstep in dependency order: an FMU's inputs take the values its
-  sources reached at the end of the step when these were stepped before it.
+  sources reached at the end of the step when these were stepped before it. A loop through
+  feed-through outputs is broken at its first component in declaration order, which takes the
+  previous step's values of the loop (:attr:`Master.loop_breaks`).
 * ``implicit`` (default) — iterated coupling with rollback: each step is repeated from the
   saved FMU states (fmi2GetFMUstate/fmi2SetFMUstate) until the interface converges. An input
   driven by a *state* output (an angle, a speed) is held at the mean of its source at the two
@@ -17,12 +19,17 @@ Schemes:
   which cancels that error (stable for ωh < 2.4, no numerical damping, second order). The
   interface equation g = G(g) for the end-of-step state outputs is solved by
   Newton's method with a finite-difference Jacobian (one extra pass per unknown, obtained by
-  rollback), kept over many steps and refreshed only when convergence slows.
+  rollback), kept over many steps and refreshed only when convergence slows. It needs every
+  FMU's canGetAndSetFMUstate and refuses a loop through feed-through outputs (both in one line
+  before any FMU is instantiated).
 
-The schemes run in the compiled step kernel (kernel/step_kernel.c) over the FMUs' own FMI
-functions; this class instantiates and initialises the FMUs, builds the tables the kernel
-works on, and turns what it reports into one-line errors (docs/cosimulation.md,
-"Implementation").
+The FMUs are opened, instantiated and initialised through the host layer (gearfmu.host: one
+Fmu per FMU file, Instances with its callback policy). The schemes run in the compiled step
+kernel (kernel/step_kernel.c) over the FMUs' own FMI functions (an FMI 3.0 FMU through the
+kernel's gk3_* adapters); Real connections are the kernel's, Integer, Boolean and String
+connections are passed by this class between steps (the source's value at the end of the
+previous step, in every scheme). docs/cosimulation.md, "Implementation" and "FMUs from other
+exporters".
 """
 
 from __future__ import annotations
@@ -30,22 +37,15 @@ from __future__ import annotations
 import ctypes
 import math
 import shutil
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from pathlib import Path
 
-import fmpy
 import numpy as np
-from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (
-    FMU2Slave,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-    fmi2FMUstate,
-)
+from fmpy.fmi2 import fmi2FMUstate
 
 from .. import safezip
+from ..host import Fmu, Instance, InterfaceError
 from . import kernel
 from .schemes import DEFAULT_SCHEME, SCHEMES
 from .ssp import INT32, Port, System
@@ -64,6 +64,12 @@ HERMITE = 1.0 / 6.0
 #: An interface value beyond this magnitude (in its SI unit) is taken as divergence.
 RUNAWAY = 1e9
 _STATUS = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
+#: FMI 3.0 types the master moves, by their FMI 2.0 name (the kernel's Real is Float64, its
+#: Integer Int32); other FMI 3.0 types keep their own name and are neither connected nor
+#: recorded.
+FMI2_NAMES = {"Float64": "Real", "Int32": "Integer"}
+#: Connections the master passes between steps (the kernel moves Reals).
+DISCRETE_TYPES = ("Integer", "Enumeration", "Boolean", "String")
 
 
 class DivergenceError(RuntimeError):
@@ -73,22 +79,43 @@ class DivergenceError(RuntimeError):
 @dataclass
 class _Instance:
     name: str
-    fmu: FMU2Slave
+    host: Instance
     vrs: dict[str, int]
+    #: FMI 2.0 name of each variable's type (an FMI 3.0 Float64 is "Real", Int32 "Integer").
     types: dict[str, str]
     units: dict[str, str | None]
     outputs: list[str]
     feedthrough: set[str]  # outputs that depend directly on an input
-    log: list[str] = field(default_factory=list)
+    fmi3: bool = False
+    adapter: kernel.Fmi3Adapter | None = None  # the kernel's handle of an FMI 3.0 FMU
+
+    @property
+    def fmu(self):
+        """fmpy's FMU object (FMU2Slave or FMU3Slave) of the instance."""
+        return self.host.fmu
+
+    @property
+    def log(self) -> list[str]:
+        """The FMU's last logged messages."""
+        return list(self.host.log.messages)
 
 
-def _logger(sink: list[str]) -> fmi2CallbackLoggerTYPE:
-    def log(_env, instance, status, category, message, *args) -> None:
-        text = message.decode(errors="replace") if message else ""
-        sink.append(f"[{category.decode(errors='replace') if category else ''}] {text}")
-        del sink[:-20]  # the last messages explain a failure; keep memory bounded
+def _first_loop(before: dict[str, set[str]]) -> list[str]:
+    """The components of the first loop of the graph `before` (a component: the components
+    it waits for), in declaration order: the strongly connected part of the first component
+    (in the dict's order) that lies on a loop."""
+    def reach(start: str) -> set[str]:
+        seen, todo = set(), [start]
+        while todo:
+            for n in before[todo.pop()] & before.keys():
+                if n not in seen:
+                    seen.add(n)
+                    todo.append(n)
+        return seen
 
-    return fmi2CallbackLoggerTYPE(log)
+    reached = {n: reach(n) for n in before}
+    first = next(n for n in before if n in reached[n])
+    return [n for n in before if n == first or (n in reached[first] and first in reached[n])]
 
 
 def _pointer(array: np.ndarray, ctype: type) -> ctypes._Pointer:
@@ -96,8 +123,9 @@ def _pointer(array: np.ndarray, ctype: type) -> ctypes._Pointer:
 
 
 class _Buffer:
-    """Real variables of one instance read or written in one fmi2GetReal/fmi2SetReal call,
-    stored in `values` (a view into the arrays the step kernel works on)."""
+    """Real variables of one instance read or written in one fmi2GetReal/fmi2SetReal call
+    (fmi3GetFloat64/fmi3SetFloat64), stored in `values` (a view into the arrays the step
+    kernel works on)."""
 
     def __init__(self, inst: _Instance, names: list[str], values: np.ndarray) -> None:
         self.inst, self.names, self.values = inst, names, values
@@ -106,13 +134,19 @@ class _Buffer:
 
     def read(self) -> None:
         if self.names:  # fmpy's wrapper raises FMICallException on an error status
-            self.inst.fmu.fmi2GetReal(self.inst.fmu.component, self._vrs, len(self.names),
-                                      self._raw)
+            fmu, n = self.inst.fmu, len(self.names)
+            if self.inst.fmi3:
+                fmu.fmi3GetFloat64(fmu.component, self._vrs, n, self._raw, n)
+            else:
+                fmu.fmi2GetReal(fmu.component, self._vrs, n, self._raw)
 
     def write(self) -> None:
         if self.names:
-            self.inst.fmu.fmi2SetReal(self.inst.fmu.component, self._vrs, len(self.names),
-                                      self._raw)
+            fmu, n = self.inst.fmu, len(self.names)
+            if self.inst.fmi3:
+                fmu.fmi3SetFloat64(fmu.component, self._vrs, n, self._raw, n)
+            else:
+                fmu.fmi2SetReal(fmu.component, self._vrs, n, self._raw)
 
 
 class Master:
@@ -137,55 +171,85 @@ class Master:
             self.close()
             raise
 
+    def _open(self, system: System) -> dict[str, Fmu]:
+        """Every component's FMU, each FMU file extracted (checked like the .ssp: no FMU
+        fills the temporary folder) and its interface read once."""
+        opened: dict[Path, Fmu] = {}
+        fmus = {}
+        for name, component in system.components.items():
+            if component.fmu not in opened:
+                try:
+                    folder = safezip.extract_fmu(component.fmu)
+                except safezip.ArchiveError as exc:
+                    raise ValueError(f"{system.path}: Component {name!r}: {exc}") from None
+                self._unzipped.append(folder)
+                try:
+                    opened[component.fmu] = Fmu(folder, validate=False)
+                except InterfaceError as exc:
+                    raise ValueError(f"{system.path}: Component {name!r}: {exc}") from None
+            fmus[name] = opened[component.fmu]
+        return fmus
+
+    def _check_capabilities(self, fmus: dict[str, Fmu]) -> None:
+        """What a scheme needs of the FMUs, refused in one line before any is instantiated;
+        and the FMUs that take a constant communication step only."""
+        caps = {name: fmu.interface.co_simulation for name, fmu in fmus.items()}
+        for name, cap in caps.items():
+            if cap is None:
+                raise ValueError(f"{self.system.path}: Component {name!r}: "
+                                 f"{self.system.components[name].fmu.name} has no "
+                                 "Co-Simulation interface")
+        if self.scheme == "implicit":
+            stateless = [name for name, cap in caps.items() if not cap.can_get_and_set_fmu_state]
+            if stateless:
+                names = ", ".join(f"{n!r} ({self.system.components[n].fmu.name})"
+                                  for n in stateless)
+                raise ValueError(f"{self.system.path}: the implicit scheme needs rollback, but "
+                                 f"FMU {names} cannot get and set its state "
+                                 "(canGetAndSetFMUstate = false): run it with --scheme jacobi "
+                                 "or --scheme gauss-seidel")
+        #: Components whose FMU declares canHandleVariableCommunicationStepSize = false.
+        self.fixed_step_fmus = [name for name, cap in caps.items()
+                                if not cap.can_handle_variable_communication_step_size]
+
     def _setup(self, system: System, start_values: dict[str, dict[str, float]] | None
                ) -> None:
         self.start_time = self.time = system.settings.start_time
         self.steps = 0
         self.iterations = 0  # interface passes done (for statistics)
         self.jacobians = 0
-        self._callbacks: list = []
         extra = start_values or {}
-        unzip: dict = {}
-        for name, component in system.components.items():
-            md = read_model_description(str(component.fmu), validate=False)
-            if component.fmu not in unzip:
-                try:  # checked like the .ssp: no FMU fills the temporary folder
-                    unzip[component.fmu] = safezip.extract_fmu(component.fmu)
-                except safezip.ArchiveError as exc:
-                    raise ValueError(f"{system.path}: Component {name!r}: {exc}") from None
-                self._unzipped.append(unzip[component.fmu])
-            feed = set()
-            for out in md.outputs:
-                deps = out.dependencies
-                if deps is None or any(d.causality == "input" for d in deps):
-                    feed.add(out.variable.name)
-            log: list[str] = []
-            callbacks = fmi2CallbackFunctions()
-            callbacks.logger = _logger(log)
-            # the C runtime's calloc/free as fmpy loads them on every platform
-            callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
-            callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
-            self._callbacks.append(callbacks)
-            fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzip[component.fmu]),
-                            modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-            fmu.instantiate(callbacks=callbacks)
-            self.instances[name] = _Instance(
-                name, fmu, {v.name: v.valueReference for v in md.modelVariables},
-                {v.name: v.type for v in md.modelVariables},
-                {v.name: v.unit for v in md.modelVariables},
-                [v.name for v in md.modelVariables if v.causality == "output"], feed, log)
-            values = {**component.start_values, **extra.get(name, {})}
+        fmus = self._open(system)
+        self._check_capabilities(fmus)
+        for name in system.components:
+            interface = fmus[name].interface
+            fmi3 = not interface.fmi_version.startswith("2")
+            types = {v.name: FMI2_NAMES.get(v.type, v.type) if fmi3 else v.type
+                     for v in interface.variables}
             try:
-                self._set(name, values)
-            except FMICallException as exc:
-                raise self._error(name, next(iter(values), "?"), "rejected a start value", exc
-                                  ) from exc
+                host = fmus[name].instantiate("CoSimulation", name)
+            except InterfaceError as exc:
+                raise ValueError(f"{system.path}: Component {name!r}: {exc}") from None
+            self.instances[name] = _Instance(
+                name, host, {v.name: v.value_reference for v in interface.variables}, types,
+                {v.name: v.unit or None for v in interface.variables},
+                interface.names("output"), set(interface.feedthrough), fmi3)
+        for name, component in system.components.items():
+            values = {**component.start_values, **extra.get(name, {})}
+            self._set(name, values)
+        self._links = []
+        #: Integer, Boolean and String connections, passed between steps (_transfer).
+        self._discrete: list[tuple[Port, Port]] = []
+        for c in system.connections:
+            source, target = c.source, c.target
+            kinds = (self.instances[source.component].types[source.variable],
+                     self.instances[target.component].types[target.variable])
+            if kinds[0] != kinds[1] or kinds[0] not in ("Real", *DISCRETE_TYPES):
+                raise ValueError(f"{system.path}: Connection {source} -> {target}: a "
+                                 f"{kinds[0]} -> {kinds[1]} connection is not supported (Real,"
+                                 " Integer, Enumeration, Boolean and String of one type are)")
+            (self._links if kinds[0] == "Real" else self._discrete).append((source, target))
         self._order = self._dependency_order()
-        self._links = [(c.source, c.target) for c in system.connections]
-        for source, target in self._links:
-            if self.instances[source.component].types[source.variable] != "Real":
-                raise ValueError(f"{system.path}: Connection {source} -> {target}: only Real "
-                                 "connections are supported by the master")
         self._unknowns = [p for p in dict.fromkeys(s for s, _ in self._links)
                           if p.variable not in self.instances[p.component].feedthrough]
         self._index = {p: i for i, p in enumerate(self._unknowns)}
@@ -222,21 +286,21 @@ class Master:
         self._kernel_setup()
 
     # ---- plumbing ------------------------------------------------------------------------
-    def _set(self, name: str, values: dict[str, float]) -> None:
+    def _set(self, name: str, values: dict[str, object]) -> None:
+        """Set start values or inputs (checked here, then by the host layer against the
+        FMU's declared type and range)."""
         inst = self.instances[name]
-        typed: dict[str, list] = {"Real": [], "Integer": [], "Boolean": []}
-        for k, v in values.items():
-            kind = "Integer" if inst.types[k] == "Enumeration" else inst.types[k]
-            typed.setdefault(kind, []).append((inst.vrs[k], self._checked(name, k, kind, v)))
-        for kind, setter in (("Real", inst.fmu.setReal), ("Integer", inst.fmu.setInteger),
-                             ("Boolean", inst.fmu.setBoolean)):
-            if typed[kind]:
-                setter([r for r, _ in typed[kind]], [v for _, v in typed[kind]])
+        checked = {k: self._checked(name, k, inst.types[k], v) for k, v in values.items()}
+        try:
+            inst.host.set(checked, where=f"{self.system.path}: Component {name!r}")
+        except InterfaceError as exc:
+            raise ValueError(str(exc)) from None
 
-    def _checked(self, name: str, variable: str, kind: str, value) -> float | int | bool:
+    def _checked(self, name: str, variable: str, kind: str, value) -> float | int | bool | str:
         """`value` as the FMI type `kind` takes it; ValueError rather than what ctypes would
         make of it (a value beyond 32 bits wrapped, 1.7 cut to 1, a NaN set)."""
         where = f"{self.system.path}: Component {name!r}, {variable} = {value!r}"
+        kind = "Integer" if kind == "Enumeration" else kind
         if kind == "Real":
             if isinstance(value, bool) or not math.isfinite(float(value)):
                 raise ValueError(f"{where}: not a finite Real")
@@ -245,6 +309,8 @@ class Master:
             if value not in (0, 1):  # True and False are 1 and 0
                 raise ValueError(f"{where}: not a Boolean")
             return bool(value)
+        if kind == "String" and isinstance(value, str):
+            return value
         if kind != "Integer":
             raise ValueError(f"{where}: {kind} variables cannot be set")
         if isinstance(value, float) and not (math.isfinite(value) and value.is_integer()):
@@ -257,30 +323,41 @@ class Master:
         """Change an unconnected input between steps (a set-point change)."""
         self._set(port.component, {port.variable: value})
 
-    def get(self, port: Port) -> float:
-        inst = self.instances[port.component]
-        vr = [inst.vrs[port.variable]]
-        if inst.types[port.variable] == "Real":
-            return inst.fmu.getReal(vr)[0]
-        return float(inst.fmu.getInteger(vr)[0])
+    def get(self, port: Port) -> float | str:
+        """The current value of a variable (an Integer or Boolean as a float)."""
+        value = self.instances[port.component].host.get([port.variable])[0]
+        return value if isinstance(value, str) else float(value)
+
+    def _transfer(self, component: str | None = None) -> None:
+        """Pass the Integer, Boolean and String connections (into `component`, or all): each
+        input takes its source's current value."""
+        for source, target in self._discrete:
+            if component is None or target.component == component:
+                value = self.instances[source.component].host.get([source.variable])[0]
+                host = self.instances[target.component].host
+                try:
+                    host.set({target.variable: value}, f"from {source}")
+                except InterfaceError as exc:
+                    raise DivergenceError(f"t = {self.time:.6g} s: {exc}") from None
 
     def recorded(self) -> list[Port]:
         """Every output of every component, in the order of :meth:`sample` and of the rows
         :meth:`advance` records (after the time): each component's Real outputs, then its
-        Integer ones."""
-        return [Port(name, v) for name, (reals, ints) in self._record.items()
-                for v in (*reals, *ints)]
+        Integer ones (the kernel's), then every component's Boolean outputs (the master's;
+        String outputs are not recorded)."""
+        return [*(Port(name, v) for name, (reals, ints) in self._record.items()
+                  for v in (*reals, *ints)), *self._extra]
 
     def sample(self) -> list[float]:
         """Current values of :meth:`recorded`."""
         row: list[float] = []
         for name, (reals, ints) in self._record.items():
-            inst = self.instances[name]
-            if reals:
-                row += inst.fmu.getReal([inst.vrs[v] for v in reals])
-            if ints:
-                row += [float(v) for v in inst.fmu.getInteger([inst.vrs[v] for v in ints])]
-        return row
+            row += [float(v) for v in self.instances[name].host.get([*reals, *ints])]
+        return row + self._sample_extra()
+
+    def _sample_extra(self) -> list[float]:
+        return [float(self.instances[p.component].host.get([p.variable])[0])
+                for p in self._extra]
 
     def _derivative_pairs(self) -> tuple[np.ndarray, np.ndarray]:
         """(i, j): unknown j is the time derivative of unknown i — same component, unit of
@@ -299,19 +376,29 @@ class Master:
                 np.array([j for _, j in pairs], dtype=np.int32))
 
     def _dependency_order(self) -> list[str]:
-        """Components sorted so that a feed-through source comes before what it drives."""
+        """Components sorted so that a feed-through source comes before what it drives. A
+        loop through feed-through outputs is broken at its first component in declaration
+        order (listed in :attr:`loop_breaks`: in gauss-seidel it takes the previous step's
+        values of the loop; jacobi takes them everywhere); the implicit scheme refuses it."""
         before: dict[str, set[str]] = {n: set() for n in self.instances}
-        for c in self.system.connections:
-            if c.source.variable in self.instances[c.source.component].feedthrough:
-                before[c.target.component].add(c.source.component)
+        for source, target in self._links:
+            if source.variable in self.instances[source.component].feedthrough:
+                before[target.component].add(source.component)
         order: list[str] = []
         pending = dict(before)
+        self.loop_breaks: list[str] = []
         while pending:
             ready = [n for n, deps in pending.items() if deps <= set(order)]
             if not ready:
-                names = ", ".join(sorted(pending))
-                raise ValueError(f"{self.system.path}: algebraic loop through the feed-through "
-                                 f"outputs of {names}")
+                loop = _first_loop(pending)
+                if self.scheme == "implicit":
+                    raise ValueError(
+                        f"{self.system.path}: the implicit scheme cannot iterate the algebraic "
+                        f"loop through the feed-through outputs of {', '.join(loop)} (it "
+                        "iterates state outputs, and this loop has none): run it with --scheme "
+                        "jacobi or --scheme gauss-seidel")
+                self.loop_breaks.append(loop[0])
+                ready = [loop[0]]
             order += ready
             for n in ready:
                 del pending[n]
@@ -320,28 +407,30 @@ class Master:
     def _error(self, name: str, variable: str, what: str, exc: Exception | None = None
                ) -> DivergenceError:
         inst = self.instances[name]
-        detail = f" (FMU log: {inst.log[-1]})" if inst.log else ""
+        log = inst.log
+        detail = f" (FMU log: {log[-1]})" if log else ""
+        other = "" if self.scheme == "implicit" else " or --scheme implicit"
         cause = (f"likely cause: the communication step {self.step_size:g} s is too large for "
-                 f"the coupling with scheme {self.scheme!r} (try a smaller --step or "
-                 "--scheme implicit)")
-        return DivergenceError(f"FMU {name!r} ({inst.fmu.modelIdentifier}), variable "
+                 f"the coupling with scheme {self.scheme!r} (try a smaller --step{other})")
+        identifier = inst.host.interface.co_simulation.model_identifier
+        return DivergenceError(f"FMU {name!r} ({identifier}), variable "
                                f"{variable!r}, t = {self.time:.6g} s: {what}{detail}; {cause}")
 
     def _initialise(self) -> None:
         for name, inst in self.instances.items():
-            inst.fmu.setupExperiment(startTime=self.time)
             try:
-                inst.fmu.enterInitializationMode()
-            except FMICallException as exc:
+                inst.host.enter_initialisation(self.time)
+            except InterfaceError as exc:
                 raise self._error(name, "-", "initialisation failed", exc) from exc
         for _ in range(2):  # outputs of feed-through components settle in two sweeps
             for name in self._order:
+                self._transfer(name)
                 self._apply_inputs(name, self._state_outputs())
                 self._outputs[name].read()
         for name, inst in self.instances.items():
             try:
-                inst.fmu.exitInitializationMode()
-            except FMICallException as exc:
+                inst.host.exit_initialisation()
+            except InterfaceError as exc:
                 raise self._error(name, "-", "initialisation failed", exc) from exc
         for buffer in self._outputs.values():
             buffer.read()
@@ -372,10 +461,17 @@ class Master:
         index = {name: f for f, name in enumerate(self.instances)}
         n, n_out, n_unknowns = len(instances), len(self._out_values), len(self._unknowns)
         self._record = {}
-        for inst in instances:
-            reals = [v for v in inst.outputs if inst.types[v] == "Real"]
-            self._record[inst.name] = (reals, [v for v in inst.outputs if v not in reals])
-        self.row_length = 1 + len(self.recorded())
+        for inst in instances:  # what the kernel records: Real, Integer and Enumeration
+            self._record[inst.name] = tuple([v for v in inst.outputs if inst.types[v] in kinds]
+                                            for kinds in (("Real",), ("Integer", "Enumeration")))
+        #: Boolean outputs, recorded by the master (between steps) after the kernel's.
+        self._extra = [Port(inst.name, v) for inst in instances for v in inst.outputs
+                       if inst.types[v] == "Boolean"]
+        self._kernel_row = 1 + sum(len(r) + len(i) for r, i in self._record.values())
+        self.row_length = self._kernel_row + len(self._extra)
+        #: Steps one at a time with the master's work between them (discrete connections,
+        #: Boolean outputs); otherwise the kernel runs whole chunks.
+        self._stepwise = bool(self._discrete or self._extra)
         k = self._kernel = kernel.KernelSystem()
         keep = self._kept = []  # numpy and ctypes arrays the structure points into
 
@@ -395,17 +491,34 @@ class Master:
         def doubles(size: int) -> ctypes._Pointer:
             return array(np.zeros(size), np.float64, ctypes.c_double)
 
+        def address(library, symbol: str) -> int | None:
+            try:  # a lockstep scheme needs no state functions: absent ones stay NULL
+                return ctypes.cast(getattr(library, symbol), ctypes.c_void_p).value
+            except AttributeError:
+                return None
+
+        fmi3 = {"fmi2DoStep": "fmi3DoStep", "fmi2GetReal": "fmi3GetFloat64",
+                "fmi2SetReal": "fmi3SetFloat64", "fmi2GetInteger": "fmi3GetInt32",
+                "fmi2GetFMUstate": "fmi3GetFMUState", "fmi2SetFMUstate": "fmi3SetFMUState"}
+        for inst in instances:  # an FMI 3.0 FMU: its functions behind the kernel's adapter
+            if inst.fmi3:
+                inst.adapter = kernel.Fmi3Adapter(inst.fmu.component, *(
+                    address(inst.fmu.dll, fmi3[symbol]) for symbol in (
+                        "fmi2DoStep", "fmi2GetReal", "fmi2SetReal", "fmi2GetInteger",
+                        "fmi2GetFMUstate", "fmi2SetFMUstate")), 0)
+
         def functions(symbol: str) -> ctypes.Array:
-            table = (ctypes.c_void_p * n)(*(ctypes.cast(getattr(inst.fmu.dll, symbol),
-                                                        ctypes.c_void_p).value
-                                            for inst in instances))
+            table = (ctypes.c_void_p * n)(*(
+                address(self._lib, kernel.FMI3_ADAPTERS[symbol]) if inst.fmi3
+                else address(inst.fmu.dll, symbol) for inst in instances))
             keep.append(table)
             return ctypes.cast(table, ctypes.c_void_p)
 
         def starts(groups: list[list]) -> ctypes._Pointer:
             return ints(np.concatenate([[0], np.cumsum([len(g) for g in groups])]))
 
-        components = (ctypes.c_void_p * n)(*(inst.fmu.component for inst in instances))
+        components = (ctypes.c_void_p * n)(*(ctypes.addressof(inst.adapter) if inst.fmi3
+                                             else inst.fmu.component for inst in instances))
         self._states = (ctypes.c_void_p * n)()
         keep += [components, self._states]
         self._dostep_time = np.zeros(n)
@@ -442,7 +555,7 @@ class Master:
             vrs([inst.vrs[v] for inst in instances for v in self._record[inst.name][kind]])
             for kind in (0, 1))
         k.rec_int_buffer = ints(np.zeros(max(len(i) for _, i in records)))
-        k.row_length = self.row_length
+        k.row_length = self._kernel_row
         k.scheme, k.max_iterations = kernel.SCHEME_CODES[self.scheme], MAX_ITERATIONS
         k.step, k.start_time = self.step_size, self.start_time
         k.rtol, k.atol_rel, k.hermite, k.runaway = RTOL, ATOL_REL, HERMITE, RUNAWAY
@@ -466,12 +579,36 @@ class Master:
         k = self._kernel
         if k is None:
             raise RuntimeError("the master is closed")
-        code = self._lib.gk_advance(ctypes.addressof(k), steps,
-                                    None if rows is None else rows.ctypes.data)
-        self.steps, self.iterations, self.jacobians = k.steps, k.passes, k.jacobians
-        self.time = self.start_time + self.steps * self.step_size  # no accumulated round-off
+        if not self._stepwise:
+            code = self._lib.gk_advance(ctypes.addressof(k), steps,
+                                        None if rows is None else rows.ctypes.data)
+            self._count()
+        else:
+            code = self._advance_stepwise(steps, rows)
         if code != kernel.OK:
             raise self._failure(code)
+
+    def _count(self) -> None:
+        k = self._kernel
+        self.steps, self.iterations, self.jacobians = k.steps, k.passes, k.jacobians
+        self.time = self.start_time + self.steps * self.step_size  # no accumulated round-off
+
+    def _advance_stepwise(self, steps: int, rows: np.ndarray | None) -> int:
+        """One kernel step at a time: before each, the discrete connections are passed (the
+        sources' values at the end of the previous step); after it the Boolean outputs
+        complete the row."""
+        k = self._kernel
+        row = np.empty((1, self._kernel_row))
+        for done in range(steps):
+            self._transfer()
+            code = self._lib.gk_advance(ctypes.addressof(k), 1, row.ctypes.data)
+            self._count()
+            if code != kernel.OK:
+                return code
+            if rows is not None:
+                rows[done, :self._kernel_row] = row[0]
+                rows[done, self._kernel_row:] = self._sample_extra()
+        return kernel.OK
 
     def _failure(self, code: int) -> DivergenceError:
         """The one-line message of what the kernel reported."""
@@ -487,6 +624,10 @@ class Master:
                                f"output diverged to {k.fail_value:.3g}")
         name = list(self.instances)[k.fail_fmu]
         status = _STATUS[k.fail_status] if 0 <= k.fail_status < len(_STATUS) else k.fail_status
+        inst = self.instances[name]
+        if code == kernel.DO_STEP and inst.adapter is not None and inst.adapter.terminated:
+            return self._error(name, "-", "fmi3DoStep asked to terminate the simulation or "
+                               "returned early (the master's steps are whole)")
         if code == kernel.DO_STEP:  # name the input furthest from zero: the likely culprit
             inputs = [t for _, t in self._links if t.component == name]
             culprit = max(inputs, key=lambda p: abs(self.get(p)), default=None)
@@ -519,12 +660,26 @@ class Master:
                 try:
                     if getattr(self, "_states", None) and self._states[f]:
                         state = fmi2FMUstate(self._states[f])
-                        inst.fmu.fmi2FreeFMUstate(inst.fmu.component, ctypes.byref(state))
-                    inst.fmu.terminate()
-                except FMICallException:
+                        free = (inst.fmu.fmi3FreeFMUState if inst.fmi3
+                                else inst.fmu.fmi2FreeFMUstate)
+                        free(inst.fmu.component, ctypes.byref(state))
+                    inst.host.terminate()
+                except (FMICallException, InterfaceError):
                     pass  # a failed instance may refuse terminate; it is freed below anyway
-                inst.fmu.freeInstance()
+                inst.host.free()
         finally:
             for folder in self._unzipped:
                 shutil.rmtree(folder, ignore_errors=True)
             self._unzipped.clear()
+
+    def variable_step_refused(self) -> str | None:
+        """Why a communication step other than :attr:`step_size` (a shorter last step) may not
+        be taken: the FMUs declaring canHandleVariableCommunicationStepSize = false; None if
+        every FMU accepts one."""
+        if not self.fixed_step_fmus:
+            return None
+        names = ", ".join(f"{n!r} ({self.system.components[n].fmu.name})"
+                          for n in self.fixed_step_fmus)
+        return (f"{self.system.path}: FMU {names} declares canHandleVariableCommunicationStep"
+                f"Size = false: every step must be {self.step_size:g} s (choose a stop time "
+                "that is a whole number of steps)")

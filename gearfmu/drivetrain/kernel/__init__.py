@@ -28,7 +28,8 @@ from ...build import toolchain
 HERE = Path(__file__).resolve().parent
 SOURCES = ("step_kernel.c", "step_kernel.h")
 #: FMI headers the kernel includes (from the installed fmpy, as for the FMUs).
-FMI_HEADERS = ("fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+FMI_HEADERS = ("fmi2FunctionTypes.h", "fmi2TypesPlatform.h", "fmi3FunctionTypes.h",
+               "fmi3PlatformTypes.h")
 
 # gk_scheme and gk_failure of step_kernel.h
 SCHEME_CODES = {"jacobi": 0, "gauss-seidel": 1, "implicit": 2}
@@ -77,6 +78,21 @@ class KernelSystem(ctypes.Structure):
         ("fail_code", ctypes.c_int), ("fail_fmu", ctypes.c_int), ("fail_index", ctypes.c_int),
         ("fail_status", ctypes.c_int), ("fail_value", ctypes.c_double),
     ]
+
+
+class Fmi3Adapter(ctypes.Structure):
+    """gk_fmi3 of step_kernel.h: an FMI 3.0 instance and its functions, the component handle
+    of an FMI 3.0 FMU in gk_system (whose function pointers are then the gk3_* adapters)."""
+
+    _fields_ = [("instance", _p), ("do_step", _p), ("get_float64", _p), ("set_float64", _p),
+                ("get_int32", _p), ("get_state", _p), ("set_state", _p),
+                ("terminated", ctypes.c_int)]
+
+
+#: gk_system's function tables and the FMI 3.0 adapter standing in for each FMI 2.0 function.
+FMI3_ADAPTERS = {"fmi2DoStep": "gk3_do_step", "fmi2GetReal": "gk3_get_real",
+                 "fmi2SetReal": "gk3_set_real", "fmi2GetInteger": "gk3_get_integer",
+                 "fmi2GetFMUstate": "gk3_get_state", "fmi2SetFMUstate": "gk3_set_state"}
 
 
 def cache_dir() -> Path:
@@ -164,6 +180,11 @@ def library() -> ctypes.CDLL:
     lib.gk_system_size.restype = ctypes.c_size_t
     lib.gk_clock_cost.argtypes = [ctypes.c_longlong]
     lib.gk_clock_cost.restype = ctypes.c_double
+    lib.gk_fmi3_size.restype = ctypes.c_size_t
+    if lib.gk_fmi3_size() != ctypes.sizeof(Fmi3Adapter):
+        raise toolchain.BuildError(
+            f"step kernel: gk_fmi3 is {lib.gk_fmi3_size()} bytes in C but "
+            f"{ctypes.sizeof(Fmi3Adapter)} in Fmi3Adapter: the two layouts differ")
     if lib.gk_system_size() != ctypes.sizeof(KernelSystem):
         raise toolchain.BuildError(
             f"step kernel: gk_system is {lib.gk_system_size()} bytes in C but "

@@ -317,3 +317,50 @@ GK_EXPORT double gk_clock_cost(long long n) {
     for (long long k = 1; k < n; k++) last = now();
     return n > 1 ? (last - first) / (double)(n - 1) : 0.0;
 }
+
+/* ---- FMI 3.0 adapter (step_kernel.h) ----------------------------------------------------- */
+GK_EXPORT fmi2Status gk3_do_step(fmi2Component c, fmi2Real t, fmi2Real h,
+                                 fmi2Boolean no_set_prior) {
+    gk_fmi3 *a = (gk_fmi3 *)c;
+    fmi3Boolean event = fmi3False, terminate = fmi3False, early = fmi3False;
+    fmi3Float64 reached = t;
+    fmi3Status status = a->do_step(a->instance, t, h, no_set_prior ? fmi3True : fmi3False,
+                                   &event, &terminate, &early, &reached);
+    /* the master's steps are whole: an FMU that stops short or asks to end the run has not
+     * done the step (reported as fmi2Discard) */
+    if (status <= fmi3Warning && (terminate || early)) {
+        a->terminated = 1;
+        return fmi2Discard;
+    }
+    return (fmi2Status)status;
+}
+
+GK_EXPORT fmi2Status gk3_get_real(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                  fmi2Real values[]) {
+    gk_fmi3 *a = (gk_fmi3 *)c;
+    return (fmi2Status)a->get_float64(a->instance, vr, n, values, n);
+}
+
+GK_EXPORT fmi2Status gk3_set_real(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                  const fmi2Real values[]) {
+    gk_fmi3 *a = (gk_fmi3 *)c;
+    return (fmi2Status)a->set_float64(a->instance, vr, n, values, n);
+}
+
+GK_EXPORT fmi2Status gk3_get_integer(fmi2Component c, const fmi2ValueReference vr[],
+                                     size_t n, fmi2Integer values[]) {
+    gk_fmi3 *a = (gk_fmi3 *)c;
+    return (fmi2Status)a->get_int32(a->instance, vr, n, values, n);
+}
+
+GK_EXPORT fmi2Status gk3_get_state(fmi2Component c, fmi2FMUstate *state) {
+    gk_fmi3 *a = (gk_fmi3 *)c;
+    return (fmi2Status)a->get_state(a->instance, state);
+}
+
+GK_EXPORT fmi2Status gk3_set_state(fmi2Component c, fmi2FMUstate state) {
+    gk_fmi3 *a = (gk_fmi3 *)c;
+    return (fmi2Status)a->set_state(a->instance, state);
+}
+
+GK_EXPORT size_t gk_fmi3_size(void) { return sizeof(gk_fmi3); }

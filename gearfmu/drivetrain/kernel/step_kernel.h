@@ -13,6 +13,7 @@
 #include <stddef.h>
 
 #include "fmi2FunctionTypes.h"
+#include "fmi3FunctionTypes.h"
 
 enum gk_scheme { GK_JACOBI = 0, GK_GAUSS_SEIDEL = 1, GK_IMPLICIT = 2 };
 
@@ -116,5 +117,32 @@ size_t gk_system_size(void);
 
 /* Mean cost of one clock read [s], over n reads. */
 double gk_clock_cost(long long n);
+
+/* ---- FMI 3.0 adapter (docs/cosimulation.md, "FMUs from other exporters") ----
+ * An FMI 3.0 Co-Simulation FMU enters gk_system like an FMI 2.0 one: its component handle is
+ * a gk_fmi3 (the instance and its FMI 3.0 functions) and its function pointers are the gk3_*
+ * functions below, which have the FMI 2.0 signatures and call the FMI 3.0 ones (Real is
+ * Float64, Integer is Int32; the status codes 0..4 are the same). */
+typedef struct {
+    fmi3Instance instance;
+    fmi3DoStepTYPE *do_step;
+    fmi3GetFloat64TYPE *get_float64;
+    fmi3SetFloat64TYPE *set_float64;
+    fmi3GetInt32TYPE *get_int32;
+    fmi3GetFMUStateTYPE *get_state;
+    fmi3SetFMUStateTYPE *set_state;
+    int terminated;  /* the FMU asked to terminate (terminateSimulation) or returned early */
+} gk_fmi3;
+
+fmi2Status gk3_do_step(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_set_prior);
+fmi2Status gk3_get_real(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                        fmi2Real values[]);
+fmi2Status gk3_set_real(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                        const fmi2Real values[]);
+fmi2Status gk3_get_integer(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                           fmi2Integer values[]);
+fmi2Status gk3_get_state(fmi2Component c, fmi2FMUstate *state);
+fmi2Status gk3_set_state(fmi2Component c, fmi2FMUstate state);
+size_t gk_fmi3_size(void);
 
 #endif
