@@ -326,6 +326,8 @@ class Master:
     def get(self, port: Port) -> float | str:
         """The current value of a variable (an Integer or Boolean as a float)."""
         value = self.instances[port.component].host.get([port.variable])[0]
+        if isinstance(value, bytes):  # fmpy's getString
+            return value.decode("utf-8", errors="replace")
         return value if isinstance(value, str) else float(value)
 
     def _transfer(self, component: str | None = None) -> None:
@@ -334,6 +336,8 @@ class Master:
         for source, target in self._discrete:
             if component is None or target.component == component:
                 value = self.instances[source.component].host.get([source.variable])[0]
+                if isinstance(value, bytes):  # fmpy's getString
+                    value = value.decode("utf-8", errors="replace")
                 host = self.instances[target.component].host
                 try:
                     host.set({target.variable: value}, f"from {source}")

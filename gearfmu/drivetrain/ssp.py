@@ -348,6 +348,9 @@ def _read(path: Path, ssd: Path, workdir: _Archive | None) -> System:
             raise _fail(path, where, f"unreadable FMU {fmu.name}: {exc}") from exc
         if md.coSimulation is None:
             raise _fail(path, where, f"{fmu.name} is not a Co-Simulation FMU")
+        if md.fmiVersion.startswith("3"):  # checked as their FMI 2.0 kin (master.FMI2_NAMES)
+            for v in md.modelVariables:
+                v.type = {"Float64": "Real", "Int32": "Integer"}.get(v.type, v.type)
         variables[name] = {v.name: v for v in md.modelVariables}
         component = Component(name, fmu)
         for connector in element.findall("ssd:Connectors/ssd:Connector", NS):
