@@ -19,6 +19,7 @@ Jacobi), and the shipped FMI 2.0 FMUs for the C variants (same model, other decl
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import re
 import shutil
@@ -360,9 +361,38 @@ def test_the_variant_rigs_on_libcosim_are_gearfmu_jacobi(rigs, rig: str, tmp_pat
     except Exception as exc:  # libcosimpy raises a bare Exception for a system it cannot load
         if rig != "fmi3":
             raise
-        pytest.skip(f"this libcosim does not load FMI 3.0 FMUs ({exc})")
+        from libcosimpy._internal import get_last_error_message
+
+        pytest.skip(f"libcosim refuses the system ({exc}: {get_last_error_message()})")
     assert host.error is None and host.steps == round(RIG_STOP / RIG_STEP)
     for name in ("gear.x", "gear.omega_p", "shaft_in.T", "shaft_out.T", "motor.i"):
         expected = mine[name][1:]
         assert np.max(np.abs(host.signals[name] - expected)) <= \
             1e-9 * np.max(np.abs(expected)), name
+
+
+#: ecos prints six decimals (test_engines.py: the variables it logs as gearfmu's lockstep does).
+ECOS_RESOLUTION = 0.5e-6 * (1 + 1e-9)
+ECOS_COMPARED = ("gear.F_mesh", "gear.omega_p", "gear.omega_g", "motor.i", "load.omega")
+
+
+def test_the_variant_rig_on_ecos_is_gearfmu_jacobi(rigs, ecos_command, tmp_path: Path) -> None:
+    """ecos (fmi4c) runs the rig with ShaftX as gearfmu's jacobi does (ecos segfaults on
+    loading pythonfmu FMUs, so the pythonfmu systems are compared with libcosim only)."""
+    packed = shutil.copy(rigs["shaftx"], tmp_path / "rig.ssp")
+    command = [str(ecos_command), "simulate", "--path", str(packed), "--stepSize",
+               repr(RIG_STEP), "--stopTime", repr(RIG_STOP), "--parameterSet",
+               ssp.PARAMETER_SET, "--noParallel", "--logLevel", "warn"]
+    done = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    with (tmp_path / "rig.csv").open(newline="") as f:
+        rows = [r for r in csv.reader(f, skipinitialspace=True) if r]
+    header = [c.split("[")[0].replace("::", ".").strip() for c in rows[0]]
+    data = np.array([[float(c) for c in r] for r in rows[1:]])
+    mine = _rig_run(rigs["shaftx"], "jacobi", tmp_path)
+    n = len(data)
+    assert n >= round(RIG_STOP / RIG_STEP)
+    for name in ECOS_COMPARED:
+        expected = mine[name][:n]
+        allowed = 1e-9 * np.max(np.abs(expected)) + ECOS_RESOLUTION
+        assert np.max(np.abs(data[:, header.index(name)] - expected)) <= allowed, name
