@@ -283,7 +283,7 @@ def test_typed_connections_on_libcosim(typed: Path, tmp_path: Path) -> None:
     np.testing.assert_array_equal(host, mine["display.y"][1:])
 
 
-# ---- the project's C framework, other declarations; FMI 3.0 beside FMI 2.0 -------------------------
+# ---- the project's C framework, other declarations; FMI 3.0 beside FMI 2.0 --------------
 def _rig_with(tmp: Path, shaft_in: Path, name: str) -> Path:
     """The case-1 rig, its input shaft's FMU replaced (copied as <name>.fmu), packed (FMUs in
     resources/)."""
