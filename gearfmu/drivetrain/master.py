@@ -592,6 +592,38 @@ class Master:
         if code != kernel.OK:
             raise self._failure(code)
 
+    def advance_last(self, h: float, rows: np.ndarray | None = None) -> None:
+        """The run's last step, of h ≤ :attr:`step_size` [s] (a stop time that is not a whole
+        number of steps), like :meth:`advance` of one step; ValueError (nothing stepped) if an
+        FMU takes a constant step only (:meth:`variable_step_refused`). Call it last: the
+        step count then no longer gives the time."""
+        if not (math.isfinite(h) and 0 < h <= self.step_size):
+            raise ValueError(f"last step {h!r} s: must be in (0, {self.step_size:g}] s")
+        refused = self.variable_step_refused() if h != self.step_size else None
+        if refused:
+            raise ValueError(refused)
+        k = self._kernel
+        if k is None:
+            raise RuntimeError("the master is closed")
+        if rows is not None and not (rows.dtype == np.float64 and rows.flags.c_contiguous
+                                     and rows.ndim == 2 and rows.shape[1] == self.row_length):
+            raise ValueError(f"rows: a C-ordered float64 array of >= 1 x {self.row_length}")
+        began, done, saved = self.time, self.steps, (k.start_time, k.step)
+        k.start_time, k.step, k.steps = began, h, 0  # the kernel's time: start + steps step
+        try:
+            if self._stepwise:
+                code = self._advance_stepwise(1, rows)
+            else:
+                code = self._lib.gk_advance(ctypes.addressof(k), 1,
+                                            None if rows is None else rows.ctypes.data)
+        finally:
+            stepped = k.steps
+            (k.start_time, k.step), k.steps = saved, done + stepped
+            self._count()
+            self.time = began + h if stepped else began
+        if code != kernel.OK:
+            raise self._failure(code)
+
     def _count(self) -> None:
         k = self._kernel
         self.steps, self.iterations, self.jacobians = k.steps, k.passes, k.jacobians

@@ -180,6 +180,26 @@ def test_gauss_seidel_breaks_the_loop_at_its_first_component(loop: Path) -> None
             m.close()
 
 
+def test_a_shorter_last_step(loop: Path) -> None:
+    """A stop time that is not a whole number of steps: the last step is shorter (every FMU
+    of the loop accepts a variable step): x_(N+1) = x_N + (h/2) u_N, u_N = -k (x_(N-1) - r)."""
+    x = _loop_oracle("jacobi")
+    h = LOOP_STEP
+    with ssp.read_system(loop) as system:
+        m = master.Master(system, h, "jacobi")
+        try:
+            m.advance(LOOP_STEPS)
+            rows = np.zeros((1, m.row_length))
+            m.advance_last(h / 2, rows)
+            column = 1 + [str(p) for p in m.recorded()].index("plant.x")
+            expected = x[-1] + h / 2 * -GAIN * (x[-2] - REFERENCE)
+            assert rows[0, column] == pytest.approx(expected, rel=1e-14)
+            assert rows[0, 0] == m.time == pytest.approx((LOOP_STEPS + 0.5) * h, rel=1e-15)
+            assert m.steps == LOOP_STEPS + 1
+        finally:
+            m.close()
+
+
 def test_the_loop_on_libcosim_is_gearfmu_jacobi(loop: Path, tmp_path: Path) -> None:
     _libcosim()
     mine = _run(loop, "jacobi", LOOP_STEP, LOOP_STEPS, tmp_path).signals
@@ -341,6 +361,12 @@ def test_a_variant_without_dependencies_or_state(rigs, tmp_path: Path) -> None:
         try:
             assert m.fixed_step_fmus == ["shaft_in"]
             assert "'shaft_in' (ShaftX.fmu)" in (m.variable_step_refused() or "")
+            with pytest.raises(ValueError, match=r"'shaft_in' \(ShaftX.fmu\) declares "
+                               "canHandleVariableCommunicationStepSize = false"):
+                m.advance_last(RIG_STEP / 2)
+            assert m.steps == 0
+            m.advance_last(RIG_STEP)  # a whole step is accepted
+            assert m.steps == 1 and m.time == pytest.approx(RIG_STEP, rel=1e-15)
         finally:
             m.close()
     with ssp.read_system(rigs["fmi2"]) as system:
