@@ -234,8 +234,9 @@ class Master:
                 name, host, {v.name: v.value_reference for v in interface.variables}, types,
                 {v.name: v.unit or None for v in interface.variables},
                 interface.names("output"), set(interface.feedthrough), fmi3)
-        for name, component in system.components.items():
-            values = {**component.start_values, **extra.get(name, {})}
+        self._start_values = {name: {**component.start_values, **extra.get(name, {})}
+                              for name, component in system.components.items()}
+        for name, values in self._start_values.items():
             self._set(name, values)
         self._links = []
         #: Integer, Boolean and String connections, passed between steps (_transfer).
@@ -426,6 +427,9 @@ class Master:
                 inst.host.enter_initialisation(self.time)
             except InterfaceError as exc:
                 raise self._error(name, "-", "initialisation failed", exc) from exc
+            # and again in initialisation mode, where libcosim sets them: some exporters'
+            # FMUs (20-sim's) reset their parameters to the start values on entering it
+            self._set(name, self._start_values[name])
         for _ in range(2):  # outputs of feed-through components settle in two sweeps
             for name in self._order:
                 self._transfer(name)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import importlib.util
 import re
 import shutil
 import subprocess
@@ -57,7 +58,7 @@ def python_fmus(tmp_path_factory) -> dict[str, Path]:
     out = tmp_path_factory.mktemp("pythonfmu")
     (out / "gain.txt").write_text(f"{GAIN!r}\n")
     built = {}
-    for model in ("Integrator", "Controller", "Counter", "Display"):
+    for model in ("Integrator", "Controller", "Counter", "Display", "Resetter"):
         script = shutil.copy(SOURCES / f"{model}.py", out)
         extra = [str(out / "gain.txt")] if model == "Controller" else []
         subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(script), *extra,
@@ -95,10 +96,10 @@ _CONNECTOR = {"Real": "<ssc:Real/>", "Integer": "<ssc:Integer/>", "Boolean": "<s
               "String": "<ssc:String/>"}
 
 
-def _system(folder: Path, fmus: dict[str, Path], connections: list[tuple[str, str, str]]
-            ) -> Path:
-    """A packed .ssp of components name -> FMU and connections (start, end, type), each FMU
-    in resources/ (the layout libcosim reads)."""
+def _system(folder: Path, fmus: dict[str, Path], connections: list[tuple[str, str, str]],
+            parameters: dict[str, dict[str, float]] | None = None) -> Path:
+    """A packed .ssp of components name -> FMU, connections (start, end, type) and inline
+    Real parameter values, each FMU in resources/ (the layout libcosim reads)."""
     folder.mkdir(parents=True)
     ports: dict[str, list[tuple[str, str, str]]] = {name: [] for name in fmus}
     for start, end, kind in connections:
@@ -114,7 +115,17 @@ def _system(folder: Path, fmus: dict[str, Path], connections: list[tuple[str, st
                      f'source="resources/{fmu.name}"><ssd:Connectors>')
         lines += [f'<ssd:Connector name="{v}" kind="{c}">{_CONNECTOR[k]}</ssd:Connector>'
                   for v, c, k in ports[name]]
-        lines.append("</ssd:Connectors></ssd:Component>")
+        lines.append("</ssd:Connectors>")
+        values = (parameters or {}).get(name, {})
+        if values:
+            lines.append(f'<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>'
+                         f'<ssv:ParameterSet xmlns:ssv="{ssp.NS["ssv"]}" version="1.0" '
+                         'name="values"><ssv:Parameters>')
+            lines += [f'<ssv:Parameter name="{k}"><ssv:Real value="{v!r}"/></ssv:Parameter>'
+                      for k, v in values.items()]
+            lines.append("</ssv:Parameters></ssv:ParameterSet></ssd:ParameterValues>"
+                         "</ssd:ParameterBinding></ssd:ParameterBindings>")
+        lines.append("</ssd:Component>")
     lines.append("</ssd:Elements><ssd:Connections>")
     for start, end, _ in connections:
         (sc, _, sv), (ec, _, ev) = start.partition("."), end.partition(".")
@@ -242,6 +253,18 @@ def test_implicit_names_the_loop_it_cannot_iterate(python_fmus, tmp_path: Path) 
         master.Master(system, LOOP_STEP, "implicit")
     text = str(info.value)
     assert "\n" not in text and "algebraic loop" in text and "plant, controller" in text
+
+
+def test_parameters_survive_an_fmu_that_resets_them_on_initialisation(python_fmus,
+                                                                     tmp_path: Path) -> None:
+    """Start values are set after instantiation and again in initialisation mode (where
+    libcosim sets them): the Resetter's y is the bound p, as on libcosim."""
+    packed = _system(tmp_path / "reset", {"r": python_fmus["Resetter"]}, [],
+                     {"r": {"p": 5.0}})
+    run = _run(packed, "jacobi", 0.1, 3, tmp_path)
+    np.testing.assert_array_equal(run.signals["r.y"], [5.0] * 4)
+    if importlib.util.find_spec("libcosimpy") is not None:
+        np.testing.assert_array_equal(_libcosim_real(packed, 0.1, 3, "r.y"), [5.0] * 3)
 
 
 # ---- Integer, Boolean and String connections ---------------------------------------------------
