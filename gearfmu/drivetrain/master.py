@@ -65,9 +65,9 @@ HERMITE = 1.0 / 6.0
 RUNAWAY = 1e9
 _STATUS = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
 #: FMI 3.0 types the master moves, by their FMI 2.0 name (the kernel's Real is Float64, its
-#: Integer Int32); other FMI 3.0 types keep their own name and are neither connected nor
-#: recorded.
-FMI2_NAMES = {"Float64": "Real", "Int32": "Integer"}
+#: Integer Int32); other FMI 3.0 types (an Enumeration is an Int64 there) keep a name of their
+#: own and are neither connected nor recorded.
+FMI2_NAMES = {"Float64": "Real", "Int32": "Integer", "Enumeration": "Enumeration (Int64)"}
 #: Connections the master passes between steps (the kernel moves Reals).
 DISCRETE_TYPES = ("Integer", "Enumeration", "Boolean", "String")
 

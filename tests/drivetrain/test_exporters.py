@@ -426,8 +426,8 @@ ECOS_COMPARED = ("gear.F_mesh", "gear.omega_p", "gear.omega_g", "motor.i", "load
 
 
 def test_the_variant_rig_on_ecos_is_gearfmu_jacobi(rigs, ecos_command, tmp_path: Path) -> None:
-    """ecos (fmi4c) runs the rig with ShaftX as gearfmu's jacobi does (ecos segfaults on
-    loading pythonfmu FMUs, so the pythonfmu systems are compared with libcosim only)."""
+    """ecos runs the rig with ShaftX as gearfmu's jacobi does (ecos does not run pythonfmu
+    FMUs: it crashes or exits without a result, so those systems meet libcosim only)."""
     packed = shutil.copy(rigs["shaftx"], tmp_path / "rig.ssp")
     command = [str(ecos_command), "simulate", "--path", str(packed), "--stepSize",
                repr(RIG_STEP), "--stopTime", repr(RIG_STOP), "--parameterSet",
