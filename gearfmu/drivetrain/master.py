@@ -221,36 +221,42 @@ class Master:
         extra = start_values or {}
         fmus = self._open(system)
         self._check_capabilities(fmus)
+        types: dict[str, dict[str, str]] = {}
         for name in system.components:
             interface = fmus[name].interface
             fmi3 = not interface.fmi_version.startswith("2")
-            types = {v.name: FMI2_NAMES.get(v.type, v.type) if fmi3 else v.type
-                     for v in interface.variables}
-            try:
-                host = fmus[name].instantiate("CoSimulation", name)
-            except InterfaceError as exc:
-                raise ValueError(f"{system.path}: Component {name!r}: {exc}") from None
-            self.instances[name] = _Instance(
-                name, host, {v.name: v.value_reference for v in interface.variables}, types,
-                {v.name: v.unit or None for v in interface.variables},
-                interface.names("output"), set(interface.feedthrough), fmi3)
-        self._start_values = {name: {**component.start_values, **extra.get(name, {})}
-                              for name, component in system.components.items()}
-        for name, values in self._start_values.items():
-            self._set(name, values)
+            types[name] = {v.name: FMI2_NAMES.get(v.type, v.type) if fmi3 else v.type
+                           for v in interface.variables}
         self._links = []
         #: Integer, Boolean and String connections, passed between steps (_transfer).
         self._discrete: list[tuple[Port, Port]] = []
         for c in system.connections:
             source, target = c.source, c.target
-            kinds = (self.instances[source.component].types[source.variable],
-                     self.instances[target.component].types[target.variable])
+            kinds = (types[source.component][source.variable],
+                     types[target.component][target.variable])
             if kinds[0] != kinds[1] or kinds[0] not in ("Real", *DISCRETE_TYPES):
                 raise ValueError(f"{system.path}: Connection {source} -> {target}: a "
                                  f"{kinds[0]} -> {kinds[1]} connection is not supported (Real,"
                                  " Integer, Enumeration, Boolean and String of one type are)")
             (self._links if kinds[0] == "Real" else self._discrete).append((source, target))
-        self._order = self._dependency_order()
+        # before instantiating: the implicit scheme refuses a loop of feed-through outputs
+        self._order = self._dependency_order({name: fmu.interface.feedthrough
+                                              for name, fmu in fmus.items()})
+        for name in system.components:
+            interface = fmus[name].interface
+            try:
+                host = fmus[name].instantiate("CoSimulation", name)
+            except InterfaceError as exc:
+                raise ValueError(f"{system.path}: Component {name!r}: {exc}") from None
+            self.instances[name] = _Instance(
+                name, host, {v.name: v.value_reference for v in interface.variables},
+                types[name], {v.name: v.unit or None for v in interface.variables},
+                interface.names("output"), set(interface.feedthrough),
+                not interface.fmi_version.startswith("2"))
+        self._start_values = {name: {**component.start_values, **extra.get(name, {})}
+                              for name, component in system.components.items()}
+        for name, values in self._start_values.items():
+            self._set(name, values)
         self._unknowns = [p for p in dict.fromkeys(s for s, _ in self._links)
                           if p.variable not in self.instances[p.component].feedthrough]
         self._index = {p: i for i, p in enumerate(self._unknowns)}
@@ -380,14 +386,14 @@ class Master:
         return (np.array([i for i, _ in pairs], dtype=np.int32),
                 np.array([j for _, j in pairs], dtype=np.int32))
 
-    def _dependency_order(self) -> list[str]:
+    def _dependency_order(self, feedthrough: dict[str, frozenset[str]]) -> list[str]:
         """Components sorted so that a feed-through source comes before what it drives. A
         loop through feed-through outputs is broken at its first component in declaration
         order (listed in :attr:`loop_breaks`: in gauss-seidel it takes the previous step's
         values of the loop; jacobi takes them everywhere); the implicit scheme refuses it."""
-        before: dict[str, set[str]] = {n: set() for n in self.instances}
+        before: dict[str, set[str]] = {n: set() for n in self.system.components}
         for source, target in self._links:
-            if source.variable in self.instances[source.component].feedthrough:
+            if source.variable in feedthrough[source.component]:
                 before[target.component].add(source.component)
         order: list[str] = []
         pending = dict(before)

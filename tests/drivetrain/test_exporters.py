@@ -232,10 +232,12 @@ def test_implicit_needs_fmu_state_and_says_which_fmu(loop: Path, tmp_path: Path)
 
 
 def _with_state(fmu: Path, out: Path) -> Path:
-    """A copy of a pythonfmu FMU whose description claims canGetAndSetFMUstate (never
-    called: the implicit scheme refuses the loop before instantiating)."""
+    """A copy of a pythonfmu FMU whose description claims canGetAndSetFMUstate, without its
+    binaries: it cannot be instantiated (the implicit scheme must refuse the loop before)."""
     with zipfile.ZipFile(fmu) as source, zipfile.ZipFile(out, "w") as target:
         for item in source.infolist():
+            if item.filename.startswith("binaries/"):
+                continue
             data = source.read(item)
             if item.filename == "modelDescription.xml":
                 data = data.replace(b'canGetAndSetFMUstate="false"',
