@@ -204,8 +204,10 @@ class Master:
             if stateless:
                 names = ", ".join(f"{n!r} ({self.system.components[n].fmu.name})"
                                   for n in stateless)
+                which = (f"FMU {names} cannot get and set its state" if len(stateless) == 1
+                         else f"FMUs {names} cannot get and set their state")
                 raise ValueError(f"{self.system.path}: the implicit scheme needs rollback, but "
-                                 f"FMU {names} cannot get and set its state "
+                                 f"{which} "
                                  "(canGetAndSetFMUstate = false): run it with --scheme jacobi "
                                  "or --scheme gauss-seidel")
         #: Components whose FMU declares canHandleVariableCommunicationStepSize = false.
