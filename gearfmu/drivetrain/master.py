@@ -20,8 +20,9 @@ Schemes:
   interface equation g = G(g) for the end-of-step state outputs is solved by
   Newton's method with a finite-difference Jacobian (one extra pass per unknown, obtained by
   rollback), kept over many steps and refreshed only when convergence slows. It needs every
-  FMU's canGetAndSetFMUstate and refuses a loop through feed-through outputs (both in one line
-  before any FMU is instantiated).
+  FMU's canGetAndSetFMUstate (refused in one line before any FMU is instantiated); a loop
+  through feed-through outputs is iterated at its break: the loop's outputs into the breaking
+  component are unknowns too, held as they are.
 
 The FMUs are opened, instantiated and initialised through the host layer (gearfmu.host: one
 Fmu per FMU file, Instances with its callback policy). The schemes run in the compiled step
@@ -241,7 +242,6 @@ class Master:
                                  f"{kinds[0]} -> {kinds[1]} connection is not supported (Real,"
                                  " Integer, Enumeration, Boolean and String of one type are)")
             (self._links if kinds[0] == "Real" else self._discrete).append((source, target))
-        # before instantiating: the implicit scheme refuses a loop of feed-through outputs
         self._order = self._dependency_order({name: fmu.interface.feedthrough
                                               for name, fmu in fmus.items()})
         for name in system.components:
@@ -266,6 +266,16 @@ class Master:
         self._feedthrough_components = [
             n for n in self._order
             if any(s.component == n and s not in self._index for s, _ in self._links)]
+        # The implicit scheme iterates a loop of feed-through outputs at its break: the
+        # outputs of the loop that drive the breaking component are unknowns too, its inputs
+        # taking the iterate itself (kernel: unknown_direct), every other input the output as
+        # the pass computed it.
+        held = {(s, t) for s, t in self._links if self.scheme == "implicit"
+                and s.component in self._broken.get(t.component, ())}
+        self._direct = list(dict.fromkeys(s for s, t in self._links if (s, t) in held))
+        for port in self._direct:
+            self._index[port] = len(self._unknowns)
+            self._unknowns.append(port)
         # Flat tables the step kernel works on, FMU after FMU in instance order: the
         # connected outputs read after each doStep (one getReal call per FMU), and the
         # inputs, each from an unknown or a (feed-through) connected output.
@@ -277,8 +287,9 @@ class Master:
         self._out_values = np.zeros(len(flat))
         inputs = {n: [(s, t) for s, t in self._links if t.component == n] for n in names}
         self._in_values = np.zeros(len(self._links))
-        self._in_source = np.array([self._index[s] if s in self._index else -1 - flat[s]
-                                    for n in names for s, _ in inputs[n]], dtype=np.int32)
+        self._in_source = np.array([
+            self._index[s] if s in self._index and (s not in self._direct or (s, t) in held)
+            else -1 - flat[s] for n in names for s, t in inputs[n]], dtype=np.int32)
         self._outputs: dict[str, _Buffer] = {}
         self._inputs: dict[str, tuple[_Buffer, np.ndarray]] = {}
         out_at = in_at = 0
@@ -392,7 +403,7 @@ class Master:
         """Components sorted so that a feed-through source comes before what it drives. A
         loop through feed-through outputs is broken at its first component in declaration
         order (listed in :attr:`loop_breaks`: in gauss-seidel it takes the previous step's
-        values of the loop; jacobi takes them everywhere); the implicit scheme refuses it."""
+        values of the loop; jacobi takes them everywhere; the implicit scheme iterates them)."""
         before: dict[str, set[str]] = {n: set() for n in self.system.components}
         for source, target in self._links:
             if source.variable in feedthrough[source.component]:
@@ -400,17 +411,14 @@ class Master:
         order: list[str] = []
         pending = dict(before)
         self.loop_breaks: list[str] = []
+        #: Each loop-breaking component: the components it waited for when it was placed.
+        self._broken: dict[str, set[str]] = {}
         while pending:
             ready = [n for n, deps in pending.items() if deps <= set(order)]
             if not ready:
                 loop = _first_loop(pending)
-                if self.scheme == "implicit":
-                    raise ValueError(
-                        f"{self.system.path}: the implicit scheme cannot iterate the algebraic "
-                        f"loop through the feed-through outputs of {', '.join(loop)} (it "
-                        "iterates state outputs, and this loop has none): run it with --scheme "
-                        "jacobi or --scheme gauss-seidel")
                 self.loop_breaks.append(loop[0])
+                self._broken[loop[0]] = pending[loop[0]] - set(order)
                 ready = [loop[0]]
             order += ready
             for n in ready:
@@ -579,6 +587,7 @@ class Master:
             setattr(k, name, doubles(n_unknowns))
         k.frozen, k.lu = doubles(n_out), doubles(n_unknowns * n_unknowns)
         k.pivots = ints(np.zeros(n_unknowns))
+        k.unknown_direct = ints([p in self._direct for p in self._unknowns])
 
     # ---- schemes (in step_kernel.c) ------------------------------------------------------
     def advance(self, steps: int, rows: np.ndarray | None = None) -> None:

@@ -231,30 +231,76 @@ def test_implicit_needs_fmu_state_and_says_which_fmu(loop: Path, tmp_path: Path)
     assert not (tmp_path / "implicit").exists()  # refused before anything ran
 
 
-def _with_state(fmu: Path, out: Path) -> Path:
-    """A copy of a pythonfmu FMU whose description claims canGetAndSetFMUstate, without its
-    binaries: it cannot be instantiated (the implicit scheme must refuse the loop before)."""
-    with zipfile.ZipFile(fmu) as source, zipfile.ZipFile(out, "w") as target:
-        for item in source.infolist():
-            if item.filename.startswith("binaries/"):
-                continue
-            data = source.read(item)
-            if item.filename == "modelDescription.xml":
-                data = data.replace(b'canGetAndSetFMUstate="false"',
-                                    b'canGetAndSetFMUstate="true"')
-            target.writestr(item, data)
-    return out
+@pytest.fixture(scope="session")
+def spring_loop(tmp_path_factory) -> Path:
+    """An algebraic loop of two FMUs of the C framework with FMU state: Shaft.fmu's model
+    without units and dependency lists ("ShaftU"), each shaft's torque driving the other's
+    angle: T1 = k1 (T2 - o1), T2 = k2 (T1 - o2) (its other inputs unconnected, at 0)."""
+    table = shaft_table()
+    table = dataclasses.replace(table, model_identifier="ShaftU", variables=tuple(
+        dataclasses.replace(v, unit=None, display_unit=None, depends_on=None,
+                            initial_depends_on=None) for v in table.variables))
+    entry, root = native.NativeFmu("ShaftU", lambda: table, model="shaft"), \
+        tmp_path_factory.mktemp("shaftu")
+    entry.stage(root / "fmu")
+    entry.compile(root / "fmu", toolchain.HOST)
+    write_zip(root / "ShaftU.fmu", root / "fmu")
+    return _system(root / "springs", {"s1": root / "ShaftU.fmu", "s2": root / "ShaftU.fmu"},
+                   [("s1.T", "s2.theta_a", "Real"), ("s2.T", "s1.theta_a", "Real")],
+                   {"s1": {"k": SPRINGS[0][0], "theta_offset": SPRINGS[0][1]},
+                    "s2": {"k": SPRINGS[1][0], "theta_offset": SPRINGS[1][1]}})
 
 
-def test_implicit_names_the_loop_it_cannot_iterate(python_fmus, tmp_path: Path) -> None:
-    fmus = {"plant": _with_state(python_fmus["Integrator"], tmp_path / "Integrator.fmu"),
-            "controller": _with_state(python_fmus["Controller"], tmp_path / "Controller.fmu")}
-    packed = _system(tmp_path / "stateful", fmus, [("plant.x", "controller.x", "Real"),
-                                                   ("controller.y", "plant.u", "Real")])
-    with ssp.read_system(packed) as system, pytest.raises(ValueError) as info:
-        master.Master(system, LOOP_STEP, "implicit")
-    text = str(info.value)
-    assert "\n" not in text and "algebraic loop" in text and "plant, controller" in text
+SPRINGS = ((0.5, 0.1), (0.8, 0.2))  # (k, theta_offset) of s1 and s2
+SPRING_STEPS = 20
+
+
+def _spring_oracle(scheme: str, t1: float, t2: float) -> tuple[np.ndarray, np.ndarray]:
+    """T1, T2 after each step from (t1, t2) at t = 0: the loop's solution T1 = -k1 (k2 o2 +
+    o1) / (1 - k1 k2) for the implicit scheme; jacobi: T1' = k1 (T2 - o1), T2' = k2 (T1 - o2)
+    with the previous step's T; gauss-seidel broken at s1: T1' = k1 (T2 - o1), T2' = k2 (T1'
+    - o2)."""
+    (k1, o1), (k2, o2) = SPRINGS
+    if scheme == "implicit":
+        t1 = -k1 * (k2 * o2 + o1) / (1 - k1 * k2)
+        return np.full(SPRING_STEPS, t1), np.full(SPRING_STEPS, k2 * (t1 - o2))
+    out = []
+    for _ in range(SPRING_STEPS):
+        t1, t2 = k1 * (t2 - o1), k2 * ((k1 * (t2 - o1) if scheme == "gauss-seidel" else t1)
+                                       - o2)
+        out.append((t1, t2))
+    return np.array(out).T
+
+
+@pytest.mark.parametrize("scheme", ["jacobi", "gauss-seidel", "implicit"])
+def test_an_algebraic_loop_in_every_scheme(spring_loop: Path, scheme: str, tmp_path: Path
+                                           ) -> None:
+    """Lockstep runs the loop with the previous step's values; the implicit scheme iterates
+    it at its break (s1) to the loop's solution in every step."""
+    run = _run(spring_loop, scheme, 0.01, SPRING_STEPS, tmp_path)
+    for name, expected in zip(("s1.T", "s2.T"), _spring_oracle(
+            scheme, run.signals["s1.T"][0], run.signals["s2.T"][0]), strict=True):
+        got = run.signals[name]
+        # the implicit scheme's first step converges to RTOL of what the step changes
+        first = master.RTOL * abs(got[1] - got[0]) if scheme == "implicit" else 0.0
+        assert abs(got[1] - expected[0]) <= first + 1e-12 * abs(expected[0]), name
+        np.testing.assert_allclose(got[2:], expected[1:], rtol=1e-12, err_msg=name)
+
+
+def test_the_algebraic_loop_on_libcosim_is_jacobi(spring_loop: Path) -> None:
+    """libcosim's fixed step on the same loop follows the jacobi recurrence from its first
+    sample to round-off. (The samples themselves differ from gearfmu's by the start values
+    the two initialisations leave in a loop: gearfmu's two Gauss-Seidel sweeps and a
+    re-evaluation after initialisation mode, libcosim's own iterations; without a loop, and
+    on the pythonfmu loop whose plant does not feed its input through, they coincide.)"""
+    _libcosim()
+    host = engines.run_libcosim(spring_loop, SPRING_STEPS * 0.01, step=0.01)
+    assert host.error is None and host.steps == SPRING_STEPS
+    t1, t2 = host.signals["s1.T"], host.signals["s2.T"]
+    for k in range(1, SPRING_STEPS):
+        expected = _spring_oracle("jacobi", t1[k - 1], t2[k - 1])
+        assert t1[k] == pytest.approx(expected[0][0], rel=1e-14)
+        assert t2[k] == pytest.approx(expected[1][0], rel=1e-14)
 
 
 def test_parameters_survive_an_fmu_that_resets_them_on_initialisation(python_fmus,

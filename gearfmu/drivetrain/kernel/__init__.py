@@ -77,6 +77,7 @@ class KernelSystem(ctypes.Structure):
         ("pivots", _pi),
         ("fail_code", ctypes.c_int), ("fail_fmu", ctypes.c_int), ("fail_index", ctypes.c_int),
         ("fail_status", ctypes.c_int), ("fail_value", ctypes.c_double),
+        ("unknown_direct", _pi),
     ]
 
 

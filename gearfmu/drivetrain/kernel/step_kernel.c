@@ -110,6 +110,8 @@ static int interface_pass(gk_system *s, const double *guess, int rollback, doubl
         int i = s->pair_angle[p], j = s->pair_speed[p];
         s->mean[i] += s->hermite * s->step * (s->previous[j] - guess[j]);
     }
+    for (int k = 0; k < s->n_unknowns; k++)
+        if (s->unknown_direct[k]) s->mean[k] = guess[k];
     for (int i = 0; i < s->n_fmus; i++) {
         int f = s->order[i];
         if (rollback) {

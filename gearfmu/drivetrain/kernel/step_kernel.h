@@ -106,6 +106,11 @@ typedef struct {
     /* ---- failure ---- */
     int fail_code, fail_fmu, fail_index, fail_status;
     double fail_value;
+
+    /* ---- implicit scheme, a loop of feed-through outputs broken at an FMU: unknown k with
+     * unknown_direct[k] set is such an output, its inputs take the iterate itself (not a mean
+     * over the step: a feed-through output is one already) ---- */
+    const int *unknown_direct;
 } gk_system;
 
 /* Advance `steps` communication steps; with `rows` non-NULL, write one row of row_length
