@@ -1,8 +1,8 @@
 /* Step kernel of gearfmu's co-simulation master (docs/cosimulation.md, "Implementation:
  * Python around a compiled step kernel").
  *
- * Runs N communication steps of a system of FMI 2.0 co-simulation FMUs with one of the
- * master's schemes. It knows nothing of the models: the Python master (master.py) fills
+ * Runs N communication steps of a system of FMI 2.0 co-simulation FMUs (FMI 3.0 ones through
+ * the gk3_* adapters below) with one of the master's schemes. It knows nothing of the models: the Python master (master.py) fills
  * gk_system with the FMUs' function pointers and component handles, the connection tables
  * as index arrays and the scheme's constants, and formats the failure the kernel reports.
  * The layout of gk_system is mirrored by a ctypes Structure in kernel/__init__.py, checked
