@@ -17,6 +17,7 @@ import zipfile
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
+import fmpy
 import pytest
 from system_support import built_fmus
 
@@ -376,13 +377,13 @@ def test_component_count_is_capped_and_one_fmu_read_once(tmp_path: Path, tmpdir_
     budget = safezip.Limits(total_bytes=size + ssd.stat().st_size + 10)
     monkeypatch.setattr(safezip, "LIMITS", budget)
     parsed: list[str] = []
-    read = ssp.read_model_description
+    read = fmpy.read_model_description  # ssp.py imports it when it reads FMUs
 
     def counting(name, **kwargs):
         parsed.append(name)
         return read(name, **kwargs)
 
-    monkeypatch.setattr(ssp, "read_model_description", counting)
+    monkeypatch.setattr(fmpy, "read_model_description", counting)
     with ssp.read_system(path) as system:
         assert len(system.components) == 3 and len(parsed) == 1
     monkeypatch.setattr(ssp, "MAX_COMPONENTS", 2)
