@@ -118,3 +118,20 @@ int fmu_check_value(fmuInstance *c, const char *function, int i, double value) {
     }
     return 1;
 }
+
+int fmu_check_outputs(fmuInstance *c, const char *function, fmi2Status status) {
+    int i;
+    for (i = 0; i < c->n_vars; i++) {
+        const fmuVariable *var = &c->vars[i];
+        if (var->type != FMU_REAL || (var->causality != FMU_OUTPUT && var->causality != FMU_LOCAL))
+            continue;
+        if (!isfinite(c->v[i])) {
+            fmu_log(c, status, status == fmi2Discard ? FMU_LOG_logStatusDiscard
+                                                     : FMU_LOG_logStatusError,
+                    "%s at t = %.17g: %s = %g is not finite (the state or an input has left "
+                    "the model's range)", function, c->t, var->name, c->v[i]);
+            return 1;
+        }
+    }
+    return 0;
+}

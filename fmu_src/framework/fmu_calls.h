@@ -54,4 +54,9 @@ int fmu_is_machine_state(int s);
  * value is refused. */
 int fmu_check_value(fmuInstance *c, const char *function, int i, double value);
 
+/* Whether every Real output and local variable in v is finite (call after
+ * fmu_update_outputs): 0 if so, else non-zero with a message naming the first that is not,
+ * logged with `status` (fmi2Error in Model Exchange, fmi2Discard after a Co-Simulation step). */
+int fmu_check_outputs(fmuInstance *c, const char *function, fmi2Status status);
+
 #endif /* FMU_CALLS_H */

@@ -383,6 +383,15 @@ static int begin_get(fmuInstance *c, const char *function, fmuType type,
             need_outputs = 1;
     }
     if (need_outputs && fmu_update_outputs(c, function)) return 0;
+    /* a non-finite value is refused, never returned with fmi2OK */
+    for (k = 0; k < nvr && type == FMU_REAL; k++) {
+        int i = find_variable(c, vr[k], type);
+        if (!isfinite(c->v[i])) {
+            LOG_ERROR(c, "%s at t = %.17g: %s = %g is not finite", function, c->t,
+                      c->vars[i].name, c->v[i]);
+            return 0;
+        }
+    }
     return 1;
 }
 
@@ -642,6 +651,11 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
         return fmi2Discard;
     }
     c->t = t_end;
+    /* the outputs at the end of the step (kept for the getters): a non-finite one discards it */
+    if (fmu_update_outputs(c, "fmi2DoStep") || fmu_check_outputs(c, "fmi2DoStep", fmi2Discard)) {
+        c->state = FMU_STATE_STEP_FAILED;
+        return fmi2Discard;
+    }
     return fmi2OK;
 }
 

@@ -199,7 +199,7 @@ static int get_reserved(fmuInstance *c, fmi3ValueReference vr, double *value) {
     if (c->state == FMU_STATE_INIT_MODE ? fmu_ensure_initial_state(c, "fmi3GetFloat64")
                                         : fmu_refresh(c, "fmi3GetFloat64"))
         return 0;
-    fmu_me_indicators(c, z);
+    if (fmu_me_indicators(c, "fmi3GetFloat64", z)) return 0;
     *value = z[vr - FMU_FMI3_INDICATOR_VR0];
     return 1;
 }

@@ -74,9 +74,10 @@ int fmu_update_outputs(fmuInstance *c, const char *function);
  * tables; fmu_me2.c); nothing for a table without states. */
 void fmu_state_outputs(fmuInstance *c);
 /* Model Exchange building blocks (fmu_me2.c), shared by the FMI 2.0 and 3.0 interfaces.
- * Event indicators signs * g (positive while the modes are consistent) into z. */
-void fmu_me_indicators(fmuInstance *c, double *z);
-/* The event iteration: mode updates until the modes are consistent with (t, y); returns the
+ * Event indicators (positive while the modes are consistent) into z; non-zero, logged with
+ * `function`, if one is not finite. */
+int fmu_me_indicators(fmuInstance *c, const char *function, double *z);
+/* The event iteration: mode updates until no indicator contradicts the modes; returns the
  * number of switches, or -1 (logged) on failure. */
 int fmu_me_update_modes(fmuInstance *c, const char *function);
 /* After an accepted host step: the model's bounds (non-zero, logged, if violated) and whether

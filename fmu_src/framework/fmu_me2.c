@@ -63,62 +63,66 @@ static int me_begin(fmuInstance *c, const char *function, int states, const void
     return fmu_refresh(c, function) == 0;
 }
 
-/* Event indicators signs * g at the current point into z (and the signs into the
- * integrator's scratch array). */
-void fmu_me_indicators(fmuInstance *c, double *z) {
+/* The event indicators at the current point into z (fmu_model_event_indicators: positive
+ * while the modes hold, with a hysteresis band), the expected signs of the switching functions
+ * into the integrator's scratch array (the direction of a switch); non-zero, logged, if one is
+ * not finite: a host must not root-find on NaN. */
+int fmu_me_indicators(fmuInstance *c, const char *function, double *z) {
     int i;
-    fmu_model.switches(c->work, c->t - c->t0, c->y, c->modes, z);
+    fmu_model_event_indicators(c->work, c->t - c->t0, c->y, c->modes, z);
     fmu_model.expected_signs(c->modes, c->integ.signs);
-    for (i = 0; i < fmu_model.n_switches; i++) z[i] *= c->integ.signs[i];
+    for (i = 0; i < fmu_model.n_switches; i++) {
+        if (!isfinite(z[i])) {
+            LOG_ERROR(c, "%s: event indicator %d (%s) = %g at t = %.17g is not finite", function,
+                      i, fmu_model.switch_name ? fmu_model.switch_name(i) : "?", z[i], c->t);
+            return 1;
+        }
+    }
+    return 0;
 }
 
-/* Whether indicator i (<= 0 at the current point) is still, or turns, negative a moment
- * later along the flow: only then has its switching function crossed. A host reports an event
- * just past a root; the indicator that crossed is then negative and moving away, but a
- * neighbour just switched into (e.g. the previous-tooth indicator after a tooth handover) can
- * be negative by round-off while the flow carries it back within nanoseconds: switching it
- * would undo the handover (the Co-Simulation integrator likewise gives a wrong sign at the
- * start of a step its expected sign and only counts the end of the step). An exact zero that
- * turns negative counts as crossed: CVODE does not report a root that starts at 0 (the
- * initial v_s = 0 of the gear), so it would otherwise switch one host step late. */
-static int crossed(fmuInstance *c, int i) {
-    const int n = fmu_model.n_states;
-    const double tl = c->t - c->t0, dt = 1e-9 * (1.0 + fabs(tl));
-    double *y = c->integ.y_stage, *dy = c->integ.k[1], *z = c->integ.g_event;
-    int k;
-    fmu_model.rhs(c->work, tl, c->y, c->modes, dy);
-    for (k = 0; k < n; k++) y[k] = c->y[k] + dt * dy[k];
-    fmu_model.switches(c->work, tl + dt, y, c->modes, z);
-    return c->integ.signs[i] * z[i] < 0.0;
-}
+/* Mode updates per event before the modes are re-read from the state (initial_modes): a
+ * switching function switches once or twice at one event; a state set far away (a pinion
+ * angle 100 teeth on) would otherwise take one tooth per update. */
+#define ME_MAX_UPDATES (4 * FMU_N_EVENT_INDICATORS + 4)
 
 int fmu_me_update_modes(fmuInstance *c, const char *function) {
     const int ns = fmu_model.n_switches;
-    int switched[FMU_N_EVENT_INDICATORS > 0 ? FMU_N_EVENT_INDICATORS : 1];
-    int i, n_switched = 0;
+    int i, n_switched = 0, reread = 0;
     double *z = c->integ.g;
     if (fmu_refresh(c, function)) return -1;
-    memset(switched, 0, sizeof(switched));
-    /* The host only says that an event happened: find the indicators that left their expected
-     * sign, apply the mode update of the first and look again, since a mode update changes
-     * the other indicators' expected signs and formulas (e.g. the friction indicator of the
-     * sliding mode). Each switching function switches at most once per event: just after its
-     * own switch an indicator is zero up to round-off, and its sign there says nothing (the
-     * Co-Simulation integrator gives it its expected sign for the same reason). */
+    /* The host only says that an event happened: apply the mode update of the first indicator
+     * that contradicts the modes (z <= 0) and look again, since a mode update changes the
+     * other indicators (e.g. the friction indicator of the sliding mode), until none does.
+     * Thanks to the bands (fmu_model_event_indicators) an indicator is positive right after
+     * its own switch, so a repeated switch is a real one. */
     for (;;) {
         int hit = -1;
-        fmu_me_indicators(c, z);
+        if (fmu_me_indicators(c, function, z)) return -1;
         for (i = 0; i < ns && hit < 0; i++)
-            if (!switched[i] && z[i] <= 0.0 && crossed(c, i)) hit = i;
+            if (z[i] <= 0.0) hit = i;
         if (hit < 0) break;
+        if (n_switched >= ME_MAX_UPDATES) {
+            if (reread) {
+                LOG_ERROR(c, "%s at t = %.17g: no modes consistent with the state (event "
+                          "indicator %d, %s, = %g after %d mode updates)", function, c->t, hit,
+                          fmu_model.switch_name ? fmu_model.switch_name(hit) : "?", z[hit],
+                          n_switched);
+                return -1;
+            }
+            fmu_model.initial_modes(c->work, c->t - c->t0, c->y, c->modes);
+            reread = 1;
+            fmu_log(c, fmi2OK, FMU_LOG_logEvents, "t = %.17g: modes re-read from the state "
+                    "after %d mode updates", c->t, n_switched);
+            continue;
+        }
         fmu_model.next_modes(c->work, c->t - c->t0, c->y, c->modes, hit, -c->integ.signs[hit]);
-        switched[hit] = 1;
         n_switched++;
         c->integ.n_events++;
         if (fmu_category_enabled(c, FMU_LOG_logEvents))
             fmu_event_hook(c, c->t - c->t0, hit, -c->integ.signs[hit], c->modes);
     }
-    if (n_switched) c->outputs_valid = 0;
+    if (n_switched || reread) c->outputs_valid = 0;
     return n_switched;
 }
 
@@ -137,7 +141,8 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component comp, fmi2EventInfo *fmi2eventInf
         return fmi2Error;
     }
     if (fmu_me_update_modes(c, "fmi2NewDiscreteStates") < 0) return fmi2Error;
-    /* one call reaches consistent modes; no state jumps, no time events */
+    /* one call reaches modes consistent with every indicator (fmu_me_update_modes); no state
+     * jumps, no time events */
     fmi2eventInfo->newDiscreteStatesNeeded = fmi2False;
     fmi2eventInfo->terminateSimulation = fmi2False;
     fmi2eventInfo->nominalsOfContinuousStatesChanged = fmi2False;
@@ -164,9 +169,11 @@ int fmu_me_completed_step(fmuInstance *c, const char *function, int *enter_event
         return 1;
     }
     /* a host that does not watch the indicators itself is told of an event here */
-    fmu_me_indicators(c, c->integ.g);
+    if (fmu_me_indicators(c, function, c->integ.g)) return 1;
     for (i = 0; i < fmu_model.n_switches; i++)
-        if (c->integ.g[i] < 0.0) *enter_event_mode = 1;
+        if (c->integ.g[i] <= 0.0) *enter_event_mode = 1;
+    /* the outputs of the accepted step: a non-finite one is an error, never fmi2OK */
+    if (fmu_update_outputs(c, function) || fmu_check_outputs(c, function, fmi2Error)) return 1;
     return 0;
 }
 
@@ -238,7 +245,10 @@ int fmu_me_derivatives(fmuInstance *c, const char *function, double *dx) {
     fmu_model.rhs(c->work, c->t - c->t0, c->y, c->modes, dx);
     for (k = 0; k < fmu_model.n_states; k++) {
         if (!isfinite(dx[k])) {
-            LOG_ERROR(c, "%s: non-finite derivative of state %d at t = %.17g", function, k, c->t);
+#if FMU_N_STATES > 0
+            LOG_ERROR(c, "%s: derivative %s = %g at t = %.17g is not finite", function,
+                      c->vars[derivative_ix[k]].name, dx[k], c->t);
+#endif
             return 1;
         }
     }
@@ -258,8 +268,7 @@ fmi2Status fmi2GetEventIndicators(fmi2Component comp, fmi2Real eventIndicators[]
     if (!me_begin(c, "fmi2GetEventIndicators", ME_GETTER_STATES, eventIndicators, ni,
                   fmu_model.n_switches, "event indicators"))
         return fmi2Error;
-    fmu_me_indicators(c, eventIndicators);
-    return fmi2OK;
+    return fmu_me_indicators(c, "fmi2GetEventIndicators", eventIndicators) ? fmi2Error : fmi2OK;
 }
 
 void fmu_me_nominals(fmuInstance *c, double *x_nominal) {

@@ -90,4 +90,12 @@ typedef struct {
 /* Defined by the model (one per FMU). */
 extern const fmuModel fmu_model;
 
+/* Model Exchange event indicators z[0..n_switches-1] (defined by the model, beside fmu_model):
+ * positive while the modes are consistent with (t, y), crossing zero where switching function
+ * i leaves its expected sign, with a hysteresis band so that no indicator rests on zero at the
+ * start or right after the switch it triggered (docs/model.md). Co-Simulation locates the
+ * zeros of switches() itself and does not use them. */
+void fmu_model_event_indicators(const void *work, double t, const double *y, const int *modes,
+                                double *z);
+
 #endif /* FMU_MODEL_H */

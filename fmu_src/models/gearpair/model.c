@@ -11,6 +11,7 @@
  * n itself is recovered from phi, so no start time or speed overflows an int).
  * Switching functions: x - b, x + b, v_s (in the sliding mode 1 - |lambda_eq|),
  * phi - 2 pi n - pi, phi - 2 pi n + pi. */
+#include <float.h>
 #include <math.h>
 #include <stdio.h>
 
@@ -436,6 +437,35 @@ static void expected_signs(const int *modes, int *signs) {
     signs[SW_FRICTION] = modes[MODE_FRICTION] >= 0 ? 1 : -1; /* sliding: 1 - |lambda_eq| > 0 */
     signs[SW_TOOTH_NEXT] = -1;
     signs[SW_TOOTH_PREVIOUS] = 1;
+}
+
+/* Model Exchange event indicators (docs/model.md, "Event indicators of Model Exchange"):
+ * z_i = s_i g_i + h_i with the expected sign s_i and a hysteresis band h_i > 0, so that an
+ * indicator is positive while the modes hold and an event fires once s_i g_i = -h_i. Right
+ * after the switch the indicator of that switch is s_new g + h = -s_old g + h = 2 h (> 0, not
+ * the zero a root finder refuses to start from), and no indicator is zero at the start (v_s = 0
+ * at the pitch point gives z = h). The bands are 1e-9 of each function's scale: far above its
+ * round-off, far below what moves the response (the Co-Simulation integrator, which locates
+ * the zeros of g itself, agrees to ~1e-9 b). With mu = 0 the friction direction has no effect
+ * and its indicator is the constant 1 (in the sliding mode -1: B = 0 cannot hold v_s = 0). */
+#define ME_BAND 1e-9
+void fmu_model_event_indicators(const void *work, double t, const double *y, const int *modes,
+                                double *z) {
+    const GearWork *w = (const GearWork *)work;
+    double deflection = fmax(fmax(w->b, fabs(w->e_a)), fabs(w->T_p) / (w->r_p * w->k_av));
+    const double speed = fmax(fabs(w->omega_p0), 1.0) * w->L; /* v_s ~ omega l */
+    const double phi = mesh_phase(w, t, y);
+    int s[N_SWITCHES], i;
+    double band[N_SWITCHES];
+    if (!(deflection > 0.0)) deflection = 1e-6;
+    switches(work, t, y, modes, z);
+    expected_signs(modes, s);
+    band[SW_DRIVE_FLANK] = band[SW_BACK_FLANK] = ME_BAND * deflection;
+    band[SW_FRICTION] = modes[MODE_FRICTION] == FRICTION_SLIDING ? ME_BAND : ME_BAND * speed;
+    /* the tooth phase carries the rounding of phi (half an ulp, tooth_phase) */
+    band[SW_TOOTH_NEXT] = band[SW_TOOTH_PREVIOUS] = fmax(ME_BAND, 8.0 * DBL_EPSILON * fabs(phi));
+    for (i = 0; i < N_SWITCHES; i++) z[i] = s[i] * z[i] + band[i];
+    if (w->mu == 0.0) z[SW_FRICTION] = modes[MODE_FRICTION] == FRICTION_SLIDING ? -1.0 : 1.0;
 }
 
 /* Friction: a zero of v_s enters the sliding mode if it attracts, else lambda = direction;

@@ -129,6 +129,12 @@ static int check_bounds(const void *work, double t, const double *y, char *msg, 
     return 0;
 }
 
+/* no switching functions: no event indicators (fmu_model.h) */
+void fmu_model_event_indicators(const void *work, double t, const double *y, const int *modes,
+                                double *z) {
+    (void)work, (void)t, (void)y, (void)modes, (void)z;
+}
+
 const fmuModel fmu_model = {
     "load",
     N_STATES,
