@@ -24,28 +24,69 @@
 typedef struct {
     fmi3InstanceEnvironment env;
     fmi3LogMessageCallback log;
+    const char *caller; /* the FMI 3.0 function being called (names it in the log) */
 } Fmi3Bridge;
 
 #define S(status) ((fmi3Status)(status))
 
+/* FMI 3.0 names of the FMI 2.0 types, constants and machine states that messages name. */
+static const char *const fmi3_names[][2] = {
+    {"fmi2Real", "fmi3Float64"}, {"fmi2Integer", "fmi3Int32"}, {"fmi2Boolean", "fmi3Boolean"},
+    {"fmi2String", "fmi3String"}, {"fmi2Byte", "fmi3Byte"}, {"fmi2Status", "fmi3Status"},
+    {"fmi2OK", "fmi3OK"}, {"fmi2Warning", "fmi3Warning"}, {"fmi2Discard", "fmi3Discard"},
+    {"fmi2Error", "fmi3Error"}, {"fmi2Fatal", "fmi3Fatal"}, {"fmi2True", "fmi3True"},
+    {"fmi2False", "fmi3False"}, {"fmi2ValueReference", "fmi3ValueReference"},
+    {"fmi2FMUstate", "fmi3FMUState"}, {"fmi2ModelExchange", "Model Exchange"},
+    {"fmi2CoSimulation", "Co-Simulation"}, {"fmi2eventInfo", "an output argument"},
+    /* the machine states FMI 2.0 names in camel case (instantiated, terminated: as they are) */
+    {"initializationMode", "Initialization Mode"}, {"stepComplete", "Step Mode"},
+    {"stepFailed", "Step Mode (after a discarded step)"}, {"eventMode", "Event Mode"},
+    {"continuousTimeMode", "Continuous-Time Mode"},
+};
+
+static int identifier_char(char ch) {
+    return (ch >= 'a' && ch <= 'z') || (ch >= 'A' && ch <= 'Z') || (ch >= '0' && ch <= '9') ||
+           ch == '_';
+}
+
 /* The FMI 2.0 logger of an FMI 3.0 instance: the message is a printf format with '%' doubled
- * and no arguments (fmu_log), FMI 3.0 wants the text. */
+ * and no arguments (fmu_log), FMI 3.0 wants the text. The shared implementation names FMI 2.0
+ * functions, types and machine states; an FMI 3.0 log speaks FMI 3.0: an FMI 2.0 function is
+ * replaced by the FMI 3.0 function that was called (b->caller), the rest by fmi3_names. */
 static void bridge_logger(fmi2ComponentEnvironment env, fmi2String instanceName,
                           fmi2Status status, fmi2String category, fmi2String message, ...) {
     const Fmi3Bridge *b = (const Fmi3Bridge *)env;
     char text[2048];
-    size_t i, j = 0;
+    size_t i, j = 0, k, n;
     (void)instanceName;
     if (b == NULL || b->log == NULL || message == NULL) return;
-    for (i = 0; message[i] != '\0' && j + 1 < sizeof(text); i++) {
+    for (i = 0; message[i] != '\0' && j + 1 < sizeof(text);) {
+        const char *word = NULL;
         if (message[i] == '%' && message[i + 1] == '%') i++;
-        text[j++] = message[i];
+        if (identifier_char(message[i]) && (i == 0 || !identifier_char(message[i - 1]))) {
+            for (n = 0; identifier_char(message[i + n]); n++) continue;
+            for (k = 0; k < sizeof(fmi3_names) / sizeof(fmi3_names[0]) && !word; k++)
+                if (strlen(fmi3_names[k][0]) == n && strncmp(message + i, fmi3_names[k][0], n) == 0)
+                    word = fmi3_names[k][1];
+            if (!word && n > 4 && strncmp(message + i, "fmi2", 4) == 0 && message[i + 4] >= 'A' &&
+                message[i + 4] <= 'Z')
+                word = b->caller ? b->caller : "fmi3 function";
+            if (word) {
+                for (k = 0; word[k] != '\0' && j + 1 < sizeof(text); k++) text[j++] = word[k];
+                i += n;
+                continue;
+            }
+            for (k = 0; k < n && j + 1 < sizeof(text); k++) text[j++] = message[i + k];
+            i += n;
+            continue;
+        }
+        text[j++] = message[i++];
     }
     text[j] = '\0';
     b->log(b->env, (fmi3Status)status, category, text);
 }
 
-static fmi3Instance instantiate(fmi3String instanceName, fmi2Type type,
+static fmi3Instance instantiate(const char *caller, fmi3String instanceName, fmi2Type type,
                                 fmi3String instantiationToken, fmi3String resourcePath,
                                 fmi3Boolean visible, fmi3Boolean loggingOn,
                                 fmi3InstanceEnvironment instanceEnvironment,
@@ -61,6 +102,7 @@ static fmi3Instance instantiate(fmi3String instanceName, fmi2Type type,
     }
     b->env = instanceEnvironment;
     b->log = logMessage;
+    b->caller = caller;
     memset(&functions, 0, sizeof(functions));
     functions.logger = bridge_logger;
     functions.componentEnvironment = b;
@@ -80,7 +122,7 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName,
                                           fmi3Boolean loggingOn,
                                           fmi3InstanceEnvironment instanceEnvironment,
                                           fmi3LogMessageCallback logMessage) {
-    return instantiate(instanceName, fmi2ModelExchange, instantiationToken, resourcePath,
+    return instantiate("fmi3InstantiateModelExchange", instanceName, fmi2ModelExchange, instantiationToken, resourcePath,
                        visible, loggingOn, instanceEnvironment, logMessage);
 }
 
@@ -102,7 +144,7 @@ fmi3Instance fmi3InstantiateCoSimulation(
                                        "(intermediate update is not supported)");
         return NULL;
     }
-    return instantiate(instanceName, fmi2CoSimulation, instantiationToken, resourcePath,
+    return instantiate("fmi3InstantiateCoSimulation", instanceName, fmi2CoSimulation, instantiationToken, resourcePath,
                        visible, loggingOn, instanceEnvironment, logMessage);
 }
 
@@ -125,8 +167,15 @@ static fmuInstance *as_instance(fmi3Instance instance) {
     return c != NULL && c->magic == FMU_INSTANCE_MAGIC && c->fmi3 ? c : NULL;
 }
 
-void fmi3FreeInstance(fmi3Instance instance) {
+/* The instance of a call of the FMI 3.0 function `caller`, which its log lines name. */
+static fmuInstance *enter(fmi3Instance instance, const char *caller) {
     fmuInstance *c = as_instance(instance);
+    if (c != NULL) ((Fmi3Bridge *)c->env)->caller = caller;
+    return c;
+}
+
+void fmi3FreeInstance(fmi3Instance instance) {
+    fmuInstance *c = enter(instance, "fmi3FreeInstance");
     void *bridge;
     if (c == NULL) return;
     bridge = c->env;
@@ -138,14 +187,14 @@ const char *fmi3GetVersion(void) { return fmi3Version; }
 
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
                                const fmi3String categories[]) {
-    return S(fmi2SetDebugLogging(as_instance(instance), loggingOn, nCategories, categories));
+    return S(fmi2SetDebugLogging(enter(instance, "fmi3SetDebugLogging"), loggingOn, nCategories, categories));
 }
 
 /* ---- life cycle ------------------------------------------------------------------------- */
 fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined,
                                        fmi3Float64 tolerance, fmi3Float64 startTime,
                                        fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
-    fmuInstance *c = as_instance(instance);
+    fmuInstance *c = enter(instance, "fmi3EnterInitializationMode");
     fmi2Status status = fmi2SetupExperiment(c, toleranceDefined, tolerance, startTime,
                                             stopTimeDefined, stopTime);
     if (status > fmi2Warning) return S(status);
@@ -154,11 +203,11 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
     /* Co-Simulation goes to step mode (stepComplete), Model Exchange to event mode */
-    return S(fmi2ExitInitializationMode(as_instance(instance)));
+    return S(fmi2ExitInitializationMode(enter(instance, "fmi3ExitInitializationMode")));
 }
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
-    fmuInstance *c = as_instance(instance);
+    fmuInstance *c = enter(instance, "fmi3EnterEventMode");
     if (c != NULL && !c->model_exchange) {
         LOG_ERROR(c, "fmi3EnterEventMode: Co-Simulation without event mode (hasEventMode = "
                   "false): events are handled inside fmi3DoStep");
@@ -167,9 +216,9 @@ fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
     return S(fmi2EnterEventMode(c));
 }
 
-fmi3Status fmi3Terminate(fmi3Instance instance) { return S(fmi2Terminate(as_instance(instance))); }
+fmi3Status fmi3Terminate(fmi3Instance instance) { return S(fmi2Terminate(enter(instance, "fmi3Terminate"))); }
 
-fmi3Status fmi3Reset(fmi3Instance instance) { return S(fmi2Reset(as_instance(instance))); }
+fmi3Status fmi3Reset(fmi3Instance instance) { return S(fmi2Reset(enter(instance, "fmi3Reset"))); }
 
 /* ---- get and set ------------------------------------------------------------------------- */
 static int is_reserved(fmi3ValueReference vr) {
@@ -206,7 +255,7 @@ static int get_reserved(fmuInstance *c, fmi3ValueReference vr, double *value) {
 
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, fmi3Float64 values[], size_t nValues) {
-    fmuInstance *c = as_instance(instance);
+    fmuInstance *c = enter(instance, "fmi3GetFloat64");
     size_t k;
     int reserved = 0;
     if (!scalars(c, "fmi3GetFloat64", nValueReferences, nValues)) return fmi3Error;
@@ -225,7 +274,7 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, const fmi3Float64 values[], size_t nValues) {
-    fmuInstance *c = as_instance(instance);
+    fmuInstance *c = enter(instance, "fmi3SetFloat64");
     size_t k;
     if (!scalars(c, "fmi3SetFloat64", nValueReferences, nValues)) return fmi3Error;
     for (k = 0; k < nValueReferences && valueReferences; k++) {
@@ -241,21 +290,21 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
 
 fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                         size_t nValueReferences, fmi3Int32 values[], size_t nValues) {
-    fmuInstance *c = as_instance(instance);
+    fmuInstance *c = enter(instance, "fmi3GetInt32");
     if (!scalars(c, "fmi3GetInt32", nValueReferences, nValues)) return fmi3Error;
     return S(fmi2GetInteger(c, valueReferences, nValueReferences, (fmi2Integer *)values));
 }
 
 fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                         size_t nValueReferences, const fmi3Int32 values[], size_t nValues) {
-    fmuInstance *c = as_instance(instance);
+    fmuInstance *c = enter(instance, "fmi3SetInt32");
     if (!scalars(c, "fmi3SetInt32", nValueReferences, nValues)) return fmi3Error;
     return S(fmi2SetInteger(c, valueReferences, nValueReferences, (const fmi2Integer *)values));
 }
 
 fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, fmi3Boolean values[], size_t nValues) {
-    fmuInstance *c = as_instance(instance);
+    fmuInstance *c = enter(instance, "fmi3GetBoolean");
     fmi2Boolean *b;
     fmi2Status status;
     size_t k;
@@ -275,7 +324,7 @@ fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueR
 
 fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, const fmi3Boolean values[], size_t nValues) {
-    fmuInstance *c = as_instance(instance);
+    fmuInstance *c = enter(instance, "fmi3SetBoolean");
     fmi2Boolean *b;
     fmi2Status status;
     size_t k;
@@ -295,14 +344,14 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueR
 
 fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                          size_t nValueReferences, fmi3String values[], size_t nValues) {
-    fmuInstance *c = as_instance(instance);
+    fmuInstance *c = enter(instance, "fmi3GetString");
     if (!scalars(c, "fmi3GetString", nValueReferences, nValues)) return fmi3Error;
     return S(fmi2GetString(c, valueReferences, nValueReferences, values));
 }
 
 fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                          size_t nValueReferences, const fmi3String values[], size_t nValues) {
-    fmuInstance *c = as_instance(instance);
+    fmuInstance *c = enter(instance, "fmi3SetString");
     if (!scalars(c, "fmi3SetString", nValueReferences, nValues)) return fmi3Error;
     return S(fmi2SetString(c, valueReferences, nValueReferences, values));
 }
@@ -491,37 +540,37 @@ fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
 
 /* ---- FMU state --------------------------------------------------------------------------- */
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    return S(fmi2GetFMUstate(as_instance(instance), FMUState));
+    return S(fmi2GetFMUstate(enter(instance, "fmi3GetFMUState"), FMUState));
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
-    return S(fmi2SetFMUstate(as_instance(instance), FMUState));
+    return S(fmi2SetFMUstate(enter(instance, "fmi3SetFMUState"), FMUState));
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    return S(fmi2FreeFMUstate(as_instance(instance), FMUState));
+    return S(fmi2FreeFMUstate(enter(instance, "fmi3FreeFMUState"), FMUState));
 }
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState,
                                       size_t *size) {
-    return S(fmi2SerializedFMUstateSize(as_instance(instance), FMUState, size));
+    return S(fmi2SerializedFMUstateSize(enter(instance, "fmi3SerializedFMUStateSize"), FMUState, size));
 }
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState,
                                  fmi3Byte serializedState[], size_t size) {
-    return S(fmi2SerializeFMUstate(as_instance(instance), FMUState, (fmi2Byte *)serializedState,
+    return S(fmi2SerializeFMUstate(enter(instance, "fmi3SerializeFMUState"), FMUState, (fmi2Byte *)serializedState,
                                    size));
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[],
                                    size_t size, fmi3FMUState *FMUState) {
-    return S(fmi2DeSerializeFMUstate(as_instance(instance), (const fmi2Byte *)serializedState,
+    return S(fmi2DeSerializeFMUstate(enter(instance, "fmi3DeserializeFMUState"), (const fmi2Byte *)serializedState,
                                      size, FMUState));
 }
 
 /* ---- Model Exchange -------------------------------------------------------------------------- */
 fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance) {
-    fmuInstance *c = as_instance(instance);
+    fmuInstance *c = enter(instance, "fmi3EvaluateDiscreteStates");
     /* no clocked or discrete-time partitions: nothing to evaluate */
     return fmu_allowed(c, "fmi3EvaluateDiscreteStates", FMU_STATE_EVENT_MODE) ? fmi3OK
                                                                               : fmi3Error;
@@ -533,7 +582,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
                                     fmi3Boolean *valuesOfContinuousStatesChanged,
                                     fmi3Boolean *nextEventTimeDefined,
                                     fmi3Float64 *nextEventTime) {
-    fmuInstance *c = as_instance(instance);
+    fmuInstance *c = enter(instance, "fmi3UpdateDiscreteStates");
     fmi2EventInfo info;
     fmi2Status status;
     if (c != NULL && (!discreteStatesNeedUpdate || !terminateSimulation ||
@@ -554,7 +603,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
 }
 
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
-    return S(fmi2EnterContinuousTimeMode(as_instance(instance)));
+    return S(fmi2EnterContinuousTimeMode(enter(instance, "fmi3EnterContinuousTimeMode")));
 }
 
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
@@ -563,7 +612,7 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
                                        fmi3Boolean *terminateSimulation) {
     fmi2Boolean event = fmi2False, terminate = fmi2False;
     fmi2Status status;
-    fmuInstance *c = as_instance(instance);
+    fmuInstance *c = enter(instance, "fmi3CompletedIntegratorStep");
     if (c != NULL && (enterEventMode == NULL || terminateSimulation == NULL)) {
         LOG_ERROR(c, "fmi3CompletedIntegratorStep: NULL enterEventMode or terminateSimulation");
         return fmi3Error;
@@ -575,37 +624,37 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
 }
 
 fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
-    return S(fmi2SetTime(as_instance(instance), time));
+    return S(fmi2SetTime(enter(instance, "fmi3SetTime"), time));
 }
 
 fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
                                    size_t nContinuousStates) {
-    return S(fmi2SetContinuousStates(as_instance(instance), continuousStates, nContinuousStates));
+    return S(fmi2SetContinuousStates(enter(instance, "fmi3SetContinuousStates"), continuousStates, nContinuousStates));
 }
 
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
                                              size_t nContinuousStates) {
-    return S(fmi2GetDerivatives(as_instance(instance), derivatives, nContinuousStates));
+    return S(fmi2GetDerivatives(enter(instance, "fmi3GetContinuousStateDerivatives"), derivatives, nContinuousStates));
 }
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[],
                                   size_t nEventIndicators) {
-    return S(fmi2GetEventIndicators(as_instance(instance), eventIndicators, nEventIndicators));
+    return S(fmi2GetEventIndicators(enter(instance, "fmi3GetEventIndicators"), eventIndicators, nEventIndicators));
 }
 
 fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[],
                                    size_t nContinuousStates) {
-    return S(fmi2GetContinuousStates(as_instance(instance), continuousStates, nContinuousStates));
+    return S(fmi2GetContinuousStates(enter(instance, "fmi3GetContinuousStates"), continuousStates, nContinuousStates));
 }
 
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
                                              size_t nContinuousStates) {
-    return S(fmi2GetNominalsOfContinuousStates(as_instance(instance), nominals,
+    return S(fmi2GetNominalsOfContinuousStates(enter(instance, "fmi3GetNominalsOfContinuousStates"), nominals,
                                                nContinuousStates));
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators) {
-    fmuInstance *c = as_instance(instance);
+    fmuInstance *c = enter(instance, "fmi3GetNumberOfEventIndicators");
     if (!fmu_allowed(c, "fmi3GetNumberOfEventIndicators", FMU_ALL_STATES)) return fmi3Error;
     if (nEventIndicators == NULL) {
         LOG_ERROR(c, "fmi3GetNumberOfEventIndicators: NULL nEventIndicators");
@@ -616,7 +665,7 @@ fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventI
 }
 
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates) {
-    fmuInstance *c = as_instance(instance);
+    fmuInstance *c = enter(instance, "fmi3GetNumberOfContinuousStates");
     if (!fmu_allowed(c, "fmi3GetNumberOfContinuousStates", FMU_ALL_STATES)) return fmi3Error;
     if (nContinuousStates == NULL) {
         LOG_ERROR(c, "fmi3GetNumberOfContinuousStates: NULL nContinuousStates");
@@ -632,7 +681,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
                       fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                       fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation,
                       fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
-    fmuInstance *c = as_instance(instance);
+    fmuInstance *c = enter(instance, "fmi3DoStep");
     fmi2Status status;
     if (c != NULL && (!eventHandlingNeeded || !terminateSimulation || !earlyReturn ||
                       !lastSuccessfulTime)) {

@@ -150,7 +150,7 @@ def test_me_call_sequence_and_indicators(fmi3_dir: Path) -> None:
         fmu.enterContinuousTimeMode()
         with pytest.raises(FMICallException):  # the mode update belongs to event mode
             fmu.updateDiscreteStates()
-        assert "not allowed in state continuousTimeMode (FMI 3.0 Model Exchange" \
+        assert "not allowed in state Continuous-Time Mode (FMI 3.0 Model Exchange" \
             in messages[-1][1]
         z = (c_double * 5)()
         fmu.getEventIndicators(z, 5)

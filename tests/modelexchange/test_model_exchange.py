@@ -114,9 +114,14 @@ def _x_error(reference, result) -> float:
     return float(np.max(np.abs(reference["x"] - result["x"]))) / P.b
 
 
-def _event_errors(reference: list, events: list) -> float:
+def _event_errors(reference: list, events: list, case: str) -> float:
     """Largest time difference of corresponding switches; the sequences of (switching
-    function, direction) must be equal (every switch located, none invented)."""
+    function, direction) must be equal (every switch located, none invented). With mu = 0 the
+    ME friction indicator is constant (the friction direction has no effect, docs/model.md):
+    ME has no friction switches, CS still records the reversals of v_s."""
+    if CASES[case][2] == 0.0:
+        reference = [e for e in reference if e[1] != "friction"]
+        assert all(e[1] != "friction" for e in events)
     assert [e[1:] for e in events] == [e[1:] for e in reference]
     return max((abs(a[0] - b[0]) for a, b in zip(reference, events, strict=True)), default=0.0)
 
@@ -129,7 +134,7 @@ def test_cvode_reproduces_cs(fmu_dir: Path, cs_runs: dict, case: str) -> None:
     if CASES[case][0] > 0.5:  # case 2 loses contact: both flanks' switches are among them
         assert {"drive_flank", "back_flank"} <= {e[1] for e in cs_events}
     assert _x_error(cs, me) < X_TOLERANCE[case]
-    assert _event_errors(cs_events, me_events) < 1e-9  # [s]; a mesh period is ~1.3e-3 s
+    assert _event_errors(cs_events, me_events, case) < 1e-9  # [s]; a mesh period is ~1.3e-3 s
 
 
 def run_scipy_host(fmu_dir: Path, case: str):
@@ -221,7 +226,7 @@ def test_scipy_host_reproduces_cs(fmu_dir: Path, cs_runs: dict, case: str) -> No
     cs, cs_events = cs_runs[case]
     me, me_events = run_scipy_host(fmu_dir, case)
     assert _x_error(cs, me) < X_TOLERANCE[case]
-    assert _event_errors(cs_events, me_events) < 1e-9  # [s]; a mesh period is ~1.3e-3 s
+    assert _event_errors(cs_events, me_events, case) < 1e-9  # [s]; a mesh period is ~1.3e-3 s
 
 
 def test_fmu_state_in_continuous_time_mode(fmu_dir: Path) -> None:
