@@ -15,6 +15,12 @@ from .variables import (
 RTOL_RANGE = (1e-12, 1e-3)
 #: Largest |omega| bound [rad/s] (the gear's OMEGA_LIMIT).
 OMEGA_LIMIT = 1e6
+#: Largest |angle| [rad] of an angle or twist the components take: 1.6e14 revolutions, beyond
+#: which a double resolves an angle no finer than 0.1 rad (and k theta^2 could overflow).
+ANGLE_LIMIT = 1e15
+#: Largest armature inductance [H]: far above any motor's (mH), far below what makes
+#: L i^2 overflow.
+INDUCTANCE_LIMIT = 1e3
 
 LOG_CATEGORIES = framework_log_categories("mode switches located by the integrator")
 
@@ -38,9 +44,11 @@ def integer_parameter(name: str, vr: int, description: str, start: int, options:
                     minimum=0, maximum=len(options) - 1)
 
 
-def real_input(name: str, vr: int, description: str, unit: str, start: float) -> Variable:
+def real_input(name: str, vr: int, description: str, unit: str, start: float,
+               minimum: float | None = None, maximum: float | None = None) -> Variable:
     return Variable(name=name, vr=vr, type="Real", causality="input", variability="continuous",
-                    description=description, start=float(start), unit=unit)
+                    description=description, start=float(start), unit=unit, minimum=minimum,
+                    maximum=maximum)
 
 
 def output(name: str, vr: int, description: str, unit: str, depends_on: tuple[str, ...] = (),

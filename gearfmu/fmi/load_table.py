@@ -5,6 +5,7 @@ from __future__ import annotations
 from ..drivetrain.components import LOAD_LAWS, LoadParameters
 from ..physics.parameters import GearParameters
 from .component_table import (
+    ANGLE_LIMIT,
     OMEGA_LIMIT,
     common_parameters,
     component_table,
@@ -30,7 +31,8 @@ def load_table() -> ModelTable:
         parameter("c_q", 3, "quadratic law: T_L = c_q omega |omega|", "N.m.s2/rad2", _P.c_q, 0.0),
         parameter("K_p", 4, "dynamometer: proportional gain", "N.m.s/rad", _P.K_p, 0.0),
         parameter("K_i", 5, "dynamometer: integral gain", "N.m/rad", _P.K_i, 0.0),
-        parameter("theta_start", 6, "load angle at the start", "rad", 0.0),
+        parameter("theta_start", 6, "load angle at the start", "rad", 0.0, -ANGLE_LIMIT,
+                  ANGLE_LIMIT),
         parameter("omega_start", 7, "load speed at the start (|omega_start| <= omega_max)",
                   "rad/s", 0.0, -OMEGA_LIMIT, OMEGA_LIMIT, "rpm"),
         parameter("integrator_start", 8, "dynamometer integrator z = integral of omega - "
@@ -40,7 +42,7 @@ def load_table() -> ModelTable:
         real_input("T_set", 101, "load torque of law 0, feed-forward of the dynamometer (law 2)",
                    "N.m", T_SET_DEFAULT),
         real_input("omega_set", 102, "dynamometer speed set point (law 2)", "rad/s",
-                   OMEGA_SET_DEFAULT),
+                   OMEGA_SET_DEFAULT, -OMEGA_LIMIT, OMEGA_LIMIT),
         output("theta", 200, "load angle", "rad", display_unit="deg"),
         output("omega", 201, "load speed", "rad/s", display_unit="rpm"),
         output("T_L", 202, "torque of the load law (against the rotation)", "N.m",

@@ -5,6 +5,8 @@ from __future__ import annotations
 from ..drivetrain.components import MotorParameters
 from ..physics.parameters import GearParameters
 from .component_table import (
+    ANGLE_LIMIT,
+    INDUCTANCE_LIMIT,
     OMEGA_LIMIT,
     common_parameters,
     component_table,
@@ -23,7 +25,7 @@ OMEGA_SET_DEFAULT = GearParameters().omega_p_for(0.3)
 def motor_table() -> ModelTable:
     variables = [
         parameter("R", 1, "armature resistance", "Ohm", _P.R, 0.0),
-        parameter("L", 2, "armature inductance", "H", _P.L, 0.0, display_unit="mH"),
+        parameter("L", 2, "armature inductance", "H", _P.L, 0.0, INDUCTANCE_LIMIT, "mH"),
         parameter("k_t", 3, "torque constant = back-emf constant", "N.m/A", _P.k_t, 0.0),
         parameter("J", 4, "rotor inertia", "kg.m2", _P.J, 0.0),
         parameter("c_v", 5, "viscous loss coefficient", "N.m.s/rad", _P.c_v, 0.0),
@@ -32,7 +34,8 @@ def motor_table() -> ModelTable:
         parameter("U_max", 8, "armature voltage limit |u| <= U_max", "V", _P.U_max, 0.0),
         parameter("T_t", 9, "tracking time constant of the back-calculation anti-windup", "s",
                   _P.T_t, 0.0),
-        parameter("theta_start", 10, "rotor angle at the start", "rad", 0.0),
+        parameter("theta_start", 10, "rotor angle at the start", "rad", 0.0, -ANGLE_LIMIT,
+                  ANGLE_LIMIT),
         parameter("omega_start", 11, "rotor speed at the start (|omega_start| <= omega_max)",
                   "rad/s", 0.0, -OMEGA_LIMIT, OMEGA_LIMIT, "rpm"),
         parameter("i_start", 12, "armature current at the start", "A", 0.0),
@@ -44,7 +47,8 @@ def motor_table() -> ModelTable:
         parameter("ripple_order", 17, "torque ripple: order n, cycles per revolution", "1",
                   _P.ripple_order, 0.0),
         parameter("ripple_phase", 18, "torque ripple: phase phi", "rad", _P.ripple_phase),
-        real_input("omega_set", 100, "speed set point", "rad/s", OMEGA_SET_DEFAULT),
+        real_input("omega_set", 100, "speed set point", "rad/s", OMEGA_SET_DEFAULT,
+                   -OMEGA_LIMIT, OMEGA_LIMIT),
         real_input("T_shaft", 101, "torque the driven shaft transmits (acts on the rotor as "
                    "-T_shaft)", "N.m", 0.0),
         output("theta", 200, "rotor angle", "rad", display_unit="deg"),

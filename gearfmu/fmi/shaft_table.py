@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from ..drivetrain.components import ShaftParameters
 from .component_table import (
+    ANGLE_LIMIT,
+    OMEGA_LIMIT,
     common_parameters,
     component_table,
     output,
@@ -15,6 +17,9 @@ from .variables import ModelTable
 
 _P = ShaftParameters()
 _ALL = ("theta_a", "omega_a", "theta_b", "omega_b")
+#: Finite ranges of the inputs, so that T, E_spring and the powers stay finite
+_ANGLE = (-ANGLE_LIMIT, ANGLE_LIMIT)
+_SPEED = (-OMEGA_LIMIT, OMEGA_LIMIT)
 
 
 def shaft_table() -> ModelTable:
@@ -22,12 +27,12 @@ def shaft_table() -> ModelTable:
         parameter("k", 1, "torsional stiffness", "N.m/rad", _P.k, 0.0),
         parameter("c", 2, "torsional damping", "N.m.s/rad", _P.c, 0.0),
         parameter("theta_offset", 3, "unstretched twist theta_a - theta_b", "rad",
-                  _P.theta_offset),
+                  _P.theta_offset, -ANGLE_LIMIT, ANGLE_LIMIT),
         *common_parameters(4, speed_bound=False),
-        real_input("theta_a", 100, "angle of end a (driving side)", "rad", 0.0),
-        real_input("omega_a", 101, "speed of end a", "rad/s", 0.0),
-        real_input("theta_b", 102, "angle of end b (driven side)", "rad", 0.0),
-        real_input("omega_b", 103, "speed of end b", "rad/s", 0.0),
+        real_input("theta_a", 100, "angle of end a (driving side)", "rad", 0.0, *_ANGLE),
+        real_input("omega_a", 101, "speed of end a", "rad/s", 0.0, *_SPEED),
+        real_input("theta_b", 102, "angle of end b (driven side)", "rad", 0.0, *_ANGLE),
+        real_input("omega_b", 103, "speed of end b", "rad/s", 0.0, *_SPEED),
         output("T", 200, "transmitted torque k (theta_a - theta_b - theta_offset) + c (omega_a "
                "- omega_b): -T on end a, +T on end b", "N.m", _ALL),
         output("E_d", 201, "energy dissipated by the damper", "J", display_unit="kJ"),
