@@ -1,0 +1,310 @@
+"""The Model Exchange event indicators and event iteration of GearPair, FMI 2.0 and 3.0
+(docs/model.md, "Event indicators of Model Exchange"), and results that are not finite.
+
+Oracles: the sign conventions of FMI (an indicator that is zero at the start or after its own
+switch stops a root finder, cvRcheck); the periodicity of the healthy mesh (the state one or a
+hundred teeth on has the same derivatives once the tooth mode has followed); the machine
+arithmetic of overflow (a state of 1e300 gives no finite result).
+"""
+
+from __future__ import annotations
+
+import math
+from ctypes import c_double
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import calloc, extract, free, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (
+    FMU2Model,
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+from fmpy.fmi3 import FMU3Model
+
+from gearfmu.build import ensure_built
+from gearfmu.build.native import fmi3_path
+from gearfmu.physics import GearParameters
+
+DIST = Path(__file__).resolve().parents[2] / "dist"
+P = GearParameters()
+NX, NZ = 10, 5
+FRICTION = 2  # index of the friction indicator
+#: case 2 with friction: contact loss, impacts on both flanks, tooth handovers, reversals
+CASE2 = {"omega_p0": P.omega_p_for(0.7), "alpha": 1.0, "mu": 0.05}
+
+
+@pytest.fixture(scope="module")
+def dirs() -> dict[str, str]:
+    names = ("GearPair", "Shaft", "Motor")
+    paths = dict(zip(names, ensure_built(names, DIST), strict=True))
+    out = {name: extract(str(path)) for name, path in paths.items()}
+    out["GearPair3"] = extract(str(fmi3_path(paths["GearPair"].parent, "GearPair")))
+    return out
+
+
+class Host:
+    """The Model Exchange calls of one instance, alike for FMI 2.0 and 3.0; the log messages
+    are collected in `messages`."""
+
+    def __init__(self, unzipdir: str, version: str, model: str = "GearPair") -> None:
+        self.md = read_model_description(unzipdir)
+        self.version = version
+        self.messages: list[str] = []
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        if version == "2":
+            self.fmu = FMU2Model(guid=self.md.guid, unzipDirectory=unzipdir,
+                                 modelIdentifier=model, instanceName="host")
+            callbacks = fmi2CallbackFunctions()
+            callbacks.logger = fmi2CallbackLoggerTYPE(
+                lambda env, name, status, category, message: self.messages.append(
+                    message.decode()))
+            callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+            callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            self.fmu.instantiate(callbacks=callbacks)
+        else:
+            self.fmu = FMU3Model(guid=self.md.guid, unzipDirectory=unzipdir,
+                                 modelIdentifier=model, instanceName="host")
+            self.fmu.instantiate(logMessage=lambda env, status, category, message:
+                                 self.messages.append(message.decode()))
+        self.nx = self.md.numberOfContinuousStates
+        self.nz = self.md.numberOfEventIndicators
+        self.x, self.dx = (c_double * self.nx)(), (c_double * self.nx)()
+        self.z = (c_double * max(self.nz, 1))()
+
+    def start(self, values: dict[str, float]) -> bool:
+        """Initialise with `values`, run the first event iteration; newDiscreteStatesNeeded."""
+        if self.version == "2":
+            self.fmu.setupExperiment(startTime=0.0)
+            self.fmu.enterInitializationMode()
+        else:
+            self.fmu.enterInitializationMode(startTime=0.0)
+        for name, value in values.items():
+            self.set_real(name, value)
+        self.fmu.exitInitializationMode()
+        needed = self.update()
+        self.fmu.enterContinuousTimeMode()
+        return needed
+
+    def set_real(self, name: str, value: float) -> None:
+        setter = self.fmu.setReal if self.version == "2" else self.fmu.setFloat64
+        setter([self.vr[name]], [value])
+
+    def get_real(self, name: str) -> float:
+        getter = self.fmu.getReal if self.version == "2" else self.fmu.getFloat64
+        return getter([self.vr[name]])[0]
+
+    def update(self) -> bool:
+        info = self.fmu.newDiscreteStates() if self.version == "2" \
+            else self.fmu.updateDiscreteStates()
+        return bool(info[0])
+
+    def event(self) -> bool:
+        self.fmu.enterEventMode()
+        needed = self.update()
+        self.fmu.enterContinuousTimeMode()
+        return needed
+
+    def states(self) -> np.ndarray:
+        self.fmu.getContinuousStates(self.x, self.nx)
+        return np.array(self.x)
+
+    def set_states(self, t: float, x: np.ndarray) -> None:
+        self.fmu.setTime(t)
+        self.x[:] = list(x)
+        self.fmu.setContinuousStates(self.x, self.nx)
+
+    def derivatives(self) -> np.ndarray:
+        if self.version == "2":
+            self.fmu.getDerivatives(self.dx, self.nx)
+        else:
+            self.fmu.getContinuousStateDerivatives(self.dx, self.nx)
+        return np.array(self.dx)
+
+    def indicators(self) -> np.ndarray:
+        self.fmu.getEventIndicators(self.z, self.nz)
+        return np.array(self.z[:self.nz])
+
+    def completed(self) -> bool:
+        return bool(self.fmu.completedIntegratorStep()[0])
+
+    def free(self) -> None:
+        self.fmu.freeInstance()
+
+
+def _gear(dirs: dict[str, str], version: str) -> Host:
+    return Host(dirs["GearPair" if version == "2" else "GearPair3"], version)
+
+
+def _euler_events(host: Host, stop: float, h: float) -> list[tuple[int, np.ndarray, np.ndarray]]:
+    """An explicit-Euler host (h below the stability bound 2 zeta/omega_e) that handles an
+    event where an indicator changes sign; per event (step, indicators before, after)."""
+    assert h < 2.0 * P.zeta_1 / P.omega_e
+    x, z = host.states(), host.indicators()
+    events = []
+    for k in range(1, round(stop / h) + 1):
+        x = x + h * host.derivatives()
+        host.set_states(k * h, x)
+        z_new = host.indicators()
+        step_event = host.completed()
+        if np.any(np.sign(z_new) != np.sign(z)) or step_event:
+            assert not host.event()  # one event iteration settles every mode
+            events.append((k, z_new, host.indicators()))
+            z_new = events[-1][2]
+        z = z_new
+    return events
+
+
+@pytest.mark.parametrize("version", ["2", "3"])
+def test_indicators_start_and_leave_their_switch_off_zero(dirs, version: str) -> None:
+    """No indicator is zero at the start (v_s = 0 at the pitch point made the friction one
+    exactly zero) nor right after the switch it triggered; after every event all are positive,
+    so the modes agree with every switching function."""
+    host = _gear(dirs, version)
+    try:
+        assert not host.start(CASE2)
+        z0 = host.indicators()
+        assert np.all(z0 > 1e-15), z0
+        events = _euler_events(host, 0.02, 2e-6)
+        assert len(events) > 20
+        crossed = set()
+        for _, before, after in events:
+            assert np.all(after > 1e-15), (before, after)
+            crossed |= set(np.flatnonzero(before <= 0.0).tolist())
+        # contact on both flanks, friction reversals, tooth handovers (forward only)
+        assert crossed >= {0, 1, FRICTION, 3}
+    finally:
+        host.free()
+
+
+@pytest.mark.parametrize("version", ["2", "3"])
+def test_friction_indicator_is_constant_without_friction(dirs, version: str) -> None:
+    host = _gear(dirs, version)
+    try:
+        host.start({**CASE2, "mu": 0.0})
+        assert host.indicators()[FRICTION] == 1.0
+        for _, before, after in _euler_events(host, 0.01, 2e-6):
+            assert before[FRICTION] == after[FRICTION] == 1.0
+        assert host.indicators()[FRICTION] == 1.0
+    finally:
+        host.free()
+
+
+@pytest.mark.parametrize("teeth", [1, 100, -100])
+@pytest.mark.parametrize("version", ["2", "3"])
+def test_event_iteration_after_a_jump_of_the_pinion_angle(dirs, version: str,
+                                                          teeth: int) -> None:
+    """theta_p set `teeth` teeth on (q kept, so the gear follows): one event iteration moves
+    the tooth mode all the way, reports newDiscreteStatesNeeded = false, the derivatives are
+    those before the jump (healthy mesh: periodic per tooth; the friction arm is only right on
+    the right tooth), and the instance's own saved and serialised state is accepted."""
+    host = _gear(dirs, version)
+    try:
+        host.start({**CASE2, "alpha": 0.0})
+        _euler_events(host, 2e-4, 2e-6)  # off the pitch point, where v_s = 0
+        t, x = 2e-4, host.states()
+        before = host.derivatives()
+        jumped = x.copy()
+        jumped[0] += teeth * 2.0 * math.pi / P.z_p
+        host.set_states(t, jumped)
+        assert host.completed()  # the tooth indicators contradict the mode
+        assert not host.event()
+        assert np.all(host.indicators() > 0.0)
+        np.testing.assert_allclose(host.derivatives()[:4], before[:4], rtol=1e-9, atol=1e-9)
+        getter = host.fmu.getFMUstate if version == "2" else host.fmu.getFMUState
+        setter = host.fmu.setFMUstate if version == "2" else host.fmu.setFMUState
+        saved = getter()
+        setter(saved)
+        data = host.fmu.serializeFMUstate(saved) if version == "2" \
+            else host.fmu.serializeFMUState(saved)
+        restored = host.fmu.deSerializeFMUstate(data) if version == "2" \
+            else host.fmu.deserializeFMUState(data)
+        setter(restored)
+        assert not host.completed()
+    finally:
+        host.free()
+
+
+# ---- results that are not finite ---------------------------------------------------------------
+@pytest.mark.parametrize("version", ["2", "3"])
+def test_huge_states_give_errors_not_nan(dirs, version: str) -> None:
+    """A finite state far outside the physics (omega_p = 1e308 rad/s, q_dot = -1e308 m/s: the
+    gear speed overflows): the event indicators, derivatives and outputs are not finite, and
+    each call is an error naming the quantity (fmi2GetEventIndicators returned NaN with
+    fmi2OK)."""
+    host = _gear(dirs, version)
+    try:
+        host.start(CASE2)
+        x = host.states()
+        x[1], x[3] = 1e308, -1e308
+        host.set_states(1e-3, x)
+        with pytest.raises(FMICallException):
+            host.indicators()
+        assert "event indicator" in host.messages[-1] and "not finite" in host.messages[-1]
+        with pytest.raises(FMICallException):
+            host.derivatives()
+        assert "der_omega_p = " in host.messages[-1] and "not finite" in host.messages[-1]
+        with pytest.raises(FMICallException):
+            host.get_real("E_stored")
+        assert "E_stored = " in host.messages[-1] and "is not finite" in host.messages[-1]
+        with pytest.raises(FMICallException):
+            host.completed()
+    finally:
+        host.free()
+
+
+def _slave(unzipdir: str, model: str, messages: list[str]) -> tuple[FMU2Slave, dict]:
+    md = read_model_description(unzipdir)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=model,
+                    instanceName="cs")
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(
+        lambda env, name, status, category, message: messages.append(message.decode()))
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    fmu.instantiate(callbacks=callbacks)
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    return fmu, {v.name: v.valueReference for v in md.modelVariables}
+
+
+def test_co_simulation_step_with_a_non_finite_output_is_discarded(dirs) -> None:
+    """Shaft with k = 1e300 (no physical bound on a stiffness) and a twist of 1e10 rad: the
+    spring energy overflows; the step is discarded with the variable named, and the getter
+    refuses the value instead of returning inf with fmi2OK."""
+    messages: list[str] = []
+    fmu, vr = _slave(dirs["Shaft"], "Shaft", messages)
+    try:
+        fmu.setReal([vr["k"], vr["theta_a"]], [1e300, 1e10])
+        fmu.exitInitializationMode()
+        with pytest.raises(FMICallException) as raised:
+            fmu.doStep(0.0, 1e-3)
+        assert "status 2" in str(raised.value)  # fmi2Discard
+        assert any("fmi2DoStep at t = 0.001: T = inf is not finite" in m for m in messages)
+        with pytest.raises(FMICallException):
+            fmu.getReal([vr["E_spring"]])
+        assert "E_spring = inf is not finite" in messages[-1]
+    finally:
+        fmu.freeInstance()
+
+
+@pytest.mark.parametrize("model, name, value", [
+    ("Shaft", "theta_a", 1e300), ("Shaft", "omega_b", -1.7976931348623157e308),
+    ("Shaft", "theta_offset", 1e16), ("Motor", "L", 1.8e305), ("Motor", "theta_start", 1e300)])
+def test_declared_ranges_refuse_values_without_finite_results(dirs, model: str, name: str,
+                                                              value: float) -> None:
+    """The tables declare the ranges the physics has (angles, twists, speeds, inductances):
+    the values that gave E_spring = inf or E_stored = inf are refused when set."""
+    messages: list[str] = []
+    fmu, vr = _slave(dirs[model], model, messages)
+    try:
+        with pytest.raises(FMICallException):
+            fmu.setReal([vr[name]], [value])
+        assert f"{name} = " in messages[-1] and "out of range" in messages[-1]
+    finally:
+        fmu.freeInstance()
