@@ -141,22 +141,43 @@ def _gear(dirs: dict[str, str], version: str) -> Host:
     return Host(dirs["GearPair" if version == "2" else "GearPair3"], version)
 
 
-def _euler_events(host: Host, stop: float, h: float) -> list[tuple[int, np.ndarray, np.ndarray]]:
-    """An explicit-Euler host (h below the stability bound 2 zeta/omega_e) that handles an
-    event where an indicator changes sign; per event (step, indicators before, after)."""
+def _euler_events(host: Host, stop: float, h: float) -> list[tuple[int, np.ndarray, np.ndarray,
+                                                                    float]]:
+    """An explicit-Euler host (h below the stability bound 2 zeta/omega_e) that, as CVODE
+    does, locates a sign change of an indicator on the step (bisection on the linear
+    interpolant to CVODE's time tolerance 100 eps (|t| + |h|)), handles the event just past the
+    root and goes on from there. Per event: (indicator that crossed, indicators before and after
+    the event iteration, the largest change of that indicator the time tolerance allows)."""
     assert h < 2.0 * P.zeta_1 / P.omega_e
-    x, z = host.states(), host.indicators()
+    t, x, z = 0.0, host.states(), host.indicators()
     events = []
-    for k in range(1, round(stop / h) + 1):
-        x = x + h * host.derivatives()
-        host.set_states(k * h, x)
+    while t < stop:
+        x_new = x + h * host.derivatives()
+        host.set_states(t + h, x_new)
         z_new = host.indicators()
-        step_event = host.completed()
-        if np.any(np.sign(z_new) != np.sign(z)) or step_event:
-            assert not host.event()  # one event iteration settles every mode
-            events.append((k, z_new, host.indicators()))
-            z_new = events[-1][2]
-        z = z_new
+        changed = np.flatnonzero(np.sign(z_new) != np.sign(z))
+        if len(changed) == 0:
+            if host.completed():
+                assert not host.event()
+            t, x, z = t + h, x_new, z_new
+            continue
+        tol = 100.0 * np.finfo(float).eps * (abs(t) + h) / h
+        a, b = 0.0, 1.0
+        while b - a > tol:  # the earliest sign change on [a, b]
+            c = 0.5 * (a + b)
+            host.set_states(t + c * h, x + c * (x_new - x))
+            if np.any(np.sign(host.indicators()[changed]) != np.sign(z[changed])):
+                b = c
+            else:
+                a = c
+        host.set_states(t + b * h, x + b * (x_new - x))
+        before = host.indicators()
+        hit = int(changed[np.argmax(np.sign(before[changed]) != np.sign(z[changed]))])
+        rate = abs(z_new[hit] - z[hit]) / h
+        host.completed()
+        assert not host.event()  # one event iteration settles every mode
+        t, x, z = t + b * h, host.states(), host.indicators()
+        events.append((hit, before, z, rate * tol * h))
     return events
 
 
@@ -173,9 +194,12 @@ def test_indicators_start_and_leave_their_switch_off_zero(dirs, version: str) ->
         events = _euler_events(host, 0.02, 2e-6)
         assert len(events) > 20
         crossed = set()
-        for _, before, after in events:
-            assert np.all(after > 1e-15), (before, after)
-            crossed |= set(np.flatnonzero(before <= 0.0).tolist())
+        for hit, before, after, resolution in events:
+            assert before[hit] <= 0.0
+            assert np.all(after > 0.0), (before, after)
+            # the switched indicator is off zero by more than the root finder resolves
+            assert after[hit] > 10.0 * resolution, (hit, after[hit], resolution)
+            crossed.add(hit)
         # contact on both flanks, friction reversals, tooth handovers (forward only)
         assert crossed >= {0, 1, FRICTION, 3}
     finally:
@@ -188,8 +212,8 @@ def test_friction_indicator_is_constant_without_friction(dirs, version: str) -> 
     try:
         host.start({**CASE2, "mu": 0.0})
         assert host.indicators()[FRICTION] == 1.0
-        for _, before, after in _euler_events(host, 0.01, 2e-6):
-            assert before[FRICTION] == after[FRICTION] == 1.0
+        for hit, before, after, _ in _euler_events(host, 0.01, 2e-6):
+            assert hit != FRICTION and before[FRICTION] == after[FRICTION] == 1.0
         assert host.indicators()[FRICTION] == 1.0
     finally:
         host.free()
