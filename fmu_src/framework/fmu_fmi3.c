@@ -122,7 +122,8 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName,
                                           fmi3Boolean loggingOn,
                                           fmi3InstanceEnvironment instanceEnvironment,
                                           fmi3LogMessageCallback logMessage) {
-    return instantiate("fmi3InstantiateModelExchange", instanceName, fmi2ModelExchange, instantiationToken, resourcePath,
+    return instantiate("fmi3InstantiateModelExchange", instanceName, fmi2ModelExchange,
+                       instantiationToken, resourcePath,
                        visible, loggingOn, instanceEnvironment, logMessage);
 }
 
@@ -144,7 +145,8 @@ fmi3Instance fmi3InstantiateCoSimulation(
                                        "(intermediate update is not supported)");
         return NULL;
     }
-    return instantiate("fmi3InstantiateCoSimulation", instanceName, fmi2CoSimulation, instantiationToken, resourcePath,
+    return instantiate("fmi3InstantiateCoSimulation", instanceName, fmi2CoSimulation,
+                       instantiationToken, resourcePath,
                        visible, loggingOn, instanceEnvironment, logMessage);
 }
 
@@ -187,7 +189,8 @@ const char *fmi3GetVersion(void) { return fmi3Version; }
 
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
                                const fmi3String categories[]) {
-    return S(fmi2SetDebugLogging(enter(instance, "fmi3SetDebugLogging"), loggingOn, nCategories, categories));
+    return S(fmi2SetDebugLogging(enter(instance, "fmi3SetDebugLogging"), loggingOn, nCategories,
+                                 categories));
 }
 
 /* ---- life cycle ------------------------------------------------------------------------- */
@@ -216,7 +219,9 @@ fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
     return S(fmi2EnterEventMode(c));
 }
 
-fmi3Status fmi3Terminate(fmi3Instance instance) { return S(fmi2Terminate(enter(instance, "fmi3Terminate"))); }
+fmi3Status fmi3Terminate(fmi3Instance instance) {
+    return S(fmi2Terminate(enter(instance, "fmi3Terminate")));
+}
 
 fmi3Status fmi3Reset(fmi3Instance instance) { return S(fmi2Reset(enter(instance, "fmi3Reset"))); }
 
@@ -553,18 +558,21 @@ fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState,
                                       size_t *size) {
-    return S(fmi2SerializedFMUstateSize(enter(instance, "fmi3SerializedFMUStateSize"), FMUState, size));
+    return S(fmi2SerializedFMUstateSize(enter(instance, "fmi3SerializedFMUStateSize"), FMUState,
+                                        size));
 }
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState,
                                  fmi3Byte serializedState[], size_t size) {
-    return S(fmi2SerializeFMUstate(enter(instance, "fmi3SerializeFMUState"), FMUState, (fmi2Byte *)serializedState,
+    return S(fmi2SerializeFMUstate(enter(instance, "fmi3SerializeFMUState"), FMUState,
+                                   (fmi2Byte *)serializedState,
                                    size));
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[],
                                    size_t size, fmi3FMUState *FMUState) {
-    return S(fmi2DeSerializeFMUstate(enter(instance, "fmi3DeserializeFMUState"), (const fmi2Byte *)serializedState,
+    return S(fmi2DeSerializeFMUstate(enter(instance, "fmi3DeserializeFMUState"),
+                                     (const fmi2Byte *)serializedState,
                                      size, FMUState));
 }
 
@@ -629,27 +637,32 @@ fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
 
 fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
                                    size_t nContinuousStates) {
-    return S(fmi2SetContinuousStates(enter(instance, "fmi3SetContinuousStates"), continuousStates, nContinuousStates));
+    return S(fmi2SetContinuousStates(enter(instance, "fmi3SetContinuousStates"), continuousStates,
+                                     nContinuousStates));
 }
 
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
                                              size_t nContinuousStates) {
-    return S(fmi2GetDerivatives(enter(instance, "fmi3GetContinuousStateDerivatives"), derivatives, nContinuousStates));
+    return S(fmi2GetDerivatives(enter(instance, "fmi3GetContinuousStateDerivatives"), derivatives,
+                                nContinuousStates));
 }
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[],
                                   size_t nEventIndicators) {
-    return S(fmi2GetEventIndicators(enter(instance, "fmi3GetEventIndicators"), eventIndicators, nEventIndicators));
+    return S(fmi2GetEventIndicators(enter(instance, "fmi3GetEventIndicators"), eventIndicators,
+                                    nEventIndicators));
 }
 
 fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[],
                                    size_t nContinuousStates) {
-    return S(fmi2GetContinuousStates(enter(instance, "fmi3GetContinuousStates"), continuousStates, nContinuousStates));
+    return S(fmi2GetContinuousStates(enter(instance, "fmi3GetContinuousStates"), continuousStates,
+                                     nContinuousStates));
 }
 
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
                                              size_t nContinuousStates) {
-    return S(fmi2GetNominalsOfContinuousStates(enter(instance, "fmi3GetNominalsOfContinuousStates"), nominals,
+    return S(fmi2GetNominalsOfContinuousStates(enter(instance, "fmi3GetNominalsOfContinuousStates"),
+                                               nominals,
                                                nContinuousStates));
 }
 

@@ -10,6 +10,8 @@ arithmetic of overflow (a state of 1e300 gives no finite result).
 from __future__ import annotations
 
 import math
+import struct
+import zlib
 from ctypes import c_double
 from pathlib import Path
 
@@ -330,5 +332,46 @@ def test_declared_ranges_refuse_values_without_finite_results(dirs, model: str, 
         with pytest.raises(FMICallException):
             fmu.setReal([vr[name]], [value])
         assert f"{name} = " in messages[-1] and "out of range" in messages[-1]
+    finally:
+        fmu.freeInstance()
+
+
+#: The layout of a serialised state (fmu_state.c, version 2): header, y, modes, v, CRC-32.
+_STATE_HEADER = struct.Struct("=8sII64sIII4i4d")
+
+
+def _crafted(data: bytes, index: int, value: float) -> bytes:
+    """The serialised state with v[index] = value and a correct checksum."""
+    n_vars, n_states, n_modes = _STATE_HEADER.unpack_from(data)[4:7]
+    offset = _STATE_HEADER.size + 8 * n_states + 4 * n_modes + 8 * index
+    assert offset + 8 * (n_vars - index) + 4 == len(data)
+    body = data[:offset] + struct.pack("=d", value) + data[offset + 8:-4]
+    return body + struct.pack("=I", zlib.crc32(body))
+
+
+@pytest.mark.parametrize("name, value, refused_at", [
+    ("k", 1e300, "doStep"), ("theta_a", 1e300, "restore")])
+def test_crafted_shaft_states(dirs, name: str, value: float, refused_at: str) -> None:
+    """A CRC-valid crafted Shaft state: a stiffness of 1e300 (no physical bound) restores, and
+    its step, whose torque overflows, is discarded naming T; an angle of 1e300 is refused when
+    the state is restored (its declared range)."""
+    from gearfmu.fmi.shaft_table import SHAFT_TABLE
+
+    messages: list[str] = []
+    fmu, vr = _slave(dirs["Shaft"], "Shaft", messages)
+    try:
+        fmu.setReal([vr["theta_a"]], [1e10])
+        fmu.exitInitializationMode()
+        data = fmu.serializeFMUstate(fmu.getFMUstate())
+        crafted = _crafted(data, SHAFT_TABLE.index_of(name), value)
+        if refused_at == "restore":
+            with pytest.raises(FMICallException):
+                fmu.setFMUstate(fmu.deSerializeFMUstate(crafted))
+            assert f"{name} = 1e+300 is out of range" in " ".join(messages[-2:])
+            return
+        fmu.setFMUstate(fmu.deSerializeFMUstate(crafted))
+        with pytest.raises(FMICallException):
+            fmu.doStep(0.0, 1e-3)
+        assert "T = inf is not finite" in messages[-1]
     finally:
         fmu.freeInstance()
