@@ -42,8 +42,8 @@ INTERVAL = 1e-4  # [s]
 #: friction (its sliding mode and reversals), case 2 frictionless with contact loss.
 CASES = {"case1": (0.3, 1.0, 0.05), "case2": (0.7, 1.0, 0.0),
          # case 2 with friction: contact loss, tooth handovers and friction reversals together
-         # (a regression case: the previous-tooth indicator, negative by round-off right after
-         # a handover, must not undo it); the record agrees to 1.7e-6 b at rtol 1e-10
+         # (a regression case: the previous-tooth indicator right after a handover must not
+         # undo it; the hysteresis band keeps it at 2 h > 0); CVode agrees to 8.7e-7 b
          "case2_friction": (0.7, 1.0, 0.05)}
 X_TOLERANCE = {"case1": 1e-6, "case2": 1e-6, "case2_friction": 5e-6}  # [b]
 EVENT = re.compile(r"t = (\S+): (\w+) crossed (upwards|downwards)")
