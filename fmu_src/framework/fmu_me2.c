@@ -135,18 +135,23 @@ fmi2Status fmi2EnterEventMode(fmi2Component comp) {
 
 fmi2Status fmi2NewDiscreteStates(fmi2Component comp, fmi2EventInfo *fmi2eventInfo) {
     fmuInstance *c = (fmuInstance *)comp;
+    int switched;
     if (!me_allowed(c, "fmi2NewDiscreteStates", FMU_STATE_EVENT_MODE)) return fmi2Error;
     if (fmi2eventInfo == NULL) {
         LOG_ERROR(c, "fmi2NewDiscreteStates: fmi2eventInfo is NULL");
         return fmi2Error;
     }
-    if (fmu_me_update_modes(c, "fmi2NewDiscreteStates") < 0) return fmi2Error;
-    /* one call reaches modes consistent with every indicator (fmu_me_update_modes); no state
-     * jumps, no time events */
+    switched = fmu_me_update_modes(c, "fmi2NewDiscreteStates");
+    if (switched < 0) return fmi2Error;
+    /* One call reaches modes consistent with every indicator (fmu_me_update_modes); no time
+     * events. The states keep their values, but a mode switch makes the right-hand side jump
+     * (a friction reversal, an impact): it is reported as a change of the continuous states,
+     * so that every host restarts its integrator instead of carrying a multistep history
+     * across the jump (docs/model.md, "Event indicators"; the host re-reads equal values). */
     fmi2eventInfo->newDiscreteStatesNeeded = fmi2False;
     fmi2eventInfo->terminateSimulation = fmi2False;
     fmi2eventInfo->nominalsOfContinuousStatesChanged = fmi2False;
-    fmi2eventInfo->valuesOfContinuousStatesChanged = fmi2False;
+    fmi2eventInfo->valuesOfContinuousStatesChanged = switched > 0 ? fmi2True : fmi2False;
     fmi2eventInfo->nextEventTimeDefined = fmi2False;
     fmi2eventInfo->nextEventTime = 0.0;
     return fmi2OK;

@@ -141,26 +141,17 @@ def run_fmusim(fmu: Path, tmp: Path, solver: str, interval: float, values: dict,
     return result, data
 
 
-NO_RESTART = pytest.mark.xfail(
-    strict=True, reason="fmusim v0.0.39 restarts CVODE after an event only if the FMU reports "
-    "valuesOfContinuousStatesChanged or nominalsOfContinuousStatesChanged, which FMI requires "
-    "to be false here (no state jumps). CVODE then goes on from its last internal step past "
-    "the event, computed with the modes before it, and with their history: a friction "
-    "reversal (the right-hand side jumps) leaves case 1 4e-4 b off, an impact after contact "
-    "loss (case 2) fails CVODE's error test. fmpy, which restarts CVode after every event, "
-    "agrees to 1e-6 b (above), and so does fmusim when the FMU is rebuilt to report a change")
-
-
 @needs_fmusim
 @pytest.mark.parametrize("version", ["2", "3"])
-@pytest.mark.parametrize("case, mu", [
-    ("case1", 0.0), pytest.param("case1", 0.05, marks=NO_RESTART),
-    pytest.param("case2", 0.0, marks=NO_RESTART), pytest.param("case2", 0.05, marks=NO_RESTART)])
+@pytest.mark.parametrize("case, mu", [("case1", 0.0), ("case1", 0.05), ("case2", 0.0),
+                                      ("case2", 0.05)])
 def test_fmusim_cvode_reproduces_cs(fmus, gear_cs, tmp_path, case: str, mu: float,
                                     version: str) -> None:
     """No indicator is zero at the start or after its switch (fmusim v0.0.39 stopped at
-    t = 2.66e-18 with cvRcheck2 on every run); case 1 without friction, where no switch (tooth,
-    contact) makes the right-hand side jump, reproduces CS within 1e-6 b."""
+    t = 2.66e-18 with cvRcheck2 on every run), and every mode switch is reported as a change
+    of the continuous states: fmusim restarts CVODE only then (without it, a friction reversal
+    left case 1 4e-4 b off and an impact after contact loss failed CVODE's error test in
+    case 2). Every case reproduces CS within 1e-6 b."""
     result, me = run_fmusim(_path(fmus, "GearPair", version), tmp_path, "cvode", INTERVAL,
                             gear_values(case, mu), check=False)
     assert "cvRcheck" not in result.stdout + result.stderr
