@@ -392,23 +392,50 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
                        "the dependencies are in modelDescription.xml");
 }
 
+/* fmu_jacobian.c: the directional derivative (adjoint: seed over the unknowns, sensitivity over
+ * the knowns); returns non-zero on success, logs otherwise. */
+int fmu_directional_derivative(fmuInstance *c, const char *function,
+                               const fmi2ValueReference unknowns[], size_t n_unknowns,
+                               const fmi2ValueReference knowns[], size_t n_knowns,
+                               const double seed[], double sensitivity[], int adjoint);
+
+static fmi3Status derivative(fmi3Instance instance, const char *function,
+                             const fmi3ValueReference unknowns[], size_t nUnknowns,
+                             const fmi3ValueReference knowns[], size_t nKnowns,
+                             const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[],
+                             size_t nSensitivity, int adjoint) {
+    fmuInstance *c = as_instance(instance);
+    const size_t n_seed = adjoint ? nUnknowns : nKnowns;
+    const size_t n_sensitivity = adjoint ? nKnowns : nUnknowns;
+    if (c == NULL) return fmi3Error;
+    if (nSeed != n_seed || nSensitivity != n_sensitivity) {
+        LOG_ERROR(c, "%s: nSeed = %lu and nSensitivity = %lu must equal %lu and %lu (the %s "
+                  "and the %s; all variables are scalars)", function, (unsigned long)nSeed,
+                  (unsigned long)nSensitivity, (unsigned long)n_seed,
+                  (unsigned long)n_sensitivity, adjoint ? "unknowns" : "knowns",
+                  adjoint ? "knowns" : "unknowns");
+        return fmi3Error;
+    }
+    return fmu_directional_derivative(c, function, unknowns, nUnknowns, knowns, nKnowns, seed,
+                                      sensitivity, adjoint)
+               ? fmi3OK
+               : fmi3Error;
+}
+
 fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[],
                                         size_t nUnknowns, const fmi3ValueReference knowns[],
                                         size_t nKnowns, const fmi3Float64 seed[], size_t nSeed,
                                         fmi3Float64 sensitivity[], size_t nSensitivity) {
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed;
-    (void)sensitivity; (void)nSensitivity;
-    return unsupported(instance, "fmi3GetDirectionalDerivative",
-                       "providesDirectionalDerivatives = false");
+    return derivative(instance, "fmi3GetDirectionalDerivative", unknowns, nUnknowns, knowns,
+                      nKnowns, seed, nSeed, sensitivity, nSensitivity, 0);
 }
 
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[],
                                     size_t nUnknowns, const fmi3ValueReference knowns[],
                                     size_t nKnowns, const fmi3Float64 seed[], size_t nSeed,
                                     fmi3Float64 sensitivity[], size_t nSensitivity) {
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed;
-    (void)sensitivity; (void)nSensitivity;
-    return unsupported(instance, "fmi3GetAdjointDerivative", "providesAdjointDerivatives = false");
+    return derivative(instance, "fmi3GetAdjointDerivative", unknowns, nUnknowns, knowns,
+                      nKnowns, seed, nSeed, sensitivity, nSensitivity, 1);
 }
 
 fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance) {

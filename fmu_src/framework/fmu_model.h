@@ -85,6 +85,17 @@ typedef struct {
     /* Cost of one evaluation of rhs or switches relative to ~170 ns (>= 1): the framework
      * bounds the evaluations of one doStep by a budget of this weight. May be NULL (1). */
     long (*evaluation_weight)(const void *work);
+    /* Optional (may be NULL): the directional derivative of rhs and outputs for frozen modes,
+     * the Jacobian of (dy/dt, outputs) with respect to (y, inputs) times a seed. Seeds: dy
+     * for the states [n_states], dv for the inputs, indexed like v (only the inputs' entries
+     * are read; the others are 0). Results: ddy [n_states] the derivative of dy/dt, dout
+     * indexed like v, where the model writes the derivative of every Real output that
+     * outputs() writes (dout is zeroed by the framework). It must be the exact derivative of
+     * the smooth field of the frozen modes (what a Model Exchange host integrates). Without
+     * it the framework uses central differences of rhs and outputs (fmu_jacobian.c). */
+    void (*directional_derivative)(const void *work, double t, const double *y,
+                                   const int *modes, const double *dy, const double *dv,
+                                   double *ddy, double *dout);
 } fmuModel;
 
 /* Defined by the model (one per FMU). */

@@ -5,8 +5,10 @@ from __future__ import annotations
 
 from ..drivetrain.components import OMEGA_MAX_DEFAULT, RTOL_DEFAULT
 from .variables import (
+    Capabilities,
     ContinuousState,
     DefaultExperiment,
+    Dependencies,
     ModelTable,
     Variable,
     framework_log_categories,
@@ -69,11 +71,19 @@ def state(name: str, k: int, unit: str, description: str, output: str | None = N
     return ContinuousState(name, 900 + 2 * k, 901 + 2 * k, unit, description, output=output)
 
 
+#: The components' C models provide their exact Jacobian (fmu_model.h, directional_derivative).
+CAPABILITIES = Capabilities(provides_directional_derivative=True,
+                            provides_adjoint_derivatives=True)
+
+
 def component_table(identifier: str, description: str, variables: list[Variable],
-                    states: tuple[ContinuousState, ...] = ()) -> ModelTable:
+                    states: tuple[ContinuousState, ...] = (),
+                    dependencies: Dependencies = ()) -> ModelTable:
     """A component's table; with `states` (the model's state vector, in order) the FMU offers
-    Model Exchange beside Co-Simulation (the components are smooth: no event indicators)."""
+    Model Exchange beside Co-Simulation (the components are smooth: no event indicators).
+    `dependencies`: the Jacobian structure of its outputs and state derivatives."""
     return ModelTable(model_name=identifier, model_identifier=identifier,
                       description=description, variables=tuple(variables),
                       log_categories=LOG_CATEGORIES, default_experiment=DEFAULT_EXPERIMENT,
-                      states=states, n_event_indicators=0)
+                      states=states, n_event_indicators=0, dependencies=dependencies,
+                      capabilities=CAPABILITIES)

@@ -26,10 +26,13 @@ from ..physics.torsional import (
     PHASE_SOURCES,
 )
 from .variables import (
+    TIME,
+    Capabilities,
     ContinuousState,
     DefaultExperiment,
     ModelTable,
     Variable,
+    dependencies,
     framework_log_categories,
 )
 
@@ -246,4 +249,58 @@ GEARPAIR_STATES = (
     ContinuousState("W_in", 916, 917, "J", "work of the drive torque", output="W_in"),
     ContinuousState("W_out", 918, 919, "J", "work absorbed by the load", output="W_out"),
 )
-GEARPAIR_TABLE = replace(gearpair_table("GearPair"), states=GEARPAIR_STATES, n_event_indicators=5)
+
+_DEP, _FIXED, _CONSTANT = "dependent", "fixed", "constant"
+#: The mesh phase phi = z_p theta_p, or the nominal time's (phase_source = 1): a function of
+#: theta_p or of time; structurally of both.
+_PHASE = {"theta_p": _DEP, TIME: _DEP}
+#: The mesh force F = c_m x_dot + k(phi, alpha) f(x): of the phase, omega_p (phi_dot), q (the
+#: deflection), q_dot and alpha.
+_FORCE = {**_PHASE, "omega_p": _DEP, "q": _DEP, "q_dot": _DEP, "alpha": _DEP}
+#: Everything the accelerations depend on: in the sliding mode lambda_eq = -a/b takes in every
+#: state that feeds back and every input (docs/model.md section 7).
+_ALL = {**_FORCE, "speed_error_int": _DEP, "T_p": _DEP, "T_g": _DEP, "mu": _DEP}
+#: omega_g = (r_p omega_p - q_dot)/r_g, and the load T_load = T_g + K_p (omega_g - omega_g,set)
+#: + K_i int e dt (K_p = K_i = 0 under load_control = torque): fixed factors.
+_GEAR_SPEED = {"omega_p": _FIXED, "q_dot": _FIXED}
+_LOAD = {**_GEAR_SPEED, "speed_error_int": _FIXED, "T_g": _CONSTANT}
+_EXCITATION = {**_FORCE}  # (dk/dphi) phi_dot f^2/2 - F e_a cos(phi) phi_dot
+#: The Jacobian structure of model.c (ModelStructure dependencies with kinds) for frozen modes;
+#: the time is a known of the FMI 3.0 ModelStructure only.
+GEARPAIR_JACOBIAN = dependencies({
+    "der_theta_p": {"omega_p": _CONSTANT},
+    "der_omega_p": _ALL,
+    "der_q": {"q_dot": _CONSTANT},
+    "der_q_dot": _ALL,
+    "der_speed_error_int": _GEAR_SPEED,
+    "der_E_damping": {**_PHASE, "omega_p": _DEP, "q_dot": _DEP},  # c_m x_dot^2
+    "der_E_friction": _ALL,  # mu lambda F v_s
+    "der_W_excitation": _EXCITATION,
+    "der_W_in": {"omega_p": _DEP, "T_p": _DEP},
+    "der_W_out": {**{k: _DEP for k in _LOAD}},  # T_load omega_g
+    "x": {**_PHASE, "q": _CONSTANT},
+    "x_dot": {**_PHASE, "omega_p": _DEP, "q_dot": _CONSTANT},
+    "F_mesh": _FORCE,
+    "theta_p": {"theta_p": _CONSTANT},
+    "omega_p": {"omega_p": _CONSTANT},
+    "theta_g": {"theta_p": _FIXED, "q": _FIXED},
+    "omega_g": _GEAR_SPEED,
+    "k_mesh": {**_PHASE, "alpha": _DEP},
+    "contact": {},  # a mode: constant between events
+    "lambda_friction": _ALL,
+    "T_load": _LOAD,
+    "E_damping": {"E_damping": _CONSTANT},
+    "E_friction": {"E_friction": _CONSTANT},
+    "W_excitation": {"W_excitation": _CONSTANT},
+    "P_in": {"omega_p": _DEP, "T_p": _DEP},
+    "P_out": {k: _DEP for k in _LOAD},
+    "W_in": {"W_in": _CONSTANT},
+    "W_out": {"W_out": _CONSTANT},
+    "E_stored": _FORCE,
+    "P_excitation": _EXCITATION,
+})
+#: The native C model provides its exact Jacobian (model.c, directional_derivative).
+GEARPAIR_CAPABILITIES = Capabilities(provides_directional_derivative=True,
+                                     provides_adjoint_derivatives=True)
+GEARPAIR_TABLE = replace(gearpair_table("GearPair"), states=GEARPAIR_STATES, n_event_indicators=5,
+                         dependencies=GEARPAIR_JACOBIAN, capabilities=GEARPAIR_CAPABILITIES)

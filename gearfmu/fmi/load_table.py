@@ -14,7 +14,7 @@ from .component_table import (
     real_input,
     state,
 )
-from .variables import ModelTable
+from .variables import ModelTable, dependencies
 
 _P = LoadParameters()
 _GEAR = GearParameters()
@@ -61,7 +61,29 @@ def load_table() -> ModelTable:
         state("W_shaft", 4, "J", "work the shaft delivered", "W_shaft"),
     )
     return component_table("Load", "Inertia with a load law: constant torque, quadratic "
-                           "(fan/pump) or PI dynamometer", variables, states)
+                           "(fan/pump) or PI dynamometer", variables, states, JACOBIAN)
+
+
+_DEP, _FIXED, _CONSTANT = "dependent", "fixed", "constant"
+#: The Jacobian structure of model.c over every law (a fixed parameter): T_L is linear in z,
+#: T_set and omega_set with fixed factors (0 for the laws without them), quadratic in omega
+#: for law 1.
+_LAW = {"omega": _DEP, "z": _FIXED, "T_set": _FIXED, "omega_set": _FIXED}
+_LAW_POWER = {k: _DEP for k in _LAW}  # T_L omega
+JACOBIAN = dependencies({
+    "der_theta": {"omega": _CONSTANT},
+    "der_omega": {**_LAW, "T_shaft": _FIXED},
+    "der_z": {"omega": _FIXED, "omega_set": _FIXED},
+    "der_E_load": _LAW_POWER,
+    "der_W_shaft": {"omega": _DEP, "T_shaft": _DEP},
+    "theta": {"theta": _CONSTANT},
+    "omega": {"omega": _CONSTANT},
+    "T_L": _LAW,
+    "P_L": _LAW_POWER,
+    "E_load": {"E_load": _CONSTANT},
+    "W_shaft": {"W_shaft": _CONSTANT},
+    "E_stored": {"omega": _DEP},
+})
 
 
 LOAD_TABLE = load_table()

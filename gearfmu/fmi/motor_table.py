@@ -13,7 +13,7 @@ from .component_table import (
     real_input,
     state,
 )
-from .variables import ModelTable
+from .variables import ModelTable, dependencies
 
 _P = MotorParameters()
 #: Default set speed: the gear's case-1 pinion speed (ω̄ = 0.3).
@@ -73,7 +73,35 @@ def motor_table() -> ModelTable:
         state("W_shaft", 7, "J", "work delivered to the shaft", "W_shaft"),
     )
     return component_table("Motor", "DC motor with PI speed control, back-calculation "
-                           "anti-windup and a voltage limit", variables, states)
+                           "anti-windup and a voltage limit", variables, states, JACOBIAN)
+
+
+_DEP, _FIXED, _CONSTANT = "dependent", "fixed", "constant"
+#: The limited voltage u: linear in omega, z, omega_set inside the limit, constant beyond it
+#: (a kink of the smooth model, no event: "dependent").
+_VOLTAGE = {"omega": _DEP, "z": _DEP, "omega_set": _DEP}
+#: The Jacobian structure of model.c (the ripple A sin(n theta + phi) makes theta "dependent").
+JACOBIAN = dependencies({
+    "der_theta": {"omega": _CONSTANT},
+    "der_omega": {"theta": _DEP, "omega": _FIXED, "i": _FIXED, "T_shaft": _FIXED},
+    "der_i": {**_VOLTAGE, "i": _FIXED},
+    "der_z": _VOLTAGE,
+    "der_E_el": {**_VOLTAGE, "i": _DEP},
+    "der_E_R": {"i": _DEP},
+    "der_E_visc": {"omega": _DEP},
+    "der_W_shaft": {"omega": _DEP, "T_shaft": _DEP},
+    "theta": {"theta": _CONSTANT},
+    "omega": {"omega": _CONSTANT},
+    "i": {"i": _CONSTANT},
+    "u": _VOLTAGE,
+    "T_airgap": {"theta": _DEP, "i": _FIXED},
+    "P_el": {**_VOLTAGE, "i": _DEP},
+    "E_el": {"E_el": _CONSTANT},
+    "E_R": {"E_R": _CONSTANT},
+    "E_visc": {"E_visc": _CONSTANT},
+    "W_shaft": {"W_shaft": _CONSTANT},
+    "E_stored": {"theta": _DEP, "omega": _DEP, "i": _DEP},
+})
 
 
 MOTOR_TABLE = motor_table()

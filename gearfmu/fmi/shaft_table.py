@@ -11,7 +11,7 @@ from .component_table import (
     real_input,
     state,
 )
-from .variables import ModelTable
+from .variables import ModelTable, dependencies
 
 _P = ShaftParameters()
 _ALL = ("theta_a", "omega_a", "theta_b", "omega_b")
@@ -37,7 +37,22 @@ def shaft_table() -> ModelTable:
         output("P_b", 204, "power given out at end b, T omega_b", "W", _ALL, "kW"),
     ]
     states = (state("E_d", 0, "J", "energy dissipated by the damper", "E_d"),)  # model.c: S_E_D
-    return component_table("Shaft", "Torsional spring-damper shaft", variables, states)
+    return component_table("Shaft", "Torsional spring-damper shaft", variables, states,
+                           JACOBIAN)
+
+
+_DEP = "dependent"
+_POWER = {k: _DEP for k in _ALL}  # T omega_a, T omega_b: products of the inputs
+#: The Jacobian structure (ModelStructure dependencies with kinds) of model.c: the torque is
+#: linear in the inputs with the fixed parameters k and c.
+JACOBIAN = dependencies({
+    "der_E_d": {"omega_a": _DEP, "omega_b": _DEP},
+    "T": {k: "fixed" for k in _ALL},
+    "E_d": {"E_d": "constant"},
+    "E_spring": {"theta_a": _DEP, "theta_b": _DEP},
+    "P_a": _POWER,
+    "P_b": _POWER,
+})
 
 
 SHAFT_TABLE = shaft_table()

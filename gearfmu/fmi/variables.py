@@ -29,6 +29,19 @@ TYPES = ("Real", "Integer", "Boolean", "String")
 CAUSALITIES = ("parameter", "calculatedParameter", "input", "output", "local", "independent")
 VARIABILITIES = ("constant", "fixed", "tunable", "discrete", "continuous")
 INITIALS = ("exact", "approx", "calculated")
+#: ModelStructure dependenciesKind (FMI 2.0 section 2.2.8, FMI 3.0 likewise): how a known v
+#: enters an unknown: "dependent" f(v) without particular structure, "constant" c v, "fixed"
+#: p v with p depending on fixed parameters only, "tunable" p v with tunable parameters,
+#: "discrete" d v with d constant between events.
+DEPENDENCY_KINDS = ("dependent", "constant", "fixed", "tunable", "discrete")
+#: The name a table's dependencies give the independent variable: a known of the FMI 3.0
+#: ModelStructure (the variable `time`), left out in FMI 2.0, whose modelDescription does not
+#: declare the independent variable.
+TIME = "time"
+#: What a table declares of the Jacobian structure: per unknown (an output, or the derivative
+#: der_<state> of a continuous state), its knowns (inputs, continuous-state variables, TIME)
+#: with their dependenciesKind. Build it with :func:`dependencies`.
+Dependencies = tuple[tuple[str, tuple[tuple[str, str], ...]], ...]
 
 FMI_VERSION = "2.0"
 #: FMI 3.0 declares the independent variable and the event indicators as variables; the
@@ -253,7 +266,15 @@ class Capabilities:
     can_get_and_set_fmu_state: bool = True
     can_serialize_fmu_state: bool = True
     provides_directional_derivative: bool = False
+    #: FMI 3.0 only: fmi3GetAdjointDerivative (the framework assembles it from directional
+    #: derivatives, fmu_src/framework/fmu_jacobian.c)
+    provides_adjoint_derivatives: bool = False
     needs_execution_tool: bool = False
+
+
+def dependencies(table: dict[str, dict[str, str]]) -> Dependencies:
+    """A :data:`Dependencies` declaration from {unknown: {known: kind}}."""
+    return tuple((unknown, tuple(knowns.items())) for unknown, knowns in table.items())
 
 
 @dataclass(frozen=True)
@@ -274,6 +295,10 @@ class ModelTable:
     #: offers Co-Simulation only) and the number of its switching functions (event indicators).
     states: tuple[ContinuousState, ...] = ()
     n_event_indicators: int = 0
+    #: The Jacobian structure of the outputs and state derivatives (ModelStructure dependencies
+    #: with dependenciesKind); an unknown it does not list keeps the declaration without kinds
+    #: (an output: its depends_on inputs and every state; a derivative: every known).
+    dependencies: Dependencies = ()
     version: str = "0.1.0"
     author: str = "gearfmu"
     generation_tool: str = "gearfmu"
@@ -303,11 +328,51 @@ class ModelTable:
                                      "variable of the table")
         if self.n_event_indicators < 0 or (self.n_event_indicators and not self.states):
             raise ValueError(f"{self.model_identifier}: event indicators need declared states")
+        self._check_dependencies()
         for name, value, _ in self.constants:
             if not _IDENTIFIER.match(name) or isinstance(value, bool) \
                     or not math.isfinite(value):
                 raise ValueError(f"constant {name!r} = {value!r}: a C identifier and a finite "
                                  "number are required")
+
+    def _check_dependencies(self) -> None:
+        """Unknowns are outputs and state derivatives, knowns inputs, states and TIME, kinds
+        from DEPENDENCY_KINDS; an output's input knowns are its declared depends_on (the
+        direct feed-through a Co-Simulation master reads)."""
+        by_name = {v.name: v for v in self.fmu_variables}
+        states = {self.state_variable(st) for st in self.states}
+        derivatives = {f"der_{st.name}" for st in self.states}
+        seen = set()
+        for unknown, knowns in self.dependencies:
+            where = f"{self.model_identifier}: dependencies of {unknown!r}"
+            v = by_name.get(unknown)
+            if v is None or not (v.causality == "output" or unknown in derivatives):
+                raise ValueError(f"{where}: not an output or a state derivative")
+            if unknown in seen:
+                raise ValueError(f"{where}: declared twice")
+            seen.add(unknown)
+            names = [k for k, _ in knowns]
+            if len(set(names)) != len(names):
+                raise ValueError(f"{where}: a known listed twice")
+            for known, kind in knowns:
+                k = by_name.get(known)
+                if known != TIME and (k is None or not (k.causality == "input"
+                                                        or known in states)):
+                    raise ValueError(f"{where}: {known!r} is not an input, a state or {TIME}")
+                if kind not in DEPENDENCY_KINDS:
+                    raise ValueError(f"{where}: kind {kind!r} not one of {DEPENDENCY_KINDS}")
+                if kind != "dependent" and (v.type != "Real" or (k is not None
+                                                                  and k.type != "Real")):
+                    raise ValueError(f"{where}: kind {kind!r} needs Real variables")
+            inputs = {k for k in names if k in by_name and by_name[k].causality == "input"}
+            if v.causality == "output" and v.depends_on is not None \
+                    and inputs != set(v.depends_on):
+                raise ValueError(f"{where}: its inputs {sorted(inputs)} are not the direct "
+                                 f"feed-through depends_on {sorted(v.depends_on)}")
+
+    def jacobian_of(self, unknown: str) -> tuple[tuple[str, str], ...] | None:
+        """The declared knowns (with kinds) of an unknown, or None if it has none."""
+        return next((knowns for name, knowns in self.dependencies if name == unknown), None)
 
     # ---- lookups ---------------------------------------------------------------------------
     @property
@@ -489,9 +554,14 @@ def render_model_description(table: ModelTable, source_files: tuple[str, ...] = 
 
     def unknown(parent: ET.Element, v: Variable, names: tuple[str, ...] | None,
                 allowed: Callable[[Variable], bool], what: str,
-                extra: tuple[str, ...] = ()) -> None:
+                extra: tuple[str, ...] = (), structure: bool = True) -> None:
         attrs = {"index": str(index_of[v.name])}
-        if names is not None:
+        declared = table.jacobian_of(v.name) if structure else None
+        if declared is not None:  # the Jacobian structure with kinds (FMI 2.0 has no time)
+            pairs = sorted((index_of[k], kind) for k, kind in declared if k != TIME)
+            attrs["dependencies"] = " ".join(str(i) for i, _ in pairs)
+            attrs["dependenciesKind"] = " ".join(kind for _, kind in pairs)
+        elif names is not None:
             for name in names:
                 known = by_name.get(name)
                 if known is None or not allowed(known):
@@ -525,7 +595,7 @@ def render_model_description(table: ModelTable, source_files: tuple[str, ...] = 
             unknown(iu, v, v.initial_depends_on,
                     lambda k: k.causality == "input" or (k.causality == "parameter"
                                                           and k.effective_initial == "exact"),
-                    "initial")
+                    "initial", structure=False)
 
     ET.indent(root, space="  ")
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") \
@@ -563,7 +633,7 @@ def render_model_description_fmi3(table: ModelTable,
         "canGetAndSetFMUState": _bool(caps.can_get_and_set_fmu_state),
         "canSerializeFMUState": _bool(caps.can_serialize_fmu_state),
         "providesDirectionalDerivatives": _bool(caps.provides_directional_derivative),
-        "providesAdjointDerivatives": "false",
+        "providesAdjointDerivatives": _bool(caps.provides_adjoint_derivatives),
     }
     if table.model_exchange:
         ET.SubElement(root, "ModelExchange", {**shared, "needsCompletedIntegratorStep": "true"})
@@ -622,7 +692,13 @@ def render_model_description_fmi3(table: ModelTable,
     def unknown(kind: str, v: Variable, names: tuple[str, ...] | None,
                 extra: list[int] = ()) -> None:  # type: ignore[assignment]
         a = {"valueReference": str(v.vr)}
-        if names is not None:
+        declared = table.jacobian_of(v.name) if kind != "InitialUnknown" else None
+        if declared is not None:  # the Jacobian structure with kinds, time included
+            pairs = sorted((FMI3_TIME_VR if k == TIME else by_name[k].vr, kind_)
+                           for k, kind_ in declared)
+            a["dependencies"] = " ".join(str(r) for r, _ in pairs)
+            a["dependenciesKind"] = " ".join(kind_ for _, kind_ in pairs)
+        elif names is not None:
             a["dependencies"] = " ".join(
                 str(r) for r in sorted({by_name[n].vr for n in names} | set(extra)))
         ET.SubElement(ms, kind, a)

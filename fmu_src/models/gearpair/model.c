@@ -584,6 +584,138 @@ static int check_bounds(const void *work, double t, const double *y, char *msg, 
     return 0;
 }
 
+/* ---- Jacobian --------------------------------------------------------------------------------
+ * The exact derivative of rhs and outputs for frozen modes (fmu_model.h), in forward mode: the
+ * tangent of every intermediate of kinematics, stiffness and dynamics, in their order. The
+ * frozen modes fix the branch of the dead zone (contact), the tooth pair (the arm is linear in
+ * phi on it) and the friction law: lambda = +-1 is constant; in the sliding mode lambda =
+ * lambda_eq = -a/b, differentiated as a quotient inside (-1, 1) and constant where it is
+ * limited to +-1 (or b >= 0). */
+
+/* The stiffness' derivatives the tangent needs beyond stiffness(): d2k/dphi2, dk/dalpha and
+ * d(dk/dphi)/dalpha (psi = phi/z - fault_angle; the pulse is summed also for alpha = 0). */
+static void stiffness_partials(const GearWork *w, const Kinematics *k, double *curvature,
+                               double *d_alpha, double *slope_d_alpha) {
+    const double psi = k->phi / w->z - w->fault_angle;
+    const double c = cos(psi), s = sin(psi);
+    double d2sum = 0.0, pulse = 0.0, dpulse = 0.0, d2pulse = 0.0;
+    double cn = k->c1, sn = k->s1, tmp;
+    int j;
+    for (j = 0; j < w->n_max; j++) {
+        const double n = (double)(j + 1);
+        d2sum -= w->sq[j] * n * n * sn;
+        tmp = cn * k->c1 - sn * k->s1;
+        sn = sn * k->c1 + cn * k->s1;
+        cn = tmp;
+    }
+    cn = c;
+    sn = s;
+    for (j = 0; j < w->n_max; j++) {
+        const double n = (double)(j + 1);
+        pulse += w->pc[j] * cn + w->ps[j] * sn;
+        dpulse += n * (w->ps[j] * cn - w->pc[j] * sn);
+        d2pulse -= n * n * (w->pc[j] * cn + w->ps[j] * sn);
+        tmp = cn * c - sn * s;
+        sn = sn * c + cn * s;
+        cn = tmp;
+    }
+    *curvature = w->k_av * (d2sum - w->alpha * d2pulse / (w->z * w->z));
+    *d_alpha = -w->k_av * (w->pulse_constant + pulse);
+    *slope_d_alpha = -w->k_av * dpulse / w->z;
+}
+
+static void directional_derivative(const void *work, double t, const double *y,
+                                   const int *modes, const double *dy, const double *dv,
+                                   double *ddy, double *dout) {
+    const GearWork *w = (const GearWork *)work;
+    const int contact = modes[MODE_CONTACT];
+    const double d_T_p = dv[IX_T_p], d_T_g = dv[IX_T_g], d_alpha = dv[IX_alpha];
+    const double d_mu = dv[IX_mu];
+    const double omega_p = y[S_OMEGA_P], d_omega_p = dy[S_OMEGA_P];
+    Kinematics k;
+    Dynamics d;
+    double curvature, stiff_d_alpha, slope_d_alpha, lambda, d_lambda = 0.0;
+    kinematics(w, t, y, &k);
+    dynamics(w, &k, y, contact, modes[MODE_TOOTH], &d);
+    stiffness_partials(w, &k, &curvature, &stiff_d_alpha, &slope_d_alpha);
+    lambda = friction_lambda(&d, modes[MODE_FRICTION]);
+    {
+        /* kinematics: phi from the angle (not from the nominal time) moves with theta_p */
+        const double d_phi = w->nominal_time ? 0.0 : w->z * dy[S_THETA_P];
+        const double d_phi_dot = w->nominal_time ? 0.0 : w->z * d_omega_p;
+        const double d_c1 = -k.s1 * d_phi;
+        const double d_x = dy[S_Q] - w->e_a * k.c1 * d_phi;
+        const double d_x_dot = dy[S_Q_DOT] - w->e_a * (d_c1 * k.phi_dot + k.c1 * d_phi_dot);
+        /* stiffness, dead zone, force */
+        const double f = dead_zone(k.x, w->b, contact), d_f = contact != 0 ? d_x : 0.0;
+        const double d_stiff = d.stiff_slope * d_phi + stiff_d_alpha * d_alpha;
+        const double d_slope = curvature * d_phi + slope_d_alpha * d_alpha;
+        const double d_force = w->c_m * d_x_dot + d_stiff * f + d.stiff * d_f;
+        /* speeds, load, arms */
+        const double d_omega_g = (w->r_p * d_omega_p - dy[S_Q_DOT]) / w->r_g;
+        const double d_T_load = d_T_g + (w->dynamometer ? w->K_p * d_omega_g +
+                                                          w->K_i * dy[S_SPEED_ERROR_INT]
+                                                        : 0.0);
+        const double l_p = arm_p(w, k.phi, modes[MODE_TOOTH]), l_g = w->L - l_p;
+        const double d_l_p = w->s_max / PI * d_phi, d_l_g = -d_l_p;
+        /* the terms lambda enters (dynamics()) */
+        const double d_a_p = (d_T_p - w->r_p * d_force) / w->I_p;
+        const double d_b_p = -(d_mu * l_p * d.force + w->mu * d_l_p * d.force +
+                               w->mu * l_p * d_force) / w->I_p;
+        const double d_a_g = (w->r_g * d_force - d_T_load) / w->I_g;
+        const double d_b_g = (d_mu * l_g * d.force + w->mu * d_l_g * d.force +
+                              w->mu * l_g * d_force) / w->I_g;
+        const double d_v_s = d_omega_p * l_p + omega_p * d_l_p - d_omega_g * l_g -
+                             d.omega_g * d_l_g;
+        const double d_a = d_a_p * l_p + d.a_p * d_l_p - d_a_g * l_g - d.a_g * d_l_g +
+                           w->s_max / PI * (d_phi_dot * (omega_p + d.omega_g) +
+                                            k.phi_dot * (d_omega_p + d_omega_g)) +
+                           d_v_s * w->inv_tau;
+        const double d_b = d_b_p * l_p + d.b_p * d_l_p - d_b_g * l_g - d.b_g * d_l_g;
+        double d_omega_p_dot, d_omega_g_dot, d_power;
+        if (modes[MODE_FRICTION] == FRICTION_SLIDING && d.b < 0.0 && fabs(d.a) < -d.b)
+            d_lambda = -(d_a + lambda * d_b) / d.b; /* lambda = -a/b inside its limits */
+        d_omega_p_dot = d_a_p + d_lambda * d.b_p + lambda * d_b_p;
+        d_omega_g_dot = d_a_g + d_lambda * d.b_g + lambda * d_b_g;
+        /* excitation power 0.5 (dk/dphi) phi_dot f^2 - F e_a cos(phi) phi_dot */
+        d_power = 0.5 * (d_slope * k.phi_dot * f * f + d.stiff_slope * d_phi_dot * f * f +
+                         2.0 * d.stiff_slope * k.phi_dot * f * d_f) -
+                  w->e_a * (d_force * k.c1 * k.phi_dot + d.force * d_c1 * k.phi_dot +
+                            d.force * k.c1 * d_phi_dot);
+        ddy[S_THETA_P] = d_omega_p;
+        ddy[S_OMEGA_P] = d_omega_p_dot;
+        ddy[S_Q] = dy[S_Q_DOT];
+        ddy[S_Q_DOT] = w->r_p * d_omega_p_dot - w->r_g * d_omega_g_dot;
+        ddy[S_SPEED_ERROR_INT] = w->dynamometer ? d_omega_g : 0.0;
+        ddy[S_E_DAMPING] = 2.0 * w->c_m * k.x_dot * d_x_dot;
+        ddy[S_E_FRICTION] = (d_mu * lambda + w->mu * d_lambda) * d.force * d.v_s +
+                            w->mu * lambda * (d_force * d.v_s + d.force * d_v_s);
+        ddy[S_W_EXCITATION] = d_power;
+        ddy[S_W_IN] = d_T_p * omega_p + w->T_p * d_omega_p;
+        ddy[S_W_OUT] = d_T_load * d.omega_g + d.T_load * d_omega_g;
+        dout[IX_x] = d_x;
+        dout[IX_x_dot] = d_x_dot;
+        dout[IX_F_mesh] = d_force;
+        dout[IX_theta_p] = dy[S_THETA_P];
+        dout[IX_omega_p] = d_omega_p;
+        dout[IX_theta_g] = (w->r_p * dy[S_THETA_P] - dy[S_Q]) / w->r_g;
+        dout[IX_omega_g] = d_omega_g;
+        dout[IX_k_mesh] = d_stiff;
+        dout[IX_lambda_friction] = d_lambda;
+        dout[IX_T_load] = d_T_load;
+        dout[IX_E_damping] = dy[S_E_DAMPING];
+        dout[IX_E_friction] = dy[S_E_FRICTION];
+        dout[IX_W_excitation] = dy[S_W_EXCITATION];
+        dout[IX_P_in] = ddy[S_W_IN];
+        dout[IX_P_out] = ddy[S_W_OUT];
+        dout[IX_W_in] = dy[S_W_IN];
+        dout[IX_W_out] = dy[S_W_OUT];
+        dout[IX_E_stored] = w->I_p * omega_p * d_omega_p + w->I_g * d.omega_g * d_omega_g +
+                            0.5 * d_stiff * f * f + d.stiff * f * d_f;
+        dout[IX_P_excitation] = d_power;
+    }
+}
+
 const fmuModel fmu_model = {
     "gearpair",
     N_STATES,
@@ -607,4 +739,5 @@ const fmuModel fmu_model = {
     check_modes,
     check_bounds,
     evaluation_weight,
+    directional_derivative,
 };

@@ -129,6 +129,41 @@ static int check_bounds(const void *work, double t, const double *y, char *msg, 
     return 0;
 }
 
+/* The exact derivative of rhs and outputs (fmu_model.h); c_q omega |omega| has the derivative
+ * 2 c_q |omega|. */
+static void directional_derivative(const void *work, double t, const double *y,
+                                   const int *modes, const double *dy, const double *dv,
+                                   double *ddy, double *dout) {
+    const LoadWork *w = (const LoadWork *)work;
+    const double omega = y[S_OMEGA], torque = law_torque(w, y), d_omega = dy[S_OMEGA];
+    double d_torque;
+    (void)t;
+    (void)modes;
+    switch (w->law) {
+        case LAW_QUADRATIC:
+            d_torque = 2.0 * w->c_q * fabs(omega) * d_omega;
+            break;
+        case LAW_DYNAMOMETER:
+            d_torque = dv[IX_T_set] + w->K_p * (d_omega - dv[IX_omega_set]) + w->K_i * dy[S_Z];
+            break;
+        default:
+            d_torque = dv[IX_T_set];
+            break;
+    }
+    ddy[S_THETA] = d_omega;
+    ddy[S_OMEGA] = (dv[IX_T_shaft] - d_torque) / w->J;
+    ddy[S_Z] = w->law == LAW_DYNAMOMETER ? d_omega - dv[IX_omega_set] : 0.0;
+    ddy[S_E_LOAD] = d_torque * omega + torque * d_omega;
+    ddy[S_W_SHAFT] = dv[IX_T_shaft] * omega + w->T_shaft * d_omega;
+    dout[IX_theta] = dy[S_THETA];
+    dout[IX_omega] = d_omega;
+    dout[IX_T_L] = d_torque;
+    dout[IX_P_L] = ddy[S_E_LOAD];
+    dout[IX_E_load] = dy[S_E_LOAD];
+    dout[IX_W_shaft] = dy[S_W_SHAFT];
+    dout[IX_E_stored] = w->J * omega * d_omega;
+}
+
 const fmuModel fmu_model = {
     "load",
     N_STATES,
@@ -152,4 +187,5 @@ const fmuModel fmu_model = {
     fmu_smooth_check_modes,
     check_bounds,
     NULL,
+    directional_derivative,
 };

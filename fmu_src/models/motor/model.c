@@ -172,6 +172,45 @@ static int check_bounds(const void *work, double t, const double *y, char *msg, 
     return 0;
 }
 
+/* The exact derivative of rhs and outputs (fmu_model.h). The voltage limit is a kink: inside
+ * it (|u_cmd| <= U_max, the branch voltage() takes) u follows u_cmd, beyond it u is constant. */
+static void directional_derivative(const void *work, double t, const double *y,
+                                   const int *modes, const double *dy, const double *dv,
+                                   double *ddy, double *dout) {
+    const MotorWork *w = (const MotorWork *)work;
+    const double omega = y[S_OMEGA], i = y[S_I], d_omega = dy[S_OMEGA], d_i = dy[S_I];
+    double u_cmd;
+    const double u = voltage(w, y, &u_cmd);
+    const double angle = w->ripple_n * y[S_THETA] + w->ripple_phi;
+    const double ripple_torque = w->ripple_A * sin(angle);
+    const double d_ripple = w->ripple_A * w->ripple_n * cos(angle) * dy[S_THETA];
+    const double d_u_cmd = w->K_p * (dv[IX_omega_set] - d_omega) + w->K_i * dy[S_Z];
+    const double d_u = fabs(u_cmd) <= w->U_max ? d_u_cmd : 0.0;
+    const double d_torque = w->k_t * d_i + d_ripple;
+    (void)t;
+    (void)modes;
+    ddy[S_THETA] = d_omega;
+    ddy[S_OMEGA] = (d_torque - w->c_v * d_omega - dv[IX_T_shaft]) / w->J;
+    ddy[S_I] = (d_u - w->R * d_i - w->k_t * d_omega) / w->L;
+    ddy[S_Z] = (dv[IX_omega_set] - d_omega) + (d_u - d_u_cmd) / (w->K_i * w->T_t);
+    ddy[S_E_EL] = d_u * i + u * d_i;
+    ddy[S_E_R] = 2.0 * w->R * i * d_i;
+    ddy[S_E_VISC] = 2.0 * w->c_v * omega * d_omega;
+    ddy[S_W_SHAFT] = dv[IX_T_shaft] * omega + w->T_shaft * d_omega;
+    dout[IX_theta] = dy[S_THETA];
+    dout[IX_omega] = d_omega;
+    dout[IX_i] = d_i;
+    dout[IX_u] = d_u;
+    dout[IX_T_airgap] = d_torque;
+    dout[IX_P_el] = ddy[S_E_EL];
+    dout[IX_E_el] = dy[S_E_EL];
+    dout[IX_E_R] = dy[S_E_R];
+    dout[IX_E_visc] = dy[S_E_VISC];
+    dout[IX_W_shaft] = dy[S_W_SHAFT];
+    /* the ripple's potential has the derivative -T_r d theta */
+    dout[IX_E_stored] = w->J * omega * d_omega + w->L * i * d_i - ripple_torque * dy[S_THETA];
+}
+
 const fmuModel fmu_model = {
     "motor",
     N_STATES,
@@ -195,4 +234,5 @@ const fmuModel fmu_model = {
     fmu_smooth_check_modes,
     check_bounds,
     NULL,
+    directional_derivative,
 };

@@ -79,6 +79,29 @@ static void absolute_tolerances(const void *work, double rtol, double *atol) {
     atol[S_E_D] = rtol * fmax(0.5 * w->k * 1e-6, 1e-6);
 }
 
+/* The exact derivative of rhs and outputs (fmu_model.h): the shaft's equations are polynomial
+ * in its inputs; its state E_d feeds nothing back. */
+static void directional_derivative(const void *work, double t, const double *y,
+                                   const int *modes, const double *dy, const double *dv,
+                                   double *ddy, double *dout) {
+    const ShaftWork *w = (const ShaftWork *)work;
+    const double twist = w->theta_a - w->theta_b - w->theta_offset;
+    const double rate = w->omega_a - w->omega_b;
+    const double torque = w->k * twist + w->c * rate;
+    const double d_twist = dv[IX_theta_a] - dv[IX_theta_b];
+    const double d_rate = dv[IX_omega_a] - dv[IX_omega_b];
+    const double d_torque = w->k * d_twist + w->c * d_rate;
+    (void)t;
+    (void)y;
+    (void)modes;
+    ddy[S_E_D] = 2.0 * w->c * rate * d_rate;
+    dout[IX_T] = d_torque;
+    dout[IX_E_d] = dy[S_E_D];
+    dout[IX_E_spring] = w->k * twist * d_twist;
+    dout[IX_P_a] = d_torque * w->omega_a + torque * dv[IX_omega_a];
+    dout[IX_P_b] = d_torque * w->omega_b + torque * dv[IX_omega_b];
+}
+
 const fmuModel fmu_model = {
     "shaft",
     N_STATES,
@@ -102,4 +125,5 @@ const fmuModel fmu_model = {
     fmu_smooth_check_modes,
     NULL,
     NULL,
+    directional_derivative,
 };
