@@ -343,7 +343,7 @@ class ModelTable:
         states = {self.state_variable(st) for st in self.states}
         derivatives = {f"der_{st.name}" for st in self.states}
         seen = set()
-        for unknown, knowns in self.dependencies:
+        for unknown, knowns in self._dependencies():
             where = f"{self.model_identifier}: dependencies of {unknown!r}"
             v = by_name.get(unknown)
             if v is None or not (v.causality == "output" or unknown in derivatives):
@@ -370,9 +370,18 @@ class ModelTable:
                 raise ValueError(f"{where}: its inputs {sorted(inputs)} are not the direct "
                                  f"feed-through depends_on {sorted(v.depends_on)}")
 
+    def _dependencies(self) -> Dependencies:
+        """The declared dependencies; a table without states (Co-Simulation only, e.g. a
+        model's table with its states removed) keeps those of its outputs on inputs."""
+        if self.states:
+            return self.dependencies
+        inputs = {v.name for v in self.variables if v.causality == "input"}
+        return tuple((unknown, tuple((k, kind) for k, kind in knowns if k in inputs))
+                     for unknown, knowns in self.dependencies if not unknown.startswith("der_"))
+
     def jacobian_of(self, unknown: str) -> tuple[tuple[str, str], ...] | None:
         """The declared knowns (with kinds) of an unknown, or None if it has none."""
-        return next((knowns for name, knowns in self.dependencies if name == unknown), None)
+        return next((knowns for name, knowns in self._dependencies() if name == unknown), None)
 
     # ---- lookups ---------------------------------------------------------------------------
     @property

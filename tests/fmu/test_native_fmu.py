@@ -674,8 +674,9 @@ def test_unsupported_functions_say_so(make_slave) -> None:
     slave = make_slave("optional")
     initialise(slave)
     fmu = slave.fmu
-    expect_error(slave, fmu.getDirectionalDerivative, [slave.vr["x"]], [slave.vr["T_p"]], [1.0],
-                 contains="not supported")
+    # directional derivatives are provided (tests/modelexchange/test_directional_derivatives.py):
+    # in CS the feed-through at the communication point, none into x
+    assert fmu.getDirectionalDerivative([slave.vr["x"]], [slave.vr["T_p"]], [1.0]) == [0.0]
     expect_error(slave, fmu.setRealInputDerivatives, [slave.vr["T_p"]], [1], [0.0],
                  contains="not supported")
     expect_error(slave, fmu.getRealOutputDerivatives, [slave.vr["x"]], [1],
