@@ -16,8 +16,16 @@ Schemes:
   whose speed is connected too is held at its mean plus (h/6) times its speed's decrease,
   which cancels that error (stable for ωh < 2.4, no numerical damping, second order). The
   interface equation g = G(g) for the end-of-step state outputs is solved by
-  Newton's method with a finite-difference Jacobian (one extra pass per unknown, obtained by
-  rollback), kept over many steps and refreshed only when convergence slows.
+  Newton's method with a Jacobian kept over many steps and refreshed only when convergence
+  slows. It is taken (``jacobian``) by finite differences through whole passes (one extra
+  rolled-back pass per unknown, ``"passes"``), or chained over the connections from each FMU's
+  step sensitivity d(outputs after the step)/d(inputs held over it): by differences of one
+  rolled-back doStep of that FMU alone per input (``"differences"``), or (``"directional"``,
+  the default) from the FMU's fmi2GetDirectionalDerivative where that is the step sensitivity
+  exactly — the FMU provides it and its connected outputs depend on its inputs only (the
+  ModelStructure lists no state), as a shaft's torque does; an output with a state (an angle,
+  a speed) responds over the step, which the instantaneous derivative does not contain, so its
+  FMU keeps differences (docs/cosimulation.md, "Interface Jacobian").
 
 The schemes run in the compiled step kernel (kernel/step_kernel.c) over the FMUs' own FMI
 functions; this class instantiates and initialises the FMUs, builds the tables the kernel
@@ -48,6 +56,9 @@ from .ssp import Port, System
 
 SCHEMES = ("implicit", "jacobi", "gauss-seidel")
 DEFAULT_SCHEME = "implicit"
+#: How the implicit scheme takes its interface Jacobian (module docstring).
+JACOBIANS = ("directional", "differences", "passes")
+DEFAULT_JACOBIAN = "directional"
 #: Interface convergence: |g - G(g)| ≤ RTOL |g - g_n| + ATOL_REL (1 + |g|): a thousandth of
 #: what the step changes (far below the coupling's own O(h²) error: 1e-7 instead changes the
 #: stiff rig's error vs the reference by < 1e-7 and costs 3.1 instead of 2.1 passes per step),
@@ -78,6 +89,8 @@ class _Instance:
     outputs: list[str]
     feedthrough: set[str]  # outputs that depend directly on an input
     log: list[str] = field(default_factory=list)
+    directional: bool = False  # providesDirectionalDerivative (Co-Simulation)
+    inputs_only: set[str] = field(default_factory=set)  # outputs of no state, inputs only
 
 
 def _logger(sink: list[str]) -> fmi2CallbackLoggerTYPE:
@@ -117,9 +130,13 @@ class Master:
     """Instantiates, initialises and steps the components of a System."""
 
     def __init__(self, system: System, step: float, scheme: str = DEFAULT_SCHEME,
-                 start_values: dict[str, dict[str, float]] | None = None) -> None:
+                 start_values: dict[str, dict[str, float]] | None = None,
+                 jacobian: str = DEFAULT_JACOBIAN) -> None:
         if scheme not in SCHEMES:
             raise ValueError(f"unknown scheme {scheme!r}: one of {', '.join(SCHEMES)}")
+        if jacobian not in JACOBIANS:
+            raise ValueError(f"unknown jacobian {jacobian!r}: one of {', '.join(JACOBIANS)}")
+        self.jacobian = jacobian
         if not step > 0:
             raise ValueError(f"communication step must be > 0 s, got {step!r}")
         self.system, self.step_size, self.scheme = system, float(step), scheme
@@ -127,7 +144,9 @@ class Master:
         self.start_time = self.time = system.settings.start_time
         self.steps = 0
         self.iterations = 0  # interface passes done (for statistics)
-        self.jacobians = 0
+        self.jacobians = 0  # interface Jacobians taken
+        self.directional_calls = 0  # fmi2GetDirectionalDerivative calls for them
+        self.sensitivity_steps = 0  # single-FMU doSteps of their differences
         self._callbacks: list = []
         self.instances: dict[str, _Instance] = {}
         extra = start_values or {}
@@ -136,11 +155,13 @@ class Master:
             md = read_model_description(str(component.fmu), validate=False)
             if component.fmu not in unzip:
                 unzip[component.fmu] = extract(str(component.fmu))
-            feed = set()
+            feed, inputs_only = set(), set()
             for out in md.outputs:
                 deps = out.dependencies
                 if deps is None or any(d.causality == "input" for d in deps):
                     feed.add(out.variable.name)
+                if deps is not None and all(d.causality == "input" for d in deps):
+                    inputs_only.add(out.variable.name)
             log: list[str] = []
             callbacks = fmi2CallbackFunctions()
             callbacks.logger = _logger(log)
@@ -155,7 +176,8 @@ class Master:
                 name, fmu, {v.name: v.valueReference for v in md.modelVariables},
                 {v.name: v.type for v in md.modelVariables},
                 {v.name: v.unit for v in md.modelVariables},
-                [v.name for v in md.modelVariables if v.causality == "output"], feed, log)
+                [v.name for v in md.modelVariables if v.causality == "output"], feed, log,
+                bool(md.coSimulation.providesDirectionalDerivative), inputs_only)
             values = {**component.start_values, **extra.get(name, {})}
             try:
                 self._set(name, values)
@@ -410,6 +432,23 @@ class Master:
             setattr(k, name, doubles(n_unknowns))
         k.frozen, k.lu = doubles(n_out), doubles(n_unknowns * n_unknowns)
         k.pivots = ints(np.zeros(n_unknowns))
+        # the interface Jacobian: per FMU its step sensitivity, exact from its directional
+        # derivative where its connected outputs depend on its inputs only
+        k.jacobian_mode = kernel.JACOBIAN_MODES["passes" if self.jacobian == "passes"
+                                                else "chained"]
+        exact = [self.jacobian == "directional" and inst.directional
+                 and set(self._outputs[inst.name].names) <= inst.inputs_only
+                 for inst in instances]
+        self.exact_fmus = [inst.name for inst, e in zip(instances, exact, strict=True) if e]
+        k.exact_fmu = ints([int(e) for e in exact])
+        k.get_directional = functions("fmi2GetDirectionalDerivative")
+        blocks = [len(self._outputs[inst.name].names) * len(self._inputs[inst.name][0].names)
+                  for inst in instances]
+        k.sens_start = ints(np.concatenate([[0], np.cumsum(blocks)]))
+        n_in = len(self._in_values)
+        k.sens, k.d_in = doubles(sum(blocks)), doubles(n_in * n_unknowns)
+        k.d_out, k.base_in, k.base_out = (doubles(n_out * n_unknowns), doubles(n_in),
+                                          doubles(n_out))
 
     # ---- schemes (in step_kernel.c) ------------------------------------------------------
     def advance(self, steps: int, rows: np.ndarray | None = None) -> None:
@@ -429,6 +468,8 @@ class Master:
         code = self._lib.gk_advance(ctypes.addressof(k), steps,
                                     None if rows is None else rows.ctypes.data)
         self.steps, self.iterations, self.jacobians = k.steps, k.passes, k.jacobians
+        self.directional_calls, self.sensitivity_steps = (k.directional_calls,
+                                                          k.sensitivity_steps)
         self.time = self.start_time + self.steps * self.step_size  # no accumulated round-off
         if code != kernel.OK:
             raise self._failure(code)

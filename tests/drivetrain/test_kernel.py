@@ -128,12 +128,15 @@ def test_runaway_output_is_reported_with_the_rows_so_far(tmp_path: Path) -> None
     assert len(rows) == 3  # header, the initial row and the step that ran away
 
 
-def test_the_jacobian_is_refreshed_and_tighter_convergence_agrees(rig: Path, monkeypatch) -> None:
+@pytest.mark.parametrize("jacobian", master.JACOBIANS)
+def test_the_jacobian_is_refreshed_and_tighter_convergence_agrees(rig: Path, monkeypatch,
+                                                                  jacobian: str) -> None:
     """The kept interface Jacobian is recomputed when a step needs more than two Newton
     corrections; with a convergence tolerance a million times tighter (more passes) the
-    result is the default run's to within the default tolerance's effect."""
+    result is the default run's to within the default tolerance's effect. (The chained
+    Jacobians are accurate enough that neither tolerance needs a refresh on this rig.)"""
     def run() -> tuple[np.ndarray, master.Master]:
-        m = master.Master(ssp.read_system(rig), STEP, "implicit")
+        m = master.Master(ssp.read_system(rig), STEP, "implicit", jacobian=jacobian)
         try:
             rows = np.empty((STEPS, m.row_length))
             m.advance(STEPS, rows)
@@ -145,7 +148,8 @@ def test_the_jacobian_is_refreshed_and_tighter_convergence_agrees(rig: Path, mon
     monkeypatch.setattr(master, "RTOL", master.RTOL * 1e-6)
     tight, m_tight = run()
     # the first step computes the Jacobian, a later step needing > 2 corrections refreshes it
-    assert m_default.jacobians > 1 and m_tight.jacobians > 1
+    refreshed = 1 if jacobian == "passes" else 0
+    assert m_default.jacobians > refreshed and m_tight.jacobians > refreshed
     assert m_tight.iterations > m_default.iterations
     span = np.ptp(default[:, 1:], axis=0)
     moving = span > 0

@@ -24,8 +24,10 @@ FMI_HEADERS = ("fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 
 # gk_scheme and gk_failure of step_kernel.h
 SCHEME_CODES = {"jacobi": 0, "gauss-seidel": 1, "implicit": 2}
-OK, DO_STEP, GET_REAL, SET_REAL, GET_STATE, SET_STATE, GET_INTEGER, NOT_CONVERGED, RUNAWAY = (
-    range(9))
+#: gk_system.jacobian_mode: how the implicit scheme takes its interface Jacobian
+JACOBIAN_MODES = {"passes": 0, "chained": 1}
+(OK, DO_STEP, GET_REAL, SET_REAL, GET_STATE, SET_STATE, GET_INTEGER, NOT_CONVERGED, RUNAWAY,
+ DIRECTIONAL) = range(10)
 #: What the kernel times (gk_system.profile): nothing, doStep (the default), every FMI call.
 TIMING = {"none": -1, "dostep": 0, "calls": 1}
 #: The FMI calls other than doStep the kernel times when profiling (gk_call).
@@ -34,7 +36,7 @@ TIMED_CALLS = ("fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2SetReal", "fmi2GetReal
 #: The FMI call of each failure code that is a failed call.
 FAILED_CALL = {DO_STEP: "fmi2DoStep", GET_REAL: "fmi2GetReal", SET_REAL: "fmi2SetReal",
                GET_STATE: "fmi2GetFMUstate", SET_STATE: "fmi2SetFMUstate",
-               GET_INTEGER: "fmi2GetInteger"}
+               GET_INTEGER: "fmi2GetInteger", DIRECTIONAL: "fmi2GetDirectionalDerivative"}
 
 _p = ctypes.c_void_p
 _pd = ctypes.POINTER(ctypes.c_double)
@@ -68,6 +70,10 @@ class KernelSystem(ctypes.Structure):
         ("pivots", _pi),
         ("fail_code", ctypes.c_int), ("fail_fmu", ctypes.c_int), ("fail_index", ctypes.c_int),
         ("fail_status", ctypes.c_int), ("fail_value", ctypes.c_double),
+        ("jacobian_mode", ctypes.c_int), ("get_directional", _p), ("exact_fmu", _pi),
+        ("sens_start", _pi), ("sens", _pd), ("d_in", _pd), ("d_out", _pd), ("base_in", _pd),
+        ("base_out", _pd), ("directional_calls", ctypes.c_longlong),
+        ("sensitivity_steps", ctypes.c_longlong),
     ]
 
 

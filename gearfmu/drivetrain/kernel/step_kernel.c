@@ -163,10 +163,107 @@ static void lu_solve(const double *lu, const int *pivots, int n, double *b) {
     }
 }
 
-/* d(G(g) - g)/dg by forward differences, one rolled-back pass per unknown, factorised. */
+/* S_f of FMU f (step_kernel.h): its directional derivative, or differences of one
+ * rolled-back doStep per input, from the inputs and outputs of the last pass. */
+static int step_sensitivity(gk_system *s, int f) {
+    int o0 = s->out_start[f], n_out = s->out_start[f + 1] - o0;
+    int i0 = s->in_start[f], n_in = s->in_start[f + 1] - i0;
+    double *sens = s->sens + s->sens_start[f];
+    if (n_out == 0 || n_in == 0) return GK_OK;
+    if (s->exact_fmu[f]) {
+        const fmi2Real one = 1.0;
+        for (int l = 0; l < n_in; l++) {
+            s->directional_calls++;
+            fmi2Status status = s->get_directional[f](s->components[f], s->out_vr + o0,
+                                                      (size_t)n_out, s->in_vr + i0 + l, 1,
+                                                      &one, s->frozen);
+            if (status > fmi2Warning) return fail(s, GK_DIRECTIONAL, f, status);
+            for (int r = 0; r < n_out; r++) sens[r * n_in + l] = s->frozen[r];
+        }
+        return GK_OK;
+    }
+    for (int l = 0; l < n_in; l++) {
+        double u = s->base_in[i0 + l], delta = 1e-6 * fabs(u) + 1e-9;
+        double began = tic(s);
+        fmi2Status status = s->set_state[f](s->components[f], s->states[f]);
+        toc(s, GK_T_SET_STATE, began);
+        if (status > fmi2Warning) return fail(s, GK_SET_STATE, f, status);
+        memcpy(s->in_values + i0, s->base_in + i0, (size_t)n_in * sizeof(double));
+        s->in_values[i0 + l] = u + delta;
+        delta = s->in_values[i0 + l] - u; /* the step as represented */
+        began = tic(s);
+        status = s->set_real[f](s->components[f], s->in_vr + i0, (size_t)n_in, s->in_values + i0);
+        toc(s, GK_T_SET_REAL, began);
+        if (status > fmi2Warning) return fail(s, GK_SET_REAL, f, status);
+        s->sensitivity_steps++;
+        int rc = do_step(s, f);
+        if (rc != GK_OK) return rc;
+        for (int r = 0; r < n_out; r++)
+            sens[r * n_in + l] = (s->out_values[o0 + r] - s->base_out[o0 + r]) / delta;
+    }
+    /* the pass's values back (the next pass rolls every FMU back and sets its inputs) */
+    memcpy(s->in_values + i0, s->base_in + i0, (size_t)n_in * sizeof(double));
+    memcpy(s->out_values + o0, s->base_out + o0, (size_t)n_out * sizeof(double));
+    return GK_OK;
+}
+
+/* d G/dg chained over the connections (jacobian_mode 1): an input driven by unknown k is held
+ * at the Hermite-corrected mean of interface_pass, one driven by a feed-through output follows
+ * that output; the FMUs in dependency order, each output o of FMU f: d_out[o] = S_f d_in[f]. */
+static int chained_jacobian(gk_system *s) {
+    int n = s->n_unknowns, n_in = s->in_start[s->n_fmus], n_out = s->out_start[s->n_fmus];
+    memcpy(s->base_in, s->in_values, (size_t)n_in * sizeof(double));
+    memcpy(s->base_out, s->out_values, (size_t)n_out * sizeof(double));
+    for (int f = 0; f < s->n_fmus; f++) {
+        int rc = step_sensitivity(s, f);
+        if (rc != GK_OK) return rc;
+    }
+    for (int i = 0; i < s->n_fmus; i++) {
+        int f = s->order[i], i0 = s->in_start[f], ni = s->in_start[f + 1] - i0;
+        int o0 = s->out_start[f], no = s->out_start[f + 1] - o0;
+        for (int k = i0; k < i0 + ni; k++) {
+            double *row = s->d_in + (size_t)k * n;
+            int source = s->in_source[k];
+            if (source < 0) {
+                memcpy(row, s->d_out + (size_t)(-1 - source) * n, (size_t)n * sizeof(double));
+                continue;
+            }
+            memset(row, 0, (size_t)n * sizeof(double));
+            row[source] = 0.5;
+            for (int p = 0; p < s->n_pairs; p++)
+                if (s->pair_angle[p] == source) row[s->pair_speed[p]] -= s->hermite * s->step;
+        }
+        const double *sens = s->sens + s->sens_start[f];
+        for (int r = 0; r < no; r++) {
+            double *row = s->d_out + (size_t)(o0 + r) * n;
+            memset(row, 0, (size_t)n * sizeof(double));
+            for (int l = 0; l < ni; l++) {
+                double factor = sens[r * ni + l];
+                const double *d = s->d_in + (size_t)(i0 + l) * n;
+                if (factor != 0.0)
+                    for (int j = 0; j < n; j++) row[j] += factor * d[j];
+            }
+        }
+    }
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++)
+            s->lu[i * n + j] = (i == j ? -1.0 : 0.0) +
+                               s->d_out[(size_t)s->unknown_output[i] * n + j];
+    return GK_OK;
+}
+
+/* d(G(g) - g)/dg, factorised: by forward differences, one rolled-back pass per unknown, or
+ * chained from the FMUs' step sensitivities (jacobian_mode). */
 static int refresh_jacobian(gk_system *s, int *singular) {
     int n = s->n_unknowns;
     s->jacobians++;
+    if (s->jacobian_mode == 1) {
+        int rc = chained_jacobian(s);
+        if (rc != GK_OK) return rc;
+        s->have_jacobian = lu_factor(s->lu, s->pivots, n);
+        *singular = !s->have_jacobian;
+        return GK_OK;
+    }
     for (int j = 0; j < n; j++) {
         double scale = fabs(s->guess[j] - s->previous[j]) + 1e-6 * fabs(s->guess[j]) + 1e-9;
         double delta = 1e-4 * scale;

@@ -26,7 +26,8 @@ enum gk_failure {
     GK_SET_STATE = 5,      /* fmi2SetFMUstate failed */
     GK_GET_INTEGER = 6,    /* fmi2GetInteger failed (recording) */
     GK_NOT_CONVERGED = 7,  /* interface iteration: fail_index = unknown, fail_value = residual */
-    GK_RUNAWAY = 8         /* fail_index = connected output (flat), fail_value = its value */
+    GK_RUNAWAY = 8,        /* fail_index = connected output (flat), fail_value = its value */
+    GK_DIRECTIONAL = 9     /* fmi2GetDirectionalDerivative failed: fail_fmu, fail_status */
 };
 
 /* Slots of call_time: the FMI calls other than doStep, timed when `profile` is set. */
@@ -105,6 +106,25 @@ typedef struct {
     /* ---- failure ---- */
     int fail_code, fail_fmu, fail_index, fail_status;
     double fail_value;
+
+    /* ---- the implicit scheme's interface Jacobian (docs/cosimulation.md, "Interface
+     * Jacobian"): jacobian_mode 0 by differences through whole passes (one rolled-back pass
+     * per unknown); 1 chained from each FMU's step sensitivity S_f = d(its connected outputs
+     * after the step)/d(its inputs held over it), which is the FMU's directional derivative
+     * where exact_fmu[f] (the FMU provides it and none of its connected outputs depends on a
+     * state, so the output after the step is the same function of the held inputs as at any
+     * instant), else differences of one rolled-back doStep of that FMU alone per input ---- */
+    int jacobian_mode;
+    fmi2GetDirectionalDerivativeTYPE **get_directional;
+    const int *exact_fmu;       /* [n_fmus] */
+    const int *sens_start;      /* FMU f's S_f, n_out_f x n_in_f row-major, in sens from here */
+    double *sens;
+    double *d_in;               /* d(input k)/d(unknown j): n_inputs x n_unknowns */
+    double *d_out;              /* d(connected output o)/d(unknown j): n_outputs x n_unknowns */
+    double *base_in;            /* n_inputs: the inputs of the pass the Jacobian is taken at */
+    double *base_out;           /* n_outputs */
+    long long directional_calls;  /* fmi2GetDirectionalDerivative calls (statistics) */
+    long long sensitivity_steps;  /* single-FMU doSteps of the differences (statistics) */
 } gk_system;
 
 /* Advance `steps` communication steps; with `rows` non-NULL, write one row of row_length
