@@ -545,3 +545,61 @@ def test_refusals(fmus, tmp_path, version: str) -> None:
         fmu.getDirectionalDerivative([var["x"].valueReference], [var["T_p"].valueReference],
                                      [1.0])
     fmu.freeInstance()
+
+
+class _WithoutHook:
+    """The Motor's registry entry with its model's directional_derivative hook removed: the
+    framework's documented fallback (central differences, fmu_jacobian.c) answers instead."""
+
+    def __init__(self, entry, tmp: Path) -> None:
+        self.entry, self.tmp = entry, tmp
+
+    def build(self) -> Path:
+        import dataclasses
+        import shutil
+
+        from gearfmu.build import toolchain
+
+        model = self.tmp / "model.c"
+        text = (self.entry.source_files()[-1]).read_text()
+        assert text.count("    directional_derivative,\n};") == 1
+        model.write_text(text.replace("    directional_derivative,\n};", "    NULL,\n};")
+                         .replace("static void directional_derivative(",
+                                  "__attribute__((unused)) static void directional_derivative("))
+        entry = dataclasses.replace(self.entry)
+        files = [f for f in self.entry.source_files(fmi3=False) if f.name != "model.c"]
+        object.__setattr__(entry, "source_files", lambda fmi3=True: [*files, model])
+        root = self.tmp / "fmu"
+        entry.stage(root, fmi3=False)
+        entry.compile(root, toolchain.HOST)
+        return Path(shutil.make_archive(str(self.tmp / "Motor"), "zip", root))
+
+
+def test_fallback_without_the_hook_is_central_differences(fmus, tmp_path) -> None:
+    """A model without the hook: the framework's central differences agree with the Motor's
+    analytic Jacobian (ME, at random states inside its voltage limit) to 1e-6 of each row."""
+    from gearfmu.build.registry import REGISTRY
+
+    variant = _WithoutHook(REGISTRY["Motor"], tmp_path).build()
+    scenario = SCENARIOS["Motor"][0]
+    analytic = Probe(fmus["Motor"], "2", "ME", scenario.start, tmp_path / "analytic")
+    fallback = Probe(variant, "2", "ME", scenario.start, tmp_path / "fallback")
+    rng = np.random.default_rng(5)
+    try:
+        for _ in range(SAMPLES):
+            while True:
+                draw_state(analytic, scenario, rng)
+                if in_mode(analytic, scenario):
+                    break
+            fallback.set_states(analytic.get_states())
+            fallback._set({v.name: x for v, x in zip(analytic.inputs,
+                                                     analytic.get(analytic.inputs),
+                                                     strict=True)})
+            exact, approximate = analytic.jacobian(), fallback.jacobian()
+            assert not np.array_equal(exact, approximate)  # it is not the hook
+            scales = known_scales(analytic, "Motor", scenario)
+            assert_close(approximate, exact, scales, analytic.values(), analytic,
+                         "Motor without the hook")
+    finally:
+        analytic.close()
+        fallback.close()
