@@ -264,7 +264,7 @@ _ALL = {**_FORCE, "speed_error_int": _DEP, "T_p": _DEP, "T_g": _DEP, "mu": _DEP}
 #: + K_i int e dt (K_p = K_i = 0 under load_control = torque): fixed factors.
 _GEAR_SPEED = {"omega_p": _FIXED, "q_dot": _FIXED}
 _LOAD = {**_GEAR_SPEED, "speed_error_int": _FIXED, "T_g": _CONSTANT}
-_EXCITATION = {**_FORCE}  # (dk/dphi) phi_dot f^2/2 - F e_a cos(phi) phi_dot
+_EXCITATION = _FORCE  # (dk/dphi) phi_dot f^2/2 - F e_a cos(phi) phi_dot: of what F is
 #: The Jacobian structure of model.c (ModelStructure dependencies with kinds) for frozen modes;
 #: the time is a known of the FMI 3.0 ModelStructure only.
 GEARPAIR_JACOBIAN = dependencies({
@@ -277,7 +277,7 @@ GEARPAIR_JACOBIAN = dependencies({
     "der_E_friction": _ALL,  # mu lambda F v_s
     "der_W_excitation": _EXCITATION,
     "der_W_in": {"omega_p": _DEP, "T_p": _DEP},
-    "der_W_out": {**{k: _DEP for k in _LOAD}},  # T_load omega_g
+    "der_W_out": {k: _DEP for k in _LOAD},  # T_load omega_g
     "x": {**_PHASE, "q": _CONSTANT},
     "x_dot": {**_PHASE, "omega_p": _DEP, "q_dot": _CONSTANT},
     "F_mesh": _FORCE,
