@@ -437,11 +437,16 @@ class Master:
         k.jacobian_mode = kernel.JACOBIAN_MODES["passes" if self.jacobian == "passes"
                                                 else "chained"]
         exact = [self.jacobian == "directional" and inst.directional
+                 and hasattr(inst.fmu.dll, "fmi2GetDirectionalDerivative")
                  and set(self._outputs[inst.name].names) <= inst.inputs_only
                  for inst in instances]
         self.exact_fmus = [inst.name for inst, e in zip(instances, exact, strict=True) if e]
         k.exact_fmu = ints([int(e) for e in exact])
-        k.get_directional = functions("fmi2GetDirectionalDerivative")
+        directional = (ctypes.c_void_p * n)(*(  # called only where exact
+            ctypes.cast(inst.fmu.dll.fmi2GetDirectionalDerivative, ctypes.c_void_p).value
+            if e else None for inst, e in zip(instances, exact, strict=True)))
+        keep.append(directional)
+        k.get_directional = ctypes.cast(directional, ctypes.c_void_p)
         blocks = [len(self._outputs[inst.name].names) * len(self._inputs[inst.name][0].names)
                   for inst in instances]
         k.sens_start = ints(np.concatenate([[0], np.cumsum(blocks)]))
