@@ -14,7 +14,8 @@ Jacobian of its interface iteration:
 * ``directional`` the same, but the sensitivity of an FMU whose connected outputs depend on
                   its inputs only (the shafts) from its fmi2GetDirectionalDerivative.
 
-Per run: wall time per step (the fastest of --repeats, the kernel untimed), interface passes
+Per run: CPU time per step (process time: the machine may be shared; the fastest of
+--repeats, the kernel untimed), interface passes
 per step, FMU doSteps per step (passes x FMUs + the single-FMU doSteps of the differences),
 Jacobian refreshes and their cost (doSteps and directional-derivative calls per refresh), and
 the largest deviation of any recorded output from the ``passes`` run relative to its range
@@ -46,20 +47,20 @@ STEPS = (1e-4, 5e-4)
 
 
 def run(folder: Path, step: float, stop: float, jacobian: str, repeats: int):
-    """(wall time [s], master, rows) of the fastest of `repeats` runs, or None if it fails."""
+    """(CPU time [s], master, rows) of the fastest of `repeats` runs, or None if it fails."""
     best = None
     for _ in range(repeats):
         master = Master(ssp.read_system(folder), step, "implicit", jacobian=jacobian)
         master.timing("none")
         steps = round(stop / step)
         rows = np.empty((steps, master.row_length))
-        began = time.perf_counter()
+        began = time.process_time()
         try:
             master.advance(steps, rows)
         except DivergenceError:
             master.close()
             return None
-        wall = time.perf_counter() - began
+        wall = time.process_time() - began
         master.close()
         if best is None or wall < best[0]:
             best = wall, master, rows
@@ -77,9 +78,9 @@ def main() -> None:
         shutil.copytree(ROOT / "dist", Path(tmp) / "dist",
                         ignore=shutil.ignore_patterns("generated"))
         shutil.copytree(ROOT / "system_examples", Path(tmp) / "system_examples")
-        print(f"{args.stop:g} s per run, implicit scheme; cost per step = wall time / steps "
+        print(f"{args.stop:g} s per run, implicit scheme; cost per step = CPU time / steps "
               f"(fastest of {args.repeats})")
-        header = (f"{'system':<20} {'step':>6} {'jacobian':<12} {'us/step':>8} "
+        header = (f"{'system':<20} {'step':>6} {'jacobian':<12} {'CPU us/step':>11} "
                   f"{'passes/step':>11} {'doSteps/step':>12} {'refreshes':>9} "
                   f"{'doSteps/refresh':>15} {'dir.calls/refresh':>17} {'dev. vs passes':>14}")
         print(header)
@@ -106,7 +107,7 @@ def main() -> None:
                         scale[scale == 0] = 1.0
                         deviation = f"{np.max(np.abs(rows[:, 1:] - base[2][:, 1:]) / scale):.1e}"
                     print(f"{name:<20} {step:>6g} {jacobian:<12} "
-                          f"{1e6 * wall / m.steps:>8.1f} {m.iterations / m.steps:>11.3f} "
+                          f"{1e6 * wall / m.steps:>11.1f} {m.iterations / m.steps:>11.3f} "
                           f"{(m.iterations * n_fmus + m.sensitivity_steps) / m.steps:>12.3f} "
                           f"{m.jacobians:>9d} {per_refresh:>15.1f} "
                           f"{m.directional_calls / refreshes:>17.1f} {deviation:>14}")
