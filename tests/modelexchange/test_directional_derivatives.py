@@ -15,6 +15,7 @@ outputs by inputs at the communication point (docs/fmu.md, "Directional derivati
 from __future__ import annotations
 
 import ctypes
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -49,7 +50,7 @@ class Scenario:
     start: dict[str, float]
     states: dict[str, tuple[float, float]]  # state variable -> uniform range
     inputs: dict[str, tuple[float, float]] = field(default_factory=dict)
-    check: object = None
+    check: Callable[[dict[str, float], dict], bool] | None = None
     #: the states' ranges are deviations from their initial values
     relative: bool = False
     #: finite-difference scales of knowns (default: known_scales) where the mode's region is
