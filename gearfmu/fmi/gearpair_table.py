@@ -228,7 +228,9 @@ def gearpair_table(model_identifier: str = "GearPair") -> ModelTable:
     return ModelTable(model_name=model_identifier, model_identifier=model_identifier,
                       description=_DESCRIPTION, variables=_variables(),
                       log_categories=LOG_CATEGORIES, constants=CONSTANTS,
-                      default_experiment=DEFAULT_EXPERIMENT)
+                      default_experiment=DEFAULT_EXPERIMENT,
+                      # the model's Jacobian structure (without states: its outputs' inputs)
+                      dependencies=GEARPAIR_JACOBIAN)
 
 
 #: The C model's state vector y (fmu_src/models/gearpair/model.c) for Model Exchange, and its
@@ -303,4 +305,4 @@ GEARPAIR_JACOBIAN = dependencies({
 GEARPAIR_CAPABILITIES = Capabilities(provides_directional_derivative=True,
                                      provides_adjoint_derivatives=True)
 GEARPAIR_TABLE = replace(gearpair_table("GearPair"), states=GEARPAIR_STATES, n_event_indicators=5,
-                         dependencies=GEARPAIR_JACOBIAN, capabilities=GEARPAIR_CAPABILITIES)
+                         capabilities=GEARPAIR_CAPABILITIES)
