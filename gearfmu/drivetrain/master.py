@@ -18,8 +18,16 @@ Schemes:
   whose speed is connected too is held at its mean plus (h/6) times its speed's decrease,
   which cancels that error (stable for ωh < 2.4, no numerical damping, second order). The
   interface equation g = G(g) for the end-of-step state outputs is solved by
-  Newton's method with a finite-difference Jacobian (one extra pass per unknown, obtained by
-  rollback), kept over many steps and refreshed only when convergence slows. It needs every
+  Newton's method with a Jacobian kept over many steps and refreshed only when convergence
+  slows. It is taken (``jacobian``) by finite differences through whole passes (one extra
+  rolled-back pass per unknown, ``"passes"``), or chained over the connections from each FMU's
+  step sensitivity d(outputs after the step)/d(inputs held over it): by differences of one
+  rolled-back doStep of that FMU alone per input (``"differences"``), or (``"directional"``,
+  the default) from the FMU's fmi2GetDirectionalDerivative where that is the step sensitivity
+  exactly — the FMU provides it and its connected outputs depend on its inputs only (the
+  ModelStructure lists no state), as a shaft's torque does; an output with a state (an angle,
+  a speed) responds over the step, which the instantaneous derivative does not contain, so its
+  FMU keeps differences (docs/cosimulation.md, "Interface Jacobian"). It needs every
   FMU's canGetAndSetFMUstate (refused in one line before any FMU is instantiated); a loop
   through feed-through outputs is iterated at its break: the loop's outputs into the breaking
   component are unknowns too, held as they are.
@@ -38,7 +46,7 @@ from __future__ import annotations
 import ctypes
 import math
 import shutil
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -51,6 +59,10 @@ from ..host import Fmu, Instance, InterfaceError
 from . import kernel
 from .schemes import DEFAULT_SCHEME, SCHEMES
 from .ssp import Port, System
+
+#: How the implicit scheme takes its interface Jacobian (module docstring).
+JACOBIANS = ("directional", "differences", "passes")
+DEFAULT_JACOBIAN = "directional"
 
 #: Interface convergence: |g - G(g)| ≤ RTOL |g - g_n| + ATOL_REL (1 + |g|): a thousandth of
 #: what the step changes (far below the coupling's own O(h²) error: 1e-7 instead changes the
@@ -90,6 +102,8 @@ class _Instance:
     feedthrough: set[str]  # outputs that depend directly on an input
     fmi3: bool = False
     adapter: kernel.Fmi3Adapter | None = None  # the kernel's handle of an FMI 3.0 FMU
+    directional: bool = False  # providesDirectionalDerivative (Co-Simulation)
+    inputs_only: set[str] = field(default_factory=set)  # outputs of no state, inputs only
 
     @property
     def fmu(self):
@@ -155,9 +169,13 @@ class Master:
     """Instantiates, initialises and steps the components of a System."""
 
     def __init__(self, system: System, step: float, scheme: str = DEFAULT_SCHEME,
-                 start_values: dict[str, dict[str, float]] | None = None) -> None:
+                 start_values: dict[str, dict[str, float]] | None = None,
+                 jacobian: str = DEFAULT_JACOBIAN) -> None:
         if scheme not in SCHEMES:
             raise ValueError(f"unknown scheme {scheme!r}: one of {', '.join(SCHEMES)}")
+        if jacobian not in JACOBIANS:
+            raise ValueError(f"unknown jacobian {jacobian!r}: one of {', '.join(JACOBIANS)}")
+        self.jacobian = jacobian
         if not step > 0:
             raise ValueError(f"communication step must be > 0 s, got {step!r}")
         self.system, self.step_size, self.scheme = system, float(step), scheme
@@ -221,7 +239,9 @@ class Master:
         self.start_time = self.time = system.settings.start_time
         self.steps = 0
         self.iterations = 0  # interface passes done (for statistics)
-        self.jacobians = 0
+        self.jacobians = 0  # interface Jacobians taken
+        self.directional_calls = 0  # fmi2GetDirectionalDerivative calls for them
+        self.sensitivity_steps = 0  # single-FMU doSteps of their differences
         extra = start_values or {}
         fmus = self._open(system)
         self._check_capabilities(fmus)
@@ -251,11 +271,18 @@ class Master:
                 host = fmus[name].instantiate("CoSimulation", name)
             except InterfaceError as exc:
                 raise ValueError(f"{system.path}: Component {name!r}: {exc}") from None
+            inputs_only = set()
+            for out in interface.model_description.outputs:
+                deps = out.dependencies
+                if deps is not None and all(d.causality == "input" for d in deps):
+                    inputs_only.add(out.variable.name)
+            caps = interface.capabilities("CoSimulation")
             self.instances[name] = _Instance(
                 name, host, {v.name: v.value_reference for v in interface.variables},
                 types[name], {v.name: v.unit or None for v in interface.variables},
                 interface.names("output"), set(interface.feedthrough),
-                not interface.fmi_version.startswith("2"))
+                not interface.fmi_version.startswith("2"), None,
+                caps.provides_directional_derivative, inputs_only)
         self._start_values = {name: {**component.start_values, **extra.get(name, {})}
                               for name, component in system.components.items()}
         for name, values in self._start_values.items():
@@ -589,6 +616,29 @@ class Master:
         k.frozen, k.lu = doubles(n_out), doubles(n_unknowns * n_unknowns)
         k.pivots = ints(np.zeros(n_unknowns))
         k.unknown_direct = ints([p in self._direct for p in self._unknowns])
+        # the interface Jacobian: per FMU its step sensitivity, exact from its directional
+        # derivative where its connected outputs depend on its inputs only (FMI 2.0 FMUs: the
+        # kernel calls fmi2GetDirectionalDerivative)
+        k.jacobian_mode = kernel.JACOBIAN_MODES["passes" if self.jacobian == "passes"
+                                                else "chained"]
+        exact = [self.jacobian == "directional" and inst.directional and not inst.fmi3
+                 and hasattr(inst.fmu.dll, "fmi2GetDirectionalDerivative")
+                 and set(self._outputs[inst.name].names) <= inst.inputs_only
+                 for inst in instances]
+        self.exact_fmus = [inst.name for inst, e in zip(instances, exact, strict=True) if e]
+        k.exact_fmu = ints([int(e) for e in exact])
+        directional = (ctypes.c_void_p * len(instances))(*(  # called only where exact
+            ctypes.cast(inst.fmu.dll.fmi2GetDirectionalDerivative, ctypes.c_void_p).value
+            if e else None for inst, e in zip(instances, exact, strict=True)))
+        keep.append(directional)
+        k.get_directional = ctypes.cast(directional, ctypes.c_void_p)
+        blocks = [len(self._outputs[inst.name].names) * len(self._inputs[inst.name][0].names)
+                  for inst in instances]
+        k.sens_start = ints(np.concatenate([[0], np.cumsum(blocks)]))
+        n_in = len(self._in_values)
+        k.sens, k.d_in = doubles(sum(blocks)), doubles(n_in * n_unknowns)
+        k.d_out, k.base_in, k.base_out = (doubles(n_out * n_unknowns), doubles(n_in),
+                                          doubles(n_out))
 
     # ---- schemes (in step_kernel.c) ------------------------------------------------------
     def advance(self, steps: int, rows: np.ndarray | None = None) -> None:
@@ -649,6 +699,8 @@ class Master:
     def _count(self) -> None:
         k = self._kernel
         self.steps, self.iterations, self.jacobians = k.steps, k.passes, k.jacobians
+        self.directional_calls, self.sensitivity_steps = (k.directional_calls,
+                                                          k.sensitivity_steps)
         self.time = self.start_time + self.steps * self.step_size  # no accumulated round-off
 
     def _advance_stepwise(self, steps: int, rows: np.ndarray | None) -> int:
