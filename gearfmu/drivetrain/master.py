@@ -557,7 +557,8 @@ class Master:
                 inst.adapter = kernel.Fmi3Adapter(inst.fmu.component, *(
                     address(inst.fmu.dll, fmi3[symbol]) for symbol in (
                         "fmi2DoStep", "fmi2GetReal", "fmi2SetReal", "fmi2GetInteger",
-                        "fmi2GetFMUstate", "fmi2SetFMUstate")), 0)
+                        "fmi2GetFMUstate", "fmi2SetFMUstate")),
+                    address(inst.fmu.dll, "fmi3GetDirectionalDerivative"), 0)
 
         def functions(symbol: str) -> ctypes.Array:
             table = (ctypes.c_void_p * n)(*(
@@ -617,19 +618,25 @@ class Master:
         k.pivots = ints(np.zeros(n_unknowns))
         k.unknown_direct = ints([p in self._direct for p in self._unknowns])
         # the interface Jacobian: per FMU its step sensitivity, exact from its directional
-        # derivative where its connected outputs depend on its inputs only (FMI 2.0 FMUs: the
-        # kernel calls fmi2GetDirectionalDerivative)
+        # derivative where its connected outputs depend on its inputs only (an FMI 3.0 FMU's
+        # fmi3GetDirectionalDerivative behind the kernel's gk3_get_directional)
         k.jacobian_mode = kernel.JACOBIAN_MODES["passes" if self.jacobian == "passes"
                                                 else "chained"]
-        exact = [self.jacobian == "directional" and inst.directional and not inst.fmi3
-                 and hasattr(inst.fmu.dll, "fmi2GetDirectionalDerivative")
+
+        def derivative(inst: _Instance) -> int | None:
+            if inst.fmi3:
+                return (address(self._lib, "gk3_get_directional")
+                        if inst.adapter is not None and inst.adapter.get_directional else None)
+            return address(inst.fmu.dll, "fmi2GetDirectionalDerivative")
+
+        pointers = [derivative(inst) for inst in instances]
+        exact = [self.jacobian == "directional" and inst.directional and pointer is not None
                  and set(self._outputs[inst.name].names) <= inst.inputs_only
-                 for inst in instances]
+                 for inst, pointer in zip(instances, pointers, strict=True)]
         self.exact_fmus = [inst.name for inst, e in zip(instances, exact, strict=True) if e]
         k.exact_fmu = ints([int(e) for e in exact])
         directional = (ctypes.c_void_p * len(instances))(*(  # called only where exact
-            ctypes.cast(inst.fmu.dll.fmi2GetDirectionalDerivative, ctypes.c_void_p).value
-            if e else None for inst, e in zip(instances, exact, strict=True)))
+            pointer if e else None for pointer, e in zip(pointers, exact, strict=True)))
         keep.append(directional)
         k.get_directional = ctypes.cast(directional, ctypes.c_void_p)
         blocks = [len(self._outputs[inst.name].names) * len(self._inputs[inst.name][0].names)

@@ -140,14 +140,32 @@ class Capabilities:
     needs_execution_tool: bool = False
 
 
-def _capabilities(kind) -> Capabilities | None:
+def _capabilities(kind, directional: bool | None = None) -> Capabilities | None:
     if kind is None:
         return None
     return Capabilities(
         kind.modelIdentifier, bool(kind.canGetAndSetFMUstate), bool(kind.canSerializeFMUstate),
-        bool(kind.providesDirectionalDerivative),
+        bool(kind.providesDirectionalDerivative) if directional is None else directional,
         bool(getattr(kind, "canHandleVariableCommunicationStepSize", False)),
         bool(kind.needsExecutionTool))
+
+
+def _fmi3_directional(path: Path) -> dict[str, bool]:
+    """providesDirectionalDerivatives of each FMI 3.0 interface, from the XML itself (fmpy
+    0.3 reads only the FMI 2.0 spelling, providesDirectionalDerivative)."""
+    import xml.etree.ElementTree as ET
+    import zipfile
+
+    try:
+        if path.is_dir():
+            root = ET.parse(path / "modelDescription.xml").getroot()
+        else:
+            with zipfile.ZipFile(path) as zf:
+                root = ET.fromstring(zf.read("modelDescription.xml"))
+    except (OSError, KeyError, ET.ParseError, zipfile.BadZipFile):
+        return {}
+    return {kind: (root.find(kind).get("providesDirectionalDerivatives") == "true")
+            for kind in ("CoSimulation", "ModelExchange") if root.find(kind) is not None}
 
 
 @dataclass(frozen=True)
@@ -275,9 +293,12 @@ def interface_of(md: ModelDescription, path: Path) -> Interface:
             raise InterfaceError(f"{path.name}: DefaultExperiment {attribute}={text!r} is not "
                                  "a number") from None
 
-    guid = md.guid if md.fmiVersion.startswith("2") else md.instantiationToken
+    two = md.fmiVersion.startswith("2")
+    guid = md.guid if two else md.instantiationToken
+    directional = {} if two else _fmi3_directional(path)
     return Interface(path, md.fmiVersion, md.modelName, guid or "",
-                     _capabilities(md.coSimulation), _capabilities(md.modelExchange),
+                     _capabilities(md.coSimulation, directional.get("CoSimulation")),
+                     _capabilities(md.modelExchange, directional.get("ModelExchange")),
                      tuple(variables), frozenset(feed), experiment("startTime"),
                      experiment("stopTime"), experiment("stepSize"), experiment("tolerance"),
                      int(md.numberOfContinuousStates or 0),

@@ -93,7 +93,7 @@ class Fmi3Adapter(ctypes.Structure):
 
     _fields_ = [("instance", _p), ("do_step", _p), ("get_float64", _p), ("set_float64", _p),
                 ("get_int32", _p), ("get_state", _p), ("set_state", _p),
-                ("terminated", ctypes.c_int)]
+                ("get_directional", _p), ("terminated", ctypes.c_int)]
 
 
 #: gk_system's function tables and the FMI 3.0 adapter standing in for each FMI 2.0 function.

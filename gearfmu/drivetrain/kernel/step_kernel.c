@@ -231,6 +231,10 @@ static int chained_jacobian(gk_system *s) {
                 continue;
             }
             memset(row, 0, (size_t)n * sizeof(double));
+            if (s->unknown_direct[source]) {  /* held as it is (interface_pass) */
+                row[source] = 1.0;
+                continue;
+            }
             row[source] = 0.5;
             for (int p = 0; p < s->n_pairs; p++)
                 if (s->pair_angle[p] == source) row[s->pair_speed[p]] -= s->hermite * s->step;
@@ -460,6 +464,16 @@ GK_EXPORT fmi2Status gk3_get_state(fmi2Component c, fmi2FMUstate *state) {
 GK_EXPORT fmi2Status gk3_set_state(fmi2Component c, fmi2FMUstate state) {
     gk_fmi3 *a = (gk_fmi3 *)c;
     return (fmi2Status)a->set_state(a->instance, state);
+}
+
+GK_EXPORT fmi2Status gk3_get_directional(fmi2Component c, const fmi2ValueReference unknown[],
+                                         size_t n_unknown, const fmi2ValueReference known[],
+                                         size_t n_known, const fmi2Real seed[],
+                                         fmi2Real sensitivity[]) {
+    gk_fmi3 *a = (gk_fmi3 *)c;
+    if (a->get_directional == NULL) return fmi2Error;
+    return (fmi2Status)a->get_directional(a->instance, unknown, n_unknown, known, n_known, seed,
+                                          n_known, sensitivity, n_unknown);
 }
 
 GK_EXPORT size_t gk_fmi3_size(void) { return sizeof(gk_fmi3); }

@@ -156,10 +156,14 @@ typedef struct {
     fmi3GetInt32TYPE *get_int32;
     fmi3GetFMUStateTYPE *get_state;
     fmi3SetFMUStateTYPE *set_state;
+    fmi3GetDirectionalDerivativeTYPE *get_directional;  /* NULL: the FMU provides none */
     int terminated;  /* the FMU asked to terminate (terminateSimulation) or returned early */
 } gk_fmi3;
 
 fmi2Status gk3_do_step(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_set_prior);
+fmi2Status gk3_get_directional(fmi2Component c, const fmi2ValueReference unknown[],
+                               size_t n_unknown, const fmi2ValueReference known[],
+                               size_t n_known, const fmi2Real seed[], fmi2Real sensitivity[]);
 fmi2Status gk3_get_real(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                         fmi2Real values[]);
 fmi2Status gk3_set_real(fmi2Component c, const fmi2ValueReference vr[], size_t n,
