@@ -33,16 +33,28 @@ class SanitizedFmu:
     guid: str
 
 
-def build_sanitized(fmu, out: Path) -> SanitizedFmu:
-    """The FMU's sources/ with ASan + UBSan as a shared library, and the state driver."""
+def _sanitized_compiler(fmu) -> list[str]:
     gcc = shutil.which("gcc") or "cc"
     sources = fmu.directory / "sources"
-    common = [gcc, "-std=c99", "-g", "-O1", *SANITIZE, f"-I{sources}", f"-I{fmi_headers()}"]
-    library, driver = out / "GearPair_asan.so", out / "state_driver"
-    subprocess.run([*common, "-fPIC", "-shared", *map(str, sorted(sources.glob("*.c"))), "-o",
-                    str(library), "-lm"], check=True, capture_output=True, text=True)
-    subprocess.run([*common, "-Wall", "-Wextra", "-Werror", str(DRIVER_SOURCE), "-o",
-                    str(driver), "-ldl"], check=True, capture_output=True, text=True)
+    return [gcc, "-std=c99", "-g", "-O1", *SANITIZE, f"-I{sources}", f"-I{fmi_headers()}"]
+
+
+def build_sanitized_library(fmu, library: Path) -> Path:
+    """The FMU's sources/ (FMI 2.0 or 3.0) compiled with ASan + UBSan into `library`."""
+    sources = fmu.directory / "sources"
+    subprocess.run([*_sanitized_compiler(fmu), "-fPIC", "-shared",
+                    *map(str, sorted(sources.glob("*.c"))), "-o", str(library), "-lm"],
+                   check=True, capture_output=True, text=True)
+    return library
+
+
+def build_sanitized(fmu, out: Path) -> SanitizedFmu:
+    """The FMU's sources/ with ASan + UBSan as a shared library, and the state driver."""
+    library = build_sanitized_library(fmu, out / "GearPair_asan.so")
+    driver = out / "state_driver"
+    subprocess.run([*_sanitized_compiler(fmu), "-Wall", "-Wextra", "-Werror",
+                    str(DRIVER_SOURCE), "-o", str(driver), "-ldl"], check=True,
+                   capture_output=True, text=True)
     return SanitizedFmu(library, driver, fmu.md.guid)
 
 
@@ -85,6 +97,43 @@ class State:
                 + struct.pack(f"={len(self.modes)}i", *self.modes)
                 + struct.pack(f"={len(self.v)}d", *self.v))
         return body + struct.pack("=I", zlib.crc32(body))
+
+
+def hostile_variants(valid: bytes, seed: int, n: int) -> list[bytes]:
+    """n crafted variants of a valid state of any model, each with a correct checksum: one or
+    two of its states, variable values, times or modes replaced by a hostile value (non-finite,
+    huge, denormal, a big angle jump, an invalid mode), for the generic hostile host."""
+    import random
+
+    rng = random.Random(seed)
+    base = State.parse(valid)
+    times = [FIELDS[k] for k in ("t0", "t", "tolerance", "h")]
+
+    def hostile(x: float) -> float:
+        return rng.choice([math.nan, math.inf, -math.inf, 1e300, -1e300, 1.7976931348623157e308,
+                           -1.7976931348623157e308, 5e-324, 0.0, -0.0, x * 1e6, -x, 1.8e305,
+                           x + 2 * math.pi * 1e9, x + 2 * math.pi * rng.randrange(10**8)])
+
+    variants = []
+    for _ in range(n):
+        state = State(list(base.header), list(base.y), list(base.modes), list(base.v))
+        for _ in range(rng.choice((1, 1, 2))):
+            where = rng.random()
+            if where < 0.4 and state.y:
+                i = rng.randrange(len(state.y))
+                state.y[i] = hostile(state.y[i])
+            elif where < 0.8:
+                i = rng.randrange(len(state.v))
+                state.v[i] = hostile(state.v[i])
+            elif where < 0.9:
+                i = rng.choice(times)
+                state.header[i] = hostile(state.header[i])
+            elif state.modes:
+                i = rng.randrange(len(state.modes))
+                state.modes[i] = rng.choice([-2, -1, 0, 1, 2, state.modes[i] + 1, 2**31 - 1,
+                                             -2**31])
+        variants.append(state.to_bytes())
+    return variants
 
 
 FIELDS = {"version": 1, "guid": 3, "n_vars": 4, "n_states": 5, "n_modes": 6, "machine": 7,
