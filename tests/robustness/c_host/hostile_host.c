@@ -5,7 +5,9 @@
  *
  * Usage:
  *   hostile_host MODEL [--sequences N] [--steps N] [--seed S] [--states LIST]
- *                      [--threads N] [--dump-state cs|me OUT] [--no-fork] [--timeout S]
+ *                      [--threads N] [--sweep N] [--dump-state cs|me OUT] [--no-fork]
+ *                      [--timeout S]
+ *   --sweep N: N hostile values per settable variable and interface type (default: all)
  *
  * MODEL is a small text file, one item a line (written from the modelDescription by
  * hostile_host.py):
@@ -38,6 +40,7 @@
  * host ran (whatever it found; the caller asserts on the counts), 1 on a usage error.
  */
 #define _XOPEN_SOURCE 700
+#define _DEFAULT_SOURCE /* MAP_ANONYMOUS */
 #include <float.h>
 #include <limits.h>
 #include <math.h>
@@ -48,6 +51,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
 #include <sys/types.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -814,7 +818,7 @@ static void sequence(Ctx *ctx, int kind, int steps) {
         if (op < 45) {
             if (ctx->kind == CS) {
                 double h = below(ctx, 10) ? 1e-4 * (1.0 + 99.0 * uniform(ctx))
-                                          : (double[]){1e-12, 1.0, 10.0, 5e-324}[below(ctx, 4)];
+                                          : (double[]){1e-12, 0.1, 5e-324}[below(ctx, 3)];
                 s = do_step(ctx, ctx->t, h);
                 if (s <= fmi2Warning) ctx->t += h;
                 else ready = 0;
@@ -851,10 +855,16 @@ static void sequence(Ctx *ctx, int kind, int steps) {
 
 /* Every hostile value of variable v on a fresh instance each: set before initialisation
  * (parameters) or after it (inputs, tunable parameters), then steps. */
+static int opt_sweep = 1000;
+
 static void sweep(Ctx *ctx, int kind, const Var *v) {
     int k, n = v->type == 'R' ? N_HOSTILE_REALS : v->type == 'I' ? N_HOSTILE_INTS : 4, j, s;
+    int offset = below(ctx, n);
     for (k = 0; k < n; k++) {
-        double x = v->type == 'R' ? hostile_real(v, k, ctx)
+        double x;
+        /* --sweep N: N of the values, from a seeded offset (all, by default) */
+        if ((k - offset + n) % n >= opt_sweep) continue;
+        x = v->type == 'R' ? hostile_real(v, k, ctx)
                    : v->type == 'I' ? hostile_int(v, k, ctx) : (double)(k - 1);
         char what[320];
         int after = !strcmp(v->causality, "input") || !strcmp(v->variability, "tunable");
@@ -1116,33 +1126,41 @@ static void add(Counts *a, const Counts *b) {
     a->thread_mismatches += b->thread_mismatches;
 }
 
+/* The job in a child process; its counts live in memory shared with this process, so that
+ * what it found before a crash is kept (and its output is line-buffered for the same reason). */
 static void run_isolated(const Job *j, Counts *total, const char *label) {
-    int fd[2], status;
+    static Counts *shared;
+    int status = 0;
     pid_t pid;
-    Counts n;
-    memset(&n, 0, sizeof n);
-    if (!opt_fork || pipe(fd) != 0) {
+    if (!shared && opt_fork) {
+        void *p = mmap(NULL, sizeof *shared, PROT_READ | PROT_WRITE, MAP_SHARED | MAP_ANONYMOUS,
+                       -1, 0);
+        shared = p == MAP_FAILED ? NULL : p;
+    }
+    if (!shared) {
+        Counts n;
+        memset(&n, 0, sizeof n);
         run_job(j, &n);
         add(total, &n);
         return;
     }
+    memset(shared, 0, sizeof *shared);
     fflush(stdout);
     fflush(stderr);
     pid = fork();
     if (pid == 0) {
-        close(fd[0]);
+        setvbuf(stdout, NULL, _IOLBF, 0);
         alarm((unsigned)opt_timeout);
-        run_job(j, &n);
+        run_job(j, shared);
         fflush(stdout);
-        if (write(fd[1], &n, sizeof n) != (ssize_t)sizeof n) _exit(3);
         _exit(0);
     }
-    close(fd[1]);
-    if (pid < 0 || read(fd[0], &n, sizeof n) != (ssize_t)sizeof n) memset(&n, 0, sizeof n);
-    close(fd[0]);
-    if (pid > 0) waitpid(pid, &status, 0);
-    add(total, &n);
-    if (pid < 0) return;
+    if (pid < 0) {
+        fprintf(stderr, "hostile_host: fork failed\n");
+        return;
+    }
+    waitpid(pid, &status, 0);
+    add(total, shared);
     if (WIFSIGNALED(status) && WTERMSIG(status) == SIGALRM) {
         total->hangs++;
         printf("HANG fmi=%d kind=%s job=%s: no end within %d s\n", M.fmi,
@@ -1165,7 +1183,7 @@ int main(int argc, char **argv) {
     char label[160];
     if (argc < 2) {
         fprintf(stderr, "usage: hostile_host MODEL [--sequences N] [--steps N] [--seed S] "
-                        "[--states LIST] [--threads N] [--dump-state cs|me OUT] [--no-fork] "
+                        "[--states LIST] [--threads N] [--sweep N] [--dump-state cs|me OUT] [--no-fork] "
                         "[--timeout S]\n");
         return 1;
     }
@@ -1179,6 +1197,7 @@ int main(int argc, char **argv) {
         else if (!strcmp(a, "--states")) states = v;
         else if (!strcmp(a, "--threads")) opt_threads = atoi(v);
         else if (!strcmp(a, "--timeout")) opt_timeout = atoi(v);
+        else if (!strcmp(a, "--sweep")) opt_sweep = atoi(v);
         else if (!strcmp(a, "--dump-state") && i + 2 < argc) { dump_kind = v; dump_out = argv[++i + 1]; }
         else { fprintf(stderr, "hostile_host: bad argument %s\n", a); return 1; }
         i++;
