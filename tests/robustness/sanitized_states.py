@@ -33,16 +33,17 @@ class SanitizedFmu:
     guid: str
 
 
-def _sanitized_compiler(fmu) -> list[str]:
+def _sanitized_compiler(fmu, optimize: str = "-O1") -> list[str]:
     gcc = shutil.which("gcc") or "cc"
     sources = fmu.directory / "sources"
-    return [gcc, "-std=c99", "-g", "-O1", *SANITIZE, f"-I{sources}", f"-I{fmi_headers()}"]
+    return [gcc, "-std=c99", "-g", optimize, *SANITIZE, f"-I{sources}", f"-I{fmi_headers()}"]
 
 
-def build_sanitized_library(fmu, library: Path) -> Path:
-    """The FMU's sources/ (FMI 2.0 or 3.0) compiled with ASan + UBSan into `library`."""
+def build_sanitized_library(fmu, library: Path, optimize: str = "-O1") -> Path:
+    """The FMU's sources/ (FMI 2.0 or 3.0) compiled with ASan + UBSan into `library`
+    (optimize="-O0" compiles in half the time, for short runs)."""
     sources = fmu.directory / "sources"
-    subprocess.run([*_sanitized_compiler(fmu), "-fPIC", "-shared",
+    subprocess.run([*_sanitized_compiler(fmu, optimize), "-fPIC", "-shared",
                     *map(str, sorted(sources.glob("*.c"))), "-o", str(library), "-lm"],
                    check=True, capture_output=True, text=True)
     return library

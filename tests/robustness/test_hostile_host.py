@@ -58,7 +58,7 @@ def _report(run: hh.HostRun) -> str:
 @pytest.mark.parametrize("path", VARIANTS, ids=[hh.variant_id(p) for p in VARIANTS])
 def test_hostile_host_under_sanitizers(path: Path, hosts: dict[str, Path], tmp_path: Path):
     fmu = _fmu(path)
-    library = build_sanitized_library(fmu, tmp_path / f"{fmu.model_identifier}_asan.so")
+    library = build_sanitized_library(fmu, tmp_path / f"{fmu.model_identifier}_asan.so", "-O0")
     model = hh.write_model(fmu, library, tmp_path / "model.txt")
     states = hh.crafted_states(hosts["asan"], model, fmu, tmp_path, seed=21, n=CI_STATES)
     run = hh.run_host(hosts["asan"], model, *CI_ARGS, "--states", str(states))
@@ -82,8 +82,11 @@ def test_hostile_host_under_valgrind(path: Path, hosts: dict[str, Path], tmp_pat
     library = hh.binary(fmu)
     model = hh.write_model(fmu, library, tmp_path / "model.txt")
     states = hh.crafted_states(hosts["plain"], model, fmu, tmp_path, seed=5, n=4)
-    r = memcheck([str(hosts["plain"]), str(model), "--no-fork", "--sequences", "2", "--steps",
-                  "20", "--threads", "2", "--sweep", "1", "--states", str(states)], library, tmp_path)
+    # a fixed seed and no sweep: a stiff hostile parameter can make one step take a second
+    # natively (the integrator's step limit then discards it), a minute under valgrind
+    r = memcheck([str(hosts["plain"]), str(model), "--no-fork", "--seed", "5", "--sequences",
+                  "3", "--steps", "15", "--threads", "2", "--sweep", "0", "--states",
+                  str(states)], library, tmp_path)
     assert r.returncode == 0, r.log_tail
     assert not r.invalid, "invalid accesses in the FMU:\n" + "\n".join(r.invalid)
     assert not r.definitely_lost, "definite leaks in the FMU:\n" + "\n".join(r.definitely_lost)

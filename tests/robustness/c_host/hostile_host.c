@@ -7,6 +7,7 @@
  *   hostile_host MODEL [--sequences N] [--steps N] [--seed S] [--states LIST]
  *                      [--threads N] [--sweep N] [--dump-state cs|me OUT] [--no-fork]
  *                      [--timeout S]
+ *   --trace: every call and its status on stderr
  *   --sweep N: N hostile values per settable variable and interface type (default: all)
  *
  * MODEL is a small text file, one item a line (written from the modelDescription by
@@ -267,8 +268,11 @@ static void mix(Ctx *ctx, const void *data, size_t size) { /* FNV-1a of all that
 /* The bookkeeping of one call: counted, mixed into the digest, and a status of Discard or
  * worse without a message logged during the call is a finding. `before` is ctx->messages
  * before the call. */
+static int opt_trace = 0; /* --trace: every call and its status on stderr */
+
 static int done(Ctx *ctx, const char *call, long before, int status) {
     ctx->n->calls++;
+    if (opt_trace) fprintf(stderr, "%s %s -> %s\n", ctx->job, call, status_text(status));
     mix(ctx, &status, sizeof status);
     if (status >= fmi2Discard && ctx->messages == before)
         finding(ctx, &ctx->n->missing_messages, "%s returned %s with no message logged", call,
@@ -1190,6 +1194,7 @@ int main(int argc, char **argv) {
     for (i = 2; i < argc; i++) {
         const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
         if (!strcmp(a, "--no-fork")) { opt_fork = 0; continue; }
+        if (!strcmp(a, "--trace")) { opt_trace = 1; continue; }
         if (!v) { fprintf(stderr, "hostile_host: %s needs a value\n", a); return 1; }
         if (!strcmp(a, "--sequences")) sequences = atoi(v);
         else if (!strcmp(a, "--steps")) opt_steps = atoi(v);
