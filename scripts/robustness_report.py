@@ -10,17 +10,25 @@ loaded by path):
 - every single-bit flip of a serialised state and the crafted bad states, on the FMU's
   sources built with AddressSanitizer/UBSan (sanitized_states.py);
 - the rejection cases of fmu_runs.py (bad values, with the FMU's logged messages);
+- the generic hostile host (hostile_host.py, c_host/hostile_host.c) on every native FMU in FMI
+  2.0 and FMI 3.0, Co-Simulation and Model Exchange, on the FMU's sources built with
+  AddressSanitizer/UBSan, with many more sequences and crafted states than the tests;
 
 and writes the numbers into docs/robustness.md (a generated file: rerun this script rather
 than editing it).
 
     python scripts/robustness_report.py [--sequences N] [--steps N] [--out docs/robustness.md]
+        [--hostile-sequences N] [--hostile-states N] [--only-hostile]
+
+--only-hostile runs the hostile host alone and replaces its section ("## Hostile host", the
+last one) of the existing report, keeping the rest as it was generated.
 """
 
 from __future__ import annotations
 
 import argparse
 import platform
+import re
 import shutil
 import sys
 import tempfile
@@ -33,6 +41,7 @@ sys.path[:0] = [str(ROOT), str(ROOT / "tests" / "robustness")]  # the robustness
 
 import call_sequences as seq  # noqa: E402
 import fmu_runs as runs  # noqa: E402
+import hostile_host as hostile  # noqa: E402
 import memcheck as mem  # noqa: E402
 import robustness_support as conf  # noqa: E402
 import sanitized_states as states  # noqa: E402
@@ -94,7 +103,111 @@ def rejection_section(fmu) -> list:
     return [runs.rejection_of(fmu, name, value) for name, value, _ in runs.BAD_VALUES]
 
 
-def render(results: dict, args, elapsed: float) -> str:
+HOSTILE_TITLE = "## Hostile host"
+
+
+def hostile_section(path: Path, work: Path, args) -> dict:
+    """The hostile host on one FMU variant (its sources built with the sanitizers)."""
+    started = time.perf_counter()
+    fmu = conf.unzip_fmu(str(hostile.current_variant(path)))
+    host = hostile.compile_host(work, sanitized=True)
+    library = states.build_sanitized_library(fmu, work / f"{fmu.model_identifier}_asan.so")
+    model = hostile.write_model(fmu, library, work / "model.txt")
+    listing = hostile.crafted_states(host, model, fmu, work, seed=2021, n=args.hostile_states)
+    run = hostile.run_host(host, model, "--sequences", str(args.hostile_sequences), "--steps",
+                           "50", "--threads", "4", "--seed", "2021", "--states", str(listing),
+                           timeout=3600)
+    distinct: dict[str, int] = {}
+    for line in run.findings:
+        head, _, text = line.partition(": ")
+        words = head.split()
+        if not words:
+            continue
+        kind = next((w[5:] for w in words if w.startswith("kind=")), "?")
+        text = re.sub(r"\(seed \d+\)|sequence \d+", "", text).replace("-nan", "nan")
+        key = f"{words[0]} ({kind}): {text}"
+        distinct[key] = distinct.get(key, 0) + 1
+    return {"counts": run.counts, "distinct": distinct, "sanitizer": run.sanitizer,
+            "returncode": run.returncode, "seconds": time.perf_counter() - started}
+
+
+def render_hostile(results: dict, args) -> list[str]:
+    lines = [HOSTILE_TITLE, "",
+             "`tests/robustness/c_host/hostile_host.c` (driven by `tests/robustness/"
+             "hostile_host.py`; `tests/robustness/test_hostile_host.py` runs it with few "
+             "sequences under ASan/UBSan and once per FMU under valgrind) loads each FMU's "
+             "`sources/` built with `-fsanitize=address,undefined -fno-sanitize-recover=all` "
+             f"and runs, per FMU and FMI version: {args.hostile_sequences} seeded random "
+             "call sequences of up to 50 operations (Co-Simulation and Model Exchange "
+             "alternating: legal and illegal call orders, every settable variable set to "
+             "NaN, ±inf, ±DBL_MAX, denormals, huge and negative integers and values just "
+             "outside the declared range; ME: Euler steps with the event iteration, state "
+             "jumps to huge finite values and by big angles followed by the event iteration, "
+             "bounded at 100 updates); a sweep of every hostile value of every settable "
+             f"variable on a fresh instance; {args.hostile_states} crafted states per "
+             "interface type (one or two fields of a serialised state replaced by a hostile "
+             "value, the CRC-32 recomputed by `sanitized_states.hostile_variants`), "
+             "de-serialised, restored and stepped; and 4 sequences per interface type run "
+             "in 4 threads at once and then alone (digests of every status and value read "
+             "must be bit-identical). After every call that returned OK or Warning, every "
+             "Real output, derivative and event indicator is read: a non-finite value read "
+             "with status OK is a violation. Every Discard, Error or Fatal must come with a "
+             "logged message; an illegal call (non-finite or out-of-range value, bad step, "
+             "a function of the other interface type) must be refused. Each job runs in a "
+             "child process: a crash or a sanitizer report (which ends the child) and a job "
+             "that does not end within 60 s are counted.", "",
+             "| FMU | FMI | sequences | swept values | FMI calls | crafted states (accepted) | "
+             "thread runs | "
+             "violations | refusals without a message | illegal calls accepted | crashes | "
+             "hangs | thread mismatches | sanitizer reports | seconds |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for name, r in results.items():
+        c = r["counts"]
+        fmu, _, version = name.rpartition("-fmi")
+        lines.append(f"| {fmu} | {version[0]}.0 | {c.get('sequences')} | {c.get('swept')} | "
+                     f"{c.get('calls')} | "
+                     f"{c.get('states')} ({c.get('states_accepted')}) | "
+                     f"{c.get('thread_runs')} | {c.get('violations')} | "
+                     f"{c.get('missing_messages')} | {c.get('accepted_illegal')} | "
+                     f"{c.get('crashes')} | {c.get('hangs')} | {c.get('thread_mismatches')} | "
+                     f"{len(r['sanitizer'])} | {r['seconds']:.0f} |")
+    found = [(name, key, n) for name, r in results.items() for key, n in r["distinct"].items()]
+    lines.append("")
+    if not found:
+        lines += ["No finding: every value read after a successful call was finite, every "
+                  "refusal came with a message, every illegal call was refused, no crash, "
+                  "no hang, threads and sequential runs agreed.", ""]
+        return lines
+    lines += [f"### Findings ({len(found)} distinct; how often each occurred)", "",
+              "| FMU | finding | times |", "|---|---|---:|"]
+    for name, key, n in sorted(found, key=lambda x: (x[0], -x[2], x[1]))[:400]:
+        lines.append(f"| {name} | {key.replace('|', chr(92) + '|')} | {n} |")
+    if len(found) > 400:
+        lines.append(f"| | ({len(found) - 400} more) | |")
+    lines.append("")
+    return lines
+
+
+def run_hostile(args) -> dict:
+    results = {}
+    for path in hostile.variants():
+        name = hostile.variant_id(path)
+        print(f"{name}: hostile host ...", flush=True)
+        work = Path(tempfile.mkdtemp(prefix="robustness_hostile_"))
+        try:
+            results[name] = hostile_section(path, work, args)
+        finally:
+            shutil.rmtree(work, ignore_errors=True)
+        print(f"  {results[name]['counts']}", flush=True)
+    return results
+
+
+def hostile_failed(results: dict) -> bool:
+    return any(r["sanitizer"] or r["returncode"] or any(
+        r["counts"].get(k, 1) for k in hostile.FAILURES) for r in results.values())
+
+
+def render(results: dict, args, elapsed: float, hostile_results: dict) -> str:
     lines = [
         "# Robustness of the native FMUs",
         "",
@@ -124,7 +237,9 @@ def render(results: dict, args, elapsed: float) -> str:
         "setters refuse, invalid modes, times and sizes; each is de-serialised, and if "
         "accepted restored and stepped;",
         "- **rejections**: bad values set before initialisation; the call that refused each "
-        "and the FMU's logged message.",
+        "and the FMU's logged message;",
+        "- **hostile host**: a generic C host for FMI 2.0 and 3.0, Co-Simulation and Model "
+        "Exchange, under the sanitizers (the last section, with its own summary).",
         "",
         "## Summary",
         "",
@@ -201,7 +316,17 @@ def render(results: dict, args, elapsed: float) -> str:
                 lines.append(f"| {x.name} | {x.value!r} | {x.where or '**accepted**'} | "
                              f"{message} |")
     lines.append("")
-    return "\n".join(lines)
+    return "\n".join(lines + render_hostile(hostile_results, args))
+
+
+def splice_hostile(text: str, hostile_results: dict, args) -> str:
+    """The existing report with its hostile-host section replaced (or appended)."""
+    head = text.split("\n" + HOSTILE_TITLE + "\n")[0].rstrip("\n")
+    stamp = (f"{datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC: the hostile-host section "
+             "alone was regenerated (`--only-hostile`); the other sections are from the run "
+             "dated above.")
+    return "\n".join([head, "", *render_hostile(hostile_results, args)[:2], stamp, "",
+                      *render_hostile(hostile_results, args)[2:]])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -209,7 +334,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sequences", type=int, default=2000)
     parser.add_argument("--steps", type=int, default=50)
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "robustness.md")
+    parser.add_argument("--hostile-sequences", type=int, default=200)
+    parser.add_argument("--hostile-states", type=int, default=100)
+    parser.add_argument("--only-hostile", action="store_true",
+                        help="run the hostile host only; replace its section of --out")
     args = parser.parse_args(argv)
+    if args.only_hostile:
+        hostile_results = run_hostile(args)
+        old = args.out.read_text(encoding="utf-8") if args.out.exists() else ""
+        args.out.write_text(splice_hostile(old, hostile_results, args), encoding="utf-8")
+        print(f"wrote {args.out}")
+        return 1 if hostile_failed(hostile_results) else 0
 
     started = time.perf_counter()
     results = {}
@@ -233,13 +368,14 @@ def main(argv: list[str] | None = None) -> int:
     if not results:
         print("no native FMU found (build them first: python build_fmu.py)", file=sys.stderr)
         return 1
-    text = render(results, args, time.perf_counter() - started)
+    hostile_results = run_hostile(args)
+    text = render(results, args, time.perf_counter() - started, hostile_results)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(text, encoding="utf-8")
     print(f"wrote {args.out}")
     bad = any(r["sequences"]["failure"] or any(
         not x.clean for x in r["memory"].get("reports", {}).values()) for r in results.values())
-    return 1 if bad else 0
+    return 1 if bad or hostile_failed(hostile_results) else 0
 
 
 if __name__ == "__main__":

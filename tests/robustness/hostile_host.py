@@ -17,8 +17,8 @@ from robustness_support import DIST, NativeFmu, current_fmu, fmi_headers, native
 from sanitized_states import SANITIZE, SANITIZER_MARKS, hostile_variants
 
 HOST_SOURCE = Path(__file__).with_name("c_host") / "hostile_host.c"
-COUNTS = ("sequences", "calls", "violations", "missing_messages", "accepted_illegal", "crashes",
-          "hangs", "states", "states_accepted", "thread_runs", "thread_mismatches")
+COUNTS = ("sequences", "swept", "calls", "violations", "missing_messages", "accepted_illegal",
+          "crashes", "hangs", "states", "states_accepted", "thread_runs", "thread_mismatches")
 #: Counts that must be zero.
 FAILURES = ("violations", "missing_messages", "accepted_illegal", "crashes", "hangs",
             "thread_mismatches")

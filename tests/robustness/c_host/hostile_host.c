@@ -199,7 +199,7 @@ static int load_functions(Library lib) {
 
 /* ---- counters and one instance's context ---------------------------------------------------- */
 typedef struct {
-    long sequences, calls, violations, missing_messages, accepted_illegal, crashes, hangs,
+    long sequences, swept, calls, violations, missing_messages, accepted_illegal, crashes, hangs,
         states, states_accepted, thread_runs, thread_mismatches;
 } Counts;
 
@@ -873,7 +873,7 @@ static void sweep(Ctx *ctx, int kind, const Var *v) {
         char what[320];
         int after = !strcmp(v->causality, "input") || !strcmp(v->variability, "tunable");
         if (M.fmi == 3 && v->type == 'B' && x != 0.0 && x != 1.0) continue;
-        ctx->n->sequences++;
+        ctx->n->swept++;
         ctx->inst = instantiate(ctx, kind, M.token);
         if (!ctx->inst) return;
         snprintf(what, sizeof what, "%s = %.17g", v->name, x);
@@ -1118,6 +1118,7 @@ static void run_job(const Job *j, Counts *n) {
 
 static void add(Counts *a, const Counts *b) {
     a->sequences += b->sequences;
+    a->swept += b->swept;
     a->calls += b->calls;
     a->violations += b->violations;
     a->missing_messages += b->missing_messages;
@@ -1257,10 +1258,10 @@ int main(int argc, char **argv) {
         describe(&jobs[i], label, sizeof label);
         run_isolated(&jobs[i], &total, label);
     }
-    printf("SUMMARY fmi=%d sequences=%ld calls=%ld violations=%ld missing_messages=%ld "
+    printf("SUMMARY fmi=%d sequences=%ld swept=%ld calls=%ld violations=%ld missing_messages=%ld "
            "accepted_illegal=%ld crashes=%ld hangs=%ld states=%ld states_accepted=%ld "
            "thread_runs=%ld thread_mismatches=%ld\n",
-           M.fmi, total.sequences, total.calls, total.violations, total.missing_messages,
+           M.fmi, total.sequences, total.swept, total.calls, total.violations, total.missing_messages,
            total.accepted_illegal, total.crashes, total.hangs, total.states,
            total.states_accepted, total.thread_runs, total.thread_mismatches);
     library_close(lib);
