@@ -25,7 +25,7 @@ import hostile_host as hh
 import pytest
 from memcheck import VALGRIND, memcheck
 from robustness_support import unzip_fmu
-from sanitized_states import build_sanitized_library
+from sanitized_states import SANITIZE, build_sanitized_library
 
 VARIANTS = hh.variants()
 #: Few sequences: the CI run; scripts/robustness_report.py makes the large one.
@@ -101,8 +101,8 @@ FAKE_FMU = r"""
 /* One Real input (vr 1, declared 0..1), one Real output (vr 2), one state, one indicator.
  * Planted: output = 1/input (inf at 0, accepted with OK); a NaN input is refused without a
  * message; an input above 1 is accepted; NewDiscreteStates always needs another iteration;
- * input = -1e300 crashes; and the output counts the instances of the process (global state:
- * a sequence run again gives other values). */
+ * input = -1e300 crashes, 1e300 writes past a block (found by ASan); and the output counts
+ * the instances of the process (global state: a sequence run again gives other values). */
 typedef struct { fmi2CallbackFunctions cb; double u; long serial; } F;
 static long instances;
 #define S(name) fmi2Status name
@@ -128,6 +128,7 @@ S(fmi2SetReal)(fmi2Component c, const fmi2ValueReference vr[], size_t n, const f
     F *f = c;
     if (n != 1 || vr[0] != 1) return refuse(c);
     if (v[0] == -1e300) abort();
+    if (v[0] == 1e300) { char *p = malloc(4); p[4] = 1; free(p); } /* heap overflow */
     if (isnan(v[0])) return fmi2Error; /* planted: no message */
     if (v[0] < 0.0) return refuse(c);
     f->u = v[0]; /* planted: above the declared max 1 accepted; 0 accepted */
@@ -197,22 +198,28 @@ ERR_ANY(fmi2GetStringStatus, const fmi2StatusKind k, fmi2String *s)
 """
 
 
-def test_the_harness_finds_planted_bugs(hosts: dict[str, Path], tmp_path: Path) -> None:
-    """A fake FMU that returns OK with an infinite output, refuses without a message, accepts
-    a value above its declared maximum, never ends its event iteration, crashes on one value
-    and shares a counter between instances: every one of these counts is non-zero."""
+def _fake_fmu(tmp_path: Path, flags: tuple[str, ...]) -> Path:
     from robustness_support import fmi_headers
 
     source = tmp_path / "fake.c"
     source.write_text(FAKE_FMU)
-    library = tmp_path / "fake.so"
-    subprocess.run(["gcc", "-std=c99", "-shared", "-fPIC", "-Wno-unused-parameter",
-                    f"-I{fmi_headers()}", str(source), "-o", str(library), "-lm"], check=True,
-                   capture_output=True, text=True)
-    model = tmp_path / "model.txt"
+    library = tmp_path / ("fake_asan.so" if flags else "fake.so")
+    subprocess.run(["gcc", "-std=c99", "-shared", "-fPIC", *flags, f"-I{fmi_headers()}",
+                    str(source), "-o", str(library), "-lm"], check=True, capture_output=True,
+                   text=True)
+    model = tmp_path / f"model_{library.stem}.txt"
     model.write_text(f"fmi 2\nlibrary {library}\ntoken {{fake}}\nkinds cs me\nstates 1\n"
                      "indicators 1\nvar 1 R input continuous 0 1 0.5 u\n"
                      "var 2 R output continuous - - - y\n")
+    return model
+
+
+def test_the_harness_finds_planted_bugs(hosts: dict[str, Path], tmp_path: Path) -> None:
+    """A fake FMU that returns OK with an infinite output, refuses without a message, accepts
+    a value above its declared maximum, never ends its event iteration, crashes on one value
+    and counts its instances (global state): every one of these counts is non-zero; built
+    with the sanitizers, its heap overflow is reported."""
+    model = _fake_fmu(tmp_path, ())
     run = hh.run_host(hosts["plain"], model, "--sequences", "6", "--steps", "30", "--threads",
                       "2")
     assert run.returncode == 0, run.stderr
@@ -220,3 +227,6 @@ def test_the_harness_finds_planted_bugs(hosts: dict[str, Path], tmp_path: Path) 
     assert c["violations"] > 0 and any("output y = inf" in f for f in run.findings), c
     assert c["missing_messages"] > 0 and c["accepted_illegal"] > 0, c
     assert c["hangs"] > 0 and c["crashes"] > 0 and c["thread_mismatches"] > 0, c
+    assert not run.sanitizer
+    run = hh.run_host(hosts["asan"], _fake_fmu(tmp_path, SANITIZE), "--sequences", "0")
+    assert "AddressSanitizer" in run.sanitizer and run.counts["crashes"] >= 1, run.counts

@@ -806,6 +806,10 @@ static void sequence(Ctx *ctx, int kind, int steps) {
     }
     ctx->inst = instantiate(ctx, kind, M.token);
     if (!ctx->inst) return;
+    if (below(ctx, 4) == 0) /* before initialisation */
+        must_refuse(ctx, kind == CS ? "DoStep" : "EnterEventMode",
+                    kind == CS ? do_step(ctx, 0.0, 1e-4) : enter_event_mode(ctx),
+                    "an instance not initialised");
     for (k = below(ctx, 5); k > 0; k--) {
         const Var *v = &M.vars[below(ctx, M.n_vars)];
         if (settable(v)) set_hostile(ctx, v, below(ctx, 2));
