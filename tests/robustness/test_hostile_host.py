@@ -3,7 +3,7 @@ native FMU, FMI 2.0 and FMI 3.0, Co-Simulation and Model Exchange: call sequence
 values, a sweep of every settable variable, crafted states with a recomputed CRC-32, ME state
 jumps with a bounded event iteration, and threads compared with sequential runs.
 
-Oracles: the finiteness of every Real output, derivative and event indicator read with
+Oracles: the finiteness of every Real output, local, derivative and event indicator read with
 status OK (no model output may be inf or NaN), the FMI rule that an error comes with a
 logged message, the declared ranges of the modelDescription (a value outside them must be
 refused), bit-identical digests of the same sequence run in a thread and alone, and the

@@ -32,8 +32,8 @@
  *   - threads (--threads N): N sequences in N instances, one pthread each, concurrently, then
  *     the same sequences one after the other: the digests of every status and value read must
  *     be bit-identical.
- * After every call that returned OK or Warning, every Real output (and in ME every derivative
- * and event indicator) is read; a read that returns OK with a non-finite value is a violation.
+ * After every call that returned OK or Warning, every Real output, local variable and
+ * calculated parameter (and in ME every derivative and event indicator) is read; a read that returns OK with a non-finite value is a violation.
  * A call that returns Discard, Error or Fatal must have logged a message during that call. An
  * illegal call (a non-finite or out-of-range value, a step of non-positive size or at a wrong
  * time, a function of the other interface type) that returns OK is counted as accepted.
@@ -116,7 +116,11 @@ static int read_model(const char *path) {
             v->min = strcmp(mn, "-") ? strtod(mn, NULL) : NAN;
             v->max = strcmp(mx, "-") ? strtod(mx, NULL) : NAN;
             v->start = strcmp(st, "-") ? strtod(st, NULL) : NAN;
-            if (v->type == 'R' && !strcmp(v->causality, "output")) {
+            /* checked after every call: outputs, and the locals and calculated parameters a
+             * host can read as well */
+            if (v->type == 'R' && (!strcmp(v->causality, "output") ||
+                                   !strcmp(v->causality, "local") ||
+                                   !strcmp(v->causality, "calculatedParameter"))) {
                 M.out_var[M.n_out] = M.n_vars - 1;
                 M.out_vr[M.n_out++] = vr;
             }
@@ -579,8 +583,9 @@ static void check_values(Ctx *ctx, const char *after, const double *values, size
     for (k = 0; k < n; k++)
         if (!isfinite(values[k])) {
             if (what[0] == 'o')
-                finding(ctx, &ctx->n->violations, "after %s: output %s = %g (read with status "
-                        "%s)", after, M.vars[M.out_var[k]].name, values[k], status_text(status));
+                finding(ctx, &ctx->n->violations, "after %s: %s %s = %g (read with status %s)",
+                        after, M.vars[M.out_var[k]].causality, M.vars[M.out_var[k]].name,
+                        values[k], status_text(status));
             else
                 finding(ctx, &ctx->n->violations, "after %s: %s %lu = %g (read with status %s)",
                         after, what, (unsigned long)k, values[k], status_text(status));
