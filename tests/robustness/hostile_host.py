@@ -13,7 +13,14 @@ import subprocess
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from robustness_support import DIST, NativeFmu, current_fmu, fmi_headers, native_fmu_paths
+from robustness_support import (
+    DIST,
+    NativeFmu,
+    current_fmu,
+    fmi_headers,
+    native_fmu_paths,
+    registry_identifiers,
+)
 from sanitized_states import SANITIZE, SANITIZER_MARKS, hostile_variants
 
 HOST_SOURCE = Path(__file__).with_name("c_host") / "hostile_host.c"
@@ -26,22 +33,17 @@ TYPES = {"Real": "R", "Float64": "R", "Integer": "I", "Int32": "I", "Boolean": "
 
 
 def variants() -> list[Path]:
-    """Every native FMU in FMI 2.0 (dist/<name>.fmu) and FMI 3.0 (dist/fmi3/<name>.fmu, where
-    the build makes one)."""
+    """Every native FMU in FMI 2.0 (dist/<name>.fmu) and FMI 3.0 (dist/fmi3/<name>.fmu: the
+    build makes one for every registered native FMU)."""
     from gearfmu.build.native import fmi3_path
 
+    registered = set(registry_identifiers() or [])
     out = []
     for path in native_fmu_paths():
         out.append(path)
-        if fmi3_path(DIST, path.stem).exists() or path.stem in _registry():
+        if path.stem in registered or fmi3_path(DIST, path.stem).exists():
             out.append(fmi3_path(DIST, path.stem))
     return out
-
-
-def _registry() -> list[str]:
-    from robustness_support import registry_identifiers
-
-    return registry_identifiers() or []
 
 
 def variant_id(path: Path) -> str:

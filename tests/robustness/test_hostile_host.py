@@ -24,7 +24,7 @@ from pathlib import Path
 import hostile_host as hh
 import pytest
 from memcheck import VALGRIND, memcheck
-from robustness_support import unzip_fmu
+from robustness_support import registry_identifiers, unzip_fmu
 from sanitized_states import SANITIZE, build_sanitized_library
 
 VARIANTS = hh.variants()
@@ -46,8 +46,9 @@ def hosts(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
 
 def _fmu(path: Path):
-    if not path.exists() and path.parent.name == "fmi3" and path.stem not in hh._registry():
-        pytest.skip(f"{path} is not built")
+    if not path.exists() and path.parent.name == "fmi3" and path.stem not in (
+            registry_identifiers() or []):
+        pytest.skip(f"{path} is not built (and gearfmu.build cannot build it)")
     return unzip_fmu(str(hh.current_variant(path)))
 
 
