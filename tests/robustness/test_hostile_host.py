@@ -100,7 +100,8 @@ FAKE_FMU = r"""
 #include <string.h>
 #include "fmi2Functions.h"
 /* One Real input (vr 1, declared 0..1), one Real output (vr 2), one state, one indicator.
- * Planted: output = 1/input (inf at 0, accepted with OK); a NaN input is refused without a
+ * Planted: output = 1/input (inf at 0, accepted with OK), a NaN event indicator for an
+ * input above 1; a NaN input is refused without a
  * message; an input above 1 is accepted; NewDiscreteStates always needs another iteration;
  * input = -1e300 crashes, 1e300 writes past a block (found by ASan); and the output counts
  * the instances of the process (global state: a sequence run again gives other values). */
@@ -149,7 +150,8 @@ S(fmi2GetDerivatives)(fmi2Component c, fmi2Real d[], size_t n) {
     (void)c; if (n) d[0] = 0.0; return fmi2OK;
 }
 S(fmi2GetEventIndicators)(fmi2Component c, fmi2Real z[], size_t n) {
-    (void)c; if (n) z[0] = 1.0; return fmi2OK;
+    if (n) z[0] = ((F *)c)->u > 1.0 ? NAN : 1.0; /* planted: NaN above the range */
+    return fmi2OK;
 }
 S(fmi2GetContinuousStates)(fmi2Component c, fmi2Real x[], size_t n) {
     (void)c; if (n) x[0] = 0.0; return fmi2OK;
@@ -226,6 +228,7 @@ def test_the_harness_finds_planted_bugs(hosts: dict[str, Path], tmp_path: Path) 
     assert run.returncode == 0, run.stderr
     c = run.counts
     assert c["violations"] > 0 and any("output y = inf" in f for f in run.findings), c
+    assert any("event indicator 0 = nan" in f for f in run.findings), c
     assert c["missing_messages"] > 0 and c["accepted_illegal"] > 0, c
     assert c["hangs"] > 0 and c["crashes"] > 0 and c["thread_mismatches"] > 0, c
     assert not run.sanitizer
