@@ -32,12 +32,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import safezip
+from ..host.interface import Interface, InterfaceError, Value, Variable, read_interface
 from .schedule import Change, Event, Ramp, as_event, by_port, problem
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "ssm": "http://ssp-standard.org/SSP1/SystemStructureParameterMapping",
 }
 #: Annotation type carrying gearfmu's run settings (ignored by other engines).
 RUN_ANNOTATION = "org.gearfmu.run"
@@ -64,10 +66,16 @@ class Port:
         return f"{self.component}.{self.variable}"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Connection:
     source: Port
     target: Port
+    #: What the target is given of the source's value (ssp.Transform): (factor, offset) of a
+    #: Real connection, target = factor * source + offset (a unit conversion, then an
+    #: ssc:LinearTransformation, composed over the hops through system connectors); a dict
+    #: source value -> target value of an Integer, Boolean or Enumeration mapping (values it
+    #: does not list pass unchanged); None: the value as it is.
+    transform: tuple[float, float] | dict | None = None
 
 
 @dataclass
@@ -75,7 +83,9 @@ class Component:
     name: str
     fmu: Path
     #: Start values from the SSD's parameter bindings (parameters, or unconnected inputs).
-    start_values: dict[str, float | int] = field(default_factory=dict)
+    start_values: dict[str, float | int | bool | str] = field(default_factory=dict)
+    #: The FMU's declared interface (gearfmu.host), read once by the reader.
+    interface: Interface | None = field(default=None, repr=False, compare=False)
 
 
 @dataclass
@@ -102,6 +112,11 @@ class System:
     settings: RunSettings
     #: Keeps an archive's extraction folder alive as long as the system (until close()).
     _workdir: _Archive | None = field(default=None, repr=False)
+
+    def port(self, text: str) -> Port | None:
+        """The Port "component.variable" names (a nested system's components are named
+        "subsystem.component": the longest component name `text` starts with), or None."""
+        return _port_of(self.components, text)
 
     def close(self) -> None:
         """Remove what was extracted of an archive (the FMUs then no longer exist)."""
@@ -202,60 +217,719 @@ def _archive_member(source: str) -> str | None:
     return safezip.safe_name(posixpath.normpath(source))
 
 
-def _declared(var, name: str) -> float | None:
-    text = getattr(var, name, None)
-    if text is None and getattr(var, "declaredType", None) is not None:
-        text = getattr(var.declaredType, name, None)
-    try:
-        return None if text is None else float(text)
-    except ValueError:
+# ---- what the reader implements: every element and attribute it knows ------------------------
+_BASE = frozenset({"id", "description"})
+_META = frozenset({"author", "fileversion", "copyright", "license", "generationTool",
+                   "generationDateAndTime"})
+#: Graphical elements: they place things on a diagram and have no effect on a run.
+_GRAPHICAL = {
+    "ssd:ElementGeometry": {"x1", "y1", "x2", "y2", "rotation", "iconSource", "iconRotation",
+                            "iconFlip", "iconFixedAspectRatio"},
+    "ssd:ConnectorGeometry": {"x", "y"}, "ssd:ConnectionGeometry": {"pointsX", "pointsY"},
+    "ssd:SystemGeometry": {"x1", "y1", "x2", "y2"}, "ssd:GraphicalElements": set(),
+    "ssd:Note": {"x1", "y1", "x2", "y2", "text"},
+}
+#: Element (prefixed name) -> the attributes the reader honours (docs/cosimulation.md, "SSP
+#: 1.0 support"). Anything else in an SSD, .ssv or .ssm is refused by name.
+IMPLEMENTED: dict[str, frozenset[str]] = {name: frozenset(attrs) for name, attrs in {
+    "ssd:SystemStructureDescription": {"version", "name", *_BASE, *_META},
+    "ssd:System": {"name", *_BASE}, "ssd:Elements": set(),
+    "ssd:Component": {"name", "type", "source", "implementation", *_BASE},
+    "ssd:Connectors": set(), "ssd:Connector": {"name", "kind", *_BASE},
+    "ssc:Real": {"unit"}, "ssc:Integer": set(), "ssc:Boolean": set(), "ssc:String": set(),
+    "ssc:Enumeration": {"name", *_BASE}, "ssd:Enumerations": set(), "ssc:Item": {"name", "value"},
+    "ssd:ParameterBindings": set(),
+    "ssd:ParameterBinding": {"type", "source", "sourceBase", "prefix", *_BASE},
+    "ssd:ParameterValues": set(), "ssd:ParameterMapping": {"type", "source", "sourceBase", *_BASE},
+    "ssd:Connections": set(),
+    "ssd:Connection": {"startElement", "startConnector", "endElement", "endConnector",
+                       "suppressUnitConversion", *_BASE},
+    "ssc:LinearTransformation": {"factor", "offset"}, "ssc:BooleanMappingTransformation": set(),
+    "ssc:IntegerMappingTransformation": set(), "ssc:EnumerationMappingTransformation": set(),
+    "ssc:MapEntry": {"source", "target"},
+    "ssd:DefaultExperiment": {"startTime", "stopTime"},
+    "ssd:Annotations": set(), "ssc:Annotation": {"type"},
+    "ssd:Units": set(), "ssc:Unit": {"name", *_BASE},
+    "ssc:BaseUnit": {"kg", "m", "s", "A", "K", "mol", "cd", "rad", "factor", "offset"},
+    "ssv:ParameterSet": {"version", "name", *_BASE, *_META}, "ssv:Parameters": set(),
+    "ssv:Parameter": {"name", *_BASE}, "ssv:Real": {"value", "unit"}, "ssv:Integer": {"value"},
+    "ssv:Boolean": {"value"}, "ssv:String": {"value"}, "ssv:Enumeration": {"value", "name"},
+    "ssv:Enumerations": set(), "ssv:Units": set(), "ssv:Annotations": set(),
+    "ssm:ParameterMapping": {"version", *_BASE, *_META},
+    "ssm:MappingEntry": {"source", "target", "suppressUnitConversion", *_BASE},
+    "ssm:Annotations": set(),
+    **_GRAPHICAL,
+}.items()}
+#: Elements the reader knows and refuses, with why (one line each).
+REFUSED: dict[str, str] = {
+    "ssd:SignalDictionaries": "signal dictionaries are not supported",
+    "ssd:SignalDictionary": "signal dictionaries are not supported",
+    "ssd:SignalDictionaryReference": "signal dictionaries are not supported",
+    "ssc:Binary": "Binary connectors are not supported",
+    "ssv:Binary": "Binary parameter values are not supported",
+}
+#: Annotation types whose content the reader honours (any other is refused by name).
+OSP_ANNOTATIONS = ("com.opensimulationplatform", "org.open-simulation-platform")
+HONOURED_ANNOTATIONS = (RUN_ANNOTATION, *OSP_ANNOTATIONS)
+FMU_TYPE = "application/x-fmu-sharedlibrary"
+_PREFIX = {uri: prefix for prefix, uri in NS.items()}
+
+
+def _qname(element: ET.Element) -> str:
+    """'ssd:Component' for an element of the SSP namespaces, else the tag as it is."""
+    tag = element.tag if isinstance(element.tag, str) else "?"
+    if tag.startswith("{"):
+        uri, _, local = tag[1:].partition("}")
+        return f"{_PREFIX[uri]}:{local}" if uri in _PREFIX else f"{{{uri}}}{local}"
+    return tag
+
+
+def _label(element: ET.Element) -> str:
+    name = element.get("name")
+    return f"{_qname(element)} {name!r}" if name is not None else _qname(element)
+
+
+def check_elements(label: str, root: ET.Element) -> None:
+    """Every element and attribute under root is one the reader implements (IMPLEMENTED), or
+    one SystemError_ line naming the file, the element and what is unsupported. The content
+    of an honoured annotation is checked by its own reader."""
+    stack = [root]
+    while stack:
+        element = stack.pop()
+        name = _qname(element)
+        if name in REFUSED:
+            raise SystemError_(f"{label}: {_label(element)}: {REFUSED[name]}")
+        if name not in IMPLEMENTED:
+            raise SystemError_(f"{label}: {_label(element)}: unsupported element")
+        for attribute in element.attrib:
+            if attribute not in IMPLEMENTED[name]:
+                raise SystemError_(f"{label}: {_label(element)}: unsupported attribute "
+                                   f"{attribute!r}")
+        if name == "ssc:Annotation":
+            kind = element.get("type", "")
+            if kind not in HONOURED_ANNOTATIONS:
+                raise SystemError_(f"{label}: ssc:Annotation {kind!r}: unsupported annotation "
+                                   f"type (honoured: {', '.join(HONOURED_ANNOTATIONS)})")
+            continue
+        if name == "ssd:ParameterMapping" and element.get("source") is None:
+            stack.extend(element)  # an inline ssm:ParameterMapping
+            continue
+        stack.extend(element)
+
+
+# ---- units (ssc:Units; an FMU's UnitDefinitions) --------------------------------------------
+BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+@dataclass(frozen=True)
+class Unit:
+    """A unit as SSP (and FMI) define it: value_SI = factor * value + offset, the SI value's
+    dimension the exponents of BASE_UNITS."""
+
+    name: str
+    exponents: tuple[int, ...]
+    factor: float = 1.0
+    offset: float = 0.0
+
+
+def unit_conversion(source: Unit, target: Unit) -> tuple[float, float]:
+    """(factor, offset) with which a value in `source` becomes one in `target`, or ValueError
+    if their dimensions differ."""
+    if source.exponents != target.exponents:
+        raise ValueError(f"{source.name!r} and {target.name!r} have different dimensions")
+    return source.factor / target.factor, (source.offset - target.offset) / target.factor
+
+
+def _read_units(label: str, parent: ET.Element | None, into: dict[str, Unit]) -> None:
+    if parent is None:
+        return
+    for element in parent.findall("ssc:Unit", NS):
+        name = element.get("name", "")
+        base = element.find("ssc:BaseUnit", NS)
+        where = f"{label}: ssc:Unit {name!r}"
+        if not name or base is None:
+            raise SystemError_(f"{where}: needs a name and an ssc:BaseUnit")
+        try:
+            exponents = tuple(int(base.get(b, "0")) for b in BASE_UNITS)
+            factor, offset = float(base.get("factor", "1")), float(base.get("offset", "0"))
+        except ValueError:
+            raise SystemError_(f"{where}: exponents are integers, factor and offset "
+                               "numbers") from None
+        if not (math.isfinite(factor) and math.isfinite(offset) and factor != 0):
+            raise SystemError_(f"{where}: factor and offset must be finite, factor non-zero")
+        into[name] = Unit(name, exponents, factor, offset)
+
+
+def _fmu_units(md) -> dict[str, Unit]:
+    units = {}
+    for u in getattr(md, "unitDefinitions", None) or []:
+        b = u.baseUnit
+        if b is not None and u.name:
+            units[u.name] = Unit(u.name, tuple(int(getattr(b, k) or 0) for k in BASE_UNITS),
+                                 float(b.factor), float(b.offset))
+    return units
+
+
+# ---- transformations -------------------------------------------------------------------------
+#: A connection's or mapping's transformation: (factor, offset) of a Real, target = factor *
+#: source + offset; or a map of source to target values (Integer, Boolean; Enumeration
+#: values by their integers); None: the value as it is.
+Transform = tuple[float, float] | dict | None
+
+
+def _compose(first: Transform, then: Transform) -> Transform:
+    """`then` applied after `first` (both linear, or one of them None)."""
+    if first is None:
+        return then
+    if then is None:
+        return first
+    if isinstance(first, tuple) and isinstance(then, tuple):
+        return then[0] * first[0], then[0] * first[1] + then[1]
+    assert isinstance(first, dict) and isinstance(then, dict)
+    keys = {*first, *then}
+    return {k: then.get(first.get(k, k), first.get(k, k)) for k in keys}
+
+
+def _bool(text: str | None) -> bool | None:
+    return {"true": True, "1": True, "false": False, "0": False}.get((text or "").strip())
+
+
+def _transformation(label: str, where: str, parent: ET.Element, kinds: tuple[str, str],
+                    enumerations: tuple[dict[str, int], dict[str, int]] | None) -> Transform:
+    """The ssc transformation under `parent` for a value of kind kinds[0] going to one of kind
+    kinds[1] (Variable.kind), or None. Enumeration names are translated with `enumerations`
+    (name -> value of the source's and the target's type)."""
+    found = [e for e in parent if _qname(e).endswith("Transformation")]
+    if not found:
         return None
+    if len(found) > 1:
+        raise SystemError_(f"{label}: {where}: more than one transformation")
+    element = found[0]
+    name = _qname(element)[4:]
+    expected = {"LinearTransformation": "real", "BooleanMappingTransformation": "boolean",
+                "IntegerMappingTransformation": "integer",
+                "EnumerationMappingTransformation": "integer"}[name]
+    if kinds[0] != expected or kinds[1] != expected:
+        raise SystemError_(f"{label}: {where}: ssc:{name} between a {kinds[0]} and a "
+                           f"{kinds[1]} value")
+    if name == "LinearTransformation":
+        try:
+            factor, offset = (float(element.get("factor", "1")),
+                              float(element.get("offset", "0")))
+        except ValueError:
+            raise SystemError_(f"{label}: {where}: ssc:LinearTransformation factor and offset "
+                               "are numbers") from None
+        if not (math.isfinite(factor) and math.isfinite(offset)):
+            raise SystemError_(f"{label}: {where}: ssc:LinearTransformation is not finite")
+        return factor, offset
+    mapping: dict = {}
+    for entry in element.findall("ssc:MapEntry", NS):
+        source, target = entry.get("source"), entry.get("target")
+        if name == "BooleanMappingTransformation":
+            key, value = _bool(source), _bool(target)
+        elif name == "IntegerMappingTransformation":
+            key = int(source) if source and re.fullmatch(r"[+-]?\d+", source) else None
+            value = int(target) if target and re.fullmatch(r"[+-]?\d+", target) else None
+        else:
+            if enumerations is None:
+                raise SystemError_(f"{label}: {where}: ssc:{name} of a variable without "
+                                   "enumeration items")
+            key, value = enumerations[0].get(source or ""), enumerations[1].get(target or "")
+        if key is None or value is None or key in mapping:
+            raise SystemError_(f"{label}: {where}: ssc:{name} MapEntry source={source!r} "
+                               f"target={target!r}: not a value of the variables, or twice")
+        mapping[key] = value
+    return mapping
 
 
-def _value(element: ET.Element, var) -> float | int | bool:
-    """The value of a parameter binding for the FMU variable `var` (fmpy's ModelVariable):
-    a finite Real; an integral Integer within 32 bits; a Boolean true/false/1/0; each
-    within the variable's declared min and max. ValueError says what is wrong."""
-    typed = [t for t in element if t.tag.startswith(f"{{{NS['ssv']}}}")]
+def apply_transform(transform: Transform, value):
+    """The value a transformation makes of `value` (a mapping passes unlisted values)."""
+    if transform is None:
+        return value
+    if isinstance(transform, tuple):
+        return transform[0] * value + transform[1]
+    return transform.get(value, value)
+
+
+# ---- reading a system ------------------------------------------------------------------------
+@dataclass
+class _Fmu:
+    """A component's FMU as the reader sees it."""
+
+    name: str  # hierarchical component name
+    component: Component
+    interface: Interface
+    units: dict[str, Unit]
+    enumerations: dict[str, dict[str, int]]  # variable -> item name -> value
+
+
+@dataclass
+class _Reader:
+    path: Path
+    ssd: Path
+    workdir: _Archive | None
+    units: dict[str, Unit] = field(default_factory=dict)
+    fmus: dict[str, _Fmu] = field(default_factory=dict)
+    #: Endpoint -> (driving endpoint, suppressUnitConversion, LinearTransformation / map,
+    #: where); an endpoint is ("fmu", component, variable) or ("sys", system path, connector).
+    drivers: dict[tuple, tuple] = field(default_factory=dict)
+    sys_units: dict[tuple, str] = field(default_factory=dict)
+    sys_kinds: dict[tuple, str] = field(default_factory=dict)
+    bindings: list[tuple] = field(default_factory=list)  # (scope, element, where) in order
+
+    def fail(self, where: str, message: str) -> SystemError_:
+        return _fail(self.path, where, message)
+
+    def resource(self, where: str, source: str) -> tuple[Path, str]:
+        """A file (.ssv, .ssm) a binding names: relative to the SSD, inside an archive one of
+        its members; with the label its errors carry."""
+        if _SCHEME.match(source) or source.startswith(("/", "\\")) or "#" in source:
+            raise self.fail(where, f"source {source!r}: only relative file names are supported")
+        label = f"{self.path}: {source}"
+        if self.workdir is None:
+            file = (self.ssd.parent / source).resolve()
+            if not file.is_file():
+                raise self.fail(where, f"{source} not found")
+        else:
+            member = _archive_member(source)
+            if member is None:
+                raise self.fail(where, f"source {source!r} points outside the archive: refused")
+            info = self.workdir.members.get(member)
+            if info is None:
+                raise self.fail(where, f"{source} not found in the archive")
+            if info.file_size > MAX_SSD_BYTES:
+                raise self.fail(where, f"{source}: {info.file_size} bytes uncompressed, more "
+                                f"than the limit of {MAX_SSD_BYTES}")
+            file = self.workdir.extract(member)
+        return file, label
+
+    def parse(self, file: Path, label: str, root_name: str) -> ET.Element:
+        with file.open("rb") as f:
+            data = f.read(MAX_SSD_BYTES + 1)
+        if len(data) > MAX_SSD_BYTES:
+            raise SystemError_(f"{label}: larger than the limit of {MAX_SSD_BYTES} bytes")
+        try:
+            root = ET.fromstring(data)
+        except ET.ParseError as exc:
+            raise SystemError_(f"{label}: not well-formed XML ({exc})") from None
+        if _qname(root) != root_name:
+            raise SystemError_(f"{label}: the root element is {_qname(root)}, not {root_name}")
+        check_elements(label, root)
+        return root
+
+
+def _fmu_of(reader: _Reader, name: str, element: ET.Element) -> _Fmu:
+    where = f"Component {name!r}"
+    kind = element.get("type", FMU_TYPE)
+    if kind != FMU_TYPE:
+        raise reader.fail(where, f"type {kind!r} is not supported (only {FMU_TYPE})")
+    implementation = element.get("implementation", "any")
+    if implementation not in ("any", "CoSimulation"):
+        raise reader.fail(where, f"implementation {implementation!r} is not supported (only "
+                          "any or CoSimulation: the master runs Co-Simulation FMUs)")
+    source = element.get("source")
+    if not source:
+        raise reader.fail(where, "no source attribute")
+    if "#" in source:
+        raise reader.fail(where, f"source {source!r}: fragment identifiers are not supported")
+    fmu = _component_fmu(reader.path, reader.ssd, reader.workdir, where, source)
+    try:
+        interface = read_interface(fmu, validate=False)
+    except InterfaceError as exc:
+        raise reader.fail(where, f"unreadable FMU {fmu.name}: {exc}") from None
+    if interface.co_simulation is None:
+        raise reader.fail(where, f"{fmu.name} is not a Co-Simulation FMU")
+    md = interface.model_description
+    enumerations = {}
+    for v in md.modelVariables:
+        items = getattr(getattr(v, "declaredType", None), "items", None)
+        if items:
+            enumerations[v.name] = {i.name: int(i.value) for i in items}
+    return _Fmu(name, Component(name, fmu, interface=interface), interface, _fmu_units(md),
+                enumerations)
+
+
+_KIND_OF_TYPE = {"ssc:Real": "real", "ssc:Integer": "integer", "ssc:Boolean": "boolean",
+                 "ssc:String": "string", "ssc:Enumeration": "integer"}
+
+
+def _connector_type(connector: ET.Element) -> tuple[str | None, str | None]:
+    """(kind, unit) of a connector's ssc type element (None, None without one)."""
+    for child in connector:
+        name = _qname(child)
+        if name in _KIND_OF_TYPE:
+            return _KIND_OF_TYPE[name], child.get("unit") if name == "ssc:Real" else None
+    return None, None
+
+
+def _unit(reader: _Reader, fmu: _Fmu | None, name: str) -> Unit | None:
+    """A unit by name: the SSD's (and its .ssv files') ssc:Units first, then the FMU's
+    UnitDefinitions (for a system connector: any FMU's)."""
+    if name in reader.units:
+        return reader.units[name]
+    for candidate in ([fmu] if fmu is not None else []) + list(reader.fmus.values()):
+        if name in candidate.units:
+            return candidate.units[name]
+    return None
+
+
+def _convert(reader: _Reader, where: str, source: tuple[str, _Fmu | None],
+             target: tuple[str, _Fmu | None]) -> tuple[float, float] | None:
+    """The conversion of a value in unit source[0] to target[0] (None if the same or either
+    is unknown); one line if they cannot be converted."""
+    (a, fa), (b, fb) = source, target
+    if not a or not b or a == b:
+        return None
+    ua, ub = _unit(reader, fa, a), _unit(reader, fb, b)
+    if ua is None or ub is None:
+        missing = a if ua is None else b
+        raise reader.fail(where, f"unit mismatch: {a!r} -> {b!r} (unit {missing!r} is not "
+                          "defined in ssd:Units or the FMU's UnitDefinitions)")
+    try:
+        factor, offset = unit_conversion(ua, ub)
+    except ValueError as exc:
+        raise reader.fail(where, f"unit mismatch: {a!r} -> {b!r} ({exc})") from None
+    return None if (factor, offset) == (1.0, 0.0) else (factor, offset)
+
+
+def _system(reader: _Reader, element: ET.Element, path: str) -> None:
+    """Flatten the ssd:System `element` (hierarchical name `path`, "" at the top) into the
+    reader: its components (named path.element), its subsystems, its connections and its
+    bindings (after those of its elements: a higher level takes precedence)."""
+    prefix = f"{path}." if path else ""
+    where_system = f"System {path or element.get('name', '')!r}"
+    for connector in element.findall("ssd:Connectors/ssd:Connector", NS):
+        cname = connector.get("name", "")
+        kind = connector.get("kind", "")
+        if kind not in ("input", "output"):
+            raise reader.fail(f"{where_system}, Connector {cname!r}",
+                              f"kind {kind!r}: system connectors of kind input or output are "
+                              "supported")
+        key = ("sys", path, cname)
+        if key in reader.sys_kinds:
+            raise reader.fail(f"{where_system}, Connector {cname!r}", "duplicate connector")
+        reader.sys_kinds[key] = kind
+        _, unit = _connector_type(connector)
+        if unit:
+            reader.sys_units[key] = unit
+    elements = element.find("ssd:Elements", NS)
+    names: dict[str, str] = {}  # element name -> "component" | "system"
+    for child in (list(elements) if elements is not None else []):
+        name = child.get("name", "")
+        if not name or name in names:
+            raise reader.fail(f"{_qname(child)} {name!r}", "missing or duplicate element name")
+        full = prefix + name
+        if _qname(child) == "ssd:System":
+            names[name] = "system"
+            _system(reader, child, full)
+            continue
+        names[name] = "component"
+        fmu = _fmu_of(reader, full, child)
+        reader.fmus[full] = fmu
+        for connector in child.findall("ssd:Connectors/ssd:Connector", NS):
+            _component_connector(reader, fmu, connector)
+        for binding in child.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+            reader.bindings.append((full, True, binding, f"Component {full!r}"))
+    for connection in element.findall("ssd:Connections/ssd:Connection", NS):
+        _connection(reader, connection, path, names)
+    for binding in element.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+        reader.bindings.append((path, False, binding, where_system))
+
+
+def _component_connector(reader: _Reader, fmu: _Fmu, connector: ET.Element) -> None:
+    cname = connector.get("name", "")
+    where = f"Component {fmu.name!r}, Connector {cname!r}"
+    var = fmu.interface.by_name.get(cname)
+    if var is None:
+        raise reader.fail(where, f"{fmu.component.fmu.name} has no variable {cname!r}")
+    kind = connector.get("kind", "")
+    if kind != var.causality and not (kind == "parameter" and var.causality == "input"):
+        raise reader.fail(where, f"kind {kind!r} but {cname} is an {var.causality} of "
+                          f"{fmu.component.fmu.name}")
+    ctype, unit = _connector_type(connector)
+    if ctype is not None and ctype != var.kind:
+        raise reader.fail(where, f"connector type {ctype} but {cname} is {var.type}")
+    if unit and var.unit and unit != var.unit:
+        # the FMU's unit is what its values are in: the connector's must at least convert
+        try:
+            _convert(reader, where, (var.unit, fmu), (unit, fmu))
+        except SystemError_:
+            raise reader.fail(where, f"unit {unit!r} but {fmu.component.fmu.name} declares "
+                              f"{var.unit!r}, which cannot be converted into each other"
+                              ) from None
+    if unit and not var.unit:
+        reader.sys_units[("fmu", fmu.name, cname)] = unit
+
+
+def _endpoint(reader: _Reader, where: str, path: str, names: dict[str, str],
+              element: str | None, connector: str, role: str) -> tuple:
+    prefix = f"{path}." if path else ""
+    if element is None or element == "":
+        key = ("sys", path, connector)
+        if key not in reader.sys_kinds:
+            raise reader.fail(where, f"the system has no connector {connector!r}")
+        return key
+    if element not in names:
+        raise reader.fail(where, f"unknown {role} element {element!r}")
+    if names[element] == "system":
+        key = ("sys", prefix + element, connector)
+        if key not in reader.sys_kinds:
+            raise reader.fail(where, f"system {element!r} has no connector {connector!r}")
+        return key
+    return ("fmu", prefix + element, connector)
+
+
+def _connection(reader: _Reader, element: ET.Element, path: str, names: dict[str, str]
+                ) -> None:
+    prefix = f"{path}." if path else ""
+    start_element, end_element = element.get("startElement"), element.get("endElement")
+    start_c, end_c = element.get("startConnector", ""), element.get("endConnector", "")
+    shown = [f"{prefix}{e}.{c}" if e else f"{path or '<system>'}.{c}"
+             for e, c in ((start_element, start_c), (end_element, end_c))]
+    where = f"Connection {shown[0]} -> {shown[1]}"
+    source = _endpoint(reader, where, path, names, start_element, start_c, "start")
+    target = _endpoint(reader, where, path, names, end_element, end_c, "end")
+    for key, role, causality in ((source, "start", "output"), (target, "end", "input")):
+        if key[0] != "fmu":
+            continue
+        fmu = reader.fmus[key[1]]
+        var = fmu.interface.by_name.get(key[2])
+        if var is None:
+            raise reader.fail(where, f"{fmu.component.fmu.name} has no variable {key[2]!r}")
+        if var.causality != causality:
+            raise reader.fail(where, f"{role} {key[1]}.{key[2]} is an {var.causality}, must be "
+                              f"an {causality}")
+    if target in reader.drivers:
+        first = reader.drivers[target][0]
+        raise reader.fail(where, f"causality clash: input {_show(target)} is already driven by "
+                          f"{_show(first)}")
+    suppress = element.get("suppressUnitConversion")
+    if suppress is not None and _bool(suppress) is None:
+        raise reader.fail(where, f"suppressUnitConversion {suppress!r} is not a boolean")
+    reader.drivers[target] = (source, bool(_bool(suppress)), element, where)
+
+
+def _show(key: tuple) -> str:
+    return f"{key[1]}.{key[2]}" if key[1] else key[2]
+
+
+def _resolve(reader: _Reader) -> list[Connection]:
+    """Every FMU input driven (through any system connectors) by an FMU output, with the
+    transformation of each hop composed: unit conversion, then the LinearTransformation or
+    mapping (SSP 1.0: a LinearTransformation takes the value already in the target's unit)."""
+    connections = []
+    for target in [k for k in reader.drivers if k[0] == "fmu"]:
+        transform: Transform = None
+        hops: list = []
+        key, seen = target, {target}
+        while key in reader.drivers:
+            source, suppress, element, where = reader.drivers[key]
+            hops.append((source, key, suppress, element, where))
+            if source[0] == "fmu" or source in seen:
+                break
+            seen.add(source)
+            key = source
+        source = hops[-1][0]
+        if source[0] != "fmu":
+            if source in seen:
+                raise reader.fail(hops[-1][4], "connections through system connectors form a "
+                                  "loop")
+            continue  # an unconnected system input: the FMU input keeps its start value
+        sv = reader.fmus[source[1]].interface.by_name[source[2]]
+        tv = reader.fmus[target[1]].interface.by_name[target[2]]
+        if sv.kind != tv.kind:
+            raise reader.fail(hops[0][4], f"type mismatch: {sv.type} -> {tv.type}")
+        current = _unit_of(reader, source)  # the unit the value is in along the way
+        for _, hop_target, suppress, element, where in reversed(hops):
+            unit = _unit_of(reader, hop_target)
+            if sv.kind == "real" and unit[0]:
+                if not suppress:
+                    transform = _compose(transform, _convert(reader, where, current, unit))
+                current = unit
+            enums = None
+            if sv.type == "Enumeration" and tv.type == "Enumeration":
+                enums = (reader.fmus[source[1]].enumerations.get(source[2], {}),
+                         reader.fmus[target[1]].enumerations.get(target[2], {}))
+            transform = _compose(transform, _transformation(
+                str(reader.path), where, element, (sv.kind, tv.kind), enums))
+        connections.append(Connection(Port(*source[1:]), Port(*target[1:]), transform))
+    return connections
+
+
+def _unit_of(reader: _Reader, key: tuple) -> tuple[str, _Fmu | None]:
+    """The unit of an endpoint's values: an FMU variable's own, else its connector's; a system
+    connector's declared unit (empty: no conversion at that hop)."""
+    if key[0] == "fmu":
+        fmu = reader.fmus[key[1]]
+        return fmu.interface.by_name[key[2]].unit or reader.sys_units.get(key, ""), fmu
+    return reader.sys_units.get(key, ""), None
+
+
+# ---- parameter values ------------------------------------------------------------------------
+def _parameter_set(reader: _Reader, binding: ET.Element, where: str
+                   ) -> tuple[ET.Element, str]:
+    """The ssv:ParameterSet of a binding (inline or its .ssv source) and its error label."""
+    kind = binding.get("type", "application/x-ssp-parameter-set")
+    if kind != "application/x-ssp-parameter-set":
+        raise reader.fail(where, f"ParameterBinding type {kind!r} is not supported")
+    if binding.get("sourceBase", "SSD") != "SSD":
+        raise reader.fail(where, "ParameterBinding sourceBase 'component' is not supported")
+    inline = binding.find("ssd:ParameterValues", NS)
+    source = binding.get("source")
+    if (source is None) == (inline is None):
+        raise reader.fail(where, "a ParameterBinding has either a source or ssd:ParameterValues")
+    if source is not None:
+        file, label = reader.resource(where, source)
+        root = reader.parse(file, label, "ssv:ParameterSet")
+        _read_units(label, root.find("ssv:Units", NS), reader.units)
+        return root, label
+    sets = [e for e in inline if _qname(e) == "ssv:ParameterSet"]
+    if len(sets) != 1 or len(inline) != 1:
+        raise reader.fail(where, "ssd:ParameterValues holds one ssv:ParameterSet")
+    _read_units(str(reader.path), sets[0].find("ssv:Units", NS), reader.units)
+    return sets[0], str(reader.path)
+
+
+def _mapping(reader: _Reader, binding: ET.Element, where: str
+             ) -> tuple[dict[str, ET.Element], str]:
+    """A binding's ssm:MappingEntry elements by source name (inline or from its .ssm)."""
+    element = binding.find("ssd:ParameterMapping", NS)
+    if element is None:
+        return {}, str(reader.path)
+    kind = element.get("type", "application/x-ssp-parameter-mapping")
+    if kind != "application/x-ssp-parameter-mapping":
+        raise reader.fail(where, f"ParameterMapping type {kind!r} is not supported")
+    if element.get("sourceBase", "SSD") != "SSD":
+        raise reader.fail(where, "ParameterMapping sourceBase 'component' is not supported")
+    source = element.get("source")
+    if source is not None:
+        if len(element):
+            raise reader.fail(where, "a ParameterMapping has either a source or content")
+        file, label = reader.resource(where, source)
+        root = reader.parse(file, label, "ssm:ParameterMapping")
+    else:
+        inner = [e for e in element if _qname(e) == "ssm:ParameterMapping"]
+        if len(inner) != 1 or len(element) != 1:
+            raise reader.fail(where, "ssd:ParameterMapping holds one ssm:ParameterMapping")
+        root, label = inner[0], str(reader.path)
+    entries: dict[str, ET.Element] = {}
+    for entry in root.findall("ssm:MappingEntry", NS):
+        name = entry.get("source", "")
+        if not name or not entry.get("target") or name in entries:
+            raise SystemError_(f"{label}: ssm:MappingEntry {name!r}: needs a source and a "
+                               "target, once per source")
+        entries[name] = entry
+    return entries, label
+
+
+def _target(reader: _Reader, scope: str, is_component: bool, name: str
+            ) -> tuple[_Fmu, str] | None:
+    """The (component, variable) a parameter name addresses in its scope: in a component its
+    variable; in a system a hierarchical name, element names joined by '.'."""
+    if is_component:
+        return reader.fmus[scope], name
+    prefix = f"{scope}." if scope else ""
+    best = None
+    for full in reader.fmus:  # the longest component name the parameter name starts with
+        if (full.startswith(prefix) and name.startswith(full[len(prefix):] + ".")
+                and (best is None or len(full) > len(best))):
+            best = full
+    if best is None:
+        return None
+    return reader.fmus[best], name[len(best) - len(prefix) + 1:]
+
+
+def _apply_bindings(reader: _Reader) -> None:
+    for scope, is_component, binding, where in reader.bindings:
+        parameter_set, label = _parameter_set(reader, binding, where)
+        entries, map_label = _mapping(reader, binding, where)
+        used: set[str] = set()
+        prefix = binding.get("prefix", "")
+        for parameter in parameter_set.findall("ssv:Parameters/ssv:Parameter", NS):
+            raw_name = prefix + parameter.get("name", "")
+            pwhere = f"{where}, Parameter {raw_name!r}" if label == str(reader.path) else \
+                f"Parameter {raw_name!r}"
+            entry = entries.get(raw_name)
+            name = raw_name
+            if entry is not None:
+                used.add(raw_name)
+                name = entry.get("target", "")
+            found = _target(reader, scope, is_component, name)
+            var = found[0].interface.by_name.get(found[1]) if found else None
+            if var is None:
+                owner = found[0].component.fmu.name if found else "the system"
+                raise SystemError_(f"{label}: {pwhere}: unknown parameter: {owner} has no "
+                                   f"variable {found[1] if found else name!r}")
+            fmu, vname = found
+            if var.causality not in ("parameter", "input"):
+                raise SystemError_(f"{label}: {pwhere}: is an {var.causality} of "
+                                   f"{fmu.component.fmu.name}, not a parameter or input")
+            try:
+                value = _value(reader, parameter, var, fmu, entry)
+            except (ValueError, InterfaceError) as exc:
+                raise SystemError_(f"{label}: {pwhere}: {exc}") from None
+            fmu.component.start_values[vname] = value
+        unused = set(entries) - used
+        if unused:
+            raise SystemError_(f"{map_label}: ssm:MappingEntry {sorted(unused)[0]!r}: names no "
+                               "parameter of the binding")
+
+
+def _value(reader: _Reader, element: ET.Element, var: Variable, fmu: _Fmu,
+           entry: ET.Element | None) -> Value:
+    """The value of one ssv:Parameter for the FMU variable `var`: its SSP type matching the
+    variable's, a Real converted from its unit, the mapping entry's transformation applied,
+    then checked by the FMU's interface (type, C range, declared min and max). ValueError
+    (or InterfaceError) says what is wrong."""
+    typed = [t for t in element if _qname(t).startswith("ssv:") and _qname(t) != "ssv:Annotations"]
     if len(typed) != 1:
-        raise ValueError("needs one ssv:Real, ssv:Integer or ssv:Boolean value")
-    kind, text = typed[0].tag.split("}")[1], typed[0].get("value")
+        raise ValueError("needs one ssv:Real, ssv:Integer, ssv:Boolean, ssv:String or "
+                         "ssv:Enumeration value")
+    kind, text = _qname(typed[0])[4:], typed[0].get("value")
     if text is None:
         raise ValueError(f"ssv:{kind} has no value attribute")
     text = text.strip()
-    if var.type == "Boolean":
-        if kind != "Boolean" or text not in ("true", "false", "1", "0"):
-            raise ValueError(f"value {text!r} (ssv:{kind}) for a Boolean: give ssv:Boolean "
-                             "true or false")
-        return text in ("true", "1")
-    if var.type not in ("Real", "Integer", "Enumeration"):
-        raise ValueError(f"is a {var.type} variable: only Real, Integer and Boolean values "
-                         "can be set")
-    if kind not in ("Real", "Integer"):
-        raise ValueError(f"value {text!r} (ssv:{kind}) for a {var.type} variable")
-    value: float | int
-    if kind == "Integer" and re.fullmatch(r"[+-]?[0-9]+", text):
-        value = int(text)
+    target_kind = var.kind
+    value: Value
+    if target_kind == "boolean" or kind == "Boolean":
+        if kind != "Boolean" or target_kind != "boolean" or _bool(text) is None:
+            raise ValueError(f"value {text!r} (ssv:{kind}) for a {var.type}: a Boolean takes "
+                             "ssv:Boolean true or false")
+        value = bool(_bool(text))
+        source_kind = "boolean"
+    elif kind == "String":
+        value, source_kind = text, "string"
+    elif kind == "Enumeration":
+        items = fmu.enumerations.get(var.name, {})
+        if text not in items:
+            raise ValueError(f"value {text!r}: not an item of {var.name}'s enumeration")
+        value, source_kind = items[text], "integer"
+    elif kind in ("Real", "Integer"):
+        if kind == "Integer" and re.fullmatch(r"[+-]?[0-9]+", text):
+            value, source_kind = int(text), "integer"
+        else:
+            try:
+                value = float(text)
+            except ValueError:
+                raise ValueError(f"value {text!r} is not a number") from None
+            if not math.isfinite(value):
+                raise ValueError(f"value {text!r} is not finite")
+            source_kind = "real" if target_kind == "real" else "integer"
+        unit = typed[0].get("unit") if kind == "Real" else None
+        suppress = entry is not None and bool(_bool(entry.get("suppressUnitConversion")))
+        if unit and var.unit and not suppress:
+            conversion = _convert(reader, f"ssv:Real unit {unit!r}", (unit, fmu),
+                                  (var.unit, fmu))
+            value = apply_transform(conversion, value)
     else:
-        try:
-            value = float(text)
-        except ValueError:
-            raise ValueError(f"value {text!r} is not a number") from None
-        if not math.isfinite(value):
-            raise ValueError(f"value {text!r} is not finite")
-    if var.type != "Real":
-        if value != int(value):
-            raise ValueError(f"value {text!r} for an {var.type}: not a whole number")
-        value = int(value)
-        if not INT32[0] <= value <= INT32[1]:
-            raise ValueError(f"value {text} is outside the 32-bit {var.type} range "
-                             f"[{INT32[0]}, {INT32[1]}]")
-    else:
-        value = float(value)
-    low, high = _declared(var, "min"), _declared(var, "max")
-    if (low is not None and value < low) or (high is not None and value > high):
-        raise ValueError(f"value {text} is outside the declared range [{low}, {high}]")
-    return value
+        raise ValueError(f"ssv:{kind} values are not supported")
+    if entry is not None:
+        transform = _transformation(str(reader.path), f"ssm:MappingEntry "
+                                    f"{entry.get('source')!r}", entry,
+                                    (source_kind, target_kind),
+                                    (fmu.enumerations.get(var.name, {}),) * 2)
+        value = apply_transform(transform, value)
+    return var.check(value)
 
 
 def _time(path: Path, element: str, attribute: str, text: str | None) -> float | None:
@@ -322,98 +996,8 @@ def _component_fmu(path: Path, ssd: Path, workdir: _Archive | None, where: str,
     return fmu
 
 
-def _read(path: Path, ssd: Path, workdir: _Archive | None) -> System:
-    root = _parse(path, ssd)
-    system = root.find("ssd:System", NS)
-    if system is None:
-        raise _fail(path, SSD_NAME, "no ssd:System element")
-
-    components: dict[str, Component] = {}
-    connector_units: dict[Port, str | None] = {}
-    variables: dict[str, dict] = {}
-    for element in system.findall("ssd:Elements/ssd:Component", NS):
-        name = element.get("name", "")
-        where = f"Component {name!r}"
-        if not name or name in components:
-            raise _fail(path, where, "missing or duplicate component name")
-        source = element.get("source")
-        if not source:
-            raise _fail(path, where, "no source attribute")
-        fmu = _component_fmu(path, ssd, workdir, where, source)
-        try:
-            from fmpy import read_model_description  # heavy: only when FMUs are read
-
-            md = read_model_description(str(fmu), validate=False)
-        except Exception as exc:  # fmpy raises many kinds for a broken archive
-            raise _fail(path, where, f"unreadable FMU {fmu.name}: {exc}") from exc
-        if md.coSimulation is None:
-            raise _fail(path, where, f"{fmu.name} is not a Co-Simulation FMU")
-        variables[name] = {v.name: v for v in md.modelVariables}
-        component = Component(name, fmu)
-        for connector in element.findall("ssd:Connectors/ssd:Connector", NS):
-            cname = connector.get("name", "")
-            var = variables[name].get(cname)
-            cwhere = f"{where}, Connector {cname!r}"
-            if var is None:
-                raise _fail(path, cwhere, f"{fmu.name} has no variable {cname!r}")
-            real = connector.find("ssc:Real", NS)
-            unit = real.get("unit") if real is not None else None
-            if unit is not None and var.unit is not None and unit != var.unit:
-                raise _fail(path, cwhere, f"unit {unit!r} but {fmu.name} declares {var.unit!r}")
-            connector_units[Port(name, cname)] = unit or var.unit
-        for parameter in element.findall(
-                "ssd:ParameterBindings/ssd:ParameterBinding/ssd:ParameterValues/"
-                "ssv:ParameterSet/ssv:Parameters/ssv:Parameter", NS):
-            pname = parameter.get("name", "")
-            pwhere = f"{where}, Parameter {pname!r}"
-            var = variables[name].get(pname)
-            if var is None:
-                raise _fail(path, pwhere, f"unknown parameter: {fmu.name} has no variable "
-                            f"{pname!r}")
-            if var.causality not in ("parameter", "input"):
-                raise _fail(path, pwhere, f"is an {var.causality} of {fmu.name}, not a "
-                            "parameter or input")
-            try:
-                component.start_values[pname] = _value(parameter, var)
-            except ValueError as exc:
-                raise _fail(path, pwhere, str(exc)) from exc
-        components[name] = component
-
-    connections: list[Connection] = []
-    driven: dict[Port, Port] = {}
-    for element in system.findall("ssd:Connections/ssd:Connection", NS):
-        source = Port(element.get("startElement", ""), element.get("startConnector", ""))
-        target = Port(element.get("endElement", ""), element.get("endConnector", ""))
-        where = f"Connection {source} -> {target}"
-        for port, role, causality in ((source, "start", "output"), (target, "end", "input")):
-            if port.component not in components:
-                raise _fail(path, where, f"unknown {role} element {port.component!r}")
-            var = variables[port.component].get(port.variable)
-            if var is None:
-                raise _fail(path, where, f"{components[port.component].fmu.name} has no "
-                            f"variable {port.variable!r}")
-            if var.causality != causality:
-                raise _fail(path, where, f"{role} {port} is an {var.causality}, must be an "
-                            f"{causality}")
-        if target in driven:
-            raise _fail(path, where, f"causality clash: input {target} is already driven by "
-                        f"{driven[target]}")
-        units = [connector_units.get(p, variables[p.component][p.variable].unit)
-                 for p in (source, target)]
-        if units[0] != units[1]:
-            raise _fail(path, where, f"unit mismatch: {units[0]!r} -> {units[1]!r}")
-        if variables[source.component][source.variable].type != \
-                variables[target.component][target.variable].type:
-            raise _fail(path, where, "type mismatch")
-        driven[target] = source
-        connections.append(Connection(source, target))
-    for name, component in components.items():
-        for pname in component.start_values:
-            if Port(name, pname) in driven:
-                raise _fail(path, f"Component {name!r}, Parameter {pname!r}",
-                            f"input is also driven by {driven[Port(name, pname)]}")
-
-    settings = RunSettings()
+def _run_settings(path: Path, root: ET.Element, settings: RunSettings) -> None:
+    """The DefaultExperiment and the run annotations (gearfmu's, OSP's FixedStepAlgorithm)."""
     experiment = root.find("ssd:DefaultExperiment", NS)
     if experiment is not None:
         where = "ssd:DefaultExperiment"
@@ -423,33 +1007,104 @@ def _read(path: Path, ssd: Path, workdir: _Archive | None) -> System:
             raise _fail(path, where, f"stopTime {experiment.get('stopTime')!r} is not after "
                         f"startTime {settings.start_time!r}")
     for annotation in root.iter(f"{{{NS['ssc']}}}Annotation"):
-        if annotation.get("type") == RUN_ANNOTATION:
-            run = next(iter(annotation), None)
-            if run is not None:
-                for attribute, key in (("step", "step"), ("outputInterval", "output_interval")):
-                    value = _time(path, RUN_ANNOTATION, attribute, run.get(attribute) or None)
-                    if value is not None and not value > 0:
-                        raise _fail(path, RUN_ANNOTATION, f"{attribute} "
-                                    f"{run.get(attribute)!r} must be positive")
-                    setattr(settings, key, value)
-                settings.scheme = run.get("scheme") or None
-                settings.plot = tuple(run.get("plot", "").split())
-                settings.schedule = tuple(_event(e) for e in run
-                                          if e.tag.endswith(("}Change", "}Ramp")))
+        kind = annotation.get("type")
+        if kind in OSP_ANNOTATIONS:
+            _osp(path, annotation, settings)
+        if kind != RUN_ANNOTATION:
+            continue
+        run = next(iter(annotation), None)
+        if run is None:
+            continue
+        if run.tag.rpartition("}")[2] != "Run":
+            raise _fail(path, RUN_ANNOTATION, f"unsupported element {run.tag!r}")
+        known = {"step", "scheme", "outputInterval", "plot"}
+        for attribute in run.attrib:
+            if attribute not in known:
+                raise _fail(path, RUN_ANNOTATION, f"unsupported attribute {attribute!r}")
+        for child in run:
+            if not child.tag.endswith(("}Change", "}Ramp")):
+                raise _fail(path, RUN_ANNOTATION, f"unsupported element {child.tag!r}")
+        for attribute, key in (("step", "step"), ("outputInterval", "output_interval")):
+            value = _time(path, RUN_ANNOTATION, attribute, run.get(attribute) or None)
+            if value is not None and not value > 0:
+                raise _fail(path, RUN_ANNOTATION, f"{attribute} "
+                            f"{run.get(attribute)!r} must be positive")
+            setattr(settings, key, value)
+        settings.scheme = run.get("scheme") or None
+        settings.plot = tuple(run.get("plot", "").split())
+        settings.schedule = tuple(_event(e) for e in run)
+
+
+def _osp(path: Path, annotation: ET.Element, settings: RunSettings) -> None:
+    """OSP's (libcosim's) fixed-step algorithm: its baseStepSize is the default step."""
+    where = f"ssc:Annotation {annotation.get('type')!r}"
+    stack = list(annotation)
+    while stack:
+        element = stack.pop()
+        local = element.tag.rpartition("}")[2]
+        if local in ("Algorithm", "SimulationInformation") and not element.attrib:
+            stack.extend(element)
+            continue
+        if local != "FixedStepAlgorithm" or len(element):
+            raise _fail(path, where, f"unsupported element {local!r} (only "
+                        "FixedStepAlgorithm baseStepSize)")
+        for attribute in element.attrib:
+            if attribute != "baseStepSize":
+                raise _fail(path, where, f"FixedStepAlgorithm: unsupported attribute "
+                            f"{attribute!r}")
+        step = _time(path, where, "baseStepSize", element.get("baseStepSize"))
+        if step is None or not step > 0:
+            raise _fail(path, where, "FixedStepAlgorithm needs a positive baseStepSize")
+        settings.step = step
+
+
+def _read(path: Path, ssd: Path, workdir: _Archive | None) -> System:
+    root = _parse(path, ssd)
+    check_elements(str(path), root)
+    system = root.find("ssd:System", NS)
+    if system is None:
+        raise _fail(path, SSD_NAME, "no ssd:System element")
+    reader = _Reader(path, ssd, workdir)
+    _read_units(str(path), root.find("ssd:Units", NS), reader.units)
+    if root.find("ssd:Enumerations", NS) is not None:
+        pass  # item names come from the FMUs' enumeration types; these only document them
+    _system(reader, system, "")
+    connections = _resolve(reader)
+    _apply_bindings(reader)
+    components = {name: fmu.component for name, fmu in reader.fmus.items()}
+    driven = {c.target: c.source for c in connections}
+    for name, component in components.items():
+        for pname in component.start_values:
+            if Port(name, pname) in driven:
+                raise _fail(path, f"Component {name!r}, Parameter {pname!r}",
+                            f"input is also driven by {driven[Port(name, pname)]}")
+    settings = RunSettings()
+    _run_settings(path, root, settings)
     for port, events in by_port(settings.schedule).items():
-        component, _, variable = port.partition(".")
-        var = variables.get(component, {}).get(variable)
+        found = _port_of(components, port)
+        var = (components[found.component].interface.by_name.get(found.variable)
+               if found else None)
         for k, event in enumerate(events):
             where = f"{type(event).__name__} of {port!r}"
-            if var is None or var.causality != "input" or Port(component, variable) in driven:
+            if var is None or var.causality != "input" or found in driven:
                 raise _fail(path, where, "not an unconnected input of a component")
-            if var.type != "Real":  # a ramp or a Real value would be truncated
+            if var.kind != "real":  # a ramp or a Real value would be truncated
                 raise _fail(path, where, f"a {var.type} input: only Real inputs are scheduled")
             wrong = problem(event, events[k - 1] if k else None)
             if wrong:
                 raise _fail(path, where, wrong)
     name = root.get("name", path.stem if workdir is not None else ssd.parent.name)
     return System(name, path, components, connections, settings, workdir)
+
+
+def _port_of(components: dict, text: str) -> Port | None:
+    """The Port "component.variable" names: the longest component name it starts with (a
+    nested system's components are named "subsystem.component")."""
+    best = None
+    for name in components:
+        if text.startswith(name + ".") and (best is None or len(name) > len(best)):
+            best = name
+    return None if best is None else Port(best, text[len(best) + 1:])
 
 
 def pack(folder: Path | str, out: Path | str) -> Path:
