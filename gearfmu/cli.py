@@ -156,6 +156,14 @@ def _system(args: argparse.Namespace) -> int:
     if args.action == "pack":
         print(f"wrote {ssp.pack(args.system, args.out)}")
         return EXIT_OK
+    if args.action in ("init", "new"):
+        from .drivetrain import rigfile
+
+        if args.action == "new":
+            print(f"wrote {rigfile.new_rig(args.folder)}")
+        else:
+            print(f"wrote {rigfile.initialise(args.system)}")
+        return EXIT_OK
     if args.action in ("examples", "reference"):
         from .drivetrain import cases
 
@@ -173,7 +181,7 @@ def _system(args: argparse.Namespace) -> int:
         result = runner.run(args.system, args.out, step=args.step, stop=args.stop,
                             scheme=args.scheme, plot=tuple(args.plot or ()),
                             progress=not args.quiet, output_interval=args.output_interval,
-                            max_steps=args.max_steps)
+                            max_steps=args.max_steps, engine=args.engine, strict=args.strict)
     except runner.DivergenceError as exc:
         print(f"gearfmu system run: diverged: {exc}", file=sys.stderr)
         return EXIT_FAILED
@@ -274,7 +282,7 @@ def _parser() -> argparse.ArgumentParser:
     from .drivetrain.schemes import SCHEMES  # light: names only
     from .drivetrain.ssp import DEFAULT_MAX_STEPS
 
-    p = commands.add_parser("system", help="run or pack an SSP system of FMUs",
+    p = commands.add_parser("system", help="run, pack, create or initialise an SSP system",
                             description="Co-simulate an SSP system (docs/cosimulation.md).")
     actions = p.add_subparsers(dest="action", required=True, parser_class=_Parser)
     r = actions.add_parser("run", help="co-simulate FILE (.ssp, .ssd or a folder holding "
@@ -294,8 +302,19 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--max-steps", type=_positive_int, default=DEFAULT_MAX_STEPS, metavar="N",
                    help="refuse a run of more communication steps than this (default: "
                    f"{DEFAULT_MAX_STEPS})")
+    r.add_argument("--engine", choices=("gearfmu", "libcosim", "ecos"), default="gearfmu",
+                   help="co-simulation engine: gearfmu's master (default), or libcosim's or "
+                   "ecos' fixed-step lockstep (gearfmu.drivetrain.engines)")
+    r.add_argument("--strict", action="store_true",
+                   help="an input that nothing drives or sets is an error (default: a warning)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--out", default="out/system", metavar="DIR")
+    i = actions.add_parser("init", help="write the static equilibrium of a rig of the "
+                           "project's components into its SSD as start values")
+    i.add_argument("system", metavar="SYSTEM", help="a folder holding SystemStructure.ssd, or "
+                   "the .ssd")
+    n = actions.add_parser("new", help="write a minimal editable rig (SSD and FMUs) to DIR")
+    n.add_argument("folder", metavar="DIR")
     k = actions.add_parser("pack", help="pack a system folder and its FMUs into one .ssp")
     k.add_argument("system", metavar="FOLDER")
     k.add_argument("--out", required=True, metavar="FILE.ssp")

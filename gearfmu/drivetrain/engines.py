@@ -261,3 +261,66 @@ def run_libcosim(path: Path | str, stop: float, *, step: float | None = None,
     data = np.array(rows).reshape(len(rows), len(names))
     return EngineRun(engine, np.array(times), {n: data[:, j] for j, n in enumerate(names)},
                      wall, error, bonds, system.settings.start_time)
+
+
+# ---- ecos (ecospy's command line) ------------------------------------------------------------
+def ecos_binary(folder: Path) -> Path:
+    """A runnable copy of the `ecos` binary ecospy bundles (it ships without its exec bit),
+    in `folder`; found without importing ecospy (whose import loads the same libraries)."""
+    import importlib.util
+    import shutil
+    import stat
+
+    spec = importlib.util.find_spec("ecospy")
+    if spec is None or spec.origin is None:
+        raise RuntimeError("the ecos engine needs ecospy: pip install 'ecospy>=0.7'")
+    bundled = Path(spec.origin).parent / "binaries" / "ecos"
+    if not bundled.is_file():
+        raise RuntimeError(f"ecospy ships no ecos binary for this platform ({bundled})")
+    copy = folder / "ecos"
+    shutil.copyfile(bundled, copy)
+    copy.chmod(copy.stat().st_mode | stat.S_IXUSR)
+    return copy
+
+
+def run_ecos(packed: Path, stop: float, step: float, parameter_set: str | None = None
+             ) -> EngineRun:
+    """Run a packed `.ssp` with `ecos simulate` (its fixed step `step` [s] to `stop`; the
+    parameter set named `parameter_set` applied) and read back the CSV it writes: every
+    variable it logs, by "component.variable" (ecos prints six decimals)."""
+    import csv
+    import shutil
+    import subprocess
+    import tempfile
+
+    began = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="gearfmu_ecos_") as tmp:
+        folder = Path(tmp)
+        binary = ecos_binary(folder)
+        archive = Path(shutil.copy(packed, folder / "system.ssp"))
+        command = [str(binary), "simulate", "--path", str(archive), "--stepSize", repr(step),
+                   "--stopTime", repr(stop), "--noParallel", "--logLevel", "warn"]
+        if parameter_set:
+            command += ["--parameterSet", parameter_set]
+        try:
+            done = subprocess.run(command, cwd=folder, capture_output=True, text=True,
+                                  timeout=3600)
+        except OSError as exc:
+            raise RuntimeError(f"ecos could not be started: {exc}") from None
+        if "libtbb" in done.stderr:
+            raise RuntimeError("ecos needs Debian's libtbb12: apt-get install -y libtbb12")
+        result = folder / "system.csv"
+        error = None if done.returncode == 0 else (
+            f"ecos exited with {done.returncode}: "
+            f"{' '.join((done.stderr or done.stdout).split())[-300:]}")
+        if not result.is_file():
+            raise RuntimeError(error or "ecos wrote no results")
+        with result.open(newline="") as f:
+            rows = [r for r in csv.reader(f, skipinitialspace=True) if r]
+    header = [c.split("[")[0].replace("::", ".").strip() for c in rows[0]]
+    data = np.array([[float(c) for c in r] for r in rows[1:]]).reshape(len(rows) - 1,
+                                                                       len(header))
+    t = header.index("time") if "time" in header else 0
+    signals = {n: data[:, j] for j, n in enumerate(header) if j != t and "." in n}
+    return EngineRun(f"ecos fixed-step {step:g} s", data[:, t], signals,
+                     time.perf_counter() - began, error)

@@ -177,11 +177,13 @@ class Master:
             values = {**component.start_values, **extra.get(name, {})}
             try:
                 self._set(name, values)
-            except FMICallException as exc:
-                raise self._error(name, next(iter(values), "?"), "rejected a start value", exc
-                                  ) from exc
+            except FMICallException as exc:  # a configuration error, not a divergence
+                detail = f" (FMU log: {log[-1]})" if log else ""
+                raise ValueError(f"{system.path}: Component {name!r}: the FMU rejected its "
+                                 f"start values{detail}") from exc
         self._order = self._dependency_order()
         self._links = [(c.source, c.target) for c in system.connections]
+        transforms = {c.target: c.transform for c in system.connections}
         for source, target in self._links:
             if self.instances[source.component].types[source.variable] != "Real":
                 raise ValueError(f"{system.path}: Connection {source} -> {target}: only Real "
@@ -206,8 +208,14 @@ class Master:
         self._in_values = np.zeros(len(self._links))
         self._in_source = np.array([self._index[s] if s in self._index else -1 - flat[s]
                                     for n in names for s, _ in inputs[n]], dtype=np.int32)
+        # each input's (factor, offset): a connection's unit conversion / LinearTransformation
+        linear = [transforms[t] or (1.0, 0.0) for n in names for _, t in inputs[n]]
+        self._in_factor = np.array([f for f, _ in linear], dtype=np.float64)
+        self._in_offset = np.array([o for _, o in linear], dtype=np.float64)
+        self._transformed = any(t is not None for t in transforms.values())
         self._outputs: dict[str, _Buffer] = {}
         self._inputs: dict[str, tuple[_Buffer, np.ndarray]] = {}
+        self._in_range: dict[str, slice] = {}
         out_at = in_at = 0
         for name in names:
             inst, n_out, n_in = self.instances[name], len(outputs[name]), len(inputs[name])
@@ -216,6 +224,7 @@ class Master:
             self._inputs[name] = (_Buffer(inst, [t.variable for _, t in inputs[name]],
                                           self._in_values[in_at:in_at + n_in]),
                                   self._in_source[in_at:in_at + n_in])
+            self._in_range[name] = slice(in_at, in_at + n_in)
             out_at, in_at = out_at + n_out, in_at + n_in
         self._unknown_output = np.array([flat[p] for p in self._unknowns], dtype=np.int32)
         self._initialise()
@@ -321,9 +330,9 @@ class Master:
                ) -> DivergenceError:
         inst = self.instances[name]
         detail = f" (FMU log: {inst.log[-1]})" if inst.log else ""
+        other = "" if self.scheme == "implicit" else " or --scheme implicit"
         cause = (f"likely cause: the communication step {self.step_size:g} s is too large for "
-                 f"the coupling with scheme {self.scheme!r} (try a smaller --step or "
-                 "--scheme implicit)")
+                 f"the coupling with scheme {self.scheme!r} (try a smaller --step{other})")
         return DivergenceError(f"FMU {name!r} ({inst.fmu.modelIdentifier}), variable "
                                f"{variable!r}, t = {self.time:.6g} s: {what}{detail}; {cause}")
 
@@ -358,6 +367,9 @@ class Master:
         buffer, sources = self._inputs[name]
         for j, source in enumerate(sources):
             buffer.values[j] = unknowns[source] if source >= 0 else self._out_values[-1 - source]
+        if self._transformed:  # as the kernel's set_inputs: factor * value + offset
+            at = self._in_range[name]
+            buffer.values[:] = self._in_factor[at] * buffer.values + self._in_offset[at]
         buffer.write()
 
     def _state_outputs(self) -> np.ndarray:
@@ -450,6 +462,9 @@ class Master:
             setattr(k, name, doubles(n_unknowns))
         k.frozen, k.lu = doubles(n_out), doubles(n_unknowns * n_unknowns)
         k.pivots = ints(np.zeros(n_unknowns))
+        if self._transformed:
+            k.in_factor = _pointer(self._in_factor, ctypes.c_double)
+            k.in_offset = _pointer(self._in_offset, ctypes.c_double)
 
     # ---- schemes (in step_kernel.c) ------------------------------------------------------
     def advance(self, steps: int, rows: np.ndarray | None = None) -> None:

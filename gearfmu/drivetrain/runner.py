@@ -15,6 +15,7 @@ import csv
 import json
 import math
 import re
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -72,25 +73,91 @@ class RunResult:
     error: str | None = None
 
 
+def _warn(message: str) -> None:
+    print(f"gearfmu system run: warning: {message}", file=sys.stderr)
+
+
+def unconnected_inputs(system: System) -> list[tuple[Port, str]]:
+    """The inputs no connection drives, no parameter binding sets and no set-point event
+    changes, with the value they keep (the FMU's declared start; "" if it declares none)."""
+    driven = {c.target for c in system.connections}
+    scheduled = {e.port for e in system.settings.schedule}
+    found = []
+    for name, component in system.components.items():
+        if component.interface is None:
+            continue
+        for var in component.interface.inputs.values():
+            port = Port(name, var.name)
+            if (port not in driven and var.name not in component.start_values
+                    and str(port) not in scheduled):
+                found.append((port, var.start or ""))
+    return found
+
+
+def default_plot(system: System) -> tuple[str, ...]:
+    """What a run plots when the SSD names no plot list: every gear pair's x and every
+    shaft's torque (the project's components); else the first four outputs."""
+    chosen: list[str] = []
+    others: list[str] = []
+    for name, component in system.components.items():
+        interface = component.interface
+        if interface is None:
+            continue
+        model = interface.model_name
+        outputs = interface.outputs
+        if model == "GearPair" and "x" in outputs:
+            chosen.append(f"{name}.x")
+        elif model == "Shaft" and "T" in outputs:
+            chosen.append(f"{name}.T")
+        others += [f"{name}.{v}" for v, var in outputs.items() if var.kind == "real"]
+    return tuple(chosen) or tuple(others[:4])
+
+
+def _whole_steps(system: System, start: float, stop: float, step: float) -> int:
+    """The number of communication steps from start to stop, which must be a whole number of
+    steps (a shorter last step is not run: refused in one line)."""
+    span = (stop - start) / step
+    steps = round(span)
+    if abs(span - steps) > 1e-9 * max(1.0, span):
+        rigid = [n for n, c in system.components.items() if c.interface is not None
+                 and c.interface.co_simulation is not None
+                 and not c.interface.co_simulation.can_handle_variable_communication_step_size]
+        why = (f" ({', '.join(rigid)} cannot take a step of another size)" if rigid else
+               " (the master runs whole steps only)")
+        raise SystemError_(f"{system.path}: the run from {start:g} to {stop:g} s is "
+                           f"{span:.6g} steps of {step:g} s, not a whole number{why}: give a "
+                           f"stop time of {start + max(steps, 1) * step:.12g} s or a step that "
+                           "divides the run")
+    return steps
+
+
+ENGINES = ("gearfmu", "libcosim", "ecos")
+
+
 def run(path: Path | str, out: Path | str, step: float | None = None,
         stop: float | None = None, scheme: str | None = None,
         plot: tuple[str, ...] | None = None, progress: bool = True,
-        output_interval: float | None = None, max_steps: int = DEFAULT_MAX_STEPS) -> RunResult:
-    """Run a system file; results every `output_interval` [s] (a whole multiple of the step;
+        output_interval: float | None = None, max_steps: int = DEFAULT_MAX_STEPS,
+        engine: str = "gearfmu", strict: bool = False) -> RunResult:
+    """Run a system file on `engine` (gearfmu's master; libcosim's or ecos' fixed-step
+    lockstep); results every `output_interval` [s] (a whole multiple of the step;
     default: the SSD's, else every step). Raises SystemError_ (bad file or setting, more
-    than `max_steps` steps: nothing run or written) or DivergenceError (after writing what
+    than `max_steps` steps, a stop time that is not a whole number of steps, with `strict`
+    an unconnected input: nothing run or written) or DivergenceError (after writing what
     was computed). What the run extracted is removed when it returns or raises."""
+    if engine not in ENGINES:
+        raise SystemError_(f"unknown engine {engine!r}: one of {', '.join(ENGINES)}")
     system = read_system(path)
     try:
         return _run(system, Path(out), step, stop, scheme, plot, progress, output_interval,
-                    max_steps)
+                    max_steps, engine, strict)
     finally:
         system.close()
 
 
 def _run(system: System, out: Path, step: float | None, stop: float | None, scheme: str | None,
          plot: tuple[str, ...] | None, progress: bool, output_interval: float | None,
-         max_steps: int) -> RunResult:
+         max_steps: int, engine: str = "gearfmu", strict: bool = False) -> RunResult:
     from ..simulate import SimulationError, steps_per_output
 
     settings = system.settings
@@ -115,22 +182,85 @@ def _run(system: System, out: Path, step: float | None, stop: float | None, sche
     if round(span) < 1:
         raise SystemError_(f"{system.path}: the run from {start:g} to {stop:g} s is shorter "
                            f"than one step of {step:g} s")
+    steps = _whole_steps(system, start, stop, step)
     scheme = scheme or settings.scheme or DEFAULT_SCHEME
-    chosen = tuple(plot) if plot else settings.plot
+    chosen = tuple(plot) if plot else settings.plot or default_plot(system)
     for signal in chosen:
-        component, _, variable = signal.partition(".")
-        if component not in system.components or not variable:
+        port = system.port(signal)
+        if port is None or not port.variable:
             raise SystemError_(f"{system.path}: plot signal {signal!r}: not component.variable")
+        interface = system.components[port.component].interface
+        if interface is not None and port.variable not in interface.outputs:
+            raise SystemError_(f"{system.path}: plot signal {signal!r} is not an output")
+    loose = unconnected_inputs(system)
+    if loose:
+        listed = ", ".join(f"{p} = {v or 'the FMU default'}" for p, v in loose)
+        if strict:
+            raise SystemError_(f"{system.path}: unconnected inputs (--strict): {listed}")
+        _warn(f"{system.path}: unconnected inputs keep their start values: {listed}")
     stem = output_stem(system.name)
     files = [out / f"{stem}{suffix}" for suffix in (".csv", ".json", ".png")]
     if any(f.resolve().parent != out.resolve() for f in files):  # cannot happen: kept so
         raise SystemError_(f"{system.path}: output name {stem!r} leaves {out}")
+    if engine != "gearfmu":
+        return _other_engine(system, engine, files, step, stop, chosen, every, steps)
     master = Master(system, step, scheme)
     try:
-        return _advance(system, master, files, step, scheme, chosen, progress, every,
-                        round(span))
+        return _advance(system, master, files, step, scheme, chosen, progress, every, steps)
     finally:
         master.close()
+
+
+def _other_engine(system: System, engine: str, files: list[Path], step: float, stop: float,
+                  chosen: tuple[str, ...], every: int, steps: int) -> RunResult:
+    """The same system on libcosim or ecos (fixed-step lockstep, gearfmu.drivetrain.engines),
+    written like gearfmu's run: the CSV (every output interval; these engines report after
+    each step, so there is no row at the start time), the JSON summary and the plot."""
+    import tempfile
+
+    from . import engines
+    from .ssp import PARAMETER_SET, SSD_NAME, pack
+
+    if system.settings.schedule:
+        raise SystemError_(f"{system.path}: set-point events ({RUN_ANNOTATION}) run on "
+                           "gearfmu's engine only")
+    with tempfile.TemporaryDirectory(prefix="gearfmu_engine_") as tmp:
+        packed = system.path
+        if packed.is_dir() or packed.name == SSD_NAME:
+            folder = packed if packed.is_dir() else packed.parent
+            packed = pack(folder, Path(tmp) / "system.ssp")
+        try:
+            if engine == "libcosim":
+                done = engines.run_libcosim(packed, stop, step=step)
+            else:
+                names = {c.interface.model_name for c in system.components.values()
+                         if c.interface is not None}
+                done = engines.run_ecos(packed, stop, step, PARAMETER_SET if names else None)
+        except RuntimeError as exc:
+            raise SystemError_(f"{engine}: {exc}") from None
+    csv_path, summary_path, figure_path = files
+    csv_path.parent.mkdir(parents=True, exist_ok=True)
+    names = list(done.signals)
+    data = np.column_stack([done.time, *(done.signals[n] for n in names)]) if names else \
+        done.time[:, None]
+    data = data[every - 1::every]
+    with csv_path.open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["time", *names])
+        writer.writerows(data.tolist())
+    signals = {n: data[:, j + 1] for j, n in enumerate(names)}
+    summary = {"system": system.name, "file": str(system.path), "engine": done.engine,
+               "step_s": step, "output_interval_s": every * step,
+               "stop_s": float(done.time[-1]) if len(done.time) else None,
+               "steps": done.steps, "wall_time_s": done.wall_time, "error": done.error}
+    summary_path.write_text(json.dumps(summary, indent=2))
+    shown = tuple(c for c in chosen if c in signals)
+    figure = plot_signals(figure_path, data[:, 0], signals, shown, {}) if shown else None
+    result = RunResult(csv_path, summary_path, figure, data[:, 0], signals, done.wall_time,
+                       0.0, 0, done.steps, done.error)
+    if done.error is not None:
+        raise DivergenceError(f"{done.error} (results so far in {csv_path})")
+    return result
 
 
 def _advance(system: System, master: Master, files: list[Path], step: float, scheme: str,

@@ -1109,7 +1109,8 @@ def _port_of(components: dict, text: str) -> Port | None:
 
 def pack(folder: Path | str, out: Path | str) -> Path:
     """Pack an unpacked system folder into a self-contained .ssp: the FMUs go to resources/
-    and the SSD's sources are rewritten to point there (what libcosim and ecos expect)."""
+    and the SSD's sources are rewritten to point there (what libcosim and ecos expect); the
+    parameter files its bindings name go where the SSD names them."""
     folder, out = Path(folder), Path(out)
     system = read_system(folder)  # validates first: nothing is written for a bad system
     tree = ET.ElementTree(_parse(folder, folder / SSD_NAME))
@@ -1124,6 +1125,13 @@ def pack(folder: Path | str, out: Path | str) -> Path:
                                                xml_declaration=True))
         for fmu in sorted({c.fmu for c in system.components.values()}):
             archive.write(fmu, f"resources/{fmu.name}")
+        # the parameter files (.ssv, .ssm) the bindings name, at the same relative place
+        for tag in ("ParameterBinding", "ParameterMapping"):
+            for element in tree.getroot().iter(f"{{{NS['ssd']}}}{tag}"):
+                source = element.get("source")
+                member = _archive_member(source) if source else None
+                if member is not None and member not in archive.namelist():
+                    archive.write(folder / source, member)
     partial.replace(out)
     return out
 

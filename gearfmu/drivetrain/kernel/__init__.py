@@ -76,6 +76,7 @@ class KernelSystem(ctypes.Structure):
         ("pivots", _pi),
         ("fail_code", ctypes.c_int), ("fail_fmu", ctypes.c_int), ("fail_index", ctypes.c_int),
         ("fail_status", ctypes.c_int), ("fail_value", ctypes.c_double),
+        ("in_factor", _pd), ("in_offset", _pd),
     ]
 
 

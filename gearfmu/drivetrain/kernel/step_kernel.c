@@ -44,9 +44,11 @@ static int set_inputs(gk_system *s, int f, const double *unknowns, const double 
     if (count == 0) return GK_OK;
     for (int k = first; k < first + count; k++) {
         int source = s->in_source[k];
-        s->in_values[k] = source < 0 ? outputs[-1 - source]
-                          : unknowns ? unknowns[source]
-                                     : outputs[s->unknown_output[source]];
+        double value = source < 0 ? outputs[-1 - source]
+                       : unknowns ? unknowns[source]
+                                  : outputs[s->unknown_output[source]];
+        /* a connection's unit conversion / ssc:LinearTransformation (NULL: none at all) */
+        s->in_values[k] = s->in_factor ? s->in_factor[k] * value + s->in_offset[k] : value;
     }
     double began = tic(s);
     fmi2Status status = s->set_real[f](s->components[f], s->in_vr + first, (size_t)count,

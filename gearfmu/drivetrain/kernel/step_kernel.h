@@ -105,6 +105,11 @@ typedef struct {
     /* ---- failure ---- */
     int fail_code, fail_fmu, fail_index, fail_status;
     double fail_value;
+
+    /* ---- input k is given in_factor[k] * source + in_offset[k] (a connection's unit
+     * conversion and ssc:LinearTransformation); both NULL when every connection is 1, 0 ---- */
+    const double *in_factor;
+    const double *in_offset;
 } gk_system;
 
 /* Advance `steps` communication steps; with `rows` non-NULL, write one row of row_length
