@@ -97,7 +97,8 @@ def unconnected_inputs(system: System) -> list[tuple[Port, str]]:
 def default_plot(system: System) -> tuple[str, ...]:
     """What a run plots when the SSD names no plot list: every gear pair's x and every
     shaft's torque (the project's components); else the first four outputs."""
-    chosen: list[str] = []
+    gears: list[str] = []
+    shafts: list[str] = []
     others: list[str] = []
     for name, component in system.components.items():
         interface = component.interface
@@ -106,11 +107,11 @@ def default_plot(system: System) -> tuple[str, ...]:
         model = interface.model_name
         outputs = interface.outputs
         if model == "GearPair" and "x" in outputs:
-            chosen.append(f"{name}.x")
+            gears.append(f"{name}.x")
         elif model == "Shaft" and "T" in outputs:
-            chosen.append(f"{name}.T")
+            shafts.append(f"{name}.T")
         others += [f"{name}.{v}" for v, var in outputs.items() if var.kind == "real"]
-    return tuple(chosen) or tuple(others[:4])
+    return tuple(gears + shafts) or tuple(others[:4])
 
 
 def _whole_steps(system: System, start: float, stop: float, step: float) -> int:
@@ -126,8 +127,9 @@ def _whole_steps(system: System, start: float, stop: float, step: float) -> int:
                " (the master runs whole steps only)")
         raise SystemError_(f"{system.path}: the run from {start:g} to {stop:g} s is "
                            f"{span:.6g} steps of {step:g} s, not a whole number{why}: give a "
-                           f"stop time of {start + max(steps, 1) * step:.12g} s or a step that "
-                           "divides the run")
+                           f"stop time of {start + max(math.floor(span), 1) * step:.12g} or "
+                           f"{start + math.ceil(span) * step:.12g} s, or a step that divides "
+                           "the run")
     return steps
 
 
@@ -252,7 +254,8 @@ def _other_engine(system: System, engine: str, files: list[Path], step: float, s
     summary = {"system": system.name, "file": str(system.path), "engine": done.engine,
                "step_s": step, "output_interval_s": every * step,
                "stop_s": float(done.time[-1]) if len(done.time) else None,
-               "steps": done.steps, "wall_time_s": done.wall_time, "error": done.error}
+               "steps": done.steps, "wall_time_s": done.wall_time, "error": done.error,
+               "discrete": {}}  # these engines report Real variables only
     summary_path.write_text(json.dumps(summary, indent=2))
     shown = tuple(c for c in chosen if c in signals)
     figure = plot_signals(figure_path, data[:, 0], signals, shown, {}) if shown else None

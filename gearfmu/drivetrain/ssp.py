@@ -248,7 +248,7 @@ IMPLEMENTED: dict[str, frozenset[str]] = {name: frozenset(attrs) for name, attrs
     "ssc:IntegerMappingTransformation": set(), "ssc:EnumerationMappingTransformation": set(),
     "ssc:MapEntry": {"source", "target"},
     "ssd:DefaultExperiment": {"startTime", "stopTime"},
-    "ssd:Annotations": set(), "ssc:Annotation": {"type"},
+    "ssd:Annotations": set(), "ssc:Annotations": set(), "ssc:Annotation": {"type"},
     "ssd:Units": set(), "ssc:Unit": {"name", *_BASE},
     "ssc:BaseUnit": {"kg", "m", "s", "A", "K", "mol", "cd", "rad", "factor", "offset"},
     "ssv:ParameterSet": {"version", "name", *_BASE, *_META}, "ssv:Parameters": set(),
@@ -1029,7 +1029,8 @@ def _run_settings(path: Path, root: ET.Element, settings: RunSettings) -> None:
             if value is not None and not value > 0:
                 raise _fail(path, RUN_ANNOTATION, f"{attribute} "
                             f"{run.get(attribute)!r} must be positive")
-            setattr(settings, key, value)
+            if value is not None:  # else the default (or OSP's baseStepSize) stands
+                setattr(settings, key, value)
         settings.scheme = run.get("scheme") or None
         settings.plot = tuple(run.get("plot", "").split())
         settings.schedule = tuple(_event(e) for e in run)
@@ -1066,8 +1067,6 @@ def _read(path: Path, ssd: Path, workdir: _Archive | None) -> System:
         raise _fail(path, SSD_NAME, "no ssd:System element")
     reader = _Reader(path, ssd, workdir)
     _read_units(str(path), root.find("ssd:Units", NS), reader.units)
-    if root.find("ssd:Enumerations", NS) is not None:
-        pass  # item names come from the FMUs' enumeration types; these only document them
     _system(reader, system, "")
     connections = _resolve(reader)
     _apply_bindings(reader)
@@ -1116,8 +1115,8 @@ def pack(folder: Path | str, out: Path | str) -> Path:
     tree = ET.ElementTree(_parse(folder, folder / SSD_NAME))
     for prefix, uri in NS.items():
         ET.register_namespace(prefix, uri)
-    for element in tree.getroot().iter(f"{{{NS['ssd']}}}Component"):
-        element.set("source", f"resources/{system.components[element.get('name')].fmu.name}")
+    for element in tree.getroot().iter(f"{{{NS['ssd']}}}Component"):  # nested ones too
+        element.set("source", f"resources/{(folder / element.get('source')).resolve().name}")
     out.parent.mkdir(parents=True, exist_ok=True)
     partial = out.with_suffix(out.suffix + ".part")
     with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
