@@ -13,6 +13,7 @@ refused in one line.
 
 from __future__ import annotations
 
+import shutil
 import xml.etree.ElementTree as ET
 from dataclasses import fields, replace
 from pathlib import Path
@@ -28,22 +29,37 @@ def new_rig(folder: Path | str) -> Path:
     """A minimal editable rig in `folder`: its FMUs in resources/ and a SystemStructure.ssd
     of the soft case-1 rig started at its static equilibrium (run it with `gearfmu system
     run DIR`). An existing SSD is never overwritten."""
-    from ..build import ensure_built
     from . import cases
 
     folder = Path(folder)
     ssd = folder / SSD_NAME
     if ssd.exists():
         raise SystemError_(f"{ssd} exists: `gearfmu system new` writes a new folder only")
-    (folder / "resources").mkdir(parents=True, exist_ok=True)
-    models = ("Motor", "Shaft", "GearPair", "Load")
-    built = dict(zip(models, ensure_built(models, folder / "resources"), strict=True))
+    built = _fmus(folder / "resources", ("Motor", "Shaft", "GearPair", "Load"))
     drivetrain = cases.rig(shaft_k=cases.CASE1_SHAFT_K)
     components = {role: f"resources/{Path(built[model]).name}" for role, model in ROLES.items()}
     write_ssd(ssd, folder.resolve().name or "rig", components, cases.RIG_CONNECTIONS,
               cases.start_values(drivetrain, {end for _, end in cases.RIG_CONNECTIONS}),
               cases.RIG_UNITS, stop_time=0.5, step=1e-4, scheme="implicit", plot=cases.PLOT)
     return ssd
+
+
+def _fmus(resources: Path, models: tuple[str, ...]) -> dict[str, Path]:
+    """The project's FMUs in `resources`: copied from ./dist or the checkout's dist/ when
+    fresh there (as `gearfmu build` left them), else built."""
+    from ..build.registry import DEFAULT_OUT, ensure_built, is_fresh
+
+    resources.mkdir(parents=True, exist_ok=True)
+    checkout = Path(__file__).resolve().parents[2] / "dist"
+    found = {}
+    for model in models:
+        fresh = [d / f"{model}.fmu" for d in (DEFAULT_OUT, checkout)
+                 if is_fresh(model, d / f"{model}.fmu")]
+        if fresh:
+            found[model] = Path(shutil.copy(fresh[0], resources / f"{model}.fmu"))
+        else:
+            found[model] = ensure_built([model], resources)[0]
+    return found
 
 
 def _roles(system) -> dict[str, str]:
