@@ -535,3 +535,17 @@ def test_system_init_refuses_a_system_not_made_of_the_rig(tmp_path, capsys) -> N
     assert main(["system", "init", str(ssd.parent)]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "not a rig of the project's components" in err
+
+
+def test_system_run_engine_ecos(rig, tmp_path, capsys, ecos_command) -> None:
+    """ecos (its binary made executable, --stepSize given) runs the rig as gearfmu's
+    lockstep does, to ecos' six printed decimals (its first row is the start time)."""
+    out = tmp_path / "out"
+    code, err = _cli(rig, out, capsys, "--engine", "ecos")
+    assert code == 0, err
+    mine = _run(rig, tmp_path / "mine", scheme="jacobi")
+    data = np.genfromtxt(out / f"{NAME}.csv", delimiter=",", names=True)
+    for name in ("gear.F_mesh", "gear.omega_p", "motor.i"):
+        expected = mine.signals[name][:len(data)]
+        got = data[name.replace(".", "")]  # genfromtxt drops the dot of a column name
+        assert np.max(np.abs(got - expected)) <= 1e-9 * np.max(np.abs(expected)) + 0.5e-6
