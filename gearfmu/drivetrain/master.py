@@ -488,6 +488,32 @@ class Master:
         if code != kernel.OK:
             raise self._failure(code)
 
+    def finish(self, remainder: float, rows: np.ndarray | None = None) -> None:
+        """One last, shorter step of `remainder` s (0 < remainder < step; every FMU must
+        declare canHandleVariableCommunicationStepSize: the caller checks), with the scheme
+        of the run: the kernel runs it as a step of that size from the current time (its
+        time is start_time + steps * step, so both are set to keep the current time), the
+        implicit scheme with a fresh Jacobian. Rows and failures as :meth:`advance`."""
+        k = self._kernel
+        if k is None:
+            raise RuntimeError("the master is closed")
+        if not 0.0 < remainder < self.step_size:
+            raise ValueError(f"last step {remainder!r} s: not shorter than the step")
+        if rows is not None and not (rows.dtype == np.float64 and rows.flags.c_contiguous
+                                     and rows.ndim == 2 and rows.shape[0] >= 1
+                                     and rows.shape[1] == self.row_length):
+            raise ValueError(f"rows: a C-ordered float64 array of >= 1 x {self.row_length}")
+        now = self.time
+        k.step, k.start_time, k.have_jacobian = remainder, now - self.steps * remainder, 0
+        code = self._lib.gk_advance(ctypes.addressof(k), 1,
+                                    None if rows is None else rows.ctypes.data)
+        done = k.steps > self.steps
+        self.steps, self.iterations, self.jacobians = k.steps, k.passes, k.jacobians
+        self.time = now + remainder if done else now
+        k.step, k.start_time = self.step_size, self.start_time  # (no step follows)
+        if code != kernel.OK:
+            raise self._failure(code)
+
     def _failure(self, code: int) -> DivergenceError:
         """The one-line message of what the kernel reported."""
         k = self._kernel

@@ -114,23 +114,29 @@ def default_plot(system: System) -> tuple[str, ...]:
     return tuple(gears + shafts) or tuple(others[:4])
 
 
-def _whole_steps(system: System, start: float, stop: float, step: float) -> int:
-    """The number of communication steps from start to stop, which must be a whole number of
-    steps (a shorter last step is not run: refused in one line)."""
+def _whole_steps(system: System, start: float, stop: float, step: float, engine: str
+                 ) -> tuple[int, float]:
+    """The whole communication steps from start to stop and the shorter last step [s] that
+    ends the run at stop (0: none). A last step of another size is taken only where every
+    FMU declares canHandleVariableCommunicationStepSize and on gearfmu's engine; otherwise
+    one line says which stop times fit."""
     span = (stop - start) / step
     steps = round(span)
-    if abs(span - steps) > 1e-9 * max(1.0, span):
-        rigid = [n for n, c in system.components.items() if c.interface is not None
-                 and c.interface.co_simulation is not None
-                 and not c.interface.co_simulation.can_handle_variable_communication_step_size]
-        why = (f" ({', '.join(rigid)} cannot take a step of another size)" if rigid else
-               " (the master runs whole steps only)")
-        raise SystemError_(f"{system.path}: the run from {start:g} to {stop:g} s is "
-                           f"{span:.6g} steps of {step:g} s, not a whole number{why}: give a "
-                           f"stop time of {start + max(math.floor(span), 1) * step:.12g} or "
-                           f"{start + math.ceil(span) * step:.12g} s, or a step that divides "
-                           "the run")
-    return steps
+    if abs(span - steps) <= 1e-9 * max(1.0, span):
+        return steps, 0.0
+    whole = math.floor(span)
+    rigid = [n for n, c in system.components.items() if c.interface is not None
+             and c.interface.co_simulation is not None
+             and not c.interface.co_simulation.can_handle_variable_communication_step_size]
+    if not rigid and engine == "gearfmu" and whole >= 1:
+        return whole, stop - (start + whole * step)
+    why = (f" ({', '.join(rigid)} cannot take a step of another size)" if rigid else
+           f" (the {engine} engine runs whole steps only)" if whole >= 1 else "")
+    raise SystemError_(f"{system.path}: the run from {start:g} to {stop:g} s is "
+                       f"{span:.6g} steps of {step:g} s, not a whole number{why}: give a "
+                       f"stop time of {start + max(whole, 1) * step:.12g} or "
+                       f"{start + math.ceil(span) * step:.12g} s, or a step that divides "
+                       "the run")
 
 
 ENGINES = ("gearfmu", "libcosim", "ecos")
@@ -184,7 +190,7 @@ def _run(system: System, out: Path, step: float | None, stop: float | None, sche
     if round(span) < 1:
         raise SystemError_(f"{system.path}: the run from {start:g} to {stop:g} s is shorter "
                            f"than one step of {step:g} s")
-    steps = _whole_steps(system, start, stop, step)
+    steps, last = _whole_steps(system, start, stop, step, engine)
     scheme = scheme or settings.scheme or DEFAULT_SCHEME
     chosen = tuple(plot) if plot else settings.plot or default_plot(system)
     for signal in chosen:
@@ -208,7 +214,8 @@ def _run(system: System, out: Path, step: float | None, stop: float | None, sche
         return _other_engine(system, engine, files, step, stop, chosen, every, steps)
     master = Master(system, step, scheme)
     try:
-        return _advance(system, master, files, step, scheme, chosen, progress, every, steps)
+        return _advance(system, master, files, step, scheme, chosen, progress, every, steps,
+                        last)
     finally:
         master.close()
 
@@ -267,7 +274,8 @@ def _other_engine(system: System, engine: str, files: list[Path], step: float, s
 
 
 def _advance(system: System, master: Master, files: list[Path], step: float, scheme: str,
-             chosen: tuple[str, ...], progress: bool, every: int, steps: int) -> RunResult:
+             chosen: tuple[str, ...], progress: bool, every: int, steps: int,
+             last: float = 0.0) -> RunResult:
     settings = system.settings
     ports = master.recorded()
     names = [str(p) for p in ports]
@@ -301,7 +309,7 @@ def _advance(system: System, master: Master, files: list[Path], step: float, sch
                 for port, value in values_at(schedule, midpoint).items():
                     if applied.get(port) != value:
                         applied[port] = value
-                        master.set_input(Port(*port.split(".", 1)), value)
+                        master.set_input(system.port(port), value)
                 # The kernel runs in chunks: up to the next change of a scheduled input, the
                 # next flush of the CSV, or the end (during a ramp: chunks of 1 step).
                 chunk = min(steps - master.steps, len(buffer),
@@ -318,6 +326,20 @@ def _advance(system: System, master: Master, files: list[Path], step: float, sch
                     _write(writer, kept, integer)
                     f.flush()
                     bar.update(len(rows))
+            if last > 0.0:  # the shorter last step to the stop time: its row always kept
+                for port, value in values_at(schedule, master.time + 0.5 * last).items():
+                    if applied.get(port) != value:
+                        applied[port] = value
+                        master.set_input(system.port(port), value)
+                done = master.steps
+                try:
+                    master.finish(last, buffer)
+                finally:
+                    rows = buffer[:master.steps - done].copy()
+                    _hold(held, rows, integer)
+                    chunks.append(rows)
+                    _write(writer, rows, integer)
+                    f.flush()
         except DivergenceError as exc:
             error = str(exc)
         finally:

@@ -549,6 +549,11 @@ def _fmu_of(reader: _Reader, name: str, element: ET.Element) -> _Fmu:
                 enumerations)
 
 
+#: A component connector's kind -> the FMU causalities it may stand for (FMI 2.0 has no
+#: inout: refused).
+_CAUSALITIES = {"input": ("input", "parameter"), "parameter": ("parameter", "input"),
+                "output": ("output", "calculatedParameter", "local"),
+                "calculatedParameter": ("calculatedParameter", "output", "local")}
 _KIND_OF_TYPE = {"ssc:Real": "real", "ssc:Integer": "integer", "ssc:Boolean": "boolean",
                  "ssc:String": "string", "ssc:Enumeration": "integer"}
 
@@ -643,7 +648,7 @@ def _component_connector(reader: _Reader, fmu: _Fmu, connector: ET.Element) -> N
     if var is None:
         raise reader.fail(where, f"{fmu.component.fmu.name} has no variable {cname!r}")
     kind = connector.get("kind", "")
-    if kind != var.causality and not (kind == "parameter" and var.causality == "input"):
+    if var.causality not in _CAUSALITIES.get(kind, ()):
         raise reader.fail(where, f"kind {kind!r} but {cname} is an {var.causality} of "
                           f"{fmu.component.fmu.name}")
     ctype, unit = _connector_type(connector)

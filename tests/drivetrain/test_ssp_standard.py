@@ -467,11 +467,45 @@ def test_an_unconnected_input_warns_and_fails_with_strict(rig, tmp_path, capsys)
     assert code == 0 and "warning" not in err, err
 
 
-def test_a_stop_time_off_the_step_grid_is_refused(rig, tmp_path, capsys) -> None:
+def test_a_stop_time_off_the_step_grid_ends_with_a_shorter_step(rig, tmp_path) -> None:
+    """Every FMU accepts a variable step: the run ends at the stop time with a last step of
+    0.6 h. Oracle: the motor turns at its speed over that step, (θ_end − θ_n)/r = ω (a step of
+    the full h, or none, would give 1.67 ω or no time at all)."""
+    stop = STOP + 0.6 * STEP
+    result = runner.run(rig, tmp_path / "out", step=STEP, stop=stop, progress=False)
+    assert result.time[-1] == stop and result.time[-2] == pytest.approx(STOP, abs=1e-15)
+    theta, omega = result.signals["motor.theta"], result.signals["motor.omega"]
+    speed = (theta[-1] - theta[-2]) / (result.time[-1] - result.time[-2])
+    assert speed == pytest.approx(0.5 * (omega[-1] + omega[-2]), rel=1e-4)
+
+
+def _rigid_load(dist: Path) -> Path:
+    """Load.fmu declaring canHandleVariableCommunicationStepSize="false"."""
+    target = dist / "LoadRigid.fmu"
+    if not target.exists():
+        with zipfile.ZipFile(dist / "Load.fmu") as zin, \
+                zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as zout:
+            for info in zin.infolist():
+                data = zin.read(info)
+                if info.filename == "modelDescription.xml":
+                    data = data.replace(b'canHandleVariableCommunicationStepSize="true"',
+                                        b'canHandleVariableCommunicationStepSize="false"')
+                zout.writestr(info, data)
+    return target
+
+
+def test_a_stop_time_off_the_step_grid_is_refused_where_an_fmu_cannot(rig, tmp_path, capsys
+                                                                      ) -> None:
+    _rigid_load(rig.parents[1] / "dist")
+    folder = _copy(rig, tmp_path, "rigid")
+    _edit(folder, 'source="../../dist/Load.fmu"', 'source="../../dist/LoadRigid.fmu"')
     out = tmp_path / "out"
-    code, err = _cli(rig, out, capsys, "--stop", "0.02005")
+    code, err = _cli(folder, out, capsys, "--stop", "0.02005")
     assert code == 2 and len(err.splitlines()) == 1, err
-    assert "not a whole number" in err and "0.0201" in err and not out.exists()
+    assert "not a whole number (load cannot take a step of another size)" in err
+    assert "0.02 or 0.0201 s" in err and not out.exists()
+    code, err = _cli(folder, out, capsys)  # on the grid it runs
+    assert code == 0, err
 
 
 def test_a_run_plots_the_gear_and_shafts_by_default(rig, tmp_path) -> None:
