@@ -583,3 +583,36 @@ def test_system_run_engine_ecos(rig, tmp_path, capsys, ecos_command) -> None:
         expected = mine.signals[name][:len(data)]
         got = data[name.replace(".", "")]  # genfromtxt drops the dot of a column name
         assert np.max(np.abs(got - expected)) <= 1e-9 * np.max(np.abs(expected)) + 0.5e-6
+
+
+def test_parameter_units_and_value_mappings(rig, tmp_path) -> None:
+    """An ssv:Real in another unit is converted into the variable's (kN.m/rad defined in
+    ssd:Units, N.m/rad in Shaft.fmu's UnitDefinitions); an .ssm maps an Integer (7 -> 2)."""
+    folder = _copy(rig, tmp_path, "units")
+    _edit(folder, '<ssv:Parameter name="k"><ssv:Real value="10000.0"/>',
+          '<ssv:Parameter name="k"><ssv:Real value="10" unit="kN.m/rad"/>')
+    _edit(folder, "  <ssd:DefaultExperiment", '  <ssd:Units><ssc:Unit name="kN.m/rad">'
+          '<ssc:BaseUnit kg="1" m="2" s="-2" rad="-1" factor="1000"/></ssc:Unit></ssd:Units>\n'
+          "  <ssd:DefaultExperiment")
+    _to_ssv(folder, system_level=False)
+    ssv = folder / "load.ssv"
+    law = re.compile(r'(<ssv:Parameter name="law"><ssv:Integer value=")2(")')
+    assert law.search(ssv.read_text())
+    ssv.write_text(law.sub(r"\g<1>7\2", ssv.read_text()))
+    (folder / "load.ssm").write_text(
+        f'<ssm:ParameterMapping xmlns:ssm="{SSM_NS}" xmlns:ssc="{ssp.NS["ssc"]}" version="1.0">'
+        '<ssm:MappingEntry source="law" target="law"><ssc:IntegerMappingTransformation>'
+        '<ssc:MapEntry source="7" target="2"/></ssc:IntegerMappingTransformation>'
+        "</ssm:MappingEntry></ssm:ParameterMapping>")
+    tree = _tree(folder)
+    for binding in tree.getroot().iter(f"{{{SSD_NS}}}ParameterBinding"):
+        if binding.get("source") == "load.ssv":
+            ET.SubElement(binding, f"{{{SSD_NS}}}ParameterMapping", source="load.ssm")
+    _write(tree, folder)
+    system = ssp.read_system(folder)
+    assert system.components["shaft_in"].start_values["k"] == 10000.0
+    assert system.components["load"].start_values["law"] == 2
+    ssv.write_text(ssv.read_text().replace('value="7"', 'value="5"'))  # unmapped: > max 2
+    with pytest.raises(ssp.SystemError_, match=r"load.ssv: Parameter 'law': law = 5 is above "
+                       r"the declared max = 2"):
+        ssp.read_system(folder)
