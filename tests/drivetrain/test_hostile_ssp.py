@@ -277,8 +277,8 @@ def test_max_steps_sets_the_limit(tmp_path: Path, capsys) -> None:
 BAD_VALUES = [
     pytest.param('<ssv:Parameter name="J"><ssv:Real value="2.0"/>',
                  '<ssv:Parameter name="law"><ssv:Integer value="4294967296"/>',
-                 r"Component 'load', Parameter 'law': law = 4294967296 does not fit the FMU's Integer "
-                 r"\(-2147483648..2147483647\)",
+                 r"Component 'load', Parameter 'law': law = 4294967296 does not fit the FMU's "
+                 r"Integer \(-2147483648..2147483647\)",
                  id="law-2^32"),
     pytest.param('<ssv:Parameter name="J"><ssv:Real value="2.0"/>',
                  '<ssv:Parameter name="law"><ssv:Real value="1.7"/>',
