@@ -17,6 +17,7 @@ import math
 import re
 import sys
 import time
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,7 +26,16 @@ import numpy as np
 from .events import HeldSignal, discrete_summary
 from .master import DEFAULT_SCHEME, DivergenceError, Master
 from .schedule import by_port, next_change, values_at
-from .ssp import DEFAULT_MAX_STEPS, RUN_ANNOTATION, Port, System, SystemError_, read_system
+from .ssp import (
+    DEFAULT_MAX_STEPS,
+    NS,
+    RUN_ANNOTATION,
+    SSD_NAME,
+    Port,
+    System,
+    SystemError_,
+    read_system,
+)
 
 DEFAULT_STEP = 1e-4  # [s]
 DEFAULT_STOP = 0.5  # [s]
@@ -220,6 +230,57 @@ def _run(system: System, out: Path, step: float | None, stop: float | None, sche
         master.close()
 
 
+def _engine_supports(system: System, packed: Path, engine: str) -> None:
+    """One line for what the SSD holds that the other engine would not run as gearfmu does
+    (measured with libcosim: a nested system is refused, a system-level binding ignored, an
+    ssc:Units conversion not made)."""
+    import zipfile
+
+    with zipfile.ZipFile(packed) as archive:
+        top = ET.fromstring(archive.read(SSD_NAME)).find("ssd:System", NS)
+    what = None
+    if top.find("ssd:Elements/ssd:System", NS) is not None:
+        what = "a nested ssd:System (it runs flat systems)"
+    elif top.find("ssd:ParameterBindings", NS) is not None:
+        what = "a system-level ssd:ParameterBinding (it applies component bindings)"
+    else:
+        linear = {(c.get("startElement"), c.get("startConnector"), c.get("endElement"),
+                   c.get("endConnector")) for c in top.findall("ssd:Connections/ssd:Connection",
+                                                               NS)
+                  if c.find("ssc:LinearTransformation", NS) is not None}
+        for c in system.connections:
+            key = (c.source.component, c.source.variable, c.target.component,
+                   c.target.variable)
+            if c.transform is not None and key not in linear:
+                what = (f"a unit conversion on {c.source} -> {c.target} (it does not convert "
+                        "units: write the factor as an ssc:LinearTransformation with "
+                        "suppressUnitConversion)")
+                break
+    if what:
+        raise SystemError_(f"{system.path}: {what}: the {engine} engine would not run it as "
+                           "gearfmu does (use --engine gearfmu)")
+
+
+def _ecos_parameter_set(system: System, packed: Path) -> str | None:
+    """The one parameter set name ecos must be told to apply (`--parameterSet`): ecos applies
+    a set chosen by name, so an SSD whose sets have several names, or whose bindings are
+    files, cannot run there as gearfmu runs it (one line)."""
+    import zipfile
+
+    with zipfile.ZipFile(packed) as archive:
+        root = ET.fromstring(archive.read(SSD_NAME))
+    bindings = list(root.iter(f"{{{NS['ssd']}}}ParameterBinding"))
+    if any(b.get("source") is not None for b in bindings):
+        raise SystemError_(f"{system.path}: parameter bindings from files: the ecos engine "
+                           "applies inline parameter sets only (run it with --engine gearfmu "
+                           "or libcosim)")
+    names = {e.get("name") for e in root.iter(f"{{{NS['ssv']}}}ParameterSet")}
+    if len(names) > 1:
+        raise SystemError_(f"{system.path}: parameter sets named {', '.join(sorted(names))}: "
+                           "ecos applies one set, chosen by name (give them one name)")
+    return next(iter(names), None)
+
+
 def _other_engine(system: System, engine: str, files: list[Path], step: float, stop: float,
                   chosen: tuple[str, ...], every: int, steps: int) -> RunResult:
     """The same system on libcosim or ecos (fixed-step lockstep, gearfmu.drivetrain.engines),
@@ -228,7 +289,7 @@ def _other_engine(system: System, engine: str, files: list[Path], step: float, s
     import tempfile
 
     from . import engines
-    from .ssp import PARAMETER_SET, SSD_NAME, pack
+    from .ssp import pack
 
     if system.settings.schedule:
         raise SystemError_(f"{system.path}: set-point events ({RUN_ANNOTATION}) run on "
@@ -238,13 +299,12 @@ def _other_engine(system: System, engine: str, files: list[Path], step: float, s
         if packed.is_dir() or packed.name == SSD_NAME:
             folder = packed if packed.is_dir() else packed.parent
             packed = pack(folder, Path(tmp) / "system.ssp")
+        _engine_supports(system, packed, engine)
         try:
             if engine == "libcosim":
                 done = engines.run_libcosim(packed, stop, step=step)
             else:
-                names = {c.interface.model_name for c in system.components.values()
-                         if c.interface is not None}
-                done = engines.run_ecos(packed, stop, step, PARAMETER_SET if names else None)
+                done = engines.run_ecos(packed, stop, step, _ecos_parameter_set(system, packed))
         except RuntimeError as exc:
             raise SystemError_(f"{engine}: {exc}") from None
     csv_path, summary_path, figure_path = files

@@ -616,3 +616,25 @@ def test_parameter_units_and_value_mappings(rig, tmp_path) -> None:
     with pytest.raises(ssp.SystemError_, match=r"load.ssv: Parameter 'law': law = 5 is above "
                        r"the declared max = 2"):
         ssp.read_system(folder)
+
+
+@pytest.mark.parametrize(("form", "message"), [
+    ("nested", "a nested ssd:System"), ("prefix", "a system-level ssd:ParameterBinding"),
+    ("units", "a unit conversion on motor.omega -> shaft_in.omega_a")])
+def test_other_engines_refuse_what_they_would_run_differently(rig, tmp_path, capsys, form,
+                                                              message) -> None:
+    folder = _copy(rig, tmp_path, f"engine_{form}")
+    if form == "nested":
+        _to_nested(folder)
+    elif form == "prefix":
+        _to_ssv(folder, system_level=True)
+    else:
+        _rpm_shaft(rig.parents[1] / "dist")
+        _edit(folder, 'source="../../dist/Shaft.fmu"', 'source="../../dist/ShaftRpm.fmu"')
+        _edit(folder, '<ssd:Connector name="omega_a" kind="input"><ssc:Real unit="rad/s"/>',
+              '<ssd:Connector name="omega_a" kind="input"><ssc:Real unit="rpm"/>')
+        _edit(folder, "  <ssd:DefaultExperiment", UNITS)
+    out = tmp_path / "out"
+    code, err = _cli(folder, out, capsys, "--engine", "libcosim")
+    assert code == 2 and message in err and "--engine gearfmu" in err, err
+    assert not out.exists()
