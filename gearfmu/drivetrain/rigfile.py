@@ -18,7 +18,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import fields, replace
 from pathlib import Path
 
-from .ssp import NS, PARAMETER_SET, SSD_NAME, SystemError_, read_system, write_ssd
+from .ssp import NS, PARAMETER_SET, RUN_NS, SSD_NAME, SystemError_, read_system, write_ssd
 
 #: Rig role -> the modelName of its FMU.
 ROLES = {"motor": "Motor", "shaft_in": "Shaft", "gear": "GearPair", "shaft_out": "Shaft",
@@ -146,7 +146,7 @@ def initialise(path: Path | str) -> Path:
         except ValueError as exc:
             raise SystemError_(f"{system.path}: no static equilibrium: {exc}") from None
     tree = ET.parse(ssd)
-    for prefix, uri in NS.items():
+    for prefix, uri in (*NS.items(), ("gearfmu", RUN_NS)):
         ET.register_namespace(prefix, uri)
     for element in tree.getroot().iter(f"{{{NS['ssd']}}}Component"):
         role = next((r for r, n in roles.items() if n == element.get("name")), None)

@@ -41,8 +41,10 @@ NS = {
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
     "ssm": "http://ssp-standard.org/SSP1/SystemStructureParameterMapping",
 }
-#: Annotation type carrying gearfmu's run settings (ignored by other engines).
+#: Annotation type carrying gearfmu's run settings (ignored by other engines), and the
+#: namespace of its gearfmu:Run element.
 RUN_ANNOTATION = "org.gearfmu.run"
+RUN_NS = "https://gearfmu/run"
 SSD_NAME = "SystemStructure.ssd"
 #: Most communication steps of a run unless `gearfmu system run --max-steps` says more: 100 s
 #: at the default step, 24 times the longest shipped case (case 2: 41 000 steps); the rows are
@@ -1118,7 +1120,7 @@ def pack(folder: Path | str, out: Path | str) -> Path:
     folder, out = Path(folder), Path(out)
     system = read_system(folder)  # validates first: nothing is written for a bad system
     tree = ET.ElementTree(_parse(folder, folder / SSD_NAME))
-    for prefix, uri in NS.items():
+    for prefix, uri in (*NS.items(), ("gearfmu", RUN_NS)):
         ET.register_namespace(prefix, uri)
     for element in tree.getroot().iter(f"{{{NS['ssd']}}}Component"):  # nested ones too
         element.set("source", f"resources/{(folder / element.get('source')).resolve().name}")
