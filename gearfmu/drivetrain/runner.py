@@ -299,6 +299,9 @@ def _other_engine(system: System, engine: str, files: list[Path], step: float, s
         if packed.is_dir() or packed.name == SSD_NAME:
             folder = packed if packed.is_dir() else packed.parent
             packed = pack(folder, Path(tmp) / "system.ssp")
+        elif system._workdir is None:  # an .ssd of another name: not a packable folder
+            raise SystemError_(f"{system.path}: the {engine} engine takes a folder holding "
+                               f"{SSD_NAME} or an .ssp")
         _engine_supports(system, packed, engine)
         try:
             if engine == "libcosim":

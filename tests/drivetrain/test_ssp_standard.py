@@ -378,6 +378,9 @@ REFUSALS = [
                  r"ssd:Connector 'T': unsupported attribute 'colour'", id="attribute"),
     pytest.param("    <ssd:Elements>", "    <ssd:Elements><ssd:Widget/>",
                  r"ssd:Widget: unsupported element", id="element"),
+    pytest.param('<ssd:Connector name="T" kind="output">',
+                 '<ssd:Connector name="T" kind="inout">',
+                 r"Connector 'T': kind 'inout' but T is an output", id="inout"),
     pytest.param('<ssv:Parameter name="mu"><ssv:Real value="0.05"/>',
                  '<ssv:Parameter name="mu"><ssv:Binary value="00"/>',
                  r"ssv:Binary: Binary parameter values are not supported", id="ssv-binary"),
@@ -638,3 +641,20 @@ def test_other_engines_refuse_what_they_would_run_differently(rig, tmp_path, cap
     code, err = _cli(folder, out, capsys, "--engine", "libcosim")
     assert code == 2 and message in err and "--engine gearfmu" in err, err
     assert not out.exists()
+
+
+def test_graphical_elements_are_accepted_and_change_nothing(rig, tmp_path) -> None:
+    folder = _copy(rig, tmp_path, "drawn")
+    _edit(folder, '<ssd:Connector name="T" kind="output"><ssc:Real unit="N.m"/>',
+          '<ssd:Connector name="T" kind="output"><ssc:Real unit="N.m"/>'
+          '<ssd:ConnectorGeometry x="1" y="0.5"/>')
+    _edit(folder, "        </ssd:Connectors>", '        </ssd:Connectors>\n        '
+          '<ssd:ElementGeometry x1="0" y1="0" x2="10" y2="10" rotation="90"/>')
+    _edit(folder, TORQUE, _with_transform(TORQUE, '<ssd:ConnectionGeometry pointsX="1 2" '
+                                                  'pointsY="3 4"/>'))
+    _validate(folder / ssp.SSD_NAME)
+    drawn, plain = ssp.read_system(folder), ssp.read_system(rig)
+    assert [(c.source, c.target, c.transform) for c in drawn.connections] == \
+        [(c.source, c.target, c.transform) for c in plain.connections]
+    assert {n: c.start_values for n, c in drawn.components.items()} == \
+        {n: c.start_values for n, c in plain.components.items()}
