@@ -426,7 +426,10 @@ def test_every_ssd_gearfmu_writes_validates(rig, tmp_path) -> None:
     nested = _copy(rig, tmp_path, "nested")
     _to_ssv(nested, system_level=True)
     _to_nested(nested)
-    for ssd in [*written, nested / ssp.SSD_NAME,
+    with zipfile.ZipFile(ssp.pack(nested, tmp_path / "nested.ssp")) as archive:
+        packed = tmp_path / "packed.ssd"
+        packed.write_bytes(archive.read(ssp.SSD_NAME))
+    for ssd in [*written, nested / ssp.SSD_NAME, packed,
                 *(Path(__file__).parents[2] / "system_examples").glob("*/SystemStructure.ssd")]:
         _validate(ssd)
 
