@@ -158,13 +158,17 @@ def _to_nested(folder: Path, moved: tuple[str, ...] = ("motor", "shaft_in")) -> 
                               endElement=element, endConnector=port)
                 connection.set("endElement", "drive")
                 connection.set("endConnector", name)
+    for binding in system.findall("ssd:ParameterBindings/ssd:ParameterBinding", ssp.NS):
+        if binding.get("prefix", "").split(".")[0] in moved:  # hierarchical names now
+            binding.set("prefix", f"drive.{binding.get('prefix')}")
     for run in tree.getroot().iter("{https://gearfmu/run}Run"):  # the plot list's new names
         run.set("plot", " ".join(f"drive.{s}" if s.split(".")[0] in moved else s
                                  for s in run.get("plot", "").split()))
     _write(tree, folder)
 
 
-@pytest.mark.parametrize("form", ["ssv", "ssv-prefix", "ssm", "nested", "nested-packed"])
+@pytest.mark.parametrize("form", ["ssv", "ssv-prefix", "ssm", "nested", "nested-packed",
+                                  "nested-prefix"])
 def test_the_same_system_inline_ssv_ssm_nested_is_bit_identical(rig, inline, tmp_path, form
                                                                  ) -> None:
     folder = _copy(rig, tmp_path, form)
@@ -172,8 +176,8 @@ def test_the_same_system_inline_ssv_ssm_nested_is_bit_identical(rig, inline, tmp
         _to_ssv(folder, system_level=form == "ssv-prefix")
     elif form == "ssm":
         _to_ssm(folder)
-    else:
-        _to_ssv(folder, system_level=False)  # nested and with its parameters in files
+    else:  # nested, its parameters in files bound at the components or at the top
+        _to_ssv(folder, system_level=form == "nested-prefix")
         _to_nested(folder)
     system = ssp.pack(folder, tmp_path / "packed.ssp") if form == "nested-packed" else folder
     text = (folder / ssp.SSD_NAME).read_text()
