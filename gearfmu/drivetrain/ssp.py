@@ -30,6 +30,7 @@ import zipfile
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from urllib.parse import quote, unquote
 
 from .. import safezip
 from ..host.interface import Interface, InterfaceError, Value, Variable, read_interface
@@ -488,6 +489,7 @@ class _Reader:
         if _SCHEME.match(source) or source.startswith(("/", "\\")) or "#" in source:
             raise self.fail(where, f"source {source!r}: only relative file names are supported")
         label = f"{self.path}: {source}"
+        source = unquote(source)  # a URI (checked again below once decoded)
         if self.workdir is None:
             file = (self.ssd.parent / source).resolve()
             if not file.is_file():
@@ -984,6 +986,7 @@ def _component_fmu(path: Path, ssd: Path, workdir: _Archive | None, where: str,
                    source: str) -> Path:
     """The FMU file a component's source names: inside an archive, a member of it (a source
     outside it is refused); for a folder or SSD, a file relative to the SSD."""
+    source = unquote(source)  # a URI: "My%20Rig.fmu" names "My Rig.fmu"
     if workdir is None:
         fmu = (ssd.parent / source).resolve()
         if not fmu.is_file():
@@ -1123,7 +1126,8 @@ def pack(folder: Path | str, out: Path | str) -> Path:
     for prefix, uri in (*NS.items(), ("gearfmu", RUN_NS)):
         ET.register_namespace(prefix, uri)
     for element in tree.getroot().iter(f"{{{NS['ssd']}}}Component"):  # nested ones too
-        element.set("source", f"resources/{(folder / element.get('source')).resolve().name}")
+        fmu = (folder / unquote(element.get("source"))).resolve()
+        element.set("source", f"resources/{quote(fmu.name)}")
     out.parent.mkdir(parents=True, exist_ok=True)
     partial = out.with_suffix(out.suffix + ".part")
     with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
@@ -1134,7 +1138,7 @@ def pack(folder: Path | str, out: Path | str) -> Path:
         # the parameter files (.ssv, .ssm) the bindings name, at the same relative place
         for tag in ("ParameterBinding", "ParameterMapping"):
             for element in tree.getroot().iter(f"{{{NS['ssd']}}}{tag}"):
-                source = element.get("source")
+                source = unquote(element.get("source") or "")
                 member = _archive_member(source) if source else None
                 if member is not None and member not in archive.namelist():
                     archive.write(folder / source, member)

@@ -665,3 +665,28 @@ def test_graphical_elements_are_accepted_and_change_nothing(rig, tmp_path) -> No
         [(c.source, c.target, c.transform) for c in plain.connections]
     assert {n: c.start_values for n, c in drawn.components.items()} == \
         {n: c.start_values for n, c in plain.components.items()}
+
+
+def test_sources_are_uris(rig, tmp_path) -> None:
+    """A source is a URI: "%20" is a space (folder and packed), and an encoded "..", once
+    decoded, still may not leave an archive."""
+    dist = rig.parents[1] / "dist"
+    shutil.copy(dist / "Load.fmu", dist / "Load Copy.fmu")
+    folder = _copy(rig, tmp_path, "uri")
+    _edit(folder, 'source="../../dist/Load.fmu"', 'source="../../dist/Load%20Copy.fmu"')
+    assert ssp.read_system(folder).components["load"].fmu.name == "Load Copy.fmu"
+    packed = ssp.pack(folder, tmp_path / "uri.ssp")
+    with zipfile.ZipFile(packed) as archive:
+        assert "resources/Load Copy.fmu" in archive.namelist()
+        text = archive.read(ssp.SSD_NAME).decode()
+    assert 'source="resources/Load%20Copy.fmu"' in text
+    assert ssp.read_system(packed).components["load"].fmu.name == "Load Copy.fmu"
+    hostile = tmp_path / "hostile.ssp"
+    with zipfile.ZipFile(packed) as archive, zipfile.ZipFile(hostile, "w") as out:
+        for name in archive.namelist():
+            data = archive.read(name)
+            if name == ssp.SSD_NAME:
+                data = data.replace(b"resources/Load%20Copy.fmu", b"%2e%2e/Load.fmu")
+            out.writestr(name, data)
+    with pytest.raises(ssp.SystemError_, match=r"Component 'load': source .* points outside"):
+        ssp.read_system(hostile)
