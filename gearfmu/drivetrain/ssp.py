@@ -865,6 +865,9 @@ def _apply_bindings(reader: _Reader) -> None:
                 name = entry.get("target", "")
             found = _target(reader, scope, is_component, name)
             var = found[0].interface.by_name.get(found[1]) if found else None
+            if var is None and not is_component and ("sys", scope, name) in reader.sys_kinds:
+                raise SystemError_(f"{label}: {pwhere}: a value for system connector {name!r}"
+                                   ": not supported (bind the component variable it drives)")
             if var is None:
                 owner = found[0].component.fmu.name if found else "the system"
                 raise SystemError_(f"{label}: {pwhere}: unknown parameter: {owner} has no "
