@@ -287,6 +287,7 @@ class Master:
                               for name, component in system.components.items()}
         for name, values in self._start_values.items():
             self._set(name, values)
+        transforms = {c.target: c.transform for c in system.connections}
         self._unknowns = [p for p in dict.fromkeys(s for s, _ in self._links)
                           if p.variable not in self.instances[p.component].feedthrough]
         self._index = {p: i for i, p in enumerate(self._unknowns)}
@@ -318,8 +319,14 @@ class Master:
         self._in_source = np.array([
             self._index[s] if s in self._index and (s not in self._direct or (s, t) in held)
             else -1 - flat[s] for n in names for s, t in inputs[n]], dtype=np.int32)
+        # each input's (factor, offset): a connection's unit conversion / LinearTransformation
+        linear = [transforms[t] or (1.0, 0.0) for n in names for _, t in inputs[n]]
+        self._in_factor = np.array([f for f, _ in linear], dtype=np.float64)
+        self._in_offset = np.array([o for _, o in linear], dtype=np.float64)
+        self._transformed = any(t is not None for t in transforms.values())
         self._outputs: dict[str, _Buffer] = {}
         self._inputs: dict[str, tuple[_Buffer, np.ndarray]] = {}
+        self._in_range: dict[str, slice] = {}
         out_at = in_at = 0
         for name in names:
             inst, n_out, n_in = self.instances[name], len(outputs[name]), len(inputs[name])
@@ -328,6 +335,7 @@ class Master:
             self._inputs[name] = (_Buffer(inst, [t.variable for _, t in inputs[name]],
                                           self._in_values[in_at:in_at + n_in]),
                                   self._in_source[in_at:in_at + n_in])
+            self._in_range[name] = slice(in_at, in_at + n_in)
             out_at, in_at = out_at + n_out, in_at + n_in
         self._unknown_output = np.array([flat[p] for p in self._unknowns], dtype=np.int32)
         self._initialise()
@@ -499,6 +507,9 @@ class Master:
         buffer, sources = self._inputs[name]
         for j, source in enumerate(sources):
             buffer.values[j] = unknowns[source] if source >= 0 else self._out_values[-1 - source]
+        if self._transformed:  # as the kernel's set_inputs: factor * value + offset
+            at = self._in_range[name]
+            buffer.values[:] = self._in_factor[at] * buffer.values + self._in_offset[at]
         buffer.write()
 
     def _state_outputs(self) -> np.ndarray:
@@ -646,6 +657,9 @@ class Master:
         k.sens, k.d_in = doubles(sum(blocks)), doubles(n_in * n_unknowns)
         k.d_out, k.base_in, k.base_out = (doubles(n_out * n_unknowns), doubles(n_in),
                                           doubles(n_out))
+        if self._transformed:
+            k.in_factor = _pointer(self._in_factor, ctypes.c_double)
+            k.in_offset = _pointer(self._in_offset, ctypes.c_double)
 
     # ---- schemes (in step_kernel.c) ------------------------------------------------------
     def advance(self, steps: int, rows: np.ndarray | None = None) -> None:
@@ -689,6 +703,8 @@ class Master:
             raise ValueError(f"rows: a C-ordered float64 array of >= 1 x {self.row_length}")
         began, done, saved = self.time, self.steps, (k.start_time, k.step)
         k.start_time, k.step, k.steps = began, h, 0  # the kernel's time: start + steps step
+        if h != self.step_size:  # the interface Jacobian depends on the step: a fresh one
+            k.have_jacobian = 0
         try:
             if self._stepwise:
                 code = self._advance_stepwise(1, rows)

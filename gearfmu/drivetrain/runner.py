@@ -15,7 +15,9 @@ import csv
 import json
 import math
 import re
+import sys
 import time
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,7 +26,16 @@ import numpy as np
 from .events import HeldSignal, discrete_summary
 from .master import DEFAULT_SCHEME, DivergenceError, Master
 from .schedule import by_port, next_change, values_at
-from .ssp import DEFAULT_MAX_STEPS, RUN_ANNOTATION, Port, System, SystemError_, read_system
+from .ssp import (
+    DEFAULT_MAX_STEPS,
+    NS,
+    RUN_ANNOTATION,
+    SSD_NAME,
+    Port,
+    System,
+    SystemError_,
+    read_system,
+)
 
 DEFAULT_STEP = 1e-4  # [s]
 DEFAULT_STOP = 0.5  # [s]
@@ -74,25 +85,99 @@ class RunResult:
     error: str | None = None
 
 
+def _warn(message: str) -> None:
+    print(f"gearfmu system run: warning: {message}", file=sys.stderr)
+
+
+def unconnected_inputs(system: System) -> list[tuple[Port, str]]:
+    """The inputs no connection drives, no parameter binding sets and no set-point event
+    changes, with the value they keep (the FMU's declared start; "" if it declares none)."""
+    driven = {c.target for c in system.connections}
+    scheduled = {e.port for e in system.settings.schedule}
+    found = []
+    for name, component in system.components.items():
+        if component.interface is None:
+            continue
+        for var in component.interface.inputs.values():
+            port = Port(name, var.name)
+            if (port not in driven and var.name not in component.start_values
+                    and str(port) not in scheduled):
+                found.append((port, var.start or ""))
+    return found
+
+
+def default_plot(system: System) -> tuple[str, ...]:
+    """What a run plots when the SSD names no plot list: every gear pair's x and every
+    shaft's torque (the project's components); else the first four outputs."""
+    gears: list[str] = []
+    shafts: list[str] = []
+    others: list[str] = []
+    for name, component in system.components.items():
+        interface = component.interface
+        if interface is None:
+            continue
+        model = interface.model_name
+        outputs = interface.outputs
+        if model == "GearPair" and "x" in outputs:
+            gears.append(f"{name}.x")
+        elif model == "Shaft" and "T" in outputs:
+            shafts.append(f"{name}.T")
+        others += [f"{name}.{v}" for v, var in outputs.items() if var.kind == "real"]
+    return tuple(gears + shafts) or tuple(others[:4])
+
+
+def _whole_steps(system: System, start: float, stop: float, step: float, engine: str
+                 ) -> tuple[int, float]:
+    """The whole communication steps from start to stop and the shorter last step [s] that
+    ends the run at stop (0: none). A last step of another size is taken only where every
+    FMU declares canHandleVariableCommunicationStepSize and on gearfmu's engine; otherwise
+    one line says which stop times fit."""
+    span = (stop - start) / step
+    steps = round(span)
+    if abs(span - steps) <= 1e-9 * max(1.0, span):
+        return steps, 0.0
+    whole = math.floor(span)
+    rigid = [n for n, c in system.components.items() if c.interface is not None
+             and c.interface.co_simulation is not None
+             and not c.interface.co_simulation.can_handle_variable_communication_step_size]
+    if not rigid and engine == "gearfmu" and whole >= 1:
+        return whole, stop - (start + whole * step)
+    why = (f" ({', '.join(rigid)} cannot take a step of another size)" if rigid else
+           f" (the {engine} engine runs whole steps only)" if whole >= 1 else "")
+    raise SystemError_(f"{system.path}: the run from {start:g} to {stop:g} s is "
+                       f"{span:.6g} steps of {step:g} s, not a whole number{why}: give a "
+                       f"stop time of {start + max(whole, 1) * step:.12g} or "
+                       f"{start + math.ceil(span) * step:.12g} s, or a step that divides "
+                       "the run")
+
+
+ENGINES = ("gearfmu", "libcosim", "ecos")
+
+
 def run(path: Path | str, out: Path | str, step: float | None = None,
         stop: float | None = None, scheme: str | None = None,
         plot: tuple[str, ...] | None = None, progress: bool = True,
-        output_interval: float | None = None, max_steps: int = DEFAULT_MAX_STEPS) -> RunResult:
-    """Run a system file; results every `output_interval` [s] (a whole multiple of the step;
+        output_interval: float | None = None, max_steps: int = DEFAULT_MAX_STEPS,
+        engine: str = "gearfmu", strict: bool = False) -> RunResult:
+    """Run a system file on `engine` (gearfmu's master; libcosim's or ecos' fixed-step
+    lockstep); results every `output_interval` [s] (a whole multiple of the step;
     default: the SSD's, else every step). Raises SystemError_ (bad file or setting, more
-    than `max_steps` steps: nothing run or written) or DivergenceError (after writing what
+    than `max_steps` steps, a stop time that is not a whole number of steps, with `strict`
+    an unconnected input: nothing run or written) or DivergenceError (after writing what
     was computed). What the run extracted is removed when it returns or raises."""
+    if engine not in ENGINES:
+        raise SystemError_(f"unknown engine {engine!r}: one of {', '.join(ENGINES)}")
     system = read_system(path)
     try:
         return _run(system, Path(out), step, stop, scheme, plot, progress, output_interval,
-                    max_steps)
+                    max_steps, engine, strict)
     finally:
         system.close()
 
 
 def _run(system: System, out: Path, step: float | None, stop: float | None, scheme: str | None,
          plot: tuple[str, ...] | None, progress: bool, output_interval: float | None,
-         max_steps: int) -> RunResult:
+         max_steps: int, engine: str = "gearfmu", strict: bool = False) -> RunResult:
     from ..simulate import SimulationError, steps_per_output
 
     settings = system.settings
@@ -117,29 +202,148 @@ def _run(system: System, out: Path, step: float | None, stop: float | None, sche
     if round(span) < 1:
         raise SystemError_(f"{system.path}: the run from {start:g} to {stop:g} s is shorter "
                            f"than one step of {step:g} s")
+    steps, last = _whole_steps(system, start, stop, step, engine)
     scheme = scheme or settings.scheme or DEFAULT_SCHEME
-    chosen = tuple(dict.fromkeys(plot)) if plot else settings.plot
+    chosen = tuple(dict.fromkeys(plot)) if plot else settings.plot or default_plot(system)
     if len(chosen) > MAX_PLOTS:  # a panel each: a hostile list would draw for hours
         raise SystemError_(f"{system.path}: {len(chosen)} plot signals, more than the limit "
                            f"of {MAX_PLOTS}")
     for signal in chosen:
-        component, _, variable = signal.partition(".")
-        if component not in system.components or not variable:
+        port = system.port(signal)
+        if port is None or not port.variable:
             raise SystemError_(f"{system.path}: plot signal {signal!r}: not component.variable")
+        interface = system.components[port.component].interface
+        if interface is not None and port.variable not in interface.outputs:
+            raise SystemError_(f"{system.path}: plot signal {signal!r} is not an output")
+    loose = unconnected_inputs(system)
+    if loose:
+        listed = ", ".join(f"{p} = {v or 'the FMU default'}" for p, v in loose)
+        if strict:
+            raise SystemError_(f"{system.path}: unconnected inputs (--strict): {listed}")
+        _warn(f"{system.path}: unconnected inputs keep their start values: {listed}")
     stem = output_stem(system.name)
     files = [out / f"{stem}{suffix}" for suffix in (".csv", ".json", ".png")]
     if any(f.resolve().parent != out.resolve() for f in files):  # cannot happen: kept so
         raise SystemError_(f"{system.path}: output name {stem!r} leaves {out}")
+    if engine != "gearfmu":
+        return _other_engine(system, engine, files, step, stop, chosen, every, steps)
     master = Master(system, step, scheme)
     try:
-        return _advance(system, master, files, step, scheme, chosen, progress, every,
-                        round(span))
+        return _advance(system, master, files, step, scheme, chosen, progress, every, steps,
+                        last)
     finally:
         master.close()
 
 
+def _engine_supports(system: System, packed: Path, engine: str) -> None:
+    """One line for what the SSD holds that the other engine would not run as gearfmu does
+    (measured with libcosim: a nested system is refused, a system-level binding ignored, an
+    ssc:Units conversion not made)."""
+    import zipfile
+
+    with zipfile.ZipFile(packed) as archive:
+        top = ET.fromstring(archive.read(SSD_NAME)).find("ssd:System", NS)
+    what = None
+    if top.find("ssd:Elements/ssd:System", NS) is not None:
+        what = "a nested ssd:System (it runs flat systems)"
+    elif top.find("ssd:ParameterBindings", NS) is not None:
+        what = "a system-level ssd:ParameterBinding (it applies component bindings)"
+    else:
+        linear = {(c.get("startElement"), c.get("startConnector"), c.get("endElement"),
+                   c.get("endConnector")) for c in top.findall("ssd:Connections/ssd:Connection",
+                                                               NS)
+                  if c.find("ssc:LinearTransformation", NS) is not None}
+        for c in system.connections:
+            key = (c.source.component, c.source.variable, c.target.component,
+                   c.target.variable)
+            if c.transform is not None and key not in linear:
+                what = (f"a unit conversion on {c.source} -> {c.target} (it does not convert "
+                        "units: write the factor as an ssc:LinearTransformation with "
+                        "suppressUnitConversion)")
+                break
+    if what:
+        raise SystemError_(f"{system.path}: {what}: the {engine} engine would not run it as "
+                           "gearfmu does (use --engine gearfmu)")
+
+
+def _ecos_parameter_set(system: System, packed: Path) -> str | None:
+    """The one parameter set name ecos must be told to apply (`--parameterSet`): ecos applies
+    a set chosen by name, so an SSD whose sets have several names, or whose bindings are
+    files, cannot run there as gearfmu runs it (one line)."""
+    import zipfile
+
+    with zipfile.ZipFile(packed) as archive:
+        root = ET.fromstring(archive.read(SSD_NAME))
+    bindings = list(root.iter(f"{{{NS['ssd']}}}ParameterBinding"))
+    if any(b.get("source") is not None for b in bindings):
+        raise SystemError_(f"{system.path}: parameter bindings from files: the ecos engine "
+                           "applies inline parameter sets only (run it with --engine gearfmu "
+                           "or libcosim)")
+    names = {e.get("name") for e in root.iter(f"{{{NS['ssv']}}}ParameterSet")}
+    if len(names) > 1:
+        raise SystemError_(f"{system.path}: parameter sets named {', '.join(sorted(names))}: "
+                           "ecos applies one set, chosen by name (give them one name)")
+    return next(iter(names), None)
+
+
+def _other_engine(system: System, engine: str, files: list[Path], step: float, stop: float,
+                  chosen: tuple[str, ...], every: int, steps: int) -> RunResult:
+    """The same system on libcosim or ecos (fixed-step lockstep, gearfmu.drivetrain.engines),
+    written like gearfmu's run: the CSV (every output interval; these engines report after
+    each step, so there is no row at the start time), the JSON summary and the plot."""
+    import tempfile
+
+    from . import engines
+    from .ssp import pack
+
+    if system.settings.schedule:
+        raise SystemError_(f"{system.path}: set-point events ({RUN_ANNOTATION}) run on "
+                           "gearfmu's engine only")
+    with tempfile.TemporaryDirectory(prefix="gearfmu_engine_") as tmp:
+        packed = system.path
+        if packed.is_dir() or packed.name == SSD_NAME:
+            folder = packed if packed.is_dir() else packed.parent
+            packed = pack(folder, Path(tmp) / "system.ssp")
+        elif system._workdir is None:  # an .ssd of another name: not a packable folder
+            raise SystemError_(f"{system.path}: the {engine} engine takes a folder holding "
+                               f"{SSD_NAME} or an .ssp")
+        _engine_supports(system, packed, engine)
+        try:
+            if engine == "libcosim":
+                done = engines.run_libcosim(packed, stop, step=step)
+            else:
+                done = engines.run_ecos(packed, stop, step, _ecos_parameter_set(system, packed))
+        except RuntimeError as exc:
+            raise SystemError_(f"{engine}: {exc}") from None
+    csv_path, summary_path, figure_path = files
+    csv_path.parent.mkdir(parents=True, exist_ok=True)
+    names = list(done.signals)
+    data = np.column_stack([done.time, *(done.signals[n] for n in names)]) if names else \
+        done.time[:, None]
+    data = data[every - 1::every]
+    with csv_path.open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["time", *names])
+        writer.writerows(data.tolist())
+    signals = {n: data[:, j + 1] for j, n in enumerate(names)}
+    summary = {"system": system.name, "file": str(system.path), "engine": done.engine,
+               "step_s": step, "output_interval_s": every * step,
+               "stop_s": float(done.time[-1]) if len(done.time) else None,
+               "steps": done.steps, "wall_time_s": done.wall_time, "error": done.error,
+               "discrete": {}}  # these engines report Real variables only
+    summary_path.write_text(json.dumps(summary, indent=2))
+    shown = tuple(c for c in chosen if c in signals)
+    figure = plot_signals(figure_path, data[:, 0], signals, shown, {}) if shown else None
+    result = RunResult(csv_path, summary_path, figure, data[:, 0], signals, done.wall_time,
+                       0.0, 0, done.steps, done.error)
+    if done.error is not None:
+        raise DivergenceError(f"{done.error} (results so far in {csv_path})")
+    return result
+
+
 def _advance(system: System, master: Master, files: list[Path], step: float, scheme: str,
-             chosen: tuple[str, ...], progress: bool, every: int, steps: int) -> RunResult:
+             chosen: tuple[str, ...], progress: bool, every: int, steps: int,
+             last: float = 0.0) -> RunResult:
     settings = system.settings
     ports = master.recorded()
     names = [str(p) for p in ports]
@@ -173,7 +377,7 @@ def _advance(system: System, master: Master, files: list[Path], step: float, sch
                 for port, value in values_at(schedule, midpoint).items():
                     if applied.get(port) != value:
                         applied[port] = value
-                        master.set_input(Port(*port.split(".", 1)), value)
+                        master.set_input(system.port(port), value)
                 # The kernel runs in chunks: up to the next change of a scheduled input, the
                 # next flush of the CSV, or the end (during a ramp: chunks of 1 step).
                 chunk = min(steps - master.steps, len(buffer),
@@ -190,6 +394,20 @@ def _advance(system: System, master: Master, files: list[Path], step: float, sch
                     _write(writer, kept, integer)
                     f.flush()
                     bar.update(len(rows))
+            if last > 0.0:  # the shorter last step to the stop time: its row always kept
+                for port, value in values_at(schedule, master.time + 0.5 * last).items():
+                    if applied.get(port) != value:
+                        applied[port] = value
+                        master.set_input(system.port(port), value)
+                done = master.steps
+                try:
+                    master.advance_last(last, buffer)
+                finally:
+                    rows = buffer[:master.steps - done].copy()
+                    _hold(held, rows, integer)
+                    chunks.append(rows)
+                    _write(writer, rows, integer)
+                    f.flush()
         except DivergenceError as exc:
             error = str(exc)
         finally:

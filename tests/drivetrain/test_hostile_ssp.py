@@ -108,7 +108,7 @@ def test_ssd_names_cannot_write_outside_out(tmp_path: Path, tmpdir_: Path, capsy
         code, err = _run_cli(ssd.parent, out, capsys)
         assert code == 0, err
         stem = runner.output_stem(name)
-        assert {p.name for p in _files(out)} == {f"{stem}.csv", f"{stem}.json"}
+        assert {p.name for p in _files(out)} == {f"{stem}.csv", f"{stem}.json", f"{stem}.png"}
     outside = _files(tmp_path) - {p for p in _files(tmp_path) if "out" in p.parent.name
                                   or p.name == ssp.SSD_NAME}
     assert outside == set(), outside
@@ -280,11 +280,12 @@ def test_max_steps_sets_the_limit(tmp_path: Path, capsys) -> None:
 BAD_VALUES = [
     pytest.param('<ssv:Parameter name="J"><ssv:Real value="2.0"/>',
                  '<ssv:Parameter name="law"><ssv:Integer value="4294967296"/>',
-                 r"Component 'load', Parameter 'law': value 4294967296 is outside the 32-bit",
+                 r"Component 'load', Parameter 'law': law = 4294967296 does not fit the FMU's "
+                 r"Integer \(-2147483648..2147483647\)",
                  id="law-2^32"),
     pytest.param('<ssv:Parameter name="J"><ssv:Real value="2.0"/>',
                  '<ssv:Parameter name="law"><ssv:Real value="1.7"/>',
-                 r"Parameter 'law': value '1.7' for the Integer variable: not a whole number",
+                 r"Parameter 'law': law = 1.7 must be an integer \(law is Integer\)",
                  id="real-for-integer"),
     pytest.param('<ssv:Parameter name="J"><ssv:Real value="2.0"/>',
                  '<ssv:Parameter name="law"><ssv:Boolean value="yes"/>',
@@ -292,7 +293,7 @@ BAD_VALUES = [
                  id="boolean-for-integer"),
     pytest.param('<ssv:Parameter name="J"><ssv:Real value="2.0"/>',
                  '<ssv:Parameter name="law"><ssv:Integer value="3"/>',
-                 r"Parameter 'law': value 3 is outside the declared range \[0.0, 2.0\]",
+                 r"Parameter 'law': law = 3 is above the declared max = 2",
                  id="beyond-declared-max"),
     pytest.param('<ssv:Parameter name="J"><ssv:Real value="2.0"/>',
                  '<ssv:Parameter name="J"><ssv:Real value="nan"/>',
@@ -333,8 +334,8 @@ def test_integer_beyond_32_bits_on_the_gear_is_refused(tmp_path: Path) -> None:
     gear = built_fmus()["GearPair"]
     ssd = ssp.write_ssd(tmp_path / "g" / ssp.SSD_NAME, "g", {"gear": str(gear)}, [],
                         {"gear": {"z_p": 2**32 + 6, "z_g": 2**32 + 6}}, stop_time=STOP)
-    with pytest.raises(ssp.SystemError_, match=r"Parameter 'z_p': value 4294967302 is outside "
-                       r"the 32-bit Integer range"):
+    with pytest.raises(ssp.SystemError_, match=r"Parameter 'z_p': z_p = 4294967302 does not "
+                       r"fit the FMU's Integer"):
         ssp.read_system(ssd.parent)
 
 

@@ -84,6 +84,7 @@ class KernelSystem(ctypes.Structure):
         ("sens_start", _pi), ("sens", _pd), ("d_in", _pd), ("d_out", _pd), ("base_in", _pd),
         ("base_out", _pd), ("directional_calls", ctypes.c_longlong),
         ("sensitivity_steps", ctypes.c_longlong),
+        ("in_factor", _pd), ("in_offset", _pd),
     ]
 
 

@@ -44,9 +44,11 @@ static int set_inputs(gk_system *s, int f, const double *unknowns, const double 
     if (count == 0) return GK_OK;
     for (int k = first; k < first + count; k++) {
         int source = s->in_source[k];
-        s->in_values[k] = source < 0 ? outputs[-1 - source]
-                          : unknowns ? unknowns[source]
-                                     : outputs[s->unknown_output[source]];
+        double value = source < 0 ? outputs[-1 - source]
+                       : unknowns ? unknowns[source]
+                                  : outputs[s->unknown_output[source]];
+        /* a connection's unit conversion / ssc:LinearTransformation (NULL: none at all) */
+        s->in_values[k] = s->in_factor ? s->in_factor[k] * value + s->in_offset[k] : value;
     }
     double began = tic(s);
     fmi2Status status = s->set_real[f](s->components[f], s->in_vr + first, (size_t)count,
@@ -228,16 +230,19 @@ static int chained_jacobian(gk_system *s) {
             int source = s->in_source[k];
             if (source < 0) {
                 memcpy(row, s->d_out + (size_t)(-1 - source) * n, (size_t)n * sizeof(double));
-                continue;
+            } else {
+                memset(row, 0, (size_t)n * sizeof(double));
+                if (s->unknown_direct[source]) {  /* held as it is (interface_pass) */
+                    row[source] = 1.0;
+                } else {
+                    row[source] = 0.5;
+                    for (int p = 0; p < s->n_pairs; p++)
+                        if (s->pair_angle[p] == source)
+                            row[s->pair_speed[p]] -= s->hermite * s->step;
+                }
             }
-            memset(row, 0, (size_t)n * sizeof(double));
-            if (s->unknown_direct[source]) {  /* held as it is (interface_pass) */
-                row[source] = 1.0;
-                continue;
-            }
-            row[source] = 0.5;
-            for (int p = 0; p < s->n_pairs; p++)
-                if (s->pair_angle[p] == source) row[s->pair_speed[p]] -= s->hermite * s->step;
+            if (s->in_factor)  /* the input is factor * source + offset (set_inputs) */
+                for (int j = 0; j < n; j++) row[j] *= s->in_factor[k];
         }
         const double *sens = s->sens + s->sens_start[f];
         for (int r = 0; r < no; r++) {

@@ -131,6 +131,11 @@ typedef struct {
     double *base_out;           /* n_outputs */
     long long directional_calls;  /* fmi2GetDirectionalDerivative calls (statistics) */
     long long sensitivity_steps;  /* single-FMU doSteps of the differences (statistics) */
+
+    /* ---- input k is given in_factor[k] * source + in_offset[k] (a connection's unit
+     * conversion and ssc:LinearTransformation); both NULL when every connection is 1, 0 ---- */
+    const double *in_factor;
+    const double *in_offset;
 } gk_system;
 
 /* Advance `steps` communication steps; with `rows` non-NULL, write one row of row_length
