@@ -102,7 +102,8 @@ def unconnected_inputs(system: System) -> list[tuple[Port, str]]:
             port = Port(name, var.name)
             if (port not in driven and var.name not in component.start_values
                     and str(port) not in scheduled):
-                found.append((port, var.start or ""))
+                found.append((port, "" if var.start is None else f"{var.start:g}"
+                              if isinstance(var.start, float) else str(var.start)))
     return found
 
 

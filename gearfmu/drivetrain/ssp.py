@@ -922,8 +922,8 @@ def _value(reader: _Reader, element: ET.Element, var: Variable, fmu: _Fmu,
     value: Value
     if target_kind == "boolean" or kind == "Boolean":
         if kind != "Boolean" or target_kind != "boolean" or _bool(text) is None:
-            raise ValueError(f"value {text!r} (ssv:{kind}) for a {var.type}: a Boolean takes "
-                             "ssv:Boolean true or false")
+            raise ValueError(f"value {text!r} (ssv:{kind}) for the {var.type} variable: a "
+                             "Boolean takes ssv:Boolean true or false")
         value = bool(_bool(text))
         source_kind = "boolean"
     elif kind == "String":

@@ -280,8 +280,8 @@ def test_max_steps_sets_the_limit(tmp_path: Path, capsys) -> None:
 BAD_VALUES = [
     pytest.param('<ssv:Parameter name="J"><ssv:Real value="2.0"/>',
                  '<ssv:Parameter name="law"><ssv:Integer value="4294967296"/>',
-                 r"Component 'load', Parameter 'law': law = 4294967296 does not fit the FMU's "
-                 r"Integer \(-2147483648..2147483647\)",
+                 r"Component 'load', Parameter 'law': law = 4294967296 is outside the 32-bit "
+                 r"Integer range \[-2147483648, 2147483647\]",
                  id="law-2^32"),
     pytest.param('<ssv:Parameter name="J"><ssv:Real value="2.0"/>',
                  '<ssv:Parameter name="law"><ssv:Real value="1.7"/>',
@@ -293,7 +293,7 @@ BAD_VALUES = [
                  id="boolean-for-integer"),
     pytest.param('<ssv:Parameter name="J"><ssv:Real value="2.0"/>',
                  '<ssv:Parameter name="law"><ssv:Integer value="3"/>',
-                 r"Parameter 'law': law = 3 is above the declared max = 2",
+                 r"Parameter 'law': law = 3 is outside its declared range \[0, 2\]",
                  id="beyond-declared-max"),
     pytest.param('<ssv:Parameter name="J"><ssv:Real value="2.0"/>',
                  '<ssv:Parameter name="J"><ssv:Real value="nan"/>',
@@ -334,8 +334,8 @@ def test_integer_beyond_32_bits_on_the_gear_is_refused(tmp_path: Path) -> None:
     gear = built_fmus()["GearPair"]
     ssd = ssp.write_ssd(tmp_path / "g" / ssp.SSD_NAME, "g", {"gear": str(gear)}, [],
                         {"gear": {"z_p": 2**32 + 6, "z_g": 2**32 + 6}}, stop_time=STOP)
-    with pytest.raises(ssp.SystemError_, match=r"Parameter 'z_p': z_p = 4294967302 does not "
-                       r"fit the FMU's Integer"):
+    with pytest.raises(ssp.SystemError_, match=r"Parameter 'z_p': z_p = 4294967302 is outside "
+                       r"the 32-bit Integer range"):
         ssp.read_system(ssd.parent)
 
 

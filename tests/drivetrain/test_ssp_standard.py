@@ -458,7 +458,8 @@ def test_a_negative_stiffness_exits_2_before_any_fmu_is_instantiated(rig, tmp_pa
     out = tmp_path / "out"
     code, err = _cli(folder, out, capsys)
     assert code == 2 and len(err.splitlines()) == 1, err
-    assert "Component 'shaft_in', Parameter 'k'" in err and "below the declared min = 0" in err
+    assert "Component 'shaft_in', Parameter 'k'" in err
+    assert "is outside its declared range [0, inf]" in err
     assert not out.exists()
 
 
@@ -623,8 +624,8 @@ def test_parameter_units_and_value_mappings(rig, tmp_path) -> None:
     assert system.components["shaft_in"].start_values["k"] == 10000.0
     assert system.components["load"].start_values["law"] == 2
     ssv.write_text(ssv.read_text().replace('value="7"', 'value="5"'))  # unmapped: > max 2
-    with pytest.raises(ssp.SystemError_, match=r"load.ssv: Parameter 'law': law = 5 is above "
-                       r"the declared max = 2"):
+    with pytest.raises(ssp.SystemError_, match=r"load.ssv: Parameter 'law': law = 5 is outside "
+                       r"its declared range \[0, 2\]"):
         ssp.read_system(folder)
 
 
