@@ -58,7 +58,7 @@ from ..declared import INT32
 from ..host import Fmu, Instance, InterfaceError
 from . import kernel
 from .schemes import DEFAULT_SCHEME, SCHEMES
-from .ssp import Port, System
+from .ssp import Port, System, apply_transform
 
 #: How the implicit scheme takes its interface Jacobian (module docstring).
 JACOBIANS = ("directional", "differences", "passes")
@@ -288,6 +288,7 @@ class Master:
         for name, values in self._start_values.items():
             self._set(name, values)
         transforms = {c.target: c.transform for c in system.connections}
+        self._transforms = transforms  # also of the Integer, Boolean and String connections
         self._unknowns = [p for p in dict.fromkeys(s for s, _ in self._links)
                           if p.variable not in self.instances[p.component].feedthrough]
         self._index = {p: i for i, p in enumerate(self._unknowns)}
@@ -394,6 +395,8 @@ class Master:
                 value = self.instances[source.component].host.get([source.variable])[0]
                 if isinstance(value, bytes):  # fmpy's getString
                     value = value.decode("utf-8", errors="replace")
+                # ssc:Integer/Boolean/EnumerationMappingTransformation (unlisted values pass)
+                value = apply_transform(self._transforms.get(target), value)
                 host = self.instances[target.component].host
                 try:
                     host.set({target.variable: value}, f"from {source}")

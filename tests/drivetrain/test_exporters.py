@@ -346,6 +346,34 @@ def test_integer_boolean_and_string_connections(typed: Path, scheme: str, tmp_pa
     np.testing.assert_array_equal(run.signals["display.seen_even"][1:], even[:-1])
 
 
+def test_mapping_transformations_on_typed_connections(typed: Path, tmp_path: Path) -> None:
+    """ssc:IntegerMappingTransformation and ssc:BooleanMappingTransformation on connections
+    (SSP 1.0): the display holds the mapped values (n 1 -> 7, 3 -> 9; even inverted);
+    unlisted integers pass as they are. Oracle: the unmapped run's closed form, mapped."""
+    with zipfile.ZipFile(typed) as archive:
+        members = {name: archive.read(name) for name in archive.namelist()}
+    text = members[ssp.SSD_NAME].decode()
+    integer = ('<ssc:IntegerMappingTransformation><ssc:MapEntry source="1" target="7"/>'
+               '<ssc:MapEntry source="3" target="9"/></ssc:IntegerMappingTransformation>')
+    boolean = ('<ssc:BooleanMappingTransformation><ssc:MapEntry source="true" target="false"/>'
+               '<ssc:MapEntry source="false" target="true"/></ssc:BooleanMappingTransformation>')
+    for end, mapping in (('endConnector="n"', integer), ('endConnector="even"', boolean)):
+        i = text.index(end)
+        close = text.index("/>", i)
+        text = text[:close] + ">" + mapping + "</ssd:Connection>" + text[close + 2:]
+    members[ssp.SSD_NAME] = text.encode()
+    mapped = tmp_path / "mapped.ssp"
+    with zipfile.ZipFile(mapped, "w") as archive:
+        for name, data in members.items():
+            archive.writestr(name, data)
+    run = _run(mapped, "jacobi", 0.1, 12, tmp_path)
+    n = np.concatenate([[0], np.arange(0, 12)])  # what the display holds (_typed_oracle)
+    shown = np.where(n == 1, 7, np.where(n == 3, 9, n))
+    even = n % 2 != 0  # inverted
+    tag = np.array([len(("a", "bb", "ccc")[k % 3]) for k in n])
+    np.testing.assert_array_equal(run.signals["display.y"], shown + 1000.0 * even + 100.0 * tag)
+
+
 def _libcosim_real(path: Path, step: float, steps: int, signal: str) -> np.ndarray:
     """One Real output after every step of libcosim's fixed-step run of a packed SSP
     (engines.run_libcosim records Real connections only; this system's are typed)."""
