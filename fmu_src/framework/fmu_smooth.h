@@ -34,4 +34,12 @@ static inline int fmu_smooth_check_modes(const void *work, double t, const doubl
     return 0;
 }
 
+/* The Model Exchange event indicators of fmu_model.h: a smooth model has none. Defined here,
+ * not inline: the framework calls it by name, and this header is included once per FMU (by
+ * its model.c). */
+void fmu_model_event_indicators(const void *work, double t, const double *y, const int *modes,
+                                double *z) {
+    (void)work, (void)t, (void)y, (void)modes, (void)z;
+}
+
 #endif /* FMU_SMOOTH_H */

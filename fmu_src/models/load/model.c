@@ -129,12 +129,6 @@ static int check_bounds(const void *work, double t, const double *y, char *msg, 
     return 0;
 }
 
-/* no switching functions: no event indicators (fmu_model.h) */
-void fmu_model_event_indicators(const void *work, double t, const double *y, const int *modes,
-                                double *z) {
-    (void)work, (void)t, (void)y, (void)modes, (void)z;
-}
-
 /* The exact derivative of rhs and outputs (fmu_model.h); c_q omega |omega| has the derivative
  * 2 c_q |omega|. */
 static void directional_derivative(const void *work, double t, const double *y,

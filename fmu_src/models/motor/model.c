@@ -172,12 +172,6 @@ static int check_bounds(const void *work, double t, const double *y, char *msg, 
     return 0;
 }
 
-/* no switching functions: no event indicators (fmu_model.h) */
-void fmu_model_event_indicators(const void *work, double t, const double *y, const int *modes,
-                                double *z) {
-    (void)work, (void)t, (void)y, (void)modes, (void)z;
-}
-
 /* The exact derivative of rhs and outputs (fmu_model.h). The voltage limit is a kink: inside
  * it (|u_cmd| <= U_max, the branch voltage() takes) u follows u_cmd, beyond it u is constant. */
 static void directional_derivative(const void *work, double t, const double *y,

@@ -79,12 +79,6 @@ static void absolute_tolerances(const void *work, double rtol, double *atol) {
     atol[S_E_D] = rtol * fmax(0.5 * w->k * 1e-6, 1e-6);
 }
 
-/* no switching functions: no event indicators (fmu_model.h) */
-void fmu_model_event_indicators(const void *work, double t, const double *y, const int *modes,
-                                double *z) {
-    (void)work, (void)t, (void)y, (void)modes, (void)z;
-}
-
 /* The exact derivative of rhs and outputs (fmu_model.h): the shaft's equations are polynomial
  * in its inputs; its state E_d feeds nothing back. */
 static void directional_derivative(const void *work, double t, const double *y,
