@@ -107,15 +107,33 @@ def cache_dir() -> Path:
     return Path(os.environ.get("GEARFMU_CACHE") or Path.home() / ".cache" / "gearfmu")
 
 
-def _command() -> tuple[list[str], list[str], list[Path]]:
+def layout_check() -> str:
+    """C source that fails to compile unless every field of gk_system and gk_fmi3 sits where
+    the ctypes mirrors (KernelSystem, Fmi3Adapter) put it, and both have the mirrors' sizes:
+    the contract between the two is checked field by field when the kernel is built (a size
+    check alone passes two swapped fields)."""
+    lines = ["#include <stddef.h>", '#include "step_kernel.h"']
+    for struct, mirror in (("gk_system", KernelSystem), ("gk_fmi3", Fmi3Adapter)):
+        for name, *_ in mirror._fields_:
+            offset = getattr(mirror, name).offset
+            lines.append(f"_Static_assert(offsetof({struct}, {name}) == {offset}, "
+                         f'"{struct}.{name}: at {offset} in the ctypes mirror");')
+        size = ctypes.sizeof(mirror)
+        lines.append(f'_Static_assert(sizeof({struct}) == {size}, "{struct}: {size} bytes in '
+                     'the ctypes mirror");')
+    return "\n".join(lines) + "\n"
+
+
+def _command(check: Path) -> tuple[list[str], list[str], list[Path]]:
     """The compile command (the output to be appended), what identifies it (compiler and
-    flags, without this machine's folders) and every file it reads."""
+    flags, without this machine's folders) and every file it reads; `check` is the file of
+    layout_check()."""
     platform = toolchain.HOST
     include = toolchain.fmi_include_dir()
     inputs = [HERE / name for name in SOURCES] + [include / name for name in FMI_HEADERS]
     compiler = platform.require_compiler()
-    command = [*compiler, *platform.cflags, f"-I{include}",
-               *toolchain.prefix_maps(HERE, include), str(HERE / "step_kernel.c"),
+    command = [*compiler, *platform.cflags, f"-I{include}", f"-I{HERE}",
+               *toolchain.prefix_maps(HERE, include), str(HERE / "step_kernel.c"), str(check),
                *platform.ldflags, "-o"]
     return command, [*compiler, *platform.cflags, *platform.ldflags], inputs
 
@@ -123,13 +141,18 @@ def _command() -> tuple[list[str], list[str], list[Path]]:
 def build(cache: Path | None = None) -> Path:
     """The kernel library for this source, compiler and flags: from the cache, or compiled
     into it (BuildError with the compiler's output if that fails)."""
-    command, identity, inputs = _command()
+    check = layout_check()
+    scratch = tempfile.TemporaryDirectory(prefix="gearfmu_kernel_")
+    (Path(scratch.name) / "gk_layout_check.c").write_text(check)
+    command, identity, inputs = _command(Path(scratch.name) / "gk_layout_check.c")
     digest = hashlib.sha256("\0".join(identity).encode())
     for path in inputs:
         digest.update(path.read_bytes())
+    digest.update(check.encode())
     folder = toolchain.private_folder(cache or cache_dir(), "step-kernel cache")
     target = folder / f"step_kernel-{digest.hexdigest()[:20]}{toolchain.HOST.suffix}"
     if trusted(target):
+        scratch.cleanup()
         return target
     temporaries = []
     try:
@@ -149,6 +172,7 @@ def build(cache: Path | None = None) -> Path:
         for name in temporaries:
             if os.path.exists(name):
                 os.unlink(name)
+        scratch.cleanup()
     return target
 
 
