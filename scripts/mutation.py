@@ -213,7 +213,11 @@ MUTANTS: tuple[Mutant, ...] = (
       'for parameter in parameter_set.findall("ssv:Parameters/ssv:Parameter", NS)[:-1]:', SSP),
     m("ssp-integer-as-real", "ssp", "ssv:Integer values read as floats",
       "gearfmu/drivetrain/ssp.py", 'value, source_kind = int(text), "integer"',
-      'value, source_kind = float(text), "integer"', SSP),
+      'value, source_kind = float(text), "integer"', SSP,
+      equivalent="the value goes on through gearfmu.host's Variable.check, which takes an "
+      "integral float for an integer variable: only an integer beyond 2**53 reads otherwise, "
+      "and every integer type of an FMI 2.0 FMU (and every one the project's FMUs declare) "
+      "ends at 2**31"),
     m("ssp-no-causality-clash", "ssp", "two connections driving one input accepted",
       "gearfmu/drivetrain/ssp.py", "    if target in reader.drivers:\n",
       "    if False:\n", SSP),

@@ -15,7 +15,12 @@ import time
 from pathlib import Path
 
 import pytest
-from sweep_cases import native_fmu, process_cluster, write_config  # noqa: F401 (fixtures)
+from sweep_cases import (  # noqa: F401 (fixtures)
+    FAST_RUN,
+    native_fmu,
+    process_cluster,
+    write_config,
+)
 
 from gearfmu.sweep import SweepError, SweepStoreError, load_config, load_results, run_sweep
 from gearfmu.sweep.runner import run_point
@@ -107,6 +112,27 @@ def test_resume_refuses_another_config_a_concurrent_writer_and_an_old_folder(
         run_sweep(config, out, resume=True, workers=1, progress=False)
     summary = run_sweep(config, out, resume=True, workers=1, progress=False, figure=False)
     assert (summary.skipped, summary.computed) == (1, 0)
+
+
+def test_a_folder_grows_along_its_design_only(write_config, tmp_path: Path) -> None:
+    """A superset design grows a folder, but another [run] would mix points simulated
+    differently: refused in one line naming the table, before anything runs."""
+    out = tmp_path / "results"
+    run_sweep(write_config("[grid]\nalpha = [0.0]\n", name="a.toml"), out, workers=1,
+              progress=False, figure=False)
+    other = write_config("[grid]\nalpha = [0.0, 0.5]\n", run=_halved_step(FAST_RUN),
+                         name="b.toml")
+    with pytest.raises(SweepStoreError, match=r"config differs .* in \[run\]"):
+        run_sweep(other, out, resume=True, workers=1, progress=False)
+    assert len(load_results(out)) == 1  # nothing computed, nothing lost
+
+
+def _halved_step(run: str) -> str:
+    lines = []
+    for line in run.splitlines():
+        key, _, value = line.partition("=")
+        lines.append(f"{key}= {float(value) / 2!r}" if key.strip() == "step" else line)
+    return "\n".join(lines)
 
 
 def test_a_point_the_fmu_refuses_is_recorded_and_the_sweep_goes_on(write_config,
