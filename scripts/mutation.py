@@ -113,7 +113,8 @@ MASTER = (*KERNEL, "tests/drivetrain/test_master.py::test_stiff_rig_within_one_p
           "reference_over_half_a_second")
 STORE = ("tests/sweep/test_sweep_rows.py",
          "tests/sweep/test_resume_and_failures.py::test_resume_refuses_another_config_a_"
-         "concurrent_writer_and_an_old_folder")
+         "concurrent_writer_and_an_old_folder",
+         "tests/sweep/test_resume_and_failures.py::test_a_folder_grows_along_its_design_only")
 
 GEAR = "fmu_src/models/gearpair/model.c"
 FW = "fmu_src/framework"
