@@ -54,8 +54,8 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2FMUstate
 
 from .. import safezip
-from ..declared import INT32
 from ..host import Fmu, Instance, InterfaceError
+from ..host.interface import INTEGER_RANGES
 from . import kernel
 from .schemes import DEFAULT_SCHEME, SCHEMES
 from .ssp import Port, System, apply_transform
@@ -372,7 +372,8 @@ class Master:
             raise ValueError(f"{where}: {kind} variables cannot be set")
         if isinstance(value, float) and not (math.isfinite(value) and value.is_integer()):
             raise ValueError(f"{where}: not a whole number")
-        if int(value) != value or not INT32[0] <= int(value) <= INT32[1]:
+        low, high = INTEGER_RANGES["Integer"]  # fmi2Integer is a C int: ctypes would wrap
+        if int(value) != value or not low <= int(value) <= high:
             raise ValueError(f"{where}: outside the 32-bit Integer range")
         return int(value)
 

@@ -33,3 +33,15 @@ def test_two_swapped_fields_do_not_build(tmp_path: Path, monkeypatch, mirror: st
     monkeypatch.setattr(kernel, mirror, swapped)
     with pytest.raises(BuildError, match="in the ctypes mirror"):
         kernel.build(tmp_path / "cache")
+
+
+def test_the_scheme_names_are_the_kernels() -> None:
+    from gearfmu.drivetrain.schemes import DEFAULT_SCHEME, SCHEMES
+
+    assert set(SCHEMES) == set(kernel.SCHEME_CODES) and DEFAULT_SCHEME in SCHEMES
+
+
+def test_a_constant_of_another_value_does_not_build(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.setitem(kernel.C_CONSTANTS, "GK_IMPLICIT", 7)
+    with pytest.raises(BuildError, match="GK_IMPLICIT is 7 in the kernel module"):
+        kernel.build(tmp_path / "cache")

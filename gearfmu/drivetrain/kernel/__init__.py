@@ -46,6 +46,16 @@ TIMED_CALLS = ("fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2SetReal", "fmi2GetReal
 FAILED_CALL = {DO_STEP: "fmi2DoStep", GET_REAL: "fmi2GetReal", SET_REAL: "fmi2SetReal",
                GET_STATE: "fmi2GetFMUstate", SET_STATE: "fmi2SetFMUstate",
                GET_INTEGER: "fmi2GetInteger", DIRECTIONAL: "fmi2GetDirectionalDerivative"}
+#: The constants of step_kernel.h this module uses, by their C names (checked at build time
+#: by layout_check, like the structures).
+C_CONSTANTS = {
+    "GK_JACOBI": SCHEME_CODES["jacobi"], "GK_GAUSS_SEIDEL": SCHEME_CODES["gauss-seidel"],
+    "GK_IMPLICIT": SCHEME_CODES["implicit"], "GK_OK": OK, "GK_DO_STEP": DO_STEP,
+    "GK_GET_REAL": GET_REAL, "GK_SET_REAL": SET_REAL, "GK_GET_STATE": GET_STATE,
+    "GK_SET_STATE": SET_STATE, "GK_GET_INTEGER": GET_INTEGER,
+    "GK_NOT_CONVERGED": NOT_CONVERGED, "GK_RUNAWAY": RUNAWAY, "GK_DIRECTIONAL": DIRECTIONAL,
+    "GK_CALLS": len(TIMED_CALLS),
+}
 
 _p = ctypes.c_void_p
 _pd = ctypes.POINTER(ctypes.c_double)
@@ -108,11 +118,14 @@ def cache_dir() -> Path:
 
 
 def layout_check() -> str:
-    """C source that fails to compile unless every field of gk_system and gk_fmi3 sits where
-    the ctypes mirrors (KernelSystem, Fmi3Adapter) put it, and both have the mirrors' sizes:
+    """C source that fails to compile unless the constants (C_CONSTANTS) have the values this
+    module gives them, every field of gk_system and gk_fmi3 sits where the ctypes mirrors
+    (KernelSystem, Fmi3Adapter) put it, and both structures have the mirrors' sizes:
     the contract between the two is checked field by field when the kernel is built (a size
     check alone passes two swapped fields)."""
     lines = ["#include <stddef.h>", '#include "step_kernel.h"']
+    lines += [f'_Static_assert({name} == {value}, "{name} is {value} in the kernel module");'
+              for name, value in C_CONSTANTS.items()]
     for struct, mirror in (("gk_system", KernelSystem), ("gk_fmi3", Fmi3Adapter)):
         for name, *_ in mirror._fields_:
             offset = getattr(mirror, name).offset
