@@ -307,6 +307,15 @@ def child_main(fmu_dir: str, case: str) -> None:  # pragma: no cover - runs in t
         call("fmi2FreeFMUstate", fmu.fmi2FreeFMUstate, c, byref(state))
         fmu.fmi2FreeInstance(c)
     protocol.write(json.dumps(results) + "\n")
+    protocol.flush()
+    # Every FMI call is done and checked. Leave without the exit handlers: pythonfmu's own
+    # library (binaries/*/GearPairPy_pythonfmu.so, not gearfmu's code) reads freed memory at
+    # process exit - its destructor finalizePythonInterpreter runs after its static objects
+    # were destroyed (valgrind: "Invalid read ... finalizePythonInterpreter", the block freed
+    # by __run_exit_handlers) - which glibc sometimes aborts on ("corrupted double-linked
+    # list"; docs/python_fmu.md, "Known issue").
+    sys.stderr.flush()
+    os._exit(0)
 
 
 #: Crafted states of the Python FMU: each refused although its CRC is right.
