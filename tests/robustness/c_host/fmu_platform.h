@@ -76,4 +76,23 @@ static inline void resource_uri(const char *dir, char *out, size_t size) {
 }
 #endif
 
+/* The whole file at `path` (malloc'd, one spare byte; the caller frees it), its length in
+ * *size; NULL if it cannot be read. */
+static inline unsigned char *read_bytes(const char *path, size_t *size) {
+    FILE *f = fopen(path, "rb");
+    unsigned char *data = NULL;
+    long n;
+    if (!f) return NULL;
+    if (fseek(f, 0, SEEK_END) == 0 && (n = ftell(f)) >= 0 && fseek(f, 0, SEEK_SET) == 0) {
+        data = malloc((size_t)n + 1);
+        if (data && fread(data, 1, (size_t)n, f) != (size_t)n) {
+            free(data);
+            data = NULL;
+        }
+        *size = (size_t)n;
+    }
+    fclose(f);
+    return data;
+}
+
 #endif /* FMU_PLATFORM_H */

@@ -913,23 +913,6 @@ static void sweep(Ctx *ctx, int kind, const Var *v) {
     }
 }
 
-static unsigned char *read_bytes(const char *path, size_t *size) {
-    FILE *f = fopen(path, "rb");
-    unsigned char *data = NULL;
-    long n;
-    if (!f) return NULL;
-    if (fseek(f, 0, SEEK_END) == 0 && (n = ftell(f)) >= 0 && fseek(f, 0, SEEK_SET) == 0) {
-        data = malloc((size_t)n + 1);
-        if (data && fread(data, 1, (size_t)n, f) != (size_t)n) {
-            free(data);
-            data = NULL;
-        }
-        *size = (size_t)n;
-    }
-    fclose(f);
-    return data;
-}
-
 /* The current time of an instance whose state was restored. */
 static int restored_time(Ctx *ctx, double *t) {
     DECL;

@@ -82,23 +82,6 @@ static Outcome try_state(const Api *api, fmi2Component c, const fmi2Byte *bytes,
     return o;
 }
 
-static unsigned char *read_bytes(const char *path, size_t *size) {
-    FILE *f = fopen(path, "rb");
-    unsigned char *data = NULL;
-    long n;
-    if (!f) return NULL;
-    if (fseek(f, 0, SEEK_END) == 0 && (n = ftell(f)) >= 0 && fseek(f, 0, SEEK_SET) == 0) {
-        data = malloc((size_t)n + 1);
-        if (data && fread(data, 1, (size_t)n, f) != (size_t)n) {
-            free(data);
-            data = NULL;
-        }
-        *size = (size_t)n;
-    }
-    fclose(f);
-    return data;
-}
-
 static int dump(const Api *api, const char *guid, const char *out) {
     fmi2Component c = initialised(api, guid);
     fmi2FMUstate state = NULL;
