@@ -57,8 +57,10 @@ class Fmu:
         self._owned: str | None = None
         if not self.path.exists():
             raise InterfaceError(f"FMU not found: {self.path}")
-        if not self.path.is_dir():
-            try:  # the archive's directory first: a bomb is refused before anything is read
+        if interface is None and not self.path.is_dir():
+            # the archive's directory first: a bomb is refused before its description is read
+            # (a caller that gives the interface has read it so; extract_fmu checks again)
+            try:
                 safezip.check_fmu(self.path)
             except (safezip.ArchiveError, zipfile.BadZipFile) as exc:
                 raise InterfaceError(f"{self.path} is refused: {_one_line(exc)}") from None
