@@ -181,7 +181,9 @@ def _system(args: argparse.Namespace) -> int:
         result = runner.run(args.system, args.out, step=args.step, stop=args.stop,
                             scheme=args.scheme, plot=tuple(args.plot or ()),
                             progress=not args.quiet, output_interval=args.output_interval,
-                            max_steps=args.max_steps, engine=args.engine, strict=args.strict)
+                            max_steps=args.max_steps, engine=args.engine, strict=args.strict,
+                            tolerance=args.tolerance, min_step=args.min_step,
+                            max_step=args.max_step)
     except runner.DivergenceError as exc:
         print(f"gearfmu system run: diverged: {exc}", file=sys.stderr)
         return EXIT_FAILED
@@ -307,6 +309,14 @@ def _parser() -> argparse.ArgumentParser:
                    "ecos' fixed-step lockstep (gearfmu.drivetrain.engines)")
     r.add_argument("--strict", action="store_true",
                    help="an input that nothing drives or sets is an error (default: a warning)")
+    r.add_argument("--tolerance", type=float, metavar="TOL",
+                   help="error-controlled communication step: local coupling error per step "
+                   "relative to each connected signal's range, with rollback and event "
+                   "bracketing (docs/cosimulation.md, \"Error control\")")
+    r.add_argument("--min-step", type=float, metavar="S",
+                   help="smallest step of --tolerance (default: 1e-4 of --step)")
+    r.add_argument("--max-step", type=float, metavar="S",
+                   help="largest step of --tolerance (default: 10 times --step)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--out", default="out/system", metavar="DIR")
     i = actions.add_parser("init", help="write the static equilibrium of a rig of the "

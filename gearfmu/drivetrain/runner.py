@@ -159,10 +159,13 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
         stop: float | None = None, scheme: str | None = None,
         plot: tuple[str, ...] | None = None, progress: bool = True,
         output_interval: float | None = None, max_steps: int = DEFAULT_MAX_STEPS,
-        engine: str = "gearfmu", strict: bool = False) -> RunResult:
+        engine: str = "gearfmu", strict: bool = False, tolerance: float | None = None,
+        min_step: float | None = None, max_step: float | None = None) -> RunResult:
     """Run a system file on `engine` (gearfmu's master; libcosim's or ecos' fixed-step
     lockstep); results every `output_interval` [s] (a whole multiple of the step;
-    default: the SSD's, else every step). Raises SystemError_ (bad file or setting, more
+    default: the SSD's, else every step). With `tolerance` the communication step is
+    error-controlled within [min_step, max_step] (gearfmu.drivetrain.adaptive; results at
+    every accepted step). Raises SystemError_ (bad file or setting, more
     than `max_steps` steps, a stop time that is not a whole number of steps, with `strict`
     an unconnected input: nothing run or written) or DivergenceError (after writing what
     was computed). What the run extracted is removed when it returns or raises."""
@@ -171,18 +174,23 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
     system = read_system(path)
     try:
         return _run(system, Path(out), step, stop, scheme, plot, progress, output_interval,
-                    max_steps, engine, strict)
+                    max_steps, engine, strict, (tolerance, min_step, max_step))
     finally:
         system.close()
 
 
 def _run(system: System, out: Path, step: float | None, stop: float | None, scheme: str | None,
          plot: tuple[str, ...] | None, progress: bool, output_interval: float | None,
-         max_steps: int, engine: str = "gearfmu", strict: bool = False) -> RunResult:
+         max_steps: int, engine: str = "gearfmu", strict: bool = False,
+         control: tuple[float | None, ...] = (None, None, None)) -> RunResult:
     from ..simulate import SimulationError, steps_per_output
+    from . import adaptive
 
     settings = system.settings
     step = _positive_time("step", step) if step is not None else settings.step or DEFAULT_STEP
+    adaptive_settings = adaptive.settings(system, step, engine, output_interval, *control)
+    if adaptive_settings is not None:
+        output_interval = step  # every accepted step is a row
     interval = output_interval if output_interval is not None else settings.output_interval
     try:
         every = steps_per_output(step, interval)
@@ -196,14 +204,15 @@ def _run(system: System, out: Path, step: float | None, stop: float | None, sche
         raise SystemError_(f"stop = {stop!r} must be a finite time after the start time "
                            f"{start:g} s")
     span = (stop - start) / step
-    if span > max_steps:
+    if span > max_steps and adaptive_settings is None:
         raise SystemError_(f"{system.path}: {span:.4g} communication steps ({start:g} to "
                            f"{stop:g} s at step {step:g} s) exceed the limit of {max_steps} "
                            "(raise it with --max-steps, or take a larger step)")
     if round(span) < 1:
         raise SystemError_(f"{system.path}: the run from {start:g} to {stop:g} s is shorter "
                            f"than one step of {step:g} s")
-    steps, last = _whole_steps(system, start, stop, step, engine)
+    steps, last = ((0, 0.0) if adaptive_settings is not None
+                   else _whole_steps(system, start, stop, step, engine))
     scheme = scheme or settings.scheme or DEFAULT_SCHEME
     chosen = tuple(dict.fromkeys(plot)) if plot else settings.plot or default_plot(system)
     if len(chosen) > MAX_PLOTS:  # a panel each: a hostile list would draw for hours
@@ -230,6 +239,9 @@ def _run(system: System, out: Path, step: float | None, stop: float | None, sche
         return _other_engine(system, engine, files, step, stop, chosen, every, steps)
     master = Master(system, step, scheme)
     try:
+        if adaptive_settings is not None:
+            return adaptive.advance(system, master, files, adaptive_settings, scheme, chosen,
+                                    progress, stop, max_steps)
         return _advance(system, master, files, step, scheme, chosen, progress, every, steps,
                         last)
     finally:
@@ -359,6 +371,10 @@ def _advance(system: System, master: Master, files: list[Path], step: float, sch
     held = {names[j - 1]: HeldSignal() for j in integer}
     first = np.array([[master.time, *master.sample()]])
     _hold(held, first, integer)
+    from .adaptive import estimator_for, fixed_step_report
+
+    estimator = estimator_for(master)  # the coupling error, estimated without a change
+    estimator.add_rows(first)
     chunks = [first]
     buffer = np.empty((min(FLUSH_ROWS, max(steps, 1)), master.row_length))
     schedule: dict = by_port(settings.schedule)
@@ -389,6 +405,7 @@ def _advance(system: System, master: Master, files: list[Path], step: float, sch
                 finally:  # whatever happened, the rows computed so far reach the disk
                     rows = buffer[:master.steps - done]
                     _hold(held, rows, integer)
+                    estimator.add_rows(rows)
                     # buffer row i is step done + 1 + i; kept: the steps on the output grid
                     kept = rows[(-(done + 1)) % every::every].copy()
                     chunks.append(kept)
@@ -425,6 +442,9 @@ def _advance(system: System, master: Master, files: list[Path], step: float, sch
         "units": {str(p): master.instances[p.component].units.get(p.variable) for p in ports},
         "discrete": discrete_summary(held),  # docs/cosimulation.md, case 4
     }
+    summary["error_estimate"], warning = fixed_step_report(estimator, step)
+    if warning:
+        _warn(f"{system.path}: {warning}")
     summary_path.write_text(json.dumps(summary, indent=2))
     figure = (plot_signals(figure_path, data[:, 0], signals, chosen,
                            summary["units"]) if chosen else None)

@@ -1,0 +1,591 @@
+"""Error-controlled co-simulation (`gearfmu system run --tolerance TOL`) and the coupling
+error estimate of a fixed-step run (docs/cosimulation.md, "Error control").
+
+The estimator needs nothing but the end-of-step values of the connected Real outputs (the
+signals that cross an FMU boundary): after a step from t_n to t_n+1 = t_n + h each such signal
+y is compared with the quadratic through its last three accepted values, extrapolated,
+
+    δ = |y_n+1 − P₂(t_n+1)|,   P₂ through (t_n−2, y_n−2), (t_n−1, y_n−1), (t_n, y_n),
+
+δ = h (h + h_n) (h + h_n + h_n−1) |y‴|/6 + O(h⁴) (h³ |y‴| for equal steps), and
+
+    η = δ / (h · scale) · TIME_SCALE,   scale = max(running range of y, 1e-3 max |y| so far),
+
+is O(h²), the order of the implicit scheme's global error; TIME_SCALE is calibrated so that
+η estimates the global error relative to the range. The norm is the largest η over the
+connected signals. With --tolerance a step is accepted when η ≤ TOL, the next step is
+h · clamp(SAFETY (TOL/η)^(1/2), SHRINK, GROW) within --min-step and --max-step (error per
+unit step: the global error falls as TOL¹). A fixed-step run reports the mean of η over its
+steps per signal (relative to the range of the whole run) and warns above WARN_FRACTION.
+
+Event awareness: when an Integer, Enumeration or Boolean output (the gear's contact,
+lambda_friction) has another value at the end of a step than at its start, and the step is
+longer than the event tolerance (DEFAULT_EVENT_TOLERANCE), the step is rolled back and
+bisected until the step holding the switch is no longer than the tolerance; the estimator's
+history restarts after it (a switch is a kink in the signals). A rejection whose η did not
+fall with the step is a kink no discrete output shows: the history restarts there too.
+
+A rejected step is rolled back completely (:class:`Snapshot`): the FMUs' states (own
+fmi2GetFMUstate slots, not the kernel's), the kernel's unknown history (previous, older), its
+connected inputs and outputs, its interface Jacobian, and the master's time and step count.
+The implicit scheme's first guess (the linear extrapolation 2 previous − older) assumes equal
+steps; before each step `older` is replaced so that the same formula gives the extrapolation
+for the unequal step.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from fmpy.fmi2 import fmi2FMUstate
+
+from .master import DivergenceError, Master
+
+#: Default time tolerance of event bracketing [s]: a switch of a discrete output is located
+#: to within this (impacts of the project's gear last tens of microseconds).
+DEFAULT_EVENT_TOLERANCE = 1e-5
+#: Step-size controller: safety factor, largest shrink and growth per step.
+SAFETY, SHRINK, GROW = 0.9, 0.2, 2.0
+#: Order of η in the step (the implicit scheme's global order): the controller's exponent.
+ORDER = 2
+#: Time scale of the estimate [s]: η = δ/scale · TIME_SCALE/h. Calibrated against the
+#: monolithic reference (docs/cosimulation.md, "Error control"): the mean of η over a
+#: fixed-step run is the largest error of a connected signal relative to its range within a
+#: factor 1.6 on the soft, the 5e6 and the stiff rig at steps of 2e-5 to 2e-4 s.
+TIME_SCALE = 5e-5
+#: Signal scale floor: a fraction of the signal's largest magnitude so far.
+SCALE_FLOOR = 1e-3
+#: A fixed-step run warns when its estimated coupling error exceeds this fraction of a
+#: connected signal's range.
+WARN_FRACTION = 0.01
+#: Refresh the interface Jacobian when the step differs from the one it was taken at by more
+#: than this factor (the step sensitivities grow with the step).
+JACOBIAN_RATIO = 3.0
+
+
+def _quadratic_at(t: np.ndarray, y: np.ndarray, at: float) -> np.ndarray:
+    """The quadratic through (t[k], y[k]) (k = 0, 1, 2; y rows of signals) at `at`
+    (Newton's divided differences)."""
+    d1 = (y[1] - y[0]) / (t[1] - t[0])
+    d2 = (y[2] - y[1]) / (t[2] - t[1])
+    dd = (d2 - d1) / (t[2] - t[0])
+    return y[2] + (at - t[2]) * (d2 + (at - t[1]) * dd)
+
+
+@dataclass
+class Estimator:
+    """The coupling error estimate over the connected signals `names` (columns `columns` of
+    the recorded rows, column 0 the time): per step and signal
+
+        η = δ / scale · TIME_SCALE / h
+
+    (δ: the distance of the step's end value from the quadratic extrapolation of the three
+    before; scale: the signal's running range, at least SCALE_FLOOR of its largest magnitude;
+    h: the step), an estimate of the signal's global coupling error relative to its range."""
+
+    names: list[str]
+    columns: list[int]
+    history_t: list[float] = field(default_factory=list)
+    history_y: list[np.ndarray] = field(default_factory=list)
+    low: np.ndarray | None = None
+    high: np.ndarray | None = None
+    peak: np.ndarray | None = None
+    #: Per signal, over the estimated steps: Σ δ/h in the signal's units per second (for
+    #: fixed steps: normalised by the range of the whole run at the end).
+    rate_sum: np.ndarray | None = None
+    largest_norm: float = 0.0  # largest accepted η over all signals
+    largest_at: float = math.nan  # [s] its time
+    largest_signal: str | None = None
+    estimated_steps: int = 0
+
+    def start(self, row: np.ndarray) -> None:
+        y = row[self.columns]
+        self.history_t, self.history_y = [float(row[0])], [y.copy()]
+        self.low, self.high, self.peak = y.copy(), y.copy(), np.abs(y)
+        self.rate_sum = np.zeros(len(y))
+
+    def restart(self) -> None:
+        """Forget the history before the last point (after a switch: a kink)."""
+        self.history_t, self.history_y = self.history_t[-1:], self.history_y[-1:]
+
+    def trial(self, row: np.ndarray) -> tuple[float, int, np.ndarray | None]:
+        """(largest η, its signal, δ/h per signal) of a step ending at row; (0, -1, None)
+        while fewer than three points are known."""
+        if len(self.history_t) < 3:
+            return 0.0, -1, None
+        y, t = row[self.columns], float(row[0])
+        h = t - self.history_t[-1]
+        rate = np.abs(y - _quadratic_at(np.array(self.history_t[-3:]),
+                                        np.array(self.history_y[-3:]), t)) / h
+        span = np.maximum(self.high, y) - np.minimum(self.low, y)
+        scale = np.maximum(np.maximum(span, SCALE_FLOOR * np.maximum(self.peak, np.abs(y))),
+                           1e-300)
+        eta = rate * TIME_SCALE / scale
+        worst = int(np.argmax(eta))
+        return float(eta[worst]), worst, rate
+
+    def accept(self, row: np.ndarray, eta: float, worst: int, rate: np.ndarray | None
+               ) -> None:
+        y = row[self.columns]
+        self.history_t = [*self.history_t[-2:], float(row[0])]
+        self.history_y = [*self.history_y[-2:], y.copy()]
+        np.minimum(self.low, y, out=self.low)
+        np.maximum(self.high, y, out=self.high)
+        np.maximum(self.peak, np.abs(y), out=self.peak)
+        if rate is not None:
+            self.estimated_steps += 1
+            self.rate_sum += rate
+            if eta > self.largest_norm:
+                self.largest_norm, self.largest_at = eta, float(row[0])
+                self.largest_signal = self.names[worst]
+
+    def add_rows(self, rows: np.ndarray) -> None:
+        """Every row of a fixed-step chunk (the estimate without changing the step)."""
+        for row in rows:
+            if self.low is None:
+                self.start(row)
+                continue
+            self.accept(row, *self.trial(row))
+
+    def global_estimate(self) -> np.ndarray:
+        """Per signal: the mean over the estimated steps of δ/h, times TIME_SCALE, over the
+        signal's range over the whole run (SCALE_FLOOR of its largest magnitude at least)."""
+        scale = np.maximum(self.high - self.low, SCALE_FLOOR * self.peak)
+        scale = np.where(scale > 0, scale, 1.0)
+        return self.rate_sum / max(self.estimated_steps, 1) * TIME_SCALE / scale
+
+
+def fixed_step_report(estimator: Estimator, step: float) -> tuple[dict, str | None]:
+    """The JSON entry of a fixed-step run's estimate and its warning (None: none): the worst
+    connected signal's :meth:`Estimator.global_estimate` against WARN_FRACTION; the step that
+    would meet it from the global order 2."""
+    if estimator.low is None or estimator.estimated_steps == 0:
+        return {"steps_estimated": 0}, None
+    relative = estimator.global_estimate()
+    worst = int(np.argmax(relative))
+    report = {
+        "steps_estimated": estimator.estimated_steps,
+        "relative_to_range": {n: float(r) for n, r in zip(estimator.names, relative,
+                                                          strict=True)},
+        "worst_signal": estimator.names[worst], "worst": float(relative[worst]),
+        "warn_above": WARN_FRACTION,
+    }
+    warning = None
+    if relative[worst] > WARN_FRACTION:
+        # global error ∝ h²: the step meeting the bound, with a margin
+        suggested = _round_down(step * 0.9 * math.sqrt(WARN_FRACTION / relative[worst]))
+        report["suggested_step_s"] = suggested
+        warning = (f"estimated coupling error of {estimator.names[worst]} is "
+                   f"{100 * relative[worst]:.2g} % of its range (more than "
+                   f"{100 * WARN_FRACTION:g} %) at step {step:g} s; a step of {suggested:g} s "
+                   "would meet it (or run with --tolerance)")
+    return report, warning
+
+
+def _global(estimator: Estimator) -> dict:
+    """The run's global estimate (as a fixed-step run reports it) for the JSON."""
+    if estimator.estimated_steps == 0:
+        return {}
+    relative = estimator.global_estimate()
+    worst = int(np.argmax(relative))
+    return {"relative_to_range": {n: float(r) for n, r in zip(estimator.names, relative,
+                                                              strict=True)},
+            "worst_signal": estimator.names[worst], "worst": float(relative[worst])}
+
+
+def _round_down(value: float) -> float:
+    """value rounded down to 1, 2 or 5 times a power of ten."""
+    power = 10.0 ** math.floor(math.log10(value))
+    for m in (5.0, 2.0, 1.0):
+        if m * power <= value:
+            return m * power
+    return power
+
+
+class Snapshot:
+    """All that a step changes in the master and its kernel, saved and restored (rollback)."""
+
+    def __init__(self, master: Master) -> None:
+        self.master = master
+        k = master._kernel
+        n = k.n_unknowns
+        self._arrays = []
+        if n:
+            self._arrays += [np.ctypeslib.as_array(k.previous, shape=(n,)),
+                             np.ctypeslib.as_array(k.older, shape=(n,)),
+                             np.ctypeslib.as_array(k.lu, shape=(n * n,)),
+                             np.ctypeslib.as_array(k.pivots, shape=(n,))]
+        self._arrays += [master._out_values, master._in_values]
+        self._saved = [a.copy() for a in self._arrays]
+        self._states = [fmi2FMUstate() for _ in master.instances]
+        self._scalars: tuple = ()
+
+    def _call(self, inst, name: str, *args) -> None:
+        fmu = inst.fmu
+        function = getattr(fmu, name.replace("fmi2", "fmi3").replace("FMUstate", "FMUState")
+                           if inst.fmi3 else name)
+        function(fmu.component, *args)
+
+    def save(self) -> None:
+        master, k = self.master, self.master._kernel
+        for a, s in zip(self._arrays, self._saved, strict=True):
+            s[...] = a
+        for inst, state in zip(master.instances.values(), self._states, strict=True):
+            self._call(inst, "fmi2GetFMUstate", ctypes.byref(state))
+        self._scalars = (k.steps, k.have_jacobian, master.time, master.steps)
+
+    def restore(self) -> None:
+        master, k = self.master, self.master._kernel
+        for a, s in zip(self._arrays, self._saved, strict=True):
+            a[...] = s
+        for inst, state in zip(master.instances.values(), self._states, strict=True):
+            self._call(inst, "fmi2SetFMUstate", state)
+        k.steps, k.have_jacobian, master.time, master.steps = self._scalars
+
+    def free(self) -> None:
+        for inst, state in zip(self.master.instances.values(), self._states, strict=True):
+            if state:
+                self._call(inst, "fmi2FreeFMUstate", ctypes.byref(state))
+        self._states = []
+
+
+class Stepper:
+    """Steps of any size on a Master (the kernel's time is start + steps · step: each step
+    is run as the first of a kernel run starting at the current time)."""
+
+    def __init__(self, master: Master) -> None:
+        self.master = master
+        k = master._kernel
+        n = k.n_unknowns
+        self._previous = np.ctypeslib.as_array(k.previous, shape=(n,)) if n else None
+        self._older = np.ctypeslib.as_array(k.older, shape=(n,)) if n else None
+        self.last_step = master.step_size  # the step the history (previous, older) spans
+        self.jacobian_step = master.step_size
+        self._row = np.empty((1, master.row_length))
+
+    def step(self, h: float) -> np.ndarray:
+        """One step of h [s] from master.time; the recorded row (a copy). DivergenceError on a
+        failure (the master is then to be restored or closed)."""
+        master, k = self.master, self.master._kernel
+        if self._older is not None:
+            # 2 previous − older' = previous + (previous − older) h / h_last
+            self._older[...] = self._previous - (self._previous - self._older) * (
+                h / self.last_step)
+        if not (1.0 / JACOBIAN_RATIO <= h / self.jacobian_step <= JACOBIAN_RATIO):
+            k.have_jacobian = 0
+        jacobians = k.jacobians
+        began, done, saved = master.time, master.steps, (k.start_time, k.step)
+        k.start_time, k.step, k.steps = began, h, 0
+        try:
+            if master._stepwise:
+                code = master._advance_stepwise(1, self._row)
+            else:
+                code = master._lib.gk_advance(ctypes.addressof(k), 1, self._row.ctypes.data)
+        finally:
+            stepped = k.steps
+            (k.start_time, k.step), k.steps = saved, done + stepped
+            master._count()
+            master.time = began + h if stepped else began
+        if code != 0:
+            raise master._failure(code)
+        if k.jacobians != jacobians:
+            self.jacobian_step = h
+        self.last_step = h
+        return self._row[0].copy()
+
+    def state(self) -> tuple[float, float]:
+        return self.last_step, self.jacobian_step
+
+    def set_state(self, state: tuple[float, float]) -> None:
+        self.last_step, self.jacobian_step = state
+
+
+@dataclass
+class AdaptiveSettings:
+    tolerance: float
+    min_step: float
+    max_step: float
+    first_step: float
+    event_tolerance: float = DEFAULT_EVENT_TOLERANCE
+
+
+@dataclass
+class AdaptiveStats:
+    steps: list[float] = field(default_factory=list)
+    rejected_error: int = 0
+    rejected_event: int = 0
+    forced: int = 0  # steps at the minimum step accepted above the tolerance
+    restarts: int = 0  # history restarts at a kink found by the error test
+    cuts: list[dict] = field(default_factory=list)  # bracketed switches
+
+    def summary(self, estimator: Estimator, settings: AdaptiveSettings) -> dict:
+        h = np.array(self.steps) if self.steps else np.zeros(1)
+        return {
+            "tolerance": settings.tolerance, "min_step_s": settings.min_step,
+            "max_step_s": settings.max_step, "event_tolerance_s": settings.event_tolerance,
+            "steps_taken": {"count": len(self.steps), "min_s": float(h.min()),
+                            "median_s": float(np.median(h)), "max_s": float(h.max())},
+            "rejected_steps": self.rejected_error + self.rejected_event,
+            "rejected_for_error": self.rejected_error,
+            "rejected_for_events": self.rejected_event,
+            "accepted_at_min_step_above_tolerance": self.forced,
+            "estimator_restarts": self.restarts,
+            "error_estimate": {"largest_step_estimate": estimator.largest_norm,
+                               "largest_at_s": estimator.largest_at,
+                               "largest_signal": estimator.largest_signal,
+                               **_global(estimator)},
+            "event_cuts": self.cuts,
+        }
+
+
+def run_adaptive(master: Master, settings: AdaptiveSettings, stop: float, first: np.ndarray,
+                 estimator: Estimator, discrete: list[int], names: list[str],
+                 on_row, before_step=None, next_change=None, bar=None,
+                 restart_after_switch: bool = True) -> AdaptiveStats:
+    """Step master from its time to `stop` under error control, `first` the row at the
+    start. `on_row(row)` takes every accepted row; `before_step(t, h)` sets the scheduled
+    inputs for a step (called for every attempt, after a rollback too); `next_change(t)` the
+    time of the next scheduled change after t (a step ends there). Raises DivergenceError (the
+    rows accepted so far were given to on_row)."""
+    stats = AdaptiveStats()
+    snapshot = Snapshot(master)
+    stepper = Stepper(master)
+    h = settings.first_step
+    bracket_end: float | None = None  # a switch is known to lie before this time
+    rejected: tuple[float, float, float] | None = None  # (t, h, η) of the last rejection
+    previous = first
+    end = stop - 1e-12 * max(1.0, abs(stop))
+    try:
+        while master.time < end:
+            t = master.time
+            limit = stop - t
+            if next_change is not None:
+                change = next_change(t)
+                if t + 1e-12 * max(1.0, abs(change)) < change < stop:
+                    limit = min(limit, change - t)
+            h = min(max(h, settings.min_step), settings.max_step)
+            if bracket_end is not None:
+                width = bracket_end - t
+                h = width if width <= settings.event_tolerance else 0.5 * width
+                h = max(h, min(settings.min_step, width))
+            h = min(h, limit)
+            if limit - h < 0.01 * settings.min_step:  # no sliver of a step before a stop
+                h = limit
+            snapshot.save()
+            kept = stepper.state()
+            if before_step is not None:
+                before_step(t, h)
+            row = stepper.step(h)
+            changed = [j for j in discrete if row[j] != previous[j]]
+            at_min = h <= settings.min_step * (1 + 1e-9)
+            if changed and h > settings.event_tolerance * (1 + 1e-9) and not at_min:
+                snapshot.restore()
+                stepper.set_state(kept)
+                stats.rejected_event += 1
+                bracket_end = t + h
+                continue
+            norm, worst, delta = estimator.trial(row)
+            if norm > settings.tolerance and not at_min and not changed:
+                snapshot.restore()
+                stepper.set_state(kept)
+                stats.rejected_error += 1
+                if (rejected is not None and rejected[0] == t
+                        and norm > rejected[2] * h / rejected[1]):
+                    # η did not fall with the step: not the step's error but a kink in the
+                    # history (a switch no discrete output shows): extrapolate past it
+                    estimator.restart()
+                    stats.restarts += 1
+                    rejected = None
+                else:
+                    rejected = (t, h, norm)
+                    h *= max(SHRINK, SAFETY * (settings.tolerance / norm) ** (1 / ORDER))
+                bracket_end = None
+                continue
+            rejected = None
+            if norm > settings.tolerance and not changed:
+                stats.forced += 1
+            estimator.accept(row, norm, worst, delta)
+            stats.steps.append(h)
+            previous = row
+            on_row(row)
+            if bar is not None:
+                bar.update(h)
+            if changed:
+                stats.cuts.append({"from_s": t, "to_s": master.time,
+                                   "signals": [names[j - 1] for j in changed]})
+                if restart_after_switch:
+                    estimator.restart()
+                bracket_end = None
+                h = max(h, settings.event_tolerance)
+                continue
+            if bracket_end is not None:
+                if master.time < bracket_end - 1e-15:
+                    continue  # the bisection goes on
+                bracket_end = None
+            h *= 1.0 if delta is None else min(
+                GROW, max(SHRINK, SAFETY * (settings.tolerance / max(norm, 1e-300))
+                          ** (1 / ORDER)))
+    finally:
+        snapshot.free()
+    return stats
+
+
+#: Defaults of the step bounds, per the run's communication step (--step, the SSD's, 1e-4 s).
+MAX_STEP_FACTOR, MIN_STEP_FACTOR = 10.0, 1e-4
+
+
+def settings(system, step: float, engine: str, output_interval: float | None,
+             tolerance: float | None, min_step: float | None, max_step: float | None
+             ) -> AdaptiveSettings | None:
+    """The checked settings of an error-controlled run (None without a tolerance); a bad
+    value, another engine or an FMU that cannot roll back or take steps of any size is one
+    line (SystemError_), before anything is instantiated."""
+    from .ssp import SystemError_
+
+    if tolerance is None:
+        if min_step is not None or max_step is not None:
+            raise SystemError_("--min-step and --max-step bound the step of --tolerance: give "
+                               "--tolerance too")
+        return None
+    if isinstance(tolerance, bool) or not (isinstance(tolerance, (int, float))
+                                           and math.isfinite(tolerance) and 0 < tolerance < 1):
+        raise SystemError_(f"tolerance = {tolerance!r} must be a number in (0, 1): the local "
+                           "coupling error allowed per step, relative to each connected "
+                           "signal's range")
+    for what, value in (("min-step", min_step), ("max-step", max_step)):
+        if value is not None and (isinstance(value, bool) or not (
+                isinstance(value, (int, float)) and math.isfinite(value) and value > 0)):
+            raise SystemError_(f"--{what} = {value!r} must be a positive, finite time [s]")
+    high = float(max_step) if max_step is not None else MAX_STEP_FACTOR * step
+    low = float(min_step) if min_step is not None else min(MIN_STEP_FACTOR * step, high)
+    if low > high:
+        raise SystemError_(f"--min-step {low:g} s is larger than --max-step {high:g} s")
+    if engine != "gearfmu":
+        raise SystemError_(f"--tolerance runs on gearfmu's engine only, not {engine}")
+    if output_interval is not None:
+        raise SystemError_("--output-interval does not apply with --tolerance (every accepted "
+                           "step is a row)")
+    for name, component in system.components.items():
+        cs = component.interface.co_simulation if component.interface is not None else None
+        if cs is None:
+            continue  # refused by the master in its own words
+        lacking = [flag for flag, ok in (
+            ("canGetAndSetFMUstate", cs.can_get_and_set_fmu_state),
+            ("canHandleVariableCommunicationStepSize",
+             cs.can_handle_variable_communication_step_size)) if not ok]
+        if lacking:
+            raise SystemError_(f"{system.path}: --tolerance needs rollback and steps of any "
+                               f"size, but FMU {name!r} ({component.fmu.name}) declares "
+                               f"{' and '.join(f'{f} = false' for f in lacking)}: run it with "
+                               "a fixed --step")
+    return AdaptiveSettings(float(tolerance), low, high,
+                            min(max(DEFAULT_EVENT_TOLERANCE, low), high),
+                            max(DEFAULT_EVENT_TOLERANCE, low))
+
+
+def estimator_for(master: Master) -> Estimator:
+    """The estimator over the master's connected Real outputs (columns of its rows)."""
+    recorded = [str(p) for p in master.recorded()]
+    names = [str(p) for p in master._flat_outputs]
+    return Estimator(names, [recorded.index(n) + 1 for n in names])
+
+
+def advance(system, master: Master, files: list, settings_: AdaptiveSettings, scheme: str,
+            chosen: tuple[str, ...], progress: bool, stop: float, max_steps: int):
+    """runner._advance under error control: the CSV gets every accepted step, the JSON the
+    step statistics ("adaptive"), the plot the chosen signals."""
+    import csv
+    import json
+    import time
+
+    from . import runner
+    from .events import HeldSignal, discrete_summary
+    from .schedule import by_port, next_change, values_at
+    from .ssp import SystemError_
+
+    ports = master.recorded()
+    names = [str(p) for p in ports]
+    for signal in chosen:
+        if signal not in names:
+            raise SystemError_(f"{system.path}: plot signal {signal!r} is not an output")
+    csv_path, summary_path, figure_path = files
+    csv_path.parent.mkdir(parents=True, exist_ok=True)
+    integer = [j + 1 for j, p in enumerate(ports)
+               if master.instances[p.component].types[p.variable] != "Real"]
+    held = {names[j - 1]: HeldSignal() for j in integer}
+    first = np.array([master.time, *master.sample()])
+    runner._hold(held, first[None, :], integer)
+    estimator = estimator_for(master)
+    estimator.start(first)
+    rows: list[np.ndarray] = [first]
+    schedule = by_port(system.settings.schedule)
+    error: str | None = None
+    stats = AdaptiveStats()
+    began = time.perf_counter()
+    with csv_path.open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["time", *names])
+        runner._write(writer, first[None, :], integer)
+        pending: list[np.ndarray] = []
+
+        def flush() -> None:
+            if pending:
+                block = np.array(pending)
+                runner._hold(held, block, integer)
+                runner._write(writer, block, integer)
+                f.flush()
+                pending.clear()
+
+        def on_row(row: np.ndarray) -> None:
+            rows.append(row)
+            pending.append(row)
+            if len(pending) >= runner.FLUSH_ROWS:
+                flush()
+            if len(rows) > max_steps:
+                raise DivergenceError(f"t = {row[0]:.6g} s: more than {max_steps} steps "
+                                      "(raise --max-steps, or a larger --tolerance or "
+                                      "--min-step)")
+
+        def before_step(t: float, h: float) -> None:
+            for port, value in values_at(schedule, t + 0.5 * h).items():
+                master.set_input(system.port(port), value)  # again after a rollback
+
+        from tqdm import tqdm
+
+        bar = tqdm(total=stop - master.time, disable=not progress, desc=csv_path.stem,
+                   unit="s simulated", mininterval=0.5,
+                   bar_format="{desc}: {percentage:3.0f}%|{bar}| t = {n:.4g} of {total:.4g} s "
+                   "[{elapsed}<{remaining}]")
+        try:
+            stats = run_adaptive(master, settings_, stop, first, estimator, integer, names,
+                                 on_row, before_step if schedule else None,
+                                 (lambda t: next_change(schedule, t)) if schedule else None, bar)
+        except DivergenceError as exc:
+            error = str(exc)
+        finally:
+            flush()
+            bar.close()
+    wall = time.perf_counter() - began
+    data = np.array(rows)
+    signals = {n: data[:, j + 1] for j, n in enumerate(names)}
+    summary = {
+        "system": system.name, "file": str(system.path), "scheme": scheme, "step_s": None,
+        "output_interval_s": None, "stop_s": master.time, "steps": len(rows) - 1,
+        "wall_time_s": wall, "dostep_time_s": master.doStep_time(),
+        "interface_passes": master.iterations, "jacobians": master.jacobians,
+        "error": error,
+        "units": {str(p): master.instances[p.component].units.get(p.variable) for p in ports},
+        "discrete": discrete_summary(held),
+        "adaptive": stats.summary(estimator, settings_),
+    }
+    summary_path.write_text(json.dumps(summary, indent=2))
+    figure = (runner.plot_signals(figure_path, data[:, 0], signals, chosen, summary["units"])
+              if chosen else None)
+    result = runner.RunResult(csv_path, summary_path, figure, data[:, 0], signals, wall,
+                              master.doStep_time(), master.iterations, len(rows) - 1, error)
+    if error is not None:
+        raise DivergenceError(f"{error} (results up to t = {data[-1, 0]:.6g} s in {csv_path})")
+    return result
