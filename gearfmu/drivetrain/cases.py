@@ -86,6 +86,10 @@ def write_rig(folder: Path, name: str, drivetrain: Drivetrain, stop_time: float 
 #: vibration is the standalone FMU's.
 CASE1_SHAFT_K = 1e4
 
+#: The soft impacting rig of the accuracy tests (issue 20): 2e6 N m/rad shafts, ζ 0.02; its
+#: gear loses contact and hits the back flank (contact −1/0/1, ~390 switches in 0.35 s).
+SOFT_IMPACTING_RIG = rig(alpha=0.0, shaft_k=2e6)
+
 #: The case folders of system_examples/ (name → rig).
 CASES: dict[str, Drivetrain] = {
     "case1_dyno_alpha0": rig(alpha=0.0, shaft_k=CASE1_SHAFT_K),

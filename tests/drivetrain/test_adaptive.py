@@ -1,0 +1,170 @@
+"""Error-controlled co-simulation (`--tolerance`, gearfmu.drivetrain.adaptive) and the error
+estimate of fixed-step runs, against the monolithic reference (gearfmu.drivetrain.reference,
+scipy DOP853 with located switches) on the soft impacting rig: its gear loses contact and hits
+the back flank."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from system_support import case_folder
+
+from gearfmu.cli import main
+from gearfmu.drivetrain import adaptive, cases, reference, runner, ssp
+from gearfmu.drivetrain.master import Master
+
+RIG = cases.SOFT_IMPACTING_RIG
+STOP = 0.35  # [s]
+TOLERANCE = 3e-4
+SIGNALS = ("gear.x", "shaft_in.T", "gear.omega_p", "motor.omega")
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory) -> Path:
+    return case_folder(tmp_path_factory.mktemp("soft"), "soft", RIG)
+
+
+@pytest.fixture(scope="module")
+def controlled(folder: Path, tmp_path_factory) -> tuple[runner.RunResult, reference.Result]:
+    """The --tolerance run over 0.35 s and the reference at every 8th of its steps."""
+    run = runner.run(folder, tmp_path_factory.mktemp("tol"), stop=STOP, progress=False,
+                     tolerance=TOLERANCE)
+    return run, reference.simulate(RIG, STOP, run.time[::8])
+
+
+def _error(run: runner.RunResult, ref: reference.Result, name: str, every: int = 1) -> float:
+    """max |y - y_ref| over the reference's peak-to-peak."""
+    y, y_ref = run.signals[name][::every], ref.signals[name.replace(".", "_", 1)]
+    return float(np.max(np.abs(y - y_ref)) / np.ptp(y_ref))
+
+
+def test_tolerance_matches_the_reference_within_one_percent_of_x(controlled) -> None:
+    run, ref = controlled
+    assert run.time[-1] == pytest.approx(STOP, abs=1e-12)
+    assert _error(run, ref, "gear.x", 8) < 0.01
+    summary = json.loads(run.summary.read_text())["adaptive"]
+    taken = summary["steps_taken"]
+    assert taken["count"] == run.steps == len(run.time) - 1
+    assert taken["min_s"] <= taken["median_s"] <= taken["max_s"]
+    assert np.allclose(np.diff(run.time).max(), taken["max_s"])
+    assert summary["rejected_steps"] > 0 and summary["error_estimate"]["worst"] > 0
+
+
+def test_every_contact_switch_is_bracketed_within_the_event_tolerance(controlled) -> None:
+    run, ref = controlled
+    summary = json.loads(run.summary.read_text())["adaptive"]
+    tolerance = summary["event_tolerance_s"]
+    assert tolerance == adaptive.DEFAULT_EVENT_TOLERANCE
+    cuts = [c for c in summary["event_cuts"] if "gear.contact" in c["signals"]]
+    located = np.array([t for t, before, after in ref.switches if before.contact != after.contact])
+    assert len(located) > 200  # the rig impacts
+    assert len(cuts) == len(located)
+    for cut, t_ref in zip(cuts, located, strict=True):
+        assert cut["to_s"] - cut["from_s"] <= tolerance * (1 + 1e-9)
+        # the reference's switch lies in the bracket, or within the tolerance of it
+        assert cut["from_s"] - tolerance <= t_ref <= cut["to_s"] + tolerance
+    contact = run.signals["gear.contact"]  # and the rows show the switch at the cut's end
+    ends = {round(c["to_s"], 12) for c in cuts}
+    switched = run.time[1:][contact[1:] != contact[:-1]]
+    assert {round(t, 12) for t in switched} == ends
+
+
+def test_the_error_falls_with_the_tolerance_at_the_documented_order(folder: Path,
+                                                                   tmp_path: Path) -> None:
+    """Before the first contact loss (4.7 ms): one decade of TOL, one decade of error."""
+    errors = {}
+    for tol in (1e-4, 1e-5):
+        run = runner.run(folder, tmp_path / f"{tol:g}", stop=0.004, progress=False,
+                         tolerance=tol)
+        ref = reference.simulate(RIG, 0.004, run.time)
+        errors[tol] = {n: _error(run, ref, n) for n in SIGNALS}
+        assert max(errors[tol].values()) < tol  # TOL bounds the error relative to the range
+    for name in SIGNALS:
+        order = math.log10(errors[1e-4][name] / errors[1e-5][name])
+        assert 0.8 < order < 1.2, (name, order, errors)
+
+
+def _fixed(folder: Path, out: Path, step: float, capsys) -> tuple[dict, str]:
+    runner.run(folder, out, step=step, stop=0.05, progress=False)
+    summary = json.loads(next(out.glob("*.json")).read_text())
+    return summary["error_estimate"], capsys.readouterr().err
+
+
+def test_a_too_large_fixed_step_warns_and_a_fine_one_does_not(folder: Path, tmp_path: Path,
+                                                              capsys) -> None:
+    estimate, err = _fixed(folder, tmp_path / "coarse", 2e-4, capsys)
+    lines = [line for line in err.splitlines() if "coupling error" in line]
+    assert len(lines) == 1, err
+    assert lines[0].startswith("gearfmu system run: warning: ")
+    assert estimate["worst"] > 0.01
+    assert f"coupling error of {estimate['worst_signal']} is" in lines[0]
+    suggested = estimate["suggested_step_s"]
+    assert f"a step of {suggested:g} s" in lines[0]
+    # the step it names meets the bound (the estimate is its own, rerun at that step)
+    estimate, err = _fixed(folder, tmp_path / "suggested", suggested, capsys)
+    assert "coupling error" not in err and estimate["worst"] <= 0.01
+    estimate, err = _fixed(folder, tmp_path / "fine", 2e-5, capsys)
+    assert "coupling error" not in err and estimate["worst"] < 1e-3
+
+
+def test_a_rejected_then_repeated_step_equals_a_direct_one(folder: Path) -> None:
+    masters = [Master(ssp.read_system(folder), 1e-4) for _ in range(2)]
+    try:
+        rolled, direct = (adaptive.Stepper(m) for m in masters)
+        snapshot = adaptive.Snapshot(masters[0])
+        rows = ([], [])
+        for n in range(60):
+            h = (1e-5, 3e-5, 2e-5)[n % 3]
+            snapshot.save()
+            kept = rolled.state()
+            rolled.step(2.7 * h)  # a rejected attempt: another step (and Jacobian) rolled back
+            snapshot.restore()
+            rolled.set_state(kept)
+            rows[0].append(rolled.step(h))
+            rows[1].append(direct.step(h))
+        assert masters[0].time == masters[1].time
+        np.testing.assert_array_equal(np.array(rows[0]), np.array(rows[1]))
+        snapshot.free()
+    finally:
+        for m in masters:
+            m.close()
+
+
+@pytest.mark.parametrize("args", [
+    ["--tolerance", "0"], ["--tolerance", "-1e-3"], ["--tolerance", "nan"],
+    ["--tolerance", "1.5"], ["--tolerance", "inf"],
+    ["--tolerance", "1e-3", "--min-step", "0"], ["--tolerance", "1e-3", "--max-step", "-1"],
+    ["--tolerance", "1e-3", "--min-step", "nan"],
+    ["--tolerance", "1e-3", "--min-step", "1e-4", "--max-step", "1e-5"],
+    ["--min-step", "1e-6"], ["--max-step", "1e-3"],
+    ["--tolerance", "1e-3", "--engine", "libcosim"],
+    ["--tolerance", "1e-3", "--output-interval", "1e-3"],
+])
+def test_bad_control_values_are_one_line_and_exit_2(folder: Path, tmp_path: Path, args,
+                                                    capsys) -> None:
+    out = tmp_path / "out"
+    assert main(["system", "run", str(folder), "--stop", "0.001", "--quiet", "--out", str(out),
+                 *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "error" in err, err
+    assert not out.exists()
+
+
+def test_an_fmu_without_rollback_or_variable_steps_is_refused_by_name(folder: Path) -> None:
+    system = ssp.read_system(folder)
+    try:
+        cs = system.components["shaft_in"].interface.co_simulation
+        for flag in ("can_get_and_set_fmu_state", "can_handle_variable_communication_step_size"):
+            saved = getattr(cs, flag)
+            object.__setattr__(cs, flag, False)
+            try:
+                with pytest.raises(ssp.SystemError_, match=r"FMU 'shaft_in' \(Shaft.fmu\)"):
+                    adaptive.settings(system, 1e-4, "gearfmu", None, 1e-3, None, None)
+            finally:
+                object.__setattr__(cs, flag, saved)
+    finally:
+        system.close()
