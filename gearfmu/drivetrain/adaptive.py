@@ -486,6 +486,13 @@ def settings(system, step: float, engine: str, output_interval: float | None,
                             max(DEFAULT_EVENT_TOLERANCE, low))
 
 
+def fmu_dosteps(master: Master) -> int:
+    """The FMUs' doSteps so far, rejected steps and Jacobian differences included: every FMU
+    once per interface pass (implicit) or step (lockstep), and one FMU per sensitivity."""
+    sweeps = master.iterations if master.scheme == "implicit" else master._kernel.steps
+    return int(sweeps * len(master.instances) + master.sensitivity_steps)
+
+
 def estimator_for(master: Master) -> Estimator:
     """The estimator over the master's connected Real outputs (columns of its rows)."""
     recorded = [str(p) for p in master.recorded()]
@@ -576,7 +583,7 @@ def advance(system, master: Master, files: list, settings_: AdaptiveSettings, sc
         "output_interval_s": None, "stop_s": master.time, "steps": len(rows) - 1,
         "wall_time_s": wall, "dostep_time_s": master.doStep_time(),
         "interface_passes": master.iterations, "jacobians": master.jacobians,
-        "error": error,
+        "fmu_dosteps": fmu_dosteps(master), "error": error,
         "units": {str(p): master.instances[p.component].units.get(p.variable) for p in ports},
         "discrete": discrete_summary(held),
         "adaptive": stats.summary(estimator, settings_),

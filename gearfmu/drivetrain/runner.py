@@ -371,7 +371,7 @@ def _advance(system: System, master: Master, files: list[Path], step: float, sch
     held = {names[j - 1]: HeldSignal() for j in integer}
     first = np.array([[master.time, *master.sample()]])
     _hold(held, first, integer)
-    from .adaptive import estimator_for, fixed_step_report
+    from .adaptive import estimator_for, fixed_step_report, fmu_dosteps
 
     estimator = estimator_for(master)  # the coupling error, estimated without a change
     estimator.add_rows(first)
@@ -442,6 +442,7 @@ def _advance(system: System, master: Master, files: list[Path], step: float, sch
         "units": {str(p): master.instances[p.component].units.get(p.variable) for p in ports},
         "discrete": discrete_summary(held),  # docs/cosimulation.md, case 4
     }
+    summary["fmu_dosteps"] = fmu_dosteps(master)
     summary["error_estimate"], warning = fixed_step_report(estimator, step)
     if warning:
         _warn(f"{system.path}: {warning}")
