@@ -54,7 +54,7 @@ ORDER = 2
 #: Time scale of the estimate [s]: η = δ/scale · TIME_SCALE/h. Calibrated against the
 #: monolithic reference (docs/cosimulation.md, "Error control"): the mean of η over a
 #: fixed-step run is the largest error of a connected signal relative to its range within a
-#: factor 1.6 on the soft, the 5e6 and the stiff rig at steps of 2e-5 to 2e-4 s.
+#: factor 1.7 on the soft, the 5e6 and the stiff rig at steps of 2e-5 to 2e-4 s.
 TIME_SCALE = 5e-5
 #: Signal scale floor: a fraction of the signal's largest magnitude so far.
 SCALE_FLOOR = 1e-3
