@@ -143,12 +143,29 @@ class Estimator:
                 self.largest_signal = self.names[worst]
 
     def add_rows(self, rows: np.ndarray) -> None:
-        """Every row of a fixed-step chunk (the estimate without changing the step)."""
-        for row in rows:
-            if self.low is None:
-                self.start(row)
-                continue
-            self.accept(row, *self.trial(row))
+        """Every row of a fixed-step chunk (the estimate without changing the step), at
+        once: the δ/h of every row from the three before it, as :meth:`trial` computes it."""
+        if len(rows) == 0:
+            return
+        if self.low is None:
+            self.start(rows[0])
+            rows = rows[1:]
+            if len(rows) == 0:
+                return
+        t = np.concatenate([self.history_t, rows[:, 0]])
+        y = np.concatenate([np.array(self.history_y), rows[:, self.columns]])
+        if len(t) > 3:
+            t0, t1, t2, t3 = (t[k:len(t) - 3 + k, None] for k in range(4))
+            y0, y1, y2, y3 = (y[k:len(y) - 3 + k] for k in range(4))
+            d1, d2 = (y1 - y0) / (t1 - t0), (y2 - y1) / (t2 - t1)
+            predicted = y2 + (t3 - t2) * (d2 + (t3 - t1) * (d2 - d1) / (t2 - t0))
+            rate = np.abs(y3 - predicted) / (t3 - t2)
+            self.rate_sum += rate.sum(axis=0)
+            self.estimated_steps += len(rate)
+        self.history_t, self.history_y = list(t[-3:]), list(y[-3:])
+        np.minimum(self.low, rows[:, self.columns].min(axis=0), out=self.low)
+        np.maximum(self.high, rows[:, self.columns].max(axis=0), out=self.high)
+        np.maximum(self.peak, np.abs(rows[:, self.columns]).max(axis=0), out=self.peak)
 
     def global_estimate(self) -> np.ndarray:
         """Per signal: the mean over the estimated steps of δ/h, times TIME_SCALE, over the

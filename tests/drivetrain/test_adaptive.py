@@ -168,3 +168,29 @@ def test_an_fmu_without_rollback_or_variable_steps_is_refused_by_name(folder: Pa
                 object.__setattr__(cs, flag, saved)
     finally:
         system.close()
+
+
+def test_the_estimate_is_the_extrapolation_error_of_a_cubic() -> None:
+    """δ of c t³ + (a quadratic) at unequal steps is c (t3 - t2)(t3 - t1)(t3 - t0) exactly
+    (the interpolation error of a quadratic through three points); a chunked fixed-step run
+    gives what the step-by-step trial gives."""
+    rng = np.random.default_rng(7)
+    t = np.cumsum(rng.uniform(1e-5, 3e-5, 40))
+    c = 2.5e9
+    rows = np.column_stack([t, c * t**3 + 4.0 * t**2 - t + 1.0, 3.0 * t**2 + 2.0])
+    stepwise = adaptive.Estimator(["cubic", "quadratic"], [1, 2])
+    stepwise.start(rows[0])
+    for k in range(1, len(t)):
+        eta, worst, rate = stepwise.trial(rows[k])
+        if k >= 3:
+            t0, t1, t2, t3 = t[k - 3:k + 1]
+            expected = c * (t3 - t2) * (t3 - t1) * (t3 - t0) / (t3 - t2)
+            assert rate[0] == pytest.approx(expected, rel=1e-6)
+            assert rate[1] == pytest.approx(0.0, abs=1e-9 * expected)
+            assert worst == 0
+        stepwise.accept(rows[k], eta, worst, rate)
+    chunked = adaptive.Estimator(["cubic", "quadratic"], [1, 2])
+    for chunk in (rows[:2], rows[2:5], rows[5:]):
+        chunked.add_rows(chunk)
+    assert chunked.estimated_steps == stepwise.estimated_steps == len(t) - 3
+    np.testing.assert_allclose(chunked.rate_sum, stepwise.rate_sum, rtol=1e-9)
