@@ -114,7 +114,7 @@ class Estimator:
     def trial(self, row: np.ndarray) -> tuple[float, int, np.ndarray | None]:
         """(largest η, its signal, δ/h per signal) of a step ending at row; (0, -1, None)
         while fewer than three points are known."""
-        if len(self.history_t) < 3:
+        if len(self.history_t) < 3 or not self.columns:
             return 0.0, -1, None
         y, t = row[self.columns], float(row[0])
         h = t - self.history_t[-1]
@@ -179,8 +179,8 @@ def fixed_step_report(estimator: Estimator, step: float) -> tuple[dict, str | No
     """The JSON entry of a fixed-step run's estimate and its warning (None: none): the worst
     connected signal's :meth:`Estimator.global_estimate` against WARN_FRACTION; the step that
     would meet it from the global order 2."""
-    if estimator.low is None or estimator.estimated_steps == 0:
-        return {"steps_estimated": 0}, None
+    if estimator.low is None or estimator.estimated_steps == 0 or not estimator.names:
+        return {"steps_estimated": 0}, None  # nothing connected: no coupling error
     relative = estimator.global_estimate()
     worst = int(np.argmax(relative))
     report = {
@@ -204,7 +204,7 @@ def fixed_step_report(estimator: Estimator, step: float) -> tuple[dict, str | No
 
 def _global(estimator: Estimator) -> dict:
     """The run's global estimate (as a fixed-step run reports it) for the JSON."""
-    if estimator.estimated_steps == 0:
+    if estimator.estimated_steps == 0 or not estimator.names:
         return {}
     relative = estimator.global_estimate()
     worst = int(np.argmax(relative))
@@ -442,7 +442,7 @@ def run_adaptive(master: Master, settings: AdaptiveSettings, stop: float, first:
                 if master.time < bracket_end - 1e-15:
                     continue  # the bisection goes on
                 bracket_end = None
-            h *= 1.0 if delta is None else min(
+            h *= (GROW if not estimator.columns else 1.0) if delta is None else min(
                 GROW, max(SHRINK, SAFETY * (settings.tolerance / max(norm, 1e-300))
                           ** (1 / ORDER)))
     finally:
