@@ -1,29 +1,37 @@
-"""Wall time of the paper's case 1 through the native FMU against scipy on the same model.
+"""Wall time of 1 s of case 1 through GearPair.fmu against a hand-written C loop and scipy.
 
-    python benchmarks/benchmark_fmu.py [--repeat N] [--fmu dist/GearPair.fmu]
+    python benchmarks/benchmark_fmu.py [--repeat N] [--fmu dist/GearPair.fmu] [--quick]
 
-Scenario: the FMUs' defaults, i.e. case 1 (omega_p0 = ω̄ 0.3 nominal, μ = 0.05, α = 0,
-phase_source = actual pinion angle, balanced nominal torques), simulated for `--duration`
-(1 s) and sampled every `--step` (1e-3 s).
+Scenario (issue 22): case 1 with a broken tooth and no friction (alpha = 1, mu = 0, omega_p0 =
+ω̄ 0.3 nominal, phase_source = actual pinion angle, balanced nominal torques, rtol = 1e-8),
+simulated for `--duration` (1 s) with communication steps of `--step` (1e-3 s).
 
-Rows, measured side by side in one run:
-- GearPair.fmu through fmpy with communication step 1e-3 s (the FMU's own rtol default);
-- gearfmu.reference.simulate_torsional (scipy DOP853, every switch located as an event) at the
-  rtol that gives the same accuracy: the FMU's error in x against a tight reference (DOP853,
-  rtol 1e-12) is measured first, then the loosest rtol whose error is no larger is picked;
-- GearPairPy.fmu (pythonfmu) if dist/GearPairPy.fmu exists, over `--py-duration` simulated
-  seconds, reported per simulated second.
-Errors are the largest |x − x_ref| over the communication points. The FMU is extracted once,
-so its rows time the simulation, not the unzipping.
+Rows, measured side by side in one run (the FMU and the C loop alternate, repetition by
+repetition, so that the load of the machine falls on both alike):
+- GearPair.fmu through fmpy, load_control = torque (the free pair) and = dynamometer;
+- the C limit: benchmarks/c_loop/gear_dopri5.c, a plain DOPRI5 loop of the same frictionless
+  equations (4 states, the contact switches located on the dense output, landing on every
+  communication point like a Co-Simulation step), compiled with the FMU's flags
+  (gearfmu.build.toolchain.HOST) and called once through ctypes; the ratio FMU / loop is the
+  issue's figure (goal <= 1.0);
+- unless --quick: gearfmu.reference.simulate_torsional (scipy DOP853, every switch located as
+  an event) at the loosest rtol whose error is no larger than the FMU's, and GearPairPy.fmu
+  (pythonfmu) if dist/GearPairPy.fmu exists, over `--py-duration` simulated seconds.
+Errors are the largest |x − x_ref| over the communication points against a tight reference
+(DOP853, rtol 1e-12) of the same load control. The FMU is extracted once, so its rows time the
+simulation, not the unzipping.
 """
 
 from __future__ import annotations
 
 import argparse
+import ctypes
 import math
 import shutil
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -36,8 +44,10 @@ from gearfmu.physics.torsional import Inputs, TorsionalModel
 from gearfmu.reference import simulate_torsional
 
 ROOT = Path(__file__).resolve().parents[1]
-#: The scenario, as FMU start values (all equal to the FMUs' defaults, stated explicitly).
-CASE1_START_VALUES = {"alpha": 0.0, "mu": 0.05, "phase_source": 0}
+#: The scenario, as FMU start values (rtol and phase_source are the FMU's defaults).
+CASE1_START_VALUES = {"alpha": 1.0, "mu": 0.0, "phase_source": 0, "rtol": 1e-8}
+LOAD_CONTROLS = {"torque": 0, "dynamometer": 1}
+C_LOOP = Path(__file__).resolve().parent / "c_loop" / "gear_dopri5.c"
 TIGHT_RTOL = 1e-12
 #: Candidate scipy tolerances, loosest first (half decades).
 CANDIDATE_RTOLS = tuple(10.0 ** (-e / 2) for e in range(8, 25))
@@ -60,33 +70,38 @@ class Row:
         return statistics.median(self.walls)
 
 
-def case1_model() -> TorsionalModel:
+def case1_model(load_control: str = "torque") -> TorsionalModel:
     p = GearParameters()
     inputs = Inputs(p.T_p_nominal, p.T_g_nominal, CASE1_START_VALUES["alpha"],
                     CASE1_START_VALUES["mu"])
-    return TorsionalModel(p, inputs, omega_p0=p.omega_p_for(0.3), phase_source="angle")
+    return TorsionalModel(p, inputs, omega_p0=p.omega_p_for(0.3), phase_source="angle",
+                          load_control=load_control)
 
 
-def scipy_x(duration: float, grid: np.ndarray, rtol: float) -> np.ndarray:
-    model = case1_model()
+def scipy_x(duration: float, grid: np.ndarray, rtol: float,
+            load_control: str = "torque") -> np.ndarray:
+    model = case1_model(load_control)
     traj = simulate_torsional(model, duration, grid, rtol=rtol)
     return np.array([model.outputs(t, traj.y[:, i], traj.modes[i]).x
                      for i, t in enumerate(traj.t)])
 
 
-def fmu_runner(fmu: Path, duration: float,
-               step: float) -> tuple[Callable[[], np.ndarray], Path, str]:
+def fmu_runner(fmu: Path, duration: float, step: float,
+               start_values: dict | None = None) -> tuple[Callable[[], np.ndarray], Path, str]:
     """(a function running the extracted FMU once and returning x on the communication grid,
     the extraction directory, the FMU's rtol)."""
     from fmpy import extract, read_model_description, simulate_fmu
 
     md = read_model_description(str(fmu))
-    rtol = next((v.start for v in md.modelVariables if v.name == "rtol"), "?")
+    names = {v.name for v in md.modelVariables}
+    values = {k: v for k, v in (start_values or CASE1_START_VALUES).items() if k in names}
+    rtol = values.get("rtol", next((v.start for v in md.modelVariables if v.name == "rtol"),
+                                   "?"))
     unzipdir = Path(extract(str(fmu)))
 
     def run() -> np.ndarray:
         result = simulate_fmu(str(unzipdir), model_description=md, stop_time=duration,
-                              output_interval=step, start_values=CASE1_START_VALUES,
+                              output_interval=step, start_values=values,
                               output=["x"], validate=False)
         return np.asarray(result["x"])
 
@@ -94,12 +109,56 @@ def fmu_runner(fmu: Path, duration: float,
 
 
 def timed(fn: Callable[[], np.ndarray], repeat: int) -> tuple[np.ndarray, list[float]]:
-    walls, value = [], None
+    values, walls = timed_together([fn], repeat)
+    return values[0], walls[0]
+
+
+def timed_together(fns: list[Callable[[], np.ndarray]],
+                   repeat: int) -> tuple[list[np.ndarray], list[list[float]]]:
+    """Each function `repeat` times, alternating: (last values, wall times per function)."""
+    walls: list[list[float]] = [[] for _ in fns]
+    values: list[np.ndarray] = [np.empty(0)] * len(fns)
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        value = fn()
-        walls.append(time.perf_counter() - t0)
-    return value, walls
+        for i, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            values[i] = fn()
+            walls[i].append(time.perf_counter() - t0)
+    return values, walls
+
+
+def c_loop_runner(duration: float, step: float, folder: Path) -> Callable[[], np.ndarray]:
+    """benchmarks/c_loop/gear_dopri5.c compiled with the FMU's flags (the host platform's
+    release flags and link flags) into folder: a function running it once and returning x on
+    the communication grid."""
+    from gearfmu.build.toolchain import HOST, find_c_compiler
+
+    library = folder / "gear_dopri5.so"
+    command = [*find_c_compiler(), *HOST.cflags, str(C_LOOP), "-o", str(library),
+               *HOST.ldflags]
+    done = subprocess.run(command, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"compiling {C_LOOP.name} failed: {done.stderr.strip()}")
+    lib = ctypes.CDLL(str(library))
+    lib.gear_run.restype = ctypes.c_int
+    p = GearParameters()
+    # the order of gear_dopri5.c's P_* enum
+    par = [p.z_p, p.r_p, p.r_g, p.I_p, p.I_g, p.b, p.e_a, p.c_m, p.k_av, p.k_1, p.k_3,
+           p.n_max, CASE1_START_VALUES["alpha"], p.pulse_constant, p.T_p_nominal,
+           p.T_g_nominal, p.omega_p_for(0.3), p.omega_e]
+    parameters = (ctypes.c_double * len(par))(*par)
+    n = round(duration / step)
+    stats = (ctypes.c_long * 4)()
+
+    def run() -> np.ndarray:
+        x = np.zeros(n + 1)
+        if lib.gear_run(parameters, ctypes.c_double(step), ctypes.c_int(n),
+                        ctypes.c_double(CASE1_START_VALUES["rtol"]),
+                        x.ctypes.data_as(ctypes.c_void_p), stats):
+            raise RuntimeError("the C loop failed (step size underflow)")
+        return x
+
+    run.stats = stats  # type: ignore[attr-defined]
+    return run
 
 
 def max_error(x: np.ndarray, x_ref: np.ndarray) -> float:
@@ -121,78 +180,107 @@ def calibrate(duration: float, grid: np.ndarray, x_ref: np.ndarray, target: floa
 
 def print_table(rows: list[Row], b: float) -> None:
     """One line per solver; the last column is the cost per simulated second (best wall time)
-    relative to the first row, the native FMU."""
-    head = (f"{'solver':<46} {'rtol':>7} {'sim [s]':>7} {'max|x err| [m]':>14} {'/b':>8} "
-            f"{'best [s]':>9} {'median [s]':>10} {'per sim. s':>10} {'x native':>8}")
+    relative to the first row, the C loop."""
+    head = (f"{'solver':<50} {'rtol':>7} {'sim [s]':>7} {'max|x err| [m]':>14} {'/b':>8} "
+            f"{'best [s]':>9} {'median [s]':>10} {'per sim. s':>10} {'x C loop':>8}")
     print(head)
     print("-" * len(head))
-    native = rows[0].best / rows[0].simulated
+    limit = rows[0].best / rows[0].simulated
     for r in rows:
         cost = r.best / r.simulated
-        print(f"{r.name:<46} {r.rtol:>7} {r.simulated:>7.3g} {r.error:>14.3e} "
+        print(f"{r.name:<50} {r.rtol:>7} {r.simulated:>7.3g} {r.error:>14.3e} "
               f"{r.error / b:>8.1e} {r.best:>9.4f} {r.median:>10.4f} {cost:>10.4f} "
-              f"{cost / native:>8.1f}")
+              f"{cost / limit:>8.2f}")
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--repeat", type=int, default=3, help="timed repetitions (best/median)")
+    parser.add_argument("--repeat", type=int, default=7, help="timed repetitions (best/median)")
     parser.add_argument("--fmu", type=Path, default=ROOT / "dist" / "GearPair.fmu")
     parser.add_argument("--py-fmu", type=Path, default=ROOT / "dist" / "GearPairPy.fmu")
     parser.add_argument("--duration", type=float, default=1.0, help="simulated time [s]")
     parser.add_argument("--py-duration", type=float, default=0.1,
                         help="simulated time of the Python FMU [s]")
     parser.add_argument("--step", type=float, default=1e-3, help="communication step [s]")
+    parser.add_argument("--quick", action="store_true",
+                        help="only the FMU and the C loop (no scipy calibration, no Python FMU)")
     args = parser.parse_args(argv)
     if args.repeat < 1:
         parser.error("--repeat must be at least 1")
     if not args.fmu.is_file():
         parser.error(f"{args.fmu} not found: build it with `python build_fmu.py`")
+    if not (args.duration > 0 and args.step > 0 and round(args.duration / args.step) >= 1):
+        parser.error("--duration and --step must be positive, the duration at least one step")
 
     def log(text: str) -> None:
         print(text, file=sys.stderr, flush=True)
 
     n = round(args.duration / args.step)
-    grid = np.linspace(0.0, n * args.step, n + 1)
+    duration = n * args.step
+    grid = np.linspace(0.0, duration, n + 1)
     b = GearParameters().b
-    log(f"tight reference: scipy DOP853 rtol {TIGHT_RTOL:g} over {args.duration:g} s ...")
-    x_ref = scipy_x(args.duration, grid, TIGHT_RTOL)
+    x_ref = {}
+    for load in LOAD_CONTROLS:
+        log(f"tight reference ({load}): scipy DOP853 rtol {TIGHT_RTOL:g} over {duration:g} s ...")
+        x_ref[load] = scipy_x(duration, grid, TIGHT_RTOL, load)
 
-    run_native, unzipdir, native_rtol = fmu_runner(args.fmu, args.duration, args.step)
-    cleanup = [unzipdir]
-    try:
-        x_native, native_walls = timed(run_native, args.repeat)
-        native_error = max_error(x_native, x_ref)
-        log(f"{args.fmu.name}: max|x err| = {native_error:.3e} m; calibrating scipy ...")
-        rtol, scipy_error = calibrate(args.duration, grid, x_ref, native_error, log)
-        _, scipy_walls = timed(lambda: scipy_x(args.duration, grid, rtol), args.repeat)
-        rows = [
-            Row(f"{args.fmu.name} (fmpy, step {args.step:g} s)", native_rtol, args.duration,
-                native_error, native_walls),
-            Row("scipy DOP853 (reference.simulate_torsional)", f"{rtol:.0e}", args.duration,
-                scipy_error, scipy_walls),
-        ]
-        if args.py_fmu.is_file():
-            n_py = round(args.py_duration / args.step)
-            run_py, py_dir, py_rtol = fmu_runner(args.py_fmu, n_py * args.step, args.step)
-            cleanup.append(py_dir)
-            x_py, py_walls = timed(run_py, args.repeat)
-            rows.append(Row(f"{args.py_fmu.name} (fmpy, step {args.step:g} s)", py_rtol,
-                            n_py * args.step, max_error(x_py, x_ref[: n_py + 1]), py_walls))
-        else:
-            log(f"{args.py_fmu} not found: Python-slave row left out")
-    finally:
-        for path in cleanup:
-            shutil.rmtree(path, ignore_errors=True)
+    cleanup: list[Path] = []
+    with tempfile.TemporaryDirectory(prefix="gearfmu-cloop-") as folder:
+        try:
+            run_loop = c_loop_runner(duration, args.step, Path(folder))
+            runners, fmu_rtol = [], "?"
+            for code in LOAD_CONTROLS.values():
+                run, unzipdir, fmu_rtol = fmu_runner(
+                    args.fmu, duration, args.step, {**CASE1_START_VALUES, "load_control": code})
+                runners.append(run)
+                cleanup.append(unzipdir)
+            (x_loop, *x_fmus), walls = timed_together([run_loop, *runners], args.repeat)
+            stats = list(run_loop.stats)  # type: ignore[attr-defined]
+            rows = [Row("C loop (benchmarks/c_loop, same flags, torque)",
+                        f"{CASE1_START_VALUES['rtol']:.0e}", duration,
+                        max_error(x_loop, x_ref["torque"]), walls[0])]
+            for (load, _), x, wall in zip(LOAD_CONTROLS.items(), x_fmus, walls[1:],
+                                          strict=True):
+                rows.append(Row(f"{args.fmu.name} (fmpy, step {args.step:g} s, {load})",
+                                fmu_rtol, duration, max_error(x, x_ref[load]), wall))
+            if not args.quick:
+                native_error = rows[1].error
+                log(f"{args.fmu.name}: max|x err| = {native_error:.3e} m; calibrating scipy ...")
+                rtol, scipy_error = calibrate(duration, grid, x_ref["torque"], native_error, log)
+                _, scipy_walls = timed(lambda: scipy_x(duration, grid, rtol), min(args.repeat, 3))
+                rows.append(Row("scipy DOP853 (reference.simulate_torsional, torque)",
+                                f"{rtol:.0e}", duration, scipy_error, scipy_walls))
+                if args.py_fmu.is_file():
+                    n_py = round(args.py_duration / args.step)
+                    run_py, py_dir, py_rtol = fmu_runner(
+                        args.py_fmu, n_py * args.step, args.step,
+                        {**CASE1_START_VALUES, "load_control": 0})
+                    cleanup.append(py_dir)
+                    x_py, py_walls = timed(run_py, min(args.repeat, 3))
+                    rows.append(Row(f"{args.py_fmu.name} (fmpy, step {args.step:g} s, torque)",
+                                    py_rtol, n_py * args.step,
+                                    max_error(x_py, x_ref["torque"][: n_py + 1]), py_walls))
+                else:
+                    log(f"{args.py_fmu} not found: Python-slave row left out")
+        finally:
+            for path in cleanup:
+                shutil.rmtree(path, ignore_errors=True)
 
     p = GearParameters()
-    print(f"case 1: omega_p0 = {p.omega_p_for(0.3):.2f} rad/s, mu = 0.05, alpha = 0, "
-          f"phase_source = angle; outputs every {args.step:g} s; tight reference DOP853 rtol "
-          f"{TIGHT_RTOL:g}; {args.repeat} repeat(s); b = {b:g} m")
+    print(f"case 1: omega_p0 = {p.omega_p_for(0.3):.2f} rad/s, alpha = 1, mu = 0, phase_source = "
+          f"angle, rtol = {CASE1_START_VALUES['rtol']:g}; {duration:g} s in communication steps "
+          f"of {args.step:g} s; tight reference DOP853 rtol {TIGHT_RTOL:g}; {args.repeat} "
+          f"repeat(s); b = {b:g} m")
+    print(f"C loop: {stats[0]} steps, {stats[1]} rejected, {stats[2]} right-hand sides, "
+          f"{stats[3]} contact switches")
     print_table(rows, b)
-    print(f"native FMU vs scipy at matching accuracy: {rows[1].best / rows[0].best:.0f}x faster "
-          f"(best of {args.repeat}), {rows[1].median / rows[0].median:.0f}x (median)")
-    if not math.isfinite(native_error):
+    for row in rows[1:3]:
+        print(f"{row.name}: {row.best / rows[0].best:.2f}x the C loop (best of {args.repeat}), "
+              f"{row.median / rows[0].median:.2f}x (median); goal <= 1.0")
+    if len(rows) > 3:
+        print(f"native FMU vs scipy at matching accuracy: {rows[3].best / rows[1].best:.0f}x "
+              f"faster (best), {rows[3].median / rows[1].median:.0f}x (median)")
+    if not all(math.isfinite(r.error) for r in rows):
         return 1
     return 0
 
