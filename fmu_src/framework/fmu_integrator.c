@@ -151,11 +151,13 @@ static double initial_step(fmuIntegrator *in, const fmuModel *m, const void *wor
     return fmin(fmin(100.0 * h, h1), span);
 }
 
-/* The six stages after k1, the 5th-order solution y_new and k7 = f(t_new, y_new). */
+/* The six stages after k1, the 5th-order solution y_new and k7 = f(t_new, y_new). The stages
+ * form only the n_coupled leading states rhs reads; the quadratures after them get y_new from
+ * the same weights (their stage values would be unread). */
 static void dopri_step(fmuIntegrator *in, const fmuModel *m, const void *work, double t,
                        const double *y, const int *modes, double h, double t_new) {
     double **k = in->k, *ys = in->y_stage;
-    int i, n = in->n;
+    int i, n = in->n_coupled;
     for (i = 0; i < n; i++) ys[i] = y[i] + h * A21 * k[0][i];
     m->rhs(work, t + C2 * h, ys, modes, k[1]);
     for (i = 0; i < n; i++) ys[i] = y[i] + h * (A31 * k[0][i] + A32 * k[1][i]);
@@ -169,7 +171,7 @@ static void dopri_step(fmuIntegrator *in, const fmuModel *m, const void *work, d
         ys[i] = y[i] + h * (A61 * k[0][i] + A62 * k[1][i] + A63 * k[2][i] + A64 * k[3][i] +
                             A65 * k[4][i]);
     m->rhs(work, t + h, ys, modes, k[5]);
-    for (i = 0; i < n; i++)
+    for (i = 0; i < in->n; i++)
         in->y_new[i] = y[i] + h * (A71 * k[0][i] + A73 * k[2][i] + A74 * k[3][i] +
                                    A75 * k[4][i] + A76 * k[5][i]);
     m->rhs(work, t_new, in->y_new, modes, k[6]);
@@ -197,22 +199,25 @@ static void dense_coefficients(fmuIntegrator *in, const double *y, double h) {
     }
 }
 
-static void dense_eval(const fmuIntegrator *in, const double *y, double theta, double *out) {
+/* The dense output at theta into out[0..n-1] (n: in->n, or n_coupled where only the
+ * switching functions read it). */
+static void dense_eval(const fmuIntegrator *in, const double *y, double theta, double *out,
+                       int n) {
     double *const *r = in->dense;
     double t1 = 1.0 - theta;
     int i;
     if (theta >= 1.0) {
-        memcpy(out, in->y_new, (size_t)in->n * sizeof(double));
+        memcpy(out, in->y_new, (size_t)n * sizeof(double));
         return;
     }
-    for (i = 0; i < in->n; i++)
+    for (i = 0; i < n; i++)
         out[i] = y[i] + theta * (r[0][i] + t1 * (r[1][i] + theta * (r[2][i] + t1 * r[3][i])));
 }
 
 /* Switching function `index` on the dense output at fraction theta of the step. */
 static double g_at(fmuIntegrator *in, const fmuModel *m, const void *work, double t, double h,
                    double t_new, const double *y, const int *modes, int index, double theta) {
-    dense_eval(in, y, theta, in->y_event);
+    dense_eval(in, y, theta, in->y_event, in->n_coupled);
     m->switches(work, theta >= 1.0 ? t_new : t + theta * h, in->y_event, modes, in->g_event);
     in->n_switch_evaluations++;
     return in->g_event[index];
@@ -264,6 +269,8 @@ int fmu_integrate(fmuIntegrator *in, const fmuModel *m, const void *work, double
     const long weight = m->evaluation_weight ? m->evaluation_weight(work) : 1;
     const long budget = MAX_EVALUATIONS_PER_CALL / (weight > 1 ? weight : 1);
     if (!(t_end > *t)) return 0;
+    in->n_coupled = m->coupled_states ? m->coupled_states(work) : n;
+    if (in->n_coupled < 0 || in->n_coupled > n) in->n_coupled = n;
     m->absolute_tolerances(work, in->rtol, in->atol);
     m->rhs(work, *t, y, modes, in->k[0]);
     in->n_rhs++;
@@ -342,7 +349,7 @@ int fmu_integrate(fmuIntegrator *in, const fmuModel *m, const void *work, double
                 zero_advance = 0;
             } else {
                 int direction = -in->signs[hit];
-                dense_eval(in, y, theta_hit, in->y_event);
+                dense_eval(in, y, theta_hit, in->y_event, n);
                 memcpy(y, in->y_event, (size_t)n * sizeof(double));
                 *t = theta_hit >= 1.0 ? t_new : t0 + theta_hit * h;
                 if (*t > t_end) *t = t_end;

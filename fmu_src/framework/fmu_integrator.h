@@ -10,6 +10,7 @@ typedef void (*fmuEventHook)(void *env, double t, int index, int direction, cons
 
 typedef struct {
     int n, n_modes, n_switches;
+    int n_coupled;      /* leading states rhs reads (fmuModel.coupled_states), set per call */
     double rtol;
     double h;           /* proposed next step size (0: choose one); part of the FMU state */
     double t_origin;    /* added to the (local) times in messages: the start time */

@@ -96,6 +96,14 @@ typedef struct {
     void (*directional_derivative)(const void *work, double t, const double *y,
                                    const int *modes, const double *dy, const double *dv,
                                    double *ddy, double *dout);
+    /* Optional (may be NULL: all states): how many leading states rhs and switches read for
+     * the current parameters. The states after them are quadratures (e.g. energy integrals,
+     * or an integrator that feeds nothing back under these parameters): rhs writes their
+     * rates but never reads them, so the Co-Simulation integrator forms only the leading
+     * states at the Runge-Kutta stages and on the dense output of the root finding, and the
+     * quadratures from the stage rates at the step's end (same weights, same error norm:
+     * the result is bit-identical to forming all). Must be a function of work alone. */
+    int (*coupled_states)(const void *work);
 } fmuModel;
 
 /* Defined by the model (one per FMU). */

@@ -40,6 +40,7 @@ typedef struct {
     double K_p, K_i, omega_g_set;   /* dynamometer PI gains and set speed */
     int n_max, nominal_time, dynamometer;
     double sq[N_MAX_LIMIT];                    /* sin coefficients of k11 (odd n only) */
+    double sq_n[N_MAX_LIMIT];                  /* n sq: the cos coefficients of dk11/dphi */
     double pc[N_MAX_LIMIT], ps[N_MAX_LIMIT];   /* cos/sin coefficients of the fault pulse */
     /* inputs, constant over a step */
     double T_p, T_g, alpha, mu;
@@ -140,6 +141,7 @@ static void prepare(void *work, const double *v) {
     w->n_max = (int)v[IX_n_max];
     for (k = 1; k <= w->n_max; k++) {
         w->sq[k - 1] = (k % 2) ? 2.0 * v[IX_k_1] / (PI * k) : 0.0;
+        w->sq_n[k - 1] = w->sq[k - 1] * (double)k;
         w->pc[k - 1] = v[IX_k_3] * sin(TWO_PI * k / z_p) / (k * PI);
         w->ps[k - 1] = v[IX_k_3] * (1.0 - cos(TWO_PI * k / z_p)) / (k * PI);
     }
@@ -177,9 +179,12 @@ static int set_inputs(void *work, const double *v, char *msg, size_t n) {
  * n to within a few teeth (the contact on tooth n sweeps phi in [2 pi n - pi, 2 pi n + pi)). */
 #define TOOTH_WRAP 1073741824.0 /* 2^30 */
 
-/* n modulo TOOTH_WRAP in [-2^29, 2^29) (fmod is exact) */
+/* n modulo TOOTH_WRAP in [-2^29, 2^29) (fmod is exact; below 2^29 it is n itself, the hot
+ * case, which skips the fmod) */
 static double centred_wrap(double n) {
-    double r = fmod(n, TOOTH_WRAP);
+    double r;
+    if (fabs(n) < 0.5 * TOOTH_WRAP) return n;
+    r = fmod(n, TOOTH_WRAP);
     if (r >= 0.5 * TOOTH_WRAP) r -= TOOTH_WRAP;
     else if (r < -0.5 * TOOTH_WRAP) r += TOOTH_WRAP;
     return r;
@@ -232,11 +237,15 @@ static void kinematics(const GearWork *w, double t, const double *y, Kinematics 
  * recurrence, one sin/cos of phi (given) and of psi. If slope is not NULL, it receives
  * dk/dphi (psi = phi/z - fault_angle), which the excitation power needs. */
 static double stiffness(const GearWork *w, const Kinematics *k, double *slope) {
-    double sum = 0.0, dsum = 0.0, cn = k->c1, sn = k->s1, tmp;
+    double sum = 0.0, dsum = 0.0, cn = k->c1, sn = k->s1, tmp, n;
     int j;
-    for (j = 0; j < w->n_max; j++) {
+    /* k11 has odd orders only (sq[j] = 0 for even n = j + 1): two recurrence steps per term */
+    for (j = 0; j < w->n_max; j += 2) {
         sum += w->sq[j] * sn;
-        dsum += w->sq[j] * (double)(j + 1) * cn;
+        dsum += w->sq_n[j] * cn;
+        tmp = cn * k->c1 - sn * k->s1;
+        sn = sn * k->c1 + cn * k->s1;
+        cn = tmp;
         tmp = cn * k->c1 - sn * k->s1;
         sn = sn * k->c1 + cn * k->s1;
         cn = tmp;
@@ -247,9 +256,9 @@ static double stiffness(const GearWork *w, const Kinematics *k, double *slope) {
         double pulse = 0.0, dpulse = 0.0;
         cn = c;
         sn = s;
-        for (j = 0; j < w->n_max; j++) {
+        for (j = 0, n = 1.0; j < w->n_max; j++, n += 1.0) {
             pulse += w->pc[j] * cn + w->ps[j] * sn;
-            dpulse += (double)(j + 1) * (w->ps[j] * cn - w->pc[j] * sn);
+            dpulse += n * (w->ps[j] * cn - w->pc[j] * sn);
             tmp = cn * c - sn * s;
             sn = sn * c + cn * s;
             cn = tmp;
@@ -393,11 +402,42 @@ static void energy_rates(const GearWork *w, const Kinematics *k, const Dynamics 
     dy[S_W_OUT] = d->T_load * d->omega_g;
 }
 
+/* rhs without friction (mu = 0): the arms, the sliding velocity and lambda only ever enter
+ * multiplied by mu, so they are not formed (the same values as rhs: the terms it adds are
+ * exact zeros). */
+static void rhs_frictionless(const GearWork *w, double t, const double *y, const int *modes,
+                             double *dy) {
+    Kinematics k;
+    double stiff, slope, force, omega_g, T_load, omega_p_dot, omega_g_dot, f;
+    kinematics(w, t, y, &k);
+    stiff = stiffness(w, &k, &slope);
+    force = mesh_force(w, &k, stiff, modes[MODE_CONTACT]);
+    omega_g = gear_speed(w, y);
+    T_load = load_torque(w, y, omega_g);
+    omega_p_dot = (w->T_p - w->r_p * force) / w->I_p;
+    omega_g_dot = (w->r_g * force - T_load) / w->I_g;
+    f = dead_zone(k.x, w->b, modes[MODE_CONTACT]);
+    dy[S_THETA_P] = y[S_OMEGA_P];
+    dy[S_OMEGA_P] = omega_p_dot;
+    dy[S_Q] = y[S_Q_DOT];
+    dy[S_Q_DOT] = w->r_p * omega_p_dot - w->r_g * omega_g_dot;
+    dy[S_SPEED_ERROR_INT] = w->dynamometer ? omega_g - w->omega_g_set : 0.0;
+    dy[S_E_DAMPING] = w->c_m * k.x_dot * k.x_dot;
+    dy[S_E_FRICTION] = 0.0;
+    dy[S_W_EXCITATION] = 0.5 * slope * k.phi_dot * f * f - force * w->e_a * k.c1 * k.phi_dot;
+    dy[S_W_IN] = w->T_p * y[S_OMEGA_P];
+    dy[S_W_OUT] = T_load * omega_g;
+}
+
 static void rhs(const void *work, double t, const double *y, const int *modes, double *dy) {
     const GearWork *w = (const GearWork *)work;
     Kinematics k;
     Dynamics d;
     double lambda, omega_p_dot, omega_g_dot;
+    if (w->mu == 0.0) {
+        rhs_frictionless(w, t, y, modes, dy);
+        return;
+    }
     kinematics(w, t, y, &k);
     dynamics(w, &k, y, modes[MODE_CONTACT], modes[MODE_TOOTH], &d);
     lambda = friction_lambda(&d, modes[MODE_FRICTION]);
@@ -596,6 +636,12 @@ static long evaluation_weight(const void *work) {
     return 1 + ((const GearWork *)work)->n_max / 30;
 }
 
+/* rhs reads theta_p, omega_p, q, q_dot and, under the dynamometer, its integral; the energy
+ * integrals (and the integral under torque control, whose rate is then 0) are quadratures. */
+static int coupled_states(const void *work) {
+    return ((const GearWork *)work)->dynamometer ? S_SPEED_ERROR_INT + 1 : S_SPEED_ERROR_INT;
+}
+
 /* The speed bound: a state beyond it has left the model's physical range. */
 static int check_bounds(const void *work, double t, const double *y, char *msg, size_t n) {
     const GearWork *w = (const GearWork *)work;
@@ -770,4 +816,5 @@ const fmuModel fmu_model = {
     check_bounds,
     evaluation_weight,
     directional_derivative,
+    coupled_states,
 };

@@ -188,4 +188,5 @@ const fmuModel fmu_model = {
     check_bounds,
     NULL,
     directional_derivative,
+    NULL,
 };

@@ -126,4 +126,5 @@ const fmuModel fmu_model = {
     NULL,
     NULL,
     directional_derivative,
+    NULL,
 };
