@@ -119,7 +119,9 @@ static double scaled_norm(const fmuIntegrator *in, const double *v, const double
     double sum = 0.0;
     int i;
     for (i = 0; i < in->n; i++) {
-        double scale = in->atol[i] + in->rtol * fmax(fabs(a[i]), fabs(b[i]));
+        /* a comparison, not fmax (a library call at -O2): the same for every non-NaN */
+        const double fa = fabs(a[i]), fb = fabs(b[i]);
+        double scale = in->atol[i] + in->rtol * (fa > fb ? fa : fb);
         double r = v[i] / scale;
         sum += r * r;
     }

@@ -22,6 +22,7 @@
 #define PI 3.14159265358979323846
 #define TWO_PI (2.0 * PI)
 #define TWO_PI_LOW 2.4492935982947064e-16 /* 2 pi - TWO_PI: the part of 2 pi a double drops */
+#define TRIG_RECURRENCE_TEETH 32 /* up to this z_p sin/cos of phi come from theta_p's */
 
 enum { MODE_CONTACT, MODE_FRICTION, MODE_TOOTH, N_MODES };
 enum { SW_DRIVE_FLANK, SW_BACK_FLANK, SW_FRICTION, SW_TOOTH_NEXT, SW_TOOTH_PREVIOUS, N_SWITCHES };
@@ -36,6 +37,8 @@ typedef struct {
     double z, r_p, r_g, I_p, I_g, b, e_a, c_m, s_max, arm0, L, k_av, omega_e;
     double omega_p0, omega_max, fault_angle, pulse_constant;
     double theta_nominal0; /* omega_p0 t0 modulo 2 pi: the nominal pinion angle at the start */
+    double cos_fault, sin_fault;   /* of fault_angle */
+    int trig_from_angle;   /* phase from the angle with few teeth: see kinematics() */
     double inv_tau;                 /* sliding-surface stabilisation 1/tau = omega_e */
     double K_p, K_i, omega_g_set;   /* dynamometer PI gains and set speed */
     int n_max, nominal_time, dynamometer;
@@ -127,7 +130,10 @@ static void prepare(void *work, const double *v) {
     w->omega_p0 = v[IX_omega_p0];
     w->omega_max = v[IX_omega_max];
     w->fault_angle = v[IX_fault_angle];
+    w->cos_fault = cos(w->fault_angle);
+    w->sin_fault = sin(w->fault_angle);
     w->nominal_time = v[IX_phase_source] == 1.0;
+    w->trig_from_angle = !w->nominal_time && z_p <= TRIG_RECURRENCE_TEETH;
     w->pulse_constant = pulse_constant_of(v);
     w->inv_tau = w->omega_e;
     {   /* critically damped PI on the rigid pair reflected to the gear (TorsionalModel) */
@@ -214,6 +220,8 @@ static double tooth_phase(double phi, int mode) {
 typedef struct {
     double phi, phi_dot, s1, c1; /* mesh phase, its rate, sin phi, cos phi */
     double x, x_dot;
+    int has_psi;                 /* cos psi, sin psi known (else stiffness forms them) */
+    double cpsi, spsi;
 } Kinematics;
 
 /* Mesh phase phi: from the actual pinion angle, or from the nominal time omega_p0 (t0 + t)
@@ -224,11 +232,36 @@ static double mesh_phase(const GearWork *w, double t, const double *y) {
                            : w->z * y[S_THETA_P];
 }
 
+/* With the phase from the angle, phi = z theta_p and psi = theta_p - fault_angle: where the
+ * fault pulse is summed (alpha != 0) one sine and cosine of theta_p give both, psi's by the
+ * rotation by fault_angle, phi's by z - 1 steps of the angle-addition recurrence (for few
+ * teeth, z <= TRIG_RECURRENCE_TEETH: the recurrence's round-off grows with z, ~z ulp). This
+ * halves the calls of sin and cos per evaluation; sin(z theta_p) so formed differs from
+ * sin of the rounded product z theta_p in the last bits only (it is the more accurate of the
+ * two at large angles, where the product's rounding dominates). */
 static void kinematics(const GearWork *w, double t, const double *y, Kinematics *k) {
     k->phi = mesh_phase(w, t, y);
     k->phi_dot = w->nominal_time ? w->z * w->omega_p0 : w->z * y[S_OMEGA_P];
-    k->s1 = sin(k->phi);
-    k->c1 = cos(k->phi);
+    if (w->trig_from_angle && w->alpha != 0.0) {
+        const double c = cos(y[S_THETA_P]), s = sin(y[S_THETA_P]);
+        double cn = c, sn = s, tmp;
+        int j;
+        for (j = 1; j < (int)w->z; j++) {
+            tmp = cn * c - sn * s;
+            sn = sn * c + cn * s;
+            cn = tmp;
+        }
+        k->s1 = sn;
+        k->c1 = cn;
+        k->has_psi = 1;
+        k->cpsi = c * w->cos_fault + s * w->sin_fault;
+        k->spsi = s * w->cos_fault - c * w->sin_fault;
+    } else {
+        k->s1 = sin(k->phi);
+        k->c1 = cos(k->phi);
+        k->has_psi = 0;
+        k->cpsi = k->spsi = 0.0;
+    }
     k->x = y[S_Q] - w->e_a * k->s1;
     k->x_dot = y[S_Q_DOT] - w->e_a * k->c1 * k->phi_dot;
 }
@@ -252,7 +285,7 @@ static double stiffness(const GearWork *w, const Kinematics *k, double *slope) {
     }
     if (w->alpha != 0.0) {
         const double psi = k->phi / w->z - w->fault_angle;
-        const double c = cos(psi), s = sin(psi);
+        const double c = k->has_psi ? k->cpsi : cos(psi), s = k->has_psi ? k->spsi : sin(psi);
         double pulse = 0.0, dpulse = 0.0;
         cn = c;
         sn = s;
@@ -673,7 +706,7 @@ static int check_bounds(const void *work, double t, const double *y, char *msg, 
 static void stiffness_partials(const GearWork *w, const Kinematics *k, double *curvature,
                                double *d_alpha, double *slope_d_alpha) {
     const double psi = k->phi / w->z - w->fault_angle;
-    const double c = cos(psi), s = sin(psi);
+    const double c = k->has_psi ? k->cpsi : cos(psi), s = k->has_psi ? k->spsi : sin(psi);
     double d2sum = 0.0, pulse = 0.0, dpulse = 0.0, d2pulse = 0.0;
     double cn = k->c1, sn = k->s1, tmp;
     int j;
