@@ -8,7 +8,9 @@ simulated for `--duration` (1 s) with communication steps of `--step` (1e-3 s).
 
 Rows, measured side by side in one run (the FMU and the C loop alternate, repetition by
 repetition, so that the load of the machine falls on both alike):
-- GearPair.fmu through fmpy, load_control = torque (the free pair) and = dynamometer;
+- GearPair.fmu through fmpy, load_control = torque (the free pair) and = dynamometer, and
+  (torque) a bare loop of doStep and getReal(x) through fmpy's FMU2Slave, which separates
+  simulate_fmu's own per-call and per-step cost from the FMU's;
 - the C limit: benchmarks/c_loop/gear_dopri5.c, a plain DOPRI5 loop of the same frictionless
   equations (4 states, the contact switches located on the dense output, landing on every
   communication point like a Co-Simulation step), compiled with the FMU's flags
@@ -106,6 +108,48 @@ def fmu_runner(fmu: Path, duration: float, step: float,
         return np.asarray(result["x"])
 
     return run, unzipdir, f"{float(rtol):.0e}" if rtol != "?" else rtol
+
+
+def slave_runner(unzipdir: Path, duration: float, step: float,
+                 start_values: dict) -> Callable[[], np.ndarray]:
+    """The same FMU without simulate_fmu: instantiate, a bare loop of doStep and getReal(x)
+    through fmpy's FMU2Slave, free. What remains above the C loop is the FMU's own cost plus
+    two ctypes calls a step."""
+    from fmpy import read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(unzipdir))
+    variables = {v.name: v for v in md.modelVariables}
+    n = round(duration / step)
+
+    def run() -> np.ndarray:
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzipdir),
+                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bench")
+        fmu.instantiate()
+        try:
+            fmu.setupExperiment(startTime=0.0)
+            for name, value in start_values.items():
+                if name not in variables:
+                    continue
+                if variables[name].type == "Integer":
+                    fmu.setInteger([variables[name].valueReference], [int(value)])
+                else:
+                    fmu.setReal([variables[name].valueReference], [float(value)])
+            fmu.enterInitializationMode()
+            fmu.exitInitializationMode()
+            vr_x = [variables["x"].valueReference]
+            x = np.empty(n + 1)
+            x[0] = fmu.getReal(vr_x)[0]
+            do_step, get_real = fmu.doStep, fmu.getReal
+            for i in range(n):
+                do_step(i * step, step)
+                x[i + 1] = get_real(vr_x)[0]
+            fmu.terminate()
+        finally:
+            fmu.freeInstance()
+        return x
+
+    return run
 
 
 def timed(fn: Callable[[], np.ndarray], repeat: int) -> tuple[np.ndarray, list[float]]:
@@ -234,15 +278,20 @@ def main(argv: list[str] | None = None) -> int:
                     args.fmu, duration, args.step, {**CASE1_START_VALUES, "load_control": code})
                 runners.append(run)
                 cleanup.append(unzipdir)
-            (x_loop, *x_fmus), walls = timed_together([run_loop, *runners], args.repeat)
+            bare = slave_runner(cleanup[0], duration, args.step,
+                                {**CASE1_START_VALUES, "load_control": 0})
+            (x_loop, *x_fmus, x_bare), walls = timed_together([run_loop, *runners, bare],
+                                                              args.repeat)
             stats = list(run_loop.stats)  # type: ignore[attr-defined]
             rows = [Row("C loop (benchmarks/c_loop, same flags, torque)",
                         f"{CASE1_START_VALUES['rtol']:.0e}", duration,
                         max_error(x_loop, x_ref["torque"]), walls[0])]
-            for (load, _), x, wall in zip(LOAD_CONTROLS.items(), x_fmus, walls[1:],
+            for (load, _), x, wall in zip(LOAD_CONTROLS.items(), x_fmus, walls[1:-1],
                                           strict=True):
                 rows.append(Row(f"{args.fmu.name} (fmpy, step {args.step:g} s, {load})",
                                 fmu_rtol, duration, max_error(x, x_ref[load]), wall))
+            rows.append(Row(f"{args.fmu.name} (bare doStep/getReal loop, torque)", fmu_rtol,
+                            duration, max_error(x_bare, x_ref["torque"]), walls[-1]))
             if not args.quick:
                 native_error = rows[1].error
                 log(f"{args.fmu.name}: max|x err| = {native_error:.3e} m; calibrating scipy ...")
@@ -277,9 +326,12 @@ def main(argv: list[str] | None = None) -> int:
     for row in rows[1:3]:
         print(f"{row.name}: {row.best / rows[0].best:.2f}x the C loop (best of {args.repeat}), "
               f"{row.median / rows[0].median:.2f}x (median); goal <= 1.0")
-    if len(rows) > 3:
-        print(f"native FMU vs scipy at matching accuracy: {rows[3].best / rows[1].best:.0f}x "
-              f"faster (best), {rows[3].median / rows[1].median:.0f}x (median)")
+    print(f"{rows[3].name}: {rows[3].best / rows[0].best:.2f}x the C loop (best), "
+          f"{rows[3].median / rows[0].median:.2f}x (median): simulate_fmu's own share is "
+          f"{(rows[1].best - rows[3].best) / rows[0].best:.2f} of the loop's time")
+    if len(rows) > 4:
+        print(f"native FMU vs scipy at matching accuracy: {rows[4].best / rows[1].best:.0f}x "
+              f"faster (best), {rows[4].median / rows[1].median:.0f}x (median)")
     if not all(math.isfinite(r.error) for r in rows):
         return 1
     return 0
