@@ -85,6 +85,14 @@ typedef struct {
     /* Cost of one evaluation of rhs or switches relative to ~170 ns (>= 1): the framework
      * bounds the evaluations of one doStep by a budget of this weight. May be NULL (1). */
     long (*evaluation_weight)(const void *work);
+    /* Optional (may be NULL: all states): how many leading states rhs and switches read for
+     * the current parameters. The states after them are quadratures (e.g. energy integrals,
+     * or an integrator that feeds nothing back under these parameters): rhs writes their
+     * rates but never reads them, so the Co-Simulation integrator forms only the leading
+     * states at the Runge-Kutta stages and on the dense output of the root finding, and the
+     * quadratures from the stage rates at the step's end (same weights, same error norm:
+     * the result is bit-identical to forming all). Must be a function of work alone. */
+    int (*coupled_states)(const void *work);
     /* Optional (may be NULL): the directional derivative of rhs and outputs for frozen modes,
      * the Jacobian of (dy/dt, outputs) with respect to (y, inputs) times a seed. Seeds: dy
      * for the states [n_states], dv for the inputs, indexed like v (only the inputs' entries
@@ -96,14 +104,6 @@ typedef struct {
     void (*directional_derivative)(const void *work, double t, const double *y,
                                    const int *modes, const double *dy, const double *dv,
                                    double *ddy, double *dout);
-    /* Optional (may be NULL: all states): how many leading states rhs and switches read for
-     * the current parameters. The states after them are quadratures (e.g. energy integrals,
-     * or an integrator that feeds nothing back under these parameters): rhs writes their
-     * rates but never reads them, so the Co-Simulation integrator forms only the leading
-     * states at the Runge-Kutta stages and on the dense output of the root finding, and the
-     * quadratures from the stage rates at the step's end (same weights, same error norm:
-     * the result is bit-identical to forming all). Must be a function of work alone. */
-    int (*coupled_states)(const void *work);
 } fmuModel;
 
 /* Defined by the model (one per FMU). */

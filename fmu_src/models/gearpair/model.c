@@ -848,6 +848,6 @@ const fmuModel fmu_model = {
     check_modes,
     check_bounds,
     evaluation_weight,
-    directional_derivative,
     coupled_states,
+    directional_derivative,
 };

@@ -187,6 +187,6 @@ const fmuModel fmu_model = {
     fmu_smooth_check_modes,
     check_bounds,
     NULL,
-    directional_derivative,
     NULL,
+    directional_derivative,
 };

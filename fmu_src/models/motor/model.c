@@ -234,6 +234,6 @@ const fmuModel fmu_model = {
     fmu_smooth_check_modes,
     check_bounds,
     NULL,
-    directional_derivative,
     NULL,
+    directional_derivative,
 };

@@ -125,6 +125,6 @@ const fmuModel fmu_model = {
     fmu_smooth_check_modes,
     NULL,
     NULL,
-    directional_derivative,
     NULL,
+    directional_derivative,
 };
