@@ -22,6 +22,7 @@
 #define PI 3.14159265358979323846
 #define TWO_PI (2.0 * PI)
 #define TWO_PI_LOW 2.4492935982947064e-16 /* 2 pi - TWO_PI: the part of 2 pi a double drops */
+#define TRIG_RECURRENCE_TEETH 32 /* up to this z_p sin/cos of phi come from theta_p's */
 
 enum { MODE_CONTACT, MODE_FRICTION, MODE_TOOTH, N_MODES };
 enum { SW_DRIVE_FLANK, SW_BACK_FLANK, SW_FRICTION, SW_TOOTH_NEXT, SW_TOOTH_PREVIOUS, N_SWITCHES };
@@ -36,10 +37,13 @@ typedef struct {
     double z, r_p, r_g, I_p, I_g, b, e_a, c_m, s_max, arm0, L, k_av, omega_e;
     double omega_p0, omega_max, fault_angle, pulse_constant;
     double theta_nominal0; /* omega_p0 t0 modulo 2 pi: the nominal pinion angle at the start */
+    double cos_fault, sin_fault;   /* of fault_angle */
+    int trig_from_angle;   /* phase from the angle with few teeth: see kinematics() */
     double inv_tau;                 /* sliding-surface stabilisation 1/tau = omega_e */
     double K_p, K_i, omega_g_set;   /* dynamometer PI gains and set speed */
     int n_max, nominal_time, dynamometer;
     double sq[N_MAX_LIMIT];                    /* sin coefficients of k11 (odd n only) */
+    double sq_n[N_MAX_LIMIT];                  /* n sq: the cos coefficients of dk11/dphi */
     double pc[N_MAX_LIMIT], ps[N_MAX_LIMIT];   /* cos/sin coefficients of the fault pulse */
     /* inputs, constant over a step */
     double T_p, T_g, alpha, mu;
@@ -126,7 +130,10 @@ static void prepare(void *work, const double *v) {
     w->omega_p0 = v[IX_omega_p0];
     w->omega_max = v[IX_omega_max];
     w->fault_angle = v[IX_fault_angle];
+    w->cos_fault = cos(w->fault_angle);
+    w->sin_fault = sin(w->fault_angle);
     w->nominal_time = v[IX_phase_source] == 1.0;
+    w->trig_from_angle = !w->nominal_time && z_p <= TRIG_RECURRENCE_TEETH;
     w->pulse_constant = pulse_constant_of(v);
     w->inv_tau = w->omega_e;
     {   /* critically damped PI on the rigid pair reflected to the gear (TorsionalModel) */
@@ -140,6 +147,7 @@ static void prepare(void *work, const double *v) {
     w->n_max = (int)v[IX_n_max];
     for (k = 1; k <= w->n_max; k++) {
         w->sq[k - 1] = (k % 2) ? 2.0 * v[IX_k_1] / (PI * k) : 0.0;
+        w->sq_n[k - 1] = w->sq[k - 1] * (double)k;
         w->pc[k - 1] = v[IX_k_3] * sin(TWO_PI * k / z_p) / (k * PI);
         w->ps[k - 1] = v[IX_k_3] * (1.0 - cos(TWO_PI * k / z_p)) / (k * PI);
     }
@@ -177,9 +185,12 @@ static int set_inputs(void *work, const double *v, char *msg, size_t n) {
  * n to within a few teeth (the contact on tooth n sweeps phi in [2 pi n - pi, 2 pi n + pi)). */
 #define TOOTH_WRAP 1073741824.0 /* 2^30 */
 
-/* n modulo TOOTH_WRAP in [-2^29, 2^29) (fmod is exact) */
+/* n modulo TOOTH_WRAP in [-2^29, 2^29) (fmod is exact; below 2^29 it is n itself, the hot
+ * case, which skips the fmod) */
 static double centred_wrap(double n) {
-    double r = fmod(n, TOOTH_WRAP);
+    double r;
+    if (fabs(n) < 0.5 * TOOTH_WRAP) return n;
+    r = fmod(n, TOOTH_WRAP);
     if (r >= 0.5 * TOOTH_WRAP) r -= TOOTH_WRAP;
     else if (r < -0.5 * TOOTH_WRAP) r += TOOTH_WRAP;
     return r;
@@ -209,6 +220,8 @@ static double tooth_phase(double phi, int mode) {
 typedef struct {
     double phi, phi_dot, s1, c1; /* mesh phase, its rate, sin phi, cos phi */
     double x, x_dot;
+    int has_psi;                 /* cos psi, sin psi known (else stiffness forms them) */
+    double cpsi, spsi;
 } Kinematics;
 
 /* Mesh phase phi: from the actual pinion angle, or from the nominal time omega_p0 (t0 + t)
@@ -219,11 +232,36 @@ static double mesh_phase(const GearWork *w, double t, const double *y) {
                            : w->z * y[S_THETA_P];
 }
 
+/* With the phase from the angle, phi = z theta_p and psi = theta_p - fault_angle: where the
+ * fault pulse is summed (alpha != 0) one sine and cosine of theta_p give both, psi's by the
+ * rotation by fault_angle, phi's by z - 1 steps of the angle-addition recurrence (for few
+ * teeth, z <= TRIG_RECURRENCE_TEETH: the recurrence's round-off grows with z, ~z ulp). This
+ * halves the calls of sin and cos per evaluation; sin(z theta_p) so formed differs from
+ * sin of the rounded product z theta_p in the last bits only (it is the more accurate of the
+ * two at large angles, where the product's rounding dominates). */
 static void kinematics(const GearWork *w, double t, const double *y, Kinematics *k) {
     k->phi = mesh_phase(w, t, y);
     k->phi_dot = w->nominal_time ? w->z * w->omega_p0 : w->z * y[S_OMEGA_P];
-    k->s1 = sin(k->phi);
-    k->c1 = cos(k->phi);
+    if (w->trig_from_angle && w->alpha != 0.0) {
+        const double c = cos(y[S_THETA_P]), s = sin(y[S_THETA_P]);
+        double cn = c, sn = s, tmp;
+        int j;
+        for (j = 1; j < (int)w->z; j++) {
+            tmp = cn * c - sn * s;
+            sn = sn * c + cn * s;
+            cn = tmp;
+        }
+        k->s1 = sn;
+        k->c1 = cn;
+        k->has_psi = 1;
+        k->cpsi = c * w->cos_fault + s * w->sin_fault;
+        k->spsi = s * w->cos_fault - c * w->sin_fault;
+    } else {
+        k->s1 = sin(k->phi);
+        k->c1 = cos(k->phi);
+        k->has_psi = 0;
+        k->cpsi = k->spsi = 0.0;
+    }
     k->x = y[S_Q] - w->e_a * k->s1;
     k->x_dot = y[S_Q_DOT] - w->e_a * k->c1 * k->phi_dot;
 }
@@ -232,24 +270,28 @@ static void kinematics(const GearWork *w, double t, const double *y, Kinematics 
  * recurrence, one sin/cos of phi (given) and of psi. If slope is not NULL, it receives
  * dk/dphi (psi = phi/z - fault_angle), which the excitation power needs. */
 static double stiffness(const GearWork *w, const Kinematics *k, double *slope) {
-    double sum = 0.0, dsum = 0.0, cn = k->c1, sn = k->s1, tmp;
+    double sum = 0.0, dsum = 0.0, cn = k->c1, sn = k->s1, tmp, n;
     int j;
-    for (j = 0; j < w->n_max; j++) {
+    /* k11 has odd orders only (sq[j] = 0 for even n = j + 1): two recurrence steps per term */
+    for (j = 0; j < w->n_max; j += 2) {
         sum += w->sq[j] * sn;
-        dsum += w->sq[j] * (double)(j + 1) * cn;
+        dsum += w->sq_n[j] * cn;
+        tmp = cn * k->c1 - sn * k->s1;
+        sn = sn * k->c1 + cn * k->s1;
+        cn = tmp;
         tmp = cn * k->c1 - sn * k->s1;
         sn = sn * k->c1 + cn * k->s1;
         cn = tmp;
     }
     if (w->alpha != 0.0) {
         const double psi = k->phi / w->z - w->fault_angle;
-        const double c = cos(psi), s = sin(psi);
+        const double c = k->has_psi ? k->cpsi : cos(psi), s = k->has_psi ? k->spsi : sin(psi);
         double pulse = 0.0, dpulse = 0.0;
         cn = c;
         sn = s;
-        for (j = 0; j < w->n_max; j++) {
+        for (j = 0, n = 1.0; j < w->n_max; j++, n += 1.0) {
             pulse += w->pc[j] * cn + w->ps[j] * sn;
-            dpulse += (double)(j + 1) * (w->ps[j] * cn - w->pc[j] * sn);
+            dpulse += n * (w->ps[j] * cn - w->pc[j] * sn);
             tmp = cn * c - sn * s;
             sn = sn * c + cn * s;
             cn = tmp;
@@ -393,11 +435,42 @@ static void energy_rates(const GearWork *w, const Kinematics *k, const Dynamics 
     dy[S_W_OUT] = d->T_load * d->omega_g;
 }
 
+/* rhs without friction (mu = 0): the arms, the sliding velocity and lambda only ever enter
+ * multiplied by mu, so they are not formed (the same values as rhs: the terms it adds are
+ * exact zeros). */
+static void rhs_frictionless(const GearWork *w, double t, const double *y, const int *modes,
+                             double *dy) {
+    Kinematics k;
+    double stiff, slope, force, omega_g, T_load, omega_p_dot, omega_g_dot, f;
+    kinematics(w, t, y, &k);
+    stiff = stiffness(w, &k, &slope);
+    force = mesh_force(w, &k, stiff, modes[MODE_CONTACT]);
+    omega_g = gear_speed(w, y);
+    T_load = load_torque(w, y, omega_g);
+    omega_p_dot = (w->T_p - w->r_p * force) / w->I_p;
+    omega_g_dot = (w->r_g * force - T_load) / w->I_g;
+    f = dead_zone(k.x, w->b, modes[MODE_CONTACT]);
+    dy[S_THETA_P] = y[S_OMEGA_P];
+    dy[S_OMEGA_P] = omega_p_dot;
+    dy[S_Q] = y[S_Q_DOT];
+    dy[S_Q_DOT] = w->r_p * omega_p_dot - w->r_g * omega_g_dot;
+    dy[S_SPEED_ERROR_INT] = w->dynamometer ? omega_g - w->omega_g_set : 0.0;
+    dy[S_E_DAMPING] = w->c_m * k.x_dot * k.x_dot;
+    dy[S_E_FRICTION] = 0.0;
+    dy[S_W_EXCITATION] = 0.5 * slope * k.phi_dot * f * f - force * w->e_a * k.c1 * k.phi_dot;
+    dy[S_W_IN] = w->T_p * y[S_OMEGA_P];
+    dy[S_W_OUT] = T_load * omega_g;
+}
+
 static void rhs(const void *work, double t, const double *y, const int *modes, double *dy) {
     const GearWork *w = (const GearWork *)work;
     Kinematics k;
     Dynamics d;
     double lambda, omega_p_dot, omega_g_dot;
+    if (w->mu == 0.0) {
+        rhs_frictionless(w, t, y, modes, dy);
+        return;
+    }
     kinematics(w, t, y, &k);
     dynamics(w, &k, y, modes[MODE_CONTACT], modes[MODE_TOOTH], &d);
     lambda = friction_lambda(&d, modes[MODE_FRICTION]);
@@ -596,6 +669,12 @@ static long evaluation_weight(const void *work) {
     return 1 + ((const GearWork *)work)->n_max / 30;
 }
 
+/* rhs reads theta_p, omega_p, q, q_dot and, under the dynamometer, its integral; the energy
+ * integrals (and the integral under torque control, whose rate is then 0) are quadratures. */
+static int coupled_states(const void *work) {
+    return ((const GearWork *)work)->dynamometer ? S_SPEED_ERROR_INT + 1 : S_SPEED_ERROR_INT;
+}
+
 /* The speed bound: a state beyond it has left the model's physical range. */
 static int check_bounds(const void *work, double t, const double *y, char *msg, size_t n) {
     const GearWork *w = (const GearWork *)work;
@@ -627,7 +706,7 @@ static int check_bounds(const void *work, double t, const double *y, char *msg, 
 static void stiffness_partials(const GearWork *w, const Kinematics *k, double *curvature,
                                double *d_alpha, double *slope_d_alpha) {
     const double psi = k->phi / w->z - w->fault_angle;
-    const double c = cos(psi), s = sin(psi);
+    const double c = k->has_psi ? k->cpsi : cos(psi), s = k->has_psi ? k->spsi : sin(psi);
     double d2sum = 0.0, pulse = 0.0, dpulse = 0.0, d2pulse = 0.0;
     double cn = k->c1, sn = k->s1, tmp;
     int j;
@@ -769,5 +848,6 @@ const fmuModel fmu_model = {
     check_modes,
     check_bounds,
     evaluation_weight,
+    coupled_states,
     directional_derivative,
 };

@@ -187,5 +187,6 @@ const fmuModel fmu_model = {
     fmu_smooth_check_modes,
     check_bounds,
     NULL,
+    NULL,
     directional_derivative,
 };

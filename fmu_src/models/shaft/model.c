@@ -125,5 +125,6 @@ const fmuModel fmu_model = {
     fmu_smooth_check_modes,
     NULL,
     NULL,
+    NULL,
     directional_derivative,
 };
