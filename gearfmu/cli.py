@@ -181,15 +181,16 @@ def _system(args: argparse.Namespace) -> int:
         result = runner.run(args.system, args.out, step=args.step, stop=args.stop,
                             scheme=args.scheme, plot=tuple(args.plot or ()),
                             progress=not args.quiet, output_interval=args.output_interval,
-                            max_steps=args.max_steps, engine=args.engine, strict=args.strict)
+                            max_steps=args.max_steps, engine=args.engine, strict=args.strict,
+                            format=args.format)
     except runner.DivergenceError as exc:
         print(f"gearfmu system run: diverged: {exc}", file=sys.stderr)
         return EXIT_FAILED
     except BuildError as exc:  # the master's step kernel could not be compiled
         print(f"gearfmu system run: error: {exc}", file=sys.stderr)
         return EXIT_FAILED
-    print(f"wrote {result.csv} ({len(result.time)} rows of {result.steps} steps, "
-          f"{result.wall_time:.2f} s wall, "
+    print(f"wrote {result.results} ({len(result.time)} rows of {result.steps} steps, "
+          f"{result.wall_time:.2f} s wall, {result.real_time_factor or 0:.3g}x real time, "
           f"{result.dostep_time / result.wall_time:.0%} of it in the FMUs' doStep)")
     print(f"wrote {result.summary}" + (f" and {result.figure}" if result.figure else ""))
     for name, stats in json.loads(result.summary.read_text())["discrete"].items():
@@ -286,7 +287,8 @@ def _parser() -> argparse.ArgumentParser:
                             description="Co-simulate an SSP system (docs/cosimulation.md).")
     actions = p.add_subparsers(dest="action", required=True, parser_class=_Parser)
     r = actions.add_parser("run", help="co-simulate FILE (.ssp, .ssd or a folder holding "
-                           "SystemStructure.ssd); writes CSV, JSON summary and a plot to --out")
+                           "SystemStructure.ssd); writes Parquet (or CSV), JSON summary and a "
+                           "plot to --out")
     r.add_argument("system", metavar="FILE")
     r.add_argument("--step", type=float, metavar="S", help="communication step [s] (default: "
                    "the SSD's org.gearfmu.run annotation, else 1e-4)")
@@ -295,7 +297,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--scheme", choices=SCHEMES, help="coupling scheme (default: the SSD's, "
                    "else implicit)")
     r.add_argument("--output-interval", type=float, metavar="S",
-                   help="sample spacing of the CSV and plot, a multiple of the step (default: "
+                   help="sample spacing of the results and plot, a multiple of the step (default: "
                    "the SSD's, else the step); the JSON's discrete statistics use every step")
     r.add_argument("--plot", action="append", metavar="COMPONENT.VARIABLE",
                    help="signal to plot (repeatable; default: the SSD's list)")
@@ -307,6 +309,10 @@ def _parser() -> argparse.ArgumentParser:
                    "ecos' fixed-step lockstep (gearfmu.drivetrain.engines)")
     r.add_argument("--strict", action="store_true",
                    help="an input that nothing drives or sets is an error (default: a warning)")
+    r.add_argument("--format", choices=("parquet", "csv"), default="parquet",
+                   help="result file: <system>.parquet (default; units in its field "
+                   "metadata) or <system>.csv (gearfmu.drivetrain.observers.read_results "
+                   "reads either)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--out", default="out/system", metavar="DIR")
     i = actions.add_parser("init", help="write the static equilibrium of a rig of the "

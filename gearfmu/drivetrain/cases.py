@@ -172,7 +172,7 @@ DESCRIPTIONS = {
                    "(ω̄ ≈ 1/k) and the primary one appear as peaks of the RMS of x against "
                    "the speed. The load here is constant-torque, not the dynamometer; the "
                    "motor is rewound for the speed (cases.RUNUP_MOTOR). The curve: `python -m "
-                   "gearfmu.drivetrain.runup out/case2_runup/case2_runup.csv runup.png`.",
+                   "gearfmu.drivetrain.runup out/case2_runup/case2_runup.parquet runup.png`.",
     "stiff_rig": "The stiff rig: both shafts 2e7 N m/rad with a shaft-mode damping ratio of "
                  "0.02 (mode ≈ 1 kHz). Plain lockstep diverges at 1e-4 s; the implicit "
                  "scheme stays within 1 % of the monolithic reference.",

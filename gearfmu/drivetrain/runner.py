@@ -1,7 +1,9 @@
 """`gearfmu system run`: read and validate an SSP system (its parameter values hold the
-operating point, see gearfmu.drivetrain.cases), run the master with a progress bar, write CSV
-results at the output interval as they come, a JSON summary (its discrete statistics from
-every step) and a plot.
+operating point, see gearfmu.drivetrain.cases), set up the master, run the execution loop
+(:func:`execute`) with its scenario (gearfmu.drivetrain.scenario: set-point changes and
+ramps) and its observers (gearfmu.drivetrain.observers: the Parquet or CSV results at the
+output interval as they come, the discrete statistics from every step, the progress bar),
+then write a JSON summary and a plot.
 
 Output files are named by :func:`output_stem` of the SSD's name and stay inside the output
 folder; every run removes the FMU and archive extractions it made (also on error); a run of
@@ -11,7 +13,6 @@ more than `max_steps` communication steps is refused before anything runs
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import re
@@ -23,9 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .events import HeldSignal, discrete_summary
+from . import observers
 from .master import DEFAULT_SCHEME, DivergenceError, Master
-from .schedule import by_port, next_change, values_at
+from .scenario import Scenario
 from .ssp import (
     DEFAULT_MAX_STEPS,
     NS,
@@ -39,9 +40,12 @@ from .ssp import (
 
 DEFAULT_STEP = 1e-4  # [s]
 DEFAULT_STOP = 0.5  # [s]
-#: Results are flushed to disk at least every this many rows (and on any failure); also the
-#: largest number of steps the kernel runs in one call.
-FLUSH_ROWS = 500
+#: The largest number of steps the kernel runs in one call, the block its rows are handed to
+#: the observers in (a CSV is flushed to disk after each block, and on any failure).
+FLUSH_ROWS = 2000
+#: Pixel columns of the figure (8 in at 120 dpi): the plotted signals are decimated to the
+#: smallest and largest sample of each (observers.envelope).
+PLOT_COLUMNS = 960
 #: Longest output file stem [bytes of UTF-8], well below the 255 of common file systems.
 MAX_STEM_BYTES = 100
 #: Most signals plotted (one panel each).
@@ -73,7 +77,7 @@ def _positive_time(what: str, value: float) -> float:
 
 @dataclass
 class RunResult:
-    csv: Path
+    csv: Path | None  # the CSV results, when the run wrote CSV (format "csv")
     summary: Path
     figure: Path | None
     time: np.ndarray  # the output samples [s]: every output interval from the start
@@ -83,6 +87,9 @@ class RunResult:
     iterations: int
     steps: int  # communication steps done
     error: str | None = None
+    results: Path | None = None  # the result file: <stem>.parquet or <stem>.csv
+    format: str = observers.DEFAULT_FORMAT
+    real_time_factor: float | None = None  # simulated s per wall s of the execution loop
 
 
 def _warn(message: str) -> None:
@@ -159,26 +166,33 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
         stop: float | None = None, scheme: str | None = None,
         plot: tuple[str, ...] | None = None, progress: bool = True,
         output_interval: float | None = None, max_steps: int = DEFAULT_MAX_STEPS,
-        engine: str = "gearfmu", strict: bool = False) -> RunResult:
+        engine: str = "gearfmu", strict: bool = False,
+        format: str = observers.DEFAULT_FORMAT) -> RunResult:
     """Run a system file on `engine` (gearfmu's master; libcosim's or ecos' fixed-step
     lockstep); results every `output_interval` [s] (a whole multiple of the step;
-    default: the SSD's, else every step). Raises SystemError_ (bad file or setting, more
-    than `max_steps` steps, a stop time that is not a whole number of steps, with `strict`
-    an unconnected input: nothing run or written) or DivergenceError (after writing what
-    was computed). What the run extracted is removed when it returns or raises."""
+    default: the SSD's, else every step) in `format` ("parquet": <stem>.parquet, or
+    "csv": <stem>.csv; read either with observers.read_results). Raises SystemError_ (bad
+    file or setting, more than `max_steps` steps, a stop time that is not a whole number of
+    steps, with `strict` an unconnected input: nothing run or written) or DivergenceError
+    (after writing what was computed). What the run extracted is removed when it returns
+    or raises."""
     if engine not in ENGINES:
         raise SystemError_(f"unknown engine {engine!r}: one of {', '.join(ENGINES)}")
+    if format not in observers.FORMATS:
+        raise SystemError_(f"unknown result format {format!r}: one of "
+                           f"{', '.join(observers.FORMATS)}")
     system = read_system(path)
     try:
         return _run(system, Path(out), step, stop, scheme, plot, progress, output_interval,
-                    max_steps, engine, strict)
+                    max_steps, engine, strict, format)
     finally:
         system.close()
 
 
 def _run(system: System, out: Path, step: float | None, stop: float | None, scheme: str | None,
          plot: tuple[str, ...] | None, progress: bool, output_interval: float | None,
-         max_steps: int, engine: str = "gearfmu", strict: bool = False) -> RunResult:
+         max_steps: int, engine: str = "gearfmu", strict: bool = False,
+         fmt: str = observers.DEFAULT_FORMAT) -> RunResult:
     from ..simulate import SimulationError, steps_per_output
 
     settings = system.settings
@@ -223,15 +237,15 @@ def _run(system: System, out: Path, step: float | None, stop: float | None, sche
             raise SystemError_(f"{system.path}: unconnected inputs (--strict): {listed}")
         _warn(f"{system.path}: unconnected inputs keep their start values: {listed}")
     stem = output_stem(system.name)
-    files = [out / f"{stem}{suffix}" for suffix in (".csv", ".json", ".png")]
+    files = [out / f"{stem}{suffix}" for suffix in (observers.SUFFIXES[fmt], ".json", ".png")]
     if any(f.resolve().parent != out.resolve() for f in files):  # cannot happen: kept so
         raise SystemError_(f"{system.path}: output name {stem!r} leaves {out}")
     if engine != "gearfmu":
-        return _other_engine(system, engine, files, step, stop, chosen, every, steps)
+        return _other_engine(system, engine, files, step, stop, chosen, every, steps, fmt)
     master = Master(system, step, scheme)
     try:
         return _advance(system, master, files, step, scheme, chosen, progress, every, steps,
-                        last)
+                        last, fmt)
     finally:
         master.close()
 
@@ -288,10 +302,12 @@ def _ecos_parameter_set(system: System, packed: Path) -> str | None:
 
 
 def _other_engine(system: System, engine: str, files: list[Path], step: float, stop: float,
-                  chosen: tuple[str, ...], every: int, steps: int) -> RunResult:
+                  chosen: tuple[str, ...], every: int, steps: int,
+                  fmt: str = observers.DEFAULT_FORMAT) -> RunResult:
     """The same system on libcosim or ecos (fixed-step lockstep, gearfmu.drivetrain.engines),
-    written like gearfmu's run: the CSV (every output interval; these engines report after
-    each step, so there is no row at the start time), the JSON summary and the plot."""
+    written like gearfmu's run by the same observers: the results (every output interval;
+    these engines report after each step, so there is no row at the start time), the JSON
+    summary and the plot."""
     import tempfile
 
     from . import engines
@@ -316,158 +332,132 @@ def _other_engine(system: System, engine: str, files: list[Path], step: float, s
                 done = engines.run_ecos(packed, stop, step, _ecos_parameter_set(system, packed))
         except RuntimeError as exc:
             raise SystemError_(f"{engine}: {exc}") from None
-    csv_path, summary_path, figure_path = files
-    csv_path.parent.mkdir(parents=True, exist_ok=True)
+    results_path, summary_path, figure_path = files
+    results_path.parent.mkdir(parents=True, exist_ok=True)
     names = list(done.signals)
-    data = np.column_stack([done.time, *(done.signals[n] for n in names)]) if names else \
+    rows = np.column_stack([done.time, *(done.signals[n] for n in names)]) if names else \
         done.time[:, None]
-    data = data[every - 1::every]
-    with csv_path.open("w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(["time", *names])
-        writer.writerows(data.tolist())
+    columns = observers.columns_of(names)
+    recorder = observers.recorder(fmt, results_path, columns, {
+        "system": system.name, "file": str(system.path), "engine": done.engine,
+        "step_s": step, "output_interval_s": every * step})
+    memory = observers.Memory(len(columns))
+    grid = observers.OutputGrid(every, recorder, memory, seen=1)  # row 0 is step 1
+    try:
+        grid.rows(np.ascontiguousarray(rows, dtype=np.float64))
+    finally:
+        grid.close()
+    data = memory.data()
     signals = {n: data[:, j + 1] for j, n in enumerate(names)}
+    simulated = float(done.time[-1]) - system.settings.start_time if len(done.time) else 0.0
     summary = {"system": system.name, "file": str(system.path), "engine": done.engine,
                "step_s": step, "output_interval_s": every * step,
                "stop_s": float(done.time[-1]) if len(done.time) else None,
                "steps": done.steps, "wall_time_s": done.wall_time, "error": done.error,
-               "discrete": {}}  # these engines report Real variables only
+               "discrete": {},  # these engines report Real variables only
+               "format": fmt, "results": str(results_path),
+               "real_time_factor": simulated / done.wall_time if done.wall_time > 0 else None}
     summary_path.write_text(json.dumps(summary, indent=2))
     shown = tuple(c for c in chosen if c in signals)
     figure = plot_signals(figure_path, data[:, 0], signals, shown, {}) if shown else None
-    result = RunResult(csv_path, summary_path, figure, data[:, 0], signals, done.wall_time,
-                       0.0, 0, done.steps, done.error)
+    result = RunResult(results_path if fmt == "csv" else None, summary_path, figure,
+                       data[:, 0], signals, done.wall_time, 0.0, 0, done.steps, done.error,
+                       results_path, fmt, summary["real_time_factor"])
     if done.error is not None:
-        raise DivergenceError(f"{done.error} (results so far in {csv_path})")
+        raise DivergenceError(f"{done.error} (results so far in {results_path})")
     return result
+
+
+def _columns(master: Master, ports: list[Port]) -> list[observers.Column]:
+    cols = [observers.Column("time", "Real", "s", "communication point")]
+    for p in ports:
+        inst = master.instances[p.component]
+        cols.append(observers.Column(str(p), inst.types[p.variable], inst.units.get(p.variable),
+                                     f"output {p.variable} of component {p.component}"))
+    return cols
+
+
+def execute(master: Master, scenario: Scenario, observer: observers.Observers, steps: int,
+            last: float = 0.0) -> str | None:
+    """The fixed-step execution loop: the start row, then `steps` steps of the master's
+    step (and a shorter `last` one), each block of kernel steps handed to `observer` as the
+    kernel recorded it; returns the divergence's message (None: the run completed). The
+    kernel runs in blocks of up to FLUSH_ROWS steps, ending at the scenario's next change."""
+    observer.rows(np.array([[master.time, *master.sample()]]))
+    buffer = np.empty((min(FLUSH_ROWS, max(steps, 1)), master.row_length))
+    h = master.step_size
+    try:
+        while master.steps < steps:
+            scenario.apply(master.time, h)
+            block = min(steps - master.steps, len(buffer),
+                        scenario.steps_before_change(master.steps, master.start_time, h))
+            done = master.steps
+            try:
+                master.advance(block, buffer)
+            finally:  # whatever happened, the rows computed so far reach the observers
+                observer.rows(buffer[:master.steps - done])
+        if last > 0.0:  # the shorter last step to the stop time: its row always kept
+            scenario.apply(master.time, last)
+            done = master.steps
+            try:
+                master.advance_last(last, buffer)
+            finally:
+                observer.last(buffer[:master.steps - done])
+    except DivergenceError as exc:
+        return str(exc)
+    return None
 
 
 def _advance(system: System, master: Master, files: list[Path], step: float, scheme: str,
              chosen: tuple[str, ...], progress: bool, every: int, steps: int,
-             last: float = 0.0) -> RunResult:
-    settings = system.settings
+             last: float = 0.0, fmt: str = observers.DEFAULT_FORMAT) -> RunResult:
     ports = master.recorded()
     names = [str(p) for p in ports]
     for signal in chosen:
         if signal not in names:
             raise SystemError_(f"{system.path}: plot signal {signal!r} is not an output")
-    files[0].parent.mkdir(parents=True, exist_ok=True)
-    csv_path, summary_path, figure_path = files
-    integer = [j + 1 for j, p in enumerate(ports)
-               if master.instances[p.component].types[p.variable] != "Real"]
+    results_path, summary_path, figure_path = files
+    results_path.parent.mkdir(parents=True, exist_ok=True)
+    columns = _columns(master, ports)
+    units = {c.name: c.unit for c in columns[1:]}
+    recorder = observers.recorder(fmt, results_path, columns, {
+        "system": system.name, "file": str(system.path), "engine": "gearfmu",
+        "scheme": scheme, "step_s": step, "output_interval_s": every * step})
     # the discrete statistics take every step's rows; the stored rows, every `every`-th
-    held = {names[j - 1]: HeldSignal() for j in integer}
-    first = np.array([[master.time, *master.sample()]])
-    _hold(held, first, integer)
-    chunks = [first]
-    buffer = np.empty((min(FLUSH_ROWS, max(steps, 1)), master.row_length))
-    schedule: dict = by_port(settings.schedule)
-    applied: dict[str, float] = {}
-    error: str | None = None
+    memory = observers.Memory(len(columns))
+    statistics = observers.DiscreteStatistics(columns)
+    everything = observers.Observers(statistics, observers.OutputGrid(every, recorder, memory),
+                                     observers.Progress(steps, progress, results_path.stem))
     began = time.perf_counter()
-    with csv_path.open("w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(["time", *names])
-        _write(writer, chunks[0], integer)
-        bar = _progress(steps, progress, files[0].stem)
-        try:
-            while master.steps < steps:
-                # held over the step: the schedule at its midpoint (a ramp's mean over the
-                # step; a change from the communication point nearest its time)
-                midpoint = master.time + 0.5 * step
-                for port, value in values_at(schedule, midpoint).items():
-                    if applied.get(port) != value:
-                        applied[port] = value
-                        master.set_input(system.port(port), value)
-                # The kernel runs in chunks: up to the next change of a scheduled input, the
-                # next flush of the CSV, or the end (during a ramp: chunks of 1 step).
-                chunk = min(steps - master.steps, len(buffer),
-                            _steps_to(next_change(schedule, midpoint), master))
-                done = master.steps
-                try:
-                    master.advance(chunk, buffer)
-                finally:  # whatever happened, the rows computed so far reach the disk
-                    rows = buffer[:master.steps - done]
-                    _hold(held, rows, integer)
-                    # buffer row i is step done + 1 + i; kept: the steps on the output grid
-                    kept = rows[(-(done + 1)) % every::every].copy()
-                    chunks.append(kept)
-                    _write(writer, kept, integer)
-                    f.flush()
-                    bar.update(len(rows))
-            if last > 0.0:  # the shorter last step to the stop time: its row always kept
-                for port, value in values_at(schedule, master.time + 0.5 * last).items():
-                    if applied.get(port) != value:
-                        applied[port] = value
-                        master.set_input(system.port(port), value)
-                done = master.steps
-                try:
-                    master.advance_last(last, buffer)
-                finally:
-                    rows = buffer[:master.steps - done].copy()
-                    _hold(held, rows, integer)
-                    chunks.append(rows)
-                    _write(writer, rows, integer)
-                    f.flush()
-        except DivergenceError as exc:
-            error = str(exc)
-        finally:
-            bar.close()
+    try:
+        error = execute(master, Scenario(system, master), everything, steps, last)
+    finally:
+        everything.close()  # the result file complete, also after a failure
     wall = time.perf_counter() - began
     dostep, iterations, steps_done = master.doStep_time(), master.iterations, master.steps
-    data = np.concatenate(chunks)
+    data = memory.data()
     signals = {n: data[:, j + 1] for j, n in enumerate(names)}
+    simulated = master.time - master.start_time
     summary = {
         "system": system.name, "file": str(system.path), "scheme": scheme, "step_s": step,
         "output_interval_s": every * step, "stop_s": master.time, "steps": steps_done,
         "wall_time_s": wall, "dostep_time_s": dostep, "interface_passes": iterations,
         "jacobians": master.jacobians, "error": error,
-        "units": {str(p): master.instances[p.component].units.get(p.variable) for p in ports},
-        "discrete": discrete_summary(held),  # docs/cosimulation.md, case 4
+        "units": units,
+        "discrete": statistics.summary(),  # docs/cosimulation.md, case 4
+        "format": fmt, "results": str(results_path),
+        "real_time_factor": simulated / wall if wall > 0 else None,
     }
     summary_path.write_text(json.dumps(summary, indent=2))
-    figure = (plot_signals(figure_path, data[:, 0], signals, chosen,
-                           summary["units"]) if chosen else None)
-    result = RunResult(csv_path, summary_path, figure, data[:, 0], signals, wall, dostep,
-                       iterations, steps_done, error)
+    figure = (plot_signals(figure_path, data[:, 0], signals, chosen, units) if chosen
+              else None)
+    result = RunResult(results_path if fmt == "csv" else None, summary_path, figure,
+                       data[:, 0], signals, wall, dostep, iterations, steps_done, error,
+                       results_path, fmt, summary["real_time_factor"])
     if error is not None:
-        raise DivergenceError(f"{error} (results up to t = {data[-1, 0]:.6g} s in {csv_path})")
+        raise DivergenceError(f"{error} (results up to t = {data[-1, 0]:.6g} s in "
+                              f"{results_path})")
     return result
-
-
-def _steps_to(t_change: float, master: Master) -> int:
-    """Steps to run before a change scheduled at t_change [s] applies: it applies before the
-    first step whose midpoint is at or after it (the rule of the step loop, repeated here with
-    the same arithmetic); at least 1 (inf: the rest of the run)."""
-    if math.isinf(t_change):
-        return 2**62
-    h, start = master.step_size, master.start_time
-    first = max(master.steps, math.floor((t_change - start) / h - 0.5))
-    while not t_change <= start + first * h + 0.5 * h:
-        first += 1
-    return max(1, first - master.steps)
-
-
-def _hold(held: dict[str, HeldSignal], rows: np.ndarray, integer: list[int]) -> None:
-    """Every row's Integer outputs into their statistics (column 0 the time)."""
-    for name, j in zip(held, integer, strict=True):
-        held[name].add(rows[:, 0], rows[:, j])
-
-
-def _write(writer, rows: np.ndarray, integer: list[int]) -> None:
-    """CSV rows; the Integer outputs' columns written as integers."""
-    lines = rows.tolist()
-    if integer:
-        for line in lines:
-            for j in integer:
-                line[j] = int(line[j])
-    writer.writerows(lines)
-
-
-def _progress(total: int, enabled: bool, name: str):
-    from tqdm import tqdm
-
-    return tqdm(total=total, disable=not enabled, desc=name, unit="step", mininterval=0.5)
 
 
 def plot_signals(path: Path, t: np.ndarray, signals: dict[str, np.ndarray], chosen: tuple[str, ...],
@@ -480,7 +470,7 @@ def plot_signals(path: Path, t: np.ndarray, signals: dict[str, np.ndarray], chos
     fig, axes = plt.subplots(len(chosen), 1, sharex=True, figsize=(8, 1.8 + 1.6 * len(chosen)),
                              squeeze=False)
     for ax, name in zip(axes[:, 0], chosen, strict=True):
-        ax.plot(t, signals[name], lw=0.6)
+        ax.plot(*observers.envelope(t, signals[name], PLOT_COLUMNS), lw=0.6)
         ax.set_ylabel(f"{name} [{units.get(name) or '1'}]", fontsize=8)
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("time [s]")

@@ -52,12 +52,12 @@ def peaks(curve: AmplitudeCurve, half_width: float, prominence: float) -> list[i
 
 
 def curve_of_csv(path: Path | str, periods: int | None = None) -> AmplitudeCurve:
-    """The amplitude curve of a `gearfmu system run` CSV (gear.theta_p, gear.omega_p, gear.x),
-    windows of one revolution by default."""
-    import pandas as pd
+    """The amplitude curve of a `gearfmu system run` result file, Parquet or CSV
+    (gear.theta_p, gear.omega_p, gear.x), windows of one revolution by default."""
+    from .observers import read_results
 
     gear = GearParameters()
-    data = pd.read_csv(path)
+    data = read_results(path)
     return amplitude_against_speed(data["gear.theta_p"].to_numpy(),
                                    data["gear.omega_p"].to_numpy(), data["gear.x"].to_numpy(),
                                    periods or gear.z_p, gear)
@@ -83,9 +83,9 @@ def plot_curve(curve: AmplitudeCurve, path: Path | str) -> Path:
     return Path(path)
 
 
-if __name__ == "__main__":  # python -m gearfmu.drivetrain.runup RUN.csv OUT.png
+if __name__ == "__main__":  # python -m gearfmu.drivetrain.runup RUN.parquet OUT.png
     import sys
 
     if len(sys.argv) != 3:
-        sys.exit("usage: python -m gearfmu.drivetrain.runup RUN.csv OUT.png")
+        sys.exit("usage: python -m gearfmu.drivetrain.runup RUN.parquet OUT.png")
     print(f"wrote {plot_curve(curve_of_csv(sys.argv[1]), sys.argv[2])}")

@@ -108,7 +108,8 @@ def test_ssd_names_cannot_write_outside_out(tmp_path: Path, tmpdir_: Path, capsy
         code, err = _run_cli(ssd.parent, out, capsys)
         assert code == 0, err
         stem = runner.output_stem(name)
-        assert {p.name for p in _files(out)} == {f"{stem}.csv", f"{stem}.json", f"{stem}.png"}
+        assert {p.name for p in _files(out)} == {f"{stem}.parquet", f"{stem}.json",
+                                             f"{stem}.png"}
     outside = _files(tmp_path) - {p for p in _files(tmp_path) if "out" in p.parent.name
                                   or p.name == ssp.SSD_NAME}
     assert outside == set(), outside

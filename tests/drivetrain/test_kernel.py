@@ -6,7 +6,6 @@ test_master.py), and a failure inside it is reported in one line with the rows s
 
 from __future__ import annotations
 
-import csv
 import os
 import subprocess
 import sys
@@ -19,6 +18,7 @@ from system_support import case_folder
 
 from gearfmu.build import BuildError
 from gearfmu.drivetrain import cases, kernel, master, runner, ssp
+from gearfmu.drivetrain.observers import read_results
 
 STEP, STEPS = 1e-4, 200  # [s], 0.02 s: 3.5 meshes of case 1
 
@@ -98,9 +98,8 @@ def test_interface_failure_is_one_line_with_the_rows_so_far(rig: Path, tmp_path:
     message = str(info.value)
     assert "\n" not in message and "did not converge in 1 passes" in message, message
     assert "t = 0 s" in message and "variable '" in message, message
-    with (tmp_path / "case1.csv").open() as f:
-        rows = list(csv.reader(f))
-    assert len(rows) == 2 and float(rows[1][0]) == 0.0  # header and the initial row
+    rows = read_results(tmp_path / "case1.parquet")
+    assert len(rows) == 1 and rows["time"].iloc[0] == 0.0  # the initial row
     assert os.path.getsize(tmp_path / "case1.json") > 0
 
 
@@ -124,9 +123,8 @@ def test_runaway_output_is_reported_with_the_rows_so_far(tmp_path: Path) -> None
     assert "\n" not in message, message
     assert "FMU 'shaft'" in message and "variable 'T'" in message, message
     assert "output diverged to 1e+10" in message and "t = 0.0001 s" in message, message
-    with (tmp_path / "out" / "runaway.csv").open() as f:
-        rows = list(csv.reader(f))
-    assert len(rows) == 3  # header, the initial row and the step that ran away
+    rows = read_results(tmp_path / "out" / "runaway.parquet")
+    assert len(rows) == 2  # the initial row and the step that ran away
 
 
 @pytest.mark.parametrize("jacobian", master.JACOBIANS)

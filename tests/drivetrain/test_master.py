@@ -4,7 +4,6 @@ far on disk; the implicit scheme is stable there and converges at its designed o
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +13,7 @@ from system_support import built_fmus, case_folder
 
 from gearfmu.cli import main
 from gearfmu.drivetrain import cases, reference, runner, ssp
+from gearfmu.drivetrain.observers import read_results
 
 STOP = 0.05  # [s]: 9 meshes of case 1, 50 periods of the 1 kHz shaft mode
 SIGNALS = ("gear.x", "shaft_in.T", "shaft_out.T")
@@ -81,10 +81,10 @@ def test_lockstep_divergence_is_reported_with_results_so_far(rig: Path, tmp_path
         assert part in message, message
     t_fail = float(message.split("t = ")[1].split(" s")[0])
     assert 0 < t_fail < STOP
-    with (tmp_path / "rig.csv").open() as f:
-        rows = list(csv.reader(f))
-    assert rows[0][0] == "time" and abs(float(rows[-1][0]) - t_fail) < 1e-9
-    assert len(rows) - 1 == round(t_fail / 1e-4) + 1  # every step up to the failure
+    # the failed run's Parquet file is complete: every step up to the failure
+    rows = read_results(tmp_path / "rig.parquet")
+    assert rows.columns[0] == "time" and abs(rows["time"].iloc[-1] - t_fail) < 1e-9
+    assert len(rows) == round(t_fail / 1e-4) + 1
 
 
 def test_single_fmu_system_equals_fmpy(tmp_path: Path) -> None:

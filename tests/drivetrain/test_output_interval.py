@@ -4,6 +4,7 @@ intervals refused in one line before anything is written; a divergence keeps its
 
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 
@@ -13,6 +14,7 @@ from system_support import case_folder
 
 from gearfmu.cli import main
 from gearfmu.drivetrain import cases, events, runner, ssp
+from gearfmu.drivetrain.observers import read_results
 
 STEP, STOP = 1e-4, 0.1  # [s]: 1000 steps of the idle rattle, 41 contact transitions
 RATTLE = "case4_idle_rattle"
@@ -32,7 +34,7 @@ def runs(rattle: Path, tmp_path_factory) -> dict[int, runner.RunResult]:
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(runner, "FLUSH_ROWS", CHUNK)
         return {k: runner.run(rattle, tmp / f"every{k}", step=STEP, stop=STOP, progress=False,
-                              output_interval=None if k == 1 else k * STEP)
+                              output_interval=None if k == 1 else k * STEP, format="csv")
                 for k in (1, 3, 5)}
 
 
@@ -54,6 +56,34 @@ def test_rows_are_every_kth_row_of_the_every_step_run(runs, k: int) -> None:
     summary = json.loads(runs[k].summary.read_text())
     assert summary["steps"] == 1000 and summary["output_interval_s"] == pytest.approx(k * STEP)
     assert runs[k].steps == 1000 and runs[k].figure is not None
+
+
+def test_parquet_results_are_the_csv_values_bit_for_bit(runs, rattle: Path,
+                                                         tmp_path: Path) -> None:
+    """The default result file, <stem>.parquet, holds the very doubles the CSV text gives
+    (parsed by the csv module, an independent reader), with the units of the JSON summary;
+    the summary names the file and gives the real-time factor."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(runner, "FLUSH_ROWS", CHUNK)
+        run = runner.run(rattle, tmp_path, step=STEP, stop=STOP, progress=False)
+    assert run.csv is None and run.results == tmp_path / f"{RATTLE}.parquet"
+    with runs[1].csv.open(newline="") as f:
+        text = list(csv.reader(f))
+    frame = read_results(run.results)
+    assert list(frame.columns) == text[0] and len(frame) == len(text) - 1 == 1001
+    for j, name in enumerate(text[0]):
+        parsed = np.array([float(row[j]) for row in text[1:]])
+        assert np.array_equal(frame[name].to_numpy(dtype=float).view(np.int64),
+                              parsed.view(np.int64)), name
+    assert str(frame["gear.contact"].dtype) == "int32"
+    summary = json.loads(run.summary.read_text())
+    assert frame.attrs["units"] == {"time": "s", **{k: v or "" for k, v in
+                                                    summary["units"].items()}}
+    assert summary["format"] == "parquet" and summary["results"] == str(run.results)
+    assert summary["real_time_factor"] == pytest.approx(STOP / summary["wall_time_s"])
+    assert summary["discrete"] == json.loads(runs[1].summary.read_text())["discrete"]
+    csv_summary = json.loads(runs[1].summary.read_text())
+    assert csv_summary["format"] == "csv" and csv_summary["results"] == str(runs[1].csv)
 
 
 @pytest.mark.parametrize("k", [3, 5])
@@ -91,7 +121,7 @@ def _with_interval(case1: Path, name: str, value: str) -> Path:
 
 def test_cli_option_and_the_ssd_annotation(case1: Path, tmp_path: Path, capsys) -> None:
     assert main(["system", "run", str(case1), "--output-interval", "4e-4", "--quiet",
-                 "--out", str(tmp_path / "cli")]) == 0
+                 "--format", "csv", "--out", str(tmp_path / "cli")]) == 0
     assert "wrote" in capsys.readouterr().out
     assert len(_lines(tmp_path / "cli" / "case1.csv")) == 1 + 51  # t0 and 50 rows of 4 steps
     folder = _with_interval(case1, "annotated", "1e-3")
@@ -128,7 +158,7 @@ def test_divergence_keeps_the_rows_on_the_grid(tmp_path: Path, capsys) -> None:
     lines = {}
     for k in (1, 3):
         code = main(["system", "run", str(rig), "--scheme", "jacobi", "--stop", "0.05",
-                     "--output-interval", str(k * STEP), "--quiet", "--out",
+                     "--output-interval", str(k * STEP), "--quiet", "--format", "csv", "--out",
                      str(tmp_path / f"every{k}")])
         assert code == 1 and len(capsys.readouterr().err.strip().splitlines()) == 1
         lines[k] = _lines(tmp_path / f"every{k}" / "rig.csv")

@@ -73,7 +73,7 @@ def test_cli_refuses_before_running_and_keeps_earlier_results(rig: Path, tmp_pat
                                                               capsys) -> None:
     out = tmp_path / "out"
     out.mkdir()
-    earlier = out / "rig.csv"
+    earlier = out / "rig.parquet"
     earlier.write_text("time\n0\n")
     _edit(rig, '<ssv:Parameter name="mu">', '<ssv:Parameter name="nu">')
     code = main(["system", "run", str(rig), "--out", str(out), "--quiet"])

@@ -26,6 +26,7 @@ from system_support import case_folder
 
 from gearfmu.cli import main
 from gearfmu.drivetrain import cases, runner, ssp
+from gearfmu.drivetrain.observers import read_results
 
 NAME = "case1_dyno_alpha1"
 STEP, STOP = 1e-4, 0.02  # [s]: 200 steps, cheap
@@ -535,8 +536,8 @@ def test_system_run_engine_libcosim(rig, tmp_path, capsys) -> None:
     code, err = _cli(rig, out, capsys, "--engine", "libcosim")
     assert code == 0, err
     mine = _run(rig, tmp_path / "mine", scheme="jacobi")
-    data = np.genfromtxt(out / f"{NAME}.csv", delimiter=",", names=True)
-    assert np.max(np.abs(data["gearx"] - mine.signals["gear.x"][1:])) < 1e-9 * np.ptp(
+    data = read_results(out / f"{NAME}.parquet")
+    assert np.max(np.abs(data["gear.x"] - mine.signals["gear.x"][1:])) < 1e-9 * np.ptp(
         mine.signals["gear.x"]) + 1e-18
     assert (out / f"{NAME}.png").is_file()
 
@@ -589,10 +590,10 @@ def test_system_run_engine_ecos(rig, tmp_path, capsys, ecos_command) -> None:
     code, err = _cli(rig, out, capsys, "--engine", "ecos")
     assert code == 0, err
     mine = _run(rig, tmp_path / "mine", scheme="jacobi")
-    data = np.genfromtxt(out / f"{NAME}.csv", delimiter=",", names=True)
+    data = read_results(out / f"{NAME}.parquet")
     for name in ("gear.F_mesh", "gear.omega_p", "motor.i"):
         expected = mine.signals[name][:len(data)]
-        got = data[name.replace(".", "")]  # genfromtxt drops the dot of a column name
+        got = data[name].to_numpy()
         assert np.max(np.abs(got - expected)) <= 1e-9 * np.max(np.abs(expected)) + 0.5e-6
 
 

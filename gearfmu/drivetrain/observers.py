@@ -1,0 +1,328 @@
+"""Observers of a co-simulation run: what is done with the rows an execution loop computes
+(docs/cosimulation.md, "Results and observers").
+
+An execution loop (runner's fixed-step loop, or any other: variable step times, another
+engine) hands over its results in blocks, ``observer.rows(block)``: a float64 array of rows
+``[time, *outputs]`` in time order, the columns those the observers were made with. At the
+end it calls ``observer.close()`` (also after a failure: the files are then complete and
+readable with what was computed). An observer may define ``last(block)`` for the run's final
+rows (the shorter last step), which an :class:`OutputGrid` keeps whatever its grid.
+
+Observers here: :class:`ParquetRecorder` (the primary result, row groups written as they
+fill), :class:`CsvRecorder` (``--format csv``), :class:`Memory` (the rows a RunResult holds),
+:class:`DiscreteStatistics` (the Integer outputs' statistics, events.HeldSignal), and
+:class:`Progress` (a tqdm bar); :class:`OutputGrid` thins what it passes on to the output
+interval, :class:`Observers` fans a block out to several. :func:`read_results` loads either
+file back; :func:`envelope` decimates a signal for the figure (min and max per pixel column).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from .events import HeldSignal, discrete_summary
+
+FORMATS = ("parquet", "csv")
+DEFAULT_FORMAT = "parquet"
+SUFFIXES = {"parquet": ".parquet", "csv": ".csv"}
+#: Rows per Parquet row group: about 4 MB for the 49 columns of case 1 (a row group per
+#: 500-row block wrote 3x slower; benchmarks/benchmark_recording.py).
+ROW_GROUP_ROWS = 10_000
+
+
+@dataclass(frozen=True)
+class Column:
+    """One recorded column: "time" or "component.variable", its FMI 2.0 type name (Real,
+    Integer, Enumeration, Boolean) and unit."""
+
+    name: str
+    kind: str = "Real"
+    unit: str | None = None
+    source: str = ""
+
+    @property
+    def integral(self) -> bool:
+        return self.kind != "Real"
+
+
+class Observer(Protocol):
+    def rows(self, block: np.ndarray) -> None:
+        """Rows [time, *outputs] computed since the last call, in time order."""
+
+    def close(self) -> None:
+        """The run is over (finished or failed)."""
+
+
+class Observers:
+    """Hands every block to each observer, in order; closes them all (the first error raised
+    after all are closed)."""
+
+    def __init__(self, *observers: Observer) -> None:
+        self.observers = list(observers)
+
+    def rows(self, block: np.ndarray) -> None:
+        for observer in self.observers:
+            observer.rows(block)
+
+    def last(self, block: np.ndarray) -> None:
+        for observer in self.observers:
+            getattr(observer, "last", observer.rows)(block)
+
+    def close(self) -> None:
+        failure: BaseException | None = None
+        for observer in self.observers:
+            try:
+                observer.close()
+            except BaseException as exc:  # close the others first: their files must end
+                failure = failure or exc
+        if failure is not None:
+            raise failure
+
+
+class OutputGrid(Observers):
+    """Passes on the rows on the output grid: of the rows it was given, counted from `seen`
+    (0: the first row given is the start), every `every`-th; :meth:`last` passes all."""
+
+    def __init__(self, every: int, *observers: Observer, seen: int = 0) -> None:
+        super().__init__(*observers)
+        self.every, self._seen = every, seen
+
+    def rows(self, block: np.ndarray) -> None:
+        kept = block[(-self._seen) % self.every::self.every]
+        self._seen += len(block)
+        if len(kept):
+            super().rows(kept)
+
+    def last(self, block: np.ndarray) -> None:
+        self._seen += len(block)
+        super().rows(block)
+
+
+class Memory:
+    """Keeps every row (copies of the blocks)."""
+
+    def __init__(self, width: int) -> None:
+        self.width, self._blocks = width, []
+
+    def rows(self, block: np.ndarray) -> None:
+        self._blocks.append(np.array(block, dtype=np.float64))
+
+    def close(self) -> None:
+        pass
+
+    def data(self) -> np.ndarray:
+        if not self._blocks:
+            return np.empty((0, self.width))
+        if len(self._blocks) > 1:
+            self._blocks = [np.concatenate(self._blocks)]
+        return self._blocks[0]
+
+
+class DiscreteStatistics:
+    """Time fractions, transitions and impacts of every integral column (events.HeldSignal:
+    a few numbers per value, whatever the length of the run)."""
+
+    def __init__(self, columns: list[Column]) -> None:
+        self.held = {c.name: (j, HeldSignal()) for j, c in enumerate(columns) if c.integral}
+
+    def rows(self, block: np.ndarray) -> None:
+        for j, held in self.held.values():
+            held.add(block[:, 0], block[:, j])
+
+    def close(self) -> None:
+        pass
+
+    def summary(self) -> dict[str, dict]:
+        return discrete_summary({name: held for name, (_, held) in self.held.items()})
+
+
+class Progress:
+    """A tqdm bar of the steps (the start row is not a step); disabled: nothing shown."""
+
+    def __init__(self, total: int, enabled: bool, name: str) -> None:
+        from tqdm import tqdm
+
+        self._bar = tqdm(total=total, disable=not enabled, desc=name, unit="step",
+                         mininterval=0.5)
+        self._skip = 1
+
+    def rows(self, block: np.ndarray) -> None:
+        n, self._skip = max(0, len(block) - self._skip), max(0, self._skip - len(block))
+        if n:
+            self._bar.update(n)
+
+    def close(self) -> None:
+        self._bar.close()
+
+
+# ---- result files -------------------------------------------------------------------------
+def _schema(columns: list[Column], metadata: Mapping[str, object]):
+    """Each field's unit, FMI type and source in its metadata (keys as the sweep's Parquet
+    parts: "unit", "source"), the run's settings in the schema's (JSON-encoded values)."""
+    import pyarrow as pa
+
+    kinds = {"Real": pa.float64(), "Boolean": pa.bool_()}
+    fields = [pa.field(c.name, kinds.get(c.kind, pa.int32()),
+                       metadata={"unit": c.unit or "", "fmi_type": c.kind, "source": c.source})
+              for c in columns]
+    return pa.schema(fields, metadata={str(k): json.dumps(v) for k, v in metadata.items()})
+
+
+class ParquetRecorder:
+    """Rows into a Parquet file (uncompressed: simulated doubles gain 6-15 % from snappy or
+    zstd at 1.3-1.4x the write time), a row group every ROW_GROUP_ROWS rows and at close, so
+    a failed run leaves a complete file of what it computed. Real columns are float64 (the
+    kernel's doubles as they are), Integer and Enumeration int32, Boolean bool."""
+
+    def __init__(self, path: Path, columns: list[Column], metadata: Mapping[str, object],
+                 row_group: int = ROW_GROUP_ROWS) -> None:
+        import pyarrow.parquet as pq
+
+        self.path, self.columns = path, columns
+        self._schema = _schema(columns, metadata)
+        self._pending = np.empty((len(columns), row_group))  # column-major, for pa.array
+        self._n = 0
+        self._writer = pq.ParquetWriter(path, self._schema, compression="none",
+                                        use_dictionary=False, write_statistics=["time"])
+
+    def rows(self, block: np.ndarray) -> None:
+        at, size = 0, self._pending.shape[1]
+        while at < len(block):
+            k = min(len(block) - at, size - self._n)
+            self._pending[:, self._n:self._n + k] = block[at:at + k].T
+            self._n, at = self._n + k, at + k
+            if self._n == size:
+                self._flush()
+
+    def _flush(self) -> None:
+        import pyarrow as pa
+
+        if not self._n:
+            return
+        n, arrays = self._n, []
+        for column, field, values in zip(self.columns, self._schema, self._pending[:, :n],
+                                         strict=True):
+            if column.kind == "Boolean":  # Arrow's booleans are bits
+                values = np.packbits(values != 0.0, bitorder="little")
+            elif column.integral:
+                values = values.astype(np.int32)  # the kernel's Integer values, exact
+            # from the buffer as it is: pa.array would import pandas (a second on first use)
+            arrays.append(pa.Array.from_buffers(field.type, n, [None, pa.py_buffer(values)]))
+        self._writer.write_table(pa.Table.from_arrays(arrays, schema=self._schema),
+                                 row_group_size=n)
+        self._n = 0
+
+    def close(self) -> None:
+        if self._writer is None:
+            return
+        try:
+            self._flush()
+        finally:
+            self._writer.close()
+            self._writer = None
+
+
+def csv_lines(block: np.ndarray, integral: list[int]) -> str:
+    """The text csv.writer wrote for the rows (each float as repr, the integral columns as
+    integers, "\\r\\n" after each row), without its per-value Python calls."""
+    if integral:
+        rows = block.astype(object)  # Python floats, and Python ints truncated as int() did
+        rows[:, integral] = block[:, integral].astype(np.int64)
+        lines = rows.tolist()
+    else:
+        lines = block.tolist()
+    return "".join([",".join(map(repr, line)) + "\r\n" for line in lines])
+
+
+class CsvRecorder:
+    """Rows into a CSV file, the header the column names, written and flushed block by
+    block (the text of the csv module's writer: floats as repr, integral columns as
+    integers)."""
+
+    def __init__(self, path: Path, columns: list[Column]) -> None:
+        self.path = path
+        self._integral = [j for j, c in enumerate(columns) if c.integral]
+        self._file = path.open("w", newline="")
+        try:
+            csv.writer(self._file).writerow([c.name for c in columns])
+        except BaseException:
+            self._file.close()
+            raise
+
+    def rows(self, block: np.ndarray) -> None:
+        self._file.write(csv_lines(block, self._integral))
+        self._file.flush()
+
+    def close(self) -> None:
+        self._file.close()
+
+
+def recorder(fmt: str, path: Path, columns: list[Column], metadata: Mapping[str, object]
+             ) -> ParquetRecorder | CsvRecorder:
+    """The result file's recorder for `fmt` (one of FORMATS)."""
+    if fmt == "parquet":
+        return ParquetRecorder(path, columns, metadata)
+    if fmt == "csv":
+        return CsvRecorder(path, columns)
+    raise ValueError(f"unknown result format {fmt!r}: one of {', '.join(FORMATS)}")
+
+
+def read_results(path: str | Path):
+    """A run's result file (`<stem>.parquet`, `<stem>.csv`) as a pandas DataFrame, one
+    column per recorded column ("time", "component.variable"); ``frame.attrs["units"]``
+    maps each column to its unit ("" if none): from the Parquet field metadata "unit" (the
+    key the sweep's parts use too, so any gearfmu Parquet file reads the same), for a CSV
+    from the JSON summary beside it; ``frame.attrs["metadata"]`` holds the Parquet schema's
+    run settings (system, file, step_s, ...; for a CSV the JSON summary)."""
+    path = Path(path)
+    if path.suffix == ".parquet":
+        import pyarrow.parquet as pq
+
+        table = pq.read_table(path)
+        frame = table.to_pandas()
+        units = {f.name: (f.metadata or {}).get(b"unit", b"").decode() for f in table.schema}
+        metadata = {k.decode(): json.loads(v) for k, v in (table.schema.metadata or {}).items()
+                    if not k.startswith(b"pandas")}
+    elif path.suffix == ".csv":
+        from pyarrow import csv as arrow_csv
+
+        frame = arrow_csv.read_csv(path).to_pandas()  # an exact parser: the doubles written
+        sidecar = path.with_suffix(".json")
+        metadata = json.loads(sidecar.read_text()) if sidecar.is_file() else {}
+        known = {"time": "s", **{k: v or "" for k, v in metadata.get("units", {}).items()}}
+        units = {name: known.get(name, "") for name in frame.columns}
+    else:
+        raise ValueError(f"{path}: not a result file (.parquet or .csv)")
+    frame.attrs.update(units=units, metadata=metadata)
+    return frame
+
+
+# ---- the figure's data ----------------------------------------------------------------------
+def envelope(t: np.ndarray, y: np.ndarray, columns: int) -> tuple[np.ndarray, np.ndarray]:
+    """The samples to draw of (t, y) on `columns` pixel columns: in each column (equal spans
+    of time) its smallest and its largest sample, with the first and the last, in time order.
+    Drawn as a line this covers in every column what every sample covers, so no peak
+    vanishes (a sample every k-th would lose them); a signal of at most 2 x columns + 2
+    samples is returned as it is."""
+    n = len(t)
+    if n <= 2 * columns + 2 or not t[-1] > t[0]:
+        return t, y
+    column = np.minimum(((t - t[0]) * (columns / (t[-1] - t[0]))).astype(np.intp), columns - 1)
+    order = np.lexsort((y, column))  # by column, then by value (a NaN last: its maximum)
+    ordered = column[order]
+    first = np.flatnonzero(np.r_[True, ordered[1:] != ordered[:-1]])
+    last = np.r_[first[1:] - 1, n - 1]
+    keep = np.unique(np.concatenate([order[first], order[last], [0, n - 1]]))
+    return t[keep], y[keep]
+
+
+def columns_of(names: Iterable[str]) -> list[Column]:
+    """Columns of Real values of unknown unit (another engine's results)."""
+    return [Column("time", "Real", "s"), *(Column(n) for n in names)]

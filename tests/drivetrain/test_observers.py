@@ -1,0 +1,142 @@
+"""The observers of a run (gearfmu.drivetrain.observers): the CSV text is the csv module's,
+the Parquet file holds the rows bit for bit with units and settings, a failed run's file is
+complete, the output grid keeps every k-th row whatever the blocks, and the figure's
+decimation keeps every pixel column's extremes. Synthetic rows: no FMU runs here."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from gearfmu.drivetrain import observers
+from gearfmu.drivetrain.observers import Column
+
+COLUMNS = [Column("time", "Real", "s"), Column("gear.x", "Real", "m", "output x of gear"),
+           Column("gear.contact", "Integer", None), Column("shaft.T", "Real", "N.m"),
+           Column("sensor.on", "Boolean", None)]
+
+
+def _rows(n: int, seed: int = 1) -> np.ndarray:
+    """Rows with doubles of every magnitude repr switches format at, and integral columns."""
+    rng = np.random.default_rng(seed)
+    rows = np.empty((n, len(COLUMNS)))
+    rows[:, 0] = np.arange(n) * 1e-4
+    rows[:, 1] = rng.standard_normal(n) * 10.0 ** rng.integers(-320, 300, n)
+    rows[:, 2] = rng.integers(-1, 2, n)
+    rows[:, 3] = rng.choice([0.0, -0.0, 1e16, 1e15, 1e-5, 1e-4, 0.1 + 0.2, 5e-324, 2.0**60,
+                             123456789.0, -2.5], n)
+    rows[:, 4] = rng.integers(0, 2, n)
+    return rows
+
+
+def test_csv_text_is_what_the_csv_module_wrote() -> None:
+    """Oracle: the csv module's writer on Python floats with the integral columns as int
+    (the former implementation), special values included."""
+    rows = _rows(3000)
+    rows[5, 1], rows[6, 1], rows[7, 1] = math.nan, math.inf, -math.inf
+    expected = io.StringIO()
+    lines = rows.tolist()
+    for line in lines:
+        line[2], line[4] = int(line[2]), int(line[4])
+    csv.writer(expected).writerows(lines)
+    assert observers.csv_lines(rows, [2, 4]) == expected.getvalue()
+    assert observers.csv_lines(rows[:, :2], []) == "".join(
+        f"{a!r},{b!r}\r\n" for a, b in rows[:, :2].tolist())
+
+
+def _bits(values: np.ndarray) -> np.ndarray:
+    return np.asarray(values, dtype=np.float64).view(np.int64)
+
+
+def test_parquet_holds_the_rows_bit_for_bit_in_row_groups(tmp_path: Path) -> None:
+    rows = _rows(53)
+    path = tmp_path / "run.parquet"
+    recorder = observers.ParquetRecorder(path, COLUMNS, {"system": "rig", "step_s": 1e-4},
+                                         row_group=10)
+    for a, b in ((0, 3), (3, 3), (3, 25), (25, 41), (41, 53)):  # blocks across row groups
+        recorder.rows(rows[a:b])
+    recorder.close()
+    table = pq.read_table(path)
+    assert pq.ParquetFile(path).metadata.num_row_groups == 6
+    assert table.column_names == [c.name for c in COLUMNS]
+    for j, column in enumerate(COLUMNS):
+        got = table.column(column.name).to_numpy()
+        if column.kind == "Real":
+            assert np.array_equal(_bits(got), _bits(rows[:, j])), column.name
+        else:
+            assert np.array_equal(got.astype(np.int64), rows[:, j].astype(np.int64))
+    assert str(table.schema.field("gear.contact").type) == "int32"
+    assert str(table.schema.field("sensor.on").type) == "bool"
+    frame = observers.read_results(path)
+    assert frame.attrs["units"] == {"time": "s", "gear.x": "m", "gear.contact": "",
+                                    "shaft.T": "N.m", "sensor.on": ""}
+    assert frame.attrs["metadata"] == {"system": "rig", "step_s": 1e-4}
+    assert table.schema.field("gear.x").metadata[b"source"] == b"output x of gear"
+
+
+def test_a_failed_run_leaves_a_complete_file(tmp_path: Path) -> None:
+    """An observer failing mid-run: the loop's close still ends the Parquet and CSV files,
+    which hold every row handed over before, and the failure is raised after."""
+    rows = _rows(30)
+
+    class Failing:
+        def rows(self, block: np.ndarray) -> None:
+            if block[0, 0] > 1.5e-3:
+                raise OSError("disk full")
+
+        def close(self) -> None:
+            raise OSError("close failed")
+
+    parquet = observers.ParquetRecorder(tmp_path / "r.parquet", COLUMNS, {})
+    text = observers.CsvRecorder(tmp_path / "r.csv", COLUMNS)
+    everything = observers.Observers(Failing(), parquet, text)
+    with pytest.raises(OSError, match="disk full"):
+        try:
+            for a in range(0, 30, 10):
+                everything.rows(rows[a:a + 10])
+        finally:
+            with pytest.raises(OSError, match="close failed"):
+                everything.close()
+    for path in (tmp_path / "r.parquet", tmp_path / "r.csv"):
+        frame = observers.read_results(path)
+        assert len(frame) == 20 and np.array_equal(_bits(frame["gear.x"]),
+                                                   _bits(rows[:20, 1])), path
+
+
+@pytest.mark.parametrize("every", [1, 3, 7])
+def test_the_output_grid_keeps_every_kth_row_whatever_the_blocks(every: int) -> None:
+    rows = _rows(100)
+    kept = observers.Memory(len(COLUMNS))
+    grid = observers.OutputGrid(every, kept)
+    at = 0
+    for size in (1, 2, 7, 13, 1, 40):
+        grid.rows(rows[at:at + size])
+        at += size
+    grid.last(rows[at:at + 1])  # the shorter last step: kept whatever the grid
+    expected = np.concatenate([rows[:at][::every], rows[at:at + 1]])
+    assert np.array_equal(kept.data(), expected)
+
+
+def test_the_envelope_keeps_every_pixel_columns_extremes() -> None:
+    """Oracle: per pixel column, the smallest and largest sample found by a plain loop; a
+    one-sample spike (what a stride decimation loses) is kept, with its time."""
+    n, columns = 20_001, 100
+    t = np.linspace(0.0, 1.0, n)
+    y = np.sin(2 * np.pi * 37 * t) + 0.01 * np.random.default_rng(2).standard_normal(n)
+    y[12_345] = 5.0
+    te, ye = observers.envelope(t, y, columns)
+    assert len(te) <= 2 * columns + 2 and np.all(np.diff(te) > 0)
+    assert 5.0 in ye and te[list(ye).index(5.0)] == t[12_345]
+    width = (t[-1] - t[0]) / columns
+    for c in range(columns):
+        inside = (t >= c * width) & ((t < (c + 1) * width) if c < columns - 1 else t <= 1.0)
+        mine = (te >= c * width) & ((te < (c + 1) * width) if c < columns - 1 else te <= 1.0)
+        assert ye[mine].max() == y[inside].max() and ye[mine].min() == y[inside].min(), c
+    short = np.arange(50.0)
+    assert observers.envelope(short, short, columns)[0] is short
