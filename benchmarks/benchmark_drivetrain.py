@@ -8,8 +8,9 @@ algorithm (at its largest stable step among a few), libcosim's ECCO (adaptive st
 bonds at the shaft ends, 1e-4 J per step) and the monolithic scipy reference: wall
 time and error of x and of the shaft torques' fluctuating parts against the reference; and the
 master's own overhead beyond the FMUs' doStep time, (loop − doStep) / doStep, of its step
-kernel without and with recording and of the whole run with the CSV, with a breakdown of where
-it goes (docs/cosimulation.md, "Overhead").
+kernel without and with recording and of the whole run with the Parquet results, with a
+breakdown of where it goes (docs/cosimulation.md, "Overhead"); the recording's own
+benchmark is benchmark_recording.py.
 """
 
 from __future__ import annotations
@@ -205,7 +206,7 @@ def side_by_side(tmp: Path, stop: float) -> None:
         print(f"  {what:44s} {overhead:5.0%}  ({dostep:.3f} s doStep in a {loop:.3f} s loop; "
               f"{master.iterations / steps:.2f} passes per step, "
               f"{dostep / doSteps * 1e6:.2f} µs per doStep)")
-    print(f"  {'implicit, CSV of every output (runner)':44s} "
+    print(f"  {'implicit, Parquet of every output (runner)':44s} "
           f"{(r.wall_time - r.dostep_time) / r.dostep_time:5.0%}  ({r.dostep_time:.3f} s "
           f"doStep in a {r.wall_time:.3f} s run)")
     _, master = _loop(folder, stop, "implicit", False, "calls")

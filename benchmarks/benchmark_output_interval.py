@@ -46,12 +46,12 @@ def main() -> None:
                                progress=False, output_interval=every * STEP)
                 call = time.perf_counter() - began
                 if best is None or r.wall_time < best[0].wall_time:
-                    best = (r, call, r.csv.stat().st_size)
+                    best = (r, call, r.results.stat().st_size)
             r, call, size = best
             overhead = (r.wall_time - r.dostep_time) / r.dostep_time
             print(f"  every {every:3d} steps: loop {r.wall_time:.3f} s (doStep "
                   f"{r.dostep_time:.3f} s, overhead {overhead:4.0%}), whole call {call:.2f} s, "
-                  f"CSV {size / 1e6:.2f} MB, {len(r.time)} rows")
+                  f"{r.format} {size / 1e6:.2f} MB, {len(r.time)} rows")
 
 
 if __name__ == "__main__":

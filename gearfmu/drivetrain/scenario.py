@@ -1,6 +1,6 @@
 """The scenario of a run: its set-point changes and ramps (`gearfmu:Change`, `gearfmu:Ramp`
 in the SSD's run annotation, gearfmu.drivetrain.schedule), applied to the master between
-steps (docs/cosimulation.md, "Set-point changes and ramps").
+steps (docs/cosimulation.md, "Set-point schedules" under "Case 2: run-up").
 
 A scheduled input is held over a step at the schedule's value at the step's midpoint (a
 ramp's mean over the step; a change from the communication point nearest its time). The
