@@ -274,6 +274,14 @@ def recorder(fmt: str, path: Path, columns: list[Column], metadata: Mapping[str,
     raise ValueError(f"unknown result format {fmt!r}: one of {', '.join(FORMATS)}")
 
 
+def _decoded(value: bytes) -> object:
+    """A schema metadata value: JSON (a system run's), else the text (a sweep part's)."""
+    try:
+        return json.loads(value)
+    except ValueError:
+        return value.decode("utf-8", errors="replace")
+
+
 def read_results(path: str | Path):
     """A run's result file (`<stem>.parquet`, `<stem>.csv`) as a pandas DataFrame, one
     column per recorded column ("time", "component.variable"); ``frame.attrs["units"]``
@@ -288,7 +296,7 @@ def read_results(path: str | Path):
         table = pq.read_table(path)
         frame = table.to_pandas()
         units = {f.name: (f.metadata or {}).get(b"unit", b"").decode() for f in table.schema}
-        metadata = {k.decode(): json.loads(v) for k, v in (table.schema.metadata or {}).items()
+        metadata = {k.decode(): _decoded(v) for k, v in (table.schema.metadata or {}).items()
                     if not k.startswith(b"pandas")}
     elif path.suffix == ".csv":
         from pyarrow import csv as arrow_csv

@@ -80,6 +80,21 @@ def test_parquet_holds_the_rows_bit_for_bit_in_row_groups(tmp_path: Path) -> Non
     assert table.schema.field("gear.x").metadata[b"source"] == b"output x of gear"
 
 
+def test_the_loader_reads_units_of_any_gearfmu_parquet_file(tmp_path: Path) -> None:
+    """A file laid out as a sweep's part (field metadata "unit", plain-text schema metadata)
+    reads with its units, as a system run's does."""
+    import pyarrow as pa
+
+    schema = pa.schema([pa.field("alpha", pa.float64(), metadata={"unit": "1"}),
+                        pa.field("rms_x", pa.float64(), metadata={"unit": "m"})],
+                       metadata={"fmu_guid": "{cd83-...}", "signal": "x"})
+    pq.write_table(pa.table({"alpha": [0.5], "rms_x": [1e-6]}, schema=schema),
+                   tmp_path / "p.parquet")
+    frame = observers.read_results(tmp_path / "p.parquet")
+    assert frame.attrs["units"] == {"alpha": "1", "rms_x": "m"}
+    assert frame.attrs["metadata"] == {"fmu_guid": "{cd83-...}", "signal": "x"}
+
+
 def test_a_failed_run_leaves_a_complete_file(tmp_path: Path) -> None:
     """An observer failing mid-run: the loop's close still ends the Parquet and CSV files,
     which hold every row handed over before, and the failure is raised after."""
