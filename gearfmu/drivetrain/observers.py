@@ -229,16 +229,65 @@ class ParquetRecorder:
             self._writer = None
 
 
+#: Arrow's positional text of 1e-6 <= |x| < 1e-4 ("0.0000123") as repr's ("1.23e-05"): the
+#: digits moved (a lone digit keeps a "." removed after), then the exponent's two digits.
+_SMALL = ((r"^(-?)0\.00000([1-9])(\d*)$", r"\1\2.\3e-06"),
+          (r"^(-?)0\.0000([1-9])(\d*)$", r"\1\2.\3e-05"))
+
+
+def repr_texts(values: np.ndarray):
+    """repr of every double of `values` (float64, contiguous) as an Arrow string array, from
+    Arrow's shortest round-trip digits (the digits repr gives) laid out as repr lays them out
+    (positional from 1e-4 to 1e16 with ".0" on whole numbers, else d.ddde±XX); the values
+    where Arrow writes an exponent of +10 to +15 (rare: repr is positional there) by repr
+    itself."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    n = len(values)
+    text = pc.cast(pa.Array.from_buffers(pa.float64(), n, [None, pa.py_buffer(values)]),
+                   pa.string())
+    size = np.abs(values)
+    if np.any((size > 0.0) & (size < 1.1e-4)):
+        for pattern, replacement in _SMALL:
+            text = pc.replace_substring_regex(text, pattern, replacement)
+        text = pc.replace_substring(text, ".e", "e")
+    if np.any((size > 0.0) & (size < 1e-6)):  # Arrow's e-7 is repr's e-07
+        text = pc.replace_substring_regex(text, r"e-(\d)$", r"e-0\1")
+    whole = (values == np.floor(values)) & (size < 1e10)  # Arrow "3", "-0": repr "3.0"
+    if whole.any():
+        text = pc.if_else(pa.array(whole), pc.binary_join_element_wise(text, ".0", ""), text)
+    large = np.flatnonzero((size >= 1e10) & (size < 1e16))
+    if len(large):
+        texts = text.to_pylist()
+        for k in large.tolist():
+            texts[k] = repr(float(values[k]))
+        text = pa.array(texts, pa.string())
+    return text
+
+
 def csv_lines(block: np.ndarray, integral: list[int]) -> str:
     """The text csv.writer wrote for the rows (each float as repr, the integral columns as
-    integers, "\\r\\n" after each row), without its per-value Python calls."""
-    if integral:
-        rows = block.astype(object)  # Python floats, and Python ints truncated as int() did
-        rows[:, integral] = block[:, integral].astype(np.int64)
-        lines = rows.tolist()
-    else:
-        lines = block.tolist()
-    return "".join([",".join(map(repr, line)) + "\r\n" for line in lines])
+    integers, "\r\n" after each row), formatted column by column in Arrow's kernels."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    if not len(block):
+        return ""
+    columns = []
+    for j, values in enumerate(np.ascontiguousarray(block.T)):
+        if j in integral:  # int() as before: truncated, the kernel's exact integers
+            ints = values.astype(np.int64)
+            columns.append(pc.cast(pa.Array.from_buffers(pa.int64(), len(ints),
+                                                         [None, pa.py_buffer(ints)]),
+                                   pa.string()))
+        else:
+            columns.append(repr_texts(values))
+    lines = pc.binary_join_element_wise(*columns, "", "\r\n") if len(columns) == 1 else \
+        pc.binary_join_element_wise(pc.binary_join_element_wise(*columns, ","), "", "\r\n")
+    offsets = np.frombuffer(lines.buffers()[1], dtype=np.int32)[lines.offset:
+                                                                 lines.offset + len(lines) + 1]
+    return lines.buffers()[2][int(offsets[0]):int(offsets[-1])].to_pybytes().decode()
 
 
 class CsvRecorder:

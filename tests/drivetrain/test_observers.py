@@ -50,6 +50,22 @@ def test_csv_text_is_what_the_csv_module_wrote() -> None:
         f"{a!r},{b!r}\r\n" for a, b in rows[:, :2].tolist())
 
 
+def test_repr_texts_are_pythons_repr_of_every_kind_of_double() -> None:
+    """Oracle: Python's repr, on random bit patterns (every exponent, subnormals), on the
+    bands where Arrow's layout differs from repr's (1e-7..1e-4, 1e10..1e16), whole and
+    short numbers, powers of two."""
+    rng = np.random.default_rng(3)
+    bits = rng.integers(0, 2**63, 40_000, dtype=np.int64).view(np.float64)
+    bands = [rng.uniform(1, 10, 20_000) * 10.0 ** rng.integers(-8, 18, 20_000),
+             np.round(rng.uniform(1, 10, 20_000), 2) * 10.0 ** rng.integers(-8, 18, 20_000),
+             rng.integers(1, 10, 20_000) * 10.0 ** rng.integers(-8, 18, 20_000),
+             rng.integers(-2**53, 2**53, 20_000).astype(float),
+             np.ldexp(1.0, np.arange(-1074, 1024))]
+    values = np.concatenate([bits[np.isfinite(bits)], *bands])
+    values = np.concatenate([values, -values, [0.0, -0.0, math.nan, math.inf, -math.inf]])
+    assert observers.repr_texts(values).to_pylist() == [repr(v) for v in values.tolist()]
+
+
 def _bits(values: np.ndarray) -> np.ndarray:
     return np.asarray(values, dtype=np.float64).view(np.int64)
 
