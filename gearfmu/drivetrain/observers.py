@@ -235,6 +235,30 @@ _SMALL = ((r"^(-?)0\.00000([1-9])(\d*)$", r"\1\2.\3e-06"),
           (r"^(-?)0\.0000([1-9])(\d*)$", r"\1\2.\3e-05"))
 
 
+def _strings(texts: list[str]):
+    """An Arrow string array of `texts` built from its buffers (pa.array imports pandas)."""
+    import pyarrow as pa
+
+    encoded = [t.encode() for t in texts]
+    offsets = np.zeros(len(encoded) + 1, dtype=np.int32)
+    np.cumsum([len(e) for e in encoded], out=offsets[1:])
+    return pa.Array.from_buffers(pa.string(), len(encoded),
+                                 [None, pa.py_buffer(offsets), pa.py_buffer(b"".join(encoded))])
+
+
+def _constants():
+    """".0", "", ",", "\\r\\n" as Arrow scalars (taken from an array: pa.scalar, like a
+    Python str given to a compute function, imports pandas: a second on first use)."""
+    global _CONSTANTS
+    if _CONSTANTS is None:
+        strings = _strings([".0", "", ",", "\r\n"])
+        _CONSTANTS = tuple(strings[k] for k in range(4))
+    return _CONSTANTS
+
+
+_CONSTANTS = None
+
+
 def repr_texts(values: np.ndarray):
     """repr of every double of `values` (float64, contiguous) as an Arrow string array, from
     Arrow's shortest round-trip digits (the digits repr gives) laid out as repr lays them out
@@ -256,13 +280,16 @@ def repr_texts(values: np.ndarray):
         text = pc.replace_substring_regex(text, r"e-(\d)$", r"e-0\1")
     whole = (values == np.floor(values)) & (size < 1e10)  # Arrow "3", "-0": repr "3.0"
     if whole.any():
-        text = pc.if_else(pa.array(whole), pc.binary_join_element_wise(text, ".0", ""), text)
+        mask = pa.Array.from_buffers(pa.bool_(), n, [None, pa.py_buffer(
+            np.packbits(whole, bitorder="little"))])  # pa.array would import pandas
+        dot, empty = _constants()[:2]
+        text = pc.if_else(mask, pc.binary_join_element_wise(text, dot, empty), text)
     large = np.flatnonzero((size >= 1e10) & (size < 1e16))
     if len(large):
         texts = text.to_pylist()
         for k in large.tolist():
             texts[k] = repr(float(values[k]))
-        text = pa.array(texts, pa.string())
+        text = _strings(texts)
     return text
 
 
@@ -283,8 +310,9 @@ def csv_lines(block: np.ndarray, integral: list[int]) -> str:
                                    pa.string()))
         else:
             columns.append(repr_texts(values))
-    lines = pc.binary_join_element_wise(*columns, "", "\r\n") if len(columns) == 1 else \
-        pc.binary_join_element_wise(pc.binary_join_element_wise(*columns, ","), "", "\r\n")
+    _, empty, comma, newline = _constants()
+    lines = pc.binary_join_element_wise(*columns, empty, newline) if len(columns) == 1 else \
+        pc.binary_join_element_wise(pc.binary_join_element_wise(*columns, comma), empty, newline)
     offsets = np.frombuffer(lines.buffers()[1], dtype=np.int32)[lines.offset:
                                                                  lines.offset + len(lines) + 1]
     return lines.buffers()[2][int(offsets[0]):int(offsets[-1])].to_pybytes().decode()
