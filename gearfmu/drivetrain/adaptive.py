@@ -142,6 +142,13 @@ class Estimator:
                 self.largest_norm, self.largest_at = eta, float(row[0])
                 self.largest_signal = self.names[worst]
 
+    # an observer of a fixed-step run (gearfmu.drivetrain.observers): every step's rows
+    def rows(self, block: np.ndarray) -> None:
+        self.add_rows(block)
+
+    def close(self) -> None:
+        pass
+
     def add_rows(self, rows: np.ndarray) -> None:
         """Every row of a fixed-step chunk (the estimate without changing the step), at
         once: the δ/h of every row from the three before it, as :meth:`trial` computes it."""
@@ -518,16 +525,15 @@ def estimator_for(master: Master) -> Estimator:
 
 
 def advance(system, master: Master, files: list, settings_: AdaptiveSettings, scheme: str,
-            chosen: tuple[str, ...], progress: bool, stop: float, max_steps: int):
-    """runner._advance under error control: the CSV gets every accepted step, the JSON the
-    step statistics ("adaptive"), the plot the chosen signals."""
-    import csv
+            chosen: tuple[str, ...], progress: bool, stop: float, max_steps: int,
+            fmt: str = "parquet"):
+    """runner._advance under error control: the result file (the same observers) gets every
+    accepted step, the JSON the step statistics ("adaptive"), the plot the chosen signals."""
     import json
     import time
 
-    from . import runner
-    from .events import HeldSignal, discrete_summary
-    from .schedule import by_port, next_change, values_at
+    from . import observers, runner
+    from .scenario import Scenario
     from .ssp import SystemError_
 
     ports = master.recorded()
@@ -535,81 +541,88 @@ def advance(system, master: Master, files: list, settings_: AdaptiveSettings, sc
     for signal in chosen:
         if signal not in names:
             raise SystemError_(f"{system.path}: plot signal {signal!r} is not an output")
-    csv_path, summary_path, figure_path = files
-    csv_path.parent.mkdir(parents=True, exist_ok=True)
-    integer = [j + 1 for j, p in enumerate(ports)
-               if master.instances[p.component].types[p.variable] != "Real"]
-    held = {names[j - 1]: HeldSignal() for j in integer}
+    results_path, summary_path, figure_path = files
+    results_path.parent.mkdir(parents=True, exist_ok=True)
+    columns = runner._columns(master, ports)
+    units = {c.name: c.unit for c in columns[1:]}
+    integer = [j for j, c in enumerate(columns) if c.integral]
+    recorder = observers.recorder(fmt, results_path, columns, {
+        "system": system.name, "file": str(system.path), "engine": "gearfmu",
+        "scheme": scheme, "step_s": None, "output_interval_s": None,
+        "tolerance": settings_.tolerance})
+    memory = observers.Memory(len(columns))
+    statistics = observers.DiscreteStatistics(columns)
+    everything = observers.Observers(statistics, recorder, memory)
     first = np.array([master.time, *master.sample()])
-    runner._hold(held, first[None, :], integer)
     estimator = estimator_for(master)
     estimator.start(first)
-    rows: list[np.ndarray] = [first]
-    schedule = by_port(system.settings.schedule)
+    scenario = Scenario(system, master)
+    pending: list[np.ndarray] = []
+    accepted = 0
     error: str | None = None
     stats = AdaptiveStats()
+
+    def flush() -> None:
+        if pending:
+            everything.rows(np.array(pending))
+            pending.clear()
+
+    def on_row(row: np.ndarray) -> None:
+        nonlocal accepted
+        accepted += 1
+        pending.append(row)
+        if len(pending) >= runner.FLUSH_ROWS:
+            flush()
+        if accepted > max_steps:
+            raise DivergenceError(f"t = {row[0]:.6g} s: more than {max_steps} steps "
+                                  "(raise --max-steps, or a larger --tolerance or "
+                                  "--min-step)")
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=stop - master.time, disable=not progress, desc=results_path.stem,
+               unit="s simulated", mininterval=0.5,
+               bar_format="{desc}: {percentage:3.0f}%|{bar}| t = {n:.4g} of {total:.4g} s "
+               "[{elapsed}<{remaining}]")
     began = time.perf_counter()
-    with csv_path.open("w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(["time", *names])
-        runner._write(writer, first[None, :], integer)
-        pending: list[np.ndarray] = []
-
-        def flush() -> None:
-            if pending:
-                block = np.array(pending)
-                runner._hold(held, block, integer)
-                runner._write(writer, block, integer)
-                f.flush()
-                pending.clear()
-
-        def on_row(row: np.ndarray) -> None:
-            rows.append(row)
-            pending.append(row)
-            if len(pending) >= runner.FLUSH_ROWS:
-                flush()
-            if len(rows) > max_steps:
-                raise DivergenceError(f"t = {row[0]:.6g} s: more than {max_steps} steps "
-                                      "(raise --max-steps, or a larger --tolerance or "
-                                      "--min-step)")
-
-        def before_step(t: float, h: float) -> None:
-            for port, value in values_at(schedule, t + 0.5 * h).items():
-                master.set_input(system.port(port), value)  # again after a rollback
-
-        from tqdm import tqdm
-
-        bar = tqdm(total=stop - master.time, disable=not progress, desc=csv_path.stem,
-                   unit="s simulated", mininterval=0.5,
-                   bar_format="{desc}: {percentage:3.0f}%|{bar}| t = {n:.4g} of {total:.4g} s "
-                   "[{elapsed}<{remaining}]")
+    try:
+        everything.rows(first[None, :])
         try:
             stats = run_adaptive(master, settings_, stop, first, estimator, integer, names,
-                                 on_row, before_step if schedule else None,
-                                 (lambda t: next_change(schedule, t)) if schedule else None, bar)
+                                 on_row,
+                                 (lambda t, h: scenario.apply(t, h, always=True))
+                                 if scenario else None,
+                                 scenario.next_change if scenario else None, bar)
         except DivergenceError as exc:
             error = str(exc)
         finally:
             flush()
-            bar.close()
+    finally:
+        bar.close()
+        everything.close()  # the result file complete, also after a failure
     wall = time.perf_counter() - began
-    data = np.array(rows)
+    data = memory.data()
     signals = {n: data[:, j + 1] for j, n in enumerate(names)}
+    simulated = master.time - master.start_time
     summary = {
         "system": system.name, "file": str(system.path), "scheme": scheme, "step_s": None,
-        "output_interval_s": None, "stop_s": master.time, "steps": len(rows) - 1,
+        "output_interval_s": None, "stop_s": master.time, "steps": accepted,
         "wall_time_s": wall, "dostep_time_s": master.doStep_time(),
         "interface_passes": master.iterations, "jacobians": master.jacobians,
-        "fmu_dosteps": fmu_dosteps(master), "error": error,
-        "units": {str(p): master.instances[p.component].units.get(p.variable) for p in ports},
-        "discrete": discrete_summary(held),
+        "fmu_dosteps": fmu_dosteps(master), "error": error, "units": units,
+        "discrete": statistics.summary(),
+        "format": fmt, "results": str(results_path),
+        "real_time_factor": simulated / wall if wall > 0 else None,
         "adaptive": stats.summary(estimator, settings_),
     }
     summary_path.write_text(json.dumps(summary, indent=2))
-    figure = (runner.plot_signals(figure_path, data[:, 0], signals, chosen, summary["units"])
+    figure = (runner.plot_signals(figure_path, data[:, 0], signals, chosen, units)
               if chosen else None)
-    result = runner.RunResult(csv_path, summary_path, figure, data[:, 0], signals, wall,
-                              master.doStep_time(), master.iterations, len(rows) - 1, error)
+    result = runner.RunResult(results_path if fmt == "csv" else None, summary_path, figure,
+                              data[:, 0], signals, wall, master.doStep_time(),
+                              master.iterations, accepted, error, results_path, fmt,
+                              summary["real_time_factor"])
     if error is not None:
-        raise DivergenceError(f"{error} (results up to t = {data[-1, 0]:.6g} s in {csv_path})")
+        raise DivergenceError(f"{error} (results up to t = {data[-1, 0]:.6g} s in "
+                              f"{results_path})")
     return result
