@@ -664,6 +664,18 @@ class Master:
         if self._transformed:
             k.in_factor = _pointer(self._in_factor, ctypes.c_double)
             k.in_offset = _pointer(self._in_offset, ctypes.c_double)
+        # FMUs whose connected outputs are functions of their inputs only and none an unknown
+        # (the shafts): the implicit scheme evaluates them without a step within its
+        # iteration and steps them once after it, so their state is never saved or restored
+        owners = {p.component for p in self._unknowns}
+        #: Components the implicit scheme steps once per step (step_kernel.h, algebraic_fmu).
+        self.algebraic_fmus = [
+            inst.name for inst in instances if self.scheme == "implicit"
+            and inst.name not in owners
+            and set(self._outputs[inst.name].names) <= inst.inputs_only]
+        if self.algebraic_fmus:
+            k.algebraic_fmu = ints([int(inst.name in self.algebraic_fmus)
+                                    for inst in instances])
 
     # ---- schemes (in step_kernel.c) ------------------------------------------------------
     def advance(self, steps: int, rows: np.ndarray | None = None) -> None:
@@ -759,6 +771,17 @@ class Master:
             port = self._flat_outputs[k.fail_index]
             return self._error(port.component, port.variable,
                                f"output diverged to {k.fail_value:.3g}")
+        if code == kernel.NOT_ALGEBRAIC:
+            port = self._flat_outputs[k.fail_index]
+            inst = self.instances[port.component]
+            identifier = inst.host.interface.co_simulation.model_identifier
+            return DivergenceError(
+                f"FMU {port.component!r} ({identifier}), variable {port.variable!r}, t = "
+                f"{self.time:.6g} s: the output after the step ({k.fail_value!r}) differs "
+                f"from its value at the same inputs before it ({k.frozen[k.fail_index]!r}"
+                "), though the modelDescription declares it a function of the FMU's inputs "
+                "only, which the implicit scheme relies on (the FMU's ModelStructure is "
+                "wrong: run it with --scheme gauss-seidel or jacobi)")
         name = list(self.instances)[k.fail_fmu]
         status = _STATUS[k.fail_status] if 0 <= k.fail_status < len(_STATUS) else k.fail_status
         inst = self.instances[name]

@@ -66,14 +66,17 @@ def test_chained_jacobian_equals_differences_through_passes(rigs, rig: str) -> N
             # per Jacobian: the 4 inputs of each shaft; motor T_shaft, gear T_p, T_g, load T_shaft
             assert (m.directional_calls, m.sensitivity_steps) == (8 * m.jacobians,
                                                                   4 * m.jacobians)
-        else:
-            assert (m.directional_calls, m.sensitivity_steps) == (0, 12 * m.jacobians)
+        else:  # the shafts are algebraic (master.algebraic_fmus): differenced without a step
+            assert sorted(m.algebraic_fmus) == ["shaft_in", "shaft_out"]
+            assert (m.directional_calls, m.sensitivity_steps) == (0, 4 * m.jacobians)
 
 
 def test_runs_agree_and_the_refresh_is_cheaper(rigs) -> None:
     """0.02 s of the case-1 rig with each Jacobian: the same result to within the interface
     tolerance's effect (RTOL of what a step changes), and a refresh costs 40 FMU doSteps by
-    passes (8 unknowns x 5 FMUs), 12 by differences and 4 with the shafts' derivatives."""
+    passes (8 unknowns x 5 FMUs) and 4 chained (the motor's, gear's and load's inputs; the
+    shafts' sensitivities from their directional derivatives, or by differences of their
+    outputs at perturbed inputs without a step: they are algebraic)."""
     steps = 200
     rows = {}
     for jacobian in master.JACOBIANS:
@@ -85,7 +88,7 @@ def test_runs_agree_and_the_refresh_is_cheaper(rigs) -> None:
         finally:
             m.close()
         per_refresh = m.sensitivity_steps / m.jacobians
-        assert per_refresh == {"passes": 0, "differences": 12, "directional": 4}[jacobian]
+        assert per_refresh == {"passes": 0, "differences": 4, "directional": 4}[jacobian]
         assert m.iterations / steps < 2.2
     span = np.ptp(rows["passes"][:, 1:], axis=0)
     moving = span > 0

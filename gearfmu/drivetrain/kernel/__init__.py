@@ -36,7 +36,7 @@ SCHEME_CODES = {"jacobi": 0, "gauss-seidel": 1, "implicit": 2}
 #: gk_system.jacobian_mode: how the implicit scheme takes its interface Jacobian
 JACOBIAN_MODES = {"passes": 0, "chained": 1}
 (OK, DO_STEP, GET_REAL, SET_REAL, GET_STATE, SET_STATE, GET_INTEGER, NOT_CONVERGED, RUNAWAY,
- DIRECTIONAL) = range(10)
+ DIRECTIONAL, NOT_ALGEBRAIC) = range(11)
 #: What the kernel times (gk_system.profile): nothing, doStep (the default), every FMI call.
 TIMING = {"none": -1, "dostep": 0, "calls": 1}
 #: The FMI calls other than doStep the kernel times when profiling (gk_call).
@@ -54,6 +54,7 @@ C_CONSTANTS = {
     "GK_GET_REAL": GET_REAL, "GK_SET_REAL": SET_REAL, "GK_GET_STATE": GET_STATE,
     "GK_SET_STATE": SET_STATE, "GK_GET_INTEGER": GET_INTEGER,
     "GK_NOT_CONVERGED": NOT_CONVERGED, "GK_RUNAWAY": RUNAWAY, "GK_DIRECTIONAL": DIRECTIONAL,
+    "GK_NOT_ALGEBRAIC": NOT_ALGEBRAIC,
     "GK_CALLS": len(TIMED_CALLS),
 }
 
@@ -94,7 +95,7 @@ class KernelSystem(ctypes.Structure):
         ("sens_start", _pi), ("sens", _pd), ("d_in", _pd), ("d_out", _pd), ("base_in", _pd),
         ("base_out", _pd), ("directional_calls", ctypes.c_longlong),
         ("sensitivity_steps", ctypes.c_longlong),
-        ("in_factor", _pd), ("in_offset", _pd),
+        ("in_factor", _pd), ("in_offset", _pd), ("algebraic_fmu", _pi),
     ]
 
 

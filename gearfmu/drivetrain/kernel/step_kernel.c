@@ -75,6 +75,11 @@ static int do_step(gk_system *s, int f) {
     return read_outputs(s, f);
 }
 
+/* FMU f is evaluated without a step within the implicit scheme's iteration (step_kernel.h) */
+static int algebraic(const gk_system *s, int f) {
+    return s->algebraic_fmu != NULL && s->algebraic_fmu[f];
+}
+
 static void gather_unknowns(const gk_system *s, double *into) {
     for (int k = 0; k < s->n_unknowns; k++) into[k] = s->out_values[s->unknown_output[k]];
 }
@@ -116,6 +121,12 @@ static int interface_pass(gk_system *s, const double *guess, int rollback, doubl
         if (s->unknown_direct[k]) s->mean[k] = guess[k];
     for (int i = 0; i < s->n_fmus; i++) {
         int f = s->order[i];
+        if (algebraic(s, f)) {  /* its outputs at these inputs, no step (step_kernel.h) */
+            int rc = set_inputs(s, f, s->mean, s->out_values);
+            if (rc == GK_OK) rc = read_outputs(s, f);
+            if (rc != GK_OK) return rc;
+            continue;
+        }
         if (rollback) {
             double began = tic(s);
             fmi2Status status = s->set_state[f](s->components[f], s->states[f]);
@@ -188,10 +199,14 @@ static int step_sensitivity(gk_system *s, int f) {
     }
     for (int l = 0; l < n_in; l++) {
         double u = s->base_in[i0 + l], delta = 1e-6 * fabs(u) + 1e-9;
-        double began = tic(s);
-        fmi2Status status = s->set_state[f](s->components[f], s->states[f]);
-        toc(s, GK_T_SET_STATE, began);
-        if (status > fmi2Warning) return fail(s, GK_SET_STATE, f, status);
+        double began;
+        fmi2Status status;
+        if (!algebraic(s, f)) {  /* an algebraic FMU: its outputs at the inputs, no step */
+            began = tic(s);
+            status = s->set_state[f](s->components[f], s->states[f]);
+            toc(s, GK_T_SET_STATE, began);
+            if (status > fmi2Warning) return fail(s, GK_SET_STATE, f, status);
+        }
         memcpy(s->in_values + i0, s->base_in + i0, (size_t)n_in * sizeof(double));
         s->in_values[i0 + l] = u + delta;
         delta = s->in_values[i0 + l] - u; /* the step as represented */
@@ -199,8 +214,13 @@ static int step_sensitivity(gk_system *s, int f) {
         status = s->set_real[f](s->components[f], s->in_vr + i0, (size_t)n_in, s->in_values + i0);
         toc(s, GK_T_SET_REAL, began);
         if (status > fmi2Warning) return fail(s, GK_SET_REAL, f, status);
-        s->sensitivity_steps++;
-        int rc = do_step(s, f);
+        int rc;
+        if (algebraic(s, f)) {
+            rc = read_outputs(s, f);
+        } else {
+            s->sensitivity_steps++;
+            rc = do_step(s, f);
+        }
         if (rc != GK_OK) return rc;
         for (int r = 0; r < n_out; r++)
             sens[r * n_in + l] = (s->out_values[o0 + r] - s->base_out[o0 + r]) / delta;
@@ -290,15 +310,39 @@ static int refresh_jacobian(gk_system *s, int *singular) {
     return GK_OK;
 }
 
+/* After convergence: each algebraic FMU's one doStep, with the inputs of the converged pass
+ * (still set), which must leave its connected outputs as that pass read them. */
+static int step_algebraic(gk_system *s) {
+    if (s->algebraic_fmu == NULL) return GK_OK;
+    for (int f = 0; f < s->n_fmus; f++) {
+        if (!s->algebraic_fmu[f]) continue;
+        int o0 = s->out_start[f], count = s->out_start[f + 1] - o0;
+        memcpy(s->frozen + o0, s->out_values + o0, (size_t)count * sizeof(double));
+        int rc = do_step(s, f);
+        if (rc != GK_OK) return rc;
+        for (int o = o0; o < o0 + count; o++)
+            if (memcmp(s->frozen + o, s->out_values + o, sizeof(double)) != 0) {
+                s->fail_index = o;
+                s->fail_value = s->out_values[o];
+                return fail(s, GK_NOT_ALGEBRAIC, f, 0);
+            }
+    }
+    return GK_OK;
+}
+
 static int implicit_step(gk_system *s) {
     int n = s->n_unknowns;
     for (int f = 0; f < s->n_fmus; f++) {
+        if (algebraic(s, f)) continue;  /* never rolled back: nothing to save */
         double began = tic(s);
         fmi2Status status = s->get_state[f](s->components[f], &s->states[f]);
         toc(s, GK_T_GET_STATE, began);
         if (status > fmi2Warning) return fail(s, GK_GET_STATE, f, status);
     }
-    if (n == 0) return interface_pass(s, s->guess, 0, s->produced);
+    if (n == 0) {
+        int rc = interface_pass(s, s->guess, 0, s->produced);
+        return rc == GK_OK ? step_algebraic(s) : rc;
+    }
     for (int k = 0; k < n; k++) s->guess[k] = 2.0 * s->previous[k] - s->older[k];
     int rollback = 0;
     for (int iteration = 0; iteration < s->max_iterations; iteration++) {
@@ -315,6 +359,8 @@ static int implicit_step(gk_system *s) {
         }
         if (!finite) break;
         if (converged) {
+            rc = step_algebraic(s);
+            if (rc != GK_OK) return rc;
             memcpy(s->older, s->previous, (size_t)n * sizeof(double));
             memcpy(s->previous, s->produced, (size_t)n * sizeof(double));
             /* a feed-through output was the mean over the step; report it at the end of

@@ -28,7 +28,10 @@ enum gk_failure {
     GK_GET_INTEGER = 6,    /* fmi2GetInteger failed (recording) */
     GK_NOT_CONVERGED = 7,  /* interface iteration: fail_index = unknown, fail_value = residual */
     GK_RUNAWAY = 8,        /* fail_index = connected output (flat), fail_value = its value */
-    GK_DIRECTIONAL = 9     /* fmi2GetDirectionalDerivative failed: fail_fmu, fail_status */
+    GK_DIRECTIONAL = 9,    /* fmi2GetDirectionalDerivative failed: fail_fmu, fail_status */
+    GK_NOT_ALGEBRAIC = 10  /* an algebraic FMU's output after its step differs from its value
+                            * at the same inputs before it: fail_fmu, fail_index = connected
+                            * output (flat), fail_value = its value after the step */
 };
 
 /* Slots of call_time: the FMI calls other than doStep, timed when `profile` is set. */
@@ -136,6 +139,15 @@ typedef struct {
      * conversion and ssc:LinearTransformation); both NULL when every connection is 1, 0 ---- */
     const double *in_factor;
     const double *in_offset;
+
+    /* ---- implicit scheme: algebraic_fmu[f] set (NULL: none) when every connected output of
+     * FMU f is a function of its inputs only (ModelStructure: no state, not time) and none
+     * is an unknown, e.g. a massless shaft. Within the iteration such an FMU is not stepped:
+     * a pass sets its inputs and reads its outputs (FMI 2.0 CS computes a feed-through output
+     * from the inputs set); after convergence it does its one doStep with the converged
+     * pass's inputs, checked to give the same outputs bit for bit (GK_NOT_ALGEBRAIC
+     * otherwise). Its state is never saved or restored. ---- */
+    const int *algebraic_fmu;
 } gk_system;
 
 /* Advance `steps` communication steps; with `rows` non-NULL, write one row of row_length
