@@ -163,6 +163,8 @@ def _overhead(folder: Path, stop: float, scheme: str, record: bool
 def _dostep_time(master: Master) -> float:
     """The doSteps' time [s] less the one clock read each timed interval holds."""
     dosteps = (master.iterations or master.steps) * len(master.instances)
+    # the implicit scheme's algebraic FMUs step once per step, not once per pass
+    dosteps -= (master.iterations - master.steps) * len(master.algebraic_fmus)
     return master.doStep_time() - dosteps * kernel.clock_cost()
 
 
@@ -199,7 +201,8 @@ def side_by_side(tmp: Path, stop: float) -> None:
           f"doStep less one clock read of {kernel.clock_cost() * 1e9:.0f} ns per call):")
     for scheme, record in (("implicit", False), ("implicit", True), ("jacobi", False)):
         overhead, loop, dostep, master = _overhead(folder, stop, scheme, record)
-        doSteps = (master.iterations or steps) * len(master.instances)
+        doSteps = ((master.iterations or steps) * len(master.instances)
+                   - (master.iterations - master.steps) * len(master.algebraic_fmus))
         what = f"{scheme}, " + ("recording every output every step" if record else
                                 "without recording")
         print(f"  {what:44s} {overhead:5.0%}  ({dostep:.3f} s doStep in a {loop:.3f} s loop; "

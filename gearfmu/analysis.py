@@ -23,6 +23,7 @@ Conventions
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -81,11 +82,15 @@ def _check_record(x, sample_spacing: float) -> np.ndarray:
     return x
 
 
+@functools.lru_cache(maxsize=16)
 def window_values(window: str, n: int) -> np.ndarray:
-    """Periodic window of length n ('hann' or 'rectangular')."""
+    """Periodic window of length n ('hann' or 'rectangular'), read-only: kept for the next
+    record of that length (a sweep's points; scipy takes longer to make it than the FFT)."""
     if window not in WINDOWS:
         raise ValueError(f"window = {window!r}: allowed one of {WINDOWS}")
-    return sps.get_window("boxcar" if window == "rectangular" else window, n, fftbins=True)
+    values = sps.get_window("boxcar" if window == "rectangular" else window, n, fftbins=True)
+    values.flags.writeable = False
+    return values
 
 
 def amplitude_spectrum(signal, sample_spacing: float, window: str = "hann",
@@ -230,7 +235,12 @@ def crest_factor(signal) -> float:
 
 def kurtosis(signal) -> float:
     """Pearson kurtosis E[(x − mean)⁴]/σ⁴: 3 for a Gaussian, 1.5 for a sinusoid."""
-    return float(stats.kurtosis(np.asarray(signal, dtype=float), fisher=False, bias=True))
+    return float(_kurtosis(np.asarray(signal, dtype=float), fisher=False, bias=True))
+
+
+#: scipy's kurtosis without its axis/nan-policy wrapper, which takes twice as long as the
+#: computation on a record (the same arithmetic: the same bits, NaN propagated alike).
+_kurtosis = getattr(stats.kurtosis, "__wrapped__", stats.kurtosis)
 
 
 def indicators(signal) -> Indicators:

@@ -29,7 +29,14 @@ from typing import Any
 
 from .config import Point, RunSettings, SweepConfig, load_config
 from .runner import PointOutcome, failure, run_point
-from .store import check_store, finished_points, open_store, write_outcome, writer_lock
+from .store import (
+    check_store,
+    finished_points,
+    open_store,
+    schema,
+    write_outcome,
+    writer_lock,
+)
 
 #: Points submitted ahead of the results, per worker: enough to keep every worker busy while
 #: the main process writes a row, few enough that Ctrl-C drops little work.
@@ -259,11 +266,12 @@ def _run(config: SweepConfig, out: Path, manifest: dict[str, Any], client, worke
         outcomes = _local(config.fmu.path, pending, config.run, n)
     started = time.perf_counter()
     computed = failed = 0
+    table_schema = schema(manifest)  # once: the same for every row
     bar = _progress(len(config.points), skipped, progress, f"sweep on {executor}: ")
     try:
         for outcome in outcomes if pending else ():
             with _whole_write():
-                write_outcome(out, manifest, outcome)
+                write_outcome(out, manifest, outcome, table_schema)
             computed += 1
             failed += outcome.row["status"] != "ok"
             bar.set_postfix_str(f"{failed} failed", refresh=False)

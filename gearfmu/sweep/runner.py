@@ -340,7 +340,16 @@ def _this_process():
 
 
 def _rss_mb() -> float:
-    return _this_process()[0].memory_info().rss / 2**20
+    """The process' resident set [MiB]: on Linux from /proc/self/statm, what psutil reads
+    too, in 20 µs instead of psutil's 0.3-0.5 ms per point."""
+    try:
+        with open("/proc/self/statm", "rb") as statm:
+            return int(statm.read().split()[1]) * _PAGE / 2**20
+    except (OSError, IndexError, ValueError):
+        return _this_process()[0].memory_info().rss / 2**20
+
+
+_PAGE = os.sysconf("SC_PAGE_SIZE") if hasattr(os, "sysconf") else 4096
 
 
 def _row(point_id: str, values: dict[str, float | int]) -> dict[str, Any]:

@@ -399,20 +399,27 @@ def schema(manifest: dict[str, Any]):
     return pa.schema(fields, metadata=meta)
 
 
-def write_outcome(out: Path, manifest: dict[str, Any], outcome: PointOutcome) -> None:
-    """Signals first, then the row: the row's presence marks the point as finished."""
+def write_outcome(out: Path, manifest: dict[str, Any], outcome: PointOutcome,
+                  table_schema=None) -> None:
+    """Signals first, then the row: the row's presence marks the point as finished.
+    `table_schema`: schema(manifest), if the caller made it once for many rows."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     point = outcome.row["point_id"]
     if outcome.signals is not None:
         write_signals(out, point, outcome.signals, outcome.signal_attributes)
-    table_schema = schema(manifest)
+    if table_schema is None:
+        table_schema = schema(manifest)
     row = {name: [outcome.row.get(name)] for name in table_schema.names}
     table = pa.Table.from_pydict(row, schema=table_schema)
-    # Uncompressed: a one-row file gains nothing from a codec, which would double the write.
+    # Uncompressed, plain-encoded, without column statistics: a one-row file gains nothing
+    # from a codec, a dictionary or min/max (nothing filters on them), which would double
+    # (codec) or more than halve (dictionary and statistics: 3.6 -> 1.6 ms) the write's CPU
+    # time, the sweep's process' main cost per point; the values read back are the same.
     atomic_write(Path(out) / POINTS / f"{point}.parquet",
-                 lambda p: pq.write_table(table, p, compression="none"))
+                 lambda p: pq.write_table(table, p, compression="none", use_dictionary=False,
+                                          write_statistics=False))
 
 
 def write_signals(out: Path, point: str, signals: dict[str, np.ndarray],
