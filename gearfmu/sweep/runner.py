@@ -158,13 +158,18 @@ def _fmu_file(fmu: str | bytes) -> Path:
 
 
 def _instance(fmu: str | bytes) -> _Instance:
-    key = fmu if isinstance(fmu, str) else hashlib.sha256(fmu).hexdigest()
     cached = getattr(_local, "instance", None)
+    # a Dask worker hands every point the same scattered bytes object: no hash per point
+    if cached is not None and fmu is _local.source:
+        return cached
+    key = fmu if isinstance(fmu, str) else hashlib.sha256(fmu).hexdigest()
     if cached is not None and _local.key == key:
+        _local.source = fmu
         return cached
     if cached is not None:
         _discard_instance()
     _local.instance, _local.key = _Instance(_fmu_file(fmu)), key
+    _local.source = fmu  # kept alive, so that its identity stands for its content
     _instances.add(_local.instance)
     return _local.instance
 
