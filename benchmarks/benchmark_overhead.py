@@ -7,15 +7,16 @@ a sweep point's beyond its FMU simulation, and the command line's start-up.
 1. **Implicit scheme** (docs/cosimulation.md, "Overhead"): 1 s of system_examples/
    case1_dyno_alpha1 at 1e-4 s in the step kernel, without recording and recording every
    output every step into a 500-row buffer reused chunk after chunk, as `runner.run` does.
-   Overhead = (loop wall time − Σ doStep time) / Σ doStep time. The loop is timed in runs
-   that read no clock inside the kernel (`Master.timing("none")`), Σ doStep in runs timing
-   every doStep (two clock reads each), less the one clock read each timed interval holds
-   (`kernel.clock_cost()`). On a shared machine a run is preempted now and then: each run is
-   timed chunk by chunk (500 steps, the runner's chunk) and every chunk's time is the fastest
-   of `--repeats` runs (loop and doStep alike), so that a preemption costs one chunk of one
-   run, not the figure. The same with the algebraic FMUs (the shafts) stepped in every pass
-   and rolled back like the others, as the kernel did before (`algebraic_fmu` NULL), and
-   with lockstep Jacobi for scale; then where the overhead goes (a run timing every FMI call).
+   Overhead = (loop wall time − Σ doStep time) / Σ doStep time. Two masters of the same run
+   are advanced alternately 100 steps at a time: one reads no clock inside the kernel
+   (`Master.timing("none")`; its `gk_advance` call is timed, no Python around it), the other
+   times every doStep (two clock reads each, less the one each timed interval holds,
+   `kernel.clock_cost()` measured beside every pair). On a shared machine a pair in which the
+   thread was preempted (an involuntary context switch, getrusage) is dropped; the figure is
+   the median of the pairs' ratios over `--repeats` runs, with its quartiles. The same with
+   the algebraic FMUs (the shafts) stepped in every pass and rolled back like the others, as
+   the kernel did before (`algebraic_fmu` NULL), and with lockstep Jacobi for scale; then
+   where the overhead goes (a run timing every FMI call).
 2. **Sweep** (docs/sweep.md, "Measured: throughput, overhead, memory"):
    benchmarks/benchmark_sweep.py's fixed sweep with 1 and 2 workers on the local pool and on
    a Dask LocalCluster, overhead = (wall per point − FMU simulation per point) / FMU
