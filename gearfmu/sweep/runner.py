@@ -158,13 +158,18 @@ def _fmu_file(fmu: str | bytes) -> Path:
 
 
 def _instance(fmu: str | bytes) -> _Instance:
-    key = fmu if isinstance(fmu, str) else hashlib.sha256(fmu).hexdigest()
     cached = getattr(_local, "instance", None)
+    # a Dask worker hands every point the same scattered bytes object: no hash per point
+    if cached is not None and fmu is _local.source:
+        return cached
+    key = fmu if isinstance(fmu, str) else hashlib.sha256(fmu).hexdigest()
     if cached is not None and _local.key == key:
+        _local.source = fmu
         return cached
     if cached is not None:
         _discard_instance()
     _local.instance, _local.key = _Instance(_fmu_file(fmu)), key
+    _local.source = fmu  # kept alive, so that its identity stands for its content
     _instances.add(_local.instance)
     return _local.instance
 
@@ -340,7 +345,16 @@ def _this_process():
 
 
 def _rss_mb() -> float:
-    return _this_process()[0].memory_info().rss / 2**20
+    """The process' resident set [MiB]: on Linux from /proc/self/statm, what psutil reads
+    too, in 20 µs instead of psutil's 0.3-0.5 ms per point."""
+    try:
+        with open("/proc/self/statm", "rb") as statm:
+            return int(statm.read().split()[1]) * _PAGE / 2**20
+    except (OSError, IndexError, ValueError):
+        return _this_process()[0].memory_info().rss / 2**20
+
+
+_PAGE = os.sysconf("SC_PAGE_SIZE") if hasattr(os, "sysconf") else 4096
 
 
 def _row(point_id: str, values: dict[str, float | int]) -> dict[str, Any]:
