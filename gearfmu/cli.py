@@ -181,16 +181,21 @@ def _system(args: argparse.Namespace) -> int:
         result = runner.run(args.system, args.out, step=args.step, stop=args.stop,
                             scheme=args.scheme, plot=tuple(args.plot or ()),
                             progress=not args.quiet, output_interval=args.output_interval,
-                            max_steps=args.max_steps, engine=args.engine, strict=args.strict)
+                            max_steps=args.max_steps, engine=args.engine, strict=args.strict,
+                            mode=args.mode, rtol=args.rtol, atol=args.atol)
     except runner.DivergenceError as exc:
         print(f"gearfmu system run: diverged: {exc}", file=sys.stderr)
         return EXIT_FAILED
     except BuildError as exc:  # the master's step kernel could not be compiled
         print(f"gearfmu system run: error: {exc}", file=sys.stderr)
         return EXIT_FAILED
-    print(f"wrote {result.csv} ({len(result.time)} rows of {result.steps} steps, "
-          f"{result.wall_time:.2f} s wall, "
-          f"{result.dostep_time / result.wall_time:.0%} of it in the FMUs' doStep)")
+    if args.mode == "me":  # iterations: the right-hand side evaluations
+        print(f"wrote {result.csv} ({len(result.time)} rows; {result.steps} integrator steps, "
+              f"{result.iterations} evaluations, {result.wall_time:.2f} s wall)")
+    else:
+        print(f"wrote {result.csv} ({len(result.time)} rows of {result.steps} steps, "
+              f"{result.wall_time:.2f} s wall, "
+              f"{result.dostep_time / result.wall_time:.0%} of it in the FMUs' doStep)")
     print(f"wrote {result.summary}" + (f" and {result.figure}" if result.figure else ""))
     for name, stats in json.loads(result.summary.read_text())["discrete"].items():
         print(events.summary_line(name, stats))
@@ -307,6 +312,14 @@ def _parser() -> argparse.ArgumentParser:
                    "ecos' fixed-step lockstep (gearfmu.drivetrain.engines)")
     r.add_argument("--strict", action="store_true",
                    help="an input that nothing drives or sets is an error (default: a warning)")
+    r.add_argument("--mode", choices=("cs", "me"), default="cs",
+                   help="cs: co-simulation of the FMUs' Co-Simulation interfaces (default); me: "
+                   "strong coupling of their Model Exchange interfaces in one ODE")
+    r.add_argument("--rtol", type=float, metavar="TOL",
+                   help="--mode me: relative tolerance of the integrator (default 1e-8)")
+    r.add_argument("--atol", type=float, metavar="TOL",
+                   help="--mode me: absolute tolerance per unit of each state's nominal "
+                   "(default 1e-8)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--out", default="out/system", metavar="DIR")
     i = actions.add_parser("init", help="write the static equilibrium of a rig of the "

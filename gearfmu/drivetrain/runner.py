@@ -159,7 +159,8 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
         stop: float | None = None, scheme: str | None = None,
         plot: tuple[str, ...] | None = None, progress: bool = True,
         output_interval: float | None = None, max_steps: int = DEFAULT_MAX_STEPS,
-        engine: str = "gearfmu", strict: bool = False) -> RunResult:
+        engine: str = "gearfmu", strict: bool = False, mode: str = "cs",
+        rtol: float | None = None, atol: float | None = None) -> RunResult:
     """Run a system file on `engine` (gearfmu's master; libcosim's or ecos' fixed-step
     lockstep); results every `output_interval` [s] (a whole multiple of the step;
     default: the SSD's, else every step). Raises SystemError_ (bad file or setting, more
@@ -168,17 +169,33 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
     was computed). What the run extracted is removed when it returns or raises."""
     if engine not in ENGINES:
         raise SystemError_(f"unknown engine {engine!r}: one of {', '.join(ENGINES)}")
+    _check_mode(mode, engine, rtol, atol)  # --mode me: gearfmu.drivetrain.strong
     system = read_system(path)
     try:
         return _run(system, Path(out), step, stop, scheme, plot, progress, output_interval,
-                    max_steps, engine, strict)
+                    max_steps, engine, strict, mode, rtol, atol)
     finally:
         system.close()
 
 
+def _check_mode(mode: str, engine: str, rtol: float | None, atol: float | None) -> None:
+    """--mode and its tolerances, refused in one line before the system is read."""
+    from .strong import MODES, check_tolerances
+
+    if mode not in MODES:
+        raise SystemError_(f"unknown mode {mode!r}: one of {', '.join(MODES)}")
+    if mode == "cs" and (rtol is not None or atol is not None):
+        raise SystemError_("--rtol and --atol are the tolerances of --mode me")
+    if mode == "me":
+        if engine != "gearfmu":
+            raise SystemError_(f"--mode me runs on gearfmu's engine only, not {engine}")
+        check_tolerances(rtol, atol)
+
+
 def _run(system: System, out: Path, step: float | None, stop: float | None, scheme: str | None,
          plot: tuple[str, ...] | None, progress: bool, output_interval: float | None,
-         max_steps: int, engine: str = "gearfmu", strict: bool = False) -> RunResult:
+         max_steps: int, engine: str = "gearfmu", strict: bool = False, mode: str = "cs",
+         rtol: float | None = None, atol: float | None = None) -> RunResult:
     from ..simulate import SimulationError, steps_per_output
 
     settings = system.settings
@@ -203,7 +220,7 @@ def _run(system: System, out: Path, step: float | None, stop: float | None, sche
     if round(span) < 1:
         raise SystemError_(f"{system.path}: the run from {start:g} to {stop:g} s is shorter "
                            f"than one step of {step:g} s")
-    steps, last = _whole_steps(system, start, stop, step, engine)
+    steps, last = _whole_steps(system, start, stop, step, engine) if mode == "cs" else (0, 0.)
     scheme = scheme or settings.scheme or DEFAULT_SCHEME
     chosen = tuple(dict.fromkeys(plot)) if plot else settings.plot or default_plot(system)
     if len(chosen) > MAX_PLOTS:  # a panel each: a hostile list would draw for hours
@@ -226,6 +243,11 @@ def _run(system: System, out: Path, step: float | None, stop: float | None, sche
     files = [out / f"{stem}{suffix}" for suffix in (".csv", ".json", ".png")]
     if any(f.resolve().parent != out.resolve() for f in files):  # cannot happen: kept so
         raise SystemError_(f"{system.path}: output name {stem!r} leaves {out}")
+    if mode == "me":  # strong coupling of Model Exchange FMUs (no communication step)
+        from . import strong
+
+        return strong.run(system, files, start, stop, every * step, chosen, progress,
+                          max_steps, rtol, atol)
     if engine != "gearfmu":
         return _other_engine(system, engine, files, step, stop, chosen, every, steps)
     master = Master(system, step, scheme)

@@ -19,6 +19,7 @@ readable error before the FMU sees it.
 
 from __future__ import annotations
 
+import ctypes
 import logging
 import os
 import shutil
@@ -272,6 +273,27 @@ class Instance:
 
     def __exit__(self, *exc: object) -> None:
         self.free()
+
+    # ---- Model Exchange ----------------------------------------------------------------------
+    def continuous_states(self) -> list[float]:
+        """The continuous states (Model Exchange, FMI 2.0)."""
+        import numpy as np
+
+        x = np.zeros(self.interface.number_of_states)
+        self._call("fmi2GetContinuousStates", lambda: self.fmu.getContinuousStates(
+            x.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), x.size))
+        return x.tolist()
+
+    def nominals(self) -> list[float]:
+        """The nominal values of the continuous states (Model Exchange, FMI 2.0): the scale
+        of each state's absolute error."""
+        import numpy as np
+
+        x = np.zeros(self.interface.number_of_states)
+        self._call("fmi2GetNominalsOfContinuousStates",
+                   lambda: self.fmu.getNominalsOfContinuousStates(
+                       x.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), x.size))
+        return x.tolist()
 
     # ---- FMU states ------------------------------------------------------------------------
     def _needs_state(self) -> None:

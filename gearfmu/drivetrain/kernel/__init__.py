@@ -26,7 +26,7 @@ from pathlib import Path
 from ...build import toolchain
 
 HERE = Path(__file__).resolve().parent
-SOURCES = ("step_kernel.c", "step_kernel.h")
+SOURCES = ("step_kernel.c", "step_kernel.h", "strong_kernel.c")  # strong_kernel: --mode me
 #: FMI headers the kernel includes (from the installed fmpy, as for the FMUs).
 FMI_HEADERS = ("fmi2FunctionTypes.h", "fmi2TypesPlatform.h", "fmi3FunctionTypes.h",
                "fmi3PlatformTypes.h")
@@ -146,7 +146,8 @@ def _command(check: Path) -> tuple[list[str], list[str], list[Path]]:
     inputs = [HERE / name for name in SOURCES] + [include / name for name in FMI_HEADERS]
     compiler = platform.require_compiler()
     command = [*compiler, *platform.cflags, f"-I{include}", f"-I{HERE}",
-               *toolchain.prefix_maps(HERE, include), str(HERE / "step_kernel.c"), str(check),
+               *toolchain.prefix_maps(HERE, include), str(HERE / "step_kernel.c"),
+               str(HERE / "strong_kernel.c"), str(check),
                *platform.ldflags, "-o"]
     return command, [*compiler, *platform.cflags, *platform.ldflags], inputs
 

@@ -1,0 +1,574 @@
+"""`gearfmu system run --mode me`: strong coupling of FMI 2.0 Model Exchange FMUs
+(docs/cosimulation.md, "Strong coupling of Model Exchange FMUs"; OMSimulator's "SC" mode).
+
+The continuous states of every component are one ODE. At every evaluation of its right-hand
+side the compiled kernel (kernel/strong_kernel.c) sets time and states of every FMU, reads the
+connected outputs that depend on no input, then sets inputs and reads the feed-through outputs
+FMU after FMU in dependency order (a loop through feed-through outputs: Newton's method on the
+torn inputs), and reads the derivatives. It integrates by Dormand-Prince 5(4) with its dense
+output, watches the event indicators of all FMUs after every step, locates a crossing on the
+dense output and runs every FMU's event iteration there (and at time events and where
+fmi2CompletedIntegratorStep asks for one); the outputs are recorded on the output grid from
+the dense output, the rows a co-simulation run records (`Master.recorded`'s order).
+
+This module builds the kernel's tables over the host layer's Model Exchange instances,
+initialises the FMUs, and writes the results with the runner's recorder. What it cannot run is
+refused in one line before any FMU is instantiated: a component without Model Exchange, an FMI
+3.0 FMU, an Integer/Boolean/String connection, a set-point ramp.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import functools
+import json
+import math
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .. import safezip
+from ..host import Fmu, Instance, InterfaceError
+from . import kernel
+from .master import DivergenceError, _first_loop
+from .schedule import Change, Ramp
+from .ssp import Port, System, SystemError_
+
+MODES = ("cs", "me")
+DEFAULT_MODE = "cs"
+#: Default tolerances of the integrator: relative, and absolute per unit of each state's
+#: nominal (fmi2GetNominalsOfContinuousStates: the FMUs' own absolute tolerance per unit of
+#: relative tolerance), so that atol_i = atol * nominal_i.
+DEFAULT_RTOL = 1e-8
+DEFAULT_ATOL = 1e-8
+#: Event location: the crossing is bracketed to this time [s].
+EVENT_TOL = 1e-12
+#: Smallest step before the run is given up [s].
+MIN_STEP = 1e-14
+#: Algebraic loops: Newton iterations and the tolerance (max-norm, relative).
+MAX_NEWTON = 20
+NEWTON_TOL = 1e-12
+#: Located crossings kept for the JSON (each: time, component, indicator).
+EVENT_LOG = 100_000
+#: Rows the kernel writes per call (and the CSV is flushed after).
+CHUNK_ROWS = 500
+
+FAILURES = ("OK", "call", "step size", "max steps", "loop", "events", "terminate",
+            "not finite")
+CALLS = ("fmi2SetTime", "fmi2SetContinuousStates", "fmi2GetContinuousStates",
+         "fmi2GetDerivatives", "fmi2GetEventIndicators", "fmi2SetReal", "fmi2GetReal",
+         "fmi2GetInteger", "fmi2GetBoolean", "fmi2EnterEventMode", "fmi2NewDiscreteStates",
+         "fmi2EnterContinuousTimeMode", "fmi2CompletedIntegratorStep")
+#: The function tables of sk_system, by FMI 2.0 symbol, in the structure's order.
+FUNCTIONS = (("set_time", "fmi2SetTime"), ("set_states", "fmi2SetContinuousStates"),
+             ("get_states", "fmi2GetContinuousStates"),
+             ("get_derivatives", "fmi2GetDerivatives"),
+             ("get_indicators", "fmi2GetEventIndicators"), ("set_real", "fmi2SetReal"),
+             ("get_real", "fmi2GetReal"), ("get_integer", "fmi2GetInteger"),
+             ("get_boolean", "fmi2GetBoolean"), ("enter_event", "fmi2EnterEventMode"),
+             ("new_discrete", "fmi2NewDiscreteStates"),
+             ("enter_continuous", "fmi2EnterContinuousTimeMode"),
+             ("completed_step", "fmi2CompletedIntegratorStep"))
+_STATUS = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
+
+_p, _i, _d, _ll = ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_longlong
+
+
+class StrongSystem(ctypes.Structure):
+    """sk_system of strong_kernel.c, field by field (checked against sk_offsets())."""
+
+    _fields_ = [
+        ("n_fmus", _i), ("components", _p), *((name, _p) for name, _ in FUNCTIONS),
+        ("x_start", _p), ("z_start", _p), ("n_x", _i), ("n_z", _i), ("order", _p),
+        ("out_start", _p), ("out_split", _p), ("out_vr", _p), ("out_values", _p),
+        ("in_start", _p), ("in_vr", _p), ("in_source", _p), ("in_factor", _p),
+        ("in_offset", _p), ("in_values", _p), ("n_tear", _i), ("in_torn", _p),
+        ("tear_output", _p), ("tear", _p), ("tear_residual", _p), ("tear_jacobian", _p),
+        ("tear_work", _p), ("tear_pivots", _p), ("max_newton", _i), ("newton_tol", _d),
+        ("rec_real_start", _p), ("rec_int_start", _p), ("rec_bool_start", _p),
+        ("rec_real_vr", _p), ("rec_int_vr", _p), ("rec_bool_vr", _p), ("rec_buffer", _p),
+        ("row_length", _i), ("rtol", _d), ("atol", _p), ("h_max", _d), ("h_min", _d),
+        ("h", _d), ("event_tol", _d), ("t", _d), ("t_start", _d), ("interval", _d),
+        ("next_row", _ll), ("max_steps", _ll), ("x", _p), ("x_new", _p), ("x_probe", _p),
+        ("stage", _p), ("k", _p), ("z", _p), ("z_new", _p), ("z_probe", _p), ("z_low", _p),
+        ("z_mid", _p), ("out_before", _p),
+        ("restart", _i), ("next_time_event", _d), ("n_rhs", _ll), ("n_steps", _ll),
+        ("n_rejected", _ll), ("n_state_events", _ll), ("n_time_events", _ll),
+        ("n_step_events", _ll), ("n_external_events", _ll), ("n_passes", _ll),
+        ("n_newton", _ll), ("log_capacity", _ll), ("n_log", _ll), ("log_time", _p),
+        ("log_fmu", _p), ("log_indicator", _p), ("fail_code", _i), ("fail_fmu", _i),
+        ("fail_call", _i), ("fail_status", _i), ("fail_index", _i), ("fail_time", _d),
+        ("fail_value", _d),
+    ]
+
+
+@functools.cache
+def library() -> ctypes.CDLL:
+    """The kernel library with the sk_* functions, its sk_system layout checked."""
+    lib = kernel.library()
+    lib.sk_advance.argtypes = [_p, _d, _p, _ll, ctypes.POINTER(_ll)]
+    lib.sk_start.argtypes = [_p, _p]
+    lib.sk_external_event.argtypes = [_p]
+    lib.sk_system_size.restype = ctypes.c_size_t
+    lib.sk_offsets.argtypes = [_p]
+    offsets = (ctypes.c_size_t * (len(StrongSystem._fields_) + 8))()
+    count = lib.sk_offsets(offsets)
+    mirror = [getattr(StrongSystem, name).offset for name, _ in StrongSystem._fields_]
+    if (lib.sk_system_size() != ctypes.sizeof(StrongSystem) or count != len(mirror)
+            or list(offsets[:count]) != mirror):
+        raise kernel.toolchain.BuildError("strong kernel: sk_system and its ctypes mirror "
+                                          "StrongSystem differ")
+    return lib
+
+
+def check_tolerances(rtol: float | None, atol: float | None) -> tuple[float, float]:
+    """(rtol, atol) with the defaults, or SystemError_ in one line."""
+    rtol = DEFAULT_RTOL if rtol is None else rtol
+    atol = DEFAULT_ATOL if atol is None else atol
+    if not (isinstance(rtol, int | float) and math.isfinite(rtol) and 1e-14 <= rtol < 1):
+        raise SystemError_(f"--rtol {rtol!r}: a relative tolerance in [1e-14, 1)")
+    if not (isinstance(atol, int | float) and math.isfinite(atol) and 0 < atol < 1):
+        raise SystemError_(f"--atol {atol!r}: an absolute tolerance per unit of each state's "
+                           "nominal value, in (0, 1)")
+    return float(rtol), float(atol)
+
+
+@dataclass
+class _Component:
+    name: str
+    host: Instance
+    vrs: dict[str, int]
+    types: dict[str, str]
+    units: dict[str, str | None]
+    outputs: list[str]
+    feedthrough: frozenset[str]
+    n_x: int
+    n_z: int
+
+
+class Coupled:
+    """The Model Exchange FMUs of a System as one ODE on the strong kernel."""
+
+    def __init__(self, system: System, rtol: float, atol: float, interval: float,
+                 max_steps: int) -> None:
+        self.system, self.rtol, self.atol = system, rtol, atol
+        self._lib = library()  # compiled on first use: a missing compiler fails here
+        self._unzipped: list = []
+        self.components: dict[str, _Component] = {}
+        self._closed = False
+        try:
+            self._setup(interval, max_steps)
+        except BaseException:
+            self.close()
+            raise
+
+    # ---- refusals and set-up -------------------------------------------------------------
+    def _open(self) -> dict[str, Fmu]:
+        system, opened, fmus = self.system, {}, {}
+        for name, component in system.components.items():
+            if component.fmu not in opened:
+                try:
+                    folder = safezip.extract_fmu(component.fmu)
+                except safezip.ArchiveError as exc:
+                    raise SystemError_(f"{system.path}: Component {name!r}: {exc}") from None
+                self._unzipped.append(folder)
+                try:
+                    opened[component.fmu] = Fmu(folder, validate=False)
+                except InterfaceError as exc:
+                    raise SystemError_(f"{system.path}: Component {name!r}: {exc}") from None
+            fmus[name] = opened[component.fmu]
+        for name, fmu in fmus.items():
+            interface, file = fmu.interface, system.components[name].fmu.name
+            if interface.model_exchange is None:
+                raise SystemError_(f"{system.path}: Component {name!r}: {file} has no Model "
+                                   "Exchange interface (--mode me couples Model Exchange FMUs;"
+                                   " run it with --mode cs)")
+            if not interface.fmi_version.startswith("2"):
+                raise SystemError_(f"{system.path}: Component {name!r}: {file} is FMI "
+                                   f"{interface.fmi_version}: --mode me runs FMI 2.0 Model "
+                                   "Exchange FMUs (run it with --mode cs)")
+        return fmus
+
+    def _setup(self, interval: float, max_steps: int) -> None:
+        system = self.system
+        for event in system.settings.schedule:
+            if isinstance(event, Ramp):
+                raise SystemError_(f"{system.path}: the set-point ramp of {event.port} "
+                                   f"({event.start:g} to {event.stop:g} s) is not supported by"
+                                   " --mode me (steps are; run it with --mode cs)")
+        fmus = self._open()
+        for name, fmu in fmus.items():
+            interface = fmu.interface
+            self.components[name] = _Component(
+                name, None, {v.name: v.value_reference for v in interface.variables},  # type: ignore[arg-type]
+                {v.name: v.type for v in interface.variables},
+                {v.name: v.unit or None for v in interface.variables},
+                interface.names("output"), interface.feedthrough,
+                interface.number_of_states, interface.number_of_event_indicators)
+        for c in system.connections:
+            kinds = (self.components[c.source.component].types[c.source.variable],
+                     self.components[c.target.component].types[c.target.variable])
+            if kinds != ("Real", "Real"):
+                raise SystemError_(f"{system.path}: Connection {c.source} -> {c.target}: "
+                                   f"{kinds[0]} -> {kinds[1]}: --mode me connects Real "
+                                   "variables only (run it with --mode cs)")
+        self._links = [(c.source, c.target, c.transform or (1.0, 0.0))
+                       for c in system.connections]
+        self._order, self._torn = self._dependency_order()
+        for name, fmu in fmus.items():
+            try:
+                self.components[name].host = fmu.instantiate("ModelExchange", name)
+            except InterfaceError as exc:
+                raise SystemError_(f"{system.path}: Component {name!r}: {exc}") from None
+        self._initialise()
+        self._tables(interval, max_steps)
+
+    def _dependency_order(self) -> tuple[list[str], set[tuple[Port, Port]]]:
+        """Components with every feed-through source before what it drives; a loop through
+        feed-through outputs is broken at its first component in declaration order, whose
+        inputs from the loop become the torn unknowns of Newton's method."""
+        before: dict[str, set[str]] = {n: set() for n in self.components}
+        for source, target, _ in self._links:
+            if source.variable in self.components[source.component].feedthrough:
+                before[target.component].add(source.component)
+        order: list[str] = []
+        torn: set[tuple[Port, Port]] = set()
+        pending = dict(before)
+        while pending:
+            ready = [n for n, deps in pending.items() if deps <= set(order)]
+            if not ready:
+                first = _first_loop(pending)[0]
+                waits = pending[first] - set(order)
+                torn |= {(s, t) for s, t, _ in self._links if t.component == first
+                         and s.component in waits
+                         and s.variable in self.components[s.component].feedthrough}
+                ready = [first]
+            order += ready
+            for n in ready:
+                del pending[n]
+        return order, torn
+
+    def _set(self, name: str, values: dict[str, object]) -> None:
+        try:
+            self.components[name].host.set(values, where=f"{self.system.path}: Component "
+                                                         f"{name!r}")
+        except InterfaceError as exc:
+            raise SystemError_(str(exc)) from None
+
+    def _initialise(self) -> None:
+        t0 = self.system.settings.start_time
+        for name, comp in self.components.items():
+            values = self.system.components[name].start_values
+            self._set(name, values)
+            try:
+                comp.host.enter_initialisation(t0)
+            except InterfaceError as exc:
+                raise DivergenceError(f"FMU {name!r}: initialisation failed: {exc}") from None
+            self._set(name, values)
+        for _ in range(2):  # feed-through outputs settle in two sweeps, as in the master
+            for name in self._order:
+                for source, target, (factor, offset) in self._links:
+                    if target.component == name:
+                        value = self.components[source.component].host.get([source.variable])
+                        self.components[name].host.fmu.setReal(
+                            [self.components[name].vrs[target.variable]],
+                            [factor * float(value[0]) + offset])
+        for name, comp in self.components.items():
+            try:
+                comp.host.exit_initialisation()
+            except InterfaceError as exc:
+                raise DivergenceError(f"FMU {name!r}: initialisation failed: {exc}") from None
+
+    def _tables(self, interval: float, max_steps: int) -> None:
+        comps = list(self.components.values())
+        index = {c.name: f for f, c in enumerate(comps)}
+        keep = self._keep = []
+        k = self._k = StrongSystem()
+
+        def array(values, dtype) -> int:
+            a = np.ascontiguousarray(values, dtype=dtype)
+            if a.size == 0:
+                a = np.zeros(1, dtype=dtype)  # never read, but a valid address
+            keep.append(a)
+            return a.ctypes.data
+
+        def starts(counts: list[int]) -> int:
+            return array(np.concatenate([[0], np.cumsum(counts)]), np.int32)
+
+        def address(library, symbol: str) -> int:
+            return ctypes.cast(getattr(library, symbol), ctypes.c_void_p).value
+
+        n = len(comps)
+        k.n_fmus = n
+        k.components = array([c.host.fmu.component for c in comps], np.uintp)
+        for field, symbol in FUNCTIONS:
+            setattr(k, field, array([address(c.host.fmu.dll, symbol) for c in comps], np.uintp))
+        k.x_start, k.z_start = starts([c.n_x for c in comps]), starts([c.n_z for c in comps])
+        n_x, n_z = sum(c.n_x for c in comps), sum(c.n_z for c in comps)
+        k.n_x, k.n_z = n_x, n_z
+        k.order = array([index[name] for name in self._order], np.int32)
+        # connected outputs: per FMU the state outputs, then the feed-through ones
+        flat: list[Port] = []
+        split = []
+        for c in comps:
+            sources = list(dict.fromkeys(s.variable for s, _, _ in self._links
+                                         if s.component == c.name))
+            plain = [v for v in sources if v not in c.feedthrough]
+            split.append(len(flat) + len(plain))
+            flat += [Port(c.name, v) for v in plain + [v for v in sources if v in c.feedthrough]]
+        self._flat = flat
+        at = {p: j for j, p in enumerate(flat)}
+        k.out_start = starts([sum(p.component == c.name for p in flat) for c in comps])
+        k.out_split = array(split, np.int32)
+        k.out_vr = array([self.components[p.component].vrs[p.variable] for p in flat], np.uint32)
+        self._out_values = np.zeros(max(len(flat), 1))
+        k.out_values = self._out_values.ctypes.data
+        inputs = [(s, t, tr) for c in comps for s, t, tr in self._links if t.component == c.name]
+        k.in_start = starts([sum(t.component == c.name for _, t, _ in inputs) for c in comps])
+        k.in_vr = array([self.components[t.component].vrs[t.variable] for _, t, _ in inputs],
+                        np.uint32)
+        k.in_source = array([at[s] for s, _, _ in inputs], np.int32)
+        k.in_factor = array([tr[0] for _, _, tr in inputs], np.float64)
+        k.in_offset = array([tr[1] for _, _, tr in inputs], np.float64)
+        k.in_values = array(np.zeros(len(inputs)), np.float64)
+        torn = [(s, t) for s, t, _ in inputs if (s, t) in self._torn]
+        tear_sources = list(dict.fromkeys(s for s, _ in torn))
+        k.n_tear = len(tear_sources)
+        k.in_torn = array([tear_sources.index(s) if (s, t) in self._torn else -1
+                           for s, t, _ in inputs], np.int32)
+        k.tear_output = array([at[s] for s in tear_sources], np.int32)
+        n_tear = max(len(tear_sources), 1)
+        for name in ("tear", "tear_residual", "tear_work"):
+            setattr(k, name, array(np.zeros(n_tear), np.float64))
+        k.tear_jacobian = array(np.zeros(n_tear * n_tear), np.float64)
+        k.tear_pivots = array(np.zeros(n_tear), np.int32)
+        k.max_newton, k.newton_tol = MAX_NEWTON, NEWTON_TOL
+        # recording: Master.recorded()'s order
+        self._record = {c.name: ([v for v in c.outputs if c.types[v] == "Real"],
+                                 [v for v in c.outputs if c.types[v] in ("Integer",
+                                                                         "Enumeration")],
+                                 [v for v in c.outputs if c.types[v] == "Boolean"])
+                        for c in comps}
+        for j, field in enumerate(("rec_real", "rec_int", "rec_bool")):
+            setattr(k, f"{field}_start", starts([len(self._record[c.name][j]) for c in comps]))
+            setattr(k, f"{field}_vr", array([c.vrs[v] for c in comps
+                                             for v in self._record[c.name][j]], np.uint32))
+        k.rec_buffer = array(np.zeros(max(len(c.outputs) for c in comps) + 1), np.int32)
+        self.row_length = 1 + sum(len(r) + len(i) + len(b) for r, i, b in self._record.values())
+        k.row_length = self.row_length
+        # the integrator
+        nominals = np.concatenate([np.abs(c.host.nominals()) if c.n_x else np.zeros(0)
+                                   for c in comps]) if n_x else np.zeros(0)
+        nominals[~(nominals > 0)] = 1.0
+        k.rtol, k.atol = self.rtol, array(self.atol * nominals, np.float64)
+        k.h_max, k.h_min, k.event_tol = interval, MIN_STEP, EVENT_TOL
+        k.h = min(interval, 1e-6)
+        k.t = k.t_start = self.system.settings.start_time
+        k.interval, k.max_steps = interval, max_steps
+        self._x = np.zeros(max(n_x, 1))
+        k.x = self._x.ctypes.data
+        for name in ("x_new", "x_probe", "stage"):
+            setattr(k, name, array(np.zeros(max(n_x, 1)), np.float64))
+        k.k = array(np.zeros(7 * max(n_x, 1)), np.float64)
+        for name in ("z", "z_new", "z_probe", "z_low", "z_mid"):
+            setattr(k, name, array(np.zeros(max(n_z, 1)), np.float64))
+        k.out_before = array(np.zeros(max(len(flat), 1)), np.float64)
+        k.next_time_event = math.inf
+        k.log_capacity = EVENT_LOG
+        self._log_time = np.zeros(EVENT_LOG)
+        self._log_fmu = np.zeros(EVENT_LOG, dtype=np.int32)
+        self._log_indicator = np.zeros(EVENT_LOG, dtype=np.int32)
+        k.log_time, k.log_fmu = self._log_time.ctypes.data, self._log_fmu.ctypes.data
+        k.log_indicator = self._log_indicator.ctypes.data
+
+    # ---- running -------------------------------------------------------------------------
+    def recorded(self) -> list[Port]:
+        """The recorded outputs, in the order of Master.recorded()."""
+        return [*(Port(name, v) for name, (reals, ints, _) in self._record.items()
+                  for v in (*reals, *ints)),
+                *(Port(name, v) for name, (_, _, bools) in self._record.items() for v in bools)]
+
+    @property
+    def time(self) -> float:
+        return float(self._k.t)
+
+    def start(self) -> np.ndarray:
+        """The event iteration after initialisation; the first row (at the start time)."""
+        row = np.zeros(self.row_length)
+        self._check(self._lib.sk_start(ctypes.addressof(self._k), row.ctypes.data))
+        return row
+
+    def advance(self, t_stop: float, rows: np.ndarray) -> int:
+        """Integrate towards t_stop, writing rows of the output grid into `rows` (C order,
+        at least 2 x row_length); returns the rows written (the run stopped short of t_stop
+        when the buffer filled)."""
+        written = _ll(0)
+        code = self._lib.sk_advance(ctypes.addressof(self._k), t_stop, rows.ctypes.data,
+                                    len(rows), ctypes.byref(written))
+        self._rows_written = written.value
+        self._check(code)
+        return written.value
+
+    def set_input(self, port: Port, value: float) -> None:
+        """A set-point step of an unconnected input: set, then the FMUs' event iteration."""
+        self._set(port.component, {port.variable: value})
+        self._check(self._lib.sk_external_event(ctypes.addressof(self._k)))
+
+    def statistics(self) -> dict:
+        k = self._k
+        return {"rhs_evaluations": k.n_rhs, "steps": k.n_steps, "rejected_steps": k.n_rejected,
+                "connection_passes": k.n_passes, "newton_iterations": k.n_newton,
+                "events": {"state": k.n_state_events, "time": k.n_time_events,
+                           "step": k.n_step_events, "input": k.n_external_events}}
+
+    def crossings(self) -> list[dict]:
+        """Every located indicator crossing: time, component, indicator (0-based)."""
+        names = list(self.components)
+        n = min(self._k.n_log, EVENT_LOG)
+        return [{"t": float(self._log_time[i]), "component": names[self._log_fmu[i]],
+                 "indicator": int(self._log_indicator[i])} for i in range(n)]
+
+    def _check(self, code: int) -> None:
+        if code != 0:
+            raise DivergenceError(self._failure(code))
+
+    def _failure(self, code: int) -> str:
+        k, names = self._k, list(self.components)
+        where = f"t = {k.fail_time:.9g} s"
+        what = FAILURES[code] if 0 <= code < len(FAILURES) else str(code)
+        if 0 <= k.fail_fmu < len(names):
+            comp = self.components[names[k.fail_fmu]]
+            log = comp.host.log.last_error or (comp.host.log.messages[-1]
+                                               if comp.host.log.messages else "")
+            detail = f" (FMU log: {log})" if log else ""
+            ident = comp.host.interface.model_exchange.model_identifier
+            if code == 1:
+                status = (_STATUS[k.fail_status] if 0 <= k.fail_status < len(_STATUS)
+                          else k.fail_status)
+                return (f"FMU {comp.name!r} ({ident}), {where}: {CALLS[k.fail_call]} returned "
+                        f"{status}{detail}")
+            return f"FMU {comp.name!r} ({ident}), {where}: {what}{detail}"
+        if code == 2:
+            return (f"{where}: the step fell to {k.fail_value:.3g} s (below {MIN_STEP:g} s): "
+                    "the ODE is too stiff for the explicit integrator or not smooth between "
+                    "events (try a looser --rtol)")
+        if code == 3:
+            return (f"{where}: {k.max_steps} integrator steps taken (raise --max-steps or "
+                    "loosen --rtol)")
+        if code == 4:
+            return (f"{where}: the algebraic loop through feed-through outputs did not "
+                    f"converge in {MAX_NEWTON} Newton iterations (residual {k.fail_value:.3g})")
+        if code == 7:
+            return f"{where}: derivative of state {k.fail_index} is {k.fail_value!r}"
+        return f"{where}: {what}"
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            for comp in self.components.values():
+                if comp.host is None:
+                    continue
+                # a failed instance may refuse terminate; it is freed below anyway
+                with contextlib.suppress(InterfaceError):
+                    comp.host.terminate()
+                comp.host.free()
+        finally:
+            for folder in self._unzipped:
+                shutil.rmtree(folder, ignore_errors=True)
+            self._unzipped.clear()
+
+
+def run(system: System, files: list[Path], start: float, stop: float, interval: float,
+        chosen: tuple[str, ...], progress: bool, max_steps: int, rtol: float | None,
+        atol: float | None):
+    """The --mode me run of gearfmu.drivetrain.runner.run: CSV rows every `interval` from
+    `start` (the last at `stop`), the JSON summary, the plot; a RunResult."""
+    from . import runner
+    from .events import HeldSignal, discrete_summary
+
+    rtol, atol = check_tolerances(rtol, atol)
+    began = time.perf_counter()
+    coupled = Coupled(system, rtol, atol, interval, max_steps)
+    try:
+        return _advance(coupled, system, files, start, stop, interval, chosen, progress,
+                        runner, HeldSignal, discrete_summary, began)
+    finally:
+        coupled.close()
+
+
+def _advance(coupled: Coupled, system: System, files: list[Path], start: float, stop: float,
+             interval: float, chosen: tuple[str, ...], progress: bool, runner, HeldSignal,
+             discrete_summary, began: float):
+    ports = coupled.recorded()
+    names = [str(p) for p in ports]
+    for signal in chosen:
+        if signal not in names:
+            raise SystemError_(f"{system.path}: plot signal {signal!r} is not an output")
+    csv_path, summary_path, figure_path = files
+    csv_path.parent.mkdir(parents=True, exist_ok=True)
+    kinds = {p: coupled.components[p.component].types[p.variable] for p in ports}
+    integer = [j + 1 for j, p in enumerate(ports) if kinds[p] != "Real"]
+    held = {names[j - 1]: HeldSignal() for j in integer}
+    changes = sorted((e for e in system.settings.schedule if isinstance(e, Change)
+                      and start < e.at < stop), key=lambda e: e.at)
+    for e in system.settings.schedule:  # a change at the start applies before it
+        if isinstance(e, Change) and e.at <= start:
+            coupled._set(system.port(e.port).component, {system.port(e.port).variable: e.value})
+    error: str | None = None
+    chunks = []
+    buffer = np.empty((CHUNK_ROWS, coupled.row_length))
+    total = max(1, round((stop - start) / interval))
+    import csv
+
+    with csv_path.open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["time", *names])
+        bar = runner._progress(total, progress, csv_path.stem)
+        try:
+            first = coupled.start()[None, :]
+            chunks.append(first)
+            runner._hold(held, first, integer)
+            runner._write(writer, first, integer)
+            for target in [*(e.at for e in changes), stop]:
+                while coupled.time < target:
+                    done = coupled.advance(target, buffer)
+                    rows = buffer[:done].copy()
+                    chunks.append(rows)
+                    runner._hold(held, rows, integer)
+                    runner._write(writer, rows, integer)
+                    f.flush()
+                    bar.update(len(rows))
+                for e in changes:
+                    if e.at == target:
+                        coupled.set_input(system.port(e.port), e.value)
+        except DivergenceError as exc:
+            error = str(exc)
+        finally:
+            bar.close()
+    wall = time.perf_counter() - began
+    data = np.concatenate(chunks) if chunks else np.zeros((0, coupled.row_length))
+    signals = {n: data[:, j + 1] for j, n in enumerate(names)}
+    stats = coupled.statistics()
+    units = {str(p): coupled.components[p.component].units.get(p.variable) for p in ports}
+    summary = {
+        "system": system.name, "file": str(system.path), "mode": "me",
+        "integrator": "Dormand-Prince 5(4), dense output, located events",
+        "rtol": coupled.rtol, "atol": coupled.atol, "output_interval_s": interval,
+        "stop_s": coupled.time, **stats, "wall_time_s": wall, "error": error, "units": units,
+        "discrete": discrete_summary(held), "crossings": coupled.crossings(),
+    }
+    summary_path.write_text(json.dumps(summary, indent=2))
+    figure = (runner.plot_signals(figure_path, data[:, 0], signals, chosen, units)
+              if chosen and len(data) else None)
+    result = runner.RunResult(csv_path, summary_path, figure, data[:, 0], signals, wall, 0.0,
+                              stats["rhs_evaluations"], stats["steps"], error)
+    if error is not None:
+        last = f"{data[-1, 0]:.6g}" if len(data) else f"{start:g}"
+        raise DivergenceError(f"{error} (results up to t = {last} s in {csv_path})")
+    return result
