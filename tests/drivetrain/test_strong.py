@@ -1,0 +1,177 @@
+"""`gearfmu system run --mode me` (gearfmu.drivetrain.strong): the Model Exchange FMUs of the
+rig strongly coupled in one ODE.
+
+Oracle: the monolithic scipy reference of the same rig (gearfmu.drivetrain.reference, DOP853
+with located switches), computed once per module. On the soft impacting rig (2e6 N m/rad: the
+gear loses contact and hits the back flank) over 0.35 s; on the stiff rig (2e7 N m/rad) over
+0.03 s with the reference's step bounded by 2e-5 s: unbounded, DOP853 takes ~60 µs steps and
+steps over the 110 µs contact loss at t = 16.3 ms that a Co-Simulation run at 1e-6 s and the
+ME run both show (docs/cosimulation.md, "Strong coupling of Model Exchange FMUs").
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from system_support import case_folder
+
+from gearfmu.cli import main
+from gearfmu.drivetrain import cases, reference, runner
+from gearfmu.drivetrain.equilibrium import static_equilibrium
+from gearfmu.drivetrain.schedule import Ramp
+from gearfmu.drivetrain.ssp import SystemError_
+from gearfmu.reference import integrate_hybrid
+
+SOFT_STOP = 0.35  # [s]
+STIFF_STOP = 0.03  # [s]: holds the contact loss at 16.3 ms and 8 other switches
+GRID = 1e-4  # [s]: the SSDs' step, the output grid of both runs
+
+
+def soft_rig() -> cases.Drivetrain:
+    """The soft impacting rig (cases.SOFT_IMPACTING_RIG of the adaptive lane)."""
+    return cases.rig(alpha=0.0, shaft_k=2e6)
+
+
+def grid(stop: float) -> np.ndarray:
+    return np.linspace(0.0, stop, round(stop / GRID) + 1)
+
+
+@pytest.fixture(scope="module")
+def soft(tmp_path_factory):
+    """(ME run, reference) of the soft impacting rig over 0.35 s."""
+    tmp = tmp_path_factory.mktemp("strong_soft")
+    folder = case_folder(tmp, "soft_impacting", soft_rig(), stop_time=SOFT_STOP, step=GRID)
+    run = runner.run(folder, tmp / "out", mode="me", progress=False, plot=("gear.x",))
+    return run, reference.simulate(soft_rig(), SOFT_STOP, grid(SOFT_STOP))
+
+
+@pytest.fixture(scope="module")
+def stiff(tmp_path_factory):
+    """(ME run, reference x, reference switch times) of the stiff rig over 0.03 s."""
+    tmp = tmp_path_factory.mktemp("strong_stiff")
+    rig = cases.CASES["stiff_rig"]
+    folder = case_folder(tmp, "stiff_rig", rig, stop_time=STIFF_STOP, step=GRID)
+    run = runner.run(folder, tmp / "out", mode="me", progress=False, plot=("gear.x",))
+    y0 = static_equilibrium(rig).y0
+    system = reference.DrivetrainSystem(rig, omega_p0=float(y0[reference.GEAR][1]))
+    system._couple(np.asarray(y0, dtype=float))
+    traj = integrate_hybrid(system, (0.0, STIFF_STOP), y0, grid(STIFF_STOP), rtol=1e-10,
+                            atol=system.absolute_tolerances(1e-10), max_step=2e-5)
+    x = np.array([system.outputs(t, traj.y[:, i], traj.modes[i])["gear_x"]
+                  for i, t in enumerate(traj.t)])
+    return run, x, [t for t, before, after in system.switches if before.contact != after.contact]
+
+
+def contact_crossings(run: runner.RunResult) -> np.ndarray:
+    """The located crossings of the gear's contact indicators (x - b, x + b)."""
+    summary = json.loads(run.summary.read_text())
+    return np.array([c["t"] for c in summary["crossings"]
+                     if c["component"] == "gear" and c["indicator"] in (0, 1)])
+
+
+def test_soft_impacting_rig_matches_the_reference(soft):
+    run, ref = soft
+    assert np.allclose(run.time, ref.t, rtol=0, atol=1e-12)
+    x, x_ref = run.signals["gear.x"], ref.signals["gear_x"]
+    error = np.max(np.abs(x - x_ref)) / np.ptp(x_ref)
+    # the issue asks for 1 % of x's peak-to-peak; measured 5.5e-7 (rtol = atol = 1e-8)
+    assert error < 1e-4, error
+    for name in ("shaft_in.T", "shaft_out.T", "motor.omega", "load.omega"):
+        ours, theirs = run.signals[name], ref.signals[name.replace(".", "_")]
+        assert np.max(np.abs(ours - theirs)) < 1e-4 * np.ptp(theirs), name
+    # it impacts: the back flank is reached, as in the reference
+    assert set(run.signals["gear.contact"]) == {-1.0, 0.0, 1.0}
+
+
+def test_soft_rig_contact_switches_are_located_at_the_reference_times(soft):
+    run, ref = soft
+    expected = np.array([t for t, before, after in ref.switches
+                         if before.contact != after.contact])
+    found = contact_crossings(run)
+    assert len(expected) > 250  # ~390 switches in all, 269 of them of contact
+    assert len(found) == len(expected)
+    assert np.max(np.abs(found - expected)) < 1e-7, np.max(np.abs(found - expected))
+
+
+def test_summary_counts_the_work(soft):
+    run, _ = soft
+    summary = json.loads(run.summary.read_text())
+    assert summary["mode"] == "me" and summary["error"] is None
+    assert summary["rhs_evaluations"] == run.iterations > 6 * summary["steps"] > 0
+    assert 0 < summary["events"]["state"] <= len(summary["crossings"])  # >= 1 crossing each
+    assert sum(summary["discrete"]["gear.contact"]["impacts"].values()) > 0
+
+
+def test_stiff_rig_matches_the_reference_within_1e_4(stiff):
+    run, x_ref, switches = stiff
+    x = run.signals["gear.x"]
+    assert len(x) == len(x_ref)
+    error = np.max(np.abs(x - x_ref)) / np.ptp(x_ref)
+    assert error < 1e-4, error  # measured 1.3e-7
+    found = contact_crossings(run)
+    assert len(found) == len(switches) >= 2  # the contact loss at 16.3 ms and its return
+    assert np.max(np.abs(found - np.array(switches))) < 1e-8
+
+
+def _without_model_exchange(fmu: Path, out: Path) -> Path:
+    """A copy of `fmu` whose modelDescription declares Co-Simulation only."""
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "modelDescription.xml":
+                data = re.sub(rb"<ModelExchange\b(?:[^>]*/>|.*?</ModelExchange>)", b"", data,
+                              flags=re.S)
+            dst.writestr(item, data)
+    return out
+
+
+def test_a_co_simulation_only_fmu_is_refused_by_name(tmp_path, capsys):
+    folder = case_folder(tmp_path, "cs_only", cases.CASES["stiff_rig"], stop_time=0.01)
+    dist = tmp_path / "dist"
+    _without_model_exchange(dist / "Shaft.fmu", dist / "ShaftCS.fmu")
+    ssd = folder / "SystemStructure.ssd"
+    text = ssd.read_text()
+    first = text.index('source="../../dist/Shaft.fmu"')  # shaft_in only
+    ssd.write_text(text[:first] + 'source="../../dist/ShaftCS.fmu"'
+                   + text[first + len('source="../../dist/Shaft.fmu"'):])
+    code = main(["system", "run", str(folder), "--mode", "me", "--quiet", "--out",
+                 str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert len(err.splitlines()) == 1
+    assert "'shaft_in'" in err and "ShaftCS.fmu has no Model Exchange interface" in err
+
+
+@pytest.mark.parametrize("option", [["--rtol", "0"], ["--rtol", "nan"], ["--rtol", "1.5"],
+                                    ["--atol", "-1e-6"], ["--atol", "inf"],
+                                    ["--mode", "cs", "--rtol", "1e-6"]])
+def test_bad_tolerances_are_one_line_exit_2(tmp_path, capsys, option):
+    args = ["system", "run", str(tmp_path / "no_such_rig"), "--quiet", "--out",
+            str(tmp_path / "out"), *option]
+    if "--mode" not in option:
+        args += ["--mode", "me"]
+    code = main(args)
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1
+    assert "--rtol" in err or "--atol" in err, err
+    assert not (tmp_path / "out").exists()  # refused before the system is read
+
+
+def test_tolerances_are_checked_before_anything_runs():
+    with pytest.raises(SystemError_, match="--rtol"):
+        runner.run("no_such_rig", "out", mode="me", rtol=-1.0)
+    with pytest.raises(SystemError_, match="unknown mode"):
+        runner.run("no_such_rig", "out", mode="ode")
+
+
+def test_a_set_point_ramp_is_refused_in_one_line(tmp_path):
+    folder = case_folder(tmp_path, "ramped", cases.CASES["stiff_rig"], stop_time=0.01,
+                         schedule=(Ramp("motor.omega_set", 0.002, 0.006, 185.0, 190.0),))
+    with pytest.raises(SystemError_, match=r"ramp of motor\.omega_set .* not supported by "
+                                           r"--mode me"):
+        runner.run(folder, tmp_path / "out", mode="me", progress=False)
