@@ -14,7 +14,9 @@ the dense output, the rows a co-simulation run records (`Master.recorded`'s orde
 This module builds the kernel's tables over the host layer's Model Exchange instances,
 initialises the FMUs, and writes the results with the runner's recorder. What it cannot run is
 refused in one line before any FMU is instantiated: a component without Model Exchange, an FMI
-3.0 FMU, an Integer/Boolean/String connection, a set-point ramp.
+3.0 FMU, an Integer/Boolean/String connection. Set-point steps and ramps of the SSD are
+piecewise-linear inputs of time set at every evaluation; the integration stops at each of
+their boundaries, where the FMUs' event iteration runs.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from .. import safezip
 from ..host import Fmu, Instance, InterfaceError
 from . import kernel
 from .master import DivergenceError, _first_loop
-from .schedule import Change, Ramp
+from .schedule import Change, by_port, value_at
 from .ssp import Port, System, SystemError_
 
 MODES = ("cs", "me")
@@ -100,7 +102,9 @@ class StrongSystem(ctypes.Structure):
         ("n_rejected", _ll), ("n_state_events", _ll), ("n_time_events", _ll),
         ("n_step_events", _ll), ("n_external_events", _ll), ("n_passes", _ll),
         ("n_newton", _ll), ("log_capacity", _ll), ("n_log", _ll), ("log_time", _p),
-        ("log_fmu", _p), ("log_indicator", _p), ("fail_code", _i), ("fail_fmu", _i),
+        ("log_fmu", _p), ("log_indicator", _p), ("n_sched", _i), ("sched_fmu", _p),
+        ("sched_vr", _p), ("sched_t0", _p), ("sched_v0", _p), ("sched_slope", _p),
+        ("fail_code", _i), ("fail_fmu", _i),
         ("fail_call", _i), ("fail_status", _i), ("fail_index", _i), ("fail_time", _d),
         ("fail_value", _d),
     ]
@@ -195,11 +199,6 @@ class Coupled:
 
     def _setup(self, interval: float, max_steps: int) -> None:
         system = self.system
-        for event in system.settings.schedule:
-            if isinstance(event, Ramp):
-                raise SystemError_(f"{system.path}: the set-point ramp of {event.port} "
-                                   f"({event.start:g} to {event.stop:g} s) is not supported by"
-                                   " --mode me (steps are; run it with --mode cs)")
         fmus = self._open()
         for name, fmu in fmus.items():
             interface = fmu.interface
@@ -384,6 +383,24 @@ class Coupled:
         self._log_indicator = np.zeros(EVENT_LOG, dtype=np.int32)
         k.log_time, k.log_fmu = self._log_time.ctypes.data, self._log_fmu.ctypes.data
         k.log_indicator = self._log_indicator.ctypes.data
+        # set-point schedules: one piecewise-linear segment per input at a time (schedule)
+        self._schedule = by_port(self.system.settings.schedule)
+        ports = [self.system.port(p) for p in self._schedule]
+        for port in ports:
+            if self.components[port.component].types[port.variable] != "Real":
+                raise SystemError_(f"{self.system.path}: set-point events of {port}: --mode me "
+                                   "schedules Real inputs only (run it with --mode cs)")
+        self._held = [float(self.components[p.component].host.get([p.variable])[0])
+                      for p in ports]  # the value before a schedule begins
+        k.n_sched = len(ports)
+        k.sched_fmu = array([index[p.component] for p in ports], np.int32)
+        k.sched_vr = array([self.components[p.component].vrs[p.variable] for p in ports],
+                           np.uint32)
+        self._segments = np.zeros((3, max(len(ports), 1)))  # t0, v0, slope
+        k.sched_t0, k.sched_v0, k.sched_slope = (self._segments[i].ctypes.data
+                                                 for i in range(3))
+        ahead = self.boundaries(k.t, math.inf)
+        self.schedule_segments(k.t, ahead[0] if ahead else math.inf)
 
     # ---- running -------------------------------------------------------------------------
     def recorded(self) -> list[Port]:
@@ -413,9 +430,26 @@ class Coupled:
         self._check(code)
         return written.value
 
-    def set_input(self, port: Port, value: float) -> None:
-        """A set-point step of an unconnected input: set, then the FMUs' event iteration."""
-        self._set(port.component, {port.variable: value})
+    def boundaries(self, start: float, stop: float) -> list[float]:
+        """The times in (start, stop) where a scheduled input steps or a ramp begins or ends."""
+        times = {t for events in self._schedule.values() for e in events
+                 for t in ((e.at,) if isinstance(e, Change) else (e.start, e.stop))}
+        return sorted(t for t in times if start < t < stop)
+
+    def schedule_segments(self, t: float, t_next: float) -> None:
+        """Each scheduled input's segment from t to the next boundary t_next: its value at t
+        and the slope to the segment's midpoint (a ramp's, or 0)."""
+        mid = t + (0.5 * (t_next - t) if math.isfinite(t_next) else 1.0)
+        for j, events in enumerate(self._schedule.values()):
+            here, there = value_at(events, t), value_at(events, mid)
+            here = self._held[j] if here is None else here
+            there = here if there is None else there
+            self._segments[:, j] = (t, here, (there - here) / (mid - t))
+
+    def boundary_event(self, t_next: float) -> None:
+        """At a schedule boundary (the current time): the new segments, then the FMUs'
+        event iteration (an input stepped or bent)."""
+        self.schedule_segments(self.time, t_next)
         self._check(self._lib.sk_external_event(ctypes.addressof(self._k)))
 
     def statistics(self) -> dict:
@@ -515,11 +549,7 @@ def _advance(coupled: Coupled, system: System, files: list[Path], start: float, 
     kinds = {p: coupled.components[p.component].types[p.variable] for p in ports}
     integer = [j + 1 for j, p in enumerate(ports) if kinds[p] != "Real"]
     held = {names[j - 1]: HeldSignal() for j in integer}
-    changes = sorted((e for e in system.settings.schedule if isinstance(e, Change)
-                      and start < e.at < stop), key=lambda e: e.at)
-    for e in system.settings.schedule:  # a change at the start applies before it
-        if isinstance(e, Change) and e.at <= start:
-            coupled._set(system.port(e.port).component, {system.port(e.port).variable: e.value})
+    boundaries = coupled.boundaries(start, stop)
     error: str | None = None
     chunks = []
     buffer = np.empty((CHUNK_ROWS, coupled.row_length))
@@ -535,7 +565,8 @@ def _advance(coupled: Coupled, system: System, files: list[Path], start: float, 
             chunks.append(first)
             runner._hold(held, first, integer)
             runner._write(writer, first, integer)
-            for target in [*(e.at for e in changes), stop]:
+            targets = [*boundaries, stop]
+            for n, target in enumerate(targets):
                 while coupled.time < target:
                     done = coupled.advance(target, buffer)
                     rows = buffer[:done].copy()
@@ -544,9 +575,8 @@ def _advance(coupled: Coupled, system: System, files: list[Path], start: float, 
                     runner._write(writer, rows, integer)
                     f.flush()
                     bar.update(len(rows))
-                for e in changes:
-                    if e.at == target:
-                        coupled.set_input(system.port(e.port), e.value)
+                if target < stop:
+                    coupled.boundary_event(targets[n + 1])
         except DivergenceError as exc:
             error = str(exc)
         finally:

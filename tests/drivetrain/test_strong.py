@@ -23,7 +23,7 @@ from system_support import case_folder
 from gearfmu.cli import main
 from gearfmu.drivetrain import cases, reference, runner
 from gearfmu.drivetrain.equilibrium import static_equilibrium
-from gearfmu.drivetrain.schedule import Ramp
+from gearfmu.drivetrain.rig import value_at
 from gearfmu.drivetrain.ssp import SystemError_
 from gearfmu.reference import integrate_hybrid
 
@@ -50,6 +50,19 @@ def soft(tmp_path_factory):
     return run, reference.simulate(soft_rig(), SOFT_STOP, grid(SOFT_STOP))
 
 
+def bounded_reference(rig: cases.Drivetrain, stop: float) -> tuple[dict, list[float]]:
+    """The reference's outputs on the grid, its step bounded by 2e-5 s (module docstring),
+    and the times of its contact switches."""
+    y0 = static_equilibrium(rig).y0
+    system = reference.DrivetrainSystem(rig, omega_p0=float(y0[reference.GEAR][1]))
+    system._couple(np.asarray(y0, dtype=float))
+    traj = integrate_hybrid(system, (0.0, stop), y0, grid(stop), rtol=1e-10,
+                            atol=system.absolute_tolerances(1e-10), max_step=2e-5)
+    rows = [system.outputs(t, traj.y[:, i], traj.modes[i]) for i, t in enumerate(traj.t)]
+    return ({k: np.array([r[k] for r in rows]) for k in rows[0]},
+            [t for t, before, after in system.switches if before.contact != after.contact])
+
+
 @pytest.fixture(scope="module")
 def stiff(tmp_path_factory):
     """(ME run, reference x, reference switch times) of the stiff rig over 0.03 s."""
@@ -57,14 +70,8 @@ def stiff(tmp_path_factory):
     rig = cases.CASES["stiff_rig"]
     folder = case_folder(tmp, "stiff_rig", rig, stop_time=STIFF_STOP, step=GRID)
     run = runner.run(folder, tmp / "out", mode="me", progress=False, plot=("gear.x",))
-    y0 = static_equilibrium(rig).y0
-    system = reference.DrivetrainSystem(rig, omega_p0=float(y0[reference.GEAR][1]))
-    system._couple(np.asarray(y0, dtype=float))
-    traj = integrate_hybrid(system, (0.0, STIFF_STOP), y0, grid(STIFF_STOP), rtol=1e-10,
-                            atol=system.absolute_tolerances(1e-10), max_step=2e-5)
-    x = np.array([system.outputs(t, traj.y[:, i], traj.modes[i])["gear_x"]
-                  for i, t in enumerate(traj.t)])
-    return run, x, [t for t, before, after in system.switches if before.contact != after.contact]
+    signals, switches = bounded_reference(rig, STIFF_STOP)
+    return run, signals["gear_x"], switches
 
 
 def contact_crossings(run: runner.RunResult) -> np.ndarray:
@@ -169,9 +176,20 @@ def test_tolerances_are_checked_before_anything_runs():
         runner.run("no_such_rig", "out", mode="ode")
 
 
-def test_a_set_point_ramp_is_refused_in_one_line(tmp_path):
-    folder = case_folder(tmp_path, "ramped", cases.CASES["stiff_rig"], stop_time=0.01,
-                         schedule=(Ramp("motor.omega_set", 0.002, 0.006, 185.0, 190.0),))
-    with pytest.raises(SystemError_, match=r"ramp of motor\.omega_set .* not supported by "
-                                           r"--mode me"):
-        runner.run(folder, tmp_path / "out", mode="me", progress=False)
+def test_set_point_ramps_are_honoured(tmp_path):
+    """The stiff rig's speed set points (motor and dynamometer) ramped by 3 % from 4 to 12 ms:
+    the motor's speed and the shaft torque follow the reference driven by the same schedule."""
+    stop = 0.02
+    base = cases.CASES["stiff_rig"]
+    omega = value_at(base.omega_set, 0.0)
+    ramped, events = cases.speed_ramp(base, 0.004, 0.012, omega, 1.03 * omega)
+    folder = case_folder(tmp_path, "ramped", ramped, stop_time=stop, step=GRID,
+                         schedule=events)
+    run = runner.run(folder, tmp_path / "out", mode="me", progress=False, plot=("gear.x",))
+    ref, _ = bounded_reference(ramped, stop)
+    speed = run.signals["motor.omega"]
+    assert speed[-1] - speed[0] > 0.005 * omega  # it did follow the ramp (with the PI lag)
+    for name in ("motor.omega", "shaft_in.T", "gear.x"):
+        theirs = ref[name.replace(".", "_")]
+        error = np.max(np.abs(run.signals[name] - theirs)) / np.ptp(theirs)
+        assert error < 1e-4, (name, error)

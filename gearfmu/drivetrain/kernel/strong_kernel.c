@@ -101,6 +101,12 @@ typedef struct {
     long long log_capacity, n_log;
     double *log_time;
     int *log_fmu, *log_indicator;
+    /* ---- scheduled inputs (set-point steps and ramps): value v0 + slope (t - t0), set at
+     * every evaluation; strong.py changes the segments at their ends ---- */
+    int n_sched;
+    int *sched_fmu;
+    fmi2ValueReference *sched_vr;
+    double *sched_t0, *sched_v0, *sched_slope;
     /* ---- failure ---- */
     int fail_code, fail_fmu, fail_call, fail_status, fail_index;
     double fail_time, fail_value;
@@ -245,6 +251,11 @@ static int evaluate(sk_system *s, double t, const double *x, double *dx, double 
         if (n) CALL(s, f, SK_SET_STATES,
                     s->set_states[f](s->components[f], x + s->x_start[f], (size_t)n));
         if ((code = read_outputs(s, f, s->out_start[f], s->out_split[f]))) return code;
+    }
+    for (int j = 0; j < s->n_sched; j++) {
+        int f = s->sched_fmu[j];
+        double value = s->sched_v0[j] + s->sched_slope[j] * (t - s->sched_t0[j]);
+        CALL(s, f, SK_SET_REAL, s->set_real[f](s->components[f], s->sched_vr + j, 1, &value));
     }
     if ((code = solve_connections(s))) return code;
     if (dx) {
@@ -648,7 +659,8 @@ SK_EXPORT int sk_offsets(size_t *out) {
     OFF(restart); OFF(next_time_event); OFF(n_rhs); OFF(n_steps); OFF(n_rejected);
     OFF(n_state_events); OFF(n_time_events); OFF(n_step_events); OFF(n_external_events);
     OFF(n_passes); OFF(n_newton); OFF(log_capacity); OFF(n_log); OFF(log_time); OFF(log_fmu);
-    OFF(log_indicator); OFF(fail_code); OFF(fail_fmu); OFF(fail_call); OFF(fail_status);
+    OFF(log_indicator); OFF(n_sched); OFF(sched_fmu); OFF(sched_vr); OFF(sched_t0);
+    OFF(sched_v0); OFF(sched_slope); OFF(fail_code); OFF(fail_fmu); OFF(fail_call); OFF(fail_status);
     OFF(fail_index); OFF(fail_time); OFF(fail_value);
 #undef OFF
     return n;
