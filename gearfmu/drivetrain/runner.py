@@ -247,7 +247,7 @@ def _run(system: System, out: Path, step: float | None, stop: float | None, sche
         from . import strong
 
         return strong.run(system, files, start, stop, every * step, chosen, progress,
-                          max_steps, rtol, atol)
+                          max_steps, rtol, atol, sys.modules[__name__])  # its recorder
     if engine != "gearfmu":
         return _other_engine(system, engine, files, step, stop, chosen, every, steps)
     master = Master(system, step, scheme)

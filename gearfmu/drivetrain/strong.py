@@ -30,6 +30,7 @@ import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 
@@ -520,10 +521,12 @@ class Coupled:
 
 def run(system: System, files: list[Path], start: float, stop: float, interval: float,
         chosen: tuple[str, ...], progress: bool, max_steps: int, rtol: float | None,
-        atol: float | None):
+        atol: float | None, runner: ModuleType):
     """The --mode me run of gearfmu.drivetrain.runner.run: CSV rows every `interval` from
-    `start` (the last at `stop`), the JSON summary, the plot; a RunResult."""
-    from . import runner
+    `start` (the last at `stop` when it is on that grid), the JSON summary, the plot; a
+    RunResult. `runner` is gearfmu.drivetrain.runner, passed in (it imports this module):
+    its recorder (_progress, _hold, _write, plot_signals, RunResult) writes the results as
+    for a co-simulation run."""
     from .events import HeldSignal, discrete_summary
 
     rtol, atol = check_tolerances(rtol, atol)
