@@ -486,6 +486,10 @@ class Coupled:
                           else k.fail_status)
                 return (f"FMU {comp.name!r} ({ident}), {where}: {CALLS[k.fail_call]} returned "
                         f"{status}{detail}")
+            if code == 5:
+                what = "fmi2NewDiscreteStates asked for more than 100 updates"
+            if code == 6:
+                what = "the FMU asked to terminate the simulation"
             return f"FMU {comp.name!r} ({ident}), {where}: {what}{detail}"
         if code == 2:
             return (f"{where}: the step fell to {k.fail_value:.3g} s (below {MIN_STEP:g} s): "
@@ -497,6 +501,9 @@ class Coupled:
         if code == 4:
             return (f"{where}: the algebraic loop through feed-through outputs did not "
                     f"converge in {MAX_NEWTON} Newton iterations (residual {k.fail_value:.3g})")
+        if code == 5:
+            return (f"{where}: the event iteration did not settle in 32 rounds (discrete "
+                    "states or connected outputs kept changing)")
         if code == 7:
             return f"{where}: derivative of state {k.fail_index} is {k.fail_value!r}"
         return f"{where}: {what}"

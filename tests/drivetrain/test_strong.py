@@ -193,3 +193,35 @@ def test_set_point_ramps_are_honoured(tmp_path):
         theirs = ref[name.replace(".", "_")]
         error = np.max(np.abs(run.signals[name] - theirs)) / np.ptp(theirs)
         assert error < 1e-4, (name, error)
+
+
+def test_an_algebraic_loop_is_solved_by_newton(tmp_path):
+    """Two springs whose torques drive each other's end angle (T1 -> theta_a of the other
+    through factor f, and back): T1 = k (f T2 - b1), T2 = k (f T1 - b2), closed form
+    T1 = -k (b1 + k f b2) / (1 - (k f)^2). With k f = 3 the plain iteration diverges (loop
+    gain 9); Newton's method on the torn input solves it."""
+    from gearfmu.drivetrain.ssp import write_ssd
+
+    folder = case_folder(tmp_path, "unused", cases.CASES["stiff_rig"], stop_time=0.001).parent
+    k, f, b1, b2 = 2e3, 1.5e-3, 0.01, -0.004
+    ssd = write_ssd(folder / "loop" / "SystemStructure.ssd", "loop",
+                    {"s1": "../../dist/Shaft.fmu", "s2": "../../dist/Shaft.fmu"},
+                    [("s1.T", "s2.theta_a"), ("s2.T", "s1.theta_a")],
+                    {"s1": {"k": k, "c": 0.0, "theta_offset": 0.0, "theta_b": b1,
+                            "omega_a": 0.0, "omega_b": 0.0},
+                     "s2": {"k": k, "c": 0.0, "theta_offset": 0.0, "theta_b": b2,
+                            "omega_a": 0.0, "omega_b": 0.0}},
+                    stop_time=0.001, step=1e-4)
+    text = ssd.read_text()
+    text, n = re.subn(r"(<ssd:Connection [^>]*?)\s*/>",
+                      rf'\1 suppressUnitConversion="true"><ssc:LinearTransformation factor="{f!r}" '
+                      r'offset="0"/>'
+                      r"</ssd:Connection>", text)
+    assert n == 2
+    ssd.write_text(text)
+    run = runner.run(ssd.parent, tmp_path / "out", mode="me", progress=False, plot=("s1.T",))
+    t1 = -k * (b1 + k * f * b2) / (1 - (k * f) ** 2)
+    t2 = k * (f * t1 - b2)
+    assert np.allclose(run.signals["s1.T"], t1, rtol=1e-9, atol=0)
+    assert np.allclose(run.signals["s2.T"], t2, rtol=1e-9, atol=0)
+    assert json.loads(run.summary.read_text())["newton_iterations"] > 0

@@ -322,7 +322,10 @@ static int event_iteration(sk_system *s, int entered) {
         for (int f = 0; f < s->n_fmus; f++)
             if ((code = read_outputs(s, f, s->out_start[f], s->out_split[f]))) return code;
         if ((code = solve_connections(s))) return code;
-        settled = !needed && memcmp(before, s->out_values, sizeof(double) * (size_t)n_out) == 0;
+        settled = !needed;
+        for (int j = 0; j < n_out && settled; j++) /* (a loop's Newton: to its tolerance) */
+            settled = fabs(s->out_values[j] - before[j]) <=
+                      s->newton_tol * (fabs(before[j]) + fabs(s->out_values[j]));
     }
     if (!settled) return fail(s, SK_EVENTS, -1, 0, 0);
     for (int f = 0; f < s->n_fmus; f++)
