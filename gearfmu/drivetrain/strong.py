@@ -118,6 +118,7 @@ def library() -> ctypes.CDLL:
     lib.sk_advance.argtypes = [_p, _d, _p, _ll, ctypes.POINTER(_ll)]
     lib.sk_start.argtypes = [_p, _p]
     lib.sk_external_event.argtypes = [_p]
+    lib.sk_sample.argtypes = [_p, _p]
     lib.sk_system_size.restype = ctypes.c_size_t
     lib.sk_offsets.argtypes = [_p]
     offsets = (ctypes.c_size_t * (len(StrongSystem._fields_) + 8))()
@@ -431,6 +432,12 @@ class Coupled:
         self._check(code)
         return written.value
 
+    def sample(self) -> np.ndarray:
+        """A row at the current time."""
+        row = np.zeros(self.row_length)
+        self._check(self._lib.sk_sample(ctypes.addressof(self._k), row.ctypes.data))
+        return row
+
     def boundaries(self, start: float, stop: float) -> list[float]:
         """The times in (start, stop) where a scheduled input steps or a ramp begins or ends."""
         times = {t for events in self._schedule.values() for e in events
@@ -530,7 +537,7 @@ def run(system: System, files: list[Path], start: float, stop: float, interval: 
         chosen: tuple[str, ...], progress: bool, max_steps: int, rtol: float | None,
         atol: float | None, runner: ModuleType):
     """The --mode me run of gearfmu.drivetrain.runner.run: CSV rows every `interval` from
-    `start` (the last at `stop` when it is on that grid), the JSON summary, the plot; a
+    `start` and one at `stop` (also off that grid), the JSON summary, the plot; a
     RunResult. `runner` is gearfmu.drivetrain.runner, passed in (it imports this module):
     its recorder (_progress, _hold, _write, plot_signals, RunResult) writes the results as
     for a co-simulation run."""
@@ -587,6 +594,12 @@ def _advance(coupled: Coupled, system: System, files: list[Path], start: float, 
                     bar.update(len(rows))
                 if target < stop:
                     coupled.boundary_event(targets[n + 1])
+            last = max(c[-1, 0] for c in chunks if len(c))
+            if stop - last > 1e-9 * interval:  # a stop time off the grid: its row, as in CS
+                rows = coupled.sample()[None, :]
+                chunks.append(rows)
+                runner._hold(held, rows, integer)
+                runner._write(writer, rows, integer)
         except DivergenceError as exc:
             error = str(exc)
         finally:

@@ -225,3 +225,16 @@ def test_an_algebraic_loop_is_solved_by_newton(tmp_path):
     assert np.allclose(run.signals["s1.T"], t1, rtol=1e-9, atol=0)
     assert np.allclose(run.signals["s2.T"], t2, rtol=1e-9, atol=0)
     assert json.loads(run.summary.read_text())["newton_iterations"] > 0
+
+
+def test_rows_on_the_output_grid_and_at_a_stop_off_it(tmp_path, stiff):
+    """--output-interval thins the grid; a stop time off the grid gets its own last row; the
+    rows are the dense output's, equal to the every-1e-4 s run's where the grids meet."""
+    folder = case_folder(tmp_path, "stiff_rig", cases.CASES["stiff_rig"], stop_time=STIFF_STOP,
+                         step=GRID)
+    run = runner.run(folder, tmp_path / "out", mode="me", progress=False, plot=("gear.x",),
+                     stop=0.01025, output_interval=5e-4)
+    assert np.allclose(run.time, [*np.arange(21) * 5e-4, 0.01025], rtol=0, atol=1e-15)
+    every, _, _ = stiff
+    x = every.signals["gear.x"][:101:5]
+    assert np.max(np.abs(run.signals["gear.x"][:-1] - x)) < 1e-6 * np.ptp(x)

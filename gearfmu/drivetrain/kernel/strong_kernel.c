@@ -631,6 +631,13 @@ SK_EXPORT int sk_start(sk_system *s, double *row) {
     return SK_OK;
 }
 
+/* One row at the current time and states (the stop time, when it is not on the grid). */
+SK_EXPORT int sk_sample(sk_system *s, double *row) {
+    s->fail_code = SK_OK;
+    memcpy(s->x_probe, s->x, sizeof(double) * (size_t)s->n_x);
+    return record(s, s->t, row);
+}
+
 /* An input changed from outside (a set-point step): an event at the current time. */
 SK_EXPORT int sk_external_event(sk_system *s) {
     int code;
