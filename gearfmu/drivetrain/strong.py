@@ -426,9 +426,10 @@ class Coupled:
         at least 2 x row_length); returns the rows written (the run stopped short of t_stop
         when the buffer filled)."""
         written = _ll(0)
+        self.rows_written = 0
         code = self._lib.sk_advance(ctypes.addressof(self._k), t_stop, rows.ctypes.data,
                                     len(rows), ctypes.byref(written))
-        self._rows_written = written.value
+        self.rows_written = written.value  # also those before a failure (then raised)
         self._check(code)
         return written.value
 
@@ -585,13 +586,15 @@ def _advance(coupled: Coupled, system: System, files: list[Path], start: float, 
             targets = [*boundaries, stop]
             for n, target in enumerate(targets):
                 while coupled.time < target:
-                    done = coupled.advance(target, buffer)
-                    rows = buffer[:done].copy()
-                    chunks.append(rows)
-                    runner._hold(held, rows, integer)
-                    runner._write(writer, rows, integer)
-                    f.flush()
-                    bar.update(len(rows))
+                    try:
+                        coupled.advance(target, buffer)
+                    finally:  # whatever happened, the rows computed so far reach the disk
+                        rows = buffer[:coupled.rows_written].copy()
+                        chunks.append(rows)
+                        runner._hold(held, rows, integer)
+                        runner._write(writer, rows, integer)
+                        f.flush()
+                        bar.update(len(rows))
                 if target < stop:
                     coupled.boundary_event(targets[n + 1])
             last = max(c[-1, 0] for c in chunks if len(c))

@@ -238,3 +238,25 @@ def test_rows_on_the_output_grid_and_at_a_stop_off_it(tmp_path, stiff):
     every, _, _ = stiff
     x = every.signals["gear.x"][:101:5]
     assert np.max(np.abs(run.signals["gear.x"][:-1] - x)) < 1e-6 * np.ptp(x)
+
+
+def test_an_fmu_error_ends_the_run_in_one_line(tmp_path, capsys):
+    """The gear's speed bound below the speeds the rig reaches (186.09 rad/s within 5 ms):
+    its fmi2CompletedIntegratorStep returns fmi2Error; the run ends with exit code 1 and one
+    line naming the FMU, the call, the time and what the FMU logged, the rows so far kept."""
+    folder = case_folder(tmp_path, "bounded", cases.CASES["stiff_rig"], stop_time=0.01,
+                         step=GRID)
+    ssd = folder / "SystemStructure.ssd"
+    text = ssd.read_text()
+    gear = text.index('<ssd:Component name="gear"')
+    at = text.index("<ssv:Parameters>", gear) + len("<ssv:Parameters>")
+    ssd.write_text(text[:at] + '<ssv:Parameter name="omega_max"><ssv:Real value="186.0"/>'
+                   "</ssv:Parameter>" + text[at:])
+    code = main(["system", "run", str(folder), "--mode", "me", "--quiet", "--out",
+                 str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip()
+    assert code == 1 and len(err.splitlines()) == 1, err
+    assert "FMU 'gear'" in err and "fmi2CompletedIntegratorStep returned fmi2Error" in err
+    assert "omega_max" in err and "results up to t = " in err
+    rows = (tmp_path / "out" / "bounded.csv").read_text().splitlines()
+    assert 2 < len(rows) < 52  # the header, the rows before the failure (< 5 ms)
