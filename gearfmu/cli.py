@@ -316,10 +316,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="cs: co-simulation of the FMUs' Co-Simulation interfaces (default); me: "
                    "strong coupling of their Model Exchange interfaces in one ODE")
     r.add_argument("--rtol", type=float, metavar="TOL",
-                   help="--mode me: relative tolerance of the integrator (default 1e-8)")
+                   help="--mode me: relative tolerance of the integrator (default 1e-10)")
     r.add_argument("--atol", type=float, metavar="TOL",
                    help="--mode me: absolute tolerance per unit of each state's nominal "
-                   "(default 1e-8)")
+                   "(default 1e-10)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--out", default="out/system", metavar="DIR")
     i = actions.add_parser("init", help="write the static equilibrium of a rig of the "

@@ -45,9 +45,11 @@ MODES = ("cs", "me")
 DEFAULT_MODE = "cs"
 #: Default tolerances of the integrator: relative, and absolute per unit of each state's
 #: nominal (fmi2GetNominalsOfContinuousStates: the FMUs' own absolute tolerance per unit of
-#: relative tolerance), so that atol_i = atol * nominal_i.
-DEFAULT_RTOL = 1e-8
-DEFAULT_ATOL = 1e-8
+#: relative tolerance), so that atol_i = atol * nominal_i. 1e-10, not looser: the idle
+#: rattle's impacts amplify an error of 1e-8 to 7 % of x's range within 0.1 s
+#: (docs/cosimulation.md, "Strong coupling of Model Exchange FMUs").
+DEFAULT_RTOL = 1e-10
+DEFAULT_ATOL = 1e-10
 #: Event location: the crossing is bracketed to this time [s].
 EVENT_TOL = 1e-12
 #: Smallest step before the run is given up [s].

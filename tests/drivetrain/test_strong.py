@@ -86,11 +86,11 @@ def test_soft_impacting_rig_matches_the_reference(soft):
     assert np.allclose(run.time, ref.t, rtol=0, atol=1e-12)
     x, x_ref = run.signals["gear.x"], ref.signals["gear_x"]
     error = np.max(np.abs(x - x_ref)) / np.ptp(x_ref)
-    # the issue asks for 1 % of x's peak-to-peak; measured 5.5e-7 (rtol = atol = 1e-8)
-    assert error < 1e-4, error
+    # the issue asks for 1 % of x's peak-to-peak; measured 9.8e-9 (rtol = atol = 1e-10)
+    assert error < 1e-6, error
     for name in ("shaft_in.T", "shaft_out.T", "motor.omega", "load.omega"):
         ours, theirs = run.signals[name], ref.signals[name.replace(".", "_")]
-        assert np.max(np.abs(ours - theirs)) < 1e-4 * np.ptp(theirs), name
+        assert np.max(np.abs(ours - theirs)) < 1e-6 * np.ptp(theirs), name
     # it impacts: the back flank is reached, as in the reference
     assert set(run.signals["gear.contact"]) == {-1.0, 0.0, 1.0}
 
@@ -119,7 +119,7 @@ def test_stiff_rig_matches_the_reference_within_1e_4(stiff):
     x = run.signals["gear.x"]
     assert len(x) == len(x_ref)
     error = np.max(np.abs(x - x_ref)) / np.ptp(x_ref)
-    assert error < 1e-4, error  # measured 1.3e-7
+    assert error < 1e-6, error  # the issue asks for 1e-4; measured 9.3e-9
     found = contact_crossings(run)
     assert len(found) == len(switches) >= 2  # the contact loss at 16.3 ms and its return
     assert np.max(np.abs(found - np.array(switches))) < 1e-8
