@@ -1,4 +1,4 @@
-"""`gearfmu system run --mode me`: strong coupling of FMI 2.0 Model Exchange FMUs
+"""`gearfmu system run --mode me`: strong coupling of Model Exchange FMUs (FMI 2.0 and 3.0)
 (docs/cosimulation.md, "Strong coupling of Model Exchange FMUs"; OMSimulator's "SC" mode).
 
 The continuous states of every component are one ODE. At every evaluation of its right-hand
@@ -13,8 +13,9 @@ the dense output, the rows a co-simulation run records (`Master.recorded`'s orde
 
 This module builds the kernel's tables over the host layer's Model Exchange instances,
 initialises the FMUs, and writes the results with the runner's recorder. What it cannot run is
-refused in one line before any FMU is instantiated: a component without Model Exchange, an FMI
-3.0 FMU, an Integer/Boolean/String connection. Set-point steps and ramps of the SSD are
+refused in one line before any FMU is instantiated: a component without Model Exchange, an
+Integer/Boolean/String connection. An FMI 3.0 FMU's functions sit behind the kernel's sk3_*
+adapters (the FMI 2.0 signatures the loop calls). Set-point steps and ramps of the SSD are
 piecewise-linear inputs of time set at every evaluation; the integration stops at each of
 their boundaries, where the FMUs' event iteration runs.
 """
@@ -37,7 +38,7 @@ import numpy as np
 from .. import safezip
 from ..host import Fmu, Instance, InterfaceError
 from . import kernel
-from .master import DivergenceError, _first_loop
+from .master import FMI2_NAMES, DivergenceError, _first_loop
 from .schedule import Change, by_port, value_at
 from .ssp import Port, System, SystemError_
 
@@ -78,6 +79,12 @@ FUNCTIONS = (("set_time", "fmi2SetTime"), ("set_states", "fmi2SetContinuousState
              ("new_discrete", "fmi2NewDiscreteStates"),
              ("enter_continuous", "fmi2EnterContinuousTimeMode"),
              ("completed_step", "fmi2CompletedIntegratorStep"))
+#: The FMI 3.0 function behind each entry of FUNCTIONS (sk_fmi3 of strong_kernel.c).
+FMI3_FUNCTIONS = ("fmi3SetTime", "fmi3SetContinuousStates", "fmi3GetContinuousStates",
+                  "fmi3GetContinuousStateDerivatives", "fmi3GetEventIndicators",
+                  "fmi3SetFloat64", "fmi3GetFloat64", "fmi3GetInt32", "fmi3GetBoolean",
+                  "fmi3EnterEventMode", "fmi3UpdateDiscreteStates",
+                  "fmi3EnterContinuousTimeMode", "fmi3CompletedIntegratorStep")
 _STATUS = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
 
 _p, _i, _d, _ll = ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_longlong
@@ -113,6 +120,13 @@ class StrongSystem(ctypes.Structure):
     ]
 
 
+class Fmi3Functions(ctypes.Structure):
+    """sk_fmi3 of strong_kernel.c: an FMI 3.0 instance and its Model Exchange functions (the
+    component handle of an FMI 3.0 FMU, its table entries the sk3_* adapters)."""
+
+    _fields_ = [("instance", _p), *((name, _p) for name, _ in FUNCTIONS)]
+
+
 @functools.cache
 def library() -> ctypes.CDLL:
     """The kernel library with the sk_* functions, its sk_system layout checked."""
@@ -123,6 +137,10 @@ def library() -> ctypes.CDLL:
     lib.sk_sample.argtypes = [_p, _p]
     lib.sk_system_size.restype = ctypes.c_size_t
     lib.sk_offsets.argtypes = [_p]
+    lib.sk_fmi3_size.restype = ctypes.c_size_t
+    if lib.sk_fmi3_size() != ctypes.sizeof(Fmi3Functions):
+        raise kernel.toolchain.BuildError("strong kernel: sk_fmi3 and its ctypes mirror "
+                                          "Fmi3Functions differ")
     offsets = (ctypes.c_size_t * (len(StrongSystem._fields_) + 8))()
     count = lib.sk_offsets(offsets)
     mirror = [getattr(StrongSystem, name).offset for name, _ in StrongSystem._fields_]
@@ -156,6 +174,7 @@ class _Component:
     feedthrough: frozenset[str]
     n_x: int
     n_z: int
+    fmi3: bool = False
 
 
 class Coupled:
@@ -195,10 +214,6 @@ class Coupled:
                 raise SystemError_(f"{system.path}: Component {name!r}: {file} has no Model "
                                    "Exchange interface (--mode me couples Model Exchange FMUs;"
                                    " run it with --mode cs)")
-            if not interface.fmi_version.startswith("2"):
-                raise SystemError_(f"{system.path}: Component {name!r}: {file} is FMI "
-                                   f"{interface.fmi_version}: --mode me runs FMI 2.0 Model "
-                                   "Exchange FMUs (run it with --mode cs)")
         return fmus
 
     def _setup(self, interval: float, max_steps: int) -> None:
@@ -206,12 +221,14 @@ class Coupled:
         fmus = self._open()
         for name, fmu in fmus.items():
             interface = fmu.interface
+            fmi3 = not interface.fmi_version.startswith("2")
             self.components[name] = _Component(
                 name, None, {v.name: v.value_reference for v in interface.variables},  # type: ignore[arg-type]
-                {v.name: v.type for v in interface.variables},
+                {v.name: FMI2_NAMES.get(v.type, v.type) if fmi3 else v.type
+                 for v in interface.variables},
                 {v.name: v.unit or None for v in interface.variables},
                 interface.names("output"), interface.feedthrough,
-                interface.number_of_states, interface.number_of_event_indicators)
+                interface.number_of_states, interface.number_of_event_indicators, fmi3)
         for c in system.connections:
             kinds = (self.components[c.source.component].types[c.source.variable],
                      self.components[c.target.component].types[c.target.variable])
@@ -277,9 +294,9 @@ class Coupled:
                 for source, target, (factor, offset) in self._links:
                     if target.component == name:
                         value = self.components[source.component].host.get([source.variable])
-                        self.components[name].host.fmu.setReal(
-                            [self.components[name].vrs[target.variable]],
-                            [factor * float(value[0]) + offset])
+                        comp = self.components[name]
+                        setter = comp.host.fmu.setFloat64 if comp.fmi3 else comp.host.fmu.setReal
+                        setter([comp.vrs[target.variable]], [factor * float(value[0]) + offset])
         for name, comp in self.components.items():
             try:
                 comp.host.exit_initialisation()
@@ -307,9 +324,21 @@ class Coupled:
 
         n = len(comps)
         k.n_fmus = n
-        k.components = array([c.host.fmu.component for c in comps], np.uintp)
+        self._fmi3 = []  # an FMI 3.0 FMU: its instance and functions behind the sk3_* adapters
+        handles = []
+        for c in comps:
+            if c.fmi3:
+                adapter = Fmi3Functions(c.host.fmu.component, *(
+                    address(c.host.fmu.dll, symbol) for symbol in FMI3_FUNCTIONS))
+                self._fmi3.append(adapter)
+                handles.append(ctypes.addressof(adapter))
+            else:
+                handles.append(c.host.fmu.component)
+        k.components = array(handles, np.uintp)
         for field, symbol in FUNCTIONS:
-            setattr(k, field, array([address(c.host.fmu.dll, symbol) for c in comps], np.uintp))
+            setattr(k, field, array([address(self._lib, f"sk3_{field}") if c.fmi3
+                                     else address(c.host.fmu.dll, symbol) for c in comps],
+                                    np.uintp))
         k.x_start, k.z_start = starts([c.n_x for c in comps]), starts([c.n_z for c in comps])
         n_x, n_z = sum(c.n_x for c in comps), sum(c.n_z for c in comps)
         k.n_x, k.n_z = n_x, n_z

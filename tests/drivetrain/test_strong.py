@@ -13,12 +13,13 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
-from system_support import case_folder
+from system_support import DIST, case_folder
 
 from gearfmu.cli import main
 from gearfmu.drivetrain import cases, reference, runner
@@ -42,11 +43,16 @@ def grid(stop: float) -> np.ndarray:
 
 
 @pytest.fixture(scope="module")
-def soft(tmp_path_factory):
-    """(ME run, reference) of the soft impacting rig over 0.35 s."""
+def soft_folder(tmp_path_factory) -> Path:
     tmp = tmp_path_factory.mktemp("strong_soft")
-    folder = case_folder(tmp, "soft_impacting", soft_rig(), stop_time=SOFT_STOP, step=GRID)
-    run = runner.run(folder, tmp / "out", mode="me", progress=False, plot=("gear.x",))
+    return case_folder(tmp, "soft_impacting", soft_rig(), stop_time=SOFT_STOP, step=GRID)
+
+
+@pytest.fixture(scope="module")
+def soft(soft_folder):
+    """(ME run, reference) of the soft impacting rig over 0.35 s."""
+    run = runner.run(soft_folder, soft_folder.parent / "out", mode="me", progress=False,
+                     plot=("gear.x",))
     return run, reference.simulate(soft_rig(), SOFT_STOP, grid(SOFT_STOP))
 
 
@@ -93,6 +99,24 @@ def test_soft_impacting_rig_matches_the_reference(soft):
         assert np.max(np.abs(ours - theirs)) < 1e-6 * np.ptp(theirs), name
     # it impacts: the back flank is reached, as in the reference
     assert set(run.signals["gear.contact"]) == {-1.0, 0.0, 1.0}
+
+
+def test_fmi3_variants_match_the_reference_too(soft, soft_folder):
+    """The same rig of the FMI 3.0 FMUs (dist/fmi3/, behind the kernel's sk3_* adapters)."""
+    dist = soft_folder.parents[1] / "dist"
+    (dist / "fmi3").mkdir(exist_ok=True)
+    for fmu in ("GearPair", "Motor", "Shaft", "Load"):
+        shutil.copy(DIST / "fmi3" / f"{fmu}.fmu", dist / "fmi3")
+    folder = soft_folder.parent / "soft_fmi3"
+    shutil.copytree(soft_folder, folder)
+    ssd = folder / "SystemStructure.ssd"
+    ssd.write_text(ssd.read_text().replace("../../dist/", "../../dist/fmi3/"))
+    run = runner.run(folder, folder.parent / "out3", mode="me", progress=False,
+                     plot=("gear.x",))
+    first, ref = soft
+    x_ref = ref.signals["gear_x"]
+    assert np.max(np.abs(run.signals["gear.x"] - x_ref)) < 1e-6 * np.ptp(x_ref)
+    assert np.array_equal(contact_crossings(run), contact_crossings(first))
 
 
 def test_soft_rig_contact_switches_are_located_at_the_reference_times(soft):

@@ -15,6 +15,7 @@
 #include <string.h>
 
 #include "fmi2FunctionTypes.h"
+#include "fmi3FunctionTypes.h"
 
 #define SK_EXPORT __attribute__((visibility("default")))
 
@@ -674,4 +675,105 @@ SK_EXPORT int sk_offsets(size_t *out) {
     OFF(fail_index); OFF(fail_time); OFF(fail_value);
 #undef OFF
     return n;
+}
+
+/* ---- FMI 3.0 Model Exchange behind the FMI 2.0 signatures the loop calls: the component
+ * handle of an FMI 3.0 FMU is an sk_fmi3 (strong.py's Fmi3Functions), its table entries
+ * these adapters. fmi3Status and fmi2Status share their codes. ---- */
+typedef struct {
+    fmi3Instance instance;
+    fmi3SetTimeTYPE *set_time;
+    fmi3SetContinuousStatesTYPE *set_states;
+    fmi3GetContinuousStatesTYPE *get_states;
+    fmi3GetContinuousStateDerivativesTYPE *get_derivatives;
+    fmi3GetEventIndicatorsTYPE *get_indicators;
+    fmi3SetFloat64TYPE *set_float64;
+    fmi3GetFloat64TYPE *get_float64;
+    fmi3GetInt32TYPE *get_int32;
+    fmi3GetBooleanTYPE *get_boolean;
+    fmi3EnterEventModeTYPE *enter_event;
+    fmi3UpdateDiscreteStatesTYPE *update_discrete;
+    fmi3EnterContinuousTimeModeTYPE *enter_continuous;
+    fmi3CompletedIntegratorStepTYPE *completed_step;
+} sk_fmi3;
+
+#define A3 const sk_fmi3 *a = (const sk_fmi3 *)c
+SK_EXPORT size_t sk_fmi3_size(void) { return sizeof(sk_fmi3); }
+SK_EXPORT fmi2Status sk3_set_time(fmi2Component c, fmi2Real t) {
+    A3;
+    return (fmi2Status)a->set_time(a->instance, t);
+}
+SK_EXPORT fmi2Status sk3_set_states(fmi2Component c, const fmi2Real x[], size_t n) {
+    A3;
+    return (fmi2Status)a->set_states(a->instance, x, n);
+}
+SK_EXPORT fmi2Status sk3_get_states(fmi2Component c, fmi2Real x[], size_t n) {
+    A3;
+    return (fmi2Status)a->get_states(a->instance, x, n);
+}
+SK_EXPORT fmi2Status sk3_get_derivatives(fmi2Component c, fmi2Real dx[], size_t n) {
+    A3;
+    return (fmi2Status)a->get_derivatives(a->instance, dx, n);
+}
+SK_EXPORT fmi2Status sk3_get_indicators(fmi2Component c, fmi2Real z[], size_t n) {
+    A3;
+    return (fmi2Status)a->get_indicators(a->instance, z, n);
+}
+SK_EXPORT fmi2Status sk3_set_real(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                  const fmi2Real v[]) {
+    A3;
+    return (fmi2Status)a->set_float64(a->instance, vr, n, v, n);
+}
+SK_EXPORT fmi2Status sk3_get_real(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                  fmi2Real v[]) {
+    A3;
+    return (fmi2Status)a->get_float64(a->instance, vr, n, v, n);
+}
+SK_EXPORT fmi2Status sk3_get_integer(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                     fmi2Integer v[]) {
+    A3;
+    return (fmi2Status)a->get_int32(a->instance, vr, n, (fmi3Int32 *)v, n);
+}
+SK_EXPORT fmi2Status sk3_get_boolean(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                     fmi2Boolean v[]) {
+    A3; /* one at a time: an fmi3Boolean is a C bool, an fmi2Boolean an int */
+    for (size_t i = 0; i < n; i++) {
+        fmi3Boolean b = false;
+        fmi3Status status = a->get_boolean(a->instance, vr + i, 1, &b, 1);
+        if (status > fmi3Warning) return (fmi2Status)status;
+        v[i] = b ? fmi2True : fmi2False;
+    }
+    return fmi2OK;
+}
+SK_EXPORT fmi2Status sk3_enter_event(fmi2Component c) {
+    A3;
+    return (fmi2Status)a->enter_event(a->instance);
+}
+SK_EXPORT fmi2Status sk3_new_discrete(fmi2Component c, fmi2EventInfo *info) {
+    A3;
+    fmi3Boolean needed = false, terminate = false, nominals = false, values = false,
+                defined = false;
+    fmi3Float64 next = 0.0;
+    fmi3Status status = a->update_discrete(a->instance, &needed, &terminate, &nominals, &values,
+                                           &defined, &next);
+    info->newDiscreteStatesNeeded = needed;
+    info->terminateSimulation = terminate;
+    info->nominalsOfContinuousStatesChanged = nominals;
+    info->valuesOfContinuousStatesChanged = values;
+    info->nextEventTimeDefined = defined;
+    info->nextEventTime = next;
+    return (fmi2Status)status;
+}
+SK_EXPORT fmi2Status sk3_enter_continuous(fmi2Component c) {
+    A3;
+    return (fmi2Status)a->enter_continuous(a->instance);
+}
+SK_EXPORT fmi2Status sk3_completed_step(fmi2Component c, fmi2Boolean no_set_prior,
+                                        fmi2Boolean *enter, fmi2Boolean *terminate) {
+    A3;
+    fmi3Boolean e = false, t = false;
+    fmi3Status status = a->completed_step(a->instance, no_set_prior != fmi2False, &e, &t);
+    *enter = e;
+    *terminate = t;
+    return (fmi2Status)status;
 }
