@@ -523,8 +523,9 @@ class Coupled:
             if code == 1:
                 status = (_STATUS[k.fail_status] if 0 <= k.fail_status < len(_STATUS)
                           else k.fail_status)
-                return (f"FMU {comp.name!r} ({ident}), {where}: {CALLS[k.fail_call]} returned "
-                        f"{status}{detail}")
+                call = (FMI3_FUNCTIONS if comp.fmi3 else CALLS)[k.fail_call]
+                status = str(status).replace("fmi2", "fmi3") if comp.fmi3 else status
+                return f"FMU {comp.name!r} ({ident}), {where}: {call} returned {status}{detail}"
             if code == 5:
                 what = "fmi2NewDiscreteStates asked for more than 100 updates"
             if code == 6:
@@ -543,7 +544,13 @@ class Coupled:
         if code == 5:
             return (f"{where}: the event iteration did not settle in 32 rounds (discrete "
                     "states or connected outputs kept changing)")
-        if code == 7:
+        if code == 7:  # the global state index: which FMU's which state
+            at = k.fail_index
+            for comp in self.components.values():
+                if at < comp.n_x:
+                    return (f"FMU {comp.name!r}, {where}: the derivative of its continuous "
+                            f"state {at} is {k.fail_value!r}")
+                at -= comp.n_x
             return f"{where}: derivative of state {k.fail_index} is {k.fail_value!r}"
         return f"{where}: {what}"
 

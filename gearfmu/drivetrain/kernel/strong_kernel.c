@@ -1,4 +1,5 @@
-/* Strong coupling of FMI 2.0 Model Exchange FMUs (`gearfmu system run --mode me`,
+/* Strong coupling of Model Exchange FMUs, FMI 2.0 (3.0 through the sk3_* adapters at the end)
+ * (`gearfmu system run --mode me`,
  * docs/cosimulation.md, "Strong coupling of Model Exchange FMUs"): the continuous states of
  * every FMU in one ODE, integrated by an embedded Runge-Kutta pair (Dormand-Prince 5(4) with
  * its fourth-order dense output), the connections solved at every evaluation (in dependency
