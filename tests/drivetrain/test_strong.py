@@ -71,13 +71,13 @@ def bounded_reference(rig: cases.Drivetrain, stop: float) -> tuple[dict, list[fl
 
 @pytest.fixture(scope="module")
 def stiff(tmp_path_factory):
-    """(ME run, reference x, reference switch times) of the stiff rig over 0.03 s."""
+    """(ME run, reference outputs, reference switch times) of the stiff rig over 0.03 s."""
     tmp = tmp_path_factory.mktemp("strong_stiff")
     rig = cases.CASES["stiff_rig"]
     folder = case_folder(tmp, "stiff_rig", rig, stop_time=STIFF_STOP, step=GRID)
     run = runner.run(folder, tmp / "out", mode="me", progress=False, plot=("gear.x",))
     signals, switches = bounded_reference(rig, STIFF_STOP)
-    return run, signals["gear_x"], switches
+    return run, signals, switches
 
 
 def contact_crossings(run: runner.RunResult) -> np.ndarray:
@@ -139,8 +139,8 @@ def test_summary_counts_the_work(soft):
 
 
 def test_stiff_rig_matches_the_reference_within_1e_4(stiff):
-    run, x_ref, switches = stiff
-    x = run.signals["gear.x"]
+    run, ref, switches = stiff
+    x, x_ref = run.signals["gear.x"], ref["gear_x"]
     assert len(x) == len(x_ref)
     error = np.max(np.abs(x - x_ref)) / np.ptp(x_ref)
     assert error < 1e-6, error  # the issue asks for 1e-4; measured 9.3e-9
@@ -284,3 +284,22 @@ def test_an_fmu_error_ends_the_run_in_one_line(tmp_path, capsys):
     assert "omega_max" in err and "results up to t = " in err
     rows = (tmp_path / "out" / "bounded.csv").read_text().splitlines()
     assert 2 < len(rows) < 52  # the header, the rows before the failure (< 5 ms)
+
+
+def test_the_rows_are_those_of_a_co_simulation_run(tmp_path, stiff):
+    """The columns of `--mode cs`, in its order; every output at the start the reference's
+    (the rig's operating point through the FMUs' initialisation)."""
+    folder = case_folder(tmp_path, "stiff_rig", cases.CASES["stiff_rig"], stop_time=STIFF_STOP,
+                         step=GRID)
+    cs = runner.run(folder, tmp_path / "cs", progress=False, plot=("gear.x",), stop=0.001)
+    me, ref, _ = stiff
+    assert cs.csv.read_text().splitlines()[0] == me.csv.read_text().splitlines()[0]
+    assert list(cs.signals) == list(me.signals)
+    compared = 0
+    for name, values in me.signals.items():
+        theirs = ref.get(name.replace(".", "_"))
+        if theirs is not None:
+            compared += 1
+            scale = max(np.max(np.abs(theirs)), 1e-300)
+            assert abs(values[0] - theirs[0]) <= 1e-9 * scale, name
+    assert compared > 40
