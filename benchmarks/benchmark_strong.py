@@ -6,7 +6,7 @@ over 0.1 s) a tight oracle is computed first: the reference at rtol 1e-12 with i
 by 2e-5 s (unbounded, DOP853 steps over the stiff rig's 110 µs contact loss at 16.3 ms). Then
 `--mode me` at several rtol (atol = rtol) and the reference at several rtol: wall time, RHS
 evaluations, max |x − x_oracle| / peak-to-peak of x. Each ME run's speed-up is against the
-fastest reference run at least as accurate.
+fastest reference run whose error is at most twice the ME run's (equal accuracy).
 
     python benchmarks/benchmark_strong.py [--quick]
 """
@@ -106,12 +106,13 @@ def main() -> None:
                            progress=False, plot=("gear.x",))
                 whole = time.perf_counter() - began
                 error = float(np.max(np.abs(x - x_oracle)) / scale)
-                fair = [w for w, e in refs if e <= error]
+                # equal accuracy: the fastest reference run at most 2x less accurate
+                fair = [w for w, e in refs if e <= 2.0 * error]
                 speedup = (f"{min(fair) / wall:.0f}x ({min(fair) / whole:.0f}x)" if fair
                            else "(no reference as accurate)")
                 print(f"{'--mode me ' + format(rtol, 'g'):<28}{wall:>10.3f}{evaluations:>11}"
-                      f"{error:>15.2e}   ({whole:.2f} s) vs the fastest reference as accurate:"
-                      f" {speedup}")
+                      f"{error:>15.2e}   ({whole:.2f} s) vs the fastest reference within 2x "
+                      f"of its error: {speedup}")
 
 
 if __name__ == "__main__":

@@ -23,6 +23,7 @@ their boundaries, where the FMUs' event iteration runs.
 from __future__ import annotations
 
 import contextlib
+import csv
 import ctypes
 import functools
 import json
@@ -38,6 +39,7 @@ import numpy as np
 from .. import safezip
 from ..host import Fmu, Instance, InterfaceError
 from . import kernel
+from .events import HeldSignal, discrete_summary
 from .master import FMI2_NAMES, DivergenceError, _first_loop
 from .schedule import Change, by_port, value_at
 from .ssp import Port, System, SystemError_
@@ -580,21 +582,19 @@ def run(system: System, files: list[Path], start: float, stop: float, interval: 
     RunResult. `runner` is gearfmu.drivetrain.runner, passed in (it imports this module):
     its recorder (_progress, _hold, _write, plot_signals, RunResult) writes the results as
     for a co-simulation run."""
-    from .events import HeldSignal, discrete_summary
-
     rtol, atol = check_tolerances(rtol, atol)
     began = time.perf_counter()
     coupled = Coupled(system, rtol, atol, interval, max_steps)
     try:
         return _advance(coupled, system, files, start, stop, interval, chosen, progress,
-                        runner, HeldSignal, discrete_summary, began)
+                        runner, began)
     finally:
         coupled.close()
 
 
 def _advance(coupled: Coupled, system: System, files: list[Path], start: float, stop: float,
-             interval: float, chosen: tuple[str, ...], progress: bool, runner, HeldSignal,
-             discrete_summary, began: float):
+             interval: float, chosen: tuple[str, ...], progress: bool, runner: ModuleType,
+             began: float):
     ports = coupled.recorded()
     names = [str(p) for p in ports]
     for signal in chosen:
@@ -610,7 +610,6 @@ def _advance(coupled: Coupled, system: System, files: list[Path], start: float, 
     chunks = []
     buffer = np.empty((CHUNK_ROWS, coupled.row_length))
     total = max(1, round((stop - start) / interval))
-    import csv
 
     with csv_path.open("w", newline="") as f:
         writer = csv.writer(f)
