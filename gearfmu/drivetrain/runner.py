@@ -169,7 +169,7 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
     was computed). What the run extracted is removed when it returns or raises."""
     if engine not in ENGINES:
         raise SystemError_(f"unknown engine {engine!r}: one of {', '.join(ENGINES)}")
-    _check_mode(mode, engine, rtol, atol)  # --mode me: gearfmu.drivetrain.strong
+    _check_mode(mode, engine, rtol, atol, scheme)  # --mode me: gearfmu.drivetrain.strong
     system = read_system(path)
     try:
         return _run(system, Path(out), step, stop, scheme, plot, progress, output_interval,
@@ -178,7 +178,8 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
         system.close()
 
 
-def _check_mode(mode: str, engine: str, rtol: float | None, atol: float | None) -> None:
+def _check_mode(mode: str, engine: str, rtol: float | None, atol: float | None,
+                scheme: str | None = None) -> None:
     """--mode and its tolerances, refused in one line before the system is read."""
     from .strong import MODES, check_tolerances
 
@@ -189,6 +190,9 @@ def _check_mode(mode: str, engine: str, rtol: float | None, atol: float | None) 
     if mode == "me":
         if engine != "gearfmu":
             raise SystemError_(f"--mode me runs on gearfmu's engine only, not {engine}")
+        if scheme is not None:
+            raise SystemError_(f"--scheme {scheme} is a co-simulation's coupling scheme: "
+                               "--mode me has none")
         check_tolerances(rtol, atol)
 
 

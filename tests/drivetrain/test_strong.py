@@ -180,8 +180,9 @@ def test_a_co_simulation_only_fmu_is_refused_by_name(tmp_path, capsys):
 
 @pytest.mark.parametrize("option", [["--rtol", "0"], ["--rtol", "nan"], ["--rtol", "1.5"],
                                     ["--atol", "-1e-6"], ["--atol", "inf"],
-                                    ["--mode", "cs", "--rtol", "1e-6"]])
-def test_bad_tolerances_are_one_line_exit_2(tmp_path, capsys, option):
+                                    ["--mode", "cs", "--rtol", "1e-6"],
+                                    ["--scheme", "jacobi"], ["--engine", "libcosim"]])
+def test_bad_tolerances_and_options_are_one_line_exit_2(tmp_path, capsys, option):
     args = ["system", "run", str(tmp_path / "no_such_rig"), "--quiet", "--out",
             str(tmp_path / "out"), *option]
     if "--mode" not in option:
@@ -189,7 +190,7 @@ def test_bad_tolerances_are_one_line_exit_2(tmp_path, capsys, option):
     code = main(args)
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1
-    assert "--rtol" in err or "--atol" in err, err
+    assert any(word in err for word in ("--rtol", "--atol", "--scheme", "libcosim")), err
     assert not (tmp_path / "out").exists()  # refused before the system is read
 
 
