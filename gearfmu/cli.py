@@ -183,16 +183,22 @@ def _system(args: argparse.Namespace) -> int:
                             progress=not args.quiet, output_interval=args.output_interval,
                             max_steps=args.max_steps, engine=args.engine, strict=args.strict,
                             tolerance=args.tolerance, min_step=args.min_step,
-                            max_step=args.max_step, format=args.format)
+                            max_step=args.max_step, format=args.format,
+                            mode=args.mode, rtol=args.rtol, atol=args.atol)
     except runner.DivergenceError as exc:
         print(f"gearfmu system run: diverged: {exc}", file=sys.stderr)
         return EXIT_FAILED
     except BuildError as exc:  # the master's step kernel could not be compiled
         print(f"gearfmu system run: error: {exc}", file=sys.stderr)
         return EXIT_FAILED
-    print(f"wrote {result.results} ({len(result.time)} rows of {result.steps} steps, "
-          f"{result.wall_time:.2f} s wall, {result.real_time_factor or 0:.3g}x real time, "
-          f"{result.dostep_time / result.wall_time:.0%} of it in the FMUs' doStep)")
+    if args.mode == "me":  # iterations: the right-hand side evaluations
+        print(f"wrote {result.results} ({len(result.time)} rows; {result.steps} integrator "
+              f"steps, {result.iterations} evaluations, {result.wall_time:.2f} s wall, "
+              f"{result.real_time_factor or 0:.3g}x real time)")
+    else:
+        print(f"wrote {result.results} ({len(result.time)} rows of {result.steps} steps, "
+              f"{result.wall_time:.2f} s wall, {result.real_time_factor or 0:.3g}x real time, "
+              f"{result.dostep_time / result.wall_time:.0%} of it in the FMUs' doStep)")
     print(f"wrote {result.summary}" + (f" and {result.figure}" if result.figure else ""))
     for name, stats in json.loads(result.summary.read_text())["discrete"].items():
         print(events.summary_line(name, stats))
@@ -322,6 +328,14 @@ def _parser() -> argparse.ArgumentParser:
                    help="result file: <system>.parquet (default; units in its field "
                    "metadata) or <system>.csv (gearfmu.drivetrain.observers.read_results "
                    "reads either)")
+    r.add_argument("--mode", choices=("cs", "me"), default="cs",
+                   help="cs: co-simulation of the FMUs' Co-Simulation interfaces (default); me: "
+                   "strong coupling of their Model Exchange interfaces in one ODE")
+    r.add_argument("--rtol", type=float, metavar="TOL",
+                   help="--mode me: relative tolerance of the integrator (default 1e-10)")
+    r.add_argument("--atol", type=float, metavar="TOL",
+                   help="--mode me: absolute tolerance per unit of each state's nominal "
+                   "(default 1e-10)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--out", default="out/system", metavar="DIR")
     i = actions.add_parser("init", help="write the static equilibrium of a rig of the "

@@ -168,7 +168,8 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
         output_interval: float | None = None, max_steps: int = DEFAULT_MAX_STEPS,
         engine: str = "gearfmu", strict: bool = False,
         format: str = observers.DEFAULT_FORMAT, tolerance: float | None = None,
-        min_step: float | None = None, max_step: float | None = None) -> RunResult:
+        min_step: float | None = None, max_step: float | None = None, mode: str = "cs",
+        rtol: float | None = None, atol: float | None = None) -> RunResult:
     """Run a system file on `engine` (gearfmu's master; libcosim's or ecos' fixed-step
     lockstep); results every `output_interval` [s] (a whole multiple of the step;
     default: the SSD's, else every step) in `format` ("parquet": <stem>.parquet, or
@@ -184,24 +185,48 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
     if format not in observers.FORMATS:
         raise SystemError_(f"unknown result format {format!r}: one of "
                            f"{', '.join(observers.FORMATS)}")
+    _check_mode(mode, engine, rtol, atol, scheme)  # --mode me: gearfmu.drivetrain.strong
     system = read_system(path)
     try:
         return _run(system, Path(out), step, stop, scheme, plot, progress, output_interval,
-                    max_steps, engine, strict, format, (tolerance, min_step, max_step))
+                    max_steps, engine, strict, format, (tolerance, min_step, max_step), mode,
+                    rtol, atol)
     finally:
         system.close()
+
+
+def _check_mode(mode: str, engine: str, rtol: float | None, atol: float | None,
+                scheme: str | None = None) -> None:
+    """--mode and its tolerances, refused in one line before the system is read."""
+    from .strong import MODES, check_tolerances
+
+    if mode not in MODES:
+        raise SystemError_(f"unknown mode {mode!r}: one of {', '.join(MODES)}")
+    if mode == "cs" and (rtol is not None or atol is not None):
+        raise SystemError_("--rtol and --atol are the tolerances of --mode me")
+    if mode == "me":
+        if engine != "gearfmu":
+            raise SystemError_(f"--mode me runs on gearfmu's engine only, not {engine}")
+        if scheme is not None:
+            raise SystemError_(f"--scheme {scheme} is a co-simulation's coupling scheme: "
+                               "--mode me has none")
+        check_tolerances(rtol, atol)
 
 
 def _run(system: System, out: Path, step: float | None, stop: float | None, scheme: str | None,
          plot: tuple[str, ...] | None, progress: bool, output_interval: float | None,
          max_steps: int, engine: str = "gearfmu", strict: bool = False,
          fmt: str = observers.DEFAULT_FORMAT,
-         control: tuple[float | None, ...] = (None, None, None)) -> RunResult:
+         control: tuple[float | None, ...] = (None, None, None), mode: str = "cs",
+         rtol: float | None = None, atol: float | None = None) -> RunResult:
     from ..simulate import SimulationError, steps_per_output
     from . import adaptive
 
     settings = system.settings
     step = _positive_time("step", step) if step is not None else settings.step or DEFAULT_STEP
+    if mode != "cs" and any(v is not None for v in control):
+        raise SystemError_("--tolerance, --min-step and --max-step control a co-simulation's "
+                           "step: --mode me has --rtol and --atol")
     adaptive_settings = adaptive.settings(system, step, engine, output_interval, *control)
     if adaptive_settings is not None:
         output_interval = step  # every accepted step is a row
@@ -225,7 +250,7 @@ def _run(system: System, out: Path, step: float | None, stop: float | None, sche
     if round(span) < 1:
         raise SystemError_(f"{system.path}: the run from {start:g} to {stop:g} s is shorter "
                            f"than one step of {step:g} s")
-    steps, last = ((0, 0.0) if adaptive_settings is not None
+    steps, last = ((0, 0.0) if adaptive_settings is not None or mode != "cs"
                    else _whole_steps(system, start, stop, step, engine))
     scheme = scheme or settings.scheme or DEFAULT_SCHEME
     chosen = tuple(dict.fromkeys(plot)) if plot else settings.plot or default_plot(system)
@@ -249,6 +274,11 @@ def _run(system: System, out: Path, step: float | None, stop: float | None, sche
     files = [out / f"{stem}{suffix}" for suffix in (observers.SUFFIXES[fmt], ".json", ".png")]
     if any(f.resolve().parent != out.resolve() for f in files):  # cannot happen: kept so
         raise SystemError_(f"{system.path}: output name {stem!r} leaves {out}")
+    if mode == "me":  # strong coupling of Model Exchange FMUs (no communication step)
+        from . import strong
+
+        return strong.run(system, files, start, stop, every * step, chosen, progress,
+                          max_steps, rtol, atol, sys.modules[__name__], fmt)
     if engine != "gearfmu":
         return _other_engine(system, engine, files, step, stop, chosen, every, steps, fmt)
     master = Master(system, step, scheme)
