@@ -503,6 +503,13 @@ class Master:
         for name in self._feedthrough_components:
             self._apply_inputs(name, self._state_outputs())
             self._outputs[name].read()
+        # ... and every other component sees the settled feed-through outputs too: else the
+        # first row holds outputs of inputs from before the settling (the gear's T_load of a
+        # shaft torque from inside initialisation mode)
+        for name in self._order:
+            if name not in self._feedthrough_components:
+                self._apply_inputs(name, self._state_outputs())
+                self._outputs[name].read()
 
     def _apply_inputs(self, name: str, unknowns: np.ndarray) -> None:
         """Set the inputs of `name` (initialisation; the kernel's set_inputs in the steps):

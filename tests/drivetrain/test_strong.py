@@ -289,7 +289,7 @@ def test_an_fmu_error_ends_the_run_in_one_line(tmp_path, capsys):
 
 def test_the_rows_are_those_of_a_co_simulation_run(tmp_path, stiff):
     """The columns of `--mode cs`, in its order; every output at the start the reference's
-    (the rig's operating point through the FMUs' initialisation)."""
+    (the rig's operating point through the FMUs' initialisation), in both modes."""
     folder = case_folder(tmp_path, "stiff_rig", cases.CASES["stiff_rig"], stop_time=STIFF_STOP,
                          step=GRID)
     cs = runner.run(folder, tmp_path / "cs", progress=False, plot=("gear.x",), stop=0.001)
@@ -305,4 +305,7 @@ def test_the_rows_are_those_of_a_co_simulation_run(tmp_path, stiff):
             compared += 1
             scale = max(np.max(np.abs(theirs)), 1e-300)
             assert abs(values[0] - theirs[0]) <= 1e-9 * scale, name
+            # the co-simulation's first row too: once it held the gear's T_load of a shaft
+            # torque from inside initialisation mode (45055 against 2440 N m)
+            assert abs(cs.signals[name][0] - theirs[0]) <= 1e-9 * scale, f"cs: {name}"
     assert compared > 40
