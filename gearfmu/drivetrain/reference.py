@@ -149,9 +149,12 @@ class Result:
 
 
 def simulate(rig: Drivetrain, t_end: float, t_eval=None, *, y0=None, rtol: float = 1e-10,
-             method: str = "DOP853") -> Result:
+             method: str = "DOP853", max_step: float = math.inf) -> Result:
     """Integrate the rig over [0, t_end] s from y0 (default: the static equilibrium,
-    gearfmu.drivetrain.equilibrium) and sample every output at t_eval."""
+    gearfmu.drivetrain.equilibrium) and sample every output at t_eval. A finite `max_step`
+    [s] bounds the integrator's step: the switching functions are watched at the steps'
+    ends only, so an unbounded step (~60 µs on the stiff rig) can step over a contact loss
+    shorter than itself (one of 110 µs at 16.3 ms there)."""
     if y0 is None:
         y0 = static_equilibrium(rig).y0
     system = DrivetrainSystem(rig, omega_p0=float(y0[GEAR][1]))
@@ -159,7 +162,7 @@ def simulate(rig: Drivetrain, t_end: float, t_eval=None, *, y0=None, rtol: float
     atol = system.absolute_tolerances(rtol)
     t_eval = np.linspace(0.0, t_end, 101) if t_eval is None else np.asarray(t_eval)
     traj = integrate_hybrid(system, (0.0, t_end), y0, t_eval, method=method, rtol=rtol,
-                            atol=atol)
+                            atol=atol, max_step=max_step)
     rows = [system.outputs(t, traj.y[:, i], traj.modes[i]) for i, t in enumerate(traj.t)]
     signals = {k: np.array([r[k] for r in rows]) for k in rows[0]} if rows else {}
     return Result(traj, signals, system.switches)

@@ -23,10 +23,8 @@ from system_support import DIST, case_folder
 
 from gearfmu.cli import main
 from gearfmu.drivetrain import cases, observers, reference, runner
-from gearfmu.drivetrain.equilibrium import static_equilibrium
 from gearfmu.drivetrain.rig import value_at
 from gearfmu.drivetrain.ssp import SystemError_
-from gearfmu.reference import integrate_hybrid
 
 SOFT_STOP = 0.35  # [s]
 STIFF_STOP = 0.03  # [s]: holds the contact loss at 16.3 ms and 8 other switches
@@ -59,14 +57,9 @@ def soft(soft_folder):
 def bounded_reference(rig: cases.Drivetrain, stop: float) -> tuple[dict, list[float]]:
     """The reference's outputs on the grid, its step bounded by 2e-5 s (module docstring),
     and the times of its contact switches."""
-    y0 = static_equilibrium(rig).y0
-    system = reference.DrivetrainSystem(rig, omega_p0=float(y0[reference.GEAR][1]))
-    system._couple(np.asarray(y0, dtype=float))
-    traj = integrate_hybrid(system, (0.0, stop), y0, grid(stop), rtol=1e-10,
-                            atol=system.absolute_tolerances(1e-10), max_step=2e-5)
-    rows = [system.outputs(t, traj.y[:, i], traj.modes[i]) for i, t in enumerate(traj.t)]
-    return ({k: np.array([r[k] for r in rows]) for k in rows[0]},
-            [t for t, before, after in system.switches if before.contact != after.contact])
+    ref = reference.simulate(rig, stop, grid(stop), max_step=2e-5)
+    return (ref.signals,
+            [t for t, before, after in ref.switches if before.contact != after.contact])
 
 
 @pytest.fixture(scope="module")
