@@ -25,18 +25,18 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .analysis import (
-    Spectrum,
-    amplitude_spectrum,
-    indicators,
-    pick_line,
-    sideband_energy_ratio,
-    sideband_ratio,
-)
 from .errors import SimulationError  # raised here; callers also import it from this module
 from .host import Interface, Variable, open_fmu
 from .host.interface import interface_of
 from .indicators import RECORD_INDICATORS, unit_of
+from .steady import (  # the record types: the API names them from gearfmu.simulate (api.md)
+    HARMONICS_SHOWN,
+    SIDEBANDS_MARKED,
+    RecordIndicators,
+    SteadyStateSpectrum,
+    find_steady_state,
+    indicators_of,
+)
 from .writers import write_atomically
 
 if TYPE_CHECKING:
@@ -49,15 +49,6 @@ FALLBACK_STOP_TIME = 0.5  # [s]
 FALLBACK_STEP = 1e-5  # [s]
 #: Fraction of the run discarded as transient when no settle time is given.
 DEFAULT_SETTLE_FRACTION = 0.6
-#: Sidebands k·f_r marked on each side of every mesh harmonic in the figure.
-SIDEBANDS_MARKED = 3
-#: Mesh harmonics shown in the spectrum panel.
-HARMONICS_SHOWN = 4
-#: Fewest samples a steady-state record may have for a spectrum.
-MIN_RECORD_SAMPLES = 16
-#: Fewest whole revolutions in the record: with the Hann window a line leaks into the bins
-#: next to it, and the first sidebands f_m ± f_r lie `revolutions` bins from the mesh line.
-MIN_REVOLUTIONS = 2
 #: Revolutions shown in the zoom panel of the figure.
 ZOOM_REVOLUTIONS = 2
 
@@ -292,115 +283,21 @@ def simulate(fmu: str | os.PathLike, experiment: Experiment = Experiment()) -> S
     )
 
 
-# ---- the steady-state spectrum -------------------------------------------------------------
-@dataclass(frozen=True)
-class SteadyStateSpectrum:
-    """Amplitude spectrum of x over the steady-state record, with the gear frequencies.
-
-    The frequencies are those of the excitation: with `phase_source = 1` (nominal time) the
-    mesh phase advances at z_p omega_p0 whatever the speed does, otherwise it follows the
-    pinion angle, i.e. the mean speed over the record. A pinion that turns backwards has the
-    same line frequencies as one turning forwards at |omega_p|; `reversed` says so."""
-
-    spectrum: Spectrum  # of x [m]: a sine of amplitude A shows a line of height A
-    t_start: float  # first sample of the record [s]
-    t_end: float  # last sample [s]
-    mean_omega_p: float  # [rad/s] over the record, signed
-    excitation_speed: float  # |speed| that sets the mesh phase rate [rad/s]
-    nominal_time_phase: bool  # phase_source = 1: the excitation runs at omega_p0
-    z_p: int
-    revolutions: int  # whole revolutions of the excitation in the record (≥ MIN_REVOLUTIONS)
-    x: np.ndarray  # the analysed record of x on its uniform grid [m]
-    record: np.ndarray  # mask of the result's samples inside the record
-
-    @property
-    def reversed(self) -> bool:
-        """The pinion turns backwards (negative speed of the excitation)."""
-        return self.mean_omega_p < 0.0 if not self.nominal_time_phase else False
-
-    @property
-    def f_rotation(self) -> float:
-        """Rotation frequency of the excitation [Hz] (sideband spacing)."""
-        return self.excitation_speed / (2.0 * math.pi)
-
-    @property
-    def f_mesh(self) -> float:
-        """Mesh frequency z_p × f_rotation [Hz]."""
-        return self.z_p * self.f_rotation
-
-    def line(self, f: float) -> float | None:
-        """Amplitude of the largest bin within one bin of frequency f [m]; None above the
-        Nyquist frequency."""
-        if not 0.0 <= f <= self.spectrum.frequency[-1]:
-            return None
-        return pick_line(self.spectrum, f).amplitude
-
-
-def _excitation_speed(result: SimulationResult, mean_omega: float) -> tuple[float, bool]:
-    """(|speed| that advances the mesh phase [rad/s], whether it is the nominal omega_p0)."""
-    nominal = int(result.value_of("phase_source") or 0) == 1
-    if nominal:
-        omega_p0 = result.value_of("omega_p0")
-        if omega_p0 is None:
-            raise SimulationError("phase_source = 1 but the FMU has no parameter omega_p0")
-        return abs(float(omega_p0)), True
-    return abs(mean_omega), False
-
-
+# ---- the steady-state spectrum and its indicators (gearfmu.steady, on arrays) ----------------
 def steady_state(result: SimulationResult, settle: float) -> SteadyStateSpectrum:
     """Spectrum of x after `settle` seconds, over the last whole number of revolutions of the
     excitation, so that the gear lines fall on bins; SimulationError (one line) if the record
-    holds fewer than MIN_REVOLUTIONS of them."""
-    t, x, omega = result.time, result.outputs["x"], result.outputs["omega_p"]
-    if not (math.isfinite(settle) and 0.0 <= settle < result.stop_time):
-        raise SimulationError(f"settle = {settle:g} s must lie in [0, stop time "
-                              f"{result.stop_time:g} s)")
-    steady = t >= settle - 1e-12 * result.stop_time
-    if steady.sum() < MIN_RECORD_SAMPLES:
-        raise SimulationError(f"settle = {settle:g} s leaves fewer than {MIN_RECORD_SAMPLES} "
-                              "samples for the spectrum")
-    mean_omega = float(np.mean(omega[steady]))
-    speed, nominal = _excitation_speed(result, mean_omega)
-    z_p = int(result.value_of("z_p") or 1)
-    t_first = float(t[steady][0])
-    revolution = 2.0 * math.pi / speed if speed else math.inf
-    revolutions = math.floor((t[-1] - t_first) / revolution + 1e-9)
-    if revolutions < MIN_REVOLUTIONS:
-        span = t[-1] - t_first
-        what = (f"one revolution takes {revolution:.4g} s at {speed:.4g} rad/s"
-                if speed else "the pinion does not turn")
-        raise SimulationError(
-            f"the record after settle = {settle:g} s spans {span:.4g} s, fewer than "
-            f"{MIN_REVOLUTIONS} pinion revolutions ({what}); lower --settle or raise "
-            "--stop-time")
-    t0 = t[-1] - revolutions * revolution
-    # A uniform grid from t0 (fmpy may add communication points at input events); a record
-    # of whole revolutions drops its last sample, which repeats the first.
-    dt = result.output_interval
-    n = round((t[-1] - t0) / dt)
-    grid = (t[-1] - dt * np.arange(n, -1, -1))[:-1]
-    samples = np.interp(grid, t, x)
-    record = (t >= grid[0] - 1e-9 * dt) & (t <= grid[-1] + 1e-9 * dt)
-    record_mean = float(np.mean(omega[record]))
-    if not nominal:  # the phase follows the angle: the record's own mean speed sets the lines
-        speed = abs(record_mean)
-    return SteadyStateSpectrum(
-        amplitude_spectrum(samples, dt, window="hann"), float(t[record][0]),
-        float(t[record][-1]), record_mean, speed, nominal, z_p, revolutions, samples, record)
-
-
-@dataclass(frozen=True)
-class RecordIndicators:
-    """Condition indicators of x over the steady-state record (docs/api.md)."""
-
-    rms: float  # of x − mean [m]
-    peak_to_peak: float  # [m]
-    crest_factor: float  # max |x − mean| / RMS [1]
-    kurtosis: float  # Pearson, 3 for a Gaussian [1]
-    first_order_sideband_ratio: float | None  # RSS of f_m ± f_r over the line f_m [1]
-    sideband_energy_ratio: float | None  # energy of f_m-harmonic sidebands over the harmonics'
-    contact_loss_fraction: float | None  # share of samples with contact = 0 [1]
-    back_flank_fraction: float | None  # share of samples with contact = −1 [1]
+    holds fewer than gearfmu.steady.MIN_REVOLUTIONS of them. The excitation runs at omega_p0 with
+    `phase_source = 1` (nominal time), at the record's mean speed otherwise."""
+    nominal = None
+    if int(result.value_of("phase_source") or 0) == 1:
+        nominal = result.value_of("omega_p0")
+        if nominal is None:
+            raise SimulationError("phase_source = 1 but the FMU has no parameter omega_p0")
+    return find_steady_state(
+        result.time, result.outputs["x"], result.outputs["omega_p"],
+        stop_time=result.stop_time, output_interval=result.output_interval, settle=settle,
+        z_p=int(result.value_of("z_p") or 1), nominal_speed=nominal)
 
 
 def record_indicators(result: SimulationResult, steady: SteadyStateSpectrum
@@ -408,22 +305,7 @@ def record_indicators(result: SimulationResult, steady: SteadyStateSpectrum
     """RMS, peak-to-peak, crest factor, kurtosis, first-order sideband ratio, sideband-to-mesh
     energy, contact-loss and back-flank fractions of the steady-state record. Spectral ones
     are None when the mesh line lies above the Nyquist frequency or is zero."""
-    base = indicators(steady.x)
-    spectrum, f_m, f_r = steady.spectrum, steady.f_mesh, steady.f_rotation
-    ratio = energy = None
-    if f_m + f_r <= spectrum.frequency[-1] and steady.line(f_m):
-        # Whole revolutions: every line sits on a bin, so read the bins themselves.
-        ratio = sideband_ratio(spectrum, f_m, f_r, 1, 1, search_bins=0)
-        harmonics = [k for k in range(1, HARMONICS_SHOWN + 1)
-                     if (k * f_m + SIDEBANDS_MARKED * f_r) <= spectrum.frequency[-1]]
-        energy = sideband_energy_ratio(spectrum, f_m, f_r, harmonics, SIDEBANDS_MARKED,
-                                       search_bins=0)
-    loss = back = None
-    if "contact" in result.outputs:
-        contact = np.asarray(result.outputs["contact"])[steady.record]
-        loss, back = float(np.mean(contact == 0)), float(np.mean(contact == -1))
-    return RecordIndicators(base.rms, base.peak_to_peak, base.crest_factor, base.kurtosis,
-                            ratio, energy, loss, back)
+    return indicators_of(steady, result.outputs.get("contact"))
 
 
 # ---- writing -------------------------------------------------------------------------------

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from ..analysis import amplitude_spectrum, gear_metrics, sideband_energy_ratio, sideband_ratio
+from ..analysis import amplitude_spectrum, gear_metrics
 from ..analysis import indicators as time_indicators
 from ..host import open_fmu
 from ..indicators import ENSEMBLE, MOMENTS
@@ -39,6 +39,7 @@ from ..simulate import (
     record_indicators,
     steady_state,
 )
+from ..steady import spectral_indicators
 from .config import RunSettings
 
 REGISTRY_NAMES = tuple(i.name for i in _REGISTRY)
@@ -262,25 +263,6 @@ def synchronous_x(result: SimulationResult, record: np.ndarray, samples_per_mesh
                        z_p * samples_per_mesh)
 
 
-def _spectral(spectrum, f_m: float, f_r: float) -> tuple[float | None, float | None]:
-    """The two sideband indicators as gearfmu.simulate.record_indicators computes them (lines
-    on bins: a record of whole revolutions)."""
-    from ..simulate import HARMONICS_SHOWN, SIDEBANDS_MARKED
-
-    top = spectrum.frequency[-1]
-    if f_m + f_r > top or not pick_line_amplitude(spectrum, f_m):
-        return None, None
-    harmonics = [k for k in range(1, HARMONICS_SHOWN + 1) if k * f_m + SIDEBANDS_MARKED * f_r
-                 <= top]
-    return (sideband_ratio(spectrum, f_m, f_r, 1, 1, search_bins=0),
-            sideband_energy_ratio(spectrum, f_m, f_r, harmonics, SIDEBANDS_MARKED,
-                                  search_bins=0))
-
-
-def pick_line_amplitude(spectrum, f: float) -> float:
-    return float(spectrum.amplitude[spectrum.bin_of(f)])
-
-
 def _metrics(tsa: np.ndarray | None, z_p: int) -> dict[str, float]:
     if tsa is None or 2 * z_p + 2 > tsa.size:  # too few angle samples for the sidebands
         return {}
@@ -325,7 +307,7 @@ def analyse(result: SimulationResult, steady, run: RunSettings, point_id: str
             ratio = energy = None
             if a_sync is not None:  # the order spectrum: shaft order 1, mesh order z_p
                 spectrum = amplitude_spectrum(a_sync.ravel(), 1.0 / (z_p * per_mesh))
-                ratio, energy = _spectral(spectrum, float(z_p), 1.0)
+                ratio, energy = spectral_indicators(spectrum, float(z_p), 1.0)
             values.update(first_order_sideband_ratio=ratio, sideband_energy_ratio=energy)
             tsa = None if a_sync is None else a_sync.mean(axis=0)
     values.update(_metrics(tsa, z_p))
