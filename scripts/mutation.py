@@ -359,7 +359,7 @@ MUTANTS: tuple[Mutant, ...] = (
       COMPONENTS),
     m("framework-crc-no-final-xor", "framework (C)",
       "the state CRC-32 without its final xor (self-consistent, not zlib's)",
-      f"{FW}/fmu_state.c", "return crc ^ 0xFFFFFFFFu;", "return crc;",
+      f"{FW}/fmu_crc32.h", "return crc ^ 0xFFFFFFFFu;", "return crc;",
       ("tests/robustness/test_state_integrity.py",)),
 )
 

@@ -37,6 +37,7 @@
 #include <string.h>
 
 #include "fmu_calls.h"
+#include "fmu_crc32.h"
 
 #define STATE_MAGIC "FMU2STAT"
 #define STATE_VERSION 2u
@@ -336,18 +337,9 @@ fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
 }
 
 /* ---- serialisation ------------------------------------------------------------------------ */
-/* CRC-32 of IEEE 802.3 (reflected polynomial 0xEDB88320, initial value and final xor
- * 0xFFFFFFFF), bit by bit: a state is a few hundred bytes. It detects every burst error of up
- * to 32 bits, so every single-bit flip of a byte string is refused. */
+/* CRC-32 of IEEE 802.3 (zlib's): fmu_crc32.h, shared with the pythonfmu status shim. */
 static uint32_t crc32_of(const fmi2Byte *data, size_t n) {
-    uint32_t crc = 0xFFFFFFFFu;
-    size_t i;
-    int bit;
-    for (i = 0; i < n; i++) {
-        crc ^= (uint32_t)(unsigned char)data[i];
-        for (bit = 0; bit < 8; bit++) crc = (crc >> 1) ^ (0xEDB88320u & (0u - (crc & 1u)));
-    }
-    return crc ^ 0xFFFFFFFFu;
+    return fmu_crc32(0u, (const unsigned char *)data, n);
 }
 
 static size_t serialized_size(const fmuInstance *c, const fmuSavedState *st) {

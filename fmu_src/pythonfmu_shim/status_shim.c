@@ -19,15 +19,17 @@
  *  - hands the inner library a resource folder that exists (and holds SHIM_RESOURCE_FILE if
  *    the build names one): the host's fmuResourceLocation (a file URI or a path) if it is
  *    usable, else, with a warning, the FMU's own resources/ folder beside binaries/;
- *  - enforces the FMI 2.0 Co-Simulation call sequence (the same table as the gear-agnostic
- *    framework of the native FMUs, fmu_src/framework/fmu_fmi2.c): a call out of sequence
- *    returns fmi2Error with a message and changes nothing;
+ *  - enforces the FMI 2.0 Co-Simulation call sequence (shim_sequence.h: the table of the
+ *    gear-agnostic framework of the native FMUs, checked against it value by value when the
+ *    shim is built): a call out of sequence returns fmi2Error with a message and changes
+ *    nothing;
  *  - refuses NULL pointers (components, arrays with nvr > 0, strings, state pointers),
  *    non-finite times and step sizes, and a currentCommunicationPoint that is not the FMU's
  *    time;
  *  - wraps FMU states (so that a foreign pointer is recognised, and a state brings back the
  *    phase and time it was taken in) and their serialised bytes: a header with a CRC-32 over
- *    header and payload, checked before the inner library sees a byte;
+ *    header and payload (the framework's fmu_crc32.h), checked before the inner library sees
+ *    a byte;
  *  - answers fmi2Get*Status itself, as the native framework does.
  * The inner instance is created with loggingOn = fmi2True and with the shim's own callbacks,
  * so every message of the model reaches the shim; the shim passes it on to the host's logger
@@ -52,6 +54,8 @@
 #include <sys/stat.h>
 
 #include "fmi2Functions.h"
+#include "fmu_crc32.h" /* fmu_src/framework: the CRC-32 of the native FMUs' states */
+#include "shim_sequence.h"
 
 #ifndef SHIM_GUID
 #error "SHIM_GUID (the GUID of the FMU's modelDescription.xml) must be defined at build time"
@@ -125,22 +129,9 @@ static int inner_path(char *path, size_t size) {
     return 1;
 }
 
-/* CRC-32 of the serialised states: the table of the reflected polynomial 0xEDB88320 (IEEE
- * 802.3, as zlib's), filled when the library is loaded (before any thread can use it). */
-static uint32_t crc_table[256];
-
-static void fill_crc_table(void) {
-    uint32_t i, j, r;
-    for (i = 0; i < 256; i++) {
-        for (r = i, j = 0; j < 8; j++) r = (r & 1u) ? (r >> 1) ^ 0xEDB88320u : r >> 1;
-        crc_table[i] = r;
-    }
-}
-
 __attribute__((constructor)) static void load_inner(void) {
     char path[PATH_SIZE];
     void *symbol;
-    fill_crc_table();
     if (!inner_path(path, sizeof(path))) return;
     inner_handle = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (inner_handle == NULL) {
@@ -165,19 +156,7 @@ __attribute__((destructor)) static void unload_inner(void) {
     inner_handle = NULL;
 }
 
-/* ---- the FMI 2.0 Co-Simulation call sequence (as fmu_src/framework/fmu_fmi2.c) ------------ */
-enum {
-    INSTANTIATED = 1 << 0,
-    INIT_MODE = 1 << 1,
-    STEP_COMPLETE = 1 << 2,
-    STEP_FAILED = 1 << 3,
-    TERMINATED = 1 << 4,
-    FATAL = 1 << 5 /* the inner library returned fmi2Fatal: only fmi2FreeInstance remains */
-};
-#define ALL_STATES (INSTANTIATED | INIT_MODE | STEP_COMPLETE | STEP_FAILED | TERMINATED)
-#define GETTER_STATES (INIT_MODE | STEP_COMPLETE | STEP_FAILED | TERMINATED)
-#define SETTER_STATES (INSTANTIATED | INIT_MODE | STEP_COMPLETE)
-#define STATUS_STATES (STEP_COMPLETE | STEP_FAILED | TERMINATED)
+/* ---- the FMI 2.0 Co-Simulation call sequence (shim_sequence.h: the framework's, checked) - */
 
 static const char *machine_name(int m) {
     switch (m) {
@@ -531,7 +510,7 @@ void fmi2FreeInstance(fmi2Component c) {
  * unknown one refused (fmi2Error) while the others are applied. */
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[]) {
-    Shim *s = begin(c, "fmi2SetDebugLogging", ALL_STATES);
+    Shim *s = begin(c, "fmi2SetDebugLogging", ALLOWED_fmi2SetDebugLogging);
     fmi2Status status = fmi2OK;
     size_t k;
     int i, any = 0;
@@ -562,7 +541,7 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
                                fmi2Real tolerance, fmi2Real startTime,
                                fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
-    Shim *s = begin(c, "fmi2SetupExperiment", INSTANTIATED);
+    Shim *s = begin(c, "fmi2SetupExperiment", ALLOWED_fmi2SetupExperiment);
     fmi2Status status;
     if (s == NULL) return fmi2Error;
     if (!isfinite(startTime)) {
@@ -593,24 +572,23 @@ static fmi2Status transition(fmi2Component c, const char *function, int from, in
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-    return transition(c, "fmi2EnterInitializationMode", INSTANTIATED, INIT_MODE,
-                      inner.EnterInitializationMode);
+    return transition(c, "fmi2EnterInitializationMode", ALLOWED_fmi2EnterInitializationMode,
+                      INIT_MODE, inner.EnterInitializationMode);
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     /* an invalid parameter set is reported and the FMU stays in initialization mode */
-    return transition(c, "fmi2ExitInitializationMode", INIT_MODE, STEP_COMPLETE,
-                      inner.ExitInitializationMode);
+    return transition(c, "fmi2ExitInitializationMode", ALLOWED_fmi2ExitInitializationMode,
+                      STEP_COMPLETE, inner.ExitInitializationMode);
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
-    return transition(c, "fmi2Terminate", STEP_COMPLETE | STEP_FAILED, TERMINATED,
-                      inner.Terminate);
+    return transition(c, "fmi2Terminate", ALLOWED_fmi2Terminate, TERMINATED, inner.Terminate);
 }
 
 fmi2Status fmi2Reset(fmi2Component c) {
     Shim *s = shim_of(c);
-    fmi2Status status = transition(c, "fmi2Reset", ALL_STATES, INSTANTIATED, inner.Reset);
+    fmi2Status status = transition(c, "fmi2Reset", ALLOWED_fmi2Reset, INSTANTIATED, inner.Reset);
     if (s != NULL && status <= fmi2Warning) s->time = 0.0;
     return status;
 }
@@ -627,50 +605,50 @@ static Shim *begin_values(fmi2Component c, const char *function, int states,
     return s;
 }
 
-#define GET_OR_SET(function, states, vr, nvr, value)                                        \
-    Shim *s = begin_values(c, "fmi2" #function, states, vr, nvr, value);                    \
+#define GET_OR_SET(function, vr, nvr, value)                                                 \
+    Shim *s = begin_values(c, "fmi2" #function, ALLOWED_fmi2##function, vr, nvr, value);    \
     if (s == NULL) return fmi2Error;                                                         \
     return checked(s, "fmi2" #function, inner.function(s->inner, vr, nvr, value))
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        fmi2Real value[]) {
-    GET_OR_SET(GetReal, GETTER_STATES, vr, nvr, value);
+    GET_OR_SET(GetReal, vr, nvr, value);
 }
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Integer value[]) {
-    GET_OR_SET(GetInteger, GETTER_STATES, vr, nvr, value);
+    GET_OR_SET(GetInteger, vr, nvr, value);
 }
 
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Boolean value[]) {
-    GET_OR_SET(GetBoolean, GETTER_STATES, vr, nvr, value);
+    GET_OR_SET(GetBoolean, vr, nvr, value);
 }
 
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                          fmi2String value[]) {
-    GET_OR_SET(GetString, GETTER_STATES, vr, nvr, value);
+    GET_OR_SET(GetString, vr, nvr, value);
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        const fmi2Real value[]) {
-    GET_OR_SET(SetReal, SETTER_STATES, vr, nvr, value);
+    GET_OR_SET(SetReal, vr, nvr, value);
 }
 
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Integer value[]) {
-    GET_OR_SET(SetInteger, SETTER_STATES, vr, nvr, value);
+    GET_OR_SET(SetInteger, vr, nvr, value);
 }
 
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Boolean value[]) {
-    GET_OR_SET(SetBoolean, SETTER_STATES, vr, nvr, value);
+    GET_OR_SET(SetBoolean, vr, nvr, value);
 }
 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                          const fmi2String value[]) {
     size_t k;
-    Shim *s = begin_values(c, "fmi2SetString", SETTER_STATES, vr, nvr, value);
+    Shim *s = begin_values(c, "fmi2SetString", ALLOWED_fmi2SetString, vr, nvr, value);
     if (s == NULL) return fmi2Error;
     for (k = 0; k < nvr; k++) {
         if (value[k] == NULL) {
@@ -683,7 +661,7 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 
 /* ---- FMU states ---------------------------------------------------------------------------- */
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    Shim *s = begin(c, "fmi2GetFMUstate", ALL_STATES);
+    Shim *s = begin(c, "fmi2GetFMUstate", ALLOWED_fmi2GetFMUstate);
     ShimState *st;
     fmi2FMUstate inner_state = NULL;
     fmi2Status status;
@@ -718,7 +696,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
-    Shim *s = begin(c, "fmi2SetFMUstate", ALL_STATES);
+    Shim *s = begin(c, "fmi2SetFMUstate", ALLOWED_fmi2SetFMUstate);
     ShimState *st = state_of(FMUstate);
     fmi2Status status;
     if (s == NULL) return fmi2Error;
@@ -735,7 +713,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    Shim *s = begin(c, "fmi2FreeFMUstate", ALL_STATES);
+    Shim *s = begin(c, "fmi2FreeFMUstate", ALLOWED_fmi2FreeFMUstate);
     ShimState *st;
     if (s == NULL) return fmi2Error;
     if (FMUstate == NULL || *FMUstate == NULL) return fmi2OK;
@@ -754,19 +732,12 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
 #define BYTES_MAGIC "SHIMSTA1"
 #define HEADER_SIZE (8 + 4 + 4 + 8 + 8 + 4)
 
-static uint32_t crc32_update(uint32_t crc, const unsigned char *data, size_t n) {
-    size_t k;
-    for (k = 0; k < n; k++) crc = crc_table[(crc ^ data[k]) & 0xffu] ^ (crc >> 8);
-    return crc;
-}
-
 static uint32_t bytes_crc(const unsigned char *header, const unsigned char *payload, size_t n) {
-    uint32_t crc = crc32_update(0xffffffffu, header, HEADER_SIZE - 4);
-    return crc32_update(crc, payload, n) ^ 0xffffffffu;
+    return fmu_crc32(fmu_crc32(0u, header, HEADER_SIZE - 4), payload, n);
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
-    Shim *s = begin(c, "fmi2SerializedFMUstateSize", ALL_STATES);
+    Shim *s = begin(c, "fmi2SerializedFMUstateSize", ALLOWED_fmi2SerializedFMUstateSize);
     ShimState *st = state_of(FMUstate);
     size_t payload = 0;
     fmi2Status status;
@@ -784,7 +755,7 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, si
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte bytes[],
                                  size_t size) {
-    Shim *s = begin(c, "fmi2SerializeFMUstate", ALL_STATES);
+    Shim *s = begin(c, "fmi2SerializeFMUstate", ALLOWED_fmi2SerializeFMUstate);
     ShimState *st = state_of(FMUstate);
     unsigned char *header = (unsigned char *)bytes;
     size_t payload = 0;
@@ -853,7 +824,7 @@ static int inner_accepts(Shim *s, fmi2FMUstate candidate) {
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size,
                                    fmi2FMUstate *FMUstate) {
-    Shim *s = begin(c, "fmi2DeSerializeFMUstate", ALL_STATES);
+    Shim *s = begin(c, "fmi2DeSerializeFMUstate", ALLOWED_fmi2DeSerializeFMUstate);
     const unsigned char *header = (const unsigned char *)bytes;
     fmi2FMUstate inner_state = NULL;
     ShimState *st;
@@ -925,7 +896,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
-    Shim *s = begin(c, "fmi2DoStep", STEP_COMPLETE);
+    Shim *s = begin(c, "fmi2DoStep", ALLOWED_fmi2DoStep);
     double tol, t_end;
     fmi2Status status;
     if (s == NULL) return fmi2Error;
@@ -962,7 +933,7 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
                                         size_t nUnknown, const fmi2ValueReference known[],
                                         size_t nKnown, const fmi2Real dvKnown[],
                                         fmi2Real dvUnknown[]) {
-    Shim *s = begin(c, "fmi2GetDirectionalDerivative", ALL_STATES);
+    Shim *s = begin(c, "fmi2GetDirectionalDerivative", FORWARDED_fmi2GetDirectionalDerivative);
     if (s == NULL) return fmi2Error;
     if ((nUnknown > 0 && (unknown == NULL || dvUnknown == NULL)) ||
         (nKnown > 0 && (known == NULL || dvKnown == NULL))) {
@@ -977,7 +948,8 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
                                        size_t nvr, const fmi2Integer order[],
                                        const fmi2Real value[]) {
-    Shim *s = begin_values(c, "fmi2SetRealInputDerivatives", ALL_STATES, vr, nvr, value);
+    Shim *s = begin_values(c, "fmi2SetRealInputDerivatives",
+                           FORWARDED_fmi2SetRealInputDerivatives, vr, nvr, value);
     if (s == NULL) return fmi2Error;
     if (nvr > 0 && order == NULL) {
         shim_log(s, fmi2Error, "fmi2SetRealInputDerivatives: order is NULL");
@@ -990,7 +962,8 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
                                         size_t nvr, const fmi2Integer order[],
                                         fmi2Real value[]) {
-    Shim *s = begin_values(c, "fmi2GetRealOutputDerivatives", ALL_STATES, vr, nvr, value);
+    Shim *s = begin_values(c, "fmi2GetRealOutputDerivatives",
+                           FORWARDED_fmi2GetRealOutputDerivatives, vr, nvr, value);
     if (s == NULL) return fmi2Error;
     if (nvr > 0 && order == NULL) {
         shim_log(s, fmi2Error, "fmi2GetRealOutputDerivatives: order is NULL");
@@ -1017,14 +990,14 @@ static fmi2Status status_unavailable(Shim *s, const char *function, int kind) {
 }
 
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Status *value) {
-    Shim *s = begin(c, "fmi2GetStatus", STATUS_STATES);
+    Shim *s = begin(c, "fmi2GetStatus", ALLOWED_fmi2GetStatus);
     (void)value;
     if (s == NULL) return fmi2Error;
     return status_unavailable(s, "fmi2GetStatus", (int)kind);
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Real *value) {
-    Shim *s = begin(c, "fmi2GetRealStatus", STATUS_STATES);
+    Shim *s = begin(c, "fmi2GetRealStatus", ALLOWED_fmi2GetRealStatus);
     if (s == NULL) return fmi2Error;
     if (kind == fmi2LastSuccessfulTime && value != NULL) {
         *value = s->time;
@@ -1035,7 +1008,7 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Rea
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind kind,
                                 fmi2Integer *value) {
-    Shim *s = begin(c, "fmi2GetIntegerStatus", STATUS_STATES);
+    Shim *s = begin(c, "fmi2GetIntegerStatus", ALLOWED_fmi2GetIntegerStatus);
     (void)value;
     if (s == NULL) return fmi2Error;
     return status_unavailable(s, "fmi2GetIntegerStatus", (int)kind);
@@ -1043,7 +1016,7 @@ fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind kind,
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind kind,
                                 fmi2Boolean *value) {
-    Shim *s = begin(c, "fmi2GetBooleanStatus", STATUS_STATES);
+    Shim *s = begin(c, "fmi2GetBooleanStatus", ALLOWED_fmi2GetBooleanStatus);
     if (s == NULL) return fmi2Error;
     if (kind == fmi2Terminated && value != NULL) {
         *value = fmi2False; /* the slave never asks to end the simulation */
@@ -1053,7 +1026,7 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind kind,
 }
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind kind, fmi2String *value) {
-    Shim *s = begin(c, "fmi2GetStringStatus", STATUS_STATES);
+    Shim *s = begin(c, "fmi2GetStringStatus", ALLOWED_fmi2GetStringStatus);
     (void)value;
     if (s == NULL) return fmi2Error;
     return status_unavailable(s, "fmi2GetStringStatus", (int)kind);

@@ -429,8 +429,7 @@ def sanitized_py(gearpair_py, tmp_path_factory) -> tuple[Path, dict[str, str]]:
     UBSan, and the environment that preloads their runtimes into the (unsanitized) Python."""
     import shutil
 
-    from gearfmu.build.pythonfmu import RESOURCE_FILE, SHIM_SOURCE
-    from gearfmu.build.toolchain import fmi_include_dir
+    from gearfmu.build.pythonfmu import compile_shim
 
     gcc = shutil.which("gcc")
     runtimes = [subprocess.run([gcc, f"-print-file-name={name}"], capture_output=True,
@@ -440,16 +439,12 @@ def sanitized_py(gearpair_py, tmp_path_factory) -> tuple[Path, dict[str, str]]:
         pytest.skip("gcc with the AddressSanitizer and UBSan runtimes is needed")
     from gearfmu.fmi.gearpair_table import LOG_CATEGORIES
 
-    categories = [name for name, _ in LOG_CATEGORIES]
     folder = tmp_path_factory.mktemp("sanitized") / "GearPairPy"
     shutil.copytree(gearpair_py.directory, folder)
     library = next((folder / "binaries").glob("*/GearPairPy.so"))
-    subprocess.run([gcc, "-std=c99", "-O1", "-g", "-Wall", "-Wextra", "-Werror", "-fPIC",
-                    "-shared", "-fsanitize=address,undefined", "-fno-omit-frame-pointer",
-                    f'-DSHIM_GUID="{gearpair_py.md.guid}"',
-                    "-DSHIM_LOG_CATEGORIES=" + ",".join(f'"{name}"' for name in categories),
-                    f'-DSHIM_RESOURCE_FILE="{RESOURCE_FILE}"', f"-I{fmi_include_dir()}",
-                    str(SHIM_SOURCE), "-o", str(library), "-ldl", "-lm"], check=True)
+    library.unlink()
+    compile_shim(library, gearpair_py.md.guid, [name for name, _ in LOG_CATEGORIES],
+                 cflags=("-O1", "-g", "-fsanitize=address,undefined", "-fno-omit-frame-pointer"))
     env = {"LD_PRELOAD": " ".join(runtimes), "ASAN_OPTIONS": "detect_leaks=0",
            "UBSAN_OPTIONS": "print_stacktrace=1"}
     return folder, env
