@@ -55,7 +55,6 @@ from fmpy.fmi2 import fmi2FMUstate
 
 from .. import safezip
 from ..host import Fmu, Instance, InterfaceError
-from ..host.interface import INTEGER_RANGES
 from . import kernel
 from .schemes import DEFAULT_SCHEME, SCHEMES
 from .ssp import Port, System, apply_transform
@@ -344,38 +343,14 @@ class Master:
 
     # ---- plumbing ------------------------------------------------------------------------
     def _set(self, name: str, values: dict[str, object]) -> None:
-        """Set start values or inputs (checked here, then by the host layer against the
-        FMU's declared type and range)."""
-        inst = self.instances[name]
-        checked = {k: self._checked(name, k, inst.types[k], v) for k, v in values.items()}
+        """Set start values or inputs; the host layer checks each against the FMU's declared
+        type and range first (Interface.check: a NaN, a fraction for an Integer, a value
+        beyond 32 bits that ctypes would wrap, one outside min/max), naming the component."""
         try:
-            inst.host.set(checked, where=f"{self.system.path}: Component {name!r}")
+            self.instances[name].host.set(values, where=f"{self.system.path}: Component "
+                                                        f"{name!r}")
         except InterfaceError as exc:
             raise ValueError(str(exc)) from None
-
-    def _checked(self, name: str, variable: str, kind: str, value) -> float | int | bool | str:
-        """`value` as the FMI type `kind` takes it; ValueError rather than what ctypes would
-        make of it (a value beyond 32 bits wrapped, 1.7 cut to 1, a NaN set)."""
-        where = f"{self.system.path}: Component {name!r}, {variable} = {value!r}"
-        kind = "Integer" if kind == "Enumeration" else kind
-        if kind == "Real":
-            if isinstance(value, bool) or not math.isfinite(float(value)):
-                raise ValueError(f"{where}: not a finite Real")
-            return float(value)
-        if kind == "Boolean":
-            if value not in (0, 1):  # True and False are 1 and 0
-                raise ValueError(f"{where}: not a Boolean")
-            return bool(value)
-        if kind == "String" and isinstance(value, str):
-            return value
-        if kind != "Integer":
-            raise ValueError(f"{where}: {kind} variables cannot be set")
-        if isinstance(value, float) and not (math.isfinite(value) and value.is_integer()):
-            raise ValueError(f"{where}: not a whole number")
-        low, high = INTEGER_RANGES["Integer"]  # fmi2Integer is a C int: ctypes would wrap
-        if int(value) != value or not low <= int(value) <= high:
-            raise ValueError(f"{where}: outside the 32-bit Integer range")
-        return int(value)
 
     def set_input(self, port: Port, value: float) -> None:
         """Change an unconnected input between steps (a set-point change)."""

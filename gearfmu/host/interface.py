@@ -88,6 +88,8 @@ class Variable:
         if kind == "boolean":
             if isinstance(raw, bool):
                 return raw
+            if isinstance(raw, (int, float)) and raw in (0, 1):  # 1, 0.0: as C would take them
+                return bool(raw)
             word = str(raw).strip().lower()
             if word not in BOOLEAN_WORDS:
                 raise InterfaceError(f"{what}: a Boolean is true, false, 1 or 0")
@@ -227,9 +229,18 @@ class Interface:
 
     def check(self, values: dict[str, object], causalities: tuple[str, ...] = (),
               where: str = "") -> dict[str, Value]:
-        """Every value checked against its variable (see Variable.check); nothing is set."""
-        return {name: self.variable(name, causalities).check(raw, where)
-                for name, raw in values.items()}
+        """Every value checked against its variable (see Variable.check); nothing is set.
+        An unknown name is refused with `where` before it (which component, which file)."""
+        checked: dict[str, Value] = {}
+        for name, raw in values.items():
+            try:
+                variable = self.variable(name, causalities)
+            except InterfaceError as exc:
+                if not where:
+                    raise
+                raise InterfaceError(f"{where}: {exc}") from None
+            checked[name] = variable.check(raw, where)
+        return checked
 
     def capabilities(self, kind: str) -> Capabilities:
         """The capabilities of kind 'CoSimulation' or 'ModelExchange', or InterfaceError."""

@@ -205,7 +205,8 @@ def test_a_master_that_fails_to_start_removes_its_extractions(tmp_path: Path, tm
                                                               ) -> None:
     system = ssp.read_system(_load_system(tmp_path / "s"))
     # a value beyond 32 bits given through the API: refused, not wrapped to law 0
-    with pytest.raises(ValueError, match="law = 4294967296: outside the 32-bit Integer range"):
+    with pytest.raises(ValueError, match=r"law = 4294967296 \(.*: Component 'load'\) is outside "
+                       r"the 32-bit Integer range \[-2147483648, 2147483647\]"):
         master.Master(system, STEP, start_values={"load": {"law": 2**32}})
     assert list(tmpdir_.iterdir()) == []
 

@@ -99,6 +99,8 @@ def test_values_are_checked_before_the_fmu_sees_them(fmus: dict[str, Path]) -> N
             assert inst.get(["z_p", "mu", "alpha"]) == [6, low, 0.5]
             with pytest.raises(InterfaceError, match="unknown variable 'nope'"):
                 inst.set({"nope": 1})
+            with pytest.raises(InterfaceError, match=r"^Component 'x': unknown variable 'nope'"):
+                inst.set({"nope": 1}, where="Component 'x'")
         finally:
             inst.free()
 
@@ -108,6 +110,7 @@ def test_variable_checks_by_type() -> None:
         return Variable("v", 0, type_, "parameter", "fixed", "", low, high, None)
 
     assert var("Boolean").check("true") is True and var("Boolean").check(0) is False
+    assert var("Boolean").check(1.0) is True  # a number 0 or 1, as the master's API may give
     for bad in ("yes", "2", 2.5):
         with pytest.raises(InterfaceError):
             var("Boolean").check(bad)
