@@ -1,8 +1,8 @@
 """Robustness report of every native FMU: writes docs/robustness.md.
 
 Runs, for each native FMU (the same discovery as tests/robustness: gearfmu.build's registry
-and any other native dist/*.fmu), with the libraries of tests/robustness (imported, not
-loaded by path):
+and any other native dist/*.fmu), with the robustness harness of scripts/robustness/
+(which tests/robustness imports too):
 
 - the hypothesis state machine of call_sequences.py with many more random sequences than the
   test suite (``--sequences``, default 2000, not derandomised);
@@ -37,8 +37,9 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path[:0] = [str(ROOT), str(ROOT / "tests" / "robustness")]  # the robustness libraries
-sys.path.append(str(Path(__file__).resolve().parent))  # scripts/mutation.py
+HERE = Path(__file__).resolve().parent
+# the robustness harness (scripts/robustness/, shared with tests/robustness) and mutation.py
+sys.path[:0] = [str(ROOT), str(HERE / "robustness"), str(HERE)]
 
 import call_sequences as seq  # noqa: E402
 import fmu_runs as runs  # noqa: E402
@@ -134,7 +135,7 @@ def hostile_section(path: Path, work: Path, args) -> dict:
 
 def render_hostile(results: dict, args) -> list[str]:
     lines = [HOSTILE_TITLE, "",
-             "`tests/robustness/c_host/hostile_host.c` (driven by `tests/robustness/"
+             "`scripts/robustness/c_host/hostile_host.c` (driven by `scripts/robustness/"
              "hostile_host.py`; `tests/robustness/test_hostile_host.py` runs it with few "
              "sequences under ASan/UBSan and once per FMU under valgrind) loads each FMU's "
              "`sources/` built with `-fsanitize=address,undefined -fno-sanitize-recover=all` "
@@ -228,13 +229,13 @@ def render(results: dict, args, elapsed: float, hostile_results: dict) -> str:
         "non-positive steps, a wrong current time, NULL instance, corrupted serialised "
         "states); outputs must stay finite, every fmi2Error must come with a logged message, "
         "a restored FMU state must give back the same values and the same next step;",
-        "- **memory**: valgrind memcheck of the C host (`tests/robustness/c_host/fmu_host.c`, "
+        "- **memory**: valgrind memcheck of the C host (`scripts/robustness/c_host/fmu_host.c`, "
         "no Python in the process: a run exercising the FMU-state functions before every "
         "step and fmi2Reset, and runs with a refused start value) and of an fmpy run "
         "(legal and illegal calls); only errors with a stack frame in the FMU's library "
         "count (the interpreter's own reports are not the FMU's);",
         "- **state integrity**: the FMU's `sources/` built with `-fsanitize=address,undefined "
-        "-fno-sanitize-recover=all` and driven by `tests/robustness/c_host/state_driver.c`: "
+        "-fno-sanitize-recover=all` and driven by `scripts/robustness/c_host/state_driver.c`: "
         "every single-bit flip of a serialised state (one process, all flips), and crafted "
         "states with a valid CRC-32 (recomputed with Python's zlib) holding each value the "
         "setters refuse, invalid modes, times and sizes; each is de-serialised, and if "

@@ -1,4 +1,6 @@
-"""Fixtures shared by the test folders: third-party hosts found on this machine."""
+"""Fixtures shared by the test folders: the built FMUs (`dist`, `built`, `native_fmu`: the one
+set every folder uses), the third-party hosts found on this machine, and `requires`, the one
+way a test that needs an optional tool skips (with the Debian package that provides it)."""
 
 from __future__ import annotations
 
@@ -7,9 +9,38 @@ import shutil
 import stat
 import subprocess
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+
+#: The repository's dist/: where the tests find the FMUs and gearfmu.build's ensure_built
+#: builds them when they are missing or older than their sources (once per session).
+DIST = Path(__file__).resolve().parents[1] / "dist"
+
+
+@pytest.fixture(scope="session")
+def dist() -> Path:
+    """The repository's dist/ folder (FMI 3.0 variants: gearfmu.build.native.fmi3_path)."""
+    return DIST
+
+
+@pytest.fixture(scope="session")
+def built(dist: Path) -> Callable[..., dict[str, Path]]:
+    """built(*names) -> {name: dist/<name>.fmu}, each built if missing or stale (and with it
+    its FMI 3.0 variant in dist/fmi3/)."""
+    from gearfmu.build import ensure_built
+
+    def paths(*names: str) -> dict[str, Path]:
+        return dict(zip(names, ensure_built(list(names), dist), strict=True))
+
+    return paths
+
+
+@pytest.fixture(scope="session")
+def native_fmu(built: Callable[..., dict[str, Path]]) -> Path:
+    """dist/GearPair.fmu, the native gear pair (FMI 2.0), up to date with its sources."""
+    return built("GearPair")["GearPair"]
 
 
 @pytest.fixture(scope="module")

@@ -9,8 +9,6 @@ import re
 import shutil
 from pathlib import Path
 
-import pytest
-
 DOC = Path(__file__).resolve().parents[1] / "docs" / "api.md"
 
 
@@ -21,17 +19,10 @@ def worked_example() -> str:
     return blocks[-1]
 
 
-@pytest.fixture(scope="module")
-def gearpair_fmu(tmp_path_factory) -> Path:
-    from gearfmu import build
-
-    return build.gearpair_fmu(None, tmp_path_factory.mktemp("api_fmu"))
-
-
 def test_alpha_sweep_of_the_api_doc_runs_and_shows_growing_sidebands(
-        gearpair_fmu: Path, tmp_path: Path, monkeypatch, capsys) -> None:
+        native_fmu: Path, tmp_path: Path, monkeypatch, capsys) -> None:
     (tmp_path / "dist").mkdir()
-    shutil.copy2(gearpair_fmu, tmp_path / "dist" / "GearPair.fmu")
+    shutil.copy2(native_fmu, tmp_path / "dist" / "GearPair.fmu")
     monkeypatch.chdir(tmp_path)
     namespace: dict = {}
     exec(compile(worked_example(), str(DOC), "exec"), namespace)

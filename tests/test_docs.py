@@ -91,3 +91,17 @@ def test_documented_command_parses(where: str, args: list[str]) -> None:
         _parser().parse_args(args)
     except SystemExit as exc:
         pytest.fail(f"{where}: the parser refuses it (exit {exc.code})")
+
+
+def test_the_architecture_lists_every_module_and_test_folder() -> None:
+    """docs/architecture.md names every module and package of gearfmu and every test
+    folder: a new room cannot be added without saying what it is for."""
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    modules = [p for p in sorted((ROOT / "gearfmu").iterdir())
+               if (p.suffix == ".py" and p.name != "__init__.py")
+               or (p.is_dir() and (p / "__init__.py").exists())]
+    missing = [f"gearfmu/{p.name}" for p in modules
+               if f"gearfmu/{p.name}" not in text and f"gearfmu/{p.stem}/" not in text]
+    missing += [f"tests/{p.name}" for p in sorted((ROOT / "tests").iterdir())
+                if p.is_dir() and p.name != "__pycache__" and f"tests/{p.name}" not in text]
+    assert not missing, f"docs/architecture.md does not mention {missing}"

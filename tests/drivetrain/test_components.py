@@ -13,7 +13,6 @@ from fmpy import simulate_fmu
 from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
-from gearfmu.build import ensure_built
 from gearfmu.physics.components import (
     LoadParameters,
     MotorParameters,
@@ -23,13 +22,12 @@ from gearfmu.physics.components import (
     motor_voltage,
 )
 
-DIST = Path(__file__).resolve().parents[2] / "dist"
 COMPONENTS = ("Motor", "Shaft", "Load")
 
 
 @pytest.fixture(scope="module")
-def fmus() -> dict[str, Path]:
-    return dict(zip(COMPONENTS, ensure_built(COMPONENTS, DIST), strict=True))
+def fmus(built) -> dict[str, Path]:
+    return built(*COMPONENTS)
 
 
 def _run(fmu: Path, stop: float, step: float, start: dict, outputs: list[str]):

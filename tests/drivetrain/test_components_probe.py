@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gearfmu.build import ensure_built
 from gearfmu.build import toolchain as fmu_build
 from gearfmu.fmi.load_table import LOAD_TABLE
 from gearfmu.fmi.motor_table import MOTOR_TABLE
@@ -28,8 +27,6 @@ from gearfmu.physics.components import (
     shaft_outputs,
     shaft_rhs,
 )
-
-DIST = Path(__file__).resolve().parents[2] / "dist"
 
 PROBE_C = r"""
 #include <stdio.h>
@@ -66,10 +63,10 @@ int main(void) {
 """
 
 
-def _probe(name: str, tmp: Path) -> Path:
+def _probe(built, name: str, tmp: Path) -> Path:
     if shutil.which("gcc") is None:
         pytest.skip("gcc is needed to compile the probe")
-    (fmu,) = ensure_built([name], DIST)
+    fmu = built(name)[name]
     src = tmp / "sources"
     with zipfile.ZipFile(fmu) as z:
         for member in z.namelist():
@@ -97,9 +94,9 @@ def _compare(c: np.ndarray, expected: dict[str, float], table, n: int, rhs: list
         assert c[n + table.index_of(name)] == pytest.approx(value, rel=1e-14, abs=1e-300), name
 
 
-def test_motor_c_equals_python(tmp_path: Path) -> None:
+def test_motor_c_equals_python(built, tmp_path: Path) -> None:
     rng = np.random.default_rng(7)
-    exe = _probe("Motor", tmp_path)
+    exe = _probe(built, "Motor", tmp_path)
     for trial in range(3):
         p = MotorParameters(R=rng.uniform(0.01, 1.0), L=rng.uniform(1e-4, 1e-2),
                             k_t=rng.uniform(0.5, 5.0), J=rng.uniform(0.1, 3.0),
@@ -127,9 +124,9 @@ def test_motor_c_equals_python(tmp_path: Path) -> None:
         assert 20 < limited < 180, (trial, limited)  # both regimes exercised
 
 
-def test_shaft_c_equals_python(tmp_path: Path) -> None:
+def test_shaft_c_equals_python(built, tmp_path: Path) -> None:
     rng = np.random.default_rng(8)
-    exe = _probe("Shaft", tmp_path)
+    exe = _probe(built, "Shaft", tmp_path)
     p = ShaftParameters(k=3.7e6, c=55.0, theta_offset=-2e-4)
     for _ in range(20):
         inputs = dict(zip(("theta_a", "omega_a", "theta_b", "omega_b"),
@@ -142,9 +139,9 @@ def test_shaft_c_equals_python(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("law", [0, 1, 2])
-def test_load_c_equals_python(tmp_path: Path, law: int) -> None:
+def test_load_c_equals_python(built, tmp_path: Path, law: int) -> None:
     rng = np.random.default_rng(9 + law)
-    exe = _probe("Load", tmp_path)
+    exe = _probe(built, "Load", tmp_path)
     p = LoadParameters(J=2.5, law=law, c_q=0.3, K_p=40.0, K_i=300.0)
     T_shaft, T_set, omega_set = 1234.0, 987.0, -55.0
     values = {**vars(p), "T_shaft": T_shaft, "T_set": T_set, "omega_set": omega_set}

@@ -5,19 +5,16 @@ transient. Also the standalone gear FMU's energy balance over a long run (docs/m
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 from fmpy import simulate_fmu
 
-from gearfmu.build import ensure_built
 from gearfmu.drivetrain.equilibrium import static_equilibrium
 from gearfmu.drivetrain.reference import GEAR, Drivetrain, energy_balance, simulate
 from gearfmu.physics.components import LoadParameters, ShaftParameters
 from gearfmu.physics.parameters import GearParameters
 
-DIST = Path(__file__).resolve().parents[2] / "dist"
 RTOL = 1e-10
 
 
@@ -126,11 +123,11 @@ def test_equilibrium_start_values_match_the_components() -> None:
 
 @pytest.mark.parametrize("setting", [{"alpha": 1.0}, {"alpha": 0.2, "load_control": 0},
                                      {"alpha": 1.0, "phase_source": 1, "mu": 0.1}])
-def test_standalone_gear_fmu_energy_balance_closes(setting: dict) -> None:
+def test_standalone_gear_fmu_energy_balance_closes(built, setting: dict) -> None:
     """GearPair.fmu over 2 s (350 mesh periods): E_stored − E_stored(0) = W_in − W_out −
     E_damping − E_friction + W_excitation to 1e-11 of the throughput W_in (measured ~1e-12 at
     rtol 1e-10); without the excitation work the residual is 1e-5 of it."""
-    (fmu,) = ensure_built(["GearPair"], DIST)
+    fmu = built("GearPair")["GearPair"]
     names = ["E_stored", "W_in", "W_out", "E_damping", "E_friction", "W_excitation"]
     r = simulate_fmu(str(fmu), stop_time=2.0, output_interval=1e-3,
                      start_values={**setting, "rtol": RTOL}, output=names)

@@ -18,7 +18,7 @@
 #include <string.h>
 
 #include "fmi3Functions.h"
-#include "../robustness/c_host/fmu_platform.h"
+#include "../../scripts/robustness/c_host/fmu_platform.h"
 
 static void log_message(fmi3InstanceEnvironment env, fmi3Status status, fmi3String category,
                         fmi3String message) {

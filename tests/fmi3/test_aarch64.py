@@ -6,7 +6,6 @@ within 1e-9 b (cases 1 and 2, alpha = 1).
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 import zipfile
 from pathlib import Path
@@ -14,13 +13,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fmpy import read_model_description
+from optional_tools import AARCH64_GCC, QEMU_AARCH64, require
 
-from gearfmu.build import ensure_built, fmi_include_dir
+from gearfmu.build import fmi_include_dir
 from gearfmu.build.native import fmi3_path
 from gearfmu.physics import GearParameters
 
 HERE = Path(__file__).resolve().parent
-DIST = HERE.parents[1] / "dist"
 P = GearParameters()
 CASES = {"case1": (0.3, 1.0, 0.05), "case2": (0.7, 1.0, 0.0)}
 CROSS, QEMU = "aarch64-linux-gnu-gcc", "qemu-aarch64"
@@ -28,13 +27,11 @@ SYSROOT = "/usr/aarch64-linux-gnu"  # Debian's libc6-arm64-cross
 
 
 @pytest.fixture(scope="module")
-def unzipped(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    if not (shutil.which(CROSS) and shutil.which(QEMU)):
-        pytest.skip(f"{CROSS} or {QEMU} missing (apt-get install gcc-aarch64-linux-gnu "
-                    "qemu-user)")
-    ensure_built(["GearPair"], DIST)
+def unzipped(built, dist, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    require(AARCH64_GCC, QEMU_AARCH64)
+    built("GearPair")
     root = tmp_path_factory.mktemp("GearPair_fmi3_arm")
-    with zipfile.ZipFile(fmi3_path(DIST, "GearPair")) as zf:
+    with zipfile.ZipFile(fmi3_path(dist, "GearPair")) as zf:
         zf.extractall(root)
     return root
 

@@ -22,20 +22,18 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Model, FMU3Slave
 from fmpy.validation import validate_fmu
 
-from gearfmu.build import ensure_built
 from gearfmu.build.native import fmi3_path
 from gearfmu.fmi.variables import FMI3_INDICATOR_VR0, FMI3_TIME_VR
 from gearfmu.physics import GearParameters
 
-DIST = Path(__file__).resolve().parents[2] / "dist"
 P = GearParameters()
 CASES = {"case1": (0.3, 1.0, 0.05), "case2": (0.7, 1.0, 0.0)}
 
 
 @pytest.fixture(scope="module")
-def fmus() -> dict[str, Path]:
-    (fmi2,) = ensure_built(["GearPair"], DIST)
-    fmi3 = fmi3_path(DIST, "GearPair")
+def fmus(built, dist) -> dict[str, Path]:
+    fmi2 = built("GearPair")["GearPair"]
+    fmi3 = fmi3_path(dist, "GearPair")
     assert fmi3.is_file() and fmi3.stat().st_mtime >= fmi2.stat().st_mtime - 60
     return {"2": fmi2, "3": fmi3}
 

@@ -5,22 +5,18 @@ implemented on the FMI 2.0 framework, whose messages name fmi2SetReal & co.)."""
 from __future__ import annotations
 
 from ctypes import c_double
-from pathlib import Path
 
 import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Model, FMU3Slave
 
-from gearfmu.build import ensure_built
 from gearfmu.build.native import fmi3_path
-
-DIST = Path(__file__).resolve().parents[2] / "dist"
 
 
 @pytest.fixture(scope="module")
-def unzipdir() -> str:
-    (path,) = ensure_built(["GearPair"], DIST)
+def unzipdir(built) -> str:
+    path = built("GearPair")["GearPair"]
     return extract(str(fmi3_path(path.parent, "GearPair")))
 
 

@@ -7,20 +7,19 @@ sanitizers' reports (none; no recovery, so a report fails the run)."""
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 import zipfile
 from pathlib import Path
 
 import pytest
 from fmpy import read_model_description
+from optional_tools import VALGRIND, require
 
-from gearfmu.build import ensure_built, fmi_include_dir
+from gearfmu.build import fmi_include_dir
 from gearfmu.build.native import fmi3_path
 from gearfmu.physics import GearParameters
 
 HERE = Path(__file__).resolve().parent
-DIST = HERE.parents[1] / "dist"
 P = GearParameters()
 SANITIZE = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all",
             "-fno-omit-frame-pointer")
@@ -28,10 +27,10 @@ MARKS = ("AddressSanitizer", "runtime error", "LeakSanitizer")
 
 
 @pytest.fixture(scope="module")
-def fmu(tmp_path_factory: pytest.TempPathFactory) -> dict:
-    ensure_built(["GearPair"], DIST)
+def fmu(built, dist, tmp_path_factory: pytest.TempPathFactory) -> dict:
+    built("GearPair")
     root = tmp_path_factory.mktemp("GearPair_fmi3_mem")
-    with zipfile.ZipFile(fmi3_path(DIST, "GearPair")) as zf:
+    with zipfile.ZipFile(fmi3_path(dist, "GearPair")) as zf:
         zf.extractall(root)
     md = read_model_description(str(root))
     vr = {v.name: v.valueReference for v in md.modelVariables}
@@ -71,8 +70,7 @@ def _run(prefix: list[str], host: Path, lib: Path, fmu: dict, run: str, me: bool
 @pytest.mark.parametrize("me", [False, True], ids=["cs", "me"])
 @pytest.mark.parametrize("run", ["good", "bad"])
 def test_valgrind(fmu: dict, builds: dict, run: str, me: bool) -> None:
-    if shutil.which("valgrind") is None:
-        pytest.skip("valgrind missing")
+    require(VALGRIND)
     host, lib = builds["plain"]
     result = _run(["valgrind", "--error-exitcode=99", "--leak-check=full",
                    "--errors-for-leak-kinds=definite"], host, lib, fmu, run, me)

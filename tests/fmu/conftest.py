@@ -1,7 +1,6 @@
-"""Shared fixtures of the native-FMU tests: the built FMU (dist/GearPair.fmu, built by
-gearfmu.build.ensure_built if missing or older than its sources, once per session for every test
-folder), its extracted tree, and a factory of
-low-level fmpy slaves that records every log message and frees every instance at teardown."""
+"""Shared fixtures of the native-FMU tests: the extracted tree of the built FMU (`native_fmu`,
+tests/conftest.py) and a factory of low-level fmpy slaves that records every log message and
+frees every instance at teardown."""
 
 from __future__ import annotations
 
@@ -20,24 +19,6 @@ from fmpy.fmi2 import (
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
 )
-
-from gearfmu.build import ensure_built
-
-NATIVE = "GearPair"
-DIST = Path(__file__).resolve().parents[2] / "dist"
-
-
-@pytest.fixture(scope="session")
-def native_fmu() -> Path:
-    """dist/GearPair.fmu, up to date with its sources."""
-    (path,) = ensure_built([NATIVE], DIST)
-    return path
-
-
-@pytest.fixture(scope="session")
-def gearpair_fmu(native_fmu: Path) -> Path:
-    """The native FMU under the name the other tests of this folder use."""
-    return native_fmu
 
 
 @pytest.fixture(scope="session")

@@ -37,11 +37,11 @@ def _simulate(fmu: Path, out: Path, capsys, *extra: str) -> tuple[int, str]:
     (["--input", "alpha=2"], "alpha = '2' is outside its declared range [0, 1]"),
     (["--input", "alpha=nan"], "alpha = 'nan' must be finite"),
 ])
-def test_out_of_range_values_are_refused_before_the_run(gearpair_fmu: Path, tmp_path: Path,
+def test_out_of_range_values_are_refused_before_the_run(native_fmu: Path, tmp_path: Path,
                                                         tmpdir_: Path, extra: list[str],
                                                         message: str, capsys) -> None:
     out = tmp_path / "out"
-    code, err = _simulate(gearpair_fmu, out, capsys, *extra)
+    code, err = _simulate(native_fmu, out, capsys, *extra)
     assert code == 2 and len(err.splitlines()) == 1, err
     assert message in err, err
     assert not out.exists() and not list(tmpdir_.iterdir())  # nothing extracted or written
@@ -59,23 +59,23 @@ def test_integer_values_are_parsed_exactly() -> None:
             var.check(bad)
 
 
-def test_a_failing_run_removes_its_extraction(gearpair_fmu: Path, tmp_path: Path,
+def test_a_failing_run_removes_its_extraction(native_fmu: Path, tmp_path: Path,
                                               tmpdir_: Path, capsys) -> None:
     # a free pair driven by 1e7 N m exceeds omega_max within the run: the FMU fails a step
-    code, err = _simulate(gearpair_fmu, tmp_path / "out", capsys, "--free", "--input",
+    code, err = _simulate(native_fmu, tmp_path / "out", capsys, "--free", "--input",
                           "T_p=1e7")
     assert code == 2 and "failed" in err, err
     assert list(tmpdir_.iterdir()) == []
 
 
-def test_a_good_run_removes_its_extraction(gearpair_fmu: Path, tmp_path: Path,
+def test_a_good_run_removes_its_extraction(native_fmu: Path, tmp_path: Path,
                                            tmpdir_: Path, capsys) -> None:
-    code, err = _simulate(gearpair_fmu, tmp_path / "out", capsys, "--stop-time", "0.08")
+    code, err = _simulate(native_fmu, tmp_path / "out", capsys, "--stop-time", "0.08")
     assert code == 0, err
     assert list(tmpdir_.iterdir()) == []
 
 
-def test_an_fmu_holding_a_bomb_is_refused_before_extraction(gearpair_fmu: Path,
+def test_an_fmu_holding_a_bomb_is_refused_before_extraction(native_fmu: Path,
                                                              tmp_path: Path, tmpdir_: Path,
                                                              capsys, monkeypatch) -> None:
     import fmpy
@@ -85,17 +85,17 @@ def test_an_fmu_holding_a_bomb_is_refused_before_extraction(gearpair_fmu: Path,
 
     monkeypatch.setattr(fmpy, "read_model_description", no_reading)
     fmu = tmp_path / "GearPair.fmu"
-    shutil.copy(gearpair_fmu, fmu)
+    shutil.copy(native_fmu, fmu)
     with zipfile.ZipFile(fmu, "a", zipfile.ZIP_DEFLATED) as z:
         z.writestr("resources/filler.bin", bytes(3 << 20))  # 3 MiB of zeros, ~3 kB packed
-    assert fmu.stat().st_size < gearpair_fmu.stat().st_size + (1 << 20)
+    assert fmu.stat().st_size < native_fmu.stat().st_size + (1 << 20)
     code, err = _simulate(fmu, tmp_path / "out", capsys)
     assert code == 2 and len(err.splitlines()) == 1, err
     assert "filler.bin' expands" in err and "ZIP bomb" in err
     assert list(tmpdir_.iterdir()) == []
 
 
-def test_a_large_model_description_is_refused_before_parsing(gearpair_fmu: Path) -> None:
+def test_a_large_model_description_is_refused_before_parsing(native_fmu: Path) -> None:
     with pytest.raises(safezip.ArchiveError, match=r"modelDescription.xml holds .* more than "
                        r"the limit of 1000"):
-        safezip.check_fmu(gearpair_fmu, safezip.Limits(description_bytes=1000))
+        safezip.check_fmu(native_fmu, safezip.Limits(description_bytes=1000))

@@ -26,6 +26,7 @@ import pytest
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2DoStepStatus, fmi2LastSuccessfulTime, fmi2Terminated
+from optional_tools import CMAKE, require
 
 from gearfmu import build as fmu_build
 from gearfmu.fmi.gearpair_table import GEARPAIR_TABLE
@@ -725,8 +726,7 @@ def test_errors_are_logged_even_with_logging_off_and_events_when_asked(make_slav
 # ---- the source FMU ------------------------------------------------------------------------------
 def test_source_fmu_recompiles_with_fmpy_to_identical_results(native_dir: Path, make_slave,
                                                               tmp_path: Path) -> None:
-    if shutil.which("cmake") is None:
-        pytest.skip("fmpy's compile needs cmake")
+    require(CMAKE)
     from fmpy.build import build_platform_binary
     copy = tmp_path / "recompiled"
     shutil.copytree(native_dir, copy)

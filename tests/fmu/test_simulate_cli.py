@@ -36,17 +36,17 @@ def snapshot(directory: Path) -> dict[str, bytes]:
 
 
 @pytest.fixture(scope="module")
-def short_run(gearpair_fmu: Path, tmp_path_factory) -> Path:
+def short_run(native_fmu: Path, tmp_path_factory) -> Path:
     """A good run (0.2 s, step 1e-4 s) whose outputs the error tests must leave untouched."""
     out = tmp_path_factory.mktemp("simulate")
-    code = main(["simulate", str(gearpair_fmu), "--stop-time", "0.2", "--step", "1e-4",
+    code = main(["simulate", str(native_fmu), "--stop-time", "0.2", "--step", "1e-4",
                  "--settle", "0.1", "--out", str(out)])
     assert code == 0
     return out
 
 
-def test_simulate_writes_csv_units_and_figure(gearpair_fmu: Path, short_run: Path) -> None:
-    md = read_model_description(str(gearpair_fmu))
+def test_simulate_writes_csv_units_and_figure(native_fmu: Path, short_run: Path) -> None:
+    md = read_model_description(str(native_fmu))
     outputs = [v for v in md.modelVariables if v.causality == "output"]
     data = read_csv(short_run / "GearPair.csv")
     assert list(data) == ["time", *(v.name for v in outputs)]
@@ -71,9 +71,9 @@ def test_simulate_writes_csv_units_and_figure(gearpair_fmu: Path, short_run: Pat
     assert width > 600 and height > 600
 
 
-def test_parameters_and_constant_inputs_reach_the_fmu(gearpair_fmu: Path, tmp_path: Path) -> None:
+def test_parameters_and_constant_inputs_reach_the_fmu(native_fmu: Path, tmp_path: Path) -> None:
     omega, alpha = 250.0, 0.2
-    code = main(["simulate", str(gearpair_fmu), "--stop-time", "0.06", "--step", "1e-4",
+    code = main(["simulate", str(native_fmu), "--stop-time", "0.06", "--step", "1e-4",
                  "--settle", "0.005", "--param", f"omega_p0={omega}", "--param",
                  "phase_source=1", "--input", f"alpha={alpha}", "--out", str(tmp_path)])
     assert code == 0
@@ -88,14 +88,14 @@ def test_parameters_and_constant_inputs_reach_the_fmu(gearpair_fmu: Path, tmp_pa
     assert np.max(np.abs(data["k_mesh"] - healthy)) > 1e-3 * P.k_av
 
 
-def test_torque_step_from_csv_obeys_the_momentum_balance(gearpair_fmu: Path,
+def test_torque_step_from_csv_obeys_the_momentum_balance(native_fmu: Path,
                                                          tmp_path: Path) -> None:
     step, t_step, stop, delta = 1e-4, 0.05, 0.15, 200.0
     T_p, T_g = P.T_p_nominal, P.T_g_nominal
     csv = tmp_path / "torque_step.csv"
     csv.write_text(f"time,T_p,T_g\n0,{T_p},{T_g}\n{t_step},{T_p},{T_g}\n"
                    f"{t_step},{T_p + delta},{T_g}\n{stop},{T_p + delta},{T_g}\n")
-    code = main(["simulate", str(gearpair_fmu), "--stop-time", str(stop), "--step", str(step),
+    code = main(["simulate", str(native_fmu), "--stop-time", str(stop), "--step", str(step),
                  "--settle", "0.05", "--free", "--input", "mu=0", "--input-csv", str(csv),
                  "--out", str(tmp_path)])
     assert code == 0
@@ -130,11 +130,11 @@ BAD_ARGUMENTS = [
 
 
 @pytest.mark.parametrize(("extra", "mentioned"), BAD_ARGUMENTS)
-def test_bad_input_exits_with_one_line_and_keeps_outputs(gearpair_fmu: Path, short_run: Path,
+def test_bad_input_exits_with_one_line_and_keeps_outputs(native_fmu: Path, short_run: Path,
                                                          extra: list[str], mentioned: str,
                                                          capsys) -> None:
     before = snapshot(short_run)
-    code = main(["simulate", str(gearpair_fmu), "--stop-time", "0.2", "--step", "1e-4",
+    code = main(["simulate", str(native_fmu), "--stop-time", "0.2", "--step", "1e-4",
                  "--out", str(short_run), *extra])
     err = capsys.readouterr().err
     assert code == 2
@@ -149,13 +149,13 @@ def test_bad_input_exits_with_one_line_and_keeps_outputs(gearpair_fmu: Path, sho
     pytest.param("time,T_p\n0.1,1\n0,1\n", "decrease", id="time-decreases"),
     pytest.param("T_p,time\n0,1\n", "time", id="time-not-first"),
 ])
-def test_bad_input_csv_is_rejected_in_one_line(gearpair_fmu: Path, short_run: Path,
+def test_bad_input_csv_is_rejected_in_one_line(native_fmu: Path, short_run: Path,
                                                tmp_path: Path, content: str, mentioned: str,
                                                capsys) -> None:
     before = snapshot(short_run)
     csv = tmp_path / "inputs.csv"
     csv.write_text(content)
-    code = main(["simulate", str(gearpair_fmu), "--input-csv", str(csv), "--out",
+    code = main(["simulate", str(native_fmu), "--input-csv", str(csv), "--out",
                  str(short_run)])
     err = capsys.readouterr().err
     assert code == 2
@@ -204,9 +204,9 @@ def test_steady_state_spectrum_reads_mesh_line_and_sideband() -> None:
     assert steady.line(steady.f_mesh - steady.f_rotation) < 1e-3 * 2e-7
 
 
-def test_output_interval_decimates_without_changing_values(gearpair_fmu: Path, short_run: Path,
+def test_output_interval_decimates_without_changing_values(native_fmu: Path, short_run: Path,
                                                            tmp_path: Path) -> None:
-    code = main(["simulate", str(gearpair_fmu), "--stop-time", "0.2", "--step", "1e-4",
+    code = main(["simulate", str(native_fmu), "--stop-time", "0.2", "--step", "1e-4",
                  "--output-interval", "5e-4", "--settle", "0.1", "--out", str(tmp_path)])
     assert code == 0
     coarse, fine = read_csv(tmp_path / "GearPair.csv"), read_csv(short_run / "GearPair.csv")
@@ -270,11 +270,11 @@ def test_atomic_write_leaves_no_partial_files(tmp_path: Path, monkeypatch) -> No
 
 
 def test_nominal_time_phase_marks_the_excitation_and_reports_the_record(
-        gearpair_fmu: Path, tmp_path: Path, capsys) -> None:
+        native_fmu: Path, tmp_path: Path, capsys) -> None:
     """phase_source = 1: the excitation runs at z_p omega_p0/2π while the free pair slows down
     (μ > 0); the lines, the x range and the indicators are those of the analysed record."""
     omega = P.omega_p_for(0.3)
-    code = main(["simulate", str(gearpair_fmu), "--stop-time", "0.5", "--step", "1e-4",
+    code = main(["simulate", str(native_fmu), "--stop-time", "0.5", "--step", "1e-4",
                  "--param", "phase_source=1", "--param", f"omega_p0={omega}",
                  "--input", "alpha=1", "--input", "mu=0.05", "--free", "--out", str(tmp_path)])
     assert code == 0
@@ -306,9 +306,9 @@ def test_nominal_time_phase_marks_the_excitation_and_reports_the_record(
     assert ind["sideband_energy_ratio"] > 1e-3
 
 
-def test_reversed_rotation_gets_positive_lines_and_a_note(gearpair_fmu: Path, tmp_path: Path,
+def test_reversed_rotation_gets_positive_lines_and_a_note(native_fmu: Path, tmp_path: Path,
                                                           capsys) -> None:
-    code = main(["simulate", str(gearpair_fmu), "--stop-time", "0.3", "--step", "1e-4",
+    code = main(["simulate", str(native_fmu), "--stop-time", "0.3", "--step", "1e-4",
                  "--param", "omega_p0=-185", "--out", str(tmp_path)])
     assert code == 0
     printed = capsys.readouterr().out

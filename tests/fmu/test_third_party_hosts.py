@@ -37,8 +37,8 @@ RELATIVE_TOLERANCE = 1e-9
 
 
 @pytest.fixture(scope="module")
-def fmpy_reference(gearpair_fmu: Path) -> dict[str, np.ndarray]:
-    result = simulate_fmu(str(gearpair_fmu), stop_time=STEPS * STEP, output_interval=STEP,
+def fmpy_reference(native_fmu: Path) -> dict[str, np.ndarray]:
+    result = simulate_fmu(str(native_fmu), stop_time=STEPS * STEP, output_interval=STEP,
                           start_values={**PARAMETERS, **INPUTS}, output=list(COMPARED))
     assert len(result) == STEPS + 1
     return {name: np.asarray(result[name], dtype=float) for name in ("time", *COMPARED)}
@@ -59,8 +59,8 @@ def assert_agree(host: dict[str, np.ndarray], reference: dict[str, np.ndarray],
 
 
 # ---- libcosim -----------------------------------------------------------------------------
-def test_libcosim_matches_fmpy(gearpair_fmu: Path, fmpy_reference) -> None:
-    host = run_libcosim({"gear": gearpair_fmu}, {**PARAMETERS, **INPUTS}, STEP, STEPS,
+def test_libcosim_matches_fmpy(native_fmu: Path, fmpy_reference) -> None:
+    host = run_libcosim({"gear": native_fmu}, {**PARAMETERS, **INPUTS}, STEP, STEPS,
                         list(COMPARED))["gear"]
     assert_agree(host, fmpy_reference, slice(1, STEPS + 1))
 
@@ -130,10 +130,10 @@ def read_ecos_csv(path: Path) -> dict[str, np.ndarray]:
     return {name: data[:, j] for j, name in enumerate(names)}
 
 
-def test_ecos_runs_the_fmu_from_an_ssp_and_matches_fmpy(gearpair_fmu: Path, ecos_command: Path,
+def test_ecos_runs_the_fmu_from_an_ssp_and_matches_fmpy(native_fmu: Path, ecos_command: Path,
                                                         fmpy_reference, tmp_path: Path) -> None:
     ssp = tmp_path / "gearbox.ssp"
-    write_ssp(ssp, gearpair_fmu, "scenario")
+    write_ssp(ssp, native_fmu, "scenario")
     run = subprocess.run(
         [str(ecos_command), "simulate", "--path", str(ssp), "--stepSize", repr(STEP),
          "--stopTime", repr(STEPS * STEP), "--parameterSet", "scenario", "--noParallel",

@@ -16,20 +16,17 @@ from pathlib import Path
 
 import pytest
 
-from gearfmu.build import ensure_built
 from gearfmu.build.native import fmi3_path
 from gearfmu.host import InterfaceError, Variable, open_fmu
 
-DIST = Path(__file__).resolve().parents[2] / "dist"
 COMPONENTS = ("GearPair", "Motor", "Shaft", "Load")
 
 
 @pytest.fixture(scope="module")
-def fmus() -> dict[str, Path]:
+def fmus(built, dist) -> dict[str, Path]:
     """Every native FMU, FMI 2.0 and 3.0, by 'name/version'."""
-    paths = dict(zip([f"{n}/2" for n in COMPONENTS], ensure_built(list(COMPONENTS), DIST),
-                     strict=True))
-    paths.update({f"{n}/3": fmi3_path(DIST, n) for n in COMPONENTS})
+    paths = {f"{n}/2": path for n, path in built(*COMPONENTS).items()}
+    paths.update({f"{n}/3": fmi3_path(dist, n) for n in COMPONENTS})
     return paths
 
 

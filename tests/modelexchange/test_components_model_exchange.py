@@ -10,10 +10,8 @@ import numpy as np
 import pytest
 from fmpy import read_model_description, simulate_fmu
 
-from gearfmu.build import ensure_built
 from gearfmu.build.native import fmi3_path
 
-DIST = Path(__file__).resolve().parents[2] / "dist"
 COMPONENTS = ("Motor", "Shaft", "Load")
 #: per component: start values (a non-trivial run) and the outputs compared
 CASES = {
@@ -27,8 +25,8 @@ STOP, INTERVAL = 0.5, 1e-3
 
 
 @pytest.fixture(scope="module")
-def fmus() -> dict[str, Path]:
-    return dict(zip(COMPONENTS, ensure_built(COMPONENTS, DIST), strict=True))
+def fmus(built) -> dict[str, Path]:
+    return built(*COMPONENTS)
 
 
 @pytest.mark.parametrize("version", ["2", "3"])

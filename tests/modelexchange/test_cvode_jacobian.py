@@ -23,11 +23,9 @@ from fmpy.sundials.libraries import sundials_cvode, sundials_sunmatrixdense
 from fmpy.sundials.nvector_serial import NV_DATA_S
 from fmpy.sundials.sundials_nvector import N_Vector
 
-from gearfmu.build import ensure_built
 from gearfmu.build.native import fmi3_path
 from gearfmu.physics import GearParameters
 
-DIST = Path(__file__).resolve().parents[2] / "dist"
 #: CVLsJacFn: (t, y, fy, J, user_data, tmp1, tmp2, tmp3) -> 0 on success
 CVLsJacFn = CFUNCTYPE(c_int, c_double, N_Vector, N_Vector, c_void_p, c_void_p, N_Vector,
                       N_Vector, N_Vector)
@@ -95,9 +93,9 @@ class CountingCVode(fmpy.sundials.CVodeSolver):
 
 
 @pytest.fixture(scope="module")
-def fmus() -> dict[str, Path]:
+def fmus(built) -> dict[str, Path]:
     names = tuple(CASES)
-    return dict(zip(names, ensure_built(names, DIST), strict=True))
+    return built(*names)
 
 
 @pytest.mark.parametrize("version", ["2", "3"])

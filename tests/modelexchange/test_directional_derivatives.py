@@ -26,11 +26,9 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Model, FMU2Slave
 from fmpy.fmi3 import FMU3Model, FMU3Slave
 
-from gearfmu.build import ensure_built
 from gearfmu.build.native import fmi3_path
 from gearfmu.physics.parameters import GearParameters
 
-DIST = Path(__file__).resolve().parents[2] / "dist"
 NAMES = ("GearPair", "Motor", "Shaft", "Load")
 #: agreement with the finite differences, relative to the row's largest scaled entry
 RTOL = 1e-6
@@ -142,8 +140,8 @@ SCENARIOS: dict[str, list[Scenario]] = {
 
 
 @pytest.fixture(scope="module")
-def fmus() -> dict[str, Path]:
-    return dict(zip(NAMES, ensure_built(NAMES, DIST), strict=True))
+def fmus(built) -> dict[str, Path]:
+    return built(*NAMES)
 
 
 def fmu_path(fmus: dict[str, Path], name: str, version: str) -> Path:

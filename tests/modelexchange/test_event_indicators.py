@@ -13,7 +13,6 @@ import math
 import struct
 import zlib
 from ctypes import c_double
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -29,11 +28,9 @@ from fmpy.fmi2 import (
 )
 from fmpy.fmi3 import FMU3Model
 
-from gearfmu.build import ensure_built
 from gearfmu.build.native import fmi3_path
 from gearfmu.physics import GearParameters
 
-DIST = Path(__file__).resolve().parents[2] / "dist"
 P = GearParameters()
 NX, NZ = 10, 5
 FRICTION = 2  # index of the friction indicator
@@ -42,9 +39,9 @@ CASE2 = {"omega_p0": P.omega_p_for(0.7), "alpha": 1.0, "mu": 0.05}
 
 
 @pytest.fixture(scope="module")
-def dirs() -> dict[str, str]:
+def dirs(built) -> dict[str, str]:
     names = ("GearPair", "Shaft", "Motor")
-    paths = dict(zip(names, ensure_built(names, DIST), strict=True))
+    paths = built(*names)
     out = {name: extract(str(path)) for name, path in paths.items()}
     out["GearPair3"] = extract(str(fmi3_path(paths["GearPair"].parent, "GearPair")))
     return out

@@ -30,10 +30,8 @@ from fmpy.fmi2 import (
 )
 from scipy.integrate import solve_ivp
 
-from gearfmu.build import ensure_built
 from gearfmu.physics import GearParameters
 
-DIST = Path(__file__).resolve().parents[2] / "dist"
 P = GearParameters()
 RTOL = 1e-10
 STOP = 0.05  # [s]: ~ 37 meshes of case 1, 86 of case 2
@@ -50,8 +48,8 @@ EVENT = re.compile(r"t = (\S+): (\w+) crossed (upwards|downwards)")
 
 
 @pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    (path,) = ensure_built(["GearPair"], DIST)
+def fmu_dir(built, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = built("GearPair")["GearPair"]
     root = tmp_path_factory.mktemp("GearPair_me")
     with zipfile.ZipFile(path) as zf:
         zf.extractall(root)

@@ -25,11 +25,9 @@ import fmpy
 import numpy as np
 import pytest
 
-from gearfmu.build import ensure_built
 from gearfmu.build.native import fmi3_path
 from gearfmu.physics import GearParameters
 
-DIST = Path(__file__).resolve().parents[2] / "dist"
 P = GearParameters()
 STOP, INTERVAL, RTOL = 0.5, 1e-4, 1e-10
 #: case -> (omega_bar, alpha, mu)
@@ -61,9 +59,9 @@ needs_fmucheck = pytest.mark.skipif(
 
 
 @pytest.fixture(scope="module")
-def fmus() -> dict[str, Path]:
+def fmus(built) -> dict[str, Path]:
     names = ("GearPair", *COMPONENTS)
-    return dict(zip(names, ensure_built(names, DIST), strict=True))
+    return built(*names)
 
 
 def _path(fmus: dict[str, Path], name: str, version: str) -> Path:

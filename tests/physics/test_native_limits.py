@@ -18,16 +18,12 @@ mesh damping ratio, ω_e² = k_av/m_e, d = (1 − ω̄²)² + (2ζω̄)²)
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 from fmpy import simulate_fmu
 
-from gearfmu.build import ensure_built
 from gearfmu.physics import GearParameters
-
-DIST = Path(__file__).resolve().parents[2] / "dist"
 
 #: A 2:1 pair with unequal reflected masses (the paper's pair is 1:1 with equal inertias, under
 #: which a pinion/gear mix-up in the code would not show): z_g = 12, r_g = 2 r_p, I_g = 3 I_p.
@@ -37,8 +33,8 @@ F_E = 0.005  # e_a = F_E b = 5e-7 m: the resonant amplitude 12.5 µm < the stati
 
 
 @pytest.fixture(scope="module")
-def fmu() -> str:
-    (path,) = ensure_built(["GearPair"], DIST)
+def fmu(built) -> str:
+    path = built("GearPair")["GearPair"]
     return str(path)
 
 

@@ -16,7 +16,7 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
-#include "../robustness/c_host/fmi2_api.h"
+#include "../../scripts/robustness/c_host/fmi2_api.h"
 
 static Api api;
 

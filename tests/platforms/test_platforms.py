@@ -1,7 +1,7 @@
 """Every native FMU on every platform: linux64 and win64 binaries, the source FMU's build
 description, reproducible archives, and the win64 DLL run under Wine against the linux64 one.
 
-The Windows side is tested by cross-compiling the project's C host (tests/robustness/c_host)
+The Windows side is tested by cross-compiling the project's C host (scripts/robustness/c_host)
 with MinGW-w64 and running it under Wine on the DLL; the Linux side runs the same host source,
 compiled natively, on the .so. Both must give the same trajectory (to 1e-9 of the backlash b:
 the two C runtimes' libm may differ in the last bit) and the same FMI statuses.
@@ -24,6 +24,8 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.model_description import read_build_description
 from fmpy.validation import validate_fmu
+from optional_tools import CMAKE, MINGW, requires
+from optional_tools import WINE as WINE_TOOL
 
 from gearfmu.build import (
     GENERATED_DIR,
@@ -41,14 +43,13 @@ from gearfmu.physics.parameters import GearParameters
 
 REPO = Path(__file__).resolve().parents[2]
 DIST = REPO / "dist"
-HOST_SOURCE = REPO / "tests" / "robustness" / "c_host" / "fmu_host.c"
+HOST_SOURCE = REPO / "scripts" / "robustness" / "c_host" / "fmu_host.c"
 SEQUENCE_SOURCE = Path(__file__).with_name("sequence_host.c")
 NATIVE = native_names()
 #: DLLs every Windows installation has: what the win64 binaries may import.
 SYSTEM_DLLS = {"kernel32.dll", "msvcrt.dll"}
 
-needs_mingw = pytest.mark.skipif(WIN64.find_compiler() is None,
-                                 reason="MinGW-w64 (gcc-mingw-w64-x86-64) is not installed")
+needs_mingw = pytest.mark.skipif(WIN64.find_compiler() is None, reason=MINGW.reason)
 
 
 def unzipped(fmu: Path, into: Path) -> Path:
@@ -149,7 +150,7 @@ def test_build_description_lists_the_sources_and_the_generated_header_is_kept(
     assert used and used <= set(re.findall(r"#define (IX_\w+)", kept)), used
 
 
-@pytest.mark.skipif(shutil.which("cmake") is None, reason="fmpy's compile needs cmake")
+@requires(CMAKE)
 @pytest.mark.parametrize("name", NATIVE)
 def test_fmpy_compiles_the_source_fmu_from_its_build_description(
         native: dict[str, Path], name: str, tmp_path: Path, monkeypatch) -> None:
@@ -179,19 +180,8 @@ def test_fmpy_compiles_the_source_fmu_from_its_build_description(
 
 
 # ---- win64 under Wine ------------------------------------------------------------------------
-def find_wine() -> list[str] | None:
-    """The wine loader: `wine` (Debian's wine package), `wine64`, or the wine64 package's
-    /usr/lib/wine/wine64 (which that package alone leaves off PATH)."""
-    for name in ("wine", "wine64"):
-        if shutil.which(name):
-            return [shutil.which(name)]
-    packaged = Path("/usr/lib/wine/wine64")
-    return [str(packaged)] if packaged.is_file() else None
-
-
-WINE = find_wine()
-needs_wine = pytest.mark.skipif(WINE is None, reason="Wine is not installed (.ci/run installs "
-                                "wine64)")
+WINE = [WINE_TOOL.path()] if WINE_TOOL.path() else None
+needs_wine = requires(WINE_TOOL)
 
 
 class Hosts:

@@ -1,14 +1,29 @@
-"""Fixtures of the robustness tests over robustness_support (the library they share with
-scripts/robustness_report.py): the native FMUs, unzipped, and the C host."""
+"""Fixtures of the robustness tests over the robustness harness, scripts/robustness/ (the
+library they share with scripts/robustness_report.py): every native FMU, unzipped
+(`each_native_fmu`), and the C host.
+
+The harness lives beside the report script, not here: the script is a tool and must not
+import the test suite, while tests may use any tool of the repository; so the dependency
+points from tests/ to scripts/robustness/, whose folder is put on sys.path here, once."""
 
 from __future__ import annotations
 
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
-import robustness_support as support
-from robustness_support import NativeFmu, current_fmu, native_fmu_paths, unzip_fmu
+
+HARNESS = Path(__file__).resolve().parents[2] / "scripts" / "robustness"
+sys.path.insert(0, str(HARNESS))
+
+import robustness_support as support  # noqa: E402 (after the harness folder)
+from robustness_support import (  # noqa: E402
+    NativeFmu,
+    current_fmu,
+    native_fmu_paths,
+    unzip_fmu,
+)
 
 
 def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
@@ -19,7 +34,7 @@ def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
 
 
 @pytest.fixture
-def native_fmu(native_fmu_path: Path | None) -> NativeFmu:
+def each_native_fmu(native_fmu_path: Path | None) -> NativeFmu:
     """Each native FMU, unzipped (the test is skipped when dist/ holds none: build first)."""
     if native_fmu_path is None:
         pytest.skip("no native FMU registered in gearfmu.build or found in dist/")
@@ -27,9 +42,9 @@ def native_fmu(native_fmu_path: Path | None) -> NativeFmu:
 
 
 @pytest.fixture
-def validity_oracle(native_fmu: NativeFmu):
+def validity_oracle(each_native_fmu: NativeFmu):
     """The model's validity oracle (None for a model that has none: start values only)."""
-    return support.VALIDITY_ORACLES.get(native_fmu.model_identifier)
+    return support.VALIDITY_ORACLES.get(each_native_fmu.model_identifier)
 
 
 @pytest.fixture(scope="session")

@@ -28,9 +28,9 @@ LEGAL_SEQUENCE = [("instantiate", (True,)), ("setup", (0.0, None)), ("enter", ()
                   ("free", ())]
 
 
-def test_random_call_sequences(native_fmu, validity_oracle) -> None:
+def test_random_call_sequences(each_native_fmu, validity_oracle) -> None:
     """Hypothesis plays random FMI call sequences; every status must follow the standard."""
-    stats = run_machine(native_fmu, validity_oracle, MAX_EXAMPLES, STEP_COUNT)
+    stats = run_machine(each_native_fmu, validity_oracle, MAX_EXAMPLES, STEP_COUNT)
     assert stats.sequences >= MAX_EXAMPLES and stats.calls > MAX_EXAMPLES
 
 
@@ -43,22 +43,23 @@ class _WrongModel(FmiModel):
         self.state = TERMINATED
 
 
-def test_the_machine_can_fail(native_fmu, validity_oracle) -> None:
+def test_the_machine_can_fail(each_native_fmu, validity_oracle) -> None:
     """With a wrong model of the standard the machine reports a status mismatch."""
     import pytest
 
     with pytest.raises(AssertionError, match="prescribes OK"):
-        run_machine(native_fmu, validity_oracle, 200, 20, model_class=_WrongModel,
+        run_machine(each_native_fmu, validity_oracle, 200, 20, model_class=_WrongModel,
                     shrink=False)
 
 
-def test_regression_sequences(native_fmu, validity_oracle) -> None:
+def test_regression_sequences(each_native_fmu, validity_oracle) -> None:
     """Sequences that once failed, replayed call by call, and one fixed legal sequence."""
-    worker = Worker(native_fmu.directory)
+    worker = Worker(each_native_fmu.directory)
     try:
-        gear_pair = native_fmu.model_identifier == "GearPair"  # the regressions name its variables
+        # the regressions name the gear pair's variables
+        gear_pair = each_native_fmu.model_identifier == "GearPair"
         for steps in [*(s for _, s in REGRESSIONS if gear_pair), LEGAL_SEQUENCE]:
-            model = FmiModel(worker, native_fmu.md, validity_oracle)
+            model = FmiModel(worker, each_native_fmu.md, validity_oracle)
             replay(model, steps)
             if model.state != START:
                 model.free()

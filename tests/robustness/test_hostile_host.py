@@ -1,5 +1,6 @@
-"""The generic hostile host (c_host/hostile_host.c, driven through hostile_host.py) on every
-native FMU, FMI 2.0 and FMI 3.0, Co-Simulation and Model Exchange: call sequences, hostile
+"""The generic hostile host (scripts/robustness/c_host/hostile_host.c, driven through
+hostile_host.py) on every native FMU, FMI 2.0 and FMI 3.0, Co-Simulation and Model Exchange:
+call sequences, hostile
 values, a sweep of every settable variable, crafted states with a recomputed CRC-32, ME state
 jumps with a bounded event iteration, and threads compared with sequential runs.
 
@@ -23,7 +24,9 @@ from pathlib import Path
 
 import hostile_host as hh
 import pytest
-from memcheck import VALGRIND, memcheck
+from memcheck import memcheck
+from optional_tools import VALGRIND as VALGRIND_TOOL
+from optional_tools import requires
 from robustness_support import registry_identifiers, unzip_fmu
 from sanitized_states import SANITIZE, build_sanitized_library
 
@@ -71,8 +74,7 @@ def test_hostile_host_under_sanitizers(path: Path, hosts: dict[str, Path], tmp_p
     assert not run.failures, f"{run.failures}:\n{_report(run)}"
 
 
-needs_valgrind = pytest.mark.skipif(
-    VALGRIND is None, reason="valgrind is not installed (Debian package 'valgrind')")
+needs_valgrind = requires(VALGRIND_TOOL)
 
 
 @needs_valgrind

@@ -8,16 +8,16 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from memcheck import VALGRIND, memcheck, run_c_host_memcheck, run_fmpy_memcheck
+from memcheck import memcheck, run_c_host_memcheck, run_fmpy_memcheck
+from optional_tools import VALGRIND as VALGRIND_TOOL
+from optional_tools import requires
 
-needs_valgrind = pytest.mark.skipif(
-    VALGRIND is None, reason="valgrind is not installed (Debian package 'valgrind'; .ci/run "
-    "installs it with apt-get)")
+needs_valgrind = requires(VALGRIND_TOOL)
 
 
 @needs_valgrind
-def test_c_host_under_valgrind(native_fmu, helpers, c_host_debug: Path, tmp_path: Path):
-    reports = run_c_host_memcheck(native_fmu, helpers, c_host_debug, tmp_path)
+def test_c_host_under_valgrind(each_native_fmu, helpers, c_host_debug: Path, tmp_path: Path):
+    reports = run_c_host_memcheck(each_native_fmu, helpers, c_host_debug, tmp_path)
     for label, r in reports.items():
         assert not r.invalid, f"{label}: invalid accesses in the FMU:\n" + "\n".join(r.invalid)
         assert not r.definitely_lost, f"{label}: definite leaks in the FMU:\n" + "\n".join(
@@ -25,18 +25,18 @@ def test_c_host_under_valgrind(native_fmu, helpers, c_host_debug: Path, tmp_path
 
 
 @needs_valgrind
-def test_fmpy_under_valgrind(native_fmu, tmp_path: Path):
-    r = run_fmpy_memcheck(native_fmu, tmp_path)
+def test_fmpy_under_valgrind(each_native_fmu, tmp_path: Path):
+    r = run_fmpy_memcheck(each_native_fmu, tmp_path)
     assert r.returncode in (0, 99), f"the payload failed ({r.returncode}):\n{r.log_tail}"
     assert not r.invalid, "invalid accesses in the FMU:\n" + "\n".join(r.invalid)
     assert not r.definitely_lost, "definite leaks in the FMU:\n" + "\n".join(r.definitely_lost)
 
 
 @needs_valgrind
-def test_free_instance_releases_unfreed_fmu_states(native_fmu, tmp_path: Path):
+def test_free_instance_releases_unfreed_fmu_states(each_native_fmu, tmp_path: Path):
     """Regression: FMU states the host never freed are released by fmi2FreeInstance
     (found by this test: 692 bytes per state were lost)."""
-    r = run_fmpy_memcheck(native_fmu, tmp_path, "--payload-unfreed-state")
+    r = run_fmpy_memcheck(each_native_fmu, tmp_path, "--payload-unfreed-state")
     assert r.returncode in (0, 99), f"the payload failed ({r.returncode}):\n{r.log_tail}"
     assert not r.invalid, "invalid accesses in the FMU:\n" + "\n".join(r.invalid)
     assert not r.definitely_lost, "definite leaks in the FMU:\n" + "\n".join(r.definitely_lost)

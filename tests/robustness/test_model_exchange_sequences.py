@@ -121,15 +121,15 @@ PROBE = {"instantiated": "fmi2SetupExperiment", "initializationMode": "fmi2ExitI
          "terminated": "fmi2GetContinuousStates"}
 
 
-def _me_directory(native_fmu) -> Path:
-    if native_fmu.md.modelExchange is None:
-        pytest.skip(f"{native_fmu.name} offers no Model Exchange")
-    return native_fmu.directory
+def _me_directory(each_native_fmu) -> Path:
+    if each_native_fmu.md.modelExchange is None:
+        pytest.skip(f"{each_native_fmu.name} offers no Model Exchange")
+    return each_native_fmu.directory
 
 
 @pytest.mark.parametrize("state", STATES)
-def test_me_call_sequence(native_fmu, state: str) -> None:
-    directory = _me_directory(native_fmu)
+def test_me_call_sequence(each_native_fmu, state: str) -> None:
+    directory = _me_directory(each_native_fmu)
     for name, allowed in ALLOWED.items():
         inst = Instance(directory, FMU2Model)
         try:
@@ -149,8 +149,8 @@ def test_me_call_sequence(native_fmu, state: str) -> None:
             inst.free()
 
 
-def test_interfaces_do_not_mix(native_fmu) -> None:
-    directory = _me_directory(native_fmu)
+def test_interfaces_do_not_mix(each_native_fmu) -> None:
+    directory = _me_directory(each_native_fmu)
     me = Instance(directory, FMU2Model)
     cs = Instance(directory, FMU2Slave)
     try:
@@ -166,8 +166,8 @@ def test_interfaces_do_not_mix(native_fmu) -> None:
         cs.free()
 
 
-def test_me_bad_input(native_fmu) -> None:
-    directory = _me_directory(native_fmu)
+def test_me_bad_input(each_native_fmu) -> None:
+    directory = _me_directory(each_native_fmu)
     inst = Instance(directory, FMU2Model)
     try:
         inst.go_to("continuousTimeMode")
@@ -190,7 +190,7 @@ def test_me_bad_input(native_fmu) -> None:
         inst.free()
 
 
-def test_fmi3_variant_refuses_bad_input(native_fmu, tmp_path: Path) -> None:
+def test_fmi3_variant_refuses_bad_input(each_native_fmu, tmp_path: Path) -> None:
     """Smoke test of the FMI 3.0 variant dist/fmi3/<name>.fmu: call sequence and bad values
     are refused with fmi3Error and a message, the instance stays usable."""
     from fmpy.fmi1 import FMICallException
@@ -198,7 +198,7 @@ def test_fmi3_variant_refuses_bad_input(native_fmu, tmp_path: Path) -> None:
 
     from gearfmu.build.native import fmi3_path
 
-    path = fmi3_path(native_fmu.path.parent, native_fmu.name)
+    path = fmi3_path(each_native_fmu.path.parent, each_native_fmu.name)
     if not path.is_file():
         pytest.skip(f"{path} not built")
     with zipfile.ZipFile(path) as zf:

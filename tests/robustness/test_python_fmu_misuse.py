@@ -482,4 +482,6 @@ def test_random_call_sequences_on_the_python_fmu(gearpair_py, gearpair_oracle) -
 
 
 if __name__ == "__main__" and len(sys.argv) == 4 and sys.argv[1] == "--case":
+    # the child is not under pytest: the harness folder as tests/robustness/conftest.py adds it
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "scripts" / "robustness"))
     child_main(sys.argv[2], sys.argv[3])

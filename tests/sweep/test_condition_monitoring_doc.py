@@ -1,4 +1,3 @@
-# ruff: noqa: F811 - the fixtures imported from sweep_cases are the tests' parameters
 """docs/condition_monitoring.md's worked example runs as written: the sweep with the sensor
 channel and noise, and the scikit-learn classifier printing the confusion matrix over five
 fault levels and the accuracy per speed (skipped without scikit-learn: `pip install -e
@@ -10,7 +9,6 @@ import re
 from pathlib import Path
 
 import pytest
-from sweep_cases import native_fmu  # noqa: F401 (fixtures)
 
 ROOT = Path(__file__).resolve().parents[2]
 DOC = ROOT / "docs" / "condition_monitoring.md"

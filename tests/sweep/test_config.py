@@ -1,4 +1,3 @@
-# ruff: noqa: F811 - the fixtures imported from sweep_cases are the tests' parameters
 """Sweep configs: bad ones give one clear error line before anything runs (checked against
 the FMU's modelDescription); good ones expand into the expected design with stable ids."""
 
@@ -10,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sweep_cases import native_fmu, write_config  # noqa: F401 (fixtures)
 
 from gearfmu.sweep import SweepConfigError, load_config, point_id
 

@@ -1,4 +1,3 @@
-# ruff: noqa: F811 - the fixtures imported from sweep_cases are the tests' parameters
 """The same small sweep on the local process pool, on a Dask LocalCluster and on a Dask
 cluster of separate processes (`dask scheduler` + two `dask worker` on 127.0.0.1) gives
 identical rows; the point runner's own stepping loop gives the indicators fmpy's
@@ -12,7 +11,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from sweep_cases import CASE1_SPEED, FAST_RUN, native_fmu, process_cluster  # noqa: F401 (fixtures)
+from sweep_cases import CASE1_SPEED, FAST_RUN
 
 from gearfmu.indicators import RECORD_INDICATORS
 from gearfmu.simulate import Experiment, record_indicators, simulate, steady_state

@@ -1,4 +1,3 @@
-# ruff: noqa: F811 - the fixtures imported from sweep_cases are the tests' parameters
 """The indicators separate fault levels: over alpha at case 1 conditions (μ = 0.05, the
 FMU's defaults) the sideband ratios grow monotonically with alpha at each of three speeds.
 The stored mesh-synchronous x shows what a tooth fault is: with a healthy gear every mesh of
@@ -12,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from sweep_cases import CASE1_SPEED, FAST_RUN, native_fmu  # noqa: F401 (fixtures)
+from sweep_cases import CASE1_SPEED, FAST_RUN
 
 from gearfmu.sweep import load_results, load_signals, run_sweep
 

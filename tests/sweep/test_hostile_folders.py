@@ -1,4 +1,3 @@
-# ruff: noqa: F811 - the fixtures imported from sweep_cases are the tests' parameters
 """Hostile sweep inputs and folders (issue 21): an oversized design is refused before anything
 is allocated; points are submitted as a stream; a damaged manifest.json, a `.lock` folder and
 damaged Parquet parts give one readable line (or are repaired by --resume), and the lock is
@@ -10,7 +9,6 @@ import shutil
 from pathlib import Path
 
 import pytest
-from sweep_cases import native_fmu, write_config  # noqa: F401 (fixtures)
 
 from gearfmu.sweep import SweepConfigError, SweepStoreError, load_config, load_results, run_sweep
 from gearfmu.sweep.execute import IN_FLIGHT_PER_WORKER, _local

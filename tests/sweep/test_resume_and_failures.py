@@ -1,4 +1,3 @@
-# ruff: noqa: F811 - the fixtures imported from sweep_cases are the tests' parameters
 """An interrupted sweep (Ctrl-C, a SIGKILL of the whole process group, a killed Dask worker
 or scheduler) keeps every finished point, and --resume computes only the missing ones:
 counted by the stored rows' run ids, which a recomputation would replace. A point the FMU
@@ -15,12 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
-from sweep_cases import (  # noqa: F401 (fixtures)
-    FAST_RUN,
-    native_fmu,
-    process_cluster,
-    write_config,
-)
+from sweep_cases import FAST_RUN
 
 from gearfmu.sweep import SweepError, SweepStoreError, load_config, load_results, run_sweep
 from gearfmu.sweep.runner import run_point

@@ -1,4 +1,3 @@
-# ruff: noqa: F811 - the fixtures imported from sweep_cases are the tests' parameters
 """Sweeps that stop and grow cleanly: Ctrl-C terminates the pool's workers at once and keeps
 the finished points; a SIGKILL of the sweep's process leaves no worker behind (counted); a
 finished folder grows by a superset config, computing only the new points (counted by run
@@ -16,7 +15,6 @@ from pathlib import Path
 
 import psutil
 import pytest
-from sweep_cases import native_fmu, write_config  # noqa: F401 (fixtures)
 
 from gearfmu.sweep import SweepStoreError, load_config, load_results, run_sweep
 

@@ -1,4 +1,3 @@
-# ruff: noqa: F811 - the fixtures imported from sweep_cases are the tests' parameters
 """docs/sweep.md's Python example runs as written on the example config of the repository
 (sweeps/alpha_speed.toml), and `gearfmu sweep report` redraws the summary from the folder."""
 
@@ -8,7 +7,6 @@ import re
 from pathlib import Path
 
 import numpy as np
-from sweep_cases import native_fmu  # noqa: F401 (fixtures)
 
 from gearfmu.cli import main
 

@@ -22,12 +22,10 @@ BODY = f"[fixed]\nmu = 0.05\ndyno_bandwidth = 5.0\n[grid]\nalpha = [0.0, 0.5, 1.
 
 
 @pytest.fixture(scope="module")
-def swept(tmp_path_factory) -> tuple[Path, Path]:
+def swept(native_fmu: Path, tmp_path_factory) -> tuple[Path, Path]:
     """(config, results folder) of a three-point sweep on one pool worker."""
-    from gearfmu.build import gearpair_fmu
-
     folder = tmp_path_factory.mktemp("rows")
-    fmu = gearpair_fmu(None, folder / "build")
+    fmu = native_fmu
     config = folder / "sweep.toml"
     config.write_text(f'fmu = "{fmu.as_posix()}"\n[run]\nsettle_revolutions = 8\n'
                       f"record_revolutions = 4\nstep = 1e-4\n{BODY}", encoding="utf-8")

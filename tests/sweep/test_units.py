@@ -1,4 +1,3 @@
-# ruff: noqa: F811 - the fixtures imported from sweep_cases are the tests' parameters
 """Units and provenance in every stored format: the Parquet schema (per column: unit,
 description, source; the FMU's GUID and sha256), the Zarr arrays (unit, sample rate, axis),
 the manifest, and load_results' DataFrame.attrs; checked against the FMU's own
@@ -15,7 +14,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 import zarr
-from sweep_cases import FAST_RUN, native_fmu  # noqa: F401 (fixtures)
+from sweep_cases import FAST_RUN
 
 from gearfmu.indicators import GEAR_METRICS
 from gearfmu.sweep import load_results, load_signals, run_sweep
