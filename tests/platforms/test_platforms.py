@@ -319,10 +319,12 @@ def test_a_missing_cross_compiler_skips_its_platform_with_one_line(tmp_path: Pat
                            "--out", str(tmp_path)], capture_output=True, text=True, env=env,
                           timeout=300, check=False)
     assert proc.returncode == 0, proc.stderr
-    skipped = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert len(skipped) == 1 and skipped[0].startswith("skipped win64 binary of GearPair: "), \
-        proc.stderr
-    assert "gcc-mingw-w64-x86-64" in skipped[0]
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    # one line per skipped platform (also the aarch64 one of the FMI 3.0 variant where its
+    # optional cross compiler is missing), and nothing else
+    assert all(line.startswith("skipped ") for line in lines), proc.stderr
+    win64 = [line for line in lines if line.startswith("skipped win64 binary of GearPair: ")]
+    assert len(win64) == 1 and "gcc-mingw-w64-x86-64" in win64[0], proc.stderr
     fmu = tmp_path / "GearPair.fmu"
     with zipfile.ZipFile(fmu) as zf:
         binaries = {n for n in zf.namelist() if n.startswith("binaries/")}
