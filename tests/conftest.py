@@ -47,6 +47,9 @@ def native_fmu(built: Callable[..., dict[str, Path]]) -> Path:
 def ecos_command(tmp_path_factory) -> Path:
     """A runnable copy of the `ecos` binary bundled with ecospy (found without importing
     ecospy, whose import loads the same shared libraries)."""
+    from optional_tools import UNZIP, require
+
+    require(UNZIP)
     spec = importlib.util.find_spec("ecospy")
     if spec is None or spec.origin is None:
         pytest.skip("ecospy is not installed (pip install ecospy)")

@@ -1,7 +1,7 @@
 """The one way a test that needs an optional tool skips: with a reason naming the Debian
 package that provides it. The README requires Python and a C compiler only; MinGW-w64, Wine,
-qemu, the aarch64 cross compiler, valgrind, cmake and libtbb are optional, and `.ci/run`
-installs them all so that CI runs everything.
+qemu, the aarch64 cross compiler, valgrind, cmake, libtbb and unzip (for ecos) are optional,
+and `.ci/run` installs them all so that CI runs everything.
 
     from optional_tools import MINGW, requires, require
     pytestmark = requires(MINGW)         # a marker (module, class or test)
@@ -49,6 +49,11 @@ AARCH64_GCC = Tool(("aarch64-linux-gnu-gcc",), "gcc-aarch64-linux-gnu libc6-dev-
 QEMU_AARCH64 = Tool(("qemu-aarch64",), "qemu-user")
 VALGRIND = Tool(("valgrind",), "valgrind")
 CMAKE = Tool(("cmake",), "cmake make")
+#: binutils comes with Debian's gcc; libc-bin is essential: listed for hosts that differ.
+READELF = Tool(("readelf",), "binutils")
+LDD = Tool(("ldd",), "libc-bin")
+#: ecos (ecospy's binary) unpacks the FMUs of an SSP with the unzip program.
+UNZIP = Tool(("unzip",), "unzip")
 
 
 def requires(*tools: Tool) -> pytest.MarkDecorator:

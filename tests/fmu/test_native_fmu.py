@@ -26,7 +26,7 @@ import pytest
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2DoStepStatus, fmi2LastSuccessfulTime, fmi2Terminated
-from optional_tools import CMAKE, require
+from optional_tools import CMAKE, READELF, require
 
 from gearfmu import build as fmu_build
 from gearfmu.fmi.gearpair_table import GEARPAIR_TABLE
@@ -192,6 +192,7 @@ def test_start_values_are_table_1(native_md) -> None:
 
 
 def test_library_needs_only_libc_and_libm_and_exports_only_fmi2(native_dir: Path) -> None:
+    require(READELF)
     lib = native_dir / "binaries" / "linux64" / "GearPair.so"
     dynamic = subprocess.run(["readelf", "-d", str(lib)], capture_output=True, text=True,
                              check=True).stdout

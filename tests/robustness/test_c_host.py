@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from optional_tools import LDD, require
 
 from gearfmu.physics.parameters import GearParameters
 
@@ -55,9 +56,11 @@ def fmpy_rows(fmu, stop: float, step: float, reals: dict, integers: dict,
 
 def test_host_process_has_no_python(c_host: Path, gearpair) -> None:
     """Neither the host nor the FMU's library links libpython."""
+    require(LDD)
     for binary in (c_host, gearpair.directory / "binaries" / "linux64" /
                    f"{gearpair.model_identifier}.so"):
-        needed = subprocess.run(["ldd", str(binary)], capture_output=True, text=True).stdout
+        needed = subprocess.run(["ldd", str(binary)], capture_output=True, text=True,
+                                check=True).stdout
         assert "python" not in needed.lower(), f"{binary.name} links Python:\n{needed}"
 
 
