@@ -33,7 +33,6 @@ from gearfmu.build import (
     PLATFORMS,
     REGISTRY,
     build,
-    ensure_built,
     fmi_include_dir,
     fmu_sources,
     native_names,
@@ -42,7 +41,6 @@ from gearfmu.build.toolchain import WIN64
 from gearfmu.physics.parameters import GearParameters
 
 REPO = Path(__file__).resolve().parents[2]
-DIST = REPO / "dist"
 HOST_SOURCE = REPO / "scripts" / "robustness" / "c_host" / "fmu_host.c"
 SEQUENCE_SOURCE = Path(__file__).with_name("sequence_host.c")
 NATIVE = native_names()
@@ -59,10 +57,10 @@ def unzipped(fmu: Path, into: Path) -> Path:
 
 
 @pytest.fixture(scope="module")
-def native(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+def native(built, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """{model identifier: unzipped FMU} of every native FMU (dist/, built if stale)."""
-    paths = ensure_built(NATIVE, DIST)
-    return {p.stem: unzipped(p, tmp_path_factory.mktemp(p.stem)) for p in paths}
+    return {name: unzipped(path, tmp_path_factory.mktemp(name))
+            for name, path in built(*NATIVE).items()}
 
 
 # ---- the binaries ------------------------------------------------------------------------------
@@ -89,8 +87,8 @@ def test_win64_dll_needs_only_system_dlls_and_exports_only_fmi2(native: dict[str
 
 
 @pytest.mark.parametrize("name", sorted(REGISTRY))
-def test_fmpy_validate_and_fmutool_check_find_no_problem(name: str) -> None:
-    (fmu,) = ensure_built([name], DIST)
+def test_fmpy_validate_and_fmutool_check_find_no_problem(built, name: str) -> None:
+    fmu = built(name)[name]
     assert validate_fmu(str(fmu)) == []
     fmutool = shutil.which("fmutool") or str(Path(sys.executable).with_name("fmutool"))
     if not Path(fmutool).exists():
@@ -104,17 +102,18 @@ def test_fmpy_validate_and_fmutool_check_find_no_problem(name: str) -> None:
 
 
 # ---- reproducible builds -----------------------------------------------------------------------
-def test_two_builds_are_byte_identical_and_record_no_build_path(tmp_path: Path) -> None:
+def test_two_builds_are_byte_identical_and_record_no_build_path(checkout_build: Path,
+                                                                tmp_path: Path) -> None:
     """Every FMU, built twice into differently named folders, gives the same bytes; and no
     folder of this machine (build folder, checkout, site-packages) is written into it."""
-    first, second = tmp_path / "first", tmp_path / "a_second_folder"
-    build(None, first)
+    first, second = checkout_build, tmp_path / "a_second_folder"
     build(None, second)
     names = sorted(p.name for p in first.glob("*.fmu"))
     assert names == sorted(f"{n}.fmu" for n in REGISTRY)
     for name in names:
         assert (first / name).read_bytes() == (second / name).read_bytes(), name
-    machine_paths = {str(tmp_path), str(REPO), str(fmu_sources()), str(fmi_include_dir()),
+    machine_paths = {str(tmp_path), str(first.parent), str(REPO), str(fmu_sources()),
+                     str(fmi_include_dir()),
                      tempfile.gettempdir() + "/build_"}
     for name in NATIVE:
         with zipfile.ZipFile(first / f"{name}.fmu") as zf:
@@ -132,7 +131,7 @@ def test_two_builds_are_byte_identical_and_record_no_build_path(tmp_path: Path) 
 # ---- the source FMU ----------------------------------------------------------------------------
 @pytest.mark.parametrize("name", NATIVE)
 def test_build_description_lists_the_sources_and_the_generated_header_is_kept(
-        native: dict[str, Path], name: str) -> None:
+        native: dict[str, Path], dist: Path, name: str) -> None:
     root = native[name]
     (config,) = read_build_description(str(root))  # validated against fmpy's FMI 3.0 schema
     assert config.modelIdentifier == name
@@ -143,7 +142,7 @@ def test_build_description_lists_the_sources_and_the_generated_header_is_kept(
                                                     .sourceFiles)
     assert all((root / "sources" / d).is_dir() for d in files.includeDirectories)
     # the header the C model is written against is kept outside the archive for its readers
-    kept = (DIST / GENERATED_DIR / name / GENERATED_HEADER).read_text()
+    kept = (dist / GENERATED_DIR / name / GENERATED_HEADER).read_text()
     assert kept == (root / "sources" / GENERATED_HEADER).read_text()
     used = set(re.findall(r"\bIX_\w+", "".join(
         p.read_text() for p in (fmu_sources() / "models" / REGISTRY[name].model).glob("*.c"))))

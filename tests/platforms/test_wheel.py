@@ -19,7 +19,7 @@ from pathlib import Path
 
 from setuptools import find_packages
 
-from gearfmu.build import REGISTRY, build
+from gearfmu.build import REGISTRY
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -31,7 +31,8 @@ def run(command: list[str], cwd: Path, env: dict[str, str]) -> str:
     return proc.stdout
 
 
-def test_wheel_in_a_fresh_venv_builds_every_fmu_and_they_validate(tmp_path: Path) -> None:
+def test_wheel_in_a_fresh_venv_builds_every_fmu_and_they_validate(checkout_build: Path,
+                                                                   tmp_path: Path) -> None:
     env = {k: v for k, v in os.environ.items()
            if k not in ("PYTHONPATH", "VIRTUAL_ENV", "PYTHONHOME")}
     wheels = tmp_path / "wheels"
@@ -76,7 +77,5 @@ def test_wheel_in_a_fresh_venv_builds_every_fmu_and_they_validate(tmp_path: Path
                   "print(kernel.library()._name)"], empty, {**env, "GEARFMU_CACHE": str(empty)})
     assert Path(kernel.strip()).parent == empty, kernel
     # built from other copies of the sources in other folders, the FMUs are the same bytes
-    checkout = tmp_path / "from_checkout"
-    build(None, checkout)
     for fmu in out.glob("*.fmu"):
-        assert fmu.read_bytes() == (checkout / fmu.name).read_bytes(), fmu.name
+        assert fmu.read_bytes() == (checkout_build / fmu.name).read_bytes(), fmu.name
