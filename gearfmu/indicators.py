@@ -86,7 +86,7 @@ REGISTRY: tuple[Indicator, ...] = (
               LEBOLD, "tsa", analysis.sideband_index),
 )
 BY_NAME = {i.name: i for i in REGISTRY}
-#: The indicators of `gearfmu simulate` (gearfmu.simulate.RecordIndicators, its JSON keys).
+#: The indicators of `gearfmu simulate` (gearfmu.steady.RecordIndicators, its JSON keys).
 RECORD_INDICATORS = tuple(i.name for i in REGISTRY if i.kind in ("record", "spectrum",
                                                                    "contact"))
 #: The gear metrics of the TSA (gearfmu.analysis.gear_metrics).
