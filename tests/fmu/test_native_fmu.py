@@ -26,6 +26,7 @@ import pytest
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2DoStepStatus, fmi2LastSuccessfulTime, fmi2Terminated
+from optional_tools import CMAKE, READELF, require
 
 from gearfmu import build as fmu_build
 from gearfmu.fmi.gearpair_table import GEARPAIR_TABLE
@@ -191,6 +192,7 @@ def test_start_values_are_table_1(native_md) -> None:
 
 
 def test_library_needs_only_libc_and_libm_and_exports_only_fmi2(native_dir: Path) -> None:
+    require(READELF)
     lib = native_dir / "binaries" / "linux64" / "GearPair.so"
     dynamic = subprocess.run(["readelf", "-d", str(lib)], capture_output=True, text=True,
                              check=True).stdout
@@ -725,8 +727,7 @@ def test_errors_are_logged_even_with_logging_off_and_events_when_asked(make_slav
 # ---- the source FMU ------------------------------------------------------------------------------
 def test_source_fmu_recompiles_with_fmpy_to_identical_results(native_dir: Path, make_slave,
                                                               tmp_path: Path) -> None:
-    if shutil.which("cmake") is None:
-        pytest.skip("fmpy's compile needs cmake")
+    require(CMAKE)
     from fmpy.build import build_platform_binary
     copy = tmp_path / "recompiled"
     shutil.copytree(native_dir, copy)

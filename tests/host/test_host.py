@@ -16,20 +16,17 @@ from pathlib import Path
 
 import pytest
 
-from gearfmu.build import ensure_built
 from gearfmu.build.native import fmi3_path
 from gearfmu.host import InterfaceError, Variable, open_fmu
 
-DIST = Path(__file__).resolve().parents[2] / "dist"
 COMPONENTS = ("GearPair", "Motor", "Shaft", "Load")
 
 
 @pytest.fixture(scope="module")
-def fmus() -> dict[str, Path]:
+def fmus(built, dist) -> dict[str, Path]:
     """Every native FMU, FMI 2.0 and 3.0, by 'name/version'."""
-    paths = dict(zip([f"{n}/2" for n in COMPONENTS], ensure_built(list(COMPONENTS), DIST),
-                     strict=True))
-    paths.update({f"{n}/3": fmi3_path(DIST, n) for n in COMPONENTS})
+    paths = {f"{n}/2": path for n, path in built(*COMPONENTS).items()}
+    paths.update({f"{n}/3": fmi3_path(dist, n) for n in COMPONENTS})
     return paths
 
 
@@ -99,6 +96,8 @@ def test_values_are_checked_before_the_fmu_sees_them(fmus: dict[str, Path]) -> N
             assert inst.get(["z_p", "mu", "alpha"]) == [6, low, 0.5]
             with pytest.raises(InterfaceError, match="unknown variable 'nope'"):
                 inst.set({"nope": 1})
+            with pytest.raises(InterfaceError, match=r"^Component 'x': unknown variable 'nope'"):
+                inst.set({"nope": 1}, where="Component 'x'")
         finally:
             inst.free()
 
@@ -108,6 +107,7 @@ def test_variable_checks_by_type() -> None:
         return Variable("v", 0, type_, "parameter", "fixed", "", low, high, None)
 
     assert var("Boolean").check("true") is True and var("Boolean").check(0) is False
+    assert var("Boolean").check(1.0) is True  # a number 0 or 1, as the master's API may give
     for bad in ("yes", "2", 2.5):
         with pytest.raises(InterfaceError):
             var("Boolean").check(bad)

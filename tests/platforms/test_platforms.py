@@ -1,7 +1,7 @@
 """Every native FMU on every platform: linux64 and win64 binaries, the source FMU's build
 description, reproducible archives, and the win64 DLL run under Wine against the linux64 one.
 
-The Windows side is tested by cross-compiling the project's C host (tests/robustness/c_host)
+The Windows side is tested by cross-compiling the project's C host (scripts/robustness/c_host)
 with MinGW-w64 and running it under Wine on the DLL; the Linux side runs the same host source,
 compiled natively, on the .so. Both must give the same trajectory (to 1e-9 of the backlash b:
 the two C runtimes' libm may differ in the last bit) and the same FMI statuses.
@@ -24,6 +24,8 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.model_description import read_build_description
 from fmpy.validation import validate_fmu
+from optional_tools import CMAKE, MINGW, requires
+from optional_tools import WINE as WINE_TOOL
 
 from gearfmu.build import (
     GENERATED_DIR,
@@ -31,7 +33,6 @@ from gearfmu.build import (
     PLATFORMS,
     REGISTRY,
     build,
-    ensure_built,
     fmi_include_dir,
     fmu_sources,
     native_names,
@@ -40,15 +41,13 @@ from gearfmu.build.toolchain import WIN64
 from gearfmu.physics.parameters import GearParameters
 
 REPO = Path(__file__).resolve().parents[2]
-DIST = REPO / "dist"
-HOST_SOURCE = REPO / "tests" / "robustness" / "c_host" / "fmu_host.c"
+HOST_SOURCE = REPO / "scripts" / "robustness" / "c_host" / "fmu_host.c"
 SEQUENCE_SOURCE = Path(__file__).with_name("sequence_host.c")
 NATIVE = native_names()
 #: DLLs every Windows installation has: what the win64 binaries may import.
 SYSTEM_DLLS = {"kernel32.dll", "msvcrt.dll"}
 
-needs_mingw = pytest.mark.skipif(WIN64.find_compiler() is None,
-                                 reason="MinGW-w64 (gcc-mingw-w64-x86-64) is not installed")
+needs_mingw = pytest.mark.skipif(WIN64.find_compiler() is None, reason=MINGW.reason)
 
 
 def unzipped(fmu: Path, into: Path) -> Path:
@@ -58,10 +57,10 @@ def unzipped(fmu: Path, into: Path) -> Path:
 
 
 @pytest.fixture(scope="module")
-def native(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+def native(built, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """{model identifier: unzipped FMU} of every native FMU (dist/, built if stale)."""
-    paths = ensure_built(NATIVE, DIST)
-    return {p.stem: unzipped(p, tmp_path_factory.mktemp(p.stem)) for p in paths}
+    return {name: unzipped(path, tmp_path_factory.mktemp(name))
+            for name, path in built(*NATIVE).items()}
 
 
 # ---- the binaries ------------------------------------------------------------------------------
@@ -88,8 +87,8 @@ def test_win64_dll_needs_only_system_dlls_and_exports_only_fmi2(native: dict[str
 
 
 @pytest.mark.parametrize("name", sorted(REGISTRY))
-def test_fmpy_validate_and_fmutool_check_find_no_problem(name: str) -> None:
-    (fmu,) = ensure_built([name], DIST)
+def test_fmpy_validate_and_fmutool_check_find_no_problem(built, name: str) -> None:
+    fmu = built(name)[name]
     assert validate_fmu(str(fmu)) == []
     fmutool = shutil.which("fmutool") or str(Path(sys.executable).with_name("fmutool"))
     if not Path(fmutool).exists():
@@ -103,17 +102,18 @@ def test_fmpy_validate_and_fmutool_check_find_no_problem(name: str) -> None:
 
 
 # ---- reproducible builds -----------------------------------------------------------------------
-def test_two_builds_are_byte_identical_and_record_no_build_path(tmp_path: Path) -> None:
+def test_two_builds_are_byte_identical_and_record_no_build_path(checkout_build: Path,
+                                                                tmp_path: Path) -> None:
     """Every FMU, built twice into differently named folders, gives the same bytes; and no
     folder of this machine (build folder, checkout, site-packages) is written into it."""
-    first, second = tmp_path / "first", tmp_path / "a_second_folder"
-    build(None, first)
+    first, second = checkout_build, tmp_path / "a_second_folder"
     build(None, second)
     names = sorted(p.name for p in first.glob("*.fmu"))
     assert names == sorted(f"{n}.fmu" for n in REGISTRY)
     for name in names:
         assert (first / name).read_bytes() == (second / name).read_bytes(), name
-    machine_paths = {str(tmp_path), str(REPO), str(fmu_sources()), str(fmi_include_dir()),
+    machine_paths = {str(tmp_path), str(first.parent), str(REPO), str(fmu_sources()),
+                     str(fmi_include_dir()),
                      tempfile.gettempdir() + "/build_"}
     for name in NATIVE:
         with zipfile.ZipFile(first / f"{name}.fmu") as zf:
@@ -131,7 +131,7 @@ def test_two_builds_are_byte_identical_and_record_no_build_path(tmp_path: Path) 
 # ---- the source FMU ----------------------------------------------------------------------------
 @pytest.mark.parametrize("name", NATIVE)
 def test_build_description_lists_the_sources_and_the_generated_header_is_kept(
-        native: dict[str, Path], name: str) -> None:
+        native: dict[str, Path], dist: Path, name: str) -> None:
     root = native[name]
     (config,) = read_build_description(str(root))  # validated against fmpy's FMI 3.0 schema
     assert config.modelIdentifier == name
@@ -142,14 +142,14 @@ def test_build_description_lists_the_sources_and_the_generated_header_is_kept(
                                                     .sourceFiles)
     assert all((root / "sources" / d).is_dir() for d in files.includeDirectories)
     # the header the C model is written against is kept outside the archive for its readers
-    kept = (DIST / GENERATED_DIR / name / GENERATED_HEADER).read_text()
+    kept = (dist / GENERATED_DIR / name / GENERATED_HEADER).read_text()
     assert kept == (root / "sources" / GENERATED_HEADER).read_text()
     used = set(re.findall(r"\bIX_\w+", "".join(
         p.read_text() for p in (fmu_sources() / "models" / REGISTRY[name].model).glob("*.c"))))
     assert used and used <= set(re.findall(r"#define (IX_\w+)", kept)), used
 
 
-@pytest.mark.skipif(shutil.which("cmake") is None, reason="fmpy's compile needs cmake")
+@requires(CMAKE)
 @pytest.mark.parametrize("name", NATIVE)
 def test_fmpy_compiles_the_source_fmu_from_its_build_description(
         native: dict[str, Path], name: str, tmp_path: Path, monkeypatch) -> None:
@@ -179,19 +179,8 @@ def test_fmpy_compiles_the_source_fmu_from_its_build_description(
 
 
 # ---- win64 under Wine ------------------------------------------------------------------------
-def find_wine() -> list[str] | None:
-    """The wine loader: `wine` (Debian's wine package), `wine64`, or the wine64 package's
-    /usr/lib/wine/wine64 (which that package alone leaves off PATH)."""
-    for name in ("wine", "wine64"):
-        if shutil.which(name):
-            return [shutil.which(name)]
-    packaged = Path("/usr/lib/wine/wine64")
-    return [str(packaged)] if packaged.is_file() else None
-
-
-WINE = find_wine()
-needs_wine = pytest.mark.skipif(WINE is None, reason="Wine is not installed (.ci/run installs "
-                                "wine64)")
+WINE = [WINE_TOOL.path()] if WINE_TOOL.path() else None
+needs_wine = requires(WINE_TOOL)
 
 
 class Hosts:
@@ -329,10 +318,12 @@ def test_a_missing_cross_compiler_skips_its_platform_with_one_line(tmp_path: Pat
                            "--out", str(tmp_path)], capture_output=True, text=True, env=env,
                           timeout=300, check=False)
     assert proc.returncode == 0, proc.stderr
-    skipped = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert len(skipped) == 1 and skipped[0].startswith("skipped win64 binary of GearPair: "), \
-        proc.stderr
-    assert "gcc-mingw-w64-x86-64" in skipped[0]
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    # one line per skipped platform (also the aarch64 one of the FMI 3.0 variant where its
+    # optional cross compiler is missing), and nothing else
+    assert all(line.startswith("skipped ") for line in lines), proc.stderr
+    win64 = [line for line in lines if line.startswith("skipped win64 binary of GearPair: ")]
+    assert len(win64) == 1 and "gcc-mingw-w64-x86-64" in win64[0], proc.stderr
     fmu = tmp_path / "GearPair.fmu"
     with zipfile.ZipFile(fmu) as zf:
         binaries = {n for n in zf.namelist() if n.startswith("binaries/")}
