@@ -457,6 +457,9 @@ def run_adaptive(master: Master, settings: AdaptiveSettings, stop: float, first:
     return stats
 
 
+#: Accepted rows handed to the observers at once (a CSV is flushed after each block).
+BLOCK_ROWS = 500
+
 #: Defaults of the step bounds, per the run's communication step (--step, the SSD's, 1e-4 s).
 MAX_STEP_FACTOR, MIN_STEP_FACTOR = 10.0, 1e-4
 
@@ -532,7 +535,7 @@ def advance(system, master: Master, files: list, settings_: AdaptiveSettings, sc
     import json
     import time
 
-    from . import observers, runner
+    from . import observers
     from .scenario import Scenario
     from .ssp import SystemError_
 
@@ -543,7 +546,7 @@ def advance(system, master: Master, files: list, settings_: AdaptiveSettings, sc
             raise SystemError_(f"{system.path}: plot signal {signal!r} is not an output")
     results_path, summary_path, figure_path = files
     results_path.parent.mkdir(parents=True, exist_ok=True)
-    columns = runner._columns(master, ports)
+    columns = observers.result_columns(master, ports)
     units = {c.name: c.unit for c in columns[1:]}
     integer = [j for j, c in enumerate(columns) if c.integral]
     recorder = observers.recorder(fmt, results_path, columns, {
@@ -571,7 +574,7 @@ def advance(system, master: Master, files: list, settings_: AdaptiveSettings, sc
         nonlocal accepted
         accepted += 1
         pending.append(row)
-        if len(pending) >= runner.FLUSH_ROWS:
+        if len(pending) >= BLOCK_ROWS:
             flush()
         if accepted > max_steps:
             raise DivergenceError(f"t = {row[0]:.6g} s: more than {max_steps} steps "
@@ -616,9 +619,9 @@ def advance(system, master: Master, files: list, settings_: AdaptiveSettings, sc
         "adaptive": stats.summary(estimator, settings_),
     }
     summary_path.write_text(json.dumps(summary, indent=2))
-    figure = (runner.plot_signals(figure_path, data[:, 0], signals, chosen, units)
+    figure = (observers.plot_signals(figure_path, data[:, 0], signals, chosen, units)
               if chosen else None)
-    result = runner.RunResult(results_path if fmt == "csv" else None, summary_path, figure,
+    result = observers.RunResult(results_path if fmt == "csv" else None, summary_path, figure,
                               data[:, 0], signals, wall, master.doStep_time(),
                               master.iterations, accepted, error, results_path, fmt,
                               summary["real_time_factor"])

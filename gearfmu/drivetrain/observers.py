@@ -411,3 +411,58 @@ def envelope(t: np.ndarray, y: np.ndarray, columns: int) -> tuple[np.ndarray, np
 def columns_of(names: Iterable[str]) -> list[Column]:
     """Columns of Real values of unknown unit (another engine's results)."""
     return [Column("time", "Real", "s"), *(Column(n) for n in names)]
+
+
+@dataclass
+class RunResult:
+    csv: Path | None  # the CSV results, when the run wrote CSV (format "csv")
+    summary: Path
+    figure: Path | None
+    time: np.ndarray  # the output samples [s]: every output interval from the start
+    signals: dict[str, np.ndarray]
+    wall_time: float
+    dostep_time: float
+    iterations: int
+    steps: int  # communication steps done
+    error: str | None = None
+    results: Path | None = None  # the result file: <stem>.parquet or <stem>.csv
+    format: str = DEFAULT_FORMAT
+    real_time_factor: float | None = None  # simulated s per wall s of the execution loop
+
+
+def result_columns(master, ports) -> list[Column]:
+    """The columns of a run's results: time, then every recorded port of `master` (the
+    Master, or strong coupling's system: anything with instances/components holding
+    `types` and `units`), with its FMI type and unit."""
+    instances = getattr(master, "instances", None) or master.components
+    cols = [Column("time", "Real", "s", "communication point")]
+    for p in ports:
+        inst = instances[p.component]
+        cols.append(Column(str(p), inst.types[p.variable], inst.units.get(p.variable),
+                           f"output {p.variable} of component {p.component}"))
+    return cols
+
+
+#: Pixel columns of the figure (8 in at 120 dpi): the plotted signals are decimated to the
+#: smallest and largest sample of each (envelope).
+PLOT_COLUMNS = 960
+
+
+def plot_signals(path: Path, t: np.ndarray, signals: dict[str, np.ndarray], chosen: tuple[str, ...],
+          units: dict[str, str | None]) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(chosen), 1, sharex=True, figsize=(8, 1.8 + 1.6 * len(chosen)),
+                             squeeze=False)
+    for ax, name in zip(axes[:, 0], chosen, strict=True):
+        ax.plot(*envelope(t, signals[name], PLOT_COLUMNS), lw=0.6)
+        ax.set_ylabel(f"{name} [{units.get(name) or '1'}]", fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

@@ -19,13 +19,13 @@ import re
 import sys
 import time
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from . import observers
 from .master import DEFAULT_SCHEME, DivergenceError, Master
+from .observers import RunResult, plot_signals, result_columns
 from .scenario import Scenario
 from .ssp import (
     DEFAULT_MAX_STEPS,
@@ -43,9 +43,6 @@ DEFAULT_STOP = 0.5  # [s]
 #: The largest number of steps the kernel runs in one call, the block its rows are handed to
 #: the observers in (a CSV is flushed to disk after each block, and on any failure).
 FLUSH_ROWS = 2000
-#: Pixel columns of the figure (8 in at 120 dpi): the plotted signals are decimated to the
-#: smallest and largest sample of each (observers.envelope).
-PLOT_COLUMNS = 960
 #: Longest output file stem [bytes of UTF-8], well below the 255 of common file systems.
 MAX_STEM_BYTES = 100
 #: Most signals plotted (one panel each).
@@ -73,23 +70,6 @@ def _positive_time(what: str, value: float) -> float:
     if not (math.isfinite(value) and value > 0):
         raise SystemError_(f"{what} = {value!r} must be a positive, finite time [s]")
     return float(value)
-
-
-@dataclass
-class RunResult:
-    csv: Path | None  # the CSV results, when the run wrote CSV (format "csv")
-    summary: Path
-    figure: Path | None
-    time: np.ndarray  # the output samples [s]: every output interval from the start
-    signals: dict[str, np.ndarray]
-    wall_time: float
-    dostep_time: float
-    iterations: int
-    steps: int  # communication steps done
-    error: str | None = None
-    results: Path | None = None  # the result file: <stem>.parquet or <stem>.csv
-    format: str = observers.DEFAULT_FORMAT
-    real_time_factor: float | None = None  # simulated s per wall s of the execution loop
 
 
 def _warn(message: str) -> None:
@@ -278,7 +258,7 @@ def _run(system: System, out: Path, step: float | None, stop: float | None, sche
         from . import strong
 
         return strong.run(system, files, start, stop, every * step, chosen, progress,
-                          max_steps, rtol, atol, sys.modules[__name__], fmt)
+                          max_steps, rtol, atol, fmt)
     if engine != "gearfmu":
         return _other_engine(system, engine, files, step, stop, chosen, every, steps, fmt)
     master = Master(system, step, scheme)
@@ -410,15 +390,6 @@ def _other_engine(system: System, engine: str, files: list[Path], step: float, s
     return result
 
 
-def _columns(master: Master, ports: list[Port]) -> list[observers.Column]:
-    cols = [observers.Column("time", "Real", "s", "communication point")]
-    for p in ports:
-        inst = master.instances[p.component]
-        cols.append(observers.Column(str(p), inst.types[p.variable], inst.units.get(p.variable),
-                                     f"output {p.variable} of component {p.component}"))
-    return cols
-
-
 def execute(master: Master, scenario: Scenario, observer: observers.Observers, steps: int,
             last: float = 0.0) -> str | None:
     """The fixed-step execution loop: the start row, then `steps` steps of the master's
@@ -460,7 +431,7 @@ def _advance(system: System, master: Master, files: list[Path], step: float, sch
             raise SystemError_(f"{system.path}: plot signal {signal!r} is not an output")
     results_path, summary_path, figure_path = files
     results_path.parent.mkdir(parents=True, exist_ok=True)
-    columns = _columns(master, ports)
+    columns = result_columns(master, ports)
     units = {c.name: c.unit for c in columns[1:]}
     recorder = observers.recorder(fmt, results_path, columns, {
         "system": system.name, "file": str(system.path), "engine": "gearfmu",
@@ -507,23 +478,3 @@ def _advance(system: System, master: Master, files: list[Path], step: float, sch
         raise DivergenceError(f"{error} (results up to t = {data[-1, 0]:.6g} s in "
                               f"{results_path})")
     return result
-
-
-def plot_signals(path: Path, t: np.ndarray, signals: dict[str, np.ndarray], chosen: tuple[str, ...],
-          units: dict[str, str | None]) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(len(chosen), 1, sharex=True, figsize=(8, 1.8 + 1.6 * len(chosen)),
-                             squeeze=False)
-    for ax, name in zip(axes[:, 0], chosen, strict=True):
-        ax.plot(*observers.envelope(t, signals[name], PLOT_COLUMNS), lw=0.6)
-        ax.set_ylabel(f"{name} [{units.get(name) or '1'}]", fontsize=8)
-        ax.grid(alpha=0.3)
-    axes[-1, 0].set_xlabel("time [s]")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path

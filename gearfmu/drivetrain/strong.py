@@ -31,7 +31,6 @@ import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from types import ModuleType
 
 import numpy as np
 
@@ -574,25 +573,24 @@ class Coupled:
 
 def run(system: System, files: list[Path], start: float, stop: float, interval: float,
         chosen: tuple[str, ...], progress: bool, max_steps: int, rtol: float | None,
-        atol: float | None, runner: ModuleType, fmt: str = "parquet"):
+        atol: float | None, fmt: str = "parquet"):
     """The --mode me run of gearfmu.drivetrain.runner.run: result rows every `interval` from
     `start` and one at `stop` (also off that grid), the JSON summary, the plot; a
-    RunResult. `runner` is gearfmu.drivetrain.runner, passed in (it imports this module):
-    its plot_signals and RunResult, with the observers (gearfmu.drivetrain.observers), give
-    the results as for a co-simulation run."""
+    RunResult. The observers (gearfmu.drivetrain.observers) write the results as for a
+    co-simulation run."""
     rtol, atol = check_tolerances(rtol, atol)
     began = time.perf_counter()
     coupled = Coupled(system, rtol, atol, interval, max_steps)
     try:
         return _advance(coupled, system, files, start, stop, interval, chosen, progress,
-                        runner, began, fmt)
+                        began, fmt)
     finally:
         coupled.close()
 
 
 def _advance(coupled: Coupled, system: System, files: list[Path], start: float, stop: float,
-             interval: float, chosen: tuple[str, ...], progress: bool, runner: ModuleType,
-             began: float, fmt: str = "parquet"):
+             interval: float, chosen: tuple[str, ...], progress: bool, began: float,
+             fmt: str = "parquet"):
     from . import observers
 
     ports = coupled.recorded()
@@ -602,12 +600,7 @@ def _advance(coupled: Coupled, system: System, files: list[Path], start: float, 
             raise SystemError_(f"{system.path}: plot signal {signal!r} is not an output")
     results_path, summary_path, figure_path = files
     results_path.parent.mkdir(parents=True, exist_ok=True)
-    columns = [observers.Column("time", "Real", "s", "output point")]
-    for p in ports:
-        component = coupled.components[p.component]
-        columns.append(observers.Column(str(p), component.types[p.variable],
-                                        component.units.get(p.variable),
-                                        f"output {p.variable} of component {p.component}"))
+    columns = observers.result_columns(coupled, ports)
     recorder = observers.recorder(fmt, results_path, columns, {
         "system": system.name, "file": str(system.path), "engine": "gearfmu", "mode": "me",
         "output_interval_s": interval})
@@ -657,9 +650,9 @@ def _advance(coupled: Coupled, system: System, files: list[Path], start: float, 
         "real_time_factor": (coupled.time - start) / wall if wall > 0 else None,
     }
     summary_path.write_text(json.dumps(summary, indent=2))
-    figure = (runner.plot_signals(figure_path, data[:, 0], signals, chosen, units)
+    figure = (observers.plot_signals(figure_path, data[:, 0], signals, chosen, units)
               if chosen and len(data) else None)
-    result = runner.RunResult(results_path if fmt == "csv" else None, summary_path, figure,
+    result = observers.RunResult(results_path if fmt == "csv" else None, summary_path, figure,
                               data[:, 0], signals, wall, 0.0, stats["rhs_evaluations"],
                               stats["steps"], error, results_path, fmt,
                               summary["real_time_factor"])
