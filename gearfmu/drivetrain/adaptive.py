@@ -537,15 +537,10 @@ def advance(system, master: Master, files: list, settings_: AdaptiveSettings, sc
 
     from . import observers
     from .scenario import Scenario
-    from .ssp import SystemError_
 
     ports = master.recorded()
-    names = [str(p) for p in ports]
-    for signal in chosen:
-        if signal not in names:
-            raise SystemError_(f"{system.path}: plot signal {signal!r} is not an output")
     results_path, summary_path, figure_path = files
-    results_path.parent.mkdir(parents=True, exist_ok=True)
+    names = observers.prepare(system, ports, chosen, results_path)
     columns = observers.result_columns(master, ports)
     units = {c.name: c.unit for c in columns[1:]}
     integer = [j for j, c in enumerate(columns) if c.integral]

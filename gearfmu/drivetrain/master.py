@@ -57,7 +57,7 @@ from .. import safezip
 from ..host import Fmu, Instance, InterfaceError
 from . import kernel
 from .schemes import DEFAULT_SCHEME, SCHEMES
-from .ssp import Port, System, apply_transform
+from .ssp import Port, System, SystemError_, apply_transform
 
 #: How the implicit scheme takes its interface Jacobian (module docstring).
 JACOBIANS = ("directional", "differences", "passes")
@@ -164,6 +164,27 @@ class _Buffer:
                 fmu.fmi2SetReal(fmu.component, self._vrs, n, self._raw)
 
 
+def open_components(system: System, unzipped: list[Path]) -> dict[str, Fmu]:
+    """Every component's FMU, each FMU file extracted once (checked like the .ssp: no FMU
+    fills the temporary folder; the folder appended to `unzipped`, for the caller to remove)
+    and its interface read once."""
+    opened: dict[Path, Fmu] = {}
+    fmus = {}
+    for name, component in system.components.items():
+        if component.fmu not in opened:
+            try:
+                folder = safezip.extract_fmu(component.fmu)
+            except safezip.ArchiveError as exc:
+                raise SystemError_(f"{system.path}: Component {name!r}: {exc}") from None
+            unzipped.append(folder)
+            try:
+                opened[component.fmu] = Fmu(folder, validate=False)
+            except InterfaceError as exc:
+                raise SystemError_(f"{system.path}: Component {name!r}: {exc}") from None
+        fmus[name] = opened[component.fmu]
+    return fmus
+
+
 class Master:
     """Instantiates, initialises and steps the components of a System."""
 
@@ -189,25 +210,6 @@ class Master:
         except BaseException:
             self.close()
             raise
-
-    def _open(self, system: System) -> dict[str, Fmu]:
-        """Every component's FMU, each FMU file extracted (checked like the .ssp: no FMU
-        fills the temporary folder) and its interface read once."""
-        opened: dict[Path, Fmu] = {}
-        fmus = {}
-        for name, component in system.components.items():
-            if component.fmu not in opened:
-                try:
-                    folder = safezip.extract_fmu(component.fmu)
-                except safezip.ArchiveError as exc:
-                    raise ValueError(f"{system.path}: Component {name!r}: {exc}") from None
-                self._unzipped.append(folder)
-                try:
-                    opened[component.fmu] = Fmu(folder, validate=False)
-                except InterfaceError as exc:
-                    raise ValueError(f"{system.path}: Component {name!r}: {exc}") from None
-            fmus[name] = opened[component.fmu]
-        return fmus
 
     def _check_capabilities(self, fmus: dict[str, Fmu]) -> None:
         """What a scheme needs of the FMUs, refused in one line before any is instantiated;
@@ -242,7 +244,7 @@ class Master:
         self.directional_calls = 0  # fmi2GetDirectionalDerivative calls for them
         self.sensitivity_steps = 0  # single-FMU doSteps of their differences
         extra = start_values or {}
-        fmus = self._open(system)
+        fmus = open_components(system, self._unzipped)
         self._check_capabilities(fmus)
         types: dict[str, dict[str, str]] = {}
         for name in system.components:

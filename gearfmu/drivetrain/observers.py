@@ -28,6 +28,7 @@ from typing import Protocol
 import numpy as np
 
 from .events import HeldSignal, discrete_summary
+from .ssp import SystemError_
 
 FORMATS = ("parquet", "csv")
 DEFAULT_FORMAT = "parquet"
@@ -428,6 +429,18 @@ class RunResult:
     results: Path | None = None  # the result file: <stem>.parquet or <stem>.csv
     format: str = DEFAULT_FORMAT
     real_time_factor: float | None = None  # simulated s per wall s of the execution loop
+
+
+def prepare(system, ports, chosen: tuple[str, ...], results: Path) -> list[str]:
+    """The names of a run's recorded `ports`, once every plot signal in `chosen` is checked
+    to be one of them (one line naming the system file if not), and the folder of the
+    `results` file made."""
+    names = [str(p) for p in ports]
+    for signal in chosen:
+        if signal not in names:
+            raise SystemError_(f"{system.path}: plot signal {signal!r} is not an output")
+    results.parent.mkdir(parents=True, exist_ok=True)
+    return names
 
 
 def result_columns(master, ports) -> list[Column]:

@@ -425,12 +425,8 @@ def _advance(system: System, master: Master, files: list[Path], step: float, sch
              chosen: tuple[str, ...], progress: bool, every: int, steps: int,
              last: float = 0.0, fmt: str = observers.DEFAULT_FORMAT) -> RunResult:
     ports = master.recorded()
-    names = [str(p) for p in ports]
-    for signal in chosen:
-        if signal not in names:
-            raise SystemError_(f"{system.path}: plot signal {signal!r} is not an output")
     results_path, summary_path, figure_path = files
-    results_path.parent.mkdir(parents=True, exist_ok=True)
+    names = observers.prepare(system, ports, chosen, results_path)
     columns = result_columns(master, ports)
     units = {c.name: c.unit for c in columns[1:]}
     recorder = observers.recorder(fmt, results_path, columns, {

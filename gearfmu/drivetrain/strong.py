@@ -34,10 +34,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import safezip
 from ..host import Fmu, Instance, InterfaceError
 from . import kernel
-from .master import FMI2_NAMES, DivergenceError, _first_loop
+from .master import FMI2_NAMES, DivergenceError, _first_loop, open_components
 from .schedule import Change, by_port, value_at
 from .ssp import Port, System, SystemError_
 
@@ -194,19 +193,8 @@ class Coupled:
 
     # ---- refusals and set-up -------------------------------------------------------------
     def _open(self) -> dict[str, Fmu]:
-        system, opened, fmus = self.system, {}, {}
-        for name, component in system.components.items():
-            if component.fmu not in opened:
-                try:
-                    folder = safezip.extract_fmu(component.fmu)
-                except safezip.ArchiveError as exc:
-                    raise SystemError_(f"{system.path}: Component {name!r}: {exc}") from None
-                self._unzipped.append(folder)
-                try:
-                    opened[component.fmu] = Fmu(folder, validate=False)
-                except InterfaceError as exc:
-                    raise SystemError_(f"{system.path}: Component {name!r}: {exc}") from None
-            fmus[name] = opened[component.fmu]
+        system = self.system
+        fmus = open_components(system, self._unzipped)
         for name, fmu in fmus.items():
             interface, file = fmu.interface, system.components[name].fmu.name
             if interface.model_exchange is None:
@@ -594,12 +582,8 @@ def _advance(coupled: Coupled, system: System, files: list[Path], start: float, 
     from . import observers
 
     ports = coupled.recorded()
-    names = [str(p) for p in ports]
-    for signal in chosen:
-        if signal not in names:
-            raise SystemError_(f"{system.path}: plot signal {signal!r} is not an output")
     results_path, summary_path, figure_path = files
-    results_path.parent.mkdir(parents=True, exist_ok=True)
+    names = observers.prepare(system, ports, chosen, results_path)
     columns = observers.result_columns(coupled, ports)
     recorder = observers.recorder(fmt, results_path, columns, {
         "system": system.name, "file": str(system.path), "engine": "gearfmu", "mode": "me",
