@@ -5,18 +5,17 @@ on the soft impacting rig (cases.SOFT_IMPACTING_RIG, 2e6 N m/rad) and the stiff 
 
 gearfmu's implicit master at fixed 1e-4 s and 2e-5 s; `--tolerance` at the largest TOL of a
 ladder whose x error is at most the 2e-5 s run's; `--mode me` (strong coupling of Model
-Exchange FMUs, when runner.run takes `mode`); the monolithic reference (scipy DOP853 with
+Exchange FMUs); the monolithic reference (scipy DOP853 with
 located switches, rtol 1e-6: a reference of its own accuracy class); libcosim's ECCO. Per
 run: wall time, FMU doSteps (rejected steps and Jacobian differences included) or RHS
 evaluations, and the error of x and of the shaft torque's fluctuating part against a tight
-reference (rtol 1e-10, sampled every 2 µs, interpolated to the run's points): max |y − y_ref|
-over ptp(y_ref).
+reference (rtol 1e-10, its step bounded by 2e-5 s so that no short contact loss is stepped
+over, sampled every 2 µs, interpolated to the run's points): max |y − y_ref| over ptp(y_ref).
 """
 
 from __future__ import annotations
 
 import argparse
-import inspect
 import json
 import shutil
 import sys
@@ -51,7 +50,7 @@ class Tight:
 
     def __init__(self, rig, stop: float) -> None:
         self.t = np.linspace(0.0, stop, round(stop / SAMPLE) + 1)
-        self.signals = reference.simulate(rig, stop, self.t).signals
+        self.signals = reference.simulate(rig, stop, self.t, max_step=2e-5).signals
 
     def errors(self, t: np.ndarray, signals: dict[str, np.ndarray]) -> tuple[float, float]:
         keep = t <= self.t[-1] + 1e-12
@@ -79,7 +78,6 @@ def _master(folder: Path, out: Path, tight: Tight, stop: float, **kwargs):
 def bench(tmp: Path, stop: float) -> None:
     print(f"{stop} s per run; error = max |y − y_ref| / ptp(y_ref): x, T_in~ (mean removed)")
     print(f"  {'run':34s} {'wall':>9s}  {'work':>22s}  {'x':>9s} {'T_in~':>9s}")
-    me = "mode" in inspect.signature(runner.run).parameters
     for name, rig in RIGS.items():
         folder = _folder(tmp, name.split()[0], rig)
         began = time.perf_counter()
@@ -112,15 +110,12 @@ def bench(tmp: Path, stop: float) -> None:
                   f"{chosen[1] / fixed[2e-5][0]:.2f} of its doSteps")
         else:
             print("  => no tolerance of the ladder reached the 2e-5 s run's x error")
-        if me:
-            try:
-                run, summary, errors = _master(folder, tmp / "me", tight, stop, mode="me")
-                work = summary.get("rhs_evaluations", summary.get("fmu_dosteps", "?"))
-                _line("--mode me", run.wall_time, f"{work} RHS/doSteps", errors)
-            except Exception as exc:  # another lane's mode: report, do not stop the table
-                _line("--mode me", 0.0, "failed", None, f"{type(exc).__name__}: {exc}"[:80])
-        else:
-            _line("--mode me", 0.0, "n/a (not merged)", None)
+        for rtol in (1e-7, 1e-10):
+            run, summary, errors = _master(folder, tmp / "me", tight, stop, mode="me",
+                                           rtol=rtol, atol=rtol)
+            _line(f"--mode me --rtol {rtol:g}", run.wall_time,
+                  f"{summary['rhs_evaluations']} RHS evals", errors,
+                  f"{summary['steps']} steps")
         began = time.perf_counter()
         coarse = reference.simulate(rig, stop, tight.t[::50], rtol=1e-6)
         wall = time.perf_counter() - began
