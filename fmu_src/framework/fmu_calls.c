@@ -17,12 +17,6 @@ int fmu_category_index(const char *name) {
     return -1;
 }
 
-int fmu_category_enabled(const fmuInstance *c, int category) {
-    if (!c->logging_on) return 0;
-    if (c->category_on[FMU_LOG_logAll]) return 1;
-    return category >= 0 && category < FMU_N_LOG_CATEGORIES && c->category_on[category];
-}
-
 void fmu_log(fmuInstance *c, fmi2Status status, int category, const char *fmt, ...) {
     char text[1024], escaped[2 * sizeof(text)];
     size_t i, j = 0;
@@ -67,7 +61,7 @@ int fmu_is_machine_state(int s) {
            s == FMU_STATE_CONTINUOUS_TIME_MODE;
 }
 
-int fmu_allowed(fmuInstance *c, const char *function, int states) {
+int fmu_allowed_logged(fmuInstance *c, const char *function, int states) {
     if (c == NULL || c->magic != FMU_INSTANCE_MAGIC) return 0;
     fmu_log(c, fmi2OK, FMU_LOG_logCalls, "%s", function);
     if (!(c->state & states)) {

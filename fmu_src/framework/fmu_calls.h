@@ -32,15 +32,25 @@ void fmu_log(fmuInstance *c, fmi2Status status, int category, const char *fmt, .
     ;
 #define LOG_ERROR(c, ...) fmu_log((c), fmi2Error, FMU_LOG_logStatusError, __VA_ARGS__)
 
-/* Whether messages of a category reach the logger. */
-int fmu_category_enabled(const fmuInstance *c, int category);
+/* Whether messages of a category reach the logger (inline: tested on every doStep). */
+static inline int fmu_category_enabled(const fmuInstance *c, int category) {
+    if (!c->logging_on) return 0;
+    if (c->category_on[FMU_LOG_logAll]) return 1;
+    return category >= 0 && category < FMU_N_LOG_CATEGORIES && c->category_on[category];
+}
 
 /* Index of a log category by name, or -1. */
 int fmu_category_index(const char *name);
 
 /* Checks that c is an instance and that the call is allowed in its current state (a bit
- * set of fmuMachineState); logs and returns 0 if not. */
-int fmu_allowed(fmuInstance *c, const char *function, int states);
+ * set of fmuMachineState); logs and returns 0 if not. The usual case (an instance, logging
+ * off, the call allowed) is decided inline: it precedes every FMI call. */
+int fmu_allowed_logged(fmuInstance *c, const char *function, int states);
+static inline int fmu_allowed(fmuInstance *c, const char *function, int states) {
+    if (c != NULL && c->magic == FMU_INSTANCE_MAGIC && !c->logging_on && (c->state & states))
+        return 1;
+    return fmu_allowed_logged(c, function, states);
+}
 
 /* Name of a machine state, for messages. */
 const char *fmu_state_name(fmuMachineState s);

@@ -51,6 +51,19 @@ static int find_variable(const fmuInstance *c, fmi2ValueReference vr, fmuType ty
     return c->slot[(size_t)type * (c->max_vr + 1) + vr];
 }
 
+/* The indices of a call's value references, looked up once by its first pass and reused by
+ * the others: kept for up to FMU_BATCH references (every call of the co-simulation master),
+ * looked up again beyond. */
+#define FMU_BATCH 64
+
+static int resolved(const fmuInstance *c, const int *ix, const fmi2ValueReference vr[],
+                    size_t k, fmuType type) {
+    return ix ? ix[k] : find_variable(c, vr[k], type);
+}
+
+/* A new identity of the parameter values (fmu_instance.h, param_gen). */
+static void new_parameters(fmuInstance *c) { c->param_gen = ++c->param_counter; }
+
 static const char *type_name(fmuType type) {
     switch (type) {
         case FMU_REAL: return "Real";
@@ -81,6 +94,7 @@ static int reset_values(fmuInstance *c) {
     memset(c->work, 0, fmu_model.work_size > 0 ? fmu_model.work_size : 1);
     c->integ.h = 0.0;
     c->prepared = c->initialised = c->outputs_valid = c->inputs_applied = 0;
+    new_parameters(c);
     return ok;
 }
 
@@ -216,6 +230,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     c->env = env;
     c->n_vars = N_VARS;
     c->vars = fmu_variables;
+    for (i = 0; i < N_VARS; i++)
+        if (fmu_variables[i].type == FMU_STRING) c->has_strings = 1;
     c->instance_name = copy_string(instanceName);
     c->category_on = (int *)calloc((size_t)FMU_N_LOG_CATEGORIES, sizeof(int));
     c->v = (double *)calloc((size_t)N_VARS, sizeof(double));
@@ -363,7 +379,7 @@ fmi2Status fmi2Reset(fmi2Component comp) {
 /* ---- get ------------------------------------------------------------------------------------ */
 /* Checks the arguments of a get call and brings the outputs up to date. */
 static int begin_get(fmuInstance *c, const char *function, fmuType type,
-                     const fmi2ValueReference vr[], size_t nvr, const void *value) {
+                     const fmi2ValueReference vr[], size_t nvr, const void *value, int *ix) {
     size_t k;
     int need_outputs = 0;
     if (!fmu_allowed(c, function, FMU_GETTER_STATES)) return 0;
@@ -378,6 +394,7 @@ static int begin_get(fmuInstance *c, const char *function, fmuType type,
                       type_name(type));
             return 0;
         }
+        if (ix) ix[k] = i;
         if (c->vars[i].causality == FMU_OUTPUT || c->vars[i].causality == FMU_LOCAL ||
             c->vars[i].causality == FMU_CALCULATEDPARAMETER)
             need_outputs = 1;
@@ -385,7 +402,7 @@ static int begin_get(fmuInstance *c, const char *function, fmuType type,
     if (need_outputs && fmu_update_outputs(c, function)) return 0;
     /* a non-finite value is refused, never returned with fmi2OK */
     for (k = 0; k < nvr && type == FMU_REAL; k++) {
-        int i = find_variable(c, vr[k], type);
+        int i = resolved(c, ix, vr, k, type);
         if (!isfinite(c->v[i])) {
             LOG_ERROR(c, "%s at t = %.17g: %s = %g is not finite", function, c->t,
                       c->vars[i].name, c->v[i]);
@@ -399,8 +416,9 @@ fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
                        fmi2Real value[]) {
     fmuInstance *c = (fmuInstance *)comp;
     size_t k;
-    if (!begin_get(c, "fmi2GetReal", FMU_REAL, vr, nvr, value)) return fmi2Error;
-    for (k = 0; k < nvr; k++) value[k] = c->v[find_variable(c, vr[k], FMU_REAL)];
+    int local[FMU_BATCH], *ix = nvr <= FMU_BATCH ? local : NULL;
+    if (!begin_get(c, "fmi2GetReal", FMU_REAL, vr, nvr, value, ix)) return fmi2Error;
+    for (k = 0; k < nvr; k++) value[k] = c->v[resolved(c, ix, vr, k, FMU_REAL)];
     return fmi2OK;
 }
 
@@ -408,8 +426,9 @@ fmi2Status fmi2GetInteger(fmi2Component comp, const fmi2ValueReference vr[], siz
                           fmi2Integer value[]) {
     fmuInstance *c = (fmuInstance *)comp;
     size_t k;
-    if (!begin_get(c, "fmi2GetInteger", FMU_INTEGER, vr, nvr, value)) return fmi2Error;
-    for (k = 0; k < nvr; k++) value[k] = (fmi2Integer)c->v[find_variable(c, vr[k], FMU_INTEGER)];
+    int local[FMU_BATCH], *ix = nvr <= FMU_BATCH ? local : NULL;
+    if (!begin_get(c, "fmi2GetInteger", FMU_INTEGER, vr, nvr, value, ix)) return fmi2Error;
+    for (k = 0; k < nvr; k++) value[k] = (fmi2Integer)c->v[resolved(c, ix, vr, k, FMU_INTEGER)];
     return fmi2OK;
 }
 
@@ -417,9 +436,10 @@ fmi2Status fmi2GetBoolean(fmi2Component comp, const fmi2ValueReference vr[], siz
                           fmi2Boolean value[]) {
     fmuInstance *c = (fmuInstance *)comp;
     size_t k;
-    if (!begin_get(c, "fmi2GetBoolean", FMU_BOOLEAN, vr, nvr, value)) return fmi2Error;
+    int local[FMU_BATCH], *ix = nvr <= FMU_BATCH ? local : NULL;
+    if (!begin_get(c, "fmi2GetBoolean", FMU_BOOLEAN, vr, nvr, value, ix)) return fmi2Error;
     for (k = 0; k < nvr; k++)
-        value[k] = c->v[find_variable(c, vr[k], FMU_BOOLEAN)] != 0.0 ? fmi2True : fmi2False;
+        value[k] = c->v[resolved(c, ix, vr, k, FMU_BOOLEAN)] != 0.0 ? fmi2True : fmi2False;
     return fmi2OK;
 }
 
@@ -427,8 +447,9 @@ fmi2Status fmi2GetString(fmi2Component comp, const fmi2ValueReference vr[], size
                          fmi2String value[]) {
     fmuInstance *c = (fmuInstance *)comp;
     size_t k;
-    if (!begin_get(c, "fmi2GetString", FMU_STRING, vr, nvr, value)) return fmi2Error;
-    for (k = 0; k < nvr; k++) value[k] = c->s[find_variable(c, vr[k], FMU_STRING)];
+    int local[FMU_BATCH], *ix = nvr <= FMU_BATCH ? local : NULL;
+    if (!begin_get(c, "fmi2GetString", FMU_STRING, vr, nvr, value, ix)) return fmi2Error;
+    for (k = 0; k < nvr; k++) value[k] = c->s[resolved(c, ix, vr, k, FMU_STRING)];
     return fmi2OK;
 }
 
@@ -465,7 +486,7 @@ static const char *causality_text(const fmuVariable *var) {
 /* First pass of a set call: every value reference known, settable now, and every value
  * valid. Nothing is changed unless all pass (a rejected call leaves the instance as it was). */
 static int begin_set(fmuInstance *c, const char *function, fmuType type,
-                     const fmi2ValueReference vr[], size_t nvr, const void *value) {
+                     const fmi2ValueReference vr[], size_t nvr, const void *value, int *ix) {
     size_t k;
     if (!fmu_allowed(c, function, FMU_SETTER_STATES)) return 0;
     if (nvr > 0 && (vr == NULL || value == NULL)) {
@@ -479,6 +500,7 @@ static int begin_set(fmuInstance *c, const char *function, fmuType type,
                       type_name(type));
             return 0;
         }
+        if (ix) ix[k] = i;
         if (!settable_in_state(&c->vars[i], c->state)) {
             LOG_ERROR(c, "%s: %s (%s) cannot be set in state %s", function, c->vars[i].name,
                       causality_text(&c->vars[i]), fmu_state_name(c->state));
@@ -488,13 +510,26 @@ static int begin_set(fmuInstance *c, const char *function, fmuType type,
     return 1;
 }
 
+/* A value of a set call passes fmu_check_value: the usual case (a Real, finite, within its
+ * range) decided here, anything else (and every message) by fmu_check_value itself. */
+static int value_valid(fmuInstance *c, const char *function, int i, double value) {
+    const fmuVariable *var = &c->vars[i];
+    if (var->type == FMU_REAL && isfinite(value) && !(var->has_min && value < var->min) &&
+        !(var->has_max && value > var->max))
+        return 1;
+    return fmu_check_value(c, function, i, value);
+}
+
 /* Second pass: the value is stored; dependent caches are invalidated. */
 static void store_value(fmuInstance *c, int i, double value) {
     const fmuVariable *var = &c->vars[i];
     c->v[i] = value;
     c->outputs_valid = 0;
     c->inputs_applied = 0;
-    if (var->causality != FMU_INPUT) c->prepared = 0;
+    if (var->causality != FMU_INPUT) {
+        c->prepared = 0;
+        new_parameters(c);
+    }
     if (c->state & (FMU_STATE_INSTANTIATED | FMU_STATE_INIT_MODE)) c->initialised = 0;
     if (i == fmu_model.tolerance_index) c->tolerance_set = 1;
 }
@@ -503,11 +538,12 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
                        const fmi2Real value[]) {
     fmuInstance *c = (fmuInstance *)comp;
     size_t k;
-    if (!begin_set(c, "fmi2SetReal", FMU_REAL, vr, nvr, value)) return fmi2Error;
+    int local[FMU_BATCH], *ix = nvr <= FMU_BATCH ? local : NULL;
+    if (!begin_set(c, "fmi2SetReal", FMU_REAL, vr, nvr, value, ix)) return fmi2Error;
     for (k = 0; k < nvr; k++)
-        if (!fmu_check_value(c, "fmi2SetReal", find_variable(c, vr[k], FMU_REAL), value[k]))
+        if (!value_valid(c, "fmi2SetReal", resolved(c, ix, vr, k, FMU_REAL), value[k]))
             return fmi2Error;
-    for (k = 0; k < nvr; k++) store_value(c, find_variable(c, vr[k], FMU_REAL), value[k]);
+    for (k = 0; k < nvr; k++) store_value(c, resolved(c, ix, vr, k, FMU_REAL), value[k]);
     return fmi2OK;
 }
 
@@ -515,13 +551,14 @@ fmi2Status fmi2SetInteger(fmi2Component comp, const fmi2ValueReference vr[], siz
                           const fmi2Integer value[]) {
     fmuInstance *c = (fmuInstance *)comp;
     size_t k;
-    if (!begin_set(c, "fmi2SetInteger", FMU_INTEGER, vr, nvr, value)) return fmi2Error;
+    int local[FMU_BATCH], *ix = nvr <= FMU_BATCH ? local : NULL;
+    if (!begin_set(c, "fmi2SetInteger", FMU_INTEGER, vr, nvr, value, ix)) return fmi2Error;
     for (k = 0; k < nvr; k++)
-        if (!fmu_check_value(c, "fmi2SetInteger", find_variable(c, vr[k], FMU_INTEGER),
+        if (!fmu_check_value(c, "fmi2SetInteger", resolved(c, ix, vr, k, FMU_INTEGER),
                          (double)value[k]))
             return fmi2Error;
     for (k = 0; k < nvr; k++)
-        store_value(c, find_variable(c, vr[k], FMU_INTEGER), (double)value[k]);
+        store_value(c, resolved(c, ix, vr, k, FMU_INTEGER), (double)value[k]);
     return fmi2OK;
 }
 
@@ -529,9 +566,10 @@ fmi2Status fmi2SetBoolean(fmi2Component comp, const fmi2ValueReference vr[], siz
                           const fmi2Boolean value[]) {
     fmuInstance *c = (fmuInstance *)comp;
     size_t k;
-    if (!begin_set(c, "fmi2SetBoolean", FMU_BOOLEAN, vr, nvr, value)) return fmi2Error;
+    int local[FMU_BATCH], *ix = nvr <= FMU_BATCH ? local : NULL;
+    if (!begin_set(c, "fmi2SetBoolean", FMU_BOOLEAN, vr, nvr, value, ix)) return fmi2Error;
     for (k = 0; k < nvr; k++)
-        store_value(c, find_variable(c, vr[k], FMU_BOOLEAN), value[k] ? 1.0 : 0.0);
+        store_value(c, resolved(c, ix, vr, k, FMU_BOOLEAN), value[k] ? 1.0 : 0.0);
     return fmi2OK;
 }
 
@@ -539,7 +577,8 @@ fmi2Status fmi2SetString(fmi2Component comp, const fmi2ValueReference vr[], size
                          const fmi2String value[]) {
     fmuInstance *c = (fmuInstance *)comp;
     size_t k;
-    if (!begin_set(c, "fmi2SetString", FMU_STRING, vr, nvr, value)) return fmi2Error;
+    int local[FMU_BATCH], *ix = nvr <= FMU_BATCH ? local : NULL;
+    if (!begin_set(c, "fmi2SetString", FMU_STRING, vr, nvr, value, ix)) return fmi2Error;
     for (k = 0; k < nvr; k++) {
         if (value[k] == NULL) {
             LOG_ERROR(c, "fmi2SetString: NULL string for value reference %u", vr[k]);
@@ -547,7 +586,7 @@ fmi2Status fmi2SetString(fmi2Component comp, const fmi2ValueReference vr[], size
         }
     }
     for (k = 0; k < nvr; k++) {
-        int i = find_variable(c, vr[k], FMU_STRING);
+        int i = resolved(c, ix, vr, k, FMU_STRING);
         char *copy = copy_string(value[k]);
         if (copy == NULL) {
             LOG_ERROR(c, "fmi2SetString: out of memory");

@@ -45,6 +45,7 @@ typedef struct fmuInstance {
     unsigned max_vr;         /* largest value reference of the table */
     double *v;               /* [n_vars] values */
     char **s;                /* [n_vars] String values (NULL for other types) */
+    int has_strings;         /* the table has a String variable (fixed at instantiation) */
 
     double t0;               /* start time (fmi2SetupExperiment) */
     int tolerance_defined;   /* fmi2SetupExperiment gave a tolerance ... */
@@ -56,6 +57,10 @@ typedef struct fmuInstance {
     int *modes;              /* [n_modes] */
     void *work;              /* [work_size] model work area */
     int prepared;            /* work is up to date with v's parameters */
+    /* Identifies the parameter values in v: a fresh number from param_counter whenever a
+     * parameter may have changed, never reused, so equal numbers mean equal parameters
+     * (an FMU state records it; fmu_state.c keeps the work area on restore if it matches). */
+    unsigned long long param_gen, param_counter;
     int inputs_applied;      /* ... and with its inputs (set_inputs passed since v changed) */
     int initialised;         /* initial state computed from the current values */
     int outputs_valid;       /* outputs in v are up to date */

@@ -61,6 +61,7 @@ typedef struct fmuSavedState {
     double *v;
     char **s;
     int trusted; /* captured from its owner, or checked when de-serialised into it */
+    unsigned long long param_gen; /* the owner's param_gen when captured from it, else 0 */
 } fmuSavedState;
 
 static void unlink_saved(fmuSavedState *st) {
@@ -210,11 +211,12 @@ static char *copy_bytes(const char *s, size_t n) {
 
 /* Copy the strings of src[] into dst[] (replacing what is there), all or nothing; 0 on
  * success. */
-static int copy_strings(const fmuVariable *vars, int n, char **dst, char *const *src) {
+static int copy_strings(const fmuInstance *c, char **dst, char *const *src) {
+    const fmuVariable *vars = c->vars;
+    const int n = c->n_vars;
     char **fresh;
-    int i, any = 0;
-    for (i = 0; i < n && !any; i++) any = vars[i].type == FMU_STRING;
-    if (!any) return 0; /* the usual case: nothing to allocate on every state copy */
+    int i;
+    if (!c->has_strings) return 0; /* the usual case: nothing to do on every state copy */
     fresh = (char **)calloc((size_t)n, sizeof(char *));
     if (fresh == NULL) return 1;
     for (i = 0; i < n; i++) {
@@ -237,9 +239,13 @@ static int copy_strings(const fmuVariable *vars, int n, char **dst, char *const 
     return 0;
 }
 
-/* Whether v holds the instance's parameter values, bit for bit. */
-static int same_parameters(const fmuInstance *c, const double *v) {
+/* Whether st holds the instance's parameter values, bit for bit: known without comparing
+ * them when st was captured from c under the identity c's parameters have now (param_gen,
+ * fmu_instance.h: a rollback), else compared. */
+static int same_parameters(const fmuInstance *c, const fmuSavedState *st) {
+    const double *v = st->v;
     int i;
+    if (st->owner == c && st->param_gen != 0 && st->param_gen == c->param_gen) return 1;
     for (i = 0; i < c->n_vars; i++)
         if (c->vars[i].causality == FMU_PARAMETER && memcmp(&c->v[i], &v[i], sizeof(double)))
             return 0;
@@ -258,6 +264,7 @@ static void capture(const fmuInstance *c, fmuSavedState *st) {
     memcpy(st->y, c->y, sizeof(double) * (size_t)st->n_states);
     memcpy(st->modes, c->modes, sizeof(int) * (size_t)st->n_modes);
     memcpy(st->v, c->v, sizeof(double) * (size_t)st->n_vars);
+    st->param_gen = st->owner == c ? c->param_gen : 0; /* another instance's means nothing */
 }
 
 fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
@@ -282,7 +289,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
         *FMUstate = st;
     }
     capture(c, st);
-    if (copy_strings(c->vars, c->n_vars, st->s, c->s)) {
+    if (copy_strings(c, st->s, c->s)) {
         LOG_ERROR(c, "fmi2GetFMUstate: out of memory");
         return fmi2Error;
     }
@@ -300,13 +307,16 @@ fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
     }
     if (!(st->trusted && st->owner == c) && !check_contents(c, st, "fmi2SetFMUstate"))
         return fmi2Error;
-    if (copy_strings(c->vars, c->n_vars, c->s, st->s)) {
+    if (copy_strings(c, c->s, st->s)) {
         LOG_ERROR(c, "fmi2SetFMUstate: out of memory");
         return fmi2Error;
     }
     /* The work area is a function of the parameters and the start time: kept if they are
-     * the same (a rollback), else rebuilt from the values on the next call. */
-    if (c->t0 != st->t0 || !same_parameters(c, st->v)) c->prepared = 0;
+     * the same (a rollback), else rebuilt from the values on the next call. The parameters
+     * are then st's: under its identity if it has one (captured from c), else a new one. */
+    if (c->t0 != st->t0 || !same_parameters(c, st)) c->prepared = 0;
+    if (st->param_gen != 0 && st->owner == c) c->param_gen = st->param_gen;
+    else c->param_gen = ++c->param_counter;
     c->state = st->state;
     c->tolerance_defined = st->tolerance_defined;
     c->tolerance_set = st->tolerance_set;
