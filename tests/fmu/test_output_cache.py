@@ -95,3 +95,60 @@ def test_outputs_after_set_state_equal_a_fresh_instances(make_slave) -> None:
     restored = real_outputs(slave)
     assert np.array_equal(restored, fresh_outputs(make_slave, "fresh_set", set_bytes))
     assert restored[REAL_OUTPUTS.index("k_mesh")] != at_first[REAL_OUTPUTS.index("k_mesh")]
+
+
+def _outputs_from_init_mode(slave) -> np.ndarray:
+    """Leave initialization mode, take 5 steps of 1 ms: the outputs then."""
+    slave.fmu.exitInitializationMode()
+    steps(slave, 0.0, 5)
+    return real_outputs(slave)
+
+
+def test_restored_parameters_rebuild_the_work_area(make_slave) -> None:
+    """fmi2SetFMUstate keeps the model's work area (prepared from the parameters) only when
+    the restored parameters are the instance's. Restoring must undo a parameter set after the
+    state was taken, one set after a restore to an older state (whose identity must not be
+    mistaken for a later state's), and those of another instance. Oracle: fresh instances
+    with each stiffness set once."""
+    stiffness = (2.164e9, 1.5e9, 3.0e9)
+    reference = []
+    for j, k_av in enumerate(stiffness):
+        fresh = make_slave(f"k{j}")
+        fresh.fmu.setupExperiment(startTime=0.0)
+        fresh.fmu.setReal([fresh.vr["k_av"], fresh.vr["alpha"]], [k_av, 1.0])
+        fresh.fmu.enterInitializationMode()
+        reference.append(_outputs_from_init_mode(fresh))
+    assert not np.array_equal(reference[1], reference[2])  # the stiffness shows in 5 steps
+
+    slave = make_slave("rollback")
+    slave.fmu.setupExperiment(startTime=0.0)
+    slave.fmu.setReal([slave.vr["k_av"], slave.vr["alpha"]], [stiffness[0], 1.0])
+    slave.fmu.enterInitializationMode()
+    real_outputs(slave)  # the initial state and the work area of stiffness[0]
+    first = slave.fmu.getFMUstate()
+    slave.fmu.setReal([slave.vr["k_av"]], [stiffness[1]])
+    real_outputs(slave)  # the work area of stiffness[1]
+    second = slave.fmu.getFMUstate()
+    # a parameter set after the state was taken: restoring brings back the state's
+    slave.fmu.setFMUstate(first)
+    assert np.array_equal(_outputs_from_init_mode(slave), reference[0])
+    # back to the first state, another stiffness, then forward to the second state
+    slave.fmu.setFMUstate(first)
+    slave.fmu.setReal([slave.vr["k_av"]], [stiffness[2]])
+    real_outputs(slave)  # the work area of stiffness[2]
+    slave.fmu.setFMUstate(second)
+    assert np.array_equal(_outputs_from_init_mode(slave), reference[1])
+    # and a plain rollback (the work area kept) replays bit for bit
+    slave.fmu.setFMUstate(second)
+    assert np.array_equal(_outputs_from_init_mode(slave), reference[1])
+    # into another instance whose parameters changed as often (its identities are numbered
+    # alike, but they are its own): the parameters are compared
+    other = make_slave("other")
+    other.fmu.setupExperiment(startTime=0.0)
+    other.fmu.setReal([other.vr["k_av"], other.vr["alpha"]], [stiffness[2], 1.0])
+    other.fmu.enterInitializationMode()
+    real_outputs(other)  # the work area of stiffness[2]
+    other.fmu.setFMUstate(first)
+    assert np.array_equal(_outputs_from_init_mode(other), reference[0])
+    slave.fmu.freeFMUstate(first)
+    slave.fmu.freeFMUstate(second)
