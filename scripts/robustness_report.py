@@ -71,16 +71,9 @@ def memory_section(fmu, work: Path) -> dict:
     reports = mem.run_c_host_memcheck(fmu, conf, host, work / "c_host")
     fmpy_dir = work / "fmpy"
     fmpy_dir.mkdir()
+    # the fmpy payload also leaves one FMU state to fmi2FreeInstance
     reports["fmpy (Python, PYTHONMALLOC=malloc)"] = mem.run_fmpy_memcheck(fmu, fmpy_dir)
-    unfreed = work / "fmpy_unfreed"
-    unfreed.mkdir()
-    reports[UNFREED] = mem.run_fmpy_memcheck(fmu, unfreed, "--payload-unfreed-state")
     return {"reports": reports}
-
-
-#: The run that leaves an FMU state to fmi2FreeInstance (test_memory.py marks it xfail while
-#: the FMU does not release such states).
-UNFREED = "fmpy: an FMU state left to fmi2FreeInstance"
 
 
 def states_section(fmu, work: Path) -> dict:
@@ -262,8 +255,6 @@ def render(results: dict, args, elapsed: float, hostile_results: dict) -> str:
             leaks = invalid = "n/a"
             runs = f"skipped: {m['skipped']}"
         mismatches = int(bool(s["failure"])) - s["crashes"]
-        if "reports" in m and not m["reports"][UNFREED].clean:
-            leaks = f"{leaks} (see {UNFREED!r})"
         lines.append(f"| {name} | {s['sequences']} | {s['calls']} | {mismatches} | "
                      f"{s['crashes']} | {leaks} | {invalid} | {runs} |")
     for name, r in results.items():

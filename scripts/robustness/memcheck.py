@@ -137,28 +137,9 @@ def run_fmpy_memcheck(fmu, out_dir: Path, mode: str = "--payload") -> MemcheckRe
 
 
 # ---- the payload run under valgrind ---------------------------------------------------------
-def payload_unfreed_state(fmu_dir: str) -> int:  # pragma: no cover - runs under valgrind
-    """Take an FMU state and free the instance without fmi2FreeFMUstate."""
-    from fmpy import read_model_description
-    from fmpy.fmi2 import FMU2Slave
-
-    md = read_model_description(os.path.join(fmu_dir, "modelDescription.xml"))
-    slave = FMU2Slave(guid=md.guid, unzipDirectory=fmu_dir,
-                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="memcheck")
-    slave.instantiate()
-    slave.setupExperiment(startTime=0.0)
-    slave.enterInitializationMode()
-    slave.exitInitializationMode()
-    slave.doStep(0.0, 1e-4)
-    slave.getFMUstate()  # left to fmi2FreeInstance
-    slave.fmi2FreeInstance(slave.component)
-    slave.fmi2FreeInstance(None)  # FMI 2.0: a NULL instance is ignored
-    slave.freeLibrary()
-    return 0
-
-
 def payload(fmu_dir: str) -> int:  # pragma: no cover - runs under valgrind
-    """Legal and illegal calls through fmpy; exits 0 if the FMU answered as expected."""
+    """Legal and illegal calls through fmpy, and one FMU state the host never frees (left to
+    fmi2FreeInstance); exits 0 if the FMU answered as expected."""
     import math
     from ctypes import byref, c_double, c_uint, c_void_p, create_string_buffer
 
@@ -246,6 +227,10 @@ def payload(fmu_dir: str) -> int:  # pragma: no cover - runs under valgrind
                 slave.setFMUstate(s2)
                 slave.freeFMUstate(s)
                 slave.freeFMUstate(s2)
+        if logging_on and state0 is not None:
+            # left to fmi2FreeInstance (regression: 692 bytes per state the host never freed
+            # were lost before it released them)
+            slave.getFMUstate()
         expect_error("doStep with h = 0", slave.doStep, t, 0.0)
         expect_error("doStep at a wrong time", slave.doStep, t + 1.0, 1e-4)
         unknown = (c_uint * 1)(999999)
@@ -258,6 +243,7 @@ def payload(fmu_dir: str) -> int:  # pragma: no cover - runs under valgrind
             slave.freeFMUstate(state0)
         slave.reset()
         slave.fmi2FreeInstance(slave.component)
+    slave.fmi2FreeInstance(None)  # FMI 2.0: a NULL instance is ignored
     slave.freeLibrary()
     for f in failures:
         print("FAILED:", f, file=sys.stderr)
@@ -266,5 +252,3 @@ def payload(fmu_dir: str) -> int:  # pragma: no cover - runs under valgrind
 
 if __name__ == "__main__" and len(sys.argv) == 3 and sys.argv[1] == "--payload":
     sys.exit(payload(sys.argv[2]))
-if __name__ == "__main__" and len(sys.argv) == 3 and sys.argv[1] == "--payload-unfreed-state":
-    sys.exit(payload_unfreed_state(sys.argv[2]))

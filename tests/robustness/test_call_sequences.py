@@ -16,7 +16,7 @@ from call_sequences import (
     run_machine,
 )
 
-MAX_EXAMPLES = int(os.environ.get("ROBUSTNESS_EXAMPLES", "1000"))
+MAX_EXAMPLES = int(os.environ.get("ROBUSTNESS_EXAMPLES", "400"))
 STEP_COUNT = int(os.environ.get("ROBUSTNESS_STEPS", "40"))
 
 

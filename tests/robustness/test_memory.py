@@ -26,17 +26,10 @@ def test_c_host_under_valgrind(each_native_fmu, helpers, c_host_debug: Path, tmp
 
 @needs_valgrind
 def test_fmpy_under_valgrind(each_native_fmu, tmp_path: Path):
+    """Legal and illegal calls through fmpy under memcheck: no invalid access, no definite
+    leak, also of an FMU state the host never freed (fmi2FreeInstance releases it: found by
+    this check, 692 bytes per state were lost)."""
     r = run_fmpy_memcheck(each_native_fmu, tmp_path)
-    assert r.returncode in (0, 99), f"the payload failed ({r.returncode}):\n{r.log_tail}"
-    assert not r.invalid, "invalid accesses in the FMU:\n" + "\n".join(r.invalid)
-    assert not r.definitely_lost, "definite leaks in the FMU:\n" + "\n".join(r.definitely_lost)
-
-
-@needs_valgrind
-def test_free_instance_releases_unfreed_fmu_states(each_native_fmu, tmp_path: Path):
-    """Regression: FMU states the host never freed are released by fmi2FreeInstance
-    (found by this test: 692 bytes per state were lost)."""
-    r = run_fmpy_memcheck(each_native_fmu, tmp_path, "--payload-unfreed-state")
     assert r.returncode in (0, 99), f"the payload failed ({r.returncode}):\n{r.log_tail}"
     assert not r.invalid, "invalid accesses in the FMU:\n" + "\n".join(r.invalid)
     assert not r.definitely_lost, "definite leaks in the FMU:\n" + "\n".join(r.definitely_lost)
