@@ -141,9 +141,10 @@ static int interface_pass(gk_system *s, const double *guess, int rollback, doubl
     return GK_OK;
 }
 
-/* LU factorisation with partial pivoting of the n x n row-major matrix a, in place;
- * returns 0 if a pivot is zero or not finite (singular). */
-static int lu_factor(double *a, int *pivots, int n) {
+/* LU factorisation with partial pivoting of the n x n row-major matrix a, in place (whole
+ * rows swapped); returns 0 if a pivot is zero or not finite (singular). Also the strong
+ * coupling's Newton solver (strong_kernel.c). */
+int gk_lu_factor(double *a, int *pivots, int n) {
     for (int c = 0; c < n; c++) {
         int p = c;
         for (int r = c + 1; r < n; r++)
@@ -164,7 +165,8 @@ static int lu_factor(double *a, int *pivots, int n) {
     return 1;
 }
 
-static void lu_solve(const double *lu, const int *pivots, int n, double *b) {
+/* Solve a x = b with gk_lu_factor's factors: every row swap first, then the triangles. */
+void gk_lu_solve(const double *lu, const int *pivots, int n, double *b) {
     for (int c = 0; c < n; c++) {
         double t = b[c];
         b[c] = b[pivots[c]];
@@ -291,7 +293,7 @@ static int refresh_jacobian(gk_system *s, int *singular) {
     if (s->jacobian_mode == 1) {
         int rc = chained_jacobian(s);
         if (rc != GK_OK) return rc;
-        s->have_jacobian = lu_factor(s->lu, s->pivots, n);
+        s->have_jacobian = gk_lu_factor(s->lu, s->pivots, n);
         *singular = !s->have_jacobian;
         return GK_OK;
     }
@@ -305,7 +307,7 @@ static int refresh_jacobian(gk_system *s, int *singular) {
         for (int i = 0; i < n; i++)
             s->lu[i * n + j] = (i == j ? -1.0 : 0.0) + (s->column[i] - s->produced[i]) / delta;
     }
-    s->have_jacobian = lu_factor(s->lu, s->pivots, n);
+    s->have_jacobian = gk_lu_factor(s->lu, s->pivots, n);
     *singular = !s->have_jacobian;
     return GK_OK;
 }
@@ -380,7 +382,7 @@ static int implicit_step(gk_system *s) {
             if (singular) break;
         }
         memcpy(s->column, s->residual, (size_t)n * sizeof(double));
-        lu_solve(s->lu, s->pivots, n, s->column);
+        gk_lu_solve(s->lu, s->pivots, n, s->column);
         for (int k = 0; k < n; k++) s->guess[k] -= s->column[k];
     }
     /* the unknown furthest beyond its tolerance (NaN ratios skipped unless all are NaN) */

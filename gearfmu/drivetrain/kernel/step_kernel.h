@@ -157,6 +157,10 @@ int gk_advance(gk_system *sys, long long steps, double *rows);
 
 size_t gk_system_size(void);
 
+/* Dense LU with partial pivoting (n x n, row-major, in place; 0: singular) and its solve. */
+int gk_lu_factor(double *a, int *pivots, int n);
+void gk_lu_solve(const double *lu, const int *pivots, int n, double *b);
+
 /* Mean cost of one clock read [s], over n reads. */
 double gk_clock_cost(long long n);
 

@@ -17,6 +17,7 @@
 
 #include "fmi2FunctionTypes.h"
 #include "fmi3FunctionTypes.h"
+#include "step_kernel.h" /* gk_lu_factor, gk_lu_solve */
 
 #define SK_EXPORT __attribute__((visibility("default")))
 
@@ -165,41 +166,6 @@ static int pass(sk_system *s) {
     return SK_OK;
 }
 
-/* Dense LU with partial pivoting of the n x n row-major a; 1 if singular. */
-static int lu_factor(double *a, int *piv, int n) {
-    for (int c = 0; c < n; c++) {
-        int p = c;
-        for (int r = c + 1; r < n; r++)
-            if (fabs(a[r * n + c]) > fabs(a[p * n + c])) p = r;
-        piv[c] = p;
-        if (a[p * n + c] == 0.0) return 1;
-        if (p != c)
-            for (int j = 0; j < n; j++) {
-                double tmp = a[c * n + j];
-                a[c * n + j] = a[p * n + j];
-                a[p * n + j] = tmp;
-            }
-        for (int r = c + 1; r < n; r++) {
-            double m = a[r * n + c] /= a[c * n + c];
-            for (int j = c + 1; j < n; j++) a[r * n + j] -= m * a[c * n + j];
-        }
-    }
-    return 0;
-}
-
-static void lu_solve(const double *a, const int *piv, int n, double *b) {
-    for (int c = 0; c < n; c++) {
-        double tmp = b[piv[c]];
-        b[piv[c]] = b[c];
-        b[c] = tmp;
-        for (int r = c + 1; r < n; r++) b[r] -= a[r * n + c] * b[c];
-    }
-    for (int r = n - 1; r >= 0; r--) {
-        for (int j = r + 1; j < n; j++) b[r] -= a[r * n + j] * b[j];
-        b[r] /= a[r * n + r];
-    }
-}
-
 /* residual r = G(tear) - tear of one pass; its max-norm relative to the values' size */
 static int loop_residual(sk_system *s, double *r, double *norm) {
     int code = pass(s);
@@ -232,9 +198,9 @@ static int solve_connections(sk_system *s) {
             for (int i = 0; i < n; i++)
                 s->tear_jacobian[i * n + j] = (s->tear_work[i] - s->tear_residual[i]) / delta;
         }
-        if (lu_factor(s->tear_jacobian, s->tear_pivots, n)) break;
+        if (!gk_lu_factor(s->tear_jacobian, s->tear_pivots, n)) break;
         for (int i = 0; i < n; i++) s->tear_residual[i] = -s->tear_residual[i];
-        lu_solve(s->tear_jacobian, s->tear_pivots, n, s->tear_residual);
+        gk_lu_solve(s->tear_jacobian, s->tear_pivots, n, s->tear_residual);
         for (int j = 0; j < n; j++) s->tear[j] += s->tear_residual[j];
     }
     if ((code = loop_residual(s, s->tear_residual, &norm))) return code;
