@@ -3,8 +3,10 @@ on the soft impacting rig (cases.SOFT_IMPACTING_RIG, 2e6 N m/rad) and the stiff 
 
     python benchmarks/benchmark_coupling_accuracy.py [--stop 0.1]
 
-gearfmu's implicit master at fixed 1e-4 s and 2e-5 s; `--tolerance` at the largest TOL of a
-ladder whose x error is at most the 2e-5 s run's; `--mode me` (strong coupling of Model
+gearfmu's implicit master at fixed 1e-4 s, 5e-5 s and 2e-5 s with the inputs held
+(`--interpolation constant`) and as lines (`--interpolation linear`); `--tolerance` (linear
+interpolation, its default) at the largest TOL of a ladder whose x error is at most the
+held 2e-5 s run's; `--mode me` (strong coupling of Model
 Exchange FMUs); the monolithic reference (scipy DOP853 with
 located switches, rtol 1e-6: a reference of its own accuracy class); libcosim's ECCO. Per
 run: wall time, FMU doSteps (rejected steps and Jacobian differences included) or RHS
@@ -32,7 +34,7 @@ from gearfmu.build import ensure_built  # noqa: E402
 from gearfmu.drivetrain import cases, engines, reference, runner  # noqa: E402
 
 RIGS = {"soft impacting (2e6)": cases.SOFT_IMPACTING_RIG, "stiff (2e7)": cases.CASES["stiff_rig"]}
-TOLERANCES = (1e-3, 3e-4, 1e-4, 3e-5, 1e-5)
+TOLERANCES = (1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5, 1e-5)
 ECCO = (1e-3,)  # abs_tolerance [J] (1e-4 J: ~10 min on the soft rig)
 SAMPLE = 2e-6  # [s] spacing of the tight reference
 
@@ -84,17 +86,20 @@ def bench(tmp: Path, stop: float) -> None:
         tight = Tight(rig, stop)
         print(f"{name}: tight reference {time.perf_counter() - began:.1f} s")
         fixed = {}
-        for h in (1e-4, 2e-5):
-            try:
-                run, summary, errors = _master(folder, tmp / "fixed", tight, stop, step=h)
-            except runner.DivergenceError as exc:
-                _line(f"fixed {h:g} s", 0.0, "diverged", None, str(exc)[:60])
-                continue
-            fixed[h] = (summary["fmu_dosteps"], errors)
-            _line(f"fixed {h:g} s", run.wall_time,
-                  f"{summary['fmu_dosteps']} doSteps", errors,
-                  f"{run.steps} steps; estimate {summary['error_estimate']['worst']:.1e}")
-        target = fixed.get(2e-5, (None, (np.inf, np.inf)))[1][0]
+        for interpolation in ("constant", "linear"):
+            for h in (1e-4, 5e-5, 2e-5):
+                label = f"fixed {h:g} s, {interpolation}"
+                try:
+                    run, summary, errors = _master(folder, tmp / "fixed", tight, stop, step=h,
+                                                   interpolation=interpolation)
+                except runner.DivergenceError as exc:
+                    _line(label, 0.0, "diverged", None, str(exc)[:60])
+                    continue
+                fixed[h, interpolation] = (summary["fmu_dosteps"], errors)
+                _line(label, run.wall_time, f"{summary['fmu_dosteps']} doSteps", errors,
+                      f"{run.steps} steps; estimate {summary['error_estimate']['worst']:.1e}")
+        baseline = fixed.get((2e-5, "constant"))
+        target = baseline[1][0] if baseline else np.inf
         chosen = None
         for tol in TOLERANCES:
             run, summary, errors = _master(folder, tmp / "tol", tight, stop, tolerance=tol)
@@ -105,11 +110,15 @@ def bench(tmp: Path, stop: float) -> None:
             if errors[0] <= target:
                 chosen = (tol, summary["fmu_dosteps"])
                 break
-        if chosen and 2e-5 in fixed:
-            print(f"  => --tolerance {chosen[0]:g} reaches the 2e-5 s run's x error with "
-                  f"{chosen[1] / fixed[2e-5][0]:.2f} of its doSteps")
+        if chosen and baseline:
+            print(f"  => --tolerance {chosen[0]:g} reaches the held 2e-5 s run's x error with "
+                  f"{chosen[1] / baseline[0]:.2f} of its doSteps")
         else:
-            print("  => no tolerance of the ladder reached the 2e-5 s run's x error")
+            print("  => no tolerance of the ladder reached the held 2e-5 s run's x error")
+        for h in (1e-4, 5e-5):
+            if baseline and (h, "linear") in fixed and fixed[h, "linear"][1][0] <= target:
+                print(f"  => fixed {h:g} s with linear interpolation reaches it with "
+                      f"{fixed[h, 'linear'][0] / baseline[0]:.2f} of its doSteps")
         for rtol in (1e-7, 1e-10):
             run, summary, errors = _master(folder, tmp / "me", tight, stop, mode="me",
                                            rtol=rtol, atol=rtol)

@@ -184,7 +184,8 @@ def _system(args: argparse.Namespace) -> int:
                             max_steps=args.max_steps, engine=args.engine, strict=args.strict,
                             tolerance=args.tolerance, min_step=args.min_step,
                             max_step=args.max_step, format=args.format,
-                            mode=args.mode, rtol=args.rtol, atol=args.atol)
+                            mode=args.mode, rtol=args.rtol, atol=args.atol,
+                            interpolation=args.interpolation)
     except runner.DivergenceError as exc:
         print(f"gearfmu system run: diverged: {exc}", file=sys.stderr)
         return EXIT_FAILED
@@ -287,7 +288,7 @@ def _parser() -> argparse.ArgumentParser:
     p.set_defaults(handler=_sweep)
 
 
-    from .drivetrain.schemes import SCHEMES  # light: names only
+    from .drivetrain.schemes import INTERPOLATIONS, SCHEMES  # light: names only
     from .drivetrain.ssp import DEFAULT_MAX_STEPS
 
     p = commands.add_parser("system", help="run, pack, create or initialise an SSP system",
@@ -303,6 +304,11 @@ def _parser() -> argparse.ArgumentParser:
                    "DefaultExperiment, else 0.5)")
     r.add_argument("--scheme", choices=SCHEMES, help="coupling scheme (default: the SSD's, "
                    "else implicit)")
+    r.add_argument("--interpolation", choices=INTERPOLATIONS,
+                   help="implicit scheme: the FMUs' inputs over a step held at its mean "
+                   "(constant) or as lines through it, fmi2SetRealInputDerivatives, where every "
+                   "stepped FMU can interpolate inputs (linear); default: linear with "
+                   "--tolerance, else constant (docs/cosimulation.md, \"Input interpolation\")")
     r.add_argument("--output-interval", type=float, metavar="S",
                    help="sample spacing of the results and plot, a multiple of the step (default: "
                    "the SSD's, else the step); the JSON's discrete statistics use every step")

@@ -20,6 +20,20 @@
 #define FMU_STATUS_STATES                                                                   \
     (FMU_STATE_STEP_COMPLETE | FMU_STATE_STEP_FAILED | FMU_STATE_TERMINATED | FMU_STATE_ERROR)
 
+/* The indices of a call's value references, looked up once by its first pass and reused by
+ * the others: kept for up to FMU_BATCH references (every call of the co-simulation master),
+ * looked up again beyond. */
+#define FMU_BATCH 64
+
+/* The variable of value reference vr[k] of a set or get call: ix[k] from its first pass, or
+ * looked up again (ix NULL). */
+int fmu_resolved(const fmuInstance *c, const int *ix, const fmi2ValueReference vr[], size_t k,
+                 fmuType type);
+/* First pass of a set call (fmu_fmi2.c): every value reference known, settable now, the
+ * arrays not NULL; their indices into ix (unless NULL). Logs with `function`; 0 if refused. */
+int fmu_begin_set(fmuInstance *c, const char *function, fmuType type,
+                  const fmi2ValueReference vr[], size_t nvr, const void *value, int *ix);
+
 /* Log categories by index (FMU_LOG_<name>, generated from the variable table). */
 extern const char *const fmu_log_category_names[FMU_N_LOG_CATEGORIES];
 

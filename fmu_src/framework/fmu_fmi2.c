@@ -9,6 +9,7 @@
 #include <string.h>
 
 #include "fmu_calls.h"
+#include "fmu_inputs.h"
 
 static const fmuVariable fmu_variables[] = FMU_VARIABLE_TABLE;
 #define N_VARS ((int)(sizeof(fmu_variables) / sizeof(fmu_variables[0])))
@@ -51,12 +52,7 @@ static int find_variable(const fmuInstance *c, fmi2ValueReference vr, fmuType ty
     return c->slot[(size_t)type * (c->max_vr + 1) + vr];
 }
 
-/* The indices of a call's value references, looked up once by its first pass and reused by
- * the others: kept for up to FMU_BATCH references (every call of the co-simulation master),
- * looked up again beyond. */
-#define FMU_BATCH 64
-
-static int resolved(const fmuInstance *c, const int *ix, const fmi2ValueReference vr[],
+int fmu_resolved(const fmuInstance *c, const int *ix, const fmi2ValueReference vr[],
                     size_t k, fmuType type) {
     return ix ? ix[k] : find_variable(c, vr[k], type);
 }
@@ -93,6 +89,8 @@ static int reset_values(fmuInstance *c) {
     memset(c->modes, 0, sizeof(int) * (size_t)(fmu_model.n_modes > 0 ? fmu_model.n_modes : 1));
     memset(c->work, 0, fmu_model.work_size > 0 ? fmu_model.work_size : 1);
     c->integ.h = 0.0;
+    memset(c->input_slope, 0, sizeof(double) * (size_t)c->n_vars);
+    c->n_sloped = 0;
     c->prepared = c->initialised = c->outputs_valid = c->inputs_applied = 0;
     new_parameters(c);
     return ok;
@@ -168,6 +166,8 @@ static void free_instance(fmuInstance *c) {
     free(c->v);
     free(c->y);
     free(c->dy);
+    free(c->input_slope);
+    free(c->sloped_ix);
     free(c->modes);
     free(c->work);
     free(c->category_on);
@@ -241,8 +241,10 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     c->work = calloc(1, fmu_model.work_size > 0 ? fmu_model.work_size : 1);
     c->dy = (double *)calloc((size_t)(fmu_model.n_states > 0 ? fmu_model.n_states : 1),
                              sizeof(double));
+    c->input_slope = (double *)calloc((size_t)N_VARS, sizeof(double));
+    c->sloped_ix = (int *)calloc((size_t)N_VARS, sizeof(int));
     ok = c->instance_name && c->category_on && c->v && c->s && c->y && c->modes && c->work &&
-         c->dy && index_references(c);
+         c->dy && c->input_slope && c->sloped_ix && index_references(c);
     ok = ok && fmu_integrator_init(&c->integ, fmu_model.n_states, fmu_model.n_modes,
                                    fmu_model.n_switches) == 0;
     ok = ok && reset_values(c);
@@ -402,7 +404,7 @@ static int begin_get(fmuInstance *c, const char *function, fmuType type,
     if (need_outputs && fmu_update_outputs(c, function)) return 0;
     /* a non-finite value is refused, never returned with fmi2OK */
     for (k = 0; k < nvr && type == FMU_REAL; k++) {
-        int i = resolved(c, ix, vr, k, type);
+        int i = fmu_resolved(c, ix, vr, k, type);
         if (!isfinite(c->v[i])) {
             LOG_ERROR(c, "%s at t = %.17g: %s = %g is not finite", function, c->t,
                       c->vars[i].name, c->v[i]);
@@ -418,7 +420,7 @@ fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
     size_t k;
     int local[FMU_BATCH], *ix = nvr <= FMU_BATCH ? local : NULL;
     if (!begin_get(c, "fmi2GetReal", FMU_REAL, vr, nvr, value, ix)) return fmi2Error;
-    for (k = 0; k < nvr; k++) value[k] = c->v[resolved(c, ix, vr, k, FMU_REAL)];
+    for (k = 0; k < nvr; k++) value[k] = c->v[fmu_resolved(c, ix, vr, k, FMU_REAL)];
     return fmi2OK;
 }
 
@@ -428,7 +430,7 @@ fmi2Status fmi2GetInteger(fmi2Component comp, const fmi2ValueReference vr[], siz
     size_t k;
     int local[FMU_BATCH], *ix = nvr <= FMU_BATCH ? local : NULL;
     if (!begin_get(c, "fmi2GetInteger", FMU_INTEGER, vr, nvr, value, ix)) return fmi2Error;
-    for (k = 0; k < nvr; k++) value[k] = (fmi2Integer)c->v[resolved(c, ix, vr, k, FMU_INTEGER)];
+    for (k = 0; k < nvr; k++) value[k] = (fmi2Integer)c->v[fmu_resolved(c, ix, vr, k, FMU_INTEGER)];
     return fmi2OK;
 }
 
@@ -439,7 +441,7 @@ fmi2Status fmi2GetBoolean(fmi2Component comp, const fmi2ValueReference vr[], siz
     int local[FMU_BATCH], *ix = nvr <= FMU_BATCH ? local : NULL;
     if (!begin_get(c, "fmi2GetBoolean", FMU_BOOLEAN, vr, nvr, value, ix)) return fmi2Error;
     for (k = 0; k < nvr; k++)
-        value[k] = c->v[resolved(c, ix, vr, k, FMU_BOOLEAN)] != 0.0 ? fmi2True : fmi2False;
+        value[k] = c->v[fmu_resolved(c, ix, vr, k, FMU_BOOLEAN)] != 0.0 ? fmi2True : fmi2False;
     return fmi2OK;
 }
 
@@ -449,7 +451,7 @@ fmi2Status fmi2GetString(fmi2Component comp, const fmi2ValueReference vr[], size
     size_t k;
     int local[FMU_BATCH], *ix = nvr <= FMU_BATCH ? local : NULL;
     if (!begin_get(c, "fmi2GetString", FMU_STRING, vr, nvr, value, ix)) return fmi2Error;
-    for (k = 0; k < nvr; k++) value[k] = c->s[resolved(c, ix, vr, k, FMU_STRING)];
+    for (k = 0; k < nvr; k++) value[k] = c->s[fmu_resolved(c, ix, vr, k, FMU_STRING)];
     return fmi2OK;
 }
 
@@ -485,7 +487,7 @@ static const char *causality_text(const fmuVariable *var) {
 
 /* First pass of a set call: every value reference known, settable now, and every value
  * valid. Nothing is changed unless all pass (a rejected call leaves the instance as it was). */
-static int begin_set(fmuInstance *c, const char *function, fmuType type,
+int fmu_begin_set(fmuInstance *c, const char *function, fmuType type,
                      const fmi2ValueReference vr[], size_t nvr, const void *value, int *ix) {
     size_t k;
     if (!fmu_allowed(c, function, FMU_SETTER_STATES)) return 0;
@@ -539,11 +541,11 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
     fmuInstance *c = (fmuInstance *)comp;
     size_t k;
     int local[FMU_BATCH], *ix = nvr <= FMU_BATCH ? local : NULL;
-    if (!begin_set(c, "fmi2SetReal", FMU_REAL, vr, nvr, value, ix)) return fmi2Error;
+    if (!fmu_begin_set(c, "fmi2SetReal", FMU_REAL, vr, nvr, value, ix)) return fmi2Error;
     for (k = 0; k < nvr; k++)
-        if (!value_valid(c, "fmi2SetReal", resolved(c, ix, vr, k, FMU_REAL), value[k]))
+        if (!value_valid(c, "fmi2SetReal", fmu_resolved(c, ix, vr, k, FMU_REAL), value[k]))
             return fmi2Error;
-    for (k = 0; k < nvr; k++) store_value(c, resolved(c, ix, vr, k, FMU_REAL), value[k]);
+    for (k = 0; k < nvr; k++) store_value(c, fmu_resolved(c, ix, vr, k, FMU_REAL), value[k]);
     return fmi2OK;
 }
 
@@ -552,13 +554,13 @@ fmi2Status fmi2SetInteger(fmi2Component comp, const fmi2ValueReference vr[], siz
     fmuInstance *c = (fmuInstance *)comp;
     size_t k;
     int local[FMU_BATCH], *ix = nvr <= FMU_BATCH ? local : NULL;
-    if (!begin_set(c, "fmi2SetInteger", FMU_INTEGER, vr, nvr, value, ix)) return fmi2Error;
+    if (!fmu_begin_set(c, "fmi2SetInteger", FMU_INTEGER, vr, nvr, value, ix)) return fmi2Error;
     for (k = 0; k < nvr; k++)
-        if (!fmu_check_value(c, "fmi2SetInteger", resolved(c, ix, vr, k, FMU_INTEGER),
+        if (!fmu_check_value(c, "fmi2SetInteger", fmu_resolved(c, ix, vr, k, FMU_INTEGER),
                          (double)value[k]))
             return fmi2Error;
     for (k = 0; k < nvr; k++)
-        store_value(c, resolved(c, ix, vr, k, FMU_INTEGER), (double)value[k]);
+        store_value(c, fmu_resolved(c, ix, vr, k, FMU_INTEGER), (double)value[k]);
     return fmi2OK;
 }
 
@@ -567,9 +569,9 @@ fmi2Status fmi2SetBoolean(fmi2Component comp, const fmi2ValueReference vr[], siz
     fmuInstance *c = (fmuInstance *)comp;
     size_t k;
     int local[FMU_BATCH], *ix = nvr <= FMU_BATCH ? local : NULL;
-    if (!begin_set(c, "fmi2SetBoolean", FMU_BOOLEAN, vr, nvr, value, ix)) return fmi2Error;
+    if (!fmu_begin_set(c, "fmi2SetBoolean", FMU_BOOLEAN, vr, nvr, value, ix)) return fmi2Error;
     for (k = 0; k < nvr; k++)
-        store_value(c, resolved(c, ix, vr, k, FMU_BOOLEAN), value[k] ? 1.0 : 0.0);
+        store_value(c, fmu_resolved(c, ix, vr, k, FMU_BOOLEAN), value[k] ? 1.0 : 0.0);
     return fmi2OK;
 }
 
@@ -578,7 +580,7 @@ fmi2Status fmi2SetString(fmi2Component comp, const fmi2ValueReference vr[], size
     fmuInstance *c = (fmuInstance *)comp;
     size_t k;
     int local[FMU_BATCH], *ix = nvr <= FMU_BATCH ? local : NULL;
-    if (!begin_set(c, "fmi2SetString", FMU_STRING, vr, nvr, value, ix)) return fmi2Error;
+    if (!fmu_begin_set(c, "fmi2SetString", FMU_STRING, vr, nvr, value, ix)) return fmi2Error;
     for (k = 0; k < nvr; k++) {
         if (value[k] == NULL) {
             LOG_ERROR(c, "fmi2SetString: NULL string for value reference %u", vr[k]);
@@ -586,7 +588,7 @@ fmi2Status fmi2SetString(fmi2Component comp, const fmi2ValueReference vr[], size
         }
     }
     for (k = 0; k < nvr; k++) {
-        int i = resolved(c, ix, vr, k, FMU_STRING);
+        int i = fmu_resolved(c, ix, vr, k, FMU_STRING);
         char *copy = copy_string(value[k]);
         if (copy == NULL) {
             LOG_ERROR(c, "fmi2SetString: out of memory");
@@ -609,12 +611,7 @@ static fmi2Status unsupported(fmi2Component comp, const char *function, const ch
 
 /* fmi2GetDirectionalDerivative: fmu_jacobian.c */
 
-fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
-                                       size_t nvr, const fmi2Integer order[],
-                                       const fmi2Real value[]) {
-    (void)vr; (void)nvr; (void)order; (void)value;
-    return unsupported(c, "fmi2SetRealInputDerivatives", "canInterpolateInputs=false");
-}
+/* fmi2SetRealInputDerivatives: fmu_inputs.c */
 
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
                                         size_t nvr, const fmi2Integer order[],
@@ -648,6 +645,8 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     fmuInstance *c = (fmuInstance *)comp;
     double t_end, tol, local;
+    fmuSloped sloped;
+    int failed;
     (void)noSetFMUStatePriorToCurrentPoint;
     if (!fmu_allowed(c, "fmi2DoStep", FMU_STATE_STEP_COMPLETE)) return fmi2Error;
     if (!(isfinite(communicationStepSize) && communicationStepSize > 0.0)) {
@@ -670,12 +669,22 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
         return fmi2Error;
     }
     if (fmu_refresh(c, "fmi2DoStep")) return fmi2Error;
+    if (c->n_sloped > 0 && fmu_sloped_begin(c, &sloped, "fmi2DoStep", t_end - c->t))
+        return fmi2Error;
     c->outputs_valid = 0;
     c->integ.t_origin = c->t0;
     local = c->t - c->t0; /* the model's time (fmu_model.h) */
-    if (fmu_integrate(&c->integ, &fmu_model, c->work, &local, c->y, c->modes, t_end - c->t0,
-                      fmu_category_enabled(c, FMU_LOG_logEvents) ? fmu_event_hook : NULL, c, c->msg,
-                      sizeof(c->msg))) {
+    failed = fmu_integrate(&c->integ, c->n_sloped > 0 ? fmu_sloped_model() : &fmu_model,
+                           c->n_sloped > 0 ? (const void *)&sloped : c->work, &local, c->y,
+                           c->modes, t_end - c->t0,
+                           fmu_category_enabled(c, FMU_LOG_logEvents) ? fmu_event_hook : NULL,
+                           c, c->msg, sizeof(c->msg));
+    if (c->n_sloped > 0 && sloped.failed && !failed) {  /* the model refused an input */
+        snprintf(c->msg, sizeof(c->msg), "%s", sloped.msg);
+        failed = 1;
+    }
+    fmu_sloped_end(c, c->t0 + local);
+    if (failed) {
         c->t = c->t0 + local;
         fmu_log(c, fmi2Discard, FMU_LOG_logStatusDiscard, "fmi2DoStep from t = %.17g to %.17g "
                 "stopped at t = %.17g: %s", currentCommunicationPoint, t_end, c->t, c->msg);

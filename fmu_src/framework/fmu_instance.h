@@ -64,6 +64,11 @@ typedef struct fmuInstance {
     int inputs_applied;      /* ... and with its inputs (set_inputs passed since v changed) */
     int initialised;         /* initial state computed from the current values */
     int outputs_valid;       /* outputs in v are up to date */
+    /* Co-Simulation interpolated inputs (fmu_inputs.c): input_slope[i] is d(input i)/dt at
+     * the current time t (0: held), sloped_ix[0..n_sloped) the inputs with a non-zero one. */
+    double *input_slope;     /* [n_vars] */
+    int *sloped_ix;          /* [n_vars] */
+    int n_sloped;
     fmuIntegrator integ;
     void *saved_states;      /* FMU states handed out and not yet freed (fmu_state.c) */
     char msg[FMU_MSG_SIZE];

@@ -16,7 +16,7 @@
  * restored without the (costly: a scratch work area is prepared) second check. That is the
  * hot path of a co-simulation master that rolls back every communication step.
  *
- * Serialised layout (version 2), all numbers in the byte order of the platform, which is
+ * Serialised layout (version 3), all numbers in the byte order of the platform, which is
  * identified by the byte-order mark; no pointers, so a byte string is valid in another process:
  *   char[8]   magic "FMU2STAT"
  *   uint32    format version (2)
@@ -28,6 +28,7 @@
  *   double    y[n_states]
  *   int32     modes[n_modes]
  *   double    v[n_variables]
+ *   double    input slope[n_variables] (fmi2SetRealInputDerivatives; 0 but for inputs)
  *   per String variable: uint32 length, then the bytes (no NUL)
  *   uint32    CRC-32 (IEEE 802.3, as zlib.crc32) of all bytes before it
  */
@@ -38,9 +39,10 @@
 
 #include "fmu_calls.h"
 #include "fmu_crc32.h"
+#include "fmu_inputs.h"
 
 #define STATE_MAGIC "FMU2STAT"
-#define STATE_VERSION 2u
+#define STATE_VERSION 3u
 #define HEADER_SIZE (8 + 4 + 4 + GUID_FIELD)
 #define CRC_SIZE 4
 #define BYTE_ORDER_MARK 0x01020304u
@@ -60,6 +62,7 @@ typedef struct fmuSavedState {
     double *y;
     int *modes;
     double *v;
+    double *slope; /* the inputs' derivatives (fmu_inputs.c) */
     char **s;
     int trusted; /* captured from its owner, or checked when de-serialised into it */
     unsigned long long param_gen; /* the owner's param_gen when captured from it, else 0 */
@@ -85,6 +88,7 @@ static void free_saved(fmuSavedState *st) {
     free(st->y);
     free(st->modes);
     free(st->v);
+    free(st->slope);
     st->magic = 0;
     free(st);
 }
@@ -99,8 +103,9 @@ static fmuSavedState *new_saved(fmuInstance *c, int n_vars, int n_states, int n_
     st->y = (double *)calloc((size_t)(n_states > 0 ? n_states : 1), sizeof(double));
     st->modes = (int *)calloc((size_t)(n_modes > 0 ? n_modes : 1), sizeof(int));
     st->v = (double *)calloc((size_t)n_vars, sizeof(double));
+    st->slope = (double *)calloc((size_t)n_vars, sizeof(double));
     st->s = (char **)calloc((size_t)n_vars, sizeof(char *));
-    if (!st->y || !st->modes || !st->v || !st->s) {
+    if (!st->y || !st->modes || !st->v || !st->slope || !st->s) {
         free_saved(st);
         return NULL;
     }
@@ -170,6 +175,14 @@ static int check_contents(fmuInstance *c, const fmuSavedState *st, const char *f
             if (!fmu_check_value(c, function, i, st->v[i])) return 0;
         } else if (!isfinite(st->v[i])) { /* outputs are recomputed; finite all the same */
             LOG_ERROR(c, "%s: %s = %g must be finite", function, c->vars[i].name, st->v[i]);
+            return 0;
+        }
+        if (st->slope[i] != 0.0 &&  /* as fmi2SetRealInputDerivatives accepts them */
+            (!isfinite(st->slope[i]) || causality != FMU_INPUT ||
+             c->vars[i].variability != FMU_CONTINUOUS || c->model_exchange)) {
+            LOG_ERROR(c, "%s: derivative %g of %s: only a Co-Simulation instance's continuous "
+                      "inputs have one, and it is finite", function, st->slope[i],
+                      c->vars[i].name);
             return 0;
         }
     }
@@ -265,6 +278,7 @@ static void capture(const fmuInstance *c, fmuSavedState *st) {
     memcpy(st->y, c->y, sizeof(double) * (size_t)st->n_states);
     memcpy(st->modes, c->modes, sizeof(int) * (size_t)st->n_modes);
     memcpy(st->v, c->v, sizeof(double) * (size_t)st->n_vars);
+    memcpy(st->slope, c->input_slope, sizeof(double) * (size_t)st->n_vars);
     st->param_gen = st->owner == c ? c->param_gen : 0; /* another instance's means nothing */
 }
 
@@ -329,6 +343,8 @@ fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
     memcpy(c->y, st->y, sizeof(double) * (size_t)st->n_states);
     memcpy(c->modes, st->modes, sizeof(int) * (size_t)st->n_modes);
     memcpy(c->v, st->v, sizeof(double) * (size_t)st->n_vars);
+    memcpy(c->input_slope, st->slope, sizeof(double) * (size_t)st->n_vars);
+    fmu_count_slopes(c);
     c->outputs_valid = c->inputs_applied = 0;
     return fmi2OK;
 }
@@ -356,7 +372,7 @@ static size_t serialized_size(const fmuInstance *c, const fmuSavedState *st) {
     size_t size = HEADER_SIZE + 3 * 4 + 4 * 4 + 4 * 8 + CRC_SIZE;
     int i;
     size += sizeof(double) * (size_t)st->n_states + 4 * (size_t)st->n_modes +
-            sizeof(double) * (size_t)st->n_vars;
+            2 * sizeof(double) * (size_t)st->n_vars;
     for (i = 0; i < st->n_vars; i++)
         if (c->vars[i].type == FMU_STRING) size += 4 + (st->s[i] ? strlen(st->s[i]) : 0);
     return size;
@@ -424,6 +440,7 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate FMUstate,
     put(&p, st->y, sizeof(double) * (size_t)st->n_states);
     for (i = 0; i < st->n_modes; i++) put_i32(&p, st->modes[i]);
     put(&p, st->v, sizeof(double) * (size_t)st->n_vars);
+    put(&p, st->slope, sizeof(double) * (size_t)st->n_vars);
     for (i = 0; i < st->n_vars; i++) {
         if (c->vars[i].type != FMU_STRING) continue;
         {
@@ -478,6 +495,7 @@ static int read_payload(const fmuInstance *c, reader *r, fmuSavedState *st) {
     get(r, st->y, sizeof(double) * (size_t)st->n_states);
     for (i = 0; i < st->n_modes; i++) st->modes[i] = get_i32(r);
     get(r, st->v, sizeof(double) * (size_t)st->n_vars);
+    get(r, st->slope, sizeof(double) * (size_t)st->n_vars);
     for (i = 0; i < st->n_vars && r->ok; i++) {
         uint32_t n;
         if (c->vars[i].type != FMU_STRING) continue;

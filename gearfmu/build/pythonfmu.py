@@ -48,7 +48,7 @@ SHIM_SEQUENCE = SHIM_SOURCE.with_name("shim_sequence.h")
 FRAMEWORK = fmu_sources() / "framework"
 #: The framework files whose fmu_allowed calls gate the FMI 2.0 Co-Simulation functions
 #: (fmu_me2.c gates the Model Exchange ones, which the Co-Simulation shim does not have).
-FRAMEWORK_SEQUENCE_FILES = ("fmu_fmi2.c", "fmu_state.c", "fmu_jacobian.c")
+FRAMEWORK_SEQUENCE_FILES = ("fmu_fmi2.c", "fmu_state.c", "fmu_jacobian.c", "fmu_inputs.c")
 #: The framework's Co-Simulation states, in the order of the shim's that have the same bits.
 SHIM_STATES = {"INSTANTIATED": "FMU_STATE_INSTANTIATED", "INIT_MODE": "FMU_STATE_INIT_MODE",
                "STEP_COMPLETE": "FMU_STATE_STEP_COMPLETE",

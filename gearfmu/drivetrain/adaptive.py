@@ -56,6 +56,11 @@ ORDER = 2
 #: fixed-step run is the largest error of a connected signal relative to its range within a
 #: factor 1.7 on the soft, the 5e6 and the stiff rig at steps of 2e-5 to 2e-4 s.
 TIME_SCALE = 5e-5
+#: The estimate of linear input interpolation (master.interpolating_fmus, whose global error
+#: falls faster than h²): η = δ / scale · LINEAR_SCALE, of order 3 in the step (δ/h · h);
+#: calibrated as TIME_SCALE, at its conservative end (docs/cosimulation.md, "Error control").
+LINEAR_ORDER = 3
+LINEAR_SCALE = 0.5
 #: Signal scale floor: a fraction of the signal's largest magnitude so far.
 SCALE_FLOOR = 1e-3
 #: A fixed-step run warns when its estimated coupling error exceeds this fraction of a
@@ -100,6 +105,10 @@ class Estimator:
     largest_at: float = math.nan  # [s] its time
     largest_signal: str | None = None
     estimated_steps: int = 0
+    #: Order of η in the step, and its factor: η = δ/h / scale · factor · h^(order − 2).
+    order: int = ORDER
+    factor: float = TIME_SCALE
+    step_sum: float = 0.0  # [s] the estimated steps' total
 
     def start(self, row: np.ndarray) -> None:
         y = row[self.columns]
@@ -123,13 +132,15 @@ class Estimator:
         span = np.maximum(self.high, y) - np.minimum(self.low, y)
         scale = np.maximum(np.maximum(span, SCALE_FLOOR * np.maximum(self.peak, np.abs(y))),
                            1e-300)
-        eta = rate * TIME_SCALE / scale
+        eta = rate * (self.factor * h ** (self.order - 2)) / scale
         worst = int(np.argmax(eta))
         return float(eta[worst]), worst, rate
 
     def accept(self, row: np.ndarray, eta: float, worst: int, rate: np.ndarray | None
                ) -> None:
         y = row[self.columns]
+        if rate is not None:
+            self.step_sum += float(row[0]) - self.history_t[-1]
         self.history_t = [*self.history_t[-2:], float(row[0])]
         self.history_y = [*self.history_y[-2:], y.copy()]
         np.minimum(self.low, y, out=self.low)
@@ -169,17 +180,22 @@ class Estimator:
             rate = np.abs(y3 - predicted) / (t3 - t2)
             self.rate_sum += rate.sum(axis=0)
             self.estimated_steps += len(rate)
+            self.step_sum += float((t3 - t2).sum())
         self.history_t, self.history_y = list(t[-3:]), list(y[-3:])
         np.minimum(self.low, rows[:, self.columns].min(axis=0), out=self.low)
         np.maximum(self.high, rows[:, self.columns].max(axis=0), out=self.high)
         np.maximum(self.peak, np.abs(rows[:, self.columns]).max(axis=0), out=self.peak)
 
-    def global_estimate(self) -> np.ndarray:
-        """Per signal: the mean over the estimated steps of δ/h, times TIME_SCALE, over the
-        signal's range over the whole run (SCALE_FLOOR of its largest magnitude at least)."""
+    def global_estimate(self, step: float | None = None) -> np.ndarray:
+        """Per signal: the mean over the estimated steps of δ/h, times the factor (and the
+        step `step` to the order − 2: a fixed-step run's), over the signal's range over the
+        whole run (SCALE_FLOOR of its largest magnitude at least)."""
         scale = np.maximum(self.high - self.low, SCALE_FLOOR * self.peak)
         scale = np.where(scale > 0, scale, 1.0)
-        return self.rate_sum / max(self.estimated_steps, 1) * TIME_SCALE / scale
+        if step is None:  # an adaptive run's: its mean estimated step
+            step = self.step_sum / max(self.estimated_steps, 1)
+        per_step = self.factor * (step ** (self.order - 2) if self.order != 2 else 1.0)
+        return self.rate_sum / max(self.estimated_steps, 1) * per_step / scale
 
 
 def fixed_step_report(estimator: Estimator, step: float) -> tuple[dict, str | None]:
@@ -188,7 +204,7 @@ def fixed_step_report(estimator: Estimator, step: float) -> tuple[dict, str | No
     would meet it from the global order 2."""
     if estimator.low is None or estimator.estimated_steps == 0 or not estimator.names:
         return {"steps_estimated": 0}, None  # nothing connected: no coupling error
-    relative = estimator.global_estimate()
+    relative = estimator.global_estimate(step)
     worst = int(np.argmax(relative))
     report = {
         "steps_estimated": estimator.estimated_steps,
@@ -199,8 +215,9 @@ def fixed_step_report(estimator: Estimator, step: float) -> tuple[dict, str | No
     }
     warning = None
     if relative[worst] > WARN_FRACTION:
-        # global error ∝ h²: the step meeting the bound, with a margin
-        suggested = _round_down(step * 0.9 * math.sqrt(WARN_FRACTION / relative[worst]))
+        # global error ∝ h^order: the step meeting the bound, with a margin
+        suggested = _round_down(step * 0.9 * (WARN_FRACTION / relative[worst])
+                                ** (1.0 / estimator.order))
         report["suggested_step_s"] = suggested
         warning = (f"estimated coupling error of {estimator.names[worst]} is "
                    f"{100 * relative[worst]:.2g} % of its range (more than "
@@ -259,7 +276,7 @@ class Snapshot:
             s[...] = a
         for inst, state in zip(master.instances.values(), self._states, strict=True):
             self._call(inst, "fmi2GetFMUstate", ctypes.byref(state))
-        self._scalars = (k.steps, k.have_jacobian, master.time, master.steps)
+        self._scalars = (k.steps, k.have_jacobian, k.history, master.time, master.steps)
 
     def restore(self) -> None:
         master, k = self.master, self.master._kernel
@@ -267,7 +284,7 @@ class Snapshot:
             a[...] = s
         for inst, state in zip(master.instances.values(), self._states, strict=True):
             self._call(inst, "fmi2SetFMUstate", state)
-        k.steps, k.have_jacobian, master.time, master.steps = self._scalars
+        k.steps, k.have_jacobian, k.history, master.time, master.steps = self._scalars
 
     def free(self) -> None:
         for inst, state in zip(self.master.instances.values(), self._states, strict=True):
@@ -298,6 +315,11 @@ class Stepper:
             # 2 previous − older' = previous + (previous − older) h / h_last
             self._older[...] = self._previous - (self._previous - self._older) * (
                 h / self.last_step)
+        if master.interpolating_fmus:
+            # the held means' curvature term for unequal steps: the mean over [t, t + h] of
+            # the parabola through the values at t − h_last, t and t + h is
+            # (y + g)/2 − (g − 2 y + older') h / (6 (h + h_last)) with older' as above
+            k.curvature = h / (6.0 * (h + self.last_step))
         if not (1.0 / JACOBIAN_RATIO <= h / self.jacobian_step <= JACOBIAN_RATIO):
             k.have_jacobian = 0
         jacobians = k.jacobians
@@ -425,7 +447,8 @@ def run_adaptive(master: Master, settings: AdaptiveSettings, stop: float, first:
                     rejected = None
                 else:
                     rejected = (t, h, norm)
-                    h *= max(SHRINK, SAFETY * (settings.tolerance / norm) ** (1 / ORDER))
+                    h *= max(SHRINK, SAFETY * (settings.tolerance / norm)
+                             ** (1 / estimator.order))
                 bracket_end = None
                 continue
             rejected = None
@@ -451,7 +474,7 @@ def run_adaptive(master: Master, settings: AdaptiveSettings, stop: float, first:
                 bracket_end = None
             h *= (GROW if not estimator.columns else 1.0) if delta is None else min(
                 GROW, max(SHRINK, SAFETY * (settings.tolerance / max(norm, 1e-300))
-                          ** (1 / ORDER)))
+                          ** (1 / estimator.order)))
     finally:
         snapshot.free()
     return stats
@@ -524,6 +547,9 @@ def estimator_for(master: Master) -> Estimator:
     """The estimator over the master's connected Real outputs (columns of its rows)."""
     recorded = [str(p) for p in master.recorded()]
     names = [str(p) for p in master._flat_outputs]
+    if master.interpolating_fmus:
+        return Estimator(names, [recorded.index(n) + 1 for n in names], order=LINEAR_ORDER,
+                         factor=LINEAR_SCALE)
     return Estimator(names, [recorded.index(n) + 1 for n in names])
 
 
@@ -611,6 +637,7 @@ def advance(system, master: Master, files: list, settings_: AdaptiveSettings, sc
         "discrete": statistics.summary(),
         "format": fmt, "results": str(results_path),
         "real_time_factor": simulated / wall if wall > 0 else None,
+        **master.interpolation_summary(),
         "adaptive": stats.summary(estimator, settings_),
     }
     summary_path.write_text(json.dumps(summary, indent=2))

@@ -56,7 +56,7 @@ from fmpy.fmi2 import fmi2FMUstate
 from .. import safezip
 from ..host import Fmu, Instance, InterfaceError
 from . import kernel
-from .schemes import DEFAULT_SCHEME, SCHEMES
+from .schemes import DEFAULT_INTERPOLATION, DEFAULT_SCHEME, INTERPOLATIONS, SCHEMES
 from .ssp import Port, System, SystemError_, apply_transform
 
 #: How the implicit scheme takes its interface Jacobian (module docstring).
@@ -74,6 +74,11 @@ MAX_ITERATIONS = 12
 #: HERMITE h (ω_n − ω_n+1): 1/6 cancels the second-order frequency error of a spring mode
 #: coupled through held torques (1/12 would be the mean of the cubic Hermite interpolant).
 HERMITE = 1.0 / 6.0
+#: The weight of the cubic Hermite mean itself, (θ_n + θ_n+1)/2 + (h/12)(ω_n − ω_n+1): the
+#: mean of an angle's line over the step (interpolated inputs).
+HERMITE_MEAN = 1.0 / 12.0
+#: Weight of the curvature term of the other held means (step_kernel.h, curvature).
+CURVATURE = 1.0 / 12.0
 #: An interface value beyond this magnitude (in its SI unit) is taken as divergence.
 RUNAWAY = 1e9
 _STATUS = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
@@ -190,12 +195,21 @@ class Master:
 
     def __init__(self, system: System, step: float, scheme: str = DEFAULT_SCHEME,
                  start_values: dict[str, dict[str, float]] | None = None,
-                 jacobian: str = DEFAULT_JACOBIAN) -> None:
+                 jacobian: str = DEFAULT_JACOBIAN,
+                 interpolation: str = DEFAULT_INTERPOLATION) -> None:
         if scheme not in SCHEMES:
             raise ValueError(f"unknown scheme {scheme!r}: one of {', '.join(SCHEMES)}")
         if jacobian not in JACOBIANS:
             raise ValueError(f"unknown jacobian {jacobian!r}: one of {', '.join(JACOBIANS)}")
         self.jacobian = jacobian
+        if interpolation not in INTERPOLATIONS:
+            raise ValueError(f"unknown interpolation {interpolation!r}: one of "
+                             f"{', '.join(INTERPOLATIONS)}")
+        #: The interpolation asked for; `interpolation` is the one run (set up below: "linear"
+        #: falls back to "constant" unless every stepped FMU can interpolate its inputs, and
+        #: `interpolation_note` says why).
+        self.requested_interpolation = self.interpolation = interpolation
+        self.interpolation_note: str | None = None
         if not step > 0:
             raise ValueError(f"communication step must be > 0 s, got {step!r}")
         self.system, self.step_size, self.scheme = system, float(step), scheme
@@ -660,6 +674,57 @@ class Master:
         if self.algebraic_fmus:
             k.algebraic_fmu = ints([int(inst.name in self.algebraic_fmus)
                                     for inst in instances])
+        # linear interpolation (step_kernel.h, set_input_derivatives, curvature): every FMU
+        # the iteration steps that has inputs takes them as lines, or none does
+        #: Components given their inputs as lines over the step (empty: all held).
+        self.interpolating_fmus = []
+        if self.interpolation == "linear":
+            stepped = [inst for inst in instances if inst.name not in self.algebraic_fmus
+                       and self._inputs[inst.name][0].names]
+            unable = [inst.name for inst in stepped if inst.fmi3 or not inst.host.interface
+                      .capabilities("CoSimulation").can_interpolate_inputs]
+            # a stepped FMU's feed-through output would be read at its lines' end, not at
+            # their mean as the scheme needs (step 2 of "The scheme")
+            passing = [inst.name for inst in stepped
+                       if set(self._outputs[inst.name].names) & inst.feedthrough]
+            if self.scheme != "implicit":
+                self.interpolation_note = f"the {self.scheme} scheme holds its inputs"
+            elif unable:
+                self.interpolation_note = (
+                    f"{', '.join(map(repr, unable))} cannot interpolate inputs (FMI 2.0 "
+                    "canInterpolateInputs = false, or FMI 3.0)")
+            elif passing:
+                self.interpolation_note = (
+                    f"{', '.join(map(repr, passing))} has connected outputs that depend "
+                    "directly on its inputs (feed-through), which a line would give at the "
+                    "step's end instead of its mean")
+            else:
+                self.interpolating_fmus = [inst.name for inst in stepped]
+            if self.interpolation_note is not None:
+                self.interpolation = "constant"
+        if self.interpolating_fmus:
+            table = (ctypes.c_void_p * n)(*(
+                address(inst.fmu.dll, "fmi2SetRealInputDerivatives")
+                if inst.name in self.interpolating_fmus else None for inst in instances))
+            keep.append(table)
+            k.set_input_derivatives = ctypes.cast(table, ctypes.c_void_p)
+            k.slope_order = ints(np.ones(n_in))
+            k.in_slope, k.start_out, k.end_out = doubles(n_in), doubles(n_out), doubles(n_out)
+            k.curvature = CURVATURE
+            k.hermite = HERMITE_MEAN  # a line needs the true mean, not the held value's weight
+            k.sens_slope, k.probe_slope = doubles(sum(blocks)), doubles(n_in)
+            k.d_slope, k.d_end_in = doubles(n_in * n_unknowns), doubles(n_in * n_unknowns)
+            k.d_end_out = doubles(n_out * n_unknowns)
+
+    def interpolation_summary(self) -> dict:
+        """The JSON entries of the implicit scheme's input interpolation (none for lockstep):
+        the one run, and why "linear" fell back if it did."""
+        if self.scheme != "implicit":
+            return {}
+        entry: dict = {"interpolation": self.interpolation}
+        if self.interpolation_note:
+            entry["interpolation_fallback"] = self.interpolation_note
+        return entry
 
     # ---- schemes (in step_kernel.c) ------------------------------------------------------
     def advance(self, steps: int, rows: np.ndarray | None = None) -> None:

@@ -27,6 +27,7 @@ from . import observers
 from .master import DEFAULT_SCHEME, DivergenceError, Master
 from .observers import RunResult, plot_signals, result_columns
 from .scenario import Scenario
+from .schemes import DEFAULT_INTERPOLATION, INTERPOLATIONS
 from .ssp import (
     DEFAULT_MAX_STEPS,
     NS,
@@ -149,13 +150,17 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
         engine: str = "gearfmu", strict: bool = False,
         format: str = observers.DEFAULT_FORMAT, tolerance: float | None = None,
         min_step: float | None = None, max_step: float | None = None, mode: str = "cs",
-        rtol: float | None = None, atol: float | None = None) -> RunResult:
+        rtol: float | None = None, atol: float | None = None,
+        interpolation: str | None = None) -> RunResult:
     """Run a system file on `engine` (gearfmu's master; libcosim's or ecos' fixed-step
     lockstep); results every `output_interval` [s] (a whole multiple of the step;
     default: the SSD's, else every step) in `format` ("parquet": <stem>.parquet, or
     "csv": <stem>.csv; read either with observers.read_results). With `tolerance` the
     communication step is error-controlled within [min_step, max_step]
-    (gearfmu.drivetrain.adaptive; results at every accepted step). Raises SystemError_ (bad
+    (gearfmu.drivetrain.adaptive; results at every accepted step). The implicit scheme gives
+    the FMUs their inputs over a step as `interpolation` says (schemes.INTERPOLATIONS;
+    default: "linear" under error control, else schemes.DEFAULT_INTERPOLATION). Raises
+    SystemError_ (bad
     file or setting, more than `max_steps` steps, a stop time that is not a whole number of
     steps, with `strict` an unconnected input: nothing run or written) or DivergenceError
     (after writing what was computed). What the run extracted is removed when it returns
@@ -165,20 +170,35 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
     if format not in observers.FORMATS:
         raise SystemError_(f"unknown result format {format!r}: one of "
                            f"{', '.join(observers.FORMATS)}")
-    _check_mode(mode, engine, rtol, atol, scheme)  # --mode me: gearfmu.drivetrain.strong
+    _check_mode(mode, engine, rtol, atol, scheme, interpolation)
     system = read_system(path)
     try:
         return _run(system, Path(out), step, stop, scheme, plot, progress, output_interval,
                     max_steps, engine, strict, format, (tolerance, min_step, max_step), mode,
-                    rtol, atol)
+                    rtol, atol, interpolation)
     finally:
         system.close()
 
 
 def _check_mode(mode: str, engine: str, rtol: float | None, atol: float | None,
-                scheme: str | None = None) -> None:
-    """--mode and its tolerances, refused in one line before the system is read."""
+                scheme: str | None = None, interpolation: str | None = None) -> None:
+    """--mode, its tolerances and --interpolation, refused in one line before the system is
+    read."""
     from .strong import MODES, check_tolerances
+
+    if interpolation is not None:
+        if interpolation not in INTERPOLATIONS:
+            raise SystemError_(f"unknown interpolation {interpolation!r}: one of "
+                               f"{', '.join(INTERPOLATIONS)}")
+        if mode == "me":
+            raise SystemError_("--interpolation is how a co-simulation gives an FMU its "
+                               "inputs over a step: --mode me has no communication step")
+        if engine != "gearfmu":
+            raise SystemError_(f"--interpolation applies to gearfmu's implicit scheme, not "
+                               f"to {engine}")
+        if scheme is not None and scheme != "implicit":
+            raise SystemError_(f"--interpolation applies to the implicit scheme, not to "
+                               f"--scheme {scheme}")
 
     if mode not in MODES:
         raise SystemError_(f"unknown mode {mode!r}: one of {', '.join(MODES)}")
@@ -198,7 +218,8 @@ def _run(system: System, out: Path, step: float | None, stop: float | None, sche
          max_steps: int, engine: str = "gearfmu", strict: bool = False,
          fmt: str = observers.DEFAULT_FORMAT,
          control: tuple[float | None, ...] = (None, None, None), mode: str = "cs",
-         rtol: float | None = None, atol: float | None = None) -> RunResult:
+         rtol: float | None = None, atol: float | None = None,
+         interpolation: str | None = None) -> RunResult:
     from ..simulate import SimulationError, steps_per_output
     from . import adaptive
 
@@ -261,7 +282,13 @@ def _run(system: System, out: Path, step: float | None, stop: float | None, sche
                           max_steps, rtol, atol, fmt)
     if engine != "gearfmu":
         return _other_engine(system, engine, files, step, stop, chosen, every, steps, fmt)
-    master = Master(system, step, scheme)
+    asked = interpolation
+    if interpolation is None:
+        interpolation = "linear" if adaptive_settings is not None else DEFAULT_INTERPOLATION
+    master = Master(system, step, scheme, interpolation=interpolation)
+    if asked is not None and master.interpolation_note:
+        _warn(f"{system.path}: --interpolation {asked} falls back to constant: "
+              f"{master.interpolation_note}")
     try:
         if adaptive_settings is not None:
             return adaptive.advance(system, master, files, adaptive_settings, scheme, chosen,
@@ -460,6 +487,7 @@ def _advance(system: System, master: Master, files: list[Path], step: float, sch
         "discrete": statistics.summary(),  # docs/cosimulation.md, case 4
         "format": fmt, "results": str(results_path),
         "real_time_factor": simulated / wall if wall > 0 else None,
+        **master.interpolation_summary(),
     }
     summary["error_estimate"], warning = fixed_step_report(estimator, step)
     if warning:

@@ -79,9 +79,10 @@ def state(name: str, k: int, unit: str, description: str, output: str | None = N
     return ContinuousState(name, 900 + 2 * k, 901 + 2 * k, unit, description, output=output)
 
 
-#: The components' C models provide their exact Jacobian (fmu_model.h, directional_derivative).
+#: The components' C models provide their exact Jacobian (fmu_model.h, directional_derivative);
+#: the framework interpolates continuous inputs along their derivatives (fmu_inputs.c).
 CAPABILITIES = Capabilities(provides_directional_derivative=True,
-                            provides_adjoint_derivatives=True)
+                            provides_adjoint_derivatives=True, can_interpolate_inputs=True)
 
 
 def component_table(identifier: str, description: str, variables: list[Variable],

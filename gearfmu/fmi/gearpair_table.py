@@ -301,8 +301,10 @@ GEARPAIR_JACOBIAN = dependencies({
     "E_stored": _FORCE,
     "P_excitation": _EXCITATION,
 })
-#: The native C model provides its exact Jacobian (model.c, directional_derivative).
+#: The native C model provides its exact Jacobian (model.c, directional_derivative); the
+#: framework interpolates continuous inputs along their derivatives (fmu_inputs.c).
 GEARPAIR_CAPABILITIES = Capabilities(provides_directional_derivative=True,
-                                     provides_adjoint_derivatives=True)
+                                     provides_adjoint_derivatives=True,
+                                     can_interpolate_inputs=True)
 GEARPAIR_TABLE = replace(gearpair_table("GearPair"), states=GEARPAIR_STATES, n_event_indicators=5,
                          capabilities=GEARPAIR_CAPABILITIES)

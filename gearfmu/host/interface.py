@@ -140,6 +140,8 @@ class Capabilities:
     provides_directional_derivative: bool = False
     can_handle_variable_communication_step_size: bool = False  # CS only
     needs_execution_tool: bool = False
+    #: FMI 2.0 CS only: fmi2SetRealInputDerivatives has an effect (FMI 3.0 has no such call)
+    can_interpolate_inputs: bool = False
 
 
 def _capabilities(kind, directional: bool | None = None) -> Capabilities | None:
@@ -149,7 +151,8 @@ def _capabilities(kind, directional: bool | None = None) -> Capabilities | None:
         kind.modelIdentifier, bool(kind.canGetAndSetFMUstate), bool(kind.canSerializeFMUstate),
         bool(kind.providesDirectionalDerivative) if directional is None else directional,
         bool(getattr(kind, "canHandleVariableCommunicationStepSize", False)),
-        bool(kind.needsExecutionTool))
+        bool(kind.needsExecutionTool),
+        bool(getattr(kind, "canInterpolateInputs", False)))
 
 
 def _fmi3_directional(path: Path) -> dict[str, bool]:

@@ -1,6 +1,6 @@
 """Serialised FMU states under the sanitizers: the FMU's sources/ compiled with
 AddressSanitizer and UBSan (no recovery: the first report aborts the process) into a shared
-library that c_host/state_driver.c drives; the state layout of fmu_state.c (version 2) read
+library that c_host/state_driver.c drives; the state layout of fmu_state.c (version 3) read
 and written independently of the FMU, with zlib.crc32 for the checksum, so that a crafted
 state reaches the value checks. A library of test_state_integrity.py and of
 scripts/robustness_report.py."""
@@ -77,6 +77,7 @@ class State:
     y: list[float]
     modes: list[int]
     v: list[float]
+    slope: list[float]  # the inputs' derivatives (fmi2SetRealInputDerivatives), version 3
 
     @classmethod
     def parse(cls, data: bytes) -> State:
@@ -90,13 +91,16 @@ class State:
         modes = list(struct.unpack_from(f"={n_modes}i", data, offset))
         offset += 4 * n_modes
         v = list(struct.unpack_from(f"={n_vars}d", data, offset))
+        offset += 8 * n_vars
+        slope = list(struct.unpack_from(f"={n_vars}d", data, offset))
         assert offset + 8 * n_vars + 4 == len(data)
-        return cls(header, y, modes, v)
+        return cls(header, y, modes, v, slope)
 
     def to_bytes(self) -> bytes:
         body = (HEADER.pack(*self.header) + struct.pack(f"={len(self.y)}d", *self.y)
                 + struct.pack(f"={len(self.modes)}i", *self.modes)
-                + struct.pack(f"={len(self.v)}d", *self.v))
+                + struct.pack(f"={len(self.v)}d", *self.v)
+                + struct.pack(f"={len(self.slope)}d", *self.slope))
         return body + struct.pack("=I", zlib.crc32(body))
 
 
@@ -117,15 +121,19 @@ def hostile_variants(valid: bytes, seed: int, n: int) -> list[bytes]:
 
     variants = []
     for _ in range(n):
-        state = State(list(base.header), list(base.y), list(base.modes), list(base.v))
+        state = State(list(base.header), list(base.y), list(base.modes), list(base.v),
+                      list(base.slope))
         for _ in range(rng.choice((1, 1, 2))):
             where = rng.random()
             if where < 0.4 and state.y:
                 i = rng.randrange(len(state.y))
                 state.y[i] = hostile(state.y[i])
-            elif where < 0.8:
+            elif where < 0.75:
                 i = rng.randrange(len(state.v))
                 state.v[i] = hostile(state.v[i])
+            elif where < 0.8:  # an input's derivative, or one where none may be
+                i = rng.randrange(len(state.slope))
+                state.slope[i] = hostile(1.0)
             elif where < 0.9:
                 i = rng.choice(times)
                 state.header[i] = hostile(state.header[i])
@@ -161,8 +169,9 @@ def load_states(fmu: SanitizedFmu, files: list[Path]) -> list[dict[str, str]]:
 
 
 def crafted(valid: bytes, **changes) -> bytes:
-    """The valid state with fields, values (by variable name), states y<i> or modes m<i>
-    changed (a callable changes the old value), and a correct checksum."""
+    """The valid state with fields, values (by variable name), input derivatives (d_<name>),
+    states y<i> or modes m<i> changed (a callable changes the old value), and a correct
+    checksum."""
     from gearfmu.fmi.gearpair_table import GEARPAIR_TABLE as TABLE
 
     state = State.parse(valid)
@@ -175,6 +184,8 @@ def crafted(valid: bytes, **changes) -> bytes:
             state.y[int(key[1:])] = value
         elif re.fullmatch(r"m\d", key):
             state.modes[int(key[1:])] = value
+        elif key.startswith("d_"):
+            state.slope[TABLE.index_of(key[2:])] = value
         else:
             state.v[TABLE.index_of(key)] = value
     return state.to_bytes()
@@ -194,6 +205,8 @@ BAD_STATES = [
     ("a<r_p+r_g (cross check)", {"a": 0.1}),
     ("k_1=k_3=0.9 (cross check)", {"k_1": 0.9, "k_3": 0.9}),
     ("output=nan", {"x": math.nan}),
+    ("dT_p/dt=nan", {"d_T_p": math.nan}), ("dT_g/dt=-inf", {"d_T_g": -math.inf}),
+    ("derivative of an output", {"d_x": 1.0}), ("derivative of a parameter", {"d_k_av": 1.0}),
     ("t=nan", {"t": math.nan}), ("t=inf", {"t": math.inf}), ("t0=nan", {"t0": math.nan}),
     ("t<t0", {"t0": 1.0}), ("tolerance=nan", {"tolerance": math.nan}),
     ("tolerance=0", {"tolerance": 0.0}), ("h=-1", {"h": -1.0}), ("h=inf", {"h": math.inf}),

@@ -73,18 +73,24 @@ def test_every_contact_switch_is_bracketed_within_the_event_tolerance(controlled
     assert {round(t, 12) for t in switched} == ends
 
 
-def test_the_error_falls_with_the_tolerance_at_the_documented_order(folder: Path,
-                                                                   tmp_path: Path) -> None:
-    """Before the first contact loss (4.7 ms): one decade of TOL, one decade of error."""
+@pytest.mark.parametrize("interpolation, tolerances", [
+    ("constant", (1e-4, 1e-5)), ("linear", (1e-2, 1e-4))])
+def test_the_error_falls_with_the_tolerance_at_the_documented_order(
+        folder: Path, tmp_path: Path, interpolation: str, tolerances: tuple) -> None:
+    """Before the first contact loss (4.7 ms): one decade of TOL, one decade of error (with
+    lines over the step over two decades: its estimate is conservative, the errors at TOL
+    1e-5 reach the FMUs' own tolerance)."""
     errors = {}
-    for tol in (1e-4, 1e-5):
+    for tol in tolerances:
         run = runner.run(folder, tmp_path / f"{tol:g}", stop=0.004, progress=False,
-                         tolerance=tol)
+                         tolerance=tol, interpolation=interpolation)
+        assert json.loads(run.summary.read_text())["interpolation"] == interpolation
         ref = reference.simulate(RIG, 0.004, run.time)
         errors[tol] = {n: _error(run, ref, n) for n in SIGNALS}
         assert max(errors[tol].values()) < tol  # TOL bounds the error relative to the range
+    decades = math.log10(tolerances[0] / tolerances[1])
     for name in SIGNALS:
-        order = math.log10(errors[1e-4][name] / errors[1e-5][name])
+        order = math.log10(errors[tolerances[0]][name] / errors[tolerances[1]][name]) / decades
         assert 0.8 < order < 1.2, (name, order, errors)
 
 

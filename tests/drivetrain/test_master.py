@@ -33,11 +33,12 @@ ORDER_STEPS = (5e-5, 2.5e-5)
 
 
 @pytest.fixture(scope="module")
-def smooth_runs(tmp_path_factory) -> dict[float, runner.RunResult]:
+def smooth_runs(tmp_path_factory) -> dict[tuple[str, float], runner.RunResult]:
     tmp = tmp_path_factory.mktemp("smooth")
     folder = case_folder(tmp, "smooth", SMOOTH_RIG)
-    return {h: runner.run(folder, tmp / f"h{h:g}", step=h, stop=STOP, progress=False)
-            for h in ORDER_STEPS}
+    return {(kind, h): runner.run(folder, tmp / f"{kind}{h:g}", step=h, stop=STOP,
+                                  progress=False, interpolation=kind)
+            for kind in ("constant", "linear") for h in ORDER_STEPS}
 
 
 def _errors(run: runner.RunResult, stop: float,
@@ -64,10 +65,18 @@ def test_stiff_rig_within_one_percent_of_the_reference_over_half_a_second(rig: P
 
 
 def test_case6_halving_the_step_converges_at_the_designed_second_order(smooth_runs) -> None:
-    coarse, fine = (_errors(smooth_runs[h], STOP, SMOOTH_RIG) for h in ORDER_STEPS)
+    """Held inputs: order 2 (docs/cosimulation.md, "Why this rule"); lines over the step
+    (the default): higher, and below the held error at each step."""
+    errors = {key: _errors(run, STOP, SMOOTH_RIG) for key, run in smooth_runs.items()}
     for name in SIGNALS:
-        order = np.log2(coarse[name] / fine[name])
-        assert 1.7 <= order <= 2.3, (name, order, coarse[name], fine[name])
+        coarse, fine = (errors["constant", h][name] for h in ORDER_STEPS)
+        order = np.log2(coarse / fine)
+        assert 1.7 <= order <= 2.3, (name, order, coarse, fine)
+        line_coarse, line_fine = (errors["linear", h][name] for h in ORDER_STEPS)
+        line_order = np.log2(line_coarse / line_fine)
+        # measured: order 2.4-2.5, 13-18 times below the held error
+        assert line_order >= 2.2, (name, line_order, line_coarse, line_fine)
+        assert line_coarse < 0.2 * coarse and line_fine < 0.2 * fine, (name, line_fine, fine)
 
 
 def test_lockstep_divergence_is_reported_with_results_so_far(rig: Path, tmp_path: Path,

@@ -27,7 +27,10 @@ def rig(tmp_path_factory) -> Path:
 
 
 def _rows(folder: Path, steps: int, jacobian: str, algebraic: bool) -> tuple[np.ndarray, list]:
-    m = master.Master(ssp.read_system(folder), STEP, "implicit", jacobian=jacobian)
+    # held inputs: with lines the shafts' end values feed their consumers' slopes, which
+    # the former way (no algebraic FMU) cannot give
+    m = master.Master(ssp.read_system(folder), STEP, "implicit", jacobian=jacobian,
+                      interpolation="constant")
     try:
         if not algebraic:
             m._kernel.algebraic_fmu = None

@@ -24,13 +24,14 @@ def rigs(tmp_path_factory) -> dict[str, Path]:
             for name in ("case1_dyno_alpha1", "stiff_rig")}
 
 
-def jacobian_at(folder: Path, jacobian: str, warmup: int = 20
-                ) -> tuple[np.ndarray, master.Master, int]:
+def jacobian_at(folder: Path, jacobian: str, warmup: int = 20,
+                interpolation: str = "linear") -> tuple[np.ndarray, master.Master, int]:
     """dG/dg taken afresh at the first iteration of step warmup + 1 (from the kernel's LU
     factors: P A = L U, A = dG/dg - I), and how many Jacobians that step took. (Not at the
     first step: there the guess equals the start, so the differences through passes take
     their steps from a round-off floor, 1e-13 rad for an angle at 0, and are noise.)"""
-    m = master.Master(ssp.read_system(folder), STEP, "implicit", jacobian=jacobian)
+    m = master.Master(ssp.read_system(folder), STEP, "implicit", jacobian=jacobian,
+                      interpolation=interpolation)
     try:
         m.advance(warmup)
         before = m.jacobians
@@ -49,13 +50,19 @@ def jacobian_at(folder: Path, jacobian: str, warmup: int = 20
     return a + np.eye(n), m, taken
 
 
+@pytest.mark.parametrize("interpolation", ["constant", "linear"])
 @pytest.mark.parametrize("rig", ["case1_dyno_alpha1", "stiff_rig"])
-def test_chained_jacobian_equals_differences_through_passes(rigs, rig: str) -> None:
-    reference, _, taken = jacobian_at(rigs[rig], "passes")
+def test_chained_jacobian_equals_differences_through_passes(rigs, rig: str,
+                                                            interpolation: str) -> None:
+    """With lines over the step the chain also holds each slope's dependence on g (through
+    the shafts' end values) and the FMUs' sensitivity to their inputs' slopes, one more
+    rolled-back doStep per input."""
+    reference, _, taken = jacobian_at(rigs[rig], "passes", interpolation=interpolation)
     assert taken == 1
     scale = np.max(np.abs(reference))
+    per_input = 2 if interpolation == "linear" else 1  # doSteps per stepped FMU input
     for jacobian in ("differences", "directional"):
-        chained, m, taken = jacobian_at(rigs[rig], jacobian)
+        chained, m, taken = jacobian_at(rigs[rig], jacobian, interpolation=interpolation)
         assert taken == 1
         # the differences through passes carry their own truncation error (steps of 1e-4 of
         # what a step changes): measured 2.5e-6 (case 1) and 8e-8 (stiff rig) of the largest
@@ -64,32 +71,39 @@ def test_chained_jacobian_equals_differences_through_passes(rigs, rig: str) -> N
         if jacobian == "directional":
             assert sorted(m.exact_fmus) == ["shaft_in", "shaft_out"]
             # per Jacobian: the 4 inputs of each shaft; motor T_shaft, gear T_p, T_g, load T_shaft
-            assert (m.directional_calls, m.sensitivity_steps) == (8 * m.jacobians,
-                                                                  4 * m.jacobians)
+            assert (m.directional_calls, m.sensitivity_steps) == (
+                8 * m.jacobians, 4 * per_input * m.jacobians)
         else:  # the shafts are algebraic (master.algebraic_fmus): differenced without a step
             assert sorted(m.algebraic_fmus) == ["shaft_in", "shaft_out"]
-            assert (m.directional_calls, m.sensitivity_steps) == (0, 4 * m.jacobians)
+            assert (m.directional_calls, m.sensitivity_steps) == (
+                0, 4 * per_input * m.jacobians)
 
 
-def test_runs_agree_and_the_refresh_is_cheaper(rigs) -> None:
+@pytest.mark.parametrize("interpolation", ["constant", "linear"])
+def test_runs_agree_and_the_refresh_is_cheaper(rigs, interpolation: str) -> None:
     """0.02 s of the case-1 rig with each Jacobian: the same result to within the interface
     tolerance's effect (RTOL of what a step changes), and a refresh costs 40 FMU doSteps by
     passes (8 unknowns x 5 FMUs) and 4 chained (the motor's, gear's and load's inputs; the
     shafts' sensitivities from their directional derivatives, or by differences of their
-    outputs at perturbed inputs without a step: they are algebraic)."""
+    outputs at perturbed inputs without a step: they are algebraic), 8 with the inputs'
+    slopes."""
     steps = 200
     rows = {}
+    per_input = 2 if interpolation == "linear" else 1
     for jacobian in master.JACOBIANS:
         m = master.Master(ssp.read_system(rigs["case1_dyno_alpha1"]), STEP, "implicit",
-                          jacobian=jacobian)
+                          jacobian=jacobian, interpolation=interpolation)
         try:
             rows[jacobian] = np.empty((steps, m.row_length))
             m.advance(steps, rows[jacobian])
         finally:
             m.close()
         per_refresh = m.sensitivity_steps / m.jacobians
-        assert per_refresh == {"passes": 0, "differences": 4, "directional": 4}[jacobian]
-        assert m.iterations / steps < 2.2
+        assert per_refresh == {"passes": 0, "differences": 4 * per_input,
+                               "directional": 4 * per_input}[jacobian]
+        # lines over the step: a kept Jacobian ages faster (a third pass in 64 % of the
+        # steps; one taken afresh every step gives 2.0, at 8 doSteps a refresh)
+        assert m.iterations / steps < (2.2 if interpolation == "constant" else 2.8)
     span = np.ptp(rows["passes"][:, 1:], axis=0)
     moving = span > 0
     for jacobian in ("differences", "directional"):

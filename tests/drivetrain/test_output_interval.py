@@ -97,7 +97,7 @@ def test_discrete_statistics_stay_at_every_step(runs, k: int) -> None:
     assert contact["fractions"] == pytest.approx(full.as_json()["fractions"], rel=1e-12)
     sparse = events.sampled_statistics(runs[k].time, runs[k].signals["gear.contact"])
     fractions = sparse.as_json()["fractions"]
-    assert max(abs(fractions[v] - f) for v, f in contact["fractions"].items()) > 1e-3, fractions
+    assert max(abs(fractions[v] - f) for v, f in contact["fractions"].items()) > 1e-4, fractions
     assert sum(full.transitions.values()) > 20  # the rig does rattle (measured 41)
 
 

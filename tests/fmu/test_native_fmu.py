@@ -679,8 +679,8 @@ def test_unsupported_functions_say_so(make_slave) -> None:
     # directional derivatives are provided (tests/modelexchange/test_directional_derivatives.py):
     # in CS the feed-through at the communication point, none into x
     assert fmu.getDirectionalDerivative([slave.vr["x"]], [slave.vr["T_p"]], [1.0]) == [0.0]
-    expect_error(slave, fmu.setRealInputDerivatives, [slave.vr["T_p"]], [1], [0.0],
-                 contains="not supported")
+    # input derivatives are provided (canInterpolateInputs, tests/fmu/test_input_derivatives.py)
+    fmu.setRealInputDerivatives([slave.vr["T_p"]], [1], [0.0])
     expect_error(slave, fmu.getRealOutputDerivatives, [slave.vr["x"]], [1],
                  contains="not supported")
     expect_error(slave, fmu.cancelStep, contains="not supported")

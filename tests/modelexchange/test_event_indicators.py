@@ -333,7 +333,8 @@ def test_declared_ranges_refuse_values_without_finite_results(dirs, model: str, 
         fmu.freeInstance()
 
 
-#: The layout of a serialised state (fmu_state.c, version 2): header, y, modes, v, CRC-32.
+#: The layout of a serialised state (fmu_state.c, version 3): header, y, modes, v, the inputs'
+#: derivatives, CRC-32.
 _STATE_HEADER = struct.Struct("=8sII64sIII4i4d")
 
 
@@ -341,7 +342,7 @@ def _crafted(data: bytes, index: int, value: float) -> bytes:
     """The serialised state with v[index] = value and a correct checksum."""
     n_vars, n_states, n_modes = _STATE_HEADER.unpack_from(data)[4:7]
     offset = _STATE_HEADER.size + 8 * n_states + 4 * n_modes + 8 * index
-    assert offset + 8 * (n_vars - index) + 4 == len(data)
+    assert offset + 8 * (2 * n_vars - index) + 4 == len(data)
     body = data[:offset] + struct.pack("=d", value) + data[offset + 8:-4]
     return body + struct.pack("=I", zlib.crc32(body))
 

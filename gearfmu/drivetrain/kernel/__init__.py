@@ -36,7 +36,7 @@ SCHEME_CODES = {"jacobi": 0, "gauss-seidel": 1, "implicit": 2}
 #: gk_system.jacobian_mode: how the implicit scheme takes its interface Jacobian
 JACOBIAN_MODES = {"passes": 0, "chained": 1}
 (OK, DO_STEP, GET_REAL, SET_REAL, GET_STATE, SET_STATE, GET_INTEGER, NOT_CONVERGED, RUNAWAY,
- DIRECTIONAL, NOT_ALGEBRAIC) = range(11)
+ DIRECTIONAL, NOT_ALGEBRAIC, SET_DERIVATIVES) = range(12)
 #: What the kernel times (gk_system.profile): nothing, doStep (the default), every FMI call.
 TIMING = {"none": -1, "dostep": 0, "calls": 1}
 #: The FMI calls other than doStep the kernel times when profiling (gk_call).
@@ -45,7 +45,8 @@ TIMED_CALLS = ("fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2SetReal", "fmi2GetReal
 #: The FMI call of each failure code that is a failed call.
 FAILED_CALL = {DO_STEP: "fmi2DoStep", GET_REAL: "fmi2GetReal", SET_REAL: "fmi2SetReal",
                GET_STATE: "fmi2GetFMUstate", SET_STATE: "fmi2SetFMUstate",
-               GET_INTEGER: "fmi2GetInteger", DIRECTIONAL: "fmi2GetDirectionalDerivative"}
+               GET_INTEGER: "fmi2GetInteger", DIRECTIONAL: "fmi2GetDirectionalDerivative",
+               SET_DERIVATIVES: "fmi2SetRealInputDerivatives"}
 #: The constants of step_kernel.h this module uses, by their C names (checked at build time
 #: by layout_check, like the structures).
 C_CONSTANTS = {
@@ -54,7 +55,7 @@ C_CONSTANTS = {
     "GK_GET_REAL": GET_REAL, "GK_SET_REAL": SET_REAL, "GK_GET_STATE": GET_STATE,
     "GK_SET_STATE": SET_STATE, "GK_GET_INTEGER": GET_INTEGER,
     "GK_NOT_CONVERGED": NOT_CONVERGED, "GK_RUNAWAY": RUNAWAY, "GK_DIRECTIONAL": DIRECTIONAL,
-    "GK_NOT_ALGEBRAIC": NOT_ALGEBRAIC,
+    "GK_NOT_ALGEBRAIC": NOT_ALGEBRAIC, "GK_SET_DERIVATIVES": SET_DERIVATIVES,
     "GK_CALLS": len(TIMED_CALLS),
 }
 
@@ -96,6 +97,10 @@ class KernelSystem(ctypes.Structure):
         ("base_out", _pd), ("directional_calls", ctypes.c_longlong),
         ("sensitivity_steps", ctypes.c_longlong),
         ("in_factor", _pd), ("in_offset", _pd), ("algebraic_fmu", _pi),
+        ("set_input_derivatives", _p), ("slope_order", _pi), ("in_slope", _pd),
+        ("start_out", _pd), ("end_out", _pd), ("curvature", ctypes.c_double),
+        ("history", ctypes.c_int), ("sens_slope", _pd), ("d_slope", _pd), ("d_end_in", _pd),
+        ("d_end_out", _pd), ("probe_slope", _pd),
     ]
 
 

@@ -39,9 +39,8 @@ static double current_time(const gk_system *s) {
 /* Set the inputs of FMU f: one driven by unknown k takes unknowns[k] (or, with unknowns
  * NULL, the output the unknown stands for), one driven by a feed-through output takes
  * outputs[...] (the connected outputs, current or frozen at the start of the step). */
-static int set_inputs(gk_system *s, int f, const double *unknowns, const double *outputs) {
+static void fill_inputs(gk_system *s, int f, const double *unknowns, const double *outputs) {
     int first = s->in_start[f], count = s->in_start[f + 1] - first;
-    if (count == 0) return GK_OK;
     for (int k = first; k < first + count; k++) {
         int source = s->in_source[k];
         double value = source < 0 ? outputs[-1 - source]
@@ -50,6 +49,12 @@ static int set_inputs(gk_system *s, int f, const double *unknowns, const double 
         /* a connection's unit conversion / ssc:LinearTransformation (NULL: none at all) */
         s->in_values[k] = s->in_factor ? s->in_factor[k] * value + s->in_offset[k] : value;
     }
+}
+
+static int set_inputs(gk_system *s, int f, const double *unknowns, const double *outputs) {
+    int first = s->in_start[f], count = s->in_start[f + 1] - first;
+    if (count == 0) return GK_OK;
+    fill_inputs(s, f, unknowns, outputs);
     double began = tic(s);
     fmi2Status status = s->set_real[f](s->components[f], s->in_vr + first, (size_t)count,
                                        s->in_values + first);
@@ -57,14 +62,51 @@ static int set_inputs(gk_system *s, int f, const double *unknowns, const double 
     return status > fmi2Warning ? fail(s, GK_SET_REAL, f, status) : GK_OK;
 }
 
-static int read_outputs(gk_system *s, int f) {
+/* FMU f's connected outputs into `into` (indexed like out_values). */
+static int read_outputs_into(gk_system *s, int f, double *into) {
     int first = s->out_start[f], count = s->out_start[f + 1] - first;
     if (count == 0) return GK_OK;
     double began = tic(s);
     fmi2Status status = s->get_real[f](s->components[f], s->out_vr + first, (size_t)count,
-                                       s->out_values + first);
+                                       into + first);
     toc(s, GK_T_GET_REAL, began);
     return status > fmi2Warning ? fail(s, GK_GET_REAL, f, status) : GK_OK;
+}
+
+static int read_outputs(gk_system *s, int f) { return read_outputs_into(s, f, s->out_values); }
+
+/* Whether FMU f takes its inputs as lines over the step (step_kernel.h). */
+static int interpolates(const gk_system *s, int f) {
+    return s->set_input_derivatives != NULL && s->set_input_derivatives[f] != NULL;
+}
+
+/* FMU f's inputs as lines over the step for the end values `guess` (step_kernel.h): the held
+ * values (in_values, from fill_inputs) moved to the lines' starts, set with the slopes. */
+static int set_slopes(gk_system *s, int f, const double *guess) {
+    int first = s->in_start[f], count = s->in_start[f + 1] - first;
+    if (count == 0) return GK_OK;
+    for (int k = first; k < first + count; k++) {
+        int source = s->in_source[k];
+        double change = 0.0;
+        if (source >= 0) {
+            if (!s->unknown_direct[source]) change = guess[source] - s->previous[source];
+        } else if (s->algebraic_fmu != NULL) {
+            int o = -1 - source, owner = 0;
+            while (s->out_start[owner + 1] <= o) owner++;
+            if (s->algebraic_fmu[owner]) change = s->end_out[o] - s->start_out[o];
+        }
+        if (s->in_factor) change *= s->in_factor[k];
+        s->in_slope[k] = change / s->step;
+        s->in_values[k] -= 0.5 * change;
+    }
+    double began = tic(s);
+    fmi2Status status = s->set_real[f](s->components[f], s->in_vr + first, (size_t)count,
+                                       s->in_values + first);
+    toc(s, GK_T_SET_REAL, began);
+    if (status > fmi2Warning) return fail(s, GK_SET_REAL, f, status);
+    status = s->set_input_derivatives[f](s->components[f], s->in_vr + first, (size_t)count,
+                                         s->slope_order + first, s->in_slope + first);
+    return status > fmi2Warning ? fail(s, GK_SET_DERIVATIVES, f, status) : GK_OK;
 }
 
 static int do_step(gk_system *s, int f) {
@@ -107,22 +149,34 @@ static int gauss_seidel_step(gk_system *s) {
 }
 
 /* ---- implicit -------------------------------------------------------------------------- */
+/* The weight of the held means' curvature term (step_kernel.h): 0 without a history. */
+static double curved(const gk_system *s) { return s->history >= 1 ? s->curvature : 0.0; }
+
 /* One sweep over the step from the saved states (with rollback) holding every input driven
  * by a state output at the Hermite-corrected mean of the step for the end values `guess`;
  * the end values it produces go to `out`. */
 static int interface_pass(gk_system *s, const double *guess, int rollback, double *out) {
     s->passes++;
-    for (int k = 0; k < s->n_unknowns; k++) s->mean[k] = 0.5 * (s->previous[k] + guess[k]);
+    double curvature = curved(s);
+    for (int k = 0; k < s->n_unknowns; k++)
+        s->mean[k] = 0.5 * (s->previous[k] + guess[k])
+                     - curvature * (guess[k] - 2.0 * s->previous[k] + s->older[k]);
     for (int p = 0; p < s->n_pairs; p++) {
         int i = s->pair_angle[p], j = s->pair_speed[p];
-        s->mean[i] += s->hermite * s->step * (s->previous[j] - guess[j]);
+        s->mean[i] = 0.5 * (s->previous[i] + guess[i])
+                     + s->hermite * s->step * (s->previous[j] - guess[j]);
     }
     for (int k = 0; k < s->n_unknowns; k++)
         if (s->unknown_direct[k]) s->mean[k] = guess[k];
     for (int i = 0; i < s->n_fmus; i++) {
         int f = s->order[i];
         if (algebraic(s, f)) {  /* its outputs at these inputs, no step (step_kernel.h) */
-            int rc = set_inputs(s, f, s->mean, s->out_values);
+            int rc = GK_OK;
+            if (s->set_input_derivatives != NULL) {  /* first at the step's end values */
+                rc = set_inputs(s, f, guess, s->end_out);
+                if (rc == GK_OK) rc = read_outputs_into(s, f, s->end_out);
+            }
+            if (rc == GK_OK) rc = set_inputs(s, f, s->mean, s->out_values);
             if (rc == GK_OK) rc = read_outputs(s, f);
             if (rc != GK_OK) return rc;
             continue;
@@ -133,7 +187,13 @@ static int interface_pass(gk_system *s, const double *guess, int rollback, doubl
             toc(s, GK_T_SET_STATE, began);
             if (status > fmi2Warning) return fail(s, GK_SET_STATE, f, status);
         }
-        int rc = set_inputs(s, f, s->mean, s->out_values);
+        int rc;
+        if (interpolates(s, f)) {
+            fill_inputs(s, f, s->mean, s->out_values);
+            rc = set_slopes(s, f, guess);
+        } else {
+            rc = set_inputs(s, f, s->mean, s->out_values);
+        }
         if (rc == GK_OK) rc = do_step(s, f);
         if (rc != GK_OK) return rc;
     }
@@ -216,6 +276,11 @@ static int step_sensitivity(gk_system *s, int f) {
         status = s->set_real[f](s->components[f], s->in_vr + i0, (size_t)n_in, s->in_values + i0);
         toc(s, GK_T_SET_REAL, began);
         if (status > fmi2Warning) return fail(s, GK_SET_REAL, f, status);
+        if (interpolates(s, f)) {  /* the restored state holds the previous step's slopes */
+            status = s->set_input_derivatives[f](s->components[f], s->in_vr + i0, (size_t)n_in,
+                                                 s->slope_order + i0, s->in_slope + i0);
+            if (status > fmi2Warning) return fail(s, GK_SET_DERIVATIVES, f, status);
+        }
         int rc;
         if (algebraic(s, f)) {
             rc = read_outputs(s, f);
@@ -227,10 +292,87 @@ static int step_sensitivity(gk_system *s, int f) {
         for (int r = 0; r < n_out; r++)
             sens[r * n_in + l] = (s->out_values[o0 + r] - s->base_out[o0 + r]) / delta;
     }
+    if (interpolates(s, f)) {  /* and of each input's slope, its line's start kept */
+        double *sens_slope = s->sens_slope + s->sens_start[f];
+        double *slope = s->probe_slope;
+        for (int l = 0; l < n_in; l++) {
+            double began = tic(s);
+            fmi2Status status = s->set_state[f](s->components[f], s->states[f]);
+            toc(s, GK_T_SET_STATE, began);
+            if (status > fmi2Warning) return fail(s, GK_SET_STATE, f, status);
+            status = s->set_real[f](s->components[f], s->in_vr + i0, (size_t)n_in,
+                                    s->base_in + i0);
+            if (status > fmi2Warning) return fail(s, GK_SET_REAL, f, status);
+            memcpy(slope, s->in_slope + i0, (size_t)n_in * sizeof(double));
+            double v = slope[l], delta = 1e-6 * (fabs(v) + fabs(s->base_in[i0 + l]) / s->step)
+                                         + 1e-9;
+            slope[l] = v + delta;
+            delta = slope[l] - v;
+            status = s->set_input_derivatives[f](s->components[f], s->in_vr + i0, (size_t)n_in,
+                                                 s->slope_order + i0, slope);
+            if (status > fmi2Warning) return fail(s, GK_SET_DERIVATIVES, f, status);
+            s->sensitivity_steps++;
+            int rc = do_step(s, f);
+            if (rc != GK_OK) return rc;
+            for (int r = 0; r < n_out; r++)
+                sens_slope[r * n_in + l] = (s->out_values[o0 + r] - s->base_out[o0 + r]) / delta;
+        }
+    }
     /* the pass's values back (the next pass rolls every FMU back and sets its inputs) */
     memcpy(s->in_values + i0, s->base_in + i0, (size_t)n_in * sizeof(double));
     memcpy(s->out_values + o0, s->base_out + o0, (size_t)n_out * sizeof(double));
     return GK_OK;
+}
+
+/* The FMU owning connected output o. */
+static int owner_of(const gk_system *s, int o) {
+    int f = 0;
+    while (s->out_start[f + 1] <= o) f++;
+    return f;
+}
+
+/* With interpolated inputs, the chain of the slopes (set_slopes): d_end_out, the algebraic
+ * FMUs' outputs at the end values, chained through them in dependency order (their inputs:
+ * g itself, or an upstream algebraic FMU's end outputs); then d_slope of every input. */
+static void slope_chain(gk_system *s) {
+    int n = s->n_unknowns;
+    for (int i = 0; i < s->n_fmus; i++) {
+        int f = s->order[i];
+        if (!algebraic(s, f)) continue;
+        int i0 = s->in_start[f], ni = s->in_start[f + 1] - i0;
+        int o0 = s->out_start[f], no = s->out_start[f + 1] - o0;
+        for (int k = i0; k < i0 + ni; k++) {
+            double *row = s->d_end_in + (size_t)k * n;
+            int source = s->in_source[k];
+            memset(row, 0, (size_t)n * sizeof(double));
+            if (source >= 0) row[source] = 1.0;
+            else if (algebraic(s, owner_of(s, -1 - source)))
+                memcpy(row, s->d_end_out + (size_t)(-1 - source) * n, (size_t)n * sizeof(double));
+            if (s->in_factor)
+                for (int j = 0; j < n; j++) row[j] *= s->in_factor[k];
+        }
+        const double *sens = s->sens + s->sens_start[f];
+        for (int r = 0; r < no; r++) {
+            double *row = s->d_end_out + (size_t)(o0 + r) * n;
+            memset(row, 0, (size_t)n * sizeof(double));
+            for (int l = 0; l < ni; l++)
+                for (int j = 0; j < n; j++)
+                    row[j] += sens[r * ni + l] * s->d_end_in[(size_t)(i0 + l) * n + j];
+        }
+    }
+    for (int k = 0; k < s->in_start[s->n_fmus]; k++) {  /* as set_slopes forms them */
+        double *row = s->d_slope + (size_t)k * n;
+        int source = s->in_source[k];
+        memset(row, 0, (size_t)n * sizeof(double));
+        if (source >= 0) {
+            if (!s->unknown_direct[source]) row[source] = 1.0 / s->step;
+        } else if (algebraic(s, owner_of(s, -1 - source))) {
+            const double *end = s->d_end_out + (size_t)(-1 - source) * n;
+            for (int j = 0; j < n; j++) row[j] = end[j] / s->step;
+        }
+        if (s->in_factor)
+            for (int j = 0; j < n; j++) row[j] *= s->in_factor[k];
+    }
 }
 
 /* d G/dg chained over the connections (jacobian_mode 1): an input driven by unknown k is held
@@ -244,6 +386,7 @@ static int chained_jacobian(gk_system *s) {
         int rc = step_sensitivity(s, f);
         if (rc != GK_OK) return rc;
     }
+    if (s->set_input_derivatives != NULL) slope_chain(s);
     for (int i = 0; i < s->n_fmus; i++) {
         int f = s->order[i], i0 = s->in_start[f], ni = s->in_start[f + 1] - i0;
         int o0 = s->out_start[f], no = s->out_start[f + 1] - o0;
@@ -257,16 +400,20 @@ static int chained_jacobian(gk_system *s) {
                 if (s->unknown_direct[source]) {  /* held as it is (interface_pass) */
                     row[source] = 1.0;
                 } else {
-                    row[source] = 0.5;
+                    int angle = 0;
                     for (int p = 0; p < s->n_pairs; p++)
-                        if (s->pair_angle[p] == source)
+                        if (s->pair_angle[p] == source) {
                             row[s->pair_speed[p]] -= s->hermite * s->step;
+                            angle = 1;
+                        }
+                    row[source] = angle ? 0.5 : 0.5 - curved(s);
                 }
             }
             if (s->in_factor)  /* the input is factor * source + offset (set_inputs) */
                 for (int j = 0; j < n; j++) row[j] *= s->in_factor[k];
         }
         const double *sens = s->sens + s->sens_start[f];
+        const double *sens_slope = interpolates(s, f) ? s->sens_slope + s->sens_start[f] : NULL;
         for (int r = 0; r < no; r++) {
             double *row = s->d_out + (size_t)(o0 + r) * n;
             memset(row, 0, (size_t)n * sizeof(double));
@@ -275,6 +422,12 @@ static int chained_jacobian(gk_system *s) {
                 const double *d = s->d_in + (size_t)(i0 + l) * n;
                 if (factor != 0.0)
                     for (int j = 0; j < n; j++) row[j] += factor * d[j];
+                if (sens_slope == NULL) continue;
+                /* the line starts at the mean - slope h/2: y = S mean + (S^ - S h/2) slope */
+                double by_slope = sens_slope[r * ni + l] - 0.5 * s->step * factor;
+                const double *ds = s->d_slope + (size_t)(i0 + l) * n;
+                if (by_slope != 0.0)
+                    for (int j = 0; j < n; j++) row[j] += by_slope * ds[j];
             }
         }
     }
@@ -334,6 +487,8 @@ static int step_algebraic(gk_system *s) {
 
 static int implicit_step(gk_system *s) {
     int n = s->n_unknowns;
+    if (s->set_input_derivatives != NULL)  /* the sources' values at the step's start */
+        memcpy(s->start_out, s->out_values, (size_t)s->out_start[s->n_fmus] * sizeof(double));
     for (int f = 0; f < s->n_fmus; f++) {
         if (algebraic(s, f)) continue;  /* never rolled back: nothing to save */
         double began = tic(s);
@@ -365,6 +520,7 @@ static int implicit_step(gk_system *s) {
             if (rc != GK_OK) return rc;
             memcpy(s->older, s->previous, (size_t)n * sizeof(double));
             memcpy(s->previous, s->produced, (size_t)n * sizeof(double));
+            if (s->history < 1) s->history++;
             /* a feed-through output was the mean over the step; report it at the end of
              * the step (its inputs are set again before the next step's doStep) */
             for (int i = 0; i < s->n_feedthrough_fmus; i++) {

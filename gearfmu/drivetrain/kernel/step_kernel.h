@@ -29,9 +29,10 @@ enum gk_failure {
     GK_NOT_CONVERGED = 7,  /* interface iteration: fail_index = unknown, fail_value = residual */
     GK_RUNAWAY = 8,        /* fail_index = connected output (flat), fail_value = its value */
     GK_DIRECTIONAL = 9,    /* fmi2GetDirectionalDerivative failed: fail_fmu, fail_status */
-    GK_NOT_ALGEBRAIC = 10  /* an algebraic FMU's output after its step differs from its value
+    GK_NOT_ALGEBRAIC = 10, /* an algebraic FMU's output after its step differs from its value
                             * at the same inputs before it: fail_fmu, fail_index = connected
                             * output (flat), fail_value = its value after the step */
+    GK_SET_DERIVATIVES = 11 /* fmi2SetRealInputDerivatives failed: fail_fmu, fail_status */
 };
 
 /* Slots of call_time: the FMI calls other than doStep, timed when `profile` is set. */
@@ -148,6 +149,36 @@ typedef struct {
      * pass's inputs, checked to give the same outputs bit for bit (GK_NOT_ALGEBRAIC
      * otherwise). Its state is never saved or restored. ---- */
     const int *algebraic_fmu;
+
+    /* ---- implicit scheme, interpolated inputs (docs/cosimulation.md, "Interpolated
+     * inputs"): set_input_derivatives[f] non-NULL (the array NULL: none) for a stepped FMU
+     * given its inputs as lines over the step (canInterpolateInputs): an input driven by an
+     * unknown or by an algebraic FMU's output takes the line whose mean over the step is the
+     * value it is otherwise held at and whose slope is its source's change over the step / h
+     * (the source at the step's end values less at its start); any other input a slope of 0.
+     * Within a pass each algebraic FMU is first evaluated at the end values (end_out). ---- */
+    fmi2SetRealInputDerivativesTYPE **set_input_derivatives;
+    const fmi2Integer *slope_order;  /* [n_inputs], all 1 */
+    double *in_slope;                /* [n_inputs] */
+    double *start_out;               /* [n_outputs]: connected outputs at the step's start */
+    double *end_out;                 /* [n_outputs]: algebraic FMUs' at the end values */
+
+    /* ---- implicit scheme, curvature of the held means (docs/cosimulation.md): an input
+     * driven by an unknown other than an angle of a pair (whose mean has the derivative
+     * correction) is held at (previous + g)/2 - curvature (g - 2 previous + older), the mean
+     * over the step of the parabola through the last two values and g, once `history` >= 1
+     * (older is a value of this run's: 0 at the start and after a discontinuity, which the
+     * caller signals by setting it to 0); curvature 0: the trapezoidal mean. ---- */
+    double curvature;
+    int history;
+
+    /* ---- interpolated inputs in the chained Jacobian (jacobian_mode 1): sens_slope, laid
+     * out like sens, is d(connected outputs after the step)/d(slope of each input), by
+     * differences of one rolled-back doStep per input of an interpolating FMU; d_slope
+     * (n_inputs x n_unknowns) the slopes' dependence on g, d_end_in / d_end_out (n_inputs /
+     * n_outputs x n_unknowns) the algebraic FMUs' inputs and outputs at the end values'. ---- */
+    double *sens_slope, *d_slope, *d_end_in, *d_end_out;
+    double *probe_slope;  /* [n_inputs] workspace */
 } gk_system;
 
 /* Advance `steps` communication steps; with `rows` non-NULL, write one row of row_length
