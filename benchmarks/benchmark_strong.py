@@ -1,14 +1,29 @@
 """`gearfmu system run --mode me` against the scipy monolithic reference, side by side in one
 run, at equal accuracy (docs/cosimulation.md, "Strong coupling of Model Exchange FMUs").
 
-For each rig (the soft impacting rig, 2e6 N m/rad, over 0.35 s; the stiff rig, 2e7 N m/rad,
-over 0.1 s) a tight oracle is computed first: the reference at rtol 1e-12 with its step bounded
-by 2e-5 s (unbounded, DOP853 steps over the stiff rig's 110 µs contact loss at 16.3 ms). Then
-`--mode me` at several rtol (atol = rtol) and the reference at several rtol: wall time, RHS
-evaluations, max |x − x_oracle| / peak-to-peak of x. Each ME run's speed-up is against the
-fastest reference run whose error is at most twice the ME run's (equal accuracy).
+For each rig (the soft impacting rig cases.SOFT_IMPACTING_RIG, 2e6 N m/rad, over 0.35 s; the
+stiff rig, 2e7 N m/rad, over 0.1 s) a tight oracle is computed first: the reference at rtol
+1e-12 with its step bounded by 2e-5 s (unbounded, DOP853 steps over the stiff rig's 110 µs
+contact loss at 16.3 ms). Then `--mode me` at several rtol (atol = rtol) and the reference at
+several rtol, each over the same span [0, stop] and judged by the same criterion: max
+|x − x_oracle| / peak-to-peak of x_oracle on the same 1e-4 s grid.
 
-    python benchmarks/benchmark_strong.py [--quick]
+Each side's wall time is split into set-up and simulation (the smallest total of --repeat
+runs, the same count for both sides):
+- reference: set-up = the static equilibrium (its initial state); simulation =
+  reference.simulate from it (integration, located switches, every output at the samples);
+- --mode me: set-up = read the SSD and its FMUs' model descriptions, extract, instantiate and
+  initialise the FMUs, build the kernel's tables, and at the end terminate, free and remove
+  the extracted files; simulation = the event iteration at the start and the integration,
+  every recorded output at the samples in memory (no CSV, JSON or plot). The kernel library
+  is compiled and loaded before (cached across runs).
+In brackets: the whole `runner.run` (also the result file, JSON and plot).
+
+Equal accuracy, both ways: each ME run against the fastest reference run whose error is at
+most twice the ME run's, and each reference run against the fastest ME run whose error is at
+most twice the reference run's. Speed-ups are given for the simulation alone and with set-up.
+
+    python benchmarks/benchmark_strong.py [--quick] [--repeat N]
 """
 
 from __future__ import annotations
@@ -17,6 +32,7 @@ import argparse
 import shutil
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +46,20 @@ ROOT = Path(__file__).resolve().parents[1]
 GRID = 1e-4  # [s]
 
 
+@dataclass
+class Run:
+    label: str
+    setup: float  # [s]
+    simulation: float  # [s]
+    rhs: int
+    error: float
+    whole: float | None = None  # [s] runner.run, --mode me only
+
+    @property
+    def total(self) -> float:
+        return self.setup + self.simulation
+
+
 def oracle(rig, stop: float, t: np.ndarray) -> np.ndarray:
     y0 = static_equilibrium(rig).y0
     system = reference.DrivetrainSystem(rig, omega_p0=float(y0[reference.GEAR][1]))
@@ -40,33 +70,76 @@ def oracle(rig, stop: float, t: np.ndarray) -> np.ndarray:
                      for i, tt in enumerate(traj.t)])
 
 
-def me_simulate(folder: Path, stop: float, rtol: float) -> tuple[np.ndarray, int]:
-    """The --mode me simulation alone, as reference.simulate is one: read the SSD,
-    instantiate, integrate, the rows in memory (no CSV, JSON, plot); (x, RHS evaluations)."""
+def reference_run(rig, stop: float, t: np.ndarray, rtol: float
+                  ) -> tuple[float, float, np.ndarray, int]:
+    """(set-up, simulation [s], x, RHS evaluations) of reference.simulate."""
+    began = time.perf_counter()
+    y0 = static_equilibrium(rig).y0
+    ready = time.perf_counter()
+    done = reference.simulate(rig, stop, t, y0=y0, rtol=rtol)
+    return (ready - began, time.perf_counter() - ready, done.signals["gear_x"],
+            done.trajectory.n_rhs)
+
+
+def me_run(folder: Path, stop: float, rtol: float) -> tuple[float, float, np.ndarray, int]:
+    """(set-up, simulation [s], x, RHS evaluations) of the --mode me simulation, the rows in
+    memory (the module docstring says what is which)."""
     from gearfmu.drivetrain import ssp, strong
 
+    began = time.perf_counter()
     system = ssp.read_system(folder)
     coupled = strong.Coupled(system, rtol, rtol, GRID, 10**8)
     try:
+        ready = time.perf_counter()
         rows = [coupled.start()[None, :]]
         buffer = np.empty((strong.CHUNK_ROWS, coupled.row_length))
         while coupled.time < stop:
             rows.append(buffer[:coupled.advance(stop, buffer)].copy())
         column = 1 + [str(p) for p in coupled.recorded()].index("gear.x")
-        return np.concatenate(rows)[:, column], coupled.statistics()["rhs_evaluations"]
+        x = np.concatenate(rows)[:, column]
+        done = time.perf_counter()
     finally:
         coupled.close()
         system.close()
+    closed = time.perf_counter()
+    return ((ready - began) + (closed - done), done - ready, x,
+            coupled.statistics()["rhs_evaluations"])
+
+
+def best(repeat: int, measure) -> tuple[float, float, np.ndarray, int]:
+    """The repetition with the smallest total wall time (load from other jobs only adds)."""
+    runs = [measure() for _ in range(repeat)]
+    return min(runs, key=lambda r: r[0] + r[1])
+
+
+def versus(run: Run, others: list[Run], me: bool) -> str:
+    """The speed-up of ME against the fastest of `others` (the other side) whose error is at
+    most twice `run`'s: simulation alone, and set-up included (each its own fastest)."""
+    fair = [o for o in others if o.error <= 2.0 * run.error]
+    if not fair:
+        return "none as accurate"
+    by_sim = min(fair, key=lambda o: o.simulation)
+    by_total = min(fair, key=lambda o: o.total)
+    if me:
+        text = (f"ME {by_sim.simulation / run.simulation:.0f}x sim ({by_sim.label}), "
+                f"{by_total.total / run.total:.0f}x set-up incl. ({by_total.label}), "
+                f"{by_total.total / run.whole:.0f}x as runner.run")
+    else:
+        text = (f"ME {run.simulation / by_sim.simulation:.0f}x sim ({by_sim.label}), "
+                f"{run.total / by_total.total:.0f}x set-up incl. ({by_total.label})")
+    return text
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="0.05 s per rig, fewer runs")
+    parser.add_argument("--repeat", type=int, default=3,
+                        help="runs per configuration, both sides (the fastest counts)")
     args = parser.parse_args()
     ensure_built(("GearPair", "Motor", "Shaft", "Load"), ROOT / "dist")
-    rigs = {"soft impacting (2e6)": (cases.rig(alpha=0.0, shaft_k=2e6), 0.35),
+    rigs = {"soft impacting (2e6)": (cases.SOFT_IMPACTING_RIG, 0.35),
             "stiff (2e7)": (cases.CASES["stiff_rig"], 0.1)}
-    me_rtols = (1e-6, 1e-8) if args.quick else (1e-6, 1e-7, 1e-8, 1e-10)
+    me_rtols = (1e-6, 1e-8) if args.quick else (1e-6, 1e-7, 1e-8, 1e-10, 1e-12)
     ref_rtols = (1e-6, 1e-8) if args.quick else (1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10)
     with tempfile.TemporaryDirectory(prefix="gearfmu_strong_") as tmp:
         dist = Path(tmp) / "dist"
@@ -82,38 +155,36 @@ def main() -> None:
             x_oracle = oracle(rig, stop, t)
             scale = np.ptp(x_oracle)
             print(f"\n{label}, {stop:g} s; oracle (reference rtol 1e-12, max_step 2e-5 s): "
-                  f"{time.perf_counter() - began:.1f} s")
-            print(f"{'run':<28}{'wall [s]':>10}{'RHS evals':>11}{'error / ptp x':>15}"
-                  "   (--mode me: simulation alone; in brackets runner.run with CSV, JSON, plot)")
-            refs = []
-            for rtol in ref_rtols:
-                began = time.perf_counter()
-                done = reference.simulate(rig, stop, t, rtol=rtol)
-                wall = time.perf_counter() - began
-                error = float(np.max(np.abs(done.signals["gear_x"] - x_oracle)) / scale)
-                refs.append((wall, error))
-                print(f"{'reference DOP853 ' + format(rtol, 'g'):<28}{wall:>10.3f}"
-                      f"{done.trajectory.n_rhs:>11}"
-                      f"{error:>15.2e}")
+                  f"{time.perf_counter() - began:.1f} s; wall times: the fastest of "
+                  f"{args.repeat}")
+            print(f"{'run':<24}{'set-up [s]':>11}{'sim [s]':>9}{'total [s]':>10}"
+                  f"{'RHS evals':>10}{'error/ptp x':>13}  equal accuracy (within 2x)")
             runner.run(folder, Path(tmp) / "warm", mode="me", progress=False,
                        plot=("gear.x",))  # imports and the kernel's compilation off the clock
-            for rtol in me_rtols:
-                began = time.perf_counter()
-                x, evaluations = me_simulate(folder, stop, rtol)
-                wall = time.perf_counter() - began
-                began = time.perf_counter()
-                runner.run(folder, Path(tmp) / "out", mode="me", rtol=rtol, atol=rtol,
-                           progress=False, plot=("gear.x",))
-                whole = time.perf_counter() - began
+            refs, mes = [], []
+            for rtol in ref_rtols:
+                setup, sim, x, rhs = best(args.repeat, lambda r=rtol: reference_run(rig, stop,
+                                                                                   t, r))
                 error = float(np.max(np.abs(x - x_oracle)) / scale)
-                # equal accuracy: the fastest reference run at most 2x less accurate
-                fair = [w for w, e in refs if e <= 2.0 * error]
-                speedup = (f"{min(fair) / wall:.0f}x ({min(fair) / whole:.0f}x)" if fair
-                           else "(no reference as accurate)")
-                print(f"{'--mode me ' + format(rtol, 'g'):<28}{wall:>10.3f}{evaluations:>11}"
-                      f"{error:>15.2e}   ({whole:.2f} s) vs the fastest reference within 2x "
-                      f"of its error: {speedup}")
-
+                refs.append(Run(f"reference DOP853 {rtol:g}", setup, sim, rhs, error))
+            for rtol in me_rtols:
+                setup, sim, x, rhs = best(args.repeat, lambda r=rtol: me_run(folder, stop, r))
+                wholes = []
+                for _ in range(args.repeat):
+                    began = time.perf_counter()
+                    runner.run(folder, Path(tmp) / "out", mode="me", rtol=rtol, atol=rtol,
+                               progress=False, plot=("gear.x",))
+                    wholes.append(time.perf_counter() - began)
+                error = float(np.max(np.abs(x - x_oracle)) / scale)
+                mes.append(Run(f"--mode me {rtol:g}", setup, sim, rhs, error, min(wholes)))
+            for run in refs:
+                print(f"{run.label:<24}{run.setup:>11.3f}{run.simulation:>9.3f}"
+                      f"{run.total:>10.3f}{run.rhs:>10}{run.error:>13.2e}  "
+                      f"{versus(run, mes, me=False)}")
+            for run in mes:
+                print(f"{run.label:<24}{run.setup:>11.3f}{run.simulation:>9.3f}"
+                      f"{run.total:>10.3f}{run.rhs:>10}{run.error:>13.2e}  "
+                      f"{versus(run, refs, me=True)}  (runner.run {run.whole:.2f} s)")
 
 if __name__ == "__main__":
     main()

@@ -167,7 +167,7 @@ class _Buffer:
 def open_components(system: System, unzipped: list[Path]) -> dict[str, Fmu]:
     """Every component's FMU, each FMU file extracted once (checked like the .ssp: no FMU
     fills the temporary folder; the folder appended to `unzipped`, for the caller to remove)
-    and its interface read once."""
+    and its interface read once (the SSD reader's, when it has one)."""
     opened: dict[Path, Fmu] = {}
     fmus = {}
     for name, component in system.components.items():
@@ -178,7 +178,8 @@ def open_components(system: System, unzipped: list[Path]) -> dict[str, Fmu]:
                 raise SystemError_(f"{system.path}: Component {name!r}: {exc}") from None
             unzipped.append(folder)
             try:
-                opened[component.fmu] = Fmu(folder, validate=False)
+                opened[component.fmu] = Fmu(folder, validate=False,
+                                            interface=component.interface)
             except InterfaceError as exc:
                 raise SystemError_(f"{system.path}: Component {name!r}: {exc}") from None
         fmus[name] = opened[component.fmu]

@@ -302,3 +302,83 @@ def test_the_rows_are_those_of_a_co_simulation_run(tmp_path, stiff):
             # torque from inside initialisation mode (45055 against 2440 N m)
             assert abs(cs.signals[name][0] - theirs[0]) <= 1e-9 * scale, f"cs: {name}"
     assert compared > 40
+
+
+#: The torn loop of four shafts (test below): the LinearTransformation factor of each
+#: connection, and the stiffness k and offset of each shaft (s1 with damping c = 1).
+LOOP3 = {("s2.T", "s1.theta_a"): 1.3, ("s3.T", "s1.theta_b"): 1.4, ("s4.T", "s1.omega_a"): 1.1,
+         ("s1.T", "s2.theta_a"): -1.9, ("s4.T", "s2.theta_b"): -0.1,
+         ("s1.T", "s3.theta_a"): 1.4, ("s2.T", "s3.theta_b"): -0.1,
+         ("s1.T", "s4.theta_a"): 0.7, ("s3.T", "s4.theta_b"): -1.8}
+LOOP3_SHAFTS = {"s1": (1.0, 0.3), "s2": (1.0, -0.2), "s3": (1.0, 0.5), "s4": (1.0, 0.1)}
+LOOP3_RAMP = (0.0, 0.5)  # s1.omega_b [rad/s] from t = 0 to the stop time
+
+
+def _loop3_oracle(t: np.ndarray) -> np.ndarray:
+    """The four torques at times t: the shafts' T = k (theta_a - theta_b - theta_offset)
+    + c (omega_a - omega_b) (their modelDescription) with the connections' factors, solved
+    as one 4 x 4 linear system (numpy), s1.omega_b on its ramp."""
+    index = {f"s{i}": i - 1 for i in range(1, 5)}
+    sign = {"theta_a": 1.0, "theta_b": -1.0, "omega_a": 1.0, "omega_b": -1.0}
+    a = np.eye(4)
+    for (source, target), factor in LOOP3.items():
+        (sc, _), (tc, tv) = source.split("."), target.split(".")
+        k, _ = LOOP3_SHAFTS[tc]
+        gain = (1.0 if tv.startswith("omega") else k) * sign[tv] * factor  # c = 1 on s1 only
+        a[index[tc], index[sc]] -= gain
+    stop = t[-1]
+    out = []
+    for tt in t:
+        b = np.array([-k * offset for k, offset in LOOP3_SHAFTS.values()])
+        b[0] -= LOOP3_RAMP[0] + (LOOP3_RAMP[1] - LOOP3_RAMP[0]) * tt / stop  # c1 * omega_b
+        out.append(np.linalg.solve(a, b))
+    return np.array(out)
+
+
+def test_a_torn_loop_of_three_unknowns_with_a_late_pivot(tmp_path):
+    """Four shafts whose torques drive each other's angles and s1's speed: torn at s1 (its
+    three inputs from the loop), then at s2 (its input from s4, already a tear value): Newton
+    on three unknowns (s2.T, s3.T, s4.T), the loop's Jacobian J = dG/du - I dense, its LU
+    pivoting row 3 up in the first and the second column (a late pivot: the row swaps must
+    be applied in order before the forward substitution). s1.omega_b ramps, so that the loop
+    moves and Newton runs at every evaluation. Oracle: the 4 x 4 linear system of the
+    shafts' equations (numpy). Checked: with gk_lu_solve's swaps applied in reverse order
+    Newton diverges (the run fails); with the swaps interleaved with the forward
+    substitution (the strong kernel's former own solve) the first Newton step is off by up
+    to 27 times the error: 3.3 Newton iterations per solution instead of 1.6 (the count
+    below fails; a linear loop's Newton needs one, a second where the forward-difference
+    Jacobian's rounding leaves the residual above 1e-12)."""
+    from gearfmu.drivetrain.schedule import Ramp
+    from gearfmu.drivetrain.ssp import write_ssd
+
+    stop = 0.002
+    folder = case_folder(tmp_path, "unused", cases.CASES["stiff_rig"], stop_time=stop).parent
+    parameters = {name: {"k": k, "c": 1.0 if name == "s1" else 0.0, "theta_offset": offset,
+                         "theta_b": 0.0, "omega_a": 0.0, "omega_b": 0.0}
+                  for name, (k, offset) in LOOP3_SHAFTS.items()}
+    for _, target in LOOP3:
+        comp, variable = target.split(".")
+        parameters[comp].pop(variable, None)
+    ssd = write_ssd(folder / "loop3" / "SystemStructure.ssd", "loop3",
+                    {name: "../../dist/Shaft.fmu" for name in LOOP3_SHAFTS}, list(LOOP3),
+                    parameters, stop_time=stop, step=1e-4,
+                    schedule=[Ramp("s1.omega_b", 0.0, stop, *LOOP3_RAMP)])
+    text = ssd.read_text()
+    for (source, target), factor in LOOP3.items():
+        (sc, sv), (tc, tv) = source.split("."), target.split(".")
+        plain = (f'<ssd:Connection startElement="{sc}" startConnector="{sv}" '
+                 f'endElement="{tc}" endConnector="{tv}"')
+        assert text.count(plain + "/>") == 1
+        text = text.replace(plain + "/>", plain + ' suppressUnitConversion="true">'
+                            f'<ssc:LinearTransformation factor="{factor!r}" offset="0"/>'
+                            "</ssd:Connection>")
+    ssd.write_text(text)
+    run = runner.run(ssd.parent, tmp_path / "out", mode="me", progress=False, plot=("s1.T",))
+    expected = _loop3_oracle(run.time)
+    got = np.column_stack([run.signals[f"s{i}.T"] for i in range(1, 5)])
+    assert np.max(np.abs(got - expected)) < 1e-10 * np.max(np.abs(expected))
+    summary = json.loads(run.summary.read_text())
+    # per solution of the connections: one pass, plus 1 + 3 passes per Newton iteration
+    newton, passes = summary["newton_iterations"], summary["connection_passes"]
+    solutions = passes - 4 * newton
+    assert solutions > 100 and newton <= 2 * solutions, (newton, solutions)
