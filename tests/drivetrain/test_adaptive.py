@@ -194,3 +194,73 @@ def test_the_estimate_is_the_extrapolation_error_of_a_cubic() -> None:
         chunked.add_rows(chunk)
     assert chunked.estimated_steps == stepwise.estimated_steps == len(t) - 3
     np.testing.assert_allclose(chunked.rate_sum, stepwise.rate_sum, rtol=1e-9)
+
+
+FMI3_STOP = 0.01  # [s]: contact lost at 4.7 ms, regained at 6.0 ms, lost at 9.7 ms
+
+
+@pytest.fixture(scope="module")
+def fmi3_folder(folder: Path) -> Path:
+    """The soft impacting rig of the FMI 3.0 FMUs (dist/fmi3/)."""
+    import shutil
+
+    from system_support import DIST, FMUS
+
+    dist = folder.parents[1] / "dist" / "fmi3"
+    dist.mkdir(exist_ok=True)
+    for fmu in FMUS:
+        shutil.copy(DIST / "fmi3" / f"{fmu}.fmu", dist)
+    fmi3 = folder.parent / "soft_fmi3"
+    shutil.copytree(folder, fmi3)
+    ssd = fmi3 / "SystemStructure.ssd"
+    ssd.write_text(ssd.read_text().replace("../../dist/", "../../dist/fmi3/"))
+    return fmi3
+
+
+def test_an_fmi3_rig_under_tolerance_matches_the_reference(fmi3_folder: Path,
+                                                           tmp_path: Path) -> None:
+    """--tolerance on FMI 3.0 FMUs (fmi3GetFMUState/fmi3SetFMUState for the rollback):
+    x within 1 % of its peak-to-peak of the monolithic reference over 10 ms, every contact
+    switch of the reference bracketed to the event tolerance, steps rejected and repeated."""
+    system = ssp.read_system(fmi3_folder)
+    try:
+        assert {c.interface.fmi_version for c in system.components.values()} == {"3.0"}
+    finally:
+        system.close()
+    run = runner.run(fmi3_folder, tmp_path / "tol", stop=FMI3_STOP, progress=False,
+                     tolerance=TOLERANCE)
+    ref = reference.simulate(RIG, FMI3_STOP, run.time)
+    assert run.time[-1] == pytest.approx(FMI3_STOP, abs=1e-12)
+    for name in SIGNALS:
+        assert _error(run, ref, name) < 0.01, name
+    summary = json.loads(run.summary.read_text())["adaptive"]
+    assert summary["rejected_steps"] > 0
+    located = [t for t, before, after in ref.switches if before.contact != after.contact]
+    cuts = [c for c in summary["event_cuts"] if "gear.contact" in c["signals"]]
+    assert len(located) == 3 and len(cuts) == len(located)  # lost, regained, lost
+    tolerance = summary["event_tolerance_s"]
+    for cut, t_ref in zip(cuts, located, strict=True):
+        assert cut["from_s"] - tolerance <= t_ref <= cut["to_s"] + tolerance
+
+
+def test_an_fmi3_step_rejected_and_repeated_equals_a_direct_one(fmi3_folder: Path) -> None:
+    """The rollback of FMI 3.0 FMUs restores everything a step changed, bit for bit."""
+    masters = [Master(ssp.read_system(fmi3_folder), 1e-4) for _ in range(2)]
+    try:
+        rolled, direct = (adaptive.Stepper(m) for m in masters)
+        snapshot = adaptive.Snapshot(masters[0])
+        rows = ([], [])
+        for n in range(30):
+            h = (1e-5, 3e-5, 2e-5)[n % 3]
+            snapshot.save()
+            kept = rolled.state()
+            rolled.step(2.7 * h)
+            snapshot.restore()
+            rolled.set_state(kept)
+            rows[0].append(rolled.step(h))
+            rows[1].append(direct.step(h))
+        np.testing.assert_array_equal(np.array(rows[0]), np.array(rows[1]))
+        snapshot.free()
+    finally:
+        for m in masters:
+            m.close()
