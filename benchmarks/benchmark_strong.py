@@ -4,9 +4,11 @@ run, at equal accuracy (docs/cosimulation.md, "Strong coupling of Model Exchange
 For each rig (the soft impacting rig cases.SOFT_IMPACTING_RIG, 2e6 N m/rad, over 0.35 s; the
 stiff rig, 2e7 N m/rad, over 0.1 s) a tight oracle is computed first: the reference at rtol
 1e-12 with its step bounded by 2e-5 s (unbounded, DOP853 steps over the stiff rig's 110 µs
-contact loss at 16.3 ms). Then `--mode me` at several rtol (atol = rtol) and the reference at
-several rtol, each over the same span [0, stop] and judged by the same criterion: max
-|x − x_oracle| / peak-to-peak of x_oracle on the same 1e-4 s grid.
+contact loss at 16.3 ms). Then `--mode me` at several rtol (atol = rtol) and the reference
+(DOP853) at several rtol, its step unbounded and bounded by 1e-4 or 5e-5 s (its best
+configurations: unbounded, its error is that of stepped-over switches), each over the same
+span [0, stop] and judged by the same criterion: max |x − x_oracle| / peak-to-peak of
+x_oracle on the same 1e-4 s grid.
 
 Each side's wall time is split into set-up and simulation (the smallest total of --repeat
 runs, the same count for both sides):
@@ -29,6 +31,8 @@ most twice the reference run's. Speed-ups are given for the simulation alone and
 from __future__ import annotations
 
 import argparse
+import functools
+import math
 import shutil
 import tempfile
 import time
@@ -70,13 +74,13 @@ def oracle(rig, stop: float, t: np.ndarray) -> np.ndarray:
                      for i, tt in enumerate(traj.t)])
 
 
-def reference_run(rig, stop: float, t: np.ndarray, rtol: float
+def reference_run(rig, stop: float, t: np.ndarray, rtol: float, max_step: float
                   ) -> tuple[float, float, np.ndarray, int]:
     """(set-up, simulation [s], x, RHS evaluations) of reference.simulate."""
     began = time.perf_counter()
     y0 = static_equilibrium(rig).y0
     ready = time.perf_counter()
-    done = reference.simulate(rig, stop, t, y0=y0, rtol=rtol)
+    done = reference.simulate(rig, stop, t, y0=y0, rtol=rtol, max_step=max_step)
     return (ready - began, time.perf_counter() - ready, done.signals["gear_x"],
             done.trajectory.n_rhs)
 
@@ -139,8 +143,13 @@ def main() -> None:
     ensure_built(("GearPair", "Motor", "Shaft", "Load"), ROOT / "dist")
     rigs = {"soft impacting (2e6)": (cases.SOFT_IMPACTING_RIG, 0.35),
             "stiff (2e7)": (cases.CASES["stiff_rig"], 0.1)}
-    me_rtols = (1e-6, 1e-8) if args.quick else (1e-6, 1e-7, 1e-8, 1e-10, 1e-12)
-    ref_rtols = (1e-6, 1e-8) if args.quick else (1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10)
+    # ME needs a tighter rtol than the reference for the same error: its decades to 1e-12
+    me_rtols = (1e-6, 1e-8) if args.quick else (1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11, 1e-12)
+    # the reference's own step unbounded, and bounded (its switching functions are watched
+    # at the steps' ends: a bound keeps it from stepping over a short contact loss)
+    ref_runs = ([(1e-6, math.inf), (1e-6, 1e-4)] if args.quick else
+                [*((r, math.inf) for r in (1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10)),
+                 (1e-6, 1e-4), (1e-8, 1e-4), (1e-10, 1e-4), (1e-6, 5e-5)])
     with tempfile.TemporaryDirectory(prefix="gearfmu_strong_") as tmp:
         dist = Path(tmp) / "dist"
         dist.mkdir()
@@ -157,18 +166,20 @@ def main() -> None:
             print(f"\n{label}, {stop:g} s; oracle (reference rtol 1e-12, max_step 2e-5 s): "
                   f"{time.perf_counter() - began:.1f} s; wall times: the fastest of "
                   f"{args.repeat}")
-            print(f"{'run':<24}{'set-up [s]':>11}{'sim [s]':>9}{'total [s]':>10}"
+            print(f"{'run':<26}{'set-up [s]':>11}{'sim [s]':>9}{'total [s]':>10}"
                   f"{'RHS evals':>10}{'error/ptp x':>13}  equal accuracy (within 2x)")
             runner.run(folder, Path(tmp) / "warm", mode="me", progress=False,
                        plot=("gear.x",))  # imports and the kernel's compilation off the clock
             refs, mes = [], []
-            for rtol in ref_rtols:
-                setup, sim, x, rhs = best(args.repeat, lambda r=rtol: reference_run(rig, stop,
-                                                                                   t, r))
+            for rtol, bound in ref_runs:
+                setup, sim, x, rhs = best(args.repeat, functools.partial(
+                    reference_run, rig, stop, t, rtol, bound))
                 error = float(np.max(np.abs(x - x_oracle)) / scale)
-                refs.append(Run(f"reference DOP853 {rtol:g}", setup, sim, rhs, error))
+                label = f"reference {rtol:g}" + (f" h<={bound:g}" if bound < math.inf else "")
+                refs.append(Run(label, setup, sim, rhs, error))
             for rtol in me_rtols:
-                setup, sim, x, rhs = best(args.repeat, lambda r=rtol: me_run(folder, stop, r))
+                setup, sim, x, rhs = best(args.repeat, functools.partial(me_run, folder, stop,
+                                                                         rtol))
                 wholes = []
                 for _ in range(args.repeat):
                     began = time.perf_counter()
@@ -178,11 +189,11 @@ def main() -> None:
                 error = float(np.max(np.abs(x - x_oracle)) / scale)
                 mes.append(Run(f"--mode me {rtol:g}", setup, sim, rhs, error, min(wholes)))
             for run in refs:
-                print(f"{run.label:<24}{run.setup:>11.3f}{run.simulation:>9.3f}"
+                print(f"{run.label:<26}{run.setup:>11.3f}{run.simulation:>9.3f}"
                       f"{run.total:>10.3f}{run.rhs:>10}{run.error:>13.2e}  "
                       f"{versus(run, mes, me=False)}")
             for run in mes:
-                print(f"{run.label:<24}{run.setup:>11.3f}{run.simulation:>9.3f}"
+                print(f"{run.label:<26}{run.setup:>11.3f}{run.simulation:>9.3f}"
                       f"{run.total:>10.3f}{run.rhs:>10}{run.error:>13.2e}  "
                       f"{versus(run, refs, me=True)}  (runner.run {run.whole:.2f} s)")
 

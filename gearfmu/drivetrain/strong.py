@@ -28,12 +28,14 @@ import functools
 import json
 import math
 import shutil
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from .. import safezip
 from ..host import Fmu, Instance, InterfaceError
 from . import kernel
 from .master import FMI2_NAMES, DivergenceError, _first_loop, open_components
@@ -194,14 +196,71 @@ class Coupled:
     # ---- refusals and set-up -------------------------------------------------------------
     def _open(self) -> dict[str, Fmu]:
         system = self.system
-        fmus = open_components(system, self._unzipped)
+
+        def refuse(name: str, interface) -> None:
+            if interface is not None and interface.model_exchange is None:
+                raise SystemError_(f"{system.path}: Component {name!r}: "
+                                   f"{system.components[name].fmu.name} has no Model Exchange "
+                                   "interface (--mode me couples Model Exchange FMUs; run it "
+                                   "with --mode cs)")
+
+        for name, component in system.components.items():  # before anything is extracted
+            refuse(name, component.interface)
+        fmus = self._open_shared()
+        if fmus is None:
+            fmus = open_components(system, self._unzipped)
         for name, fmu in fmus.items():
-            interface, file = fmu.interface, system.components[name].fmu.name
-            if interface.model_exchange is None:
-                raise SystemError_(f"{system.path}: Component {name!r}: {file} has no Model "
-                                   "Exchange interface (--mode me couples Model Exchange FMUs;"
-                                   " run it with --mode cs)")
+            refuse(name, fmu.interface)
         return fmus
+
+    def _open_shared(self) -> dict[str, Fmu] | None:
+        """Every FMU's binaries extracted into one temporary folder (binaries/<platform>/
+        <modelIdentifier>), with the interfaces the SSD reader read: one folder tree to make
+        and remove instead of one per FMU (removing the directories was the largest part of
+        the set-up on an ext4 mounted with discard, 0.5-3 ms each). None (then one folder
+        per FMU, open_components) when an FMU is a folder or its interface was not read, two
+        FMU files share a model identifier, an FMU has resources/ or two would write the same
+        file."""
+        system = self.system
+        files: dict[Path, list[str]] = {}
+        for name, component in system.components.items():
+            files.setdefault(component.fmu, []).append(name)
+        interfaces = [system.components[names[0]].interface for names in files.values()]
+        if (any(i is None or i.model_exchange is None for i in interfaces)
+                or not all(path.is_file() for path in files)):
+            return None
+        identifiers = {i.model_exchange.model_identifier for i in interfaces}
+        if len(identifiers) < len(interfaces):
+            return None
+        parts, opened_archives, taken = safezip.fmu_parts(), [], set()
+        try:
+            for path, names in files.items():
+                try:
+                    archive, members = safezip.open_checked(path)
+                except safezip.ArchiveError as exc:
+                    raise SystemError_(f"{system.path}: Component {names[0]!r}: {exc}"
+                                       ) from None
+                wanted = [n for n in members if n.startswith(parts)]
+                opened_archives.append((archive, members, wanted))
+                if any(n.startswith("resources/") for n in wanted) or taken & set(wanted):
+                    return None
+                taken |= set(wanted)
+            folder = Path(tempfile.mkdtemp(prefix="gearfmu_me_"))
+            self._unzipped.append(folder)
+            budget = [safezip.LIMITS.total_bytes]  # for all the FMUs together
+            opened: dict[Path, Fmu] = {}
+            for (path, names), interface, (archive, members, wanted) in zip(
+                    files.items(), interfaces, opened_archives, strict=True):
+                try:
+                    safezip.extract(archive, members, wanted, folder, str(path), budget=budget)
+                    opened[path] = Fmu(folder, validate=False, interface=interface)
+                except (safezip.ArchiveError, InterfaceError, OSError) as exc:
+                    raise SystemError_(f"{system.path}: Component {names[0]!r}: {exc}"
+                                       ) from None
+        finally:
+            for archive, _, _ in opened_archives:
+                archive.close()
+        return {name: opened[component.fmu] for name, component in system.components.items()}
 
     def _setup(self, interval: float, max_steps: int) -> None:
         system = self.system

@@ -382,3 +382,38 @@ def test_a_torn_loop_of_three_unknowns_with_a_late_pivot(tmp_path):
     newton, passes = summary["newton_iterations"], summary["connection_passes"]
     solutions = passes - 4 * newton
     assert solutions > 100 and newton <= 2 * solutions, (newton, solutions)
+
+
+def test_one_extraction_folder_or_one_per_fmu_give_the_same_rows(tmp_path, monkeypatch):
+    """The FMUs' binaries share one temporary folder (strong.Coupled._open_shared); with two
+    FMU files of one model identifier (shaft_out's a copy of Shaft.fmu) each FMU gets its
+    own (open_components): the rows are identical, and both folders are removed."""
+    import tempfile
+
+    from gearfmu.drivetrain import strong
+
+    folder = case_folder(tmp_path, "stiff_rig", cases.CASES["stiff_rig"], stop_time=0.002,
+                         step=GRID)
+    shutil.copy(tmp_path / "dist" / "Shaft.fmu", tmp_path / "dist" / "ShaftCopy.fmu")
+    copy = folder.parent / "copy"
+    shutil.copytree(folder, copy)
+    ssd = copy / "SystemStructure.ssd"
+    text = ssd.read_text()
+    last = text.rindex('source="../../dist/Shaft.fmu"')  # shaft_out
+    ssd.write_text(text[:last] + 'source="../../dist/ShaftCopy.fmu"'
+                   + text[last + len('source="../../dist/Shaft.fmu"'):])
+    scratch = tmp_path / "tmp"  # this test's temporary folders only
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
+    apart_calls = []
+    each = strong.open_components
+    monkeypatch.setattr(strong, "open_components",
+                        lambda *args: apart_calls.append(1) or each(*args))
+    shared = runner.run(folder, tmp_path / "shared", mode="me", progress=False, plot=())
+    assert not apart_calls
+    apart = runner.run(copy, tmp_path / "apart", mode="me", progress=False, plot=())
+    assert apart_calls == [1]
+    assert not any(scratch.iterdir())
+    assert list(shared.signals) == list(apart.signals)
+    for name, values in shared.signals.items():
+        assert np.array_equal(values, apart.signals[name]), name
