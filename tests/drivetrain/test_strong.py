@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.linalg
 from system_support import DIST, case_folder
 
 from gearfmu.cli import main
@@ -373,6 +374,19 @@ def test_a_torn_loop_of_three_unknowns_with_a_late_pivot(tmp_path):
                             f'<ssc:LinearTransformation factor="{factor!r}" offset="0"/>'
                             "</ssd:Connection>")
     ssd.write_text(text)
+    # the late pivot: Newton's Jacobian J = dG/du - I of one pass G (s1 from the tears u =
+    # (s2.T, s3.T, s4.T), then s2 (s4.T torn), s3, s4), factored with partial pivoting
+    f = LOOP3
+    w = np.array([f["s2.T", "s1.theta_a"], -f["s3.T", "s1.theta_b"], f["s4.T", "s1.omega_a"]])
+    jacobian = np.zeros((3, 3))
+    for j in range(3):
+        t1 = w[j]  # dT1/du_j (k = c = 1)
+        t2 = f["s1.T", "s2.theta_a"] * t1 - f["s4.T", "s2.theta_b"] * (j == 2)
+        t3 = f["s1.T", "s3.theta_a"] * t1 - f["s2.T", "s3.theta_b"] * t2
+        t4 = f["s1.T", "s4.theta_a"] * t1 - f["s3.T", "s4.theta_b"] * t3
+        jacobian[:, j] = [t2, t3, t4]
+    _, pivots = scipy.linalg.lu_factor(jacobian - np.eye(3))
+    assert list(pivots[:2]) == [2, 2]  # row 3 up in the first and in the second column
     run = runner.run(ssd.parent, tmp_path / "out", mode="me", progress=False, plot=("s1.T",))
     expected = _loop3_oracle(run.time)
     got = np.column_stack([run.signals[f"s{i}.T"] for i in range(1, 5)])
