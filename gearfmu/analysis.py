@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import functools
 import math
+import warnings
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -93,21 +94,38 @@ def window_values(window: str, n: int) -> np.ndarray:
     return values
 
 
+@functools.lru_cache(maxsize=16)
+def _window_sum(window: str, n: int) -> np.float64:
+    """window_values(window, n).sum(), kept with the window (the same value every time)."""
+    return window_values(window, n).sum()
+
+
+@functools.lru_cache(maxsize=16)
+def _frequencies(n: int, sample_spacing: float) -> np.ndarray:
+    """numpy.fft.rfftfreq(n, sample_spacing), read-only: the bins of every record of that
+    length (a sweep's points) are the same."""
+    values = np.fft.rfftfreq(n, sample_spacing)
+    values.flags.writeable = False
+    return values
+
+
 def amplitude_spectrum(signal, sample_spacing: float, window: str = "hann",
                        remove_mean: bool = True) -> Spectrum:
-    """Single-sided amplitude spectrum, corrected for the window's coherent gain."""
+    """Single-sided amplitude spectrum, corrected for the window's coherent gain. The
+    frequency array is shared by the spectra of one length and spacing (read-only)."""
     x = _check_record(signal, sample_spacing)
     w = window_values(window, x.size)
     if remove_mean:
         x = x - x.mean()
     n = x.size
-    amplitude = np.abs(np.fft.rfft(x * w)) / w.sum()
+    amplitude = np.abs(np.fft.rfft(x * w)) / _window_sum(window, n)
     # Every bin but DC (and Nyquist for even n) holds half of a real sinusoid's amplitude.
     amplitude[1:] *= 2.0
     if n % 2 == 0:
         amplitude[-1] /= 2.0
     record = n * sample_spacing
-    return Spectrum(np.fft.rfftfreq(n, sample_spacing), amplitude, 1.0 / record, window, record)
+    return Spectrum(_frequencies(n, float(sample_spacing)), amplitude, 1.0 / record, window,
+                    record)
 
 
 def pick_line(spectrum: Spectrum, frequency: float, search_bins: int = 1) -> Line:
@@ -115,6 +133,9 @@ def pick_line(spectrum: Spectrum, frequency: float, search_bins: int = 1) -> Lin
     if search_bins < 0:
         raise ValueError(f"search_bins = {search_bins!r} is out of range: allowed 0 ≤ search_bins")
     centre = spectrum.bin_of(frequency)
+    if search_bins == 0:  # the bin itself (lines on bins: the sweep's spectral indicators)
+        return Line(float(frequency), float(spectrum.frequency[centre]),
+                    float(spectrum.amplitude[centre]), centre)
     lo = max(centre - search_bins, 0)
     hi = min(centre + search_bins, spectrum.amplitude.size - 1)
     index = lo + int(np.argmax(spectrum.amplitude[lo:hi + 1]))
@@ -244,8 +265,29 @@ _kurtosis = getattr(stats.kurtosis, "__wrapped__", stats.kurtosis)
 
 
 def indicators(signal) -> Indicators:
+    """mean, rms, peak_to_peak, crest_factor and kurtosis of one record, from one mean-removed
+    copy and its squares: the arithmetic of those functions (and of scipy's kurtosis: the
+    same mean, (d²)² for the fourth moment, NaN when m2 ≤ (eps·mean)², its warning on
+    catastrophic cancellation), so the same bits, in a third of the time."""
     x = np.asarray(signal, dtype=float)
-    return Indicators(float(x.mean()), rms(x), peak_to_peak(x), crest_factor(x), kurtosis(x))
+    mean = x.mean()
+    d = x - mean
+    square = d * d
+    m2 = np.mean(square)
+    value = float(np.sqrt(m2))
+    if value == 0.0:
+        raise ValueError("constant signal: the crest factor is undefined")
+    peak = np.max(np.abs(d))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cancelled = x.size > 1 and peak / abs(mean) < 10 * np.finfo(float).eps
+    if cancelled:
+        warnings.warn("Precision loss occurred in moment calculation due to catastrophic "
+                      "cancellation. This occurs when the data are nearly identical. Results "
+                      "may be unreliable.", RuntimeWarning, stacklevel=2)
+    m4 = np.mean(square**2)
+    with np.errstate(all="ignore"):
+        kurt = math.nan if m2 <= (np.finfo(float).eps * mean) ** 2 else m4 / m2**2.0
+    return Indicators(float(mean), value, float(np.ptp(x)), float(peak / value), float(kurt))
 
 
 # ---- per-cycle peaks (shock detection) ---------------------------------------------------
@@ -486,16 +528,37 @@ class GearMetrics:
 
 def gear_metrics(tsa, teeth: int, shaft_harmonics: int = 1, sidebands: int = 1
                  ) -> GearMetrics:
-    """Every metric of a one-revolution TSA of a gear with `teeth` teeth."""
+    """Every metric of a one-revolution TSA of a gear with `teeth` teeth: the values of fm0,
+    fm4, m6a, m8a, na4, nb4, energy_ratio, sideband_level_factor and sideband_index on
+    tsa_signals and mesh_envelope, computed with their arithmetic but each shared piece once
+    (one spectrum of the TSA for the order amplitudes, one mean-removed difference signal
+    for its three moments): the same bits, without repeating the work per metric."""
     s = tsa_signals(tsa, teeth, shaft_harmonics, sidebands)
+    x = _check_tsa(s.tsa, teeth)
+    n = x.size
+    # order_amplitudes(x, ...) of fm0, sideband_level_factor and sideband_index
+    amplitude = np.abs(np.fft.rfft(x - x.mean())) / n
+
+    def order(k: int) -> float:
+        return float(amplitude[k] * (1.0 if 2 * k == n else 2.0))
+
+    total = sum(order(k) for k in mesh_orders(n, teeth))
+    sides = order(teeth - 1) + order(teeth + 1)
+    sigma = rms(x)
+    d = s.difference - s.difference.mean()  # _normalised_moment's of fm4, m6a, m8a
+    v = float(np.mean(d * d))
     r = s.residual - s.residual.mean()
     e = mesh_envelope(s.tsa, teeth)
     e = e - e.mean()
+    regular = rms(s.regular)
     return GearMetrics(
-        fm0=fm0(s.tsa, teeth), fm4=fm4(s.difference), m6a=m6a(s.difference),
-        m8a=m8a(s.difference), na4=na4(r), nb4=nb4(e),
-        energy_ratio=energy_ratio(s.difference, s.regular),
-        sideband_level_factor=sideband_level_factor(s.tsa, teeth),
-        sideband_index=sideband_index(s.tsa, teeth),
+        fm0=float(np.ptp(x) / total) if total > 0.0 else math.nan,
+        fm4=float(np.mean(d**4) / v**2.0) if v > 0.0 else math.nan,
+        m6a=float(np.mean(d**6) / v**3.0) if v > 0.0 else math.nan,
+        m8a=float(np.mean(d**8) / v**4.0) if v > 0.0 else math.nan,
+        na4=na4(r), nb4=nb4(e),
+        energy_ratio=rms(s.difference) / regular if regular > 0.0 else math.nan,
+        sideband_level_factor=sides / sigma if sigma > 0.0 else math.nan,
+        sideband_index=sides / 2.0,
         residual_variance=float(np.mean(r * r)), residual_m4=float(np.mean(r**4)),
         envelope_variance=float(np.mean(e * e)), envelope_m4=float(np.mean(e**4)))

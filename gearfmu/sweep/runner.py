@@ -21,14 +21,14 @@ import tempfile
 import threading
 import time
 import uuid
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, fields
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..analysis import amplitude_spectrum, gear_metrics
+from ..analysis import GearMetrics, amplitude_spectrum, gear_metrics
 from ..analysis import indicators as time_indicators
 from ..host import open_fmu
 from ..indicators import ENSEMBLE, MOMENTS
@@ -39,7 +39,7 @@ from ..simulate import (
     record_indicators,
     steady_state,
 )
-from ..steady import spectral_indicators
+from ..steady import RecordIndicators, spectral_indicators
 from .config import RunSettings
 
 REGISTRY_NAMES = tuple(i.name for i in _REGISTRY)
@@ -91,6 +91,10 @@ class _Instance:
             raise
         self.slave = self.host.fmu
         self.fresh = True
+        # start values of the parameters and inputs (Interface.parameters makes its dict
+        # anew on every access: a point reads several of them)
+        self.starts = {name: v.start for name, v in (*self.interface.inputs.items(),
+                                                     *self.interface.parameters.items())}
         # The stepping loop calls the FMU's C functions straight, with prototypes taking raw
         # addresses: fmpy's wrappers (status check, logging, a ctypes array per call) would
         # cost more than the FMU's own step.
@@ -201,7 +205,7 @@ def simulate_point(inst: _Instance, values: dict[str, float | int], run: RunSett
     if not inst.fresh:
         slave.reset()
     inst.fresh = False
-    omega = float(values.get("omega_p0", inst.interface.parameters["omega_p0"].start))
+    omega = float(values.get("omega_p0", inst.starts["omega_p0"]))
     revolution = 2.0 * math.pi / omega
     stop = (run.settle_revolutions + run.record_revolutions + END_MARGIN_REVOLUTIONS) * revolution
     n = math.ceil(stop / run.step)
@@ -235,9 +239,22 @@ def simulate_point(inst: _Instance, values: dict[str, float | int], run: RunSett
             raise _fail(inst, f"the FMU's outputs are not available at t = {(i + 1) * h:.6g} s")
     outputs = {name: reals[:, j] for j, name in enumerate(REAL_OUTPUTS)}
     outputs.update({name: ints[:, j] for j, name in enumerate(INTEGER_OUTPUTS)})
-    return SimulationResult(interface=inst.interface, time=h * np.arange(first + 1, n + 1),
-                            outputs=outputs, start_values=dict(values), stop_time=n * h,
-                            step=h, output_interval=h)
+    return _PointResult(interface=inst.interface, time=h * np.arange(first + 1, n + 1),
+                        outputs=outputs, start_values=dict(values), stop_time=n * h, step=h,
+                        output_interval=h, starts=inst.starts)
+
+
+@dataclass
+class _PointResult(SimulationResult):
+    """A point's run, whose value_of reads the instance's start values from a dict made once
+    (the same answers as SimulationResult.value_of)."""
+
+    starts: dict[str, Any] = field(default_factory=dict)
+
+    def value_of(self, name: str) -> float | int | None:
+        if name in self.start_values:
+            return self.start_values[name]
+        return self.starts.get(name)
 
 
 def synchronous(values: np.ndarray, theta: np.ndarray, origin: float, per_revolution: int
@@ -268,18 +285,24 @@ def synchronous_x(result: SimulationResult, record: np.ndarray, samples_per_mesh
                        z_p * samples_per_mesh)
 
 
+#: The fields of the analysis' dataclasses that become columns (all floats: no deep copy).
+_METRIC_FIELDS = tuple(f.name for f in fields(GearMetrics) if f.name in INDICATORS)
+_RECORD_FIELDS = tuple(f.name for f in fields(RecordIndicators))
+
+
 def _metrics(tsa: np.ndarray | None, z_p: int) -> dict[str, float]:
     if tsa is None or 2 * z_p + 2 > tsa.size:  # too few angle samples for the sidebands
         return {}
-    metrics = asdict(gear_metrics(tsa, z_p))
-    return {k: v for k, v in metrics.items() if k in INDICATORS}
+    metrics = gear_metrics(tsa, z_p)
+    return {k: getattr(metrics, k) for k in _METRIC_FIELDS}
 
 
 def analyse(result: SimulationResult, steady, run: RunSettings, point_id: str
             ) -> tuple[dict[str, Any], dict[str, np.ndarray], dict[str, Any]]:
     """(indicator values, signals, signal attributes) of one point's steady-state record, on
     the signal run.signal names (x, or the sensor's acceleration)."""
-    values: dict[str, Any] = asdict(record_indicators(result, steady))
+    record = record_indicators(result, steady)
+    values: dict[str, Any] = {k: getattr(record, k) for k in _RECORD_FIELDS}
     z_p = int(result.value_of("z_p") or 1)
     origin = float(result.value_of("fault_angle") or 0.0)
     dt = result.output_interval
@@ -368,7 +391,7 @@ def run_point(fmu: str | bytes, point_id: str, values: dict[str, float | int],
     try:
         inst = _instance(fmu)
         settle = run.settle_revolutions * 2.0 * math.pi / float(
-            values.get("omega_p0", inst.interface.parameters["omega_p0"].start))
+            values.get("omega_p0", inst.starts["omega_p0"]))
         try:
             sim_start = time.perf_counter()
             result = simulate_point(inst, values, run, settle)
