@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import itertools
+import math
 import multiprocessing
 import os
 import signal
@@ -28,19 +30,25 @@ from pathlib import Path
 from typing import Any
 
 from .config import Point, RunSettings, SweepConfig, load_config
-from .runner import PointOutcome, failure, run_point
+from .runner import PointOutcome, failure, run_points
 from .store import (
     check_store,
     finished_points,
     open_store,
     schema,
-    write_outcome,
+    write_outcomes,
     writer_lock,
 )
 
-#: Points submitted ahead of the results, per worker: enough to keep every worker busy while
-#: the main process writes a row, few enough that Ctrl-C drops little work.
+#: Tasks submitted ahead of the results, per worker: enough to keep every worker busy while
+#: the main process writes a part, few enough that Ctrl-C drops little work.
 IN_FLIGHT_PER_WORKER = 2
+#: Work per task [s]: once the first points have told how long a point takes, a task holds
+#: as many points as take about this long (at least 1, at most MAX_POINTS_PER_TASK), so that
+#: the cost of a task (submission, pickling, Dask's scheduling) and of writing its part is
+#: spread over its points, while an interruption drops at most that much work per task.
+TASK_SECONDS = 0.5
+MAX_POINTS_PER_TASK = 32
 #: How often a pool worker checks that the sweep's process is alive [s].
 WATCHDOG_PERIOD = 0.5
 PR_SET_PDEATHSIG = 1
@@ -104,36 +112,72 @@ def _terminate(pool: ProcessPoolExecutor) -> None:
         process.join(timeout=2.0)
 
 
+class _Batches:
+    """The design's points drawn as tasks: single points until TASK_SECONDS / (time a point
+    takes in its worker, from the rows so far) says how many make a task. Points handed back
+    by `retry` come first, one per task."""
+
+    def __init__(self, points: Iterable[Point]) -> None:
+        self._queue = iter(points)
+        self._retry: list[Point] = []
+        self._seconds = 0.0  # the mean wall time per point so far (0: none finished yet)
+        self._count = 0
+
+    def next(self) -> list[Point]:
+        """The next task's points ([] when the design is exhausted)."""
+        if self._retry:
+            return [self._retry.pop(0)]
+        size = 1
+        if self._seconds > 0.0:
+            size = max(1, min(MAX_POINTS_PER_TASK, int(TASK_SECONDS / self._seconds)))
+        return [p for p in itertools.islice(self._queue, size)]
+
+    def retry(self, points: list[Point]) -> None:
+        self._retry.extend(points)
+
+    def finished(self, outcomes: list[PointOutcome]) -> None:
+        for outcome in outcomes:
+            seconds = outcome.row.get("wall_time_s")
+            if seconds is not None and math.isfinite(seconds) and seconds > 0.0:
+                self._count += 1
+                self._seconds += (seconds - self._seconds) / self._count
+
+
+def _task(batch: list[Point]) -> list[tuple[str, dict[str, float | int]]]:
+    return [(p.point_id, p.values) for p in batch]
+
+
 def _local(fmu: Path, points: Iterable[Point], run: RunSettings, workers: int
-           ) -> Iterator[PointOutcome]:
+           ) -> Iterator[list[PointOutcome]]:
+    """The outcomes of the points, task by task (a list per task), on a process pool."""
     # spawn: a fresh interpreter per worker, whatever threads the caller runs (a notebook's)
     context = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=context,
                                initializer=_worker_init, initargs=(os.getpid(),))
-    queue = iter(points)
+    batches = _Batches(points)
     running: dict = {}
     finished = False
     try:
         while True:
             while len(running) < IN_FLIGHT_PER_WORKER * workers:
-                point = next(queue, None)
-                if point is None:
+                batch = batches.next()
+                if not batch:
                     break
-                running[pool.submit(run_point, str(fmu), point.point_id, point.values,
-                                    run)] = point
+                running[pool.submit(run_points, str(fmu), _task(batch), run)] = batch
             if not running:
                 break
             done, _ = wait(running, return_when=FIRST_COMPLETED)
             for future in done:
-                point = running.pop(future)
+                batch = running.pop(future)
                 try:
-                    outcome = future.result()
+                    outcomes = future.result()
                 except BrokenProcessPool as exc:
                     raise SweepError("a worker process died; the finished points are kept, "
                                      "rerun with --resume to complete the sweep") from exc
                 except Exception as exc:  # e.g. a result that could not be sent back
-                    outcome = failure(point.point_id, point.values, exc)
-                yield outcome
+                    outcomes = [failure(p.point_id, p.values, exc) for p in batch]
+                batches.finished(outcomes)
+                yield outcomes
         finished = True
     finally:
         if not finished:  # Ctrl-C, an error, or the caller stopped early: no waiting
@@ -144,22 +188,22 @@ def _local(fmu: Path, points: Iterable[Point], run: RunSettings, workers: int
 
 
 def _dask(fmu: Path, points: Iterable[Point], run: RunSettings, client
-          ) -> Iterator[PointOutcome]:
+          ) -> Iterator[list[PointOutcome]]:
+    """The outcomes of the points, task by task (a list per task), on a Dask cluster."""
     from distributed import as_completed as dask_completed
 
     # The FMU travels to the workers once (they need not see this file system).
     fmu_data = client.scatter(fmu.read_bytes(), broadcast=True)
     threads = sum((client.nthreads() or {}).values()) or 1
-    queue = iter(points)
+    batches = _Batches(points)
     futures: dict = {}
 
     def submit() -> object | None:
-        point = next(queue, None)
-        if point is None:
+        batch = batches.next()
+        if not batch:
             return None
-        future = client.submit(run_point, fmu_data, point.point_id, point.values, run,
-                               pure=False)
-        futures[future] = point
+        future = client.submit(run_points, fmu_data, _task(batch), run, pure=False)
+        futures[future] = batch
         return future
 
     first = [f for f in (submit() for _ in range(IN_FLIGHT_PER_WORKER * max(threads, 1)))
@@ -167,20 +211,28 @@ def _dask(fmu: Path, points: Iterable[Point], run: RunSettings, client
     completed = dask_completed(first)
     try:
         for future in completed:
-            point = futures.pop(future)
+            batch = futures.pop(future)
             try:
-                outcome = future.result()
+                outcomes = future.result()
             except (CancelledError, OSError) as exc:  # the scheduler or a connection is
                 # lost (FutureCancelledError, CommClosedError): no point is to blame
                 raise SweepError(f"the Dask run was cancelled ({' '.join(str(exc).split())}); "
                                  "the finished points are kept, rerun with --resume") from exc
-            except Exception as exc:  # e.g. KilledWorker (the point crashed its workers)
-                outcome = failure(point.point_id, point.values, exc)
+            except Exception as exc:  # e.g. KilledWorker (a point crashed its workers)
+                if len(batch) > 1:  # which one? each again in a task of its own
+                    batches.retry(batch)
+                    outcomes = []
+                else:
+                    outcomes = [failure(batch[0].point_id, batch[0].values, exc)]
             future.release()
-            following = submit()
-            if following is not None:
+            batches.finished(outcomes)
+            while len(futures) < IN_FLIGHT_PER_WORKER * max(threads, 1):
+                following = submit()
+                if following is None:
+                    break
                 completed.add(following)
-            yield outcome
+            if outcomes:
+                yield outcomes
     finally:
         if futures:  # queued and running points: cancelled on the cluster at once
             with contextlib.suppress(Exception):  # the scheduler is gone: nothing to cancel
@@ -269,13 +321,13 @@ def _run(config: SweepConfig, out: Path, manifest: dict[str, Any], client, worke
     table_schema = schema(manifest)  # once: the same for every row
     bar = _progress(len(config.points), skipped, progress, f"sweep on {executor}: ")
     try:
-        for outcome in outcomes if pending else ():
+        for batch in outcomes if pending else ():
             with _whole_write():
-                write_outcome(out, manifest, outcome, table_schema)
-            computed += 1
-            failed += outcome.row["status"] != "ok"
+                write_outcomes(out, manifest, batch, table_schema)
+            computed += len(batch)
+            failed += sum(outcome.row["status"] != "ok" for outcome in batch)
             bar.set_postfix_str(f"{failed} failed", refresh=False)
-            bar.update(1)
+            bar.update(len(batch))
     except KeyboardInterrupt:
         bar.close()
         print(f"sweep interrupted: {skipped + computed} of {len(config.points)} points kept "

@@ -415,3 +415,10 @@ def run_point(fmu: str | bytes, point_id: str, values: dict[str, float | int],
                wall_time_s=time.perf_counter() - started, simulation_time_s=simulation_time,
                worker_rss_mb=_rss_mb())
     return PointOutcome(row, signals, attributes)
+
+
+def run_points(fmu: str | bytes, batch: list[tuple[str, dict[str, float | int]]],
+               run: RunSettings) -> list[PointOutcome]:
+    """run_point for each (point id, values) of a task, in order, on this worker's instance:
+    one task and one reply for several points (gearfmu.sweep.execute sizes the tasks)."""
+    return [run_point(fmu, point, values, run) for point, values in batch]

@@ -403,23 +403,56 @@ def write_outcome(out: Path, manifest: dict[str, Any], outcome: PointOutcome,
                   table_schema=None) -> None:
     """Signals first, then the row: the row's presence marks the point as finished.
     `table_schema`: schema(manifest), if the caller made it once for many rows."""
+    write_outcomes(out, manifest, [outcome], table_schema)
+
+
+#: Separates the first point id and the row count in the name of a part of several rows.
+BATCH_MARK = "-"
+
+
+def part_name(point: str, rows: int = 1) -> str:
+    """`<point id>.parquet` for one row, `<first point id>-<rows>.parquet` for several."""
+    return f"{point}.parquet" if rows == 1 else f"{point}{BATCH_MARK}{rows}.parquet"
+
+
+def write_outcomes(out: Path, manifest: dict[str, Any], outcomes: list[PointOutcome],
+                   table_schema=None) -> None:
+    """The outcomes of one task: every point's signals first, then the rows, each part
+    written whole or not at all (atomic_write). The successful rows share one part (a
+    Parquet file costs about as much to write for one row as for thirty), each failed row
+    has the part of its point, `<id>.parquet`, which its recomputation replaces or, when
+    it succeeds in a part of several rows, removes once that part is in place."""
+    if table_schema is None:
+        table_schema = schema(manifest)
+    for outcome in outcomes:
+        if outcome.signals is not None:
+            write_signals(out, outcome.row["point_id"], outcome.signals,
+                          outcome.signal_attributes)
+    ok = [o.row for o in outcomes if o.row["status"] == "ok"]
+    folder = Path(out) / POINTS
+    if ok:
+        _write_part(folder / part_name(ok[0]["point_id"], len(ok)), ok, table_schema)
+        if len(ok) > 1:  # a failed row of these points from an earlier run is stale now
+            for row in ok:
+                (folder / part_name(row["point_id"])).unlink(missing_ok=True)
+    for outcome in outcomes:
+        if outcome.row["status"] != "ok":
+            _write_part(folder / part_name(outcome.row["point_id"]), [outcome.row],
+                        table_schema)
+
+
+def _write_part(path: Path, rows: list[dict[str, Any]], table_schema) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    point = outcome.row["point_id"]
-    if outcome.signals is not None:
-        write_signals(out, point, outcome.signals, outcome.signal_attributes)
-    if table_schema is None:
-        table_schema = schema(manifest)
-    row = {name: [outcome.row.get(name)] for name in table_schema.names}
-    table = pa.Table.from_pydict(row, schema=table_schema)
-    # Uncompressed, plain-encoded, without column statistics: a one-row file gains nothing
-    # from a codec, a dictionary or min/max (nothing filters on them), which would double
-    # (codec) or more than halve (dictionary and statistics: 3.6 -> 1.6 ms) the write's CPU
-    # time, the sweep's process' main cost per point; the values read back are the same.
-    atomic_write(Path(out) / POINTS / f"{point}.parquet",
-                 lambda p: pq.write_table(table, p, compression="none", use_dictionary=False,
-                                          write_statistics=False))
+    table = pa.Table.from_pydict({name: [row.get(name) for row in rows]
+                                  for name in table_schema.names}, schema=table_schema)
+    # Uncompressed, plain-encoded, without column statistics: a part of a few rows gains
+    # nothing from a codec, a dictionary or min/max (nothing filters on them), which would
+    # double (codec) or more than halve (dictionary and statistics: 3.6 -> 1.6 ms for one
+    # row) the write's CPU time; the values read back are the same.
+    atomic_write(path, lambda p: pq.write_table(table, p, compression="none",
+                                                use_dictionary=False, write_statistics=False))
 
 
 def write_signals(out: Path, point: str, signals: dict[str, np.ndarray],
@@ -468,9 +501,23 @@ def signal_attributes(name: str, attributes: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def _holds_what_its_name_says(part: Path, table) -> bool:
+    """`<id>.parquet`: the one row of point id; `<id>-<n>.parquet`: n successful rows of
+    distinct points, the first that of point id."""
+    point, mark, count = part.stem.partition(BATCH_MARK)
+    ids = table.column("point_id").to_pylist()
+    if not mark:
+        return ids == [point]
+    if not (count.isdigit() and int(count) >= 2 and len(ids) == int(count)):
+        return False
+    return (ids[0] == point and len(set(ids)) == len(ids)
+            and all(s == "ok" for s in table.column("status").to_pylist()))
+
+
 def verify_parts(out: Path, manifest: dict[str, Any]) -> None:
-    """Move every part that is not a readable one-row file of its point aside (into
-    DIR/damaged/, named in a SweepWarning): --resume then recomputes that point."""
+    """Move every part that is not a readable file of the rows its name says
+    (_holds_what_its_name_says) aside (into DIR/damaged/, named in a SweepWarning):
+    --resume then recomputes its points."""
     import pyarrow.parquet as pq
 
     folder = Path(out) / POINTS
@@ -479,8 +526,8 @@ def verify_parts(out: Path, manifest: dict[str, Any]) -> None:
     for part in sorted(folder.glob("*.parquet")):
         try:
             table = pq.read_table(part, columns=["point_id", "status"])
-            ok = table.num_rows == 1 and table.column("point_id")[0].as_py() == part.stem
-            reason = "" if ok else "not the one row of its point"
+            ok = _holds_what_its_name_says(part, table)
+            reason = "" if ok else "not the rows its name says"
         except Exception as exc:  # ArrowInvalid, OSError: truncated or corrupt
             ok, reason = False, f"{type(exc).__name__}: {' '.join(str(exc).split())}"[:200]
         if not ok:
@@ -539,7 +586,12 @@ def load_results(out: str | os.PathLike):
         frame = table.to_pandas()
         order = {p: i for i, p in enumerate(manifest["points"])}
         frame["_order"] = frame["point_id"].map(order).fillna(len(order))
-        frame = frame.sort_values(["_order", "point_id"]).drop(columns="_order")
+        # One row per point: a killed sweep may leave a failed row beside the successful
+        # one of its recomputation (write_outcomes removes it after): the success counts.
+        frame["_failed"] = frame["status"] != "ok"
+        frame = frame.sort_values(["_order", "point_id", "_failed", "finished_at"],
+                                  ascending=[True, True, True, False])
+        frame = frame.drop_duplicates("point_id").drop(columns=["_order", "_failed"])
         frame = frame.reset_index(drop=True)
         for name, value in (manifest.get("implied") or {}).items():  # axes added later
             if name in frame.columns and value is not None:

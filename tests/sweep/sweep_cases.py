@@ -13,3 +13,18 @@ record_revolutions = 4
 step = 1e-4
 """
 WAIT = 60.0  # [s] bound on every wait for a cluster
+
+
+def stored_rows(out) -> int:
+    """Rows in the Parquet parts of a results folder so far (a part holds one row, or the
+    successful rows of one task)."""
+    import contextlib
+
+    import pyarrow.parquet as pq
+
+    count = 0
+    for part in (out / "points").glob("*.parquet") if (out / "points").is_dir() else ():
+        # a failed row's part may be removed after its recomputation
+        with contextlib.suppress(FileNotFoundError):
+            count += pq.read_metadata(part).num_rows
+    return count

@@ -94,7 +94,7 @@ def test_local_cluster_gives_identical_rows(local_rows: pd.DataFrame, config_pat
                 for i in range(6)]
         with Client(cluster) as client:
             outcomes = _dask(config.fmu.path, [*config.points[:1], *slow], config.run, client)
-            assert next(outcomes).row["status"] == "ok"
+            assert next(outcomes)[0].row["status"] == "ok"
             assert client.run_on_scheduler(lambda dask_scheduler: len(dask_scheduler.tasks))
             outcomes.close()
             deadline = time.monotonic() + 30.0

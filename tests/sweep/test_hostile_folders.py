@@ -42,8 +42,8 @@ def test_points_are_submitted_as_a_stream(write_config) -> None:
 
     outcomes = _local(config.fmu.path, design(), config.run, workers=1)
     try:
-        first = next(outcomes)
-        assert first.row["status"] == "ok"
+        first = next(outcomes)  # the outcomes of the first task
+        assert len(first) == 1 and first[0].row["status"] == "ok"
         assert len(drawn) <= IN_FLIGHT_PER_WORKER + 1 < len(config.points)
     finally:
         outcomes.close()

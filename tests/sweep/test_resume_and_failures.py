@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
-from sweep_cases import FAST_RUN
+from sweep_cases import FAST_RUN, stored_rows
 
 from gearfmu.sweep import SweepError, SweepStoreError, load_config, load_results, run_sweep
 from gearfmu.sweep.runner import run_point
@@ -32,8 +32,9 @@ BODY = "[fixed]\nmu = 0.05\ndyno_bandwidth = 5.0\n[grid]\nalpha = {start = 0.0, 
 WAIT = 120.0  # [s] bound on every wait
 
 
-def parts(out: Path) -> list[Path]:
-    return sorted((out / "points").glob("*.parquet")) if (out / "points").is_dir() else []
+def parts(out: Path) -> int:
+    """Rows on disk (a part may hold the rows of several points)."""
+    return stored_rows(out)
 
 
 def start_sweep(config: Path, out: Path, *extra: str) -> subprocess.Popen:
@@ -47,7 +48,7 @@ def start_sweep(config: Path, out: Path, *extra: str) -> subprocess.Popen:
 
 def wait_for_parts(out: Path, at_least: int, process: subprocess.Popen) -> None:
     deadline = time.monotonic() + WAIT
-    while len(parts(out)) < at_least:
+    while parts(out) < at_least:
         assert process.poll() is None, process.communicate()
         assert time.monotonic() < deadline, "the sweep wrote no rows in time"
         time.sleep(0.01)
@@ -89,7 +90,7 @@ def test_interrupt_kill_and_resume_compute_each_point_once(write_config, tmp_pat
     final = run_ids(out)
     assert len(final) == POINTS and len(set(final.values())) == POINTS
     assert all(final[p] == r for p, r in second.items())
-    assert len(parts(out)) == POINTS
+    assert parts(out) == POINTS  # one row per point
 
 
 def test_resume_refuses_another_config_a_concurrent_writer_and_an_old_folder(
@@ -164,7 +165,7 @@ def kill_when(out: Path, at_least: int, victim: subprocess.Popen) -> threading.T
 
     def watch() -> None:
         deadline = time.monotonic() + WAIT
-        while len(parts(out)) < at_least and time.monotonic() < deadline:
+        while parts(out) < at_least and time.monotonic() < deadline:
             time.sleep(0.01)
         victim.kill()
 

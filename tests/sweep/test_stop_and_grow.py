@@ -15,6 +15,7 @@ from pathlib import Path
 
 import psutil
 import pytest
+from sweep_cases import stored_rows
 
 from gearfmu.sweep import SweepStoreError, load_config, load_results, run_sweep
 
@@ -24,7 +25,8 @@ WAIT = 120.0
 
 
 def parts(out: Path) -> int:
-    return len(list((out / "points").glob("*.parquet"))) if (out / "points").is_dir() else 0
+    """Rows on disk (a part may hold the rows of several points)."""
+    return stored_rows(out)
 
 
 def start(config: Path, out: Path, output: int = subprocess.PIPE) -> subprocess.Popen:
