@@ -2,6 +2,7 @@
 a sweep point's beyond its FMU simulation, and the command line's start-up.
 
     python benchmarks/benchmark_overhead.py [--repeats 9] [--points 48] [--memory-points 1000]
+                                            [--sweep-repeats 3] [--skip-implicit]
                                             [--skip-sweep] [--skip-startup]
 
 1. **Implicit scheme** (docs/cosimulation.md, "Overhead"): 1 s of system_examples/
@@ -19,8 +20,10 @@ a sweep point's beyond its FMU simulation, and the command line's start-up.
    where the overhead goes (a run timing every FMI call).
 2. **Sweep** (docs/sweep.md, "Measured: throughput, overhead, memory"):
    benchmarks/benchmark_sweep.py's fixed sweep with 1 and 2 workers on the local pool and on
-   a Dask LocalCluster, overhead = (wall per point − FMU simulation per point) / FMU
-   simulation per point, and one worker's RSS over `--memory-points` short points.
+   a Dask LocalCluster, `--sweep-repeats` interleaved runs each; overhead = (wall per point −
+   the FMU simulation of those points) / that simulation, per worker between the first and
+   the last point it finished (worker_overhead), the median run's; and one worker's RSS over
+   `--memory-points` short points.
 3. **Start-up**: `gearfmu --help` and `gearfmu system run --help` (benchmark_startup.py).
 """
 
@@ -154,7 +157,70 @@ def implicit_rows(tmp: Path, stop: float, repeats: int) -> list[tuple[str, float
     return figures
 
 
-def sweep_rows(tmp: Path, points: int, memory_points: int) -> list[tuple[str, float]]:
+def worker_overhead(rows) -> tuple[float, float, float]:
+    """(overhead, its part inside run_point, wall) of a sweep's rows, per worker: between
+    the first and the last point a worker finished, all of its time went to its other points
+    (their FMU simulation, their analysis, sending them back, waiting for the next task), so
+    overhead = Σ_workers (last − first finish − Σ simulation of its points but the first) /
+    Σ that simulation. No start-up in it, and no tail of a worker waiting for the others.
+    The part inside run_point: Σ (wall_time_s − simulation_time_s) of the same points."""
+    from datetime import datetime
+
+    wall = simulation = in_worker = 0.0
+    for _, mine in rows.groupby("worker"):
+        times = sorted((datetime.fromisoformat(t).timestamp(), s, w)
+                       for t, s, w in zip(mine["finished_at"], mine["simulation_time_s"],
+                                          mine["wall_time_s"], strict=True))
+        if len(times) < 2:
+            continue
+        wall += times[-1][0] - times[0][0]
+        simulation += sum(s for _, s, _ in times[1:])
+        in_worker += sum(w for _, _, w in times[1:])
+    return (wall - simulation) / simulation, (in_worker - simulation) / simulation, wall
+
+
+def sweep_throughput(config: Path, folder: Path, repeats: int) -> list[dict]:
+    """The fixed sweep with 1 and 2 workers on the local pool and a Dask LocalCluster,
+    `repeats` times each, interleaved (pool 1, pool 2, Dask 1, Dask 2, pool 1, ...) so that
+    each configuration sees the machine's load alike; per configuration the median run."""
+    from distributed import LocalCluster
+
+    from gearfmu.sweep import load_results, run_sweep
+
+    runs: dict[tuple[str, int], list[dict]] = {}
+    for repeat in range(repeats):
+        for executor in ("local pool", "dask LocalCluster"):
+            for workers in (1, 2):
+                out = folder / f"{executor.split()[0]}_{workers}_{repeat}"
+                if executor == "local pool":
+                    run_sweep(config, out, workers=workers, progress=False, figure=False)
+                else:
+                    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                      dashboard_address=None) as cluster:
+                        run_sweep(config, out, scheduler=cluster.scheduler_address,
+                                  progress=False, figure=False)
+                rows = load_results(out)
+                assert (rows["status"] == "ok").all(), rows["error"].dropna().head()
+                overhead, in_worker, wall = worker_overhead(rows)
+                parts = len(list((out / "points").glob("*.parquet")))
+                runs.setdefault((executor, workers), []).append({
+                    "executor": executor, "workers": workers, "overhead": overhead,
+                    "simulation_s": float(rows["simulation_time_s"].mean()),
+                    "in_worker": in_worker,
+                    "rate": (len(rows) - rows["worker"].nunique()) / wall * workers,
+                    "parts": parts, "points": len(rows)})
+                shutil.rmtree(out)
+    results = []
+    for done in runs.values():
+        ordered = sorted(done, key=lambda r: r["overhead"])
+        median = dict(ordered[len(ordered) // 2])
+        median["all"] = [r["overhead"] for r in done]
+        results.append(median)
+    return results
+
+
+def sweep_rows(tmp: Path, points: int, memory_points: int, repeats: int
+               ) -> list[tuple[str, float]]:
     import benchmark_sweep as bs
 
     from gearfmu.build import gearpair_fmu
@@ -166,15 +232,16 @@ def sweep_rows(tmp: Path, points: int, memory_points: int) -> list[tuple[str, fl
     parsed = load_config(config)
     print(f"\n2. sweep: {len(parsed.points)} points, {parsed.run.settle_revolutions:g} + "
           f"{parsed.run.record_revolutions} revolutions at {parsed.run.step:g} s; overhead = "
-          "workers × steady wall per point / FMU simulation per point − 1")
-    rows = bs.throughput(config, tmp)
-    print(f"   {'executor':20s} {'workers':>7s} {'steady [points/s]':>17s} "
-          f"{'FMU simulation [ms]':>19s} {'in worker [ms]':>14s} {'overhead':>8s}")
+          "(wall per point − its FMU simulation) / its FMU simulation, per worker between "
+          f"its first and last point; median of {repeats} interleaved runs (all runs in [])")
+    rows = sweep_throughput(config, tmp, repeats)
+    print(f"   {'executor':20s} {'workers':>7s} {'FMU simulation [ms]':>19s} "
+          f"{'parts':>5s} {'in run_point':>12s} {'overhead':>8s}")
     figures = []
     for r in rows:
-        print(f"   {r['executor']:20s} {r['workers']:7d} {r['steady']:17.2f} "
-              f"{r['simulation_s'] * 1e3:19.1f} {r['in_worker_s'] * 1e3:14.1f} "
-              f"{r['overhead']:8.1%}")
+        print(f"   {r['executor']:20s} {r['workers']:7d} {r['simulation_s'] * 1e3:19.1f} "
+              f"{r['parts']:5d} {r['in_worker']:12.1%} {r['overhead']:8.1%}  ["
+              + ", ".join(f"{o:.1%}" for o in r["all"]) + "]")
         figures.append((f"sweep, {r['executor']}, {r['workers']} worker(s)", r["overhead"]))
     if memory_points:
         marks = bs.memory(fmu, tmp, memory_points)
@@ -205,6 +272,9 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=9, help="runs per kernel figure")
     parser.add_argument("--points", type=int, default=48, help="points of the fixed sweep")
     parser.add_argument("--memory-points", type=int, default=1000)
+    parser.add_argument("--sweep-repeats", type=int, default=3,
+                        help="runs of each sweep configuration (the median is shown)")
+    parser.add_argument("--skip-implicit", action="store_true")
     parser.add_argument("--skip-sweep", action="store_true")
     parser.add_argument("--skip-startup", action="store_true")
     args = parser.parse_args()
@@ -213,11 +283,13 @@ def main() -> None:
     print(f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at the start")
     ensure_built(["GearPair", "Motor", "Shaft", "Load"], ROOT / "dist")
     with tempfile.TemporaryDirectory(prefix="benchmark_overhead_") as tmp:
-        summary = [(label, value, GOAL_IMPLICIT)
-                   for label, value in implicit_rows(Path(tmp), args.stop, args.repeats)]
+        summary = [] if args.skip_implicit else [
+            (label, value, GOAL_IMPLICIT)
+            for label, value in implicit_rows(Path(tmp), args.stop, args.repeats)]
         if not args.skip_sweep:
             summary += [(label, value, GOAL_SWEEP) for label, value in
-                        sweep_rows(Path(tmp), args.points, args.memory_points)]
+                        sweep_rows(Path(tmp), args.points, args.memory_points,
+                                   args.sweep_repeats)]
     if not args.skip_startup:
         summary += [(label, value, GOAL_STARTUP) for label, value in startup_rows(5)]
     print(f"\nside by side (load average {os.getloadavg()[0]:.2f} at the end):")

@@ -91,8 +91,17 @@ def find_steady_state(time: np.ndarray, x: np.ndarray, omega_p: np.ndarray, *,
     if not (math.isfinite(settle) and 0.0 <= settle < stop_time):
         raise SimulationError(f"settle = {settle:g} s must lie in [0, stop time "
                               f"{stop_time:g} s)")
-    steady = t >= settle - 1e-12 * stop_time
-    if steady.sum() < MIN_RECORD_SAMPLES:
+    # Samples in time order (every run's): the masks below are ranges, found by bisection
+    # and read as views (the same values in the same order as the masks' copies).
+    ordered = t.ndim == 1 and not np.any(t[1:] < t[:-1])
+    if ordered:
+        first = int(np.searchsorted(t, settle - 1e-12 * stop_time, "left"))
+        steady = slice(first, t.size)
+        count = t.size - first
+    else:
+        steady = t >= settle - 1e-12 * stop_time
+        count = int(steady.sum())
+    if count < MIN_RECORD_SAMPLES:
         raise SimulationError(f"settle = {settle:g} s leaves fewer than {MIN_RECORD_SAMPLES} "
                               "samples for the spectrum")
     nominal = nominal_speed is not None
@@ -115,13 +124,21 @@ def find_steady_state(time: np.ndarray, x: np.ndarray, omega_p: np.ndarray, *,
     n = round((t[-1] - t0) / dt)
     grid = (t[-1] - dt * np.arange(n, -1, -1))[:-1]
     samples = np.interp(grid, t, x)
-    record = (t >= grid[0] - 1e-9 * dt) & (t <= grid[-1] + 1e-9 * dt)
-    record_mean = float(np.mean(omega_p[record]))
+    low, high = grid[0] - 1e-9 * dt, grid[-1] + 1e-9 * dt
+    if ordered:
+        inside = slice(int(np.searchsorted(t, low, "left")),
+                       int(np.searchsorted(t, high, "right")))
+        record = np.zeros(t.size, dtype=bool)
+        record[inside] = True
+    else:
+        record = inside = (t >= low) & (t <= high)
+    record_mean = float(np.mean(omega_p[inside]))
     if not nominal:  # the phase follows the angle: the record's own mean speed sets the lines
         speed = abs(record_mean)
+    times = t[inside]
     return SteadyStateSpectrum(
-        amplitude_spectrum(samples, dt, window="hann"), float(t[record][0]),
-        float(t[record][-1]), record_mean, speed, nominal, z_p, revolutions, samples, record)
+        amplitude_spectrum(samples, dt, window="hann"), float(times[0]), float(times[-1]),
+        record_mean, speed, nominal, z_p, revolutions, samples, record)
 
 
 @dataclass(frozen=True)

@@ -352,9 +352,12 @@ def _this_process():
 def _rss_mb() -> float:
     """The process' resident set [MiB]: on Linux from /proc/self/statm, what psutil reads
     too, in 20 µs instead of psutil's 0.3-0.5 ms per point."""
-    try:
-        with open("/proc/self/statm", "rb") as statm:
-            return int(statm.read().split()[1]) * _PAGE / 2**20
+    try:  # os.open/os.read: no buffered file object for 30 bytes
+        handle = os.open("/proc/self/statm", os.O_RDONLY)
+        try:
+            return int(os.read(handle, 256).split()[1]) * _PAGE / 2**20
+        finally:
+            os.close(handle)
     except (OSError, IndexError, ValueError):
         return _this_process()[0].memory_info().rss / 2**20
 
