@@ -75,12 +75,19 @@ def _check_record(x, sample_spacing: float) -> np.ndarray:
     if x.ndim != 1 or x.size < 2:
         raise ValueError(f"signal must be one-dimensional with at least 2 samples, got shape "
                          f"{x.shape}")
-    if not np.all(np.isfinite(x)):
+    if not np.isfinite(x).all():
         raise ValueError("signal contains NaN or infinite values")
     if not (math.isfinite(sample_spacing) and sample_spacing > 0.0):
         raise ValueError(f"sample_spacing = {sample_spacing!r} is out of range: allowed "
                          "0 < sample_spacing")
     return x
+
+
+def _mean(x: np.ndarray) -> np.float64:
+    """x.mean() of a float array: numpy's own sum (add.reduce, pairwise) over the same count,
+    so the same bits, without the Python around it (a few µs a call; the sweep's analysis of
+    a point takes a few dozen means of short arrays)."""
+    return np.add.reduce(x) / x.size
 
 
 @functools.lru_cache(maxsize=16)
@@ -116,7 +123,7 @@ def amplitude_spectrum(signal, sample_spacing: float, window: str = "hann",
     x = _check_record(signal, sample_spacing)
     w = window_values(window, x.size)
     if remove_mean:
-        x = x - x.mean()
+        x = x - _mean(x)
     n = x.size
     amplitude = np.abs(np.fft.rfft(x * w)) / _window_sum(window, n)
     # Every bin but DC (and Nyquist for even n) holds half of a real sinusoid's amplitude.
@@ -236,8 +243,8 @@ def rms(signal, remove_mean: bool = True) -> float:
     """Root mean square (of the mean-removed signal by default)."""
     x = np.asarray(signal, dtype=float)
     if remove_mean:
-        x = x - x.mean()
-    return float(np.sqrt(np.mean(x * x)))
+        x = x - _mean(x)
+    return float(np.sqrt(_mean(x * x)))
 
 
 def peak_to_peak(signal) -> float:
@@ -247,7 +254,7 @@ def peak_to_peak(signal) -> float:
 def crest_factor(signal) -> float:
     """max |x − mean| / RMS(x − mean): √2 for a sinusoid."""
     x = np.asarray(signal, dtype=float)
-    x = x - x.mean()
+    x = x - _mean(x)
     value = rms(x, remove_mean=False)
     if value == 0.0:
         raise ValueError("constant signal: the crest factor is undefined")
@@ -270,10 +277,10 @@ def indicators(signal) -> Indicators:
     same mean, (d²)² for the fourth moment, NaN when m2 ≤ (eps·mean)², its warning on
     catastrophic cancellation), so the same bits, in a third of the time."""
     x = np.asarray(signal, dtype=float)
-    mean = x.mean()
+    mean = _mean(x)
     d = x - mean
     square = d * d
-    m2 = np.mean(square)
+    m2 = _mean(square)
     value = float(np.sqrt(m2))
     if value == 0.0:
         raise ValueError("constant signal: the crest factor is undefined")
@@ -284,7 +291,7 @@ def indicators(signal) -> Indicators:
         warnings.warn("Precision loss occurred in moment calculation due to catastrophic "
                       "cancellation. This occurs when the data are nearly identical. Results "
                       "may be unreliable.", RuntimeWarning, stacklevel=2)
-    m4 = np.mean(square**2)
+    m4 = _mean(square**2)
     with np.errstate(all="ignore"):
         kurt = math.nan if m2 <= (np.finfo(float).eps * mean) ** 2 else m4 / m2**2.0
     return Indicators(float(mean), value, float(np.ptp(x)), float(peak / value), float(kurt))
@@ -374,7 +381,7 @@ class TsaSignals:
 
 def _check_tsa(tsa, teeth: int) -> np.ndarray:
     x = np.asarray(tsa, dtype=float)
-    if x.ndim != 1 or not np.all(np.isfinite(x)):
+    if x.ndim != 1 or not np.isfinite(x).all():
         raise ValueError("the TSA must be one revolution of finite samples (one-dimensional)")
     if not isinstance(teeth, int | np.integer) or teeth < 1 or 2 * teeth + 2 > x.size:
         raise ValueError(f"teeth = {teeth!r}: allowed 1 ≤ teeth with the mesh order and its "
@@ -402,7 +409,7 @@ def tsa_signals(tsa, teeth: int, shaft_harmonics: int = 1, sidebands: int = 1) -
     (j = 1..sidebands) of every mesh harmonic."""
     x = _check_tsa(tsa, teeth)
     n = x.size
-    x = x - x.mean()
+    x = x - _mean(x)
     spectrum = np.fft.rfft(x)
     meshes = mesh_orders(n, teeth)
     regular = _keep(spectrum, [*range(1, shaft_harmonics + 1), *meshes], n)
@@ -418,7 +425,7 @@ def order_amplitudes(tsa, orders: Iterable[int]) -> dict[int, float]:
     A cos(k θ + φ) reads A at order k)."""
     x = np.asarray(tsa, dtype=float)
     n = x.size
-    spectrum = np.abs(np.fft.rfft(x - x.mean())) / n
+    spectrum = np.abs(np.fft.rfft(x - _mean(x))) / n
     return {k: float(spectrum[k] * (1.0 if 2 * k == n else 2.0)) for k in orders}
 
 
@@ -426,11 +433,11 @@ def _normalised_moment(x, order: int, reference_variance: float | None = None) -
     """E[(x − x̄)^order] / v^(order/2), v the variance of x or a reference variance; nan for
     a constant signal (0/0)."""
     d = np.asarray(x, dtype=float)
-    d = d - d.mean()
-    v = float(np.mean(d * d)) if reference_variance is None else float(reference_variance)
+    d = d - _mean(d)
+    v = float(_mean(d * d)) if reference_variance is None else float(reference_variance)
     if v <= 0.0:
         return math.nan
-    return float(np.mean(d**order) / v ** (order / 2))
+    return float(_mean(d**order) / v ** (order / 2))
 
 
 def fm0(tsa, teeth: int) -> float:
@@ -470,7 +477,7 @@ def mesh_envelope(tsa, teeth: int, band: int | None = None) -> np.ndarray:
     x = _check_tsa(tsa, teeth)
     n = x.size
     band = max(teeth // 2, 1) if band is None else band
-    spectrum = np.fft.fft(x - x.mean())
+    spectrum = np.fft.fft(x - _mean(x))
     analytic = np.zeros(n, dtype=complex)
     index = np.arange(max(teeth - band, 1), min(teeth + band, (n - 1) // 2) + 1)
     analytic[index] = 2.0 * spectrum[index]  # positive orders only: the analytic signal
@@ -537,7 +544,7 @@ def gear_metrics(tsa, teeth: int, shaft_harmonics: int = 1, sidebands: int = 1
     x = _check_tsa(s.tsa, teeth)
     n = x.size
     # order_amplitudes(x, ...) of fm0, sideband_level_factor and sideband_index
-    amplitude = np.abs(np.fft.rfft(x - x.mean())) / n
+    amplitude = np.abs(np.fft.rfft(x - _mean(x))) / n
 
     def order(k: int) -> float:
         return float(amplitude[k] * (1.0 if 2 * k == n else 2.0))
@@ -545,20 +552,20 @@ def gear_metrics(tsa, teeth: int, shaft_harmonics: int = 1, sidebands: int = 1
     total = sum(order(k) for k in mesh_orders(n, teeth))
     sides = order(teeth - 1) + order(teeth + 1)
     sigma = rms(x)
-    d = s.difference - s.difference.mean()  # _normalised_moment's of fm4, m6a, m8a
-    v = float(np.mean(d * d))
-    r = s.residual - s.residual.mean()
+    d = s.difference - _mean(s.difference)  # _normalised_moment's of fm4, m6a, m8a
+    v = float(_mean(d * d))
+    r = s.residual - _mean(s.residual)
     e = mesh_envelope(s.tsa, teeth)
-    e = e - e.mean()
+    e = e - _mean(e)
     regular = rms(s.regular)
     return GearMetrics(
         fm0=float(np.ptp(x) / total) if total > 0.0 else math.nan,
-        fm4=float(np.mean(d**4) / v**2.0) if v > 0.0 else math.nan,
-        m6a=float(np.mean(d**6) / v**3.0) if v > 0.0 else math.nan,
-        m8a=float(np.mean(d**8) / v**4.0) if v > 0.0 else math.nan,
+        fm4=float(_mean(d**4) / v**2.0) if v > 0.0 else math.nan,
+        m6a=float(_mean(d**6) / v**3.0) if v > 0.0 else math.nan,
+        m8a=float(_mean(d**8) / v**4.0) if v > 0.0 else math.nan,
         na4=na4(r), nb4=nb4(e),
         energy_ratio=rms(s.difference) / regular if regular > 0.0 else math.nan,
         sideband_level_factor=sides / sigma if sigma > 0.0 else math.nan,
         sideband_index=sides / 2.0,
-        residual_variance=float(np.mean(r * r)), residual_m4=float(np.mean(r**4)),
-        envelope_variance=float(np.mean(e * e)), envelope_m4=float(np.mean(e**4)))
+        residual_variance=float(_mean(r * r)), residual_m4=float(_mean(r**4)),
+        envelope_variance=float(_mean(e * e)), envelope_m4=float(_mean(e**4)))

@@ -17,6 +17,7 @@ import numpy as np
 
 from .analysis import (
     Spectrum,
+    _mean,
     amplitude_spectrum,
     indicators,
     pick_line,
@@ -105,7 +106,7 @@ def find_steady_state(time: np.ndarray, x: np.ndarray, omega_p: np.ndarray, *,
         raise SimulationError(f"settle = {settle:g} s leaves fewer than {MIN_RECORD_SAMPLES} "
                               "samples for the spectrum")
     nominal = nominal_speed is not None
-    speed = abs(float(nominal_speed)) if nominal else abs(float(np.mean(omega_p[steady])))
+    speed = abs(float(nominal_speed)) if nominal else abs(float(_mean(omega_p[steady])))
     t_first = float(t[steady][0])
     revolution = 2.0 * math.pi / speed if speed else math.inf
     revolutions = math.floor((t[-1] - t_first) / revolution + 1e-9)
@@ -132,7 +133,7 @@ def find_steady_state(time: np.ndarray, x: np.ndarray, omega_p: np.ndarray, *,
         record[inside] = True
     else:
         record = inside = (t >= low) & (t <= high)
-    record_mean = float(np.mean(omega_p[inside]))
+    record_mean = float(_mean(omega_p[inside]))
     if not nominal:  # the phase follows the angle: the record's own mean speed sets the lines
         speed = abs(record_mean)
     times = t[inside]
