@@ -1,8 +1,9 @@
 """Running a sweep: the points still missing from the results folder, on a local process pool
-(default) or on a Dask cluster, each row written as soon as its point finishes.
+(default) or on a Dask cluster, in tasks of several points (_Batches), each task's rows
+written as soon as it finishes.
 
 Only the process that calls run_sweep writes to the folder (workers send their rows back), so
-the workers of a cluster need no access to it. Points are submitted as a stream, at most
+the workers of a cluster need no access to it. Tasks are submitted as a stream, at most
 IN_FLIGHT_PER_WORKER per worker ahead of the results, so a large design costs no memory up
 front and Ctrl-C has little to cancel: it terminates the pool's workers (or cancels the Dask
 futures) at once and keeps the finished points. Each pool worker exits when the sweep's

@@ -2,12 +2,14 @@
 
     DIR/manifest.json         config (parsed and as text), FMU path, GUID, version and sha256,
                               gearfmu version, the design's point ids and columns
-    DIR/points/<id>.parquet   one row per finished point (a Parquet dataset)
+    DIR/points/*.parquet      the finished points' rows (a Parquet dataset): a task's
+                              successful rows in <first id>-<n>.parquet, a failed point's
+                              row (or a one-point task's) in <id>.parquet
     DIR/signals.zarr/<id>/    x, F_mesh [, x_sync] of the analysed record (with [signals])
     DIR/summary.png           indicators against alpha, one curve per speed
 
 Every file is written to a hidden temporary name in its folder and moved into place with
-os.replace, and a point's signals are written before its row: a row on disk means a complete
+os.replace, and a task's signals are written before its rows: a row on disk means a complete
 point, and a killed sweep leaves at most hidden temporaries (ignored by the Parquet dataset
 reader) or an unreferenced signal group (overwritten when --resume recomputes the point).
 """
