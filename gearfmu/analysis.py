@@ -125,7 +125,8 @@ def amplitude_spectrum(signal, sample_spacing: float, window: str = "hann",
     if remove_mean:
         x = x - _mean(x)
     n = x.size
-    amplitude = np.abs(np.fft.rfft(x * w)) / _window_sum(window, n)
+    amplitude = np.abs(np.fft.rfft(x * w))
+    amplitude /= _window_sum(window, n)
     # Every bin but DC (and Nyquist for even n) holds half of a real sinusoid's amplitude.
     amplitude[1:] *= 2.0
     if n % 2 == 0:

@@ -263,7 +263,7 @@ def synchronous(values: np.ndarray, theta: np.ndarray, origin: float, per_revolu
     angle over the record's whole revolutions, shape (revolutions, per_revolution), rows
     starting at `origin` (mod 2π): its mean over axis 0 is the time-synchronous average.
     None if the angle does not rise or spans no whole revolution."""
-    if theta.size < 2 or np.any(np.diff(theta) <= 0.0):
+    if theta.size < 2 or np.any(theta[1:] <= theta[:-1]):  # np.diff(theta) <= 0, no copy
         return None
     turn = 2.0 * math.pi
     first = origin + turn * math.ceil((theta[0] - origin) / turn)
@@ -300,15 +300,17 @@ def _metrics(tsa: np.ndarray | None, z_p: int) -> dict[str, float]:
 def analyse(result: SimulationResult, steady, run: RunSettings, point_id: str
             ) -> tuple[dict[str, Any], dict[str, np.ndarray], dict[str, Any]]:
     """(indicator values, signals, signal attributes) of one point's steady-state record, on
-    the signal run.signal names (x, or the sensor's acceleration)."""
+    the signal run.signal names (x, or the sensor's acceleration). F_mesh is among the
+    signals when they are saved or a sensor measures it."""
     record = record_indicators(result, steady)
     values: dict[str, Any] = {k: getattr(record, k) for k in _RECORD_FIELDS}
     z_p = int(result.value_of("z_p") or 1)
     origin = float(result.value_of("fault_angle") or 0.0)
     dt = result.output_interval
     x_sync = synchronous_x(result, steady.record, run.sync_samples_per_mesh)
-    signals: dict[str, np.ndarray] = {"x": steady.x,
-                                      "F_mesh": result.outputs["F_mesh"][steady.record]}
+    signals: dict[str, np.ndarray] = {"x": steady.x}
+    if run.save_signals or run.sensor is not None:  # not gathered for nothing
+        signals["F_mesh"] = result.outputs["F_mesh"][steady.record]
     if x_sync is not None:
         signals["x_sync"] = x_sync
     attributes: dict[str, Any] = {
