@@ -46,8 +46,8 @@ from .store import (
 IN_FLIGHT_PER_WORKER = 2
 #: Work per task [s]: once the first points have told how long a point takes, a task holds
 #: as many points as take about this long (at least 1, at most MAX_POINTS_PER_TASK, and at
-#: most the remaining points' share of every task in flight, so that the last tasks end
-#: together), so that the cost of a task (submission, pickling, Dask's scheduling, waking
+#: most the remaining points' share of each worker, so that the last tasks, ever smaller,
+#: end together), so that the cost of a task (submission, pickling, Dask's scheduling, waking
 #: the worker) and of writing its part is spread over its points, while an interruption
 #: drops at most that much work per task.
 TASK_SECONDS = 2.0
@@ -120,11 +120,11 @@ class _Batches:
     takes in its worker, from the rows so far) says how many make a task. Points handed back
     by `retry` come first, one per task."""
 
-    def __init__(self, points: Iterable[Point], slots: int) -> None:
+    def __init__(self, points: Iterable[Point], workers: int) -> None:
         self._queue = iter(points)
         # the points left, when the design is a list (execute's pending points)
         self._left = len(points) if isinstance(points, list) else None
-        self._slots = slots  # tasks in flight
+        self._workers = workers
         self._retry: list[Point] = []
         self._seconds = 0.0  # the mean wall time per point so far (0: none finished yet)
         self._count = 0
@@ -137,7 +137,7 @@ class _Batches:
         if self._seconds > 0.0:
             size = min(MAX_POINTS_PER_TASK, int(TASK_SECONDS / self._seconds))
             if self._left is not None:
-                size = min(size, math.ceil(self._left / self._slots))
+                size = min(size, math.ceil(self._left / self._workers))
         batch = list(itertools.islice(self._queue, max(size, 1)))
         if self._left is not None:
             self._left -= len(batch)
@@ -165,7 +165,7 @@ def _local(fmu: Path, points: Iterable[Point], run: RunSettings, workers: int
     context = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=context,
                                initializer=_worker_init, initargs=(os.getpid(),))
-    batches = _Batches(points, IN_FLIGHT_PER_WORKER * workers)
+    batches = _Batches(points, workers)
     running: dict = {}
     finished = False
     try:
@@ -206,7 +206,7 @@ def _dask(fmu: Path, points: Iterable[Point], run: RunSettings, client
     # The FMU travels to the workers once (they need not see this file system).
     fmu_data = client.scatter(fmu.read_bytes(), broadcast=True)
     threads = sum((client.nthreads() or {}).values()) or 1
-    batches = _Batches(points, IN_FLIGHT_PER_WORKER * max(threads, 1))
+    batches = _Batches(points, max(threads, 1))
     futures: dict = {}
 
     def submit() -> object | None:

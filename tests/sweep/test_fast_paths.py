@@ -3,8 +3,8 @@
 fused gear metrics each metric's own function bit for bit; a task of several points shares
 one Parquet part, whose name says which rows it holds (--resume moves a part that does not
 aside), and a failed row's part goes once its point succeeds in a shared part; the tasks
-grow from single points to the work of TASK_SECONDS, never beyond the remaining points'
-share, and the points of a task Dask gave up on come back one per task."""
+grow from single points to the work of TASK_SECONDS, never beyond each worker's share of
+the remaining points, and the points of a task Dask gave up on come back one per task."""
 
 from __future__ import annotations
 
@@ -103,29 +103,29 @@ def _done(batch: list[Point], seconds: float) -> list[PointOutcome]:
 
 def test_tasks_grow_to_task_seconds_within_the_remaining_share() -> None:
     seconds = TASK_SECONDS / 10  # ten points make a task
-    batches = _Batches(_points(200), slots=4)
+    batches = _Batches(_points(200), workers=2)
     first = [batches.next() for _ in range(4)]  # nothing finished yet: single points
     assert [len(b) for b in first] == [1, 1, 1, 1]
     batches.finished(_done(first[0], seconds))
     sizes, left = [], 196
     while batch := batches.next():
-        # at most the share of each task in flight of what is left: the last ones end together
-        assert len(batch) <= -(-left // 4)
+        # at most each worker's share of what is left: the last ones end together
+        assert len(batch) <= -(-left // 2)
         sizes.append(len(batch))
         left -= len(batch)
         batches.finished(_done(batch, seconds))
     assert sum(sizes) == 196 and sizes[0] == 10 and max(sizes) == 10
-    assert sizes == sorted(sizes, reverse=True) and sizes[-4:] == [1, 1, 1, 1]
-    fast = _Batches(_points(1000), slots=2)
+    assert sizes == sorted(sizes, reverse=True) and sizes[-5:] == [8, 4, 2, 1, 1]
+    fast = _Batches(_points(1000), workers=1)
     fast.finished(_done(fast.next(), TASK_SECONDS / 1000))
     assert len(fast.next()) == MAX_POINTS_PER_TASK
-    streamed = _Batches(iter(_points(100)), slots=2)  # a design of unknown length
+    streamed = _Batches(iter(_points(100)), workers=1)  # a design of unknown length
     streamed.finished(_done(streamed.next(), seconds))
     assert len(streamed.next()) == 10
 
 
 def test_the_points_of_a_failed_task_come_back_one_per_task() -> None:
-    batches = _Batches(_points(30), slots=2)
+    batches = _Batches(_points(30), workers=2)
     batches.finished(_done(batches.next(), TASK_SECONDS / 5))
     task = batches.next()
     assert len(task) == 5
