@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import functools
 import math
+import warnings
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -74,12 +75,19 @@ def _check_record(x, sample_spacing: float) -> np.ndarray:
     if x.ndim != 1 or x.size < 2:
         raise ValueError(f"signal must be one-dimensional with at least 2 samples, got shape "
                          f"{x.shape}")
-    if not np.all(np.isfinite(x)):
+    if not np.isfinite(x).all():
         raise ValueError("signal contains NaN or infinite values")
     if not (math.isfinite(sample_spacing) and sample_spacing > 0.0):
         raise ValueError(f"sample_spacing = {sample_spacing!r} is out of range: allowed "
                          "0 < sample_spacing")
     return x
+
+
+def _mean(x: np.ndarray) -> np.float64:
+    """x.mean() of a float array: numpy's own sum (add.reduce, pairwise) over the same count,
+    so the same bits, without the Python around it (a few µs a call; the sweep's analysis of
+    a point takes a few dozen means of short arrays)."""
+    return np.add.reduce(x) / x.size
 
 
 @functools.lru_cache(maxsize=16)
@@ -93,21 +101,39 @@ def window_values(window: str, n: int) -> np.ndarray:
     return values
 
 
+@functools.lru_cache(maxsize=16)
+def _window_sum(window: str, n: int) -> np.float64:
+    """window_values(window, n).sum(), kept with the window (the same value every time)."""
+    return window_values(window, n).sum()
+
+
+@functools.lru_cache(maxsize=16)
+def _frequencies(n: int, sample_spacing: float) -> np.ndarray:
+    """numpy.fft.rfftfreq(n, sample_spacing), read-only: the bins of every record of that
+    length (a sweep's points) are the same."""
+    values = np.fft.rfftfreq(n, sample_spacing)
+    values.flags.writeable = False
+    return values
+
+
 def amplitude_spectrum(signal, sample_spacing: float, window: str = "hann",
                        remove_mean: bool = True) -> Spectrum:
-    """Single-sided amplitude spectrum, corrected for the window's coherent gain."""
+    """Single-sided amplitude spectrum, corrected for the window's coherent gain. The
+    frequency array is shared by the spectra of one length and spacing (read-only)."""
     x = _check_record(signal, sample_spacing)
     w = window_values(window, x.size)
     if remove_mean:
-        x = x - x.mean()
+        x = x - _mean(x)
     n = x.size
-    amplitude = np.abs(np.fft.rfft(x * w)) / w.sum()
+    amplitude = np.abs(np.fft.rfft(x * w))
+    amplitude /= _window_sum(window, n)
     # Every bin but DC (and Nyquist for even n) holds half of a real sinusoid's amplitude.
     amplitude[1:] *= 2.0
     if n % 2 == 0:
         amplitude[-1] /= 2.0
     record = n * sample_spacing
-    return Spectrum(np.fft.rfftfreq(n, sample_spacing), amplitude, 1.0 / record, window, record)
+    return Spectrum(_frequencies(n, float(sample_spacing)), amplitude, 1.0 / record, window,
+                    record)
 
 
 def pick_line(spectrum: Spectrum, frequency: float, search_bins: int = 1) -> Line:
@@ -115,6 +141,9 @@ def pick_line(spectrum: Spectrum, frequency: float, search_bins: int = 1) -> Lin
     if search_bins < 0:
         raise ValueError(f"search_bins = {search_bins!r} is out of range: allowed 0 ≤ search_bins")
     centre = spectrum.bin_of(frequency)
+    if search_bins == 0:  # the bin itself (lines on bins: the sweep's spectral indicators)
+        return Line(float(frequency), float(spectrum.frequency[centre]),
+                    float(spectrum.amplitude[centre]), centre)
     lo = max(centre - search_bins, 0)
     hi = min(centre + search_bins, spectrum.amplitude.size - 1)
     index = lo + int(np.argmax(spectrum.amplitude[lo:hi + 1]))
@@ -215,8 +244,8 @@ def rms(signal, remove_mean: bool = True) -> float:
     """Root mean square (of the mean-removed signal by default)."""
     x = np.asarray(signal, dtype=float)
     if remove_mean:
-        x = x - x.mean()
-    return float(np.sqrt(np.mean(x * x)))
+        x = x - _mean(x)
+    return float(np.sqrt(_mean(x * x)))
 
 
 def peak_to_peak(signal) -> float:
@@ -226,7 +255,7 @@ def peak_to_peak(signal) -> float:
 def crest_factor(signal) -> float:
     """max |x − mean| / RMS(x − mean): √2 for a sinusoid."""
     x = np.asarray(signal, dtype=float)
-    x = x - x.mean()
+    x = x - _mean(x)
     value = rms(x, remove_mean=False)
     if value == 0.0:
         raise ValueError("constant signal: the crest factor is undefined")
@@ -244,8 +273,29 @@ _kurtosis = getattr(stats.kurtosis, "__wrapped__", stats.kurtosis)
 
 
 def indicators(signal) -> Indicators:
+    """mean, rms, peak_to_peak, crest_factor and kurtosis of one record, from one mean-removed
+    copy and its squares: the arithmetic of those functions (and of scipy's kurtosis: the
+    same mean, (d²)² for the fourth moment, NaN when m2 ≤ (eps·mean)², its warning on
+    catastrophic cancellation), so the same bits, in a third of the time."""
     x = np.asarray(signal, dtype=float)
-    return Indicators(float(x.mean()), rms(x), peak_to_peak(x), crest_factor(x), kurtosis(x))
+    mean = _mean(x)
+    d = x - mean
+    square = d * d
+    m2 = _mean(square)
+    value = float(np.sqrt(m2))
+    if value == 0.0:
+        raise ValueError("constant signal: the crest factor is undefined")
+    peak = np.max(np.abs(d))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cancelled = x.size > 1 and peak / abs(mean) < 10 * np.finfo(float).eps
+    if cancelled:
+        warnings.warn("Precision loss occurred in moment calculation due to catastrophic "
+                      "cancellation. This occurs when the data are nearly identical. Results "
+                      "may be unreliable.", RuntimeWarning, stacklevel=2)
+    m4 = _mean(square**2)
+    with np.errstate(all="ignore"):
+        kurt = math.nan if m2 <= (np.finfo(float).eps * mean) ** 2 else m4 / m2**2.0
+    return Indicators(float(mean), value, float(np.ptp(x)), float(peak / value), float(kurt))
 
 
 # ---- per-cycle peaks (shock detection) ---------------------------------------------------
@@ -332,7 +382,7 @@ class TsaSignals:
 
 def _check_tsa(tsa, teeth: int) -> np.ndarray:
     x = np.asarray(tsa, dtype=float)
-    if x.ndim != 1 or not np.all(np.isfinite(x)):
+    if x.ndim != 1 or not np.isfinite(x).all():
         raise ValueError("the TSA must be one revolution of finite samples (one-dimensional)")
     if not isinstance(teeth, int | np.integer) or teeth < 1 or 2 * teeth + 2 > x.size:
         raise ValueError(f"teeth = {teeth!r}: allowed 1 ≤ teeth with the mesh order and its "
@@ -360,7 +410,7 @@ def tsa_signals(tsa, teeth: int, shaft_harmonics: int = 1, sidebands: int = 1) -
     (j = 1..sidebands) of every mesh harmonic."""
     x = _check_tsa(tsa, teeth)
     n = x.size
-    x = x - x.mean()
+    x = x - _mean(x)
     spectrum = np.fft.rfft(x)
     meshes = mesh_orders(n, teeth)
     regular = _keep(spectrum, [*range(1, shaft_harmonics + 1), *meshes], n)
@@ -376,7 +426,7 @@ def order_amplitudes(tsa, orders: Iterable[int]) -> dict[int, float]:
     A cos(k θ + φ) reads A at order k)."""
     x = np.asarray(tsa, dtype=float)
     n = x.size
-    spectrum = np.abs(np.fft.rfft(x - x.mean())) / n
+    spectrum = np.abs(np.fft.rfft(x - _mean(x))) / n
     return {k: float(spectrum[k] * (1.0 if 2 * k == n else 2.0)) for k in orders}
 
 
@@ -384,11 +434,11 @@ def _normalised_moment(x, order: int, reference_variance: float | None = None) -
     """E[(x − x̄)^order] / v^(order/2), v the variance of x or a reference variance; nan for
     a constant signal (0/0)."""
     d = np.asarray(x, dtype=float)
-    d = d - d.mean()
-    v = float(np.mean(d * d)) if reference_variance is None else float(reference_variance)
+    d = d - _mean(d)
+    v = float(_mean(d * d)) if reference_variance is None else float(reference_variance)
     if v <= 0.0:
         return math.nan
-    return float(np.mean(d**order) / v ** (order / 2))
+    return float(_mean(d**order) / v ** (order / 2))
 
 
 def fm0(tsa, teeth: int) -> float:
@@ -428,7 +478,7 @@ def mesh_envelope(tsa, teeth: int, band: int | None = None) -> np.ndarray:
     x = _check_tsa(tsa, teeth)
     n = x.size
     band = max(teeth // 2, 1) if band is None else band
-    spectrum = np.fft.fft(x - x.mean())
+    spectrum = np.fft.fft(x - _mean(x))
     analytic = np.zeros(n, dtype=complex)
     index = np.arange(max(teeth - band, 1), min(teeth + band, (n - 1) // 2) + 1)
     analytic[index] = 2.0 * spectrum[index]  # positive orders only: the analytic signal
@@ -486,16 +536,37 @@ class GearMetrics:
 
 def gear_metrics(tsa, teeth: int, shaft_harmonics: int = 1, sidebands: int = 1
                  ) -> GearMetrics:
-    """Every metric of a one-revolution TSA of a gear with `teeth` teeth."""
+    """Every metric of a one-revolution TSA of a gear with `teeth` teeth: the values of fm0,
+    fm4, m6a, m8a, na4, nb4, energy_ratio, sideband_level_factor and sideband_index on
+    tsa_signals and mesh_envelope, computed with their arithmetic but each shared piece once
+    (one spectrum of the TSA for the order amplitudes, one mean-removed difference signal
+    for its three moments): the same bits, without repeating the work per metric."""
     s = tsa_signals(tsa, teeth, shaft_harmonics, sidebands)
-    r = s.residual - s.residual.mean()
+    x = _check_tsa(s.tsa, teeth)
+    n = x.size
+    # order_amplitudes(x, ...) of fm0, sideband_level_factor and sideband_index
+    amplitude = np.abs(np.fft.rfft(x - _mean(x))) / n
+
+    def order(k: int) -> float:
+        return float(amplitude[k] * (1.0 if 2 * k == n else 2.0))
+
+    total = sum(order(k) for k in mesh_orders(n, teeth))
+    sides = order(teeth - 1) + order(teeth + 1)
+    sigma = rms(x)
+    d = s.difference - _mean(s.difference)  # _normalised_moment's of fm4, m6a, m8a
+    v = float(_mean(d * d))
+    r = s.residual - _mean(s.residual)
     e = mesh_envelope(s.tsa, teeth)
-    e = e - e.mean()
+    e = e - _mean(e)
+    regular = rms(s.regular)
     return GearMetrics(
-        fm0=fm0(s.tsa, teeth), fm4=fm4(s.difference), m6a=m6a(s.difference),
-        m8a=m8a(s.difference), na4=na4(r), nb4=nb4(e),
-        energy_ratio=energy_ratio(s.difference, s.regular),
-        sideband_level_factor=sideband_level_factor(s.tsa, teeth),
-        sideband_index=sideband_index(s.tsa, teeth),
-        residual_variance=float(np.mean(r * r)), residual_m4=float(np.mean(r**4)),
-        envelope_variance=float(np.mean(e * e)), envelope_m4=float(np.mean(e**4)))
+        fm0=float(np.ptp(x) / total) if total > 0.0 else math.nan,
+        fm4=float(_mean(d**4) / v**2.0) if v > 0.0 else math.nan,
+        m6a=float(_mean(d**6) / v**3.0) if v > 0.0 else math.nan,
+        m8a=float(_mean(d**8) / v**4.0) if v > 0.0 else math.nan,
+        na4=na4(r), nb4=nb4(e),
+        energy_ratio=rms(s.difference) / regular if regular > 0.0 else math.nan,
+        sideband_level_factor=sides / sigma if sigma > 0.0 else math.nan,
+        sideband_index=sides / 2.0,
+        residual_variance=float(_mean(r * r)), residual_m4=float(_mean(r**4)),
+        envelope_variance=float(_mean(e * e)), envelope_m4=float(_mean(e**4)))
