@@ -79,6 +79,11 @@ HERMITE = 1.0 / 6.0
 HERMITE_MEAN = 1.0 / 12.0
 #: Weight of the curvature term of the other held means (step_kernel.h, curvature).
 CURVATURE = 1.0 / 12.0
+#: The FMI 3.0 function behind each FMI 2.0 call of the kernel (its adapters, step_kernel.h).
+FMI3_CALLS = {"fmi2DoStep": "fmi3DoStep", "fmi2GetReal": "fmi3GetFloat64",
+              "fmi2SetReal": "fmi3SetFloat64", "fmi2GetInteger": "fmi3GetInt32",
+              "fmi2GetFMUstate": "fmi3GetFMUState", "fmi2SetFMUstate": "fmi3SetFMUState",
+              "fmi2GetDirectionalDerivative": "fmi3GetDirectionalDerivative"}
 #: An interface value beyond this magnitude (in its SI unit) is taken as divergence.
 RUNAWAY = 1e9
 _STATUS = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
@@ -563,13 +568,10 @@ class Master:
             except AttributeError:
                 return None
 
-        fmi3 = {"fmi2DoStep": "fmi3DoStep", "fmi2GetReal": "fmi3GetFloat64",
-                "fmi2SetReal": "fmi3SetFloat64", "fmi2GetInteger": "fmi3GetInt32",
-                "fmi2GetFMUstate": "fmi3GetFMUState", "fmi2SetFMUstate": "fmi3SetFMUState"}
         for inst in instances:  # an FMI 3.0 FMU: its functions behind the kernel's adapter
             if inst.fmi3:
                 inst.adapter = kernel.Fmi3Adapter(inst.fmu.component, *(
-                    address(inst.fmu.dll, fmi3[symbol]) for symbol in (
+                    address(inst.fmu.dll, FMI3_CALLS[symbol]) for symbol in (
                         "fmi2DoStep", "fmi2GetReal", "fmi2SetReal", "fmi2GetInteger",
                         "fmi2GetFMUstate", "fmi2SetFMUstate")),
                     address(inst.fmu.dll, "fmi3GetDirectionalDerivative"), 0)
@@ -833,8 +835,10 @@ class Master:
                 "only, which the implicit scheme relies on (the FMU's ModelStructure is "
                 "wrong: run it with --scheme gauss-seidel or jacobi)")
         name = list(self.instances)[k.fail_fmu]
-        status = _STATUS[k.fail_status] if 0 <= k.fail_status < len(_STATUS) else k.fail_status
         inst = self.instances[name]
+        status = _STATUS[k.fail_status] if 0 <= k.fail_status < len(_STATUS) else k.fail_status
+        if inst.fmi3:  # the kernel's adapters return the FMI 3.0 status codes, same numbers
+            status = str(status).replace("fmi2", "fmi3")
         if code == kernel.DO_STEP and inst.adapter is not None and inst.adapter.terminated:
             return self._error(name, "-", "fmi3DoStep asked to terminate the simulation or "
                                "returned early (the master's steps are whole)")
@@ -843,7 +847,10 @@ class Master:
             culprit = max(inputs, key=lambda p: abs(self.get(p)), default=None)
             return self._error(name, culprit.variable if culprit else "-",
                                f"doStep returned {status}")
-        return self._error(name, "-", f"{kernel.FAILED_CALL[code]} returned {status}")
+        call = kernel.FAILED_CALL[code]
+        if inst.fmi3:
+            call = FMI3_CALLS.get(call, call)
+        return self._error(name, "-", f"{call} returned {status}")
 
     def timing(self, what: str) -> None:
         """What the kernel times (two clock reads a call): "dostep" (the default: the FMUs'

@@ -239,7 +239,10 @@ def test_an_fmi3_rig_under_tolerance_matches_the_reference(fmi3_folder: Path,
     assert run.time[-1] == pytest.approx(FMI3_STOP, abs=1e-12)
     for name in SIGNALS:
         assert _error(run, ref, name) < 0.01, name
-    summary = json.loads(run.summary.read_text())["adaptive"]
+    whole = json.loads(run.summary.read_text())
+    # FMI 3.0 Co-Simulation has no input derivatives: held inputs, and the JSON says why
+    assert whole["interpolation"] == "constant" and "FMI 3.0" in whole["interpolation_fallback"]
+    summary = whole["adaptive"]
     assert summary["rejected_steps"] > 0
     located = [t for t, before, after in ref.switches if before.contact != after.contact]
     cuts = [c for c in summary["event_cuts"] if "gear.contact" in c["signals"]]
