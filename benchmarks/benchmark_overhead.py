@@ -30,6 +30,7 @@ import argparse
 import ctypes
 import resource
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -48,6 +49,8 @@ from gearfmu.drivetrain.master import Master  # noqa: E402
 CASE = "case1_dyno_alpha1"
 STEP = 1e-4
 CHUNK = 100  # steps per kernel call (the runner makes up to 500)
+REPLAY_C = ROOT / "benchmarks" / "replay_dostep.c"
+REPLAY_WINDOW = 80  # doSteps replayed per timed loop (10 steps of case 1: ~80 KiB of states)
 GOAL_IMPLICIT, GOAL_SWEEP, GOAL_STARTUP = 0.25, 0.05, 0.3
 
 
@@ -59,28 +62,84 @@ def _master(folder: Path, scheme: str, timing: str, algebraic: bool) -> Master:
     return master
 
 
+def replayer(folder: Path) -> ctypes.CDLL:
+    """benchmarks/replay_dostep.c compiled with the FMUs' flags into folder."""
+    from gearfmu.build.toolchain import HOST
+
+    library = folder / f"replay_dostep{HOST.suffix}"
+    command = [*HOST.require_compiler(), *HOST.cflags, str(REPLAY_C), "-o", str(library),
+               *HOST.ldflags]
+    done = subprocess.run(command, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"compiling {REPLAY_C.name} failed: {done.stderr.strip()}")
+    lib = ctypes.CDLL(str(library))
+    lib.rp_replay.restype = ctypes.c_long
+    lib.rp_replay.argtypes = [ctypes.c_int, ctypes.c_size_t, ctypes.c_size_t,
+                              ctypes.POINTER(ctypes.c_double)]
+    lib.rp_setup.argtypes = [ctypes.c_int, *[ctypes.c_void_p] * 7, ctypes.c_size_t]
+    lib.rp_calls_recorded.restype = ctypes.c_size_t
+    return lib
+
+
+def _recording(master: Master, lib: ctypes.CDLL, capacity: int) -> ctypes.Array:
+    """Make `master` a recording run: its doStep pointers become rp_record_do_step (the
+    kernel's tables handed to rp_setup first); the table returned must be kept alive."""
+    k = master._kernel
+    assert lib.rp_setup(k.n_fmus, k.components, k.do_step, k.get_state, k.set_state,
+                        k.get_real, ctypes.cast(k.out_start, ctypes.c_void_p),
+                        ctypes.cast(k.out_vr, ctypes.c_void_p), capacity) == 0
+    record = ctypes.cast(lib.rp_record_do_step, ctypes.c_void_p).value
+    table = (ctypes.c_void_p * k.n_fmus)(*[record] * k.n_fmus)
+    k.do_step = ctypes.cast(table, ctypes.c_void_p)
+    return table
+
+
+def replay(lib: ctypes.CDLL) -> float:
+    """The recorded chunk's doStep time [s]: per window of REPLAY_WINDOW doSteps, whose
+    saved states fit in the cache, the restores alone (to warm the cache, not counted), then
+    restore + doStep, then the restores alone: the difference."""
+    restore, both = ctypes.c_double(), ctypes.c_double()
+    total = 0.0
+    for first in range(0, lib.rp_calls_recorded(), REPLAY_WINDOW):
+        assert lib.rp_replay(0, first, REPLAY_WINDOW, ctypes.byref(restore)) == 0
+        assert lib.rp_replay(1, first, REPLAY_WINDOW, ctypes.byref(both)) == 0
+        assert lib.rp_replay(0, first, REPLAY_WINDOW, ctypes.byref(restore)) == 0
+        total += both.value - restore.value
+    return total
+
+
 def implicit_overhead(folder: Path, stop: float, scheme: str, record: bool, repeats: int,
-                      algebraic: bool = True) -> dict:
-    """The overhead from paired chunks: two masters of the same run, one timed without a
-    clock read inside the kernel (its loop), one timing every doStep (its doStep time, less
-    the clock read each timed interval holds), advanced alternately chunk by chunk so that
-    both see the machine alike; per chunk pair (loop − doStep) / doStep, the median over all
-    chunks of all runs (and the quartiles)."""
+                      lib: ctypes.CDLL, algebraic: bool = True) -> dict:
+    """The overhead from chunks of the same run advanced alternately by three masters: one
+    without a clock read inside the kernel (the loop, timed around its gk_advance call), one
+    timing every doStep (the old method's doStep time, less the clock read each timed
+    interval holds) and one recording every doStep for the replay (the new method's doStep
+    time: restore + doStep less restore alone, two clock reads per loop). Per chunk
+    (loop − doStep) / doStep by each method; the medians over all chunks of all runs (and
+    the quartiles). Every replayed doStep gives the recorded outputs bit for bit, and the
+    recording run's connected outputs are the untimed run's after every chunk."""
     steps = round(stop / STEP)
     chunks = [CHUNK] * (steps // CHUNK) + ([steps % CHUNK] if steps % CHUNK else [])
-    ratios, loops, dosteps, clocks = [], [], [], []
+    old, new, loops, dosteps_old, dosteps_new, clocks = [], [], [], [], [], []
     preempted = 0
+    a = ctypes.c_double()
     for _ in range(repeats):
         untimed = _master(folder, scheme, "none", algebraic)
         timed = _master(folder, scheme, "dostep", algebraic)
+        recorder = _master(folder, scheme, "none", algebraic)
+        table = _recording(recorder, lib, CHUNK * len(recorder.instances) * 64)
         buffers = [np.zeros((CHUNK, m.row_length)) if record else None
-                   for m in (untimed, timed)]
+                   for m in (untimed, timed, recorder)]
         n_alg = len(timed.algebraic_fmus) if scheme == "implicit" and algebraic else 0
         assert not untimed._stepwise  # the kernel runs whole chunks
         advance, system = untimed._lib.gk_advance, ctypes.addressof(untimed._kernel)
         rows = None if buffers[0] is None else buffers[0].ctypes.data
         for n in chunks:
             clock = kernel.clock_cost(2000)
+            lib.rp_clear()
+            recorder.advance(n, buffers[2])
+            assert lib.rp_status() == 0, lib.rp_status()
+            assert lib.rp_home_state(0) == 0
             switches = _preemptions()
             began = time.perf_counter()
             code = advance(system, n, rows)  # the kernel's loop alone, no Python around it
@@ -88,26 +147,40 @@ def implicit_overhead(folder: Path, stop: float, scheme: str, record: bool, repe
             assert code == kernel.OK, code
             before, passes, done = timed.doStep_time(), timed.iterations, timed.steps
             timed.advance(n, buffers[1])
-            if _preemptions() != switches:  # this pair is not comparable: dropped
+            replayed = replay(lib)
+            kept = _preemptions() == switches
+            assert lib.rp_replay(2, 0, lib.rp_calls_recorded(), ctypes.byref(a)) == 0, \
+                "a replayed doStep did not give the recorded outputs"
+            assert lib.rp_home_state(1) == 0
+            assert np.array_equal(recorder._out_values, untimed._out_values), \
+                "the recording run left the untimed run's path"
+            if not kept:  # this set is not comparable: dropped
                 preempted += 1
                 continue
             passes, done = (timed.iterations - passes) or n, timed.steps - done
             count = passes * len(timed.instances) - (passes - done) * n_alg
             stepping = timed.doStep_time() - before - count * clock
-            ratios.append((loop - stepping) / stepping)
+            old.append((loop - stepping) / stepping)
+            new.append((loop - replayed) / replayed)
             loops.append(loop)
-            dosteps.append(stepping)
+            dosteps_old.append(stepping)
+            dosteps_new.append(replayed)
             clocks.append(clock)
-        for m in (untimed, timed):
+        for m in (untimed, timed, recorder):
             m.close()
-    q1, median, q3 = np.percentile(ratios, [25, 50, 75])
+        del table
     master = timed
     count = ((master.iterations or master.steps) * len(master.instances)
              - (master.iterations - master.steps) * n_alg)
-    return {"overhead": median, "q1": q1, "q3": q3, "loop": float(np.median(loops)) * len(chunks),
-            "dostep": float(np.median(dosteps)) * len(chunks), "dosteps": count,
-            "steps": master.steps, "passes": master.iterations,
-            "clock": float(np.median(clocks)), "kept": len(ratios) / (len(ratios) + preempted)}
+    scale = len(chunks)
+    result = {"loop": float(np.median(loops)) * scale if loops else np.nan, "dosteps": count,
+              "steps": master.steps, "passes": master.iterations, "clock": float(np.median(clocks)),
+              "kept": len(new) / (len(new) + preempted)}
+    for key, ratios, dosteps in (("old", old, dosteps_old), ("new", new, dosteps_new)):
+        q1, median, q3 = np.percentile(ratios, [25, 50, 75]) if ratios else [np.nan] * 3
+        result[key] = {"overhead": median, "q1": q1, "q3": q3,
+                       "dostep": float(np.median(dosteps)) * scale if dosteps else np.nan}
+    return result
 
 
 def _preemptions() -> int:
@@ -129,10 +202,13 @@ def implicit_rows(tmp: Path, stop: float, repeats: int) -> list[tuple[str, float
     shutil.copytree(ROOT / "dist", tmp / "dist", ignore=shutil.ignore_patterns("generated"))
     shutil.copytree(ROOT / "system_examples" / CASE, tmp / "system_examples" / CASE)
     folder = tmp / "system_examples" / CASE
+    lib = replayer(tmp)
     print(f"1. implicit scheme: {stop:g} s of {CASE} at {STEP:g} s, (loop − doStep) / doStep; "
-          f"median over the {CHUNK}-step chunks of {repeats} paired runs")
-    print(f"   {'run':62s} {'overhead':>8s} {'loop [s]':>9s} {'doStep [s]':>10s} "
-          f"{'doSteps/step':>12s} {'passes/step':>11s} {'quartiles':>13s}")
+          f"median over the {CHUNK}-step chunks of {repeats} runs; doStep by replay (new) and "
+          "by clock reads around every doStep (old)")
+    print(f"   {'run':62s} {'overhead':>8s} {'quartiles':>13s} {'old':>7s} {'quartiles':>13s} "
+          f"{'loop [s]':>9s} {'doStep [s]':>10s} {'old [s]':>8s} {'doSteps/step':>12s} "
+          f"{'passes/step':>11s}")
     figures = []
     for label, scheme, record, algebraic in (
             ("implicit, recording every output every step", "implicit", True, True),
@@ -142,13 +218,15 @@ def implicit_rows(tmp: Path, stop: float, repeats: int) -> list[tuple[str, float
             ("implicit, without recording, shafts stepped in every pass", "implicit", False,
              False),
             ("jacobi (lockstep), recording", "jacobi", True, True)):
-        r = implicit_overhead(folder, stop, scheme, record, repeats, algebraic)
-        print(f"   {label:62s} {r['overhead']:8.1%} {r['loop']:9.4f} {r['dostep']:10.4f} "
-              f"{r['dosteps'] / r['steps']:12.2f} {r['passes'] / r['steps']:11.2f} "
-              f"{r['q1']:6.1%}–{r['q3']:.1%}  (clock read {r['clock'] * 1e9:.0f} ns, "
-              f"{r['kept']:.0%} of the pairs unpreempted)")
+        r = implicit_overhead(folder, stop, scheme, record, repeats, lib, algebraic)
+        n, o = r["new"], r["old"]
+        print(f"   {label:62s} {n['overhead']:8.1%} {n['q1']:6.1%}–{n['q3']:.1%} "
+              f"{o['overhead']:7.1%} {o['q1']:6.1%}–{o['q3']:.1%} {r['loop']:9.4f} "
+              f"{n['dostep']:10.4f} {o['dostep']:8.4f} {r['dosteps'] / r['steps']:12.2f} "
+              f"{r['passes'] / r['steps']:11.2f}  (clock read {r['clock'] * 1e9:.0f} ns, "
+              f"{r['kept']:.0%} of the chunks unpreempted)")
         if scheme == "implicit" and algebraic:
-            figures.append((label, r["overhead"]))
+            figures.append((label, n["overhead"]))
     print("   where it goes (recording; each call with its clock reads), in % of doStep: "
           + where_it_goes(folder, stop))
     return figures
