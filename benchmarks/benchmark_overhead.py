@@ -198,8 +198,9 @@ def where_it_goes(folder: Path, stop: float) -> str:
     return ", ".join(f"{k.split(' (')[0]} {v / total:.0%}" for k, v in calls.items() if v)
 
 
-def implicit_rows(tmp: Path, stop: float, repeats: int) -> list[tuple[str, float]]:
-    shutil.copytree(ROOT / "dist", tmp / "dist", ignore=shutil.ignore_patterns("generated"))
+def implicit_rows(tmp: Path, stop: float, repeats: int,
+                  dist: Path = ROOT / "dist") -> list[tuple[str, float]]:
+    shutil.copytree(dist, tmp / "dist", ignore=shutil.ignore_patterns("generated"))
     shutil.copytree(ROOT / "system_examples" / CASE, tmp / "system_examples" / CASE)
     folder = tmp / "system_examples" / CASE
     lib = replayer(tmp)
@@ -285,14 +286,19 @@ def main() -> None:
     parser.add_argument("--memory-points", type=int, default=1000)
     parser.add_argument("--skip-sweep", action="store_true")
     parser.add_argument("--skip-startup", action="store_true")
+    parser.add_argument("--dist", type=Path, default=ROOT / "dist",
+                        help="the FMUs of the implicit-scheme figures (default: dist/, built "
+                        "if needed), e.g. another commit's, to compare")
     args = parser.parse_args()
     import os
 
     print(f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at the start")
-    ensure_built(["GearPair", "Motor", "Shaft", "Load"], ROOT / "dist")
+    if args.dist == ROOT / "dist":
+        ensure_built(["GearPair", "Motor", "Shaft", "Load"], ROOT / "dist")
     with tempfile.TemporaryDirectory(prefix="benchmark_overhead_") as tmp:
         summary = [(label, value, GOAL_IMPLICIT)
-                   for label, value in implicit_rows(Path(tmp), args.stop, args.repeats)]
+                   for label, value in implicit_rows(Path(tmp), args.stop, args.repeats,
+                                                         args.dist)]
         if not args.skip_sweep:
             summary += [(label, value, GOAL_SWEEP) for label, value in
                         sweep_rows(Path(tmp), args.points, args.memory_points)]

@@ -127,5 +127,7 @@ int fmu_check_outputs(fmuInstance *c, const char *function, fmi2Status status) {
             return 1;
         }
     }
+    /* outputs up to date and all finite: the getters need not test them again (fmu_fmi2.c) */
+    if (c->outputs_valid) c->outputs_valid = 2;
     return 0;
 }

@@ -23,16 +23,47 @@ static char *copy_string(const char *s) {
     return copy;
 }
 
-/* The lookup index: slot[type * (max_vr + 1) + vr] is the variable's index in vars, or -1.
- * Value references of a generated table are small (checked at instantiation), so a direct
- * table is a few KiB; the set/get calls of a co-simulation master are hot. */
+/* The lookup index: slot[type * (max_vr + 1) + vr] is the variable's index in vars (the low
+ * SLOT_INDEX bits) with what the get and set calls need to know of it (the bits above), or
+ * -1. Value references of a generated table are small (checked at instantiation), so a direct
+ * table is a few KiB; the set/get calls of a co-simulation master are hot, and one load per
+ * value reference gives them the index and the variable's properties without touching its
+ * (large) fmuVariable. */
 #define FMU_N_TYPES 4
 #define FMU_MAX_INDEXED_VR 65535u
+#define SLOT_INDEX 0xffff
+#define SLOT_COMPUTED (1 << 16)   /* output, local, calculated parameter: outputs needed */
+#define SLOT_CHECKED (1 << 17)    /* a Real whose finiteness a get checks ... */
+#define SLOT_VERIFIED (1 << 18)   /* ... unless fmu_check_outputs passed (outputs_valid 2) */
+#define SLOT_PLAIN_INPUT (1 << 19) /* an input that is not the tolerance: stored plainly */
+#define SLOT_SETTABLE_SHIFT 20    /* the machine states (8 bits) in which it may be set */
+
+static int settable_in_state(const fmuVariable *var, fmuMachineState state);
+
+static int slot_entry(int i, const fmuVariable *var) {
+    int entry = i, s;
+    const int given = var->causality == FMU_PARAMETER || var->causality == FMU_INPUT;
+    if (var->causality == FMU_OUTPUT || var->causality == FMU_LOCAL ||
+        var->causality == FMU_CALCULATEDPARAMETER)
+        entry |= SLOT_COMPUTED;
+    /* A parameter's or input's value is finite: its start value (tested here) and every value
+     * that enters later (fmu_check_value of set calls and foreign states) are. */
+    if (var->type == FMU_REAL && !(given && isfinite(var->start))) {
+        entry |= SLOT_CHECKED;
+        if (var->causality == FMU_OUTPUT || var->causality == FMU_LOCAL) entry |= SLOT_VERIFIED;
+    }
+    if (var->causality == FMU_INPUT && i != fmu_model.tolerance_index) entry |= SLOT_PLAIN_INPUT;
+    for (s = 0; s < 8; s++)
+        if (settable_in_state(var, (fmuMachineState)(1 << s)))
+            entry |= 1 << (SLOT_SETTABLE_SHIFT + s);
+    return entry;
+}
 
 static int index_references(fmuInstance *c) {
     unsigned max_vr = 0;
     size_t k, n;
     int i;
+    if (c->n_vars > SLOT_INDEX) return 0;
     for (i = 0; i < c->n_vars; i++)
         if (c->vars[i].vr > max_vr) max_vr = c->vars[i].vr;
     if (max_vr > FMU_MAX_INDEXED_VR) return 0;
@@ -42,13 +73,20 @@ static int index_references(fmuInstance *c) {
     if (c->slot == NULL) return 0;
     for (k = 0; k < n; k++) c->slot[k] = -1;
     for (i = 0; i < c->n_vars; i++)
-        c->slot[(size_t)c->vars[i].type * (max_vr + 1) + c->vars[i].vr] = i;
+        c->slot[(size_t)c->vars[i].type * (max_vr + 1) + c->vars[i].vr] =
+            slot_entry(i, &c->vars[i]);
     return 1;
 }
 
-static int find_variable(const fmuInstance *c, fmi2ValueReference vr, fmuType type) {
+/* The slot entry of (vr, type), or -1. */
+static int find_entry(const fmuInstance *c, fmi2ValueReference vr, fmuType type) {
     if (vr > c->max_vr) return -1;
     return c->slot[(size_t)type * (c->max_vr + 1) + vr];
+}
+
+static int find_variable(const fmuInstance *c, fmi2ValueReference vr, fmuType type) {
+    int entry = find_entry(c, vr, type);
+    return entry < 0 ? -1 : entry & SLOT_INDEX;
 }
 
 /* The indices of a call's value references, looked up once by its first pass and reused by
@@ -377,32 +415,40 @@ fmi2Status fmi2Reset(fmi2Component comp) {
 }
 
 /* ---- get ------------------------------------------------------------------------------------ */
-/* Checks the arguments of a get call and brings the outputs up to date. */
+/* Checks the arguments of a get call and brings the outputs up to date. A Real is checked to
+ * be finite unless its value cannot be anything else: a parameter or an input (slot_entry),
+ * or an output or local variable after fmu_check_outputs found them all finite. */
 static int begin_get(fmuInstance *c, const char *function, fmuType type,
                      const fmi2ValueReference vr[], size_t nvr, const void *value, int *ix) {
     size_t k;
-    int need_outputs = 0;
+    int any = 0, unverified = 0;
+    unsigned max_vr;
+    const int *slot;
     if (!fmu_allowed(c, function, FMU_GETTER_STATES)) return 0;
+    max_vr = c->max_vr; /* hoisted: a store into ix may alias c */
+    slot = c->slot + (size_t)type * (max_vr + 1);
     if (nvr > 0 && (vr == NULL || value == NULL)) {
         LOG_ERROR(c, "%s: NULL array for %lu value references", function, (unsigned long)nvr);
         return 0;
     }
     for (k = 0; k < nvr; k++) {
-        int i = find_variable(c, vr[k], type);
-        if (i < 0) {
+        int entry = vr[k] > max_vr ? -1 : slot[vr[k]];
+        if (entry < 0) {
             LOG_ERROR(c, "%s: unknown value reference %u of type %s", function, vr[k],
                       type_name(type));
             return 0;
         }
-        if (ix) ix[k] = i;
-        if (c->vars[i].causality == FMU_OUTPUT || c->vars[i].causality == FMU_LOCAL ||
-            c->vars[i].causality == FMU_CALCULATEDPARAMETER)
-            need_outputs = 1;
+        if (ix) ix[k] = entry & SLOT_INDEX;
+        any |= entry;
+        if ((entry & (SLOT_CHECKED | SLOT_VERIFIED)) == SLOT_CHECKED) unverified = 1;
     }
-    if (need_outputs && fmu_update_outputs(c, function)) return 0;
+    if ((any & SLOT_COMPUTED) && fmu_update_outputs(c, function)) return 0;
+    if (!(any & SLOT_CHECKED) || (!unverified && c->outputs_valid == 2)) return 1;
     /* a non-finite value is refused, never returned with fmi2OK */
-    for (k = 0; k < nvr && type == FMU_REAL; k++) {
-        int i = resolved(c, ix, vr, k, type);
+    for (k = 0; k < nvr; k++) {
+        int entry = slot[vr[k]], i = entry & SLOT_INDEX;
+        if (!(entry & SLOT_CHECKED) || ((entry & SLOT_VERIFIED) && c->outputs_valid == 2))
+            continue;
         if (!isfinite(c->v[i])) {
             LOG_ERROR(c, "%s at t = %.17g: %s = %g is not finite", function, c->t,
                       c->vars[i].name, c->v[i]);
@@ -412,11 +458,41 @@ static int begin_get(fmuInstance *c, const char *function, fmuType type,
     return 1;
 }
 
+/* A co-simulation master's usual case in one pass: after a step, the outputs up to date (no
+ * evaluation needed), every reference known and every value that must be tested finite.
+ * Anything else (and every message) is left to the general path. */
+static int get_real_after_step(const fmuInstance *c, const fmi2ValueReference vr[],
+                               size_t nvr, fmi2Real value[]) {
+    unsigned max_vr;
+    const int *slot;
+    const double *v;
+    int verified;
+    size_t k;
+    if (!(c != NULL && c->magic == FMU_INSTANCE_MAGIC && !c->logging_on &&
+          c->state == FMU_STATE_STEP_COMPLETE && c->outputs_valid && vr != NULL &&
+          value != NULL))
+        return 0;
+    max_vr = c->max_vr;
+    slot = c->slot + (size_t)FMU_REAL * (max_vr + 1);
+    v = c->v;
+    verified = c->outputs_valid == 2 ? SLOT_VERIFIED : 0;
+    for (k = 0; k < nvr; k++) {
+        int entry = vr[k] > max_vr ? -1 : slot[vr[k]];
+        double x;
+        if (entry < 0) return 0;
+        x = v[entry & SLOT_INDEX];
+        if ((entry & SLOT_CHECKED) && !(entry & verified) && !isfinite(x)) return 0;
+        value[k] = x;
+    }
+    return 1;
+}
+
 fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
                        fmi2Real value[]) {
     fmuInstance *c = (fmuInstance *)comp;
     size_t k;
     int local[FMU_BATCH], *ix = nvr <= FMU_BATCH ? local : NULL;
+    if (get_real_after_step(c, vr, nvr, value)) return fmi2OK;
     if (!begin_get(c, "fmi2GetReal", FMU_REAL, vr, nvr, value, ix)) return fmi2Error;
     for (k = 0; k < nvr; k++) value[k] = c->v[resolved(c, ix, vr, k, FMU_REAL)];
     return fmi2OK;
@@ -484,29 +560,39 @@ static const char *causality_text(const fmuVariable *var) {
 }
 
 /* First pass of a set call: every value reference known, settable now, and every value
- * valid. Nothing is changed unless all pass (a rejected call leaves the instance as it was). */
+ * valid. Nothing is changed unless all pass (a rejected call leaves the instance as it was).
+ * *plain (if not NULL): every one is an input other than the tolerance (store_value's usual
+ * case). */
 static int begin_set(fmuInstance *c, const char *function, fmuType type,
-                     const fmi2ValueReference vr[], size_t nvr, const void *value, int *ix) {
+                     const fmi2ValueReference vr[], size_t nvr, const void *value, int *ix,
+                     int *plain) {
     size_t k;
+    int all = SLOT_PLAIN_INPUT;
+    unsigned max_vr;
+    const int *slot;
     if (!fmu_allowed(c, function, FMU_SETTER_STATES)) return 0;
+    max_vr = c->max_vr; /* hoisted: a store into ix may alias c */
+    slot = c->slot + (size_t)type * (max_vr + 1);
     if (nvr > 0 && (vr == NULL || value == NULL)) {
         LOG_ERROR(c, "%s: NULL array for %lu value references", function, (unsigned long)nvr);
         return 0;
     }
     for (k = 0; k < nvr; k++) {
-        int i = find_variable(c, vr[k], type);
-        if (i < 0) {
+        int entry = vr[k] > max_vr ? -1 : slot[vr[k]], i = entry & SLOT_INDEX;
+        if (entry < 0) {
             LOG_ERROR(c, "%s: unknown value reference %u of type %s", function, vr[k],
                       type_name(type));
             return 0;
         }
         if (ix) ix[k] = i;
-        if (!settable_in_state(&c->vars[i], c->state)) {
+        all &= entry;
+        if (!((entry >> SLOT_SETTABLE_SHIFT) & (int)c->state)) { /* settable_in_state */
             LOG_ERROR(c, "%s: %s (%s) cannot be set in state %s", function, c->vars[i].name,
                       causality_text(&c->vars[i]), fmu_state_name(c->state));
             return 0;
         }
     }
+    if (plain) *plain = all != 0 && nvr > 0;
     return 1;
 }
 
@@ -534,16 +620,58 @@ static void store_value(fmuInstance *c, int i, double value) {
     if (i == fmu_model.tolerance_index) c->tolerance_set = 1;
 }
 
+/* A co-simulation master's usual case in one pass: inputs (not the tolerance) set after a
+ * step, every value finite and within its range. Stores them and returns 1; changes nothing
+ * and returns 0 for anything else, left (with every message) to the general path. */
+static int set_inputs_after_step(fmuInstance *c, const fmi2ValueReference vr[], size_t nvr,
+                                 const fmi2Real value[]) {
+    const int need = SLOT_PLAIN_INPUT | (FMU_STATE_STEP_COMPLETE << SLOT_SETTABLE_SHIFT);
+    int ix[FMU_BATCH];
+    unsigned max_vr;
+    const int *slot;
+    size_t k;
+    if (!(c != NULL && c->magic == FMU_INSTANCE_MAGIC && !c->logging_on &&
+          c->state == FMU_STATE_STEP_COMPLETE && nvr > 0 && nvr <= FMU_BATCH && vr != NULL &&
+          value != NULL))
+        return 0;
+    max_vr = c->max_vr;
+    slot = c->slot + (size_t)FMU_REAL * (max_vr + 1);
+    for (k = 0; k < nvr; k++) {
+        int entry = vr[k] > max_vr ? -1 : slot[vr[k]];
+        const fmuVariable *var;
+        double x = value[k];
+        if (entry < 0 || (entry & need) != need) return 0;
+        ix[k] = entry & SLOT_INDEX;
+        var = &c->vars[ix[k]];
+        if (!(isfinite(x) && !(var->has_min && x < var->min) &&
+              !(var->has_max && x > var->max)))
+            return 0;
+    }
+    for (k = 0; k < nvr; k++) c->v[ix[k]] = value[k];
+    c->outputs_valid = 0; /* store_value's effect on an input after a step */
+    c->inputs_applied = 0;
+    return 1;
+}
+
 fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
                        const fmi2Real value[]) {
     fmuInstance *c = (fmuInstance *)comp;
     size_t k;
-    int local[FMU_BATCH], *ix = nvr <= FMU_BATCH ? local : NULL;
-    if (!begin_set(c, "fmi2SetReal", FMU_REAL, vr, nvr, value, ix)) return fmi2Error;
+    int local[FMU_BATCH], *ix = nvr <= FMU_BATCH ? local : NULL, plain;
+    if (set_inputs_after_step(c, vr, nvr, value)) return fmi2OK;
+    if (!begin_set(c, "fmi2SetReal", FMU_REAL, vr, nvr, value, ix, &plain)) return fmi2Error;
     for (k = 0; k < nvr; k++)
         if (!value_valid(c, "fmi2SetReal", resolved(c, ix, vr, k, FMU_REAL), value[k]))
             return fmi2Error;
-    for (k = 0; k < nvr; k++) store_value(c, resolved(c, ix, vr, k, FMU_REAL), value[k]);
+    if (!plain) {
+        for (k = 0; k < nvr; k++) store_value(c, resolved(c, ix, vr, k, FMU_REAL), value[k]);
+        return fmi2OK;
+    }
+    /* inputs only (a master's every call): store_value's effect, the flags once */
+    for (k = 0; k < nvr; k++) c->v[resolved(c, ix, vr, k, FMU_REAL)] = value[k];
+    c->outputs_valid = 0;
+    c->inputs_applied = 0;
+    if (c->state & (FMU_STATE_INSTANTIATED | FMU_STATE_INIT_MODE)) c->initialised = 0;
     return fmi2OK;
 }
 
@@ -552,7 +680,8 @@ fmi2Status fmi2SetInteger(fmi2Component comp, const fmi2ValueReference vr[], siz
     fmuInstance *c = (fmuInstance *)comp;
     size_t k;
     int local[FMU_BATCH], *ix = nvr <= FMU_BATCH ? local : NULL;
-    if (!begin_set(c, "fmi2SetInteger", FMU_INTEGER, vr, nvr, value, ix)) return fmi2Error;
+    if (!begin_set(c, "fmi2SetInteger", FMU_INTEGER, vr, nvr, value, ix, NULL))
+        return fmi2Error;
     for (k = 0; k < nvr; k++)
         if (!fmu_check_value(c, "fmi2SetInteger", resolved(c, ix, vr, k, FMU_INTEGER),
                          (double)value[k]))
@@ -567,7 +696,8 @@ fmi2Status fmi2SetBoolean(fmi2Component comp, const fmi2ValueReference vr[], siz
     fmuInstance *c = (fmuInstance *)comp;
     size_t k;
     int local[FMU_BATCH], *ix = nvr <= FMU_BATCH ? local : NULL;
-    if (!begin_set(c, "fmi2SetBoolean", FMU_BOOLEAN, vr, nvr, value, ix)) return fmi2Error;
+    if (!begin_set(c, "fmi2SetBoolean", FMU_BOOLEAN, vr, nvr, value, ix, NULL))
+        return fmi2Error;
     for (k = 0; k < nvr; k++)
         store_value(c, resolved(c, ix, vr, k, FMU_BOOLEAN), value[k] ? 1.0 : 0.0);
     return fmi2OK;
@@ -578,7 +708,8 @@ fmi2Status fmi2SetString(fmi2Component comp, const fmi2ValueReference vr[], size
     fmuInstance *c = (fmuInstance *)comp;
     size_t k;
     int local[FMU_BATCH], *ix = nvr <= FMU_BATCH ? local : NULL;
-    if (!begin_set(c, "fmi2SetString", FMU_STRING, vr, nvr, value, ix)) return fmi2Error;
+    if (!begin_set(c, "fmi2SetString", FMU_STRING, vr, nvr, value, ix, NULL))
+        return fmi2Error;
     for (k = 0; k < nvr; k++) {
         if (value[k] == NULL) {
             LOG_ERROR(c, "fmi2SetString: NULL string for value reference %u", vr[k]);

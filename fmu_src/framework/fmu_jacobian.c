@@ -45,8 +45,10 @@ typedef struct {
 
 /* Table index of the Real variable with value reference vr, or -1. */
 static int real_index(const fmuInstance *c, fmi2ValueReference vr) {
+    int entry;
     if (vr > c->max_vr) return -1;
-    return c->slot[(size_t)FMU_REAL * (c->max_vr + 1) + vr];
+    entry = c->slot[(size_t)FMU_REAL * (c->max_vr + 1) + vr];
+    return entry < 0 ? -1 : entry & 0xffff; /* the index bits (fmu_fmi2.c, SLOT_INDEX) */
 }
 
 static int state_of(int ix, int derivative) {
