@@ -3,20 +3,41 @@ a sweep point's beyond its FMU simulation, and the command line's start-up.
 
     python benchmarks/benchmark_overhead.py [--repeats 9] [--points 48] [--memory-points 1000]
                                             [--skip-sweep] [--skip-startup]
+                                            [--instructions CHUNKS] [--dist DIR]
 
 1. **Implicit scheme** (docs/cosimulation.md, "Overhead"): 1 s of system_examples/
    case1_dyno_alpha1 at 1e-4 s in the step kernel, without recording and recording every
-   output every step into a 500-row buffer reused chunk after chunk, as `runner.run` does.
-   Overhead = (loop wall time − Σ doStep time) / Σ doStep time. Two masters of the same run
-   are advanced alternately 100 steps at a time: one reads no clock inside the kernel
-   (`Master.timing("none")`; its `gk_advance` call is timed, no Python around it), the other
-   times every doStep (two clock reads each, less the one each timed interval holds,
-   `kernel.clock_cost()` measured beside every pair). On a shared machine a pair in which the
-   thread was preempted (an involuntary context switch, getrusage) is dropped; the figure is
-   the median of the pairs' ratios over `--repeats` runs, with its quartiles. The same with
-   the algebraic FMUs (the shafts) stepped in every pass and rolled back like the others, as
-   the kernel did before (`algebraic_fmu` NULL), and with lockstep Jacobi for scale; then
-   where the overhead goes (a run timing every FMI call).
+   output every step into a 100-row buffer reused chunk after chunk, as `runner.run` does.
+   Overhead = (wall time of the loop without any clock read inside it − the time the FMUs
+   spend in doStep) / that doStep time. Three masters of the same run are advanced
+   alternately 100 steps (a chunk) at a time:
+   - the **loop**: one master reads no clock inside the kernel (`Master.timing("none")`); its
+     `gk_advance` call is timed, no Python around it;
+   - **doStep by replay** (the figure): a second master's doStep pointers record each doStep
+     (benchmarks/replay_dostep.c: the FMU's state saved by fmi2GetFMUstate just before it,
+     after its inputs were set, and its connected outputs after it); the chunk's doSteps are
+     then made again, in order, each from its saved state, in a C loop with two clock reads
+     per window of REPLAY_WINDOW doSteps: (restore + doStep) − (restore alone), each window's
+     restores run once first so that its states are in the cache as the kernel's one saved
+     state is. Every replayed doStep must give the recorded outputs bit for bit, and the
+     recording master's connected outputs must equal the untimed master's after every chunk
+     (asserted): the replay makes the very doSteps of the loop, without a clock read among
+     them;
+   - **doStep by clock reads** (the old method, for comparison): a third master times every
+     doStep (two clock reads each, less the one each timed interval holds,
+     `kernel.clock_cost()` measured beside every chunk).
+   On a shared machine a chunk in which the thread was preempted (an involuntary context
+   switch, getrusage) is dropped; each figure is the median of the chunks' ratios over
+   `--repeats` runs, with its quartiles. The same with the algebraic FMUs (the shafts)
+   stepped in every pass and rolled back like the others, as the kernel did before
+   (`algebraic_fmu` NULL), and with lockstep Jacobi for scale; then where the overhead goes
+   (a run timing every FMI call, each with its clock reads). `--instructions CHUNKS` adds the
+   deterministic cross-check: callgrind's instruction counts (valgrind) of the loop
+   (`gk_advance`, inclusive) and of every FMU's fmi2DoStep and other FMI calls over CHUNKS
+   chunks after the first, in a child process: (loop − doStep) / doStep in instructions,
+   independent of the machine's load (instructions are not time: cache misses and
+   branch mispredictions weigh differently inside and outside doStep). `--dist DIR` takes
+   the FMUs from DIR (e.g. another commit's build) for a before/after comparison.
 2. **Sweep** (docs/sweep.md, "Measured: throughput, overhead, memory"):
    benchmarks/benchmark_sweep.py's fixed sweep with 1 and 2 workers on the local pool and on
    a Dask LocalCluster, overhead = (wall per point − FMU simulation per point) / FMU
@@ -28,6 +49,7 @@ from __future__ import annotations
 
 import argparse
 import ctypes
+import re
 import resource
 import shutil
 import subprocess
@@ -188,6 +210,63 @@ def _preemptions() -> int:
     return resource.getrusage(resource.RUSAGE_THREAD).ru_nivcsw
 
 
+#: The FMI calls whose instructions --instructions counts (callgrind's inclusive counts, by
+#: name: every FMU's function of that name together).
+COUNTED_CALLS = ("fmi2DoStep", "fmi2GetReal", "fmi2SetReal", "fmi2GetFMUstate",
+                 "fmi2SetFMUstate", "fmi2GetInteger")
+
+
+def callgrind_child(folder: Path, chunks: int, record: bool, library: Path) -> None:
+    """Run under callgrind by instruction_counts: one chunk through ctypes (not collected:
+    a function entered through libffi's jump is not seen as called), then `chunks` chunks
+    through rp_advance, whose call of gk_advance --toggle-collect=gk_advance collects."""
+    lib = ctypes.CDLL(str(library))
+    lib.rp_advance.argtypes = [ctypes.c_void_p] * 2 + [ctypes.c_longlong, ctypes.c_void_p]
+    master = _master(folder, "implicit", "none", True)
+    rows = np.zeros((CHUNK, master.row_length))
+    system, data = ctypes.addressof(master._kernel), rows.ctypes.data if record else None
+    assert master._lib.gk_advance(system, CHUNK, data) == kernel.OK  # start, Jacobian
+    advance = ctypes.cast(master._lib.gk_advance, ctypes.c_void_p).value
+    for _ in range(chunks):
+        assert lib.rp_advance(advance, system, CHUNK, data) == kernel.OK
+    master.close()
+
+
+def instruction_counts(folder: Path, tmp: Path, chunks: int, record: bool) -> dict:
+    """Instructions executed in the implicit loop (gk_advance) and in each FMI call, counted
+    by callgrind in a child process: deterministic, independent of the machine's load."""
+    out = tmp / f"callgrind-{int(record)}.out"
+    command = ["valgrind", "--tool=callgrind", "--toggle-collect=gk_advance",
+               f"--callgrind-out-file={out}", sys.executable, __file__, "--callgrind-child",
+               str(folder), str(chunks), str(int(record)), str(tmp / "replay_dostep.so")]
+    done = subprocess.run(command, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"callgrind failed: {done.stderr.strip()[-2000:]}")
+    text = subprocess.run(["callgrind_annotate", "--inclusive=yes", "--threshold=100", str(out)],
+                          capture_output=True, text=True, check=True).stdout
+    counts: dict[str, int] = {}
+    for line in text.splitlines():  # "  1,234 ( 5.6%)  file:function [object]"
+        match = re.match(r"\s*([\d,]+)\s+\([^)]*\)\s+\S*:(\w+)", line)
+        if match and match[2] in ("gk_advance", *COUNTED_CALLS):
+            counts[match[2]] = counts.get(match[2], 0) + int(match[1].replace(",", ""))
+    return counts
+
+
+def instruction_rows(tmp: Path, chunks: int) -> None:
+    folder = tmp / "system_examples" / CASE
+    print(f"   instructions (callgrind, {chunks} chunks of {CHUNK} steps after the first; "
+          "(loop − doStep) / doStep and each call's share of doStep):")
+    for record in (True, False):
+        counts = instruction_counts(folder, tmp, chunks, record)
+        loop, dostep = counts["gk_advance"], counts["fmi2DoStep"]
+        shares = ", ".join(f"{name} {counts.get(name, 0) / dostep:.1%}"
+                           for name in COUNTED_CALLS[1:] if counts.get(name))
+        label = "recording every output every step" if record else "without recording"
+        print(f"   implicit, {label:43s} {(loop - dostep) / dostep:8.1%}  "
+              f"({(loop - dostep) / (chunks * CHUNK):.0f} instructions per step beyond "
+              f"doStep's {dostep / (chunks * CHUNK):.0f}; {shares})")
+
+
 def where_it_goes(folder: Path, stop: float) -> str:
     """The other FMI calls' share of doStep, each with its clock reads, recording."""
     master = _master(folder, "implicit", "calls", True)
@@ -198,8 +277,8 @@ def where_it_goes(folder: Path, stop: float) -> str:
     return ", ".join(f"{k.split(' (')[0]} {v / total:.0%}" for k, v in calls.items() if v)
 
 
-def implicit_rows(tmp: Path, stop: float, repeats: int,
-                  dist: Path = ROOT / "dist") -> list[tuple[str, float]]:
+def implicit_rows(tmp: Path, stop: float, repeats: int, dist: Path = ROOT / "dist",
+                  instructions: int = 0) -> list[tuple[str, float]]:
     shutil.copytree(dist, tmp / "dist", ignore=shutil.ignore_patterns("generated"))
     shutil.copytree(ROOT / "system_examples" / CASE, tmp / "system_examples" / CASE)
     folder = tmp / "system_examples" / CASE
@@ -230,6 +309,8 @@ def implicit_rows(tmp: Path, stop: float, repeats: int,
             figures.append((label, n["overhead"]))
     print("   where it goes (recording; each call with its clock reads), in % of doStep: "
           + where_it_goes(folder, stop))
+    if instructions:
+        instruction_rows(tmp, instructions)
     return figures
 
 
@@ -286,11 +367,20 @@ def main() -> None:
     parser.add_argument("--memory-points", type=int, default=1000)
     parser.add_argument("--skip-sweep", action="store_true")
     parser.add_argument("--skip-startup", action="store_true")
+    parser.add_argument("--instructions", type=int, default=0, metavar="CHUNKS",
+                        help="also count instructions with callgrind over CHUNKS chunks of "
+                        f"{CHUNK} steps (valgrind; 5 take about a minute)")
+    parser.add_argument("--callgrind-child", nargs=4, help=argparse.SUPPRESS)
     parser.add_argument("--dist", type=Path, default=ROOT / "dist",
                         help="the FMUs of the implicit-scheme figures (default: dist/, built "
                         "if needed), e.g. another commit's, to compare")
     args = parser.parse_args()
     import os
+
+    if args.callgrind_child:
+        folder, chunks, record, library = args.callgrind_child
+        callgrind_child(Path(folder), int(chunks), record == "1", Path(library))
+        return
 
     print(f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at the start")
     if args.dist == ROOT / "dist":
@@ -298,7 +388,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="benchmark_overhead_") as tmp:
         summary = [(label, value, GOAL_IMPLICIT)
                    for label, value in implicit_rows(Path(tmp), args.stop, args.repeats,
-                                                         args.dist)]
+                                                         args.dist, args.instructions)]
         if not args.skip_sweep:
             summary += [(label, value, GOAL_SWEEP) for label, value in
                         sweep_rows(Path(tmp), args.points, args.memory_points)]
