@@ -59,9 +59,22 @@ static int slot_entry(int i, const fmuVariable *var) {
     return entry;
 }
 
+/* Where the value ranges follow the lookup table in its allocation: per variable its min and
+ * max (-inf, +inf where none is declared), 16 bytes instead of the fmuVariable a set call
+ * would read them from. */
+static size_t ranges_offset(unsigned max_vr) {
+    size_t bytes = (size_t)FMU_N_TYPES * ((size_t)max_vr + 1) * sizeof(int);
+    return (bytes + 15) / 16 * 16;
+}
+
+static const double *value_ranges(const fmuInstance *c) {
+    return (const double *)(const void *)((const char *)c->slot + ranges_offset(c->max_vr));
+}
+
 static int index_references(fmuInstance *c) {
     unsigned max_vr = 0;
     size_t k, n;
+    double *range;
     int i;
     if (c->n_vars > SLOT_INDEX) return 0;
     for (i = 0; i < c->n_vars; i++)
@@ -69,12 +82,16 @@ static int index_references(fmuInstance *c) {
     if (max_vr > FMU_MAX_INDEXED_VR) return 0;
     c->max_vr = max_vr;
     n = (size_t)FMU_N_TYPES * ((size_t)max_vr + 1);
-    c->slot = (int *)malloc(n * sizeof(int));
+    c->slot = (int *)malloc(ranges_offset(max_vr) + 2 * sizeof(double) * (size_t)c->n_vars);
     if (c->slot == NULL) return 0;
     for (k = 0; k < n; k++) c->slot[k] = -1;
-    for (i = 0; i < c->n_vars; i++)
-        c->slot[(size_t)c->vars[i].type * (max_vr + 1) + c->vars[i].vr] =
-            slot_entry(i, &c->vars[i]);
+    range = (double *)(void *)((char *)c->slot + ranges_offset(max_vr));
+    for (i = 0; i < c->n_vars; i++) {
+        const fmuVariable *var = &c->vars[i];
+        c->slot[(size_t)var->type * (max_vr + 1) + var->vr] = slot_entry(i, var);
+        range[2 * i] = var->has_min ? var->min : -INFINITY;
+        range[2 * i + 1] = var->has_max ? var->max : INFINITY;
+    }
     return 1;
 }
 
@@ -629,6 +646,7 @@ static int set_inputs_after_step(fmuInstance *c, const fmi2ValueReference vr[], 
     int ix[FMU_BATCH];
     unsigned max_vr;
     const int *slot;
+    const double *range;
     size_t k;
     if (!(c != NULL && c->magic == FMU_INSTANCE_MAGIC && !c->logging_on &&
           c->state == FMU_STATE_STEP_COMPLETE && nvr > 0 && nvr <= FMU_BATCH && vr != NULL &&
@@ -636,16 +654,13 @@ static int set_inputs_after_step(fmuInstance *c, const fmi2ValueReference vr[], 
         return 0;
     max_vr = c->max_vr;
     slot = c->slot + (size_t)FMU_REAL * (max_vr + 1);
+    range = value_ranges(c);
     for (k = 0; k < nvr; k++) {
         int entry = vr[k] > max_vr ? -1 : slot[vr[k]];
-        const fmuVariable *var;
         double x = value[k];
         if (entry < 0 || (entry & need) != need) return 0;
         ix[k] = entry & SLOT_INDEX;
-        var = &c->vars[ix[k]];
-        if (!(isfinite(x) && !(var->has_min && x < var->min) &&
-              !(var->has_max && x > var->max)))
-            return 0;
+        if (!(isfinite(x) && x >= range[2 * ix[k]] && x <= range[2 * ix[k] + 1])) return 0;
     }
     for (k = 0; k < nvr; k++) c->v[ix[k]] = value[k];
     c->outputs_valid = 0; /* store_value's effect on an input after a step */
