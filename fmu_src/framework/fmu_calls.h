@@ -30,9 +30,11 @@
 int fmu_resolved(const fmuInstance *c, const int *ix, const fmi2ValueReference vr[], size_t k,
                  fmuType type);
 /* First pass of a set call (fmu_fmi2.c): every value reference known, settable now, the
- * arrays not NULL; their indices into ix (unless NULL). Logs with `function`; 0 if refused. */
+ * arrays not NULL; their indices into ix (unless NULL); *plain (unless NULL) whether every
+ * one is an input other than the tolerance. Logs with `function`; 0 if refused. */
 int fmu_begin_set(fmuInstance *c, const char *function, fmuType type,
-                  const fmi2ValueReference vr[], size_t nvr, const void *value, int *ix);
+                  const fmi2ValueReference vr[], size_t nvr, const void *value, int *ix,
+                  int *plain);
 
 /* Log categories by index (FMU_LOG_<name>, generated from the variable table). */
 extern const char *const fmu_log_category_names[FMU_N_LOG_CATEGORIES];

@@ -28,7 +28,8 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2ValueRefere
     fmuInstance *c = (fmuInstance *)comp;
     int local[FMU_BATCH], *ix = nvr <= FMU_BATCH ? local : NULL;
     size_t k;
-    if (!fmu_begin_set(c, function, FMU_REAL, vr, nvr, value, ix)) return fmi2Error;
+    if (!fmu_begin_set(c, "fmi2SetRealInputDerivatives", FMU_REAL, vr, nvr, value, ix, NULL))
+        return fmi2Error;
     if (c->model_exchange) {
         LOG_ERROR(c, "%s: input derivatives belong to Co-Simulation; a Model Exchange host "
                   "sets the inputs at every evaluation", function);
