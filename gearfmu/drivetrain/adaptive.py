@@ -259,6 +259,8 @@ class Snapshot:
                              np.ctypeslib.as_array(k.older, shape=(n,)),
                              np.ctypeslib.as_array(k.lu, shape=(n * n,)),
                              np.ctypeslib.as_array(k.pivots, shape=(n,))]
+            if k.broyden:  # the kept Jacobian itself, which Broyden's update changes
+                self._arrays.append(np.ctypeslib.as_array(k.jac, shape=(n * n,)))
         self._arrays += [master._out_values, master._in_values]
         self._saved = [a.copy() for a in self._arrays]
         self._states = [fmi2FMUstate() for _ in master.instances]

@@ -77,6 +77,8 @@ HERMITE = 1.0 / 6.0
 #: The weight of the cubic Hermite mean itself, (θ_n + θ_n+1)/2 + (h/12)(ω_n − ω_n+1): the
 #: mean of an angle's line over the step (interpolated inputs).
 HERMITE_MEAN = 1.0 / 12.0
+#: Broyden's update of the kept interface Jacobian with linear interpolation (step_kernel.h).
+BROYDEN = 1
 #: Weight of the curvature term of the other held means (step_kernel.h, curvature).
 CURVATURE = 1.0 / 12.0
 #: The FMI 3.0 function behind each FMI 2.0 call of the kernel (its adapters, step_kernel.h).
@@ -718,6 +720,10 @@ class Master:
             k.sens_slope, k.probe_slope = doubles(sum(blocks)), doubles(n_in)
             k.d_slope, k.d_end_in = doubles(n_in * n_unknowns), doubles(n_in * n_unknowns)
             k.d_end_out = doubles(n_out * n_unknowns)
+            # the kept Jacobian ages faster with lines: Broyden's update after every pass
+            k.broyden = BROYDEN
+            k.jac = doubles(n_unknowns * n_unknowns)
+            k.last_guess, k.last_residual = doubles(n_unknowns), doubles(n_unknowns)
 
     def interpolation_summary(self) -> dict:
         """The JSON entries of the implicit scheme's input interpolation (none for lockstep):

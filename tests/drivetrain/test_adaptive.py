@@ -73,13 +73,15 @@ def test_every_contact_switch_is_bracketed_within_the_event_tolerance(controlled
     assert {round(t, 12) for t in switched} == ends
 
 
-@pytest.mark.parametrize("interpolation, tolerances", [
-    ("constant", (1e-4, 1e-5)), ("linear", (1e-2, 1e-4))])
+@pytest.mark.parametrize("interpolation, tolerances, orders", [
+    ("constant", (1e-4, 1e-5), (0.8, 1.2)), ("linear", (1e-2, 1e-4), (0.65, 1.1))])
 def test_the_error_falls_with_the_tolerance_at_the_documented_order(
-        folder: Path, tmp_path: Path, interpolation: str, tolerances: tuple) -> None:
-    """Before the first contact loss (4.7 ms): one decade of TOL, one decade of error (with
-    lines over the step over two decades: its estimate is conservative, the errors at TOL
-    1e-5 reach the FMUs' own tolerance)."""
+        folder: Path, tmp_path: Path, interpolation: str, tolerances: tuple,
+        orders: tuple) -> None:
+    """Before the first contact loss (4.7 ms): held inputs, one decade of TOL, one decade of
+    error; lines over the step, the error falls as TOL^0.8-0.9 (their error falls as
+    h^2.5-3, the estimate as h^3; over two decades: it is conservative, and the errors at
+    TOL 1e-5 reach the FMUs' own tolerance)."""
     errors = {}
     for tol in tolerances:
         run = runner.run(folder, tmp_path / f"{tol:g}", stop=0.004, progress=False,
@@ -91,7 +93,7 @@ def test_the_error_falls_with_the_tolerance_at_the_documented_order(
     decades = math.log10(tolerances[0] / tolerances[1])
     for name in SIGNALS:
         order = math.log10(errors[tolerances[0]][name] / errors[tolerances[1]][name]) / decades
-        assert 0.8 < order < 1.2, (name, order, errors)
+        assert orders[0] < order < orders[1], (name, order, errors)
 
 
 def _fixed(folder: Path, out: Path, step: float, capsys) -> tuple[dict, str]:

@@ -33,6 +33,7 @@ def jacobian_at(folder: Path, jacobian: str, warmup: int = 20,
     m = master.Master(ssp.read_system(folder), STEP, "implicit", jacobian=jacobian,
                       interpolation=interpolation)
     try:
+        m._kernel.broyden = 0  # the Jacobian as taken, not as updated after the passes
         m.advance(warmup)
         before = m.jacobians
         m._kernel.have_jacobian = 0
@@ -101,9 +102,9 @@ def test_runs_agree_and_the_refresh_is_cheaper(rigs, interpolation: str) -> None
         per_refresh = m.sensitivity_steps / m.jacobians
         assert per_refresh == {"passes": 0, "differences": 4 * per_input,
                                "directional": 4 * per_input}[jacobian]
-        # lines over the step: a kept Jacobian ages faster (a third pass in 64 % of the
-        # steps; one taken afresh every step gives 2.0, at 8 doSteps a refresh)
-        assert m.iterations / steps < (2.2 if interpolation == "constant" else 2.8)
+        # lines over the step: the kept Jacobian ages faster (without Broyden's update a
+        # third pass in 64 % of the steps, 2.6 passes a step)
+        assert m.iterations / steps < 2.2
     span = np.ptp(rows["passes"][:, 1:], axis=0)
     moving = span > 0
     for jacobian in ("differences", "directional"):

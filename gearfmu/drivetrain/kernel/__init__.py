@@ -100,7 +100,8 @@ class KernelSystem(ctypes.Structure):
         ("set_input_derivatives", _p), ("slope_order", _pi), ("in_slope", _pd),
         ("start_out", _pd), ("end_out", _pd), ("curvature", ctypes.c_double),
         ("history", ctypes.c_int), ("sens_slope", _pd), ("d_slope", _pd), ("d_end_in", _pd),
-        ("d_end_out", _pd), ("probe_slope", _pd),
+        ("d_end_out", _pd), ("probe_slope", _pd), ("broyden", ctypes.c_int), ("jac", _pd),
+        ("last_guess", _pd), ("last_residual", _pd),
     ]
 
 

@@ -446,6 +446,7 @@ static int refresh_jacobian(gk_system *s, int *singular) {
     if (s->jacobian_mode == 1) {
         int rc = chained_jacobian(s);
         if (rc != GK_OK) return rc;
+        if (s->broyden) memcpy(s->jac, s->lu, (size_t)n * n * sizeof(double));
         s->have_jacobian = gk_lu_factor(s->lu, s->pivots, n);
         *singular = !s->have_jacobian;
         return GK_OK;
@@ -460,6 +461,7 @@ static int refresh_jacobian(gk_system *s, int *singular) {
         for (int i = 0; i < n; i++)
             s->lu[i * n + j] = (i == j ? -1.0 : 0.0) + (s->column[i] - s->produced[i]) / delta;
     }
+    if (s->broyden) memcpy(s->jac, s->lu, (size_t)n * n * sizeof(double));
     s->have_jacobian = gk_lu_factor(s->lu, s->pivots, n);
     *singular = !s->have_jacobian;
     return GK_OK;
@@ -483,6 +485,26 @@ static int step_algebraic(gk_system *s) {
             }
     }
     return GK_OK;
+}
+
+/* Broyden's update of the kept Jacobian (step_kernel.h, broyden) with the pass just made:
+ * J += (dr - J dg) dg^T / (dg^T dg), refactorised (a singular result drops it). */
+static void broyden_update(gk_system *s) {
+    int n = s->n_unknowns;
+    double norm = 0.0;
+    for (int k = 0; k < n; k++) {
+        double dg = s->guess[k] - s->last_guess[k];
+        norm += dg * dg;
+    }
+    if (!(norm > 0.0 && isfinite(norm))) return;
+    for (int i = 0; i < n; i++) {
+        double v = s->residual[i] - s->last_residual[i];
+        for (int j = 0; j < n; j++) v -= s->jac[i * n + j] * (s->guess[j] - s->last_guess[j]);
+        v /= norm;
+        for (int j = 0; j < n; j++) s->jac[i * n + j] += v * (s->guess[j] - s->last_guess[j]);
+    }
+    memcpy(s->lu, s->jac, (size_t)n * n * sizeof(double));
+    s->have_jacobian = gk_lu_factor(s->lu, s->pivots, n);
 }
 
 static int implicit_step(gk_system *s) {
@@ -515,6 +537,11 @@ static int implicit_step(gk_system *s) {
             converged &= fabs(s->residual[k]) <= s->tolerance[k];
         }
         if (!finite) break;
+        if (s->broyden) {
+            if (iteration > 0 && s->have_jacobian) broyden_update(s);
+            memcpy(s->last_guess, s->guess, (size_t)n * sizeof(double));
+            memcpy(s->last_residual, s->residual, (size_t)n * sizeof(double));
+        }
         if (converged) {
             rc = step_algebraic(s);
             if (rc != GK_OK) return rc;

@@ -179,6 +179,13 @@ typedef struct {
      * n_outputs x n_unknowns) the algebraic FMUs' inputs and outputs at the end values'. ---- */
     double *sens_slope, *d_slope, *d_end_in, *d_end_out;
     double *probe_slope;  /* [n_inputs] workspace */
+
+    /* ---- broyden set: the kept interface Jacobian (jac, n_unknowns^2, unfactored; lu its
+     * factors) is updated after every pass by Broyden's rank-one rule from the change of the
+     * iterate and of the residual since the pass before, so it follows the system between
+     * refreshes (last_guess, last_residual: n_unknowns each) ---- */
+    int broyden;
+    double *jac, *last_guess, *last_residual;
 } gk_system;
 
 /* Advance `steps` communication steps; with `rows` non-NULL, write one row of row_length
