@@ -32,15 +32,21 @@ def test_rk45_and_dop853_agree(case, alpha):
     assert runs[0].trajectory.events == runs[1].trajectory.events
 
 
-def _torsional_vs_nondimensional(omega_bar, alpha, mu, T_p, T_g, t_start=0.3, t_end=0.33):
+def _torsional_vs_nondimensional(omega_bar, alpha, mu, T_p, T_g, t_end=0.1):
+    """Max |x/b − x̄| over [0, t_end] s. The nondimensional form starts from the torsional
+    form's own initial deflection and rate (x̄' = ẋ/(b ω_e): the static error's rate
+    −e_a φ̇ is in ẋ), so the two agree from the start, transient included; from their own
+    initial states they differ by 0.4 until that transient (ζ_1 = 0.02: 13 ms) has died out."""
     omega_p = P.omega_p_for(omega_bar)
     torsional = TorsionalModel(P, Inputs(T_p, T_g, alpha, mu), omega_p0=omega_p,
                                phase_source="nominal_time", load_control="torque")
-    times = np.linspace(t_start, t_end, 1201)
+    times = np.linspace(0.0, t_end, 4001)
     traj = simulate_torsional(torsional, t_end, times, rtol=1e-10)
     x = np.array([torsional.outputs(t, traj.y[:, i]).x for i, t in enumerate(traj.t)])
     nondim = NondimensionalModel(P, omega_bar, alpha, mu)
-    ref = integrate_hybrid(nondim, (0.0, P.omega_e * t_end), nondim.initial_state(),
+    x0, x_dot0, _, _ = torsional.deflection(0.0, torsional.initial_state())
+    y0 = [x0 / P.b, x_dot0 / (P.b * P.omega_e), 0.0, 0.0]
+    ref = integrate_hybrid(nondim, (0.0, P.omega_e * t_end), y0,
                            P.omega_e * times, rtol=1e-11, atol=1e-13)
     return np.abs(x / P.b - ref.y[0]).max(), traj
 
@@ -85,7 +91,7 @@ def test_actual_angle_phase_differs_by_physics_that_scales_with_b_over_r_p():
     with b (x̄ itself is unchanged: F_av and F_e are nondimensional)."""
     c = CASES["case2"]
     omega_p = P.omega_p_for(c.omega_bar)
-    times = np.linspace(0.3, 0.32, 801)
+    times = np.linspace(0.08, 0.1, 801)  # the start transient has decayed (e^-6)
     residuals = []
     for b in (P.b, P.b / 2):
         p = P.with_changes(b=b)
