@@ -108,7 +108,7 @@ def test_two_builds_are_byte_identical_and_record_no_build_path(checkout_build: 
     folder of this machine (build folder, checkout, site-packages) is written into it."""
     first, second = checkout_build, tmp_path / "a_second_folder"
     build(None, second)
-    names = sorted(p.name for p in first.glob("*.fmu"))
+    names = sorted(p.name for p in second.glob("*.fmu"))
     assert names == sorted(f"{n}.fmu" for n in REGISTRY)
     for name in names:
         assert (first / name).read_bytes() == (second / name).read_bytes(), name
