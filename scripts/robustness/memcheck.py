@@ -136,6 +136,28 @@ def run_fmpy_memcheck(fmu, out_dir: Path, mode: str = "--payload") -> MemcheckRe
                      str(fmu.directory)], fmu_library(fmu), out_dir, env=env)
 
 
+def run_fmpy_memcheck_each(fmus: list, out_dir: Path) -> dict[str, MemcheckReport]:
+    """The fmpy payload of every FMU, one after the other in one Python under valgrind (its
+    start-up under memcheck, ~8 s, is most of a run), one report per FMU: its own library's
+    errors and leaks (the libraries are told apart by their paths, as the interpreter's are),
+    and as its return code the payload's (-1: the payload never finished, e.g. a crash)."""
+    env = dict(os.environ, PYTHONMALLOC="malloc")
+    codes = out_dir / "payloads.tsv"
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--payloads", str(codes),
+           *(str(f.directory) for f in fmus)]
+    run = memcheck(cmd, Path(os.devnull), out_dir, env=env)
+    lines = codes.read_text().splitlines() if codes.exists() else []
+    finished = dict(line.split("\t") for line in lines)
+    xml_path = out_dir / "memcheck.xml"
+    reports = {}
+    for fmu in fmus:
+        invalid, lost, lost_bytes, total = parse_memcheck(xml_path, fmu_library(fmu))
+        reports[fmu.model_identifier] = MemcheckReport(
+            invalid, lost, lost_bytes, total, int(finished.get(str(fmu.directory), -1)),
+            run.log_tail)
+    return reports
+
+
 # ---- the payload run under valgrind ---------------------------------------------------------
 def payload(fmu_dir: str) -> int:  # pragma: no cover - runs under valgrind
     """Legal and illegal calls through fmpy, and one FMU state the host never frees (left to
@@ -252,3 +274,14 @@ def payload(fmu_dir: str) -> int:  # pragma: no cover - runs under valgrind
 
 if __name__ == "__main__" and len(sys.argv) == 3 and sys.argv[1] == "--payload":
     sys.exit(payload(sys.argv[2]))
+if __name__ == "__main__" and len(sys.argv) >= 4 and sys.argv[1] == "--payloads":
+    for folder in sys.argv[3:]:  # each FMU's return code on a line of its own
+        try:
+            code = payload(folder)
+        except Exception:
+            import traceback
+
+            traceback.print_exc()
+            code = 2
+        with open(sys.argv[2], "a", encoding="utf-8") as f:
+            f.write(f"{folder}\t{code}\n")

@@ -8,9 +8,10 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from memcheck import memcheck, run_c_host_memcheck, run_fmpy_memcheck
+from memcheck import MemcheckReport, memcheck, run_c_host_memcheck, run_fmpy_memcheck_each
 from optional_tools import VALGRIND as VALGRIND_TOOL
-from optional_tools import requires
+from optional_tools import require, requires
+from robustness_support import current_fmu, native_fmu_paths, unzip_fmu
 
 needs_valgrind = requires(VALGRIND_TOOL)
 
@@ -24,13 +25,22 @@ def test_c_host_under_valgrind(each_native_fmu, helpers, c_host_debug: Path, tmp
             r.definitely_lost)
 
 
+@pytest.fixture(scope="module")
+def fmpy_memchecks(tmp_path_factory) -> dict[str, MemcheckReport]:
+    """The fmpy payload of every native FMU in one Python under valgrind (its start-up under
+    memcheck is most of the cost): each FMU's report holds its own library's findings."""
+    require(VALGRIND_TOOL)
+    fmus = [unzip_fmu(str(current_fmu(p))) for p in native_fmu_paths()]
+    return run_fmpy_memcheck_each(fmus, tmp_path_factory.mktemp("fmpy_memcheck"))
+
+
 @needs_valgrind
-def test_fmpy_under_valgrind(each_native_fmu, tmp_path: Path):
+def test_fmpy_under_valgrind(each_native_fmu, fmpy_memchecks):
     """Legal and illegal calls through fmpy under memcheck: no invalid access, no definite
     leak, also of an FMU state the host never freed (fmi2FreeInstance releases it: found by
     this check, 692 bytes per state were lost)."""
-    r = run_fmpy_memcheck(each_native_fmu, tmp_path)
-    assert r.returncode in (0, 99), f"the payload failed ({r.returncode}):\n{r.log_tail}"
+    r = fmpy_memchecks[each_native_fmu.model_identifier]
+    assert r.returncode == 0, f"the payload failed ({r.returncode}):\n{r.log_tail}"
     assert not r.invalid, "invalid accesses in the FMU:\n" + "\n".join(r.invalid)
     assert not r.definitely_lost, "definite leaks in the FMU:\n" + "\n".join(r.definitely_lost)
 
