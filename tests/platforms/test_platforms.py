@@ -32,7 +32,6 @@ from gearfmu.build import (
     GENERATED_HEADER,
     PLATFORMS,
     REGISTRY,
-    build,
     fmi_include_dir,
     fmu_sources,
     native_names,
@@ -103,17 +102,18 @@ def test_fmpy_validate_and_fmutool_check_find_no_problem(built, name: str) -> No
 
 # ---- reproducible builds -----------------------------------------------------------------------
 def test_two_builds_are_byte_identical_and_record_no_build_path(checkout_build: Path,
-                                                                tmp_path: Path) -> None:
-    """Every FMU, built twice into differently named folders, gives the same bytes; and no
-    folder of this machine (build folder, checkout, site-packages) is written into it."""
-    first, second = checkout_build, tmp_path / "a_second_folder"
-    build(None, second)
+                                                                wheel_build) -> None:
+    """Every FMU, built twice into differently named folders (dist/ from the checkout, and by
+    the wheel installed in a fresh venv from its own copy of the sources: conftest.py), gives
+    the same bytes; and no folder of this machine (build folders, checkout, site-packages) is
+    written into it."""
+    first, second = checkout_build, wheel_build.out
     names = sorted(p.name for p in second.glob("*.fmu"))
     assert names == sorted(f"{n}.fmu" for n in REGISTRY)
     for name in names:
         assert (first / name).read_bytes() == (second / name).read_bytes(), name
-    machine_paths = {str(tmp_path), str(first.parent), str(REPO), str(fmu_sources()),
-                     str(fmi_include_dir()),
+    machine_paths = {str(wheel_build.root), str(wheel_build.site), str(first.parent), str(REPO),
+                     str(fmu_sources()), str(fmi_include_dir()),
                      tempfile.gettempdir() + "/build_"}
     for name in NATIVE:
         with zipfile.ZipFile(first / f"{name}.fmu") as zf:

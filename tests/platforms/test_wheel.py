@@ -9,11 +9,7 @@ is not on its path (the editable install's finder is not loaded there), which th
 
 from __future__ import annotations
 
-import os
 import subprocess
-import sys
-import sysconfig
-import venv
 import zipfile
 from pathlib import Path
 
@@ -32,14 +28,12 @@ def run(command: list[str], cwd: Path, env: dict[str, str]) -> str:
 
 
 def test_wheel_in_a_fresh_venv_builds_every_fmu_and_they_validate(checkout_build: Path,
-                                                                   tmp_path: Path) -> None:
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("PYTHONPATH", "VIRTUAL_ENV", "PYTHONHOME")}
-    wheels = tmp_path / "wheels"
-    run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels), str(REPO)],
-        tmp_path, env)
-    (wheel,) = wheels.glob("gearfmu-*.whl")
-    with zipfile.ZipFile(wheel) as zf:
+                                                                   wheel_build) -> None:
+    """The wheel, its fresh venv and its build are conftest.py's `wheel_build` (shared with
+    the reproducibility check of test_platforms.py)."""
+    w = wheel_build
+    env, python, empty, out = w.env, w.python, w.empty, w.out
+    with zipfile.ZipFile(w.wheel) as zf:
         names = set(zf.namelist())
     # every package of the checkout and every FMU source is in the wheel
     for package in find_packages(str(REPO), include=["gearfmu", "gearfmu.*"]):
@@ -51,23 +45,10 @@ def test_wheel_in_a_fresh_venv_builds_every_fmu_and_they_validate(checkout_build
     for source in ("step_kernel.c", "step_kernel.h"):  # the master's kernel, compiled on use
         assert f"gearfmu/drivetrain/kernel/{source}" in names, source
 
-    fresh = tmp_path / "venv"
-    venv.create(fresh, with_pip=False)
-    python = fresh / "bin" / "python"
-    purelib = "import sysconfig; print(sysconfig.get_paths()['purelib'])"
-    site = Path(run([str(python), "-c", purelib], tmp_path, env).strip())
-    (site / "current_env_dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
-    run([sys.executable, "-m", "pip", "--python", str(python), "install", "--no-deps", "-q",
-         str(wheel)], tmp_path, env)
-
-    empty = tmp_path / "empty"
-    empty.mkdir()
     where = run([str(python), "-c", "import gearfmu, gearfmu.build as b; "
                  "print(gearfmu.__file__); print(b.fmu_sources())"], empty, env).split()
-    assert all(Path(p).is_relative_to(fresh) for p in where), where
-    out = empty / "fmus"
-    printed = run([str(fresh / "bin" / "gearfmu"), "build", "--out", str(out)], empty, env)
-    assert sorted(p.stem for p in out.glob("*.fmu")) == sorted(REGISTRY), printed
+    assert all(Path(p).is_relative_to(w.fresh) for p in where), where
+    assert sorted(p.stem for p in out.glob("*.fmu")) == sorted(REGISTRY), w.printed
     problems = run([str(python), "-c", "import sys; from fmpy.validation import validate_fmu; "
                     "print(sum(len(validate_fmu(f)) for f in sys.argv[1:]))",
                     *map(str, sorted(out.glob("*.fmu")))], empty, env)
