@@ -151,6 +151,9 @@ def test_a_rejected_then_repeated_step_equals_a_direct_one(folder: Path) -> None
     ["--min-step", "1e-6"], ["--max-step", "1e-3"],
     ["--tolerance", "1e-3", "--engine", "libcosim"],
     ["--tolerance", "1e-3", "--output-interval", "1e-3"],
+    ["--interpolation", "linear", "--scheme", "jacobi"],
+    ["--interpolation", "constant", "--mode", "me"],
+    ["--interpolation", "linear", "--engine", "libcosim"],
 ])
 def test_bad_control_values_are_one_line_and_exit_2(folder: Path, tmp_path: Path, args,
                                                     capsys) -> None:
@@ -275,3 +278,21 @@ def test_an_fmi3_step_rejected_and_repeated_equals_a_direct_one(fmi3_folder: Pat
     finally:
         for m in masters:
             m.close()
+
+
+def test_the_run_says_which_interpolation_it_ran(folder: Path, fmi3_folder: Path,
+                                                 tmp_path: Path, capsys) -> None:
+    """The JSON names the interpolation run; asked for lines on FMUs that cannot take them
+    (FMI 3.0), the run holds its inputs and says why in one warning line."""
+    out = tmp_path / "default"
+    assert main(["system", "run", str(folder), "--stop", "0.001", "--quiet",
+                 "--out", str(out)]) == 0
+    assert json.loads(next(out.glob("*.json")).read_text())["interpolation"] == "linear"
+    assert "falls back" not in capsys.readouterr().err
+    out = tmp_path / "fmi3"
+    assert main(["system", "run", str(fmi3_folder), "--stop", "0.001", "--quiet",
+                 "--interpolation", "linear", "--out", str(out)]) == 0
+    lines = [x for x in capsys.readouterr().err.splitlines() if "falls back" in x]
+    assert len(lines) == 1 and "--interpolation linear falls back to constant" in lines[0]
+    summary = json.loads(next(out.glob("*.json")).read_text())
+    assert summary["interpolation"] == "constant" and "FMI 3.0" in lines[0]
