@@ -307,8 +307,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--interpolation", choices=INTERPOLATIONS,
                    help="implicit scheme: the FMUs' inputs over a step held at its mean "
                    "(constant) or as lines through it, fmi2SetRealInputDerivatives, where every "
-                   "stepped FMU can interpolate inputs (linear); default: linear with "
-                   "--tolerance, else constant (docs/cosimulation.md, \"Input interpolation\")")
+                   "stepped FMU can interpolate inputs (linear, the default; "
+                   "docs/cosimulation.md, \"Input interpolation\")")
     r.add_argument("--output-interval", type=float, metavar="S",
                    help="sample spacing of the results and plot, a multiple of the step (default: "
                    "the SSD's, else the step); the JSON's discrete statistics use every step")

@@ -20,6 +20,9 @@
 #include "fmu_calls.h"
 #include "fmu_inputs.h"
 
+static const char ME_REFUSAL[] = "input derivatives belong to Co-Simulation; a Model Exchange "
+                                 "host sets the inputs at every evaluation";
+
 /* ---- fmi2SetRealInputDerivatives ------------------------------------------------------------- */
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2ValueReference vr[],
                                        size_t nvr, const fmi2Integer order[],
@@ -31,8 +34,7 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2ValueRefere
     if (!fmu_begin_set(c, "fmi2SetRealInputDerivatives", FMU_REAL, vr, nvr, value, ix, NULL))
         return fmi2Error;
     if (c->model_exchange) {
-        LOG_ERROR(c, "%s: input derivatives belong to Co-Simulation; a Model Exchange host "
-                  "sets the inputs at every evaluation", function);
+        LOG_ERROR(c, "%s: %s", function, ME_REFUSAL);
         return fmi2Error;
     }
     if (nvr > 0 && order == NULL) {
@@ -41,25 +43,34 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2ValueRefere
     }
     for (k = 0; k < nvr; k++) {
         const int i = fmu_resolved(c, ix, vr, k, FMU_REAL);
-        const fmuVariable *var = &c->vars[i];
-        if (var->causality != FMU_INPUT || var->variability != FMU_CONTINUOUS) {
-            LOG_ERROR(c, "%s: %s is not a continuous input: only those are interpolated",
-                      function, var->name);
-            return fmi2Error;
-        }
+        if (!fmu_check_slope(c, function, i, value[k])) return fmi2Error;
         if (order[k] != 1) {
             LOG_ERROR(c, "%s: order %d of %s: only the first derivative (order 1) is "
-                      "interpolated", function, (int)order[k], var->name);
-            return fmi2Error;
-        }
-        if (!isfinite(value[k])) {
-            LOG_ERROR(c, "%s: d%s/dt = %g must be finite", function, var->name, value[k]);
+                      "interpolated", function, (int)order[k], c->vars[i].name);
             return fmi2Error;
         }
     }
     for (k = 0; k < nvr; k++) c->input_slope[fmu_resolved(c, ix, vr, k, FMU_REAL)] = value[k];
     fmu_count_slopes(c);
     return fmi2OK;
+}
+
+int fmu_check_slope(fmuInstance *c, const char *function, int i, double slope) {
+    const fmuVariable *var = &c->vars[i];
+    if (c->model_exchange) {
+        LOG_ERROR(c, "%s: %s", function, ME_REFUSAL);
+        return 0;
+    }
+    if (var->causality != FMU_INPUT || var->variability != FMU_CONTINUOUS) {
+        LOG_ERROR(c, "%s: %s is not a continuous input: only those are interpolated",
+                  function, var->name);
+        return 0;
+    }
+    if (!isfinite(slope)) {
+        LOG_ERROR(c, "%s: d%s/dt = %g must be finite", function, var->name, slope);
+        return 0;
+    }
+    return 1;
 }
 
 void fmu_count_slopes(fmuInstance *c) {

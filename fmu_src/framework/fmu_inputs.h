@@ -13,6 +13,10 @@ typedef struct {
     char msg[FMU_MSG_SIZE];  /* the model's message if it refused the inputs at some time */
 } fmuSloped;
 
+/* Whether `slope` may be the derivative of variable i of c: a finite number, for a continuous
+ * input of a Co-Simulation instance (the one rule of fmi2SetRealInputDerivatives and of a
+ * restored state); logged with `function` if not. */
+int fmu_check_slope(fmuInstance *c, const char *function, int i, double slope);
 /* c->sloped_ix / n_sloped from c->input_slope (after the slopes change). */
 void fmu_count_slopes(fmuInstance *c);
 /* The model as the integrator sees it with interpolated inputs (work: an fmuSloped). */

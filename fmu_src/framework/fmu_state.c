@@ -19,7 +19,7 @@
  * Serialised layout (version 3), all numbers in the byte order of the platform, which is
  * identified by the byte-order mark; no pointers, so a byte string is valid in another process:
  *   char[8]   magic "FMU2STAT"
- *   uint32    format version (2)
+ *   uint32    format version (3)
  *   uint32    byte-order mark 0x01020304
  *   char[64]  GUID of the model, NUL padded
  *   uint32    number of variables, states, modes
@@ -177,14 +177,8 @@ static int check_contents(fmuInstance *c, const fmuSavedState *st, const char *f
             LOG_ERROR(c, "%s: %s = %g must be finite", function, c->vars[i].name, st->v[i]);
             return 0;
         }
-        if (st->slope[i] != 0.0 &&  /* as fmi2SetRealInputDerivatives accepts them */
-            (!isfinite(st->slope[i]) || causality != FMU_INPUT ||
-             c->vars[i].variability != FMU_CONTINUOUS || c->model_exchange)) {
-            LOG_ERROR(c, "%s: derivative %g of %s: only a Co-Simulation instance's continuous "
-                      "inputs have one, and it is finite", function, st->slope[i],
-                      c->vars[i].name);
-            return 0;
-        }
+        /* as fmi2SetRealInputDerivatives accepts them */
+        if (st->slope[i] != 0.0 && !fmu_check_slope(c, function, i, st->slope[i])) return 0;
     }
     /* Before initialisation the cross checks wait for fmi2ExitInitializationMode (as for set
      * calls); an initialised state must pass them, and its modes must fit its state. */

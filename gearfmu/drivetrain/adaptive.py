@@ -194,7 +194,7 @@ class Estimator:
         scale = np.where(scale > 0, scale, 1.0)
         if step is None:  # an adaptive run's: its mean estimated step
             step = self.step_sum / max(self.estimated_steps, 1)
-        per_step = self.factor * (step ** (self.order - 2) if self.order != 2 else 1.0)
+        per_step = self.factor * step ** (self.order - 2)
         return self.rate_sum / max(self.estimated_steps, 1) * per_step / scale
 
 
@@ -549,10 +549,8 @@ def estimator_for(master: Master) -> Estimator:
     """The estimator over the master's connected Real outputs (columns of its rows)."""
     recorded = [str(p) for p in master.recorded()]
     names = [str(p) for p in master._flat_outputs]
-    if master.interpolating_fmus:
-        return Estimator(names, [recorded.index(n) + 1 for n in names], order=LINEAR_ORDER,
-                         factor=LINEAR_SCALE)
-    return Estimator(names, [recorded.index(n) + 1 for n in names])
+    lines = {"order": LINEAR_ORDER, "factor": LINEAR_SCALE} if master.interpolating_fmus else {}
+    return Estimator(names, [recorded.index(n) + 1 for n in names], **lines)
 
 
 def advance(system, master: Master, files: list, settings_: AdaptiveSettings, scheme: str,

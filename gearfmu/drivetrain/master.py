@@ -213,10 +213,10 @@ class Master:
         if interpolation not in INTERPOLATIONS:
             raise ValueError(f"unknown interpolation {interpolation!r}: one of "
                              f"{', '.join(INTERPOLATIONS)}")
-        #: The interpolation asked for; `interpolation` is the one run (set up below: "linear"
-        #: falls back to "constant" unless every stepped FMU can interpolate its inputs, and
+        #: The interpolation run: the one asked for, or "constant" where "linear" falls back
+        #: (set up below: unless every stepped FMU can interpolate its inputs; then
         #: `interpolation_note` says why).
-        self.requested_interpolation = self.interpolation = interpolation
+        self.interpolation = interpolation
         self.interpolation_note: str | None = None
         if not step > 0:
             raise ValueError(f"communication step must be > 0 s, got {step!r}")

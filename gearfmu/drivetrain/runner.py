@@ -159,7 +159,7 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
     communication step is error-controlled within [min_step, max_step]
     (gearfmu.drivetrain.adaptive; results at every accepted step). The implicit scheme gives
     the FMUs their inputs over a step as `interpolation` says (schemes.INTERPOLATIONS;
-    default: "linear" under error control, else schemes.DEFAULT_INTERPOLATION). Raises
+    default: schemes.DEFAULT_INTERPOLATION). Raises
     SystemError_ (bad
     file or setting, more than `max_steps` steps, a stop time that is not a whole number of
     steps, with `strict` an unconnected input: nothing run or written) or DivergenceError
@@ -282,12 +282,9 @@ def _run(system: System, out: Path, step: float | None, stop: float | None, sche
                           max_steps, rtol, atol, fmt)
     if engine != "gearfmu":
         return _other_engine(system, engine, files, step, stop, chosen, every, steps, fmt)
-    asked = interpolation
-    if interpolation is None:
-        interpolation = "linear" if adaptive_settings is not None else DEFAULT_INTERPOLATION
-    master = Master(system, step, scheme, interpolation=interpolation)
-    if asked is not None and master.interpolation_note:
-        _warn(f"{system.path}: --interpolation {asked} falls back to constant: "
+    master = Master(system, step, scheme, interpolation=interpolation or DEFAULT_INTERPOLATION)
+    if interpolation is not None and master.interpolation_note:
+        _warn(f"{system.path}: --interpolation {interpolation} falls back to constant: "
               f"{master.interpolation_note}")
     try:
         if adaptive_settings is not None:

@@ -80,6 +80,34 @@ static int interpolates(const gk_system *s, int f) {
     return s->set_input_derivatives != NULL && s->set_input_derivatives[f] != NULL;
 }
 
+static int do_step(gk_system *s, int f) {
+    double began = s->profile >= 0 ? now() : 0.0;
+    fmi2Status status = s->do_step[f](s->components[f], current_time(s), s->step, fmi2True);
+    if (s->profile >= 0) s->dostep_time[f] += now() - began;
+    if (status > fmi2Warning) return fail(s, GK_DO_STEP, f, status);
+    return read_outputs(s, f);
+}
+
+/* FMU f is evaluated without a step within the implicit scheme's iteration (step_kernel.h) */
+static int algebraic(const gk_system *s, int f) {
+    return s->algebraic_fmu != NULL && s->algebraic_fmu[f];
+}
+
+/* The FMU owning connected output o. */
+static int owner_of(const gk_system *s, int o) {
+    int f = 0;
+    while (s->out_start[f + 1] <= o) f++;
+    return f;
+}
+
+/* Whether input k gets a slope (step_kernel.h, set_input_derivatives): driven by an unknown
+ * that is not a loop's iterate, or by an algebraic FMU's output; the one rule of set_slopes
+ * and of the slopes' chain in the Jacobian (slope_chain). */
+static int slope_source(const gk_system *s, int k) {
+    int source = s->in_source[k];
+    return source >= 0 ? !s->unknown_direct[source] : algebraic(s, owner_of(s, -1 - source));
+}
+
 /* FMU f's inputs as lines over the step for the end values `guess` (step_kernel.h): the held
  * values (in_values, from fill_inputs) moved to the lines' starts, set with the slopes. */
 static int set_slopes(gk_system *s, int f, const double *guess) {
@@ -87,14 +115,9 @@ static int set_slopes(gk_system *s, int f, const double *guess) {
     if (count == 0) return GK_OK;
     for (int k = first; k < first + count; k++) {
         int source = s->in_source[k];
-        double change = 0.0;
-        if (source >= 0) {
-            if (!s->unknown_direct[source]) change = guess[source] - s->previous[source];
-        } else if (s->algebraic_fmu != NULL) {
-            int o = -1 - source, owner = 0;
-            while (s->out_start[owner + 1] <= o) owner++;
-            if (s->algebraic_fmu[owner]) change = s->end_out[o] - s->start_out[o];
-        }
+        double change = !slope_source(s, k) ? 0.0
+                        : source >= 0 ? guess[source] - s->previous[source]
+                                      : s->end_out[-1 - source] - s->start_out[-1 - source];
         if (s->in_factor) change *= s->in_factor[k];
         s->in_slope[k] = change / s->step;
         s->in_values[k] -= 0.5 * change;
@@ -107,19 +130,6 @@ static int set_slopes(gk_system *s, int f, const double *guess) {
     status = s->set_input_derivatives[f](s->components[f], s->in_vr + first, (size_t)count,
                                          s->slope_order + first, s->in_slope + first);
     return status > fmi2Warning ? fail(s, GK_SET_DERIVATIVES, f, status) : GK_OK;
-}
-
-static int do_step(gk_system *s, int f) {
-    double began = s->profile >= 0 ? now() : 0.0;
-    fmi2Status status = s->do_step[f](s->components[f], current_time(s), s->step, fmi2True);
-    if (s->profile >= 0) s->dostep_time[f] += now() - began;
-    if (status > fmi2Warning) return fail(s, GK_DO_STEP, f, status);
-    return read_outputs(s, f);
-}
-
-/* FMU f is evaluated without a step within the implicit scheme's iteration (step_kernel.h) */
-static int algebraic(const gk_system *s, int f) {
-    return s->algebraic_fmu != NULL && s->algebraic_fmu[f];
 }
 
 static void gather_unknowns(const gk_system *s, double *into) {
@@ -324,13 +334,6 @@ static int step_sensitivity(gk_system *s, int f) {
     return GK_OK;
 }
 
-/* The FMU owning connected output o. */
-static int owner_of(const gk_system *s, int o) {
-    int f = 0;
-    while (s->out_start[f + 1] <= o) f++;
-    return f;
-}
-
 /* With interpolated inputs, the chain of the slopes (set_slopes): d_end_out, the algebraic
  * FMUs' outputs at the end values, chained through them in dependency order (their inputs:
  * g itself, or an upstream algebraic FMU's end outputs); then d_slope of every input. */
@@ -364,9 +367,10 @@ static void slope_chain(gk_system *s) {
         double *row = s->d_slope + (size_t)k * n;
         int source = s->in_source[k];
         memset(row, 0, (size_t)n * sizeof(double));
+        if (!slope_source(s, k)) continue;
         if (source >= 0) {
-            if (!s->unknown_direct[source]) row[source] = 1.0 / s->step;
-        } else if (algebraic(s, owner_of(s, -1 - source))) {
+            row[source] = 1.0 / s->step;
+        } else {
             const double *end = s->d_end_out + (size_t)(-1 - source) * n;
             for (int j = 0; j < n; j++) row[j] = end[j] / s->step;
         }
