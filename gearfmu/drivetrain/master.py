@@ -238,10 +238,15 @@ class Master:
         and the FMUs that take a constant communication step only."""
         caps = {name: fmu.interface.co_simulation for name, fmu in fmus.items()}
         for name, cap in caps.items():
+            component = self.system.components[name]
+            me = " (run it with --mode me)" if fmus[name].interface.model_exchange else ""
             if cap is None:
                 raise ValueError(f"{self.system.path}: Component {name!r}: "
-                                 f"{self.system.components[name].fmu.name} has no "
-                                 "Co-Simulation interface")
+                                 f"{component.fmu.name} has no Co-Simulation interface{me}")
+            if component.implementation == "ModelExchange":
+                raise ValueError(f"{self.system.path}: Component {name!r}: implementation "
+                                 "'ModelExchange': the co-simulation master steps "
+                                 f"Co-Simulation FMUs{me}")
         if self.scheme == "implicit":
             stateless = [name for name, cap in caps.items() if not cap.can_get_and_set_fmu_state]
             if stateless:

@@ -89,6 +89,9 @@ class Component:
     start_values: dict[str, float | int | bool | str] = field(default_factory=dict)
     #: The FMU's declared interface (gearfmu.host), read once by the reader.
     interface: Interface | None = field(default=None, repr=False, compare=False)
+    #: The SSD's implementation attribute: which of the FMU's interfaces the system means
+    #: (any, CoSimulation or ModelExchange; --mode cs and --mode me each refuse the other).
+    implementation: str = "any"
 
 
 @dataclass
@@ -284,6 +287,8 @@ REFUSED: dict[str, str] = {
 OSP_ANNOTATIONS = ("com.opensimulationplatform", "org.open-simulation-platform")
 HONOURED_ANNOTATIONS = (RUN_ANNOTATION, *OSP_ANNOTATIONS)
 FMU_TYPE = "application/x-fmu-sharedlibrary"
+#: ssd:Component implementation values (SSP 1.0): which interface of the FMU is meant.
+IMPLEMENTATIONS = ("any", "CoSimulation", "ModelExchange")
 _PREFIX = {uri: prefix for prefix, uri in NS.items()}
 
 
@@ -539,9 +544,9 @@ def _fmu_of(reader: _Reader, name: str, element: ET.Element) -> _Fmu:
     if kind != FMU_TYPE:
         raise reader.fail(where, f"type {kind!r} is not supported (only {FMU_TYPE})")
     implementation = element.get("implementation", "any")
-    if implementation not in ("any", "CoSimulation"):
-        raise reader.fail(where, f"implementation {implementation!r} is not supported (only "
-                          "any or CoSimulation: the master runs Co-Simulation FMUs)")
+    if implementation not in IMPLEMENTATIONS:
+        raise reader.fail(where, f"implementation {implementation!r} is not one of "
+                          f"{', '.join(IMPLEMENTATIONS)}")
     source = element.get("source")
     if not source:
         raise reader.fail(where, "no source attribute")
@@ -553,16 +558,21 @@ def _fmu_of(reader: _Reader, name: str, element: ET.Element) -> _Fmu:
     except InterfaceError as exc:
         raise reader.fail(where, f"unreadable FMU {fmu.name}: {exc}") from None
     reader.interfaces[fmu] = interface
-    if interface.co_simulation is None:
-        raise reader.fail(where, f"{fmu.name} is not a Co-Simulation FMU")
+    offered = {"CoSimulation": interface.co_simulation, "ModelExchange": interface.model_exchange}
+    if implementation == "any" and not any(offered.values()):
+        raise reader.fail(where, f"{fmu.name} has neither a Co-Simulation nor a Model Exchange "
+                          "interface")
+    if implementation != "any" and offered[implementation] is None:
+        raise reader.fail(where, f"implementation {implementation!r}: {fmu.name} has no "
+                          f"{implementation} interface")
     md = interface.model_description
     enumerations = {}
     for v in md.modelVariables:
         items = getattr(getattr(v, "declaredType", None), "items", None)
         if items:
             enumerations[v.name] = {i.name: int(i.value) for i in items}
-    return _Fmu(name, Component(name, fmu, interface=interface), interface, _fmu_units(md),
-                enumerations)
+    return _Fmu(name, Component(name, fmu, interface=interface, implementation=implementation),
+                interface, _fmu_units(md), enumerations)
 
 
 #: A component connector's kind -> the FMU causalities it may stand for (FMI 2.0 has no

@@ -13,8 +13,11 @@ the dense output, the rows a co-simulation run records (`Master.recorded`'s orde
 
 This module builds the kernel's tables over the host layer's Model Exchange instances,
 initialises the FMUs, and writes the results with the runner's recorder. What it cannot run is
-refused in one line before any FMU is instantiated: a component without Model Exchange, an
-Integer/Boolean/String connection. An FMI 3.0 FMU's functions sit behind the kernel's sk3_*
+refused in one line before any FMU is instantiated: a component without Model Exchange, a
+String connection. Integer, Enumeration and Boolean connections are discrete (FMI changes
+them only at events and sets them only in event mode): the kernel passes them, through their
+ssc mapping transformations, in every round of every event iteration, and the iteration goes
+on until no discrete input changes. An FMI 3.0 FMU's functions sit behind the kernel's sk3_*
 adapters (the FMI 2.0 signatures the loop calls). Set-point steps and ramps of the SSD are
 piecewise-linear inputs of time set at every evaluation; the integration stops at each of
 their boundaries, where the FMUs' event iteration runs.
@@ -40,7 +43,7 @@ from ..host import Fmu, Instance, InterfaceError
 from . import kernel
 from .master import FMI2_NAMES, DivergenceError, _first_loop, open_components
 from .schedule import Change, by_port, value_at
-from .ssp import Port, System, SystemError_
+from .ssp import Port, System, SystemError_, apply_transform
 
 MODES = ("cs", "me")
 DEFAULT_MODE = "cs"
@@ -60,15 +63,19 @@ MAX_NEWTON = 20
 NEWTON_TOL = 1e-12
 #: Located crossings kept for the JSON (each: time, component, indicator).
 EVENT_LOG = 100_000
+#: The connections --mode me passes: Real ones at every evaluation, discrete ones at events.
+#: (An FMI 3.0 Enumeration is an Int64, which the kernel's 32-bit tables do not carry.)
+DISCRETE = ("Integer", "Enumeration", "Boolean")
 #: Rows the kernel writes per call (and the CSV is flushed after).
 CHUNK_ROWS = 500
 
 FAILURES = ("OK", "call", "step size", "max steps", "loop", "events", "terminate",
-            "not finite")
+            "not finite", "range")
 CALLS = ("fmi2SetTime", "fmi2SetContinuousStates", "fmi2GetContinuousStates",
          "fmi2GetDerivatives", "fmi2GetEventIndicators", "fmi2SetReal", "fmi2GetReal",
          "fmi2GetInteger", "fmi2GetBoolean", "fmi2EnterEventMode", "fmi2NewDiscreteStates",
-         "fmi2EnterContinuousTimeMode", "fmi2CompletedIntegratorStep")
+         "fmi2EnterContinuousTimeMode", "fmi2CompletedIntegratorStep", "fmi2SetInteger",
+         "fmi2SetBoolean")
 #: The function tables of sk_system, by FMI 2.0 symbol, in the structure's order.
 FUNCTIONS = (("set_time", "fmi2SetTime"), ("set_states", "fmi2SetContinuousStates"),
              ("get_states", "fmi2GetContinuousStates"),
@@ -78,13 +85,15 @@ FUNCTIONS = (("set_time", "fmi2SetTime"), ("set_states", "fmi2SetContinuousState
              ("get_boolean", "fmi2GetBoolean"), ("enter_event", "fmi2EnterEventMode"),
              ("new_discrete", "fmi2NewDiscreteStates"),
              ("enter_continuous", "fmi2EnterContinuousTimeMode"),
-             ("completed_step", "fmi2CompletedIntegratorStep"))
+             ("completed_step", "fmi2CompletedIntegratorStep"),
+             ("set_integer", "fmi2SetInteger"), ("set_boolean", "fmi2SetBoolean"))
 #: The FMI 3.0 function behind each entry of FUNCTIONS (sk_fmi3 of strong_kernel.c).
 FMI3_FUNCTIONS = ("fmi3SetTime", "fmi3SetContinuousStates", "fmi3GetContinuousStates",
                   "fmi3GetContinuousStateDerivatives", "fmi3GetEventIndicators",
                   "fmi3SetFloat64", "fmi3GetFloat64", "fmi3GetInt32", "fmi3GetBoolean",
                   "fmi3EnterEventMode", "fmi3UpdateDiscreteStates",
-                  "fmi3EnterContinuousTimeMode", "fmi3CompletedIntegratorStep")
+                  "fmi3EnterContinuousTimeMode", "fmi3CompletedIntegratorStep",
+                  "fmi3SetInt32", "fmi3SetBoolean")
 _STATUS = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
 
 _p, _i, _d, _ll = ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_longlong
@@ -114,7 +123,10 @@ class StrongSystem(ctypes.Structure):
         ("n_newton", _ll), ("log_capacity", _ll), ("n_log", _ll), ("log_time", _p),
         ("log_fmu", _p), ("log_indicator", _p), ("n_sched", _i), ("sched_fmu", _p),
         ("sched_vr", _p), ("sched_t0", _p), ("sched_v0", _p), ("sched_slope", _p),
-        ("fail_code", _i), ("fail_fmu", _i),
+        ("n_disc", _i), ("disc_source_fmu", _p), ("disc_target_fmu", _p), ("disc_boolean", _p),
+        ("disc_source_vr", _p), ("disc_target_vr", _p), ("disc_map_start", _p),
+        ("disc_map_from", _p), ("disc_map_to", _p), ("disc_min", _p), ("disc_max", _p),
+        ("disc_value", _p), ("fail_code", _i), ("fail_fmu", _i),
         ("fail_call", _i), ("fail_status", _i), ("fail_index", _i), ("fail_time", _d),
         ("fail_value", _d),
     ]
@@ -198,11 +210,16 @@ class Coupled:
         system = self.system
 
         def refuse(name: str, interface) -> None:
+            component = system.components[name]
             if interface is not None and interface.model_exchange is None:
                 raise SystemError_(f"{system.path}: Component {name!r}: "
-                                   f"{system.components[name].fmu.name} has no Model Exchange "
+                                   f"{component.fmu.name} has no Model Exchange "
                                    "interface (--mode me couples Model Exchange FMUs; run it "
                                    "with --mode cs)")
+            if component.implementation == "CoSimulation":
+                raise SystemError_(f"{system.path}: Component {name!r}: implementation "
+                                   "'CoSimulation' (--mode me couples Model Exchange FMUs; "
+                                   "run it with --mode cs)")
 
         for name, component in system.components.items():  # before anything is extracted
             refuse(name, component.interface)
@@ -275,15 +292,19 @@ class Coupled:
                 {v.name: v.unit or None for v in interface.variables},
                 interface.names("output"), interface.feedthrough,
                 interface.number_of_states, interface.number_of_event_indicators, fmi3)
+        self._links, self._discrete = [], []
         for c in system.connections:
             kinds = (self.components[c.source.component].types[c.source.variable],
                      self.components[c.target.component].types[c.target.variable])
-            if kinds != ("Real", "Real"):
+            if kinds == ("Real", "Real"):
+                self._links.append((c.source, c.target, c.transform or (1.0, 0.0)))
+            elif kinds[0] == kinds[1] and kinds[0] in DISCRETE:
+                self._discrete.append((c.source, c.target, c.transform))
+            else:
                 raise SystemError_(f"{system.path}: Connection {c.source} -> {c.target}: "
-                                   f"{kinds[0]} -> {kinds[1]}: --mode me connects Real "
-                                   "variables only (run it with --mode cs)")
-        self._links = [(c.source, c.target, c.transform or (1.0, 0.0))
-                       for c in system.connections]
+                                   f"{kinds[0]} -> {kinds[1]}: --mode me connects Real, "
+                                   "Integer, Enumeration and Boolean variables of one type "
+                                   "(run it with --mode cs)")
         self._order, self._torn = self._dependency_order()
         for name, fmu in fmus.items():
             try:
@@ -343,11 +364,30 @@ class Coupled:
                         comp = self.components[name]
                         setter = comp.host.fmu.setFloat64 if comp.fmi3 else comp.host.fmu.setReal
                         setter([comp.vrs[target.variable]], [factor * float(value[0]) + offset])
+                for link in self._discrete:
+                    if link[1].component == name:
+                        self._pass_discrete(link, t0)
+        # what each discrete input holds, in the kernel's order (its changes are passed)
+        self._held_discrete = [self._pass_discrete(link, t0) for link in self._discrete]
         for name, comp in self.components.items():
             try:
                 comp.host.exit_initialisation()
             except InterfaceError as exc:
                 raise DivergenceError(f"FMU {name!r}: initialisation failed: {exc}") from None
+
+    def _pass_discrete(self, link: tuple[Port, Port, object], t: float) -> int:
+        """An Integer or Boolean connection passed through its mapping; the value set (as an
+        int), or DivergenceError naming the connection and what the target refused."""
+        source, target, transform = link
+        value = apply_transform(transform, self.components[source.component].host.get(
+            [source.variable])[0])
+        try:
+            self.components[target.component].host.set({target.variable: value},
+                                                       f"from {source}")
+        except InterfaceError as exc:
+            raise DivergenceError(f"t = {t:.9g} s: Connection {source} -> {target}: {exc}"
+                                  ) from None
+        return int(value)
 
     def _tables(self, interval: float, max_steps: int) -> None:
         comps = list(self.components.values())
@@ -478,8 +518,40 @@ class Coupled:
         self._segments = np.zeros((3, max(len(ports), 1)))  # t0, v0, slope
         k.sched_t0, k.sched_v0, k.sched_slope = (self._segments[i].ctypes.data
                                                  for i in range(3))
+        # Integer and Boolean connections (passed at events)
+        disc = self._discrete
+        k.n_disc = len(disc)
+        k.disc_source_fmu = array([index[s.component] for s, _, _ in disc], np.int32)
+        k.disc_target_fmu = array([index[t.component] for _, t, _ in disc], np.int32)
+        k.disc_boolean = array([self.components[s.component].types[s.variable] == "Boolean"
+                                for s, _, _ in disc], np.int32)
+        k.disc_source_vr = array([self.components[s.component].vrs[s.variable]
+                                  for s, _, _ in disc], np.uint32)
+        k.disc_target_vr = array([self.components[t.component].vrs[t.variable]
+                                  for _, t, _ in disc], np.uint32)
+        maps = [list((transform or {}).items()) for _, _, transform in disc]
+        k.disc_map_start = starts([len(m) for m in maps])
+        k.disc_map_from = array([int(a) for m in maps for a, _ in m], np.int32)
+        k.disc_map_to = array([int(b) for m in maps for _, b in m], np.int32)
+        limits = [self._limits(t) for _, t, _ in disc]
+        k.disc_min = array([low for low, _ in limits], np.int32)
+        k.disc_max = array([high for _, high in limits], np.int32)
+        k.disc_value = array(self._held_discrete, np.int32)
         ahead = self.boundaries(k.t, math.inf)
         self.schedule_segments(k.t, ahead[0] if ahead else math.inf)
+
+    def _limits(self, port: Port) -> tuple[int, int]:
+        """The values an Integer (its declared range within 32 bits) or Boolean (0, 1)
+        input takes."""
+        variable = self.components[port.component].host.interface.variable(port.variable)
+        if variable.kind == "boolean":
+            return 0, 1
+        low, high = -2**31, 2**31 - 1
+        if variable.min is not None:
+            low = max(low, math.ceil(variable.min))
+        if variable.max is not None:
+            high = min(high, math.floor(variable.max))
+        return low, high
 
     # ---- running -------------------------------------------------------------------------
     def recorded(self) -> list[Port]:
@@ -590,6 +662,15 @@ class Coupled:
         if code == 5:
             return (f"{where}: the event iteration did not settle in 32 rounds (discrete "
                     "states or connected outputs kept changing)")
+        if code == 8:  # what the target refuses, in the host layer's words
+            source, target, _ = self._discrete[k.fail_index]
+            message = f"{target.variable} = {int(k.fail_value)} is outside its range"
+            try:
+                self.components[target.component].host.interface.variable(
+                    target.variable).check(int(k.fail_value), f"from {source}")
+            except InterfaceError as exc:
+                message = str(exc)
+            return f"{where}: Connection {source} -> {target}: {message}"
         if code == 7:  # the global state index: which FMU's which state
             at = k.fail_index
             for comp in self.components.values():

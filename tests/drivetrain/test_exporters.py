@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from system_support import DIST, case_folder
+from system_support import DIST, case_folder, packed_system
 
 from gearfmu.build import native, toolchain
 from gearfmu.build.archive import write_zip
@@ -92,59 +92,10 @@ def shaft_variant(tmp_path_factory) -> Path:
 
 
 # ---- systems ----------------------------------------------------------------------------------
-_CONNECTOR = {"Real": "<ssc:Real/>", "Integer": "<ssc:Integer/>", "Boolean": "<ssc:Boolean/>",
-              "String": "<ssc:String/>"}
-
-
-def _system(folder: Path, fmus: dict[str, Path], connections: list[tuple[str, str, str]],
-            parameters: dict[str, dict[str, float]] | None = None) -> Path:
-    """A packed .ssp of components name -> FMU, connections (start, end, type) and inline
-    Real parameter values, each FMU in resources/ (the layout libcosim reads)."""
-    folder.mkdir(parents=True)
-    ports: dict[str, list[tuple[str, str, str]]] = {name: [] for name in fmus}
-    for start, end, kind in connections:
-        for port, causality in ((start, "output"), (end, "input")):
-            component, _, variable = port.partition(".")
-            ports[component].append((variable, causality, kind))
-    lines = ['<?xml version="1.0" encoding="UTF-8"?>',
-             f'<ssd:SystemStructureDescription xmlns:ssd="{ssp.NS["ssd"]}" '
-             f'xmlns:ssc="{ssp.NS["ssc"]}" name="{folder.name}" version="1.0">',
-             f'<ssd:System name="{folder.name}"><ssd:Elements>']
-    for name, fmu in fmus.items():
-        lines.append(f'<ssd:Component name="{name}" type="application/x-fmu-sharedlibrary" '
-                     f'source="resources/{fmu.name}"><ssd:Connectors>')
-        lines += [f'<ssd:Connector name="{v}" kind="{c}">{_CONNECTOR[k]}</ssd:Connector>'
-                  for v, c, k in ports[name]]
-        lines.append("</ssd:Connectors>")
-        values = (parameters or {}).get(name, {})
-        if values:
-            lines.append(f'<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>'
-                         f'<ssv:ParameterSet xmlns:ssv="{ssp.NS["ssv"]}" version="1.0" '
-                         'name="values"><ssv:Parameters>')
-            lines += [f'<ssv:Parameter name="{k}"><ssv:Real value="{v!r}"/></ssv:Parameter>'
-                      for k, v in values.items()]
-            lines.append("</ssv:Parameters></ssv:ParameterSet></ssd:ParameterValues>"
-                         "</ssd:ParameterBinding></ssd:ParameterBindings>")
-        lines.append("</ssd:Component>")
-    lines.append("</ssd:Elements><ssd:Connections>")
-    for start, end, _ in connections:
-        (sc, _, sv), (ec, _, ev) = start.partition("."), end.partition(".")
-        lines.append(f'<ssd:Connection startElement="{sc}" startConnector="{sv}" '
-                     f'endElement="{ec}" endConnector="{ev}"/>')
-    lines += ["</ssd:Connections></ssd:System>", '<ssd:DefaultExperiment startTime="0"/>',
-              "</ssd:SystemStructureDescription>"]
-    packed = folder.with_suffix(".ssp")
-    with zipfile.ZipFile(packed, "w") as archive:
-        archive.writestr(ssp.SSD_NAME, "\n".join(lines))
-        for fmu in set(fmus.values()):
-            archive.write(fmu, f"resources/{fmu.name}")
-    return packed
-
-
 @pytest.fixture(scope="session")
 def loop(python_fmus, tmp_path_factory) -> Path:
     """libcosim's demo in small: a plant and its controller, both feed-through, in a loop."""
-    return _system(tmp_path_factory.mktemp("loop") / "loop",
+    return packed_system(tmp_path_factory.mktemp("loop") / "loop",
                    {"plant": python_fmus["Integrator"], "controller": python_fmus["Controller"]},
                    [("plant.x", "controller.x", "Real"), ("controller.y", "plant.u", "Real")])
 
@@ -245,7 +196,7 @@ def spring_loop(tmp_path_factory) -> Path:
     entry.stage(root / "fmu")
     entry.compile(root / "fmu", toolchain.HOST)
     write_zip(root / "ShaftU.fmu", root / "fmu")
-    return _system(root / "springs", {"s1": root / "ShaftU.fmu", "s2": root / "ShaftU.fmu"},
+    return packed_system(root / "springs", {"s1": root / "ShaftU.fmu", "s2": root / "ShaftU.fmu"},
                    [("s1.T", "s2.theta_a", "Real"), ("s2.T", "s1.theta_a", "Real")],
                    {"s1": {"k": SPRINGS[0][0], "theta_offset": SPRINGS[0][1]},
                     "s2": {"k": SPRINGS[1][0], "theta_offset": SPRINGS[1][1]}})
@@ -307,7 +258,7 @@ def test_parameters_survive_an_fmu_that_resets_them_on_initialisation(python_fmu
                                                                      tmp_path: Path) -> None:
     """Start values are set after instantiation and again in initialisation mode (where
     libcosim sets them): the Resetter's y is the bound p, as on libcosim."""
-    packed = _system(tmp_path / "reset", {"r": python_fmus["Resetter"]}, [],
+    packed = packed_system(tmp_path / "reset", {"r": python_fmus["Resetter"]}, [],
                      {"r": {"p": 5.0}})
     run = _run(packed, "jacobi", 0.1, 3, tmp_path)
     np.testing.assert_array_equal(run.signals["r.y"], [5.0] * 4)
@@ -318,7 +269,7 @@ def test_parameters_survive_an_fmu_that_resets_them_on_initialisation(python_fmu
 # ---- Integer, Boolean and String connections ---------------------------------------------------
 @pytest.fixture(scope="session")
 def typed(python_fmus, tmp_path_factory) -> Path:
-    return _system(tmp_path_factory.mktemp("typed") / "typed",
+    return packed_system(tmp_path_factory.mktemp("typed") / "typed",
                    {"counter": python_fmus["Counter"], "display": python_fmus["Display"]},
                    [("counter.n", "display.n", "Integer"),
                     ("counter.even", "display.even", "Boolean"),

@@ -366,9 +366,9 @@ REFUSALS = [
                  r"Component 'load': type 'application/x-ssp-package' is not supported",
                  id="component-type"),
     pytest.param('name="load" type="application/x-fmu-sharedlibrary"',
-                 'name="load" implementation="ModelExchange" type="application/'
-                 'x-fmu-sharedlibrary"', r"Component 'load': implementation 'ModelExchange'",
-                 id="model-exchange"),
+                 'name="load" implementation="Scripted" type="application/'
+                 'x-fmu-sharedlibrary"', r"Component 'load': implementation 'Scripted' is not "
+                 "one of any, CoSimulation, ModelExchange", id="implementation"),
     pytest.param('<ssc:Annotation type="org.gearfmu.run">',
                  '<ssc:Annotation type="com.example.magic"><x/></ssc:Annotation>'
                  '<ssc:Annotation type="org.gearfmu.run">',

@@ -30,14 +30,16 @@ enum sk_failure {
     SK_LOOP = 4,          /* Newton on an algebraic loop did not converge (fail_value: residual) */
     SK_EVENTS = 5,        /* the event iteration did not settle (fail_fmu) */
     SK_TERMINATE = 6,     /* an FMU asked to terminate (fail_fmu) */
-    SK_NOT_FINITE = 7     /* a state or derivative not finite (fail_index: global state) */
+    SK_NOT_FINITE = 7,    /* a state or derivative not finite (fail_index: global state) */
+    SK_RANGE = 8          /* an Integer/Boolean connection's value outside its target's range
+                           * (fail_index: the connection, fail_value: the value) */
 };
 
 /* Which FMI call failed (fail_call; strong.py's CALLS, in this order). */
 enum sk_call {
     SK_SET_TIME, SK_SET_STATES, SK_GET_STATES, SK_GET_DERIVATIVES, SK_GET_INDICATORS,
     SK_SET_REAL, SK_GET_REAL, SK_GET_INTEGER, SK_GET_BOOLEAN, SK_ENTER_EVENT,
-    SK_NEW_DISCRETE, SK_ENTER_CONTINUOUS, SK_COMPLETED_STEP
+    SK_NEW_DISCRETE, SK_ENTER_CONTINUOUS, SK_COMPLETED_STEP, SK_SET_INTEGER, SK_SET_BOOLEAN
 };
 
 typedef struct {
@@ -57,6 +59,8 @@ typedef struct {
     fmi2NewDiscreteStatesTYPE **new_discrete;
     fmi2EnterContinuousTimeModeTYPE **enter_continuous;
     fmi2CompletedIntegratorStepTYPE **completed_step;
+    fmi2SetIntegerTYPE **set_integer;
+    fmi2SetBooleanTYPE **set_boolean;
     int *x_start; /* n_fmus + 1: FMU f's states are x[x_start[f] .. x_start[f+1]) */
     int *z_start; /* n_fmus + 1: its event indicators */
     int n_x, n_z;
@@ -110,6 +114,16 @@ typedef struct {
     int *sched_fmu;
     fmi2ValueReference *sched_vr;
     double *sched_t0, *sched_v0, *sched_slope;
+    /* ---- Integer (and Enumeration) and Boolean connections: discrete variables, which FMI
+     * lets change only at events and be set only in event mode, so they are passed in every
+     * round of the event iteration. Connection k: the source's value v, mapped through
+     * disc_map_from/to[disc_map_start[k] .. disc_map_start[k + 1]) (a value not listed
+     * passes), into the target when it differs from disc_value[k] (what the target holds);
+     * outside [disc_min[k], disc_max[k]] it is refused (SK_RANGE) ---- */
+    int n_disc;
+    int *disc_source_fmu, *disc_target_fmu, *disc_boolean;
+    fmi2ValueReference *disc_source_vr, *disc_target_vr;
+    int *disc_map_start, *disc_map_from, *disc_map_to, *disc_min, *disc_max, *disc_value;
     /* ---- failure ---- */
     int fail_code, fail_fmu, fail_call, fail_status, fail_index;
     double fail_time, fail_value;
@@ -151,6 +165,47 @@ static int read_outputs(sk_system *s, int f, int from, int to) {
         CALL(s, f, SK_GET_REAL,
              s->get_real[f](s->components[f], s->out_vr + from, (size_t)(to - from),
                             s->out_values + from));
+    return SK_OK;
+}
+
+/* Every Integer and Boolean connection passed (event mode); *changed: how many targets took
+ * a new value (then their discrete states need another update). */
+static int pass_discrete(sk_system *s, int *changed) {
+    *changed = 0;
+    for (int k = 0; k < s->n_disc; k++) {
+        int f = s->disc_source_fmu[k], g = s->disc_target_fmu[k];
+        fmi2Integer value = 0;
+        if (s->disc_boolean[k]) {
+            fmi2Boolean b = fmi2False;
+            CALL(s, f, SK_GET_BOOLEAN,
+                 s->get_boolean[f](s->components[f], s->disc_source_vr + k, 1, &b));
+            value = b != fmi2False;
+        } else {
+            CALL(s, f, SK_GET_INTEGER,
+                 s->get_integer[f](s->components[f], s->disc_source_vr + k, 1, &value));
+        }
+        for (int m = s->disc_map_start[k]; m < s->disc_map_start[k + 1]; m++)
+            if (s->disc_map_from[m] == value) {
+                value = s->disc_map_to[m];
+                break;
+            }
+        if (value == s->disc_value[k]) continue;
+        if (value < s->disc_min[k] || value > s->disc_max[k]) {
+            s->fail_index = k;
+            s->fail_value = value;
+            return fail(s, SK_RANGE, -1, 0, 0);
+        }
+        if (s->disc_boolean[k]) {
+            fmi2Boolean b = value ? fmi2True : fmi2False;
+            CALL(s, g, SK_SET_BOOLEAN,
+                 s->set_boolean[g](s->components[g], s->disc_target_vr + k, 1, &b));
+        } else {
+            CALL(s, g, SK_SET_INTEGER,
+                 s->set_integer[g](s->components[g], s->disc_target_vr + k, 1, &value));
+        }
+        s->disc_value[k] = value;
+        ++*changed;
+    }
     return SK_OK;
 }
 
@@ -251,9 +306,10 @@ static int evaluate(sk_system *s, double t, const double *x, double *dx, double 
 
 /* The event iteration of every FMU at the current time and states (set by the caller):
  * enter event mode (unless `entered`: after initialisation the FMUs are in it already),
- * update the discrete states of every FMU and solve the connections again until no FMU
- * needs another update and no connected output changed; continuous-time mode again, the
- * states read back where an FMU changed them, the next time event. */
+ * update the discrete states of every FMU, pass the Integer and Boolean connections and
+ * solve the Real ones again, until no FMU needs another update, no discrete input changed
+ * and no connected output changed; continuous-time mode again, the states read back where
+ * an FMU changed them, the next time event. */
 static int event_iteration(sk_system *s, int entered) {
     int code;
     fmi2EventInfo info;
@@ -283,6 +339,9 @@ static int event_iteration(sk_system *s, int entered) {
             } while (info.newDiscreteStatesNeeded);
             needed |= updates > 1;
         }
+        int changed; /* a discrete input changed: its FMU updates again in the next round */
+        if ((code = pass_discrete(s, &changed))) return code;
+        needed |= changed > 0;
         /* the discrete update may change outputs another FMU reads: settled when one more
          * solution of the connections changes none of them */
         double *before = s->out_before;
@@ -624,7 +683,7 @@ SK_EXPORT int sk_offsets(size_t *out) {
     OFF(n_fmus); OFF(components); OFF(set_time); OFF(set_states); OFF(get_states);
     OFF(get_derivatives); OFF(get_indicators); OFF(set_real); OFF(get_real); OFF(get_integer);
     OFF(get_boolean); OFF(enter_event); OFF(new_discrete); OFF(enter_continuous);
-    OFF(completed_step); OFF(x_start); OFF(z_start); OFF(n_x); OFF(n_z); OFF(order);
+    OFF(completed_step); OFF(set_integer); OFF(set_boolean); OFF(x_start); OFF(z_start); OFF(n_x); OFF(n_z); OFF(order);
     OFF(out_start); OFF(out_split); OFF(out_vr); OFF(out_values); OFF(in_start); OFF(in_vr);
     OFF(in_source); OFF(in_factor); OFF(in_offset); OFF(in_values); OFF(n_tear); OFF(in_torn);
     OFF(tear_output); OFF(tear); OFF(tear_residual); OFF(tear_jacobian); OFF(tear_work);
@@ -638,7 +697,10 @@ SK_EXPORT int sk_offsets(size_t *out) {
     OFF(n_state_events); OFF(n_time_events); OFF(n_step_events); OFF(n_external_events);
     OFF(n_passes); OFF(n_newton); OFF(log_capacity); OFF(n_log); OFF(log_time); OFF(log_fmu);
     OFF(log_indicator); OFF(n_sched); OFF(sched_fmu); OFF(sched_vr); OFF(sched_t0);
-    OFF(sched_v0); OFF(sched_slope); OFF(fail_code); OFF(fail_fmu); OFF(fail_call); OFF(fail_status);
+    OFF(sched_v0); OFF(sched_slope); OFF(n_disc); OFF(disc_source_fmu); OFF(disc_target_fmu);
+    OFF(disc_boolean); OFF(disc_source_vr); OFF(disc_target_vr); OFF(disc_map_start);
+    OFF(disc_map_from); OFF(disc_map_to); OFF(disc_min); OFF(disc_max); OFF(disc_value);
+    OFF(fail_code); OFF(fail_fmu); OFF(fail_call); OFF(fail_status);
     OFF(fail_index); OFF(fail_time); OFF(fail_value);
 #undef OFF
     return n;
@@ -662,6 +724,8 @@ typedef struct {
     fmi3UpdateDiscreteStatesTYPE *update_discrete;
     fmi3EnterContinuousTimeModeTYPE *enter_continuous;
     fmi3CompletedIntegratorStepTYPE *completed_step;
+    fmi3SetInt32TYPE *set_int32;
+    fmi3SetBooleanTYPE *set_boolean;
 } sk_fmi3;
 
 #define A3 const sk_fmi3 *a = (const sk_fmi3 *)c
@@ -743,4 +807,19 @@ SK_EXPORT fmi2Status sk3_completed_step(fmi2Component c, fmi2Boolean no_set_prio
     *enter = e;
     *terminate = t;
     return (fmi2Status)status;
+}
+SK_EXPORT fmi2Status sk3_set_integer(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                     const fmi2Integer v[]) {
+    A3;
+    return (fmi2Status)a->set_int32(a->instance, vr, n, (const fmi3Int32 *)v, n);
+}
+SK_EXPORT fmi2Status sk3_set_boolean(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                     const fmi2Boolean v[]) {
+    A3; /* one at a time, as sk3_get_boolean */
+    for (size_t i = 0; i < n; i++) {
+        fmi3Boolean b = v[i] != fmi2False;
+        fmi3Status status = a->set_boolean(a->instance, vr + i, 1, &b, 1);
+        if (status > fmi3Warning) return (fmi2Status)status;
+    }
+    return fmi2OK;
 }
