@@ -2,8 +2,8 @@
 Model Exchange FMUs"): passed through their ssc mapping transformations in every round of
 every event iteration.
 
-The FMU is hand-written against the FMI 2.0 headers, not the project's C framework
-(exporter_fmus/TickCounter/): time events at phase + k period; at each, when the Boolean
+The FMU is hand-written against fmpy's FMI 2.0 and 3.0 headers, not the project's C framework
+(exporter_fmus/TickCounter/, one source for both versions): time events at phase + k period; at each, when the Boolean
 input `enable` holds, the Integer output `count` grows by the Integer input `inc`; `odd` is
 count's parity; y' = count. Two of them, `a` driving `b`'s inputs. Oracle: the closed form of
 that counting (below, written from the description, not from the run), and y, the integral
@@ -34,22 +34,32 @@ BOOLEAN_MAP = ('<ssc:BooleanMappingTransformation><ssc:MapEntry source="true" ta
                '<ssc:MapEntry source="false" target="true"/></ssc:BooleanMappingTransformation>')
 
 
-@pytest.fixture(scope="session")
-def tick_counter(tmp_path_factory) -> Path:
-    """TickCounter.fmu, this platform's binary only."""
-    compiler = toolchain.find_c_compiler()
-    root = tmp_path_factory.mktemp("tickcounter")
-    platform = toolchain.HOST
-    binary = root / platform.library("TickCounter")
+def _build(root: Path, fmi3: bool) -> Path:
+    """TickCounter.fmu of one FMI version, this platform's binary only."""
+    binary = root / toolchain.HOST.library("TickCounter", fmi3=fmi3)
     binary.parent.mkdir(parents=True)
-    subprocess.run([*compiler, "-shared", "-fPIC", "-O1", "-Wall", "-Werror",
-                    f"-I{toolchain.fmi_include_dir()}", str(SOURCE / "TickCounter.c"),
-                    "-o", str(binary), "-lm"], check=True, capture_output=True, timeout=120)
+    subprocess.run([*toolchain.find_c_compiler(), "-shared", "-fPIC", "-O1", "-Wall", "-Werror",
+                    *(["-DFMI3"] if fmi3 else []), f"-I{toolchain.fmi_include_dir()}",
+                    str(SOURCE / "TickCounter.c"), "-o", str(binary), "-lm"],
+                   check=True, capture_output=True, timeout=120)
     fmu = root / "TickCounter.fmu"
+    description = "modelDescription3.xml" if fmi3 else "modelDescription.xml"
     with zipfile.ZipFile(fmu, "w") as archive:
-        archive.write(SOURCE / "modelDescription.xml", "modelDescription.xml")
+        archive.write(SOURCE / description, "modelDescription.xml")
         archive.write(binary, binary.relative_to(root).as_posix())
     return fmu
+
+
+@pytest.fixture(scope="session")
+def tick_counters(tmp_path_factory) -> dict[str, Path]:
+    """TickCounter.fmu by FMI version."""
+    return {version: _build(tmp_path_factory.mktemp(f"tickcounter{version}"), version == "3.0")
+            for version in ("2.0", "3.0")}
+
+
+@pytest.fixture(scope="session")
+def tick_counter(tick_counters) -> Path:
+    return tick_counters["2.0"]
 
 
 def _counters(tmp: Path, fmu: Path, integer_map: str = INTEGER_MAP) -> Path:
@@ -83,8 +93,11 @@ def _oracle(t: np.ndarray) -> dict[str, np.ndarray]:
     return out
 
 
-def test_integer_and_boolean_connections_at_events(tick_counter: Path, tmp_path: Path) -> None:
-    run = runner.run(_counters(tmp_path, tick_counter), tmp_path / "out", step=GRID,
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+def test_integer_and_boolean_connections_at_events(tick_counters: dict[str, Path],
+                                                   version: str, tmp_path: Path) -> None:
+    """FMI 3.0: Int32 and Boolean through the kernel's sk3_* adapters."""
+    run = runner.run(_counters(tmp_path, tick_counters[version]), tmp_path / "out", step=GRID,
                      stop=STOP, mode="me", progress=False)
     assert run.error is None
     expected = _oracle(run.time)

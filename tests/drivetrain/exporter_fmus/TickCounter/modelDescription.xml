@@ -3,6 +3,9 @@
   guid="{6f0c5a4e-tick-counter-0001}" description="Counts time events (hand-written test FMU)"
   generationTool="hand-written" variableNamingConvention="flat" numberOfEventIndicators="0">
   <ModelExchange modelIdentifier="TickCounter"/>
+  <UnitDefinitions>
+    <Unit name="s"/>
+  </UnitDefinitions>
   <DefaultExperiment startTime="0" stopTime="0.1"/>
   <ModelVariables>
     <ScalarVariable name="period" valueReference="0" causality="parameter" variability="fixed">
