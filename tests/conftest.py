@@ -74,3 +74,36 @@ def tmpdir_(tmp_path: Path, monkeypatch) -> Path:
     folder.mkdir()
     monkeypatch.setattr(tempfile, "tempdir", str(folder))
     return folder
+
+
+# ---- the end of the test process --------------------------------------------------------------
+_EXIT_STATUS: list[int] = []
+
+
+def pytest_sessionfinish(session, exitstatus) -> None:
+    _EXIT_STATUS.append(int(exitstatus))
+
+
+def _pythonfmu_loaded() -> bool:
+    """Whether pythonfmu's library (binaries/*/*_pythonfmu* of a Python FMU) is mapped."""
+    try:
+        maps = Path("/proc/self/maps").read_text()
+    except OSError:
+        return False
+    return "pythonfmu" in maps
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config) -> None:
+    """pythonfmu's library, once loaded (fmpy keeps it mapped), reads freed memory in its exit
+    handler, and glibc now and then aborts the exiting process on it ("corrupted double-linked
+    list", exit status 134 after every test passed; docs/python_fmu.md, "Known issue"). When it
+    is loaded, the process ends here, after pytest has reported and every other plugin has
+    unconfigured, with pytest's own exit status and without running exit handlers."""
+    if _EXIT_STATUS and _pythonfmu_loaded():
+        import os
+        import sys
+
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(_EXIT_STATUS[-1])
