@@ -321,7 +321,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="co-simulation engine: gearfmu's master (default), or libcosim's or "
                    "ecos' fixed-step lockstep (gearfmu.drivetrain.engines)")
     r.add_argument("--strict", action="store_true",
-                   help="an input that nothing drives or sets is an error (default: a warning)")
+                   help="an input that nothing drives or sets, or an annotation type gearfmu "
+                   "does not read, is an error (default: a warning)")
     r.add_argument("--tolerance", type=float, metavar="TOL",
                    help="error-controlled communication step: local coupling error per step "
                    "relative to each connected signal's range, with rollback and event "

@@ -271,6 +271,12 @@ def _run(system: System, out: Path, step: float | None, stop: float | None, sche
         if strict:
             raise SystemError_(f"{system.path}: unconnected inputs (--strict): {listed}")
         _warn(f"{system.path}: unconnected inputs keep their start values: {listed}")
+    if system.ignored_annotations:  # tool-specific data of other tools (ssp.check_elements)
+        listed = ", ".join(system.ignored_annotations)
+        if strict:
+            raise SystemError_(f"{system.path}: annotations gearfmu does not read (--strict): "
+                               f"{listed}")
+        _warn(f"{system.path}: annotations of other tools skipped: {listed}")
     stem = output_stem(system.name)
     files = [out / f"{stem}{suffix}" for suffix in (observers.SUFFIXES[fmt], ".json", ".png")]
     if any(f.resolve().parent != out.resolve() for f in files):  # cannot happen: kept so

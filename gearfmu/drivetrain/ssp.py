@@ -116,6 +116,8 @@ class System:
     components: dict[str, Component]
     connections: list[Connection]
     settings: RunSettings
+    #: Annotation types skipped, in the SSD and the files it binds (HONOURED_ANNOTATIONS).
+    ignored_annotations: tuple[str, ...] = ()
     #: Keeps an archive's extraction folder alive as long as the system (until close()).
     _workdir: _Archive | None = field(default=None, repr=False)
 
@@ -283,9 +285,14 @@ REFUSED: dict[str, str] = {
     "ssc:Binary": "Binary connectors are not supported",
     "ssv:Binary": "Binary parameter values are not supported",
 }
-#: Annotation types whose content the reader honours (any other is refused by name).
+#: Annotation types whose content the reader reads. Any other is tool-specific data that SSP
+#: lets other tools drop (SSP 1.0 §1.1, §2.1.1: its content is arbitrary XML): it is skipped
+#: and named (System.ignored_annotations; `--strict` refuses it).
 OSP_ANNOTATIONS = ("com.opensimulationplatform", "org.open-simulation-platform")
-HONOURED_ANNOTATIONS = (RUN_ANNOTATION, *OSP_ANNOTATIONS)
+#: OMSimulator's: the root system's fixed-step master step is read, the rest (buses, the
+#: solvers of subsystems, result-file settings) skipped.
+OMS_ANNOTATION = "org.openmodelica"
+HONOURED_ANNOTATIONS = (RUN_ANNOTATION, *OSP_ANNOTATIONS, OMS_ANNOTATION)
 FMU_TYPE = "application/x-fmu-sharedlibrary"
 #: ssd:Component implementation values (SSP 1.0): which interface of the FMU is meant.
 IMPLEMENTATIONS = ("any", "CoSimulation", "ModelExchange")
@@ -306,10 +313,12 @@ def _label(element: ET.Element) -> str:
     return f"{_qname(element)} {name!r}" if name is not None else _qname(element)
 
 
-def check_elements(label: str, root: ET.Element) -> None:
+def check_elements(label: str, root: ET.Element) -> set[str]:
     """Every element and attribute under root is one the reader implements (IMPLEMENTED), or
     one SystemError_ line naming the file, the element and what is unsupported. The content
-    of an honoured annotation is checked by its own reader."""
+    of an honoured annotation is checked by its own reader; the types of the others are
+    returned (their content is skipped)."""
+    ignored: set[str] = set()
     stack = [root]
     while stack:
         element = stack.pop()
@@ -324,14 +333,16 @@ def check_elements(label: str, root: ET.Element) -> None:
                                    f"{attribute!r}")
         if name == "ssc:Annotation":
             kind = element.get("type", "")
+            if not kind:
+                raise SystemError_(f"{label}: ssc:Annotation without its required type")
             if kind not in HONOURED_ANNOTATIONS:
-                raise SystemError_(f"{label}: ssc:Annotation {kind!r}: unsupported annotation "
-                                   f"type (honoured: {', '.join(HONOURED_ANNOTATIONS)})")
+                ignored.add(kind)
             continue
         if name == "ssd:ParameterMapping" and element.get("source") is None:
             stack.extend(element)  # an inline ssm:ParameterMapping
             continue
         stack.extend(element)
+    return ignored
 
 
 # ---- units (ssc:Units; an FMU's UnitDefinitions) --------------------------------------------
@@ -495,6 +506,8 @@ class _Reader:
     bindings: list[tuple] = field(default_factory=list)  # (scope, element, where) in order
     #: One parse of each FMU file's model description, however many components use it.
     interfaces: dict[Path, Interface] = field(default_factory=dict)
+    #: Annotation types skipped in the files read (check_elements).
+    ignored: set[str] = field(default_factory=set)
 
     def fail(self, where: str, message: str) -> SystemError_:
         return _fail(self.path, where, message)
@@ -534,7 +547,7 @@ class _Reader:
             raise SystemError_(f"{label}: not well-formed XML ({exc})") from None
         if _qname(root) != root_name:
             raise SystemError_(f"{label}: the root element is {_qname(root)}, not {root_name}")
-        check_elements(label, root)
+        self.ignored |= check_elements(label, root)
         return root
 
 
@@ -1046,10 +1059,12 @@ def _run_settings(path: Path, root: ET.Element, settings: RunSettings) -> None:
         if settings.stop_time is not None and not settings.stop_time > settings.start_time:
             raise _fail(path, where, f"stopTime {experiment.get('stopTime')!r} is not after "
                         f"startTime {settings.start_time!r}")
+    # the default step: gearfmu's own, else OSP's, else OMSimulator's root master's
+    steps = {"run": None, "osp": None, "oms": _oms_step(path, root)}
     for annotation in root.iter(f"{{{NS['ssc']}}}Annotation"):
         kind = annotation.get("type")
         if kind in OSP_ANNOTATIONS:
-            _osp(path, annotation, settings)
+            steps["osp"] = _osp(path, annotation) or steps["osp"]
         if kind != RUN_ANNOTATION:
             continue
         run = next(iter(annotation), None)
@@ -1069,15 +1084,18 @@ def _run_settings(path: Path, root: ET.Element, settings: RunSettings) -> None:
             if value is not None and not value > 0:
                 raise _fail(path, RUN_ANNOTATION, f"{attribute} "
                             f"{run.get(attribute)!r} must be positive")
-            if value is not None:  # else the default (or OSP's baseStepSize) stands
-                setattr(settings, key, value)
+            if value is not None and key == "step":
+                steps["run"] = value
+            elif value is not None:
+                settings.output_interval = value
         settings.scheme = run.get("scheme") or None
         settings.plot = tuple(run.get("plot", "").split())
         settings.schedule = tuple(_event(e) for e in run)
+    settings.step = next((v for v in steps.values() if v is not None), None)
 
 
-def _osp(path: Path, annotation: ET.Element, settings: RunSettings) -> None:
-    """OSP's (libcosim's) fixed-step algorithm: its baseStepSize is the default step."""
+def _osp(path: Path, annotation: ET.Element) -> float | None:
+    """OSP's (libcosim's) fixed-step algorithm: its baseStepSize (the default step)."""
     where = f"ssc:Annotation {annotation.get('type')!r}"
     stack = list(annotation)
     while stack:
@@ -1096,16 +1114,42 @@ def _osp(path: Path, annotation: ET.Element, settings: RunSettings) -> None:
         step = _time(path, where, "baseStepSize", element.get("baseStepSize"))
         if step is None or not step > 0:
             raise _fail(path, where, "FixedStepAlgorithm needs a positive baseStepSize")
-        settings.step = step
+        return step
+    return None
+
+
+def _oms_step(path: Path, root: ET.Element) -> float | None:
+    """The step of OMSimulator's fixed-step master of the root system: OMSimulator 2.x's
+    oms:SimulationInformation/oms:FixedStepMaster stepSize, or 3.x's oms:SimulationInformation
+    method="oms_ma" fixedStepSize, in the root ssd:System's org.openmodelica annotation; None
+    when there is none (a variable-step master or solver: gearfmu's default applies)."""
+    found = []
+    for annotation in root.findall(f"ssd:System/ssd:Annotations/ssc:Annotation"
+                                   f"[@type='{OMS_ANNOTATION}']", NS):
+        for element in annotation.iter():
+            local = element.tag.rpartition("}")[2] if isinstance(element.tag, str) else ""
+            if local == "FixedStepMaster":
+                found.append(("FixedStepMaster stepSize", element.get("stepSize")))
+            elif local == "SimulationInformation" and element.get("method") == "oms_ma":
+                found.append(("SimulationInformation fixedStepSize",
+                              element.get("fixedStepSize")))
+    if not found:
+        return None
+    what, text = found[0]
+    where = f"ssc:Annotation {OMS_ANNOTATION!r}"
+    step = _time(path, where, what, text)
+    if step is None or not step > 0:
+        raise _fail(path, where, f"{what} {text!r} must be a positive time")
+    return step
 
 
 def _read(path: Path, ssd: Path, workdir: _Archive | None) -> System:
     root = _parse(path, ssd)
-    check_elements(str(path), root)
+    ignored = check_elements(str(path), root)
     system = root.find("ssd:System", NS)
     if system is None:
         raise _fail(path, SSD_NAME, "no ssd:System element")
-    reader = _Reader(path, ssd, workdir)
+    reader = _Reader(path, ssd, workdir, ignored=ignored)
     _read_units(str(path), root.find("ssd:Units", NS), reader.units)
     _system(reader, system, "")
     connections = _resolve(reader)
@@ -1133,7 +1177,8 @@ def _read(path: Path, ssd: Path, workdir: _Archive | None) -> System:
             if wrong:
                 raise _fail(path, where, wrong)
     name = root.get("name", path.stem if workdir is not None else ssd.parent.name)
-    return System(name, path, components, connections, settings, workdir)
+    return System(name, path, components, connections, settings,
+                  tuple(sorted(reader.ignored)), workdir)
 
 
 def _port_of(components: dict, text: str) -> Port | None:

@@ -369,10 +369,9 @@ REFUSALS = [
                  'name="load" implementation="Scripted" type="application/'
                  'x-fmu-sharedlibrary"', r"Component 'load': implementation 'Scripted' is not "
                  "one of any, CoSimulation, ModelExchange", id="implementation"),
-    pytest.param('<ssc:Annotation type="org.gearfmu.run">',
-                 '<ssc:Annotation type="com.example.magic"><x/></ssc:Annotation>'
+    pytest.param('<ssc:Annotation type="org.gearfmu.run">', '<ssc:Annotation/>'
                  '<ssc:Annotation type="org.gearfmu.run">',
-                 r"ssc:Annotation 'com.example.magic': unsupported annotation type", id="annot"),
+                 r"ssc:Annotation without its required type", id="annot-untyped"),
     pytest.param("<ssd:ParameterBinding>", '<ssd:ParameterBinding sourceBase="component">',
                  r"sourceBase 'component' is not supported", id="source-base"),
     pytest.param("<ssd:ParameterBinding>",
@@ -415,6 +414,74 @@ def test_the_osp_fixed_step_annotation_sets_the_step(rig, tmp_path) -> None:
     assert system.settings.step == 2e-4
     result = runner.run(folder, tmp_path / "out", stop=STOP, progress=False)
     assert result.steps == round(STOP / 2e-4)
+
+
+OTHER_TOOL = ('<ssc:Annotation type="com.example.magic"><m:Solver xmlns:m="urn:example" '
+              'order="7"/></ssc:Annotation><ssc:Annotation type="org.gearfmu.run">')
+
+
+def test_other_tools_annotations_are_skipped_and_named(rig, tmp_path, capsys) -> None:
+    """SSP lets a tool drop another tool's annotation (SSP 1.0 §1.1): the run goes on, names
+    what it skipped in a warning line, and `--strict` refuses it before anything is written."""
+    folder = _copy(rig, tmp_path, "other_tool")
+    _edit(folder, '<ssc:Annotation type="org.gearfmu.run">', OTHER_TOOL)
+    with ssp.read_system(folder) as system:
+        assert system.ignored_annotations == ("com.example.magic",)
+    code = main(["system", "run", str(folder), "--stop", "0.002", "--quiet", "--out",
+                 str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 0 and "annotations of other tools skipped: com.example.magic" in err
+    code = main(["system", "run", str(folder), "--stop", "0.002", "--quiet", "--strict",
+                 "--out", str(tmp_path / "strict")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and "(--strict): com.example.magic" in err
+    assert not (tmp_path / "strict").exists()
+
+
+_OMS = 'xmlns:oms="https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"'
+#: OMSimulator 2.x: the root system's master, its buses; 3.x: one SimulationInformation per
+#: solver with flat attributes.
+OMS_2X = (f'<ssd:Annotations><ssc:Annotation type="org.openmodelica"><oms:Annotations {_OMS}>'
+          '<oms:Buses><oms:Bus name="shaft"><oms:Signals><oms:Signal name="T"/></oms:Signals>'
+          '</oms:Bus></oms:Buses><oms:SimulationInformation><oms:FixedStepMaster '
+          'description="oms-ma" stepSize="0.000200" absoluteTolerance="0.000100" '
+          'relativeTolerance="0.000100"/></oms:SimulationInformation></oms:Annotations>'
+          '</ssc:Annotation></ssd:Annotations></ssd:System>')
+OMS_3X = (f'<ssd:Annotations><ssc:Annotation type="org.openmodelica"><oms:Annotations {_OMS}>'
+          '<oms:SimulationInformation name="solver1" method="cvode" tolerance="1e-6"/>'
+          '<oms:SimulationInformation name="ma" method="oms_ma" fixedStepSize="0.0002"/>'
+          '</oms:Annotations></ssc:Annotation></ssd:Annotations></ssd:System>')
+OMS_EXPERIMENT = (f'<ssc:Annotation type="org.openmodelica"><oms:Annotations {_OMS}>'
+                  '<oms:SimulationInformation resultFile="rig_res.mat" loggingInterval="0.000000"'
+                  ' bufferSize="10"/></oms:Annotations></ssc:Annotation>')
+
+
+@pytest.mark.parametrize("annotation", [OMS_2X, OMS_3X], ids=["2.x", "3.x"])
+def test_an_omsimulator_annotation_sets_the_step(rig, tmp_path, annotation) -> None:
+    """OMSimulator's org.openmodelica annotations (root system, DefaultExperiment): the root
+    system's fixed-step master gives the default step; gearfmu's own step wins over it."""
+    folder = _copy(rig, tmp_path, "oms")
+    _edit(folder, "    </ssd:Connections>\n  </ssd:System>",
+          "    </ssd:Connections>\n" + annotation)
+    _edit(folder, '<ssc:Annotation type="org.gearfmu.run">',
+          OMS_EXPERIMENT + '<ssc:Annotation type="org.gearfmu.run">')
+    with ssp.read_system(folder) as system:
+        assert system.settings.step == 1e-4 and system.ignored_annotations == ()
+    _edit(folder, 'step="0.0001" ', "")
+    with ssp.read_system(folder) as system:
+        assert system.settings.step == 2e-4
+    result = runner.run(folder, tmp_path / "out", stop=STOP, progress=False)
+    assert result.steps == round(STOP / 2e-4)
+
+
+def test_a_bad_omsimulator_step_is_one_line(rig, tmp_path) -> None:
+    folder = _copy(rig, tmp_path, "oms_bad")
+    _edit(folder, "    </ssd:Connections>\n  </ssd:System>",
+          "    </ssd:Connections>\n" + OMS_2X.replace('stepSize="0.000200"', 'stepSize="-1"'))
+    with pytest.raises(ssp.SystemError_, match="FixedStepMaster stepSize '-1' must be a "
+                       "positive time") as info:
+        ssp.read_system(folder)
+    assert "\n" not in str(info.value)
 
 
 # ---- 4. every SSD gearfmu writes validates against the XSD ----------------------------------
