@@ -176,14 +176,27 @@ def _schema(columns: list[Column], metadata: Mapping[str, object]):
     return pa.schema(fields, metadata={str(k): json.dumps(v) for k, v in metadata.items()})
 
 
+def journal_path(path: Path) -> Path:
+    """The Arrow IPC stream beside a Parquet result while it is written (ParquetRecorder)."""
+    return path.with_name(path.name + ".partial")
+
+
 class ParquetRecorder:
     """Rows into a Parquet file (uncompressed: simulated doubles gain 6-15 % from snappy or
     zstd at 1.3-1.4x the write time), a row group every ROW_GROUP_ROWS rows and at close, so
     a failed run leaves a complete file of what it computed. Real columns are float64 (the
-    kernel's doubles as they are), Integer and Enumeration int32, Boolean bool."""
+    kernel's doubles as they are), Integer and Enumeration int32, Boolean bool.
+
+    A Parquet file is readable only once its footer is written at close; a process killed
+    before (SIGKILL) would lose every row. So each block of rows also goes, as it is handed
+    over (as the CSV's are flushed), to an Arrow IPC stream beside it (journal_path:
+    `<name>.partial`), which is readable up to its last complete batch whatever happens
+    after; close removes it. read_results falls back to it when the Parquet file is
+    unreadable."""
 
     def __init__(self, path: Path, columns: list[Column], metadata: Mapping[str, object],
                  row_group: int = ROW_GROUP_ROWS) -> None:
+        import pyarrow as pa
         import pyarrow.parquet as pq
 
         self.path, self.columns = path, columns
@@ -192,8 +205,16 @@ class ParquetRecorder:
         self._n = 0
         self._writer = pq.ParquetWriter(path, self._schema, compression="none",
                                         use_dictionary=False, write_statistics=["time"])
+        try:  # unbuffered: each batch reaches the file (the OS) as it is written
+            self._journal_file = pa.OSFile(str(journal_path(path)), "wb")
+            self._journal = pa.ipc.new_stream(self._journal_file, self._schema)
+        except BaseException:
+            self._writer.close()
+            raise
 
     def rows(self, block: np.ndarray) -> None:
+        if len(block):
+            self._journal.write_table(self._table(block.T, len(block)))
         at, size = 0, self._pending.shape[1]
         while at < len(block):
             k = min(len(block) - at, size - self._n)
@@ -202,22 +223,27 @@ class ParquetRecorder:
             if self._n == size:
                 self._flush()
 
-    def _flush(self) -> None:
+    def _table(self, by_column: np.ndarray, n: int):
+        """The Arrow table of n rows given column by column (Real, Integer, Boolean)."""
         import pyarrow as pa
 
-        if not self._n:
-            return
-        n, arrays = self._n, []
-        for column, field, values in zip(self.columns, self._schema, self._pending[:, :n],
-                                         strict=True):
+        arrays = []
+        for column, field, values in zip(self.columns, self._schema, by_column, strict=True):
             if column.kind == "Boolean":  # Arrow's booleans are bits
                 values = np.packbits(values != 0.0, bitorder="little")
             elif column.integral:
                 values = values.astype(np.int32)  # the kernel's Integer values, exact
+            else:
+                values = np.ascontiguousarray(values)
             # from the buffer as it is: pa.array would import pandas (a second on first use)
             arrays.append(pa.Array.from_buffers(field.type, n, [None, pa.py_buffer(values)]))
-        self._writer.write_table(pa.Table.from_arrays(arrays, schema=self._schema),
-                                 row_group_size=n)
+        return pa.Table.from_arrays(arrays, schema=self._schema)
+
+    def _flush(self) -> None:
+        if not self._n:
+            return
+        self._writer.write_table(self._table(self._pending[:, :self._n], self._n),
+                                 row_group_size=self._n)
         self._n = 0
 
     def close(self) -> None:
@@ -228,6 +254,31 @@ class ParquetRecorder:
         finally:
             self._writer.close()
             self._writer = None
+            self._journal.close()
+            self._journal_file.close()
+            journal_path(self.path).unlink(missing_ok=True)  # the Parquet file is complete
+
+
+def read_journal(path: Path):
+    """The rows of a Parquet result's journal (journal_path) up to its last complete batch,
+    as an Arrow table; None when there is no journal."""
+    import pyarrow as pa
+
+    journal = journal_path(path)
+    if not journal.is_file():
+        return None
+    with pa.OSFile(str(journal), "rb") as source:
+        try:
+            reader = pa.ipc.open_stream(source)
+        except (pa.ArrowInvalid, OSError):  # killed before its schema was written
+            return None
+        batches = []
+        while True:  # a batch cut short by the kill ends the rows
+            try:
+                batches.append(reader.read_next_batch())
+            except (StopIteration, pa.ArrowInvalid, OSError):
+                break
+        return pa.Table.from_batches(batches, schema=reader.schema)
 
 
 #: Arrow's positional text of 1e-6 <= |x| < 1e-4 ("0.0000123") as repr's ("1.23e-05"): the
@@ -366,12 +417,24 @@ def read_results(path: str | Path):
     maps each column to its unit ("" if none): from the Parquet field metadata "unit" (the
     key the sweep's parts use too, so any gearfmu Parquet file reads the same), for a CSV
     from the JSON summary beside it; ``frame.attrs["metadata"]`` holds the Parquet schema's
-    run settings (system, file, step_s, ...; for a CSV the JSON summary)."""
+    run settings (system, file, step_s, ...; for a CSV the JSON summary). A Parquet file
+    without its footer (a run killed while writing it) is read from its journal
+    (ParquetRecorder), every row handed over before the kill; ``frame.attrs["complete"]`` is
+    False then, and for a CSV without its JSON summary (else True)."""
     path = Path(path)
     if path.suffix == ".parquet":
+        import pyarrow as pa
         import pyarrow.parquet as pq
 
-        table = pq.read_table(path)
+        try:
+            table = pq.read_table(path)
+        except (pa.ArrowInvalid, OSError) as exc:  # no footer: the run was killed
+            table = read_journal(path)
+            if table is None:
+                raise ValueError(f"{path}: not a readable Parquet file ({exc})") from None
+            complete = False
+        else:
+            complete = True
         frame = table.to_pandas()
         units = {f.name: (f.metadata or {}).get(b"unit", b"").decode() for f in table.schema}
         metadata = {k.decode(): _decoded(v) for k, v in (table.schema.metadata or {}).items()
@@ -381,12 +444,13 @@ def read_results(path: str | Path):
 
         frame = arrow_csv.read_csv(path).to_pandas()  # an exact parser: the doubles written
         sidecar = path.with_suffix(".json")
-        metadata = json.loads(sidecar.read_text()) if sidecar.is_file() else {}
+        complete = sidecar.is_file()  # the summary is written when the run has ended
+        metadata = json.loads(sidecar.read_text()) if complete else {}
         known = {"time": "s", **{k: v or "" for k, v in metadata.get("units", {}).items()}}
         units = {name: known.get(name, "") for name in frame.columns}
     else:
         raise ValueError(f"{path}: not a result file (.parquet or .csv)")
-    frame.attrs.update(units=units, metadata=metadata)
+    frame.attrs.update(units=units, metadata=metadata, complete=complete)
     return frame
 
 

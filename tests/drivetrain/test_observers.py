@@ -171,3 +171,48 @@ def test_the_envelope_keeps_every_pixel_columns_extremes() -> None:
         assert ye[mine].max() == y[inside].max() and ye[mine].min() == y[inside].min(), c
     short = np.arange(50.0)
     assert observers.envelope(short, short, columns)[0] is short
+
+
+_KILLED_CHILD = """
+import os, signal, sys
+import numpy as np
+sys.path[:0] = [{tests!r}]
+from test_observers import COLUMNS, _rows
+from gearfmu.drivetrain import observers
+rows = _rows(47)
+recorder = observers.ParquetRecorder(observers.Path({path!r}), COLUMNS, {{"system": "rig"}},
+                                     row_group=20)
+for a in range(0, 47, 10):  # blocks of 10: two row groups written, a third pending
+    recorder.rows(rows[a:a + 10])
+os.kill(os.getpid(), signal.SIGKILL)
+"""
+
+
+def test_a_killed_run_keeps_every_row_handed_over(tmp_path: Path) -> None:
+    """SIGKILL while the Parquet file is open (no footer): read_results reads the journal
+    beside it, every row handed over before the kill, bit for bit, with units and metadata;
+    a finished file leaves no journal."""
+    import signal
+    import subprocess
+    import sys
+
+    import pyarrow as pa
+
+    path = tmp_path / "killed.parquet"
+    child = subprocess.run([sys.executable, "-c", _KILLED_CHILD.format(
+        tests=str(Path(__file__).parent), path=str(path))], capture_output=True, timeout=120)
+    assert child.returncode == -signal.SIGKILL, child.stderr.decode()
+    with pytest.raises(pa.ArrowInvalid):  # the Parquet file itself has no footer
+        pq.read_table(path)
+    frame = observers.read_results(path)
+    rows = _rows(47)
+    assert frame.attrs["complete"] is False and len(frame) == 47
+    assert np.array_equal(_bits(frame["gear.x"]), _bits(rows[:, 1]))
+    assert frame["gear.contact"].tolist() == rows[:, 2].astype(int).tolist()
+    assert frame.attrs["units"]["shaft.T"] == "N.m" and frame.attrs["metadata"] == {
+        "system": "rig"}
+    finished = observers.ParquetRecorder(tmp_path / "done.parquet", COLUMNS, {}, row_group=20)
+    finished.rows(rows)
+    finished.close()
+    assert not observers.journal_path(tmp_path / "done.parquet").exists()
+    assert observers.read_results(tmp_path / "done.parquet").attrs["complete"] is True
