@@ -37,18 +37,27 @@ from __future__ import annotations
 
 import ctypes
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 from fmpy.fmi2 import fmi2FMUstate
 
+from .events import Crossing, crossing_ahead, crossing_time
 from .master import DivergenceError, Master
 
 #: Default time tolerance of event bracketing [s]: a switch of a discrete output is located
 #: to within this (impacts of the project's gear last tens of microseconds).
 DEFAULT_EVENT_TOLERANCE = 1e-5
-#: Step-size controller: safety factor, largest shrink and growth per step.
-SAFETY, SHRINK, GROW = 0.9, 0.2, 2.0
+#: Step-size controller: safety factor, largest shrink (of a rejected step) and growth per
+#: step. An accepted step is kept unless SAFETY (TOL/η)^(1/p) reaches GROW (then it grows by
+#: GROW): a changed step costs interface passes (the kept Jacobian is the old step's).
+SAFETY, SHRINK, GROW = 0.8, 0.2, 1.5
+#: After a switch, the steps without an estimate (the history restarts) grow by this factor
+#: from the event tolerance back to the step before the switch.
+REGROW = 3.0
+#: Located attempts per bracketed switch (events.crossing_time) before bisecting.
+LOCATED_ATTEMPTS = 3
 #: Order of η in the step (the implicit scheme's global order): the controller's exponent.
 ORDER = 2
 #: Time scale of the estimate [s]: η = δ/scale · TIME_SCALE/h. Calibrated against the
@@ -295,6 +304,41 @@ class Snapshot:
         self._states = []
 
 
+class JacobianCache:
+    """The interface Jacobians last used per step (classes of a factor 2): around a bracketed
+    switch the step spans a decade and returns, and the Jacobian kept (and updated) at the
+    step returned to serves better than one taken afresh (8 doSteps on the rig) or one of a
+    step far off (more passes). Only the speed of the interface iteration depends on it."""
+
+    def __init__(self, master: Master) -> None:
+        k = master._kernel
+        n = k.n_unknowns
+        self.k = k
+        self.arrays = [np.ctypeslib.as_array(k.lu, shape=(n * n,)),
+                       np.ctypeslib.as_array(k.pivots, shape=(n,))]
+        if k.broyden:
+            self.arrays.append(np.ctypeslib.as_array(k.jac, shape=(n * n,)))
+        self.kept: dict[int, tuple[float, list[np.ndarray]]] = {}
+
+    def before(self, stepper: Stepper, h: float) -> None:
+        """Before a step of h: the kept Jacobian of h's class, if the kernel's is of a step
+        more than a factor 2 off and the kept one's is nearer."""
+        kept = self.kept.get(round(math.log2(h)))
+        if kept is None or not self.k.have_jacobian:
+            return
+        off = abs(math.log(h / stepper.jacobian_step))
+        if off > math.log(2.0) and abs(math.log(h / kept[0])) < off:
+            for a, saved in zip(self.arrays, kept[1], strict=True):
+                a[...] = saved
+            stepper.jacobian_step = kept[0]
+
+    def after(self, stepper: Stepper) -> None:
+        """After an accepted step: keep the kernel's Jacobian under its step's class."""
+        if self.k.have_jacobian:
+            self.kept[round(math.log2(stepper.jacobian_step))] = (
+                stepper.jacobian_step, [a.copy() for a in self.arrays])
+
+
 class Stepper:
     """Steps of any size on a Master (the kernel's time is start + steps · step: each step
     is run as the first of a kernel run starting at the current time)."""
@@ -367,7 +411,19 @@ class AdaptiveStats:
     rejected_event: int = 0
     forced: int = 0  # steps at the minimum step accepted above the tolerance
     restarts: int = 0  # history restarts at a kink found by the error test
+    predicted: int = 0
     cuts: list[dict] = field(default_factory=list)  # bracketed switches
+    #: Where the doSteps go: per kind of attempt, the attempts and their FMU doSteps
+    #: (interface passes · FMUs + the Jacobians' sensitivity doSteps).
+    breakdown: dict[str, dict[str, int]] = field(default_factory=dict)
+
+    def count(self, kind: str, dosteps: int, passes: int, jacobians: int) -> None:
+        entry = self.breakdown.setdefault(kind, {"attempts": 0, "dosteps": 0, "passes": 0,
+                                                 "jacobians": 0})
+        entry["attempts"] += 1
+        entry["dosteps"] += dosteps
+        entry["passes"] += passes
+        entry["jacobians"] += jacobians
 
     def summary(self, estimator: Estimator, settings: AdaptiveSettings) -> dict:
         h = np.array(self.steps) if self.steps else np.zeros(1)
@@ -386,13 +442,15 @@ class AdaptiveStats:
                                "largest_signal": estimator.largest_signal,
                                **_global(estimator)},
             "event_cuts": self.cuts,
+            "breakdown": self.breakdown, "predicted": self.predicted,
         }
 
 
 def run_adaptive(master: Master, settings: AdaptiveSettings, stop: float, first: np.ndarray,
                  estimator: Estimator, discrete: list[int], names: list[str],
                  on_row, before_step=None, next_change=None, bar=None,
-                 restart_after_switch: bool = True) -> AdaptiveStats:
+                 restart_after_switch: bool = True, crossings: Sequence[Crossing] = ()
+                 ) -> AdaptiveStats:
     """Step master from its time to `stop` under error control, `first` the row at the
     start. `on_row(row)` takes every accepted row; `before_step(t, h)` sets the scheduled
     inputs for a step (called for every attempt, after a rollback too); `next_change(t)` the
@@ -401,10 +459,16 @@ def run_adaptive(master: Master, settings: AdaptiveSettings, stop: float, first:
     stats = AdaptiveStats()
     snapshot = Snapshot(master)
     stepper = Stepper(master)
+    jacobians = JacobianCache(master) if master._kernel.n_unknowns else None
+    tol_e = settings.event_tolerance
     h = settings.first_step
     bracket_end: float | None = None  # a switch is known to lie before this time
+    beyond: np.ndarray | None = None  # the row of the shortest attempt past it
+    located = 0  # located attempts in the current bracket
     rejected: tuple[float, float, float] | None = None  # (t, h, η) of the last rejection
-    previous = first
+    previous, before_previous = first, None  # the last two accepted rows
+    planned: float | None = None  # the controller's step, while a predicted switch cuts it
+    resume: float | None = None  # the step before a switch: the regrowth's limit
     end = stop - 1e-12 * max(1.0, abs(stop))
     try:
         while master.time < end:
@@ -417,29 +481,51 @@ def run_adaptive(master: Master, settings: AdaptiveSettings, stop: float, first:
             h = min(max(h, settings.min_step), settings.max_step)
             if bracket_end is not None:
                 width = bracket_end - t
-                h = width if width <= settings.event_tolerance else 0.5 * width
+                h = width if width <= tol_e else 0.5 * width  # bisection
+                at = (_located(crossings, previous, beyond)
+                      if located < LOCATED_ATTEMPTS and width > tol_e else None)
+                if at is not None:  # end half a tolerance short of the located switch
+                    located += 1
+                    h = min(_short_of(at - t, tol_e), width - 0.25 * tol_e)
                 h = max(h, min(settings.min_step, width))
+            elif crossings and before_previous is not None:
+                at = _ahead(crossings, before_previous, previous, h)
+                if at is not None:  # a switch predicted within the step: as if located
+                    if planned is None:
+                        planned = h
+                    h = _short_of(at - t, tol_e)
+                    stats.predicted += 1
             h = min(h, limit)
             if limit - h < 0.01 * settings.min_step:  # no sliver of a step before a stop
                 h = limit
+            if jacobians is not None:
+                jacobians.before(stepper, h)
             snapshot.save()
             kept = stepper.state()
             if before_step is not None:
                 before_step(t, h)
+            done = (fmu_dosteps(master), master.iterations, master.jacobians)
             row = stepper.step(h)
+            cost = (fmu_dosteps(master) - done[0], master.iterations - done[1],
+                    master.jacobians - done[2])
             changed = [j for j in discrete if row[j] != previous[j]]
             at_min = h <= settings.min_step * (1 + 1e-9)
-            if changed and h > settings.event_tolerance * (1 + 1e-9) and not at_min:
+            if changed and h > tol_e * (1 + 1e-9) and not at_min:
                 snapshot.restore()
                 stepper.set_state(kept)
                 stats.rejected_event += 1
-                bracket_end = t + h
+                stats.count("rejected for an event", *cost)
+                if bracket_end is None:
+                    resume = h if planned is None else planned
+                    located = 0
+                bracket_end, beyond = t + h, row
                 continue
             norm, worst, delta = estimator.trial(row)
             if norm > settings.tolerance and not at_min and not changed:
                 snapshot.restore()
                 stepper.set_state(kept)
                 stats.rejected_error += 1
+                stats.count("rejected for error", *cost)
                 if (rejected is not None and rejected[0] == t
                         and norm > rejected[2] * h / rejected[1]):
                     # η did not fall with the step: not the step's error but a kink in the
@@ -451,35 +537,76 @@ def run_adaptive(master: Master, settings: AdaptiveSettings, stop: float, first:
                     rejected = (t, h, norm)
                     h *= max(SHRINK, SAFETY * (settings.tolerance / norm)
                              ** (1 / estimator.order))
-                bracket_end = None
+                bracket_end = beyond = planned = None
                 continue
             rejected = None
             if norm > settings.tolerance and not changed:
                 stats.forced += 1
+            stats.count("accepted holding a switch" if changed else
+                        "accepted in a bracket" if bracket_end is not None else
+                        "accepted without an estimate" if delta is None else "accepted", *cost)
             estimator.accept(row, norm, worst, delta)
             stats.steps.append(h)
-            previous = row
+            if jacobians is not None:
+                jacobians.after(stepper)
+            before_previous, previous = previous, row
             on_row(row)
             if bar is not None:
                 bar.update(h)
             if changed:
                 stats.cuts.append({"from_s": t, "to_s": master.time,
                                    "signals": [names[j - 1] for j in changed]})
+                if planned is not None:
+                    resume, planned = planned, None
                 if restart_after_switch:
                     estimator.restart()
-                bracket_end = None
-                h = max(h, settings.event_tolerance)
+                bracket_end = beyond = None
+                h = max(h, tol_e)
                 continue
             if bracket_end is not None:
                 if master.time < bracket_end - 1e-15:
-                    continue  # the bisection goes on
-                bracket_end = None
-            h *= (GROW if not estimator.columns else 1.0) if delta is None else min(
-                GROW, max(SHRINK, SAFETY * (settings.tolerance / max(norm, 1e-300))
-                          ** (1 / estimator.order)))
+                    continue  # the bracket goes on
+                bracket_end = beyond = None
+            if delta is None:  # no estimate (the start, after a switch): no error control
+                if not estimator.columns:
+                    h *= GROW
+                elif resume is not None:  # back to the step before the switch
+                    h = min(h * REGROW, max(resume, h))
+                continue
+            resume = None
+            factor = SAFETY * (settings.tolerance / max(norm, 1e-300)) ** (1 / estimator.order)
+            if planned is not None:  # a step cut short for a switch that did not come
+                h, planned = planned, None
+            if factor >= GROW:
+                h *= GROW
+            elif factor < SAFETY:  # accepted above TOL at the minimum step
+                h *= max(SHRINK, factor)
     finally:
         snapshot.free()
     return stats
+
+
+def _short_of(ahead: float, tolerance: float) -> float:
+    """The step towards a switch expected `ahead` [s]: to half the event tolerance before it
+    (the next step, one tolerance long, holds it), or one tolerance if that is nearer."""
+    return tolerance if ahead - 0.5 * tolerance < 0.25 * tolerance else ahead - 0.5 * tolerance
+
+
+def _ahead(crossings: Sequence[Crossing], older: np.ndarray, last: np.ndarray, horizon: float
+           ) -> float | None:
+    """The earliest switch the event functions predict within `horizon` after the last row."""
+    times = [at for c in crossings if (at := crossing_ahead(c, older, last, horizon)) is not None]
+    return min(times) if times else None
+
+
+def _located(crossings: Sequence[Crossing], before: np.ndarray, beyond: np.ndarray | None
+             ) -> float | None:
+    """The earliest switch time the event functions locate between the last accepted row
+    and the shortest attempt past the switch (None: bisect)."""
+    if beyond is None:
+        return None
+    times = [at for c in crossings if (at := crossing_time(c, before, beyond)) is not None]
+    return min(times) if times else None
 
 
 #: Accepted rows handed to the observers at once (a CSV is flushed after each block).
@@ -561,7 +688,7 @@ def advance(system, master: Master, files: list, settings_: AdaptiveSettings, sc
     import json
     import time
 
-    from . import observers
+    from . import events, observers
     from .scenario import Scenario
 
     ports = master.recorded()
@@ -616,7 +743,9 @@ def advance(system, master: Master, files: list, settings_: AdaptiveSettings, sc
                                  on_row,
                                  (lambda t, h: scenario.apply(t, h, always=True))
                                  if scenario else None,
-                                 scenario.next_change if scenario else None, bar)
+                                 scenario.next_change if scenario else None, bar,
+                                 crossings=events.crossings(master, {
+                                     str(p): j + 1 for j, p in enumerate(ports)}))
         except DivergenceError as exc:
             error = str(exc)
         finally:
