@@ -5,10 +5,10 @@ on the soft impacting rig (cases.SOFT_IMPACTING_RIG, 2e6 N m/rad) and the stiff 
 
 gearfmu's implicit master at fixed 1e-4 s, 5e-5 s and 2e-5 s with the inputs held
 (`--interpolation constant`) and as lines (`--interpolation linear`); `--tolerance` (linear
-interpolation, its default) at the largest TOL of a ladder whose x error is at most the
-held 2e-5 s run's; `--mode me` (strong coupling of Model
-Exchange FMUs); the monolithic reference (scipy DOP853 with
-located switches, rtol 1e-6: a reference of its own accuracy class); libcosim's ECCO. Per
+interpolation, its default) at the largest TOL of a ladder (TOLERANCES) whose x error is at
+most the held 2e-5 s run's, with the breakdown of its doSteps by kind of attempt;
+`--mode me` (strong coupling of Model Exchange FMUs); the monolithic reference (scipy DOP853
+with located switches, rtol 1e-6: a reference of its own accuracy class); libcosim's ECCO. Per
 run: wall time, FMU doSteps (rejected steps and Jacobian differences included) or RHS
 evaluations, and the error of x and of the shaft torque's fluctuating part against a tight
 reference (rtol 1e-10, its step bounded by 2e-5 s so that no short contact loss is stepped
@@ -34,7 +34,10 @@ from gearfmu.build import ensure_built  # noqa: E402
 from gearfmu.drivetrain import cases, engines, reference, runner  # noqa: E402
 
 RIGS = {"soft impacting (2e6)": cases.SOFT_IMPACTING_RIG, "stiff (2e7)": cases.CASES["stiff_rig"]}
-TOLERANCES = (1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5, 1e-5)
+#: The ladder of TOL, largest first (the E6 series: the x error does not fall smoothly with
+#: TOL, the kept step grows in factors of 1.5).
+TOLERANCES = (2.2e-2, 1.5e-2, 1e-2, 6.8e-3, 4.7e-3, 3.3e-3, 2.2e-3, 1.5e-3, 1e-3, 4.7e-4,
+              2.2e-4, 1e-4, 4.7e-5, 2.2e-5, 1e-5)
 ECCO = (1e-3,)  # abs_tolerance [J] (1e-4 J: ~10 min on the soft rig)
 SAMPLE = 2e-6  # [s] spacing of the tight reference
 
@@ -69,6 +72,17 @@ def _line(label: str, wall: float, work: str, errors: tuple[float, float] | None
           note: str = "") -> None:
     error = "n/a" if errors is None else f"{errors[0]:9.2e} {errors[1]:9.2e}"
     print(f"  {label:34s} {wall:7.2f} s  {work:>22s}  {error}  {note}")
+
+
+def _breakdown(breakdown: dict) -> None:
+    """Where an adaptive run's doSteps went: per kind of attempt, the attempts, their share
+    of the doSteps, doSteps and interface passes per attempt, Jacobians taken."""
+    total = sum(b["dosteps"] for b in breakdown.values()) or 1
+    for kind, b in breakdown.items():
+        n = max(b["attempts"], 1)
+        print(f"      {kind:30s} {b['attempts']:5d} attempts {b['dosteps']:6d} doSteps "
+              f"({b['dosteps'] / total:4.0%}), {b['dosteps'] / n:4.1f} doSteps and "
+              f"{b['passes'] / n:4.2f} passes each, {b['jacobians']} Jacobians")
 
 
 def _master(folder: Path, out: Path, tight: Tight, stop: float, **kwargs):
@@ -107,6 +121,7 @@ def bench(tmp: Path, stop: float) -> None:
             _line(f"--tolerance {tol:g}", run.wall_time, f"{summary['fmu_dosteps']} doSteps",
                   errors, f"{a['steps_taken']['count']} steps (median "
                   f"{a['steps_taken']['median_s']:.1e} s), {a['rejected_steps']} rejected")
+            _breakdown(a.get("breakdown", {}))
             if errors[0] <= target:
                 chosen = (tol, summary["fmu_dosteps"])
                 break

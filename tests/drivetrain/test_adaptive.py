@@ -6,7 +6,6 @@ the back flank."""
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -74,14 +73,14 @@ def test_every_contact_switch_is_bracketed_within_the_event_tolerance(controlled
 
 
 @pytest.mark.parametrize("interpolation, tolerances, orders", [
-    ("constant", (1e-4, 1e-5), (0.8, 1.2)), ("linear", (1e-2, 1e-4), (0.65, 1.1))])
+    ("constant", (1e-3, 1e-4, 1e-5), (0.8, 1.2)), ("linear", (1e-2, 1e-3, 1e-4), (0.8, 1.2))])
 def test_the_error_falls_with_the_tolerance_at_the_documented_order(
         folder: Path, tmp_path: Path, interpolation: str, tolerances: tuple,
         orders: tuple) -> None:
-    """Before the first contact loss (4.7 ms): held inputs, one decade of TOL, one decade of
-    error; lines over the step, the error falls as TOL^0.8-0.9 (their error falls as
-    h^2.5-3, the estimate as h^3; over two decades: it is conservative, and the errors at
-    TOL 1e-5 reach the FMUs' own tolerance)."""
+    """Before the first contact loss (4.7 ms), over two decades of TOL: the error falls as
+    TOL^0.8-1.2 with held inputs and with lines over the step (the slope of a least-squares
+    line through log error against log TOL: the kept step grows in factors of 1.5, so the
+    error follows TOL in steps, not smoothly); TOL bounds the error."""
     errors = {}
     for tol in tolerances:
         run = runner.run(folder, tmp_path / f"{tol:g}", stop=0.004, progress=False,
@@ -90,9 +89,9 @@ def test_the_error_falls_with_the_tolerance_at_the_documented_order(
         ref = reference.simulate(RIG, 0.004, run.time)
         errors[tol] = {n: _error(run, ref, n) for n in SIGNALS}
         assert max(errors[tol].values()) < tol  # TOL bounds the error relative to the range
-    decades = math.log10(tolerances[0] / tolerances[1])
     for name in SIGNALS:
-        order = math.log10(errors[tolerances[0]][name] / errors[tolerances[1]][name]) / decades
+        order = np.polyfit(np.log10(tolerances),
+                           np.log10([errors[tol][name] for tol in tolerances]), 1)[0]
         assert orders[0] < order < orders[1], (name, order, errors)
 
 
