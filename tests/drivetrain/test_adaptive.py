@@ -13,7 +13,7 @@ import pytest
 from system_support import case_folder
 
 from gearfmu.cli import main
-from gearfmu.drivetrain import adaptive, cases, reference, runner, ssp
+from gearfmu.drivetrain import adaptive, cases, events, reference, runner, ssp
 from gearfmu.drivetrain.master import Master
 
 RIG = cases.SOFT_IMPACTING_RIG
@@ -51,6 +51,11 @@ def test_tolerance_matches_the_reference_within_one_percent_of_x(controlled) -> 
     assert taken["min_s"] <= taken["median_s"] <= taken["max_s"]
     assert np.allclose(np.diff(run.time).max(), taken["max_s"])
     assert summary["rejected_steps"] > 0 and summary["error_estimate"]["worst"] > 0
+    # the breakdown accounts for every attempt and every doStep of the run
+    breakdown = summary["breakdown"].values()
+    assert sum(b["attempts"] for b in breakdown) == taken["count"] + summary["rejected_steps"]
+    assert sum(b["dosteps"] for b in breakdown) == json.loads(run.summary.read_text())[
+        "fmu_dosteps"]
 
 
 def test_every_contact_switch_is_bracketed_within_the_event_tolerance(controlled) -> None:
@@ -295,3 +300,88 @@ def test_the_run_says_which_interpolation_it_ran(folder: Path, fmi3_folder: Path
     assert len(lines) == 1 and "--interpolation linear falls back to constant" in lines[0]
     summary = json.loads(next(out.glob("*.json")).read_text())
     assert summary["interpolation"] == "constant" and "FMI 3.0" in lines[0]
+
+
+B = 1e-4  # [m] a level (the gear's half backlash)
+
+
+@pytest.mark.parametrize("before, after, sign", [(0, 1, 1), (0, -1, -1), (1, 0, 1), (-1, 0, -1),
+                                                 (1, -1, 1)])
+def test_a_switch_is_located_where_a_cubic_crosses_its_level(before: int, after: int,
+                                                             sign: int) -> None:
+    """events.crossing_time on a cubic through ±b (the level the switch leaves, else the one
+    it enters): its Hermite interpolant is the cubic itself, so the located time is the
+    cubic's crossing, found here by brentq on the closed form; crossing_ahead on a parabola
+    (exact from two rows) likewise; no crossing, no time."""
+    from scipy.optimize import brentq
+
+    t_c = 3.7e-5  # [s] the crossing, inside a step from 1e-5 to 9e-5 s
+    v, a, j = -sign * 0.02 if before else sign * 0.02, 300.0, -4e6
+    def x(t):
+        return sign * B + v * (t - t_c) + a * (t - t_c) ** 2 / 2 + j * (t - t_c) ** 3 / 6
+
+    def v_of(t):
+        return v + a * (t - t_c) + j * (t - t_c) ** 2 / 2
+
+    crossing = events.Crossing(discrete=1, signal=2, rate=3, level=B)
+    row = lambda t, c: np.array([t, c, x(t), v_of(t)])  # noqa: E731
+    expected = brentq(lambda t: x(t) - sign * B, 1e-5, 9e-5, xtol=1e-16)
+    located = events.crossing_time(crossing, row(1e-5, before), row(9e-5, after))
+    assert located == pytest.approx(expected, abs=1e-12)
+    assert events.crossing_time(crossing, row(1e-5, before), row(2e-5, after)) is None
+    j = 0.0  # a parabola: two rows before the crossing predict it
+    expected = brentq(lambda t: x(t) - sign * B, 3e-5, 9e-5, xtol=1e-16)
+    ahead = events.crossing_ahead(crossing, row(0.0, before), row(1e-5, before), 1e-4)
+    assert ahead == pytest.approx(expected, abs=1e-12)
+    assert events.crossing_ahead(crossing, row(0.0, before), row(1e-5, before), 2e-5) is None
+
+
+def test_only_gearfmu_gears_have_an_event_function(folder: Path) -> None:
+    """The hint is the gear's own (x ∓ b, b read from the instance); an FMU of another
+    generation tool has none (its switches are bisected)."""
+    master = Master(ssp.read_system(folder), 1e-4)
+    try:
+        columns = {str(p): j + 1 for j, p in enumerate(master.recorded())}
+        found = events.crossings(master, columns)
+        assert [(c.discrete, c.signal, c.rate) for c in found] == [
+            (columns["gear.contact"], columns["gear.x"], columns["gear.x_dot"])]
+        assert found[0].level == RIG.gear.b  # the rig the SSD was written from
+        md = master.system.components["gear"].interface.model_description
+        saved = md.generationTool
+        md.generationTool = "another tool"
+        try:
+            assert events.crossings(master, columns) == []
+        finally:
+            md.generationTool = saved
+    finally:
+        master.close()
+
+
+def test_switches_are_located_in_fewer_attempts_than_bisected(folder: Path, tmp_path: Path,
+                                                              monkeypatch) -> None:
+    """Over 10 ms (three contact switches) at a coarse TOL: located from the gear's event
+    function, no switch costs more than one attempt beyond the step that holds it; without
+    the hint (another exporter's FMU) the switches are bisected, at more attempts. Both
+    bracket every switch of the reference to the event tolerance."""
+    runs = {}
+    for hint in (True, False):
+        if not hint:
+            monkeypatch.setattr(events, "GEARFMU_CROSSINGS", {})
+        run = runner.run(folder, tmp_path / str(hint), stop=FMI3_STOP, progress=False,
+                         tolerance=1e-2)
+        runs[hint] = json.loads(run.summary.read_text())["adaptive"]
+        ref = reference.simulate(RIG, FMI3_STOP, run.time)
+        located = [t for t, before, after in ref.switches if before.contact != after.contact]
+        cuts = runs[hint]["event_cuts"]
+        assert len(located) == len(cuts) == 3
+        tolerance = runs[hint]["event_tolerance_s"]
+        for cut, t_ref in zip(cuts, located, strict=True):
+            assert cut["to_s"] - cut["from_s"] <= tolerance * (1 + 1e-9)
+            assert cut["from_s"] - tolerance <= t_ref <= cut["to_s"] + tolerance
+
+    def extra(summary: dict) -> int:  # attempts of the switches beyond the steps holding them
+        breakdown = summary["breakdown"]
+        return sum(breakdown.get(k, {}).get("attempts", 0)
+                   for k in ("rejected for an event", "accepted in a bracket"))
+
+    assert extra(runs[True]) <= 3 < extra(runs[False])
