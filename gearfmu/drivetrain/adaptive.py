@@ -52,7 +52,7 @@ DEFAULT_EVENT_TOLERANCE = 1e-5
 #: Step-size controller: safety factor, largest shrink (of a rejected step) and growth per
 #: step. An accepted step is kept unless SAFETY (TOL/η)^(1/p) reaches GROW (then it grows by
 #: GROW): a changed step costs interface passes (the kept Jacobian is the old step's).
-SAFETY, SHRINK, GROW = 0.8, 0.2, 1.5
+SAFETY, SHRINK, GROW = 0.7, 0.2, 1.5
 #: After a switch, the steps without an estimate (the history restarts) grow by this factor
 #: from the event tolerance back to the step before the switch.
 REGROW = 3.0
