@@ -13,17 +13,26 @@ y is compared with the quadratic through its last three accepted values, extrapo
 
 is O(h²), the order of the implicit scheme's global error; TIME_SCALE is calibrated so that
 η estimates the global error relative to the range. The norm is the largest η over the
-connected signals. With --tolerance a step is accepted when η ≤ TOL, the next step is
-h · clamp(SAFETY (TOL/η)^(1/2), SHRINK, GROW) within --min-step and --max-step (error per
-unit step: the global error falls as TOL¹). A fixed-step run reports the mean of η over its
-steps per signal (relative to the range of the whole run) and warns above WARN_FRACTION.
+connected signals. With --tolerance a step is accepted when η ≤ TOL; a rejected step is
+retried at h · max(SHRINK, SAFETY (TOL/η)^(1/p)); an accepted one is kept, and grows by GROW
+only when SAFETY (TOL/η)^(1/p) ≥ GROW (a changed step costs interface passes: the kept
+Jacobian and its Broyden updates are the old step's), within --min-step and --max-step (error
+per unit step: the global error falls as TOL¹). A fixed-step run reports the mean of η over
+its steps per signal (relative to the range of the whole run) and warns above WARN_FRACTION.
 
-Event awareness: when an Integer, Enumeration or Boolean output (the gear's contact,
-lambda_friction) has another value at the end of a step than at its start, and the step is
-longer than the event tolerance (DEFAULT_EVENT_TOLERANCE), the step is rolled back and
-bisected until the step holding the switch is no longer than the tolerance; the estimator's
-history restarts after it (a switch is a kink in the signals). A rejection whose η did not
-fall with the step is a kink no discrete output shows: the history restarts there too.
+Event awareness: when an Integer, Enumeration or Boolean output (the gear's contact) has
+another value at the end of a step than at its start, and the step is longer than the event
+tolerance (DEFAULT_EVENT_TOLERANCE), the step is rolled back and the switch bracketed until
+the step holding it is no longer than the tolerance. Where the FMU's outputs give an event
+function (events.crossings: gearfmu's gear, contact switching where x crosses ±b), the
+switch is located on the cubic Hermite interpolant of x over the bracket, the step ends half
+a tolerance before it and the next, one tolerance long, holds it; a switch is also predicted
+from the last two rows before the step that would hold it, so that mostly no step is
+rejected at all. Other FMUs' switches are bisected. The estimator's history restarts after a
+switch (a kink in the signals); the steps without an estimate grow by REGROW back to the
+step before the switch. A rejection whose η did not fall with the step is a kink no discrete
+output shows: the history restarts there too. Where the doSteps went is counted per kind of
+attempt (AdaptiveStats.breakdown, the JSON's "breakdown").
 
 A rejected step is rolled back completely (:class:`Snapshot`): the FMUs' states (own
 fmi2GetFMUstate slots, not the kernel's), the kernel's unknown history (previous, older), its
