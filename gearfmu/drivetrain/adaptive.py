@@ -65,8 +65,10 @@ SAFETY, SHRINK, GROW = 0.7, 0.2, 1.5
 #: After a switch, the steps without an estimate (the history restarts) grow by this factor
 #: from the event tolerance back to the step before the switch.
 REGROW = 3.0
-#: Located attempts per bracketed switch (events.crossing_time) before bisecting.
-LOCATED_ATTEMPTS = 3
+#: Located attempts per bracketed switch (events.crossing_time) before bisecting; steps cut
+#: in a row for a predicted switch (events.crossing_ahead) that does not come (a signal that
+#: grazes its level) before the next step is the controller's.
+LOCATED_ATTEMPTS = MAX_CUTS = 3
 #: Order of η in the step (the implicit scheme's global order): the controller's exponent.
 ORDER = 2
 #: Time scale of the estimate [s]: η = δ/scale · TIME_SCALE/h. Calibrated against the
@@ -478,6 +480,7 @@ def run_adaptive(master: Master, settings: AdaptiveSettings, stop: float, first:
     previous, before_previous = first, None  # the last two accepted rows
     planned: float | None = None  # the controller's step, while a predicted switch cuts it
     resume: float | None = None  # the step before a switch: the regrowth's limit
+    cut_in_a_row = 0  # steps cut for a predicted switch since the last switch or uncut step
     end = stop - 1e-12 * max(1.0, abs(stop))
     try:
         while master.time < end:
@@ -497,13 +500,18 @@ def run_adaptive(master: Master, settings: AdaptiveSettings, stop: float, first:
                     located += 1
                     h = min(_short_of(at - t, tol_e), width - 0.25 * tol_e)
                 h = max(h, min(settings.min_step, width))
-            elif crossings and before_previous is not None:
+            elif crossings and before_previous is not None and cut_in_a_row < MAX_CUTS:
                 at = _ahead(crossings, before_previous, previous, h)
                 if at is not None:  # a switch predicted within the step: as if located
                     if planned is None:
                         planned = h
-                    h = _short_of(at - t, tol_e)
+                    h = max(_short_of(at - t, tol_e), settings.min_step)
                     stats.predicted += 1
+                    cut_in_a_row += 1
+                else:
+                    cut_in_a_row = 0
+            else:
+                cut_in_a_row = 0
             h = min(h, limit)
             if limit - h < 0.01 * settings.min_step:  # no sliver of a step before a stop
                 h = limit
@@ -567,6 +575,7 @@ def run_adaptive(master: Master, settings: AdaptiveSettings, stop: float, first:
                                    "signals": [names[j - 1] for j in changed]})
                 if planned is not None:
                     resume, planned = planned, None
+                cut_in_a_row = 0
                 if restart_after_switch:
                     estimator.restart()
                 bracket_end = beyond = None
