@@ -24,6 +24,34 @@ static const char ME_REFUSAL[] = "input derivatives belong to Co-Simulation; a M
                                  "host sets the inputs at every evaluation";
 
 /* ---- fmi2SetRealInputDerivatives ------------------------------------------------------------- */
+/* A co-simulation master's usual call in one pass (once per stepped FMU and interface pass):
+ * after a step, logging off, continuous inputs, order 1, finite slopes. Stores them and
+ * returns 1; changes nothing and returns 0 for anything else, left (with every message) to
+ * the general path. The list of sloped inputs is recounted only if one became or stopped
+ * being 0 (a scan of every variable otherwise). */
+static int slopes_after_step(fmuInstance *c, const fmi2ValueReference vr[], size_t nvr,
+                             const fmi2Integer order[], const fmi2Real value[]) {
+    int ix[FMU_BATCH], recount = 0;
+    size_t k;
+    if (!(c != NULL && c->magic == FMU_INSTANCE_MAGIC && !c->logging_on &&
+          c->state == FMU_STATE_STEP_COMPLETE && !c->model_exchange && nvr > 0 &&
+          nvr <= FMU_BATCH && vr != NULL && order != NULL && value != NULL))
+        return 0;
+    for (k = 0; k < nvr; k++) {
+        const int i = fmu_resolved(c, NULL, vr, k, FMU_REAL);
+        if (i < 0 || c->vars[i].causality != FMU_INPUT ||
+            c->vars[i].variability != FMU_CONTINUOUS || order[k] != 1 || !isfinite(value[k]))
+            return 0;
+        ix[k] = i;
+    }
+    for (k = 0; k < nvr; k++) {
+        recount |= (c->input_slope[ix[k]] != 0.0) != (value[k] != 0.0);
+        c->input_slope[ix[k]] = value[k];
+    }
+    if (recount) fmu_count_slopes(c);
+    return 1;
+}
+
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2ValueReference vr[],
                                        size_t nvr, const fmi2Integer order[],
                                        const fmi2Real value[]) {
@@ -31,6 +59,7 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2ValueRefere
     fmuInstance *c = (fmuInstance *)comp;
     int local[FMU_BATCH], *ix = nvr <= FMU_BATCH ? local : NULL;
     size_t k;
+    if (slopes_after_step(c, vr, nvr, order, value)) return fmi2OK;
     if (!fmu_begin_set(c, "fmi2SetRealInputDerivatives", FMU_REAL, vr, nvr, value, ix, NULL))
         return fmi2Error;
     if (c->model_exchange) {

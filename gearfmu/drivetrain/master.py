@@ -79,6 +79,9 @@ HERMITE = 1.0 / 6.0
 HERMITE_MEAN = 1.0 / 12.0
 #: Broyden's update of the kept interface Jacobian with linear interpolation (step_kernel.h).
 BROYDEN = 1
+#: ModelStructure dependenciesKind of a known that enters an output linearly with a factor
+#: fixed for the run (FMI 2.0 section 2.2.8; "tunable" and "discrete" factors may change).
+LINEAR_KINDS = {"constant", "fixed"}
 #: Weight of the curvature term of the other held means (step_kernel.h, curvature).
 CURVATURE = 1.0 / 12.0
 #: The FMI 3.0 function behind each FMI 2.0 call of the kernel (its adapters, step_kernel.h).
@@ -115,6 +118,9 @@ class _Instance:
     adapter: kernel.Fmi3Adapter | None = None  # the kernel's handle of an FMI 3.0 FMU
     directional: bool = False  # providesDirectionalDerivative (Co-Simulation)
     inputs_only: set[str] = field(default_factory=set)  # outputs of no state, inputs only
+    #: ... and of those the ones affine in the inputs with fixed factors (every dependency of
+    #: kind "constant" or "fixed": FMI 2.0 section 2.2.8)
+    affine: set[str] = field(default_factory=set)
 
     @property
     def fmu(self):
@@ -294,18 +300,21 @@ class Master:
                 host = fmus[name].instantiate("CoSimulation", name)
             except InterfaceError as exc:
                 raise ValueError(f"{system.path}: Component {name!r}: {exc}") from None
-            inputs_only = set()
+            inputs_only, affine = set(), set()
             for out in interface.model_description.outputs:
                 deps = out.dependencies
                 if deps is not None and all(d.causality == "input" for d in deps):
                     inputs_only.add(out.variable.name)
+                    kinds = out.dependenciesKind
+                    if kinds and len(kinds) == len(deps) and set(kinds) <= LINEAR_KINDS:
+                        affine.add(out.variable.name)
             caps = interface.capabilities("CoSimulation")
             self.instances[name] = _Instance(
                 name, host, {v.name: v.value_reference for v in interface.variables},
                 types[name], {v.name: v.unit or None for v in interface.variables},
                 interface.names("output"), set(interface.feedthrough),
                 not interface.fmi_version.startswith("2"), None,
-                caps.provides_directional_derivative, inputs_only)
+                caps.provides_directional_derivative, inputs_only, affine)
         self._start_values = {name: {**component.start_values, **extra.get(name, {})}
                               for name, component in system.components.items()}
         for name, values in self._start_values.items():
@@ -683,6 +692,7 @@ class Master:
         # the iteration steps that has inputs takes them as lines, or none does
         #: Components given their inputs as lines over the step (empty: all held).
         self.interpolating_fmus = []
+        self.linear_fmus: list[str] = []
         if self.interpolation == "linear":
             stepped = [inst for inst in instances if inst.name not in self.algebraic_fmus
                        and self._inputs[inst.name][0].names]
@@ -724,6 +734,23 @@ class Master:
             k.broyden = BROYDEN
             k.jac = doubles(n_unknowns * n_unknowns)
             k.last_guess, k.last_residual = doubles(n_unknowns), doubles(n_unknowns)
+            # an algebraic FMU affine in its inputs: its outputs at the end values from those
+            # at the means and its directional derivatives (step_kernel.h, linear_fmu)
+            #: Algebraic components evaluated once per pass with lines (their end values by
+            #: their declared linearity).
+            self.linear_fmus = [
+                inst.name for inst, pointer in zip(instances, pointers, strict=True)
+                if inst.name in self.algebraic_fmus and inst.directional
+                and pointer is not None and set(self._outputs[inst.name].names) <= inst.affine]
+            if self.linear_fmus:
+                k.linear_fmu = ints([int(inst.name in self.linear_fmus) for inst in instances])
+                gradients = (ctypes.c_void_p * n)(*(
+                    pointer if inst.name in self.linear_fmus else None
+                    for inst, pointer in zip(instances, pointers, strict=True)))
+                keep.append(gradients)
+                k.get_linear_directional = ctypes.cast(gradients, ctypes.c_void_p)
+                k.gain, k.end_in = doubles(sum(blocks)), doubles(n_in)
+                k.gain_known = ints(np.zeros(n))
 
     def interpolation_summary(self) -> dict:
         """The JSON entries of the implicit scheme's input interpolation (none for lockstep):

@@ -102,6 +102,8 @@ class KernelSystem(ctypes.Structure):
         ("history", ctypes.c_int), ("sens_slope", _pd), ("d_slope", _pd), ("d_end_in", _pd),
         ("d_end_out", _pd), ("probe_slope", _pd), ("broyden", ctypes.c_int), ("jac", _pd),
         ("last_guess", _pd), ("last_residual", _pd),
+        ("linear_fmu", _pi), ("get_linear_directional", _p), ("gain", _pd), ("end_in", _pd),
+        ("gain_known", _pi),
     ]
 
 

@@ -36,10 +36,12 @@ static double current_time(const gk_system *s) {
     return s->start_time + (double)s->steps * s->step;
 }
 
-/* Set the inputs of FMU f: one driven by unknown k takes unknowns[k] (or, with unknowns
- * NULL, the output the unknown stands for), one driven by a feed-through output takes
- * outputs[...] (the connected outputs, current or frozen at the start of the step). */
-static void fill_inputs(gk_system *s, int f, const double *unknowns, const double *outputs) {
+/* The inputs of FMU f into `into` (indexed like in_values): one driven by unknown k takes
+ * unknowns[k] (or, with unknowns NULL, the output the unknown stands for), one driven by a
+ * feed-through output takes outputs[...] (the connected outputs, current or frozen at the
+ * start of the step). */
+static void fill_inputs_into(gk_system *s, int f, const double *unknowns,
+                             const double *outputs, double *into) {
     int first = s->in_start[f], count = s->in_start[f + 1] - first;
     for (int k = first; k < first + count; k++) {
         int source = s->in_source[k];
@@ -47,8 +49,12 @@ static void fill_inputs(gk_system *s, int f, const double *unknowns, const doubl
                        : unknowns ? unknowns[source]
                                   : outputs[s->unknown_output[source]];
         /* a connection's unit conversion / ssc:LinearTransformation (NULL: none at all) */
-        s->in_values[k] = s->in_factor ? s->in_factor[k] * value + s->in_offset[k] : value;
+        into[k] = s->in_factor ? s->in_factor[k] * value + s->in_offset[k] : value;
     }
+}
+
+static void fill_inputs(gk_system *s, int f, const double *unknowns, const double *outputs) {
+    fill_inputs_into(s, f, unknowns, outputs, s->in_values);
 }
 
 static int set_inputs(gk_system *s, int f, const double *unknowns, const double *outputs) {
@@ -91,6 +97,12 @@ static int do_step(gk_system *s, int f) {
 /* FMU f is evaluated without a step within the implicit scheme's iteration (step_kernel.h) */
 static int algebraic(const gk_system *s, int f) {
     return s->algebraic_fmu != NULL && s->algebraic_fmu[f];
+}
+
+/* FMU f's connected outputs are affine in its inputs with fixed factors (step_kernel.h,
+ * linear_fmu): its outputs at the end values follow from those at the means. */
+static int linear(const gk_system *s, int f) {
+    return s->linear_fmu != NULL && s->linear_fmu[f];
 }
 
 /* The FMU owning connected output o. */
@@ -162,6 +174,34 @@ static int gauss_seidel_step(gk_system *s) {
 /* The weight of the held means' curvature term (step_kernel.h): 0 without a history. */
 static double curved(const gk_system *s) { return s->history >= 1 ? s->curvature : 0.0; }
 
+/* A linear FMU's outputs at the end values (step_kernel.h, linear_fmu) from those just read
+ * at the means: end_out = out + gain (inputs at the end values - inputs set), the gains
+ * (d outputs / d inputs, laid out like sens) from its directional derivatives, once. */
+static int linear_end(gk_system *s, int f, const double *guess) {
+    int o0 = s->out_start[f], n_out = s->out_start[f + 1] - o0;
+    int i0 = s->in_start[f], n_in = s->in_start[f + 1] - i0;
+    double *gain = s->gain + s->sens_start[f];
+    if (!s->gain_known[f]) {
+        const fmi2Real one = 1.0;
+        for (int l = 0; l < n_in; l++) {
+            fmi2Status status = s->get_linear_directional[f](
+                s->components[f], s->out_vr + o0, (size_t)n_out, s->in_vr + i0 + l, 1, &one,
+                s->frozen);
+            if (status > fmi2Warning) return fail(s, GK_DIRECTIONAL, f, status);
+            for (int r = 0; r < n_out; r++) gain[r * n_in + l] = s->frozen[r];
+        }
+        s->gain_known[f] = 1;
+    }
+    fill_inputs_into(s, f, guess, s->end_out, s->end_in);
+    for (int r = 0; r < n_out; r++) {
+        double y = s->out_values[o0 + r];
+        for (int l = 0; l < n_in; l++)
+            y += gain[r * n_in + l] * (s->end_in[i0 + l] - s->in_values[i0 + l]);
+        s->end_out[o0 + r] = y;
+    }
+    return GK_OK;
+}
+
 /* One sweep over the step from the saved states (with rollback) holding every input driven
  * by a state output at the Hermite-corrected mean of the step for the end values `guess`;
  * the end values it produces go to `out`. */
@@ -181,13 +221,14 @@ static int interface_pass(gk_system *s, const double *guess, int rollback, doubl
     for (int i = 0; i < s->n_fmus; i++) {
         int f = s->order[i];
         if (algebraic(s, f)) {  /* its outputs at these inputs, no step (step_kernel.h) */
-            int rc = GK_OK;
-            if (s->set_input_derivatives != NULL) {  /* first at the step's end values */
+            int rc = GK_OK, sloped = s->set_input_derivatives != NULL;
+            if (sloped && !linear(s, f)) {  /* first at the step's end values */
                 rc = set_inputs(s, f, guess, s->end_out);
                 if (rc == GK_OK) rc = read_outputs_into(s, f, s->end_out);
             }
             if (rc == GK_OK) rc = set_inputs(s, f, s->mean, s->out_values);
             if (rc == GK_OK) rc = read_outputs(s, f);
+            if (rc == GK_OK && sloped && linear(s, f)) rc = linear_end(s, f, guess);
             if (rc != GK_OK) return rc;
             continue;
         }
@@ -227,9 +268,11 @@ int gk_lu_factor(double *a, int *pivots, int n) {
                 a[c * n + k] = a[p * n + k];
                 a[p * n + k] = t;
             }
+        const double *restrict pivot_row = a + c * n;
         for (int r = c + 1; r < n; r++) {
-            double factor = a[r * n + c] /= a[c * n + c];
-            for (int k = c + 1; k < n; k++) a[r * n + k] -= factor * a[c * n + k];
+            double *restrict row = a + r * n;  /* another row than pivot_row: no alias */
+            double factor = row[c] /= pivot_row[c];
+            for (int k = c + 1; k < n; k++) row[k] -= factor * pivot_row[k];
         }
     }
     return 1;

@@ -186,6 +186,18 @@ typedef struct {
      * refreshes (last_guess, last_residual: n_unknowns each) ---- */
     int broyden;
     double *jac, *last_guess, *last_residual;
+
+    /* ---- interpolated inputs, linear_fmu[f] set (NULL: none) for an algebraic FMU whose
+     * connected outputs the ModelStructure declares affine in its inputs with fixed factors
+     * (every dependency of kind "constant" or "fixed") and that provides directional
+     * derivatives (get_linear_directional[f]): instead of a second evaluation at the step's
+     * end values, its end_out are its outputs at the means plus gain times the inputs'
+     * difference, the gains (laid out like sens) its directional derivatives, taken once
+     * (gain_known[f]); end_in [n_inputs] workspace. ---- */
+    const int *linear_fmu;
+    fmi2GetDirectionalDerivativeTYPE **get_linear_directional;
+    double *gain, *end_in;
+    int *gain_known;
 } gk_system;
 
 /* Advance `steps` communication steps; with `rows` non-NULL, write one row of row_length
