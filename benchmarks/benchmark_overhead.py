@@ -35,7 +35,8 @@ a sweep point's beyond its FMU simulation, and the command line's start-up.
    (a run timing every FMI call, each with its clock reads). `--instructions CHUNKS` adds the
    deterministic cross-check: callgrind's instruction counts (valgrind) of the loop
    (`gk_advance`, inclusive) and of every FMU's fmi2DoStep and other FMI calls over CHUNKS
-   chunks after the first, in a child process: (loop − doStep) / doStep in instructions,
+   chunks after the first, in a child process, with lines over the step and with held
+   inputs (`--interpolation` linear and constant): (loop − doStep) / doStep in instructions,
    independent of the machine's load (instructions are not time: cache misses and
    branch mispredictions weigh differently inside and outside doStep). `--dist DIR` takes
    the FMUs from DIR (e.g. another commit's build) for a before/after comparison.
@@ -218,17 +219,18 @@ def _preemptions() -> int:
 
 #: The FMI calls whose instructions --instructions counts (callgrind's inclusive counts, by
 #: name: every FMU's function of that name together).
-COUNTED_CALLS = ("fmi2DoStep", "fmi2GetReal", "fmi2SetReal", "fmi2GetFMUstate",
-                 "fmi2SetFMUstate", "fmi2GetInteger")
+COUNTED_CALLS = ("fmi2DoStep", "fmi2GetReal", "fmi2SetReal", "fmi2SetRealInputDerivatives",
+                 "fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2GetInteger")
 
 
-def callgrind_child(folder: Path, chunks: int, record: bool, library: Path) -> None:
+def callgrind_child(folder: Path, chunks: int, record: bool, library: Path,
+                    interpolation: str = DEFAULT_INTERPOLATION) -> None:
     """Run under callgrind by instruction_counts: one chunk through ctypes (not collected:
     a function entered through libffi's jump is not seen as called), then `chunks` chunks
     through rp_advance, whose call of gk_advance --toggle-collect=gk_advance collects."""
     lib = ctypes.CDLL(str(library))
     lib.rp_advance.argtypes = [ctypes.c_void_p] * 2 + [ctypes.c_longlong, ctypes.c_void_p]
-    master = _master(folder, "implicit", "none", True)
+    master = _master(folder, "implicit", "none", True, interpolation)
     rows = np.zeros((CHUNK, master.row_length))
     system, data = ctypes.addressof(master._kernel), rows.ctypes.data if record else None
     assert master._lib.gk_advance(system, CHUNK, data) == kernel.OK  # start, Jacobian
@@ -238,13 +240,15 @@ def callgrind_child(folder: Path, chunks: int, record: bool, library: Path) -> N
     master.close()
 
 
-def instruction_counts(folder: Path, tmp: Path, chunks: int, record: bool) -> dict:
+def instruction_counts(folder: Path, tmp: Path, chunks: int, record: bool,
+                       interpolation: str = DEFAULT_INTERPOLATION) -> dict:
     """Instructions executed in the implicit loop (gk_advance) and in each FMI call, counted
     by callgrind in a child process: deterministic, independent of the machine's load."""
-    out = tmp / f"callgrind-{int(record)}.out"
+    out = tmp / f"callgrind-{interpolation}-{int(record)}.out"
     command = ["valgrind", "--tool=callgrind", "--toggle-collect=gk_advance",
                f"--callgrind-out-file={out}", sys.executable, __file__, "--callgrind-child",
-               str(folder), str(chunks), str(int(record)), str(tmp / "replay_dostep.so")]
+               str(folder), str(chunks), str(int(record)), str(tmp / "replay_dostep.so"),
+               interpolation]
     done = subprocess.run(command, capture_output=True, text=True, check=False)
     if done.returncode != 0:
         raise RuntimeError(f"callgrind failed: {done.stderr.strip()[-2000:]}")
@@ -262,13 +266,15 @@ def instruction_rows(tmp: Path, chunks: int) -> None:
     folder = tmp / "system_examples" / CASE
     print(f"   instructions (callgrind, {chunks} chunks of {CHUNK} steps after the first; "
           "(loop − doStep) / doStep and each call's share of doStep):")
-    for record in (True, False):
-        counts = instruction_counts(folder, tmp, chunks, record)
+    for interpolation, record in (("linear", True), ("linear", False), ("constant", True),
+                                  ("constant", False)):
+        counts = instruction_counts(folder, tmp, chunks, record, interpolation)
         loop, dostep = counts["gk_advance"], counts["fmi2DoStep"]
         shares = ", ".join(f"{name} {counts.get(name, 0) / dostep:.1%}"
                            for name in COUNTED_CALLS[1:] if counts.get(name))
-        label = "recording every output every step" if record else "without recording"
-        print(f"   implicit, {label:43s} {(loop - dostep) / dostep:8.1%}  "
+        label = (f"({interpolation}), "
+                 + ("recording every output every step" if record else "without recording"))
+        print(f"   implicit {label:44s} {(loop - dostep) / dostep:8.1%}  "
               f"({(loop - dostep) / (chunks * CHUNK):.0f} instructions per step beyond "
               f"doStep's {dostep / (chunks * CHUNK):.0f}; {shares})")
 
@@ -446,7 +452,7 @@ def main() -> None:
     parser.add_argument("--instructions", type=int, default=0, metavar="CHUNKS",
                         help="also count instructions with callgrind over CHUNKS chunks of "
                         f"{CHUNK} steps (valgrind; 5 take about a minute)")
-    parser.add_argument("--callgrind-child", nargs=4, help=argparse.SUPPRESS)
+    parser.add_argument("--callgrind-child", nargs=5, help=argparse.SUPPRESS)
     parser.add_argument("--dist", type=Path, default=ROOT / "dist",
                         help="the FMUs of the implicit-scheme figures (default: dist/, built "
                         "if needed), e.g. another commit's, to compare")
@@ -454,8 +460,8 @@ def main() -> None:
     import os
 
     if args.callgrind_child:
-        folder, chunks, record, library = args.callgrind_child
-        callgrind_child(Path(folder), int(chunks), record == "1", Path(library))
+        folder, chunks, record, library, interpolation = args.callgrind_child
+        callgrind_child(Path(folder), int(chunks), record == "1", Path(library), interpolation)
         return
 
     print(f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at the start")

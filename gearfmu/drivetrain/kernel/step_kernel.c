@@ -538,17 +538,18 @@ static int step_algebraic(gk_system *s) {
  * J += (dr - J dg) dg^T / (dg^T dg), refactorised (a singular result drops it). */
 static void broyden_update(gk_system *s) {
     int n = s->n_unknowns;
-    double norm = 0.0;
+    double norm = 0.0, *restrict dg = s->probe;  /* probe: free outside refresh_jacobian */
     for (int k = 0; k < n; k++) {
-        double dg = s->guess[k] - s->last_guess[k];
-        norm += dg * dg;
+        dg[k] = s->guess[k] - s->last_guess[k];
+        norm += dg[k] * dg[k];
     }
     if (!(norm > 0.0 && isfinite(norm))) return;
     for (int i = 0; i < n; i++) {
+        double *restrict row = s->jac + i * n;
         double v = s->residual[i] - s->last_residual[i];
-        for (int j = 0; j < n; j++) v -= s->jac[i * n + j] * (s->guess[j] - s->last_guess[j]);
+        for (int j = 0; j < n; j++) v -= row[j] * dg[j];
         v /= norm;
-        for (int j = 0; j < n; j++) s->jac[i * n + j] += v * (s->guess[j] - s->last_guess[j]);
+        for (int j = 0; j < n; j++) row[j] += v * dg[j];
     }
     memcpy(s->lu, s->jac, (size_t)n * n * sizeof(double));
     s->have_jacobian = gk_lu_factor(s->lu, s->pivots, n);
