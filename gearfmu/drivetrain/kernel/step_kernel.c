@@ -485,6 +485,18 @@ static int chained_jacobian(gk_system *s) {
     return GK_OK;
 }
 
+/* With broyden: the inverse of the Jacobian just factorised, into jac (step_kernel.h),
+ * column by column from the factors. */
+static void invert_jacobian(gk_system *s) {
+    int n = s->n_unknowns;
+    for (int j = 0; j < n; j++) {
+        double *e = s->column;  /* free until the Newton step's solve */
+        for (int i = 0; i < n; i++) e[i] = i == j ? 1.0 : 0.0;
+        gk_lu_solve(s->lu, s->pivots, n, e);
+        for (int i = 0; i < n; i++) s->jac[i * n + j] = e[i];
+    }
+}
+
 /* d(G(g) - g)/dg, factorised: by forward differences, one rolled-back pass per unknown, or
  * chained from the FMUs' step sensitivities (jacobian_mode). */
 static int refresh_jacobian(gk_system *s, int *singular) {
@@ -493,8 +505,8 @@ static int refresh_jacobian(gk_system *s, int *singular) {
     if (s->jacobian_mode == 1) {
         int rc = chained_jacobian(s);
         if (rc != GK_OK) return rc;
-        if (s->broyden) memcpy(s->jac, s->lu, (size_t)n * n * sizeof(double));
         s->have_jacobian = gk_lu_factor(s->lu, s->pivots, n);
+        if (s->have_jacobian && s->broyden) invert_jacobian(s);
         *singular = !s->have_jacobian;
         return GK_OK;
     }
@@ -508,8 +520,8 @@ static int refresh_jacobian(gk_system *s, int *singular) {
         for (int i = 0; i < n; i++)
             s->lu[i * n + j] = (i == j ? -1.0 : 0.0) + (s->column[i] - s->produced[i]) / delta;
     }
-    if (s->broyden) memcpy(s->jac, s->lu, (size_t)n * n * sizeof(double));
     s->have_jacobian = gk_lu_factor(s->lu, s->pivots, n);
+    if (s->have_jacobian && s->broyden) invert_jacobian(s);
     *singular = !s->have_jacobian;
     return GK_OK;
 }
@@ -534,25 +546,41 @@ static int step_algebraic(gk_system *s) {
     return GK_OK;
 }
 
-/* Broyden's update of the kept Jacobian (step_kernel.h, broyden) with the pass just made:
- * J += (dr - J dg) dg^T / (dg^T dg), refactorised (a singular result drops it). */
+/* Broyden's update of the kept Jacobian (step_kernel.h, broyden) with the pass just made,
+ * J += (dr - J dg) dg^T / (dg^T dg), applied to its inverse H (jac) by Sherman-Morrison:
+ * H += (dg - H dr) (dg^T H) / (dg^T H dr), 3 n^2 products instead of a refactorisation
+ * (a singular result, a zero denominator, drops it). */
 static void broyden_update(gk_system *s) {
     int n = s->n_unknowns;
-    double norm = 0.0, *restrict dg = s->probe;  /* probe: free outside refresh_jacobian */
+    /* the changes overwrite last_guess and last_residual (the caller sets them afterwards);
+     * workspace: column is free until the Newton step's solve, mean until the next pass */
+    double *restrict dg = s->last_guess, *restrict dr = s->last_residual;
+    double *restrict h_dr = s->column, *restrict dg_h = s->mean;
+    double norm = 0.0, denominator = 0.0;
     for (int k = 0; k < n; k++) {
-        dg[k] = s->guess[k] - s->last_guess[k];
+        dg[k] = s->guess[k] - dg[k];
+        dr[k] = s->residual[k] - dr[k];
         norm += dg[k] * dg[k];
+        dg_h[k] = 0.0;
     }
     if (!(norm > 0.0 && isfinite(norm))) return;
     for (int i = 0; i < n; i++) {
-        double *restrict row = s->jac + i * n;
-        double v = s->residual[i] - s->last_residual[i];
-        for (int j = 0; j < n; j++) v -= row[j] * dg[j];
-        v /= norm;
-        for (int j = 0; j < n; j++) row[j] += v * dg[j];
+        const double *restrict row = s->jac + i * n;
+        double v = 0.0;
+        for (int j = 0; j < n; j++) v += row[j] * dr[j];
+        h_dr[i] = v;
+        denominator += dg[i] * v;
+        for (int j = 0; j < n; j++) dg_h[j] += dg[i] * row[j];
     }
-    memcpy(s->lu, s->jac, (size_t)n * n * sizeof(double));
-    s->have_jacobian = gk_lu_factor(s->lu, s->pivots, n);
+    if (!(denominator != 0.0 && isfinite(denominator))) {
+        s->have_jacobian = 0;
+        return;
+    }
+    for (int i = 0; i < n; i++) {
+        double *restrict row = s->jac + i * n;
+        double v = (dg[i] - h_dr[i]) / denominator;
+        for (int j = 0; j < n; j++) row[j] += v * dg_h[j];
+    }
 }
 
 static int implicit_step(gk_system *s) {
@@ -612,8 +640,16 @@ static int implicit_step(gk_system *s) {
             if (rc != GK_OK) return rc;
             if (singular) break;
         }
-        memcpy(s->column, s->residual, (size_t)n * sizeof(double));
-        gk_lu_solve(s->lu, s->pivots, n, s->column);
+        if (s->broyden) {  /* the kept inverse (broyden_update) */
+            for (int i = 0; i < n; i++) {
+                double v = 0.0;
+                for (int j = 0; j < n; j++) v += s->jac[i * n + j] * s->residual[j];
+                s->column[i] = v;
+            }
+        } else {
+            memcpy(s->column, s->residual, (size_t)n * sizeof(double));
+            gk_lu_solve(s->lu, s->pivots, n, s->column);
+        }
         for (int k = 0; k < n; k++) s->guess[k] -= s->column[k];
     }
     /* the unknown furthest beyond its tolerance (NaN ratios skipped unless all are NaN) */

@@ -180,10 +180,11 @@ typedef struct {
     double *sens_slope, *d_slope, *d_end_in, *d_end_out;
     double *probe_slope;  /* [n_inputs] workspace */
 
-    /* ---- broyden set: the kept interface Jacobian (jac, n_unknowns^2, unfactored; lu its
-     * factors) is updated after every pass by Broyden's rank-one rule from the change of the
-     * iterate and of the residual since the pass before, so it follows the system between
-     * refreshes (last_guess, last_residual: n_unknowns each) ---- */
+    /* ---- broyden set: the kept interface Jacobian is updated after every pass by Broyden's
+     * rank-one rule from the change of the iterate and of the residual since the pass before,
+     * so it follows the system between refreshes (last_guess, last_residual: n_unknowns
+     * each); jac (n_unknowns^2, row-major) holds its inverse, updated by Sherman-Morrison and
+     * used for the Newton step (lu: the factors of the last refresh, inverted into jac) ---- */
     int broyden;
     double *jac, *last_guess, *last_residual;
 
