@@ -156,7 +156,8 @@ typedef struct {
      * unknown or by an algebraic FMU's output takes the line whose mean over the step is the
      * value it is otherwise held at and whose slope is its source's change over the step / h
      * (the source at the step's end values less at its start); any other input a slope of 0.
-     * Within a pass each algebraic FMU is first evaluated at the end values (end_out). ---- */
+     * Within a pass each algebraic FMU is first evaluated at the end values (end_out; one
+     * declared linear, linear_fmu below, from its evaluation at the means). ---- */
     fmi2SetRealInputDerivativesTYPE **set_input_derivatives;
     const fmi2Integer *slope_order;  /* [n_inputs], all 1 */
     double *in_slope;                /* [n_inputs] */
