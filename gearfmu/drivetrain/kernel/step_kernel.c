@@ -18,9 +18,9 @@ static double now(void) {
 }
 
 /* Start and end of a timed FMI call other than doStep (no clock read unless profiling). */
-static double tic(const gk_system *s) { return s->profile > 0 ? now() : 0.0; }
+static inline double tic(const gk_system *s) { return s->profile > 0 ? now() : 0.0; }
 
-static void toc(gk_system *s, int slot, double began) {
+static inline void toc(gk_system *s, int slot, double began) {
     if (s->profile > 0) s->call_time[slot] += now() - began;
 }
 
@@ -31,7 +31,7 @@ static int fail(gk_system *s, int code, int fmu, int status) {
     return code;
 }
 
-static double current_time(const gk_system *s) {
+static inline double current_time(const gk_system *s) {
     /* from the step count, so that no round-off accumulates over a run */
     return s->start_time + (double)s->steps * s->step;
 }
@@ -40,7 +40,7 @@ static double current_time(const gk_system *s) {
  * unknowns[k] (or, with unknowns NULL, the output the unknown stands for), one driven by a
  * feed-through output takes outputs[...] (the connected outputs, current or frozen at the
  * start of the step). */
-static void fill_inputs_into(gk_system *s, int f, const double *unknowns,
+static inline void fill_inputs_into(gk_system *s, int f, const double *unknowns,
                              const double *outputs, double *into) {
     int first = s->in_start[f], count = s->in_start[f + 1] - first;
     for (int k = first; k < first + count; k++) {
@@ -53,11 +53,11 @@ static void fill_inputs_into(gk_system *s, int f, const double *unknowns,
     }
 }
 
-static void fill_inputs(gk_system *s, int f, const double *unknowns, const double *outputs) {
+static inline void fill_inputs(gk_system *s, int f, const double *unknowns, const double *outputs) {
     fill_inputs_into(s, f, unknowns, outputs, s->in_values);
 }
 
-static int set_inputs(gk_system *s, int f, const double *unknowns, const double *outputs) {
+static inline int set_inputs(gk_system *s, int f, const double *unknowns, const double *outputs) {
     int first = s->in_start[f], count = s->in_start[f + 1] - first;
     if (count == 0) return GK_OK;
     fill_inputs(s, f, unknowns, outputs);
@@ -69,7 +69,7 @@ static int set_inputs(gk_system *s, int f, const double *unknowns, const double 
 }
 
 /* FMU f's connected outputs into `into` (indexed like out_values). */
-static int read_outputs_into(gk_system *s, int f, double *into) {
+static inline int read_outputs_into(gk_system *s, int f, double *into) {
     int first = s->out_start[f], count = s->out_start[f + 1] - first;
     if (count == 0) return GK_OK;
     double began = tic(s);
@@ -79,14 +79,14 @@ static int read_outputs_into(gk_system *s, int f, double *into) {
     return status > fmi2Warning ? fail(s, GK_GET_REAL, f, status) : GK_OK;
 }
 
-static int read_outputs(gk_system *s, int f) { return read_outputs_into(s, f, s->out_values); }
+static inline int read_outputs(gk_system *s, int f) { return read_outputs_into(s, f, s->out_values); }
 
 /* Whether FMU f takes its inputs as lines over the step (step_kernel.h). */
-static int interpolates(const gk_system *s, int f) {
+static inline int interpolates(const gk_system *s, int f) {
     return s->set_input_derivatives != NULL && s->set_input_derivatives[f] != NULL;
 }
 
-static int do_step(gk_system *s, int f) {
+static inline int do_step(gk_system *s, int f) {
     double began = s->profile >= 0 ? now() : 0.0;
     fmi2Status status = s->do_step[f](s->components[f], current_time(s), s->step, fmi2True);
     if (s->profile >= 0) s->dostep_time[f] += now() - began;
@@ -95,18 +95,18 @@ static int do_step(gk_system *s, int f) {
 }
 
 /* FMU f is evaluated without a step within the implicit scheme's iteration (step_kernel.h) */
-static int algebraic(const gk_system *s, int f) {
+static inline int algebraic(const gk_system *s, int f) {
     return s->algebraic_fmu != NULL && s->algebraic_fmu[f];
 }
 
 /* FMU f's connected outputs are affine in its inputs with fixed factors (step_kernel.h,
  * linear_fmu): its outputs at the end values follow from those at the means. */
-static int linear(const gk_system *s, int f) {
+static inline int linear(const gk_system *s, int f) {
     return s->linear_fmu != NULL && s->linear_fmu[f];
 }
 
 /* The FMU owning connected output o. */
-static int owner_of(const gk_system *s, int o) {
+static inline int owner_of(const gk_system *s, int o) {
     int f = 0;
     while (s->out_start[f + 1] <= o) f++;
     return f;
@@ -115,14 +115,14 @@ static int owner_of(const gk_system *s, int o) {
 /* Whether input k gets a slope (step_kernel.h, set_input_derivatives): driven by an unknown
  * that is not a loop's iterate, or by an algebraic FMU's output; the one rule of set_slopes
  * and of the slopes' chain in the Jacobian (slope_chain). */
-static int slope_source(const gk_system *s, int k) {
+static inline int slope_source(const gk_system *s, int k) {
     int source = s->in_source[k];
     return source >= 0 ? !s->unknown_direct[source] : algebraic(s, owner_of(s, -1 - source));
 }
 
 /* FMU f's inputs as lines over the step for the end values `guess` (step_kernel.h): the held
  * values (in_values, from fill_inputs) moved to the lines' starts, set with the slopes. */
-static int set_slopes(gk_system *s, int f, const double *guess) {
+static inline int set_slopes(gk_system *s, int f, const double *guess) {
     int first = s->in_start[f], count = s->in_start[f + 1] - first;
     if (count == 0) return GK_OK;
     for (int k = first; k < first + count; k++) {
@@ -144,7 +144,7 @@ static int set_slopes(gk_system *s, int f, const double *guess) {
     return status > fmi2Warning ? fail(s, GK_SET_DERIVATIVES, f, status) : GK_OK;
 }
 
-static void gather_unknowns(const gk_system *s, double *into) {
+static inline void gather_unknowns(const gk_system *s, double *into) {
     for (int k = 0; k < s->n_unknowns; k++) into[k] = s->out_values[s->unknown_output[k]];
 }
 
@@ -172,12 +172,12 @@ static int gauss_seidel_step(gk_system *s) {
 
 /* ---- implicit -------------------------------------------------------------------------- */
 /* The weight of the held means' curvature term (step_kernel.h): 0 without a history. */
-static double curved(const gk_system *s) { return s->history >= 1 ? s->curvature : 0.0; }
+static inline double curved(const gk_system *s) { return s->history >= 1 ? s->curvature : 0.0; }
 
 /* A linear FMU's outputs at the end values (step_kernel.h, linear_fmu) from those just read
  * at the means: end_out = out + gain (inputs at the end values - inputs set), the gains
  * (d outputs / d inputs, laid out like sens) from its directional derivatives, once. */
-static int linear_end(gk_system *s, int f, const double *guess) {
+static inline int linear_end(gk_system *s, int f, const double *guess) {
     int o0 = s->out_start[f], n_out = s->out_start[f + 1] - o0;
     int i0 = s->in_start[f], n_in = s->in_start[f + 1] - i0;
     double *gain = s->gain + s->sens_start[f];
