@@ -567,10 +567,12 @@ static void broyden_update(gk_system *s) {
     for (int i = 0; i < n; i++) {
         const double *restrict row = s->jac + i * n;
         double v = 0.0;
-        for (int j = 0; j < n; j++) v += row[j] * dr[j];
+        for (int j = 0; j < n; j++) {  /* H dr and dg^T H in one sweep of the row */
+            v += row[j] * dr[j];
+            dg_h[j] += dg[i] * row[j];
+        }
         h_dr[i] = v;
         denominator += dg[i] * v;
-        for (int j = 0; j < n; j++) dg_h[j] += dg[i] * row[j];
     }
     if (!(denominator != 0.0 && isfinite(denominator))) {
         s->have_jacobian = 0;
