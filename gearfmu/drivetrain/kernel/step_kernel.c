@@ -18,9 +18,9 @@ static double now(void) {
 }
 
 /* Start and end of a timed FMI call other than doStep (no clock read unless profiling). */
-static double tic(const gk_system *s) { return s->profile > 0 ? now() : 0.0; }
+static inline double tic(const gk_system *s) { return s->profile > 0 ? now() : 0.0; }
 
-static void toc(gk_system *s, int slot, double began) {
+static inline void toc(gk_system *s, int slot, double began) {
     if (s->profile > 0) s->call_time[slot] += now() - began;
 }
 
@@ -31,15 +31,17 @@ static int fail(gk_system *s, int code, int fmu, int status) {
     return code;
 }
 
-static double current_time(const gk_system *s) {
+static inline double current_time(const gk_system *s) {
     /* from the step count, so that no round-off accumulates over a run */
     return s->start_time + (double)s->steps * s->step;
 }
 
-/* Set the inputs of FMU f: one driven by unknown k takes unknowns[k] (or, with unknowns
- * NULL, the output the unknown stands for), one driven by a feed-through output takes
- * outputs[...] (the connected outputs, current or frozen at the start of the step). */
-static void fill_inputs(gk_system *s, int f, const double *unknowns, const double *outputs) {
+/* The inputs of FMU f into `into` (indexed like in_values): one driven by unknown k takes
+ * unknowns[k] (or, with unknowns NULL, the output the unknown stands for), one driven by a
+ * feed-through output takes outputs[...] (the connected outputs, current or frozen at the
+ * start of the step). */
+static inline void fill_inputs_into(gk_system *s, int f, const double *unknowns,
+                             const double *outputs, double *into) {
     int first = s->in_start[f], count = s->in_start[f + 1] - first;
     for (int k = first; k < first + count; k++) {
         int source = s->in_source[k];
@@ -47,11 +49,15 @@ static void fill_inputs(gk_system *s, int f, const double *unknowns, const doubl
                        : unknowns ? unknowns[source]
                                   : outputs[s->unknown_output[source]];
         /* a connection's unit conversion / ssc:LinearTransformation (NULL: none at all) */
-        s->in_values[k] = s->in_factor ? s->in_factor[k] * value + s->in_offset[k] : value;
+        into[k] = s->in_factor ? s->in_factor[k] * value + s->in_offset[k] : value;
     }
 }
 
-static int set_inputs(gk_system *s, int f, const double *unknowns, const double *outputs) {
+static inline void fill_inputs(gk_system *s, int f, const double *unknowns, const double *outputs) {
+    fill_inputs_into(s, f, unknowns, outputs, s->in_values);
+}
+
+static inline int set_inputs(gk_system *s, int f, const double *unknowns, const double *outputs) {
     int first = s->in_start[f], count = s->in_start[f + 1] - first;
     if (count == 0) return GK_OK;
     fill_inputs(s, f, unknowns, outputs);
@@ -63,7 +69,7 @@ static int set_inputs(gk_system *s, int f, const double *unknowns, const double 
 }
 
 /* FMU f's connected outputs into `into` (indexed like out_values). */
-static int read_outputs_into(gk_system *s, int f, double *into) {
+static inline int read_outputs_into(gk_system *s, int f, double *into) {
     int first = s->out_start[f], count = s->out_start[f + 1] - first;
     if (count == 0) return GK_OK;
     double began = tic(s);
@@ -73,14 +79,14 @@ static int read_outputs_into(gk_system *s, int f, double *into) {
     return status > fmi2Warning ? fail(s, GK_GET_REAL, f, status) : GK_OK;
 }
 
-static int read_outputs(gk_system *s, int f) { return read_outputs_into(s, f, s->out_values); }
+static inline int read_outputs(gk_system *s, int f) { return read_outputs_into(s, f, s->out_values); }
 
 /* Whether FMU f takes its inputs as lines over the step (step_kernel.h). */
-static int interpolates(const gk_system *s, int f) {
+static inline int interpolates(const gk_system *s, int f) {
     return s->set_input_derivatives != NULL && s->set_input_derivatives[f] != NULL;
 }
 
-static int do_step(gk_system *s, int f) {
+static inline int do_step(gk_system *s, int f) {
     double began = s->profile >= 0 ? now() : 0.0;
     fmi2Status status = s->do_step[f](s->components[f], current_time(s), s->step, fmi2True);
     if (s->profile >= 0) s->dostep_time[f] += now() - began;
@@ -89,12 +95,18 @@ static int do_step(gk_system *s, int f) {
 }
 
 /* FMU f is evaluated without a step within the implicit scheme's iteration (step_kernel.h) */
-static int algebraic(const gk_system *s, int f) {
+static inline int algebraic(const gk_system *s, int f) {
     return s->algebraic_fmu != NULL && s->algebraic_fmu[f];
 }
 
+/* FMU f's connected outputs are affine in its inputs with fixed factors (step_kernel.h,
+ * linear_fmu): its outputs at the end values follow from those at the means. */
+static inline int linear(const gk_system *s, int f) {
+    return s->linear_fmu != NULL && s->linear_fmu[f];
+}
+
 /* The FMU owning connected output o. */
-static int owner_of(const gk_system *s, int o) {
+static inline int owner_of(const gk_system *s, int o) {
     int f = 0;
     while (s->out_start[f + 1] <= o) f++;
     return f;
@@ -103,14 +115,14 @@ static int owner_of(const gk_system *s, int o) {
 /* Whether input k gets a slope (step_kernel.h, set_input_derivatives): driven by an unknown
  * that is not a loop's iterate, or by an algebraic FMU's output; the one rule of set_slopes
  * and of the slopes' chain in the Jacobian (slope_chain). */
-static int slope_source(const gk_system *s, int k) {
+static inline int slope_source(const gk_system *s, int k) {
     int source = s->in_source[k];
     return source >= 0 ? !s->unknown_direct[source] : algebraic(s, owner_of(s, -1 - source));
 }
 
 /* FMU f's inputs as lines over the step for the end values `guess` (step_kernel.h): the held
  * values (in_values, from fill_inputs) moved to the lines' starts, set with the slopes. */
-static int set_slopes(gk_system *s, int f, const double *guess) {
+static inline int set_slopes(gk_system *s, int f, const double *guess) {
     int first = s->in_start[f], count = s->in_start[f + 1] - first;
     if (count == 0) return GK_OK;
     for (int k = first; k < first + count; k++) {
@@ -132,7 +144,7 @@ static int set_slopes(gk_system *s, int f, const double *guess) {
     return status > fmi2Warning ? fail(s, GK_SET_DERIVATIVES, f, status) : GK_OK;
 }
 
-static void gather_unknowns(const gk_system *s, double *into) {
+static inline void gather_unknowns(const gk_system *s, double *into) {
     for (int k = 0; k < s->n_unknowns; k++) into[k] = s->out_values[s->unknown_output[k]];
 }
 
@@ -160,7 +172,35 @@ static int gauss_seidel_step(gk_system *s) {
 
 /* ---- implicit -------------------------------------------------------------------------- */
 /* The weight of the held means' curvature term (step_kernel.h): 0 without a history. */
-static double curved(const gk_system *s) { return s->history >= 1 ? s->curvature : 0.0; }
+static inline double curved(const gk_system *s) { return s->history >= 1 ? s->curvature : 0.0; }
+
+/* A linear FMU's outputs at the end values (step_kernel.h, linear_fmu) from those just read
+ * at the means: end_out = out + gain (inputs at the end values - inputs set), the gains
+ * (d outputs / d inputs, laid out like sens) from its directional derivatives, once. */
+static inline int linear_end(gk_system *s, int f, const double *guess) {
+    int o0 = s->out_start[f], n_out = s->out_start[f + 1] - o0;
+    int i0 = s->in_start[f], n_in = s->in_start[f + 1] - i0;
+    double *gain = s->gain + s->sens_start[f];
+    if (!s->gain_known[f]) {
+        const fmi2Real one = 1.0;
+        for (int l = 0; l < n_in; l++) {
+            fmi2Status status = s->get_linear_directional[f](
+                s->components[f], s->out_vr + o0, (size_t)n_out, s->in_vr + i0 + l, 1, &one,
+                s->frozen);
+            if (status > fmi2Warning) return fail(s, GK_DIRECTIONAL, f, status);
+            for (int r = 0; r < n_out; r++) gain[r * n_in + l] = s->frozen[r];
+        }
+        s->gain_known[f] = 1;
+    }
+    fill_inputs_into(s, f, guess, s->end_out, s->end_in);
+    for (int r = 0; r < n_out; r++) {
+        double y = s->out_values[o0 + r];
+        for (int l = 0; l < n_in; l++)
+            y += gain[r * n_in + l] * (s->end_in[i0 + l] - s->in_values[i0 + l]);
+        s->end_out[o0 + r] = y;
+    }
+    return GK_OK;
+}
 
 /* One sweep over the step from the saved states (with rollback) holding every input driven
  * by a state output at the Hermite-corrected mean of the step for the end values `guess`;
@@ -181,13 +221,14 @@ static int interface_pass(gk_system *s, const double *guess, int rollback, doubl
     for (int i = 0; i < s->n_fmus; i++) {
         int f = s->order[i];
         if (algebraic(s, f)) {  /* its outputs at these inputs, no step (step_kernel.h) */
-            int rc = GK_OK;
-            if (s->set_input_derivatives != NULL) {  /* first at the step's end values */
+            int rc = GK_OK, sloped = s->set_input_derivatives != NULL;
+            if (sloped && !linear(s, f)) {  /* first at the step's end values */
                 rc = set_inputs(s, f, guess, s->end_out);
                 if (rc == GK_OK) rc = read_outputs_into(s, f, s->end_out);
             }
             if (rc == GK_OK) rc = set_inputs(s, f, s->mean, s->out_values);
             if (rc == GK_OK) rc = read_outputs(s, f);
+            if (rc == GK_OK && sloped && linear(s, f)) rc = linear_end(s, f, guess);
             if (rc != GK_OK) return rc;
             continue;
         }
@@ -227,9 +268,11 @@ int gk_lu_factor(double *a, int *pivots, int n) {
                 a[c * n + k] = a[p * n + k];
                 a[p * n + k] = t;
             }
+        const double *restrict pivot_row = a + c * n;
         for (int r = c + 1; r < n; r++) {
-            double factor = a[r * n + c] /= a[c * n + c];
-            for (int k = c + 1; k < n; k++) a[r * n + k] -= factor * a[c * n + k];
+            double *restrict row = a + r * n;  /* another row than pivot_row: no alias */
+            double factor = row[c] /= pivot_row[c];
+            for (int k = c + 1; k < n; k++) row[k] -= factor * pivot_row[k];
         }
     }
     return 1;
@@ -442,6 +485,18 @@ static int chained_jacobian(gk_system *s) {
     return GK_OK;
 }
 
+/* With broyden: the inverse of the Jacobian just factorised, into jac (step_kernel.h),
+ * column by column from the factors. */
+static void invert_jacobian(gk_system *s) {
+    int n = s->n_unknowns;
+    for (int j = 0; j < n; j++) {
+        double *e = s->column;  /* free until the Newton step's solve */
+        for (int i = 0; i < n; i++) e[i] = i == j ? 1.0 : 0.0;
+        gk_lu_solve(s->lu, s->pivots, n, e);
+        for (int i = 0; i < n; i++) s->jac[i * n + j] = e[i];
+    }
+}
+
 /* d(G(g) - g)/dg, factorised: by forward differences, one rolled-back pass per unknown, or
  * chained from the FMUs' step sensitivities (jacobian_mode). */
 static int refresh_jacobian(gk_system *s, int *singular) {
@@ -450,8 +505,8 @@ static int refresh_jacobian(gk_system *s, int *singular) {
     if (s->jacobian_mode == 1) {
         int rc = chained_jacobian(s);
         if (rc != GK_OK) return rc;
-        if (s->broyden) memcpy(s->jac, s->lu, (size_t)n * n * sizeof(double));
         s->have_jacobian = gk_lu_factor(s->lu, s->pivots, n);
+        if (s->have_jacobian && s->broyden) invert_jacobian(s);
         *singular = !s->have_jacobian;
         return GK_OK;
     }
@@ -465,8 +520,8 @@ static int refresh_jacobian(gk_system *s, int *singular) {
         for (int i = 0; i < n; i++)
             s->lu[i * n + j] = (i == j ? -1.0 : 0.0) + (s->column[i] - s->produced[i]) / delta;
     }
-    if (s->broyden) memcpy(s->jac, s->lu, (size_t)n * n * sizeof(double));
     s->have_jacobian = gk_lu_factor(s->lu, s->pivots, n);
+    if (s->have_jacobian && s->broyden) invert_jacobian(s);
     *singular = !s->have_jacobian;
     return GK_OK;
 }
@@ -491,24 +546,43 @@ static int step_algebraic(gk_system *s) {
     return GK_OK;
 }
 
-/* Broyden's update of the kept Jacobian (step_kernel.h, broyden) with the pass just made:
- * J += (dr - J dg) dg^T / (dg^T dg), refactorised (a singular result drops it). */
+/* Broyden's update of the kept Jacobian (step_kernel.h, broyden) with the pass just made,
+ * J += (dr - J dg) dg^T / (dg^T dg), applied to its inverse H (jac) by Sherman-Morrison:
+ * H += (dg - H dr) (dg^T H) / (dg^T H dr), 3 n^2 products instead of a refactorisation
+ * (a singular result, a zero denominator, drops it). */
 static void broyden_update(gk_system *s) {
     int n = s->n_unknowns;
-    double norm = 0.0;
+    /* the changes overwrite last_guess and last_residual (the caller sets them afterwards);
+     * workspace: column is free until the Newton step's solve, mean until the next pass */
+    double *restrict dg = s->last_guess, *restrict dr = s->last_residual;
+    double *restrict h_dr = s->column, *restrict dg_h = s->mean;
+    double norm = 0.0, denominator = 0.0;
     for (int k = 0; k < n; k++) {
-        double dg = s->guess[k] - s->last_guess[k];
-        norm += dg * dg;
+        dg[k] = s->guess[k] - dg[k];
+        dr[k] = s->residual[k] - dr[k];
+        norm += dg[k] * dg[k];
+        dg_h[k] = 0.0;
     }
     if (!(norm > 0.0 && isfinite(norm))) return;
     for (int i = 0; i < n; i++) {
-        double v = s->residual[i] - s->last_residual[i];
-        for (int j = 0; j < n; j++) v -= s->jac[i * n + j] * (s->guess[j] - s->last_guess[j]);
-        v /= norm;
-        for (int j = 0; j < n; j++) s->jac[i * n + j] += v * (s->guess[j] - s->last_guess[j]);
+        const double *restrict row = s->jac + i * n;
+        double v = 0.0;
+        for (int j = 0; j < n; j++) {  /* H dr and dg^T H in one sweep of the row */
+            v += row[j] * dr[j];
+            dg_h[j] += dg[i] * row[j];
+        }
+        h_dr[i] = v;
+        denominator += dg[i] * v;
     }
-    memcpy(s->lu, s->jac, (size_t)n * n * sizeof(double));
-    s->have_jacobian = gk_lu_factor(s->lu, s->pivots, n);
+    if (!(denominator != 0.0 && isfinite(denominator))) {
+        s->have_jacobian = 0;
+        return;
+    }
+    for (int i = 0; i < n; i++) {
+        double *restrict row = s->jac + i * n;
+        double v = (dg[i] - h_dr[i]) / denominator;
+        for (int j = 0; j < n; j++) row[j] += v * dg_h[j];
+    }
 }
 
 static int implicit_step(gk_system *s) {
@@ -568,8 +642,16 @@ static int implicit_step(gk_system *s) {
             if (rc != GK_OK) return rc;
             if (singular) break;
         }
-        memcpy(s->column, s->residual, (size_t)n * sizeof(double));
-        gk_lu_solve(s->lu, s->pivots, n, s->column);
+        if (s->broyden) {  /* the kept inverse (broyden_update) */
+            for (int i = 0; i < n; i++) {
+                double v = 0.0;
+                for (int j = 0; j < n; j++) v += s->jac[i * n + j] * s->residual[j];
+                s->column[i] = v;
+            }
+        } else {
+            memcpy(s->column, s->residual, (size_t)n * sizeof(double));
+            gk_lu_solve(s->lu, s->pivots, n, s->column);
+        }
         for (int k = 0; k < n; k++) s->guess[k] -= s->column[k];
     }
     /* the unknown furthest beyond its tolerance (NaN ratios skipped unless all are NaN) */

@@ -156,7 +156,8 @@ typedef struct {
      * unknown or by an algebraic FMU's output takes the line whose mean over the step is the
      * value it is otherwise held at and whose slope is its source's change over the step / h
      * (the source at the step's end values less at its start); any other input a slope of 0.
-     * Within a pass each algebraic FMU is first evaluated at the end values (end_out). ---- */
+     * Within a pass each algebraic FMU is first evaluated at the end values (end_out; one
+     * declared linear, linear_fmu below, from its evaluation at the means). ---- */
     fmi2SetRealInputDerivativesTYPE **set_input_derivatives;
     const fmi2Integer *slope_order;  /* [n_inputs], all 1 */
     double *in_slope;                /* [n_inputs] */
@@ -180,12 +181,25 @@ typedef struct {
     double *sens_slope, *d_slope, *d_end_in, *d_end_out;
     double *probe_slope;  /* [n_inputs] workspace */
 
-    /* ---- broyden set: the kept interface Jacobian (jac, n_unknowns^2, unfactored; lu its
-     * factors) is updated after every pass by Broyden's rank-one rule from the change of the
-     * iterate and of the residual since the pass before, so it follows the system between
-     * refreshes (last_guess, last_residual: n_unknowns each) ---- */
+    /* ---- broyden set: the kept interface Jacobian is updated after every pass by Broyden's
+     * rank-one rule from the change of the iterate and of the residual since the pass before,
+     * so it follows the system between refreshes (last_guess, last_residual: n_unknowns
+     * each); jac (n_unknowns^2, row-major) holds its inverse, updated by Sherman-Morrison and
+     * used for the Newton step (lu: the factors of the last refresh, inverted into jac) ---- */
     int broyden;
     double *jac, *last_guess, *last_residual;
+
+    /* ---- interpolated inputs, linear_fmu[f] set (NULL: none) for an algebraic FMU whose
+     * connected outputs the ModelStructure declares affine in its inputs with fixed factors
+     * (every dependency of kind "constant" or "fixed") and that provides directional
+     * derivatives (get_linear_directional[f]): instead of a second evaluation at the step's
+     * end values, its end_out are its outputs at the means plus gain times the inputs'
+     * difference, the gains (laid out like sens) its directional derivatives, taken once
+     * (gain_known[f]); end_in [n_inputs] workspace. ---- */
+    const int *linear_fmu;
+    fmi2GetDirectionalDerivativeTYPE **get_linear_directional;
+    double *gain, *end_in;
+    int *gain_known;
 } gk_system;
 
 /* Advance `steps` communication steps; with `rows` non-NULL, write one row of row_length
