@@ -116,16 +116,79 @@ def _frequencies(n: int, sample_spacing: float) -> np.ndarray:
     return values
 
 
+#: A record length whose largest prime factor exceeds this takes numpy's FFT (pocketfft,
+#: Bluestein's algorithm) 5-30 times as long as a smooth length of the same size (a sweep
+#: point of 20 revolutions at 139.1 rad/s: 9034 = 2 × 4517 samples, 0.6-2 ms against 60 µs
+#: for 6776 at 185 rad/s): amplitude_spectrum(bins=...) then computes the bins asked for by
+#: a direct DFT (0.2-0.3 ms for 28 bins of 9034 samples), and the whole FFT otherwise.
+DFT_PRIME_LIMIT = 200
+
+
+def largest_prime_factor(n: int) -> int:
+    """The largest prime factor of n ≥ 1 (1 for n = 1), by trial division."""
+    largest, p = 1, 2
+    while p * p <= n:
+        while n % p == 0:
+            largest, n = p, n // p
+        p += 1 if p == 2 else 2
+    return max(largest, n)
+
+
+@functools.lru_cache(maxsize=16)
+def _dft_tables(n: int, bins: tuple[int, ...]) -> tuple[np.ndarray, ...]:
+    """dft_bins' tables for n samples (m, q and cos, sin of the inner and outer phases),
+    read-only: kept for the next record of that length and those bins (a sweep's points at
+    one speed), whose sines and cosines cost more than the products."""
+    b = np.asarray(bins, dtype=np.int64)
+    m = math.isqrt(max(n - 1, 0)) + 1
+    q = -(-n // m)
+    scale = -2.0 * math.pi / n
+    inner = (np.outer(np.arange(m, dtype=np.int64), b) % n) * scale  # (m, bins)
+    outer = (np.outer(np.arange(q, dtype=np.int64) * m, b) % n) * scale  # (q, bins)
+    tables = (np.cos(inner), np.sin(inner), np.cos(outer), np.sin(outer))
+    for table in tables:
+        table.flags.writeable = False
+    return (m, q, *tables)
+
+
+def dft_bins(x: np.ndarray, bins) -> np.ndarray:
+    """Σ_k x[k] exp(−2πi b k/n) for each bin b: numpy.fft.fft(x)[bins] to rounding. The
+    phases b·k are reduced modulo n in integers (exact), and k = q·m + r (m = ⌈√n⌉): x as a
+    (q, m) matrix times the tables cos, sin(2π b r/n), each row then turned by its phase
+    2π b q m/n; O(n · bins) multiply-adds in two real matrix products, O(√n · bins)
+    sines and cosines."""
+    n = x.size
+    m, q, cos_in, sin_in, cos_out, sin_out = _dft_tables(n, tuple(int(b) for b in bins))
+    rows = np.zeros(q * m)
+    rows[:n] = x
+    rows = rows.reshape(q, m)
+    re, im = rows @ cos_in, rows @ sin_in
+    return ((re * cos_out - im * sin_out).sum(axis=0)
+            + 1j * (re * sin_out + im * cos_out).sum(axis=0))
+
+
 def amplitude_spectrum(signal, sample_spacing: float, window: str = "hann",
-                       remove_mean: bool = True) -> Spectrum:
+                       remove_mean: bool = True, bins=None) -> Spectrum:
     """Single-sided amplitude spectrum, corrected for the window's coherent gain. The
-    frequency array is shared by the spectra of one length and spacing (read-only)."""
+    frequency array is shared by the spectra of one length and spacing (read-only).
+
+    bins: the bins the caller will read (indices 0 .. n//2), or None for all. When the
+    record's length has a prime factor above DFT_PRIME_LIMIT, only these are computed, by a
+    direct DFT (equal to the FFT's to rounding: ~1e-15 of the largest amplitude), and every
+    other bin is NaN; otherwise the whole spectrum, the same bits as without `bins`."""
     x = _check_record(signal, sample_spacing)
     w = window_values(window, x.size)
     if remove_mean:
         x = x - _mean(x)
     n = x.size
-    amplitude = np.abs(np.fft.rfft(x * w))
+    if bins is not None and largest_prime_factor(n) > DFT_PRIME_LIMIT:
+        index = np.unique(np.asarray(bins, dtype=np.int64))
+        if index.size and not 0 <= index[0] <= index[-1] <= n // 2:
+            raise ValueError(f"bins must lie in 0 .. {n // 2}, got {index[0]} .. {index[-1]}")
+        amplitude = np.full(n // 2 + 1, np.nan)
+        amplitude[index] = np.abs(dft_bins(x * w, index))
+    else:
+        amplitude = np.abs(np.fft.rfft(x * w))
     amplitude /= _window_sum(window, n)
     # Every bin but DC (and Nyquist for even n) holds half of a real sinusoid's amplitude.
     amplitude[1:] *= 2.0

@@ -284,11 +284,13 @@ def simulate(fmu: str | os.PathLike, experiment: Experiment = Experiment()) -> S
 
 
 # ---- the steady-state spectrum and its indicators (gearfmu.steady, on arrays) ----------------
-def steady_state(result: SimulationResult, settle: float) -> SteadyStateSpectrum:
+def steady_state(result: SimulationResult, settle: float, lines_only: bool = False
+                 ) -> SteadyStateSpectrum:
     """Spectrum of x after `settle` seconds, over the last whole number of revolutions of the
     excitation, so that the gear lines fall on bins; SimulationError (one line) if the record
     holds fewer than gearfmu.steady.MIN_REVOLUTIONS of them. The excitation runs at omega_p0 with
-    `phase_source = 1` (nominal time), at the record's mean speed otherwise."""
+    `phase_source = 1` (nominal time), at the record's mean speed otherwise. lines_only:
+    only the bins of the spectral indicators (gearfmu.steady.find_steady_state)."""
     nominal = None
     if int(result.value_of("phase_source") or 0) == 1:
         nominal = result.value_of("omega_p0")
@@ -297,7 +299,7 @@ def steady_state(result: SimulationResult, settle: float) -> SteadyStateSpectrum
     return find_steady_state(
         result.time, result.outputs["x"], result.outputs["omega_p"],
         stop_time=result.stop_time, output_interval=result.output_interval, settle=settle,
-        z_p=int(result.value_of("z_p") or 1), nominal_speed=nominal)
+        z_p=int(result.value_of("z_p") or 1), nominal_speed=nominal, lines_only=lines_only)
 
 
 def record_indicators(result: SimulationResult, steady: SteadyStateSpectrum

@@ -83,11 +83,14 @@ class SteadyStateSpectrum:
 
 def find_steady_state(time: np.ndarray, x: np.ndarray, omega_p: np.ndarray, *,
                       stop_time: float, output_interval: float, settle: float, z_p: int,
-                      nominal_speed: float | None) -> SteadyStateSpectrum:
+                      nominal_speed: float | None, lines_only: bool = False
+                      ) -> SteadyStateSpectrum:
     """Spectrum of x after `settle` seconds, over the last whole number of revolutions of the
     excitation; SimulationError (one line) if the record holds fewer than MIN_REVOLUTIONS of
     them. `nominal_speed` is omega_p0 when the phase runs on nominal time (phase_source = 1),
-    None when it follows the pinion angle (the record's mean speed sets the lines)."""
+    None when it follows the pinion angle (the record's mean speed sets the lines).
+    lines_only: the spectrum need hold only the bins spectral_indicators reads (indicator_bins:
+    amplitude_spectrum's `bins`, the others may be NaN), as for the sweep's rows."""
     t = time
     if not (math.isfinite(settle) and 0.0 <= settle < stop_time):
         raise SimulationError(f"settle = {settle:g} s must lie in [0, stop time "
@@ -137,9 +140,11 @@ def find_steady_state(time: np.ndarray, x: np.ndarray, omega_p: np.ndarray, *,
     if not nominal:  # the phase follows the angle: the record's own mean speed sets the lines
         speed = abs(record_mean)
     times = t[inside]
+    bins = indicator_bins(samples.size, dt, z_p * (speed / (2.0 * math.pi)),
+                          speed / (2.0 * math.pi)) if lines_only else None
     return SteadyStateSpectrum(
-        amplitude_spectrum(samples, dt, window="hann"), float(times[0]), float(times[-1]),
-        record_mean, speed, nominal, z_p, revolutions, samples, record)
+        amplitude_spectrum(samples, dt, window="hann", bins=bins), float(times[0]),
+        float(times[-1]), record_mean, speed, nominal, z_p, revolutions, samples, record)
 
 
 @dataclass(frozen=True)
@@ -155,6 +160,17 @@ class RecordIndicators:
     sideband_energy_ratio: float | None  # energy of f_m-harmonic sidebands over the harmonics'
     contact_loss_fraction: float | None  # share of samples with contact = 0 [1]
     back_flank_fraction: float | None  # share of samples with contact = −1 [1]
+
+
+def indicator_bins(n: int, sample_spacing: float, f_m: float, f_r: float) -> list[int]:
+    """The bins spectral_indicators reads in the spectrum of n samples: k·f_m + j·f_r for the
+    mesh harmonics k ≤ HARMONICS_SHOWN and j = −SIDEBANDS_MARKED .. SIDEBANDS_MARKED, with
+    the arithmetic of Spectrum.bin_of and sideband_lines, those at 0 .. n//2."""
+    resolution = 1.0 / (n * sample_spacing)
+    found = {round((k * f_m + j * f_r) / resolution)
+             for k in range(1, HARMONICS_SHOWN + 1)
+             for j in range(-SIDEBANDS_MARKED, SIDEBANDS_MARKED + 1)}
+    return sorted(b for b in found if 0 <= b <= n // 2)
 
 
 def spectral_indicators(spectrum: Spectrum, f_m: float, f_r: float

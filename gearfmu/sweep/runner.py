@@ -404,7 +404,7 @@ def run_point(fmu: str | bytes, point_id: str, values: dict[str, float | int],
         except PointError:
             _discard_instance()
             raise
-        steady = steady_state(result, settle)
+        steady = steady_state(result, settle, lines_only=True)  # only the rows' bins
         values, all_signals, all_attributes = analyse(result, steady, run, point_id)
         row.update({k: v for k, v in values.items() if k in row})
         row.update(mean_omega_p=steady.mean_omega_p, f_mesh=steady.f_mesh,
