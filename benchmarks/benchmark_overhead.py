@@ -399,15 +399,16 @@ def sweep_rows(tmp: Path, points: int, memory_points: int, repeats: int
     print(f"\n2. sweep: {len(parsed.points)} points, {parsed.run.settle_revolutions:g} + "
           f"{parsed.run.record_revolutions} revolutions at {parsed.run.step:g} s; overhead = "
           "(wall per point − its FMU simulation) / its FMU simulation, per worker between "
-          f"its first and last point; median of {repeats} interleaved runs (all runs in [])")
+          f"its first and last point; median and best of {repeats} interleaved runs (all runs "
+          "in [])")
     rows = sweep_throughput(config, tmp, repeats)
     print(f"   {'executor':20s} {'workers':>7s} {'FMU simulation [ms]':>19s} "
-          f"{'parts':>5s} {'in run_point':>12s} {'overhead':>8s}")
+          f"{'parts':>5s} {'in run_point':>12s} {'overhead':>8s} {'best':>5s}")
     figures = []
     for r in rows:
         print(f"   {r['executor']:20s} {r['workers']:7d} {r['simulation_s'] * 1e3:19.1f} "
-              f"{r['parts']:5d} {r['in_worker']:12.1%} {r['overhead']:8.1%}  ["
-              + ", ".join(f"{o:.1%}" for o in r["all"]) + "]")
+              f"{r['parts']:5d} {r['in_worker']:12.1%} {r['overhead']:8.1%} "
+              f"{min(r['all']):5.1%}  [" + ", ".join(f"{o:.1%}" for o in r["all"]) + "]")
         figures.append((f"sweep, {r['executor']}, {r['workers']} worker(s)", r["overhead"]))
     if memory_points:
         marks = bs.memory(fmu, tmp, memory_points)
