@@ -181,10 +181,10 @@ def amplitude_spectrum(signal, sample_spacing: float, window: str = "hann",
     if remove_mean:
         x = x - _mean(x)
     n = x.size
-    if bins is not None and largest_prime_factor(n) > DFT_PRIME_LIMIT:
-        index = np.unique(np.asarray(bins, dtype=np.int64))
-        if index.size and not 0 <= index[0] <= index[-1] <= n // 2:
-            raise ValueError(f"bins must lie in 0 .. {n // 2}, got {index[0]} .. {index[-1]}")
+    index = None if bins is None else np.unique(np.asarray(bins, dtype=np.int64))
+    if index is not None and index.size and not 0 <= index[0] <= index[-1] <= n // 2:
+        raise ValueError(f"bins must lie in 0 .. {n // 2}, got {index[0]} .. {index[-1]}")
+    if index is not None and largest_prime_factor(n) > DFT_PRIME_LIMIT:
         amplitude = np.full(n // 2 + 1, np.nan)
         amplitude[index] = np.abs(dft_bins(x * w, index))
     else:

@@ -89,6 +89,8 @@ def test_a_smooth_length_keeps_the_ffts_bits() -> None:
 def test_bins_outside_the_spectrum_are_refused() -> None:
     with pytest.raises(ValueError, match=r"bins must lie in 0 \.\. 843"):
         an.amplitude_spectrum(np.ones(1687), 1e-4, bins=[3, 844])
+    with pytest.raises(ValueError, match=r"bins must lie in 0 \.\. 3388"):  # a smooth length
+        an.amplitude_spectrum(np.ones(6776), 1e-4, bins=[-1, 3])
 
 
 def test_a_sweep_point_at_an_awkward_length_has_the_ffts_row(write_config) -> None:
