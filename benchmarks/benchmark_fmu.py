@@ -50,6 +50,7 @@ ROOT = Path(__file__).resolve().parents[1]
 CASE1_START_VALUES = {"alpha": 1.0, "mu": 0.0, "phase_source": 0, "rtol": 1e-8}
 LOAD_CONTROLS = {"torque": 0, "dynamometer": 1}
 C_LOOP = Path(__file__).resolve().parent / "c_loop" / "gear_dopri5.c"
+FMU_DRIVER = C_LOOP.with_name("fmu_driver.c")
 TIGHT_RTOL = 1e-12
 #: Candidate scipy tolerances, loosest first (half decades).
 CANDIDATE_RTOLS = tuple(10.0 ** (-e / 2) for e in range(8, 25))
@@ -147,6 +148,50 @@ def slave_runner(unzipdir: Path, duration: float, step: float,
             fmu.terminate()
         finally:
             fmu.freeInstance()
+        return x
+
+    return run
+
+
+def c_driver_runner(unzipdir: Path, duration: float, step: float, start_values: dict,
+                    folder: Path) -> Callable[[], np.ndarray]:
+    """The bare loop of slave_runner in C (benchmarks/c_loop/fmu_driver.c, compiled with the
+    FMU's flags, called once through ctypes): the FMU's own cost, without fmpy's per call."""
+    from fmpy import read_model_description
+
+    from gearfmu.build import fmi_include_dir
+    from gearfmu.build.toolchain import HOST, find_c_compiler
+
+    library = folder / "fmu_driver.so"
+    command = [*find_c_compiler(), *HOST.cflags, f"-I{fmi_include_dir()}", str(FMU_DRIVER),
+               "-o", str(library), *HOST.ldflags, "-ldl"]
+    done = subprocess.run(command, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"compiling {FMU_DRIVER.name} failed: {done.stderr.strip()}")
+    lib = ctypes.CDLL(str(library))
+    lib.fmu_drive.restype = ctypes.c_int
+    md = read_model_description(str(unzipdir))
+    variables = {v.name: v for v in md.modelVariables}
+    binary = (unzipdir / HOST.library(md.coSimulation.modelIdentifier)).resolve()
+    given = [(variables[k], v) for k, v in start_values.items() if k in variables]
+    reals = [(var.valueReference, float(v)) for var, v in given if var.type != "Integer"]
+    ints = [(var.valueReference, int(v)) for var, v in given if var.type == "Integer"]
+    real_vr = (ctypes.c_uint * max(len(reals), 1))(*(vr for vr, _ in reals))
+    real_value = (ctypes.c_double * max(len(reals), 1))(*(v for _, v in reals))
+    int_vr = (ctypes.c_uint * max(len(ints), 1))(*(vr for vr, _ in ints))
+    int_value = (ctypes.c_int * max(len(ints), 1))(*(v for _, v in ints))
+    n = round(duration / step)
+    arguments = (str(binary).encode(), md.guid.encode(),
+                 (unzipdir / "resources").resolve().as_uri().encode(), real_vr, real_value,
+                 ctypes.c_int(len(reals)), int_vr, int_value, ctypes.c_int(len(ints)),
+                 ctypes.c_uint(variables["x"].valueReference), ctypes.c_double(step),
+                 ctypes.c_int(n))
+
+    def run() -> np.ndarray:
+        x = np.zeros(n + 1)
+        code = lib.fmu_drive(*arguments, x.ctypes.data_as(ctypes.c_void_p))
+        if code:
+            raise RuntimeError(f"{FMU_DRIVER.name}: the FMU failed (code {code})")
         return x
 
     return run
@@ -280,18 +325,22 @@ def main(argv: list[str] | None = None) -> int:
                 cleanup.append(unzipdir)
             bare = slave_runner(cleanup[0], duration, args.step,
                                 {**CASE1_START_VALUES, "load_control": 0})
-            (x_loop, *x_fmus, x_bare), walls = timed_together([run_loop, *runners, bare],
-                                                              args.repeat)
+            driven = c_driver_runner(cleanup[0], duration, args.step,
+                                     {**CASE1_START_VALUES, "load_control": 0}, Path(folder))
+            (x_loop, *x_fmus, x_bare, x_driven), walls = timed_together(
+                [run_loop, *runners, bare, driven], args.repeat)
             stats = list(run_loop.stats)  # type: ignore[attr-defined]
             rows = [Row("C loop (benchmarks/c_loop, same flags, torque)",
                         f"{CASE1_START_VALUES['rtol']:.0e}", duration,
                         max_error(x_loop, x_ref["torque"]), walls[0])]
-            for (load, _), x, wall in zip(LOAD_CONTROLS.items(), x_fmus, walls[1:-1],
+            for (load, _), x, wall in zip(LOAD_CONTROLS.items(), x_fmus, walls[1:-2],
                                           strict=True):
                 rows.append(Row(f"{args.fmu.name} (fmpy, step {args.step:g} s, {load})",
                                 fmu_rtol, duration, max_error(x, x_ref[load]), wall))
             rows.append(Row(f"{args.fmu.name} (bare doStep/getReal loop, torque)", fmu_rtol,
-                            duration, max_error(x_bare, x_ref["torque"]), walls[-1]))
+                            duration, max_error(x_bare, x_ref["torque"]), walls[-2]))
+            rows.append(Row(f"{args.fmu.name} (the same loop in C, torque)", fmu_rtol,
+                            duration, max_error(x_driven, x_ref["torque"]), walls[-1]))
             if not args.quick:
                 native_error = rows[1].error
                 log(f"{args.fmu.name}: max|x err| = {native_error:.3e} m; calibrating scipy ...")
@@ -329,9 +378,13 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{rows[3].name}: {rows[3].best / rows[0].best:.2f}x the C loop (best), "
           f"{rows[3].median / rows[0].median:.2f}x (median): simulate_fmu's own share is "
           f"{(rows[1].best - rows[3].best) / rows[0].best:.2f} of the loop's time")
-    if len(rows) > 4:
-        print(f"native FMU vs scipy at matching accuracy: {rows[4].best / rows[1].best:.0f}x "
-              f"faster (best), {rows[4].median / rows[1].median:.0f}x (median)")
+    print(f"{rows[4].name}: {rows[4].best / rows[0].best:.2f}x the C loop (best), "
+          f"{rows[4].median / rows[0].median:.2f}x (median): the FMU's own cost; fmpy's "
+          f"doStep and getReal calls add {(rows[3].best - rows[4].best) / rows[0].best:.2f} "
+          f"of the loop's time")
+    if len(rows) > 5:
+        print(f"native FMU vs scipy at matching accuracy: {rows[5].best / rows[1].best:.0f}x "
+              f"faster (best), {rows[5].median / rows[1].median:.0f}x (median)")
     if not all(math.isfinite(r.error) for r in rows):
         return 1
     return 0
