@@ -234,8 +234,10 @@ static double mesh_phase(const GearWork *w, double t, const double *y) {
 
 /* With the phase from the angle, phi = z theta_p and psi = theta_p - fault_angle: where the
  * fault pulse is summed (alpha != 0) one sine and cosine of theta_p give both, psi's by the
- * rotation by fault_angle, phi's by z - 1 steps of the angle-addition recurrence (for few
- * teeth, z <= TRIG_RECURRENCE_TEETH: the recurrence's round-off grows with z, ~z ulp). This
+ * rotation by fault_angle, phi's as (cos theta_p + i sin theta_p)^z by binary powering
+ * (for few teeth, z <= TRIG_RECURRENCE_TEETH: the round-off grows with z, ~z ulp, 4e-15 at
+ * z = 32 against an extended-precision sin; a chain of ~2 log2 z dependent rotations, which
+ * z - 1 steps of the angle-addition recurrence would make z - 1). This
  * halves the calls of sin and cos per evaluation; sin(z theta_p) so formed differs from
  * sin of the rounded product z theta_p in the last bits only (it is the more accurate of the
  * two at large angles, where the product's rounding dominates). */
@@ -244,12 +246,19 @@ static void kinematics(const GearWork *w, double t, const double *y, Kinematics 
     k->phi_dot = w->nominal_time ? w->z * w->omega_p0 : w->z * y[S_OMEGA_P];
     if (w->trig_from_angle && w->alpha != 0.0) {
         const double c = cos(y[S_THETA_P]), s = sin(y[S_THETA_P]);
-        double cn = c, sn = s, tmp;
+        double cn = 1.0, sn = 0.0, cp = c, sp = s, tmp;
         int j;
-        for (j = 1; j < (int)w->z; j++) {
-            tmp = cn * c - sn * s;
-            sn = sn * c + cn * s;
-            cn = tmp;
+        /* (c + i s)^z: square (cp, sp), multiply it into (cn, sn) for each set bit of z */
+        for (j = (int)w->z;; j >>= 1) {
+            if (j & 1) {
+                tmp = cn * cp - sn * sp;
+                sn = sn * cp + cn * sp;
+                cn = tmp;
+            }
+            if (j <= 1) break;
+            tmp = cp * cp - sp * sp;
+            sp = 2.0 * sp * cp;
+            cp = tmp;
         }
         k->s1 = sn;
         k->c1 = cn;
