@@ -10,7 +10,10 @@ Rows, measured side by side in one run (the FMU and the C loop alternate, repeti
 repetition, so that the load of the machine falls on both alike):
 - GearPair.fmu through fmpy, load_control = torque (the free pair) and = dynamometer, and
   (torque) a bare loop of doStep and getReal(x) through fmpy's FMU2Slave, which separates
-  simulate_fmu's own per-call and per-step cost from the FMU's;
+  simulate_fmu's own per-call and per-step cost from the FMU's, and the same bare loop in C
+  (benchmarks/c_loop/fmu_driver.c, the FMU's flags, called once through ctypes), the FMU's
+  own cost: the bare fmpy row less this one is what fmpy's doStep and getReal calls cost
+  (a few microseconds a call, 2000 calls), which no FMU can save;
 - the C limit: benchmarks/c_loop/gear_dopri5.c, a plain DOPRI5 loop of the same frictionless
   equations (4 states, the contact switches located on the dense output, landing on every
   communication point like a Co-Simulation step), compiled with the FMU's flags

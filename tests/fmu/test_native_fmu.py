@@ -302,6 +302,9 @@ def probe(native_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
      "dyno_bandwidth": 3.0},
     {"alpha": 0.7, "mu": 0.0, "phase_source": 1, "pulse_mean": 1, "n_max": 7, "b": 0.0,
      "load_control": 0},
+    # the phase from the angle with alpha != 0 (stiffness_from_angle) and an odd n_max
+    {"alpha": 0.6, "mu": 0.0, "phase_source": 0, "n_max": 7, "fault_angle": -0.4,
+     "load_control": 0},
     {"alpha": 0.0, "mu": 0.3, "phase_source": 0, "omega_p0": 0.0, "slow": True},
     {"alpha": 0.3, "mu": 0.05, "phase_source": 1, "t0": 0.0123},  # start time ≠ 0
 ])

@@ -45,6 +45,7 @@ typedef struct {
     double sq[N_MAX_LIMIT];                    /* sin coefficients of k11 (odd n only) */
     double sq_n[N_MAX_LIMIT];                  /* n sq: the cos coefficients of dk11/dphi */
     double pc[N_MAX_LIMIT], ps[N_MAX_LIMIT];   /* cos/sin coefficients of the fault pulse */
+    double pc_n[N_MAX_LIMIT], ps_n[N_MAX_LIMIT]; /* n pc, n ps: those of its derivative */
     /* inputs, constant over a step */
     double T_p, T_g, alpha, mu;
 } GearWork;
@@ -150,6 +151,8 @@ static void prepare(void *work, const double *v) {
         w->sq_n[k - 1] = w->sq[k - 1] * (double)k;
         w->pc[k - 1] = v[IX_k_3] * sin(TWO_PI * k / z_p) / (k * PI);
         w->ps[k - 1] = v[IX_k_3] * (1.0 - cos(TWO_PI * k / z_p)) / (k * PI);
+        w->pc_n[k - 1] = w->pc[k - 1] * (double)k;
+        w->ps_n[k - 1] = w->ps[k - 1] * (double)k;
     }
 }
 
@@ -275,12 +278,58 @@ static void kinematics(const GearWork *w, double t, const double *y, Kinematics 
     k->x_dot = y[S_Q_DOT] - w->e_a * k->c1 * k->phi_dot;
 }
 
+/* stiffness() where kinematics() formed phi's and psi's sine and cosine from theta_p's (the
+ * phase from the angle, alpha != 0: the FMU's default): the same sums in fewer dependent
+ * operations, k11's odd orders in steps of 2 phi, the pulse's odd and even orders in two
+ * chains in steps of 2 psi, and its derivative from the coefficients n pc, n ps. They differ
+ * from stiffness()'s in the last bits (~1e-16 of k_av). The other paths keep stiffness()'s
+ * arithmetic, which the paper's checks run at the nominal-time phase were validated with:
+ * case 2's impacting alpha = 1 run turns such a last-bit change into a 5e-6 difference of
+ * its initial-condition check (bound 1e-6), measured. */
+static double stiffness_from_angle(const GearWork *w, const Kinematics *k, double *slope) {
+    const double c2 = k->c1 * k->c1 - k->s1 * k->s1, s2 = 2.0 * k->s1 * k->c1;
+    const double c = k->cpsi, s = k->spsi, cc = c * c - s * s, ss = 2.0 * s * c;
+    double sum = 0.0, dsum = 0.0, cn = k->c1, sn = k->s1, tmp;
+    double pulse = 0.0, dpulse = 0.0, pulse2 = 0.0, dpulse2 = 0.0, ce = cc, se = ss;
+    int j;
+    for (j = 0; j < w->n_max; j += 2) { /* sq[j] = 0 for even orders n = j + 1 */
+        sum += w->sq[j] * sn;
+        dsum += w->sq_n[j] * cn;
+        tmp = cn * c2 - sn * s2;
+        sn = sn * c2 + cn * s2;
+        cn = tmp;
+    }
+    cn = c;
+    sn = s;
+    for (j = 0; j + 1 < w->n_max; j += 2) {
+        pulse += w->pc[j] * cn + w->ps[j] * sn;
+        dpulse += w->ps_n[j] * cn - w->pc_n[j] * sn;
+        pulse2 += w->pc[j + 1] * ce + w->ps[j + 1] * se;
+        dpulse2 += w->ps_n[j + 1] * ce - w->pc_n[j + 1] * se;
+        tmp = cn * cc - sn * ss;
+        sn = sn * cc + cn * ss;
+        cn = tmp;
+        tmp = ce * cc - se * ss;
+        se = se * cc + ce * ss;
+        ce = tmp;
+    }
+    if (j < w->n_max) { /* odd n_max: the last order */
+        pulse += w->pc[j] * cn + w->ps[j] * sn;
+        dpulse += w->ps_n[j] * cn - w->pc_n[j] * sn;
+    }
+    pulse += pulse2;
+    dpulse += dpulse2;
+    if (slope) *slope = w->k_av * (dsum - w->alpha * dpulse / w->z);
+    return w->k_av * (1.0 + sum - w->alpha * (w->pulse_constant + pulse));
+}
+
 /* k(phi, psi) = k_av [1 + k11(phi) - alpha k12(psi)]; Fourier sums by the angle-addition
  * recurrence, one sin/cos of phi (given) and of psi. If slope is not NULL, it receives
  * dk/dphi (psi = phi/z - fault_angle), which the excitation power needs. */
 static double stiffness(const GearWork *w, const Kinematics *k, double *slope) {
     double sum = 0.0, dsum = 0.0, cn = k->c1, sn = k->s1, tmp, n;
     int j;
+    if (k->has_psi) return stiffness_from_angle(w, k, slope);
     /* k11 has odd orders only (sq[j] = 0 for even n = j + 1): two recurrence steps per term */
     for (j = 0; j < w->n_max; j += 2) {
         sum += w->sq[j] * sn;
