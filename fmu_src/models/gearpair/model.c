@@ -239,8 +239,8 @@ static double mesh_phase(const GearWork *w, double t, const double *y) {
  * fault pulse is summed (alpha != 0) one sine and cosine of theta_p give both, psi's by the
  * rotation by fault_angle, phi's as (cos theta_p + i sin theta_p)^z by binary powering
  * (for few teeth, z <= TRIG_RECURRENCE_TEETH: the round-off grows with z, ~z ulp, 4e-15 at
- * z = 32 against an extended-precision sin; a chain of ~2 log2 z dependent rotations, which
- * z - 1 steps of the angle-addition recurrence would make z - 1). This
+ * z = 32 against an extended-precision sin, as with the angle-addition recurrence, whose
+ * z - 1 dependent rotations the powering cuts to ~2 log2 z). This
  * halves the calls of sin and cos per evaluation; sin(z theta_p) so formed differs from
  * sin of the rounded product z theta_p in the last bits only (it is the more accurate of the
  * two at large angles, where the product's rounding dominates). */
@@ -279,7 +279,7 @@ static void kinematics(const GearWork *w, double t, const double *y, Kinematics 
 }
 
 /* stiffness() where kinematics() formed phi's and psi's sine and cosine from theta_p's (the
- * phase from the angle, alpha != 0: the FMU's default): the same sums in fewer dependent
+ * phase from the angle, the FMU's default, with alpha != 0): the same sums in fewer dependent
  * operations, k11's odd orders in steps of 2 phi, the pulse's odd and even orders in two
  * chains in steps of 2 psi, and its derivative from the coefficients n pc, n ps. They differ
  * from stiffness()'s in the last bits (~1e-16 of k_av). The other paths keep stiffness()'s
