@@ -185,7 +185,7 @@ def _system(args: argparse.Namespace) -> int:
                             tolerance=args.tolerance, min_step=args.min_step,
                             max_step=args.max_step, format=args.format,
                             mode=args.mode, rtol=args.rtol, atol=args.atol,
-                            interpolation=args.interpolation)
+                            interpolation=args.interpolation, method=args.method)
     except runner.DivergenceError as exc:
         print(f"gearfmu system run: diverged: {exc}", file=sys.stderr)
         return EXIT_FAILED
@@ -343,6 +343,10 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--atol", type=float, metavar="TOL",
                    help="--mode me: absolute tolerance per unit of each state's nominal "
                    "(default 1e-10)")
+    r.add_argument("--method", choices=("auto", "dopri5", "dop853"), metavar="METHOD",
+                   help="--mode me: the integrator, dopri5 (Dormand-Prince 5(4)), dop853 "
+                   "(Dormand-Prince 8(5,3)) or auto (default: dop853 when --rtol < 1e-7, "
+                   "else dopri5)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--out", default="out/system", metavar="DIR")
     i = actions.add_parser("init", help="write the static equilibrium of a rig of the "

@@ -151,7 +151,7 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
         format: str = observers.DEFAULT_FORMAT, tolerance: float | None = None,
         min_step: float | None = None, max_step: float | None = None, mode: str = "cs",
         rtol: float | None = None, atol: float | None = None,
-        interpolation: str | None = None) -> RunResult:
+        interpolation: str | None = None, method: str | None = None) -> RunResult:
     """Run a system file on `engine` (gearfmu's master; libcosim's or ecos' fixed-step
     lockstep); results every `output_interval` [s] (a whole multiple of the step;
     default: the SSD's, else every step) in `format` ("parquet": <stem>.parquet, or
@@ -170,21 +170,22 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
     if format not in observers.FORMATS:
         raise SystemError_(f"unknown result format {format!r}: one of "
                            f"{', '.join(observers.FORMATS)}")
-    _check_mode(mode, engine, rtol, atol, scheme, interpolation)
+    _check_mode(mode, engine, rtol, atol, scheme, interpolation, method)
     system = read_system(path)
     try:
         return _run(system, Path(out), step, stop, scheme, plot, progress, output_interval,
                     max_steps, engine, strict, format, (tolerance, min_step, max_step), mode,
-                    rtol, atol, interpolation)
+                    rtol, atol, interpolation, method)
     finally:
         system.close()
 
 
 def _check_mode(mode: str, engine: str, rtol: float | None, atol: float | None,
-                scheme: str | None = None, interpolation: str | None = None) -> None:
-    """--mode, its tolerances and --interpolation, refused in one line before the system is
-    read."""
-    from .strong import MODES, check_tolerances
+                scheme: str | None = None, interpolation: str | None = None,
+                method: str | None = None) -> None:
+    """--mode, its tolerances and integrator, and --interpolation, refused in one line before
+    the system is read."""
+    from .strong import MODES, check_method, check_tolerances
 
     if interpolation is not None:
         if interpolation not in INTERPOLATIONS:
@@ -204,13 +205,15 @@ def _check_mode(mode: str, engine: str, rtol: float | None, atol: float | None,
         raise SystemError_(f"unknown mode {mode!r}: one of {', '.join(MODES)}")
     if mode == "cs" and (rtol is not None or atol is not None):
         raise SystemError_("--rtol and --atol are the tolerances of --mode me")
+    if mode == "cs" and method is not None:
+        raise SystemError_("--method is the integrator of --mode me")
     if mode == "me":
         if engine != "gearfmu":
             raise SystemError_(f"--mode me runs on gearfmu's engine only, not {engine}")
         if scheme is not None:
             raise SystemError_(f"--scheme {scheme} is a co-simulation's coupling scheme: "
                                "--mode me has none")
-        check_tolerances(rtol, atol)
+        check_method(method, check_tolerances(rtol, atol)[0])
 
 
 def _run(system: System, out: Path, step: float | None, stop: float | None, scheme: str | None,
@@ -219,7 +222,7 @@ def _run(system: System, out: Path, step: float | None, stop: float | None, sche
          fmt: str = observers.DEFAULT_FORMAT,
          control: tuple[float | None, ...] = (None, None, None), mode: str = "cs",
          rtol: float | None = None, atol: float | None = None,
-         interpolation: str | None = None) -> RunResult:
+         interpolation: str | None = None, method: str | None = None) -> RunResult:
     from ..simulate import SimulationError, steps_per_output
     from . import adaptive
 
@@ -285,7 +288,7 @@ def _run(system: System, out: Path, step: float | None, stop: float | None, sche
         from . import strong
 
         return strong.run(system, files, start, stop, every * step, chosen, progress,
-                          max_steps, rtol, atol, fmt)
+                          max_steps, rtol, atol, fmt, method)
     if engine != "gearfmu":
         return _other_engine(system, engine, files, step, stop, chosen, every, steps, fmt)
     master = Master(system, step, scheme, interpolation=interpolation or DEFAULT_INTERPOLATION)

@@ -5,10 +5,12 @@ The continuous states of every component are one ODE. At every evaluation of its
 side the compiled kernel (kernel/strong_kernel.c) sets time and states of every FMU, reads the
 connected outputs that depend on no input, then sets inputs and reads the feed-through outputs
 FMU after FMU in dependency order (a loop through feed-through outputs: Newton's method on the
-torn inputs), and reads the derivatives. It integrates by Dormand-Prince 5(4) with its dense
-output, watches the event indicators of all FMUs after every step, locates a crossing on the
-dense output and runs every FMU's event iteration there (and at time events and where
-fmi2CompletedIntegratorStep asks for one); the outputs are recorded on the output grid from
+torn inputs), and reads the derivatives. It integrates by Dormand-Prince 5(4) or, for tight
+tolerances, Dormand-Prince 8(5,3) (--method; Hairer, Norsett, Wanner, Solving ODEs I, 2nd ed.,
+Sec. II.10), each with its dense output, watches the event indicators of all FMUs after every
+step (DOP853: at its stages too), locates a crossing on the dense output and runs every FMU's
+event iteration there (and at time events and where fmi2CompletedIntegratorStep asks for
+one); the outputs are recorded on the output grid from
 the dense output, the rows a co-simulation run records (`Master.recorded`'s order).
 
 This module builds the kernel's tables over the host layer's Model Exchange instances,
@@ -54,6 +56,15 @@ DEFAULT_MODE = "cs"
 #: (docs/cosimulation.md, "Strong coupling of Model Exchange FMUs").
 DEFAULT_RTOL = 1e-10
 DEFAULT_ATOL = 1e-10
+#: The integrators of --mode me (strong_kernel.c's `methods`, in its order) and `auto`, which
+#: takes DOP853 when rtol < AUTO_DOP853_BELOW: its twelve stages per step pay off once the
+#: tolerance is tight enough that its eighth order takes steps several times dopri5's
+#: (docs/cosimulation.md, "Speed at equal accuracy").
+METHODS = ("dopri5", "dop853")
+DEFAULT_METHOD = "auto"
+AUTO_DOP853_BELOW = 1e-7
+INTEGRATORS = {"dopri5": "Dormand-Prince 5(4), dense output, located events",
+               "dop853": "Dormand-Prince 8(5,3), dense output, located events"}
 #: Event location: the crossing is bracketed to this time [s].
 EVENT_TOL = 1e-12
 #: Smallest step before the run is given up [s].
@@ -116,7 +127,8 @@ class StrongSystem(ctypes.Structure):
         ("h", _d), ("event_tol", _d), ("t", _d), ("t_start", _d), ("interval", _d),
         ("next_row", _ll), ("max_steps", _ll), ("x", _p), ("x_new", _p), ("x_probe", _p),
         ("stage", _p), ("k", _p), ("z", _p), ("z_new", _p), ("z_probe", _p), ("z_low", _p),
-        ("z_mid", _p), ("out_before", _p),
+        ("z_mid", _p), ("out_before", _p), ("method", _i), ("dense_ready", _i), ("dense", _p),
+        ("cut", _d),
         ("restart", _i), ("next_time_event", _d), ("n_rhs", _ll), ("n_steps", _ll),
         ("n_rejected", _ll), ("n_state_events", _ll), ("n_time_events", _ll),
         ("n_step_events", _ll), ("n_external_events", _ll), ("n_passes", _ll),
@@ -175,6 +187,17 @@ def check_tolerances(rtol: float | None, atol: float | None) -> tuple[float, flo
     return float(rtol), float(atol)
 
 
+def check_method(method: str | None, rtol: float) -> str:
+    """The integrator `method` ("auto", "dopri5", "dop853"; None: "auto") names at the
+    relative tolerance rtol, or SystemError_ in one line."""
+    method = DEFAULT_METHOD if method is None else method
+    if method == "auto":
+        return "dop853" if rtol < AUTO_DOP853_BELOW else "dopri5"
+    if method not in METHODS:
+        raise SystemError_(f"--method {method!r}: one of auto, {', '.join(METHODS)}")
+    return method
+
+
 @dataclass
 class _Component:
     name: str
@@ -193,8 +216,9 @@ class Coupled:
     """The Model Exchange FMUs of a System as one ODE on the strong kernel."""
 
     def __init__(self, system: System, rtol: float, atol: float, interval: float,
-                 max_steps: int) -> None:
+                 max_steps: int, method: str | None = None) -> None:
         self.system, self.rtol, self.atol = system, rtol, atol
+        self.method = check_method(method, rtol)
         self._lib = library()  # compiled on first use: a missing compiler fails here
         self._unzipped: list = []
         self.components: dict[str, _Component] = {}
@@ -491,7 +515,9 @@ class Coupled:
         k.x = self._x.ctypes.data
         for name in ("x_new", "x_probe", "stage"):
             setattr(k, name, array(np.zeros(max(n_x, 1)), np.float64))
-        k.k = array(np.zeros(7 * max(n_x, 1)), np.float64)
+        k.method = METHODS.index(self.method)
+        k.k = array(np.zeros((16 if self.method == "dop853" else 7) * max(n_x, 1)), np.float64)
+        k.dense = array(np.zeros(7 * max(n_x, 1)), np.float64)
         for name in ("z", "z_new", "z_probe", "z_low", "z_mid"):
             setattr(k, name, array(np.zeros(max(n_z, 1)), np.float64))
         k.out_before = array(np.zeros(max(len(flat), 1)), np.float64)
@@ -701,14 +727,14 @@ class Coupled:
 
 def run(system: System, files: list[Path], start: float, stop: float, interval: float,
         chosen: tuple[str, ...], progress: bool, max_steps: int, rtol: float | None,
-        atol: float | None, fmt: str = "parquet"):
+        atol: float | None, fmt: str = "parquet", method: str | None = None):
     """The --mode me run of gearfmu.drivetrain.runner.run: result rows every `interval` from
     `start` and one at `stop` (also off that grid), the JSON summary, the plot; a
     RunResult. The observers (gearfmu.drivetrain.observers) write the results as for a
     co-simulation run."""
     rtol, atol = check_tolerances(rtol, atol)
     began = time.perf_counter()
-    coupled = Coupled(system, rtol, atol, interval, max_steps)
+    coupled = Coupled(system, rtol, atol, interval, max_steps, method)
     try:
         return _advance(coupled, system, files, start, stop, interval, chosen, progress,
                         began, fmt)
@@ -766,7 +792,7 @@ def _advance(coupled: Coupled, system: System, files: list[Path], start: float, 
     units = {str(p): coupled.components[p.component].units.get(p.variable) for p in ports}
     summary = {
         "system": system.name, "file": str(system.path), "mode": "me",
-        "integrator": "Dormand-Prince 5(4), dense output, located events",
+        "integrator": INTEGRATORS[coupled.method], "method": coupled.method,
         "rtol": coupled.rtol, "atol": coupled.atol, "output_interval_s": interval,
         "stop_s": coupled.time, **stats, "wall_time_s": wall, "error": error, "units": units,
         "discrete": statistics.summary(), "crossings": coupled.crossings(),

@@ -431,3 +431,35 @@ def test_one_extraction_folder_or_one_per_fmu_give_the_same_rows(tmp_path, monke
     assert list(shared.signals) == list(apart.signals)
     for name, values in shared.signals.items():
         assert np.array_equal(values, apart.signals[name]), name
+
+
+# ---- both integrators (strong.METHODS): the runs above take `auto`, DOP853 at rtol 1e-10;
+# dopri5 by name meets the same assertions (docs/cosimulation.md, "Speed at equal accuracy")
+def test_the_default_integrator_is_dop853_at_tight_tolerances(soft, stiff):
+    for run in (soft[0], stiff[0]):
+        summary = json.loads(run.summary.read_text())
+        assert summary["method"] == "dop853" and "8(5,3)" in summary["integrator"]
+
+
+def test_dopri5_meets_the_same_assertions(soft, soft_folder, stiff, tmp_path):
+    first, ref = soft
+    run = runner.run(soft_folder, tmp_path / "soft5", mode="me", progress=False,
+                     plot=("gear.x",), method="dopri5")
+    assert json.loads(run.summary.read_text())["method"] == "dopri5"
+    x_ref = ref.signals["gear_x"]
+    assert np.max(np.abs(run.signals["gear.x"] - x_ref)) < 1e-6 * np.ptp(x_ref)
+    expected = np.array([t for t, before, after in ref.switches
+                         if before.contact != after.contact])
+    found = contact_crossings(run)
+    assert len(found) == len(expected)
+    assert np.max(np.abs(found - expected)) < 1e-7
+    assert np.max(np.abs(found - contact_crossings(first))) < 1e-7  # and DOP853's
+    stiff_run, stiff_ref, switches = stiff
+    folder = stiff_run.summary.parents[1] / "system_examples" / "stiff_rig"  # the fixture's
+    run = runner.run(folder, tmp_path / "stiff5", mode="me", progress=False, plot=("gear.x",),
+                     method="dopri5")
+    x_ref = stiff_ref["gear_x"]
+    assert np.max(np.abs(run.signals["gear.x"] - x_ref)) / np.ptp(x_ref) < 1e-6
+    found = contact_crossings(run)
+    assert len(found) == len(switches) >= 2
+    assert np.max(np.abs(found - np.array(switches))) < 1e-8

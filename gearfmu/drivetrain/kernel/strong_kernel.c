@@ -2,7 +2,8 @@
  * (`gearfmu system run --mode me`,
  * docs/cosimulation.md, "Strong coupling of Model Exchange FMUs"): the continuous states of
  * every FMU in one ODE, integrated by an embedded Runge-Kutta pair (Dormand-Prince 5(4) with
- * its fourth-order dense output), the connections solved at every evaluation (in dependency
+ * its fourth-order dense output, or Dormand-Prince 8(5,3) with its seventh-order one for tight
+ * tolerances: sk_system.method, the table `methods`), the connections solved at every evaluation (in dependency
  * order; a loop through feed-through outputs by Newton's method on its torn inputs), the
  * event indicators of all FMUs watched after every step and their crossings located on the
  * dense output, the FMUs' event iteration at every event.
@@ -96,9 +97,14 @@ typedef struct {
     double t, t_start, interval;
     long long next_row; /* the next row is at t_start + next_row * interval */
     long long max_steps;
-    double *x, *x_new, *x_probe, *stage, *k; /* k: 7 * n_x */
+    double *x, *x_new, *x_probe, *stage, *k; /* k: 7 (dopri5) or 16 (dop853) * n_x */
     double *z, *z_new, *z_probe, *z_low, *z_mid; /* n_z */
     double *out_before; /* as many as the connected outputs */
+    int method;      /* SK_DOPRI5 or SK_DOP853 (the table `methods`) */
+    int dense_ready; /* dop853: the dense output of the last step computed (3 more stages) */
+    double *dense;   /* dop853: its 7 coefficient vectors (7 * n_x) */
+    double cut;      /* dop853: > 0 when the step is rejected for a crossing seen only at a
+                      * stage, the factor of the next try (0: none) */
     int restart;
     double next_time_event; /* INFINITY: none */
     /* ---- statistics ---- */
@@ -362,7 +368,7 @@ static int event_iteration(sk_system *s, int entered) {
     return SK_OK;
 }
 
-/* ---- Dormand-Prince 5(4) ---- */
+/* ---- Dormand-Prince 5(4) (Hairer, Norsett & Wanner, Solving ODEs I, 2nd ed., Sec. II.5) ---- */
 static const double C2 = 1.0 / 5, C3 = 3.0 / 10, C4 = 4.0 / 5, C5 = 8.0 / 9;
 static const double A21 = 1.0 / 5;
 static const double A31 = 3.0 / 40, A32 = 9.0 / 40;
@@ -384,7 +390,7 @@ static const double D1 = -12715105075.0 / 11282082432.0, D3 = 87487479700.0 / 32
 #define K(i) (s->k + (size_t)(i) * (size_t)s->n_x)
 
 /* x_probe = x(t + theta h) on the accepted step from x to x_new (k1..k7 of that step) */
-static void interpolate(sk_system *s, double h, double theta) {
+static int dopri5_interpolate(sk_system *s, double h, double theta) {
     double u = 1.0 - theta;
     for (int i = 0; i < s->n_x; i++) {
         double y0 = s->x[i], dy = s->x_new[i] - y0;
@@ -394,11 +400,12 @@ static void interpolate(sk_system *s, double h, double theta) {
                          D6 * K(5)[i] + D7 * K(6)[i]);
         s->x_probe[i] = y0 + theta * (dy + u * (b + theta * (r4 + u * r5)));
     }
+    return SK_OK;
 }
 
 /* One Dormand-Prince step of h from (t, x) with K(0) = f(t, x): x_new, K(6) = f(t+h, x_new),
  * z_new = the indicators there; the error norm in *err. */
-static int dopri_step(sk_system *s, double h, double *err) {
+static int dopri5_step(sk_system *s, double h, double *err) {
     int n = s->n_x, code;
     double t = s->t, *y = s->x, *w = s->stage;
     for (int i = 0; i < n; i++) w[i] = y[i] + h * A21 * K(0)[i];
@@ -432,6 +439,221 @@ static int dopri_step(sk_system *s, double h, double *err) {
 
 /* An indicator crosses between a and b: FMI's event is a change from > 0 to <= 0 or back. */
 static int crossed(double a, double b) { return (a > 0.0) != (b > 0.0); }
+
+/* ---- Dormand-Prince 8(5,3) (Hairer, Norsett & Wanner, Solving ODEs I, 2nd ed., Sec. II.10,
+ * and their code DOP853): twelve stages of order 8, an error estimate combining the embedded
+ * fifth- and third-order solutions, a dense output of order 7 from three more stages, computed
+ * only when the step is interpolated (a crossing located in it, an output row inside it). The
+ * stages K(0) .. K(11), K(12) = f(t+h, x_new), the dense output's stages K(13) .. K(15). ---- */
+#define DOP853_STAGES 16
+static const double DOP853_C[DOP853_STAGES] = {
+    0.0, 0.526001519587677318785587544488e-1, 0.789002279381515978178381316732e-1,
+    0.118350341907227396726757197510, 0.281649658092772603273242802490, 1.0 / 3.0, 0.25,
+    4.0 / 13.0, 127.0 / 195.0, 0.6, 6.0 / 7.0, 1.0, 1.0, 0.1, 0.2, 7.0 / 9.0};
+/* a_ij by row (row 12: the weights b_j of the eighth-order solution) */
+static const double DOP853_A[DOP853_STAGES][DOP853_STAGES - 1] = {
+    {0},
+    {5.26001519587677318785587544488e-2},
+    {1.97250569845378994544595329183e-2, 5.91751709536136983633785987549e-2},
+    {2.95875854768068491816892993775e-2, 0.0, 8.87627564304205475450678981324e-2},
+    {2.41365134159266685502369798665e-1, 0.0, -8.84549479328286085344864962717e-1,
+     9.24834003261792003115737966543e-1},
+    {3.7037037037037037037037037037e-2, 0.0, 0.0, 1.70828608729473871279604482173e-1,
+     1.25467687566822425016691814123e-1},
+    {3.7109375e-2, 0.0, 0.0, 1.70252211019544039314978060272e-1,
+     6.02165389804559606850219397283e-2, -1.7578125e-2},
+    {3.70920001185047927108779319836e-2, 0.0, 0.0, 1.70383925712239993810214054705e-1,
+     1.07262030446373284651809199168e-1, -1.53194377486244017527936158236e-2,
+     8.27378916381402288758473766002e-3},
+    {6.24110958716075717114429577812e-1, 0.0, 0.0, -3.36089262944694129406857109825,
+     -8.68219346841726006818189891453e-1, 2.75920996994467083049415600797e1,
+     2.01540675504778934086186788979e1, -4.34898841810699588477366255144e1},
+    {4.77662536438264365890433908527e-1, 0.0, 0.0, -2.48811461997166764192642586468,
+     -5.90290826836842996371446475743e-1, 2.12300514481811942347288949897e1,
+     1.52792336328824235832596922938e1, -3.32882109689848629194453265587e1,
+     -2.03312017085086261358222928593e-2},
+    {-9.3714243008598732571704021658e-1, 0.0, 0.0, 5.18637242884406370830023853209,
+     1.09143734899672957818500254654, -8.14978701074692612513997267357,
+     -1.85200656599969598641566180701e1, 2.27394870993505042818970056734e1,
+     2.49360555267965238987089396762, -3.0467644718982195003823669022},
+    {2.27331014751653820792359768449, 0.0, 0.0, -1.05344954667372501984066689879e1,
+     -2.00087205822486249909675718444, -1.79589318631187989172765950534e1,
+     2.79488845294199600508499808837e1, -2.85899827713502369474065508674,
+     -8.87285693353062954433549289258, 1.23605671757943030647266201528e1,
+     6.43392746015763530355970484046e-1},
+    {5.42937341165687622380535766363e-2, 0.0, 0.0, 0.0, 0.0, 4.45031289275240888144113950566,
+     1.89151789931450038304281599044, -5.8012039600105847814672114227,
+     3.1116436695781989440891606237e-1, -1.52160949662516078556178806805e-1,
+     2.01365400804030348374776537501e-1, 4.47106157277725905176885569043e-2},
+    {5.61675022830479523392909219681e-2, 0.0, 0.0, 0.0, 0.0, 0.0,
+     2.53500210216624811088794765333e-1, -2.46239037470802489917441475441e-1,
+     -1.24191423263816360469010140626e-1, 1.5329179827876569731206322685e-1,
+     8.20105229563468988491666602057e-3, 7.56789766054569976138603589584e-3, -8.298e-3},
+    {3.18346481635021405060768473261e-2, 0.0, 0.0, 0.0, 0.0, 2.83009096723667755288322961402e-2,
+     5.35419883074385676223797384372e-2, -5.49237485713909884646569340306e-2, 0.0, 0.0,
+     -1.08347328697249322858509316994e-4, 3.82571090835658412954920192323e-4,
+     -3.40465008687404560802977114492e-4, 1.41312443674632500278074618366e-1},
+    {-4.28896301583791923408573538692e-1, 0.0, 0.0, 0.0, 0.0, -4.69762141536116384314449447206,
+     7.68342119606259904184240953878, 4.06898981839711007970213554331,
+     3.56727187455281109270669543021e-1, 0.0, 0.0, 0.0, -1.39902416515901462129418009734e-3,
+     2.9475147891527723389556272149, -9.15095847217987001081870187138}};
+/* the fifth-order error estimate (weights against K(0) .. K(11)) */
+static const double DOP853_E5[12] = {
+    0.1312004499419488073250102996e-1, 0.0, 0.0, 0.0, 0.0, -0.1225156446376204440720569753e1,
+    -0.4957589496572501915214079952, 0.1664377182454986536961530415e1,
+    -0.3503288487499736816886487290, 0.3341791187130174790297318841,
+    0.8192320648511571246570742613e-1, -0.2235530786388629525884427845e-1};
+/* the third-order one: the eighth-order weights b_j minus these at K(0), K(8), K(11) */
+static const double DOP853_BHH[3] = {0.244094488188976377952755905512,
+                                     0.733846688281611857341361741547,
+                                     0.220588235294117647058823529412e-1};
+/* the dense output's coefficient vectors 4 .. 7 (weights against K(0) .. K(15)) */
+static const double DOP853_D[4][DOP853_STAGES] = {
+    {-0.84289382761090128651353491142e1, 0.0, 0.0, 0.0, 0.0, 0.56671495351937776962531783590,
+     -0.30689499459498916912797304727e1, 0.23846676565120698287728149680e1,
+     0.21170345824450282767155149946e1, -0.87139158377797299206789907490,
+     0.22404374302607882758541771650e1, 0.63157877876946881815570249290,
+     -0.88990336451333310820698117400e-1, 0.18148505520854727256656404962e2,
+     -0.91946323924783554000451984436e1, -0.44360363875948939664310572000e1},
+    {0.10427508642579134603413151009e2, 0.0, 0.0, 0.0, 0.0, 0.24228349177525818288430175319e3,
+     0.16520045171727028198505394887e3, -0.37454675472269020279518312152e3,
+     -0.22113666853125306036270938578e2, 0.77334326684722638389603898808e1,
+     -0.30674084731089398182061213626e2, -0.93321305264302278729567221706e1,
+     0.15697238121770843886131091075e2, -0.31139403219565177677282850411e2,
+     -0.93529243588444783865713862664e1, 0.35816841486394083752465898540e2},
+    {0.19985053242002433820987653617e2, 0.0, 0.0, 0.0, 0.0, -0.38703730874935176555105901742e3,
+     -0.18917813819516756882830838328e3, 0.52780815920542364900561016686e3,
+     -0.11573902539959630126141871134e2, 0.68812326946963000169666922661e1,
+     -0.10006050966910838403183860980e1, 0.77771377980534432092869265740,
+     -0.27782057523535084065932004339e1, -0.60196695231264120758267380846e2,
+     0.84320405506677161018159903784e2, 0.11992291136182789328035130030e2},
+    {-0.25693933462703749003312586129e2, 0.0, 0.0, 0.0, 0.0, -0.15418974869023643374053993627e3,
+     -0.23152937917604549567536039109e3, 0.35763911791061412378285349910e3,
+     0.93405324183624310003907691704e2, -0.37458323136451633156875139351e2,
+     0.10409964950896230045147246184e3, 0.29840293426660503123344363579e2,
+     -0.43533456590011143754432175058e2, 0.96324553959188282948394950600e2,
+     -0.39177261675615439165231486172e2, -0.14972683625798562581422125276e3}};
+
+/* w = x + h * sum_j a_ij K(j) for stage i, then K(i) = f(t + c_i h, w) */
+static int dop853_stage(sk_system *s, double h, int i, double *z) {
+    const double *a = DOP853_A[i];
+    double *w = s->stage;
+    for (int r = 0; r < s->n_x; r++) {
+        double sum = 0.0;
+        for (int j = 0; j < i; j++)
+            if (a[j] != 0.0) sum += a[j] * K(j)[r];
+        w[r] = s->x[r] + h * sum;
+    }
+    return evaluate(s, s->t + DOP853_C[i] * h, w, K(i), z);
+}
+
+/* One DOP853 step of h from (t, x) with K(0) = f(t, x): x_new, K(12) = f(t+h, x_new), z_new;
+ * the error norm in *err: Hairer's err5^2 / sqrt(err5^2 + 0.01 err3^2), which is of order 8
+ * in h (the fifth-order estimate, damped where the third-order one is large). */
+static int dop853_step(sk_system *s, double h, double *err) {
+    int n = s->n_x, code;
+    s->dense_ready = 0;
+    s->cut = 0.0;
+    /* the indicators at every stage too (no more FMU calls than a cheap read): an indicator
+     * that crosses and recrosses within a long step is not seen at its ends; z_mid[i]: the
+     * earliest c of a stage where indicator i had crossed */
+    double *first = s->z_mid;
+    for (int i = 0; i < s->n_z; i++) first[i] = 2.0;
+    for (int i = 1; i < 12; i++) {
+        if ((code = dop853_stage(s, h, i, s->z_probe))) return code;
+        for (int j = 0; j < s->n_z; j++)
+            if (crossed(s->z[j], s->z_probe[j]) && DOP853_C[i] < first[j])
+                first[j] = DOP853_C[i];
+    }
+    /* the solution: the stage of row 12 (c = 1), its value x_new */
+    const double *b = DOP853_A[12];
+    for (int r = 0; r < n; r++) {
+        double sum = 0.0;
+        for (int j = 0; j < 12; j++)
+            if (b[j] != 0.0) sum += b[j] * K(j)[r];
+        s->x_new[r] = s->x[r] + h * sum;
+    }
+    if ((code = evaluate(s, s->t + h, s->x_new, K(12), s->z_new))) return code;
+    /* a crossing at a stage but not at the end (there, it recrossed): the step retried to end
+     * near that stage, where the crossing is seen and located (unless the step is already
+     * within 1e3 event tolerances: then it is taken as the ends say) */
+    for (int j = 0; j < s->n_z; j++)
+        if (first[j] < 1.0 && !crossed(s->z[j], s->z_new[j]) && h > 1e3 * s->event_tol) {
+            double c = fmax(first[j], 0.05);
+            if (s->cut == 0.0 || c < s->cut) s->cut = c;
+        }
+    double err5 = 0.0, err3 = 0.0;
+    for (int r = 0; r < n; r++) {
+        double e5 = 0.0, e3 = 0.0;
+        for (int j = 0; j < 12; j++) {
+            e5 += DOP853_E5[j] * K(j)[r];
+            e3 += b[j] * K(j)[r];
+        }
+        e3 -= DOP853_BHH[0] * K(0)[r] + DOP853_BHH[1] * K(8)[r] + DOP853_BHH[2] * K(11)[r];
+        double scale = s->atol[r] + s->rtol * fmax(fabs(s->x[r]), fabs(s->x_new[r]));
+        err5 += (e5 / scale) * (e5 / scale);
+        err3 += (e3 / scale) * (e3 / scale);
+    }
+    double denominator = err5 + 0.01 * err3;
+    if (!(denominator > 0.0)) denominator = 1.0;
+    *err = n ? fabs(h) * err5 / sqrt(n * denominator) : 0.0;
+    return SK_OK;
+}
+
+/* x_probe = x(t + theta h) on the accepted step by the seventh-order dense output (its three
+ * stages evaluated on the first call for the step); at the step's end x_new itself. */
+static int dop853_interpolate(sk_system *s, double h, double theta) {
+    int n = s->n_x, code;
+    if (theta >= 1.0 - 1e-12) { /* the end (within round-off of a row time): no extra stages */
+        memcpy(s->x_probe, s->x_new, sizeof(double) * (size_t)n);
+        return SK_OK;
+    }
+    double *d = s->dense; /* d[q * n + r]: coefficient q + 2 of Hairer's contd8 */
+    if (!s->dense_ready) {
+        for (int i = 13; i < DOP853_STAGES; i++)
+            if ((code = dop853_stage(s, h, i, NULL))) return code;
+        for (int r = 0; r < n; r++) {
+            double dy = s->x_new[r] - s->x[r], bspl = h * K(0)[r] - dy;
+            d[r] = dy;
+            d[n + r] = bspl;
+            d[2 * n + r] = dy - h * K(12)[r] - bspl;
+            for (int q = 0; q < 4; q++) {
+                double sum = 0.0;
+                for (int j = 0; j < DOP853_STAGES; j++)
+                    if (DOP853_D[q][j] != 0.0) sum += DOP853_D[q][j] * K(j)[r];
+                d[(3 + q) * n + r] = h * sum;
+            }
+        }
+        s->dense_ready = 1;
+    }
+    double u = 1.0 - theta;
+    for (int r = 0; r < n; r++) {
+        double inner = d[3 * n + r] + theta * (d[4 * n + r] + u * (d[5 * n + r] + theta *
+                                                                   d[6 * n + r]));
+        s->x_probe[r] = s->x[r] + theta * (d[r] + u * (d[n + r] + theta * (d[2 * n + r] +
+                                                                          u * inner)));
+    }
+    return SK_OK;
+}
+
+/* The integrators: a step, its dense output, where it keeps f(t+h, x_new), and its step-size
+ * control h_new = h * clamp(0.9 err^exponent, fac_min, fac_max) (Hairer's: 1/5 and [0.2, 5]
+ * for dopri5 as before, 1/8 and [1/3, 6] for DOP853). */
+enum sk_method_id { SK_DOPRI5 = 0, SK_DOP853 = 1 };
+typedef struct {
+    int (*step)(sk_system *s, double h, double *err);
+    int (*interpolate)(sk_system *s, double h, double theta);
+    int last;
+    double exponent, fac_min, fac_max;
+} sk_method;
+static const sk_method methods[] = {
+    {dopri5_step, dopri5_interpolate, 6, -0.2, 0.2, 5.0},
+    {dop853_step, dop853_interpolate, 12, -0.125, 1.0 / 3.0, 6.0}};
+
+static int interpolate(sk_system *s, double h, double theta) {
+    return methods[s->method].interpolate(s, h, theta);
+}
+
 
 /* Record one row at time t_row of the states in x_probe: the connections solved there and
  * every recorded output read. */
@@ -479,7 +701,7 @@ static int record_rows(sk_system *s, double h, double t_end, double *rows, long 
         double tr = row_time(s, s->next_row);
         /* a row within round-off after the step's end is taken from this step */
         if (tr > t_end + 1e-12 * fmax(1.0, fabs(t_end))) break;
-        interpolate(s, h, (tr - s->t) / h);
+        if ((code = interpolate(s, h, (tr - s->t) / h))) return code;
         if ((code = record(s, tr, rows + (size_t)(*written) * (size_t)s->row_length)))
             return code;
         (*written)++;
@@ -541,7 +763,7 @@ static int locate(sk_system *s, double h, double *theta_event) {
         double margin = 0.01 * (hi - lo);
         if (theta <= lo + margin) theta = lo + margin;
         if (theta >= hi - margin) theta = hi - margin;
-        interpolate(s, h, theta);
+        if ((code = interpolate(s, h, theta))) return code;
         if ((code = evaluate(s, s->t + theta * h, s->x_probe, NULL, zm))) return code;
         if (any_crossed(s, z_lo, zm)) {
             hi = theta;
@@ -557,15 +779,15 @@ static int locate(sk_system *s, double h, double *theta_event) {
             weight_lo = 1.0;
         }
     }
-    interpolate(s, h, hi);
     *theta_event = hi;
-    return SK_OK;
+    return interpolate(s, h, hi);
 }
 
 /* Integrate to t_stop (exactly) or until max_rows rows are written (*written). */
 SK_EXPORT int sk_advance(sk_system *s, double t_stop, double *rows, long long max_rows,
                          long long *written) {
     int code, enter;
+    const sk_method *m = &methods[s->method];
     *written = 0;
     s->fail_code = SK_OK;
     /* h_max <= interval: a step writes at most two rows */
@@ -589,10 +811,12 @@ SK_EXPORT int sk_advance(sk_system *s, double t_stop, double *rows, long long ma
             continue;
         }
         double err;
-        if ((code = dopri_step(s, h, &err))) return code;
-        if (!(err <= 1.0)) { /* rejected (also a NaN error) */
+        if ((code = m->step(s, h, &err))) return code;
+        if (!(err <= 1.0) || s->cut > 0.0) { /* rejected (also a NaN error) */
             s->n_rejected++;
-            double fac = isfinite(err) ? fmax(0.2, 0.9 * pow(err, -0.2)) : 0.2;
+            double fac = isfinite(err) ? fmax(m->fac_min, 0.9 * pow(err, m->exponent))
+                                       : m->fac_min;
+            if (s->cut > 0.0) fac = err <= 1.0 ? s->cut : fmin(s->cut, fac);
             s->h = h * fac;
             if (s->h < s->h_min) {
                 s->fail_value = s->h;
@@ -601,14 +825,15 @@ SK_EXPORT int sk_advance(sk_system *s, double t_stop, double *rows, long long ma
             continue;
         }
         s->n_steps++;
-        double grow = err > 0.0 ? fmin(5.0, fmax(0.2, 0.9 * pow(err, -0.2))) : 5.0;
+        double grow = err > 0.0 ? fmin(m->fac_max, fmax(m->fac_min, 0.9 * pow(err, m->exponent)))
+                                : m->fac_max;
         if (any_crossed(s, s->z, s->z_new)) {
             double theta;
             if ((code = locate(s, h, &theta))) return code;
             double t_event = s->t + theta * h;
             /* rows before the event: the modes before it */
             if ((code = record_rows(s, h, t_event, rows, max_rows, written))) return code;
-            interpolate(s, h, theta);
+            if ((code = interpolate(s, h, theta))) return code;
             memcpy(s->x_new, s->x_probe, sizeof(double) * (size_t)s->n_x);
             if ((code = evaluate(s, t_event, s->x_new, NULL, s->z_new))) return code;
             if ((code = completed_step(s, &enter))) return code;
@@ -625,7 +850,7 @@ SK_EXPORT int sk_advance(sk_system *s, double t_stop, double *rows, long long ma
         if ((code = record_rows(s, h, t_new, rows, max_rows, written))) return code;
         s->t = t_new;
         memcpy(s->x, s->x_new, sizeof(double) * (size_t)s->n_x);
-        memcpy(K(0), K(6), sizeof(double) * (size_t)s->n_x); /* first same as last */
+        memcpy(K(0), K(m->last), sizeof(double) * (size_t)s->n_x); /* first same as last */
         memcpy(s->z, s->z_new, sizeof(double) * (size_t)s->n_z);
         if (!lands || !(h < s->h)) s->h = h * grow; /* a step cut to land keeps s->h */
         if (enter || (lands && end == s->next_time_event)) {
@@ -692,7 +917,7 @@ SK_EXPORT int sk_offsets(size_t *out) {
     OFF(row_length); OFF(rtol); OFF(atol); OFF(h_max); OFF(h_min); OFF(h); OFF(event_tol);
     OFF(t); OFF(t_start); OFF(interval); OFF(next_row); OFF(max_steps); OFF(x); OFF(x_new);
     OFF(x_probe); OFF(stage); OFF(k); OFF(z); OFF(z_new); OFF(z_probe); OFF(z_low);
-    OFF(z_mid); OFF(out_before);
+    OFF(z_mid); OFF(out_before); OFF(method); OFF(dense_ready); OFF(dense); OFF(cut);
     OFF(restart); OFF(next_time_event); OFF(n_rhs); OFF(n_steps); OFF(n_rejected);
     OFF(n_state_events); OFF(n_time_events); OFF(n_step_events); OFF(n_external_events);
     OFF(n_passes); OFF(n_newton); OFF(log_capacity); OFF(n_log); OFF(log_time); OFF(log_fmu);
