@@ -4,7 +4,8 @@ run, at equal accuracy (docs/cosimulation.md, "Strong coupling of Model Exchange
 For each rig (the soft impacting rig cases.SOFT_IMPACTING_RIG, 2e6 N m/rad, over 0.35 s; the
 stiff rig, 2e7 N m/rad, over 0.1 s) a tight oracle is computed first: the reference at rtol
 1e-12 with its step bounded by 2e-5 s (unbounded, DOP853 steps over the stiff rig's 110 µs
-contact loss at 16.3 ms). Then `--mode me` at several rtol (atol = rtol) and the reference
+contact loss at 16.3 ms). Then `--mode me` with each integrator (--method dopri5 and dop853,
+the same rtol ladder) at several rtol (atol = rtol) and the reference
 (DOP853) at several rtol, its step unbounded and bounded by 1e-4 or 5e-5 s (its best
 configurations: unbounded, its error is that of stepped-over switches), each over the same
 span [0, stop] and judged by the same criterion: max |x − x_oracle| / peak-to-peak of
@@ -85,14 +86,15 @@ def reference_run(rig, stop: float, t: np.ndarray, rtol: float, max_step: float
             done.trajectory.n_rhs)
 
 
-def me_run(folder: Path, stop: float, rtol: float) -> tuple[float, float, np.ndarray, int]:
+def me_run(folder: Path, stop: float, rtol: float, method: str
+           ) -> tuple[float, float, np.ndarray, int]:
     """(set-up, simulation [s], x, RHS evaluations) of the --mode me simulation, the rows in
     memory (the module docstring says what is which)."""
     from gearfmu.drivetrain import ssp, strong
 
     began = time.perf_counter()
     system = ssp.read_system(folder)
-    coupled = strong.Coupled(system, rtol, rtol, GRID, 10**8)
+    coupled = strong.Coupled(system, rtol, rtol, GRID, 10**8, method)
     try:
         ready = time.perf_counter()
         rows = [coupled.start()[None, :]]
@@ -127,7 +129,8 @@ def versus(run: Run, others: list[Run], me: bool) -> str:
     if me:
         text = (f"ME {by_sim.simulation / run.simulation:.0f}x sim ({by_sim.label}), "
                 f"{by_total.total / run.total:.0f}x set-up incl. ({by_total.label}), "
-                f"{by_total.total / run.whole:.0f}x as runner.run")
+                f"{by_total.total / run.whole:.0f}x as runner.run, "
+                f"{by_sim.rhs / run.rhs:.1f}x fewer RHS")
     else:
         text = (f"ME {run.simulation / by_sim.simulation:.0f}x sim ({by_sim.label}), "
                 f"{run.total / by_total.total:.0f}x set-up incl. ({by_total.label})")
@@ -177,17 +180,19 @@ def main() -> None:
                 error = float(np.max(np.abs(x - x_oracle)) / scale)
                 label = f"reference {rtol:g}" + (f" h<={bound:g}" if bound < math.inf else "")
                 refs.append(Run(label, setup, sim, rhs, error))
-            for rtol in me_rtols:
-                setup, sim, x, rhs = best(args.repeat, functools.partial(me_run, folder, stop,
-                                                                         rtol))
-                wholes = []
-                for _ in range(args.repeat):
-                    began = time.perf_counter()
-                    runner.run(folder, Path(tmp) / "out", mode="me", rtol=rtol, atol=rtol,
-                               progress=False, plot=("gear.x",))
-                    wholes.append(time.perf_counter() - began)
-                error = float(np.max(np.abs(x - x_oracle)) / scale)
-                mes.append(Run(f"--mode me {rtol:g}", setup, sim, rhs, error, min(wholes)))
+            for method in ("dopri5", "dop853"):
+                for rtol in me_rtols:
+                    setup, sim, x, rhs = best(args.repeat, functools.partial(
+                        me_run, folder, stop, rtol, method))
+                    wholes = []
+                    for _ in range(args.repeat):
+                        began = time.perf_counter()
+                        runner.run(folder, Path(tmp) / "out", mode="me", rtol=rtol, atol=rtol,
+                                   progress=False, plot=("gear.x",), method=method)
+                        wholes.append(time.perf_counter() - began)
+                    error = float(np.max(np.abs(x - x_oracle)) / scale)
+                    mes.append(Run(f"me {method} {rtol:g}", setup, sim, rhs, error,
+                                   min(wholes)))
             for run in refs:
                 print(f"{run.label:<26}{run.setup:>11.3f}{run.simulation:>9.3f}"
                       f"{run.total:>10.3f}{run.rhs:>10}{run.error:>13.2e}  "

@@ -162,3 +162,17 @@ def test_auto_picks_dop853_below_1e_7(rtol, method, picked):
 def test_an_unknown_method_is_one_line():
     with pytest.raises(SystemError_, match="--method 'rk4': one of auto, dopri5, dop853"):
         strong.check_method("rk4", 1e-8)
+
+
+def test_method_with_mode_cs_or_unknown_is_one_line_exit_2(tmp_path, capsys):
+    from gearfmu.cli import main
+    from gearfmu.drivetrain import runner
+
+    for option in (["--mode", "cs", "--method", "dop853"], ["--mode", "me", "--method", "rk4"]):
+        code = main(["system", "run", str(tmp_path / "no_such_rig"), "--quiet", "--out",
+                     str(tmp_path / "out"), *option])
+        err = capsys.readouterr().err.strip()
+        assert code == 2 and "--method" in err.splitlines()[-1], err
+        assert not (tmp_path / "out").exists()  # refused before the system is read
+    with pytest.raises(SystemError_, match="--method"):
+        runner.run("no_such_rig", "out", mode="me", method="rk45")
