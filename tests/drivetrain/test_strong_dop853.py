@@ -7,7 +7,7 @@ theta_a = 0, so J theta'' = -k (theta + theta_offset) - c omega - T_set, a dampe
 With the error control switched off (rtol = 1e300 in the kernel's table) every step is the
 largest, h = h_max: the order of the method shows as the slope of the error against h, at the
 steps' ends (the solution) and halfway through (the dense output, h_max = 2 x the output
-interval). A planted wrong coefficient drops the slope to 1-4.
+interval). A planted wrong coefficient drops the slope to about 1.
 """
 
 from __future__ import annotations
