@@ -3,9 +3,9 @@
  * docs/cosimulation.md, "Strong coupling of Model Exchange FMUs"): the continuous states of
  * every FMU in one ODE, integrated by an embedded Runge-Kutta pair (Dormand-Prince 5(4) with
  * its fourth-order dense output, or Dormand-Prince 8(5,3) with its seventh-order one for tight
- * tolerances: sk_system.method, the table `methods`), the connections solved at every evaluation (in dependency
- * order; a loop through feed-through outputs by Newton's method on its torn inputs), the
- * event indicators of all FMUs watched after every step and their crossings located on the
+ * tolerances: sk_system.method, the table `methods`), the connections solved at every
+ * evaluation (in dependency order; a loop through feed-through outputs by Newton's method on
+ * its torn inputs), the event indicators of all FMUs watched after every step and their crossings located on the
  * dense output, the FMUs' event iteration at every event.
  *
  * Like step_kernel.c it knows only FMI calls and index tables: strong.py fills sk_system
@@ -554,9 +554,9 @@ static int dop853_step(sk_system *s, double h, double *err) {
     int n = s->n_x, code;
     s->dense_ready = 0;
     s->cut = 0.0;
-    /* the indicators at every stage too (no more FMU calls than a cheap read): an indicator
-     * that crosses and recrosses within a long step is not seen at its ends; z_mid[i]: the
-     * earliest c of a stage where indicator i had crossed */
+    /* the indicators at every stage too (one fmi2GetEventIndicators per FMU, no right-hand
+     * side more): an indicator that crosses and recrosses within a long step is not seen at
+     * its ends; z_mid[i]: the earliest c of a stage where indicator i had crossed */
     double *first = s->z_mid;
     for (int i = 0; i < s->n_z; i++) first[i] = 2.0;
     for (int i = 1; i < 12; i++) {
