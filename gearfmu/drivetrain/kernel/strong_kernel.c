@@ -5,8 +5,8 @@
  * its fourth-order dense output, or Dormand-Prince 8(5,3) with its seventh-order one for tight
  * tolerances: sk_system.method, the table `methods`), the connections solved at every
  * evaluation (in dependency order; a loop through feed-through outputs by Newton's method on
- * its torn inputs), the event indicators of all FMUs watched after every step and their crossings located on the
- * dense output, the FMUs' event iteration at every event.
+ * its torn inputs), the event indicators of all FMUs watched after every step and their
+ * crossings located on the dense output, the FMUs' event iteration at every event.
  *
  * Like step_kernel.c it knows only FMI calls and index tables: strong.py fills sk_system
  * (its ctypes mirror, checked field by field against sk_offsets() at load time) and formats
