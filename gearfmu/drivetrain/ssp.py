@@ -1,4 +1,5 @@
-"""Reading and validating SSP 1.0 systems (SystemStructure.ssd) for the co-simulation master.
+"""Reading and validating SSP 1.0 and 2.0 systems (SystemStructure.ssd) for the co-simulation
+master.
 
 A system is given as a packed `.ssp` archive, an unpacked folder holding
 `SystemStructure.ssd`, or the `.ssd` file itself; a component's `source` is relative to the
@@ -11,6 +12,12 @@ units and the FMUs' declared units, on both ends), an unknown parameter, a set-p
 (gearfmu:Change, gearfmu:Ramp in the run annotation; gearfmu.drivetrain.schedule) of
 something other than an unconnected input, with numbers missing or not finite, a ramp that
 does not go forward in time, or events of one input that overlap.
+
+SSP 2.0 (docs/cosimulation.md, "SSP 1.0 and 2.0 support"): every SSD, .ssv and .ssm says its
+version (1.0 or 2.0; version mixing is allowed); the FMI 3.0 connector and value types
+(ssc:Float64, ssc:Int32, ssv:Float64, ...) are matched with the FMU's variable types; metadata
+and signatures (ssc:MetaData, ssc:Signature) are read and have no effect on a run; clocks,
+arrays and Scheduled Execution are refused by name.
 
 Hostile files (docs/cosimulation.md, "Hostile files"): the SSD is read only up to
 MAX_SSD_BYTES and parsed in one piece; an archive's directory is checked before anything is
@@ -33,7 +40,14 @@ from pathlib import Path
 from urllib.parse import quote, unquote
 
 from .. import safezip
-from ..host.interface import Interface, InterfaceError, Value, Variable, read_interface
+from ..host.interface import (
+    INTEGER_RANGES,
+    Interface,
+    InterfaceError,
+    Value,
+    Variable,
+    read_interface,
+)
 from .schedule import Change, Event, Ramp, as_event, by_port, problem
 
 NS = {
@@ -41,7 +55,11 @@ NS = {
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
     "ssm": "http://ssp-standard.org/SSP1/SystemStructureParameterMapping",
+    "ssb": "http://ssp-standard.org/SSP1/SystemStructureSignalDictionary",
 }
+#: The SSP versions read (SSP 2.0 §5.1, §6.1, §7.1: "1.0" or "2.0", no patch number); each
+#: file says its own (SSP 2.0 §2.2.1: an SSD of 2.0 may bind an .ssv of 1.0).
+VERSIONS = ("1.0", "2.0")
 #: Annotation type carrying gearfmu's run settings (ignored by other engines), and the
 #: namespace of its gearfmu:Run element.
 RUN_ANNOTATION = "org.gearfmu.run"
@@ -242,18 +260,36 @@ _META = frozenset({"author", "fileversion", "copyright", "license", "generationT
 _GRAPHICAL = {
     "ssd:ElementGeometry": {"x1", "y1", "x2", "y2", "rotation", "iconSource", "iconRotation",
                             "iconFlip", "iconFixedAspectRatio"},
-    "ssd:ConnectorGeometry": {"x", "y"}, "ssd:ConnectionGeometry": {"pointsX", "pointsY"},
+    "ssd:ConnectorGeometry": {"x", "y", "systemInnerX", "systemInnerY"},
+    "ssd:ConnectionGeometry": {"pointsX", "pointsY"},
     "ssd:SystemGeometry": {"x1", "y1", "x2", "y2"}, "ssd:GraphicalElements": set(),
     "ssd:Note": {"x1", "y1", "x2", "y2", "text"},
 }
+#: SSP 2.0's FMI 3.0-aligned types beside SSP 1.0's Real and Integer (SSP 2.0 §4.5.1, §6.2);
+#: an integer type's range is gearfmu.host's INTEGER_RANGES (Integer: 32 bits).
+FLOAT_TYPES = ("Real", "Float64", "Float32")
+INTEGER_TYPES = ("Integer", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64",
+                 "UInt64")
+#: The largest finite IEEE 754 single (an ssv:Float32 beyond it is no Float32).
+FLOAT32_MAX = 3.4028234663852886e38
+#: SSP 2.0 metadata and signatures (SSP 2.0 §4.5.4, §4.5.5; the SSP Traceability layered
+#: standard): information about an element, which does not change how it runs. Read, not
+#: followed: a source is not opened, a signature not verified, ssc:Content (arbitrary XML)
+#: not walked.
+_METADATA = {
+    "ssc:MetaData": {"kind", "type", "source", "sourceBase", *_BASE},
+    "ssc:Signature": {"role", "type", "source", "sourceBase", *_BASE},
+    "ssc:Content": set(_BASE),
+}
 #: Element (prefixed name) -> the attributes the reader honours (docs/cosimulation.md, "SSP
-#: 1.0 support"). Anything else in an SSD, .ssv or .ssm is refused by name.
+#: 1.0 and 2.0 support"). Anything else in an SSD, .ssv or .ssm is refused by name.
 IMPLEMENTED: dict[str, frozenset[str]] = {name: frozenset(attrs) for name, attrs in {
     "ssd:SystemStructureDescription": {"version", "name", *_BASE, *_META},
     "ssd:System": {"name", *_BASE}, "ssd:Elements": set(),
     "ssd:Component": {"name", "type", "source", "implementation", *_BASE},
     "ssd:Connectors": set(), "ssd:Connector": {"name", "kind", *_BASE},
-    "ssc:Real": {"unit"}, "ssc:Integer": set(), "ssc:Boolean": set(), "ssc:String": set(),
+    **{f"ssc:{t}": {"unit"} for t in FLOAT_TYPES}, **{f"ssc:{t}": set() for t in INTEGER_TYPES},
+    "ssc:Boolean": set(), "ssc:String": set(),
     "ssc:Enumeration": {"name", *_BASE}, "ssd:Enumerations": set(), "ssc:Item": {"name", "value"},
     "ssd:ParameterBindings": set(),
     "ssd:ParameterBinding": {"type", "source", "sourceBase", "prefix", *_BASE},
@@ -269,21 +305,33 @@ IMPLEMENTED: dict[str, frozenset[str]] = {name: frozenset(attrs) for name, attrs
     "ssd:Units": set(), "ssc:Unit": {"name", *_BASE},
     "ssc:BaseUnit": {"kg", "m", "s", "A", "K", "mol", "cd", "rad", "factor", "offset"},
     "ssv:ParameterSet": {"version", "name", *_BASE, *_META}, "ssv:Parameters": set(),
-    "ssv:Parameter": {"name", *_BASE}, "ssv:Real": {"value", "unit"}, "ssv:Integer": {"value"},
+    "ssv:Parameter": {"name", *_BASE}, **{f"ssv:{t}": {"value", "unit"} for t in FLOAT_TYPES},
+    **{f"ssv:{t}": {"value"} for t in INTEGER_TYPES},
     "ssv:Boolean": {"value"}, "ssv:String": {"value"}, "ssv:Enumeration": {"value", "name"},
+    "ssv:Value": {"value"},
     "ssv:Enumerations": set(), "ssv:Units": set(), "ssv:Annotations": set(),
     "ssm:ParameterMapping": {"version", *_BASE, *_META},
     "ssm:MappingEntry": {"source", "target", "suppressUnitConversion", *_BASE},
     "ssm:Annotations": set(),
-    **_GRAPHICAL,
+    **_GRAPHICAL, **_METADATA,
 }.items()}
-#: Elements the reader knows and refuses, with why (one line each).
+_NO_CLOCKS = ("gearfmu's master has no clocks (FMI 3.0 clocked variables and Scheduled "
+              "Execution are not supported)")
+_NO_ARRAYS = "arrays are not supported (the master connects and sets scalar variables)"
+_NO_DICTIONARIES = "signal dictionaries are not supported"
+#: Elements (and "element@attribute") the reader knows and refuses, with why (one line each).
 REFUSED: dict[str, str] = {
-    "ssd:SignalDictionaries": "signal dictionaries are not supported",
-    "ssd:SignalDictionary": "signal dictionaries are not supported",
-    "ssd:SignalDictionaryReference": "signal dictionaries are not supported",
-    "ssc:Binary": "Binary connectors are not supported",
+    "ssd:SignalDictionaries": _NO_DICTIONARIES, "ssd:SignalDictionary": _NO_DICTIONARIES,
+    "ssd:SignalDictionaryReference": _NO_DICTIONARIES,
+    **{f"ssb:{name}": _NO_DICTIONARIES for name in ("SignalDictionary", "DictionaryEntry",
+                                                    "Enumerations", "Units", "Annotations")},
+    "ssc:Binary": "Binary connectors are not supported (the master carries no binary values)",
     "ssv:Binary": "Binary parameter values are not supported",
+    "ssc:Clock": f"Clock connectors are not supported: {_NO_CLOCKS}",
+    "ssd:Clock": f"a connector's clock is not supported: {_NO_CLOCKS}",
+    "ssc:Dimension": _NO_ARRAYS,
+    "ssd:Connection@startIndices": f"array elements: {_NO_ARRAYS}",
+    "ssd:Connection@endIndices": f"array elements: {_NO_ARRAYS}",
 }
 #: Annotation types whose content the reader reads. Any other is tool-specific data that SSP
 #: lets other tools drop (SSP 1.0 §1.1, §2.1.1: its content is arbitrary XML): it is skipped
@@ -294,8 +342,11 @@ OSP_ANNOTATIONS = ("com.opensimulationplatform", "org.open-simulation-platform")
 OMS_ANNOTATION = "org.openmodelica"
 HONOURED_ANNOTATIONS = (RUN_ANNOTATION, *OSP_ANNOTATIONS, OMS_ANNOTATION)
 FMU_TYPE = "application/x-fmu-sharedlibrary"
-#: ssd:Component implementation values (SSP 1.0): which interface of the FMU is meant.
+#: ssd:Component implementation values (SSP 1.0): which interface of the FMU is meant. SSP
+#: 2.0's ScheduledExecution is refused (_NO_CLOCKS).
 IMPLEMENTATIONS = ("any", "CoSimulation", "ModelExchange")
+#: The root elements that carry a version attribute (an .ssv's or .ssm's also inline).
+_VERSIONED = ("ssd:SystemStructureDescription", "ssv:ParameterSet", "ssm:ParameterMapping")
 _PREFIX = {uri: prefix for prefix, uri in NS.items()}
 
 
@@ -328,9 +379,19 @@ def check_elements(label: str, root: ET.Element) -> set[str]:
         if name not in IMPLEMENTED:
             raise SystemError_(f"{label}: {_label(element)}: unsupported element")
         for attribute in element.attrib:
+            if f"{name}@{attribute}" in REFUSED:
+                raise SystemError_(f"{label}: {_label(element)}: {attribute}: "
+                                   f"{REFUSED[f'{name}@{attribute}']}")
             if attribute not in IMPLEMENTED[name]:
                 raise SystemError_(f"{label}: {_label(element)}: unsupported attribute "
                                    f"{attribute!r}")
+        if name in _VERSIONED and element.get("version") not in VERSIONS:
+            version = element.get("version")
+            raise SystemError_(f"{label}: {_label(element)}: " + (
+                "no version attribute (SSP 1.0 and 2.0 files say theirs)" if version is None
+                else f"version {version!r} is not supported (SSP 1.0 and 2.0 are read)"))
+        if name == "ssc:Content":  # metadata or a signature: arbitrary XML, no effect
+            continue
         if name == "ssc:Annotation":
             kind = element.get("type", "")
             if not kind:
@@ -557,12 +618,17 @@ def _fmu_of(reader: _Reader, name: str, element: ET.Element) -> _Fmu:
     if kind != FMU_TYPE:
         raise reader.fail(where, f"type {kind!r} is not supported (only {FMU_TYPE})")
     implementation = element.get("implementation", "any")
+    if implementation == "ScheduledExecution":
+        raise reader.fail(where, f"implementation 'ScheduledExecution': {_NO_CLOCKS}")
     if implementation not in IMPLEMENTATIONS:
         raise reader.fail(where, f"implementation {implementation!r} is not one of "
                           f"{', '.join(IMPLEMENTATIONS)}")
     source = element.get("source")
+    if source is None:  # SSP 2.0 §5.4: an architecture design without an implementation
+        raise reader.fail(where, "no source: a component without an implementation (FMU) "
+                          "cannot be run")
     if not source:
-        raise reader.fail(where, "no source attribute")
+        raise reader.fail(where, "source '' names no FMU")
     if "#" in source:
         raise reader.fail(where, f"source {source!r}: fragment identifiers are not supported")
     fmu = _component_fmu(reader.path, reader.ssd, reader.workdir, where, source)
@@ -588,21 +654,36 @@ def _fmu_of(reader: _Reader, name: str, element: ET.Element) -> _Fmu:
                 interface, _fmu_units(md), enumerations)
 
 
-#: A component connector's kind -> the FMU causalities it may stand for (FMI 2.0 has no
-#: inout: refused).
+#: A component connector's kind -> the FMU causalities it may stand for (FMI has no inout:
+#: refused). SSP 2.0's kinds: local and structuralParameter are FMI 3.0 causalities (a value
+#: bound to a structural parameter is refused with the bindings), a constant is a variable of
+#: variability constant (_component_connector), unspecified stands for any kind (SSP 2.0
+#: §5.3.2.1: a wild card; the FMU's causality decides what a connection may do).
 _CAUSALITIES = {"input": ("input", "parameter"), "parameter": ("parameter", "input"),
                 "output": ("output", "calculatedParameter", "local"),
-                "calculatedParameter": ("calculatedParameter", "output", "local")}
-_KIND_OF_TYPE = {"ssc:Real": "real", "ssc:Integer": "integer", "ssc:Boolean": "boolean",
-                 "ssc:String": "string", "ssc:Enumeration": "integer"}
+                "calculatedParameter": ("calculatedParameter", "output", "local"),
+                "local": ("local", "output"), "structuralParameter": ("structuralParameter",),
+                "constant": ("output", "local")}
+#: A connector's ssc type element -> the FMU variable types (FMI 2.0 and 3.0) it stands for:
+#: SSP 1.0's Real is a double, Integer a 32-bit signed integer (SSP 2.0 §4.5.1), so they are
+#: FMI 3.0's Float64 and Int32 too; an Enumeration's underlying type is Integer's.
+CONNECTOR_TYPES: dict[str, tuple[str, ...]] = {
+    "ssc:Real": ("Real", "Float64"), "ssc:Float64": ("Float64", "Real"),
+    "ssc:Float32": ("Float32",),
+    "ssc:Integer": ("Integer", "Int32", "Enumeration"),
+    "ssc:Int32": ("Int32", "Integer", "Enumeration"),
+    **{f"ssc:{t}": (t,) for t in INTEGER_TYPES if t not in ("Integer", "Int32")},
+    "ssc:Boolean": ("Boolean",), "ssc:String": ("String",),
+    "ssc:Enumeration": ("Enumeration", "Integer", "Int32"),
+}
 
 
 def _connector_type(connector: ET.Element) -> tuple[str | None, str | None]:
-    """(kind, unit) of a connector's ssc type element (None, None without one)."""
+    """(ssc type element, unit) of a connector (None, None without one)."""
     for child in connector:
         name = _qname(child)
-        if name in _KIND_OF_TYPE:
-            return _KIND_OF_TYPE[name], child.get("unit") if name == "ssc:Real" else None
+        if name in CONNECTOR_TYPES:
+            return name, child.get("unit") if name[4:] in FLOAT_TYPES else None
     return None, None
 
 
@@ -692,12 +773,17 @@ def _component_connector(reader: _Reader, fmu: _Fmu, connector: ET.Element) -> N
     if var is None:
         raise reader.fail(where, f"{fmu.component.fmu.name} has no variable {cname!r}")
     kind = connector.get("kind", "")
-    if var.causality not in _CAUSALITIES.get(kind, ()):
+    if kind != "unspecified" and var.causality not in _CAUSALITIES.get(kind, ()):
         raise reader.fail(where, f"kind {kind!r} but {cname} is an {var.causality} of "
                           f"{fmu.component.fmu.name}")
+    if kind == "constant" and var.variability != "constant":
+        raise reader.fail(where, f"kind 'constant' but {cname} is of variability "
+                          f"{var.variability!r} in {fmu.component.fmu.name}")
     ctype, unit = _connector_type(connector)
-    if ctype is not None and ctype != var.kind:
-        raise reader.fail(where, f"connector type {ctype} but {cname} is {var.type}")
+    if ctype is not None and var.type not in CONNECTOR_TYPES[ctype]:
+        raise reader.fail(where, f"connector type {ctype} but {cname} is a {var.type} "
+                          f"variable of {fmu.component.fmu.name} ({ctype} stands for "
+                          f"{' or '.join(CONNECTOR_TYPES[ctype])})")
     if unit and var.unit and unit != var.unit:
         # the FMU's unit is what its values are in: the connector's must at least convert
         try:
@@ -788,6 +874,12 @@ def _resolve(reader: _Reader) -> list[Connection]:
         tv = reader.fmus[target[1]].interface.by_name[target[2]]
         if sv.kind != tv.kind:
             raise reader.fail(hops[0][4], f"type mismatch: {sv.type} -> {tv.type}")
+        carried = _carried(reader, source, sv) and _carried(reader, target, tv)
+        if not carried:
+            raise reader.fail(hops[0][4], f"a {sv.type} -> {tv.type} connection: the master "
+                              "carries Real/Float64, Integer/Int32, Boolean, String and FMI "
+                              "2.0 Enumeration values (not FMI 3.0's Float32, other integer "
+                              "widths, Enumeration, Binary or Clock)")
         current = _unit_of(reader, source)  # the unit the value is in along the way
         for _, hop_target, suppress, element, where in reversed(hops):
             unit = _unit_of(reader, hop_target)
@@ -803,6 +895,16 @@ def _resolve(reader: _Reader) -> list[Connection]:
                 str(reader.path), where, element, (sv.kind, tv.kind), enums))
         connections.append(Connection(Port(*source[1:]), Port(*target[1:]), transform))
     return connections
+
+
+def _carried(reader: _Reader, key: tuple, var: Variable) -> bool:
+    """Whether the co-simulation master moves values of `var`'s type over a connection (its
+    own tables: FMI 3.0 types by their FMI 2.0 names, gearfmu.drivetrain.master)."""
+    from .master import DISCRETE_TYPES, FMI2_NAMES  # master imports this module
+
+    fmi3 = not reader.fmus[key[1]].interface.fmi_version.startswith("2")
+    return (FMI2_NAMES.get(var.type, var.type) if fmi3 else var.type) in ("Real",
+                                                                          *DISCRETE_TYPES)
 
 
 def _unit_of(reader: _Reader, key: tuple) -> tuple[str, _Fmu | None]:
@@ -851,14 +953,16 @@ def _mapping(reader: _Reader, binding: ET.Element, where: str
     if element.get("sourceBase", "SSD") != "SSD":
         raise reader.fail(where, "ParameterMapping sourceBase 'component' is not supported")
     source = element.get("source")
+    # its content beside metadata and signatures (SSP 2.0's XSD 1.1 schema allows them here)
+    content = [e for e in element if _qname(e) not in _METADATA]
     if source is not None:
-        if len(element):
+        if content:
             raise reader.fail(where, "a ParameterMapping has either a source or content")
         file, label = reader.resource(where, source)
         root = reader.parse(file, label, "ssm:ParameterMapping")
     else:
         inner = [e for e in element if _qname(e) == "ssm:ParameterMapping"]
-        if len(inner) != 1 or len(element) != 1:
+        if len(inner) != 1 or len(content) != 1:
             raise reader.fail(where, "ssd:ParameterMapping holds one ssm:ParameterMapping")
         root, label = inner[0], str(reader.path)
     entries: dict[str, ET.Element] = {}
@@ -931,13 +1035,21 @@ def _value(reader: _Reader, element: ET.Element, var: Variable, fmu: _Fmu,
            entry: ET.Element | None) -> Value:
     """The value of one ssv:Parameter for the FMU variable `var`: its SSP type matching the
     variable's, a Real converted from its unit, the mapping entry's transformation applied,
-    then checked by the FMU's interface (type, C range, declared min and max). ValueError
-    (or InterfaceError) says what is wrong."""
+    then checked by the FMU's interface (type, C range, declared min and max). SSP 2.0's
+    types: a Float64 or Float32 is taken as a Real (a Float32 within its range), an Int8 ...
+    UInt64 as an Integer within its type's range. ValueError (or InterfaceError) says what is
+    wrong."""
     typed = [t for t in element if _qname(t).startswith("ssv:") and _qname(t) != "ssv:Annotations"]
     if len(typed) != 1:
-        raise ValueError("needs one ssv:Real, ssv:Integer, ssv:Boolean, ssv:String or "
-                         "ssv:Enumeration value")
+        raise ValueError("needs one value: ssv:Real, ssv:Float64, ssv:Float32, ssv:Integer, "
+                         "ssv:Int8 ... ssv:UInt64, ssv:Boolean, ssv:String or ssv:Enumeration")
     kind, text = _qname(typed[0])[4:], typed[0].get("value")
+    values = typed[0].findall("ssv:Value", NS)  # SSP 2.0 §6.2.14: a String's, Enumeration's
+    if values and (text is not None or len(values) > 1):
+        raise ValueError(f"ssv:{kind}: a value attribute and ssv:Value elements, or several "
+                         f"ssv:Value elements (an array: {_NO_ARRAYS})")
+    if values:
+        text = values[0].get("value")
     if text is None:
         raise ValueError(f"ssv:{kind} has no value attribute")
     text = text.strip()
@@ -956,8 +1068,8 @@ def _value(reader: _Reader, element: ET.Element, var: Variable, fmu: _Fmu,
         if text not in items:
             raise ValueError(f"value {text!r}: not an item of {var.name}'s enumeration")
         value, source_kind = items[text], "integer"
-    elif kind in ("Real", "Integer"):
-        if kind == "Integer" and re.fullmatch(r"[+-]?[0-9]+", text):
+    elif kind in FLOAT_TYPES or kind in INTEGER_TYPES:
+        if kind in INTEGER_TYPES and re.fullmatch(r"[+-]?[0-9]+", text):
             value, source_kind = int(text), "integer"
         else:
             try:
@@ -967,10 +1079,18 @@ def _value(reader: _Reader, element: ET.Element, var: Variable, fmu: _Fmu,
             if not math.isfinite(value):
                 raise ValueError(f"value {text!r} is not finite")
             source_kind = "real" if target_kind == "real" else "integer"
-        unit = typed[0].get("unit") if kind == "Real" else None
+        # SSP 2.0's sized types: within their range (an Integer's 32 bits are the variable's
+        # check, Variable.check); the value is then the variable's type's
+        if kind == "Float32" and not abs(value) <= FLOAT32_MAX:
+            raise ValueError(f"value {text!r} is outside the ssv:Float32 range "
+                             f"[-{FLOAT32_MAX:g}, {FLOAT32_MAX:g}]")
+        low, high = INTEGER_RANGES.get(kind, (-math.inf, math.inf))
+        if kind != "Integer" and not low <= value <= high:
+            raise ValueError(f"value {text!r} is outside the ssv:{kind} range [{low}, {high}]")
+        unit = typed[0].get("unit") if kind in FLOAT_TYPES else None
         suppress = entry is not None and bool(_bool(entry.get("suppressUnitConversion")))
         if unit and var.unit and not suppress:
-            conversion = _convert(reader, f"ssv:Real unit {unit!r}", (unit, fmu),
+            conversion = _convert(reader, f"ssv:{kind} unit {unit!r}", (unit, fmu),
                                   (var.unit, fmu))
             value = apply_transform(conversion, value)
     else:
