@@ -781,8 +781,8 @@ def _component_connector(reader: _Reader, fmu: _Fmu, connector: ET.Element) -> N
                           f"{var.variability!r} in {fmu.component.fmu.name}")
     ctype, unit = _connector_type(connector)
     if ctype is not None and var.type not in CONNECTOR_TYPES[ctype]:
-        raise reader.fail(where, f"connector type {ctype} but {cname} is a {var.type} "
-                          f"variable of {fmu.component.fmu.name} ({ctype} stands for "
+        raise reader.fail(where, f"connector type {ctype} but {cname} is of type {var.type} "
+                          f"in {fmu.component.fmu.name} ({ctype} stands for "
                           f"{' or '.join(CONNECTOR_TYPES[ctype])})")
     if unit and var.unit and unit != var.unit:
         # the FMU's unit is what its values are in: the connector's must at least convert
