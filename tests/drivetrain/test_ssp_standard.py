@@ -1,10 +1,10 @@
-"""SSP 1.0 as the standard defines it (issue 18, docs/cosimulation.md "SSP 1.0 support"): the
-same rig given inline, through .ssv files (with prefix), through an .ssm mapping (with its
-transformations) and as nested systems runs bit-identically; a LinearTransformation and a
-unit conversion (rpm, ssc:Units) equal libcosim's run; every element and attribute of the SSP
-schemas is implemented or refused by name; every SSD gearfmu writes validates against the
-XSD; the checks before anything runs (values against the FMU's declared range, unconnected
-inputs, a stop time that is no whole number of steps) and their exit codes.
+"""SSP 1.0 as the standard defines it (issue 18, docs/cosimulation.md "SSP 1.0 and 2.0 support";
+SSP 2.0 in test_ssp2.py): the same rig given inline, through .ssv files (with prefix), through
+an .ssm mapping (with its transformations) and as nested systems runs bit-identically; a
+LinearTransformation and a unit conversion (rpm, ssc:Units) equal libcosim's run; every element
+and attribute of the SSP schemas is implemented or refused by name; every SSD gearfmu writes
+validates against the XSD; the checks before anything runs (values against the FMU's declared
+range, unconnected inputs, a stop time that is no whole number of steps) and their exit codes.
 
 Oracles: the inline system's own run (bit-identity of equivalent files), libcosim (an
 independent SSP engine; it does not convert units, so the unit conversion is compared with
