@@ -37,6 +37,7 @@ from .ssp import (
     System,
     SystemError_,
     read_system,
+    ssp2_type,
 )
 
 DEFAULT_STEP = 1e-4  # [s]
@@ -310,8 +311,11 @@ def _engine_supports(system: System, packed: Path, engine: str) -> None:
 
     with zipfile.ZipFile(packed) as archive:
         top = ET.fromstring(archive.read(SSD_NAME)).find("ssd:System", NS)
+        typed = ssp2_type(archive)
     what = None
-    if top.find("ssd:Elements/ssd:System", NS) is not None:
+    if typed is not None:
+        what = f"SSP 2.0's {typed} (it reads SSP 1.0's types: ssc:Real, ssv:Real, ssv:Integer)"
+    elif top.find("ssd:Elements/ssd:System", NS) is not None:
         what = "a nested ssd:System (it runs flat systems)"
     elif top.find("ssd:ParameterBindings", NS) is not None:
         what = "a system-level ssd:ParameterBinding (it applies component bindings)"

@@ -1311,6 +1311,28 @@ def _port_of(components: dict, text: str) -> Port | None:
     return None if best is None else Port(best, text[len(best) + 1:])
 
 
+#: SSP 2.0's FMI 3.0-aligned type elements: engines that read SSP 1.0 only do not know them
+#: (measured: libcosim refuses a system with ssc:Float64 connectors and aborts the process on
+#: an ssv:Float64 value; ecos refuses version 2.0 and ssv:Float64).
+SSP2_TYPES = frozenset({*(f"{prefix}:{name}" for prefix in ("ssc", "ssv")
+                          for name in (*FLOAT_TYPES[1:], *INTEGER_TYPES[1:])), "ssv:Value"})
+
+
+def ssp2_type(archive: zipfile.ZipFile) -> str | None:
+    """The first SSP 2.0 type element (SSP2_TYPES) in a packed system's SSD or in the .ssv and
+    .ssm files its bindings name (read_system has checked their sizes), or None."""
+    root = ET.fromstring(archive.read(SSD_NAME))
+    files, members = [root], set(archive.namelist())
+    for tag in ("ParameterBinding", "ParameterMapping"):
+        for element in root.iter(f"{{{NS['ssd']}}}{tag}"):
+            source = unquote(element.get("source") or "")
+            member = _archive_member(source) if source else None
+            if member in members:
+                files.append(ET.fromstring(archive.read(member)))
+    return next((_qname(e) for tree in files for e in tree.iter() if _qname(e) in SSP2_TYPES),
+                None)
+
+
 def pack(folder: Path | str, out: Path | str) -> Path:
     """Pack an unpacked system folder into a self-contained .ssp: the FMUs go to resources/
     and the SSD's sources are rewritten to point there (what libcosim and ecos expect); the

@@ -20,6 +20,7 @@ import pytest
 from system_support import case_folder
 
 from gearfmu.build import native
+from gearfmu.cli import main
 from gearfmu.drivetrain import cases, runner, ssp
 
 NAME = "case1_dyno_alpha1"
@@ -402,3 +403,25 @@ def test_a_version_1_0_ssv_in_a_2_0_ssd(rig, tmp_path) -> None:
     _edit(folder, '<ssv:Int32 value="2" />', '<ssv:Integer value="2" />', "load.ssv")
     with ssp.read_system(folder) as system:
         assert system.components["load"].start_values["law"] == 2
+
+
+@pytest.mark.parametrize("engine", ["libcosim", "ecos"])
+def test_other_engines_refuse_ssp2_types_before_they_start(rig, tmp_path, capsys, engine
+                                                           ) -> None:
+    """libcosim reads SSP 1.0's types only (measured: it refuses ssc:Float64 connectors and
+    aborts the process on an ssv:Float64 value), ecos too: one line, exit 2, nothing written,
+    before the engine is loaded."""
+    folder = _to_ssp2(rig, tmp_path, f"engine_{engine}")
+    out = tmp_path / "out"
+    code = main(["system", "run", str(folder), "--engine", engine, "--stop", "0.001",
+                 "--quiet", "--out", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert "SSP 2.0's ssc:Float64 (it reads SSP 1.0's types" in err
+    assert f"the {engine} engine would not run it" in err and not out.exists()
+    ssd = folder / ssp.SSD_NAME  # the values alone (in the .ssv files) are found as well
+    ssd.write_text(ssd.read_text().replace("<ssc:Float64", "<ssc:Real"))
+    code = main(["system", "run", str(folder), "--engine", engine, "--stop", "0.001",
+                 "--quiet", "--out", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "SSP 2.0's ssv:Float64" in err and not out.exists(), err
