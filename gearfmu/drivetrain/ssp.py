@@ -824,6 +824,10 @@ def _connection(reader: _Reader, element: ET.Element, path: str, names: dict[str
     where = f"Connection {shown[0]} -> {shown[1]}"
     source = _endpoint(reader, where, path, names, start_element, start_c, "start")
     target = _endpoint(reader, where, path, names, end_element, end_c, "end")
+    # start and end do not say which way the data flows (SSP 1.0 and 2.0, ssd:Connections):
+    # a connection written from an input to an output is the other way round
+    if _flow(reader, source, path) == "in" and _flow(reader, target, path) == "out":
+        source, target = target, source
     for key, role, causality in ((source, "start", "output"), (target, "end", "input")):
         if key[0] != "fmu":
             continue
@@ -842,6 +846,17 @@ def _connection(reader: _Reader, element: ET.Element, path: str, names: dict[str
     if suppress is not None and _bool(suppress) is None:
         raise reader.fail(where, f"suppressUnitConversion {suppress!r} is not a boolean")
     reader.drivers[target] = (source, bool(_bool(suppress)), element, where)
+
+
+def _flow(reader: _Reader, key: tuple, path: str) -> str | None:
+    """Which way data goes at an endpoint of a connection inside system `path`: "out" of an FMU
+    output, a subsystem's output or the system's own input; "in" likewise; None otherwise."""
+    if key[0] == "fmu":
+        var = reader.fmus[key[1]].interface.by_name.get(key[2])
+        causality = var.causality if var is not None else None
+        return {"output": "out", "input": "in"}.get(causality or "")
+    outward = reader.sys_kinds[key] == ("input" if key[1] == path else "output")
+    return "out" if outward else "in"
 
 
 def _show(key: tuple) -> str:

@@ -198,6 +198,8 @@ def _metadata(signed: bool = True) -> ET.Element:
 
 def _to_ssp2(rig: Path, tmp: Path, name: str, fmi3: bool = False) -> Path:
     """A copy of the rig as an SSP 2.0 tool writes it: version 2.0, ssc:Float64 connectors,
+    one connection written from its input to its output (start and end do not say which way
+    the data flows),
     each component's values in <component>.ssv (version 2.0, ssv:Float64 and ssv:Int32;
     shaft_in's k as 10 kN.m/rad, the unit defined in the .ssv), metadata on the SSD, on each
     component and in each .ssv; with `fmi3` the FMI 3.0 builds of the FMUs."""
@@ -211,6 +213,11 @@ def _to_ssp2(rig: Path, tmp: Path, name: str, fmi3: bool = False) -> Path:
     root.set("generationTool", "another tool")
     for real in root.iter(f"{{{SSC}}}Real"):
         real.tag = f"{{{SSC}}}Float64"
+    for connection in root.iter(f"{{{SSD}}}Connection"):  # written input first: the same
+        if connection.get("endConnector") == "theta_a" and connection.get("endElement") == \
+                "shaft_in":
+            connection.attrib.update(startElement="shaft_in", startConnector="theta_a",
+                                     endElement="motor", endConnector="theta")
     for component in root.iter(f"{{{SSD}}}Component"):
         cname = component.get("name")
         if fmi3:
@@ -249,6 +256,7 @@ def test_the_rig_in_ssp2_runs_bit_identically_to_ssp1(rig, ssp1, tmp_path, fmi3)
     text = (folder / ssp.SSD_NAME).read_text()
     assert 'version="2.0"' in text and "<ssc:Real" not in text and "<ssc:Float64" in text
     assert "<ssc:MetaData" in text and "<ssv:Parameter " not in text
+    assert 'startElement="shaft_in" startConnector="theta_a"' in text  # reversed
     assert "<ssv:Int32" in (folder / "load.ssv").read_text()
     with ssp.read_system(folder) as system:
         assert system.components["shaft_in"].start_values["k"] == 10000.0  # from kN.m/rad
