@@ -312,6 +312,7 @@ def _engine_supports(system: System, packed: Path, engine: str) -> None:
     with zipfile.ZipFile(packed) as archive:
         top = ET.fromstring(archive.read(SSD_NAME)).find("ssd:System", NS)
         typed = ssp2_type(archive)
+    driven = {c.target for c in system.connections}
     what = None
     if typed is not None:
         what = f"SSP 2.0's {typed} (it reads SSP 1.0's types: ssc:Real, ssv:Real, ssv:Integer)"
@@ -319,6 +320,9 @@ def _engine_supports(system: System, packed: Path, engine: str) -> None:
         what = "a nested ssd:System (it runs flat systems)"
     elif top.find("ssd:ParameterBindings", NS) is not None:
         what = "a system-level ssd:ParameterBinding (it applies component bindings)"
+    elif any(Port(c.get("startElement", ""), c.get("startConnector", "")) in driven
+             for c in top.findall("ssd:Connections/ssd:Connection", NS)):
+        what = "a connection written from its input to its output (it takes start as the source)"
     else:
         linear = {(c.get("startElement"), c.get("startConnector"), c.get("endElement"),
                    c.get("endConnector")) for c in top.findall("ssd:Connections/ssd:Connection",

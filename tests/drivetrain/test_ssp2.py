@@ -417,8 +417,9 @@ def test_a_version_1_0_ssv_in_a_2_0_ssd(rig, tmp_path) -> None:
 def test_other_engines_refuse_ssp2_types_before_they_start(rig, tmp_path, capsys, engine
                                                            ) -> None:
     """libcosim reads SSP 1.0's types only (measured: it refuses ssc:Float64 connectors and
-    aborts the process on an ssv:Float64 value), ecos too: one line, exit 2, nothing written,
-    before the engine is loaded."""
+    aborts the process on an ssv:Float64 value), ecos too; both take a connection's start as
+    its source (measured: libcosim refuses one written input first, ecos runs it wrong): one
+    line, exit 2, nothing written, before the engine is loaded."""
     folder = _to_ssp2(rig, tmp_path, f"engine_{engine}")
     out = tmp_path / "out"
     code = main(["system", "run", str(folder), "--engine", engine, "--stop", "0.001",
@@ -433,3 +434,11 @@ def test_other_engines_refuse_ssp2_types_before_they_start(rig, tmp_path, capsys
                  "--quiet", "--out", str(out)])
     err = capsys.readouterr().err.strip()
     assert code == 2 and "SSP 2.0's ssv:Float64" in err and not out.exists(), err
+    for ssv in folder.glob("*.ssv"):  # SSP 1.0's types: the reversed connection is refused
+        ssv.write_text(ssv.read_text().replace("ssv:Float64", "ssv:Real").replace(
+            "ssv:Int32", "ssv:Integer"))
+    code = main(["system", "run", str(folder), "--engine", engine, "--stop", "0.001",
+                 "--quiet", "--out", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "a connection written from its input to its output" in err, err
+    assert not out.exists()
