@@ -2,12 +2,12 @@
 Model Exchange FMUs"): passed through their ssc mapping transformations in every round of
 every event iteration.
 
-The FMU is hand-written against fmpy's FMI 2.0 and 3.0 headers, not the project's C framework
-(exporter_fmus/TickCounter/, one source for both versions): time events at phase + k period; at each, when the Boolean
-input `enable` holds, the Integer output `count` grows by the Integer input `inc`; `odd` is
-count's parity; y' = count. Two of them, `a` driving `b`'s inputs. Oracle: the closed form of
-that counting (below, written from the description, not from the run), and y, the integral
-of a step function, at the output grid.
+The FMU is hand-written against fmpy's FMI 2.0 and 3.0 headers, not the project's C
+framework (exporter_fmus/TickCounter/, one source for both versions): time events at
+phase + k period; at each, when the Boolean input `enable` holds, the Integer output `count`
+grows by the Integer input `inc`; `odd` is count's parity; y' = count. Two of them, `a`
+driving `b`'s inputs. Oracle: the closed form of that counting (below, written from the
+description, not from the run), and y, the integral of a step function, at the output grid.
 """
 
 from __future__ import annotations
