@@ -56,7 +56,14 @@ from fmpy.fmi2 import fmi2FMUstate
 from .. import safezip
 from ..host import Fmu, Instance, InterfaceError
 from . import kernel
-from .schemes import DEFAULT_INTERPOLATION, DEFAULT_SCHEME, INTERPOLATIONS, SCHEMES
+from .schemes import (
+    DEFAULT_INTERPOLATION,
+    DEFAULT_SCHEME,
+    DISCRETE_TYPES,
+    FMI2_NAMES,
+    INTERPOLATIONS,
+    SCHEMES,
+)
 from .ssp import Port, System, SystemError_, apply_transform
 
 #: How the implicit scheme takes its interface Jacobian (module docstring).
@@ -92,12 +99,6 @@ FMI3_CALLS = {"fmi2DoStep": "fmi3DoStep", "fmi2GetReal": "fmi3GetFloat64",
 #: An interface value beyond this magnitude (in its SI unit) is taken as divergence.
 RUNAWAY = 1e9
 _STATUS = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
-#: FMI 3.0 types the master moves, by their FMI 2.0 name (the kernel's Real is Float64, its
-#: Integer Int32); other FMI 3.0 types (an Enumeration is an Int64 there) keep a name of their
-#: own and are neither connected nor recorded.
-FMI2_NAMES = {"Float64": "Real", "Int32": "Integer", "Enumeration": "Enumeration (Int64)"}
-#: Connections the master passes between steps (the kernel moves Reals).
-DISCRETE_TYPES = ("Integer", "Enumeration", "Boolean", "String")
 
 
 class DivergenceError(RuntimeError):

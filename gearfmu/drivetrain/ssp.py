@@ -49,6 +49,7 @@ from ..host.interface import (
     read_interface,
 )
 from .schedule import Change, Event, Ramp, as_event, by_port, problem
+from .schemes import DISCRETE_TYPES, FMI2_NAMES
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -914,9 +915,7 @@ def _resolve(reader: _Reader) -> list[Connection]:
 
 def _carried(reader: _Reader, key: tuple, var: Variable) -> bool:
     """Whether the co-simulation master moves values of `var`'s type over a connection (its
-    own tables: FMI 3.0 types by their FMI 2.0 names, gearfmu.drivetrain.master)."""
-    from .master import DISCRETE_TYPES, FMI2_NAMES  # master imports this module
-
+    own tables: FMI 3.0 types by their FMI 2.0 names, gearfmu.drivetrain.schemes)."""
     fmi3 = not reader.fmus[key[1]].interface.fmi_version.startswith("2")
     return (FMI2_NAMES.get(var.type, var.type) if fmi3 else var.type) in ("Real",
                                                                           *DISCRETE_TYPES)

@@ -43,8 +43,9 @@ import numpy as np
 from .. import safezip
 from ..host import Fmu, Instance, InterfaceError
 from . import kernel
-from .master import FMI2_NAMES, DivergenceError, _first_loop, open_components
+from .master import DivergenceError, _first_loop, open_components
 from .schedule import Change, by_port, value_at
+from .schemes import FMI2_NAMES
 from .ssp import Port, System, SystemError_, apply_transform
 
 MODES = ("cs", "me")
