@@ -45,7 +45,7 @@ from ..host import Fmu, Instance, InterfaceError
 from . import kernel
 from .master import DivergenceError, _first_loop, open_components
 from .schedule import Change, by_port, value_at
-from .schemes import FMI2_NAMES
+from .schemes import DISCRETE_TYPES, FMI2_NAMES
 from .ssp import Port, System, SystemError_, apply_transform
 
 MODES = ("cs", "me")
@@ -77,7 +77,7 @@ NEWTON_TOL = 1e-12
 EVENT_LOG = 100_000
 #: The connections --mode me passes: Real ones at every evaluation, discrete ones at events.
 #: (An FMI 3.0 Enumeration is an Int64, which the kernel's 32-bit tables do not carry.)
-DISCRETE = ("Integer", "Enumeration", "Boolean")
+DISCRETE = tuple(t for t in DISCRETE_TYPES if t != "String")  # the kernel's 32-bit integers
 #: Rows the kernel writes per call (and the CSV is flushed after).
 CHUNK_ROWS = 500
 
