@@ -781,7 +781,7 @@ def advance(system, master: Master, files: list, settings_: AdaptiveSettings, sc
         "wall_time_s": wall, "dostep_time_s": master.doStep_time(),
         "interface_passes": master.iterations, "jacobians": master.jacobians,
         "fmu_dosteps": fmu_dosteps(master), "error": error, "units": units,
-        "discrete": statistics.summary(),
+        "types": observers.column_types(columns), "discrete": statistics.summary(),
         "format": fmt, "results": str(results_path),
         "real_time_factor": simulated / wall if wall > 0 else None,
         **master.interpolation_summary(),

@@ -164,13 +164,26 @@ class Progress:
 
 
 # ---- result files -------------------------------------------------------------------------
+def arrow_type(kind: str):
+    """The Arrow type of a column of FMI type `kind` in every result file: Real float64 (the
+    kernel's doubles as they are), Boolean bool, Integer and Enumeration int32 (FMI's)."""
+    import pyarrow as pa
+
+    return {"Real": pa.float64(), "Boolean": pa.bool_()}.get(kind, pa.int32())
+
+
+def column_types(columns: Iterable[Column]) -> dict[str, str]:
+    """The FMI types of the columns that are not Real, for the JSON summary: a CSV has no
+    types of its own, and read_results reads its columns with the Parquet file's types."""
+    return {c.name: c.kind for c in columns if c.integral}
+
+
 def _schema(columns: list[Column], metadata: Mapping[str, object]):
     """Each field's unit, FMI type and source in its metadata (keys as the sweep's Parquet
     parts: "unit", "source"), the run's settings in the schema's (JSON-encoded values)."""
     import pyarrow as pa
 
-    kinds = {"Real": pa.float64(), "Boolean": pa.bool_()}
-    fields = [pa.field(c.name, kinds.get(c.kind, pa.int32()),
+    fields = [pa.field(c.name, arrow_type(c.kind),
                        metadata={"unit": c.unit or "", "fmi_type": c.kind, "source": c.source})
               for c in columns]
     return pa.schema(fields, metadata={str(k): json.dumps(v) for k, v in metadata.items()})
@@ -442,10 +455,12 @@ def read_results(path: str | Path):
     elif path.suffix == ".csv":
         from pyarrow import csv as arrow_csv
 
-        frame = arrow_csv.read_csv(path).to_pandas()  # an exact parser: the doubles written
         sidecar = path.with_suffix(".json")
         complete = sidecar.is_file()  # the summary is written when the run has ended
         metadata = json.loads(sidecar.read_text()) if complete else {}
+        types = {name: arrow_type(kind) for name, kind in metadata.get("types", {}).items()}
+        frame = arrow_csv.read_csv(  # an exact parser: the doubles written, read back
+            path, convert_options=arrow_csv.ConvertOptions(column_types=types)).to_pandas()
         known = {"time": "s", **{k: v or "" for k, v in metadata.get("units", {}).items()}}
         units = {name: known.get(name, "") for name in frame.columns}
     else:

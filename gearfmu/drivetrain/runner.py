@@ -497,7 +497,7 @@ def _advance(system: System, master: Master, files: list[Path], step: float, sch
         "output_interval_s": every * step, "stop_s": master.time, "steps": steps_done,
         "wall_time_s": wall, "dostep_time_s": dostep, "interface_passes": iterations,
         "jacobians": master.jacobians, "fmu_dosteps": fmu_dosteps(master), "error": error,
-        "units": units,
+        "units": units, "types": observers.column_types(columns),
         "discrete": statistics.summary(),  # docs/cosimulation.md, case 4
         "format": fmt, "results": str(results_path),
         "real_time_factor": simulated / wall if wall > 0 else None,

@@ -166,3 +166,19 @@ def test_divergence_keeps_the_rows_on_the_grid(tmp_path: Path, capsys) -> None:
     assert steps > 10  # measured 59
     assert lines[3] == lines[1][:1] + lines[1][1::3]
     assert len(lines[3]) - 1 == steps // 3 + 1
+
+
+def test_a_csv_reads_back_with_the_types_of_the_parquet_file(rattle: Path, runs,
+                                                              tmp_path: Path) -> None:
+    """The co-simulation master's CSV (its JSON names the columns that are not Real) and a
+    Parquet run of the same case read back as the same frame: the gear's contact state an
+    integer column in both."""
+    from gearfmu.drivetrain.observers import read_results
+
+    parquet = read_results(runner.run(rattle, tmp_path, step=STEP, stop=STOP, progress=False,
+                                      format="parquet").results)
+    text = read_results(runs[1].csv)
+    integral = [c for c in parquet.columns if parquet[c].dtype != np.float64]
+    assert integral and dict(text.dtypes) == dict(parquet.dtypes)
+    for column in parquet.columns:
+        np.testing.assert_array_equal(text[column].to_numpy(), parquet[column].to_numpy())

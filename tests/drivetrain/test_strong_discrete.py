@@ -183,3 +183,30 @@ def test_the_ssd_implementation_attribute_is_honoured(tmp_path: Path, implementa
                       progress=False).error is None
     assert runner.run(plain, tmp_path / "plain", step=GRID, stop=0.01, mode=mode,
                       progress=False).error is None
+
+
+def test_result_files_of_both_formats_read_back_with_the_same_types(tick_counter: Path,
+                                                                    tmp_path: Path) -> None:
+    """read_results gives a run's columns the same types and values from its Parquet file
+    and from its CSV (the CSV's types from the JSON beside it): Integer int32, Boolean bool,
+    Real float64; the counts are the closed form's."""
+    from gearfmu.drivetrain.observers import read_results
+
+    system = _counters(tmp_path, tick_counter)
+    frames = {}
+    for fmt in ("parquet", "csv"):
+        run = runner.run(system, tmp_path / fmt, step=GRID, stop=STOP, mode="me",
+                         progress=False, format=fmt)
+        frames[fmt] = read_results(run.results)
+    parquet, text = frames["parquet"], frames["csv"]
+    assert list(parquet.columns) == list(text.columns)
+    assert dict(parquet.dtypes) == dict(text.dtypes)
+    assert {str(parquet[c].dtype) for c in ("a.count", "b.count")} == {"int32"}
+    assert {str(parquet[c].dtype) for c in ("a.odd", "b.odd")} == {"bool"}
+    assert str(parquet["a.y"].dtype) == "float64"
+    expected = _oracle(parquet["time"].to_numpy())
+    for frame in (parquet, text):
+        np.testing.assert_array_equal(frame["b.count"].to_numpy(), expected["b.count"])
+        np.testing.assert_array_equal(frame["b.odd"].to_numpy(), expected["b.count"] % 2 == 1)
+    for column in parquet.columns:
+        np.testing.assert_array_equal(parquet[column].to_numpy(), text[column].to_numpy())
