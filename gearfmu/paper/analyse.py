@@ -61,6 +61,7 @@ class OtherStart:
     x_bar0: float
     x_bar_dot0: float
     max_difference: float
+    transient_meshes: int | None = None  # mesh periods discarded before its record
 
 
 @dataclass(frozen=True)
@@ -167,7 +168,8 @@ def analyse(case: str, omega_bar: float, mu: float, alpha: float, record: Record
             an.periodicity_error(x, SAMPLES_PER_MESH * z),
             "mesh" if alpha == 0.0 else "revolution", an.periodicity_error(x, period_samples)),
         initial_conditions=[OtherStart(o.initial[0], o.initial[1],
-                                       float(np.max(np.abs(o.x_bar - x)))) for o in others],
+                                       float(np.max(np.abs(o.x_bar - x))), o.transient_meshes)
+                            for o in others],
         events=record.events, rhs_evaluations=record.rhs_evaluations,
         holding_torques=record.holding_torques, mean_omega_p=record.mean_omega_p,
         elapsed_s=record.elapsed_s,

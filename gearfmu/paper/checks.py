@@ -68,7 +68,10 @@ def _run_checks(c: str, run: RunAnalysis) -> list[Check]:
     out.append(Check(
         f"{tag}.initial_condition", "the steady record does not depend on the initial "
         "condition: max |Δx̄| against the static-deflection start, for (x̄0, x̄'0) in "
-        + str([(round(ic.x_bar0, 4), round(ic.x_bar_dot0, 4)) for ic in run.initial_conditions]),
+        + str([(round(ic.x_bar0, 4), round(ic.x_bar_dot0, 4)) for ic in run.initial_conditions])
+        + ("" if any(ic.transient_meshes is None for ic in run.initial_conditions) else
+           ", each recorded once steady, after " + str([ic.transient_meshes for ic in
+                                                       run.initial_conditions]) + " meshes"),
         max(diffs) if diffs else None, f"≤ {STEADY}", bool(diffs) and max(diffs) <= STEADY))
     if run.alpha == 0.0:
         out.append(Check(

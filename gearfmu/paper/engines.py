@@ -54,6 +54,11 @@ ENGINES = ("native", "scipy")
 #: the nominal torque and set back to it before the first step.
 SCIPY_STARTS: tuple[tuple[float, float], ...] = ((0.0, 0.0), (1.2, 0.5), (3.0, -1.0))
 NATIVE_START_TORQUES: tuple[float, ...] = (0.0, 2.5, 5.0)
+#: A native record counts as steady when its first and last revolutions differ by at most
+#: this in x̄ (the records' own floor is ≤ 5e-10, the checks' bound STEADY = 1e-6); until
+#: then the engine records on, up to MAX_TRANSIENT_MESHES in all (NativeEngine._run).
+SETTLED = 1e-8
+MAX_TRANSIENT_MESHES = 10 * TRANSIENT_MESHES
 
 
 def _revolutions_spanning(params: GearParameters, omega_bar: float, time_span: float) -> int:
@@ -102,6 +107,7 @@ class Record:
     rhs_evaluations: int | None = None  # scipy only
     holding_torques: tuple[float, float] | None = None  # (T_p, T_g) [N.m], native only
     mean_omega_p: float | None = None  # over the record [rad/s], native only
+    transient_meshes: int | None = None  # discarded before the record (native: as settled)
 
 
 def jobs(params: GearParameters, quick: bool, starts: tuple[int, ...],
@@ -177,8 +183,22 @@ class NativeEngine:
         return values
 
     def _run(self, job: Job, torques: tuple[float, float], start_torque: float,
-             samples: int) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]:
-        """(x [m], ω_p [rad/s]) at `samples` record points, and (x, ẋ) at t = 0."""
+             samples: int, settle: bool = True
+             ) -> tuple[np.ndarray, np.ndarray, tuple[float, float], int]:
+        """(x [m], ω_p [rad/s]) at `samples` record points, (x, ẋ) at t = 0, and the mesh
+        periods discarded before the record.
+
+        The record starts after the job's transient if it is steady by then (its first and
+        last revolutions within SETTLED) or if not `settle` (the speed-drift run of
+        record(), which measures the drift its record has); else it is discarded as more
+        transient, a record at a time (whole revolutions: the fault phase stays), until one
+        is steady or MAX_TRANSIENT_MESHES are spent. Why: from some starts the impacting
+        case 2 (α = 1) wanders for a while before it settles (transient chaos), and how long
+        it wanders hangs on the last bits of the arithmetic: from the static deflection under
+        2.5 times the drive torque, measured, it reached the steady motion (within 1e-7)
+        after 199 to 419 meshes as the start torque moved by 1e-15 to 1e-12 of itself. A
+        fixed transient would make the initial-condition check a matter of the platform's
+        libm; the steady motion it settles on does not depend on it."""
         p = self.params
         inst = self.fmu.instantiate("CoSimulation", "paper")
         try:
@@ -196,13 +216,22 @@ class NativeEngine:
             out = np.empty((samples, 2))
             slave = inst.fmu  # the record loop on fmpy's list calls (no per-call checks)
             refs = [self.variables["x"].value_reference, self.variables["omega_p"].value_reference]
-            for i in range(samples):
-                out[i] = slave.getReal(refs)
-                slave.doStep(t0 + i * dt, dt)
+            per_revolution = SAMPLES_PER_MESH * p.z_p
+            discarded, k = job.transient_meshes, 0
+            while True:
+                for i in range(samples):
+                    out[i] = slave.getReal(refs)
+                    slave.doStep(t0 + (k + i) * dt, dt)
+                k += samples
+                unsettled = np.max(np.abs(out[:per_revolution, 0] - out[-per_revolution:, 0]))
+                if (not settle or unsettled <= SETTLED * p.b
+                        or discarded + samples // SAMPLES_PER_MESH > MAX_TRANSIENT_MESHES):
+                    break
+                discarded += samples // SAMPLES_PER_MESH
             inst.terminate()
         finally:
             inst.free()
-        return out[:, 0], out[:, 1], (x0, x_dot0)
+        return out[:, 0], out[:, 1], (x0, x_dot0), discarded
 
     def _speed_holding_correction(self, job: Job, omega_p: np.ndarray) -> tuple[float, float]:
         """Torque changes (ΔT_p, ΔT_g) that cancel the mean speed drift of a record.
@@ -232,19 +261,19 @@ class NativeEngine:
         if torques is None:
             torques = nominal
             if job.mu > 0.0:
-                _, omega, _ = self._run(job, nominal, nominal[0], n)
+                _, omega, _, _ = self._run(job, nominal, nominal[0], n, settle=False)
                 d_T_p, d_T_g = self._speed_holding_correction(job, omega)
                 torques = (nominal[0] + d_T_p, nominal[1] + d_T_g)
         start_torque = (torques[0] if job.start is None
                         else NATIVE_START_TORQUES[job.start] * nominal[0])
-        x, omega, (x0, x_dot0) = self._run(job, torques, start_torque, n)
+        x, omega, (x0, x_dot0), discarded = self._run(job, torques, start_torque, n)
         period = mesh_period(job.omega_bar)
-        tau = job.transient_meshes * period + np.arange(n) * (period / SAMPLES_PER_MESH)
+        tau = discarded * period + np.arange(n) * (period / SAMPLES_PER_MESH)
         f_mesh = job.omega_bar / (2.0 * math.pi)
         return Record(tau, x / p.b, f_mesh, f_mesh / p.z_p, (x0 / p.b, x_dot0 / (p.b * p.omega_e)),
                       time.perf_counter() - start,
                       holding_torques=torques if job.mu > 0.0 else None,
-                      mean_omega_p=float(omega.mean()))
+                      mean_omega_p=float(omega.mean()), transient_meshes=discarded)
 
 
 @contextmanager

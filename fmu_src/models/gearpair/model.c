@@ -283,9 +283,8 @@ static void kinematics(const GearWork *w, double t, const double *y, Kinematics 
  * operations, k11's odd orders in steps of 2 phi, the pulse's odd and even orders in two
  * chains in steps of 2 psi, and its derivative from the coefficients n pc, n ps. They differ
  * from stiffness()'s in the last bits (~1e-16 of k_av). The other paths keep stiffness()'s
- * arithmetic, which the paper's checks run at the nominal-time phase were validated with:
- * case 2's impacting alpha = 1 run turns such a last-bit change into a 5e-6 difference of
- * its initial-condition check (bound 1e-6), measured. */
+ * arithmetic, bit-identical to what the paper's checks (run at the nominal-time phase) were
+ * validated with. */
 static double stiffness_from_angle(const GearWork *w, const Kinematics *k, double *slope) {
     const double c2 = k->c1 * k->c1 - k->s1 * k->s1, s2 = 2.0 * k->s1 * k->c1;
     const double c = k->cpsi, s = k->spsi, cc = c * c - s * s, ss = 2.0 * s * c;
