@@ -10,6 +10,7 @@ FMI 3.0 Shaft bit-identical), the element and attribute list of the SSP 2.0.1 XS
 
 from __future__ import annotations
 
+import json
 import shutil
 import xml.etree.ElementTree as ET
 import zipfile
@@ -165,8 +166,9 @@ def rig(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def ssp1(rig: Path, tmp_path_factory) -> dict[bool, runner.RunResult]:
     """The oracles: the SSP 1.0 file's runs, with the FMI 2.0 FMUs (False) and with their
-    FMI 3.0 builds (True; those of Motor, GearPair and Load do not give the FMI 2.0 rows to
-    the bit: measured 1.6e-9 relative on load.omega after one step)."""
+    FMI 3.0 builds (True; they do not give the FMI 2.0 rows to the bit, 1.6e-9 relative on
+    load.omega after one step: FMI 3.0 Co-Simulation has no input derivatives, so their run
+    holds the inputs over a step where the FMI 2.0 run draws lines)."""
     fmi3 = rig.parent / "ssp1_fmi3"
     shutil.copytree(rig, fmi3)
     ssd = fmi3 / ssp.SSD_NAME
@@ -269,6 +271,31 @@ def test_the_rig_in_ssp2_runs_bit_identically_to_ssp1(rig, ssp1, tmp_path, fmi3)
     for name, values in oracle.signals.items():
         assert np.array_equal(result.signals[name], values), name
     assert np.ptp(oracle.signals["gear.x"]) > 0  # the rig does move
+
+
+def test_fmi3_builds_give_the_fmi2_rows_with_held_inputs(rig, tmp_path) -> None:
+    """The same models behind the FMI 3.0 and the FMI 2.0 interfaces give the same rows to
+    the bit where the master treats them alike (held inputs: FMI 3.0 Co-Simulation has no
+    input derivatives); with lines, the FMI 3.0 run falls back to held inputs and says so."""
+    fmi3 = rig.parent / "held_fmi3"  # beside the rig: its FMUs at the same relative paths
+    shutil.copytree(rig, fmi3, dirs_exist_ok=True)
+    ssd = fmi3 / ssp.SSD_NAME
+    text = ssd.read_text()
+    for fmu in FMUS:
+        text = text.replace(f'source="../../dist/{fmu}.fmu"', f'source="../../dist/fmi3/{fmu}.fmu"')
+    ssd.write_text(text)
+    runs = {}
+    for name, folder in (("2.0", rig), ("3.0", fmi3)):
+        runs[name] = runner.run(folder, tmp_path / f"held{name}", step=STEP, stop=STOP,
+                                progress=False, interpolation="constant")
+    assert set(runs["2.0"].signals) == set(runs["3.0"].signals)
+    for name, values in runs["2.0"].signals.items():
+        assert np.array_equal(runs["3.0"].signals[name], values), name
+    lines = runner.run(fmi3, tmp_path / "lines", step=STEP, stop=STOP, progress=False)
+    summary = json.loads(lines.summary.read_text())
+    assert summary["interpolation"] == "constant" and summary["interpolation_fallback"]
+    for name, values in runs["3.0"].signals.items():
+        assert np.array_equal(lines.signals[name], values), name
 
 
 def test_the_ssv_unit_is_what_makes_it_identical(rig, ssp1, tmp_path) -> None:
