@@ -70,10 +70,11 @@ from .ssp import Port, System, SystemError_, apply_transform
 JACOBIANS = ("directional", "differences", "passes")
 DEFAULT_JACOBIAN = "directional"
 
-#: Interface convergence: |g - G(g)| ≤ RTOL |g - g_n| + ATOL_REL (1 + |g|): a thousandth of
-#: what the step changes (far below the coupling's own O(h²) error: 1e-7 instead changes the
-#: stiff rig's error vs the reference by < 1e-7 and costs 3.1 instead of 2.1 passes per step),
-#: the second term the round-off floor of an angle that has grown over the run.
+#: Interface convergence: |g - G(g)| ≤ s RTOL |g - g_n| + ATOL_REL (1 + |g|): a thousandth of
+#: what the step changes, s = min(1, 10 ρ) where the first guess was good (ρ its residual
+#: relative to the step's change; step_kernel.c PREDICTOR_GAIN: else what the iteration
+#: leaves, ∝ h a step, adds up to an error floor at small steps), the second term the
+#: round-off floor of an angle that has grown over the run.
 RTOL = 1e-3
 ATOL_REL = 1e-13
 MAX_ITERATIONS = 12

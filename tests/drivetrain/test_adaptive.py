@@ -78,14 +78,16 @@ def test_every_contact_switch_is_bracketed_within_the_event_tolerance(controlled
 
 
 @pytest.mark.parametrize("interpolation, tolerances, orders", [
-    ("constant", (1e-3, 1e-4, 1e-5), (0.8, 1.2)), ("linear", (1e-2, 1e-3, 1e-4), (0.8, 1.2))])
+    ("constant", (1e-3, 1e-4, 1e-5), (0.8, 1.2)),
+    ("linear", (1e-2, 1e-3, 1e-4, 1e-5), (0.8, 1.2))])
 def test_the_error_falls_with_the_tolerance_at_the_documented_order(
         folder: Path, tmp_path: Path, interpolation: str, tolerances: tuple,
         orders: tuple) -> None:
-    """Before the first contact loss (4.7 ms), over two decades of TOL: the error falls as
-    TOL^0.8-1.2 with held inputs and with lines over the step (the slope of a least-squares
-    line through log error against log TOL: the kept step grows in factors of 1.5, so the
-    error follows TOL in steps, not smoothly); TOL bounds the error."""
+    """Before the first contact loss (4.7 ms), over two decades of TOL (three with lines,
+    whose steps grow faster: over two the torque's slope read 0.79, 0.81 over three): the
+    error falls as TOL^0.8-1.2 with held inputs and with lines over the step (the slope of a
+    least-squares line through log error against log TOL: the kept step grows in factors of
+    1.5, so the error follows TOL in steps, not smoothly); TOL bounds the error."""
     errors = {}
     for tol in tolerances:
         run = runner.run(folder, tmp_path / f"{tol:g}", stop=0.004, progress=False,

@@ -24,10 +24,8 @@ def rig(tmp_path_factory) -> Path:
     return case_folder(tmp_path_factory.mktemp("rig"), "rig", cases.CASES["stiff_rig"])
 
 
-#: Case 6 runs the rig without friction: its Coulomb reversals are jumps of the transmitted
-#: torque inside a step, which cut any sampled coupling to first order (measured: 0.96 with
-#: μ = 0.05), and the FMUs and the reference then differ by 1e-3 of the torque ripple at any
-#: step (docs/cosimulation.md).
+#: Case 6 runs the rig without friction (docs/cosimulation.md, "Convergence (case 6)"); with
+#: friction see test_with_friction_small_steps_keep_converging.
 SMOOTH_RIG = cases.rig(mu=0.0)
 ORDER_STEPS = (5e-5, 2.5e-5)
 
@@ -42,10 +40,11 @@ def smooth_runs(tmp_path_factory) -> dict[tuple[str, float], runner.RunResult]:
 
 
 def _errors(run: runner.RunResult, stop: float,
-            drivetrain: cases.Drivetrain = cases.CASES["stiff_rig"]) -> dict[str, float]:
+            drivetrain: cases.Drivetrain = cases.CASES["stiff_rig"],
+            max_step: float = np.inf) -> dict[str, float]:
     """Max error against the monolithic reference relative to the reference's peak-to-peak:
     x as it is, the shaft torques' fluctuating parts (mean removed)."""
-    ref = reference.simulate(drivetrain, stop, run.time).signals
+    ref = reference.simulate(drivetrain, stop, run.time, max_step=max_step).signals
     errors = {}
     for name in SIGNALS:
         y, y_ref = run.signals[name], ref[name.replace(".", "_", 1)]
@@ -110,3 +109,23 @@ def test_single_fmu_system_equals_fmpy(tmp_path: Path) -> None:
             assert np.allclose(result.signals[f"gear.{name}"], reference[name], rtol=1e-9,
                                atol=1e-9 * np.max(np.abs(reference[name])))
 
+
+
+FRICTION_STEPS = (2.5e-5, 1.25e-5)
+
+
+@pytest.mark.parametrize("kind", ["constant", "linear"])
+def test_with_friction_small_steps_keep_converging(rig: Path, tmp_path: Path,
+                                                   kind: str) -> None:
+    """The stiff rig with its friction (μ = 0.05): halving a small step still cuts the error
+    against the reference at second order or better. The interface iteration leaves a part
+    of the first pass's residual, not of the step's change (step_kernel.c, PREDICTOR_GAIN):
+    a share of the change (1e-3) added up to a floor, 1.0e-5 of x at 1.25e-5 s as at 5e-5 s
+    (measured, lines), that no smaller step removed."""
+    errors = [_errors(runner.run(rig, tmp_path / f"{h:g}", step=h, stop=STOP, progress=False,
+                                 interpolation=kind, output_interval=4 * h), STOP,
+                      max_step=2e-5)  # the reference's own steps bounded (see below)
+              for h in FRICTION_STEPS]
+    for name in SIGNALS:
+        coarse, fine = (e[name] for e in errors)
+        assert np.log2(coarse / fine) >= 1.7, (name, coarse, fine)

@@ -585,8 +585,19 @@ static void broyden_update(gk_system *s) {
     }
 }
 
+/* The convergence test's share of what the step changes (s->rtol) is scaled by
+ * min(1, PREDICTOR_GAIN rho), rho = max_k |r0_k| / |g_k - g_n,k| the first pass's residual
+ * relative to the step's change: where the extrapolated first guess was already close (small
+ * steps of a smooth run, rho ~ h) the iteration goes on until the residual is rtol
+ * PREDICTOR_GAIN (1e-2) of the first one, so what it leaves per step shrinks like h^2 and
+ * not like h; where rho >= 1/PREDICTOR_GAIN the test is as before. Without it the
+ * leftover rtol |dg| per step added up to an error floor that no smaller step removed (the
+ * stiff rig with friction: 1e-5 of x from 5e-5 s down, docs/cosimulation.md). */
+#define PREDICTOR_GAIN 10.0
+
 static int implicit_step(gk_system *s) {
     int n = s->n_unknowns;
+    double share = 1.0;  /* min(1, PREDICTOR_GAIN rho), set by the first pass */
     if (s->set_input_derivatives != NULL)  /* the sources' values at the step's start */
         memcpy(s->start_out, s->out_values, (size_t)s->out_start[s->n_fmus] * sizeof(double));
     for (int f = 0; f < s->n_fmus; f++) {
@@ -607,9 +618,19 @@ static int implicit_step(gk_system *s) {
         if (rc != GK_OK) return rc;
         rollback = 1;
         int finite = 1, converged = 1;
+        if (iteration == 0) {
+            double rho = 0.0;
+            for (int k = 0; k < n; k++) {
+                double change = fabs(s->produced[k] - s->previous[k]);
+                double first = fabs(s->produced[k] - s->guess[k]);
+                double q = change > 0.0 ? first / change : (first > 0.0 ? 1.0 : 0.0);
+                if (q > rho) rho = q;  /* a NaN is skipped here and fails the test below */
+            }
+            share = fmin(1.0, PREDICTOR_GAIN * rho);
+        }
         for (int k = 0; k < n; k++) {
             s->residual[k] = s->produced[k] - s->guess[k];
-            s->tolerance[k] = s->rtol * fabs(s->produced[k] - s->previous[k])
+            s->tolerance[k] = s->rtol * share * fabs(s->produced[k] - s->previous[k])
                               + s->atol_rel * (1.0 + fabs(s->produced[k]));
             finite &= isfinite(s->residual[k]) != 0;
             converged &= fabs(s->residual[k]) <= s->tolerance[k];
