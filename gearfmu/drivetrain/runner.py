@@ -36,6 +36,7 @@ from .ssp import (
     Port,
     System,
     SystemError_,
+    check_binaries,
     read_system,
     ssp2_type,
 )
@@ -269,6 +270,7 @@ def _run(system: System, out: Path, step: float | None, stop: float | None, sche
         interface = system.components[port.component].interface
         if interface is not None and port.variable not in interface.outputs:
             raise SystemError_(f"{system.path}: plot signal {signal!r} is not an output")
+    check_binaries(system)  # an FMU without this platform's library: one line, before any run
     loose = unconnected_inputs(system)
     if loose:
         listed = ", ".join(f"{p} = {v or 'the FMU default'}" for p, v in loose)

@@ -565,11 +565,16 @@ class _Reader:
     drivers: dict[tuple, tuple] = field(default_factory=dict)
     sys_units: dict[tuple, str] = field(default_factory=dict)
     sys_kinds: dict[tuple, str] = field(default_factory=dict)
+    #: A system connector's bound value: key -> (ssv:Parameter, mapping entry, label, where).
+    sys_values: dict[tuple, tuple] = field(default_factory=dict)
+    #: FMU variables whose connections end at an undriven system connector: (target, hops).
+    sys_driven: list[tuple] = field(default_factory=list)
     bindings: list[tuple] = field(default_factory=list)  # (scope, element, where) in order
     #: One parse of each FMU file's model description, however many components use it.
     interfaces: dict[Path, Interface] = field(default_factory=dict)
     #: Annotation types skipped in the files read (check_elements).
     ignored: set[str] = field(default_factory=set)
+    version: str = "1.0"  # the SSD's SSP version
 
     def fail(self, where: str, message: str) -> SystemError_:
         return _fail(self.path, where, message)
@@ -655,6 +660,45 @@ def _fmu_of(reader: _Reader, name: str, element: ET.Element) -> _Fmu:
                 interface, _fmu_units(md), enumerations)
 
 
+def check_binaries(system: System) -> None:
+    """Refuse, before anything is instantiated, a component whose FMU has no shared library
+    for this platform (FMI 2.0 binaries/linux64/<modelIdentifier>.so, FMI 3.0
+    binaries/x86_64-linux/): an FMU exported for Windows only, or with sources only (gearfmu
+    does not compile them). SystemError_, one line naming the component and what it has."""
+    for name, component in system.components.items():
+        if component.interface is not None:
+            _check_binary(system.path, f"Component {name!r}", component.fmu,
+                          component.interface, component.implementation)
+
+
+def _check_binary(path: Path, where: str, fmu: Path, interface: Interface,
+                  implementation: str) -> None:
+    import fmpy
+
+    if fmu.is_dir():
+        names = [str(p.relative_to(fmu)).replace("\\", "/") for p in fmu.rglob("*")]
+    else:
+        try:
+            with zipfile.ZipFile(fmu) as archive:
+                names = archive.namelist()
+        except (zipfile.BadZipFile, OSError):
+            return  # the host's archive checks report it
+    folder = fmpy.platform if interface.fmi_version.startswith("2") else fmpy.platform_tuple
+    kinds = {"CoSimulation": interface.co_simulation, "ModelExchange": interface.model_exchange}
+    wanted = [c.model_identifier for k, c in kinds.items()
+              if c is not None and implementation in ("any", k)]
+    if any(f"binaries/{folder}/{m}{fmpy.sharedLibraryExtension}" in names for m in wanted):
+        return
+    platforms = sorted({n.split("/")[1] for n in names
+                        if n.startswith("binaries/") and n.count("/") >= 2 and n.split("/")[1]})
+    has = f"it has {', '.join(platforms)}" if platforms else "it has no binaries"
+    if any(n.startswith("sources/") for n in names):
+        has += " and sources, which gearfmu does not compile"
+    raise _fail(path, where, f"{fmu.name} has no shared library for this platform "
+                      f"(binaries/{folder}/{wanted[0] if wanted else '?'}"
+                      f"{fmpy.sharedLibraryExtension}; {has}): it cannot run here")
+
+
 #: A component connector's kind -> the FMU causalities it may stand for (FMI has no inout:
 #: refused). SSP 2.0's kinds: local and structuralParameter are FMI 3.0 causalities (a value
 #: bound to a structural parameter is refused with the bindings), a constant is a variable of
@@ -718,6 +762,12 @@ def _convert(reader: _Reader, where: str, source: tuple[str, _Fmu | None],
     return None if (factor, offset) == (1.0, 0.0) else (factor, offset)
 
 
+#: A system connector's kind -> which way its data goes seen from inside the system (SSP 1.0
+#: §5.3.3: a system has parameter and calculatedParameter connectors as well; a parameter's
+#: value comes from a binding or an outer connection and flows to what it is connected to).
+_SYSTEM_KINDS = {"input": "in", "parameter": "in", "output": "out", "calculatedParameter": "out"}
+
+
 def _system(reader: _Reader, element: ET.Element, path: str) -> None:
     """Flatten the ssd:System `element` (hierarchical name `path`, "" at the top) into the
     reader: its components (named path.element), its subsystems, its connections and its
@@ -727,10 +777,10 @@ def _system(reader: _Reader, element: ET.Element, path: str) -> None:
     for connector in element.findall("ssd:Connectors/ssd:Connector", NS):
         cname = connector.get("name", "")
         kind = connector.get("kind", "")
-        if kind not in ("input", "output"):
+        if kind not in _SYSTEM_KINDS:
             raise reader.fail(f"{where_system}, Connector {cname!r}",
-                              f"kind {kind!r}: system connectors of kind input or output are "
-                              "supported")
+                              f"kind {kind!r}: system connectors of kind "
+                              f"{', '.join(_SYSTEM_KINDS)} are supported")
         key = ("sys", path, cname)
         if key in reader.sys_kinds:
             raise reader.fail(f"{where_system}, Connector {cname!r}", "duplicate connector")
@@ -836,6 +886,8 @@ def _connection(reader: _Reader, element: ET.Element, path: str, names: dict[str
         var = fmu.interface.by_name.get(key[2])
         if var is None:
             raise reader.fail(where, f"{fmu.component.fmu.name} has no variable {key[2]!r}")
+        if role == "end" and var.causality == "parameter" and source[0] == "sys":
+            continue  # a system connector's value passed on to a parameter (_resolve)
         if var.causality != causality:
             raise reader.fail(where, f"{role} {key[1]}.{key[2]} is an {var.causality}, must be "
                               f"an {causality}")
@@ -855,9 +907,9 @@ def _flow(reader: _Reader, key: tuple, path: str) -> str | None:
     if key[0] == "fmu":
         var = reader.fmus[key[1]].interface.by_name.get(key[2])
         causality = var.causality if var is not None else None
-        return {"output": "out", "input": "in"}.get(causality or "")
-    outward = reader.sys_kinds[key] == ("input" if key[1] == path else "output")
-    return "out" if outward else "in"
+        return {"output": "out", "input": "in", "parameter": "in"}.get(causality or "")
+    inward = _SYSTEM_KINDS[reader.sys_kinds[key]] == "in"
+    return "out" if inward == (key[1] == path) else "in"
 
 
 def _show(key: tuple) -> str:
@@ -870,24 +922,28 @@ def _resolve(reader: _Reader) -> list[Connection]:
     mapping (SSP 1.0: a LinearTransformation takes the value already in the target's unit)."""
     connections = []
     for target in [k for k in reader.drivers if k[0] == "fmu"]:
-        transform: Transform = None
         hops: list = []
         key, seen = target, {target}
         while key in reader.drivers:
             source, suppress, element, where = reader.drivers[key]
             hops.append((source, key, suppress, element, where))
-            if source[0] == "fmu" or source in seen:
+            if source[0] == "fmu":
                 break
+            if source in seen:
+                raise reader.fail(where, "connections through system connectors form a loop")
             seen.add(source)
             key = source
         source = hops[-1][0]
-        if source[0] != "fmu":
-            if source in seen:
-                raise reader.fail(hops[-1][4], "connections through system connectors form a "
-                                  "loop")
-            continue  # an unconnected system input: the FMU input keeps its start value
-        sv = reader.fmus[source[1]].interface.by_name[source[2]]
         tv = reader.fmus[target[1]].interface.by_name[target[2]]
+        if source[0] != "fmu":
+            # an undriven system connector: its bound value, if any, is the FMU variable's
+            # (_apply_bindings); without one the FMU variable keeps its start value
+            reader.sys_driven.append((target, hops))
+            continue
+        sv = reader.fmus[source[1]].interface.by_name[source[2]]
+        if tv.causality == "parameter":
+            raise reader.fail(hops[0][4], f"{_show(target)} is a parameter: it takes a value "
+                              f"before the run, not the output {_show(source)}")
         if sv.kind != tv.kind:
             raise reader.fail(hops[0][4], f"type mismatch: {sv.type} -> {tv.type}")
         carried = _carried(reader, source, sv) and _carried(reader, target, tv)
@@ -896,21 +952,31 @@ def _resolve(reader: _Reader) -> list[Connection]:
                               "carries Real/Float64, Integer/Int32, Boolean, String and FMI "
                               "2.0 Enumeration values (not FMI 3.0's Float32, other integer "
                               "widths, Enumeration, Binary or Clock)")
-        current = _unit_of(reader, source)  # the unit the value is in along the way
-        for _, hop_target, suppress, element, where in reversed(hops):
-            unit = _unit_of(reader, hop_target)
-            if sv.kind == "real" and unit[0]:
-                if not suppress:
-                    transform = _compose(transform, _convert(reader, where, current, unit))
-                current = unit
-            enums = None
-            if sv.type == "Enumeration" and tv.type == "Enumeration":
-                enums = (reader.fmus[source[1]].enumerations.get(source[2], {}),
-                         reader.fmus[target[1]].enumerations.get(target[2], {}))
-            transform = _compose(transform, _transformation(
-                str(reader.path), where, element, (sv.kind, tv.kind), enums))
+        enums = None
+        if sv.type == "Enumeration" and tv.type == "Enumeration":
+            enums = (reader.fmus[source[1]].enumerations.get(source[2], {}),
+                     reader.fmus[target[1]].enumerations.get(target[2], {}))
+        transform = _hops_transform(reader, hops, _unit_of(reader, source), (sv.kind, tv.kind),
+                                    enums)
         connections.append(Connection(Port(*source[1:]), Port(*target[1:]), transform))
     return connections
+
+
+def _hops_transform(reader: _Reader, hops: list, current: tuple[str, _Fmu | None],
+                    kinds: tuple[str, str], enums) -> Transform:
+    """The composed transformation of a chain of connections (hops from the target up to the
+    source), the value starting in unit `current`: each hop's unit conversion (unless
+    suppressUnitConversion), then its LinearTransformation or mapping."""
+    transform: Transform = None
+    for _, hop_target, suppress, element, where in reversed(hops):
+        unit = _unit_of(reader, hop_target)
+        if kinds[0] == "real" and unit[0]:
+            if not suppress:
+                transform = _compose(transform, _convert(reader, where, current, unit))
+            current = unit
+        transform = _compose(transform, _transformation(
+            str(reader.path), where, element, kinds, enums))
+    return transform
 
 
 def _carried(reader: _Reader, key: tuple, var: Variable) -> bool:
@@ -956,11 +1022,13 @@ def _parameter_set(reader: _Reader, binding: ET.Element, where: str
 
 
 def _mapping(reader: _Reader, binding: ET.Element, where: str
-             ) -> tuple[dict[str, ET.Element], str]:
-    """A binding's ssm:MappingEntry elements by source name (inline or from its .ssm)."""
+             ) -> tuple[dict[str, list[ET.Element]] | None, str]:
+    """A binding's ssm:MappingEntry elements by source name (inline or from its .ssm), None
+    without a mapping; one source may have several targets (one value given to several
+    parameters)."""
     element = binding.find("ssd:ParameterMapping", NS)
     if element is None:
-        return {}, str(reader.path)
+        return None, str(reader.path)
     kind = element.get("type", "application/x-ssp-parameter-mapping")
     if kind != "application/x-ssp-parameter-mapping":
         raise reader.fail(where, f"ParameterMapping type {kind!r} is not supported")
@@ -979,13 +1047,16 @@ def _mapping(reader: _Reader, binding: ET.Element, where: str
         if len(inner) != 1 or len(content) != 1:
             raise reader.fail(where, "ssd:ParameterMapping holds one ssm:ParameterMapping")
         root, label = inner[0], str(reader.path)
-    entries: dict[str, ET.Element] = {}
+    entries: dict[str, list[ET.Element]] = {}
     for entry in root.findall("ssm:MappingEntry", NS):
-        name = entry.get("source", "")
-        if not name or not entry.get("target") or name in entries:
+        name, target = entry.get("source"), entry.get("target")
+        if name == "":
+            continue  # an unfilled row (OMSimulator's exported .ssm template): maps nothing
+        if not name or not target or any(e.get("target") == target
+                                          for e in entries.get(name, ())):
             raise SystemError_(f"{label}: ssm:MappingEntry {name!r}: needs a source and a "
-                               "target, once per source")
-        entries[name] = entry
+                               "target, each pair once")
+        entries.setdefault(name, []).append(entry)
     return entries, label
 
 
@@ -1006,6 +1077,18 @@ def _target(reader: _Reader, scope: str, is_component: bool, name: str
     return reader.fmus[best], name[len(best) - len(prefix) + 1:]
 
 
+def _system_connector(reader: _Reader, scope: str, name: str) -> tuple | None:
+    """The system connector a parameter name at system `scope` addresses: the system's own
+    (`name`) or a subsystem's (`sub.name`, `sub.inner.name`)."""
+    prefix = f"{scope}." if scope else ""
+    for key in reader.sys_kinds:
+        if key[1] == scope and key[2] == name:
+            return key
+        if key[1].startswith(prefix) and name == f"{key[1][len(prefix):]}.{key[2]}":
+            return key
+    return None
+
+
 def _apply_bindings(reader: _Reader) -> None:
     for scope, is_component, binding, where in reader.bindings:
         parameter_set, label = _parameter_set(reader, binding, where)
@@ -1016,43 +1099,98 @@ def _apply_bindings(reader: _Reader) -> None:
             raw_name = prefix + parameter.get("name", "")
             pwhere = f"{where}, Parameter {raw_name!r}" if label == str(reader.path) else \
                 f"Parameter {raw_name!r}"
-            entry = entries.get(raw_name)
-            name = raw_name
-            if entry is not None:
-                used.add(raw_name)
-                name = entry.get("target", "")
-            found = _target(reader, scope, is_component, name)
-            var = found[0].interface.by_name.get(found[1]) if found else None
-            if var is None and not is_component and ("sys", scope, name) in reader.sys_kinds:
-                raise SystemError_(f"{label}: {pwhere}: a value for system connector {name!r}"
-                                   ": not supported (bind the component variable it drives)")
-            if var is None:
-                owner = found[0].component.fmu.name if found else "the system"
-                raise SystemError_(f"{label}: {pwhere}: unknown parameter: {owner} has no "
-                                   f"variable {found[1] if found else name!r}")
-            fmu, vname = found
-            if var.causality not in ("parameter", "input"):
-                raise SystemError_(f"{label}: {pwhere}: is an {var.causality} of "
-                                   f"{fmu.component.fmu.name}, not a parameter or input")
-            try:
-                value = _value(reader, parameter, var, fmu, entry)
-            except (ValueError, InterfaceError) as exc:
-                raise SystemError_(f"{label}: {pwhere}: {exc}") from None
-            fmu.component.start_values[vname] = value
-        unused = set(entries) - used
+            # with a mapping, SSP 2.0 §5.2.3 applies only the mapped values; SSP 1.0 does not
+            # say, and OMSimulator applies the others by their names where they name a
+            # variable (a shared parameter file's other names are skipped)
+            if entries is not None and raw_name not in entries and (
+                    reader.version == "2.0"
+                    or not _names_target(reader, scope, is_component, raw_name)):
+                continue
+            used.add(raw_name)
+            for entry in (entries or {}).get(raw_name, [None]):
+                name = raw_name if entry is None else entry.get("target", "")
+                _bind(reader, scope, is_component, parameter, entry, name, label, pwhere)
+        unused = set(entries or ()) - used
         if unused:
             raise SystemError_(f"{map_label}: ssm:MappingEntry {sorted(unused)[0]!r}: names no "
                                "parameter of the binding")
+    _system_values(reader)
+
+
+def _names_target(reader: _Reader, scope: str, is_component: bool, name: str) -> bool:
+    """Whether a parameter name addresses an FMU variable or a system connector in scope."""
+    found = _target(reader, scope, is_component, name)
+    if found is not None and found[1] in found[0].interface.by_name:
+        return True
+    return not is_component and _system_connector(reader, scope, name) is not None
+
+
+def _bind(reader: _Reader, scope: str, is_component: bool, parameter: ET.Element,
+          entry: ET.Element | None, name: str, label: str, pwhere: str) -> None:
+    """One parameter value (through one mapping entry, if any) onto the variable `name`."""
+    found = _target(reader, scope, is_component, name)
+    var = found[0].interface.by_name.get(found[1]) if found else None
+    if var is None and not is_component:
+        key = _system_connector(reader, scope, name)
+        if key is not None:  # the value flows on through its connections (_system_values)
+            if _SYSTEM_KINDS[reader.sys_kinds[key]] != "in":
+                raise SystemError_(f"{label}: {pwhere}: a value for the system output "
+                                   f"{_show(key)}: not supported (outputs are computed)")
+            reader.sys_values[key] = (parameter, entry, label, pwhere)
+            return
+    if var is None:
+        owner = found[0].component.fmu.name if found else "the system"
+        raise SystemError_(f"{label}: {pwhere}: unknown parameter: {owner} has no "
+                           f"variable {found[1] if found else name!r}")
+    fmu, vname = found
+    if var.causality not in ("parameter", "input"):
+        raise SystemError_(f"{label}: {pwhere}: is an {var.causality} of "
+                           f"{fmu.component.fmu.name}, not a parameter or input")
+    try:
+        value = _value(reader, parameter, var, fmu, entry)
+    except (ValueError, InterfaceError) as exc:
+        raise SystemError_(f"{label}: {pwhere}: {exc}") from None
+    fmu.component.start_values[vname] = value
+
+
+def _system_values(reader: _Reader) -> None:
+    """The values bound to system connectors, passed on to the FMU variables their
+    connections reach (an FMU input or parameter whose chain of connections ends at an
+    undriven system connector): of the connectors on the chain, the one farthest up that has
+    a value gives it (an inner connector's value is overridden by what flows into it), through
+    the unit conversions and transformations of the hops from there down. Such a value takes
+    precedence over one bound to the FMU variable itself: the connection drives it."""
+    for target, hops in reader.sys_driven:
+        for i in range(len(hops) - 1, -1, -1):  # from the top of the chain down
+            key = hops[i][0]
+            if key in reader.sys_values:
+                break
+        else:
+            continue
+        parameter, entry, label, pwhere = reader.sys_values[key]
+        fmu = reader.fmus[target[1]]
+        var = fmu.interface.by_name[target[2]]
+        unit = reader.sys_units.get(key, "")
+        try:
+            value, value_unit = _value(reader, parameter, var, fmu, entry, unit=(unit, None))
+            transform = _hops_transform(reader, hops[:i + 1],
+                                        (unit or value_unit or "", None), (var.kind, var.kind),
+                                        None)
+            value = var.check(apply_transform(transform, value))
+        except (ValueError, InterfaceError) as exc:
+            raise SystemError_(f"{label}: {pwhere}: for {_show(target)}: {exc}") from None
+        fmu.component.start_values[target[2]] = value
 
 
 def _value(reader: _Reader, element: ET.Element, var: Variable, fmu: _Fmu,
-           entry: ET.Element | None) -> Value:
+           entry: ET.Element | None, unit: tuple[str, _Fmu | None] | None = None):
     """The value of one ssv:Parameter for the FMU variable `var`: its SSP type matching the
     variable's, a Real converted from its unit, the mapping entry's transformation applied,
     then checked by the FMU's interface (type, C range, declared min and max). SSP 2.0's
     types: a Float64 or Float32 is taken as a Real (a Float32 within its range), an Int8 ...
     UInt64 as an Integer within its type's range. ValueError (or InterfaceError) says what is
-    wrong."""
+    wrong. With `unit` (a system connector's value): converted into that unit, if it names
+    one, not checked, and returned with the unit it is then in ("" for none)."""
     typed = [t for t in element if _qname(t).startswith("ssv:") and _qname(t) != "ssv:Annotations"]
     if len(typed) != 1:
         raise ValueError("needs one value: ssv:Real, ssv:Float64, ssv:Float32, ssv:Integer, "
@@ -1069,6 +1207,7 @@ def _value(reader: _Reader, element: ET.Element, var: Variable, fmu: _Fmu,
     text = text.strip()
     target_kind = var.kind
     value: Value
+    value_unit = ""
     if target_kind == "boolean" or kind == "Boolean":
         if kind != "Boolean" or target_kind != "boolean" or _bool(text) is None:
             raise ValueError(f"value {text!r} (ssv:{kind}) for the {var.type} variable: a "
@@ -1101,12 +1240,14 @@ def _value(reader: _Reader, element: ET.Element, var: Variable, fmu: _Fmu,
         low, high = INTEGER_RANGES.get(kind, (-math.inf, math.inf))
         if kind != "Integer" and not low <= value <= high:
             raise ValueError(f"value {text!r} is outside the ssv:{kind} range [{low}, {high}]")
-        unit = typed[0].get("unit") if kind in FLOAT_TYPES else None
+        value_unit = typed[0].get("unit") if kind in FLOAT_TYPES else None
         suppress = entry is not None and bool(_bool(entry.get("suppressUnitConversion")))
-        if unit and var.unit and not suppress:
-            conversion = _convert(reader, f"ssv:{kind} unit {unit!r}", (unit, fmu),
-                                  (var.unit, fmu))
+        into = (var.unit, fmu) if unit is None else unit
+        if value_unit and into[0] and not suppress:
+            conversion = _convert(reader, f"ssv:{kind} unit {value_unit!r}", (value_unit, fmu),
+                                  into)
             value = apply_transform(conversion, value)
+            value_unit = into[0]
     else:
         raise ValueError(f"ssv:{kind} values are not supported")
     if entry is not None:
@@ -1115,6 +1256,8 @@ def _value(reader: _Reader, element: ET.Element, var: Variable, fmu: _Fmu,
                                     (source_kind, target_kind),
                                     (fmu.enumerations.get(var.name, {}),) * 2)
         value = apply_transform(transform, value)
+    if unit is not None:
+        return value, value_unit or ""
     return var.check(value)
 
 
@@ -1283,9 +1426,12 @@ def _read(path: Path, ssd: Path, workdir: _Archive | None) -> System:
     system = root.find("ssd:System", NS)
     if system is None:
         raise _fail(path, SSD_NAME, "no ssd:System element")
-    reader = _Reader(path, ssd, workdir, ignored=ignored)
+    reader = _Reader(path, ssd, workdir, ignored=ignored, version=root.get("version", "1.0"))
     _read_units(str(path), root.find("ssd:Units", NS), reader.units)
     _system(reader, system, "")
+    if not reader.fmus:
+        raise _fail(path, "ssd:System", "no components: a system without FMUs has nothing to "
+                    "simulate")
     connections = _resolve(reader)
     _apply_bindings(reader)
     components = {name: fmu.component for name, fmu in reader.fmus.items()}
