@@ -36,7 +36,7 @@ from .ssp import (
     Port,
     System,
     SystemError_,
-    check_binaries,
+    check_runnable,
     read_system,
     ssp2_type,
 )
@@ -113,7 +113,9 @@ def default_plot(system: System) -> tuple[str, ...]:
             gears.append(f"{name}.x")
         elif model == "Shaft" and "T" in outputs:
             shafts.append(f"{name}.T")
-        others += [f"{name}.{v}" for v, var in outputs.items() if var.kind == "real"]
+        # only the types the run records (FMI 3.0's Float32 is not: a default that is
+        # then refused as "not an output" would stop any such FMU from running)
+        others += [f"{name}.{v}" for v, var in outputs.items() if var.type in ("Real", "Float64")]
     return tuple(gears + shafts) or tuple(others[:4])
 
 
@@ -270,7 +272,7 @@ def _run(system: System, out: Path, step: float | None, stop: float | None, sche
         interface = system.components[port.component].interface
         if interface is not None and port.variable not in interface.outputs:
             raise SystemError_(f"{system.path}: plot signal {signal!r} is not an output")
-    check_binaries(system)  # an FMU without this platform's library: one line, before any run
+    check_runnable(system)  # an FMU without this platform's library: one line, before any run
     loose = unconnected_inputs(system)
     if loose:
         listed = ", ".join(f"{p} = {v or 'the FMU default'}" for p, v in loose)

@@ -660,15 +660,23 @@ def _fmu_of(reader: _Reader, name: str, element: ET.Element) -> _Fmu:
                 interface, _fmu_units(md), enumerations)
 
 
-def check_binaries(system: System) -> None:
+def check_runnable(system: System) -> None:
     """Refuse, before anything is instantiated, a component whose FMU has no shared library
     for this platform (FMI 2.0 binaries/linux64/<modelIdentifier>.so, FMI 3.0
     binaries/x86_64-linux/): an FMU exported for Windows only, or with sources only (gearfmu
-    does not compile them). SystemError_, one line naming the component and what it has."""
+    does not compile them); or whose inputs or outputs are FMI 3.0 arrays (the master gets,
+    sets and records scalars). SystemError_, one line naming the component."""
     for name, component in system.components.items():
-        if component.interface is not None:
-            _check_binary(system.path, f"Component {name!r}", component.fmu,
-                          component.interface, component.implementation)
+        interface = component.interface
+        if interface is None:
+            continue
+        where = f"Component {name!r}"
+        _check_binary(system.path, where, component.fmu, interface, component.implementation)
+        arrays = [v.name for v in interface.model_description.modelVariables
+                  if getattr(v, "dimensions", None) and v.causality in ("input", "output")]
+        if arrays:
+            raise _fail(system.path, where, f"{component.fmu.name}: array inputs or outputs "
+                        f"({', '.join(arrays[:5])}): {_NO_ARRAYS}")
 
 
 def _check_binary(path: Path, where: str, fmu: Path, interface: Interface,
