@@ -108,14 +108,14 @@ def default_plot(system: System) -> tuple[str, ...]:
         if interface is None:
             continue
         model = interface.model_name
-        outputs = interface.outputs
+        # only the types the run records (FMI 3.0's Float32 is not: a default that is
+        # then refused as "not an output" would stop any such FMU from running)
+        outputs = [v for v, var in interface.outputs.items() if var.type in ("Real", "Float64")]
         if model == "GearPair" and "x" in outputs:
             gears.append(f"{name}.x")
         elif model == "Shaft" and "T" in outputs:
             shafts.append(f"{name}.T")
-        # only the types the run records (FMI 3.0's Float32 is not: a default that is
-        # then refused as "not an output" would stop any such FMU from running)
-        others += [f"{name}.{v}" for v, var in outputs.items() if var.type in ("Real", "Float64")]
+        others += [f"{name}.{v}" for v in outputs]
     return tuple(gears + shafts) or tuple(others[:4])
 
 

@@ -217,3 +217,24 @@ def test_fmi3_array_outputs_are_refused_in_one_line(tmp_path, dist, built, capsy
     assert main(["system", "run", str(folder), "--out", str(tmp_path / "out"), "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "array inputs or outputs (T): arrays are not" in err
+
+
+def test_the_default_plot_takes_recorded_outputs_only(tmp_path, dist, built) -> None:
+    """An FMI 3.0 FMU whose first outputs are Float32 (Reference-FMUs' Feedthrough): the
+    default plot picks outputs the run records (Float64), so the run is not refused as 'plot
+    signal ... is not an output' (before). Here the FMI 3.0 Shaft with T declared Float32:
+    read, not run (the reader and the plot choice go by the modelDescription)."""
+    built("Shaft")
+
+    def t_float32(data: bytes) -> bytes:
+        assert data.count(b'<Float64 name="T" ') == 1
+        return data.replace(b'<Float64 name="T" ', b'<Float32 name="T" ')
+
+    folder = _system(tmp_path / "f32", dist / "fmi3" / "Shaft.fmu",
+                     f"<ssd:Elements>{SHAFT}</ssd:Elements>")
+    _rewritten(dist / "fmi3" / "Shaft.fmu", folder / "Shaft.fmu", description=t_float32)
+    with ssp.read_system(folder) as system:
+        chosen = runner.default_plot(system)
+    assert chosen and "s.T" not in chosen
+    assert all(system.components["s"].interface.outputs[c[2:]].type == "Float64"
+               for c in chosen)
