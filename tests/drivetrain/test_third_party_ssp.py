@@ -61,13 +61,14 @@ def test_oms_linear_transformation(tmp_path) -> None:
 
 
 @oms
-def test_oms_linear_transformation_in_a_mapping(tmp_path) -> None:
+@pytest.mark.parametrize("mode", ["cs", "me"])
+def test_oms_linear_transformation_in_a_mapping(tmp_path, mode) -> None:
     """LinearTransformation3: an .ssm maps mapped_Gain_u = 2 and mapped_Gain_k = 2 through
     2 x + 10 and 4 x + 5. OMSimulator (LinearTransformation3.py): Gain1.k 13.0, Gain1.u 14.0,
     Gain1.y 182.0, Add1.u1 182.0."""
     with ssp.read_system(_oms("LinearTransformation3")) as system:
         assert system.components["Gain1"].start_values == {"k": 13.0, "u": 14.0}
-    result = _run(_oms("LinearTransformation3"), tmp_path, scheme="gauss-seidel")
+    result = _run(_oms("LinearTransformation3"), tmp_path, scheme="gauss-seidel", mode=mode)
     assert result.signals["Gain1.y"][-1] == 182.0
     assert result.signals["Add1.y"][-1] == 182.0  # Add1.u1 = 182 (k1 = 1, u2 = 0)
 
@@ -75,7 +76,8 @@ def test_oms_linear_transformation_in_a_mapping(tmp_path) -> None:
 @oms
 @pytest.mark.parametrize("name", ["import_export_parameters1", "import_export_parameters2",
                                   "import_export_parameters3"])
-def test_oms_system_parameters_reach_the_components(tmp_path, name) -> None:
+@pytest.mark.parametrize("mode", ["cs", "me"])
+def test_oms_system_parameters_reach_the_components(tmp_path, name, mode) -> None:
     """System connectors of kind parameter (k_cref = 30, T_cref = 20) and a system input with
     a value (Input_cref = -20) connected to addP.k1, addI.k2, addP.u1: inline, in one .ssv and
     in several. OMSimulator after initialisation (testsuite/simulation/import_export_
@@ -86,7 +88,7 @@ def test_oms_system_parameters_reach_the_components(tmp_path, name) -> None:
         values = {n: c.start_values for n, c in system.components.items()}
     assert values["addP"] == {"k1": 30.0, "k2": -1.0, "u1": -20.0}
     assert values["addI"] == {"k2": 20.0}
-    result = _run(_oms(name), tmp_path, scheme="jacobi", stop=0.01)
+    result = _run(_oms(name), tmp_path, scheme="jacobi", stop=0.01, mode=mode)
     assert result.signals["addP.y"][-1] == 30.0 * -20.0
 
 
