@@ -68,7 +68,8 @@ def test_oms_linear_transformation_in_a_mapping(tmp_path, mode) -> None:
     Gain1.y 182.0, Add1.u1 182.0."""
     with ssp.read_system(_oms("LinearTransformation3")) as system:
         assert system.components["Gain1"].start_values == {"k": 13.0, "u": 14.0}
-    result = _run(_oms("LinearTransformation3"), tmp_path, scheme="gauss-seidel", mode=mode)
+    result = _run(_oms("LinearTransformation3"), tmp_path, mode=mode,
+                  **({"scheme": "gauss-seidel"} if mode == "cs" else {}))
     assert result.signals["Gain1.y"][-1] == 182.0
     assert result.signals["Add1.y"][-1] == 182.0  # Add1.u1 = 182 (k1 = 1, u2 = 0)
 
@@ -88,7 +89,8 @@ def test_oms_system_parameters_reach_the_components(tmp_path, name, mode) -> Non
         values = {n: c.start_values for n, c in system.components.items()}
     assert values["addP"] == {"k1": 30.0, "k2": -1.0, "u1": -20.0}
     assert values["addI"] == {"k2": 20.0}
-    result = _run(_oms(name), tmp_path, scheme="jacobi", stop=0.01, mode=mode)
+    result = _run(_oms(name), tmp_path, stop=0.01, mode=mode,
+                  **({"scheme": "jacobi"} if mode == "cs" else {}))
     assert result.signals["addP.y"][-1] == 30.0 * -20.0
 
 
