@@ -569,6 +569,8 @@ class _Reader:
     sys_values: dict[tuple, tuple] = field(default_factory=dict)
     #: FMU variables whose connections end at an undriven system connector: (target, hops).
     sys_driven: list[tuple] = field(default_factory=list)
+    #: System connectors an FMU output drives (through connections): connector -> output.
+    sys_fed: dict[tuple, tuple] = field(default_factory=dict)
     bindings: list[tuple] = field(default_factory=list)  # (scope, element, where) in order
     #: One parse of each FMU file's model description, however many components use it.
     interfaces: dict[Path, Interface] = field(default_factory=dict)
@@ -948,6 +950,8 @@ def _resolve(reader: _Reader) -> list[Connection]:
             # (_apply_bindings); without one the FMU variable keeps its start value
             reader.sys_driven.append((target, hops))
             continue
+        for hop in hops[:-1]:
+            reader.sys_fed[hop[0]] = source
         sv = reader.fmus[source[1]].interface.by_name[source[2]]
         if tv.causality == "parameter":
             raise reader.fail(hops[0][4], f"{_show(target)} is a parameter: it takes a value "
@@ -1167,7 +1171,12 @@ def _system_values(reader: _Reader) -> None:
     undriven system connector): of the connectors on the chain, the one farthest up that has
     a value gives it (an inner connector's value is overridden by what flows into it), through
     the unit conversions and transformations of the hops from there down. Such a value takes
-    precedence over one bound to the FMU variable itself: the connection drives it."""
+    precedence over one bound to the FMU variable itself: the connection drives it. A value
+    for a connector an FMU output drives is refused, as one for a connected input is."""
+    for key, (_, _, label, pwhere) in reader.sys_values.items():
+        if key in reader.sys_fed:
+            raise SystemError_(f"{label}: {pwhere}: system connector {_show(key)} is also "
+                               f"driven by {_show(reader.sys_fed[key])}")
     for target, hops in reader.sys_driven:
         for i in range(len(hops) - 1, -1, -1):  # from the top of the chain down
             key = hops[i][0]

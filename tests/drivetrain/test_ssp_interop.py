@@ -238,3 +238,21 @@ def test_the_default_plot_takes_recorded_outputs_only(tmp_path, dist, built) -> 
     assert chosen and "s.T" not in chosen
     assert all(system.components["s"].interface.outputs[c[2:]].type == "Float64"
                for c in chosen)
+
+
+def test_a_value_for_a_driven_system_connector_is_refused(tmp_path, shaft) -> None:
+    """A value bound to a subsystem's input that an FMU output drives is refused in one line,
+    as a value bound to a connected FMU input is (the value would never be the one used)."""
+    inner = ('<ssd:System name="sub"><ssd:Connectors><ssd:Connector name="w" kind="input">'
+             '<ssc:Real/></ssd:Connector></ssd:Connectors><ssd:Elements>'
+             '<ssd:Component name="s2" source="Shaft.fmu"/></ssd:Elements><ssd:Connections>'
+             '<ssd:Connection startConnector="w" endElement="s2" endConnector="omega_a" '
+             'suppressUnitConversion="true"/></ssd:Connections></ssd:System>')
+    body = (_values(("sub.w", '<ssv:Real value="3"/>'))
+            + f'<ssd:Elements><ssd:Component name="s1" source="Shaft.fmu"/>{inner}'
+            '</ssd:Elements><ssd:Connections><ssd:Connection startElement="s1" '
+            'startConnector="T" endElement="sub" endConnector="w" '
+            'suppressUnitConversion="true"/></ssd:Connections>')
+    with pytest.raises(ssp.SystemError_, match=r"system connector sub.w is also driven by "
+                       r"s1.T"):
+        ssp.read_system(_system(tmp_path / "fed", shaft, body))
