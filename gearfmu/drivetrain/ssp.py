@@ -1319,6 +1319,11 @@ def read_system(path: Path | str) -> System:
         raise
 
 
+#: The FMUs `gearfmu build` writes (gearfmu.build's registry; named here so that the reader
+#: does not import the build machinery).
+_OWN_FMUS = frozenset({"GearPair", "GearPairPy", "Motor", "Shaft", "Load"})
+
+
 def _component_fmu(path: Path, ssd: Path, workdir: _Archive | None, where: str,
                    source: str) -> Path:
     """The FMU file a component's source names: inside an archive, a member of it (a source
@@ -1327,7 +1332,9 @@ def _component_fmu(path: Path, ssd: Path, workdir: _Archive | None, where: str,
     if workdir is None:
         fmu = (ssd.parent / source).resolve()
         if not fmu.is_file():
-            raise _fail(path, where, f"FMU {fmu} not found (build it with `gearfmu build`)")
+            # the build hint only for the project's own FMUs (another tool's is not built here)
+            hint = (" (build it with `gearfmu build`)" if fmu.stem in _OWN_FMUS else "")
+            raise _fail(path, where, f"FMU {fmu} not found{hint}")
     else:
         member = _archive_member(source)
         if member is None:

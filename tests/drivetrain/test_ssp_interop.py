@@ -256,3 +256,17 @@ def test_a_value_for_a_driven_system_connector_is_refused(tmp_path, shaft) -> No
     with pytest.raises(ssp.SystemError_, match=r"system connector sub.w is also driven by "
                        r"s1.T"):
         ssp.read_system(_system(tmp_path / "fed", shaft, body))
+
+
+def test_a_missing_fmu_of_another_tool_gets_no_build_hint(tmp_path, shaft) -> None:
+    """`gearfmu build` writes only the project's FMUs: its hint for a missing FMU is given for
+    those (the build registry's names), not for another tool's (OMSimulator's LOC test)."""
+    from gearfmu.build.registry import REGISTRY
+
+    assert set(REGISTRY) == ssp._OWN_FMUS
+    for name, hint in (("Other", False), ("Shaft", True)):
+        folder = _system(tmp_path / name, shaft, f'<ssd:Elements><ssd:Component name="c" '
+                         f'source="lost/{name}.fmu"/></ssd:Elements>')
+        with pytest.raises(ssp.SystemError_, match=rf"{name}.fmu not found") as info:
+            ssp.read_system(folder)
+        assert ("gearfmu build" in str(info.value)) == hint

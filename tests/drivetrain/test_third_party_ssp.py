@@ -138,6 +138,7 @@ def test_oms_dcmotor_model_exchange_against_the_fmus_own_solvers(tmp_path) -> No
     ("LinearTransformation", "cs", r"cannot get and set their state \(canGetAndSetFMUstate = "
      r"false\): run it with --scheme jacobi or --scheme gauss-seidel"),
     ("invalidSSD", "cs", r"ssd:Connector 'C1': unsupported attribute 'type'"),
+    ("LOC", "cs", r"LOC_SYSTEM_linux.fmu not found$"),
 ])
 def test_oms_refusals_are_one_line(tmp_path, capsys, name, mode, message) -> None:
     """What gearfmu cannot run, refused in one line before anything runs: Windows-only FMUs,
