@@ -209,7 +209,7 @@ class Instance:
             refs.append(v.value_reference)
             vals.append(value)
         for type_, (refs, vals) in groups.items():
-            setter = getattr(self.fmu, f"set{_fmpy_type(type_)}")
+            setter = getattr(self.fmu, f"set{_fmpy_type(type_, self.interface.fmi_version)}")
             self._call(f"setting {', '.join(n for n in checked)}", lambda s=setter, r=refs,
                        x=vals: s(r, x))
 
@@ -221,7 +221,7 @@ class Instance:
             by_type.setdefault(v.type, []).append((k, v))
         out: list[Value] = [0.0] * len(variables)
         for type_, items in by_type.items():
-            getter = getattr(self.fmu, f"get{_fmpy_type(type_)}")
+            getter = getattr(self.fmu, f"get{_fmpy_type(type_, self.interface.fmi_version)}")
             got = self._call(f"reading {', '.join(v.name for _, v in items)}",
                              lambda g=getter, i=items: g([v.value_reference for _, v in i]))
             for (k, _), value in zip(items, got, strict=True):
@@ -325,6 +325,9 @@ class Instance:
         return self._state_call("deSerializeFMUstate", "deserializeFMUState", bytes(data))
 
 
-def _fmpy_type(type_: str) -> str:
-    """fmpy's setter/getter suffix of an FMI type (FMI 2.0 Enumeration is set as Integer)."""
-    return "Integer" if type_ == "Enumeration" else type_
+def _fmpy_type(type_: str, fmi_version: str = "2.0") -> str:
+    """fmpy's setter/getter suffix of an FMI type: an Enumeration is set as an Integer in FMI
+    2.0, as an Int64 in FMI 3.0 (fmi3SetInt64; fmpy's FMI 3.0 classes have no setInteger)."""
+    if type_ == "Enumeration":
+        return "Integer" if fmi_version.startswith("2") else "Int64"
+    return type_

@@ -270,3 +270,22 @@ def test_a_missing_fmu_of_another_tool_gets_no_build_hint(tmp_path, shaft) -> No
         with pytest.raises(ssp.SystemError_, match=rf"{name}.fmu not found") as info:
             ssp.read_system(folder)
         assert ("gearfmu build" in str(info.value)) == hint
+
+
+def test_fmi3_enumeration_values_are_set_through_int64() -> None:
+    """A start value for an FMI 3.0 Enumeration (Reference-FMUs' Feedthrough, its
+    Enumeration_input bound in an .ssv) is set with fmi3SetInt64 (FMI 3.0 §2.4.7.4: an
+    enumeration is an Int64): before, the host called fmpy's setInteger, which its FMI 3.0
+    classes do not have (AttributeError from inside the run). The oracle is fmpy's API."""
+    from fmpy.fmi2 import FMU2Slave
+    from fmpy.fmi3 import FMU3Model, FMU3Slave
+
+    from gearfmu.host.instance import _fmpy_type
+
+    for cls, version in ((FMU3Slave, "3.0"), (FMU3Model, "3.0"), (FMU2Slave, "2.0")):
+        for type_ in ("Enumeration", "Int8", "UInt64", "Float64", "Boolean"):
+            if version == "2.0" and type_ not in ("Enumeration", "Boolean"):
+                continue
+            for prefix in ("set", "get"):
+                assert hasattr(cls, prefix + _fmpy_type(type_, version)), (cls, type_)
+    assert _fmpy_type("Enumeration", "3.0") == "Int64"

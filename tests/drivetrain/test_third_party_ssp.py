@@ -244,3 +244,36 @@ def test_reference_fmus_connected(tmp_path, version) -> None:
     assert np.array_equal(y["jacobi"][1:], x0["jacobi"][:-1])
     mean = (x0["implicit"][1:] + x0["implicit"][:-1]) / 2
     assert np.max(np.abs(y["implicit"][1:] - mean)) <= 1e-12 * np.ptp(x0["implicit"])
+
+
+@reference
+def test_reference_feedthrough_takes_bound_values_of_every_type(tmp_path) -> None:
+    """Feedthrough 3.0 with an SSP 2.0 .ssv value for inputs of every FMI 3.0 type (Float64,
+    Int8, UInt64, Int32, Boolean, String, Enumeration): the recorded outputs are the bound
+    values (Feedthrough's outputs are its inputs). Before: AttributeError 'FMU3Slave' object
+    has no attribute 'setInteger' (the Enumeration)."""
+    folder = tmp_path / "ft"
+    folder.mkdir()
+    shutil.copy(Path(REF) / "3.0" / "Feedthrough.fmu", folder / "Feedthrough.fmu")
+    values = {"Float64_continuous_input": '<ssv:Float64 value="1.5"/>',
+              "Int8_input": '<ssv:Int8 value="-7"/>', "UInt64_input": '<ssv:UInt64 value="123"/>',
+              "Int32_input": '<ssv:Int32 value="42"/>',
+              "Boolean_input": '<ssv:Boolean value="true"/>',
+              "String_input": '<ssv:String value="hello"/>',
+              "Enumeration_input": '<ssv:Enumeration value="Option 2"/>'}
+    body = "".join(f'<ssv:Parameter name="{n}">{v}</ssv:Parameter>' for n, v in values.items())
+    (folder / ssp.SSD_NAME).write_text(
+        f'<?xml version="1.0"?>\n<ssd:SystemStructureDescription xmlns:ssd="{ssp.NS["ssd"]}" '
+        f'xmlns:ssv="{ssp.NS["ssv"]}" name="ft" version="2.0"><ssd:System name="root">'
+        '<ssd:Elements><ssd:Component name="f" source="Feedthrough.fmu"><ssd:ParameterBindings>'
+        '<ssd:ParameterBinding><ssd:ParameterValues><ssv:ParameterSet version="2.0" name="p">'
+        f"<ssv:Parameters>{body}</ssv:Parameters></ssv:ParameterSet></ssd:ParameterValues>"
+        "</ssd:ParameterBinding></ssd:ParameterBindings></ssd:Component></ssd:Elements>"
+        '</ssd:System><ssd:DefaultExperiment startTime="0" stopTime="0.01"/>'
+        "</ssd:SystemStructureDescription>")
+    for mode in ("cs", "me"):
+        result = _run(folder, tmp_path / mode, mode=mode, step=STEP if mode == "cs" else None,
+                      output_interval=None if mode == "cs" else STEP)
+        assert result.signals["f.Float64_continuous_output"][-1] == 1.5
+        assert result.signals["f.Int32_output"][-1] == 42
+        assert bool(result.signals["f.Boolean_output"][-1]) is True
