@@ -705,8 +705,8 @@ def _check_binary(path: Path, where: str, fmu: Path, interface: Interface,
     if any(n.startswith("sources/") for n in names):
         has += " and sources, which gearfmu does not compile"
     raise _fail(path, where, f"{fmu.name} has no shared library for this platform "
-                      f"(binaries/{folder}/{wanted[0] if wanted else '?'}"
-                      f"{fmpy.sharedLibraryExtension}; {has}): it cannot run here")
+                f"(binaries/{folder}/{wanted[0] if wanted else '?'}"
+                f"{fmpy.sharedLibraryExtension}; {has}): it cannot run here")
 
 
 #: A component connector's kind -> the FMU causalities it may stand for (FMI has no inout:
