@@ -1200,7 +1200,8 @@ def _system_values(reader: _Reader) -> None:
 
 
 def _value(reader: _Reader, element: ET.Element, var: Variable, fmu: _Fmu,
-           entry: ET.Element | None, unit: tuple[str, _Fmu | None] | None = None):
+           entry: ET.Element | None, unit: tuple[str, _Fmu | None] | None = None
+           ) -> Value | tuple[Value, str]:
     """The value of one ssv:Parameter for the FMU variable `var`: its SSP type matching the
     variable's, a Real converted from its unit, the mapping entry's transformation applied,
     then checked by the FMU's interface (type, C range, declared min and max). SSP 2.0's
