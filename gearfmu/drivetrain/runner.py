@@ -36,6 +36,7 @@ from .ssp import (
     Port,
     System,
     SystemError_,
+    check_runnable,
     read_system,
     ssp2_type,
 )
@@ -107,12 +108,14 @@ def default_plot(system: System) -> tuple[str, ...]:
         if interface is None:
             continue
         model = interface.model_name
-        outputs = interface.outputs
+        # only the types the run records (FMI 3.0's Float32 is not: a default that is
+        # then refused as "not an output" would stop any such FMU from running)
+        outputs = [v for v, var in interface.outputs.items() if var.type in ("Real", "Float64")]
         if model == "GearPair" and "x" in outputs:
             gears.append(f"{name}.x")
         elif model == "Shaft" and "T" in outputs:
             shafts.append(f"{name}.T")
-        others += [f"{name}.{v}" for v, var in outputs.items() if var.kind == "real"]
+        others += [f"{name}.{v}" for v in outputs]
     return tuple(gears + shafts) or tuple(others[:4])
 
 
@@ -269,6 +272,7 @@ def _run(system: System, out: Path, step: float | None, stop: float | None, sche
         interface = system.components[port.component].interface
         if interface is not None and port.variable not in interface.outputs:
             raise SystemError_(f"{system.path}: plot signal {signal!r} is not an output")
+    check_runnable(system)  # an FMU without this platform's library: one line, before any run
     loose = unconnected_inputs(system)
     if loose:
         listed = ", ".join(f"{p} = {v or 'the FMU default'}" for p, v in loose)
