@@ -63,6 +63,7 @@ from .schemes import (
     FMI2_NAMES,
     INTERPOLATIONS,
     SCHEMES,
+    connectable,
 )
 from .ssp import Port, System, SystemError_, apply_transform
 
@@ -294,10 +295,11 @@ class Master:
             source, target = c.source, c.target
             kinds = (types[source.component][source.variable],
                      types[target.component][target.variable])
-            if kinds[0] != kinds[1] or kinds[0] not in ("Real", *DISCRETE_TYPES):
+            if not connectable(*kinds) or kinds[0] not in ("Real", *DISCRETE_TYPES):
                 raise ValueError(f"{system.path}: Connection {source} -> {target}: a "
                                  f"{kinds[0]} -> {kinds[1]} connection is not supported (Real,"
-                                 " Integer, Enumeration, Boolean and String of one type are)")
+                                 " Integer, Enumeration, Boolean and String of one type are,"
+                                 " and Integer with Enumeration)")
             (self._links if kinds[0] == "Real" else self._discrete).append((source, target))
         self._order = self._dependency_order({name: fmu.interface.feedthrough
                                               for name, fmu in fmus.items()})

@@ -17,3 +17,11 @@ DEFAULT_INTERPOLATION = "linear"
 FMI2_NAMES = {"Float64": "Real", "Int32": "Integer", "Enumeration": "Enumeration (Int64)"}
 #: Connections the master passes between steps (the kernel moves Reals).
 DISCRETE_TYPES = ("Integer", "Enumeration", "Boolean", "String")
+
+
+def connectable(source: str, target: str) -> bool:
+    """Whether a connection of these (FMI 2.0-named) types is carried: equal types, or an
+    Integer and an Enumeration either way round (both are fmi2Integer values, FMI 2.0 §2.2.7;
+    the target FMU checks an Enumeration's items as it checks any value it is given)."""
+    return source == target or {source, target} == {"Integer", "Enumeration"}
+

@@ -45,7 +45,7 @@ from ..host import Fmu, Instance, InterfaceError
 from . import kernel
 from .master import DivergenceError, _first_loop, open_components
 from .schedule import Change, by_port, value_at
-from .schemes import DISCRETE_TYPES, FMI2_NAMES
+from .schemes import DISCRETE_TYPES, FMI2_NAMES, connectable
 from .ssp import Port, System, SystemError_, apply_transform
 
 MODES = ("cs", "me")
@@ -323,13 +323,13 @@ class Coupled:
                      self.components[c.target.component].types[c.target.variable])
             if kinds == ("Real", "Real"):
                 self._links.append((c.source, c.target, c.transform or (1.0, 0.0)))
-            elif kinds[0] == kinds[1] and kinds[0] in DISCRETE:
+            elif connectable(*kinds) and kinds[0] in DISCRETE:
                 self._discrete.append((c.source, c.target, c.transform))
             else:
                 raise SystemError_(f"{system.path}: Connection {c.source} -> {c.target}: "
                                    f"{kinds[0]} -> {kinds[1]}: --mode me connects Real, "
                                    "Integer, Enumeration and Boolean variables of one type "
-                                   "(run it with --mode cs)")
+                                   "and Integer with Enumeration (run it with --mode cs)")
         self._order, self._torn = self._dependency_order()
         for name, fmu in fmus.items():
             try:

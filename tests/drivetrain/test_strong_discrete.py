@@ -210,3 +210,36 @@ def test_result_files_of_both_formats_read_back_with_the_same_types(tick_counter
         np.testing.assert_array_equal(frame["b.odd"].to_numpy(), expected["b.count"] % 2 == 1)
     for column in parquet.columns:
         np.testing.assert_array_equal(parquet[column].to_numpy(), text[column].to_numpy())
+
+
+def test_an_integer_output_drives_an_enumeration_input(tick_counter: Path,
+                                                       tmp_path: Path) -> None:
+    """Integer -> Enumeration (both fmi2Integer values): b's `inc` declared an Enumeration
+    of items 0..60 takes a's count through the map as before: the closed form's counts."""
+    items = "".join(f'<Item name="n{v}" value="{v}"/>' for v in range(61))
+    with zipfile.ZipFile(tick_counter) as archive:
+        members = {name: archive.read(name) for name in archive.namelist()}
+    text = members["modelDescription.xml"].decode()
+    text = text.replace("<UnitDefinitions>", "<UnitDefinitions>", 1).replace(
+        "</UnitDefinitions>",
+        f'</UnitDefinitions><TypeDefinitions><SimpleType name="Increment"><Enumeration>'
+        f"{items}</Enumeration></SimpleType></TypeDefinitions>", 1)
+    old = '<Integer start="1" min="0" max="1000"/>'
+    assert old in text
+    members["modelDescription.xml"] = text.replace(
+        old, '<Enumeration declaredType="Increment" start="1"/>').encode()
+    variant = tmp_path / "TickCounterEnum.fmu"
+    with zipfile.ZipFile(variant, "w") as archive:
+        for name, data in members.items():
+            archive.writestr(name, data)
+    system = packed_system(tmp_path / "counters", {"a": tick_counter, "b": variant},
+                           [("a.count", "b.inc", "Integer"), ("a.odd", "b.enable", "Boolean")],
+                           {"a": {"period": PERIOD, "phase": PHASE_A},
+                            "b": {"period": PERIOD, "phase": PHASE_B}},
+                           {"b.inc": INTEGER_MAP, "b.enable": BOOLEAN_MAP})
+    with ssp.read_system(system) as read:
+        assert read.components["b"].interface.variable("inc").type == "Enumeration"
+    run = runner.run(system, tmp_path / "out", step=GRID, stop=STOP, mode="me",
+                     progress=False)
+    expected = _oracle(run.time)
+    np.testing.assert_array_equal(run.signals["b.count"], expected["b.count"])
