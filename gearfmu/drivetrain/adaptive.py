@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -53,7 +54,7 @@ import numpy as np
 from fmpy.fmi2 import fmi2FMUstate
 
 from .events import Crossing, crossing_ahead, crossing_time
-from .master import DivergenceError, Master
+from .master import DivergenceError, Master, TerminatedError
 
 #: Default time tolerance of event bracketing [s]: a switch of a discrete output is located
 #: to within this (impacts of the project's gear last tens of microseconds).
@@ -764,6 +765,8 @@ def advance(system, master: Master, files: list, settings_: AdaptiveSettings, sc
                                  scenario.next_change if scenario else None, bar,
                                  crossings=events.crossings(master, {
                                      str(p): j + 1 for j, p in enumerate(ports)}))
+        except TerminatedError:  # an FMU ended the run: master.terminated says who, when
+            pass
         except DivergenceError as exc:
             error = str(exc)
         finally:
@@ -785,8 +788,11 @@ def advance(system, master: Master, files: list, settings_: AdaptiveSettings, sc
         "format": fmt, "results": str(results_path),
         "real_time_factor": simulated / wall if wall > 0 else None,
         **master.interpolation_summary(),
-        "adaptive": stats.summary(estimator, settings_),
+        "adaptive": stats.summary(estimator, settings_), "terminated": master.terminated,
     }
+    if master.terminated:
+        print(f"gearfmu system run: warning: {system.path}: {master.terminated}",
+              file=sys.stderr)
     summary_path.write_text(json.dumps(summary, indent=2))
     figure = (observers.plot_signals(figure_path, data[:, 0], signals, chosen, units)
               if chosen else None)

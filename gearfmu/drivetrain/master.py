@@ -98,6 +98,8 @@ FMI3_CALLS = {"fmi2DoStep": "fmi3DoStep", "fmi2GetReal": "fmi3GetFloat64",
               "fmi2SetReal": "fmi3SetFloat64", "fmi2GetInteger": "fmi3GetInt32",
               "fmi2GetFMUstate": "fmi3GetFMUState", "fmi2SetFMUstate": "fmi3SetFMUState",
               "fmi2GetDirectionalDerivative": "fmi3GetDirectionalDerivative"}
+#: fmi2StatusKind fmi2Terminated (fmi2GetBooleanStatus).
+FMI2_TERMINATED = 3
 #: An interface value beyond this magnitude (in its SI unit) is taken as divergence.
 RUNAWAY = 1e9
 _STATUS = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
@@ -105,6 +107,14 @@ _STATUS = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fm
 
 class DivergenceError(RuntimeError):
     """The coupled run failed; the message names FMU, variable, time and the likely cause."""
+
+
+class TerminatedError(DivergenceError):
+    """An FMU asked to end the simulation (FMI 2.0 Co-Simulation: fmi2DoStep returned
+    fmi2Discard and fmi2GetBooleanStatus(fmi2Terminated) is true; FMI 3.0:
+    terminateSimulation; Model Exchange: terminateSimulation of fmi2CompletedIntegratorStep or
+    fmi2NewDiscreteStates). Not a failure: the run ends there, at the last time every FMU
+    reached, with its rows; the message says who asked and when."""
 
 
 @dataclass
@@ -276,6 +286,8 @@ class Master:
         self.start_time = self.time = system.settings.start_time
         self.steps = 0
         self.iterations = 0  # interface passes done (for statistics)
+        #: Who ended the run, when an FMU asked to (Terminated's message), else None.
+        self.terminated: str | None = None
         self.jacobians = 0  # interface Jacobians taken
         self.directional_calls = 0  # fmi2GetDirectionalDerivative calls for them
         self.sensitivity_steps = 0  # single-FMU doSteps of their differences
@@ -881,9 +893,19 @@ class Master:
         status = _STATUS[k.fail_status] if 0 <= k.fail_status < len(_STATUS) else k.fail_status
         if inst.fmi3:  # the kernel's adapters return the FMI 3.0 status codes, same numbers
             status = str(status).replace("fmi2", "fmi3")
+        if code == kernel.DO_STEP and self._asked_to_terminate(inst, k.fail_status):
+            call = "fmi3DoStep" if inst.fmi3 else "fmi2DoStep"
+            identifier = inst.host.interface.co_simulation.model_identifier
+            self.terminated = (f"FMU {name!r} ({identifier}) asked to end the simulation in "
+                               f"the step from t = {self.time:.9g} s ({call}: "
+                               + ("terminateSimulation" if inst.fmi3 else
+                                  "fmi2Discard, then fmi2Terminated") +
+                               f"): the run ends at t = {self.time:.9g} s, the last time "
+                               "every FMU reached")
+            return TerminatedError(self.terminated)
         if code == kernel.DO_STEP and inst.adapter is not None and inst.adapter.terminated:
-            return self._error(name, "-", "fmi3DoStep asked to terminate the simulation or "
-                               "returned early (the master's steps are whole)")
+            return self._error(name, "-", "fmi3DoStep returned early (the master's steps are "
+                               "whole)")
         if code == kernel.DO_STEP:  # name the input furthest from zero: the likely culprit
             inputs = [t for _, t in self._links if t.component == name]
             culprit = max(inputs, key=lambda p: abs(self.get(p)), default=None)
@@ -893,6 +915,20 @@ class Master:
         if inst.fmi3:
             call = FMI3_CALLS.get(call, call)
         return self._error(name, "-", f"{call} returned {status}")
+
+    @staticmethod
+    def _asked_to_terminate(inst: _Instance, status: int) -> bool:
+        """Whether a doStep that did not complete was the FMU asking to end the run: FMI 3.0
+        terminateSimulation (the kernel's adapter), FMI 2.0 fmi2Discard with
+        fmi2GetBooleanStatus(fmi2Terminated) true (FMI 2.0 §4.2.3)."""
+        if inst.adapter is not None:
+            return inst.adapter.terminated == 2
+        if status != 2:  # fmi2Discard
+            return False
+        try:
+            return bool(inst.host.fmu.getBooleanStatus(FMI2_TERMINATED))
+        except Exception:  # an FMU that cannot say has not asked
+            return False
 
     def timing(self, what: str) -> None:
         """What the kernel times (two clock reads a call): "dostep" (the default: the FMUs'

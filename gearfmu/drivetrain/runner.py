@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from . import observers
-from .master import DEFAULT_SCHEME, DivergenceError, Master
+from .master import DEFAULT_SCHEME, DivergenceError, Master, TerminatedError
 from .observers import RunResult, plot_signals, result_columns
 from .scenario import Scenario
 from .schemes import DEFAULT_INTERPOLATION, INTERPOLATIONS
@@ -461,6 +461,8 @@ def execute(master: Master, scenario: Scenario, observer: observers.Observers, s
                 master.advance_last(last, buffer)
             finally:
                 observer.last(buffer[:master.steps - done])
+    except TerminatedError:  # an FMU ended the run: its rows are kept, master.terminated says who
+        return None
     except DivergenceError as exc:
         return str(exc)
     return None
@@ -505,8 +507,11 @@ def _advance(system: System, master: Master, files: list[Path], step: float, sch
         "discrete": statistics.summary(),  # docs/cosimulation.md, case 4
         "format": fmt, "results": str(results_path),
         "real_time_factor": simulated / wall if wall > 0 else None,
+        "terminated": master.terminated,
         **master.interpolation_summary(),
     }
+    if master.terminated:
+        _warn(f"{system.path}: {master.terminated}")
     summary["error_estimate"], warning = fixed_step_report(estimator, step)
     if warning:
         _warn(f"{system.path}: {warning}")

@@ -33,6 +33,7 @@ import functools
 import json
 import math
 import shutil
+import sys
 import tempfile
 import time
 from dataclasses import dataclass
@@ -43,7 +44,7 @@ import numpy as np
 from .. import safezip
 from ..host import Fmu, Instance, InterfaceError
 from . import kernel
-from .master import DivergenceError, _first_loop, open_components
+from .master import DivergenceError, TerminatedError, _first_loop, open_components
 from .schedule import Change, by_port, value_at
 from .schemes import DISCRETE_TYPES, FMI2_NAMES, connectable
 from .ssp import Port, System, SystemError_, apply_transform
@@ -652,6 +653,8 @@ class Coupled:
                  "indicator": int(self._log_indicator[i])} for i in range(n)]
 
     def _check(self, code: int) -> None:
+        if code == 6:  # SK_TERMINATE: not a failure, the run ends at the FMU's event
+            raise TerminatedError(self._failure(code))
         if code != 0:
             raise DivergenceError(self._failure(code))
 
@@ -674,7 +677,8 @@ class Coupled:
             if code == 5:
                 what = "fmi2NewDiscreteStates asked for more than 100 updates"
             if code == 6:
-                what = "the FMU asked to terminate the simulation"
+                return (f"FMU {comp.name!r} ({ident}) asked to end the simulation at {where} "
+                        "(terminateSimulation): the run ends there")
             return f"FMU {comp.name!r} ({ident}), {where}: {what}{detail}"
         if code == 2:
             return (f"{where}: the step fell to {k.fail_value:.3g} s (below {MIN_STEP:g} s): "
@@ -762,6 +766,7 @@ def _advance(coupled: Coupled, system: System, files: list[Path], start: float, 
                                      observers.Progress(total, progress, results_path.stem))
     boundaries = coupled.boundaries(start, stop)
     error: str | None = None
+    terminated: str | None = None
     buffer = np.empty((CHUNK_ROWS, coupled.row_length))
     last = start
     try:
@@ -782,6 +787,11 @@ def _advance(coupled: Coupled, system: System, files: list[Path], start: float, 
                 coupled.boundary_event(targets[n + 1])
         if stop - last > 1e-9 * interval:  # a stop time off the grid: its row, as in CS
             everything.rows(coupled.sample()[None, :])
+    except TerminatedError as exc:  # an FMU ended the run: the rows so far and one at its end
+        terminated = str(exc)
+        row = coupled.sample()
+        if row[0] - last > 1e-9 * interval:
+            everything.rows(row[None, :])
     except DivergenceError as exc:
         error = str(exc)
     finally:
@@ -800,7 +810,10 @@ def _advance(coupled: Coupled, system: System, files: list[Path], start: float, 
         "discrete": statistics.summary(), "crossings": coupled.crossings(),
         "format": fmt, "results": str(results_path),
         "real_time_factor": (coupled.time - start) / wall if wall > 0 else None,
+        "terminated": terminated,
     }
+    if terminated:
+        print(f"gearfmu system run: warning: {system.path}: {terminated}", file=sys.stderr)
     summary_path.write_text(json.dumps(summary, indent=2))
     figure = (observers.plot_signals(figure_path, data[:, 0], signals, chosen, units)
               if chosen and len(data) else None)

@@ -16,6 +16,7 @@ in 3420839f, the Lua tests of testsuite/simulation/), and fmusim's run of the sa
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -277,3 +278,23 @@ def test_reference_feedthrough_takes_bound_values_of_every_type(tmp_path) -> Non
         assert result.signals["f.Float64_continuous_output"][-1] == 1.5
         assert result.signals["f.Int32_output"][-1] == 42
         assert bool(result.signals["f.Boolean_output"][-1]) is True
+
+
+@reference
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+@pytest.mark.parametrize("mode", ["cs", "me"])
+def test_stair_ends_the_run_where_it_asks(tmp_path, version, mode) -> None:
+    """Stair counts 1, 2, ... at every second and asks to end the simulation when it reaches
+    10, at t = 9 s: the run ends there (exit 0 for the command line), with Co-Simulation at
+    the start of the 0.5 s step it asked in, 8.5 s."""
+    fmu = Path(REF) / version / "Stair.fmu"
+    if not fmu.exists():
+        pytest.skip(f"{fmu} not built")
+    result = _run(_single(tmp_path, fmu, 12.0), tmp_path / "out", mode=mode,
+                  **({"step": 0.5} if mode == "cs" else {"output_interval": 0.5}))
+    summary = json.loads(result.summary.read_text())
+    assert summary["error"] is None and "asked to end the simulation" in summary["terminated"]
+    last = 8.5 if mode == "cs" else 9.0
+    assert result.time[-1] == pytest.approx(last)
+    counter = np.asarray(result.signals["m.counter"], float)
+    assert counter[result.time < 8.99].max() == 9

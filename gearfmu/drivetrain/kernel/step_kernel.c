@@ -775,7 +775,7 @@ GK_EXPORT fmi2Status gk3_do_step(fmi2Component c, fmi2Real t, fmi2Real h,
     /* the master's steps are whole: an FMU that stops short or asks to end the run has not
      * done the step (reported as fmi2Discard) */
     if (status <= fmi3Warning && (terminate || early)) {
-        a->terminated = 1;
+        a->terminated = terminate ? 2 : 1;
         return fmi2Discard;
     }
     return (fmi2Status)status;

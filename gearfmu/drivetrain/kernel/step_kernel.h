@@ -230,7 +230,8 @@ typedef struct {
     fmi3GetFMUStateTYPE *get_state;
     fmi3SetFMUStateTYPE *set_state;
     fmi3GetDirectionalDerivativeTYPE *get_directional;  /* NULL: the FMU provides none */
-    int terminated;  /* the FMU asked to terminate (terminateSimulation) or returned early */
+    int terminated;  /* 2: the FMU asked to terminate (terminateSimulation); 1: it returned
+                      * early */
 } gk_fmi3;
 
 fmi2Status gk3_do_step(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_set_prior);
