@@ -117,6 +117,24 @@ class TerminatedError(DivergenceError):
     reached, with its rows; the message says who asked and when."""
 
 
+def pass_value(source_host: Instance, target_host: Instance, source: Port, target: Port,
+               transform: object, t: float) -> object:
+    """A discrete connection passed (both modes): the source's current value through the
+    connection's ssc mapping (Integer/Boolean/Enumeration maps: unlisted values pass) set
+    on the target, which checks it as any set; the value set, or DivergenceError naming the
+    time, the connection and what the target refused."""
+    value = source_host.get([source.variable])[0]
+    if isinstance(value, bytes):  # fmpy's getString
+        value = value.decode("utf-8", errors="replace")
+    value = apply_transform(transform, value)
+    try:
+        target_host.set({target.variable: value}, f"from {source}")
+    except InterfaceError as exc:
+        raise DivergenceError(f"t = {t:.9g} s: Connection {source} -> {target}: {exc}"
+                              ) from None
+    return value
+
+
 @dataclass
 class _Instance:
     name: str
@@ -422,16 +440,9 @@ class Master:
         input takes its source's current value."""
         for source, target in self._discrete:
             if component is None or target.component == component:
-                value = self.instances[source.component].host.get([source.variable])[0]
-                if isinstance(value, bytes):  # fmpy's getString
-                    value = value.decode("utf-8", errors="replace")
-                # ssc:Integer/Boolean/EnumerationMappingTransformation (unlisted values pass)
-                value = apply_transform(self._transforms.get(target), value)
-                host = self.instances[target.component].host
-                try:
-                    host.set({target.variable: value}, f"from {source}")
-                except InterfaceError as exc:
-                    raise DivergenceError(f"t = {self.time:.6g} s: {exc}") from None
+                pass_value(self.instances[source.component].host,
+                           self.instances[target.component].host, source, target,
+                           self._transforms.get(target), self.time)
 
     def recorded(self) -> list[Port]:
         """Every output of every component, in the order of :meth:`sample` and of the rows

@@ -44,10 +44,10 @@ import numpy as np
 from .. import safezip
 from ..host import Fmu, Instance, InterfaceError
 from . import kernel
-from .master import DivergenceError, TerminatedError, _first_loop, open_components
+from .master import DivergenceError, TerminatedError, _first_loop, open_components, pass_value
 from .schedule import Change, by_port, value_at
 from .schemes import DISCRETE_TYPES, FMI2_NAMES, connectable
-from .ssp import Port, System, SystemError_, apply_transform
+from .ssp import Port, System, SystemError_
 
 MODES = ("cs", "me")
 DEFAULT_MODE = "cs"
@@ -405,15 +405,9 @@ class Coupled:
         """An Integer or Boolean connection passed through its mapping; the value set (as an
         int), or DivergenceError naming the connection and what the target refused."""
         source, target, transform = link
-        value = apply_transform(transform, self.components[source.component].host.get(
-            [source.variable])[0])
-        try:
-            self.components[target.component].host.set({target.variable: value},
-                                                       f"from {source}")
-        except InterfaceError as exc:
-            raise DivergenceError(f"t = {t:.9g} s: Connection {source} -> {target}: {exc}"
-                                  ) from None
-        return int(value)
+        return int(pass_value(self.components[source.component].host,  # type: ignore[arg-type]
+                              self.components[target.component].host, source, target,
+                              transform, t))
 
     def _tables(self, interval: float, max_steps: int) -> None:
         comps = list(self.components.values())
