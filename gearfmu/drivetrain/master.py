@@ -136,16 +136,39 @@ def pass_value(source_host: Instance, target_host: Instance, source: Port, targe
 
 
 @dataclass
-class _Instance:
+class Component:
+    """What both modes keep of an FMU of the system: its value references, the FMI 2.0 name
+    of each variable's type (an FMI 3.0 Float64 is "Real", Int32 "Integer"), units, outputs,
+    the outputs that depend directly on an input, and its FMI version."""
+
     name: str
     host: Instance
     vrs: dict[str, int]
-    #: FMI 2.0 name of each variable's type (an FMI 3.0 Float64 is "Real", Int32 "Integer").
     types: dict[str, str]
     units: dict[str, str | None]
     outputs: list[str]
-    feedthrough: set[str]  # outputs that depend directly on an input
-    fmi3: bool = False
+    feedthrough: frozenset[str]
+    fmi3: bool
+
+    @classmethod
+    def of(cls, name: str, host: Instance | None, interface, **extra):
+        """The tables of `interface` (gearfmu.host's), with the subclass's `extra` fields."""
+        return cls(name, host, {v.name: v.value_reference for v in interface.variables},
+                   variable_types(interface),
+                   {v.name: v.unit or None for v in interface.variables},
+                   interface.names("output"), frozenset(interface.feedthrough),
+                   not interface.fmi_version.startswith("2"), **extra)
+
+
+def variable_types(interface) -> dict[str, str]:
+    """Each variable's type by its FMI 2.0 name (schemes.FMI2_NAMES for FMI 3.0)."""
+    fmi3 = not interface.fmi_version.startswith("2")
+    return {v.name: FMI2_NAMES.get(v.type, v.type) if fmi3 else v.type
+            for v in interface.variables}
+
+
+@dataclass
+class _Instance(Component):
     adapter: kernel.Fmi3Adapter | None = None  # the kernel's handle of an FMI 3.0 FMU
     directional: bool = False  # providesDirectionalDerivative (Co-Simulation)
     inputs_only: set[str] = field(default_factory=set)  # outputs of no state, inputs only
@@ -312,12 +335,7 @@ class Master:
         extra = start_values or {}
         fmus = open_components(system, self._unzipped)
         self._check_capabilities(fmus)
-        types: dict[str, dict[str, str]] = {}
-        for name in system.components:
-            interface = fmus[name].interface
-            fmi3 = not interface.fmi_version.startswith("2")
-            types[name] = {v.name: FMI2_NAMES.get(v.type, v.type) if fmi3 else v.type
-                           for v in interface.variables}
+        types = {name: variable_types(fmus[name].interface) for name in system.components}
         self._links = []
         #: Integer, Boolean and String connections, passed between steps (_transfer).
         self._discrete: list[tuple[Port, Port]] = []
@@ -348,12 +366,9 @@ class Master:
                     if kinds and len(kinds) == len(deps) and set(kinds) <= LINEAR_KINDS:
                         affine.add(out.variable.name)
             caps = interface.capabilities("CoSimulation")
-            self.instances[name] = _Instance(
-                name, host, {v.name: v.value_reference for v in interface.variables},
-                types[name], {v.name: v.unit or None for v in interface.variables},
-                interface.names("output"), set(interface.feedthrough),
-                not interface.fmi_version.startswith("2"), None,
-                caps.provides_directional_derivative, inputs_only, affine)
+            self.instances[name] = _Instance.of(
+                name, host, interface, directional=caps.provides_directional_derivative,
+                inputs_only=inputs_only, affine=affine)
         self._start_values = {name: {**component.start_values, **extra.get(name, {})}
                               for name, component in system.components.items()}
         for name, values in self._start_values.items():

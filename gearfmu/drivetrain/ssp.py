@@ -1233,6 +1233,9 @@ def _value(reader: _Reader, element: ET.Element, var: Variable, fmu: _Fmu,
         value = bool(_bool(text))
         source_kind = "boolean"
     elif kind == "String":
+        if target_kind != "string":  # else the check would read "3.5" as the number 3.5
+            raise ValueError(f"value {text!r} (ssv:String) for the {var.type} variable: an "
+                             "ssv:String takes a String variable")
         value, source_kind = text, "string"
     elif kind == "Enumeration":
         items = fmu.enumerations.get(var.name, {})

@@ -42,11 +42,18 @@ from pathlib import Path
 import numpy as np
 
 from .. import safezip
-from ..host import Fmu, Instance, InterfaceError
+from ..host import Fmu, InterfaceError
 from . import kernel
-from .master import DivergenceError, TerminatedError, _first_loop, open_components, pass_value
+from .master import (
+    Component,
+    DivergenceError,
+    TerminatedError,
+    _first_loop,
+    open_components,
+    pass_value,
+)
 from .schedule import Change, by_port, value_at
-from .schemes import DISCRETE_TYPES, FMI2_NAMES, connectable
+from .schemes import DISCRETE_TYPES, connectable
 from .ssp import Port, System, SystemError_
 
 MODES = ("cs", "me")
@@ -201,17 +208,9 @@ def check_method(method: str | None, rtol: float) -> str:
 
 
 @dataclass
-class _Component:
-    name: str
-    host: Instance
-    vrs: dict[str, int]
-    types: dict[str, str]
-    units: dict[str, str | None]
-    outputs: list[str]
-    feedthrough: frozenset[str]
-    n_x: int
-    n_z: int
-    fmi3: bool = False
+class _Component(Component):
+    n_x: int = 0  # continuous states
+    n_z: int = 0  # event indicators
 
 
 class Coupled:
@@ -310,14 +309,9 @@ class Coupled:
         fmus = self._open()
         for name, fmu in fmus.items():
             interface = fmu.interface
-            fmi3 = not interface.fmi_version.startswith("2")
-            self.components[name] = _Component(
-                name, None, {v.name: v.value_reference for v in interface.variables},  # type: ignore[arg-type]
-                {v.name: FMI2_NAMES.get(v.type, v.type) if fmi3 else v.type
-                 for v in interface.variables},
-                {v.name: v.unit or None for v in interface.variables},
-                interface.names("output"), interface.feedthrough,
-                interface.number_of_states, interface.number_of_event_indicators, fmi3)
+            self.components[name] = _Component.of(
+                name, None, interface, n_x=interface.number_of_states,
+                n_z=interface.number_of_event_indicators)
         self._links, self._discrete = [], []
         for c in system.connections:
             kinds = (self.components[c.source.component].types[c.source.variable],

@@ -298,6 +298,10 @@ BAD_VALUES = [
                  r"Parameter 'law': law = 3 is outside its declared range \[0, 2\]",
                  id="beyond-declared-max"),
     pytest.param('<ssv:Parameter name="J"><ssv:Real value="2.0"/>',
+                 '<ssv:Parameter name="J"><ssv:String value="2.0"/>',
+                 r"Parameter 'J': value '2.0' \(ssv:String\) for the Real variable: an "
+                 r"ssv:String takes a String variable", id="string-for-real"),
+    pytest.param('<ssv:Parameter name="J"><ssv:Real value="2.0"/>',
                  '<ssv:Parameter name="J"><ssv:Real value="nan"/>',
                  r"Parameter 'J': value 'nan' is not finite", id="nan"),
     pytest.param('<ssv:Parameter name="J"><ssv:Real value="2.0"/>',
