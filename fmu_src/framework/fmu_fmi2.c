@@ -477,22 +477,32 @@ static int begin_get(fmuInstance *c, const char *function, fmuType type,
     return 1;
 }
 
-/* A co-simulation master's usual case in one pass: after a step, the outputs up to date (no
- * evaluation needed), every reference known and every value that must be tested finite.
- * Anything else (and every message) is left to the general path. */
-static int get_real_after_step(const fmuInstance *c, const fmi2ValueReference vr[],
-                               size_t nvr, fmi2Real value[]) {
+/* A co-simulation master's usual case in one pass: after a step, every reference known and
+ * every value that must be tested finite. 1: done; 0: left (with every message) to the
+ * general path; -1: the outputs' evaluation failed (logged). Outputs that are
+ * not up to date (inputs set since the step: an algebraic FMU evaluated within a master's
+ * iteration) are computed first, as begin_get would after the same reference checks. */
+static int get_real_after_step(fmuInstance *c, const fmi2ValueReference vr[], size_t nvr,
+                               fmi2Real value[]) {
     unsigned max_vr;
     const int *slot;
     const double *v;
     int verified;
     size_t k;
     if (!(c != NULL && c->magic == FMU_INSTANCE_MAGIC && !c->logging_on &&
-          c->state == FMU_STATE_STEP_COMPLETE && c->outputs_valid && vr != NULL &&
-          value != NULL))
+          c->state == FMU_STATE_STEP_COMPLETE && vr != NULL && value != NULL))
         return 0;
     max_vr = c->max_vr;
     slot = c->slot + (size_t)FMU_REAL * (max_vr + 1);
+    if (!c->outputs_valid) {
+        int any = 0;
+        for (k = 0; k < nvr; k++) {
+            int entry = vr[k] > max_vr ? -1 : slot[vr[k]];
+            if (entry < 0) return 0;
+            any |= entry;
+        }
+        if ((any & SLOT_COMPUTED) && fmu_update_outputs(c, "fmi2GetReal")) return -1;
+    }
     v = c->v;
     verified = c->outputs_valid == 2 ? SLOT_VERIFIED : 0;
     for (k = 0; k < nvr; k++) {
@@ -511,7 +521,8 @@ fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
     fmuInstance *c = (fmuInstance *)comp;
     size_t k;
     int local[FMU_BATCH], *ix = nvr <= FMU_BATCH ? local : NULL;
-    if (get_real_after_step(c, vr, nvr, value)) return fmi2OK;
+    int done = get_real_after_step(c, vr, nvr, value);
+    if (done) return done > 0 ? fmi2OK : fmi2Error;
     if (!begin_get(c, "fmi2GetReal", FMU_REAL, vr, nvr, value, ix)) return fmi2Error;
     for (k = 0; k < nvr; k++) value[k] = c->v[fmu_resolved(c, ix, vr, k, FMU_REAL)];
     return fmi2OK;

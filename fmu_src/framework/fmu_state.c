@@ -63,6 +63,11 @@ typedef struct fmuSavedState {
     int *modes;
     double *v;
     double *slope; /* the inputs' derivatives (fmu_inputs.c) */
+    /* the inputs with a non-zero slope, as the instance listed them (fmuInstance sloped_ix)
+     * when captured, so that a restore need not scan every variable; -1: not known (a
+     * de-serialised state), recounted on restore */
+    int *sloped_ix;
+    int n_sloped;
     char **s;
     int trusted; /* captured from its owner, or checked when de-serialised into it */
     unsigned long long param_gen; /* the owner's param_gen when captured from it, else 0 */
@@ -89,6 +94,7 @@ static void free_saved(fmuSavedState *st) {
     free(st->modes);
     free(st->v);
     free(st->slope);
+    free(st->sloped_ix);
     st->magic = 0;
     free(st);
 }
@@ -104,8 +110,10 @@ static fmuSavedState *new_saved(fmuInstance *c, int n_vars, int n_states, int n_
     st->modes = (int *)calloc((size_t)(n_modes > 0 ? n_modes : 1), sizeof(int));
     st->v = (double *)calloc((size_t)n_vars, sizeof(double));
     st->slope = (double *)calloc((size_t)n_vars, sizeof(double));
+    st->sloped_ix = (int *)calloc((size_t)n_vars, sizeof(int));
+    st->n_sloped = -1;
     st->s = (char **)calloc((size_t)n_vars, sizeof(char *));
-    if (!st->y || !st->modes || !st->v || !st->slope || !st->s) {
+    if (!st->y || !st->modes || !st->v || !st->slope || !st->sloped_ix || !st->s) {
         free_saved(st);
         return NULL;
     }
@@ -273,6 +281,8 @@ static void capture(const fmuInstance *c, fmuSavedState *st) {
     memcpy(st->modes, c->modes, sizeof(int) * (size_t)st->n_modes);
     memcpy(st->v, c->v, sizeof(double) * (size_t)st->n_vars);
     memcpy(st->slope, c->input_slope, sizeof(double) * (size_t)st->n_vars);
+    memcpy(st->sloped_ix, c->sloped_ix, sizeof(int) * (size_t)c->n_sloped);
+    st->n_sloped = c->n_sloped;
     st->param_gen = st->owner == c ? c->param_gen : 0; /* another instance's means nothing */
 }
 
@@ -338,7 +348,12 @@ fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
     memcpy(c->modes, st->modes, sizeof(int) * (size_t)st->n_modes);
     memcpy(c->v, st->v, sizeof(double) * (size_t)st->n_vars);
     memcpy(c->input_slope, st->slope, sizeof(double) * (size_t)st->n_vars);
-    fmu_count_slopes(c);
+    if (st->n_sloped >= 0) { /* the list of the instance the slopes were captured from */
+        memcpy(c->sloped_ix, st->sloped_ix, sizeof(int) * (size_t)st->n_sloped);
+        c->n_sloped = st->n_sloped;
+    } else {
+        fmu_count_slopes(c);
+    }
     c->outputs_valid = c->inputs_applied = 0;
     return fmi2OK;
 }
