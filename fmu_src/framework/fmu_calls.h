@@ -29,6 +29,10 @@
  * looked up again (ix NULL). */
 int fmu_resolved(const fmuInstance *c, const int *ix, const fmi2ValueReference vr[], size_t k,
                  fmuType type);
+/* Whether every vr[k] is a continuous Real input of c (one look-up each in the table of
+ * fmu_fmi2.c, without reading the variables' descriptions); their indices into ix. */
+int fmu_continuous_inputs(const fmuInstance *c, const fmi2ValueReference vr[], size_t nvr,
+                          int *ix);
 /* First pass of a set call (fmu_fmi2.c): every value reference known, settable now, the
  * arrays not NULL; their indices into ix (unless NULL); *plain (unless NULL) whether every
  * one is an input other than the tolerance. Logs with `function`; 0 if refused. */

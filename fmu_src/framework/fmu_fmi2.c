@@ -38,6 +38,7 @@ static char *copy_string(const char *s) {
 #define SLOT_VERIFIED (1 << 18)   /* ... unless fmu_check_outputs passed (outputs_valid 2) */
 #define SLOT_PLAIN_INPUT (1 << 19) /* an input that is not the tolerance: stored plainly */
 #define SLOT_SETTABLE_SHIFT 20    /* the machine states (8 bits) in which it may be set */
+#define SLOT_CONTINUOUS_INPUT (1 << 28) /* a continuous input: it may be given a slope */
 
 static int settable_in_state(const fmuVariable *var, fmuMachineState state);
 
@@ -54,6 +55,8 @@ static int slot_entry(int i, const fmuVariable *var) {
         if (var->causality == FMU_OUTPUT || var->causality == FMU_LOCAL) entry |= SLOT_VERIFIED;
     }
     if (var->causality == FMU_INPUT && i != fmu_model.tolerance_index) entry |= SLOT_PLAIN_INPUT;
+    if (var->causality == FMU_INPUT && var->variability == FMU_CONTINUOUS)
+        entry |= SLOT_CONTINUOUS_INPUT;
     for (s = 0; s < 8; s++)
         if (settable_in_state(var, (fmuMachineState)(1 << s)))
             entry |= 1 << (SLOT_SETTABLE_SHIFT + s);
@@ -110,6 +113,19 @@ static int find_variable(const fmuInstance *c, fmi2ValueReference vr, fmuType ty
 int fmu_resolved(const fmuInstance *c, const int *ix, const fmi2ValueReference vr[],
                     size_t k, fmuType type) {
     return ix ? ix[k] : find_variable(c, vr[k], type);
+}
+
+int fmu_continuous_inputs(const fmuInstance *c, const fmi2ValueReference vr[], size_t nvr,
+                          int *ix) {
+    const unsigned max_vr = c->max_vr;
+    const int *slot = c->slot + (size_t)FMU_REAL * (max_vr + 1);
+    size_t k;
+    for (k = 0; k < nvr; k++) {
+        int entry = vr[k] > max_vr ? -1 : slot[vr[k]];
+        if (entry < 0 || !(entry & SLOT_CONTINUOUS_INPUT)) return 0;
+        ix[k] = entry & SLOT_INDEX;
+    }
+    return 1;
 }
 
 /* A new identity of the parameter values (fmu_instance.h, param_gen). */

@@ -35,15 +35,11 @@ static int slopes_after_step(fmuInstance *c, const fmi2ValueReference vr[], size
     size_t k;
     if (!(c != NULL && c->magic == FMU_INSTANCE_MAGIC && !c->logging_on &&
           c->state == FMU_STATE_STEP_COMPLETE && !c->model_exchange && nvr > 0 &&
-          nvr <= FMU_BATCH && vr != NULL && order != NULL && value != NULL))
+          nvr <= FMU_BATCH && vr != NULL && order != NULL && value != NULL &&
+          fmu_continuous_inputs(c, vr, nvr, ix)))
         return 0;
-    for (k = 0; k < nvr; k++) {
-        const int i = fmu_resolved(c, NULL, vr, k, FMU_REAL);
-        if (i < 0 || c->vars[i].causality != FMU_INPUT ||
-            c->vars[i].variability != FMU_CONTINUOUS || order[k] != 1 || !isfinite(value[k]))
-            return 0;
-        ix[k] = i;
-    }
+    for (k = 0; k < nvr; k++)
+        if (order[k] != 1 || !isfinite(value[k])) return 0;
     for (k = 0; k < nvr; k++) {
         recount |= (c->input_slope[ix[k]] != 0.0) != (value[k] != 0.0);
         c->input_slope[ix[k]] = value[k];

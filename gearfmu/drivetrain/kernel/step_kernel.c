@@ -41,16 +41,20 @@ static inline double current_time(const gk_system *s) {
  * feed-through output takes outputs[...] (the connected outputs, current or frozen at the
  * start of the step). */
 static inline void fill_inputs_into(gk_system *s, int f, const double *unknowns,
-                             const double *outputs, double *into) {
-    int first = s->in_start[f], count = s->in_start[f + 1] - first;
-    for (int k = first; k < first + count; k++) {
-        int source = s->in_source[k];
-        double value = source < 0 ? outputs[-1 - source]
-                       : unknowns ? unknowns[source]
-                                  : outputs[s->unknown_output[source]];
-        /* a connection's unit conversion / ssc:LinearTransformation (NULL: none at all) */
-        into[k] = s->in_factor ? s->in_factor[k] * value + s->in_offset[k] : value;
+                                    const double *outputs, double *restrict into) {
+    /* the tables in locals: a store into `into` could otherwise be a store into *s */
+    const int first = s->in_start[f], end = s->in_start[f + 1];
+    const int *restrict in_source = s->in_source, *restrict unknown_output = s->unknown_output;
+    const double *restrict factor = s->in_factor, *restrict offset = s->in_offset;
+    for (int k = first; k < end; k++) {
+        int source = in_source[k];
+        into[k] = source < 0 ? outputs[-1 - source]
+                  : unknowns ? unknowns[source]
+                             : outputs[unknown_output[source]];
     }
+    /* a connection's unit conversion / ssc:LinearTransformation (NULL: none at all) */
+    if (factor)
+        for (int k = first; k < end; k++) into[k] = factor[k] * into[k] + offset[k];
 }
 
 static inline void fill_inputs(gk_system *s, int f, const double *unknowns, const double *outputs) {
@@ -144,8 +148,10 @@ static inline int set_slopes(gk_system *s, int f, const double *guess) {
     return status > fmi2Warning ? fail(s, GK_SET_DERIVATIVES, f, status) : GK_OK;
 }
 
-static inline void gather_unknowns(const gk_system *s, double *into) {
-    for (int k = 0; k < s->n_unknowns; k++) into[k] = s->out_values[s->unknown_output[k]];
+static inline void gather_unknowns(const gk_system *s, double *restrict into) {
+    const int n = s->n_unknowns, *restrict unknown_output = s->unknown_output;
+    const double *restrict out_values = s->out_values;
+    for (int k = 0; k < n; k++) into[k] = out_values[unknown_output[k]];
 }
 
 /* ---- lockstep -------------------------------------------------------------------------- */
@@ -207,17 +213,19 @@ static inline int linear_end(gk_system *s, int f, const double *guess) {
  * the end values it produces go to `out`. */
 static int interface_pass(gk_system *s, const double *guess, int rollback, double *out) {
     s->passes++;
-    double curvature = curved(s);
-    for (int k = 0; k < s->n_unknowns; k++)
-        s->mean[k] = 0.5 * (s->previous[k] + guess[k])
-                     - curvature * (guess[k] - 2.0 * s->previous[k] + s->older[k]);
+    const double curvature = curved(s), hermite_step = s->hermite * s->step;
+    const int n = s->n_unknowns;
+    const double *restrict previous = s->previous, *restrict older = s->older;
+    double *restrict mean = s->mean;
+    for (int k = 0; k < n; k++)
+        mean[k] = 0.5 * (previous[k] + guess[k])
+                  - curvature * (guess[k] - 2.0 * previous[k] + older[k]);
     for (int p = 0; p < s->n_pairs; p++) {
         int i = s->pair_angle[p], j = s->pair_speed[p];
-        s->mean[i] = 0.5 * (s->previous[i] + guess[i])
-                     + s->hermite * s->step * (s->previous[j] - guess[j]);
+        mean[i] = 0.5 * (previous[i] + guess[i]) + hermite_step * (previous[j] - guess[j]);
     }
-    for (int k = 0; k < s->n_unknowns; k++)
-        if (s->unknown_direct[k]) s->mean[k] = guess[k];
+    for (int k = 0; k < n; k++)
+        if (s->unknown_direct[k]) mean[k] = guess[k];
     for (int i = 0; i < s->n_fmus; i++) {
         int f = s->order[i];
         if (algebraic(s, f)) {  /* its outputs at these inputs, no step (step_kernel.h) */
@@ -564,10 +572,29 @@ static void broyden_update(gk_system *s) {
         dg_h[k] = 0.0;
     }
     if (!(norm > 0.0 && isfinite(norm))) return;
-    for (int i = 0; i < n; i++) {
-        const double *restrict row = s->jac + i * n;
+    /* H dr and dg^T H in one sweep, two rows at a time (each sum still in the order of its
+     * index, so the bits are those of one row at a time) */
+    double *restrict jac = s->jac;
+    int i = 0;
+    for (; i + 1 < n; i += 2) {
+        const double *restrict r0 = jac + i * n, *restrict r1 = r0 + n;
+        const double g0 = dg[i], g1 = dg[i + 1];
+        double v0 = 0.0, v1 = 0.0;
+        for (int j = 0; j < n; j++) {
+            const double d = dr[j];
+            v0 += r0[j] * d;
+            v1 += r1[j] * d;
+            dg_h[j] = (dg_h[j] + g0 * r0[j]) + g1 * r1[j];
+        }
+        h_dr[i] = v0;
+        h_dr[i + 1] = v1;
+        denominator += g0 * v0;
+        denominator += g1 * v1;
+    }
+    if (i < n) {
+        const double *restrict row = jac + i * n;
         double v = 0.0;
-        for (int j = 0; j < n; j++) {  /* H dr and dg^T H in one sweep of the row */
+        for (int j = 0; j < n; j++) {
             v += row[j] * dr[j];
             dg_h[j] += dg[i] * row[j];
         }
@@ -578,10 +605,39 @@ static void broyden_update(gk_system *s) {
         s->have_jacobian = 0;
         return;
     }
-    for (int i = 0; i < n; i++) {
-        double *restrict row = s->jac + i * n;
-        double v = (dg[i] - h_dr[i]) / denominator;
-        for (int j = 0; j < n; j++) row[j] += v * dg_h[j];
+    for (i = 0; i < n; i++) {  /* element by element: pairs of columns, for the vector unit */
+        double *restrict row = jac + i * n;
+        const double v = (dg[i] - h_dr[i]) / denominator;
+        int j = 0;
+        for (; j + 1 < n; j += 2) {
+            row[j] += v * dg_h[j];
+            row[j + 1] += v * dg_h[j + 1];
+        }
+        if (j < n) row[j] += v * dg_h[j];
+    }
+}
+
+/* column = H residual (H: jac, the kept inverse), two rows at a time (each sum in the order
+ * of its index, as one row at a time). */
+static void newton_product(gk_system *s) {
+    const int n = s->n_unknowns;
+    const double *restrict jac = s->jac, *restrict x = s->residual;
+    double *restrict column = s->column;
+    int i = 0;
+    for (; i + 1 < n; i += 2) {
+        const double *restrict r0 = jac + i * n, *restrict r1 = r0 + n;
+        double v0 = 0.0, v1 = 0.0;
+        for (int j = 0; j < n; j++) {
+            v0 += r0[j] * x[j];
+            v1 += r1[j] * x[j];
+        }
+        column[i] = v0;
+        column[i + 1] = v1;
+    }
+    if (i < n) {
+        double v = 0.0;
+        for (int j = 0; j < n; j++) v += jac[i * n + j] * x[j];
+        column[i] = v;
     }
 }
 
@@ -607,12 +663,20 @@ static int implicit_step(gk_system *s) {
         if (rc != GK_OK) return rc;
         rollback = 1;
         int finite = 1, converged = 1;
-        for (int k = 0; k < n; k++) {
-            s->residual[k] = s->produced[k] - s->guess[k];
-            s->tolerance[k] = s->rtol * fabs(s->produced[k] - s->previous[k])
-                              + s->atol_rel * (1.0 + fabs(s->produced[k]));
-            finite &= isfinite(s->residual[k]) != 0;
-            converged &= fabs(s->residual[k]) <= s->tolerance[k];
+        {
+            const double rtol = s->rtol, atol_rel = s->atol_rel;
+            const double *restrict produced = s->produced, *restrict guess = s->guess;
+            const double *restrict previous = s->previous;
+            double *restrict residual = s->residual, *restrict tolerance = s->tolerance;
+            for (int k = 0; k < n; k++) {
+                const double r = produced[k] - guess[k];
+                const double tol = rtol * fabs(produced[k] - previous[k])
+                                   + atol_rel * (1.0 + fabs(produced[k]));
+                residual[k] = r;
+                tolerance[k] = tol;
+                finite &= isfinite(r) != 0;
+                converged &= fabs(r) <= tol;
+            }
         }
         if (!finite) break;
         if (s->broyden) {
@@ -643,11 +707,7 @@ static int implicit_step(gk_system *s) {
             if (singular) break;
         }
         if (s->broyden) {  /* the kept inverse (broyden_update) */
-            for (int i = 0; i < n; i++) {
-                double v = 0.0;
-                for (int j = 0; j < n; j++) v += s->jac[i * n + j] * s->residual[j];
-                s->column[i] = v;
-            }
+            newton_product(s);
         } else {
             memcpy(s->column, s->residual, (size_t)n * sizeof(double));
             gk_lu_solve(s->lu, s->pivots, n, s->column);
