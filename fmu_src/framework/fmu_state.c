@@ -226,13 +226,13 @@ static char *copy_bytes(const char *s, size_t n) {
 }
 
 /* Copy the strings of src[] into dst[] (replacing what is there), all or nothing; 0 on
- * success. */
+ * success. Called only if the table has String variables (has_strings): the usual case,
+ * none, costs no call on every state copy. */
 static int copy_strings(const fmuInstance *c, char **dst, char *const *src) {
     const fmuVariable *vars = c->vars;
     const int n = c->n_vars;
     char **fresh;
     int i;
-    if (!c->has_strings) return 0; /* the usual case: nothing to do on every state copy */
     fresh = (char **)calloc((size_t)n, sizeof(char *));
     if (fresh == NULL) return 1;
     for (i = 0; i < n; i++) {
@@ -269,6 +269,7 @@ static int same_parameters(const fmuInstance *c, const fmuSavedState *st) {
 }
 
 static void capture(const fmuInstance *c, fmuSavedState *st) {
+    int i;
     st->state = c->state;
     st->tolerance_defined = c->tolerance_defined;
     st->tolerance_set = c->tolerance_set;
@@ -278,10 +279,10 @@ static void capture(const fmuInstance *c, fmuSavedState *st) {
     st->tolerance = c->tolerance;
     st->h = c->integ.h;
     memcpy(st->y, c->y, sizeof(double) * (size_t)st->n_states);
-    memcpy(st->modes, c->modes, sizeof(int) * (size_t)st->n_modes);
+    for (i = 0; i < st->n_modes; i++) st->modes[i] = c->modes[i]; /* a few: no memcpy call */
     memcpy(st->v, c->v, sizeof(double) * (size_t)st->n_vars);
     memcpy(st->slope, c->input_slope, sizeof(double) * (size_t)st->n_vars);
-    memcpy(st->sloped_ix, c->sloped_ix, sizeof(int) * (size_t)c->n_sloped);
+    for (i = 0; i < c->n_sloped; i++) st->sloped_ix[i] = c->sloped_ix[i];
     st->n_sloped = c->n_sloped;
     st->param_gen = st->owner == c ? c->param_gen : 0; /* another instance's means nothing */
 }
@@ -308,7 +309,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
         *FMUstate = st;
     }
     capture(c, st);
-    if (copy_strings(c, st->s, c->s)) {
+    if (c->has_strings && copy_strings(c, st->s, c->s)) {
         LOG_ERROR(c, "fmi2GetFMUstate: out of memory");
         return fmi2Error;
     }
@@ -319,6 +320,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
 fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
     fmuInstance *c = (fmuInstance *)comp;
     const fmuSavedState *st = (const fmuSavedState *)FMUstate;
+    int i;
     if (!fmu_allowed(c, "fmi2SetFMUstate", FMU_ALL_STATES)) return fmi2Error;
     if (!valid_saved(st)) {
         LOG_ERROR(c, "fmi2SetFMUstate: not an FMU state of " FMU_MODEL_IDENTIFIER);
@@ -326,7 +328,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
     }
     if (!(st->trusted && st->owner == c) && !check_contents(c, st, "fmi2SetFMUstate"))
         return fmi2Error;
-    if (copy_strings(c, c->s, st->s)) {
+    if (c->has_strings && copy_strings(c, c->s, st->s)) {
         LOG_ERROR(c, "fmi2SetFMUstate: out of memory");
         return fmi2Error;
     }
@@ -345,11 +347,11 @@ fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
     c->tolerance = st->tolerance;
     c->integ.h = st->h;
     memcpy(c->y, st->y, sizeof(double) * (size_t)st->n_states);
-    memcpy(c->modes, st->modes, sizeof(int) * (size_t)st->n_modes);
+    for (i = 0; i < st->n_modes; i++) c->modes[i] = st->modes[i];
     memcpy(c->v, st->v, sizeof(double) * (size_t)st->n_vars);
     memcpy(c->input_slope, st->slope, sizeof(double) * (size_t)st->n_vars);
     if (st->n_sloped >= 0) { /* the list of the instance the slopes were captured from */
-        memcpy(c->sloped_ix, st->sloped_ix, sizeof(int) * (size_t)st->n_sloped);
+        for (i = 0; i < st->n_sloped; i++) c->sloped_ix[i] = st->sloped_ix[i];
         c->n_sloped = st->n_sloped;
     } else {
         fmu_count_slopes(c);
