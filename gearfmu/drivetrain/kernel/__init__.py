@@ -27,6 +27,11 @@ from ...build import toolchain
 
 HERE = Path(__file__).resolve().parent
 SOURCES = ("step_kernel.c", "step_kernel.h", "strong_kernel.c")  # strong_kernel: --mode me
+#: Appended to the FMUs' flags for the kernel alone: -O3 (loop unswitching, unrolling and
+#: vectorisation of its short loops over the connection tables and the n x n Broyden
+#: products; floating-point semantics are those of -O2, no -ffast-math: the same bits) cut the
+#: implicit scheme's overhead beyond doStep (docs/cosimulation.md, "Overhead", issue 22).
+KERNEL_CFLAGS = ("-O3",)
 #: FMI headers the kernel includes (from the installed fmpy, as for the FMUs).
 FMI_HEADERS = ("fmi2FunctionTypes.h", "fmi2TypesPlatform.h", "fmi3FunctionTypes.h",
                "fmi3PlatformTypes.h")
@@ -154,11 +159,11 @@ def _command(check: Path) -> tuple[list[str], list[str], list[Path]]:
     include = toolchain.fmi_include_dir()
     inputs = [HERE / name for name in SOURCES] + [include / name for name in FMI_HEADERS]
     compiler = platform.require_compiler()
-    command = [*compiler, *platform.cflags, f"-I{include}", f"-I{HERE}",
+    command = [*compiler, *platform.cflags, *KERNEL_CFLAGS, f"-I{include}", f"-I{HERE}",
                *toolchain.prefix_maps(HERE, include), str(HERE / "step_kernel.c"),
                str(HERE / "strong_kernel.c"), str(check),
                *platform.ldflags, "-o"]
-    return command, [*compiler, *platform.cflags, *platform.ldflags], inputs
+    return command, [*compiler, *platform.cflags, *KERNEL_CFLAGS, *platform.ldflags], inputs
 
 
 def build(cache: Path | None = None) -> Path:
