@@ -63,6 +63,11 @@ typedef struct fmuSavedState {
     int *modes;
     double *v;
     double *slope; /* the inputs' derivatives (fmu_inputs.c) */
+    /* the inputs with a non-zero slope, as the instance listed them (fmuInstance sloped_ix)
+     * when captured, so that a restore need not scan every variable; -1: not known (a
+     * de-serialised state), recounted on restore */
+    int *sloped_ix;
+    int n_sloped;
     char **s;
     int trusted; /* captured from its owner, or checked when de-serialised into it */
     unsigned long long param_gen; /* the owner's param_gen when captured from it, else 0 */
@@ -89,6 +94,7 @@ static void free_saved(fmuSavedState *st) {
     free(st->modes);
     free(st->v);
     free(st->slope);
+    free(st->sloped_ix);
     st->magic = 0;
     free(st);
 }
@@ -104,8 +110,10 @@ static fmuSavedState *new_saved(fmuInstance *c, int n_vars, int n_states, int n_
     st->modes = (int *)calloc((size_t)(n_modes > 0 ? n_modes : 1), sizeof(int));
     st->v = (double *)calloc((size_t)n_vars, sizeof(double));
     st->slope = (double *)calloc((size_t)n_vars, sizeof(double));
+    st->sloped_ix = (int *)calloc((size_t)n_vars, sizeof(int));
+    st->n_sloped = -1;
     st->s = (char **)calloc((size_t)n_vars, sizeof(char *));
-    if (!st->y || !st->modes || !st->v || !st->slope || !st->s) {
+    if (!st->y || !st->modes || !st->v || !st->slope || !st->sloped_ix || !st->s) {
         free_saved(st);
         return NULL;
     }
@@ -218,13 +226,13 @@ static char *copy_bytes(const char *s, size_t n) {
 }
 
 /* Copy the strings of src[] into dst[] (replacing what is there), all or nothing; 0 on
- * success. */
+ * success. Called only if the table has String variables (has_strings): the usual case,
+ * none, costs no call on every state copy. */
 static int copy_strings(const fmuInstance *c, char **dst, char *const *src) {
     const fmuVariable *vars = c->vars;
     const int n = c->n_vars;
     char **fresh;
     int i;
-    if (!c->has_strings) return 0; /* the usual case: nothing to do on every state copy */
     fresh = (char **)calloc((size_t)n, sizeof(char *));
     if (fresh == NULL) return 1;
     for (i = 0; i < n; i++) {
@@ -261,6 +269,7 @@ static int same_parameters(const fmuInstance *c, const fmuSavedState *st) {
 }
 
 static void capture(const fmuInstance *c, fmuSavedState *st) {
+    int i;
     st->state = c->state;
     st->tolerance_defined = c->tolerance_defined;
     st->tolerance_set = c->tolerance_set;
@@ -270,9 +279,11 @@ static void capture(const fmuInstance *c, fmuSavedState *st) {
     st->tolerance = c->tolerance;
     st->h = c->integ.h;
     memcpy(st->y, c->y, sizeof(double) * (size_t)st->n_states);
-    memcpy(st->modes, c->modes, sizeof(int) * (size_t)st->n_modes);
+    for (i = 0; i < st->n_modes; i++) st->modes[i] = c->modes[i]; /* a few: no memcpy call */
     memcpy(st->v, c->v, sizeof(double) * (size_t)st->n_vars);
     memcpy(st->slope, c->input_slope, sizeof(double) * (size_t)st->n_vars);
+    for (i = 0; i < c->n_sloped; i++) st->sloped_ix[i] = c->sloped_ix[i];
+    st->n_sloped = c->n_sloped;
     st->param_gen = st->owner == c ? c->param_gen : 0; /* another instance's means nothing */
 }
 
@@ -298,7 +309,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
         *FMUstate = st;
     }
     capture(c, st);
-    if (copy_strings(c, st->s, c->s)) {
+    if (c->has_strings && copy_strings(c, st->s, c->s)) {
         LOG_ERROR(c, "fmi2GetFMUstate: out of memory");
         return fmi2Error;
     }
@@ -309,6 +320,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
 fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
     fmuInstance *c = (fmuInstance *)comp;
     const fmuSavedState *st = (const fmuSavedState *)FMUstate;
+    int i;
     if (!fmu_allowed(c, "fmi2SetFMUstate", FMU_ALL_STATES)) return fmi2Error;
     if (!valid_saved(st)) {
         LOG_ERROR(c, "fmi2SetFMUstate: not an FMU state of " FMU_MODEL_IDENTIFIER);
@@ -316,7 +328,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
     }
     if (!(st->trusted && st->owner == c) && !check_contents(c, st, "fmi2SetFMUstate"))
         return fmi2Error;
-    if (copy_strings(c, c->s, st->s)) {
+    if (c->has_strings && copy_strings(c, c->s, st->s)) {
         LOG_ERROR(c, "fmi2SetFMUstate: out of memory");
         return fmi2Error;
     }
@@ -335,10 +347,15 @@ fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
     c->tolerance = st->tolerance;
     c->integ.h = st->h;
     memcpy(c->y, st->y, sizeof(double) * (size_t)st->n_states);
-    memcpy(c->modes, st->modes, sizeof(int) * (size_t)st->n_modes);
+    for (i = 0; i < st->n_modes; i++) c->modes[i] = st->modes[i];
     memcpy(c->v, st->v, sizeof(double) * (size_t)st->n_vars);
     memcpy(c->input_slope, st->slope, sizeof(double) * (size_t)st->n_vars);
-    fmu_count_slopes(c);
+    if (st->n_sloped >= 0) { /* the list of the instance the slopes were captured from */
+        for (i = 0; i < st->n_sloped; i++) c->sloped_ix[i] = st->sloped_ix[i];
+        c->n_sloped = st->n_sloped;
+    } else {
+        fmu_count_slopes(c);
+    }
     c->outputs_valid = c->inputs_applied = 0;
     return fmi2OK;
 }
