@@ -176,6 +176,8 @@ int fmu_refresh(fmuInstance *c, const char *function) {
         c->inputs_applied = 1;
     }
     c->integ.rtol = relative_tolerance(c);
+    c->integ.method = fmu_integrator_method(
+        fmu_model.integrator ? fmu_model.integrator(c->v) : FMU_RK_DOPRI5, c->integ.rtol);
     return 0;
 }
 

@@ -1,10 +1,14 @@
 /* Adaptive Dormand-Prince 5(4) with error control, dense output of order 4 and location of
- * the zeros of a model's switching functions on the dense output.
+ * the zeros of a model's switching functions on the dense output; or, chosen per call
+ * (fmuIntegrator.method), Dormand-Prince 8(5,3) with its dense output of order 7 and the same
+ * location.
  *
  * Coefficients: J. R. Dormand, P. J. Prince, "A family of embedded Runge-Kutta formulae",
  * J. Comp. Appl. Math. 6 (1980); continuous extension as in E. Hairer, S. P. Norsett,
- * G. Wanner, "Solving Ordinary Differential Equations I", 2nd ed., section II.6. */
+ * G. Wanner, "Solving Ordinary Differential Equations I", 2nd ed., section II.6; DOP853's
+ * (section II.10) in rk_dop853.h, shared with the master's step kernel. */
 #include "fmu_integrator.h"
+#include "rk_dop853.h"
 
 #include <float.h>
 #include <math.h>
@@ -54,6 +58,13 @@
 #define SAFETY 0.9
 #define FAC_MIN 0.2
 #define FAC_MAX 5.0
+/* DOP853's step-size control (Hairer's code): h err^(-1/8) clamped to [1/3, 6] */
+#define FAC_MIN_853 (1.0 / 3.0)
+#define FAC_MAX_853 6.0
+/* A crossing seen at a DOP853 stage but not at the step's end (a switch and its return inside
+ * one step): the step is retried to end near that stage, unless it is already this many
+ * time resolutions short (then it is taken as its ends say). */
+#define STAGE_CUT_RESOLUTIONS 1000.0
 #define MAX_ZERO_ADVANCE_EVENTS 1000
 #define MAX_ROOT_ITERATIONS 200
 /* The cost of one call is bounded: a too-stiff setting, a diverging run or a host asking for a
@@ -66,6 +77,11 @@
 
 static double *alloc_doubles(int n) { return (double *)calloc((size_t)(n > 0 ? n : 1), sizeof(double)); }
 
+int fmu_integrator_method(int choice, double rtol) {
+    if (choice == FMU_RK_DOPRI5 || choice == FMU_RK_DOP853) return choice;
+    return rtol < 1e-7 ? FMU_RK_DOP853 : FMU_RK_DOPRI5;
+}
+
 int fmu_integrator_init(fmuIntegrator *in, int n, int n_modes, int n_switches) {
     int i, ok = 1;
     memset(in, 0, sizeof(*in));
@@ -74,11 +90,11 @@ int fmu_integrator_init(fmuIntegrator *in, int n, int n_modes, int n_switches) {
     in->n_switches = n_switches;
     in->atol = alloc_doubles(n);
     ok = ok && in->atol;
-    for (i = 0; i < 7; i++) {
+    for (i = 0; i < 16; i++) {
         in->k[i] = alloc_doubles(n);
         ok = ok && in->k[i];
     }
-    for (i = 0; i < 5; i++) {
+    for (i = 0; i < 7; i++) {
         in->dense[i] = alloc_doubles(n);
         ok = ok && in->dense[i];
     }
@@ -87,9 +103,11 @@ int fmu_integrator_init(fmuIntegrator *in, int n, int n_modes, int n_switches) {
     in->y_event = alloc_doubles(n);
     in->g = alloc_doubles(n_switches);
     in->g_event = alloc_doubles(n_switches);
+    in->g_first = alloc_doubles(n_switches);
     in->signs = (int *)calloc((size_t)(n_switches > 0 ? n_switches : 1), sizeof(int));
     in->modes_scratch = (int *)calloc((size_t)(n_modes > 0 ? n_modes : 1), sizeof(int));
-    ok = ok && in->y_new && in->y_stage && in->y_event && in->g && in->g_event && in->signs &&
+    ok = ok && in->y_new && in->y_stage && in->y_event && in->g && in->g_event && in->g_first &&
+         in->signs &&
          in->modes_scratch;
     if (!ok) {
         fmu_integrator_free(in);
@@ -101,13 +119,14 @@ int fmu_integrator_init(fmuIntegrator *in, int n, int n_modes, int n_switches) {
 void fmu_integrator_free(fmuIntegrator *in) {
     int i;
     free(in->atol);
-    for (i = 0; i < 7; i++) free(in->k[i]);
-    for (i = 0; i < 5; i++) free(in->dense[i]);
+    for (i = 0; i < 16; i++) free(in->k[i]);
+    for (i = 0; i < 7; i++) free(in->dense[i]);
     free(in->y_new);
     free(in->y_stage);
     free(in->y_event);
     free(in->g);
     free(in->g_event);
+    free(in->g_first);
     free(in->signs);
     free(in->modes_scratch);
     memset(in, 0, sizeof(*in));
@@ -149,7 +168,9 @@ static double initial_step(fmuIntegrator *in, const fmuModel *m, const void *wor
     for (i = 0; i < in->n; i++) diff[i] = f1[i] - f0[i];
     d2 = scaled_norm(in, diff, y, y) / h;
     if (!isfinite(d2)) return fmin(h * 1e-3, span);
-    h1 = fmax(d1, d2) <= 1e-15 ? fmax(1e-6, h * 1e-3) : pow(0.01 / fmax(d1, d2), 0.2);
+    h1 = fmax(d1, d2) <= 1e-15 ? fmax(1e-6, h * 1e-3)
+                               : pow(0.01 / fmax(d1, d2),
+                                     in->method == FMU_RK_DOP853 ? 0.125 : 0.2);
     return fmin(fmin(100.0 * h, h1), span);
 }
 
@@ -216,10 +237,148 @@ static void dense_eval(const fmuIntegrator *in, const double *y, double theta, d
         out[i] = y[i] + theta * (r[0][i] + t1 * (r[1][i] + theta * (r[2][i] + t1 * r[3][i])));
 }
 
+/* ---- DOP853 (rk_dop853.h): stages K(0) .. K(11), K(12) = f(t_new, y_new) (FSAL), the dense
+ * output's K(13) .. K(15) only when a step is interpolated. ---- */
+
+/* Stage i: y_stage = y + h sum_j a_ij k_j over the coupled states (the sum written out over
+ * the tableau's non-zero a_ij: constants the compiler folds, no loop over zeros), then
+ * k_i = f(t + c_i h, y_stage); where `probe` (and the model has switching functions) also the
+ * switching functions there (see dop853_step). */
+#define A_(i, j) (DOP853_A[i][j] * k[j][r])
+#define DOP853_STAGE(i, probe, sum)                                                           \
+    do {                                                                                      \
+        for (r = 0; r < n; r++) ys[r] = y[r] + h * (sum);                                     \
+        m->rhs(work, t + DOP853_C[i] * h, ys, modes, k[i]);                                   \
+        if ((probe) && in->n_switches > 0)                                                    \
+            stage_switches(in, m, work, t + DOP853_C[i] * h, modes, DOP853_C[i]);            \
+    } while (0)
+
+/* The switching functions at a stage (y_stage): the earliest c at which each had left its
+ * expected sign (signs * g <= 0) into g_first. */
+static void stage_switches(fmuIntegrator *in, const fmuModel *m, const void *work, double t,
+                           const int *modes, double c) {
+    int j;
+    m->switches(work, t, in->y_stage, modes, in->g_event);
+    in->n_switch_evaluations++;
+    for (j = 0; j < in->n_switches; j++)
+        if (in->signs[j] * in->g_event[j] <= 0.0 && c < in->g_first[j]) in->g_first[j] = c;
+}
+
+/* One DOP853 step: stages 1 .. 11, y_new (all states, row 12's weights b_j), k_12. A switch
+ * and its return inside one step leave both ends on the same side: the switching functions
+ * are also evaluated at stages 5 and 8 (c = 1/3 and 127/195; g_first: the earliest c at which
+ * each had left its sign, 2: never), so that they are sampled at most 0.35 h apart, finer
+ * than DOPRI5's steps (h_dopri5 ~ h / 2.8 here at rtol 1e-8), which sample them only at
+ * their ends. Every stage (as the master's kernel does) would cost ~30 % of the step
+ * (docs/model.md §5). */
+static void dop853_step(fmuIntegrator *in, const fmuModel *m, const void *work, double t,
+                        const double *y, const int *modes, double h, double t_new) {
+    double *const *k = in->k, *ys = in->y_stage;
+    const int n = in->n_coupled;
+    int r;
+    for (r = 0; r < in->n_switches; r++) in->g_first[r] = 2.0;
+    DOP853_STAGE(1, 0, A_(1, 0));
+    DOP853_STAGE(2, 0, A_(2, 0) + A_(2, 1));
+    DOP853_STAGE(3, 0, A_(3, 0) + A_(3, 2));
+    DOP853_STAGE(4, 0, A_(4, 0) + A_(4, 2) + A_(4, 3));
+    DOP853_STAGE(5, 1, A_(5, 0) + A_(5, 3) + A_(5, 4));
+    DOP853_STAGE(6, 0, A_(6, 0) + A_(6, 3) + A_(6, 4) + A_(6, 5));
+    DOP853_STAGE(7, 0, A_(7, 0) + A_(7, 3) + A_(7, 4) + A_(7, 5) + A_(7, 6));
+    DOP853_STAGE(8, 1, A_(8, 0) + A_(8, 3) + A_(8, 4) + A_(8, 5) + A_(8, 6) + A_(8, 7));
+    DOP853_STAGE(9, 0, A_(9, 0) + A_(9, 3) + A_(9, 4) + A_(9, 5) + A_(9, 6) + A_(9, 7) +
+                        A_(9, 8));
+    DOP853_STAGE(10, 0, A_(10, 0) + A_(10, 3) + A_(10, 4) + A_(10, 5) + A_(10, 6) + A_(10, 7) +
+                         A_(10, 8) + A_(10, 9));
+    DOP853_STAGE(11, 0, A_(11, 0) + A_(11, 3) + A_(11, 4) + A_(11, 5) + A_(11, 6) + A_(11, 7) +
+                         A_(11, 8) + A_(11, 9) + A_(11, 10));
+    for (r = 0; r < in->n; r++)
+        in->y_new[r] = y[r] + h * (A_(12, 0) + A_(12, 5) + A_(12, 6) + A_(12, 7) + A_(12, 8) +
+                                   A_(12, 9) + A_(12, 10) + A_(12, 11));
+    m->rhs(work, t_new, in->y_new, modes, k[12]);
+    in->n_rhs += 12;
+}
+
+/* Hairer's error norm of DOP853: err5^2 / sqrt(err5^2 + 0.01 err3^2) of the embedded fifth-
+ * and third-order estimates (RMS, scaled as scaled_norm), of order 8 in h. */
+#define E5_(j) (DOP853_E5[j] * k[j][r])
+static double dop853_error(const fmuIntegrator *in, const double *y, double h) {
+    double *const *k = in->k;
+    double err5 = 0.0, err3 = 0.0, denominator;
+    int r;
+    for (r = 0; r < in->n; r++) {
+        const double fa = fabs(y[r]), fb = fabs(in->y_new[r]);
+        const double scale = in->atol[r] + in->rtol * (fa > fb ? fa : fb);
+        const double e5 = E5_(0) + E5_(5) + E5_(6) + E5_(7) + E5_(8) + E5_(9) + E5_(10) +
+                          E5_(11);
+        /* sum_j b_j k_j minus the third-order weights (at k_0, k_8, k_11) */
+        const double e3 = A_(12, 0) + A_(12, 5) + A_(12, 6) + A_(12, 7) + A_(12, 8) +
+                          A_(12, 9) + A_(12, 10) + A_(12, 11) -
+                          (DOP853_BHH[0] * k[0][r] + DOP853_BHH[1] * k[8][r] +
+                           DOP853_BHH[2] * k[11][r]);
+        err5 += (e5 / scale) * (e5 / scale);
+        err3 += (e3 / scale) * (e3 / scale);
+    }
+    denominator = err5 + 0.01 * err3;
+    if (!(denominator > 0.0)) denominator = 1.0;
+    return fabs(h) * err5 / sqrt(in->n * denominator);
+}
+
+/* The seventh-order dense output's seven coefficient vectors (Hairer's contd8), after the
+ * three extra stages 13 .. 15. */
+#define D_(q, j) (DOP853_D[q][j] * k[j][r])
+#define DENSE_ROW(q)                                                                           \
+    (D_(q, 0) + D_(q, 5) + D_(q, 6) + D_(q, 7) + D_(q, 8) + D_(q, 9) + D_(q, 10) + D_(q, 11) + \
+     D_(q, 12) + D_(q, 13) + D_(q, 14) + D_(q, 15))
+static void dop853_dense_coefficients(fmuIntegrator *in, const fmuModel *m, const void *work,
+                                      double t, const double *y, const int *modes, double h) {
+    double *const *k = in->k, *const *d = in->dense, *ys = in->y_stage;
+    const int n = in->n_coupled;
+    int r;
+    DOP853_STAGE(13, 0, A_(13, 0) + A_(13, 6) + A_(13, 7) + A_(13, 8) + A_(13, 9) + A_(13, 10) +
+                         A_(13, 11) + A_(13, 12));
+    DOP853_STAGE(14, 0, A_(14, 0) + A_(14, 5) + A_(14, 6) + A_(14, 7) + A_(14, 10) + A_(14, 11) +
+                         A_(14, 12) + A_(14, 13));
+    DOP853_STAGE(15, 0, A_(15, 0) + A_(15, 5) + A_(15, 6) + A_(15, 7) + A_(15, 8) + A_(15, 12) +
+                         A_(15, 13) + A_(15, 14));
+    in->n_rhs += 3;
+    for (r = 0; r < in->n; r++) {
+        const double dy = in->y_new[r] - y[r], bspl = h * k[0][r] - dy;
+        d[0][r] = dy;
+        d[1][r] = bspl;
+        d[2][r] = dy - h * k[12][r] - bspl;
+        d[3][r] = h * DENSE_ROW(0);
+        d[4][r] = h * DENSE_ROW(1);
+        d[5][r] = h * DENSE_ROW(2);
+        d[6][r] = h * DENSE_ROW(3);
+    }
+}
+
+static void dop853_dense_eval(const fmuIntegrator *in, const double *y, double theta,
+                              double *out, int n) {
+    double *const *d = in->dense;
+    const double u = 1.0 - theta;
+    int r;
+    if (theta >= 1.0) {
+        memcpy(out, in->y_new, (size_t)n * sizeof(double));
+        return;
+    }
+    for (r = 0; r < n; r++) {
+        const double inner = d[3][r] + theta * (d[4][r] + u * (d[5][r] + theta * d[6][r]));
+        out[r] = y[r] + theta * (d[0][r] + u * (d[1][r] + theta * (d[2][r] + u * inner)));
+    }
+}
+
+/* The step's dense output at theta, by the method of the step. */
+static void dense_at(const fmuIntegrator *in, const double *y, double theta, double *out,
+                     int n) {
+    if (in->method == FMU_RK_DOP853) dop853_dense_eval(in, y, theta, out, n);
+    else dense_eval(in, y, theta, out, n);
+}
+
 /* Switching function `index` on the dense output at fraction theta of the step. */
 static double g_at(fmuIntegrator *in, const fmuModel *m, const void *work, double t, double h,
                    double t_new, const double *y, const int *modes, int index, double theta) {
-    dense_eval(in, y, theta, in->y_event, in->n_coupled);
+    dense_at(in, y, theta, in->y_event, in->n_coupled);
     m->switches(work, theta >= 1.0 ? t_new : t + theta * h, in->y_event, modes, in->g_event);
     in->n_switch_evaluations++;
     return in->g_event[index];
@@ -270,6 +429,9 @@ int fmu_integrate(fmuIntegrator *in, const fmuModel *m, const void *work, double
     const long evaluations0 = in->n_rhs + in->n_switch_evaluations;
     const long weight = m->evaluation_weight ? m->evaluation_weight(work) : 1;
     const long budget = MAX_EVALUATIONS_PER_CALL / (weight > 1 ? weight : 1);
+    const int dop853 = in->method == FMU_RK_DOP853;
+    const double exponent = dop853 ? -0.125 : -0.2;
+    const double fac_min = dop853 ? FAC_MIN_853 : FAC_MIN, fac_max = dop853 ? FAC_MAX_853 : FAC_MAX;
     if (!(t_end > *t)) return 0;
     in->n_coupled = m->coupled_states ? m->coupled_states(work) : n;
     if (in->n_coupled < 0 || in->n_coupled > n) in->n_coupled = n;
@@ -310,33 +472,53 @@ int fmu_integrate(fmuIntegrator *in, const fmuModel *m, const void *work, double
             return 1;
         }
         t_new = last ? t_end : t0 + h;
-        dopri_step(in, m, work, t0, y, modes, h, t_new);
-        err = error_norm(in, y, h);
+        if (dop853) {
+            dop853_step(in, m, work, t0, y, modes, h, t_new);
+            err = dop853_error(in, y, h);
+        } else {
+            dopri_step(in, m, work, t0, y, modes, h, t_new);
+            err = error_norm(in, y, h);
+        }
         if (!(err <= 1.0)) {
-            fac = isfinite(err) ? fmax(FAC_MIN, SAFETY * pow(err, -0.2)) : FAC_MIN;
+            fac = isfinite(err) ? fmax(fac_min, SAFETY * pow(err, exponent)) : fac_min;
             in->h = h * fmin(fac, 1.0);
             in->n_rejected++;
             rejected_before = 1;
             continue;
         }
+        if (ns > 0) {
+            m->switches(work, t_new, in->y_new, modes, in->g);
+            in->n_switch_evaluations++;
+        }
+        if (dop853 && ns > 0) { /* a crossing at a stage that the end does not show */
+            double cut = 2.0;
+            for (i = 0; i < ns; i++)
+                if (in->g_first[i] < 1.0 && in->signs[i] * in->g[i] > 0.0 &&
+                    in->g_first[i] < cut)
+                    cut = in->g_first[i];
+            if (cut < 1.0 && h > STAGE_CUT_RESOLUTIONS * 64.0 * DBL_EPSILON *
+                                     fmax(fmax(fabs(t0), fabs(t_new)), 1.0)) {
+                in->h = h * fmax(cut, 0.05);
+                in->n_rejected++;
+                rejected_before = 1;
+                continue;
+            }
+        }
         in->n_steps++;
-        fac = err == 0.0 ? FAC_MAX : fmin(FAC_MAX, fmax(FAC_MIN, SAFETY * pow(err, -0.2)));
+        fac = err == 0.0 ? fac_max : fmin(fac_max, fmax(fac_min, SAFETY * pow(err, exponent)));
         if (rejected_before) fac = fmin(fac, 1.0);
         rejected_before = 0;
         h_proposed = h * fac;
         /* a step cut short at a communication point says little about the step size */
         in->h = last ? fmax(in->h, h_proposed) : h_proposed;
 
-        if (ns > 0) {
-            m->switches(work, t_new, in->y_new, modes, in->g);
-            in->n_switch_evaluations++;
-        }
         {
             double theta_hit = 2.0;
             for (i = 0; i < ns; i++) {
                 if (in->signs[i] * in->g[i] <= 0.0) {
                     double theta;
-                    if (hit < 0) dense_coefficients(in, y, h);
+                    if (hit < 0 && dop853) dop853_dense_coefficients(in, m, work, t0, y, modes, h);
+                    else if (hit < 0) dense_coefficients(in, y, h);
                     theta = locate(in, m, work, t0, h, t_new, y, modes, i);
                     if (hit < 0 || theta < theta_hit) {
                         theta_hit = theta;
@@ -346,12 +528,12 @@ int fmu_integrate(fmuIntegrator *in, const fmuModel *m, const void *work, double
             }
             if (hit < 0) {
                 memcpy(y, in->y_new, (size_t)n * sizeof(double));
-                memcpy(in->k[0], in->k[6], (size_t)n * sizeof(double)); /* FSAL */
+                memcpy(in->k[0], in->k[dop853 ? 12 : 6], (size_t)n * sizeof(double)); /* FSAL */
                 *t = t_new;
                 zero_advance = 0;
             } else {
                 int direction = -in->signs[hit];
-                dense_eval(in, y, theta_hit, in->y_event, n);
+                dense_at(in, y, theta_hit, in->y_event, n);
                 memcpy(y, in->y_event, (size_t)n * sizeof(double));
                 *t = theta_hit >= 1.0 ? t_new : t0 + theta_hit * h;
                 if (*t > t_end) *t = t_end;

@@ -1,5 +1,5 @@
-/* Adaptive Dormand-Prince 5(4) integrator with dense output and event location for the
- * hybrid models of fmu_model.h. Knows nothing of FMI. */
+/* Adaptive Dormand-Prince 5(4) or 8(5,3) integrator with dense output and event location for
+ * the hybrid models of fmu_model.h. Knows nothing of FMI. */
 #ifndef FMU_INTEGRATOR_H
 #define FMU_INTEGRATOR_H
 
@@ -8,21 +8,31 @@
 /* Called for every located mode switch (t, index of the switching function, direction). */
 typedef void (*fmuEventHook)(void *env, double t, int index, int direction, const int *modes);
 
+/* The Runge-Kutta pair (fmuIntegrator.method; FMU_RK_AUTO only as a model's choice, see
+ * fmu_integrator_method). */
+enum { FMU_RK_AUTO = 0, FMU_RK_DOPRI5 = 1, FMU_RK_DOP853 = 2 };
+
 typedef struct {
     int n, n_modes, n_switches;
+    int method;         /* FMU_RK_DOPRI5 (also for 0) or FMU_RK_DOP853; set per call */
     int n_coupled;      /* leading states rhs reads (fmuModel.coupled_states), set per call */
     double rtol;
     double h;           /* proposed next step size (0: choose one); part of the FMU state */
     double t_origin;    /* added to the (local) times in messages: the start time */
     double *atol;       /* [n] */
-    double *k[7];       /* [n] each: Runge-Kutta stages */
-    double *y_new, *y_stage, *dense[5], *y_event;  /* [n] each */
+    double *k[16];      /* [n] each: Runge-Kutta stages (dopri5: 7, DOP853: 16) */
+    double *y_new, *y_stage, *dense[7], *y_event;  /* [n] each */
     double *g, *g_event;   /* [n_switches] */
+    double *g_first;       /* [n_switches] DOP853: earliest stage c at which g left its sign */
     int *signs;            /* [n_switches] */
     int *modes_scratch;    /* [n_modes] */
     /* statistics (not part of the state) */
     long n_steps, n_rejected, n_rhs, n_switch_evaluations, n_events;
 } fmuIntegrator;
+
+/* The pair for a model's choice (FMU_RK_AUTO, _DOPRI5, _DOP853) at relative tolerance rtol:
+ * auto is DOP853 below rtol 1e-7 (where its order 8 needs fewer stages), else DOPRI5. */
+int fmu_integrator_method(int choice, double rtol);
 
 /* Allocate the work arrays; returns 0 on success. */
 int fmu_integrator_init(fmuIntegrator *in, int n, int n_modes, int n_switches);

@@ -104,6 +104,10 @@ typedef struct {
     void (*directional_derivative)(const void *work, double t, const double *y,
                                    const int *modes, const double *dy, const double *dv,
                                    double *ddy, double *dout);
+    /* Optional (may be NULL: FMU_RK_DOPRI5): the Co-Simulation integrator's Runge-Kutta pair
+     * the parameters in v ask for (FMU_RK_AUTO, _DOPRI5 or _DOP853 of fmu_integrator.h; auto
+     * is resolved against the relative tolerance by fmu_integrator_method). */
+    int (*integrator)(const double *v);
 } fmuModel;
 
 /* Defined by the model (one per FMU). */

@@ -27,7 +27,7 @@ from ..physics.torsional import Inputs, TorsionalModel
 from .gearpair_table import ENUMERATIONS, GEARPAIR_TABLE
 
 #: Parameters of the table that configure the integrator, not the physics.
-SOLVER_SETTINGS: tuple[str, ...] = ("rtol",)
+SOLVER_SETTINGS: tuple[str, ...] = ("rtol", "integrator")
 
 GEAR_FIELDS = tuple(f.name for f in fields(GearParameters))
 INPUT_FIELDS = tuple(f.name for f in fields(Inputs))

@@ -54,11 +54,17 @@ RTOL_RANGE = (1e-12, 1e-3)
 _GEAR_VRS = {"z_p": 1, "z_g": 2, "a": 3, "b": 4, "r_p": 5, "r_g": 6, "r_ag": 7, "I_p": 8,
              "I_g": 9, "k_av": 10, "k_1": 11, "k_3": 12, "zeta_1": 13, "F_e": 14, "n_max": 15}
 
+#: The Co-Simulation integrator's Runge-Kutta pair (fmu_integrator.h FMU_RK_*): auto takes
+#: DOP853 below rtol 1e-7, else DOPRI5 (the rule of `--mode me --method auto`).
+INTEGRATORS = ("auto", "dopri5", "dop853")
+INTEGRATOR_DEFAULT = "auto"
+
 #: Integer codes of the enumeration-like parameters: the code is the index in these tuples.
 ENUMERATIONS: dict[str, tuple[str, ...]] = {
     "pulse_mean": PULSE_MEANS,
     "phase_source": PHASE_SOURCES,
     "load_control": LOAD_CONTROLS,
+    "integrator": INTEGRATORS,
 }
 
 
@@ -170,6 +176,9 @@ def _variables() -> tuple[Variable, ...]:
                  description="closed-loop bandwidth of the dynamometer's speed control",
                  start=DYNO_BANDWIDTH_DEFAULT, unit="Hz", minimum=DYNO_BANDWIDTH_MIN,
                  maximum=DYNO_BANDWIDTH_MAX),
+        _enum_parameter("integrator", 25, "Runge-Kutta pair of the Co-Simulation integrator: "
+                        "auto is dop853 below rtol 1e-7, else dopri5 (Model Exchange: the "
+                        "host's)", INTEGRATOR_DEFAULT),
     ]
     inputs = [
         _real("T_p", 100, "input", "driving torque on the pinion", "N.m", _DEFAULTS.T_p_nominal),

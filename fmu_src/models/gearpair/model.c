@@ -882,6 +882,9 @@ static void directional_derivative(const void *work, double t, const double *y,
     }
 }
 
+/* The parameter integrator (0 auto, 1 dopri5, 2 dop853: the codes of fmu_integrator.h). */
+static int integrator(const double *v) { return (int)v[IX_integrator]; }
+
 const fmuModel fmu_model = {
     "gearpair",
     N_STATES,
@@ -907,4 +910,5 @@ const fmuModel fmu_model = {
     evaluation_weight,
     coupled_states,
     directional_derivative,
+    integrator,
 };

@@ -189,4 +189,5 @@ const fmuModel fmu_model = {
     NULL,
     NULL,
     directional_derivative,
+    NULL, /* integrator: DOPRI5 */
 };

@@ -127,4 +127,5 @@ const fmuModel fmu_model = {
     NULL,
     NULL,
     directional_derivative,
+    NULL, /* integrator: DOPRI5 */
 };
