@@ -14,6 +14,10 @@ repetition, so that the load of the machine falls on both alike):
   (benchmarks/c_loop/fmu_driver.c, the FMU's flags, called once through ctypes), the FMU's
   own cost: the bare fmpy row less this one is what fmpy's doStep and getReal calls cost
   (a few microseconds a call, 2000 calls), which no FMU can save;
+- (torque) the FMU's Runge-Kutta pair side by side: parameter integrator = dopri5 and =
+  dop853 (the default auto takes dop853 at rtol 1e-8), through fmpy and in the C loop, with
+  the steps, rejected steps and right-hand sides each takes (from the FMU's fmi2Terminate
+  message of one extra logged run);
 - the C limit: benchmarks/c_loop/gear_dopri5.c, a plain DOPRI5 loop of the same frictionless
   equations (4 states, the contact switches located on the dense output, landing on every
   communication point like a Co-Simulation step), compiled with the FMU's flags
@@ -44,6 +48,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gearfmu.fmi.gearpair_table import INTEGRATORS as PAIRS
 from gearfmu.physics.parameters import GearParameters
 from gearfmu.physics.torsional import Inputs, TorsionalModel
 from gearfmu.reference import simulate_torsional
@@ -52,6 +57,8 @@ ROOT = Path(__file__).resolve().parents[1]
 #: The scenario, as FMU start values (rtol and phase_source are the FMU's defaults).
 CASE1_START_VALUES = {"alpha": 1.0, "mu": 0.0, "phase_source": 0, "rtol": 1e-8}
 LOAD_CONTROLS = {"torque": 0, "dynamometer": 1}
+#: The codes of the FMU's parameter integrator, side by side.
+INTEGRATORS = {pair: PAIRS.index(pair) for pair in ("dopri5", "dop853")}
 C_LOOP = Path(__file__).resolve().parent / "c_loop" / "gear_dopri5.c"
 FMU_DRIVER = C_LOOP.with_name("fmu_driver.c")
 TIGHT_RTOL = 1e-12
@@ -200,6 +207,24 @@ def c_driver_runner(unzipdir: Path, duration: float, step: float, start_values: 
     return run
 
 
+def fmu_statistics(unzipdir: Path, duration: float, step: float,
+                   start_values: dict) -> str:
+    """The integrator's counts of one run (logged): "N steps, N rejected, N right-hand sides,
+    N mode switches", from the FMU's fmi2Terminate message."""
+    from fmpy import simulate_fmu
+
+    messages: list[str] = []
+
+    def logger(_env, _name, _status, _category, message) -> None:
+        messages.append(message.decode() if isinstance(message, bytes) else str(message))
+
+    simulate_fmu(str(unzipdir), stop_time=duration, output_interval=step,
+                 start_values=start_values, output=["x"], validate=False, debug_logging=True,
+                 logger=logger)
+    found = [m.split(": ", 1)[1] for m in messages if m.startswith("fmi2Terminate at")]
+    return found[-1] if found else "(no statistics logged)"
+
+
 def timed(fn: Callable[[], np.ndarray], repeat: int) -> tuple[np.ndarray, list[float]]:
     values, walls = timed_together([fn], repeat)
     return values[0], walls[0]
@@ -307,6 +332,8 @@ def main(argv: list[str] | None = None) -> int:
     def log(text: str) -> None:
         print(text, file=sys.stderr, flush=True)
 
+    from fmpy import read_model_description
+
     n = round(args.duration / args.step)
     duration = n * args.step
     grid = np.linspace(0.0, duration, n + 1)
@@ -330,20 +357,37 @@ def main(argv: list[str] | None = None) -> int:
                                 {**CASE1_START_VALUES, "load_control": 0})
             driven = c_driver_runner(cleanup[0], duration, args.step,
                                      {**CASE1_START_VALUES, "load_control": 0}, Path(folder))
-            (x_loop, *x_fmus, x_bare, x_driven), walls = timed_together(
-                [run_loop, *runners, bare, driven], args.repeat)
+            names = {v.name for v in read_model_description(str(args.fmu)).modelVariables}
+            pairs = INTEGRATORS if "integrator" in names else {}
+            pair_runs, pair_stats = [], {}
+            for pair, code in pairs.items():
+                values = {**CASE1_START_VALUES, "load_control": 0, "integrator": code}
+                run, unzipdir, _ = fmu_runner(args.fmu, duration, args.step, values)
+                cleanup.append(unzipdir)
+                pair_runs += [run, c_driver_runner(unzipdir, duration, args.step, values,
+                                                   Path(folder))]
+                pair_stats[pair] = fmu_statistics(unzipdir, duration, args.step, values)
+            xs, walls = timed_together([run_loop, *runners, bare, driven, *pair_runs],
+                                       args.repeat)
+            x_loop, x_fmus, x_bare, x_driven, x_pairs = xs[0], xs[1:3], xs[3], xs[4], xs[5:]
             stats = list(run_loop.stats)  # type: ignore[attr-defined]
             rows = [Row("C loop (benchmarks/c_loop, same flags, torque)",
                         f"{CASE1_START_VALUES['rtol']:.0e}", duration,
                         max_error(x_loop, x_ref["torque"]), walls[0])]
-            for (load, _), x, wall in zip(LOAD_CONTROLS.items(), x_fmus, walls[1:-2],
+            for (load, _), x, wall in zip(LOAD_CONTROLS.items(), x_fmus, walls[1:3],
                                           strict=True):
                 rows.append(Row(f"{args.fmu.name} (fmpy, step {args.step:g} s, {load})",
                                 fmu_rtol, duration, max_error(x, x_ref[load]), wall))
             rows.append(Row(f"{args.fmu.name} (bare doStep/getReal loop, torque)", fmu_rtol,
                             duration, max_error(x_bare, x_ref["torque"]), walls[-2]))
             rows.append(Row(f"{args.fmu.name} (the same loop in C, torque)", fmu_rtol,
-                            duration, max_error(x_driven, x_ref["torque"]), walls[-1]))
+                            duration, max_error(x_driven, x_ref["torque"]), walls[4]))
+            for i, pair in enumerate(pairs):
+                for j, how in enumerate(("fmpy", "loop in C")):
+                    rows.append(Row(f"{args.fmu.name} ({how}, integrator={pair})", fmu_rtol,
+                                    duration, max_error(x_pairs[2 * i + j], x_ref["torque"]),
+                                    walls[5 + 2 * i + j]))
+            n_fixed = len(rows)
             if not args.quick:
                 native_error = rows[1].error
                 log(f"{args.fmu.name}: max|x err| = {native_error:.3e} m; calibrating scipy ...")
@@ -385,9 +429,15 @@ def main(argv: list[str] | None = None) -> int:
           f"{rows[4].median / rows[0].median:.2f}x (median): the FMU's own cost; fmpy's "
           f"doStep and getReal calls add {(rows[3].best - rows[4].best) / rows[0].best:.2f} "
           f"of the loop's time")
-    if len(rows) > 5:
-        print(f"native FMU vs scipy at matching accuracy: {rows[5].best / rows[1].best:.0f}x "
-              f"faster (best), {rows[5].median / rows[1].median:.0f}x (median)")
+    for row in rows[5:n_fixed]:
+        print(f"{row.name}: {row.best / rows[0].best:.2f}x the C loop (best), "
+              f"{row.median / rows[0].median:.2f}x (median)")
+    for pair, counts in pair_stats.items():
+        print(f"integrator={pair}: {counts}")
+    if len(rows) > n_fixed:
+        print(f"native FMU vs scipy at matching accuracy: "
+              f"{rows[n_fixed].best / rows[1].best:.0f}x faster (best), "
+              f"{rows[n_fixed].median / rows[1].median:.0f}x (median)")
     if not all(math.isfinite(r.error) for r in rows):
         return 1
     return 0

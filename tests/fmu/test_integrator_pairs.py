@@ -1,0 +1,83 @@
+"""GearPair.fmu's Runge-Kutta pairs (parameter `integrator`: auto, dopri5, dop853) against an
+independent oracle: scipy's DOP853 at rtol 1e-12 with every switch located as an event
+(gearfmu.reference), on the communication grid.
+
+Every located switch moves the state onto the step's dense output, so the dense output's
+accuracy enters x directly: case 1 (alpha = 1) crosses 36 tooth handovers in 0.1 s, case 2
+(omega_bar = 0.7, alpha = 1) loses contact and hits the back flank in every mesh."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import simulate_fmu
+
+from gearfmu.fmi.gearpair_table import INTEGRATORS
+from gearfmu.physics.parameters import GearParameters
+from gearfmu.physics.torsional import Inputs, TorsionalModel
+from gearfmu.reference import simulate_torsional
+
+P = GearParameters()
+STEP = 1e-3
+# (omega_bar, alpha, duration, bound on max |x - x_ref| [m] per pair at rtol 1e-8)
+CASES = {
+    "case1": (0.3, 1.0, 0.1, {"dopri5": 1e-10, "dop853": 1e-11}),
+    "case2": (0.7, 1.0, 0.05, {"dopri5": 1.5e-9, "dop853": 1e-9}),
+}
+
+
+def _reference(omega_bar: float, alpha: float, duration: float) -> np.ndarray:
+    model = TorsionalModel(P, Inputs(P.T_p_nominal, P.T_g_nominal, alpha, 0.0),
+                           omega_p0=P.omega_p_for(omega_bar), phase_source="angle")
+    grid = np.linspace(0.0, duration, round(duration / STEP) + 1)
+    traj = simulate_torsional(model, duration, grid, rtol=1e-12)
+    return np.array([model.outputs(t, traj.y[:, i], traj.modes[i]).x
+                     for i, t in enumerate(traj.t)])
+
+
+def _run(native_dir: Path, native_md, omega_bar: float, alpha: float, duration: float,
+         pair: str | None) -> tuple[np.ndarray, str]:
+    values = {"alpha": alpha, "mu": 0.0, "phase_source": 0, "rtol": 1e-8,
+              "omega_p0": P.omega_p_for(omega_bar)}
+    if pair is not None:
+        values["integrator"] = INTEGRATORS.index(pair)
+    messages: list[str] = []
+    result = simulate_fmu(str(native_dir), model_description=native_md, stop_time=duration,
+                          output_interval=STEP, start_values=values, output=["x"],
+                          validate=False, debug_logging=True,
+                          logger=lambda _e, _n, _s, _c, m: messages.append(m.decode()))
+    counts = [m for m in messages if m.startswith("fmi2Terminate at")]
+    return np.asarray(result["x"]), counts[-1] if counts else ""
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_each_pair_meets_the_oracle(native_dir, native_md, case):
+    omega_bar, alpha, duration, bounds = CASES[case]
+    x_ref = _reference(omega_bar, alpha, duration)
+    runs = {pair: _run(native_dir, native_md, omega_bar, alpha, duration, pair)
+            for pair in (*bounds, None)}
+    for pair, bound in bounds.items():
+        x, counts = runs[pair]
+        error = float(np.max(np.abs(x - x_ref)))
+        assert error <= bound, f"{case}, integrator={pair}: max|x err| {error:.3e} m ({counts})"
+    # the two pairs really differ (each took its own steps) ...
+    assert runs["dopri5"][1] != runs["dop853"][1]
+    # ... and auto is dop853 at rtol 1e-8 (below 1e-7), bit for bit
+    assert np.array_equal(runs[None][0], runs["dop853"][0])
+
+
+def test_auto_is_dopri5_at_looser_tolerances(native_dir, native_md):
+    def x(pair: str | None) -> np.ndarray:
+        values = {"alpha": 1.0, "mu": 0.0, "rtol": 1e-6}
+        if pair is not None:
+            values["integrator"] = INTEGRATORS.index(pair)
+        return np.asarray(simulate_fmu(str(native_dir), model_description=native_md,
+                                       stop_time=0.02, output_interval=STEP,
+                                       start_values=values, output=["x"],
+                                       validate=False)["x"])
+
+    auto, dopri5, dop853 = x(None), x("dopri5"), x("dop853")
+    assert np.array_equal(auto, dopri5)
+    assert not np.array_equal(auto, dop853)
