@@ -44,7 +44,7 @@ PINNED = {"z_p": 1, "z_g": 2, "a": 3, "b": 4, "r_p": 5, "r_g": 6, "r_ag": 7, "I_
           "k_av": 10, "k_1": 11, "k_3": 12, "zeta_1": 13, "F_e": 14, "n_max": 15,
           "pulse_mean": 16, "omega_p0": 17, "phase_source": 18,
           "fault_angle": 20, "rtol": 21, "omega_max": 22, "load_control": 23,
-          "dyno_bandwidth": 24, "T_p": 100, "T_g": 101, "alpha": 102, "mu": 103,
+          "dyno_bandwidth": 24, "integrator": 25, "T_p": 100, "T_g": 101, "alpha": 102, "mu": 103,
           "x": 200, "x_dot": 201, "F_mesh": 202, "theta_p": 203, "omega_p": 204, "theta_g": 205,
           "omega_g": 206, "k_mesh": 207, "contact": 208, "lambda_friction": 209, "T_load": 210,
           "E_damping": 211, "E_friction": 212, "W_excitation": 213, "P_in": 214, "P_out": 215,
