@@ -93,6 +93,10 @@ typedef struct {
      * quadratures from the stage rates at the step's end (same weights, same error norm:
      * the result is bit-identical to forming all). Must be a function of work alone. */
     int (*coupled_states)(const void *work);
+    /* Optional (may be NULL: FMU_RK_DOPRI5): the Co-Simulation integrator's Runge-Kutta pair
+     * the parameters in v ask for (FMU_RK_AUTO, _DOPRI5 or _DOP853 of fmu_integrator.h; auto
+     * is resolved against the relative tolerance by fmu_integrator_method). */
+    int (*integrator)(const double *v);
     /* Optional (may be NULL): the directional derivative of rhs and outputs for frozen modes,
      * the Jacobian of (dy/dt, outputs) with respect to (y, inputs) times a seed. Seeds: dy
      * for the states [n_states], dv for the inputs, indexed like v (only the inputs' entries
@@ -104,10 +108,6 @@ typedef struct {
     void (*directional_derivative)(const void *work, double t, const double *y,
                                    const int *modes, const double *dy, const double *dv,
                                    double *ddy, double *dout);
-    /* Optional (may be NULL: FMU_RK_DOPRI5): the Co-Simulation integrator's Runge-Kutta pair
-     * the parameters in v ask for (FMU_RK_AUTO, _DOPRI5 or _DOP853 of fmu_integrator.h; auto
-     * is resolved against the relative tolerance by fmu_integrator_method). */
-    int (*integrator)(const double *v);
 } fmuModel;
 
 /* Defined by the model (one per FMU). */

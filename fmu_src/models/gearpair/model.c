@@ -909,6 +909,6 @@ const fmuModel fmu_model = {
     check_bounds,
     evaluation_weight,
     coupled_states,
-    directional_derivative,
     integrator,
+    directional_derivative,
 };

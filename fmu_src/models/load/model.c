@@ -188,6 +188,6 @@ const fmuModel fmu_model = {
     check_bounds,
     NULL,
     NULL,
-    directional_derivative,
     NULL, /* integrator: DOPRI5 */
+    directional_derivative,
 };

@@ -126,6 +126,6 @@ const fmuModel fmu_model = {
     NULL,
     NULL,
     NULL,
-    directional_derivative,
     NULL, /* integrator: DOPRI5 */
+    directional_derivative,
 };
