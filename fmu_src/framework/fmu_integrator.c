@@ -6,7 +6,7 @@
  * Coefficients: J. R. Dormand, P. J. Prince, "A family of embedded Runge-Kutta formulae",
  * J. Comp. Appl. Math. 6 (1980); continuous extension as in E. Hairer, S. P. Norsett,
  * G. Wanner, "Solving Ordinary Differential Equations I", 2nd ed., section II.6; DOP853's
- * (section II.10) in rk_dop853.h, shared with the master's step kernel. */
+ * (section II.10) in rk_dop853.h. */
 #include "fmu_integrator.h"
 #include "rk_dop853.h"
 
@@ -58,9 +58,13 @@
 #define SAFETY 0.9
 #define FAC_MIN 0.2
 #define FAC_MAX 5.0
-/* DOP853's step-size control (Hairer's code): h err^(-1/8) clamped to [1/3, 6] */
+/* DOP853's step-size control: h 0.9 err^(-1/8), not below h/3 (Hairer's code) and, unlike
+ * his 6, not above 1.2 h. At the benchmark's rtol 1e-8 its step (~2e-4 s) resolves the mesh
+ * stiffness' highest harmonics (~1e4 rad/s) with only ~2 steps a period, where the error
+ * estimate jumps from step to step with the mesh phase (0.06 .. 6 at the same h): a large
+ * growth is a bet on a lucky phase that loses a quarter of the time (docs/model.md §5). */
 #define FAC_MIN_853 (1.0 / 3.0)
-#define FAC_MAX_853 6.0
+#define FAC_MAX_853 1.2
 /* A crossing seen at a DOP853 stage but not at the step's end (a switch and its return inside
  * one step): the step is retried to end near that stage, unless it is already this many
  * time resolutions short (then it is taken as its ends say). */
@@ -457,6 +461,11 @@ int fmu_integrate(fmuIntegrator *in, const fmuModel *m, const void *work, double
         }
         double h = in->h, t_new, err, fac, h_proposed;
         int last = 0, hit = -1;
+        if (dop853 && t0 + 1.01 * h < t_end) {
+            /* the rest of the interval in equal steps no longer than h, not full steps and a
+             * short last one: the same number of steps, each further from the error bound */
+            h = remaining / ceil(remaining / h - 0.01);
+        }
         if (t0 + 1.01 * h >= t_end) {
             h = remaining;
             last = 1;

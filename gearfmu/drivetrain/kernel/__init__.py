@@ -30,9 +30,6 @@ SOURCES = ("step_kernel.c", "step_kernel.h", "strong_kernel.c")  # strong_kernel
 #: FMI headers the kernel includes (from the installed fmpy, as for the FMUs).
 FMI_HEADERS = ("fmi2FunctionTypes.h", "fmi2TypesPlatform.h", "fmi3FunctionTypes.h",
                "fmi3PlatformTypes.h")
-#: Headers of the FMU framework (fmu_src/framework) the kernel shares: one copy of the DOP853
-#: tableau for the FMU's integrator and strong_kernel.c.
-FRAMEWORK_HEADERS = ("rk_dop853.h",)
 
 # gk_scheme and gk_failure of step_kernel.h
 SCHEME_CODES = {"jacobi": 0, "gauss-seidel": 1, "implicit": 2}
@@ -155,12 +152,10 @@ def _command(check: Path) -> tuple[list[str], list[str], list[Path]]:
     layout_check()."""
     platform = toolchain.HOST
     include = toolchain.fmi_include_dir()
-    framework = toolchain.fmu_sources() / "framework"
-    inputs = ([HERE / name for name in SOURCES] + [include / name for name in FMI_HEADERS] +
-              [framework / name for name in FRAMEWORK_HEADERS])
+    inputs = [HERE / name for name in SOURCES] + [include / name for name in FMI_HEADERS]
     compiler = platform.require_compiler()
-    command = [*compiler, *platform.cflags, f"-I{include}", f"-I{HERE}", f"-I{framework}",
-               *toolchain.prefix_maps(HERE, include, framework), str(HERE / "step_kernel.c"),
+    command = [*compiler, *platform.cflags, f"-I{include}", f"-I{HERE}",
+               *toolchain.prefix_maps(HERE, include), str(HERE / "step_kernel.c"),
                str(HERE / "strong_kernel.c"), str(check),
                *platform.ldflags, "-o"]
     return command, [*compiler, *platform.cflags, *platform.ldflags], inputs
