@@ -121,13 +121,29 @@ def fmu_runner(fmu: Path, duration: float, step: float,
     return run, unzipdir, f"{float(rtol):.0e}" if rtol != "?" else rtol
 
 
-def slave_runner(unzipdir: Path, duration: float, step: float,
-                 start_values: dict) -> Callable[[], np.ndarray]:
+def slave_runner(unzipdir: Path, duration: float, step: float, start_values: dict,
+                 log: list[str] | None = None) -> Callable[[], np.ndarray]:
     """The same FMU without simulate_fmu: instantiate, a bare loop of doStep and getReal(x)
     through fmpy's FMU2Slave, free. What remains above the C loop is the FMU's own cost plus
-    two ctypes calls a step."""
-    from fmpy import read_model_description
-    from fmpy.fmi2 import FMU2Slave
+    two ctypes calls a step. With `log`, logging is on and every message is appended to it."""
+    from fmpy import calloc, free, read_model_description
+    from fmpy.fmi2 import (
+        FMU2Slave,
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+    )
+
+    callbacks = None
+    if log is not None:
+        def logger(_env, _name, _status, _category, message) -> None:
+            log.append(message.decode(errors="replace"))
+
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
 
     md = read_model_description(str(unzipdir))
     variables = {v.name: v for v in md.modelVariables}
@@ -136,7 +152,7 @@ def slave_runner(unzipdir: Path, duration: float, step: float,
     def run() -> np.ndarray:
         fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzipdir),
                         modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bench")
-        fmu.instantiate()
+        fmu.instantiate(callbacks=callbacks, loggingOn=log is not None)
         try:
             fmu.setupExperiment(startTime=0.0)
             for name, value in start_values.items():
@@ -210,17 +226,11 @@ def c_driver_runner(unzipdir: Path, duration: float, step: float, start_values: 
 def fmu_statistics(unzipdir: Path, duration: float, step: float,
                    start_values: dict) -> str:
     """The integrator's counts of one run (logged): "N steps, N rejected, N right-hand sides,
-    N mode switches", from the FMU's fmi2Terminate message."""
-    from fmpy import simulate_fmu
-
+    N mode switches", from the FMU's fmi2Terminate message. The bare loop with callbacks of its
+    own: simulate_fmu(logger=...) would leave fmpy's global logger proxy pointing at freed
+    code (tests/fmu/test_fmpy_logger_proxy.py)."""
     messages: list[str] = []
-
-    def logger(_env, _name, _status, _category, message) -> None:
-        messages.append(message.decode() if isinstance(message, bytes) else str(message))
-
-    simulate_fmu(str(unzipdir), stop_time=duration, output_interval=step,
-                 start_values=start_values, output=["x"], validate=False, debug_logging=True,
-                 logger=logger)
+    slave_runner(unzipdir, duration, step, start_values, messages)()
     found = [m.split(": ", 1)[1] for m in messages if m.startswith("fmi2Terminate at")]
     return found[-1] if found else "(no statistics logged)"
 
@@ -429,6 +439,9 @@ def main(argv: list[str] | None = None) -> int:
           f"{rows[4].median / rows[0].median:.2f}x (median): the FMU's own cost; fmpy's "
           f"doStep and getReal calls add {(rows[3].best - rows[4].best) / rows[0].best:.2f} "
           f"of the loop's time")
+    print(f"for <= 1.0x through simulate_fmu the FMU's own cost would have to be <= "
+          f"{1.0 - (rows[1].best - rows[4].best) / rows[0].best:.2f}x the loop (best; "
+          f"fmpy's fixed cost {(rows[1].best - rows[4].best) * 1e3:.1f} ms)")
     for row in rows[5:n_fixed]:
         print(f"{row.name}: {row.best / rows[0].best:.2f}x the C loop (best), "
               f"{row.median / rows[0].median:.2f}x (median)")

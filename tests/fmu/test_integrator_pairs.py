@@ -8,8 +8,6 @@ accuracy enters x directly: case 1 (alpha = 1) crosses 36 tooth handovers in 0.1
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from fmpy import simulate_fmu
@@ -37,26 +35,37 @@ def _reference(omega_bar: float, alpha: float, duration: float) -> np.ndarray:
                      for i, t in enumerate(traj.t)])
 
 
-def _run(native_dir: Path, native_md, omega_bar: float, alpha: float, duration: float,
+def _run(make_slave, omega_bar: float, alpha: float, duration: float,
          pair: str | None) -> tuple[np.ndarray, str]:
-    values = {"alpha": alpha, "mu": 0.0, "phase_source": 0, "rtol": 1e-8,
-              "omega_p0": P.omega_p_for(omega_bar)}
+    """x on the grid and the fmi2Terminate counts. A bare doStep loop on the fixture's slave
+    (its own logger callbacks): simulate_fmu(logger=...) would leave fmpy's global logger
+    proxy pointing at freed code (tests/fmu/test_fmpy_logger_proxy.py)."""
+    slave = make_slave(logging=True)
+    fmu, vr = slave.fmu, slave.vr
+    fmu.setupExperiment(startTime=0.0)
+    fmu.setReal([vr["alpha"], vr["mu"], vr["rtol"], vr["omega_p0"]],
+                [alpha, 0.0, 1e-8, P.omega_p_for(omega_bar)])
+    fmu.setInteger([vr["phase_source"]], [0])
     if pair is not None:
-        values["integrator"] = INTEGRATORS.index(pair)
-    messages: list[str] = []
-    result = simulate_fmu(str(native_dir), model_description=native_md, stop_time=duration,
-                          output_interval=STEP, start_values=values, output=["x"],
-                          validate=False, debug_logging=True,
-                          logger=lambda _e, _n, _s, _c, m: messages.append(m.decode()))
-    counts = [m for m in messages if m.startswith("fmi2Terminate at")]
-    return np.asarray(result["x"]), counts[-1] if counts else ""
+        fmu.setInteger([vr["integrator"]], [INTEGRATORS.index(pair)])
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    n = round(duration / STEP)
+    x = np.empty(n + 1)
+    x[0] = fmu.getReal([vr["x"]])[0]
+    for i in range(n):
+        fmu.doStep(i * STEP, STEP)
+        x[i + 1] = fmu.getReal([vr["x"]])[0]
+    fmu.terminate()
+    counts = [m for m in slave.messages() if m.startswith("fmi2Terminate at")]
+    return x, counts[-1] if counts else ""
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_each_pair_meets_the_oracle(native_dir, native_md, case):
+def test_each_pair_meets_the_oracle(make_slave, case):
     omega_bar, alpha, duration, bounds = CASES[case]
     x_ref = _reference(omega_bar, alpha, duration)
-    runs = {pair: _run(native_dir, native_md, omega_bar, alpha, duration, pair)
+    runs = {pair: _run(make_slave, omega_bar, alpha, duration, pair)
             for pair in (*bounds, None)}
     for pair, bound in bounds.items():
         x, counts = runs[pair]
