@@ -272,7 +272,7 @@ static void stage_switches(fmuIntegrator *in, const fmuModel *m, const void *wor
  * and its return inside one step leave both ends on the same side: the switching functions
  * are also evaluated at stages 5 and 8 (c = 1/3 and 127/195; g_first: the earliest c at which
  * each had left its sign, 2: never), so that they are sampled at most 0.35 h apart, finer
- * than DOPRI5's steps (h_dopri5 ~ h / 2.8 here at rtol 1e-8), which sample them only at
+ * than DOPRI5's steps (h_dopri5 ~ h / 2.5 here at rtol 1e-8), which sample them only at
  * their ends. Every stage (as the master's kernel does) would cost ~30 % of the step
  * (docs/model.md §5). */
 static void dop853_step(fmuIntegrator *in, const fmuModel *m, const void *work, double t,
