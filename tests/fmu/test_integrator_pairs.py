@@ -8,6 +8,8 @@ accuracy enters x directly: case 1 (alpha = 1) crosses 36 tooth handovers in 0.1
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from fmpy import simulate_fmu
@@ -75,6 +77,24 @@ def test_each_pair_meets_the_oracle(make_slave, case):
     assert runs["dopri5"][1] != runs["dop853"][1]
     # ... and auto is dop853 at rtol 1e-8 (below 1e-7), bit for bit
     assert np.array_equal(runs[None][0], runs["dop853"][0])
+
+
+def _counts(message: str) -> dict[str, int]:
+    """{"steps": N, "rejected": N, "right-hand sides": N} of an fmi2Terminate message."""
+    found = re.findall(r"(\d+) (steps|rejected|right-hand sides)", message)
+    return {name: int(number) for number, name in found}
+
+
+def test_dop853_step_control_saves_evaluations(make_slave):
+    """Deterministic counts, no timing: on case 1 (0.1 s) DOP853's step control (equal steps
+    over each communication interval, growth per step at most 1.2; docs/model.md section 5)
+    rejects few steps and takes clearly fewer right-hand sides than DOPRI5. Hairer's growth
+    bound 6, or full steps with a short last one, reject many more."""
+    omega_bar, alpha, duration, _ = CASES["case1"]
+    dop853 = _counts(_run(make_slave, omega_bar, alpha, duration, "dop853")[1])
+    dopri5 = _counts(_run(make_slave, omega_bar, alpha, duration, "dopri5")[1])
+    assert dop853["rejected"] <= 0.05 * dop853["steps"], dop853
+    assert dop853["right-hand sides"] <= 0.85 * dopri5["right-hand sides"], (dop853, dopri5)
 
 
 def test_auto_is_dopri5_at_looser_tolerances(native_dir, native_md):
