@@ -59,7 +59,7 @@
 #define FAC_MIN 0.2
 #define FAC_MAX 5.0
 /* DOP853's step-size control: h 0.9 err^(-1/8), not below h/3 (Hairer's code) and, unlike
- * his 6, not above 1.2 h. At the benchmark's rtol 1e-8 its step (~2e-4 s) resolves the mesh
+ * his 6, not above 1.2 h (5 h after a step with err < 1e-4, see fmu_integrate). At the benchmark's rtol 1e-8 its step (~2e-4 s) resolves the mesh
  * stiffness' highest harmonics (~1e4 rad/s) with only ~2 steps a period, where the error
  * estimate jumps from step to step with the mesh phase (0.06 .. 6 at the same h): a large
  * growth is a bet on a lucky phase that loses a quarter of the time (docs/model.md §5). */
@@ -514,7 +514,12 @@ int fmu_integrate(fmuIntegrator *in, const fmuModel *m, const void *work, double
             }
         }
         in->n_steps++;
-        fac = err == 0.0 ? fac_max : fmin(fac_max, fmax(fac_min, SAFETY * pow(err, exponent)));
+        /* DOP853's bound 1.2 only where the estimate may be erratic (within four decades
+         * below 1: it spans two at equal h); a far smaller error is a step kept short by
+         * something else (an event, the start), which regrows as DOPRI5's does */
+        fac = err == 0.0 ? FAC_MAX
+                         : fmin(dop853 && err < 1e-4 ? FAC_MAX : fac_max,
+                                fmax(fac_min, SAFETY * pow(err, exponent)));
         if (rejected_before) fac = fmin(fac, 1.0);
         rejected_before = 0;
         h_proposed = h * fac;
