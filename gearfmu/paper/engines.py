@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..fmi.gearpair_table import INTEGRATORS
 from ..physics.nondimensional import NondimensionalModel
 from ..physics.parameters import GearParameters
 from ..reference import PAPER_CASES, mesh_period, steady_state_nondimensional
@@ -176,6 +177,11 @@ class NativeEngine:
             "phase_source": 1, "pulse_mean": ("exact", "paper").index(p.pulse_mean)}
         if "load_control" in self.variables:
             values["load_control"] = 0
+        if "integrator" in self.variables:
+            # DOPRI5, not auto's DOP853 at this rtol: the paper's records stay bit-identical
+            # to those its checks were measured on (the transient of test_paper_transient's
+            # start hangs on the last bits)
+            values["integrator"] = INTEGRATORS.index("dopri5")
         for name in ("z_p", "z_g", "a", "b", "r_p", "r_g", "r_ag", "I_p", "I_g", "k_av", "k_1",
                      "k_3", "zeta_1", "F_e", "n_max"):
             if name in self.variables:
