@@ -882,6 +882,9 @@ static void directional_derivative(const void *work, double t, const double *y,
     }
 }
 
+/* The parameter integrator (0 auto, 1 dopri5, 2 dop853: the codes of fmu_integrator.h). */
+static int integrator(const double *v) { return (int)v[IX_integrator]; }
+
 const fmuModel fmu_model = {
     "gearpair",
     N_STATES,
@@ -906,5 +909,6 @@ const fmuModel fmu_model = {
     check_bounds,
     evaluation_weight,
     coupled_states,
+    integrator,
     directional_derivative,
 };

@@ -188,5 +188,6 @@ const fmuModel fmu_model = {
     check_bounds,
     NULL,
     NULL,
+    NULL, /* integrator: DOPRI5 */
     directional_derivative,
 };

@@ -126,5 +126,6 @@ const fmuModel fmu_model = {
     NULL,
     NULL,
     NULL,
+    NULL, /* integrator: DOPRI5 */
     directional_derivative,
 };
