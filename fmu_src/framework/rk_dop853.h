@@ -1,9 +1,9 @@
 /* The coefficients of Dormand-Prince 8(5,3) (E. Hairer, S. P. Norsett, G. Wanner, "Solving
  * Ordinary Differential Equations I", 2nd ed., section II.10, and their code DOP853): twelve
  * stages of order 8, the embedded fifth- and third-order error estimates, and a dense output of
- * order 7 from three more stages, for the FMU's Co-Simulation integrator (fmu_integrator.c;
- * the master's --mode me kernel, strong_kernel.c, keeps its own copy of the same table); no FMI or model
- * knowledge here. Stages: K(0) .. K(11), K(12) = f(t + h, y_new) (row 12 of DOP853_A holds the
+ * order 7 from three more stages, for the FMU's Co-Simulation integrator (fmu_integrator.c)
+ * and the master's --mode me kernel (gearfmu/drivetrain/kernel/strong_kernel.c, compiled with
+ * this folder on its include path); no FMI or model knowledge here. Stages: K(0) .. K(11), K(12) = f(t + h, y_new) (row 12 of DOP853_A holds the
  * eighth-order weights b_j, so it is also the "stage" of y_new), K(13) .. K(15) for the dense
  * output. Tables only (static const: each includer gets its own, unused ones cost nothing). */
 #ifndef RK_DOP853_H

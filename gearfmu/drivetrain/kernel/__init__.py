@@ -27,6 +27,8 @@ from ...build import toolchain
 
 HERE = Path(__file__).resolve().parent
 SOURCES = ("step_kernel.c", "step_kernel.h", "strong_kernel.c")  # strong_kernel: --mode me
+#: Headers of the FMU framework (fmu_src/framework) the kernel includes: numerics only.
+FRAMEWORK_HEADERS = ("rk_dop853.h",)
 #: Appended to the FMUs' flags for the kernel alone: -O3 (loop unswitching, unrolling and
 #: vectorisation of its short loops over the connection tables and the n x n Broyden
 #: products; floating-point semantics are those of -O2, no -ffast-math: the same bits) cut the
@@ -157,10 +159,13 @@ def _command(check: Path) -> tuple[list[str], list[str], list[Path]]:
     layout_check()."""
     platform = toolchain.HOST
     include = toolchain.fmi_include_dir()
-    inputs = [HERE / name for name in SOURCES] + [include / name for name in FMI_HEADERS]
+    framework = toolchain.fmu_sources() / "framework"  # rk_dop853.h: the DOP853 table
+    inputs = ([HERE / name for name in SOURCES] + [include / name for name in FMI_HEADERS]
+              + [framework / name for name in FRAMEWORK_HEADERS])
     compiler = platform.require_compiler()
     command = [*compiler, *platform.cflags, *KERNEL_CFLAGS, f"-I{include}", f"-I{HERE}",
-               *toolchain.prefix_maps(HERE, include), str(HERE / "step_kernel.c"),
+               f"-I{framework}", *toolchain.prefix_maps(HERE, include, framework),
+               str(HERE / "step_kernel.c"),
                str(HERE / "strong_kernel.c"), str(check),
                *platform.ldflags, "-o"]
     return command, [*compiler, *platform.cflags, *KERNEL_CFLAGS, *platform.ldflags], inputs
