@@ -46,7 +46,6 @@ from __future__ import annotations
 
 import ctypes
 import math
-import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -790,16 +789,13 @@ def advance(system, master: Master, files: list, settings_: AdaptiveSettings, sc
         **master.interpolation_summary(),
         "adaptive": stats.summary(estimator, settings_), "terminated": master.terminated,
     }
-    if master.terminated:
-        print(f"gearfmu system run: warning: {system.path}: {master.terminated}",
-              file=sys.stderr)
     summary_path.write_text(json.dumps(summary, indent=2))
     figure = (observers.plot_signals(figure_path, data[:, 0], signals, chosen, units)
               if chosen else None)
     result = observers.RunResult(results_path if fmt == "csv" else None, summary_path, figure,
                               data[:, 0], signals, wall, master.doStep_time(),
                               master.iterations, accepted, error, results_path, fmt,
-                              summary["real_time_factor"])
+                              summary["real_time_factor"], master.terminated)
     if error is not None:
         raise DivergenceError(f"{error} (results up to t = {data[-1, 0]:.6g} s in "
                               f"{results_path})")

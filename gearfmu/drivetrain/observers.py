@@ -508,6 +508,7 @@ class RunResult:
     results: Path | None = None  # the result file: <stem>.parquet or <stem>.csv
     format: str = DEFAULT_FORMAT
     real_time_factor: float | None = None  # simulated s per wall s of the execution loop
+    terminated: str | None = None  # who ended the run, when an FMU asked to (runner warns)
 
 
 def prepare(system, ports, chosen: tuple[str, ...], results: Path) -> list[str]:

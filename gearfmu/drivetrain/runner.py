@@ -177,11 +177,14 @@ def run(path: Path | str, out: Path | str, step: float | None = None,
     _check_mode(mode, engine, rtol, atol, scheme, interpolation, method)
     system = read_system(path)
     try:
-        return _run(system, Path(out), step, stop, scheme, plot, progress, output_interval,
-                    max_steps, engine, strict, format, (tolerance, min_step, max_step), mode,
-                    rtol, atol, interpolation, method)
+        result = _run(system, Path(out), step, stop, scheme, plot, progress, output_interval,
+                      max_steps, engine, strict, format, (tolerance, min_step, max_step), mode,
+                      rtol, atol, interpolation, method)
     finally:
         system.close()
+    if result.terminated:  # every mode's: one warning line, the JSON has it too
+        _warn(f"{system.path}: {result.terminated}")
+    return result
 
 
 def _check_mode(mode: str, engine: str, rtol: float | None, atol: float | None,
@@ -510,8 +513,6 @@ def _advance(system: System, master: Master, files: list[Path], step: float, sch
         "terminated": master.terminated,
         **master.interpolation_summary(),
     }
-    if master.terminated:
-        _warn(f"{system.path}: {master.terminated}")
     summary["error_estimate"], warning = fixed_step_report(estimator, step)
     if warning:
         _warn(f"{system.path}: {warning}")
@@ -520,7 +521,7 @@ def _advance(system: System, master: Master, files: list[Path], step: float, sch
               else None)
     result = RunResult(results_path if fmt == "csv" else None, summary_path, figure,
                        data[:, 0], signals, wall, dostep, iterations, steps_done, error,
-                       results_path, fmt, summary["real_time_factor"])
+                       results_path, fmt, summary["real_time_factor"], master.terminated)
     if error is not None:
         raise DivergenceError(f"{error} (results up to t = {data[-1, 0]:.6g} s in "
                               f"{results_path})")

@@ -33,7 +33,6 @@ import functools
 import json
 import math
 import shutil
-import sys
 import tempfile
 import time
 from dataclasses import dataclass
@@ -800,15 +799,13 @@ def _advance(coupled: Coupled, system: System, files: list[Path], start: float, 
         "real_time_factor": (coupled.time - start) / wall if wall > 0 else None,
         "terminated": terminated,
     }
-    if terminated:
-        print(f"gearfmu system run: warning: {system.path}: {terminated}", file=sys.stderr)
     summary_path.write_text(json.dumps(summary, indent=2))
     figure = (observers.plot_signals(figure_path, data[:, 0], signals, chosen, units)
               if chosen and len(data) else None)
     result = observers.RunResult(results_path if fmt == "csv" else None, summary_path, figure,
                               data[:, 0], signals, wall, 0.0, stats["rhs_evaluations"],
                               stats["steps"], error, results_path, fmt,
-                              summary["real_time_factor"])
+                              summary["real_time_factor"], terminated)
     if error is not None:
         last_time = f"{data[-1, 0]:.6g}" if len(data) else f"{start:g}"
         raise DivergenceError(f"{error} (results up to t = {last_time} s in {results_path})")
